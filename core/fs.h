@@ -1,0 +1,36 @@
+#pragma once
+// File-system helpers shared by every stage.
+#include <filesystem>
+#include <string>
+
+namespace dnd {
+
+namespace fs = std::filesystem;
+
+// Reads a whole file; throws InputError naming it when it cannot be read.
+std::string ReadTextFile(const fs::path& path);
+// Writes atomically: to "<path>.tmp.<pid>" then rename. Creates parent folders.
+void WriteTextFile(const fs::path& path, const std::string& content);
+
+// Publishes a directory atomically: the caller builds `staging` (from
+// MakeStagingDir(final_dir)), then CommitStagingDir renames it onto `final_dir`
+// (replacing an existing one). On failure, the caller removes `staging`, so a
+// crash or error never leaves a half-written output at `final_dir`.
+fs::path MakeStagingDir(const fs::path& final_dir);
+void CommitStagingDir(const fs::path& staging, const fs::path& final_dir);
+
+// RAII guard that removes a staging directory unless Commit() was called.
+class StagingDir {
+ public:
+  explicit StagingDir(const fs::path& final_dir);
+  ~StagingDir();
+  const fs::path& path() const { return staging_; }
+  void Commit();
+
+ private:
+  fs::path final_;
+  fs::path staging_;
+  bool committed_ = false;
+};
+
+}  // namespace dnd

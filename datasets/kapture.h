@@ -1,0 +1,76 @@
+#pragma once
+// kapture (NAVER LABS' format, v1.1) reader and writer for the subset dnd uses:
+//   sensors/sensors.txt          sensor_id, name, sensor_type, [model, w, h, params...]
+//   sensors/rigs.txt             rig_id, sensor_id, qw, qx, qy, qz, tx, ty, tz (optional)
+//   sensors/trajectories.txt     timestamp, device_id, qw, qx, qy, qz, tx, ty, tz (device_from_world)
+//   sensors/records_camera.txt   timestamp, device_id, image_path
+//   sensors/records_depth.txt    timestamp, device_id, depth_map_path
+//   sensors/records_data/<path>  the images and .depth files (float32 LE, metres)
+// Person masks (dnd's extension, DESIGN.md §4) live in <root>/masks/<image path>.png.
+// Lines starting with '#' are comments. Malformed lines throw InputError(file, line).
+#include <cstdint>
+#include <map>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include "core/camera.h"
+#include "core/rigid3.h"
+#include "core/fs.h"
+
+namespace dnd {
+
+struct KaptureSensor {
+  std::string id;
+  std::string name;
+  std::string type = "camera";  // "camera" or "depth"
+  Camera camera;                // intrinsics (both camera and depth sensors carry one)
+};
+
+struct KaptureRecord {
+  int64_t timestamp = 0;
+  std::string sensor_id;
+  std::string path;  // relative to sensors/records_data/
+};
+
+struct KaptureRigSensor {
+  std::string rig_id;
+  std::string sensor_id;
+  Rigid3d sensor_from_rig;
+};
+
+struct Kapture {
+  std::map<std::string, KaptureSensor> sensors;
+  std::vector<KaptureRigSensor> rigs;
+  // (timestamp, device id) -> device_from_world. Device = a sensor or a rig.
+  std::map<std::pair<int64_t, std::string>, Rigid3d> trajectories;
+  std::vector<KaptureRecord> records_camera;
+  std::vector<KaptureRecord> records_depth;
+
+  bool HasTrajectories() const { return !trajectories.empty(); }
+  bool HasDepth() const { return !records_depth.empty(); }
+  // cam_from_world of a camera record (through its rig when the trajectory is the
+  // rig's); empty when the record has no pose.
+  std::optional<Rigid3d> CamFromWorld(const KaptureRecord& record) const;
+  // The depth record of an image: same timestamp, depth sensor registered to the
+  // camera (id "<camera id>_depth" or the only depth sensor); nullptr if none.
+  const KaptureRecord* DepthRecordFor(const KaptureRecord& image_record) const;
+  const KaptureSensor& Sensor(const std::string& id) const;  // throws InputError if unknown
+};
+
+// Reads a kapture folder (the one containing sensors/). Only sensors.txt is
+// required; other files are optional. Throws InputError on missing folder or
+// malformed lines.
+Kapture ReadKapture(const fs::path& root);
+// Writes the text files under root/sensors/ (not the images / depth files, which
+// the caller writes to RecordsDataDir(root)). Overwrites existing text files.
+void WriteKapture(const fs::path& root, const Kapture& kapture);
+
+fs::path RecordsDataDir(const fs::path& root);               // root/sensors/records_data
+fs::path RecordPath(const fs::path& root, const KaptureRecord& record);  // absolute file
+fs::path MaskPath(const fs::path& root, const std::string& image_path);  // root/masks/<image>.png
+// The depth file name dnd pairs with an image: same path, extension ".depth".
+std::string DepthPathForImage(const std::string& image_path);
+
+}  // namespace dnd

@@ -1,0 +1,54 @@
+#pragma once
+// Dense metric depth from an RGB image and a sparse depth prior: the interface
+// every method implements (the network and the classical baselines), so that
+// `dnd depth`, `dnd query`, the server, the demo and the studies drive one object
+// (STYLE.md §8). No libtorch type appears here.
+#include <memory>
+#include <optional>
+#include <string>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "core/camera.h"
+#include "core/rigid3.h"
+
+namespace dnd {
+
+enum class CompletionMethod { kNetwork, kPrior, kNearest, kIpBasic, kBilateral, kGroundContact };
+std::string CompletionMethodToString(CompletionMethod method);   // "network", "prior", ...
+CompletionMethod CompletionMethodFromString(const std::string& name);  // throws InputError
+
+// Everything a method may use for one frame.
+struct CompletionInput {
+  cv::Mat image;          // CV_8UC3 BGR, camera resolution
+  cv::Mat sparse_depth;   // CV_32F metres, 0 = no prior point (from ReprojectMap)
+  cv::Mat person_mask;    // optional CV_16U instance mask or CV_8U (non-zero = person); may be empty
+  Camera camera;
+  Rigid3d cam_from_world;
+  // Venue up axis in world coordinates and floor height (for ground-contact models);
+  // from the map (mapping estimates it) — optional.
+  std::optional<Eigen::Vector4d> floor_plane_in_world;  // n.x + d = 0, n = up
+};
+
+struct CompletionOptions {
+  CompletionMethod method = CompletionMethod::kNetwork;
+  std::string model_path;    // network: .pt file (+ .json beside it); empty = shipped default
+  double min_depth = 0.1;    // metres
+  double max_depth = 20.0;   // metres
+  int threads = 0;           // 0 = library default
+  bool Check(std::string* why) const;
+};
+
+class DepthCompleter {
+ public:
+  virtual ~DepthCompleter() = default;
+  // Returns CV_32F metres, same size as input.image; dense methods fill every pixel
+  // (kPrior returns the prior as it is). Throws InputError on inconsistent input.
+  virtual cv::Mat Complete(const CompletionInput& input) = 0;
+  virtual std::string Name() const = 0;
+  // Throws InputError when the model cannot be loaded.
+  static std::unique_ptr<DepthCompleter> Create(const CompletionOptions& options);
+};
+
+}  // namespace dnd

@@ -1,0 +1,62 @@
+#pragma once
+// Localising one query image against a loaded map bundle: global retrieval (top-k
+// database images), 2D-2D matching lifted to 2D-3D through the database
+// keypoint->point ids, PnP in LO-RANSAC with a minimal solver, then a Ceres
+// refinement with a robust loss (DESIGN.md §6). The map stays in memory; Localize
+// is const and thread-safe so the query service can call it concurrently.
+#include <map>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "core/camera.h"
+#include "core/features.h"
+#include "core/rigid3.h"
+#include "mapping/map_bundle.h"
+
+namespace dnd {
+
+struct LocalizerOptions {
+  int top_k = 5;                     // database images retrieved (the paper's k)
+  FeatureOptions features;           // must match what the map was built with
+  double ratio_test = 0.8;           // Lowe ratio for 2D-2D matches
+  double max_reprojection_px = 6.0;  // RANSAC inlier threshold, pixels
+  int min_inliers = 20;              // below: not registered (a bad pose is worse than none)
+  double min_inlier_ratio = 0.10;    // below: not registered
+  int ransac_max_iterations = 10000;
+  double ransac_confidence = 0.9999;
+  uint64_t seed = 0;                 // RANSAC sampling seed
+  bool Check(std::string* why) const;
+};
+
+struct LocalizationResult {
+  bool registered = false;
+  std::string reason;                 // why not registered (empty when registered)
+  Rigid3d cam_from_world;             // valid only when registered
+  std::vector<std::string> retrieved;  // database image names, best first
+  int num_matches = 0;                // 2D-3D correspondences after de-duplication
+  int num_inliers = 0;
+  double inlier_ratio = 0.0;
+  double reprojection_error_px = 0.0;  // mean over inliers after refinement
+  Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();  // [rot(rad); t(m)]
+  std::map<std::string, double> timing_ms;  // features, retrieval, matching, ransac, refinement
+  std::string Summary() const;  // one line
+  nlohmann::json ToJson() const;
+};
+
+class Localizer {
+ public:
+  virtual ~Localizer() = default;
+  // `image` is 8-bit BGR at the camera's resolution; `camera` may be distorted.
+  // Throws InputError when the image is empty or its size differs from the camera.
+  virtual LocalizationResult Localize(const cv::Mat& image, const Camera& camera) const = 0;
+  // Throws InputError when the map has no retrieval index or no images.
+  static std::unique_ptr<Localizer> Create(std::shared_ptr<const MapBundle> map,
+                                           const LocalizerOptions& options);
+};
+
+}  // namespace dnd

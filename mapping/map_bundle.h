@@ -1,0 +1,69 @@
+#pragma once
+// The map bundle (DESIGN.md §4): everything the localiser and the depth stage need
+// from a mapped venue, independent of how it was made (SfM or depth sensors).
+// On disk, a directory:
+//   manifest.json   {"format": "dnd-map", "version": kMapBundleVersion, "points": N,
+//                    "images": M, "cameras": {...}, "source": "sfm|depth", "options": {...},
+//                    "timings_s": {...}}
+//   points.ply      the cloud for viewers (binary little-endian, xyz + rgb)
+//   points.bin      per-point xyz, rgb, reprojection error, track length
+//   images.bin      database images: name, camera id, cam_from_world, keypoints,
+//                   RootSIFT descriptors (uint8), keypoint -> point id (-1 = none)
+//   dense.bin       optional dense cloud (xyz, rgb, normal) from MVS / depth fusion
+//   retrieval.bin   optional retrieval index written by localize/ (opaque here)
+// Written to a staging dir and renamed on success (core/fs.h).
+#include <cstdint>
+#include <map>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "core/camera.h"
+#include "core/fs.h"
+#include "core/rigid3.h"
+
+namespace dnd {
+
+inline constexpr int kMapBundleVersion = 1;
+
+struct MapPoint {
+  Eigen::Vector3f point_in_world = Eigen::Vector3f::Zero();
+  Eigen::Matrix<uint8_t, 3, 1> color = Eigen::Matrix<uint8_t, 3, 1>::Zero();  // RGB
+  float error = 0.f;      // mean reprojection error, pixels (0 for depth-lifted points)
+  uint32_t track_length = 0;
+};
+
+struct MapImage {
+  std::string name;       // image path as in the mapping kapture
+  std::string camera_id;  // key into MapBundle::cameras
+  Rigid3d cam_from_world;
+  std::vector<cv::KeyPoint> keypoints;  // OpenCV pixel convention
+  cv::Mat descriptors;                  // N x 128, CV_8U (RootSIFT scaled to 0..255)
+  std::vector<int32_t> point_ids;       // per keypoint: index into points, -1 = none
+};
+
+struct DensePoint {
+  Eigen::Vector3f point_in_world;
+  Eigen::Vector3f normal;
+  Eigen::Matrix<uint8_t, 3, 1> color;
+};
+
+struct MapBundle {
+  std::map<std::string, Camera> cameras;
+  std::vector<MapPoint> points;
+  std::vector<MapImage> images;
+  std::vector<DensePoint> dense;        // may be empty
+  std::vector<uint8_t> retrieval_blob;  // serialized retrieval index (localize/), may be empty
+  nlohmann::json info;                  // source, options, timings (goes into manifest)
+
+  // Writes atomically to `dir` (staging + rename).
+  void Save(const fs::path& dir) const;
+  // Throws InputError naming the file when the bundle is missing, damaged or of
+  // another format version.
+  static MapBundle Load(const fs::path& dir);
+};
+
+}  // namespace dnd

@@ -1,0 +1,31 @@
+find_package(GTest REQUIRED)
+include(GoogleTest)
+
+# One test binary per stage folder (tests/<stage>/*_test.cc), registered with CTest.
+# Tests find the project root and ../shared through DND_SOURCE_DIR; the dnd binary
+# through DND_BINARY.
+function(dnd_add_tests stage lib)
+  file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${stage}/*_test.cc)
+  if(NOT srcs)
+    return()
+  endif()
+  set(name dnd_${stage}_tests)
+  add_executable(${name} ${srcs} ${CMAKE_CURRENT_SOURCE_DIR}/test_util.cc)
+  target_link_libraries(${name} PRIVATE ${lib} GTest::gtest GTest::gtest_main GTest::gmock)
+  target_include_directories(${name} PRIVATE ${DND_INCLUDE_ROOT})
+  target_compile_definitions(${name} PRIVATE
+    DND_SOURCE_DIR="${PROJECT_SOURCE_DIR}" DND_BINARY="$<TARGET_FILE:dnd>")
+  if(stage STREQUAL "depth")
+    target_link_libraries(${name} PRIVATE ${TORCH_LIBRARIES})
+    target_include_directories(${name} SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
+  endif()
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+endfunction()
+
+dnd_add_tests(core dnd_core)
+dnd_add_tests(datasets dnd_datasets)
+dnd_add_tests(fusion dnd_fusion)
+dnd_add_tests(mapping dnd_mapping)
+dnd_add_tests(localize dnd_localize)
+dnd_add_tests(depth dnd_depth)
+dnd_add_tests(tools dnd_tools_lib)
