@@ -1,5 +1,5 @@
 cmake_minimum_required(VERSION 3.20)
-project(dnd VERSION 0.1.0 LANGUAGES CXX)
+project(dnd VERSION 0.1.0 LANGUAGES C CXX)
 
 set(CMAKE_CXX_STANDARD 17)
 set(CMAKE_CXX_STANDARD_REQUIRED ON)
@@ -26,9 +26,19 @@ find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(Torch REQUIRED)
-find_package(PkgConfig REQUIRED)
-pkg_check_modules(FLANN REQUIRED IMPORTED_TARGET flann)
+find_package(SQLiteCpp REQUIRED)
+# Debian ships cpp-httplib as a compiled library (libcpp-httplib.so + httplib.h).
+find_library(DND_HTTPLIB cpp-httplib REQUIRED)
+# Debian's VTK (pulled in by PCLConfig) links VTK::mpi against MPI::MPI_C.
+find_package(MPI QUIET COMPONENTS C)
 find_package(PCL 1.10 REQUIRED COMPONENTS common filters features kdtree search)
+
+# FLANN's own config/pkg-config name HDF5 by a bare -lhdf5 that Debian keeps
+# outside the linker path; dnd needs only the C++ library (+ lz4).
+find_library(DND_FLANN_CPP flann_cpp REQUIRED)
+find_library(DND_LZ4 lz4 REQUIRED)
+add_library(dnd_flann INTERFACE)
+target_link_libraries(dnd_flann INTERFACE ${DND_FLANN_CPP} ${DND_LZ4})
 
 # Project-rooted includes: #include "core/camera.h".
 set(DND_INCLUDE_ROOT ${CMAKE_CURRENT_SOURCE_DIR})
@@ -42,6 +52,11 @@ function(dnd_add_library name folder)
   file(GLOB_RECURSE srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${folder}/*.cc)
   list(FILTER srcs EXCLUDE REGEX "_test\\.cc$")
   list(FILTER srcs EXCLUDE REGEX "/main\\.cc$")
+  if(NOT srcs)
+    # A stage that has no sources yet still gets a target, so the layering holds.
+    set(srcs ${CMAKE_CURRENT_BINARY_DIR}/${name}_empty.cc)
+    file(WRITE ${srcs} "namespace dnd {}\n")
+  endif()
   add_library(${name} STATIC ${srcs})
   target_include_directories(${name} PUBLIC ${DND_INCLUDE_ROOT})
   target_link_libraries(${name} PUBLIC ${ARG_DEPS})
@@ -50,16 +65,31 @@ endfunction()
 
 dnd_add_library(dnd_core core DEPS Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json fmt::fmt Threads::Threads)
 dnd_add_library(dnd_datasets datasets DEPS dnd_core TBB::tbb)
-dnd_add_library(dnd_fusion fusion DEPS dnd_core ${PCL_LIBRARIES} TBB::tbb)
+dnd_add_library(dnd_fusion fusion DEPS dnd_core TBB::tbb)
+# Only the PCL modules fusion/ uses: PCL_LIBRARIES would drag VTK, Qt and HDF5 in.
+# PCL stays private to fusion/ (no PCL type in its public headers).
+# pcl_features' CMake target names all of VTK (whose HDF5 is off the linker path),
+# so its shared library is linked by file; its own NEEDED entries resolve at run time.
+find_library(DND_PCL_FEATURES pcl_features REQUIRED)
+target_link_libraries(dnd_fusion PRIVATE pcl_common pcl_sample_consensus pcl_octree
+  pcl_filters pcl_kdtree pcl_search ${DND_PCL_FEATURES} dnd_flann)
 target_include_directories(dnd_fusion SYSTEM PRIVATE ${PCL_INCLUDE_DIRS})
+# PCL's kd-tree modules still name FLANN's pkg-config libs (-lhdf5 among them);
+# point the linker at Debian's HDF5 folder so that bare name resolves.
+find_library(DND_HDF5 NAMES hdf5 PATHS /usr/lib/x86_64-linux-gnu/hdf5/openmpi /usr/lib/x86_64-linux-gnu/hdf5/serial NO_DEFAULT_PATH)
+if(DND_HDF5)
+  get_filename_component(DND_HDF5_DIR ${DND_HDF5} DIRECTORY)
+  target_link_directories(dnd_fusion PUBLIC ${DND_HDF5_DIR})
+endif()
 target_compile_definitions(dnd_fusion PRIVATE ${PCL_DEFINITIONS})
 dnd_add_library(dnd_mapping mapping DEPS dnd_datasets dnd_fusion Ceres::ceres TBB::tbb)
-dnd_add_library(dnd_localize localize DEPS dnd_mapping PkgConfig::FLANN Ceres::ceres TBB::tbb)
+target_link_libraries(dnd_mapping PRIVATE SQLiteCpp)
+dnd_add_library(dnd_localize localize DEPS dnd_mapping dnd_flann Ceres::ceres TBB::tbb)
 dnd_add_library(dnd_depth depth DEPS dnd_localize dnd_fusion)
 # libtorch stays private to depth/: no torch type appears in its public headers.
 target_link_libraries(dnd_depth PRIVATE ${TORCH_LIBRARIES})
 target_include_directories(dnd_depth SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
-dnd_add_library(dnd_tools_lib tools DEPS dnd_depth spdlog::spdlog CLI11::CLI11)
+dnd_add_library(dnd_tools_lib tools DEPS dnd_depth spdlog::spdlog CLI11::CLI11 ${DND_HTTPLIB})
 
 add_executable(dnd tools/main.cc)
 target_link_libraries(dnd PRIVATE dnd_tools_lib)
