@@ -1,0 +1,111 @@
+#pragma once
+// Dense multi-view stereo on the CPU (COLMAP's patch_match_stereo needs CUDA).
+// PatchMatch stereo in the style of Galliani et al. ("Massively Parallel Multiview
+// Stereopsis by Surface Normal Diffusion", ICCV 2015) and Schoenberger et al.
+// ("Pixelwise View Selection for Unstructured Multi-View Stereo", ECCV 2016):
+// per pixel a plane hypothesis (depth, normal); random initialisation inside the
+// view's depth range; red-black (checkerboard) propagation so that half the pixels
+// update in parallel from the other half; random refinement with shrinking
+// perturbations; cost = 1 - bilateral-weighted NCC over a sparse window, warped
+// into 3-8 neighbour views by the plane-induced homography, averaged over the best
+// views per pixel. Then a geometric-consistency check between the views' depth
+// maps (forward-backward reprojection) gives the confidence, and fusion/ turns the
+// maps into one cloud (points consistent in >= k views), filtered with PCL.
+//
+// Cameras: any core/camera.h model. Images are undistorted (and downscaled to
+// max_image_size) into a PINHOLE working camera per view; output maps live in that
+// camera (MvsViewResult::camera). Poses are cam_from_world, metres.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "core/camera.h"
+#include "core/rigid3.h"
+#include "fusion/depth_fusion.h"
+#include "fusion/point_cloud_filter.h"
+
+namespace dnd {
+
+struct MvsView {
+  std::string name;        // for messages
+  cv::Mat image;           // CV_8UC3 BGR or CV_8UC1, camera.width x camera.height
+  Camera camera;
+  Rigid3d cam_from_world;
+  // Optional sparse evidence (e.g. SfM points seen in this view): same length,
+  // point_ids identify the same 3D point across views (any non-negative id).
+  // Used for the depth range and for choosing neighbour views by shared points.
+  std::vector<Eigen::Vector3d> points_in_world;
+  std::vector<int64_t> point_ids;
+  // Optional depth range, metres; 0 = derive from points, else MvsOptions.
+  double min_depth = 0.0;
+  double max_depth = 0.0;
+};
+
+struct MvsOptions {
+  // Working resolution: images are downscaled so that the longer side is at most
+  // this many pixels (0 = keep).
+  int max_image_size = 320;
+  // Neighbour views per reference view (3-8 is sensible). Chosen by shared sparse
+  // points weighted by triangulation angle, or by frustum overlap and baseline.
+  int num_neighbors = 5;
+  double min_triangulation_angle_deg = 2.0;  // pairs with less are poor neighbours
+  // Fallback depth range when a view has neither a range nor sparse points, metres.
+  double min_depth = 0.2;
+  double max_depth = 20.0;
+  // Matching window: (2 * window_radius / window_step + 1)^2 samples.
+  int window_radius = 4;   // pixels
+  int window_step = 2;     // pixels between samples
+  double sigma_color = 0.2;     // bilateral weight, intensity in [0, 1]
+  double sigma_spatial = 4.0;   // bilateral weight, pixels
+  int num_iterations = 3;       // red + black half-sweeps per iteration
+  // Cost per pixel = mean over the best `num_best_views` neighbour costs.
+  int num_best_views = 3;
+  double max_cost = 0.6;        // hypotheses costing more are invalid (1 - NCC)
+  // Geometric consistency: a depth is kept when it agrees (forward-backward
+  // reprojection within geom_max_reproj_px and relative depth within
+  // geom_max_rel_depth) with at least geom_min_views neighbour depth maps.
+  bool geometric_consistency = true;
+  double geom_max_reproj_px = 1.5;
+  double geom_max_rel_depth = 0.02;
+  int geom_min_views = 1;
+  // Seed for the random initialisation and refinement; same seed -> same maps.
+  uint64_t seed = 7;
+  // Fusion into a cloud; skipped when fuse is false.
+  bool fuse = true;
+  DepthFusionOptions fusion;      // its min_consistent_views is the k of the cloud
+  PointCloudFilterOptions filter;
+
+  bool Check(std::string* why) const;
+};
+
+struct MvsViewResult {
+  Camera camera;           // PINHOLE working camera of the maps below
+  Rigid3d cam_from_world;
+  cv::Mat depth;           // CV_32FC1 z-depth metres, 0 = invalid
+  cv::Mat normal;          // CV_32FC3 unit normal in camera frame (towards camera)
+  cv::Mat confidence;      // CV_32FC1 in [0, 1]; 0 where depth is 0
+  std::vector<int> neighbors;  // indices into the input views
+  double valid_fraction = 0.0;  // share of pixels with depth
+  double seconds = 0.0;
+};
+
+struct MvsResult {
+  std::vector<MvsViewResult> views;  // one per input view, same order
+  std::vector<FusedPoint> points;    // fused + filtered cloud (world frame)
+  DepthFusionResult fusion;          // fusion statistics (its points are moved out)
+  PointCloudFilterReport filter;
+  double seconds_stereo = 0.0;
+  double seconds_fusion = 0.0;
+  std::string Summary() const;  // one line
+};
+
+// Runs stereo for every view (TBB; the pool size is the caller's, e.g. ApplyThreads)
+// and, when options.fuse, the fusion. Fewer than 2 views, or a view without any
+// neighbour, gives empty maps for that view, not an error. Throws InputError when
+// a view's image is empty or does not match its camera, or options fail Check().
+MvsResult ComputeMvs(const std::vector<MvsView>& views, const MvsOptions& options);
+
+}  // namespace dnd
