@@ -1,0 +1,382 @@
+#include "mapping/map_bundle.h"
+
+#include <cstring>
+#include <fstream>
+#include <set>
+
+#include <fmt/format.h>
+
+#include "core/error.h"
+
+namespace dnd {
+namespace {
+
+// Every binary store starts with a magic, the bundle version and the payload size,
+// and ends with a 64-bit FNV-1a hash of the payload, so that a truncated or
+// bit-flipped file is reported as damaged instead of being read as garbage.
+constexpr char kMagicPoints[8] = {'D', 'N', 'D', 'P', 'T', 'S', '0', '1'};
+constexpr char kMagicImages[8] = {'D', 'N', 'D', 'I', 'M', 'G', '0', '1'};
+constexpr char kMagicDense[8] = {'D', 'N', 'D', 'D', 'N', 'S', '0', '1'};
+constexpr char kMagicRetrieval[8] = {'D', 'N', 'D', 'R', 'E', 'T', '0', '1'};
+
+// Keys the manifest owns; everything else in it round-trips through MapBundle::info.
+const std::set<std::string> kManifestKeys = {"format", "version", "points", "images",
+                                             "cameras", "dense_points", "retrieval"};
+
+uint64_t Fnv1a(const std::string& bytes) {
+  uint64_t hash = 1469598103934665603ull;
+  for (unsigned char c : bytes) {
+    hash ^= c;
+    hash *= 1099511628211ull;
+  }
+  return hash;
+}
+
+class Writer {
+ public:
+  template <typename T>
+  void Put(const T& value) {
+    static_assert(std::is_trivially_copyable<T>::value, "POD only");
+    buffer_.append(reinterpret_cast<const char*>(&value), sizeof(T));
+  }
+  void PutBytes(const void* data, size_t size) { buffer_.append(static_cast<const char*>(data), size); }
+  void PutString(const std::string& s) {
+    Put<uint32_t>(static_cast<uint32_t>(s.size()));
+    buffer_.append(s);
+  }
+  const std::string& bytes() const { return buffer_; }
+
+ private:
+  std::string buffer_;
+};
+
+class Reader {
+ public:
+  Reader(const std::string& bytes, std::string file) : bytes_(bytes), file_(std::move(file)) {}
+  template <typename T>
+  T Get() {
+    T value;
+    Need(sizeof(T));
+    std::memcpy(&value, bytes_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return value;
+  }
+  void GetBytes(void* out, size_t size) {
+    Need(size);
+    std::memcpy(out, bytes_.data() + pos_, size);
+    pos_ += size;
+  }
+  std::string GetString() {
+    const uint32_t size = Get<uint32_t>();
+    Need(size);
+    std::string s = bytes_.substr(pos_, size);
+    pos_ += size;
+    return s;
+  }
+  bool AtEnd() const { return pos_ == bytes_.size(); }
+  [[noreturn]] void Fail(const std::string& why) const {
+    throw InputError(file_, 0, "damaged map bundle file: " + why);
+  }
+
+ private:
+  void Need(size_t size) const {
+    if (size > bytes_.size() - pos_) Fail("truncated");
+  }
+  const std::string& bytes_;
+  std::string file_;
+  size_t pos_ = 0;
+};
+
+void WriteStore(const fs::path& path, const char (&magic)[8], const std::string& payload) {
+  Writer header;
+  header.PutBytes(magic, 8);
+  header.Put<uint32_t>(static_cast<uint32_t>(kMapBundleVersion));
+  header.Put<uint64_t>(payload.size());
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  if (!out) throw InputError(path.string(), 0, "cannot write map bundle file");
+  out.write(header.bytes().data(), static_cast<std::streamsize>(header.bytes().size()));
+  out.write(payload.data(), static_cast<std::streamsize>(payload.size()));
+  const uint64_t hash = Fnv1a(payload);
+  out.write(reinterpret_cast<const char*>(&hash), sizeof(hash));
+  if (!out) throw InputError(path.string(), 0, "write failed (disk full?)");
+}
+
+// Returns the verified payload of a store.
+std::string ReadStore(const fs::path& path, const char (&magic)[8]) {
+  if (!fs::is_regular_file(path)) throw InputError(path.string(), 0, "map bundle file is missing");
+  const std::string bytes = ReadTextFile(path);
+  constexpr size_t kHeader = 8 + 4 + 8;
+  if (bytes.size() < kHeader + 8) throw InputError(path.string(), 0, "damaged map bundle file: truncated");
+  if (std::memcmp(bytes.data(), magic, 8) != 0)
+    throw InputError(path.string(), 0, "damaged map bundle file: wrong magic (not a dnd map store)");
+  uint32_t version;
+  uint64_t size;
+  std::memcpy(&version, bytes.data() + 8, 4);
+  std::memcpy(&size, bytes.data() + 12, 8);
+  if (version != static_cast<uint32_t>(kMapBundleVersion))
+    throw InputError(path.string(), 0,
+                     fmt::format("map bundle store version {} is not supported (this build reads "
+                                 "version {}); rebuild the map with dnd map",
+                                 version, kMapBundleVersion));
+  if (size != bytes.size() - kHeader - 8)
+    throw InputError(path.string(), 0, "damaged map bundle file: truncated or padded");
+  std::string payload = bytes.substr(kHeader, size);
+  uint64_t hash;
+  std::memcpy(&hash, bytes.data() + kHeader + size, 8);
+  if (hash != Fnv1a(payload)) throw InputError(path.string(), 0, "damaged map bundle file: checksum mismatch");
+  return payload;
+}
+
+void WritePly(const fs::path& path, const std::vector<MapPoint>& points) {
+  std::ofstream out(path, std::ios::binary | std::ios::trunc);
+  if (!out) throw InputError(path.string(), 0, "cannot write point cloud");
+  out << "ply\nformat binary_little_endian 1.0\ncomment dnd map points\n"
+      << "element vertex " << points.size() << "\n"
+      << "property float x\nproperty float y\nproperty float z\n"
+      << "property uchar red\nproperty uchar green\nproperty uchar blue\nend_header\n";
+  for (const MapPoint& p : points) {
+    out.write(reinterpret_cast<const char*>(p.point_in_world.data()), 3 * sizeof(float));
+    out.write(reinterpret_cast<const char*>(p.color.data()), 3);
+  }
+  if (!out) throw InputError(path.string(), 0, "write failed (disk full?)");
+}
+
+std::string EncodePoints(const std::vector<MapPoint>& points) {
+  Writer w;
+  w.Put<uint64_t>(points.size());
+  for (const MapPoint& p : points) {
+    w.PutBytes(p.point_in_world.data(), 3 * sizeof(float));
+    w.PutBytes(p.color.data(), 3);
+    w.Put<float>(p.error);
+    w.Put<uint32_t>(p.track_length);
+  }
+  return w.bytes();
+}
+
+std::vector<MapPoint> DecodePoints(const std::string& payload, const std::string& file) {
+  Reader r(payload, file);
+  const uint64_t n = r.Get<uint64_t>();
+  if (n > payload.size() / 23) r.Fail("point count larger than the file");
+  std::vector<MapPoint> points(n);
+  for (MapPoint& p : points) {
+    r.GetBytes(p.point_in_world.data(), 3 * sizeof(float));
+    r.GetBytes(p.color.data(), 3);
+    p.error = r.Get<float>();
+    p.track_length = r.Get<uint32_t>();
+  }
+  if (!r.AtEnd()) r.Fail("trailing bytes");
+  return points;
+}
+
+std::string EncodeImages(const std::vector<MapImage>& images) {
+  Writer w;
+  w.Put<uint64_t>(images.size());
+  for (const MapImage& im : images) {
+    w.PutString(im.name);
+    w.PutString(im.camera_id);
+    const Eigen::Quaterniond& q = im.cam_from_world.rotation;
+    const Eigen::Vector3d& t = im.cam_from_world.translation;
+    for (double v : {q.w(), q.x(), q.y(), q.z(), t.x(), t.y(), t.z()}) w.Put<double>(v);
+    const uint64_t n = im.keypoints.size();
+    if (im.point_ids.size() != n)
+      throw InternalError(fmt::format("map image {}: {} keypoints but {} point ids", im.name, n,
+                                      im.point_ids.size()));
+    if (n > 0 && (im.descriptors.rows != static_cast<int>(n) || im.descriptors.cols != 128 ||
+                  im.descriptors.type() != CV_8U))
+      throw InternalError(fmt::format("map image {}: descriptors must be {} x 128 CV_8U", im.name, n));
+    w.Put<uint64_t>(n);
+    for (const cv::KeyPoint& kp : im.keypoints) {
+      w.Put<float>(kp.pt.x);
+      w.Put<float>(kp.pt.y);
+      w.Put<float>(kp.size);
+      w.Put<float>(kp.angle);
+      w.Put<float>(kp.response);
+      w.Put<int32_t>(kp.octave);
+    }
+    for (uint64_t i = 0; i < n; ++i) w.PutBytes(im.descriptors.ptr<uint8_t>(static_cast<int>(i)), 128);
+    w.PutBytes(im.point_ids.data(), n * sizeof(int32_t));
+  }
+  return w.bytes();
+}
+
+std::vector<MapImage> DecodeImages(const std::string& payload, const std::string& file,
+                                   size_t num_points) {
+  Reader r(payload, file);
+  const uint64_t count = r.Get<uint64_t>();
+  if (count > payload.size() / 64) r.Fail("image count larger than the file");
+  std::vector<MapImage> images(count);
+  for (MapImage& im : images) {
+    im.name = r.GetString();
+    im.camera_id = r.GetString();
+    double v[7];
+    for (double& x : v) x = r.Get<double>();
+    im.cam_from_world = Rigid3d(Eigen::Quaterniond(v[0], v[1], v[2], v[3]), Eigen::Vector3d(v[4], v[5], v[6]));
+    const uint64_t n = r.Get<uint64_t>();
+    if (n > payload.size() / (24 + 128 + 4)) r.Fail("keypoint count larger than the file");
+    im.keypoints.resize(n);
+    for (cv::KeyPoint& kp : im.keypoints) {
+      kp.pt.x = r.Get<float>();
+      kp.pt.y = r.Get<float>();
+      kp.size = r.Get<float>();
+      kp.angle = r.Get<float>();
+      kp.response = r.Get<float>();
+      kp.octave = r.Get<int32_t>();
+    }
+    im.descriptors.create(static_cast<int>(n), 128, CV_8U);
+    if (n > 0) r.GetBytes(im.descriptors.data, n * 128);
+    im.point_ids.resize(n);
+    r.GetBytes(im.point_ids.data(), n * sizeof(int32_t));
+    for (int32_t id : im.point_ids)
+      if (id < -1 || id >= static_cast<int64_t>(num_points))
+        r.Fail(fmt::format("image {} refers to point {} of {}", im.name, id, num_points));
+  }
+  if (!r.AtEnd()) r.Fail("trailing bytes");
+  return images;
+}
+
+std::string EncodeDense(const std::vector<DensePoint>& dense) {
+  Writer w;
+  w.Put<uint64_t>(dense.size());
+  for (const DensePoint& p : dense) {
+    w.PutBytes(p.point_in_world.data(), 3 * sizeof(float));
+    w.PutBytes(p.normal.data(), 3 * sizeof(float));
+    w.PutBytes(p.color.data(), 3);
+  }
+  return w.bytes();
+}
+
+std::vector<DensePoint> DecodeDense(const std::string& payload, const std::string& file) {
+  Reader r(payload, file);
+  const uint64_t n = r.Get<uint64_t>();
+  if (n > payload.size() / 27) r.Fail("dense point count larger than the file");
+  std::vector<DensePoint> dense(n);
+  for (DensePoint& p : dense) {
+    r.GetBytes(p.point_in_world.data(), 3 * sizeof(float));
+    r.GetBytes(p.normal.data(), 3 * sizeof(float));
+    r.GetBytes(p.color.data(), 3);
+  }
+  if (!r.AtEnd()) r.Fail("trailing bytes");
+  return dense;
+}
+
+nlohmann::json CamerasToJson(const std::map<std::string, Camera>& cameras) {
+  nlohmann::json out = nlohmann::json::object();
+  for (const auto& [id, cam] : cameras)
+    out[id] = {{"model", CameraModelToString(cam.model)},
+               {"width", cam.width},
+               {"height", cam.height},
+               {"params", cam.params}};
+  return out;
+}
+
+std::map<std::string, Camera> CamerasFromJson(const nlohmann::json& j, const std::string& file) {
+  std::map<std::string, Camera> cameras;
+  if (!j.is_object()) throw InputError(file, 0, "damaged manifest: \"cameras\" is not an object");
+  for (const auto& [id, c] : j.items()) {
+    try {
+      Camera cam = Camera::FromModel(c.at("model").get<std::string>(), c.at("width").get<int>(),
+                                     c.at("height").get<int>(), c.at("params").get<std::vector<double>>());
+      cam.Validate(file + " camera " + id);
+      cameras[id] = cam;
+    } catch (const nlohmann::json::exception& e) {
+      throw InputError(file, 0, "damaged manifest: camera " + id + ": " + e.what());
+    }
+  }
+  return cameras;
+}
+
+}  // namespace
+
+void MapBundle::Save(const fs::path& dir) const {
+  for (const MapImage& im : images)
+    if (!cameras.count(im.camera_id))
+      throw InternalError("map image " + im.name + " uses unknown camera " + im.camera_id);
+  StagingDir staging(dir);
+  const fs::path root = staging.path();
+
+  nlohmann::json manifest = info.is_object() ? info : nlohmann::json::object();
+  for (const std::string& key : kManifestKeys) manifest.erase(key);
+  manifest["format"] = "dnd-map";
+  manifest["version"] = kMapBundleVersion;
+  manifest["points"] = points.size();
+  manifest["images"] = images.size();
+  manifest["dense_points"] = dense.size();
+  manifest["retrieval"] = !retrieval_blob.empty();
+  manifest["cameras"] = CamerasToJson(cameras);
+
+  WritePly(root / "points.ply", points);
+  WriteStore(root / "points.bin", kMagicPoints, EncodePoints(points));
+  WriteStore(root / "images.bin", kMagicImages, EncodeImages(images));
+  if (!dense.empty()) WriteStore(root / "dense.bin", kMagicDense, EncodeDense(dense));
+  if (!retrieval_blob.empty())
+    WriteStore(root / "retrieval.bin", kMagicRetrieval,
+               std::string(retrieval_blob.begin(), retrieval_blob.end()));
+  // The manifest goes last: a staging dir without one is recognisably incomplete.
+  WriteTextFile(root / "manifest.json", manifest.dump(2) + "\n");
+  staging.Commit();
+}
+
+MapBundle MapBundle::Load(const fs::path& dir) {
+  if (!fs::is_directory(dir)) throw InputError(dir.string(), 0, "map bundle folder does not exist");
+  const fs::path manifest_path = dir / "manifest.json";
+  const std::string mfile = manifest_path.string();
+  if (!fs::is_regular_file(manifest_path))
+    throw InputError(mfile, 0, "not a map bundle (manifest.json is missing)");
+  nlohmann::json manifest;
+  try {
+    manifest = nlohmann::json::parse(ReadTextFile(manifest_path));
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(mfile, 0, std::string("damaged manifest (invalid JSON): ") + e.what());
+  }
+  MapBundle map;
+  size_t num_points = 0, num_images = 0, num_dense = 0;
+  bool has_retrieval = false;
+  try {
+    if (!manifest.is_object() || manifest.value("format", "") != "dnd-map")
+      throw InputError(mfile, 0, "not a dnd map bundle (\"format\" is not \"dnd-map\")");
+    const int version = manifest.at("version").get<int>();
+    if (version != kMapBundleVersion)
+      throw InputError(mfile, 0,
+                       fmt::format("map bundle format version {} is not supported (this build reads "
+                                   "version {}); rebuild the map with dnd map",
+                                   version, kMapBundleVersion));
+    num_points = manifest.at("points").get<size_t>();
+    num_images = manifest.at("images").get<size_t>();
+    num_dense = manifest.value("dense_points", size_t{0});
+    has_retrieval = manifest.value("retrieval", false);
+    map.cameras = CamerasFromJson(manifest.at("cameras"), mfile);
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(mfile, 0, std::string("damaged manifest: ") + e.what());
+  }
+
+  const fs::path points_path = dir / "points.bin";
+  map.points = DecodePoints(ReadStore(points_path, kMagicPoints), points_path.string());
+  if (map.points.size() != num_points)
+    throw InputError(points_path.string(), 0,
+                     fmt::format("damaged map bundle: {} points, manifest says {}", map.points.size(), num_points));
+  const fs::path images_path = dir / "images.bin";
+  map.images = DecodeImages(ReadStore(images_path, kMagicImages), images_path.string(), map.points.size());
+  if (map.images.size() != num_images)
+    throw InputError(images_path.string(), 0,
+                     fmt::format("damaged map bundle: {} images, manifest says {}", map.images.size(), num_images));
+  for (const MapImage& im : map.images)
+    if (!map.cameras.count(im.camera_id))
+      throw InputError(images_path.string(), 0, "image " + im.name + " uses camera " + im.camera_id +
+                                                    " that the manifest does not list");
+  if (num_dense > 0) {
+    const fs::path dense_path = dir / "dense.bin";
+    map.dense = DecodeDense(ReadStore(dense_path, kMagicDense), dense_path.string());
+    if (map.dense.size() != num_dense)
+      throw InputError(dense_path.string(), 0, "damaged map bundle: dense point count differs from the manifest");
+  }
+  if (has_retrieval) {
+    const std::string blob = ReadStore(dir / "retrieval.bin", kMagicRetrieval);
+    map.retrieval_blob.assign(blob.begin(), blob.end());
+  }
+  map.info = nlohmann::json::object();
+  for (const auto& [key, value] : manifest.items())
+    if (!kManifestKeys.count(key)) map.info[key] = value;
+  return map;
+}
+
+}  // namespace dnd
