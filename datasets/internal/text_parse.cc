@@ -1,0 +1,91 @@
+#include "datasets/internal/text_parse.h"
+
+#include <cerrno>
+#include <cmath>
+#include <cstdlib>
+
+#include <fmt/format.h>
+
+#include "core/error.h"
+
+namespace dnd::internal {
+
+std::string Trim(const std::string& s) {
+  const char* ws = " \t\r\n";
+  const size_t begin = s.find_first_not_of(ws);
+  if (begin == std::string::npos) return "";
+  const size_t end = s.find_last_not_of(ws);
+  return s.substr(begin, end - begin + 1);
+}
+
+std::vector<TextLine> DataLines(const std::string& content) {
+  std::vector<TextLine> lines;
+  size_t pos = 0;
+  int number = 0;
+  while (pos <= content.size()) {
+    size_t end = content.find('\n', pos);
+    if (end == std::string::npos) end = content.size();
+    ++number;
+    std::string text = Trim(content.substr(pos, end - pos));
+    if (!text.empty() && text[0] != '#') lines.push_back({number, std::move(text)});
+    pos = end + 1;
+  }
+  return lines;
+}
+
+std::vector<std::string> SplitComma(const std::string& line) {
+  std::vector<std::string> fields;
+  size_t pos = 0;
+  while (true) {
+    const size_t comma = line.find(',', pos);
+    if (comma == std::string::npos) {
+      fields.push_back(Trim(line.substr(pos)));
+      break;
+    }
+    fields.push_back(Trim(line.substr(pos, comma - pos)));
+    pos = comma + 1;
+  }
+  return fields;
+}
+
+std::vector<std::string> SplitSpace(const std::string& line) {
+  std::vector<std::string> fields;
+  size_t pos = 0;
+  while (pos < line.size()) {
+    const size_t begin = line.find_first_not_of(" \t\r", pos);
+    if (begin == std::string::npos) break;
+    size_t end = line.find_first_of(" \t\r", begin);
+    if (end == std::string::npos) end = line.size();
+    fields.push_back(line.substr(begin, end - begin));
+    pos = end;
+  }
+  return fields;
+}
+
+double ParseDouble(const std::string& field, const std::string& what, const std::string& file,
+                   int line) {
+  if (field.empty()) throw InputError(file, line, fmt::format("empty {}", what));
+  errno = 0;
+  char* end = nullptr;
+  const double value = std::strtod(field.c_str(), &end);
+  if (end != field.c_str() + field.size() || errno == ERANGE || !std::isfinite(value)) {
+    throw InputError(file, line, fmt::format("{} is not a finite number: '{}'", what, field));
+  }
+  return value;
+}
+
+int64_t ParseInt64(const std::string& field, const std::string& what, const std::string& file,
+                   int line) {
+  if (field.empty()) throw InputError(file, line, fmt::format("empty {}", what));
+  errno = 0;
+  char* end = nullptr;
+  const long long value = std::strtoll(field.c_str(), &end, 10);
+  if (end != field.c_str() + field.size() || errno == ERANGE) {
+    throw InputError(file, line, fmt::format("{} is not an integer: '{}'", what, field));
+  }
+  return static_cast<int64_t>(value);
+}
+
+std::string FormatDouble(double value) { return fmt::format("{}", value); }
+
+}  // namespace dnd::internal

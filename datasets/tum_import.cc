@@ -1,0 +1,298 @@
+#include "datasets/tum_import.h"
+
+#include <algorithm>
+#include <cmath>
+#include <optional>
+#include <set>
+
+#include <fmt/format.h>
+#include <opencv2/imgcodecs.hpp>
+#include <tbb/parallel_for.h>
+
+#include "core/camera.h"
+#include "core/depth_io.h"
+#include "core/error.h"
+#include "core/progress.h"
+#include "core/rigid3.h"
+#include "datasets/internal/text_parse.h"
+#include "datasets/kapture.h"
+
+namespace dnd {
+namespace {
+
+using internal::DataLines;
+using internal::ParseDouble;
+using internal::SplitSpace;
+
+constexpr const char* kCameraId = "cam0";
+constexpr const char* kDepthId = "cam0_depth";
+
+struct Stamped {
+  double t = 0;  // seconds
+  std::string path;
+};
+
+struct Frame {
+  double t_rgb = 0;
+  std::string rgb;
+  std::string depth;
+  Rigid3d cam_from_world;
+};
+
+int64_t Microseconds(double seconds) { return std::llround(seconds * 1e6); }
+
+std::vector<Stamped> ReadStampedList(const fs::path& path) {
+  if (!fs::is_regular_file(path)) throw InputError(path.string(), 0, "missing");
+  const std::string file = path.string();
+  std::vector<Stamped> list;
+  for (const auto& line : DataLines(ReadTextFile(path))) {
+    const auto f = SplitSpace(line.text);
+    if (f.size() != 2) throw InputError(file, line.number, "expected 'timestamp path'");
+    list.push_back({ParseDouble(f[0], "timestamp", file, line.number), f[1]});
+  }
+  std::sort(list.begin(), list.end(), [](const Stamped& a, const Stamped& b) { return a.t < b.t; });
+  return list;
+}
+
+// TUM's associate.py: candidate pairs within max_difference, taken greedily by
+// increasing time difference, each stamp used once.
+std::vector<std::pair<Stamped, Stamped>> Associate(const std::vector<Stamped>& rgb,
+                                                   const std::vector<Stamped>& depth,
+                                                   double max_difference) {
+  struct Candidate {
+    double diff;
+    size_t i, j;
+  };
+  std::vector<Candidate> candidates;
+  size_t start = 0;
+  for (size_t i = 0; i < rgb.size(); ++i) {
+    while (start < depth.size() && depth[start].t < rgb[i].t - max_difference) ++start;
+    for (size_t j = start; j < depth.size() && depth[j].t <= rgb[i].t + max_difference; ++j) {
+      candidates.push_back({std::abs(rgb[i].t - depth[j].t), i, j});
+    }
+  }
+  std::sort(candidates.begin(), candidates.end(), [](const Candidate& a, const Candidate& b) {
+    return a.diff < b.diff || (a.diff == b.diff && a.i < b.i);
+  });
+  std::vector<bool> used_rgb(rgb.size()), used_depth(depth.size());
+  std::vector<std::pair<Stamped, Stamped>> pairs;
+  for (const auto& c : candidates) {
+    if (used_rgb[c.i] || used_depth[c.j]) continue;
+    used_rgb[c.i] = used_depth[c.j] = true;
+    pairs.push_back({rgb[c.i], depth[c.j]});
+  }
+  std::sort(pairs.begin(), pairs.end(),
+            [](const auto& a, const auto& b) { return a.first.t < b.first.t; });
+  return pairs;
+}
+
+std::vector<std::pair<Stamped, Stamped>> ReadAssociations(const fs::path& path) {
+  const std::string file = path.string();
+  std::vector<std::pair<Stamped, Stamped>> pairs;
+  for (const auto& line : DataLines(ReadTextFile(path))) {
+    const auto f = SplitSpace(line.text);
+    if (f.size() != 4) {
+      throw InputError(file, line.number, "expected 't_rgb rgb_path t_depth depth_path'");
+    }
+    pairs.push_back({{ParseDouble(f[0], "rgb timestamp", file, line.number), f[1]},
+                     {ParseDouble(f[2], "depth timestamp", file, line.number), f[3]}});
+  }
+  std::sort(pairs.begin(), pairs.end(),
+            [](const auto& a, const auto& b) { return a.first.t < b.first.t; });
+  return pairs;
+}
+
+struct GroundTruth {
+  std::vector<double> t;
+  std::vector<Rigid3d> cam_from_world;
+
+  std::optional<Rigid3d> At(double time, double max_gap) const {
+    if (t.empty() || time < t.front() || time > t.back()) return std::nullopt;
+    const size_t hi = std::lower_bound(t.begin(), t.end(), time) - t.begin();
+    if (t[hi] == time) return cam_from_world[hi];
+    const size_t lo = hi - 1;
+    if (t[hi] - t[lo] > max_gap) return std::nullopt;
+    const double s = (time - t[lo]) / (t[hi] - t[lo]);
+    return InterpolatePose(cam_from_world[lo], cam_from_world[hi], s);
+  }
+};
+
+GroundTruth ReadGroundTruth(const fs::path& path) {
+  if (!fs::is_regular_file(path)) throw InputError(path.string(), 0, "missing");
+  const std::string file = path.string();
+  std::vector<std::pair<double, Rigid3d>> samples;
+  for (const auto& line : DataLines(ReadTextFile(path))) {
+    const auto f = SplitSpace(line.text);
+    if (f.size() != 8) throw InputError(file, line.number, "expected 'timestamp tx ty tz qx qy qz qw'");
+    double v[8];
+    for (int i = 0; i < 8; ++i) v[i] = ParseDouble(f[i], i == 0 ? "timestamp" : "pose value", file, line.number);
+    const double qnorm = std::sqrt(v[4] * v[4] + v[5] * v[5] + v[6] * v[6] + v[7] * v[7]);
+    if (qnorm < 1e-12) throw InputError(file, line.number, "quaternion has zero norm");
+    samples.push_back({v[0], CamFromWorldFromTum(v[1], v[2], v[3], v[4], v[5], v[6], v[7])});
+  }
+  std::stable_sort(samples.begin(), samples.end(),
+                   [](const auto& a, const auto& b) { return a.first < b.first; });
+  GroundTruth gt;
+  for (const auto& [t, pose] : samples) {
+    if (!gt.t.empty() && gt.t.back() == t) continue;  // duplicate stamp: keep the first
+    gt.t.push_back(t);
+    gt.cam_from_world.push_back(pose);
+  }
+  if (gt.t.empty()) throw InputError(file, 0, "no poses");
+  return gt;
+}
+
+Camera ReadCameraFile(const fs::path& path) {
+  if (!fs::is_regular_file(path)) throw InputError(path.string(), 0, "camera file missing");
+  const auto lines = DataLines(ReadTextFile(path));
+  if (lines.empty()) throw InputError(path.string(), 0, "no camera line");
+  if (lines.size() > 1) {
+    throw InputError(path.string(), lines[1].number, "expected a single camera line");
+  }
+  return ParseCameraLine(lines[0].text, path.string(), lines[0].number);
+}
+
+void CopyFile(const fs::path& from, const fs::path& to) {
+  if (!fs::is_regular_file(from)) throw InputError(from.string(), 0, "missing");
+  fs::create_directories(to.parent_path());
+  fs::copy_file(from, to, fs::copy_options::overwrite_existing);
+}
+
+}  // namespace
+
+bool TumImportOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (query_every < 0 || query_every == 1) {
+    return fail("--query-every must be 0 (no queries) or >= 2");
+  }
+  if (!(max_association_s > 0)) return fail("max association difference must be > 0 s");
+  if (!(max_groundtruth_gap_s > 0)) return fail("max groundtruth gap must be > 0 s");
+  if (!(depth_scale > 0)) return fail("depth scale must be > 0");
+  return true;
+}
+
+std::string TumImportReport::Summary() const {
+  return fmt::format("{} frames ({} mapping, {} query); {} dropped without groundtruth, {} RGB frames without depth",
+                     frames, mapping_frames, query_frames, dropped_no_groundtruth, unpaired_rgb);
+}
+
+TumImportReport ImportTum(const fs::path& in, const fs::path& out, const TumImportOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError(why);
+  if (!fs::is_directory(in)) throw InputError(in.string(), 0, "TUM folder not found");
+
+  const Camera camera =
+      ReadCameraFile(options.camera_file.empty() ? in / "camera.txt" : options.camera_file);
+  TumImportReport report;
+
+  std::vector<std::pair<Stamped, Stamped>> pairs;
+  if (fs::exists(in / "associations.txt")) {
+    pairs = ReadAssociations(in / "associations.txt");
+  } else {
+    const auto rgb = ReadStampedList(in / "rgb.txt");
+    const auto depth = ReadStampedList(in / "depth.txt");
+    pairs = Associate(rgb, depth, options.max_association_s);
+    report.unpaired_rgb = static_cast<int>(rgb.size() - pairs.size());
+  }
+  const GroundTruth gt = ReadGroundTruth(in / "groundtruth.txt");
+
+  std::vector<Frame> frames;
+  std::set<int64_t> stamps;
+  for (const auto& [rgb, depth] : pairs) {
+    const auto pose = gt.At(rgb.t, options.max_groundtruth_gap_s);
+    if (!pose) {
+      ++report.dropped_no_groundtruth;
+      continue;
+    }
+    if (!stamps.insert(Microseconds(rgb.t)).second) {
+      throw InputError((in / "rgb.txt").string(), 0,
+                       fmt::format("two RGB frames share the timestamp {:.6f}", rgb.t));
+    }
+    frames.push_back({rgb.t, rgb.path, depth.path, *pose});
+  }
+  if (frames.empty()) {
+    throw InputError(in.string(), 0, "no RGB-D frame with groundtruth to import");
+  }
+  // The camera must describe the images: check the first one.
+  {
+    const fs::path first = in / frames.front().rgb;
+    const cv::Mat image = cv::imread(first.string(), cv::IMREAD_UNCHANGED);
+    if (image.empty()) throw InputError(first.string(), 0, "cannot read image");
+    if (image.cols != camera.width || image.rows != camera.height) {
+      throw InputError(first.string(), 0,
+                       fmt::format("image is {}x{} but the camera says {}x{}", image.cols, image.rows,
+                                   camera.width, camera.height));
+    }
+  }
+
+  StagingDir staging(out);
+  const fs::path mapping_root = staging.path() / "mapping";
+  const fs::path query_root = staging.path() / "query";
+  const fs::path query_gt_root = staging.path() / "query_gt";
+
+  KaptureSensor cam{kCameraId, "tum_rgb", "camera", camera};
+  KaptureSensor depth_sensor{kDepthId, "tum_depth_registered", "depth", camera};
+  Kapture mapping, query, query_gt;
+  mapping.sensors = {{kCameraId, cam}, {kDepthId, depth_sensor}};
+  query.sensors = {{kCameraId, cam}};
+  query_gt.sensors = {{kCameraId, cam}, {kDepthId, depth_sensor}};
+
+  std::vector<int> is_query(frames.size(), 0);
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const Frame& frame = frames[i];
+    const int64_t ts = Microseconds(frame.t_rgb);
+    const bool q = options.query_every > 0 &&
+                   static_cast<int>(i % options.query_every) == options.query_every / 2;
+    is_query[i] = q;
+    const KaptureRecord image{ts, kCameraId, frame.rgb};
+    const KaptureRecord depth{ts, kDepthId, DepthPathForImage(frame.rgb)};
+    if (q) {
+      query.records_camera.push_back(image);
+      query_gt.records_camera.push_back(image);
+      query_gt.records_depth.push_back(depth);
+      query_gt.trajectories[{ts, kCameraId}] = frame.cam_from_world;
+      ++report.query_frames;
+    } else {
+      mapping.records_camera.push_back(image);
+      mapping.records_depth.push_back(depth);
+      mapping.trajectories[{ts, kCameraId}] = frame.cam_from_world;
+      ++report.mapping_frames;
+    }
+  }
+  report.frames = report.mapping_frames + report.query_frames;
+
+  ProgressBar progress("import tum", frames.size());
+  tbb::parallel_for(size_t(0), frames.size(), [&](size_t i) {
+    const Frame& frame = frames[i];
+    const fs::path depth_png = in / frame.depth;
+    if (!fs::is_regular_file(depth_png)) throw InputError(depth_png.string(), 0, "missing");
+    const cv::Mat depth = ReadDepthPng16(depth_png.string(), options.depth_scale);
+    if (depth.cols != camera.width || depth.rows != camera.height) {
+      throw InputError(depth_png.string(), 0,
+                       fmt::format("depth is {}x{} but the camera says {}x{}", depth.cols,
+                                   depth.rows, camera.width, camera.height));
+    }
+    const std::string depth_path = DepthPathForImage(frame.rgb);
+    const fs::path image_src = in / frame.rgb;
+    if (is_query[i]) {
+      CopyFile(image_src, RecordsDataDir(query_root) / frame.rgb);
+      WriteKaptureDepth((RecordsDataDir(query_gt_root) / depth_path).string(), depth);
+    } else {
+      CopyFile(image_src, RecordsDataDir(mapping_root) / frame.rgb);
+      WriteKaptureDepth((RecordsDataDir(mapping_root) / depth_path).string(), depth);
+    }
+    progress.Tick();
+  });
+  progress.Finish();
+
+  WriteKapture(mapping_root, mapping);
+  WriteKapture(query_root, query);
+  WriteKapture(query_gt_root, query_gt);
+  staging.Commit();
+  return report;
+}
+
+}  // namespace dnd

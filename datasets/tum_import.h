@@ -1,0 +1,49 @@
+#pragma once
+// TUM RGB-D (Sturm et al., IROS 2012) -> dnd dataset layout (DESIGN.md §4).
+// Input folder: rgb.txt, depth.txt ("timestamp path" lines), optional
+// associations.txt ("t_rgb rgb_path t_depth depth_path"), groundtruth.txt
+// ("timestamp tx ty tz qx qy qz qw", world_from_cam, 100 Hz), camera.txt (one COLMAP
+// model line; TUM's calibration, used as dnd/OpenCV pixel convention).
+// Output folder:
+//   mapping/   kapture: sensors cam0 + cam0_depth, trajectories, records_camera,
+//              records_depth, images (copied byte for byte), .depth (metres)
+//   query/     kapture: sensors (cam0), records_camera, images; no poses, no depth
+//   query_gt/  kapture: the queries' sensors, trajectories, records_camera,
+//              records_depth, .depth
+// Kapture timestamps are TUM's RGB timestamps in microseconds. Image paths keep
+// TUM's relative paths ("rgb/<t>.jpg"); depth paths are DepthPathForImage of them.
+// Frame i (0-based, in RGB time order, after dropping frames without ground
+// truth) is a query when query_every > 0 and i % query_every == query_every / 2,
+// so that every query has mapping frames on both sides (N = 5: frames 2, 7, 12, ...).
+#include <string>
+
+#include "core/fs.h"
+
+namespace dnd {
+
+struct TumImportOptions {
+  fs::path camera_file;            // empty = <in>/camera.txt
+  int query_every = 0;             // 0 = no queries; otherwise >= 2
+  double max_association_s = 0.02; // seconds; RGB-depth pairing without associations.txt
+  double max_groundtruth_gap_s = 0.1;  // seconds; frames whose bracketing GT samples are
+                                        // further apart (or outside GT) are dropped
+  double depth_scale = 5000.0;     // TUM: metres = png value / 5000
+  bool Check(std::string* why) const;
+};
+
+struct TumImportReport {
+  int frames = 0;          // frames written (mapping + query)
+  int mapping_frames = 0;
+  int query_frames = 0;
+  int dropped_no_groundtruth = 0;  // RGB-D pairs outside / in gaps of groundtruth.txt
+  int unpaired_rgb = 0;            // RGB frames without a depth partner (no associations file)
+  std::string Summary() const;     // one line
+};
+
+// Converts `in` to the layout above at `out`, atomically (built in a staging
+// folder, renamed into place; `out` is replaced if it exists). Throws InputError
+// naming the file (and line) on missing or malformed input; nothing is left at
+// `out` on failure.
+TumImportReport ImportTum(const fs::path& in, const fs::path& out, const TumImportOptions& options);
+
+}  // namespace dnd
