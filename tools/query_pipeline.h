@@ -1,0 +1,105 @@
+#pragma once
+// The per-frame product path (DESIGN.md §1.2): one object holds a loaded map bundle,
+// the localiser and the depth completer, and answers "where is this camera and how
+// far is every pixel" for one image:
+//   localise -> ReprojectMap (sparse prior) -> occluder filter -> complete.
+// `dnd query`, `dnd serve`, `dnd demo` and the robustness study all drive it, so the
+// numbers they report come from one code path.
+//
+// Thread safety: Query() and DepthAtPose() are const and may be called from many
+// threads at once. The localiser is thread-safe by contract; completers are kept in
+// a pool (one per concurrently running completion, created on first use), because a
+// completer's Complete() is not required to be re-entrant.
+#include <map>
+#include <memory>
+#include <string>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+
+#include "core/camera.h"
+#include "core/fs.h"
+#include "core/rigid3.h"
+#include "depth/completion.h"
+#include "depth/reproject_map.h"
+#include "localize/localizer.h"
+#include "mapping/map_bundle.h"
+
+namespace dnd {
+
+// How prior points that land on people (or anything not in the map) are removed
+// before completion (DESIGN.md §6, "Person masks").
+enum class OccluderFilter {
+  kNone,        // keep every projected point
+  kMask,        // drop points inside the person mask given with the frame (GT masks, studies)
+};
+std::string OccluderFilterToString(OccluderFilter filter);    // "none", "mask"
+OccluderFilter OccluderFilterFromString(const std::string& name);  // throws InputError
+
+struct QueryPipelineOptions {
+  LocalizerOptions localizer;
+  ReprojectOptions reproject;
+  CompletionOptions completion;  // method (network by default) and model path
+  OccluderFilter occluders = OccluderFilter::kMask;  // with no mask given this keeps all points
+  bool Check(std::string* why) const;
+};
+
+struct QueryResult {
+  LocalizationResult localization;  // for DepthAtPose: registered, the given pose
+  int prior_points = 0;             // map points in the sparse prior after the occluder filter
+  cv::Mat prior;                    // CV_32F metres, 0 = none; empty when no depth was made
+  cv::Mat depth;                    // CV_32F metres; empty unless depth was asked and registered
+  // Milliseconds per stage: the localiser's own stages prefixed "localize.", then
+  // "localize", "reproject", "occluders", "complete", "total".
+  std::map<std::string, double> timing_ms;
+
+  bool registered() const { return localization.registered; }
+  // {"registered", "reason", "pose": {"qw","qx","qy","qz","tx","ty","tz"} | null,
+  //  "inliers", "matches", "inlier_ratio", "reprojection_error_px", "prior_points",
+  //  "timing_ms": {...}} (no depth; the service adds it).
+  nlohmann::json ToJson() const;
+};
+
+class QueryPipeline {
+ public:
+  virtual ~QueryPipeline() = default;
+
+  // Localises `image` (8-bit BGR at the camera's resolution) and, when `want_depth`
+  // and registered, returns the dense metric depth. An unlocalisable frame is a
+  // result with registered = false and a reason. Throws InputError on an empty image
+  // or one whose size differs from the camera.
+  virtual QueryResult Query(const cv::Mat& image, const Camera& camera, bool want_depth) const = 0;
+
+  // Prior and completion at a given pose (no localisation): the studies' path at GT or
+  // perturbed poses. `person_mask` (optional, CV_16U/CV_8U, > 0 = person) feeds the
+  // occluder filter. `max_prior_points` > 0 keeps a uniform random subset of the
+  // prior's points (seeded by `seed`), for the point-budget study.
+  virtual QueryResult DepthAtPose(const cv::Mat& image, const Camera& camera,
+                                  const Rigid3d& cam_from_world, const cv::Mat& person_mask,
+                                  int max_prior_points = 0, uint64_t seed = 0) const = 0;
+
+  // Cameras known to the map (sensor id -> intrinsics).
+  virtual std::map<std::string, Camera> Cameras() const = 0;
+  // {"points", "images", "method", "model", "occluders"} for health answers and reports.
+  virtual nlohmann::json Describe() const = 0;
+
+  // Builds the localiser and the first completer (so a bad model fails here, not on
+  // the first request). Throws InputError for bad options, a map without a retrieval
+  // index, or a model that cannot be loaded.
+  static std::unique_ptr<QueryPipeline> Create(std::shared_ptr<const MapBundle> map,
+                                               const QueryPipelineOptions& options);
+  // Loads the bundle at `map_dir` (MapBundle::Load) and calls Create.
+  static std::unique_ptr<QueryPipeline> Load(const fs::path& map_dir,
+                                             const QueryPipelineOptions& options);
+};
+
+// Uniformly subsamples the points of a sparse prior to at most `max_points` distinct
+// map points (all pixels of a kept point stay), seeded. Dense-cloud pixels
+// (point id -2) count one point each. Returns the number of points kept.
+int SubsamplePrior(SparsePrior* prior, int max_points, uint64_t seed);
+
+// Drops the prior's pixels inside `person_mask` (> 0 = person); returns the count of
+// distinct points left.
+int RemovePriorInsideMask(SparsePrior* prior, const cv::Mat& person_mask);
+
+}  // namespace dnd

@@ -1,0 +1,252 @@
+#include "tools/query_server.h"
+
+#include <algorithm>
+#include <condition_variable>
+#include <mutex>
+#include <thread>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/depth_io.h"
+#include "core/error.h"
+#include "core/timer.h"
+#include "tools/report/base64.h"
+
+// Last: OpenSSL's headers (pulled in by httplib) define macros that break Eigen's.
+// Debian's libcpp-httplib.so is built with these features; the header's class
+// layouts depend on them, so they must match the library.
+#define CPPHTTPLIB_OPENSSL_SUPPORT
+#define CPPHTTPLIB_ZLIB_SUPPORT
+#define CPPHTTPLIB_BROTLI_SUPPORT
+#include <httplib.h>
+
+namespace dnd {
+
+bool QueryServerOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (port < 0 || port > 65535) return fail("port must be in [0, 65535]");
+  if (threads < 1 || threads > 256) return fail("threads must be in [1, 256]");
+  if (queue < 0 || queue > 4096) return fail("queue must be in [0, 4096]");
+  if (max_body_bytes < 1024) return fail("max_body_bytes must be at least 1024");
+  if (read_timeout_s < 1) return fail("read_timeout_s must be >= 1");
+  return true;
+}
+
+struct QueryServer::Impl {
+  std::shared_ptr<const QueryPipeline> pipeline;
+  QueryServerOptions options;
+  std::map<std::string, Camera> cameras;
+  httplib::Server server;
+  int port = -1;
+  std::atomic<bool> stop_requested{false};
+  std::atomic<bool> in_run{false};
+
+  // Admission: `admitted` counts queries running or waiting; at most `threads` run.
+  std::mutex mutex;
+  std::condition_variable slot_free;
+  int admitted = 0;
+  int running = 0;
+
+  std::atomic<long long> n_ok{0}, n_rejected{0}, n_bad{0}, n_failed{0};
+
+  static void Json(httplib::Response& res, int status, const nlohmann::json& body) {
+    res.status = status;
+    res.set_content(body.dump(), "application/json");
+  }
+  void Error(httplib::Response& res, int status, const std::string& message) {
+    if (status == 400) ++n_bad;
+    if (status == 503) ++n_rejected;
+    if (status >= 500 && status != 503) ++n_failed;
+    Json(res, status, {{"error", message}});
+  }
+
+  void Health(httplib::Response& res) {
+    nlohmann::json cams = nlohmann::json::array();
+    for (const auto& [id, cam] : cameras)
+      cams.push_back({{"id", id}, {"model", CameraModelToString(cam.model)}, {"width", cam.width}, {"height", cam.height}});
+    int in_flight;
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      in_flight = admitted;
+    }
+    Json(res, 200, {{"status", "ok"}, {"map", pipeline->Describe()}, {"cameras", cams},
+                    {"threads", options.threads}, {"queue", options.queue}, {"in_flight", in_flight},
+                    {"served", n_ok.load()}, {"rejected", n_rejected.load()}});
+  }
+
+  void Query(const httplib::Request& req, httplib::Response& res) {
+    Timer total;
+    if (!req.has_param("camera")) return Error(res, 400, "missing parameter: camera=<sensor id>");
+    const std::string camera_id = req.get_param_value("camera");
+    const auto cam = cameras.find(camera_id);
+    if (cam == cameras.end()) {
+      std::string known;
+      for (const auto& [id, c] : cameras) known += (known.empty() ? "" : ", ") + id;
+      return Error(res, 400, "unknown camera '" + camera_id.substr(0, 64) + "' (known: " + known + ")");
+    }
+    bool want_depth = false;
+    if (req.has_param("depth")) {
+      const std::string d = req.get_param_value("depth");
+      if (d == "1" || d == "true") want_depth = true;
+      else if (d == "0" || d == "false") want_depth = false;
+      else return Error(res, 400, "depth must be 0 or 1");
+    }
+    if (req.body.empty()) return Error(res, 400, "empty body: send the encoded image (JPEG or PNG)");
+
+    Timer timer;
+    cv::Mat image;
+    try {
+      const cv::Mat bytes(1, static_cast<int>(req.body.size()), CV_8U,
+                          const_cast<char*>(req.body.data()));
+      image = cv::imdecode(bytes, cv::IMREAD_COLOR);
+    } catch (const cv::Exception&) {
+      image.release();
+    }
+    if (image.empty()) return Error(res, 400, "body is not a decodable JPEG or PNG image");
+    const double decode_ms = timer.ElapsedMs();
+    if (image.cols != cam->second.width || image.rows != cam->second.height)
+      return Error(res, 400, "image is " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
+                                 " but camera '" + camera_id + "' is " + std::to_string(cam->second.width) +
+                                 "x" + std::to_string(cam->second.height));
+
+    // Admission control: a full queue answers at once instead of piling up work.
+    timer.Restart();
+    {
+      std::unique_lock<std::mutex> lock(mutex);
+      if (admitted >= options.threads + options.queue)
+        return Error(res, 503, "busy: " + std::to_string(admitted) + " queries in progress, retry later");
+      ++admitted;
+      slot_free.wait(lock, [&] { return running < options.threads; });
+      ++running;
+    }
+    struct Release {
+      Impl* impl;
+      ~Release() {
+        std::lock_guard<std::mutex> lock(impl->mutex);
+        --impl->running;
+        --impl->admitted;
+        impl->slot_free.notify_one();
+      }
+    } release{this};
+    const double wait_ms = timer.ElapsedMs();
+
+    QueryResult result = pipeline->Query(image, cam->second, want_depth);
+    nlohmann::json body = result.ToJson();
+    body["camera"] = camera_id;
+    body["timing_ms"]["decode"] = decode_ms;
+    body["timing_ms"]["queue_wait"] = wait_ms;
+    if (want_depth && result.registered() && !result.depth.empty()) {
+      timer.Restart();
+      body["depth_png"] = Base64Encode(EncodeDepthPng16(result.depth, 1000.0));
+      body["depth_scale"] = 1000.0;  // PNG value / 1000 = metres (millimetres)
+      body["timing_ms"]["encode"] = timer.ElapsedMs();
+    }
+    body["timing_ms"]["server_total"] = total.ElapsedMs();
+    ++n_ok;
+    Json(res, 200, body);
+  }
+};
+
+QueryServer::QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const QueryServerOptions& options)
+    : impl_(std::make_unique<Impl>()) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("serve: " + why);
+  if (!pipeline) throw InputError("serve: no query pipeline");
+  impl_->pipeline = std::move(pipeline);
+  impl_->options = options;
+  impl_->cameras = impl_->pipeline->Cameras();
+  for (const auto& [id, cam] : options.extra_cameras) impl_->cameras[id] = cam;
+
+  Impl* impl = impl_.get();
+  auto& server = impl->server;
+  // Connection threads: enough for every admitted query plus some to answer health
+  // checks and 503s while all query slots are busy.
+  const int connection_threads = std::min(512, options.threads + options.queue + 4);
+  server.new_task_queue = [connection_threads] { return new httplib::ThreadPool(connection_threads); };
+  server.set_payload_max_length(options.max_body_bytes);
+  server.set_read_timeout(options.read_timeout_s, 0);
+  server.set_write_timeout(options.read_timeout_s, 0);
+  server.set_keep_alive_timeout(2);
+
+  server.Get("/v1/health", [impl](const httplib::Request&, httplib::Response& res) {
+    try {
+      impl->Health(res);
+    } catch (const std::exception& e) {
+      impl->Error(res, 500, std::string("internal error: ") + e.what());
+    }
+  });
+  server.Post("/v1/query", [impl](const httplib::Request& req, httplib::Response& res) {
+    try {
+      impl->Query(req, res);
+    } catch (const InputError& e) {
+      impl->Error(res, 400, e.what());
+    } catch (const cv::Exception& e) {
+      impl->Error(res, 400, std::string("image could not be processed: ") + e.err);
+    } catch (const std::exception& e) {
+      impl->Error(res, 500, std::string("internal error: ") + e.what());
+    } catch (...) {
+      impl->Error(res, 500, "internal error");
+    }
+  });
+  server.set_exception_handler([impl](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
+    impl->Error(res, 500, "internal error");
+  });
+  // Unknown paths and HTTP-level errors get a JSON body too (when none was set).
+  server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+    if (!res.body.empty()) return;
+    std::string message = "HTTP " + std::to_string(res.status);
+    if (res.status == 404) message = "no such endpoint: use GET /v1/health or POST /v1/query?camera=<id>";
+    if (res.status == 413) message = "body too large";
+    res.set_content(nlohmann::json{{"error", message}}.dump(), "application/json");
+  });
+}
+
+QueryServer::~QueryServer() {
+  if (impl_) impl_->server.stop();
+}
+
+int QueryServer::Bind() {
+  auto& o = impl_->options;
+  if (o.port == 0) {
+    impl_->port = impl_->server.bind_to_any_port(o.host);
+  } else {
+    impl_->port = impl_->server.bind_to_port(o.host, o.port) ? o.port : -1;
+  }
+  if (impl_->port <= 0)
+    throw InputError("serve: cannot listen on " + o.host + ":" + std::to_string(o.port) +
+                     " (in use or not permitted)");
+  return impl_->port;
+}
+
+void QueryServer::Run() {
+  if (impl_->port <= 0) throw InternalError("QueryServer::Run before Bind");
+  impl_->in_run = true;
+  if (!impl_->stop_requested) impl_->server.listen_after_bind();
+  impl_->in_run = false;
+}
+
+void QueryServer::Stop() {
+  impl_->stop_requested = true;
+  // httplib's stop() is a no-op until the accept loop runs; Run() checks the flag
+  // before entering it, so wait for one of the two (bounded, in case Run never comes).
+  for (int i = 0; i < 5000; ++i) {
+    if (impl_->server.is_running()) {
+      impl_->server.stop();
+      return;
+    }
+    if (!impl_->in_run) return;
+    std::this_thread::sleep_for(std::chrono::milliseconds(1));
+  }
+}
+
+int QueryServer::port() const { return impl_->port; }
+
+QueryServer::Stats QueryServer::stats() const {
+  return {impl_->n_ok.load(), impl_->n_rejected.load(), impl_->n_bad.load(), impl_->n_failed.load()};
+}
+
+}  // namespace dnd

@@ -1,0 +1,69 @@
+#pragma once
+// The per-frame query service (DESIGN.md §5) over HTTP (cpp-httplib; no HTTP type
+// leaks through this header):
+//   GET  /v1/health                          -> 200 {"status":"ok", "map": {...}, "cameras": [...], ...}
+//   POST /v1/query?camera=<id>[&depth=1]     body: the encoded image (JPEG or PNG)
+//        -> 200 {"registered", "pose", "inliers", "timing_ms", ["depth_png", "depth_scale"]}
+//        -> 400 {"error": "..."} for an empty or undecodable body, a missing or unknown
+//           camera, an image whose size differs from the camera, a bad parameter
+//        -> 503 {"error": "..."} when `threads` queries run and `queue` more wait
+// The map and model load once (the QueryPipeline); queries run concurrently, at most
+// `threads` at a time. Nothing a client sends may crash the server: every handler
+// catches, and malformed HTTP is answered (or dropped) by the HTTP layer.
+#include <atomic>
+#include <cstddef>
+#include <map>
+#include <memory>
+#include <string>
+
+#include <nlohmann/json.hpp>
+
+#include "core/camera.h"
+#include "tools/query_pipeline.h"
+
+namespace dnd {
+
+struct QueryServerOptions {
+  std::string host = "0.0.0.0";  // interface to listen on
+  int port = 8080;               // 0 = any free port (see QueryServer::port())
+  int threads = 2;               // queries computed at once
+  int queue = 32;                // queries allowed to wait for a thread; beyond: 503
+  std::size_t max_body_bytes = 32u << 20;  // larger bodies are refused (413 by the HTTP layer)
+  int read_timeout_s = 5;        // a client that stops sending is dropped after this
+  // Cameras beyond the map's (e.g. the query rig's sensors.txt), by sensor id.
+  std::map<std::string, Camera> extra_cameras;
+  bool Check(std::string* why) const;
+};
+
+class QueryServer {
+ public:
+  // Throws InputError when the options are invalid.
+  QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const QueryServerOptions& options);
+  ~QueryServer();
+  QueryServer(const QueryServer&) = delete;
+  QueryServer& operator=(const QueryServer&) = delete;
+
+  // Binds the listening socket; throws InputError when the port cannot be bound.
+  // Returns the bound port (useful with port 0).
+  int Bind();
+  // Serves until Stop() is called (from any thread). Bind() must have succeeded.
+  void Run();
+  // Stops accepting, lets running handlers finish, and makes Run() return.
+  void Stop();
+  int port() const;
+
+  // Counters for health answers and tests.
+  struct Stats {
+    long long queries = 0;    // answered 200
+    long long rejected = 0;   // answered 503
+    long long bad = 0;        // answered 400
+    long long failed = 0;     // answered 500
+  };
+  Stats stats() const;
+
+ private:
+  struct Impl;
+  std::unique_ptr<Impl> impl_;
+};
+
+}  // namespace dnd
