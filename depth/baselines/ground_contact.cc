@@ -1,0 +1,152 @@
+#include "depth/baselines/ground_contact.h"
+
+#include <algorithm>
+#include <limits>
+#include <map>
+
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+
+namespace dnd {
+
+bool GroundContactOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (!background.Check(why)) return false;
+  if (!floor.Check(why)) return false;
+  if (!(contact_band >= 0 && contact_band < 1)) return fail("contact_band must be in [0, 1)");
+  if (min_instance_pixels < 1) return fail("min_instance_pixels must be >= 1");
+  if (!(min_depth > 0 && max_depth > min_depth)) return fail("need 0 < min_depth < max_depth");
+  return true;
+}
+
+namespace {
+
+// Instance labels: 16-bit masks carry them; 8-bit masks are split into
+// connected components.
+cv::Mat InstanceLabels(const cv::Mat& mask) {
+  cv::Mat labels;
+  if (mask.type() == CV_16UC1) {
+    mask.convertTo(labels, CV_32S);
+  } else if (mask.type() == CV_8UC1) {
+    cv::connectedComponents(mask > 0, labels, 8, CV_32S);
+  } else {
+    throw InputError("person_mask must be CV_16UC1 or CV_8UC1");
+  }
+  return labels;
+}
+
+Eigen::Vector4d ChooseFloor(const CompletionInput& input, const GroundContactOptions& options,
+                            std::string* source) {
+  if (input.floor_plane_in_world) {
+    *source = "input";
+    return *input.floor_plane_in_world;
+  }
+  std::vector<Eigen::Vector3d> points_in_world;
+  const Rigid3d world_from_cam = input.cam_from_world.Inverse();
+  for (int v = 0; v < input.sparse_depth.rows; ++v)
+    for (int u = 0; u < input.sparse_depth.cols; ++u) {
+      const float d = input.sparse_depth.at<float>(v, u);
+      if (d > 0) points_in_world.push_back(world_from_cam * (input.camera.CamFromImg({u, v}) * d));
+    }
+  if (auto plane = EstimateFloorPlane(points_in_world, options.floor)) {
+    *source = "estimated";
+    return *plane;
+  }
+  *source = "default";
+  return DefaultFloorPlane();
+}
+
+}  // namespace
+
+cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactOptions& options,
+                              GroundContactReport* report) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("GroundContactOptions: " + why);
+  if (input.sparse_depth.type() != CV_32FC1) throw InputError("GroundContactComplete: depth must be CV_32FC1");
+  const bool has_mask = !input.person_mask.empty();
+  if (has_mask && input.person_mask.size() != input.sparse_depth.size())
+    throw InputError("GroundContactComplete: person_mask size differs from the depth's");
+
+  cv::Mat background_prior = input.sparse_depth.clone();
+  if (has_mask) background_prior.setTo(0, input.person_mask > 0);
+  cv::Mat dense = IpBasicComplete(background_prior, options.background);
+  GroundContactReport local_report;
+  GroundContactReport& out = report ? *report : local_report;
+  out.people.clear();
+  if (!has_mask) return dense;
+
+  const Eigen::Vector4d plane_in_world = ChooseFloor(input, options, &out.floor_source);
+  out.floor_plane_in_world = plane_in_world;
+  // Plane in camera coordinates: n_c = R n_w, d_c = d_w - n_c . t.
+  const Eigen::Matrix3d R = input.cam_from_world.RotationMatrix();
+  const Eigen::Vector3d n_cam = R * plane_in_world.head<3>();
+  const double d_cam = plane_in_world[3] - n_cam.dot(input.cam_from_world.translation);
+
+  const cv::Mat labels = InstanceLabels(input.person_mask);
+  struct Pixels {
+    std::vector<cv::Point> points;
+    int min_y = std::numeric_limits<int>::max(), max_y = -1;
+  };
+  std::map<int, Pixels> instances;
+  for (int v = 0; v < labels.rows; ++v)
+    for (int u = 0; u < labels.cols; ++u) {
+      const int label = labels.at<int>(v, u);
+      if (label <= 0) continue;
+      Pixels& p = instances[label];
+      p.points.emplace_back(u, v);
+      p.min_y = std::min(p.min_y, v);
+      p.max_y = std::max(p.max_y, v);
+    }
+
+  for (auto& [label, pixels] : instances) {
+    PersonContact contact;
+    contact.instance = label;
+    contact.pixels = static_cast<int>(pixels.points.size());
+    if (contact.pixels < options.min_instance_pixels) {
+      out.people.push_back(contact);
+      continue;
+    }
+    const int band = std::max(0, static_cast<int>(options.contact_band * (pixels.max_y - pixels.min_y + 1)));
+    std::vector<int> xs;
+    for (const cv::Point& p : pixels.points)
+      if (p.y >= pixels.max_y - band) xs.push_back(p.x);
+    std::nth_element(xs.begin(), xs.begin() + xs.size() / 2, xs.end());
+    // The contact lies at the lower edge of the lowest pixels, half a pixel below
+    // their centres.
+    contact.contact_pixel = Eigen::Vector2d(xs[xs.size() / 2], pixels.max_y + 0.5);
+    contact.touches_border = pixels.max_y >= labels.rows - 1;
+    const Eigen::Vector3d ray = input.camera.CamFromImg(contact.contact_pixel);
+    const double denominator = n_cam.dot(ray);
+    const double t = std::abs(denominator) > 1e-9 ? -d_cam / denominator : -1.0;
+    if (!(t >= options.min_depth && t <= options.max_depth)) {
+      out.people.push_back(contact);
+      continue;  // the ray misses the floor in front of the camera: keep the background fill
+    }
+    contact.contact_depth = t;
+    const Eigen::Vector3d contact_in_cam = ray * t;
+    // Billboard normal: the viewing direction with its up component removed.
+    const Eigen::Vector3d up_cam = n_cam.normalized();
+    Eigen::Vector3d normal = contact_in_cam - contact_in_cam.dot(up_cam) * up_cam;
+    const bool billboard = options.vertical_billboard && normal.norm() > 1e-6;
+    if (billboard) normal.normalize();
+    const double offset = billboard ? normal.dot(contact_in_cam) : 0.0;
+    for (const cv::Point& p : pixels.points) {
+      double depth = t * ray.z();
+      if (billboard) {
+        const Eigen::Vector3d r = input.camera.CamFromImg({p.x, p.y});
+        const double nr = normal.dot(r);
+        const double s = nr > 1e-9 ? offset / nr : -1.0;
+        if (s >= options.min_depth && s <= options.max_depth) depth = s;
+      }
+      dense.at<float>(p.y, p.x) = static_cast<float>(depth);
+    }
+    out.people.push_back(contact);
+  }
+  return dense;
+}
+
+}  // namespace dnd

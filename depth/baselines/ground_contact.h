@@ -1,0 +1,55 @@
+#pragma once
+// Analytic people model: a standing person's depth is the floor's depth at the
+// point where the person touches it (the idea behind the DnD paper's normal-guided
+// scale constraint, used here without learning). The background is completed from
+// the prior (IP-Basic); each person instance of the mask is then painted as a
+// vertical billboard standing on the floor at its ground contact: the contact
+// point is where the ray through the instance's lowest pixels meets the floor
+// plane, and the billboard faces the camera (its normal is the horizontal part of
+// the viewing direction), so for a level camera every person pixel gets the
+// contact depth.
+#include <string>
+#include <vector>
+
+#include <Eigen/Core>
+#include <opencv2/core.hpp>
+
+#include "depth/baselines/floor_plane.h"
+#include "depth/baselines/ip_basic.h"
+#include "depth/completion.h"
+
+namespace dnd {
+
+struct GroundContactOptions {
+  IpBasicOptions background;       // completion of the non-person pixels
+  double contact_band = 0.03;      // fraction of an instance's height, counted from its lowest row,
+                                   // whose pixels define the contact column (median x)
+  int min_instance_pixels = 30;    // smaller instances are left to the background completion
+  bool vertical_billboard = true;  // false: constant z = contact depth over the whole person
+  FloorPlaneOptions floor;         // used when the input has no floor plane
+  double min_depth = 0.1, max_depth = 20.0;  // metres; contacts outside are rejected
+  bool Check(std::string* why) const;
+};
+
+struct PersonContact {
+  int instance = 0;          // mask value (or connected-component index for 8-bit masks)
+  int pixels = 0;
+  Eigen::Vector2d contact_pixel = Eigen::Vector2d::Zero();  // OpenCV pixel convention
+  double contact_depth = 0;  // metres, z in the camera; 0 when the ray misses the floor
+  bool touches_border = false;  // lowest row on the image border: the real contact is hidden
+};
+
+struct GroundContactReport {
+  Eigen::Vector4d floor_plane_in_world = Eigen::Vector4d::Zero();
+  std::string floor_source;  // "input", "estimated" or "default"
+  std::vector<PersonContact> people;
+};
+
+// Needs input.person_mask (CV_16U instances or CV_8U non-zero = person, split into
+// connected components); without one the result is the background completion.
+// Floor: input.floor_plane_in_world, else estimated from the prior back-projected
+// to the world, else z = 0. Returns a dense CV_32F map.
+cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactOptions& options = {},
+                              GroundContactReport* report = nullptr);
+
+}  // namespace dnd

@@ -1,0 +1,54 @@
+#include "depth/completion.h"
+
+#include "core/error.h"
+#include "depth/baselines/baseline_completers.h"
+#include "depth/network/network_completer.h"
+
+namespace dnd {
+
+// Until the network backend is linked into this build, the reference stays weak
+// so that the baselines work on their own.
+std::unique_ptr<DepthCompleter> CreateNetworkCompleter(const CompletionOptions& options)
+    __attribute__((weak));
+
+std::string CompletionMethodToString(CompletionMethod method) {
+  switch (method) {
+    case CompletionMethod::kNetwork: return "network";
+    case CompletionMethod::kPrior: return "prior";
+    case CompletionMethod::kNearest: return "nearest";
+    case CompletionMethod::kIpBasic: return "ipbasic";
+    case CompletionMethod::kBilateral: return "bilateral";
+    case CompletionMethod::kGroundContact: return "ground-contact";
+  }
+  return "unknown";
+}
+
+CompletionMethod CompletionMethodFromString(const std::string& name) {
+  for (CompletionMethod method :
+       {CompletionMethod::kNetwork, CompletionMethod::kPrior, CompletionMethod::kNearest,
+        CompletionMethod::kIpBasic, CompletionMethod::kBilateral, CompletionMethod::kGroundContact})
+    if (name == CompletionMethodToString(method)) return method;
+  throw InputError("unknown completion method '" + name +
+                   "' (expected network, prior, nearest, ipbasic, bilateral or ground-contact)");
+}
+
+bool CompletionOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (!(min_depth > 0)) return fail("min_depth must be > 0 m");
+  if (!(max_depth > min_depth)) return fail("max_depth must be > min_depth");
+  if (threads < 0) return fail("threads must be >= 0");
+  return true;
+}
+
+std::unique_ptr<DepthCompleter> DepthCompleter::Create(const CompletionOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("completion options: " + why);
+  if (options.method != CompletionMethod::kNetwork) return CreateBaselineCompleter(options);
+  if (!CreateNetworkCompleter) throw InputError("the network completion backend is not part of this build");
+  return CreateNetworkCompleter(options);
+}
+
+}  // namespace dnd

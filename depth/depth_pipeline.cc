@@ -1,0 +1,91 @@
+#include "depth/depth_pipeline.h"
+
+#include "core/error.h"
+#include "core/timer.h"
+#include "depth/baselines/floor_plane.h"
+
+namespace dnd {
+
+bool DepthPipelineOptions::Check(std::string* why) const {
+  if (!reproject.Check(why) || !occluders.Check(why) || !completion.Check(why)) return false;
+  if (occluders.source == OccluderMaskSource::kDetector && !detector.Check(why)) return false;
+  return true;
+}
+
+nlohmann::json DepthFrame::Summary() const {
+  return {{"prior_points", prior.num_points},
+          {"prior_pixels", filtered.prior_pixels},
+          {"removed_pixels", filtered.removed_pixels},
+          {"detections", detections},
+          {"timing_ms", {{"reproject", reproject_ms}, {"filter", filter_ms}, {"complete", complete_ms}}}};
+}
+
+DepthPipeline::DepthPipeline(const MapBundle& map, const DepthPipelineOptions& options)
+    : map_(map), options_(options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("depth options: " + why);
+  completer_ = DepthCompleter::Create(options.completion);
+  serialize_completion_ = options.completion.method == CompletionMethod::kNetwork;
+  if (options.occluders.source == OccluderMaskSource::kDetector)
+    detector_ = std::make_unique<PersonDetector>(options.detector);
+  if (auto plane = FloorPlaneFromJson(map.info)) {
+    floor_plane_in_world_ = *plane;
+    floor_source_ = "map";
+  } else {
+    std::vector<Eigen::Vector3d> points;
+    points.reserve(map.points.size() + map.dense.size());
+    for (const auto& p : map.points) points.push_back(p.point_in_world.cast<double>());
+    for (const auto& p : map.dense) points.push_back(p.point_in_world.cast<double>());
+    if (auto estimated = EstimateFloorPlane(points)) {
+      floor_plane_in_world_ = *estimated;
+      floor_source_ = "estimated";
+    } else {
+      floor_plane_in_world_ = DefaultFloorPlane();
+      floor_source_ = "default";
+    }
+  }
+}
+
+DepthPipeline::~DepthPipeline() = default;
+
+DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
+                              const cv::Mat& given_mask) const {
+  if (image.type() != CV_8UC3 || image.cols != camera.width || image.rows != camera.height)
+    throw InputError("depth pipeline: image is not CV_8UC3 of the camera's size (" +
+                     std::to_string(camera.width) + "x" + std::to_string(camera.height) + ")");
+  DepthFrame frame;
+  Timer timer;
+  frame.prior = ReprojectMap(map_, camera, cam_from_world, options_.reproject);
+  frame.reproject_ms = timer.ElapsedMs();
+
+  timer.Restart();
+  cv::Mat mask;
+  if (options_.occluders.source == OccluderMaskSource::kGt) {
+    mask = given_mask;
+  } else if (options_.occluders.source == OccluderMaskSource::kDetector) {
+    const std::vector<PersonBox> boxes = detector_->Detect(image);
+    frame.detections = static_cast<int>(boxes.size());
+    mask = BoxesToInstanceMask(boxes, image.size());
+  }
+  frame.filtered = FilterOccluders(frame.prior, image, mask, options_.occluders);
+  frame.filter_ms = timer.ElapsedMs();
+
+  timer.Restart();
+  CompletionInput input;
+  input.image = image;
+  input.sparse_depth = frame.filtered.depth;
+  input.person_mask = frame.filtered.person_mask;
+  input.camera = camera;
+  input.cam_from_world = cam_from_world;
+  input.floor_plane_in_world = floor_plane_in_world_;
+  if (serialize_completion_) {
+    std::lock_guard<std::mutex> lock(completion_mutex_);
+    frame.depth = completer_->Complete(input);
+  } else {
+    frame.depth = completer_->Complete(input);
+  }
+  frame.complete_ms = timer.ElapsedMs();
+  return frame;
+}
+
+}  // namespace dnd

@@ -1,0 +1,208 @@
+#include "depth/occluder_filter.h"
+
+#include <algorithm>
+#include <array>
+#include <vector>
+
+#include <opencv2/imgproc.hpp>
+
+#include "core/error.h"
+
+namespace dnd {
+
+std::string OccluderMaskSourceToString(OccluderMaskSource source) {
+  switch (source) {
+    case OccluderMaskSource::kNone: return "none";
+    case OccluderMaskSource::kAppearance: return "appearance";
+    case OccluderMaskSource::kGt: return "gt";
+    case OccluderMaskSource::kDetector: return "detector";
+  }
+  return "unknown";
+}
+
+OccluderMaskSource OccluderMaskSourceFromString(const std::string& name) {
+  for (auto source : {OccluderMaskSource::kNone, OccluderMaskSource::kAppearance, OccluderMaskSource::kGt,
+                      OccluderMaskSource::kDetector})
+    if (name == OccluderMaskSourceToString(source)) return source;
+  throw InputError("unknown mask source '" + name + "' (expected none, appearance, gt or detector)");
+}
+
+bool AppearanceTestOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& message) {
+    if (why) *why = message;
+    return false;
+  };
+  if (patch_radius < 0 || patch_radius > 5) return fail("patch_radius must be in [0, 5] pixels");
+  if (!(colour_threshold > 0)) return fail("colour_threshold must be > 0");
+  if (vote_window < 1 || vote_window % 2 == 0) return fail("vote_window must be odd and >= 1");
+  if (!(vote_fraction > 0 && vote_fraction <= 1)) return fail("vote_fraction must be in (0, 1]");
+  if (mask_closing < 0 || min_blob_pixels < 0) return fail("mask_closing and min_blob_pixels must be >= 0");
+  return true;
+}
+
+bool OccluderFilterOptions::Check(std::string* why) const {
+  if (!appearance.Check(why)) return false;
+  if (mask_dilation < 0) {
+    if (why) *why = "mask_dilation must be >= 0";
+    return false;
+  }
+  return true;
+}
+
+namespace {
+
+void CheckSizes(const SparsePrior& prior, const cv::Mat& image) {
+  if (prior.depth.type() != CV_32FC1 || prior.color.type() != CV_8UC3 || prior.color.size() != prior.depth.size())
+    throw InputError("occluder filter: the prior needs CV_32F depth and CV_8UC3 colour of one size");
+  if (image.type() != CV_8UC3 || image.size() != prior.depth.size())
+    throw InputError("occluder filter: the image must be CV_8UC3 of the prior's size");
+}
+
+// Per-channel gain query/map, as the median ratio over prior pixels; 1 where
+// there are too few.
+std::array<double, 3> ColourGain(const SparsePrior& prior, const cv::Mat& image) {
+  std::array<std::vector<float>, 3> ratios;
+  for (int v = 0; v < image.rows; ++v)
+    for (int u = 0; u < image.cols; ++u) {
+      if (!(prior.depth.at<float>(v, u) > 0)) continue;
+      const cv::Vec3b m = prior.color.at<cv::Vec3b>(v, u), q = image.at<cv::Vec3b>(v, u);
+      for (int c = 0; c < 3; ++c) ratios[c].push_back((q[c] + 4.f) / (m[c] + 4.f));
+    }
+  std::array<double, 3> gain = {1, 1, 1};
+  for (int c = 0; c < 3; ++c) {
+    if (ratios[c].size() < 20) continue;
+    auto mid = ratios[c].begin() + ratios[c].size() / 2;
+    std::nth_element(ratios[c].begin(), mid, ratios[c].end());
+    gain[c] = std::clamp(static_cast<double>(*mid), 0.25, 4.0);
+  }
+  return gain;
+}
+
+cv::Mat ToBinary(const cv::Mat& mask, const cv::Size& size) {
+  if (mask.empty()) return cv::Mat(size, CV_8U, cv::Scalar(0));
+  if (mask.size() != size || (mask.type() != CV_16UC1 && mask.type() != CV_8UC1))
+    throw InputError("occluder filter: the mask must be CV_16U or CV_8U of the image's size");
+  return mask > 0;
+}
+
+cv::Mat ToInstances(const cv::Mat& mask, const cv::Size& size) {
+  if (mask.empty()) return cv::Mat(size, CV_16U, cv::Scalar(0));
+  if (mask.type() == CV_16UC1) return mask.clone();
+  cv::Mat labels, out;
+  cv::connectedComponents(ToBinary(mask, size), labels, 8, CV_32S);
+  labels.convertTo(out, CV_16U);
+  return out;
+}
+
+cv::Mat Dilate(const cv::Mat& binary, int radius) {
+  if (radius <= 0) return binary;
+  cv::Mat out;
+  cv::dilate(binary, out, cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * radius + 1, 2 * radius + 1}));
+  return out;
+}
+
+// The appearance test followed by the neighbourhood vote: CV_8U 255 = remove.
+cv::Mat AppearanceRemoval(const SparsePrior& prior, const cv::Mat& image, const AppearanceTestOptions& options) {
+  const cv::Mat inconsistent = AppearanceInconsistency(prior, image, options);
+  cv::Mat valid_f, bad_f, valid_count, bad_count;
+  cv::Mat(prior.depth > 0).convertTo(valid_f, CV_32F, 1.0 / 255);
+  inconsistent.convertTo(bad_f, CV_32F, 1.0 / 255);
+  const cv::Size window(options.vote_window, options.vote_window);
+  cv::boxFilter(valid_f, valid_count, CV_32F, window, {-1, -1}, false);
+  cv::boxFilter(bad_f, bad_count, CV_32F, window, {-1, -1}, false);
+  cv::Mat removal = inconsistent.clone();
+  for (int v = 0; v < image.rows; ++v)
+    for (int u = 0; u < image.cols; ++u) {
+      if (!(prior.depth.at<float>(v, u) > 0)) continue;
+      const float n = valid_count.at<float>(v, u);
+      if (n >= options.vote_min_pixels && bad_count.at<float>(v, u) >= options.vote_fraction * n)
+        removal.at<uint8_t>(v, u) = 255;
+    }
+  return removal;
+}
+
+// Removed prior pixels closed into blobs, reported as occluder instances.
+cv::Mat BlobsFromRemoval(const cv::Mat& removal, const AppearanceTestOptions& options) {
+  cv::Mat closed = removal.clone();
+  if (options.mask_closing > 0)
+    cv::morphologyEx(removal, closed, cv::MORPH_CLOSE,
+                     cv::getStructuringElement(cv::MORPH_ELLIPSE, {options.mask_closing | 1, options.mask_closing | 1}));
+  cv::Mat labels, stats, centroids;
+  const int n = cv::connectedComponentsWithStats(closed, labels, stats, centroids, 8, CV_32S);
+  std::vector<int> new_label(n, 0);
+  int next = 1;
+  for (int i = 1; i < n; ++i)
+    if (stats.at<int>(i, cv::CC_STAT_AREA) >= options.min_blob_pixels) new_label[i] = next++;
+  cv::Mat instances(removal.size(), CV_16U, cv::Scalar(0));
+  for (int v = 0; v < labels.rows; ++v)
+    for (int u = 0; u < labels.cols; ++u)
+      instances.at<uint16_t>(v, u) = static_cast<uint16_t>(new_label[labels.at<int>(v, u)]);
+  return instances;
+}
+
+}  // namespace
+
+cv::Mat AppearanceInconsistency(const SparsePrior& prior, const cv::Mat& image, const AppearanceTestOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("AppearanceTestOptions: " + why);
+  CheckSizes(prior, image);
+  const std::array<double, 3> gain =
+      options.compensate_gain ? ColourGain(prior, image) : std::array<double, 3>{1, 1, 1};
+  const double threshold = 3 * options.colour_threshold;  // summed over channels
+  const int r = options.patch_radius;
+  cv::Mat inconsistent(image.size(), CV_8U, cv::Scalar(0));
+  cv::parallel_for_(cv::Range(0, image.rows), [&](const cv::Range& rows) {
+    for (int v = rows.start; v < rows.end; ++v)
+      for (int u = 0; u < image.cols; ++u) {
+        if (!(prior.depth.at<float>(v, u) > 0)) continue;
+        const cv::Vec3b m = prior.color.at<cv::Vec3b>(v, u);
+        const double expected[3] = {m[0] * gain[0], m[1] * gain[1], m[2] * gain[2]};
+        double best = 1e9;
+        for (int y = std::max(0, v - r); y <= std::min(image.rows - 1, v + r); ++y)
+          for (int x = std::max(0, u - r); x <= std::min(image.cols - 1, u + r); ++x) {
+            const cv::Vec3b q = image.at<cv::Vec3b>(y, x);
+            const double diff = std::abs(q[0] - expected[0]) + std::abs(q[1] - expected[1]) + std::abs(q[2] - expected[2]);
+            best = std::min(best, diff);
+          }
+        if (best > threshold) inconsistent.at<uint8_t>(v, u) = 255;
+      }
+  });
+  return inconsistent;
+}
+
+OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& image, const cv::Mat& given_mask,
+                                     const OccluderFilterOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("OccluderFilterOptions: " + why);
+  CheckSizes(prior, image);
+  const cv::Size size = image.size();
+  OccluderFilterResult result;
+  result.prior_pixels = cv::countNonZero(prior.depth > 0);
+  cv::Mat removal(size, CV_8U, cv::Scalar(0));
+  switch (options.source) {
+    case OccluderMaskSource::kNone: break;
+    case OccluderMaskSource::kAppearance:
+      removal = AppearanceRemoval(prior, image, options.appearance);
+      result.person_mask = BlobsFromRemoval(removal, options.appearance);
+      break;
+    case OccluderMaskSource::kGt:
+      removal = Dilate(ToBinary(given_mask, size), options.mask_dilation);
+      result.person_mask = ToInstances(given_mask, size);
+      break;
+    case OccluderMaskSource::kDetector: {
+      const cv::Mat box = Dilate(ToBinary(given_mask, size), options.mask_dilation);
+      if (options.detector_mode == DetectorMaskMode::kBox) removal = box;
+      else removal = AppearanceRemoval(prior, image, options.appearance) & box;
+      result.person_mask = ToInstances(given_mask, size);
+      break;
+    }
+  }
+  removal &= (prior.depth > 0);
+  result.depth = prior.depth.clone();
+  result.depth.setTo(0, removal);
+  result.removed = removal;
+  result.removed_pixels = cv::countNonZero(removal);
+  return result;
+}
+
+}  // namespace dnd
