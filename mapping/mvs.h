@@ -71,6 +71,12 @@ struct MvsOptions {
   double geom_max_reproj_px = 1.5;
   double geom_max_rel_depth = 0.02;
   int geom_min_views = 1;
+  // Geometric PatchMatch pass (Schoenberger et al. 2016): further iterations that
+  // add geom_weight * min(forward-backward reprojection error, geom_max_error_px)
+  // through the neighbours' photometric maps to each view's cost. 0 = off.
+  int geom_iterations = 1;
+  double geom_weight = 0.2;
+  double geom_max_error_px = 3.0;
   // Seed for the random initialisation and refinement; same seed -> same maps.
   uint64_t seed = 7;
   // Fusion into a cloud; skipped when fuse is false.

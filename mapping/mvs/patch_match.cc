@@ -1,0 +1,403 @@
+// PatchMatch stereo sweep for one reference view (see mapping/mvs.h for the
+// method and papers). Every pixel carries a plane hypothesis: depth d along its
+// ray and a normal n in the reference camera frame. Seen from the reference, the
+// plane n . X = c (c = d n . ray) maps into a source view by the homography
+// H = K_s (R + t n^T / c) K_r^-1, where X_s = R X_r + t (Hartley & Zisserman, 13.1).
+#include <algorithm>
+#include <array>
+#include <cmath>
+
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "mapping/mvs/internal.h"
+
+namespace dnd::mvs_internal {
+
+namespace {
+
+constexpr float kInvalidCost = 2.0f;
+constexpr int kMaxNeighbors = 16;
+
+// splitmix64: a tiny, good, seedable generator; one per pixel and pass, so the
+// result does not depend on the thread schedule.
+struct PixelRng {
+  uint64_t state;
+  explicit PixelRng(uint64_t seed) : state(seed) {}
+  uint64_t Next() {
+    uint64_t z = (state += 0x9e3779b97f4a7c15ULL);
+    z = (z ^ (z >> 30)) * 0xbf58476d1ce4e5b9ULL;
+    z = (z ^ (z >> 27)) * 0x94d049bb133111ebULL;
+    return z ^ (z >> 31);
+  }
+  float Uniform() { return static_cast<float>(Next() >> 40) * (1.0f / 16777216.0f); }  // [0, 1)
+  float Symmetric() { return 2.0f * Uniform() - 1.0f; }                                  // [-1, 1)
+};
+
+uint64_t MixSeed(uint64_t a, uint64_t b) {
+  PixelRng r(a ^ (b * 0xd1b54a32d192ed03ULL));
+  return r.Next();
+}
+
+struct SourceView {
+  const WorkingView* view;
+  Eigen::Matrix3f R;   // src_from_ref rotation
+  Eigen::Vector3f t;   // src_from_ref translation
+  Eigen::Matrix3f K;   // src calibration
+  Eigen::Matrix3f K_inv;
+  const float* gray;
+  int width, height, stride;
+  const DepthNormalMap* prior = nullptr;  // for the geometric term
+};
+
+class Sweep {
+ public:
+  Sweep(const WorkingView& ref, const std::vector<const WorkingView*>& neighbors, const MvsOptions& options,
+        uint64_t seed, const GeometricPrior* geometric)
+      : ref_(ref), options_(options), seed_(seed) {
+    width_ = ref.camera.width;
+    height_ = ref.camera.height;
+    K_ = ref.K.cast<float>();
+    K_inv_ = ref.K_inv.cast<float>();
+    min_depth_ = static_cast<float>(ref.min_depth);
+    max_depth_ = static_cast<float>(ref.max_depth);
+    const Rigid3d ref_from_world = ref.cam_from_world;
+    const Eigen::Matrix3d R_ref = ref_from_world.RotationMatrix();
+    for (size_t k = 0; k < neighbors.size() && k < kMaxNeighbors; ++k) {
+      const WorkingView* s = neighbors[k];
+      SourceView sv;
+      sv.view = s;
+      const Eigen::Matrix3d R_src = s->cam_from_world.RotationMatrix();
+      // src_from_ref = src_from_world * world_from_ref.
+      const Eigen::Matrix3d R = R_src * R_ref.transpose();
+      const Eigen::Vector3d t = s->cam_from_world.translation - R * ref_from_world.translation;
+      sv.R = R.cast<float>();
+      sv.t = t.cast<float>();
+      sv.K = s->K.cast<float>();
+      sv.K_inv = s->K_inv.cast<float>();
+      sv.gray = s->gray.ptr<float>();
+      sv.width = s->gray.cols;
+      sv.height = s->gray.rows;
+      sv.stride = static_cast<int>(s->gray.step1());
+      if (geometric && k < geometric->neighbor_maps.size()) sv.prior = geometric->neighbor_maps[k];
+      sources_.push_back(sv);
+    }
+    if (geometric) {
+      geom_weight_ = static_cast<float>(geometric->weight);
+      geom_max_error_ = static_cast<float>(geometric->max_error_px);
+    }
+    num_best_ = std::max(1, std::min<int>(options.num_best_views, static_cast<int>(sources_.size())));
+    for (int dy = -options.window_radius; dy <= options.window_radius; dy += options.window_step)
+      for (int dx = -options.window_radius; dx <= options.window_radius; dx += options.window_step)
+        offsets_.emplace_back(static_cast<float>(dx), static_cast<float>(dy));
+    PrecomputeReferenceWindows();
+    depth_.assign(static_cast<size_t>(width_) * height_, 0.f);
+    normal_.assign(static_cast<size_t>(width_) * height_, Eigen::Vector3f(0, 0, -1));
+    cost_.assign(static_cast<size_t>(width_) * height_, kInvalidCost);
+  }
+
+  void Initialize(const DepthNormalMap* init) {
+    tbb::parallel_for(tbb::blocked_range<int>(0, height_), [&](const tbb::blocked_range<int>& r) {
+      for (int y = r.begin(); y < r.end(); ++y)
+        for (int x = 0; x < width_; ++x) {
+          const size_t i = Index(x, y);
+          PixelRng rng(MixSeed(seed_, i * 4 + 3));
+          float d = 0.f;
+          Eigen::Vector3f n;
+          if (init && init->depth.at<float>(y, x) > 0.f) {
+            d = init->depth.at<float>(y, x);
+            const cv::Vec3f nv = init->normal.at<cv::Vec3f>(y, x);
+            n = Eigen::Vector3f(nv[0], nv[1], nv[2]);
+          } else {
+            d = RandomDepth(&rng);
+            n = RandomNormal(x, y, &rng);
+          }
+          depth_[i] = d;
+          normal_[i] = n;
+          cost_[i] = Cost(x, y, d, n);
+        }
+    });
+  }
+
+  void Iterate(int iteration, int num_iterations) {
+    // Perturbations shrink with the iterations (coarse search first, then polish).
+    const float scale = std::pow(0.5f, static_cast<float>(iteration));
+    const float depth_perturbation = 0.1f * scale;
+    const float normal_perturbation = 0.35f * scale;  // ~20 degrees at first
+    for (int color = 0; color < 2; ++color) {
+      tbb::parallel_for(tbb::blocked_range<int>(0, height_), [&](const tbb::blocked_range<int>& r) {
+        for (int y = r.begin(); y < r.end(); ++y)
+          for (int x = (y + color) & 1; x < width_; x += 2) {
+            PixelRng rng(MixSeed(seed_, (static_cast<uint64_t>(iteration * 2 + color) << 40) ^ Index(x, y)));
+            Propagate(x, y);
+            Refine(x, y, depth_perturbation, normal_perturbation, &rng);
+          }
+      });
+    }
+  }
+
+  DepthNormalMap Result() const {
+    DepthNormalMap out;
+    out.depth = cv::Mat(height_, width_, CV_32FC1, cv::Scalar(0));
+    out.normal = cv::Mat(height_, width_, CV_32FC3, cv::Scalar(0, 0, 0));
+    out.cost = cv::Mat(height_, width_, CV_32FC1, cv::Scalar(kInvalidCost));
+    for (int y = 0; y < height_; ++y)
+      for (int x = 0; x < width_; ++x) {
+        const size_t i = Index(x, y);
+        const Eigen::Vector3f& n = normal_[i];
+        out.depth.at<float>(y, x) = depth_[i];
+        out.normal.at<cv::Vec3f>(y, x) = cv::Vec3f(n.x(), n.y(), n.z());
+        out.cost.at<float>(y, x) = cost_[i];
+      }
+    return out;
+  }
+
+ private:
+  size_t Index(int x, int y) const { return static_cast<size_t>(y) * width_ + x; }
+  Eigen::Vector3f Ray(float x, float y) const { return K_inv_ * Eigen::Vector3f(x, y, 1.f); }
+
+  float RandomDepth(PixelRng* rng) const {
+    // Uniform in inverse depth: matches the pixel-disparity resolution.
+    const float inv = 1.f / max_depth_ + rng->Uniform() * (1.f / min_depth_ - 1.f / max_depth_);
+    return 1.f / inv;
+  }
+
+  Eigen::Vector3f RandomNormal(int x, int y, PixelRng* rng) const {
+    // Uniform on the hemisphere facing the camera, limited to 80 degrees off the
+    // ray: grazing planes cannot be matched anyway.
+    const Eigen::Vector3f view = -Ray(static_cast<float>(x), static_cast<float>(y)).normalized();
+    for (int attempt = 0; attempt < 16; ++attempt) {
+      Eigen::Vector3f v(rng->Symmetric(), rng->Symmetric(), rng->Symmetric());
+      const float len = v.norm();
+      if (len > 1.f || len < 1e-3f) continue;
+      v /= len;
+      if (v.dot(view) < 0) v = -v;
+      if (v.dot(view) > 0.17f) return v;
+    }
+    return view;
+  }
+
+  void PrecomputeReferenceWindows() {
+    const int m = static_cast<int>(offsets_.size());
+    weights_.assign(static_cast<size_t>(width_) * height_ * m, 0.f);
+    rhat_.assign(static_cast<size_t>(width_) * height_ * m, 0.f);
+    textured_.assign(static_cast<size_t>(width_) * height_, 0);
+    const float inv_2sc2 = static_cast<float>(1.0 / (2.0 * options_.sigma_color * options_.sigma_color));
+    const float inv_2ss2 = static_cast<float>(1.0 / (2.0 * options_.sigma_spatial * options_.sigma_spatial));
+    const cv::Mat& g = ref_.gray;
+    tbb::parallel_for(tbb::blocked_range<int>(0, height_), [&](const tbb::blocked_range<int>& r) {
+      std::vector<float> vals(m);
+      for (int y = r.begin(); y < r.end(); ++y)
+        for (int x = 0; x < width_; ++x) {
+          const size_t base = Index(x, y) * m;
+          const float center = g.at<float>(y, x);
+          float sw = 0.f;
+          for (int k = 0; k < m; ++k) {
+            const int xx = std::clamp(x + static_cast<int>(offsets_[k].first), 0, width_ - 1);
+            const int yy = std::clamp(y + static_cast<int>(offsets_[k].second), 0, height_ - 1);
+            vals[k] = g.at<float>(yy, xx);
+            const float dc = vals[k] - center;
+            const float ds2 = offsets_[k].first * offsets_[k].first + offsets_[k].second * offsets_[k].second;
+            // Bilateral weights (Yoon & Kweon 2006): pixels unlike the centre
+            // probably lie on another surface.
+            const float w = std::exp(-dc * dc * inv_2sc2 - ds2 * inv_2ss2);
+            weights_[base + k] = w;
+            sw += w;
+          }
+          float mean = 0.f;
+          for (int k = 0; k < m; ++k) {
+            weights_[base + k] /= sw;
+            mean += weights_[base + k] * vals[k];
+          }
+          float var = 0.f;
+          for (int k = 0; k < m; ++k) var += weights_[base + k] * (vals[k] - mean) * (vals[k] - mean);
+          // Below ~1 grey level of contrast NCC is noise.
+          if (var < 1e-5f) continue;
+          textured_[Index(x, y)] = 1;
+          const float inv_std = 1.f / std::sqrt(var);
+          for (int k = 0; k < m; ++k) rhat_[base + k] = (vals[k] - mean) * inv_std;
+        }
+    });
+  }
+
+  // Aggregated matching cost of the plane (d, n) at pixel (x, y).
+  float Cost(int x, int y, float d, const Eigen::Vector3f& n) const {
+    if (!(d >= min_depth_ && d <= max_depth_)) return kInvalidCost;
+    const size_t pix = Index(x, y);
+    if (!textured_[pix]) return kInvalidCost;
+    const Eigen::Vector3f ray = Ray(static_cast<float>(x), static_cast<float>(y));
+    const Eigen::Vector3f point = ray * d;
+    const float c = n.dot(point);
+    if (c > -1e-6f) return kInvalidCost;  // plane seen edge-on or from behind
+    const int m = static_cast<int>(offsets_.size());
+    const float* w = &weights_[pix * m];
+    const float* rh = &rhat_[pix * m];
+    std::array<float, kMaxNeighbors> costs;
+    const int ns = static_cast<int>(sources_.size());
+    for (int s = 0; s < ns; ++s) {
+      const SourceView& sv = sources_[s];
+      const Eigen::Matrix3f H = sv.K * (sv.R + sv.t * n.transpose() / c) * K_inv_;
+      const Eigen::Vector3f base = H * Eigen::Vector3f(static_cast<float>(x), static_cast<float>(y), 1.f);
+      const Eigen::Vector3f hx = H.col(0), hy = H.col(1);
+      float sws = 0.f, swss = 0.f, swrs = 0.f;
+      bool inside = true;
+      const float umax = static_cast<float>(sv.width - 1) - 1e-3f, vmax = static_cast<float>(sv.height - 1) - 1e-3f;
+      for (int k = 0; k < m; ++k) {
+        const Eigen::Vector3f q = base + offsets_[k].first * hx + offsets_[k].second * hy;
+        if (q.z() <= 1e-6f) {
+          inside = false;
+          break;
+        }
+        const float iz = 1.f / q.z();
+        const float u = q.x() * iz, v = q.y() * iz;
+        if (!(u >= 0.f && v >= 0.f && u < umax && v < vmax)) {
+          inside = false;
+          break;
+        }
+        const int x0 = static_cast<int>(u), y0 = static_cast<int>(v);
+        const float fx = u - x0, fy = v - y0;
+        const float* p = sv.gray + y0 * sv.stride + x0;
+        const float val = (1.f - fy) * ((1.f - fx) * p[0] + fx * p[1]) + fy * ((1.f - fx) * p[sv.stride] + fx * p[sv.stride + 1]);
+        sws += w[k] * val;
+        swss += w[k] * val * val;
+        swrs += w[k] * rh[k] * val;
+      }
+      float cost = kInvalidCost;
+      if (inside) {
+        const float var = swss - sws * sws;
+        if (var > 1e-7f) cost = std::clamp(1.f - swrs / std::sqrt(var), 0.f, 2.f);
+      }
+      if (sv.prior && geom_weight_ > 0.f) cost += geom_weight_ * GeometricError(x, y, point, sv);
+      costs[s] = cost;
+    }
+    if (ns == 0) return kInvalidCost;
+    std::partial_sort(costs.begin(), costs.begin() + num_best_, costs.begin() + ns);
+    float sum = 0.f;
+    for (int k = 0; k < num_best_; ++k) sum += costs[k];
+    return sum / num_best_;
+  }
+
+  // Forward-backward reprojection error through the source's previous depth map
+  // (Schoenberger et al. 2016, eq. 7), capped.
+  float GeometricError(int x, int y, const Eigen::Vector3f& point_in_ref, const SourceView& sv) const {
+    const Eigen::Vector3f ps = sv.R * point_in_ref + sv.t;
+    if (ps.z() <= 1e-6f) return geom_max_error_;
+    const Eigen::Vector3f q = sv.K * ps;
+    const int u = static_cast<int>(std::lround(q.x() / q.z())), v = static_cast<int>(std::lround(q.y() / q.z()));
+    if (u < 0 || v < 0 || u >= sv.width || v >= sv.height) return geom_max_error_;
+    const float ds = sv.prior->depth.at<float>(v, u);
+    if (!(ds > 0.f)) return geom_max_error_;
+    const Eigen::Vector3f back_in_src = sv.K_inv * Eigen::Vector3f(static_cast<float>(u), static_cast<float>(v), 1.f) * ds;
+    const Eigen::Vector3f back_in_ref = sv.R.transpose() * (back_in_src - sv.t);
+    if (back_in_ref.z() <= 1e-6f) return geom_max_error_;
+    const Eigen::Vector3f pr = K_ * back_in_ref;
+    const float ex = pr.x() / pr.z() - x, ey = pr.y() / pr.z() - y;
+    return std::min(geom_max_error_, std::sqrt(ex * ex + ey * ey));
+  }
+
+  // Tries a hypothesis; keeps it when it lowers the cost.
+  void TryHypothesis(int x, int y, float d, const Eigen::Vector3f& n) {
+    const size_t i = Index(x, y);
+    const float c = Cost(x, y, d, n);
+    if (c < cost_[i]) {
+      cost_[i] = c;
+      depth_[i] = d;
+      normal_[i] = n;
+    }
+  }
+
+  // Depth at (x, y) of the plane hypothesised at pixel q.
+  bool PlaneDepthAt(size_t q, int qx, int qy, int x, int y, const Eigen::Vector3f& ray, float* d) const {
+    const Eigen::Vector3f& n = normal_[q];
+    const float c = n.dot(Ray(static_cast<float>(qx), static_cast<float>(qy)) * depth_[q]);
+    const float denom = n.dot(ray);
+    if (std::abs(denom) < 1e-6f) return false;
+    *d = c / denom;
+    return *d >= min_depth_ && *d <= max_depth_;
+  }
+
+  void Propagate(int x, int y) {
+    // Red-black pattern (Galliani et al. 2015): the four adjacent pixels, and in each
+    // of the four directions the cheapest of the pixels at odd distances 3..11
+    // (all of the other colour, so they are not being written in this half-sweep).
+    const Eigen::Vector3f ray = Ray(static_cast<float>(x), static_cast<float>(y));
+    static constexpr int kDirs[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
+    std::array<std::pair<int, int>, 8> candidates;
+    int count = 0;
+    for (const auto& dir : kDirs) {
+      const int qx = x + dir[0], qy = y + dir[1];
+      if (qx >= 0 && qy >= 0 && qx < width_ && qy < height_) candidates[count++] = {qx, qy};
+      int best_x = -1, best_y = -1;
+      float best_cost = kInvalidCost;
+      for (int dist = 3; dist <= 11; dist += 2) {
+        const int fx = x + dir[0] * dist, fy = y + dir[1] * dist;
+        if (fx < 0 || fy < 0 || fx >= width_ || fy >= height_) break;
+        const float c = cost_[Index(fx, fy)];
+        if (c < best_cost) {
+          best_cost = c;
+          best_x = fx;
+          best_y = fy;
+        }
+      }
+      if (best_x >= 0) candidates[count++] = {best_x, best_y};
+    }
+    for (int k = 0; k < count; ++k) {
+      const auto [qx, qy] = candidates[k];
+      const size_t q = Index(qx, qy);
+      if (cost_[q] >= kInvalidCost) continue;
+      float d;
+      if (PlaneDepthAt(q, qx, qy, x, y, ray, &d)) TryHypothesis(x, y, d, normal_[q]);
+    }
+  }
+
+  Eigen::Vector3f PerturbNormal(const Eigen::Vector3f& n, float amount, const Eigen::Vector3f& view,
+                                PixelRng* rng) const {
+    Eigen::Vector3f p = n + amount * Eigen::Vector3f(rng->Symmetric(), rng->Symmetric(), rng->Symmetric());
+    p.normalize();
+    if (p.dot(view) < 0.17f) return n;
+    return p;
+  }
+
+  void Refine(int x, int y, float depth_perturbation, float normal_perturbation, PixelRng* rng) {
+    const size_t i = Index(x, y);
+    const Eigen::Vector3f view = -Ray(static_cast<float>(x), static_cast<float>(y)).normalized();
+    const float d = depth_[i];
+    const Eigen::Vector3f n = normal_[i];
+    // Perturbed depth with the current normal, the current depth with a perturbed
+    // normal, and a fresh random hypothesis (escapes wrong basins early on).
+    TryHypothesis(x, y, d * (1.f + depth_perturbation * rng->Symmetric()), n);
+    TryHypothesis(x, y, depth_[i], PerturbNormal(normal_[i], normal_perturbation, view, rng));
+    TryHypothesis(x, y, RandomDepth(rng), RandomNormal(x, y, rng));
+  }
+
+  const WorkingView& ref_;
+  const MvsOptions& options_;
+  uint64_t seed_;
+  int width_ = 0, height_ = 0;
+  Eigen::Matrix3f K_, K_inv_;
+  float min_depth_ = 0, max_depth_ = 0;
+  std::vector<SourceView> sources_;
+  int num_best_ = 1;
+  float geom_weight_ = 0.f, geom_max_error_ = 3.f;
+  std::vector<std::pair<float, float>> offsets_;
+  std::vector<float> weights_, rhat_;
+  std::vector<uint8_t> textured_;
+  std::vector<float> depth_;
+  std::vector<Eigen::Vector3f> normal_;
+  std::vector<float> cost_;
+};
+
+}  // namespace
+
+DepthNormalMap RunPatchMatch(const WorkingView& ref, const std::vector<const WorkingView*>& neighbors,
+                             const MvsOptions& options, uint64_t seed, int num_iterations,
+                             const DepthNormalMap* init, const GeometricPrior* geometric) {
+  Sweep sweep(ref, neighbors, options, seed, geometric);
+  sweep.Initialize(init);
+  // A geometric pass starts from converged maps: skip the coarse perturbations.
+  const int first = init ? 2 : 0;
+  for (int it = 0; it < num_iterations; ++it) sweep.Iterate(first + it, first + num_iterations);
+  return sweep.Result();
+}
+
+}  // namespace dnd::mvs_internal
