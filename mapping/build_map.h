@@ -1,0 +1,114 @@
+#pragma once
+// Building a metric venue map bundle from a mapping kapture (`dnd map`), from one of
+// two sources of metric 3D (DESIGN.md §6, issue "Mapping"):
+//  - sfm:   dnd's RootSIFT features imported into COLMAP, matched over selected pairs
+//           (CPU), then `point_triangulator` with the known poses (metric by
+//           construction; COLMAP keeps the poses fixed in its bundle adjustment), or,
+//           with unknown poses, `mapper` followed by a similarity alignment to the
+//           known camera positions (fails when there is no metric reference).
+//           Distorted cameras are handled by undistorting the keypoints through the
+//           camera model into a PINHOLE camera at the COLMAP boundary, so COLMAP never
+//           sees a distortion model (Debian's COLMAP 3.8 aborts in bundle adjustment
+//           with TUM's FULL_OPENCV calibration).
+//  - depth: keypoints lifted with the registered sensor depth and merged into tracks
+//           (mapping/depth_lifting.h).
+// Both give the same bundle: database images with keypoints, uint8 RootSIFT
+// descriptors and keypoint -> point ids, and the points. Optional dense clouds
+// (sensor-depth fusion with --dense, CPU MVS with --mvs) go to MapBundle::dense.
+// The retrieval index is added by the caller (localize/retrieval.h), which sits
+// above this layer.
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "core/features.h"
+#include "core/fs.h"
+#include "fusion/depth_fusion.h"
+#include "fusion/point_cloud_filter.h"
+#include "mapping/colmap_driver.h"
+#include "mapping/depth_lifting.h"
+#include "mapping/floor_plane.h"
+#include "mapping/map_bundle.h"
+#include "mapping/metric_alignment.h"
+#include "mapping/mvs.h"
+#include "mapping/pair_selection.h"
+
+namespace dnd {
+
+enum class MapSource { kAuto, kSfm, kDepth };
+enum class MapPoses { kAuto, kKnown, kUnknown };
+std::string MapSourceToString(MapSource source);         // "auto" | "sfm" | "depth"
+MapSource MapSourceFromString(const std::string& name);  // throws InputError
+std::string MapPosesToString(MapPoses poses);            // "auto" | "known" | "unknown"
+MapPoses MapPosesFromString(const std::string& name);    // throws InputError
+
+struct MapBuildOptions {
+  // auto: depth when the mapping kapture has depth records, else sfm.
+  MapSource source = MapSource::kAuto;
+  // auto: known when the mapping kapture has trajectories, else unknown (which then
+  // fails: an unknown-pose map needs known positions as its metric reference).
+  MapPoses poses = MapPoses::kAuto;
+  bool mvs = false;    // CPU PatchMatch MVS (mapping/mvs.h) into MapBundle::dense
+  bool dense = false;  // fuse the sensor depth maps (fusion/) into MapBundle::dense
+  int threads = 0;     // COLMAP threads (0 = all); dnd's TBB pool is set by the caller
+  bool progress = true;  // progress bars on stderr (when it is a terminal)
+
+  FeatureOptions features;  // the localiser must use the same for queries
+  PairSelectionOptions pairs;
+  DepthLiftingOptions depth;
+  ColmapDriverOptions colmap;
+  double max_reprojection_error_px = 4.0;  // SfM points with a larger mean error are dropped
+  int min_track_length_sfm = 2;            // SfM points seen by fewer images are dropped
+  Sim3RansacOptions alignment;             // --poses unknown: COLMAP frame -> metric
+  int min_registered_images = 3;           // fewer: the build fails
+
+  // --dense: fusion of the sensor depth maps, then PCL filtering.
+  DepthFusionOptions dense_fusion = [] {
+    DepthFusionOptions o;
+    o.min_consistent_views = 2;
+    o.max_relative_depth_error = 0.02;
+    o.pixel_step = 2;
+    return o;
+  }();
+  PointCloudFilterOptions dense_filter;
+  MvsOptions mvs_options;  // --mvs
+
+  // COLMAP workspace; empty = a temporary folder removed after the run.
+  fs::path workspace;
+  bool Check(std::string* why) const;
+};
+
+struct MapBuildReport {
+  std::string source;  // resolved: "sfm" | "depth"
+  std::string poses;   // resolved: "known" | "unknown"
+  int images_total = 0;       // camera records considered
+  int images_registered = 0;  // images in the bundle that observe at least one point
+  size_t points = 0;
+  size_t dense_points = 0;
+  int64_t observations = 0;   // keypoints with a point id
+  double mean_track_length = 0.0;
+  double mean_reprojection_error_px = 0.0;
+  int pairs = 0;              // image pairs matched
+  // --poses unknown: similarity alignment to the known camera positions.
+  std::optional<double> alignment_rms_m;
+  int alignment_inliers = 0;
+  std::optional<FloorPlane> floor;
+  std::vector<std::pair<std::string, double>> stage_seconds;  // in run order
+  std::vector<std::string> notes;  // non-fatal observations (skipped records, ...)
+
+  std::string Summary() const;  // several lines, for the CLI
+  nlohmann::json ToJson() const;
+};
+
+// Builds the map. `mapping_kapture_dir` holds sensors/ (DESIGN.md §4). Throws
+// InputError on bad input (missing folder or images, no images, options that
+// contradict the data, no metric reference for unknown poses, COLMAP failures with
+// its log tail); nothing is written outside the (temporary) COLMAP workspace, so a
+// failed build leaves no bundle. The report (optional) is filled on success.
+MapBundle BuildMap(const fs::path& mapping_kapture_dir, const MapBuildOptions& options,
+                   MapBuildReport* report = nullptr);
+
+}  // namespace dnd

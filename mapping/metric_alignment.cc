@@ -1,0 +1,162 @@
+#include "mapping/metric_alignment.h"
+
+#include <algorithm>
+#include <cmath>
+#include <random>
+
+#include <Eigen/SVD>
+#include <fmt/format.h>
+
+#include "core/error.h"
+
+namespace dnd {
+
+Sim3d Sim3d::Inverse() const {
+  Sim3d inv;
+  inv.scale = 1.0 / scale;
+  inv.rotation = rotation.conjugate();
+  inv.translation = -(inv.scale * (inv.rotation * translation));
+  return inv;
+}
+
+Rigid3d Sim3d::TransformPose(const Rigid3d& cam_from_src) const {
+  // x_src = R^T (x_dst - t) / s, and the metric camera frame is s * (R_c x_src + t_c).
+  const Eigen::Quaterniond r = cam_from_src.rotation * rotation.conjugate();
+  const Eigen::Vector3d t = scale * cam_from_src.translation - (r * translation);
+  return Rigid3d(r, t);
+}
+
+bool EstimateSim3Umeyama(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
+                         Sim3d* sim3) {
+  const size_t n = src.size();
+  if (n < 3 || dst.size() != n) return false;
+  Eigen::Matrix<double, 3, Eigen::Dynamic> a(3, n), b(3, n);
+  for (size_t i = 0; i < n; ++i) {
+    a.col(i) = src[i];
+    b.col(i) = dst[i];
+  }
+  const Eigen::Vector3d mean_a = a.rowwise().mean(), mean_b = b.rowwise().mean();
+  a.colwise() -= mean_a;
+  b.colwise() -= mean_b;
+  const double var_a = a.squaredNorm() / static_cast<double>(n);
+  if (var_a < 1e-18) return false;
+  const Eigen::Matrix3d cov = b * a.transpose() / static_cast<double>(n);
+  Eigen::JacobiSVD<Eigen::Matrix3d> svd(cov, Eigen::ComputeFullU | Eigen::ComputeFullV);
+  const Eigen::Vector3d sv = svd.singularValues();
+  // Collinear points leave the rotation about their line undetermined.
+  if (sv(1) < 1e-9 * std::max(1.0, sv(0))) return false;
+  Eigen::Matrix3d s = Eigen::Matrix3d::Identity();
+  if (svd.matrixU().determinant() * svd.matrixV().determinant() < 0) s(2, 2) = -1;
+  const Eigen::Matrix3d r = svd.matrixU() * s * svd.matrixV().transpose();
+  const double scale = (sv.asDiagonal() * s).trace() / var_a;
+  if (!(scale > 0) || !std::isfinite(scale)) return false;
+  sim3->scale = scale;
+  sim3->rotation = Eigen::Quaterniond(r).normalized();
+  sim3->translation = mean_b - scale * (r * mean_a);
+  return true;
+}
+
+bool Sim3RansacOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (!(max_error_m > 0)) return fail("max_error_m must be > 0");
+  if (max_iterations < 1) return fail("max_iterations must be >= 1");
+  if (!(confidence > 0 && confidence < 1)) return fail("confidence must be in (0, 1)");
+  if (min_inliers < 3) return fail("min_inliers must be >= 3");
+  return true;
+}
+
+Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
+                                    const std::vector<Eigen::Vector3d>& dst,
+                                    const Sim3RansacOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("Sim3RansacOptions: " + why);
+  if (src.size() != dst.size())
+    throw InputError(fmt::format("similarity alignment: {} source vs {} target points", src.size(), dst.size()));
+  Sim3RansacResult result;
+  const int n = static_cast<int>(src.size());
+  if (n < options.min_inliers) {
+    result.reason = fmt::format("{} correspondences, need at least {}", n, options.min_inliers);
+    return result;
+  }
+  const double thr2 = options.max_error_m * options.max_error_m;
+  auto score = [&](const Sim3d& s, std::vector<char>* inl) {
+    int count = 0;
+    inl->assign(n, 0);
+    for (int i = 0; i < n; ++i)
+      if ((s * src[i] - dst[i]).squaredNorm() <= thr2) {
+        (*inl)[i] = 1;
+        ++count;
+      }
+    return count;
+  };
+  std::mt19937_64 rng(options.seed);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  int best = -1;
+  Sim3d best_sim3;
+  std::vector<char> best_inliers, inl;
+  int needed = options.max_iterations;
+  int it = 0;
+  for (; it < std::min(needed, options.max_iterations); ++it) {
+    int i0 = pick(rng), i1 = pick(rng), i2 = pick(rng);
+    if (i0 == i1 || i1 == i2 || i0 == i2) continue;
+    Sim3d s;
+    if (!EstimateSim3Umeyama({src[i0], src[i1], src[i2]}, {dst[i0], dst[i1], dst[i2]}, &s)) continue;
+    const int c = score(s, &inl);
+    if (c > best) {
+      best = c;
+      best_sim3 = s;
+      best_inliers = inl;
+      const double w = static_cast<double>(c) / n;
+      const double p_fail = 1.0 - w * w * w;
+      needed = p_fail <= 1e-12 ? it + 1
+                               : static_cast<int>(std::ceil(std::log(1 - options.confidence) / std::log(p_fail)));
+    }
+  }
+  result.iterations = it;
+  if (best < options.min_inliers) {
+    result.reason = fmt::format("only {} of {} correspondences agree within {} m", std::max(best, 0), n,
+                                options.max_error_m);
+    return result;
+  }
+  // Local optimisation: refit on the inliers until the set stops growing.
+  for (int round = 0; round < 5; ++round) {
+    std::vector<Eigen::Vector3d> a, b;
+    for (int i = 0; i < n; ++i)
+      if (best_inliers[i]) {
+        a.push_back(src[i]);
+        b.push_back(dst[i]);
+      }
+    Sim3d refined;
+    if (!EstimateSim3Umeyama(a, b, &refined)) break;
+    const int c = score(refined, &inl);
+    if (c < best) break;
+    const bool same = inl == best_inliers;
+    best = c;
+    best_sim3 = refined;
+    best_inliers = inl;
+    if (same) break;
+  }
+  if (best < options.min_inliers) {
+    result.reason = fmt::format("only {} inliers after refinement", best);
+    return result;
+  }
+  double sum2 = 0, max_e = 0;
+  for (int i = 0; i < n; ++i)
+    if (best_inliers[i]) {
+      const double e = (best_sim3 * src[i] - dst[i]).norm();
+      sum2 += e * e;
+      max_e = std::max(max_e, e);
+    }
+  result.success = true;
+  result.sim3 = best_sim3;
+  result.inliers = best_inliers;
+  result.num_inliers = best;
+  result.rms_error_m = std::sqrt(sum2 / best);
+  result.max_error_m = max_e;
+  return result;
+}
+
+}  // namespace dnd

@@ -1,0 +1,38 @@
+#pragma once
+// Which image pairs to match, instead of all N^2: sequential overlap (capture
+// order), pose-based neighbours when poses are known (close camera centres looking
+// the same way), and appearance-based pairs for loop closures (a small seeded
+// bag of visual words over RootSIFT with tf-idf weighting, Sivic & Zisserman,
+// "Video Google", ICCV 2003).
+#include <cstdint>
+#include <optional>
+#include <string>
+#include <utility>
+#include <vector>
+
+#include <opencv2/core.hpp>
+
+#include "core/rigid3.h"
+
+namespace dnd {
+
+struct PairSelectionOptions {
+  int sequential_overlap = 5;       // each image with the next N in capture order
+  int pose_neighbors = 8;           // plus its N nearest by camera centre (poses known)
+  double max_pose_distance_m = 4.0;  // pose neighbours farther than this are skipped
+  double max_view_angle_deg = 60.0;  // ... and those whose optical axes differ more
+  int retrieval_neighbors = 3;      // plus its N most similar by visual words (0 = off)
+  int vocabulary_size = 256;        // visual words for retrieval pairs
+  uint64_t seed = 0;                // k-means seed for the vocabulary
+  bool Check(std::string* why) const;
+};
+
+// Unordered pairs (i < j), sorted, without duplicates. `cam_from_world` (one per
+// image, capture order) enables pose neighbours; `descriptors` (N x 128 CV_8U per
+// image) enables retrieval pairs. Either may be empty.
+std::vector<std::pair<int, int>> SelectImagePairs(int num_images,
+                                                  const std::vector<Rigid3d>& cam_from_world,
+                                                  const std::vector<cv::Mat>& descriptors,
+                                                  const PairSelectionOptions& options);
+
+}  // namespace dnd
