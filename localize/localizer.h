@@ -16,6 +16,7 @@
 #include "core/camera.h"
 #include "core/features.h"
 #include "core/rigid3.h"
+#include "localize/absolute_pose.h"
 #include "mapping/map_bundle.h"
 
 namespace dnd {
@@ -29,7 +30,15 @@ struct LocalizerOptions {
   double min_inlier_ratio = 0.10;    // below: not registered
   int ransac_max_iterations = 10000;
   double ransac_confidence = 0.9999;
-  uint64_t seed = 0;                 // RANSAC sampling seed
+  uint64_t seed = 0;                 // RANSAC sampling seed (and FLANN forests)
+  // Matching (localize/matching.h): mutual check and FLANN effort.
+  bool mutual_check = true;
+  int flann_trees = 4;               // randomised k-d trees per database image
+  int flann_checks = 128;            // leaves visited per nearest-neighbour search
+  // Ceres refinement after RANSAC (robust loss over all inliers, pixels).
+  PoseRefinementOptions refinement;
+  // A RANSAC pose whose refinement moves it more than this is rejected as unstable.
+  double max_refinement_shift_m = 0.5;
   bool Check(std::string* why) const;
 };
 
@@ -38,12 +47,18 @@ struct LocalizationResult {
   std::string reason;                 // why not registered (empty when registered)
   Rigid3d cam_from_world;             // valid only when registered
   std::vector<std::string> retrieved;  // database image names, best first
+  std::vector<double> retrieval_scores;  // cosine similarity per retrieved image
+  std::vector<int> matches_per_image;    // 2D-2D matches (ratio + mutual) per retrieved image
+  int num_features = 0;               // query keypoints
   int num_matches = 0;                // 2D-3D correspondences after de-duplication
   int num_inliers = 0;
   double inlier_ratio = 0.0;
   double reprojection_error_px = 0.0;  // mean over inliers after refinement
+  // Covariance of [w; t] with cam_from_world = (exp([w]x) R, t): rotation (rad,
+  // left perturbation) then translation (m); see PoseRefinementReport.
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();  // [rot(rad); t(m)]
-  std::map<std::string, double> timing_ms;  // features, retrieval, matching, ransac, refinement
+  int ransac_trials = 0;
+  std::map<std::string, double> timing_ms;  // features, retrieval, matching, ransac, refinement, total
   std::string Summary() const;  // one line
   nlohmann::json ToJson() const;
 };
@@ -54,6 +69,9 @@ class Localizer {
   // `image` is 8-bit BGR at the camera's resolution; `camera` may be distorted.
   // Throws InputError when the image is empty or its size differs from the camera.
   virtual LocalizationResult Localize(const cv::Mat& image, const Camera& camera) const = 0;
+  // The same from features already extracted with options.features (benchmarks,
+  // callers that also need the features); timing_ms["features"] is then 0.
+  virtual LocalizationResult LocalizeFeatures(const Features& features, const Camera& camera) const = 0;
   // Throws InputError when the map has no retrieval index or no images.
   static std::unique_ptr<Localizer> Create(std::shared_ptr<const MapBundle> map,
                                            const LocalizerOptions& options);

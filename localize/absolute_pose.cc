@@ -1,0 +1,152 @@
+#include "localize/absolute_pose.h"
+
+#include <array>
+#include <cmath>
+#include <limits>
+
+#include <Eigen/Dense>
+
+#include "core/error.h"
+#include "localize/internal/loransac.h"
+#include "localize/internal/pose_math.h"
+#include "localize/p3p.h"
+
+namespace dnd {
+
+bool RansacOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& m) { if (why) *why = m; return false; };
+  if (!(max_error > 0)) return fail("ransac max_error must be > 0 pixels");
+  if (!(confidence > 0 && confidence < 1)) return fail("ransac confidence must be in (0, 1)");
+  if (min_iterations < 0) return fail("ransac min_iterations must be >= 0");
+  if (max_iterations < 1 || max_iterations < min_iterations)
+    return fail("ransac max_iterations must be >= max(1, min_iterations)");
+  if (local_optimization_steps < 0) return fail("ransac local_optimization_steps must be >= 0");
+  if (!(local_optimization_threshold_factor >= 1))
+    return fail("ransac local_optimization_threshold_factor must be >= 1");
+  return true;
+}
+
+bool AbsolutePoseOptions::Check(std::string* why) const { return ransac.Check(why); }
+
+double SquaredReprojectionError(const Camera& camera, const Rigid3d& cam_from_world,
+                                const Eigen::Vector2d& pixel, const Eigen::Vector3d& point_in_world) {
+  const Eigen::Vector3d point_in_cam = cam_from_world * point_in_world;
+  if (!(point_in_cam.z() > 1e-9)) return std::numeric_limits<double>::infinity();
+  return (camera.ImgFromCam(point_in_cam) - pixel).squaredNorm();
+}
+
+namespace {
+
+// P3P on bearings from Camera::CamFromImg; scored in pixels through the camera.
+class AbsolutePoseEstimator {
+ public:
+  using Model = Rigid3d;
+  static constexpr int kMinSampleSize = 3;
+
+  AbsolutePoseEstimator(const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
+                        const std::vector<Eigen::Vector3d>& points_in_world)
+      : camera_(camera), pixels_(pixels), points_(points_in_world) {
+    bearings_.reserve(pixels.size());
+    for (const auto& p : pixels) bearings_.push_back(camera.CamFromImg(p).normalized());
+  }
+
+  int NumData() const { return static_cast<int>(pixels_.size()); }
+
+  void EstimateMinimal(const int* sample, std::vector<Model>* models) const {
+    const std::array<Eigen::Vector3d, 3> x = {bearings_[sample[0]], bearings_[sample[1]],
+                                              bearings_[sample[2]]};
+    const std::array<Eigen::Vector3d, 3> X = {points_[sample[0]], points_[sample[1]],
+                                              points_[sample[2]]};
+    SolveP3P(x, X, models);
+  }
+
+  // Gauss-Newton on the pixel residuals of the given correspondences.
+  bool EstimateNonMinimal(const std::vector<int>& indices, Model* model) const {
+    Eigen::Matrix3d R = model->RotationMatrix();
+    Eigen::Vector3d t = model->translation;
+    double prev_cost = std::numeric_limits<double>::infinity();
+    for (int iter = 0; iter < 6; ++iter) {
+      Eigen::Matrix<double, 6, 6> H = Eigen::Matrix<double, 6, 6>::Zero();
+      Eigen::Matrix<double, 6, 1> g = Eigen::Matrix<double, 6, 1>::Zero();
+      double cost = 0.0;
+      int used = 0;
+      for (int i : indices) {
+        const Eigen::Vector3d rotated = R * points_[i];
+        const Eigen::Vector3d point_in_cam = rotated + t;
+        if (point_in_cam.z() <= 1e-9) continue;
+        Eigen::Matrix<double, 2, 3> J_proj;
+        const Eigen::Vector2d r = camera_.ImgFromCam(point_in_cam, &J_proj) - pixels_[i];
+        Eigen::Matrix<double, 2, 6> J;
+        J.leftCols<3>() = -J_proj * internal::Skew(rotated);
+        J.rightCols<3>() = J_proj;
+        H.noalias() += J.transpose() * J;
+        g.noalias() += J.transpose() * r;
+        cost += r.squaredNorm();
+        ++used;
+      }
+      if (used < 3) return false;
+      if (cost > prev_cost * (1 + 1e-12) && iter > 0) break;  // diverging; keep last
+      prev_cost = cost;
+      H.diagonal() *= 1.0 + 1e-9;  // tiny damping against exact rank deficiency
+      const Eigen::Matrix<double, 6, 1> step = -H.ldlt().solve(g);
+      if (!step.allFinite()) return false;
+      R = internal::ExpSO3(step.head<3>()) * R;
+      t += step.tail<3>();
+      if (step.norm() < 1e-12) break;
+    }
+    *model = Rigid3d(Eigen::Quaterniond(R), t);
+    return true;
+  }
+
+  void SquaredResiduals(const Model& model, std::vector<double>* squared) const {
+    squared->resize(pixels_.size());
+    const Eigen::Matrix3d R = model.RotationMatrix();
+    for (size_t i = 0; i < pixels_.size(); ++i) {
+      const Eigen::Vector3d point_in_cam = R * points_[i] + model.translation;
+      (*squared)[i] = point_in_cam.z() > 1e-9
+                          ? (camera_.ImgFromCam(point_in_cam) - pixels_[i]).squaredNorm()
+                          : std::numeric_limits<double>::infinity();
+    }
+  }
+
+ private:
+  const Camera& camera_;
+  const std::vector<Eigen::Vector2d>& pixels_;
+  const std::vector<Eigen::Vector3d>& points_;
+  std::vector<Eigen::Vector3d> bearings_;
+};
+
+}  // namespace
+
+AbsolutePoseReport EstimateAbsolutePose(const Camera& camera,
+                                        const std::vector<Eigen::Vector2d>& pixels,
+                                        const std::vector<Eigen::Vector3d>& points_in_world,
+                                        const AbsolutePoseOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("absolute pose options: " + why);
+  if (pixels.size() != points_in_world.size()) {
+    throw InputError("absolute pose: " + std::to_string(pixels.size()) + " pixels but " +
+                     std::to_string(points_in_world.size()) + " points");
+  }
+  AbsolutePoseReport report;
+  if (pixels.size() < 4) {
+    report.reason = "too few 2D-3D correspondences (" + std::to_string(pixels.size()) + " < 4)";
+    return report;
+  }
+  AbsolutePoseEstimator estimator(camera, pixels, points_in_world);
+  internal::LoRansac<AbsolutePoseEstimator> ransac(estimator, options.ransac);
+  const RansacReport<Rigid3d> r = ransac.Estimate();
+  report.num_trials = r.num_trials;
+  report.num_local_optimizations = r.num_local_optimizations;
+  if (!r.success) {
+    report.reason = "RANSAC found no pose";
+    return report;
+  }
+  report.success = true;
+  report.cam_from_world = r.model;
+  report.inlier_mask = r.inlier_mask;
+  report.num_inliers = r.num_inliers;
+  return report;
+}
+
+}  // namespace dnd

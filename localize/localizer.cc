@@ -1,0 +1,301 @@
+#include "localize/localizer.h"
+
+#include <algorithm>
+#include <cmath>
+#include <unordered_map>
+
+#include <fmt/format.h>
+#include <tbb/parallel_for.h>
+
+#include "core/error.h"
+#include "core/timer.h"
+#include "localize/absolute_pose.h"
+#include "localize/matching.h"
+#include "localize/retrieval.h"
+
+namespace dnd {
+
+bool LocalizerOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& m) { if (why) *why = m; return false; };
+  if (top_k < 1) return fail("top_k must be >= 1");
+  if (!(ratio_test > 0 && ratio_test <= 1)) return fail("ratio_test must be in (0, 1]");
+  if (!(max_reprojection_px > 0)) return fail("max_reprojection_px must be > 0");
+  if (min_inliers < 4) return fail("min_inliers must be >= 4");
+  if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1)) return fail("min_inlier_ratio must be in [0, 1]");
+  if (ransac_max_iterations < 1) return fail("ransac_max_iterations must be >= 1");
+  if (!(ransac_confidence > 0 && ransac_confidence < 1)) return fail("ransac_confidence must be in (0, 1)");
+  if (flann_trees < 1) return fail("flann_trees must be >= 1");
+  if (flann_checks < 1) return fail("flann_checks must be >= 1");
+  if (!(max_refinement_shift_m > 0)) return fail("max_refinement_shift_m must be > 0");
+  if (features.max_features < 0) return fail("features.max_features must be >= 0");
+  std::string sub;
+  if (!refinement.Check(&sub)) return fail(sub);
+  return true;
+}
+
+std::string LocalizationResult::Summary() const {
+  const auto total = timing_ms.find("total");
+  const double ms = total == timing_ms.end() ? 0.0 : total->second;
+  if (!registered) {
+    return fmt::format("not registered: {} ({} matches, {} inliers, {:.1f} ms)", reason, num_matches,
+                       num_inliers, ms);
+  }
+  return fmt::format("registered: {} / {} inliers ({:.0f}%), {:.2f} px, {:.1f} ms", num_inliers,
+                     num_matches, 100.0 * inlier_ratio, reprojection_error_px, ms);
+}
+
+nlohmann::json LocalizationResult::ToJson() const {
+  nlohmann::json j;
+  j["registered"] = registered;
+  if (!registered) j["reason"] = reason;
+  if (registered) {
+    j["pose"] = {{"qw", cam_from_world.rotation.w()}, {"qx", cam_from_world.rotation.x()},
+                 {"qy", cam_from_world.rotation.y()}, {"qz", cam_from_world.rotation.z()},
+                 {"tx", cam_from_world.translation.x()}, {"ty", cam_from_world.translation.y()},
+                 {"tz", cam_from_world.translation.z()}};
+    // 1-sigma summaries of the covariance: rotation (deg) and camera centre (m) are
+    // what a user checks; the full 6x6 follows row-major.
+    const double rot_sigma = std::sqrt(std::max(0.0, covariance.topLeftCorner<3, 3>().trace()));
+    const double t_sigma = std::sqrt(std::max(0.0, covariance.bottomRightCorner<3, 3>().trace()));
+    j["rotation_sigma_deg"] = rot_sigma * 180.0 / M_PI;
+    j["translation_sigma_m"] = t_sigma;
+    std::vector<double> cov(covariance.data(), covariance.data() + 36);  // symmetric
+    j["covariance"] = cov;
+  }
+  nlohmann::json retrieved_json = nlohmann::json::array();
+  for (size_t i = 0; i < retrieved.size(); ++i) {
+    nlohmann::json r = {{"image", retrieved[i]}};
+    if (i < retrieval_scores.size()) r["score"] = retrieval_scores[i];
+    if (i < matches_per_image.size()) r["matches"] = matches_per_image[i];
+    retrieved_json.push_back(r);
+  }
+  j["retrieved"] = retrieved_json;
+  j["features"] = num_features;
+  j["matches"] = num_matches;
+  j["inliers"] = num_inliers;
+  j["inlier_ratio"] = inlier_ratio;
+  j["reprojection_error_px"] = reprojection_error_px;
+  j["ransac_trials"] = ransac_trials;
+  j["timing_ms"] = timing_ms;
+  return j;
+}
+
+namespace {
+
+// One database image as the matcher needs it: only keypoints that see a 3D point
+// (the others cannot give 2D-3D correspondences and would only dilute the ratio test).
+struct DatabaseEntry {
+  std::vector<int32_t> point_ids;  // per indexed row
+  std::unique_ptr<DescriptorIndex> index;
+};
+
+class LocalizerImpl : public Localizer {
+ public:
+  LocalizerImpl(std::shared_ptr<const MapBundle> map, const LocalizerOptions& options)
+      : map_(std::move(map)), options_(options) {
+    matching_.ratio_test = options_.ratio_test;
+    matching_.mutual_check = options_.mutual_check;
+    matching_.kdtree_count = options_.flann_trees;
+    matching_.checks = options_.flann_checks;
+    matching_.seed = options_.seed;
+    retrieval_ = LoadRetrievalIndex(*map_);
+    const int num_points = static_cast<int>(map_->points.size());
+    database_.resize(map_->images.size());
+    for (size_t i = 0; i < map_->images.size(); ++i) {
+      const MapImage& image = map_->images[i];
+      if (image.descriptors.rows != static_cast<int>(image.point_ids.size()) ||
+          (!image.descriptors.empty() && (image.descriptors.cols != 128 || image.descriptors.type() != CV_8U))) {
+        throw InputError("images.bin", 0,
+                         "database image '" + image.name + "' has inconsistent descriptors / point ids");
+      }
+      Features subset;
+      DatabaseEntry& entry = database_[i];
+      std::vector<int> rows;
+      for (int r = 0; r < static_cast<int>(image.point_ids.size()); ++r) {
+        const int32_t id = image.point_ids[r];
+        if (id >= 0 && id < num_points) rows.push_back(r);
+      }
+      subset.descriptors.create(static_cast<int>(rows.size()), 128, CV_8U);
+      for (size_t k = 0; k < rows.size(); ++k) {
+        image.descriptors.row(rows[k]).copyTo(subset.descriptors.row(static_cast<int>(k)));
+        entry.point_ids.push_back(image.point_ids[rows[k]]);
+      }
+      // Each forest gets its own seed so that the build order does not matter.
+      MatchingOptions per_image = matching_;
+      per_image.seed = options_.seed + 1000003ull * (i + 1);
+      entry.index = std::make_unique<DescriptorIndex>(
+          subset.descriptors.empty() ? cv::Mat(0, 128, CV_32F) : subset.DescriptorsFloat(),
+          DescriptorIndex::Kind::kRandomizedForest, per_image);
+    }
+  }
+
+  LocalizationResult Localize(const cv::Mat& image, const Camera& camera) const override {
+    if (image.empty()) throw InputError("query image is empty or could not be decoded");
+    if (image.cols != camera.width || image.rows != camera.height) {
+      throw InputError(fmt::format("query image is {}x{} but its camera is {}x{}", image.cols,
+                                   image.rows, camera.width, camera.height));
+    }
+    if (image.depth() != CV_8U) throw InputError("query image must be 8-bit");
+    Timer timer;
+    const Features features = ExtractRootSift(image, options_.features);
+    const double features_ms = timer.ElapsedMs();
+    LocalizationResult result = LocalizeFeatures(features, camera);
+    result.timing_ms["features"] = features_ms;
+    result.timing_ms["total"] += features_ms;
+    return result;
+  }
+
+  LocalizationResult LocalizeFeatures(const Features& features, const Camera& camera) const override {
+    camera.Validate("query camera");
+    LocalizationResult result;
+    result.timing_ms = {{"features", 0.0}, {"retrieval", 0.0}, {"matching", 0.0},
+                        {"ransac", 0.0}, {"refinement", 0.0}, {"total", 0.0}};
+    Timer total;
+    Timer stage;
+    result.num_features = static_cast<int>(features.keypoints.size());
+    auto finish = [&](const std::string& reason) {
+      result.registered = reason.empty();
+      result.reason = reason;
+      result.timing_ms["total"] = total.ElapsedMs();
+      return result;
+    };
+    if (features.keypoints.size() < 4) return finish("too few features in the query image");
+
+    // 1. Retrieval.
+    const std::vector<RetrievalMatch> retrieved = retrieval_->Query(features.descriptors, options_.top_k);
+    for (const RetrievalMatch& m : retrieved) {
+      result.retrieved.push_back(map_->images[m.image_index].name);
+      result.retrieval_scores.push_back(m.score);
+    }
+    result.timing_ms["retrieval"] = stage.ElapsedMs();
+    stage.Restart();
+
+    // 2. Matching, lifted to 2D-3D, merged over the retrieved images. A 3D point
+    // matched more than once keeps its closest descriptor.
+    const DescriptorIndex query_index(features.DescriptorsFloat(), DescriptorIndex::Kind::kSingleTree,
+                                      matching_);
+    struct Candidate {
+      int keypoint;
+      float distance;
+    };
+    std::unordered_map<int32_t, Candidate> by_point;
+    std::vector<int32_t> point_order;  // first-seen order, for determinism
+    for (const RetrievalMatch& m : retrieved) {
+      const DatabaseEntry& entry = database_[m.image_index];
+      const std::vector<DescriptorMatch> matches = MatchDescriptors(query_index, *entry.index, matching_);
+      result.matches_per_image.push_back(static_cast<int>(matches.size()));
+      for (const DescriptorMatch& dm : matches) {
+        const int32_t point_id = entry.point_ids[dm.database_index];
+        auto it = by_point.find(point_id);
+        if (it == by_point.end()) {
+          by_point.emplace(point_id, Candidate{dm.query_index, dm.distance});
+          point_order.push_back(point_id);
+        } else if (dm.distance < it->second.distance) {
+          it->second = Candidate{dm.query_index, dm.distance};
+        }
+      }
+    }
+    std::vector<Eigen::Vector2d> pixels;
+    std::vector<Eigen::Vector3d> points;
+    pixels.reserve(point_order.size());
+    points.reserve(point_order.size());
+    for (int32_t id : point_order) {
+      const cv::Point2f& pt = features.keypoints[by_point[id].keypoint].pt;
+      pixels.emplace_back(pt.x, pt.y);
+      points.push_back(map_->points[id].point_in_world.cast<double>());
+    }
+    result.num_matches = static_cast<int>(pixels.size());
+    result.timing_ms["matching"] = stage.ElapsedMs();
+    stage.Restart();
+    if (result.num_matches < options_.min_inliers) {
+      return finish(fmt::format("too few 2D-3D matches ({} < {})", result.num_matches, options_.min_inliers));
+    }
+
+    // 3. P3P LO-RANSAC.
+    AbsolutePoseOptions pose_options;
+    pose_options.ransac.max_error = options_.max_reprojection_px;
+    pose_options.ransac.confidence = options_.ransac_confidence;
+    pose_options.ransac.max_iterations = options_.ransac_max_iterations;
+    pose_options.ransac.min_iterations = std::min(50, options_.ransac_max_iterations);
+    pose_options.ransac.seed = options_.seed;
+    const AbsolutePoseReport ransac = EstimateAbsolutePose(camera, pixels, points, pose_options);
+    result.ransac_trials = ransac.num_trials;
+    result.num_inliers = ransac.num_inliers;
+    result.inlier_ratio = result.num_matches > 0 ? double(ransac.num_inliers) / result.num_matches : 0.0;
+    result.timing_ms["ransac"] = stage.ElapsedMs();
+    stage.Restart();
+    if (!ransac.success) return finish(ransac.reason);
+    if (ransac.num_inliers < options_.min_inliers) {
+      return finish(fmt::format("too few inliers ({} < {})", ransac.num_inliers, options_.min_inliers));
+    }
+
+    // 4. Ceres refinement over the inliers; inliers are re-collected once at the
+    // refined pose (the refined pose usually explains a few more).
+    Rigid3d pose = ransac.cam_from_world;
+    std::vector<char> inliers = ransac.inlier_mask;
+    PoseRefinementReport refined;
+    const double t2 = options_.max_reprojection_px * options_.max_reprojection_px;
+    for (int pass = 0; pass < 2; ++pass) {
+      std::vector<Eigen::Vector2d> inlier_pixels;
+      std::vector<Eigen::Vector3d> inlier_points;
+      for (size_t i = 0; i < inliers.size(); ++i) {
+        if (inliers[i]) {
+          inlier_pixels.push_back(pixels[i]);
+          inlier_points.push_back(points[i]);
+        }
+      }
+      PoseRefinementOptions refinement = options_.refinement;
+      refinement.compute_covariance = options_.refinement.compute_covariance && pass == 1;
+      refined = RefineAbsolutePose(camera, inlier_pixels, inlier_points, pose, refinement);
+      if (!refined.success) return finish(refined.reason);
+      pose = refined.cam_from_world;
+      for (size_t i = 0; i < pixels.size(); ++i) {
+        inliers[i] = SquaredReprojectionError(camera, pose, pixels[i], points[i]) <= t2;
+      }
+    }
+    result.timing_ms["refinement"] = stage.ElapsedMs();
+    if (CenterErrorM(pose, ransac.cam_from_world) > options_.max_refinement_shift_m) {
+      return finish("refinement moved the RANSAC pose too far (unstable)");
+    }
+    int count = 0;
+    double error_sum = 0.0;
+    for (size_t i = 0; i < pixels.size(); ++i) {
+      if (!inliers[i]) continue;
+      ++count;
+      error_sum += std::sqrt(SquaredReprojectionError(camera, pose, pixels[i], points[i]));
+    }
+    result.num_inliers = count;
+    result.inlier_ratio = double(count) / result.num_matches;
+    result.reprojection_error_px = count > 0 ? error_sum / count : 0.0;
+    result.covariance = refined.covariance;
+    result.cam_from_world = pose;
+    if (count < options_.min_inliers) {
+      return finish(fmt::format("too few inliers after refinement ({} < {})", count, options_.min_inliers));
+    }
+    if (result.inlier_ratio < options_.min_inlier_ratio) {
+      return finish(fmt::format("inlier ratio {:.3f} below {:.3f}", result.inlier_ratio,
+                                options_.min_inlier_ratio));
+    }
+    return finish("");
+  }
+
+ private:
+  std::shared_ptr<const MapBundle> map_;
+  LocalizerOptions options_;
+  MatchingOptions matching_;
+  std::unique_ptr<RetrievalIndex> retrieval_;
+  std::vector<DatabaseEntry> database_;
+};
+
+}  // namespace
+
+std::unique_ptr<Localizer> Localizer::Create(std::shared_ptr<const MapBundle> map,
+                                             const LocalizerOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("localizer options: " + why);
+  if (!map) throw InputError("localizer: no map bundle given");
+  if (map->images.empty()) throw InputError("images.bin", 0, "map bundle has no database images");
+  return std::make_unique<LocalizerImpl>(std::move(map), options);
+}
+
+}  // namespace dnd
