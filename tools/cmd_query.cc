@@ -1,9 +1,118 @@
+// dnd query: localise every query image against the map, then complete its depth
+// (the per-frame product path, run over a folder).
+#include <algorithm>
+#include <iostream>
+#include <map>
+#include <vector>
+
+#include <fmt/format.h>
+
+#include "core/depth_io.h"
+#include "core/error.h"
+#include "core/progress.h"
+#include "core/timer.h"
+#include "datasets/kapture.h"
 #include "tools/commands.h"
+#include "tools/query_cli.h"
+#include "tools/query_output.h"
+#include "tools/query_pipeline.h"
 
 namespace dnd {
+namespace {
+
+struct QueryFlags {
+  std::string map, input, out, masks;
+  int threads = 0;
+  PipelineFlags pipeline;
+};
+
+double Median(std::vector<double> v) {
+  if (v.empty()) return 0;
+  std::nth_element(v.begin(), v.begin() + v.size() / 2, v.end());
+  return v[v.size() / 2];
+}
+
+void RunQuery(const QueryFlags& flags) {
+  ApplyThreads(flags.threads);
+  if (!fs::is_directory(flags.map)) throw InputError(flags.map, 0, "map bundle folder not found");
+  const Kapture query = ReadKapture(flags.input);
+  if (query.records_camera.empty()) throw InputError(flags.input, 0, "no camera records to query");
+  const QueryPipelineOptions options = PipelineOptionsFromFlags(flags.pipeline, flags.threads);
+  std::cerr << "dnd query: loading map " << flags.map << "\n";
+  auto pipeline = QueryPipeline::Load(flags.map, options);
+
+  StagingDir staging(flags.out);
+  PredictionWriter writer(staging.path(), query);
+  nlohmann::json log = nlohmann::json::array();
+  std::map<std::string, std::vector<double>> times;
+  int registered = 0;
+  ProgressBar progress("query", query.records_camera.size());
+  for (const auto& record : query.records_camera) {
+    const Camera& camera = query.Sensor(record.sensor_id).camera;
+    const cv::Mat image = ReadImage(RecordPath(flags.input, record).string());
+    QueryResult result;
+    if (flags.masks.empty()) {
+      result = pipeline->Query(image, camera, true);
+    } else {
+      // Masks given: localise first, then complete at that pose with the mask.
+      result = pipeline->Query(image, camera, false);
+      if (result.registered()) {
+        const fs::path mask_path = MaskPath(flags.masks, record.path);
+        const cv::Mat mask = fs::exists(mask_path) ? ReadMask16(mask_path.string()) : cv::Mat();
+        QueryResult depth = pipeline->DepthAtPose(image, camera, result.localization.cam_from_world, mask);
+        result.depth = depth.depth;
+        result.prior_points = depth.prior_points;
+        for (const auto& [k, v] : depth.timing_ms) result.timing_ms[k == "total" ? "depth_total" : k] = v;
+      }
+    }
+    if (result.registered()) ++registered;
+    writer.Add(record, result.depth,
+               result.registered() ? std::optional<Rigid3d>(result.localization.cam_from_world) : std::nullopt,
+               options.depth.completion.max_depth);
+    nlohmann::json entry = result.ToJson();
+    entry["image"] = record.path;
+    entry["timestamp"] = record.timestamp;
+    entry["sensor"] = record.sensor_id;
+    entry["retrieved"] = result.localization.retrieved;
+    log.push_back(entry);
+    for (const auto& [k, v] : result.timing_ms) times[k].push_back(v);
+    progress.Tick();
+  }
+  progress.Finish();
+  writer.Finish();
+  WriteTextFile(staging.path() / "query_log.json", log.dump(2) + "\n");
+  staging.Commit();
+
+  std::cout << fmt::format("registered {} / {} queries; depth written to {} ({})\n", registered,
+                           query.records_camera.size(), flags.out, pipeline->Describe().value("method", ""));
+  std::cout << "median ms per stage:";
+  for (const auto& [k, v] : times)
+    if (k.rfind("localize.", 0) != 0) std::cout << fmt::format(" {} {:.1f}", k, Median(v));
+  std::cout << "\nposes: " << (fs::path(flags.out) / "sensors" / "trajectories.txt").string()
+            << "  per-frame log: " << (fs::path(flags.out) / "query_log.json").string() << "\n";
+}
+
+}  // namespace
 
 void AddQueryCommand(CLI::App& app) {
-  AddNotImplementedCommand(app, "query", "Localise and complete depth per frame");
+  auto flags = std::make_shared<QueryFlags>();
+  CLI::App* cmd = app.add_subcommand(
+      "query",
+      "Localise each query image in the map and complete its metric dense depth.\n"
+      "Writes PRED as kapture depth records (sensors/records_depth.txt + .depth, metres),\n"
+      "the estimated poses (sensors/trajectories.txt, world->camera), colour previews\n"
+      "(preview/) and a per-frame log (query_log.json: inliers, prior points, ms per stage).\n"
+      "Example: dnd query --map MAP --input DATA/query --out PRED\n"
+      "         dnd eval depth --gt DATA/query_gt --pred PRED --json depth.json");
+  cmd->add_option("--map", flags->map, "Map bundle folder (from dnd map)")->required();
+  cmd->add_option("--input", flags->input, "Query kapture folder (images + sensors), e.g. DATA/query")->required();
+  cmd->add_option("--out", flags->out, "Output folder (written atomically)")->required();
+  cmd->add_option("--masks", flags->masks,
+                  "Kapture folder with masks/<image>.png person masks (e.g. DATA/query_gt) for the "
+                  "occluder filter: an ablation with GT masks");
+  cmd->add_option("--threads", flags->threads, "Threads (0 = all cores)")->capture_default_str();
+  AddPipelineFlags(cmd, &flags->pipeline);
+  cmd->callback([flags] { RunQuery(*flags); });
 }
 
 }  // namespace dnd

@@ -1,9 +1,99 @@
+// dnd serve: the per-frame query service (DESIGN.md §5).
+#include <pthread.h>
+#include <signal.h>
+
+#include <iostream>
+#include <thread>
+
+#include "core/error.h"
+#include "datasets/kapture.h"
 #include "tools/commands.h"
+#include "tools/query_cli.h"
+#include "tools/query_server.h"
 
 namespace dnd {
+namespace {
+
+struct ServeFlags {
+  std::string map, cameras, host = "0.0.0.0";
+  int port = 8080, threads = 2, queue = 32;
+  PipelineFlags pipeline;
+};
+
+void RunServe(const ServeFlags& flags) {
+  // SIGTERM/SIGINT are taken by one thread (sigwait) for a graceful stop; blocked
+  // here, before any worker thread exists, so every thread inherits the mask.
+  sigset_t signals;
+  sigemptyset(&signals);
+  sigaddset(&signals, SIGTERM);
+  sigaddset(&signals, SIGINT);
+  pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+
+  ApplyThreads(flags.threads);
+  if (!fs::is_directory(flags.map)) throw InputError(flags.map, 0, "map bundle folder not found");
+  QueryServerOptions options;
+  options.host = flags.host;
+  options.port = flags.port;
+  options.threads = flags.threads;
+  options.queue = flags.queue;
+  if (!flags.cameras.empty()) {
+    const Kapture k = ReadKapture(flags.cameras);
+    for (const auto& [id, sensor] : k.sensors)
+      if (sensor.type == "camera") options.extra_cameras[id] = sensor.camera;
+  }
+  std::string why;
+  if (!options.Check(&why)) throw InputError("serve: " + why);
+  std::cerr << "dnd serve: loading map " << flags.map << "\n";
+  std::shared_ptr<const QueryPipeline> pipeline =
+      QueryPipeline::Load(flags.map, PipelineOptionsFromFlags(flags.pipeline, flags.threads));
+  QueryServer server(pipeline, options);
+  const int port = server.Bind();
+
+  std::thread waiter([&server, signals] {
+    int sig = 0;
+    sigwait(&signals, &sig);
+    std::cerr << "dnd serve: signal " << sig << ", stopping\n";
+    server.Stop();
+  });
+  std::string cams;
+  for (const auto& [id, c] : pipeline->Cameras()) cams += " " + id;
+  for (const auto& [id, c] : options.extra_cameras) cams += " " + id;
+  std::cout << "dnd serve: listening on http://" << flags.host << ":" << port << " (map "
+            << pipeline->Describe().dump() << "; cameras:" << cams << ")" << std::endl;
+  server.Run();
+  // Run returned (signal or error): wake the waiter if no signal arrived.
+  pthread_kill(waiter.native_handle(), SIGTERM);
+  waiter.join();
+  const auto s = server.stats();
+  std::cout << "dnd serve: stopped after " << s.queries << " queries (" << s.bad << " bad, "
+            << s.rejected << " rejected, " << s.failed << " failed)" << std::endl;
+}
+
+}  // namespace
 
 void AddServeCommand(CLI::App& app) {
-  AddNotImplementedCommand(app, "serve", "HTTP per-frame query service");
+  auto flags = std::make_shared<ServeFlags>();
+  CLI::App* cmd = app.add_subcommand(
+      "serve",
+      "HTTP query service: the map and model load once, then per frame\n"
+      "  GET  /v1/health\n"
+      "  POST /v1/query?camera=<sensor id>[&depth=1]   body: the JPEG or PNG image\n"
+      "answers {registered, pose (world->camera, qw first), inliers, timing_ms, depth_png\n"
+      "(base64 16-bit PNG, millimetres; with depth=1)}; bad input -> 400 {\"error\"};\n"
+      "a full queue -> 503. SIGTERM or Ctrl-C stops it gracefully.\n"
+      "Example: dnd serve --map MAP --cameras DATA/query --port 8080 &\n"
+      "  curl -s --data-binary @frame.png 'http://localhost:8080/v1/query?camera=cam0&depth=1'");
+  cmd->add_option("--map", flags->map, "Map bundle folder (from dnd map)")->required();
+  cmd->add_option("--port", flags->port, "TCP port (0 = any free port, printed)")->capture_default_str();
+  cmd->add_option("--host", flags->host, "Interface to listen on")->capture_default_str();
+  cmd->add_option("--threads", flags->threads, "Queries computed at once")->capture_default_str();
+  cmd->add_option("--queue", flags->queue, "Queries that may wait for a thread; more get 503")
+      ->capture_default_str();
+  cmd->add_option("--cameras", flags->cameras,
+                  "Kapture folder whose sensors.txt adds query cameras (ids usable as ?camera=) "
+                  "beyond the map's own");
+  AddPipelineFlags(cmd, &flags->pipeline);
+  cmd->callback([flags] { RunServe(*flags); });
 }
 
 }  // namespace dnd

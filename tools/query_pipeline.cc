@@ -2,33 +2,17 @@
 
 #include <algorithm>
 #include <condition_variable>
+#include <functional>
 #include <mutex>
-#include <numeric>
 #include <random>
-#include <set>
 #include <unordered_map>
 #include <utility>
 #include <vector>
 
 #include "core/error.h"
 #include "core/timer.h"
-#include "depth/baselines/floor_plane.h"
 
 namespace dnd {
-
-std::string OccluderFilterToString(OccluderFilter filter) {
-  switch (filter) {
-    case OccluderFilter::kNone: return "none";
-    case OccluderFilter::kMask: return "mask";
-  }
-  return "none";
-}
-
-OccluderFilter OccluderFilterFromString(const std::string& name) {
-  if (name == "none") return OccluderFilter::kNone;
-  if (name == "mask") return OccluderFilter::kMask;
-  throw InputError("unknown occluder filter '" + name + "' (expected none or mask)");
-}
 
 bool QueryPipelineOptions::Check(std::string* why) const {
   std::string inner;
@@ -36,12 +20,12 @@ bool QueryPipelineOptions::Check(std::string* why) const {
     if (why) *why = "localizer: " + inner;
     return false;
   }
-  if (!reproject.Check(&inner)) {
-    if (why) *why = "reproject: " + inner;
+  if (!depth.Check(&inner)) {
+    if (why) *why = "depth: " + inner;
     return false;
   }
-  if (!completion.Check(&inner)) {
-    if (why) *why = "completion: " + inner;
+  if (parallel_completions < 1) {
+    if (why) *why = "parallel_completions must be >= 1";
     return false;
   }
   return true;
@@ -64,43 +48,19 @@ nlohmann::json QueryResult::ToJson() const {
   j["inlier_ratio"] = localization.inlier_ratio;
   j["reprojection_error_px"] = localization.reprojection_error_px;
   j["prior_points"] = prior_points;
+  j["removed_pixels"] = removed_pixels;
   j["timing_ms"] = timing_ms;
   return j;
 }
 
-int RemovePriorInsideMask(SparsePrior* prior, const cv::Mat& person_mask) {
-  if (person_mask.empty() || prior->depth.empty()) return prior->num_points;
-  if (person_mask.size() != prior->depth.size())
-    throw InputError("person mask is " + std::to_string(person_mask.cols) + "x" +
-                     std::to_string(person_mask.rows) + ", image is " + std::to_string(prior->depth.cols) +
-                     "x" + std::to_string(prior->depth.rows));
-  cv::Mat mask32;
-  person_mask.convertTo(mask32, CV_32F);
-  std::set<int> kept;
-  int dense_pixels = 0;
-  for (int v = 0; v < prior->depth.rows; ++v) {
-    for (int u = 0; u < prior->depth.cols; ++u) {
-      if (prior->depth.at<float>(v, u) <= 0) continue;
-      const int id = prior->point_id.empty() ? -2 : prior->point_id.at<int32_t>(v, u);
-      if (mask32.at<float>(v, u) > 0) {
-        prior->depth.at<float>(v, u) = 0;
-        if (!prior->mask.empty()) prior->mask.at<uint8_t>(v, u) = 0;
-        if (!prior->point_id.empty()) prior->point_id.at<int32_t>(v, u) = -1;
-        continue;
-      }
-      if (id >= 0) kept.insert(id); else ++dense_pixels;
-    }
-  }
-  prior->num_points = static_cast<int>(kept.size()) + dense_pixels;
-  return prior->num_points;
-}
-
 int SubsamplePrior(SparsePrior* prior, int max_points, uint64_t seed) {
   if (max_points <= 0 || prior->depth.empty()) return prior->num_points;
-  // Group pixels by map point; a dense-cloud pixel is its own point.
+  // Group pixels by map point; a dense-cloud pixel is its own point. `order` is in
+  // pixel order (not hash order), so the same seed gives the same subset.
   std::unordered_map<int64_t, std::vector<int>> pixels_of;
   std::vector<int64_t> order;
-  for (int i = 0; i < prior->depth.rows * prior->depth.cols; ++i) {
+  const int n = prior->depth.rows * prior->depth.cols;
+  for (int i = 0; i < n; ++i) {
     if (prior->depth.at<float>(i) <= 0) continue;
     const int id = prior->point_id.empty() ? -2 : prior->point_id.at<int32_t>(i);
     const int64_t key = id >= 0 ? id : -1 - static_cast<int64_t>(i);
@@ -109,9 +69,9 @@ int SubsamplePrior(SparsePrior* prior, int max_points, uint64_t seed) {
     list.push_back(i);
   }
   if (static_cast<int>(order.size()) <= max_points) return prior->num_points = static_cast<int>(order.size());
-  // Pixel order, not hash order, so that the same seed gives the same subset.
   std::mt19937_64 rng(seed);
-  std::shuffle(order.begin(), order.end(), rng);
+  // Fisher-Yates on raw draws: std::shuffle's use of the engine is implementation-defined.
+  for (size_t k = order.size() - 1; k > 0; --k) std::swap(order[k], order[rng() % (k + 1)]);
   for (size_t k = max_points; k < order.size(); ++k) {
     for (int i : pixels_of[order[k]]) {
       prior->depth.at<float>(i) = 0;
@@ -124,48 +84,62 @@ int SubsamplePrior(SparsePrior* prior, int max_points, uint64_t seed) {
 
 namespace {
 
-// Completers made on demand, one per concurrent user, reused afterwards.
-class CompleterPool {
+// Objects made on demand (at most `capacity`), one per concurrent user, reused.
+template <typename T>
+class Pool {
  public:
-  explicit CompleterPool(CompletionOptions options) : options_(std::move(options)) {
-    free_.push_back(DepthCompleter::Create(options_));
-    name_ = free_.back()->Name();
-  }
-  const std::string& name() const { return name_; }
+  Pool(std::function<std::unique_ptr<T>()> make, int capacity) : make_(std::move(make)), capacity_(capacity) {}
 
   class Lease {
    public:
-    Lease(CompleterPool* pool, std::unique_ptr<DepthCompleter> c) : pool_(pool), c_(std::move(c)) {}
-    ~Lease() { pool_->Return(std::move(c_)); }
-    DepthCompleter& operator*() { return *c_; }
+    Lease(Pool* pool, std::unique_ptr<T> item) : pool_(pool), item_(std::move(item)) {}
+    ~Lease() { pool_->Return(std::move(item_)); }
+    T* operator->() { return item_.get(); }
    private:
-    CompleterPool* pool_;
-    std::unique_ptr<DepthCompleter> c_;
+    Pool* pool_;
+    std::unique_ptr<T> item_;
   };
 
+  void Put(std::unique_ptr<T> item) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    free_.push_back(std::move(item));
+    ++created_;
+  }
+
   Lease Acquire() {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      if (!free_.empty()) {
-        auto c = std::move(free_.back());
-        free_.pop_back();
-        return Lease(this, std::move(c));
-      }
+    std::unique_lock<std::mutex> lock(mutex_);
+    available_.wait(lock, [&] { return !free_.empty() || created_ < capacity_; });
+    if (!free_.empty()) {
+      auto item = std::move(free_.back());
+      free_.pop_back();
+      return Lease(this, std::move(item));
     }
-    // Created outside the lock: loading a model takes a while.
-    return Lease(this, DepthCompleter::Create(options_));
+    ++created_;
+    lock.unlock();
+    // Made outside the lock: loading a model takes a while.
+    try {
+      return Lease(this, make_());
+    } catch (...) {
+      std::lock_guard<std::mutex> relock(mutex_);
+      --created_;
+      available_.notify_one();
+      throw;
+    }
   }
 
  private:
-  void Return(std::unique_ptr<DepthCompleter> c) {
-    if (!c) return;
+  void Return(std::unique_ptr<T> item) {
+    if (!item) return;
     std::lock_guard<std::mutex> lock(mutex_);
-    free_.push_back(std::move(c));
+    free_.push_back(std::move(item));
+    available_.notify_one();
   }
-  CompletionOptions options_;
-  std::string name_;
+  std::function<std::unique_ptr<T>()> make_;
+  int capacity_;
+  int created_ = 0;
   std::mutex mutex_;
-  std::vector<std::unique_ptr<DepthCompleter>> free_;
+  std::condition_variable available_;
+  std::vector<std::unique_ptr<T>> free_;
 };
 
 class QueryPipelineImpl : public QueryPipeline {
@@ -176,8 +150,19 @@ class QueryPipelineImpl : public QueryPipeline {
     if (!options_.Check(&why)) throw InputError("query options: " + why);
     if (!map_) throw InputError("query pipeline: no map");
     localizer_ = Localizer::Create(map_, options_.localizer);
-    completers_ = std::make_unique<CompleterPool>(options_.completion);
-    floor_plane_ = FloorPlaneFromJson(map_->info);
+    const MapBundle* map_ptr = map_.get();
+    const DepthPipelineOptions depth_options = options_.depth;
+    depth_ = std::make_unique<Pool<DepthPipeline>>(
+        [map_ptr, depth_options] { return std::make_unique<DepthPipeline>(*map_ptr, depth_options); },
+        options_.parallel_completions);
+    // The first one now, so that a model that cannot load fails here.
+    auto first = std::make_unique<DepthPipeline>(*map_, options_.depth);
+    floor_ = first->floor_plane_in_world();
+    floor_source_ = first->floor_source();
+    depth_->Put(std::move(first));
+    const CompletionOptions completion = options_.depth.completion;
+    completers_ = std::make_unique<Pool<DepthCompleter>>(
+        [completion] { return DepthCompleter::Create(completion); }, options_.parallel_completions);
   }
 
   QueryResult Query(const cv::Mat& image, const Camera& camera, bool want_depth) const override {
@@ -188,9 +173,8 @@ class QueryPipelineImpl : public QueryPipeline {
     result.localization = localizer_->Localize(image, camera);
     result.timing_ms["localize"] = timer.ElapsedMs();
     for (const auto& [stage, ms] : result.localization.timing_ms) result.timing_ms["localize." + stage] = ms;
-    if (want_depth && result.localization.registered) {
-      MakeDepth(image, camera, result.localization.cam_from_world, cv::Mat(), 0, 0, &result);
-    }
+    if (want_depth && result.localization.registered)
+      MakeDepth(image, camera, result.localization.cam_from_world, cv::Mat(), &result);
     result.timing_ms["total"] = total.ElapsedMs();
     return result;
   }
@@ -202,7 +186,11 @@ class QueryPipelineImpl : public QueryPipeline {
     QueryResult result;
     result.localization.registered = true;
     result.localization.cam_from_world = cam_from_world;
-    MakeDepth(image, camera, cam_from_world, person_mask, max_prior_points, seed, &result);
+    if (max_prior_points > 0) {
+      MakeDepthWithBudget(image, camera, cam_from_world, person_mask, max_prior_points, seed, &result);
+    } else {
+      MakeDepth(image, camera, cam_from_world, person_mask, &result);
+    }
     result.timing_ms["total"] = total.ElapsedMs();
     return result;
   }
@@ -210,13 +198,14 @@ class QueryPipelineImpl : public QueryPipeline {
   std::map<std::string, Camera> Cameras() const override { return map_->cameras; }
 
   nlohmann::json Describe() const override {
+    const auto& c = options_.depth.completion;
     return {{"points", map_->points.size()},
             {"dense_points", map_->dense.size()},
             {"images", map_->images.size()},
-            {"method", CompletionMethodToString(options_.completion.method)},
-            {"completer", completers_->name()},
-            {"model", options_.completion.model_path.empty() ? "default" : options_.completion.model_path},
-            {"occluders", OccluderFilterToString(options_.occluders)}};
+            {"method", CompletionMethodToString(c.method)},
+            {"model", c.model_path.empty() ? "default" : c.model_path},
+            {"occluders", OccluderMaskSourceToString(options_.depth.occluders.source)},
+            {"floor", floor_source_}};
   }
 
  private:
@@ -230,36 +219,63 @@ class QueryPipelineImpl : public QueryPipeline {
   }
 
   void MakeDepth(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
-                 const cv::Mat& person_mask, int max_prior_points, uint64_t seed,
-                 QueryResult* result) const {
+                 const cv::Mat& person_mask, QueryResult* result) const {
+    DepthFrame frame;
+    {
+      auto depth = depth_->Acquire();
+      frame = depth->Run(image, camera, cam_from_world, person_mask);
+    }
+    result->prior_points = frame.prior.num_points;
+    result->removed_pixels = frame.filtered.removed_pixels;
+    result->prior = frame.filtered.depth;
+    result->occluder_mask = frame.filtered.person_mask;
+    result->depth = frame.depth;
+    result->timing_ms["reproject"] = frame.reproject_ms;
+    result->timing_ms["occluders"] = frame.filter_ms;
+    result->timing_ms["complete"] = frame.complete_ms;
+  }
+
+  // The point-budget study needs the prior thinned between projection and the
+  // occluder filter, which DepthPipeline does in one call; the same steps here.
+  void MakeDepthWithBudget(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
+                           const cv::Mat& person_mask, int max_points, uint64_t seed,
+                           QueryResult* result) const {
     Timer timer;
-    SparsePrior prior = ReprojectMap(*map_, camera, cam_from_world, options_.reproject);
+    SparsePrior prior = ReprojectMap(*map_, camera, cam_from_world, options_.depth.reproject);
+    SubsamplePrior(&prior, max_points, seed);
     result->timing_ms["reproject"] = timer.ElapsedMs();
     timer.Restart();
-    if (options_.occluders == OccluderFilter::kMask) RemovePriorInsideMask(&prior, person_mask);
-    if (max_prior_points > 0) SubsamplePrior(&prior, max_prior_points, seed);
+    const bool use_mask = options_.depth.occluders.source == OccluderMaskSource::kGt;
+    OccluderFilterOptions occluders = options_.depth.occluders;
+    // A detector is not kept for this path: fall back to the appearance test.
+    if (occluders.source == OccluderMaskSource::kDetector) occluders.source = OccluderMaskSource::kAppearance;
+    const OccluderFilterResult filtered =
+        FilterOccluders(prior, image, use_mask ? person_mask : cv::Mat(), occluders);
     result->timing_ms["occluders"] = timer.ElapsedMs();
     result->prior_points = prior.num_points;
-    result->prior = prior.depth;
-
+    result->removed_pixels = filtered.removed_pixels;
+    result->prior = filtered.depth;
+    result->occluder_mask = filtered.person_mask;
     timer.Restart();
     CompletionInput input;
     input.image = image;
-    input.sparse_depth = prior.depth;
-    if (options_.occluders == OccluderFilter::kMask) input.person_mask = person_mask;
+    input.sparse_depth = filtered.depth;
+    input.person_mask = filtered.person_mask;
     input.camera = camera;
     input.cam_from_world = cam_from_world;
-    input.floor_plane_in_world = floor_plane_;
-    auto lease = completers_->Acquire();
-    result->depth = (*lease).Complete(input);
+    input.floor_plane_in_world = floor_;
+    auto completer = completers_->Acquire();
+    result->depth = completer->Complete(input);
     result->timing_ms["complete"] = timer.ElapsedMs();
   }
 
   std::shared_ptr<const MapBundle> map_;
   QueryPipelineOptions options_;
   std::unique_ptr<Localizer> localizer_;
-  std::unique_ptr<CompleterPool> completers_;
-  std::optional<Eigen::Vector4d> floor_plane_;
+  std::unique_ptr<Pool<DepthPipeline>> depth_;
+  std::unique_ptr<Pool<DepthCompleter>> completers_;
+  Eigen::Vector4d floor_ = Eigen::Vector4d(0, 0, 1, 0);
+  std::string floor_source_;
 };
 
 }  // namespace

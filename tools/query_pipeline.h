@@ -7,9 +7,9 @@
 // numbers they report come from one code path.
 //
 // Thread safety: Query() and DepthAtPose() are const and may be called from many
-// threads at once. The localiser is thread-safe by contract; completers are kept in
-// a pool (one per concurrently running completion, created on first use), because a
-// completer's Complete() is not required to be re-entrant.
+// threads at once. The localiser is thread-safe by contract; the depth stage
+// (depth/depth_pipeline.h) serialises the network inside one object, so a small
+// pool of depth pipelines (created on first use) lets completions run in parallel.
 #include <map>
 #include <memory>
 #include <string>
@@ -21,33 +21,29 @@
 #include "core/fs.h"
 #include "core/rigid3.h"
 #include "depth/completion.h"
+#include "depth/depth_pipeline.h"
 #include "depth/reproject_map.h"
 #include "localize/localizer.h"
 #include "mapping/map_bundle.h"
 
 namespace dnd {
 
-// How prior points that land on people (or anything not in the map) are removed
-// before completion (DESIGN.md §6, "Person masks").
-enum class OccluderFilter {
-  kNone,        // keep every projected point
-  kMask,        // drop points inside the person mask given with the frame (GT masks, studies)
-};
-std::string OccluderFilterToString(OccluderFilter filter);    // "none", "mask"
-OccluderFilter OccluderFilterFromString(const std::string& name);  // throws InputError
-
 struct QueryPipelineOptions {
   LocalizerOptions localizer;
-  ReprojectOptions reproject;
-  CompletionOptions completion;  // method (network by default) and model path
-  OccluderFilter occluders = OccluderFilter::kMask;  // with no mask given this keeps all points
+  // Prior, occluder filter (appearance consistency by default; gt uses the mask given
+  // to DepthAtPose) and completion method/model: depth/depth_pipeline.h.
+  DepthPipelineOptions depth;
+  int parallel_completions = 2;  // depth pipelines kept for concurrent queries (>= 1)
   bool Check(std::string* why) const;
 };
 
 struct QueryResult {
   LocalizationResult localization;  // for DepthAtPose: registered, the given pose
-  int prior_points = 0;             // map points in the sparse prior after the occluder filter
-  cv::Mat prior;                    // CV_32F metres, 0 = none; empty when no depth was made
+  int prior_points = 0;             // distinct map points in the projected prior
+  int removed_pixels = 0;           // prior pixels the occluder filter removed
+  cv::Mat prior;                    // CV_32F metres after the occluder filter, 0 = none;
+                                    // empty when no depth was made
+  cv::Mat occluder_mask;            // CV_16U occluder instances found (may be empty)
   cv::Mat depth;                    // CV_32F metres; empty unless depth was asked and registered
   // Milliseconds per stage: the localiser's own stages prefixed "localize.", then
   // "localize", "reproject", "occluders", "complete", "total".
@@ -56,6 +52,7 @@ struct QueryResult {
   bool registered() const { return localization.registered; }
   // {"registered", "reason", "pose": {"qw","qx","qy","qz","tx","ty","tz"} | null,
   //  "inliers", "matches", "inlier_ratio", "reprojection_error_px", "prior_points",
+  //  "removed_pixels",
   //  "timing_ms": {...}} (no depth; the service adds it).
   nlohmann::json ToJson() const;
 };
@@ -80,7 +77,8 @@ class QueryPipeline {
 
   // Cameras known to the map (sensor id -> intrinsics).
   virtual std::map<std::string, Camera> Cameras() const = 0;
-  // {"points", "images", "method", "model", "occluders"} for health answers and reports.
+  // {"points", "dense_points", "images", "method", "model", "occluders", "floor"} for
+  // health answers and reports.
   virtual nlohmann::json Describe() const = 0;
 
   // Builds the localiser and the first completer (so a bad model fails here, not on
@@ -97,9 +95,5 @@ class QueryPipeline {
 // map points (all pixels of a kept point stay), seeded. Dense-cloud pixels
 // (point id -2) count one point each. Returns the number of points kept.
 int SubsamplePrior(SparsePrior* prior, int max_points, uint64_t seed);
-
-// Drops the prior's pixels inside `person_mask` (> 0 = person); returns the count of
-// distinct points left.
-int RemovePriorInsideMask(SparsePrior* prior, const cv::Mat& person_mask);
 
 }  // namespace dnd

@@ -1,0 +1,41 @@
+#include "tools/query_cli.h"
+
+#include "core/error.h"
+
+namespace dnd {
+
+void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer) {
+  command->add_option("--method", flags->method,
+                      "Completion method: network (the learned model), prior (the sparse map "
+                      "prior as it is), nearest, ipbasic, bilateral, ground-contact")
+      ->capture_default_str();
+  command->add_option("--model", flags->model,
+                      "Network model (.pt with its .json beside it); default: the shipped models/dnd_small.pt");
+  command->add_option("--occluders", flags->occluders,
+                      "Removal of prior points that land on people: appearance (map colour vs "
+                      "query pixel), gt (inside GT person masks, where the command has them), "
+                      "detector (person boxes from --detector), none")
+      ->capture_default_str();
+  command->add_option("--detector", flags->detector,
+                      "Person detector folder (<name>.cfg + <name>.weights) for --occluders detector");
+  if (with_localizer)
+    command->add_option("--top-k", flags->top_k, "Database images retrieved per query")->capture_default_str();
+  command->add_option("--max-depth", flags->max_depth, "Largest depth the completion outputs, metres")
+      ->capture_default_str();
+}
+
+QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags, int threads) {
+  QueryPipelineOptions options;
+  options.depth.completion.method = CompletionMethodFromString(flags.method);
+  options.depth.completion.model_path = flags.model;
+  options.depth.completion.max_depth = flags.max_depth;
+  options.depth.completion.threads = threads;
+  options.depth.occluders.source = OccluderMaskSourceFromString(flags.occluders);
+  options.depth.detector.model_dir = flags.detector;
+  options.localizer.top_k = flags.top_k;
+  std::string why;
+  if (!options.Check(&why)) throw InputError("bad option: " + why);
+  return options;
+}
+
+}  // namespace dnd

@@ -1,0 +1,26 @@
+#pragma once
+// Flags shared by the commands that drive a QueryPipeline (query, serve, robustness,
+// demo), so that each spells them, defaults them and checks them the same way.
+#include <string>
+
+#include <CLI/CLI.hpp>
+
+#include "tools/query_pipeline.h"
+
+namespace dnd {
+
+struct PipelineFlags {
+  std::string method = "network";
+  std::string model;       // empty: the shipped default model
+  std::string occluders = "appearance";
+  std::string detector;    // person detector folder (occluders = detector)
+  int top_k = 5;
+  double max_depth = 20.0;
+};
+
+// Adds --method, --model, --occluders, --detector, --top-k, --max-depth to `command`.
+void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer = true);
+// Builds checked options; throws InputError with the flag's name on a bad value.
+QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags, int threads);
+
+}  // namespace dnd
