@@ -1,0 +1,227 @@
+// End to end on the synthetic `tiny` venue (seed 7, the demo's): dnd synth and
+// dnd map run once and are cached between test processes (keyed by the dnd
+// binary), then the demo, the query command, the robustness study and the service
+// run on them. While a stage is not implemented (exit 3), the tests skip and say so.
+#include <gtest/gtest.h>
+
+#include <fcntl.h>
+#include <sys/file.h>
+#include <unistd.h>
+
+#include <fstream>
+
+#include <opencv2/imgcodecs.hpp>
+
+#include "core/depth_io.h"
+#include "datasets/kapture.h"
+#include "tests/test_util.h"
+#include "tools/query_server.h"
+#include "tools/report/base64.h"
+#include "tools/robustness.h"
+
+#define CPPHTTPLIB_OPENSSL_SUPPORT
+#define CPPHTTPLIB_ZLIB_SUPPORT
+#define CPPHTTPLIB_BROTLI_SUPPORT
+#include <httplib.h>
+
+namespace dnd {
+namespace {
+
+struct TinyWorld {
+  fs::path dataset, map;
+  std::string skip;  // non-empty: a stage is missing
+  std::string fail;  // non-empty: a stage failed
+};
+
+std::string Tail(const std::string& s) { return s.size() > 3000 ? s.substr(s.size() - 3000) : s; }
+
+const TinyWorld& World() {
+  static const TinyWorld world = [] {
+    TinyWorld w;
+    const fs::path dnd = test::DndBinary();
+    if (!fs::exists(dnd)) {
+      w.skip = "the dnd binary is not built (" + dnd.string() + ")";
+      return w;
+    }
+    const auto stamp = fs::last_write_time(dnd).time_since_epoch().count();
+    const fs::path cache = fs::temp_directory_path() /
+                           ("dnd_e2e_tiny7_" + std::to_string(::getuid())) /
+                           (std::to_string(fs::file_size(dnd)) + "_" + std::to_string(stamp));
+    fs::create_directories(cache);
+    // One process generates; parallel test processes wait for it.
+    const int lock = ::open((cache / "lock").c_str(), O_CREAT | O_RDWR, 0644);
+    if (lock >= 0) ::flock(lock, LOCK_EX);
+    w.dataset = cache / "dataset";
+    w.map = cache / "map";
+    std::string out;
+    if (!fs::exists(w.dataset / "query_gt")) {
+      const int code = test::RunCommand(dnd.string() + " synth --preset tiny --seed 7 --threads 2 --out " +
+                                        w.dataset.string(), &out);
+      if (code == 3) w.skip = "dnd synth is not implemented yet";
+      else if (code != 0) w.fail = "dnd synth failed:\n" + Tail(out);
+    }
+    if (w.skip.empty() && w.fail.empty() && !fs::exists(w.map / "manifest.json")) {
+      const int code = test::RunCommand(dnd.string() + " map --threads 2 --input " + (w.dataset / "mapping").string() +
+                                        " --out " + w.map.string(), &out);
+      if (code == 3) w.skip = "dnd map is not implemented yet";
+      else if (code != 0) w.fail = "dnd map failed:\n" + Tail(out);
+    }
+    if (lock >= 0) ::close(lock);
+    return w;
+  }();
+  return world;
+}
+
+#define DND_REQUIRE_TINY_WORLD()                                  \
+  do {                                                            \
+    if (!World().skip.empty()) GTEST_SKIP() << World().skip;      \
+    ASSERT_TRUE(World().fail.empty()) << World().fail;            \
+  } while (0)
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+TEST(QueryEndToEnd, DemoWritesACompleteReport) {
+  DND_REQUIRE_TINY_WORLD();
+  const fs::path out = test::MakeTempDir("demo");
+  std::string log;
+  const int code = test::RunCommand(test::DndBinary().string() + " demo --threads 2 --frames 3 --input " +
+                                        World().dataset.string() + " --map " + World().map.string() +
+                                        " --out " + out.string(), &log);
+  ASSERT_TRUE(fs::exists(out / "report.html")) << log;
+  EXPECT_EQ(code, 0) << Tail(log);
+  EXPECT_NE(log.find("report: "), std::string::npos);
+  const std::string html = Slurp(out / "report.html");
+  EXPECT_EQ(html.find("id=\"problems\""), std::string::npos) << "the report lists parts that did not run";
+  EXPECT_NE(html.find("<table class=\"eigen\" data-part=\"F+B\""), std::string::npos);
+  EXPECT_NE(html.find("<table class=\"eigen\" data-part=\"F\""), std::string::npos);
+  // Map pictures + 3 frames x 5 panels.
+  size_t images = 0;
+  for (size_t p = html.find("data:image/png;base64,"); p != std::string::npos; p = html.find("data:image/png;base64,", p + 1)) ++images;
+  EXPECT_GE(images, 2u + 3u * 5u);
+  const auto eval = nlohmann::json::parse(Slurp(out / "eval_depth.json"));
+  for (const char* dense : {"network", "ipbasic", "nearest"}) {
+    ASSERT_TRUE(eval.contains(dense)) << eval.dump();
+    EXPECT_GT(eval[dense]["F+B"]["coverage"].get<double>(), 0.8) << dense;
+  }
+  const auto pose = nlohmann::json::parse(Slurp(out / "eval_pose.json"));
+  EXPECT_GE(pose["registered"].get<int>(), pose["queries"].get<int>() / 2);
+  // The browser sees the same page.
+  if (fs::exists("/usr/bin/chromium")) {
+    const fs::path profile = test::MakeTempDir("chromium");
+    std::string dom;
+    test::RunCommand("timeout 120 /usr/bin/chromium --headless --no-sandbox --disable-gpu --disable-quic "
+                     "--no-first-run --disable-background-networking --disable-component-update "
+                     "--disable-sync --user-data-dir=" + profile.string() + " --dump-dom file://" +
+                     (out / "report.html").string() + " 2>/dev/null", &dom);
+    EXPECT_NE(dom.find("<table class=\"eigen\" data-part=\"F\""), std::string::npos);
+    EXPECT_NE(dom.find("<svg"), std::string::npos);
+    fs::remove_all(profile);
+  }
+  fs::remove_all(out);
+}
+
+TEST(QueryEndToEnd, QueryCommandWritesDepthAndPoses) {
+  DND_REQUIRE_TINY_WORLD();
+  const fs::path out = test::MakeTempDir("query") / "pred";
+  std::string log;
+  const int code = test::RunCommand(test::DndBinary().string() + " query --threads 2 --method ipbasic --map " +
+                                        World().map.string() + " --input " + (World().dataset / "query").string() +
+                                        " --out " + out.string(), &log);
+  ASSERT_EQ(code, 0) << Tail(log);
+  const Kapture pred = ReadKapture(out);
+  const Kapture query = ReadKapture(World().dataset / "query");
+  EXPECT_GE(pred.records_depth.size(), query.records_camera.size() * 8 / 10);
+  EXPECT_EQ(pred.trajectories.size(), pred.records_depth.size());
+  EXPECT_TRUE(fs::exists(out / "query_log.json"));
+  fs::remove_all(out.parent_path());
+}
+
+TEST(QueryEndToEnd, RobustnessIsReproducibleAndNoiseHurts) {
+  DND_REQUIRE_TINY_WORLD();
+  QueryPipelineOptions options;
+  options.depth.completion.method = CompletionMethod::kIpBasic;
+  options.depth.occluders.source = OccluderMaskSource::kGt;
+  auto pipeline = QueryPipeline::Load(World().map, options);
+  RobustnessOptions study;
+  study.noise_deg = {10};
+  study.points = {50};
+  study.seed = 3;
+  const auto a = RunRobustness(*pipeline, World().dataset / "query", World().dataset / "query_gt", study);
+  const auto b = RunRobustness(*pipeline, World().dataset / "query", World().dataset / "query_gt", study);
+  EXPECT_EQ(a.ToJson().dump(), b.ToJson().dump());
+  ASSERT_EQ(a.noise.size(), 2u);
+  EXPECT_EQ(a.noise[0].noise_deg, 0.0);
+  EXPECT_EQ(a.noise[1].noise_deg, 10.0);
+  EXPECT_GT(a.noise[1].eval.fb.abs_rel, a.noise[0].eval.fb.abs_rel);
+  ASSERT_EQ(a.budget.size(), 1u);
+  EXPECT_LE(a.budget[0].mean_prior_points, 50.0);
+  const std::string md = a.ToMarkdown();
+  EXPECT_NE(md.find("| 10 deg |"), std::string::npos);
+  EXPECT_NE(md.find(" / "), std::string::npos);
+}
+
+TEST(QueryEndToEnd, ServerAnswersARealQueryWithPoseAndDepth) {
+  DND_REQUIRE_TINY_WORLD();
+  QueryPipelineOptions options;  // the shipped network
+  std::shared_ptr<const QueryPipeline> pipeline = QueryPipeline::Load(World().map, options);
+  const Kapture query = ReadKapture(World().dataset / "query");
+  const Kapture gt = ReadKapture(World().dataset / "query_gt");
+  QueryServerOptions server_options;
+  server_options.host = "127.0.0.1";
+  server_options.port = 0;
+  for (const auto& [id, s] : query.sensors)
+    if (s.type == "camera") server_options.extra_cameras[id] = s.camera;
+  QueryServer server(pipeline, server_options);
+  const int port = server.Bind();
+  std::thread thread([&] { server.Run(); });
+
+  int registered = 0, tried = 0;
+  for (size_t i = 0; i < query.records_camera.size() && tried < 3; i += 4, ++tried) {
+    const auto& record = query.records_camera[i];
+    const std::string body = Slurp(RecordPath(World().dataset / "query", record));
+    httplib::Client client("127.0.0.1", port);
+    client.set_read_timeout(120, 0);
+    auto res = client.Post(("/v1/query?depth=1&camera=" + record.sensor_id).c_str(), body, "image/png");
+    ASSERT_TRUE(res);
+    ASSERT_EQ(res->status, 200) << res->body;
+    const auto j = nlohmann::json::parse(res->body);
+    if (!j["registered"].get<bool>()) continue;
+    ++registered;
+    const auto& p = j["pose"];
+    const Rigid3d est = CamFromWorldFromKapture(p["qw"], p["qx"], p["qy"], p["qz"], p["tx"], p["ty"], p["tz"]);
+    const auto truth = gt.CamFromWorld(record);
+    ASSERT_TRUE(truth);
+    EXPECT_LT(CenterErrorM(est, *truth), 0.25);
+    EXPECT_LT(RotationErrorDeg(est, *truth), 2.0);
+    std::vector<unsigned char> png;
+    ASSERT_TRUE(Base64Decode(j["depth_png"].get<std::string>(), &png));
+    const cv::Mat depth_mm = cv::imdecode(png, cv::IMREAD_UNCHANGED);
+    const Camera& camera = query.Sensor(record.sensor_id).camera;
+    ASSERT_EQ(depth_mm.type(), CV_16U);
+    ASSERT_EQ(depth_mm.cols, camera.width);
+    const KaptureRecord* gt_record = gt.DepthRecordFor(record);
+    ASSERT_NE(gt_record, nullptr);
+    const cv::Mat gt_depth = ReadKaptureDepth(RecordPath(World().dataset / "query_gt", *gt_record).string(),
+                                              camera.width, camera.height);
+    double sum = 0;
+    int n = 0;
+    for (int k = 0; k < gt_depth.rows * gt_depth.cols; ++k) {
+      const double g = gt_depth.at<float>(k), d = depth_mm.at<uint16_t>(k) / 1000.0;
+      if (g > 0.1 && g < 10 && d > 0) {
+        sum += std::abs(d - g) / g;
+        ++n;
+      }
+    }
+    ASSERT_GT(n, gt_depth.rows * gt_depth.cols / 2);
+    EXPECT_LT(sum / n, 0.3);  // metric depth, not just any picture
+  }
+  EXPECT_GE(registered, 2);
+  server.Stop();
+  thread.join();
+}
+
+}  // namespace
+}  // namespace dnd
