@@ -1,0 +1,175 @@
+// End-to-end latency of POST /v1/query?depth=1 at 640x480 (median, p95) and
+// throughput with 2 server threads and 2 clients; the baseline, measured in the
+// same run, is the same pipeline called in-process (no HTTP, no PNG coding), so
+// the difference is the service's own cost. Target (DESIGN.md §8): median <= 100 ms.
+// Usage: query_bench [--dataset DIR --map MAP] [--dnd PATH] [--requests N]
+// Without --dataset, renders the synthetic venue at 640x480 (seed 11) and maps it
+// with the dnd binary (default: ../dnd beside this executable).
+#include <unistd.h>
+
+#include <algorithm>
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cstdlib>
+#include <fstream>
+#include <iostream>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+
+#include "core/depth_io.h"
+#include "core/timer.h"
+#include "datasets/kapture.h"
+#include "tools/commands.h"
+#include "tools/query_server.h"
+
+#define CPPHTTPLIB_OPENSSL_SUPPORT
+#define CPPHTTPLIB_ZLIB_SUPPORT
+#define CPPHTTPLIB_BROTLI_SUPPORT
+#include <httplib.h>
+
+using namespace dnd;
+
+namespace {
+
+nlohmann::json Stats(std::vector<double> ms) {
+  if (ms.empty()) return nullptr;
+  std::sort(ms.begin(), ms.end());
+  auto q = [&](double p) { return ms[std::min(ms.size() - 1, static_cast<size_t>(p * (ms.size() - 1) + 0.5))]; };
+  return {{"n", ms.size()}, {"median_ms", q(0.5)}, {"p95_ms", q(0.95)}, {"min_ms", ms.front()}};
+}
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), {});
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  fs::path dataset, map;
+  std::error_code ec;
+  fs::path dnd = fs::read_symlink("/proc/self/exe", ec).parent_path().parent_path() / "dnd";
+  int requests = 40;
+  for (int i = 1; i + 1 < argc; i += 2) {
+    const std::string a = argv[i];
+    if (a == "--dataset") dataset = argv[i + 1];
+    else if (a == "--map") map = argv[i + 1];
+    else if (a == "--dnd") dnd = argv[i + 1];
+    else if (a == "--requests") requests = std::atoi(argv[i + 1]);
+  }
+  ApplyThreads(2);
+  nlohmann::json out;
+  try {
+    if (dataset.empty()) {
+      const fs::path tmp = fs::temp_directory_path() / ("dnd_query_bench_" + std::to_string(::getpid()));
+      dataset = tmp / "dataset";
+      map = tmp / "map";
+      const std::string synth = dnd.string() + " synth --preset tiny --seed 11 --width 640 --height 480 --threads 2 --out " +
+                                dataset.string() + " >&2";
+      const std::string mapping = dnd.string() + " map --threads 2 --input " + (dataset / "mapping").string() +
+                                  " --out " + map.string() + " >&2";
+      if (std::system(synth.c_str()) != 0 || std::system(mapping.c_str()) != 0) {
+        std::cout << nlohmann::json{{"error", "could not make the 640x480 dataset with " + dnd.string()}}.dump(2) << "\n";
+        return 1;
+      }
+    }
+    const Kapture query = ReadKapture(dataset / "query");
+    std::vector<std::pair<std::string, std::string>> bodies;  // camera id, encoded image
+    std::vector<cv::Mat> images;
+    for (const auto& r : query.records_camera) {
+      bodies.push_back({r.sensor_id, Slurp(RecordPath(dataset / "query", r))});
+      images.push_back(ReadImage(RecordPath(dataset / "query", r).string()));
+    }
+    if (bodies.empty()) throw InputError("no query images");
+    const Camera camera = query.Sensor(query.records_camera[0].sensor_id).camera;
+    out["resolution"] = std::to_string(camera.width) + "x" + std::to_string(camera.height);
+    out["frames"] = bodies.size();
+
+    QueryPipelineOptions options;
+    options.depth.completion.threads = 2;
+    std::shared_ptr<const QueryPipeline> pipeline = QueryPipeline::Load(map, options);
+    out["pipeline"] = pipeline->Describe();
+
+    // Baseline: in-process, sequential.
+    std::vector<double> direct;
+    std::map<std::string, std::vector<double>> stages;
+    int registered = 0;
+    for (int i = 0; i < requests; ++i) {
+      const size_t k = i % images.size();
+      Timer t;
+      const QueryResult r = pipeline->Query(images[k], camera, true);
+      direct.push_back(t.ElapsedMs());
+      registered += r.registered();
+      for (const auto& [s, ms] : r.timing_ms) stages[s].push_back(ms);
+    }
+    out["baseline_in_process"] = Stats(direct);
+    out["baseline_registered"] = registered;
+    nlohmann::json per_stage;
+    for (auto& [s, v] : stages) per_stage[s] = Stats(v)["median_ms"];
+    out["stage_median_ms"] = per_stage;
+
+    QueryServerOptions server_options;
+    server_options.host = "127.0.0.1";
+    server_options.port = 0;
+    server_options.threads = 2;
+    for (const auto& [id, s] : query.sensors)
+      if (s.type == "camera") server_options.extra_cameras[id] = s.camera;
+    QueryServer server(pipeline, server_options);
+    const int port = server.Bind();
+    std::thread thread([&] { server.Run(); });
+
+    auto post = [&](httplib::Client& c, size_t k) {
+      const std::string path = "/v1/query?depth=1&camera=" + bodies[k].first;
+      Timer t;
+      auto res = c.Post(path.c_str(), bodies[k].second, "image/png");
+      const bool ok = res && res->status == 200;
+      return ok ? t.ElapsedMs() : -1.0;
+    };
+    // Latency: one client, one request at a time.
+    std::vector<double> http;
+    {
+      httplib::Client c("127.0.0.1", port);
+      c.set_read_timeout(120, 0);
+      for (int i = 0; i < requests; ++i) {
+        const double ms = post(c, i % bodies.size());
+        if (ms >= 0) http.push_back(ms);
+      }
+    }
+    out["http_latency_1_client"] = Stats(http);
+    // Throughput: two clients back to back.
+    std::atomic<int> next{0}, done{0};
+    std::vector<double> concurrent;
+    std::mutex m;
+    Timer wall;
+    std::vector<std::thread> clients;
+    for (int t = 0; t < 2; ++t) {
+      clients.emplace_back([&] {
+        httplib::Client c("127.0.0.1", port);
+        c.set_read_timeout(120, 0);
+        for (int i; (i = next++) < requests;) {
+          const double ms = post(c, i % bodies.size());
+          if (ms < 0) continue;
+          ++done;
+          std::lock_guard<std::mutex> lock(m);
+          concurrent.push_back(ms);
+        }
+      });
+    }
+    for (auto& t : clients) t.join();
+    const double seconds = wall.ElapsedMs() / 1000;
+    out["http_2_clients"] = Stats(concurrent);
+    out["throughput_qps_2_threads"] = done / seconds;
+    out["target_median_ms"] = 100;
+    server.Stop();
+    thread.join();
+  } catch (const std::exception& e) {
+    out["error"] = e.what();
+    std::cout << out.dump(2) << "\n";
+    return 1;
+  }
+  std::cout << out.dump(2) << "\n";
+  return 0;
+}
