@@ -45,6 +45,10 @@ struct SourceView {
   Eigen::Vector3f t;   // src_from_ref translation
   Eigen::Matrix3f K;   // src calibration
   Eigen::Matrix3f K_inv;
+  // H = A + b m^T with A = K_s R K_r^-1, b = K_s t, m = K_r^-T n / c: the parts
+  // that do not depend on the hypothesis are computed once.
+  Eigen::Matrix3f A;
+  Eigen::Vector3f b;
   const float* gray;
   int width, height, stride;
   const DepthNormalMap* prior = nullptr;  // for the geometric term
@@ -75,6 +79,8 @@ class Sweep {
       sv.t = t.cast<float>();
       sv.K = s->K.cast<float>();
       sv.K_inv = s->K_inv.cast<float>();
+      sv.A = sv.K * sv.R * K_inv_;
+      sv.b = sv.K * sv.t;
       sv.gray = s->gray.ptr<float>();
       sv.width = s->gray.cols;
       sv.height = s->gray.rows;
@@ -234,36 +240,46 @@ class Sweep {
     const float* rh = &rhat_[pix * m];
     std::array<float, kMaxNeighbors> costs;
     const int ns = static_cast<int>(sources_.size());
+    const Eigen::Vector3f m_vec = K_inv_.transpose() * n / c;
+    const float r = static_cast<float>(options_.window_radius);
     for (int s = 0; s < ns; ++s) {
       const SourceView& sv = sources_[s];
-      const Eigen::Matrix3f H = sv.K * (sv.R + sv.t * n.transpose() / c) * K_inv_;
+      const Eigen::Matrix3f H = sv.A + sv.b * m_vec.transpose();
       const Eigen::Vector3f base = H * Eigen::Vector3f(static_cast<float>(x), static_cast<float>(y), 1.f);
       const Eigen::Vector3f hx = H.col(0), hy = H.col(1);
-      float sws = 0.f, swss = 0.f, swrs = 0.f;
-      bool inside = true;
+      float cost = kInvalidCost;
+      // The window maps to a convex quadrilateral when all corners are in front
+      // of the source camera, so checking the corners bounds every sample.
       const float umax = static_cast<float>(sv.width - 1) - 1e-3f, vmax = static_cast<float>(sv.height - 1) - 1e-3f;
-      for (int k = 0; k < m; ++k) {
-        const Eigen::Vector3f q = base + offsets_[k].first * hx + offsets_[k].second * hy;
+      bool inside = true;
+      for (int corner = 0; corner < 4 && inside; ++corner) {
+        const Eigen::Vector3f q = base + ((corner & 1) ? r : -r) * hx + ((corner & 2) ? r : -r) * hy;
         if (q.z() <= 1e-6f) {
           inside = false;
           break;
         }
-        const float iz = 1.f / q.z();
-        const float u = q.x() * iz, v = q.y() * iz;
-        if (!(u >= 0.f && v >= 0.f && u < umax && v < vmax)) {
-          inside = false;
-          break;
-        }
-        const int x0 = static_cast<int>(u), y0 = static_cast<int>(v);
-        const float fx = u - x0, fy = v - y0;
-        const float* p = sv.gray + y0 * sv.stride + x0;
-        const float val = (1.f - fy) * ((1.f - fx) * p[0] + fx * p[1]) + fy * ((1.f - fx) * p[sv.stride] + fx * p[sv.stride + 1]);
-        sws += w[k] * val;
-        swss += w[k] * val * val;
-        swrs += w[k] * rh[k] * val;
+        const float u = q.x() / q.z(), v = q.y() / q.z();
+        inside = u >= 0.f && v >= 0.f && u < umax && v < vmax;
       }
-      float cost = kInvalidCost;
       if (inside) {
+        float sws = 0.f, swss = 0.f, swrs = 0.f;
+        for (int k = 0; k < m; ++k) {
+          const float qx = base.x() + offsets_[k].first * hx.x() + offsets_[k].second * hy.x();
+          const float qy = base.y() + offsets_[k].first * hx.y() + offsets_[k].second * hy.y();
+          const float qz = base.z() + offsets_[k].first * hx.z() + offsets_[k].second * hy.z();
+          const float iz = 1.f / qz;
+          const float u = std::clamp(qx * iz, 0.f, umax), v = std::clamp(qy * iz, 0.f, vmax);
+          const int x0 = static_cast<int>(u), y0 = static_cast<int>(v);
+          const float fx = u - x0, fy = v - y0;
+          const float* p = sv.gray + y0 * sv.stride + x0;
+          const float top = p[0] + fx * (p[1] - p[0]);
+          const float bottom = p[sv.stride] + fx * (p[sv.stride + 1] - p[sv.stride]);
+          const float val = top + fy * (bottom - top);
+          const float wv = w[k] * val;
+          sws += wv;
+          swss += wv * val;
+          swrs += rh[k] * wv;
+        }
         const float var = swss - sws * sws;
         if (var > 1e-7f) cost = std::clamp(1.f - swrs / std::sqrt(var), 0.f, 2.f);
       }
@@ -341,12 +357,26 @@ class Sweep {
       }
       if (best_x >= 0) candidates[count++] = {best_x, best_y};
     }
+    // Converged regions share one plane: a candidate equal to the current
+    // hypothesis or to one tried already costs the same, so skip it (this removes
+    // most evaluations after the first iteration).
+    std::array<std::pair<const Eigen::Vector3f*, float>, 8> tried;
+    int num_tried = 0;
+    const size_t self = Index(x, y);
     for (int k = 0; k < count; ++k) {
       const auto [qx, qy] = candidates[k];
       const size_t q = Index(qx, qy);
       if (cost_[q] >= kInvalidCost) continue;
+      const Eigen::Vector3f& n = normal_[q];
       float d;
-      if (PlaneDepthAt(q, qx, qy, x, y, ray, &d)) TryHypothesis(x, y, d, normal_[q]);
+      if (!PlaneDepthAt(q, qx, qy, x, y, ray, &d)) continue;
+      if (n == normal_[self] && std::abs(d - depth_[self]) <= 1e-5f * d) continue;
+      bool seen = false;
+      for (int t = 0; t < num_tried && !seen; ++t)
+        seen = *tried[t].first == n && std::abs(tried[t].second - d) <= 1e-5f * d;
+      if (seen) continue;
+      tried[num_tried++] = {&n, d};
+      TryHypothesis(x, y, d, n);
     }
   }
 
