@@ -1,0 +1,123 @@
+#include "localize/absolute_pose.h"
+
+#include <random>
+
+#include <Eigen/Dense>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "tests/localize/pose_test_util.h"
+#include "tests/localize/test_scene.h"
+
+namespace dnd {
+namespace {
+
+TEST(AbsolutePose, RansacRecoversPoseWithHalfOutliersDistortedCamera) {
+  const Camera camera = test::TumFr1Camera();
+  std::mt19937_64 rng(3);
+  for (int trial = 0; trial < 5; ++trial) {
+    const Rigid3d gt = test::RandomPose(rng);
+    const auto c = test::MakeCorrespondences(camera, gt, 300, 0.5, 0.5, rng);
+    AbsolutePoseOptions options;
+    options.ransac.max_error = 3.0;
+    options.ransac.seed = trial;
+    const AbsolutePoseReport report = EstimateAbsolutePose(camera, c.pixels, c.points_in_world, options);
+    ASSERT_TRUE(report.success) << report.reason;
+    EXPECT_LT(RotationErrorDeg(report.cam_from_world, gt), 0.1);
+    EXPECT_LT(CenterErrorM(report.cam_from_world, gt), 0.01);
+    // The inlier set is (almost exactly) the true one.
+    int true_inliers = 0, agreed = 0;
+    for (size_t i = 0; i < c.pixels.size(); ++i) {
+      true_inliers += c.is_inlier[i];
+      agreed += c.is_inlier[i] && report.inlier_mask[i];
+    }
+    EXPECT_GE(agreed, true_inliers * 0.98);
+    EXPECT_LE(report.num_inliers, true_inliers + 5);
+    EXPECT_LT(report.num_trials, 2000);  // adaptive stopping at ~50% inliers
+  }
+}
+
+TEST(AbsolutePose, SameSeedSameResult) {
+  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  std::mt19937_64 rng(11);
+  const Rigid3d gt = test::RandomPose(rng);
+  const auto c = test::MakeCorrespondences(camera, gt, 200, 0.6, 1.0, rng);
+  AbsolutePoseOptions options;
+  options.ransac.seed = 42;
+  const auto a = EstimateAbsolutePose(camera, c.pixels, c.points_in_world, options);
+  const auto b = EstimateAbsolutePose(camera, c.pixels, c.points_in_world, options);
+  ASSERT_TRUE(a.success);
+  EXPECT_EQ(a.num_trials, b.num_trials);
+  EXPECT_EQ(a.inlier_mask, b.inlier_mask);
+  EXPECT_EQ(a.cam_from_world.translation, b.cam_from_world.translation);
+}
+
+TEST(AbsolutePose, FailsWithReasonOnTooFewOrRandomData) {
+  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  std::mt19937_64 rng(5);
+  const Rigid3d gt = test::RandomPose(rng);
+  auto c = test::MakeCorrespondences(camera, gt, 3, 0.0, 0.0, rng);
+  AbsolutePoseOptions options;
+  auto report = EstimateAbsolutePose(camera, c.pixels, c.points_in_world, options);
+  EXPECT_FALSE(report.success);
+  EXPECT_NE(report.reason.find("too few"), std::string::npos);
+
+  // Mismatched sizes are a caller error.
+  c.pixels.pop_back();
+  EXPECT_THROW(EstimateAbsolutePose(camera, c.pixels, c.points_in_world, options), InputError);
+  options.ransac.confidence = 1.5;
+  std::string why;
+  EXPECT_FALSE(options.Check(&why));
+  EXPECT_FALSE(why.empty());
+}
+
+TEST(PoseRefinement, ReducesErrorUnderNoiseAndReportsCovariance) {
+  const Camera camera = test::TumFr1Camera();
+  std::mt19937_64 rng(21);
+  double sigma_t_by_noise[2] = {0, 0};
+  const double noises[2] = {0.5, 2.0};
+  for (int k = 0; k < 2; ++k) {
+    const Rigid3d gt = test::RandomPose(rng);
+    auto c = test::MakeCorrespondences(camera, gt, 400, 0.0, noises[k], rng);
+    // A start 1 degree and 10 cm off, as a minimal-sample pose would be.
+    const Eigen::Quaterniond dq(Eigen::AngleAxisd(1.0 * M_PI / 180.0, Eigen::Vector3d(1, 2, 3).normalized()));
+    const Rigid3d initial(dq * gt.rotation, gt.translation + Eigen::Vector3d(0.06, -0.05, 0.06));
+    PoseRefinementOptions options;
+    const PoseRefinementReport report = RefineAbsolutePose(camera, c.pixels, c.points_in_world, initial, options);
+    ASSERT_TRUE(report.success) << report.reason;
+    EXPECT_LT(report.final_mean_error_px, report.initial_mean_error_px);
+    EXPECT_LT(RotationErrorDeg(report.cam_from_world, gt), 0.2 * RotationErrorDeg(initial, gt));
+    EXPECT_LT(CenterErrorM(report.cam_from_world, gt), 0.2 * CenterErrorM(initial, gt));
+    // Mean error ~ noise * sqrt(pi/2) for 2D Gaussian noise.
+    EXPECT_NEAR(report.final_mean_error_px, noises[k] * std::sqrt(M_PI / 2.0), 0.3 * noises[k]);
+    ASSERT_TRUE(report.covariance_valid);
+    const Eigen::SelfAdjointEigenSolver<Eigen::Matrix<double, 6, 6>> eig(report.covariance);
+    EXPECT_GT(eig.eigenvalues().minCoeff(), 0.0);
+    sigma_t_by_noise[k] = std::sqrt(report.covariance.bottomRightCorner<3, 3>().trace());
+  }
+  // The covariance scales with the noise (4x noise -> ~4x sigma; scenes differ a bit).
+  const double ratio = sigma_t_by_noise[1] / sigma_t_by_noise[0];
+  EXPECT_GT(ratio, 2.0);
+  EXPECT_LT(ratio, 8.0);
+}
+
+TEST(PoseRefinement, RobustLossResistsOutliers) {
+  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  std::mt19937_64 rng(8);
+  const Rigid3d gt = test::RandomPose(rng);
+  auto c = test::MakeCorrespondences(camera, gt, 300, 0.1, 0.5, rng);
+  PoseRefinementOptions robust;
+  PoseRefinementOptions plain;
+  plain.loss = RobustLoss::kTrivial;
+  const auto r = RefineAbsolutePose(camera, c.pixels, c.points_in_world, gt, robust);
+  const auto p = RefineAbsolutePose(camera, c.pixels, c.points_in_world, gt, plain);
+  ASSERT_TRUE(r.success && p.success);
+  EXPECT_LT(CenterErrorM(r.cam_from_world, gt), CenterErrorM(p.cam_from_world, gt));
+  EXPECT_LT(CenterErrorM(r.cam_from_world, gt), 0.02);
+  EXPECT_EQ(RobustLossFromString(RobustLossToString(RobustLoss::kHuber)), RobustLoss::kHuber);
+  EXPECT_THROW(RobustLossFromString("l3"), InputError);
+}
+
+}  // namespace
+}  // namespace dnd

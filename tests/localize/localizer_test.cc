@@ -1,0 +1,105 @@
+#include "localize/localizer.h"
+
+#include <tbb/parallel_for.h>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "tests/localize/test_scene.h"
+
+namespace dnd {
+namespace {
+
+// Database: 24 views on a ring, distorted TUM fr1 camera. Queries: new positions
+// (smaller radius, lower, yaw between database views).
+class LocalizerTest : public ::testing::Test {
+ protected:
+  static void SetUpTestSuite() {
+    scene_ = new test::RoomScene(test::RoomScene::Make(5));
+    camera_ = new Camera(test::TumFr1Camera());
+    map_ = std::make_shared<MapBundle>(test::BuildRoomMap(*scene_, *camera_, test::RingPoses(24, 1.0, 1.5)));
+  }
+  static void TearDownTestSuite() {
+    delete scene_;
+    delete camera_;
+    map_.reset();
+  }
+  static Rigid3d QueryPose(int i) {
+    const double yaw = 2.0 * M_PI * (i * 5 + 0.5) / 24;
+    return test::LookingPose(Eigen::Vector3d(0.7 * std::cos(yaw), 0.7 * std::sin(yaw), 1.35), yaw + 0.05, 0.1);
+  }
+  static test::RoomScene* scene_;
+  static Camera* camera_;
+  static std::shared_ptr<MapBundle> map_;
+};
+test::RoomScene* LocalizerTest::scene_ = nullptr;
+Camera* LocalizerTest::camera_ = nullptr;
+std::shared_ptr<MapBundle> LocalizerTest::map_;
+
+TEST_F(LocalizerTest, LocalisesNovelViewsWithin5cm1deg) {
+  auto localizer = Localizer::Create(map_, LocalizerOptions{});
+  for (int i = 0; i < 4; ++i) {
+    const Rigid3d gt = QueryPose(i);
+    cv::Mat image;
+    scene_->Render(*camera_, gt, &image);
+    const LocalizationResult r = localizer->Localize(image, *camera_);
+    ASSERT_TRUE(r.registered) << r.reason;
+    EXPECT_LT(CenterErrorM(r.cam_from_world, gt), 0.05) << r.Summary();
+    EXPECT_LT(RotationErrorDeg(r.cam_from_world, gt), 1.0) << r.Summary();
+    EXPECT_EQ(r.retrieved.size(), 5u);
+    EXPECT_GE(r.num_inliers, 50);
+    EXPECT_LT(r.reprojection_error_px, 2.0);
+    EXPECT_GT(r.covariance.trace(), 0.0);
+    for (const char* stage : {"features", "retrieval", "matching", "ransac", "refinement", "total"}) {
+      EXPECT_TRUE(r.timing_ms.count(stage)) << stage;
+    }
+    const nlohmann::json j = r.ToJson();
+    EXPECT_TRUE(j["registered"].get<bool>());
+    EXPECT_TRUE(j.contains("pose"));
+  }
+}
+
+TEST_F(LocalizerTest, ConcurrentQueriesMatchSequentialOnes) {
+  auto localizer = Localizer::Create(map_, LocalizerOptions{});
+  std::vector<cv::Mat> images(3);
+  for (int i = 0; i < 3; ++i) scene_->Render(*camera_, QueryPose(i), &images[i]);
+  std::vector<LocalizationResult> sequential(3), parallel(3);
+  for (int i = 0; i < 3; ++i) sequential[i] = localizer->Localize(images[i], *camera_);
+  tbb::parallel_for(0, 3, [&](int i) { parallel[i] = localizer->Localize(images[i], *camera_); });
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_TRUE(parallel[i].registered);
+    EXPECT_EQ(parallel[i].num_inliers, sequential[i].num_inliers);
+    EXPECT_EQ(parallel[i].cam_from_world.translation, sequential[i].cam_from_world.translation);
+  }
+}
+
+TEST_F(LocalizerTest, UnlocalisableFrameIsReportedNotPosed) {
+  auto localizer = Localizer::Create(map_, LocalizerOptions{});
+  // A textured image from elsewhere (another room's texture, never mapped).
+  cv::Mat foreign = test::MakeTexture(640, 480, 424242);
+  cv::cvtColor(foreign, foreign, cv::COLOR_GRAY2BGR);
+  const LocalizationResult r = localizer->Localize(foreign, *camera_);
+  EXPECT_FALSE(r.registered);
+  EXPECT_FALSE(r.reason.empty());
+  EXPECT_FALSE(r.ToJson().contains("pose"));
+  // A blank frame has no features at all.
+  const LocalizationResult blank = localizer->Localize(cv::Mat(480, 640, CV_8UC3, cv::Scalar(90, 90, 90)), *camera_);
+  EXPECT_FALSE(blank.registered);
+  EXPECT_NE(blank.reason.find("features"), std::string::npos);
+}
+
+TEST_F(LocalizerTest, BadInputThrows) {
+  auto localizer = Localizer::Create(map_, LocalizerOptions{});
+  EXPECT_THROW(localizer->Localize(cv::Mat(), *camera_), InputError);
+  EXPECT_THROW(localizer->Localize(cv::Mat(240, 320, CV_8UC3, cv::Scalar(0)), *camera_), InputError);
+  auto no_index = std::make_shared<MapBundle>(*map_);
+  no_index->retrieval_blob.clear();
+  EXPECT_THROW(Localizer::Create(no_index, LocalizerOptions{}), InputError);
+  EXPECT_THROW(Localizer::Create(std::make_shared<MapBundle>(), LocalizerOptions{}), InputError);
+  LocalizerOptions bad;
+  bad.top_k = 0;
+  EXPECT_THROW(Localizer::Create(map_, bad), InputError);
+}
+
+}  // namespace
+}  // namespace dnd
