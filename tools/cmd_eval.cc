@@ -1,9 +1,136 @@
+// dnd eval depth | pose: the evaluation protocol of DESIGN.md §7 over folders, with
+// the JSON of §5, a per-frame CSV beside it and a Markdown table on stdout.
+#include <iostream>
+#include <memory>
+
+#include <fmt/format.h>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "datasets/kapture.h"
 #include "tools/commands.h"
+#include "tools/eval_depth.h"
+#include "tools/eval_pose.h"
 
 namespace dnd {
+namespace {
+
+struct DepthFlags {
+  std::string gt, pred, json, csv;
+  DepthEvalOptions options;
+  int threads = 0;
+};
+
+struct PoseFlags {
+  std::string gt, est, json, csv;
+  int threads = 0;
+};
+
+fs::path CsvBeside(const std::string& json, const std::string& csv) {
+  if (!csv.empty()) return csv;
+  return fs::path(json).replace_extension(".csv");
+}
+
+void RequireDir(const std::string& path, const std::string& what) {
+  if (!fs::is_directory(path)) throw InputError(path, 0, what + " folder not found");
+}
+
+void RunEvalDepth(const DepthFlags& flags) {
+  ApplyThreads(flags.threads);
+  RequireDir(flags.gt, "GT");
+  RequireDir(flags.pred, "prediction");
+  const DepthEvalResult result = EvaluateDepth(flags.gt, flags.pred, flags.options);
+  // Both files are computed before either is written, each written atomically.
+  const std::string json = result.ToJson().dump(2) + "\n";
+  const std::string csv = result.ToCsv();
+  WriteTextFile(flags.json, json);
+  WriteTextFile(CsvBeside(flags.json, flags.csv), csv);
+  std::cout << result.ToMarkdown() << "\nJSON: " << flags.json
+            << "  per-frame CSV: " << CsvBeside(flags.json, flags.csv).string() << "\n";
+}
+
+void RunEvalPose(const PoseFlags& flags) {
+  ApplyThreads(flags.threads);
+  RequireDir(flags.gt, "GT");
+  const Kapture gt = ReadKapture(flags.gt);
+  if (!gt.HasTrajectories()) {
+    throw InputError((fs::path(flags.gt) / "sensors" / "trajectories.txt").string(), 0,
+                     "no GT poses (is this a query_gt folder?)");
+  }
+  // A prediction folder is accepted too: its sensors/trajectories.txt is the estimate.
+  fs::path est = flags.est;
+  if (fs::is_directory(est)) est = est / "sensors" / "trajectories.txt";
+  const Trajectories estimate = ReadTrajectoriesFile(est);
+  const PoseEvalResult result = EvaluatePoses(gt, estimate);
+  if (result.queries == 0) {
+    throw InputError(flags.gt, 0, "no camera record of the GT has a pose: nothing to evaluate");
+  }
+  const std::string json = result.ToJson().dump(2) + "\n";
+  const std::string csv = result.ToCsv();
+  WriteTextFile(flags.json, json);
+  WriteTextFile(CsvBeside(flags.json, flags.csv), csv);
+  std::cout << result.ToMarkdown() << "\nJSON: " << flags.json
+            << "  per-query CSV: " << CsvBeside(flags.json, flags.csv).string() << "\n";
+}
+
+}  // namespace
 
 void AddEvalCommand(CLI::App& app) {
-  AddNotImplementedCommand(app, "eval", "Evaluate depth or poses against ground truth");
+  CLI::App* eval = app.add_subcommand(
+      "eval",
+      "Evaluate predicted depth or estimated poses against the ground truth of a dataset\n"
+      "(DIR/query_gt from dnd synth or dnd import). See 'dnd eval depth --help', 'dnd eval pose --help'.");
+  eval->require_subcommand(1);
+
+  auto d = std::make_shared<DepthFlags>();
+  CLI::App* depth = eval->add_subcommand(
+      "depth",
+      "Eigen et al. depth metrics (AbsRel, SqRel, RMSE, RMSElog, d<1.25^i) of predictions vs GT.\n"
+      "Pixels count where GT is in [--min-depth, --max-depth] and the prediction is > 0 and\n"
+      "finite, pooled over all frames (each pixel weighs the same). F+B = all such pixels;\n"
+      "F = those inside the person masks GT/masks/<image>.png (value > 0); F has pixels 0\n"
+      "when there are no masks. coverage = evaluated pixels / valid GT pixels (a dense method\n"
+      "reaches 1.0; a frame without prediction lowers it). Predictions are matched by image\n"
+      "name (PRED/sensors/records_depth.txt: the image path with .depth, or the same stem), so\n"
+      "any order works; their size comes from PRED/sensors/sensors.txt or else from GT.\n"
+      "Metric: no scaling unless --median-scale (for scale-free baselines; flagged in the output).\n"
+      "Writes --json {\"frames\",\"F+B\":{abs_rel,sq_rel,rmse,rmse_log,d1,d2,d3,pixels,coverage},\"F\":{...}},\n"
+      "a per-frame CSV beside it (same name, .csv) and a Markdown table on stdout.\n"
+      "Example: dnd eval depth --gt DATA/query_gt --pred PRED --json depth.json");
+  depth->add_option("--gt", d->gt, "GT kapture folder with records_depth (e.g. DATA/query_gt)")->required();
+  depth->add_option("--pred", d->pred, "Prediction folder written by dnd depth / dnd query")->required();
+  depth->add_option("--json", d->json, "Output JSON file (the CSV goes beside it)")->required();
+  depth->add_option("--csv", d->csv, "Per-frame CSV path (default: the JSON path with .csv)");
+  depth->add_option("--max-depth", d->options.max_depth, "Largest GT depth evaluated, metres")->capture_default_str();
+  depth->add_option("--min-depth", d->options.min_depth, "Smallest GT depth evaluated, metres")->capture_default_str();
+  depth->add_flag("--median-scale", d->options.median_scale,
+                  "Scale each predicted frame by median(GT)/median(pred) first (scale-free methods only)");
+  depth->add_option("--threads", d->threads, "Threads (0 = all cores)")->capture_default_str();
+  depth->callback([d] {
+    std::string why;
+    if (!d->options.Check(&why)) throw InputError(why);
+    RunEvalDepth(*d);
+  });
+
+  auto p = std::make_shared<PoseFlags>();
+  CLI::App* pose = eval->add_subcommand(
+      "pose",
+      "Pose errors of estimated query poses vs GT: camera-centre distance (m) and rotation\n"
+      "angle (deg) per query, medians over registered queries, recall at (0.1 m, 1 deg),\n"
+      "(0.25 m, 2 deg), (1 m, 5 deg) over ALL GT queries (a query missing from the estimate\n"
+      "counts as not registered). The estimate is a kapture trajectories file\n"
+      "('timestamp, sensor_id, qw, qx, qy, qz, tx, ty, tz', world->camera) matched to the GT\n"
+      "camera records by (timestamp, sensor id); a prediction folder may be given instead\n"
+      "(its sensors/trajectories.txt is used).\n"
+      "Writes --json {\"queries\",\"registered\",\"median_t_m\",\"median_r_deg\",\n"
+      "\"recall\":{\"0.1m_1deg\",\"0.25m_2deg\",\"1m_5deg\"}}, a per-query CSV beside it and a table.\n"
+      "Example: dnd eval pose --gt DATA/query_gt --est EST.txt --json pose.json");
+  pose->add_option("--gt", p->gt, "GT kapture folder with trajectories (e.g. DATA/query_gt)")->required();
+  pose->add_option("--est", p->est, "Estimated trajectories.txt (from dnd localize) or a prediction folder")->required();
+  pose->add_option("--json", p->json, "Output JSON file (the CSV goes beside it)")->required();
+  pose->add_option("--csv", p->csv, "Per-query CSV path (default: the JSON path with .csv)");
+  pose->add_option("--threads", p->threads, "Threads (0 = all cores)")->capture_default_str();
+  pose->callback([p] { RunEvalPose(*p); });
 }
 
 }  // namespace dnd

@@ -38,13 +38,15 @@ struct PoseQueryError {
 struct PoseEvalResult {
   int queries = 0;
   int registered = 0;
+  int unknown_estimates = 0;           // estimated poses that match no GT query
   std::optional<double> median_t_m;    // over registered queries; empty if none
   std::optional<double> median_r_deg;
   double recall_01m_1deg = 0, recall_025m_2deg = 0, recall_1m_5deg = 0;  // fractions of queries
   std::vector<PoseQueryError> rows;
 
   // {"queries","registered","median_t_m","median_r_deg",
-  //  "recall": {"0.1m_1deg","0.25m_2deg","1m_5deg"}} (medians null when none registered)
+  //  "recall": {"0.1m_1deg","0.25m_2deg","1m_5deg"}, "unknown_estimates"}
+  // (medians null when none registered)
   nlohmann::json ToJson() const;
   std::string ToMarkdown() const;
   std::string ToCsv() const;
