@@ -1,0 +1,109 @@
+// The learned completion backend behind DepthCompleter: libtorch stays inside
+// this file (STYLE.md §8). The model runs at its fixed internal resolution; the
+// prediction is resized to the camera's and checked against the prior's scale.
+#include "depth/network/network_completer.h"
+
+#include <algorithm>
+#include <cstdlib>
+#include <vector>
+
+#include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+#include <torch/torch.h>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "depth/network/model_io.h"
+#include "depth/network/network_input.h"
+#include "depth/network/tensor_convert.h"
+
+namespace dnd {
+namespace {
+
+// The shipped default: $DND_MODEL, else models/dnd_small.pt in the source tree
+// this library was built from, else next to (or above) the running executable.
+fs::path DefaultModelPath() {
+  if (const char* env = std::getenv("DND_MODEL"); env && *env) return env;
+  const fs::path rel = fs::path("models") / "dnd_small.pt";
+  // __FILE__ is depth/network/network_completer.cc under the source root.
+  const fs::path source_root = fs::path(__FILE__).parent_path().parent_path().parent_path();
+  if (fs::exists(source_root / rel)) return source_root / rel;
+  std::error_code ec;
+  fs::path exe = fs::read_symlink("/proc/self/exe", ec);
+  for (fs::path dir = exe.parent_path(); !ec && !dir.empty() && dir != dir.root_path();
+       dir = dir.parent_path())
+    if (fs::exists(dir / rel)) return dir / rel;
+  return source_root / rel;  // missing: the loader names it in its error
+}
+
+// A prediction whose median ratio to the prior is outside this band is rescaled:
+// the prior is metric by construction, and a network trained on another venue can
+// be off by a global scale while its shape is right.
+constexpr double kMaxScaleDeviation = 1.25;
+constexpr int kMinPriorPixelsForScale = 50;
+
+class NetworkCompleter final : public DepthCompleter {
+ public:
+  explicit NetworkCompleter(const CompletionOptions& options) : options_(options), net_(nullptr) {
+    std::string why;
+    if (!options.Check(&why)) throw InputError("completion options: " + why);
+    path_ = options.model_path.empty() ? DefaultModelPath() : fs::path(options.model_path);
+    net_ = LoadCompletionNet(path_, &config_);
+    if (options.threads > 0) torch::set_num_threads(options.threads);
+  }
+
+  std::string Name() const override { return "network"; }
+
+  cv::Mat Complete(const CompletionInput& input) override {
+    if (input.image.empty() || input.image.type() != CV_8UC3)
+      throw InputError("network completion needs an 8-bit BGR image");
+    if (input.sparse_depth.empty() || input.sparse_depth.type() != CV_32F ||
+        input.sparse_depth.size() != input.image.size())
+      throw InputError(fmt::format("sparse depth must be CV_32F {}x{} like the image",
+                                   input.image.cols, input.image.rows));
+    const cv::Size net_size(config_.input_width, config_.input_height);
+    cv::Mat prior = input.sparse_depth.clone();
+    if (!input.person_mask.empty()) RemovePriorInsideMask(&prior, input.person_mask);
+
+    torch::Tensor rgb = TensorFromMat(NetworkImage(input.image, net_size));
+    torch::Tensor sparse = TensorFromMat(ResizeSparseDepth(prior, net_size));
+    cv::Mat pred_small;
+    {
+      torch::NoGradGuard no_grad;
+      pred_small = MatFromTensor(net_->forward(rgb, sparse)[0]);
+    }
+    cv::Mat pred;
+    cv::resize(pred_small, pred, input.image.size(), 0, 0, cv::INTER_LINEAR);
+
+    // Robust scale check against the metric prior.
+    std::vector<float> ratios;
+    for (int y = 0; y < prior.rows; ++y) {
+      const float* p = prior.ptr<float>(y);
+      const float* q = pred.ptr<float>(y);
+      for (int x = 0; x < prior.cols; ++x)
+        if (p[x] > 0 && q[x] > 0) ratios.push_back(p[x] / q[x]);
+    }
+    if (int(ratios.size()) >= kMinPriorPixelsForScale) {
+      auto mid = ratios.begin() + ratios.size() / 2;
+      std::nth_element(ratios.begin(), mid, ratios.end());
+      const double scale = *mid;
+      if (scale > kMaxScaleDeviation || scale < 1.0 / kMaxScaleDeviation) pred *= scale;
+    }
+    cv::min(cv::max(pred, options_.min_depth), options_.max_depth, pred);
+    return pred;
+  }
+
+ private:
+  CompletionOptions options_;
+  fs::path path_;
+  NetworkConfig config_;
+  CompletionNet net_;
+};
+
+}  // namespace
+
+std::unique_ptr<DepthCompleter> CreateNetworkCompleter(const CompletionOptions& options) {
+  return std::make_unique<NetworkCompleter>(options);
+}
+
+}  // namespace dnd

@@ -1,0 +1,209 @@
+#include "depth/network/train_data.h"
+
+#include <algorithm>
+#include <numeric>
+#include <random>
+
+#include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+#include <opencv2/video/tracking.hpp>
+
+#include "core/depth_io.h"
+#include "core/error.h"
+#include "depth/network/network_input.h"
+
+namespace dnd {
+namespace {
+
+std::string SequenceOf(const std::string& image_path) {
+  const auto slash = image_path.find('/');
+  return slash == std::string::npos ? std::string() : image_path.substr(0, slash);
+}
+
+}  // namespace
+
+TrainDataset::TrainDataset(const TrainDataOptions& options) : options_(options) {
+  std::string why;
+  if (!options.reproject.Check(&why)) throw InputError("reprojection options: " + why);
+  if (!fs::is_directory(options.input)) throw InputError(options.input.string(), 0, "training input folder not found");
+  kapture_ = ReadKapture(options.input);
+  if (!kapture_.HasTrajectories())
+    throw InputError((options.input / "sensors" / "trajectories.txt").string(), 0,
+                     "training needs poses (trajectories.txt)");
+  if (!options.supervised.empty()) {
+    supervised_ = ReadKapture(options.supervised);
+    if (!supervised_.HasDepth())
+      throw InputError(options.supervised.string(), 0, "--supervised needs a kapture with depth records");
+  }
+  map_ = MapBundle::Load(options.map);
+
+  records_ = kapture_.records_camera;
+  std::stable_sort(records_.begin(), records_.end(), [](const KaptureRecord& a, const KaptureRecord& b) {
+    const std::string sa = SequenceOf(a.path), sb = SequenceOf(b.path);
+    if (sa != sb) return sa < sb;
+    if (a.sensor_id != b.sensor_id) return a.sensor_id < b.sensor_id;
+    return a.timestamp < b.timestamp;
+  });
+  for (const auto& r : records_)
+    if (!kapture_.CamFromWorld(r))
+      throw InputError((options.input / "sensors" / "records_camera.txt").string(), 0,
+                       "image " + r.path + " has no pose in trajectories.txt");
+  for (size_t i = 0; i < records_.size();) {
+    size_t j = i;
+    while (j < records_.size() && SequenceOf(records_[j].path) == SequenceOf(records_[i].path) &&
+           records_[j].sensor_id == records_[i].sensor_id)
+      ++j;
+    ++num_sequences_;
+    for (size_t k = i + 1; k + 1 < j; ++k) targets_.push_back({k - 1, k, k + 1});
+    i = j;
+  }
+  if (targets_.empty())
+    throw InputError(options.input.string(), 0, "no sequence has three consecutive frames to train on");
+}
+
+std::shared_ptr<const TrainFrame> TrainDataset::Frame(size_t index) const {
+  if (options_.cache) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = frames_.find(index);
+    if (it != frames_.end()) return it->second;
+  }
+  const KaptureRecord& record = records_[index];
+  const Camera& camera = kapture_.Sensor(record.sensor_id).camera;
+  const cv::Size size(options_.width, options_.height);
+  auto frame = std::make_shared<TrainFrame>();
+  cv::Mat image = ReadImage(RecordPath(options_.input, record).string());
+  if (image.cols != camera.width || image.rows != camera.height)
+    throw InputError(RecordPath(options_.input, record).string(), 0,
+                     fmt::format("image is {}x{}, its sensor says {}x{}", image.cols, image.rows,
+                                 camera.width, camera.height));
+  frame->rgb = NetworkImage(image, size);
+  frame->cam_from_world = *kapture_.CamFromWorld(record);
+  const fs::path mask_path = MaskPath(options_.input, record.path);
+  cv::Mat mask = fs::exists(mask_path) ? ReadMask16(mask_path.string())
+                                       : cv::Mat(camera.height, camera.width, CV_16U, cv::Scalar(0));
+  SparsePrior prior = ReprojectMap(map_, camera, frame->cam_from_world, options_.reproject);
+  RemovePriorInsideMask(&prior.depth, mask);
+  frame->sparse = ResizeSparseDepth(prior.depth, size);
+  frame->ids = ResizeInstanceMask(mask, size);
+  if (frame->ids.type() != CV_16U) frame->ids.convertTo(frame->ids, CV_16U);
+  const Camera scaled = camera.Scaled(options_.width, options_.height);
+  frame->K = scaled.CalibrationMatrix();
+  if (!options_.supervised.empty()) {
+    const KaptureRecord* depth_record = nullptr;
+    for (const auto& r : supervised_.records_camera)
+      if (r.path == record.path) depth_record = supervised_.DepthRecordFor(r);
+    if (!depth_record)
+      throw InputError(options_.supervised.string(), 0, "no GT depth for image " + record.path);
+    cv::Mat gt = ReadKaptureDepth(RecordPath(options_.supervised, *depth_record).string(), camera.width,
+                                  camera.height);
+    cv::resize(gt, frame->gt, size, 0, 0, cv::INTER_NEAREST);
+  }
+  if (options_.cache) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    frames_[index] = frame;
+  }
+  return frame;
+}
+
+cv::Mat TrainDataset::Flow(size_t from, size_t to) const {
+  const auto key = std::make_pair(from, to);
+  if (options_.cache) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    auto it = flows_.find(key);
+    if (it != flows_.end()) return it->second;
+  }
+  auto gray = [&](size_t i) {
+    cv::Mat g, g8;
+    cv::cvtColor(Frame(i)->rgb, g, cv::COLOR_RGB2GRAY);
+    g.convertTo(g8, CV_8U, 255.0);
+    return g8;
+  };
+  cv::Mat flow;
+  auto dis = cv::DISOpticalFlow::create(cv::DISOpticalFlow::PRESET_MEDIUM);
+  dis->calc(gray(from), gray(to), flow);  // gray_from(p) ~ gray_to(p + flow(p))
+  if (options_.cache) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    flows_[key] = flow;
+  }
+  return flow;
+}
+
+TrainSample TrainDataset::Sample(size_t index) const {
+  const auto& t = targets_.at(index);
+  TrainSample sample;
+  sample.target = Frame(t[1]);
+  sample.sources = {Frame(t[0]), Frame(t[2])};
+  const Rigid3d world_from_target = sample.target->cam_from_world.Inverse();
+  for (int s = 0; s < 2; ++s) {
+    sample.source_from_target[s] = (sample.sources[s]->cam_from_world * world_from_target).ToMatrix4();
+    if (options_.flow) sample.flow[s] = Flow(t[1], t[s == 0 ? 0 : 2]);
+  }
+  sample.up_in_cam = sample.target->cam_from_world.RotationMatrix() * options_.up_in_world.normalized();
+  return sample;
+}
+
+BatchLoader::BatchLoader(const TrainDataset& dataset, int batch_size, int threads, uint64_t seed, int queue_size)
+    : dataset_(dataset), batch_size_(batch_size), seed_(seed), queue_size_(std::max(1, queue_size)) {
+  order_.resize(dataset.size());
+  std::iota(order_.begin(), order_.end(), 0);
+  std::mt19937_64 rng(seed_);
+  std::shuffle(order_.begin(), order_.end(), rng);
+  for (int i = 0; i < std::max(1, threads); ++i) threads_.emplace_back([this] { Worker(); });
+}
+
+BatchLoader::~BatchLoader() {
+  {
+    std::lock_guard<std::mutex> lock(mutex_);
+    stop_ = true;
+  }
+  cv_.notify_all();
+  for (auto& t : threads_) t.join();
+}
+
+void BatchLoader::Worker() {
+  try {
+    while (true) {
+      std::vector<size_t> indices;
+      uint64_t ticket = 0;
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        cv_.wait(lock, [&] { return stop_ || next_ticket_ < expected_ + queue_size_; });
+        if (stop_) return;
+        ticket = next_ticket_++;
+        for (int i = 0; i < batch_size_; ++i) {
+          if (cursor_ == order_.size()) {
+            // New epoch, new seeded permutation.
+            ++epoch_;
+            std::mt19937_64 rng(seed_ + epoch_);
+            std::shuffle(order_.begin(), order_.end(), rng);
+            cursor_ = 0;
+          }
+          indices.push_back(order_[cursor_++]);
+        }
+      }
+      std::vector<TrainSample> batch;
+      for (size_t i : indices) batch.push_back(dataset_.Sample(i));
+      {
+        std::lock_guard<std::mutex> lock(mutex_);
+        queue_[ticket] = std::move(batch);
+      }
+      cv_.notify_all();
+    }
+  } catch (...) {
+    std::lock_guard<std::mutex> lock(mutex_);
+    error_ = std::current_exception();
+    cv_.notify_all();
+  }
+}
+
+std::vector<TrainSample> BatchLoader::Next() {
+  std::unique_lock<std::mutex> lock(mutex_);
+  cv_.wait(lock, [&] { return queue_.count(expected_) || error_; });
+  if (!queue_.count(expected_)) std::rethrow_exception(error_);
+  auto batch = std::move(queue_[expected_]);
+  queue_.erase(expected_++);
+  cv_.notify_all();
+  return batch;
+}
+
+}  // namespace dnd
