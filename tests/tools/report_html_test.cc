@@ -3,7 +3,6 @@
 #include <gtest/gtest.h>
 
 #include <fstream>
-#include <regex>
 
 #include <opencv2/imgcodecs.hpp>
 #include <opencv2/imgproc.hpp>
@@ -166,11 +165,14 @@ TEST(HtmlReport, SelfContainedWithTablesImagesAndPlots) {
   EXPECT_EQ(html.find("<script"), std::string::npos);
   EXPECT_EQ(html.find("<link"), std::string::npos);
   // Every embedded PNG decodes.
-  std::regex png("data:image/png;base64,([A-Za-z0-9+/=]+)");
+  const std::string prefix = "data:image/png;base64,";
   int decoded = 0;
-  for (auto it = std::sregex_iterator(html.begin(), html.end(), png); it != std::sregex_iterator(); ++it) {
+  for (size_t p = html.find(prefix); p != std::string::npos; p = html.find(prefix, p + 1)) {
+    const size_t begin = p + prefix.size();
+    const size_t end = html.find('"', begin);
+    ASSERT_NE(end, std::string::npos);
     std::vector<unsigned char> bytes;
-    ASSERT_TRUE(Base64Decode((*it)[1].str(), &bytes));
+    ASSERT_TRUE(Base64Decode(html.substr(begin, end - begin), &bytes));
     EXPECT_FALSE(cv::imdecode(bytes, cv::IMREAD_UNCHANGED).empty());
     ++decoded;
   }

@@ -68,7 +68,7 @@ std::string RenderSvgPlot(const std::vector<PlotSeries>& series, const PlotOptio
     }
   }
   std::string svg = fmt::format(
-      "<svg xmlns=\"http://www.w3.org/2000/svg\" class=\"plot\" width=\"{}\" height=\"{}\" "
+      "<svg class=\"plot\" width=\"{}\" height=\"{}\" "
       "viewBox=\"0 0 {} {}\" font-family=\"sans-serif\" font-size=\"11\">\n",
       w, h, w, h);
   svg += fmt::format("<title>{}</title>\n", HtmlEscape(options.title));
