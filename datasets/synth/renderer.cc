@@ -17,6 +17,7 @@ using Vec3 = Eigen::Vector3d;
 constexpr int kTile = 16;
 constexpr double kNear = 0.02;       // metres; nothing is this close to a camera
 constexpr double kLightRange = 8.0;  // metres; lamps beyond this do not light a point
+constexpr double kLightCell = 0.5;   // metres; irradiance grid spacing
 constexpr double kInf = std::numeric_limits<double>::infinity();
 
 enum PrimKind : uint8_t { kRect = 0, kBox = 1, kPerson = 2 };
@@ -162,9 +163,46 @@ Vec3 PersonNormal(const PersonState& p, const BodyPart& part, const Vec3& x) {
   return Vec3::UnitZ();
 }
 
+// Diffuse irradiance at x for normal n from the ambient sky term and the lamps
+// (windowed inverse-square falloff, no shadows).
+double DirectIrradiance(const Venue& venue, const Vec3& x, const Vec3& n) {
+  double e = 0.38 + 0.12 * (0.5 + 0.5 * n.z());
+  for (const Light& light : venue.lights) {
+    const Vec3 to = light.position - x;
+    const double d2 = to.squaredNorm();
+    if (d2 >= kLightRange * kLightRange) continue;
+    const double cosine = n.dot(to) / std::sqrt(d2);
+    if (cosine <= 0) continue;
+    const double window = 1.0 - d2 / (kLightRange * kLightRange);
+    e += 1.2 * light.intensity * cosine * window * window / (1.0 + d2 / 16.0);
+  }
+  return e;
+}
+
 }  // namespace
 
-Renderer::Renderer(const Venue* venue, const Camera& camera) : venue_(venue), camera_(camera) {
+double Renderer::Irradiance(const Eigen::Vector3d& x, const Eigen::Vector3d& n) const {
+  // Trilinear lookup of the six axis irradiances, blended by n's squared
+  // components (an "ambient cube"); exact for axis-aligned faces at grid nodes.
+  const double gx = std::clamp(x.x() / kLightCell, 0.0, light_dims_[0] - 1.001);
+  const double gy = std::clamp(x.y() / kLightCell, 0.0, light_dims_[1] - 1.001);
+  const double gz = std::clamp(x.z() / kLightCell, 0.0, light_dims_[2] - 1.001);
+  const int ix = static_cast<int>(gx), iy = static_cast<int>(gy), iz = static_cast<int>(gz);
+  const double fx = gx - ix, fy = gy - iy, fz = gz - iz;
+  const double w[3] = {n.x() * n.x(), n.y() * n.y(), n.z() * n.z()};
+  const int face[3] = {n.x() >= 0 ? 0 : 1, n.y() >= 0 ? 2 : 3, n.z() >= 0 ? 4 : 5};
+  double e = 0.0;
+  for (int c = 0; c < 8; ++c) {
+    const int cx = ix + (c & 1), cy = iy + ((c >> 1) & 1), cz = iz + ((c >> 2) & 1);
+    const double wc = ((c & 1) ? fx : 1 - fx) * ((c & 2) ? fy : 1 - fy) * ((c & 4) ? fz : 1 - fz);
+    const float* node = &light_grid_[6 * ((static_cast<size_t>(cz) * light_dims_[1] + cy) * light_dims_[0] + cx)];
+    e += wc * (w[0] * node[face[0]] + w[1] * node[face[1]] + w[2] * node[face[2]]);
+  }
+  return e;
+}
+
+Renderer::Renderer(const Venue* venue, const Camera& camera, bool binning)
+    : venue_(venue), camera_(camera), binning_(binning) {
   const int w = camera.width, h = camera.height;
   rays_.resize(static_cast<size_t>(w) * h);
   for (int y = 0; y < h; ++y)
@@ -172,6 +210,21 @@ Renderer::Renderer(const Venue* venue, const Camera& camera) : venue_(venue), ca
       const Eigen::Vector3d n = camera.CamFromImg(Eigen::Vector2d(x, y));
       rays_[static_cast<size_t>(y) * w + x] = Eigen::Vector2d(n.x() / n.z(), n.y() / n.z());
     }
+  // Irradiance grid over the hall, for the six axis normals.
+  for (int a = 0; a < 3; ++a) light_dims_[a] = static_cast<int>(std::ceil(venue->size[a] / kLightCell)) + 1;
+  light_grid_.resize(6 * static_cast<size_t>(light_dims_[0]) * light_dims_[1] * light_dims_[2]);
+  tbb::parallel_for(0, light_dims_[2], [&](int iz) {
+    for (int iy = 0; iy < light_dims_[1]; ++iy)
+      for (int ix = 0; ix < light_dims_[0]; ++ix) {
+        const Vec3 x(ix * kLightCell, iy * kLightCell, iz * kLightCell);
+        float* node = &light_grid_[6 * ((static_cast<size_t>(iz) * light_dims_[1] + iy) * light_dims_[0] + ix)];
+        for (int f = 0; f < 6; ++f) {
+          Vec3 n = Vec3::Zero();
+          n[f / 2] = f % 2 == 0 ? 1.0 : -1.0;
+          node[f] = static_cast<float>(DirectIrradiance(*venue, x, n));
+        }
+      }
+  });
   tiles_x_ = (w + kTile - 1) / kTile;
   tiles_y_ = (h + kTile - 1) / kTile;
   tile_bounds_.assign(static_cast<size_t>(tiles_x_) * tiles_y_, Eigen::Vector4d(kInf, kInf, -kInf, -kInf));
@@ -221,6 +274,7 @@ RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<P
       by1 = std::max(by1, pc.y() / pc.z());
     }
     if (!any_front) return;
+    if (!binning_) straddles = true;
     const Candidate cand{straddles ? -kInf : min_z, kind, index};
     for (size_t t = 0; t < num_tiles; ++t) {
       const Eigen::Vector4d& tb = tile_bounds_[t];
@@ -235,33 +289,7 @@ RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<P
   for (auto& b : bins)
     std::stable_sort(b.begin(), b.end(), [](const Candidate& a, const Candidate& c) { return a.min_z < c.min_z; });
 
-  // Lamps near a point, bucketed on a coarse grid of the floor plan.
-  const double cell = 4.0;
-  const int gx = std::max(1, static_cast<int>(std::ceil(venue_->size.x() / cell)));
-  const int gy = std::max(1, static_cast<int>(std::ceil(venue_->size.y() / cell)));
-  std::vector<std::vector<int>> light_cells(static_cast<size_t>(gx) * gy);
-  for (int cy = 0; cy < gy; ++cy)
-    for (int cx = 0; cx < gx; ++cx) {
-      const Eigen::AlignedBox2d cb(Eigen::Vector2d(cx * cell, cy * cell), Eigen::Vector2d((cx + 1) * cell, (cy + 1) * cell));
-      for (size_t l = 0; l < venue_->lights.size(); ++l)
-        if (cb.exteriorDistance(venue_->lights[l].position.head<2>()) < kLightRange)
-          light_cells[static_cast<size_t>(cy) * gx + cx].push_back(static_cast<int>(l));
-    }
-  auto irradiance = [&](const Vec3& x, const Vec3& n) {
-    double e = 0.38 + 0.12 * (0.5 + 0.5 * n.z());
-    const int cx = std::clamp(static_cast<int>(x.x() / cell), 0, gx - 1);
-    const int cy = std::clamp(static_cast<int>(x.y() / cell), 0, gy - 1);
-    for (int l : light_cells[static_cast<size_t>(cy) * gx + cx]) {
-      const Vec3 to = venue_->lights[l].position - x;
-      const double d2 = to.squaredNorm();
-      if (d2 >= kLightRange * kLightRange) continue;
-      const double cosine = n.dot(to) / std::sqrt(d2);
-      if (cosine <= 0) continue;
-      const double window = 1.0 - d2 / (kLightRange * kLightRange);
-      e += 1.2 * venue_->lights[l].intensity * cosine * window * window / (1.0 + d2 / 16.0);
-    }
-    return e;
-  };
+  auto irradiance = [this](const Vec3& x, const Vec3& n) { return Irradiance(x, n); };
 
   tbb::parallel_for(tbb::blocked_range<size_t>(0, num_tiles), [&](const tbb::blocked_range<size_t>& range) {
     for (size_t tile = range.begin(); tile != range.end(); ++tile) {
@@ -389,14 +417,16 @@ cv::Mat ToBgr8(const cv::Mat& radiance, double gain, double noise_sigma, uint32_
         for (int c = 0; c < 3; ++c) {
           double noise = 0.0;
           if (noise_sigma > 0) {
-            // Box-Muller from two hashed uniforms.
+            // Sum of four hashed bytes (Irwin-Hall): close to Gaussian, far cheaper
+            // than Box-Muller; 147.8 = its standard deviation.
             const uint32_t hsh = Hash4(seed, frame_key, pixel, static_cast<uint32_t>(c));
-            const double u1 = (HashUnit(hsh) + 1e-9), u2 = HashUnit(Hash32(hsh ^ 0x68E31DA4U));
-            noise = noise_sigma * std::sqrt(-2.0 * std::log(u1)) * std::cos(6.283185307179586 * u2);
+            const int sum = static_cast<int>(hsh & 255U) + static_cast<int>((hsh >> 8) & 255U) +
+                            static_cast<int>((hsh >> 16) & 255U) + static_cast<int>(hsh >> 24) - 510;
+            noise = noise_sigma * sum * (1.0 / 147.8);
           }
           const double v = 255.0 * gain * in[3 * x + c] + noise;
           // BGR output: channel 2 - c.
-          o[3 * x + (2 - c)] = static_cast<uint8_t>(std::clamp(std::lround(v), 0L, 255L));
+          o[3 * x + (2 - c)] = static_cast<uint8_t>(std::clamp(v, 0.0, 255.0) + 0.5);
         }
       }
     }

@@ -26,10 +26,15 @@ struct RenderedView {
 
 class Renderer {
  public:
-  // `venue` must outlive the renderer.
-  Renderer(const Venue* venue, const Camera& camera);
+  // `venue` must outlive the renderer. `binning` = false tests every primitive at
+  // every pixel (the brute-force baseline of the benchmark; same images).
+  Renderer(const Venue* venue, const Camera& camera, bool binning = true);
 
   const Camera& camera() const { return camera_; }
+  // Diffuse irradiance at a world point for a unit normal (lamps + ambient),
+  // interpolated from a precomputed grid: a function of (x, n) only, so static
+  // surfaces look the same from every view.
+  double Irradiance(const Eigen::Vector3d& x, const Eigen::Vector3d& n) const;
 
   // Renders the venue and the given people (already posed for this instant).
   RenderedView Render(const Rigid3d& cam_from_world, const std::vector<PersonState>& people) const;
@@ -37,9 +42,12 @@ class Renderer {
  private:
   const Venue* venue_;
   Camera camera_;
+  bool binning_ = true;
   int tiles_x_ = 0, tiles_y_ = 0;
   std::vector<Eigen::Vector2d> rays_;        // normalised (x/z, y/z) per pixel
   std::vector<Eigen::Vector4d> tile_bounds_;  // min x, min y, max x, max y of rays per tile
+  int light_dims_[3] = {0, 0, 0};
+  std::vector<float> light_grid_;  // 6 axis irradiances per grid node
 };
 
 // Converts linear radiance to an 8-bit BGR image with a gain (exposure) and
