@@ -235,9 +235,49 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
       tracks[track_of_root[root]].push_back({v, i});
     }
 
+  // Union-find joins chains (A~B, B~C) whose ends may disagree, so each track is
+  // cleaned: observations far from the track's median point, and second
+  // observations from one view, are split off into their own points.
+  std::vector<std::vector<std::pair<int, int>>> clean;
+  clean.reserve(tracks.size());
+  for (auto& track : tracks) {
+    if (track.size() == 1) {
+      clean.push_back(std::move(track));
+      continue;
+    }
+    Eigen::Vector3d median;
+    for (int a = 0; a < 3; ++a) {
+      std::vector<double> c;
+      for (const auto& [v, i] : track) c.push_back(views[v].lifted->points_in_world[i][a]);
+      std::nth_element(c.begin(), c.begin() + c.size() / 2, c.end());
+      median[a] = c[c.size() / 2];
+    }
+    std::vector<std::pair<double, std::pair<int, int>>> ranked;
+    for (const auto& obs : track)
+      ranked.push_back({(views[obs.first].lifted->points_in_world[obs.second] - median).norm(), obs});
+    std::sort(ranked.begin(), ranked.end());
+    std::vector<std::pair<int, int>> kept;
+    std::vector<char> view_used(nv, 0);
+    for (const auto& [dist, obs] : ranked) {
+      const double tol = options.max_point_distance_rel * views[obs.first].lifted->depths[obs.second] +
+                         options.max_point_distance_abs_m;
+      if ((kept.empty() || dist <= tol) && !view_used[obs.first]) {
+        kept.push_back(obs);
+        view_used[obs.first] = 1;
+      } else {
+        clean.push_back({obs});
+        ++result.split_observations;
+      }
+    }
+    std::sort(kept.begin(), kept.end());
+    clean.push_back(std::move(kept));
+  }
+  // Deterministic point order: by the track's first observation.
+  std::sort(clean.begin(), clean.end());
+
   result.point_ids.resize(nv);
   for (int v = 0; v < nv; ++v) result.point_ids[v].assign(views[v].keypoints->size(), -1);
-  for (const auto& track : tracks) {
+  for (const auto& track : clean) {
     if (static_cast<int>(track.size()) < options.min_track_length) {
       ++result.dropped_short_tracks;
       continue;

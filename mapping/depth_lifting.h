@@ -74,6 +74,7 @@ struct DepthTracksResult {
   std::vector<std::vector<int32_t>> point_ids;  // per view, per keypoint (-1 = none)
   int64_t lifted_keypoints = 0;
   int64_t matches = 0;          // mutual guided matches joined
+  int64_t split_observations = 0;  // split off tracks they disagreed with
   int64_t dropped_short_tracks = 0;
 };
 

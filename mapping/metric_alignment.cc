@@ -109,10 +109,14 @@ Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
       best = c;
       best_sim3 = s;
       best_inliers = inl;
+      // Adaptive stopping (only once a model explains a full sample, else log(1) = 0).
       const double w = static_cast<double>(c) / n;
       const double p_fail = 1.0 - w * w * w;
-      needed = p_fail <= 1e-12 ? it + 1
-                               : static_cast<int>(std::ceil(std::log(1 - options.confidence) / std::log(p_fail)));
+      if (c >= 3)
+        needed = p_fail <= 1e-12 ? it + 1
+                                 : static_cast<int>(std::min<double>(
+                                       options.max_iterations,
+                                       std::ceil(std::log(1 - options.confidence) / std::log(p_fail))));
     }
   }
   result.iterations = it;

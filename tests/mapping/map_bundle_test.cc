@@ -1,0 +1,224 @@
+#include "mapping/map_bundle.h"
+
+#include <fstream>
+
+#include <gtest/gtest.h>
+
+#include "core/error.h"
+#include "tests/test_util.h"
+
+namespace dnd {
+namespace {
+
+MapBundle SampleBundle() {
+  MapBundle map;
+  map.cameras["cam0"] = Camera::FromModel("OPENCV", 64, 48, {50, 51, 31.5, 23.5, -0.1, 0.01, 0.001, 0.002});
+  map.cameras["cam1"] = Camera::Pinhole(32, 24, 30, 30, 15.5, 11.5);
+  for (int i = 0; i < 5; ++i) {
+    MapPoint p;
+    p.point_in_world = Eigen::Vector3f(0.1f * i, -0.2f * i, 1.5f + i);
+    p.color << static_cast<uint8_t>(10 * i), 200, static_cast<uint8_t>(255 - i);
+    p.error = 0.25f * i;
+    p.track_length = 2 + i;
+    map.points.push_back(p);
+  }
+  for (int k = 0; k < 2; ++k) {
+    MapImage im;
+    im.name = "cam" + std::to_string(k) + "/frame_" + std::to_string(k) + ".png";
+    im.camera_id = "cam" + std::to_string(k);
+    im.cam_from_world = Rigid3d(Eigen::Quaterniond(Eigen::AngleAxisd(0.3 * (k + 1), Eigen::Vector3d(1, 2, 3).normalized())),
+                                Eigen::Vector3d(0.5 * k, -1, 2));
+    const int n = 3 + k;
+    im.descriptors.create(n, 128, CV_8U);
+    for (int i = 0; i < n; ++i) {
+      im.keypoints.emplace_back(cv::Point2f(1.5f * i, 2.25f + i), 3.5f + i, 45.f * i, 0.01f * i, i);
+      for (int j = 0; j < 128; ++j) im.descriptors.at<uint8_t>(i, j) = static_cast<uint8_t>((i * 31 + j * 7 + k) % 256);
+      im.point_ids.push_back(i % 2 ? -1 : i);
+    }
+    map.images.push_back(im);
+  }
+  map.dense.push_back({Eigen::Vector3f(1, 2, 3), Eigen::Vector3f(0, 0, 1), Eigen::Matrix<uint8_t, 3, 1>(1, 2, 3)});
+  map.retrieval_blob = {1, 2, 3, 4, 250};
+  map.info = {{"source", "depth"}, {"floor_plane", {0.0, 0.0, 1.0, 0.0}}, {"timings_s", {{"features", 1.5}}}};
+  return map;
+}
+
+void ExpectEqual(const MapBundle& a, const MapBundle& b) {
+  ASSERT_EQ(a.cameras.size(), b.cameras.size());
+  for (const auto& [id, cam] : a.cameras) {
+    ASSERT_TRUE(b.cameras.count(id));
+    EXPECT_EQ(cam.model, b.cameras.at(id).model);
+    EXPECT_EQ(cam.width, b.cameras.at(id).width);
+    EXPECT_EQ(cam.height, b.cameras.at(id).height);
+    EXPECT_EQ(cam.params, b.cameras.at(id).params);
+  }
+  ASSERT_EQ(a.points.size(), b.points.size());
+  for (size_t i = 0; i < a.points.size(); ++i) {
+    EXPECT_EQ(a.points[i].point_in_world, b.points[i].point_in_world);
+    EXPECT_EQ(a.points[i].color, b.points[i].color);
+    EXPECT_EQ(a.points[i].error, b.points[i].error);
+    EXPECT_EQ(a.points[i].track_length, b.points[i].track_length);
+  }
+  ASSERT_EQ(a.images.size(), b.images.size());
+  for (size_t i = 0; i < a.images.size(); ++i) {
+    const MapImage &x = a.images[i], &y = b.images[i];
+    EXPECT_EQ(x.name, y.name);
+    EXPECT_EQ(x.camera_id, y.camera_id);
+    EXPECT_EQ(x.cam_from_world.rotation.coeffs(), y.cam_from_world.rotation.coeffs());
+    EXPECT_EQ(x.cam_from_world.translation, y.cam_from_world.translation);
+    ASSERT_EQ(x.keypoints.size(), y.keypoints.size());
+    for (size_t k = 0; k < x.keypoints.size(); ++k) {
+      EXPECT_EQ(x.keypoints[k].pt, y.keypoints[k].pt);
+      EXPECT_EQ(x.keypoints[k].size, y.keypoints[k].size);
+      EXPECT_EQ(x.keypoints[k].angle, y.keypoints[k].angle);
+      EXPECT_EQ(x.keypoints[k].response, y.keypoints[k].response);
+      EXPECT_EQ(x.keypoints[k].octave, y.keypoints[k].octave);
+    }
+    EXPECT_EQ(cv::norm(x.descriptors, y.descriptors, cv::NORM_INF), 0.0);
+    EXPECT_EQ(x.point_ids, y.point_ids);
+  }
+  ASSERT_EQ(a.dense.size(), b.dense.size());
+  for (size_t i = 0; i < a.dense.size(); ++i) {
+    EXPECT_EQ(a.dense[i].point_in_world, b.dense[i].point_in_world);
+    EXPECT_EQ(a.dense[i].normal, b.dense[i].normal);
+    EXPECT_EQ(a.dense[i].color, b.dense[i].color);
+  }
+  EXPECT_EQ(a.retrieval_blob, b.retrieval_blob);
+  EXPECT_EQ(a.info, b.info);
+}
+
+std::string Slurp(const fs::path& p) {
+  std::ifstream in(p, std::ios::binary);
+  return std::string((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+}
+void Spit(const fs::path& p, const std::string& s) {
+  std::ofstream out(p, std::ios::binary | std::ios::trunc);
+  out << s;
+}
+
+TEST(MapBundle, SaveLoadRoundTripIsExact) {
+  const fs::path dir = test::MakeTempDir("map_bundle") / "map";
+  const MapBundle map = SampleBundle();
+  map.Save(dir);
+  for (const char* f : {"manifest.json", "points.ply", "points.bin", "images.bin", "dense.bin", "retrieval.bin"})
+    EXPECT_TRUE(fs::exists(dir / f)) << f;
+  const nlohmann::json manifest = nlohmann::json::parse(Slurp(dir / "manifest.json"));
+  EXPECT_EQ(manifest["points"], 5);
+  EXPECT_EQ(manifest["version"], kMapBundleVersion);
+  EXPECT_EQ(manifest["floor_plane"][2], 1.0);
+  ExpectEqual(map, MapBundle::Load(dir));
+  // The PLY header announces exactly the points written after it (15 bytes each).
+  const std::string ply = Slurp(dir / "points.ply");
+  const size_t end = ply.find("end_header\n");
+  ASSERT_NE(end, std::string::npos);
+  EXPECT_NE(ply.find("element vertex 5\n"), std::string::npos);
+  EXPECT_EQ(ply.size() - (end + 11), 5u * 15u);
+}
+
+TEST(MapBundle, SaveReplacesAnExistingBundleAndLeavesNoStaging) {
+  const fs::path parent = test::MakeTempDir("map_bundle");
+  const fs::path dir = parent / "map";
+  MapBundle map = SampleBundle();
+  map.Save(dir);
+  map.points.pop_back();
+  for (MapImage& im : map.images)
+    for (int32_t& id : im.point_ids)
+      if (id == 4) id = -1;
+  map.Save(dir);
+  EXPECT_EQ(MapBundle::Load(dir).points.size(), 4u);
+  int entries = 0;
+  for (const auto& e : fs::directory_iterator(parent)) {
+    (void)e;
+    ++entries;
+  }
+  EXPECT_EQ(entries, 1);  // only "map": no staging or ".old" folder left
+}
+
+TEST(MapBundle, EmptyOptionalStoresRoundTrip) {
+  const fs::path dir = test::MakeTempDir("map_bundle") / "map";
+  MapBundle map = SampleBundle();
+  map.dense.clear();
+  map.retrieval_blob.clear();
+  map.Save(dir);
+  EXPECT_FALSE(fs::exists(dir / "dense.bin"));
+  EXPECT_FALSE(fs::exists(dir / "retrieval.bin"));
+  ExpectEqual(map, MapBundle::Load(dir));
+}
+
+TEST(MapBundle, RefusesAnotherFormatVersion) {
+  const fs::path dir = test::MakeTempDir("map_bundle") / "map";
+  SampleBundle().Save(dir);
+  nlohmann::json manifest = nlohmann::json::parse(Slurp(dir / "manifest.json"));
+  manifest["version"] = kMapBundleVersion + 1;
+  Spit(dir / "manifest.json", manifest.dump());
+  try {
+    MapBundle::Load(dir);
+    FAIL() << "a bundle of another version loaded";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("version"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("manifest.json"), std::string::npos) << e.what();
+  }
+}
+
+// Each damage must be an InputError naming the damaged file.
+void ExpectDamaged(const fs::path& dir, const std::string& file) {
+  try {
+    MapBundle::Load(dir);
+    FAIL() << "damaged bundle loaded (" << file << ")";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find(file), std::string::npos) << e.what();
+  }
+}
+
+TEST(MapBundle, DamagedBundlesAreInputErrors) {
+  const fs::path base = test::MakeTempDir("map_bundle");
+  auto fresh = [&](const std::string& name) {
+    const fs::path dir = base / name;
+    SampleBundle().Save(dir);
+    return dir;
+  };
+  {  // truncated point store
+    const fs::path dir = fresh("truncated");
+    const std::string s = Slurp(dir / "points.bin");
+    Spit(dir / "points.bin", s.substr(0, s.size() - 9));
+    ExpectDamaged(dir, "points.bin");
+  }
+  {  // one flipped bit in the image store
+    const fs::path dir = fresh("flipped");
+    std::string s = Slurp(dir / "images.bin");
+    s[s.size() / 2] ^= 0x10;
+    Spit(dir / "images.bin", s);
+    ExpectDamaged(dir, "images.bin");
+  }
+  {  // missing store
+    const fs::path dir = fresh("missing");
+    fs::remove(dir / "images.bin");
+    ExpectDamaged(dir, "images.bin");
+  }
+  {  // manifest that is not JSON
+    const fs::path dir = fresh("garbage");
+    Spit(dir / "manifest.json", "{\"format\": \"dnd-map\", \"vers");
+    ExpectDamaged(dir, "manifest.json");
+  }
+  {  // manifest count disagrees with the store
+    const fs::path dir = fresh("count");
+    nlohmann::json m = nlohmann::json::parse(Slurp(dir / "manifest.json"));
+    m["points"] = 6;
+    Spit(dir / "manifest.json", m.dump());
+    ExpectDamaged(dir, "points.bin");
+  }
+  {  // retrieval announced but absent
+    const fs::path dir = fresh("retrieval");
+    fs::remove(dir / "retrieval.bin");
+    ExpectDamaged(dir, "retrieval.bin");
+  }
+  {  // not a bundle at all
+    const fs::path dir = base / "empty";
+    fs::create_directories(dir);
+    ExpectDamaged(dir, "manifest.json");
+    ExpectDamaged(base / "does_not_exist", "does_not_exist");
+  }
+}
+
+}  // namespace
+}  // namespace dnd
