@@ -231,7 +231,7 @@ DemoResult RunDemo(const DemoOptions& o) {
       const cv::Mat mask = fs::exists(mask_path) ? ReadMask16(mask_path.string()) : cv::Mat();
       const auto gt_pose = gt.CamFromWorld(record);
 
-      const QueryResult q = pipeline->Query(image, camera, have_network);
+      const QueryResult q = pipeline->Query(image, camera, true);
       localize_ms += q.timing_ms.at("localize");
       std::map<std::string, cv::Mat> predictions;
       if (q.registered()) {

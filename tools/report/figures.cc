@@ -10,6 +10,7 @@
 namespace dnd {
 
 cv::Mat DepthPreview(const cv::Mat& depth, double min_depth, double max_depth) {
+  if (depth.empty()) return cv::Mat();  // CaptionedPanel draws an empty panel
   ColorizeOptions options;
   options.min_value = min_depth;
   options.max_value = max_depth;
@@ -18,6 +19,7 @@ cv::Mat DepthPreview(const cv::Mat& depth, double min_depth, double max_depth) {
 
 cv::Mat ErrorMapPreview(const cv::Mat& pred, const cv::Mat& gt, double max_abs_rel,
                         const cv::Mat& mask) {
+  if (gt.empty()) return cv::Mat();
   cv::Mat error(gt.size(), CV_32F, cv::Scalar(0));
   if (!pred.empty() && pred.size() == gt.size()) {
     for (int v = 0; v < gt.rows; ++v) {

@@ -10,6 +10,7 @@ namespace dnd {
 
 // Colourised depth (core ColorizeDepth, turbo, legend) on a fixed [min, max] range so
 // that the prior, the prediction and GT of a frame are comparable. Invalid = black.
+// An empty depth gives an empty picture.
 cv::Mat DepthPreview(const cv::Mat& depth, double min_depth, double max_depth);
 
 // |pred - gt| / gt per pixel, colourised on [0, max_abs_rel]; pixels without GT or
