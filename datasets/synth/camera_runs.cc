@@ -106,7 +106,9 @@ std::vector<CameraFrame> MappingRun(const Venue& venue, int frames, uint64_t see
     double heading;
     RoundedLoop(venue.mapping_loop, rc, start + perimeter * i / frames, &p, &heading);
     // Sweep the heading so that both sides and the way ahead are covered.
-    const double yaw = heading + 0.95 * std::sin(2.0 * kPi * i / 12.0);
+    // Biased towards the hall's interior (left of the counter-clockwise loop),
+    // where views are long, while still grazing the outer walls.
+    const double yaw = heading + 0.25 + 0.75 * std::sin(2.0 * kPi * i / 12.0);
     const double pitch = -0.05 + 0.04 * std::sin(2.0 * kPi * i / 17.0);
     const double roll = 0.01 * std::sin(2.0 * kPi * i / 7.0);
     CameraFrame f;

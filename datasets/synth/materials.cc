@@ -199,8 +199,8 @@ Vec3 MaterialAlbedo(const StaticHit& hit, double u, double v) {
       const int panel = FloorInt(u / 1.2), row = FloorInt(v / 0.9);
       const uint32_t h = Hash3(seed, static_cast<uint32_t>(panel), static_cast<uint32_t>(row));
       const Vec3 base = HashColor(seed, 0.1, 0.4, 0.55, 0.8);
-      Vec3 c = base * (0.85 + 0.3 * HashUnit(h));
-      c *= 0.8 + 0.4 * Fbm(seed ^ h, u, v, 0.4, 5, fp);
+      Vec3 c = base * (0.8 + 0.4 * HashUnit(h));
+      c *= 0.65 + 0.7 * Fbm(seed ^ h, u, v, 0.3, 6, fp, 0.6);
       const double seam = std::max(LineCoverage(GridDistance(u, 1.2), 0.01, fp), LineCoverage(GridDistance(v, 0.9), 0.01, fp));
       return Mix(c, base * 0.35, seam);
     }
@@ -219,8 +219,13 @@ Vec3 MaterialAlbedo(const StaticHit& hit, double u, double v) {
       return Mix(c, Vec3(0.2, 0.12, 0.07), plank);
     }
     case Material::kMetal: {
+      // Brushed steel with a yellow/black hazard band near the top.
       const double brushed = Fbm(seed, u * 6.0, v * 0.3, 0.3, 4, fp, 0.6);
-      return Vec3(0.55, 0.57, 0.6) * (0.8 + 0.4 * brushed);
+      if (hit.axis != 2 && hit.point.z() > hit.box_max.z() - 0.12 && hit.point.z() < hit.box_max.z() - 0.04) {
+        const double diag = (u + hit.point.z()) / 0.06;
+        return (FloorInt(diag) & 1) ? Vec3(0.95, 0.8, 0.1) : Vec3(0.08, 0.08, 0.08);
+      }
+      return Vec3(0.55, 0.57, 0.6) * (0.7 + 0.6 * brushed);
     }
     case Material::kKiosk: {
       const Vec3 base = HashColor(seed, 0.4, 0.8, 0.4, 0.8);

@@ -104,15 +104,23 @@ struct Builder {
     const int u_axis = axis == 0 ? 1 : 0;
     double u = 0.0;
     int index = 0;
+    bool previous_plain = true;  // no plain section at a corner
     while (u < length - 1e-9) {
       double w = rng.Uniform(2.5, 5.0);
-      if (length - (u + w) < 1.5) w = length - u;  // no sliver at the end
       const double r = rng.Uniform();
-      Material m = r < 0.22 ? Material::kPlainWall
-                   : r < 0.5 ? Material::kPanelWall
-                   : r < 0.72 ? Material::kStoneWall
+      // Low-texture sections are real but rare: never adjacent, never on the end
+      // walls, at most 3.5 m wide.
+      Material m = r < 0.18 && !previous_plain && !is_end_wall ? Material::kPlainWall
+                   : r < 0.48 ? Material::kPanelWall
+                   : r < 0.74 ? Material::kStoneWall
                               : Material::kShopFront;
-      if (is_end_wall && m == Material::kShopFront) m = Material::kPanelWall;
+      if (m == Material::kPlainWall) w = std::min(w, 3.5);
+      if (length - (u + w) < 1.5) {  // no sliver at the end
+        w = length - u;
+        if (m == Material::kPlainWall) m = Material::kPanelWall;
+      }
+      previous_plain = m == Material::kPlainWall;
+      if (is_end_wall && m == Material::kShopFront) m = Material::kStoneWall;
       Eigen::Vector3d mn = Eigen::Vector3d::Zero(), mx = Eigen::Vector3d::Zero();
       mn[u_axis] = u;
       mx[u_axis] = u + w;
@@ -120,7 +128,7 @@ struct Builder {
       mx[2] = height;
       StaticRect& rect = AddRect(fmt::format("{}_{}_{}", name, index, MaterialName(m)), axis, value, mn, mx, m);
       if (m == Material::kPanelWall || m == Material::kStoneWall) {
-        const int posters = std::max(1, static_cast<int>(w / 1.8));
+        const int posters = std::max(1, static_cast<int>(w / 1.5));
         AddPosters(&rect.decals, axis, facing, u + 0.2, u + w - 0.2, 0.0, posters);
       }
       if (m != Material::kPlainWall && rng.Uniform() < 0.7) {
