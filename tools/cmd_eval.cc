@@ -85,6 +85,8 @@ void AddEvalCommand(CLI::App& app) {
   auto d = std::make_shared<DepthFlags>();
   CLI::App* depth = eval->add_subcommand(
       "depth",
+      "Eigen depth metrics (F+B and F) of predictions vs query_gt");
+  depth->footer(
       "Eigen et al. depth metrics (AbsRel, SqRel, RMSE, RMSElog, d<1.25^i) of predictions vs GT.\n"
       "Pixels count where GT is in [--min-depth, --max-depth] and the prediction is > 0 and\n"
       "finite, pooled over all frames (each pixel weighs the same). F+B = all such pixels;\n"
@@ -115,6 +117,8 @@ void AddEvalCommand(CLI::App& app) {
   auto p = std::make_shared<PoseFlags>();
   CLI::App* pose = eval->add_subcommand(
       "pose",
+      "Pose errors, medians and recalls of estimated query poses vs query_gt");
+  pose->footer(
       "Pose errors of estimated query poses vs GT: camera-centre distance (m) and rotation\n"
       "angle (deg) per query, medians over registered queries, recall at (0.1 m, 1 deg),\n"
       "(0.25 m, 2 deg), (1 m, 5 deg) over ALL GT queries (a query missing from the estimate\n"

@@ -81,6 +81,8 @@ void AddImportCommand(CLI::App& app) {
   auto t = std::make_shared<TumFlags>();
   CLI::App* tum = import->add_subcommand(
       "tum",
+      "Import a TUM RGB-D sequence (rgb, depth, groundtruth, camera.txt) as mapping/query/query_gt");
+  tum->footer(
       "Import a TUM RGB-D sequence folder: rgb.txt, depth.txt, groundtruth.txt, camera.txt and\n"
       "optionally associations.txt ('t_rgb rgb t_depth depth'; without it RGB and depth are paired\n"
       "by nearest timestamp within --max-difference, as TUM's associate.py does). The\n"
@@ -108,6 +110,8 @@ void AddImportCommand(CLI::App& app) {
   auto c = std::make_shared<ColmapFlags>();
   CLI::App* colmap = import->add_subcommand(
       "colmap",
+      "Import a COLMAP sparse model and its images as OUT/mapping");
+  colmap->footer(
       "Import a COLMAP sparse model (cameras/images/points3D, .bin or .txt) and its image folder\n"
       "as OUT/mapping: one camera sensor 'cam<camera_id>' per COLMAP camera, the images'\n"
       "poses as trajectories (timestamp = image id), images copied. Principal points are\n"
