@@ -184,6 +184,9 @@ OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& im
     case OccluderMaskSource::kAppearance:
       removal = AppearanceRemoval(prior, image, options.appearance);
       result.person_mask = BlobsFromRemoval(removal, options.appearance);
+      // Points inside an occluder blob go too: clothing matches the background by
+      // chance in places, and such islands are enclosed by inconsistent points.
+      removal |= result.person_mask > 0;
       break;
     case OccluderMaskSource::kGt:
       removal = Dilate(ToBinary(given_mask, size), options.mask_dilation);

@@ -51,11 +51,17 @@ FieldOfView ComputeFieldOfView(const Camera& camera) {
     const Eigen::Vector2d border[4] = {{s * w, 0.0}, {s * w, h}, {0.0, s * h}, {w, s * h}};
     for (const auto& pixel : border) {
       const Eigen::Vector3d ray = camera.CamFromImg(pixel);
+      // A border pixel beyond the distortion model's reach does not round-trip.
+      if (!ray.allFinite() || (camera.ImgFromCam(ray) - pixel).norm() > 0.5) continue;
       fov.x_min = std::min(fov.x_min, ray.x());
       fov.x_max = std::max(fov.x_max, ray.x());
       fov.y_min = std::min(fov.y_min, ray.y());
       fov.y_max = std::max(fov.y_max, ray.y());
     }
+  }
+  if (fov.x_min > fov.x_max || fov.y_min > fov.y_max) {  // no usable border: no limit
+    const double inf = std::numeric_limits<double>::infinity();
+    return {-inf, inf, -inf, inf};
   }
   // 5 % margin: splatting reaches a pixel or two beyond the border anyway.
   const double mx = 0.05 * (fov.x_max - fov.x_min), my = 0.05 * (fov.y_max - fov.y_min);
@@ -77,6 +83,7 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
   const Eigen::Matrix3d R = cam_from_world.RotationMatrix();
   const Eigen::Vector3d t = cam_from_world.translation;
   const FieldOfView fov = ComputeFieldOfView(camera);
+  const bool distorted = camera.HasDistortion();
 
   // Projection is independent per point; the z-buffer below is serial.
   std::vector<Projected> projected(num_sparse + num_dense);
@@ -92,6 +99,12 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
       const double x = point_in_cam.x() / z, y = point_in_cam.y() / z;
       if (x < fov.x_min || x > fov.x_max || y < fov.y_min || y > fov.y_max) continue;
       const Eigen::Vector2d pixel = camera.ImgFromCam(point_in_cam);
+      if (distorted) {
+        // Inside the field of view the distortion may still fold (its polynomial
+        // turns back); a folded point does not unproject to its own ray.
+        const Eigen::Vector3d ray = camera.CamFromImg(pixel);
+        if (!ray.allFinite() || std::abs(ray.x() - x) + std::abs(ray.y() - y) > 1e-3) continue;
+      }
       const int u = static_cast<int>(std::lround(pixel.x()));
       const int v = static_cast<int>(std::lround(pixel.y()));
       if (u < -options.splat_radius || v < -options.splat_radius ||

@@ -57,34 +57,41 @@ std::optional<Eigen::Vector4d> EstimateFloorPlane(const std::vector<Eigen::Vecto
                                                   const FloorPlaneOptions& options) {
   std::string why;
   if (!options.Check(&why)) throw InputError("FloorPlaneOptions: " + why);
-  std::unordered_map<CellKey, std::vector<int>, CellHash> cells;
-  for (int i = 0; i < static_cast<int>(points_in_world.size()); ++i) {
-    const Eigen::Vector3d& p = points_in_world[i];
-    if (!p.allFinite()) continue;
-    const CellKey key{static_cast<int64_t>(std::floor(p.x() / options.cell_size)),
-                      static_cast<int64_t>(std::floor(p.y() / options.cell_size)),
-                      static_cast<int64_t>(std::floor(p.z() / options.cell_size))};
-    cells[key].push_back(i);
-  }
+  // Local normals by PCA over cubic cells, at three scales so that sparse clouds
+  // (an SfM map's floor) still give cells with enough points; a point is horizontal
+  // when any of its cells is planar and level.
   const double cos_max = std::cos(options.max_normal_angle_deg * M_PI / 180.0);
-  std::vector<double> heights;
-  for (const auto& [key, members] : cells) {
-    if (static_cast<int>(members.size()) < options.min_points_per_cell) continue;
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    for (int i : members) mean += points_in_world[i];
-    mean /= members.size();
-    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-    for (int i : members) {
-      const Eigen::Vector3d d = points_in_world[i] - mean;
-      cov += d * d.transpose();
+  std::vector<uint8_t> horizontal(points_in_world.size(), 0);
+  for (const double scale : {1.0, 2.0, 4.0}) {
+    const double cell = options.cell_size * scale;
+    std::unordered_map<CellKey, std::vector<int>, CellHash> cells;
+    for (int i = 0; i < static_cast<int>(points_in_world.size()); ++i) {
+      const Eigen::Vector3d& p = points_in_world[i];
+      if (!p.allFinite()) continue;
+      const CellKey key{static_cast<int64_t>(std::floor(p.x() / cell)), static_cast<int64_t>(std::floor(p.y() / cell)),
+                        static_cast<int64_t>(std::floor(p.z() / cell))};
+      cells[key].push_back(i);
     }
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(cov);
-    // A planar patch: smallest eigenvalue well below the middle one.
-    if (!(solver.eigenvalues()[0] < 0.1 * solver.eigenvalues()[1])) continue;
-    const Eigen::Vector3d normal = solver.eigenvectors().col(0);
-    if (std::abs(normal.dot(options.up)) < cos_max) continue;
-    for (int i : members) heights.push_back(points_in_world[i].dot(options.up));
+    for (const auto& [key, members] : cells) {
+      if (static_cast<int>(members.size()) < options.min_points_per_cell) continue;
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      for (int i : members) mean += points_in_world[i];
+      mean /= members.size();
+      Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+      for (int i : members) {
+        const Eigen::Vector3d d = points_in_world[i] - mean;
+        cov += d * d.transpose();
+      }
+      Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(cov);
+      // A planar patch: smallest eigenvalue well below the middle one.
+      if (!(solver.eigenvalues()[0] < 0.1 * solver.eigenvalues()[1])) continue;
+      if (std::abs(solver.eigenvectors().col(0).dot(options.up)) < cos_max) continue;
+      for (int i : members) horizontal[i] = 1;
+    }
   }
+  std::vector<double> heights;
+  for (size_t i = 0; i < points_in_world.size(); ++i)
+    if (horizontal[i]) heights.push_back(points_in_world[i].dot(options.up));
   if (static_cast<int>(heights.size()) < options.min_support) return std::nullopt;
 
   const auto [lo_it, hi_it] = std::minmax_element(heights.begin(), heights.end());

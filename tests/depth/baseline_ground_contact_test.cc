@@ -1,0 +1,160 @@
+// The analytic people model on a synthetic floor with a standing box "person":
+// the person's depth is the floor depth at its contact.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "depth/baselines/floor_plane.h"
+#include "depth/baselines/ground_contact.h"
+#include "depth/baselines/ip_basic.h"
+
+namespace dnd {
+namespace {
+
+constexpr int kW = 320, kH = 240;
+
+// World: z up, floor z = 0, back wall y = 10, a box person with its front face at
+// y = person_y, x in [-0.3, 0.3], z in [0, 1.7]. The camera stands at height 1.5 m
+// looking along +y, pitched down by `pitch_deg`.
+struct Scene {
+  Camera camera = Camera::Pinhole(kW, kH, 250, 250, 159.5, 119.5);
+  Rigid3d cam_from_world;
+  cv::Mat depth, person;  // GT z-depth; CV_16U person mask (1 = person)
+};
+
+Scene MakeScene(double pitch_deg, double person_y) {
+  Scene scene;
+  Eigen::Matrix3d level;  // rows: camera x, y (down), z (forward) in world coordinates
+  level << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+  const Eigen::Matrix3d pitch = Eigen::AngleAxisd(pitch_deg * M_PI / 180, Eigen::Vector3d::UnitX()).toRotationMatrix();
+  const Eigen::Matrix3d R = pitch * level;  // pitching down: camera rotates about its x axis
+  const Eigen::Vector3d centre(0, 0, 1.5);
+  scene.cam_from_world = Rigid3d::FromMatrix(R, -R * centre);
+  scene.depth = cv::Mat(kH, kW, CV_32F, cv::Scalar(0));
+  scene.person = cv::Mat(kH, kW, CV_16U, cv::Scalar(0));
+  const Eigen::Matrix3d Rt = R.transpose();
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u) {
+      const Eigen::Vector3d ray_cam = scene.camera.CamFromImg(Eigen::Vector2d(u, v));
+      const Eigen::Vector3d dir = Rt * ray_cam;  // world direction, scaled so that z_cam = 1
+      double best = 1e9;
+      bool is_person = false;
+      if (dir.z() < 0) best = std::min(best, -centre.z() / dir.z());             // floor
+      if (dir.y() > 0) best = std::min(best, (10.0 - centre.y()) / dir.y());      // wall
+      if (dir.y() > 0) {
+        const double t = (person_y - centre.y()) / dir.y();
+        const Eigen::Vector3d hit = centre + t * dir;
+        if (std::abs(hit.x()) <= 0.3 && hit.z() >= 0 && hit.z() <= 1.7 && t < best) best = t, is_person = true;
+      }
+      if (best < 1e9) scene.depth.at<float>(v, u) = static_cast<float>(best);
+      if (is_person) scene.person.at<uint16_t>(v, u) = 1;
+    }
+  return scene;
+}
+
+CompletionInput PriorFromScene(const Scene& scene, double fraction, uint32_t seed) {
+  std::mt19937 rng(seed);
+  std::uniform_real_distribution<double> uniform(0, 1);
+  CompletionInput input;
+  input.camera = scene.camera;
+  input.cam_from_world = scene.cam_from_world;
+  input.image = cv::Mat(kH, kW, CV_8UC3, cv::Scalar(100, 100, 100));
+  input.person_mask = scene.person;
+  input.sparse_depth = cv::Mat(kH, kW, CV_32F, cv::Scalar(0));
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u)
+      if (!scene.person.at<uint16_t>(v, u) && uniform(rng) < fraction)
+        input.sparse_depth.at<float>(v, u) = scene.depth.at<float>(v, u);
+  return input;
+}
+
+double MaxPersonRelError(const cv::Mat& pred, const Scene& scene) {
+  double worst = 0;
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u)
+      if (scene.person.at<uint16_t>(v, u)) {
+        const double g = scene.depth.at<float>(v, u);
+        worst = std::max(worst, std::abs(pred.at<float>(v, u) - g) / g);
+      }
+  return worst;
+}
+
+TEST(BaselineGroundContact, LevelCameraGivesContactDepth) {
+  const Scene scene = MakeScene(0, 4.0);
+  CompletionInput input = PriorFromScene(scene, 0.02, 1);
+  input.floor_plane_in_world = DefaultFloorPlane();
+  GroundContactReport report;
+  const cv::Mat pred = GroundContactComplete(input, {}, &report);
+  ASSERT_EQ(report.people.size(), 1u);
+  EXPECT_NEAR(report.people[0].contact_depth, 4.0, 0.05);
+  EXPECT_EQ(report.floor_source, "input");
+  // Level camera: the front face is fronto-parallel, every person pixel is 4 m.
+  EXPECT_LT(MaxPersonRelError(pred, scene), 0.0125);
+  EXPECT_EQ(cv::countNonZero(pred > 0), kW * kH);
+
+  // The prior alone knows nothing of the person: IP-Basic fills it from the wall
+  // and floor behind, far off.
+  const cv::Mat background = IpBasicComplete(input.sparse_depth);
+  EXPECT_GT(MaxPersonRelError(background, scene), 0.3);
+}
+
+TEST(BaselineGroundContact, PitchedCameraUsesAVerticalBillboard) {
+  const Scene scene = MakeScene(20, 3.0);
+  CompletionInput input = PriorFromScene(scene, 0.02, 2);
+  input.floor_plane_in_world = DefaultFloorPlane();
+  const cv::Mat pred = GroundContactComplete(input);
+  EXPECT_LT(MaxPersonRelError(pred, scene), 0.02);
+  // A constant-depth person would be wrong by more at its head.
+  GroundContactOptions flat;
+  flat.vertical_billboard = false;
+  EXPECT_GT(MaxPersonRelError(GroundContactComplete(input, flat), scene), 0.1);
+}
+
+TEST(BaselineGroundContact, FloorEstimatedFromThePrior) {
+  const Scene scene = MakeScene(15, 5.0);
+  CompletionInput input = PriorFromScene(scene, 0.03, 3);  // no floor plane given
+  GroundContactReport report;
+  const cv::Mat pred = GroundContactComplete(input, {}, &report);
+  EXPECT_EQ(report.floor_source, "estimated");
+  EXPECT_NEAR(report.floor_plane_in_world[2], 1.0, 1e-3);
+  EXPECT_NEAR(report.floor_plane_in_world[3], 0.0, 0.02);
+  EXPECT_LT(MaxPersonRelError(pred, scene), 0.03);
+}
+
+TEST(BaselineGroundContact, WithoutMaskItIsTheBackgroundCompletion) {
+  const Scene scene = MakeScene(0, 4.0);
+  CompletionInput input = PriorFromScene(scene, 0.02, 4);
+  input.person_mask = cv::Mat();
+  const cv::Mat pred = GroundContactComplete(input);
+  const cv::Mat background = IpBasicComplete(input.sparse_depth);
+  EXPECT_EQ(cv::norm(pred, background, cv::NORM_INF), 0.0);
+}
+
+TEST(BaselineFloorPlane, LowestHorizontalPeakIsTheFloor) {
+  std::mt19937 rng(7);
+  std::uniform_real_distribution<double> xy(-5, 5), z(0, 3);
+  std::vector<Eigen::Vector3d> points;
+  for (int i = 0; i < 3000; ++i) points.emplace_back(xy(rng), xy(rng), 0.1);   // floor at z = 0.1
+  for (int i = 0; i < 4000; ++i) points.emplace_back(xy(rng), xy(rng), 3.0);   // a denser ceiling
+  for (int i = 0; i < 2000; ++i) points.emplace_back(5.0, xy(rng), z(rng));    // a wall
+  const auto plane = EstimateFloorPlane(points);
+  ASSERT_TRUE(plane.has_value());
+  EXPECT_NEAR((*plane)[2], 1.0, 1e-3);
+  EXPECT_NEAR((*plane)[3], -0.1, 0.01);
+  // A wall alone gives no floor.
+  std::vector<Eigen::Vector3d> wall(points.begin() + 7000, points.end());
+  EXPECT_FALSE(EstimateFloorPlane(wall).has_value());
+}
+
+TEST(BaselineFloorPlane, ManifestJson) {
+  EXPECT_FALSE(FloorPlaneFromJson(nlohmann::json::object()).has_value());
+  const auto plane = FloorPlaneFromJson({{"floor_plane", {0, 0, 2, -1}}});
+  ASSERT_TRUE(plane.has_value());
+  EXPECT_NEAR((*plane)[2], 1.0, 1e-12);
+  EXPECT_NEAR((*plane)[3], -0.5, 1e-12);
+  EXPECT_THROW(FloorPlaneFromJson({{"floor_plane", {0, 1}}}), std::exception);
+}
+
+}  // namespace
+}  // namespace dnd

@@ -1,0 +1,219 @@
+// The per-frame depth pipeline (project, filter occluders, complete) on an
+// in-memory map of a room with a person standing in front of the wall, and the
+// `dnd depth` command on the same scene.
+#include <gtest/gtest.h>
+
+#include <cmath>
+#include <random>
+
+#include "core/depth_io.h"
+#include "core/error.h"
+#include "datasets/kapture.h"
+#include "depth/depth_pipeline.h"
+#include "tests/test_util.h"
+
+namespace dnd {
+namespace {
+
+constexpr int kW = 320, kH = 240;
+
+// World: z up, floor z = 0, wall y = 8; the person is a box with its front face at
+// y = 4, x in [-0.4, 0.4], z in [0, 1.8]. Camera at (0, 0, 1.5) looking along +y,
+// pitched down 10 degrees.
+cv::Vec3b Texture(const Eigen::Vector3d& p) {
+  auto channel = [](double a) { return static_cast<uint8_t>(128 + 100 * std::sin(a)); };
+  return cv::Vec3b(channel(7 * p.x() + 3 * p.z()), channel(5 * p.y() - 4 * p.x()), channel(6 * p.z() + 2 * p.y() + 1));
+}
+
+struct Room {
+  Camera camera = Camera::Pinhole(kW, kH, 260, 260, 159.5, 119.5);
+  Rigid3d cam_from_world;
+  cv::Mat image, depth, person;
+  MapBundle map;
+};
+
+Room MakeRoom() {
+  Room room;
+  Eigen::Matrix3d level;
+  level << 1, 0, 0, 0, 0, -1, 0, 1, 0;
+  const Eigen::Matrix3d R = Eigen::AngleAxisd(10 * M_PI / 180, Eigen::Vector3d::UnitX()).toRotationMatrix() * level;
+  const Eigen::Vector3d centre(0, 0, 1.5);
+  room.cam_from_world = Rigid3d::FromMatrix(R, -R * centre);
+  room.image = cv::Mat(kH, kW, CV_8UC3);
+  room.depth = cv::Mat(kH, kW, CV_32F, cv::Scalar(0));
+  room.person = cv::Mat(kH, kW, CV_16U, cv::Scalar(0));
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u) {
+      const Eigen::Vector3d dir = R.transpose() * room.camera.CamFromImg(Eigen::Vector2d(u, v));
+      double t = 1e9;
+      bool person = false;
+      if (dir.z() < 0) t = std::min(t, -centre.z() / dir.z());
+      if (dir.y() > 0) t = std::min(t, (8.0 - centre.y()) / dir.y());
+      if (dir.y() > 0) {
+        const double tp = (4.0 - centre.y()) / dir.y();
+        const Eigen::Vector3d hit = centre + tp * dir;
+        if (std::abs(hit.x()) <= 0.4 && hit.z() >= 0 && hit.z() <= 1.8 && tp < t) t = tp, person = true;
+      }
+      room.depth.at<float>(v, u) = static_cast<float>(t);
+      room.image.at<cv::Vec3b>(v, u) = person ? cv::Vec3b(230, 20, 20) : Texture(centre + t * dir);
+      if (person) room.person.at<uint16_t>(v, u) = 1;
+    }
+  // The map: the room's surfaces (no person), sampled and coloured by their texture.
+  std::mt19937 rng(5);
+  std::uniform_real_distribution<double> x(-4, 4), y(0.5, 8), z(0, 3);
+  for (int i = 0; i < 6000; ++i) {
+    const bool floor = i % 2 == 0;
+    const Eigen::Vector3d p = floor ? Eigen::Vector3d(x(rng), y(rng), 0) : Eigen::Vector3d(x(rng), 8, z(rng));
+    MapPoint point;
+    point.point_in_world = p.cast<float>();
+    const cv::Vec3b bgr = Texture(p);
+    point.color << bgr[2], bgr[1], bgr[0];
+    room.map.points.push_back(point);
+  }
+  return room;
+}
+
+double PersonAbsRel(const cv::Mat& pred, const Room& room) {
+  double sum = 0;
+  int n = 0;
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u)
+      if (room.person.at<uint16_t>(v, u)) {
+        sum += std::abs(pred.at<float>(v, u) - room.depth.at<float>(v, u)) / room.depth.at<float>(v, u);
+        ++n;
+      }
+  return sum / n;
+}
+
+TEST(PriorPipeline, GtMasksRemovePointsBehindThePersonAndGroundContactFillsIt) {
+  const Room room = MakeRoom();
+  DepthPipelineOptions options;
+  options.completion.method = CompletionMethod::kGroundContact;
+  options.occluders.source = OccluderMaskSource::kGt;
+  const DepthPipeline pipeline(room.map, options);
+  EXPECT_EQ(pipeline.floor_source(), "estimated");
+  EXPECT_NEAR(pipeline.floor_plane_in_world()[3], 0.0, 0.01);
+  const DepthFrame frame = pipeline.Run(room.image, room.camera, room.cam_from_world, room.person);
+  EXPECT_GT(frame.prior.num_points, 1000);
+  // Background points project into the person; the filter removes all of them.
+  EXPECT_GT(cv::countNonZero((frame.prior.depth > 0) & (room.person > 0)), 20);
+  EXPECT_EQ(cv::countNonZero((frame.filtered.depth > 0) & (room.person > 0)), 0);
+  EXPECT_EQ(cv::countNonZero(frame.depth > 0), kW * kH);
+  EXPECT_LT(PersonAbsRel(frame.depth, room), 0.03);
+  EXPECT_EQ(frame.Summary()["prior_points"], frame.prior.num_points);
+}
+
+TEST(PriorPipeline, AppearanceMasksFindThePersonWithoutGroundTruth) {
+  const Room room = MakeRoom();
+  DepthPipelineOptions options;
+  options.completion.method = CompletionMethod::kIpBasic;
+  const DepthPipeline pipeline(room.map, options);  // appearance is the default
+  const DepthFrame frame = pipeline.Run(room.image, room.camera, room.cam_from_world);
+  const int inside = cv::countNonZero((frame.prior.depth > 0) & (room.person > 0));
+  const int inside_kept = cv::countNonZero((frame.filtered.depth > 0) & (room.person > 0));
+  const int outside = cv::countNonZero((frame.prior.depth > 0) & (room.person == 0));
+  const int outside_removed = cv::countNonZero(frame.filtered.removed & (room.person == 0));
+  EXPECT_LT(inside_kept, 0.1 * inside);
+  EXPECT_LT(outside_removed, 0.05 * outside);
+
+  // The points behind the person pull IP-Basic to the wall when they stay.
+  options.occluders.source = OccluderMaskSource::kNone;
+  const DepthPipeline unfiltered(room.map, options);
+  const DepthFrame raw = unfiltered.Run(room.image, room.camera, room.cam_from_world);
+  EXPECT_LT(PersonAbsRel(frame.depth, room), PersonAbsRel(raw.depth, room));
+}
+
+TEST(PriorPipeline, WrongImageSizeIsAnInputError) {
+  const Room room = MakeRoom();
+  DepthPipelineOptions options;
+  options.completion.method = CompletionMethod::kNearest;
+  const DepthPipeline pipeline(room.map, options);
+  EXPECT_THROW(pipeline.Run(cv::Mat(10, 10, CV_8UC3), room.camera, room.cam_from_world), InputError);
+}
+
+// Writes the room as map bundle + query kapture + GT masks + poses file.
+struct Files {
+  fs::path root, map, query, gt, poses;
+};
+
+Files WriteRoom(const Room& room) {
+  Files f;
+  f.root = test::MakeTempDir("cmd_depth");
+  f.map = f.root / "map";
+  f.query = f.root / "query";
+  f.gt = f.root / "query_gt";
+  f.poses = f.root / "est.txt";
+  MapBundle map = room.map;
+  map.cameras["cam0"] = room.camera;
+  map.info = {{"source", "test"}};
+  map.Save(f.map);
+  Kapture query;
+  KaptureSensor sensor;
+  sensor.id = "cam0";
+  sensor.name = "cam0";
+  sensor.camera = room.camera;
+  query.sensors["cam0"] = sensor;
+  for (int64_t t : {0, 1}) {
+    const KaptureRecord record{t, "cam0", "cam0/" + std::to_string(t) + ".png"};
+    query.records_camera.push_back(record);
+    WriteImage(RecordPath(f.query, record).string(), room.image);
+    WriteMask16(MaskPath(f.gt, record.path).string(), room.person);
+  }
+  WriteKapture(f.query, query);
+  const Eigen::Quaterniond& q = room.cam_from_world.rotation;
+  const Eigen::Vector3d& t = room.cam_from_world.translation;
+  // Only frame 0 has a pose: frame 1 must be skipped.
+  WriteTextFile(f.poses, "# timestamp, device_id, qw, qx, qy, qz, tx, ty, tz\n" +
+                             std::to_string(0) + ", cam0, " + std::to_string(q.w()) + ", " + std::to_string(q.x()) +
+                             ", " + std::to_string(q.y()) + ", " + std::to_string(q.z()) + ", " +
+                             std::to_string(t.x()) + ", " + std::to_string(t.y()) + ", " + std::to_string(t.z()) + "\n");
+  return f;
+}
+
+TEST(PriorCmdDepth, WritesKaptureDepthAndPreviews) {
+  if (!fs::exists(test::DndBinary())) GTEST_SKIP() << "dnd binary not built";
+  const Room room = MakeRoom();
+  const Files f = WriteRoom(room);
+  const fs::path pred = f.root / "pred";
+  std::string output;
+  const int rc = test::RunCommand(test::DndBinary().string() + " depth --map " + f.map.string() + " --input " +
+                                      f.query.string() + " --poses " + f.poses.string() + " --out " + pred.string() +
+                                      " --method ground-contact --masks gt --gt " + f.gt.string() + " --threads 2",
+                                  &output);
+  ASSERT_EQ(rc, 0) << output;
+  const Kapture out = ReadKapture(pred);
+  ASSERT_EQ(out.records_depth.size(), 1u);
+  EXPECT_EQ(out.records_depth[0].path, DepthPathForImage("cam0/0.png"));
+  EXPECT_EQ(out.Sensor("cam0_depth").camera.width, kW);
+  const cv::Mat depth = ReadKaptureDepth(RecordPath(pred, out.records_depth[0]).string(), kW, kH);
+  EXPECT_EQ(cv::countNonZero(depth > 0), kW * kH);
+  EXPECT_LT(PersonAbsRel(depth, room), 0.03);
+  EXPECT_TRUE(fs::exists(pred / "preview" / "cam0/0.png.png"));
+  EXPECT_TRUE(fs::exists(pred / "depth_log.json"));
+}
+
+TEST(PriorCmdDepth, BadInputFailsCleanly) {
+  if (!fs::exists(test::DndBinary())) GTEST_SKIP() << "dnd binary not built";
+  const Room room = MakeRoom();
+  const Files f = WriteRoom(room);
+  const fs::path pred = f.root / "pred";
+  std::string output;
+  const std::string base = test::DndBinary().string() + " depth --input " + f.query.string() + " --poses " +
+                           f.poses.string() + " --out " + pred.string() + " --method nearest";
+  EXPECT_EQ(test::RunCommand(base + " --map " + (f.root / "nomap").string(), &output), 2) << output;
+  EXPECT_NE(output.find("nomap"), std::string::npos);
+  EXPECT_EQ(test::RunCommand(base + " --map " + f.map.string() + " --masks gt", &output), 2) << output;
+  EXPECT_EQ(test::RunCommand(base + " --map " + f.map.string() + " --method warp", &output), 2) << output;
+  WriteTextFile(f.root / "bad.txt", "0, cam0, 1, 0, 0\n");
+  EXPECT_EQ(test::RunCommand(test::DndBinary().string() + " depth --map " + f.map.string() + " --input " +
+                                 f.query.string() + " --poses " + (f.root / "bad.txt").string() + " --out " +
+                                 pred.string(),
+                             &output),
+            2)
+      << output;
+  EXPECT_NE(output.find("bad.txt:1"), std::string::npos) << output;
+  EXPECT_FALSE(fs::exists(pred));  // nothing half-written
+}
+
+}  // namespace
+}  // namespace dnd
