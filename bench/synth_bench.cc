@@ -1,16 +1,19 @@
 // Synthetic venue rendering speed: ms per 640x480 crowded frame on 2 threads
 // (target <= 100 ms), against the brute-force baseline (no screen-space binning:
 // every primitive tested at every pixel), measured in the same run. Prints JSON.
+#include <tbb/global_control.h>
+
 #include <algorithm>
 #include <ctime>
 #include <iostream>
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <string>
 #include <vector>
 
-#include <nlohmann/json.hpp>
-#include <tbb/global_control.h>
-
+#include "core/colorize.h"
 #include "core/timer.h"
+#include "datasets/synth/noise.h"
 #include "datasets/synth/renderer.h"
 #include "datasets/synth/synth_scene.h"
 
@@ -30,7 +33,8 @@ Timing TimeFrames(const dnd::synth::SynthScene& scene, bool binning, int frames)
   for (int i = 0; i < frames; ++i) {
     const auto& f = scene.query[i % scene.query.size()];
     const dnd::Timer timer;
-    const auto persons = dnd::synth::PeopleAt(scene, f.time_s, scene.options.people, dnd::CameraCenterInWorld(f.cam_from_world));
+    const auto persons =
+        dnd::synth::PeopleAt(scene, f.time_s, scene.options.people, dnd::CameraCenterInWorld(f.cam_from_world));
     const auto view = renderer.Render(f.cam_from_world, persons);
     const cv::Mat bgr = dnd::synth::ToBgr8(view.radiance, 1.0, scene.options.noise_sigma, 1, i);
     ms.push_back(timer.ElapsedMs());
@@ -50,9 +54,47 @@ Timing TimeFrames(const dnd::synth::SynthScene& scene, bool binning, int frames)
   return t;
 }
 
+// docs/synth_query_frame.png: a crowded query frame | its GT depth | its person mask.
+void WritePicture(const dnd::synth::SynthScene& scene, int index, const std::string& path) {
+  const dnd::synth::Renderer renderer(&scene.venue, scene.camera);
+  const auto& f = scene.query[index % scene.query.size()];
+  const auto persons =
+      dnd::synth::PeopleAt(scene, f.time_s, scene.options.people, dnd::CameraCenterInWorld(f.cam_from_world));
+  const auto view = renderer.Render(f.cam_from_world, persons);
+  const cv::Mat bgr = dnd::synth::ToBgr8(view.radiance, 1.0, scene.options.noise_sigma, 1, index);
+  dnd::ColorizeOptions co;
+  co.min_value = 0.0;
+  co.max_value = 20.0;
+  const cv::Mat depth = dnd::ColorizeDepth(view.depth, co);
+  cv::Mat mask(view.mask.size(), CV_8UC3, cv::Scalar(0, 0, 0));
+  for (int y = 0; y < mask.rows; ++y)
+    for (int x = 0; x < mask.cols; ++x)
+      if (const int id = view.mask.at<uint16_t>(y, x)) {
+        const uint32_t h = dnd::synth::Hash32(static_cast<uint32_t>(id) * 2654435761U);
+        mask.at<cv::Vec3b>(y, x) = cv::Vec3b(64 + (h & 191), 64 + ((h >> 8) & 191), 64 + ((h >> 16) & 191));
+      }
+  auto pad = [&](const cv::Mat& m) {
+    cv::Mat out(depth.rows, m.cols, CV_8UC3, cv::Scalar(255, 255, 255));
+    m.copyTo(out(cv::Rect(0, 0, m.cols, m.rows)));
+    return out;
+  };
+  cv::Mat row;
+  cv::hconcat(std::vector<cv::Mat>{pad(bgr), depth, pad(mask)}, row);
+  cv::imwrite(path, row);
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
+  // "synth_bench --picture PATH [INDEX]" writes the README picture instead of timing.
+  if (argc > 2 && std::string(argv[1]) == "--picture") {
+    dnd::SynthOptions options;
+    options.preset = dnd::SynthPreset::kVenue;
+    options.seed = 1;
+    const auto scene = dnd::synth::BuildSynthScene(options.Resolved());
+    WritePicture(scene, argc > 3 ? std::atoi(argv[3]) : 0, argv[2]);
+    return 0;
+  }
   const int threads = 2;
   const int frames = argc > 1 ? std::max(1, std::atoi(argv[1])) : 12;
   tbb::global_control control(tbb::global_control::max_allowed_parallelism, threads);

@@ -44,13 +44,13 @@ struct SynthOptions {
   int mapping_people = -1;          // of those, present during mapping: 2 tiny, 3 small, 6 venue
 
   // Sensor model (query and train frames; the mapping rig is calibrated and steady).
-  double noise_sigma = 1.0;         // Gaussian pixel noise, 8-bit levels (0 = off), all frames
-  double exposure_jitter = 0.0;     // relative gain change per frame, uniform in +-jitter (0 = off)
-  int motion_blur_samples = 1;      // sub-frames averaged over the exposure (1 = off, odd)
-  double exposure_time_s = 0.03;    // exposure for motion blur, seconds
-  bool distortion = false;          // OPENCV model with radial/tangential distortion instead of PINHOLE
-  bool lidar = false;               // sparse 16-line LiDAR-like depth in mapping/ (sensor cam0_lidar)
-  double png_compression = 1;       // PNG level 0-9 (speed vs. size; bytes stay deterministic)
+  double noise_sigma = 1.0;       // Gaussian pixel noise, 8-bit levels (0 = off), all frames
+  double exposure_jitter = 0.0;   // relative gain change per frame, uniform in +-jitter (0 = off)
+  int motion_blur_samples = 1;    // sub-frames averaged over the exposure (1 = off, odd)
+  double exposure_time_s = 0.03;  // exposure for motion blur, seconds
+  bool distortion = false;        // OPENCV model with radial/tangential distortion instead of PINHOLE
+  bool lidar = false;             // sparse 16-line LiDAR-like depth in mapping/ (sensor cam0_lidar)
+  double png_compression = 1;     // PNG level 0-9 (speed vs. size; bytes stay deterministic)
 
   // A copy with every preset default filled in.
   SynthOptions Resolved() const;

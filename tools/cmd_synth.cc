@@ -9,8 +9,7 @@ namespace dnd {
 
 void AddSynthCommand(CLI::App& app) {
   CLI::App* sub = app.add_subcommand(
-      "synth",
-      "Render the built-in synthetic crowded venue (mapping/query/query_gt/train + scene.json)");
+      "synth", "Render the built-in synthetic crowded venue (mapping/query/query_gt/train + scene.json)");
   sub->footer(
       "A station/mall-like hall (tiled floor, shop fronts, posters, pillars, kiosks, benches,\n"
       "turnstiles, a raised platform with steps, some plain low-texture walls) with walking\n"

@@ -1,9 +1,9 @@
 #include "datasets/synth/camera_runs.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
-
-#include <fmt/format.h>
 
 #include "datasets/synth/noise.h"
 
@@ -177,7 +177,6 @@ std::vector<CameraFrame> TrainSequence(const Venue& venue, int sequence, int fra
     const double t = i * period_us * 1e-6;
     if (i > 0) {
       const double dt = period_us * 1e-6;
-      const Eigen::Vector2d dir(std::cos(heading), std::sin(heading));
       if (FreeDistance(venue, p, heading) < 3.5) {
         // Steer smoothly towards an open direction, as a walker avoiding a wall would.
         if (!has_target) {
@@ -190,7 +189,6 @@ std::vector<CameraFrame> TrainSequence(const Venue& venue, int sequence, int fra
         has_target = false;
         omega = std::clamp(omega * 0.9 + 0.4 * Gauss(rng) * std::sqrt(dt), -0.5, 0.5);
       }
-      (void)dir;
       heading += omega * dt;
       const Eigen::Vector2d q = p + speed * dt * Eigen::Vector2d(std::cos(heading), std::sin(heading));
       if (venue.IsFree(q, 0.4)) p = q;

@@ -21,12 +21,18 @@ Vec3 HashColor(uint32_t h, double s_lo, double s_hi, double v_lo, double v_hi) {
   const double f = hue - std::floor(hue);
   const double p = v * (1 - s), q = v * (1 - s * f), t = v * (1 - s * (1 - f));
   switch (i) {
-    case 0: return {v, t, p};
-    case 1: return {q, v, p};
-    case 2: return {p, v, t};
-    case 3: return {p, q, v};
-    case 4: return {t, p, v};
-    default: return {v, p, q};
+    case 0:
+      return {v, t, p};
+    case 1:
+      return {q, v, p};
+    case 2:
+      return {p, v, t};
+    case 3:
+      return {p, q, v};
+    case 4:
+      return {t, p, v};
+    default:
+      return {v, p, q};
   }
 }
 
@@ -80,8 +86,8 @@ Vec3 Poster(uint32_t seed, double s, double t, double w, double h, double fp) {
   const double top = h - t;  // from the top
   const double title_h = std::min(0.16, h * 0.13);
   if (top < border + title_h + 0.04) {
-    const double c = TextBlock(seed + 11, s - border - 0.04, top - border - 0.03, w - 2 * border - 0.08, title_h,
-                               0.1, fp);
+    const double c =
+        TextBlock(seed + 11, s - border - 0.04, top - border - 0.03, w - 2 * border - 0.08, title_h, 0.1, fp);
     return Mix(bg, ink, c);
   }
   const double img_bottom = h * 0.35;
@@ -100,8 +106,8 @@ Vec3 Poster(uint32_t seed, double s, double t, double w, double h, double fp) {
     }
     return c;
   }
-  const double c = TextBlock(seed + 41, s - border - 0.04, img_bottom - t - 0.02, w - 2 * border - 0.08, 0.05, 0.025,
-                             fp);
+  const double c =
+      TextBlock(seed + 41, s - border - 0.04, img_bottom - t - 0.02, w - 2 * border - 0.08, 0.05, 0.025, fp);
   return Mix(bg * 0.9 + Vec3::Constant(0.1), ink, c);
 }
 
@@ -132,7 +138,8 @@ Vec3 Blocks(uint32_t seed, double u, double v, double bw, double bh, const Vec3&
   Vec3 c = Mix(base, base.cwiseProduct(Vec3::Constant(0.6) + 0.8 * tone), variation);
   const double n = Fbm(seed ^ h, u, v, 0.25, 5, fp, 0.55);
   c *= 0.75 + 0.5 * n;
-  const double cov = std::max(LineCoverage(GridDistance(uu, bw), mortar_hw, fp), LineCoverage(GridDistance(v, bh), mortar_hw, fp));
+  const double cov =
+      std::max(LineCoverage(GridDistance(uu, bw), mortar_hw, fp), LineCoverage(GridDistance(v, bh), mortar_hw, fp));
   return Mix(c, mortar, cov);
 }
 
@@ -182,11 +189,13 @@ Vec3 MaterialAlbedo(const StaticHit& hit, double u, double v) {
       Vec3 c = palette[(h >> 3) % 4] * (0.85 + 0.3 * HashUnit(h));
       const double marble = Fbm(seed + (h & 0xFFU), u, v, 0.45, 6, fp, 0.6);
       c *= 0.7 + 0.6 * marble;
-      const double grout = std::max(LineCoverage(GridDistance(u, tile), 0.008, fp), LineCoverage(GridDistance(v, tile), 0.008, fp));
+      const double grout =
+          std::max(LineCoverage(GridDistance(u, tile), 0.008, fp), LineCoverage(GridDistance(v, tile), 0.008, fp));
       return Mix(c, Vec3(0.22, 0.21, 0.2), grout);
     }
     case Material::kCeiling: {
-      const double grid = std::max(LineCoverage(GridDistance(u, 0.6), 0.012, fp), LineCoverage(GridDistance(v, 1.2), 0.012, fp));
+      const double grid =
+          std::max(LineCoverage(GridDistance(u, 0.6), 0.012, fp), LineCoverage(GridDistance(v, 1.2), 0.012, fp));
       const Vec3 c = Vec3(0.8, 0.8, 0.78) * (0.9 + 0.2 * Fbm(seed, u, v, 0.3, 4, fp));
       return Mix(c, Vec3(0.45, 0.45, 0.47), grid);
     }
@@ -201,11 +210,13 @@ Vec3 MaterialAlbedo(const StaticHit& hit, double u, double v) {
       const Vec3 base = HashColor(seed, 0.1, 0.4, 0.55, 0.8);
       Vec3 c = base * (0.8 + 0.4 * HashUnit(h));
       c *= 0.65 + 0.7 * Fbm(seed ^ h, u, v, 0.3, 6, fp, 0.6);
-      const double seam = std::max(LineCoverage(GridDistance(u, 1.2), 0.01, fp), LineCoverage(GridDistance(v, 0.9), 0.01, fp));
+      const double seam =
+          std::max(LineCoverage(GridDistance(u, 1.2), 0.01, fp), LineCoverage(GridDistance(v, 0.9), 0.01, fp));
       return Mix(c, base * 0.35, seam);
     }
     case Material::kStoneWall:
-      return Blocks(seed, u, v, 0.45, 0.25, HashColor(seed, 0.1, 0.35, 0.55, 0.8), 0.8, Vec3(0.35, 0.33, 0.3), 0.008, fp);
+      return Blocks(seed, u, v, 0.45, 0.25, HashColor(seed, 0.1, 0.35, 0.55, 0.8), 0.8, Vec3(0.35, 0.33, 0.3), 0.008,
+                    fp);
     case Material::kShopFront:
       return ShopFront(seed, u, v, fp);
     case Material::kPillar: {
@@ -278,7 +289,8 @@ Eigen::Vector3d ShadePerson(uint32_t seed, Clothing clothing, const Eigen::Vecto
   switch (clothing) {
     case Clothing::kSkin:
     case Clothing::kHair: {
-      static const Vec3 tones[5] = {{0.95, 0.78, 0.65}, {0.85, 0.64, 0.5}, {0.7, 0.5, 0.36}, {0.5, 0.34, 0.24}, {0.35, 0.24, 0.17}};
+      static const Vec3 tones[5] = {
+          {0.95, 0.78, 0.65}, {0.85, 0.64, 0.5}, {0.7, 0.5, 0.36}, {0.5, 0.34, 0.24}, {0.35, 0.24, 0.17}};
       Vec3 skin = tones[Hash32(seed + 1) % 5];
       if (clothing == Clothing::kHair) {
         // q relative to the head centre: hair on top and at the back.
@@ -308,7 +320,8 @@ Eigen::Vector3d ShadePerson(uint32_t seed, Clothing clothing, const Eigen::Vecto
       return Mix(c1, c2, t) * (0.85 + 0.3 * Fbm(seed + 14, q.x() + q.y(), q.z(), 0.05, 3, fp));
     }
     case Clothing::kTrousers: {
-      static const Vec3 cols[5] = {{0.1, 0.12, 0.25}, {0.08, 0.08, 0.08}, {0.55, 0.48, 0.35}, {0.35, 0.35, 0.37}, {0.2, 0.3, 0.5}};
+      static const Vec3 cols[5] = {
+          {0.1, 0.12, 0.25}, {0.08, 0.08, 0.08}, {0.55, 0.48, 0.35}, {0.35, 0.35, 0.37}, {0.2, 0.3, 0.5}};
       return cols[Hash32(seed + 20) % 5] * (0.8 + 0.4 * Fbm(seed + 21, q.x() + q.y(), q.z(), 0.06, 4, fp));
     }
     case Clothing::kShoes:

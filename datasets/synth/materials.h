@@ -3,10 +3,9 @@
 // emission of a surface point, band-limited to the pixel footprint. Textures are
 // functions of world (static surfaces) or body-part (people) coordinates, so a
 // static surface looks the same from every view, and clothing moves with its person.
+#include <Eigen/Core>
 #include <cstdint>
 #include <vector>
-
-#include <Eigen/Core>
 
 #include "datasets/synth/people.h"
 #include "datasets/synth/venue.h"

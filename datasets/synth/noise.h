@@ -17,7 +17,9 @@ inline uint32_t Hash32(uint32_t x) {
   x ^= x >> 16;
   return x;
 }
-inline uint32_t HashCombine(uint32_t a, uint32_t b) { return Hash32(a ^ (Hash32(b) + 0x9e3779b9U + (a << 6) + (a >> 2))); }
+inline uint32_t HashCombine(uint32_t a, uint32_t b) {
+  return Hash32(a ^ (Hash32(b) + 0x9e3779b9U + (a << 6) + (a >> 2)));
+}
 inline uint32_t Hash3(uint32_t a, uint32_t b, uint32_t c) { return HashCombine(HashCombine(a, b), c); }
 inline uint32_t Hash4(uint32_t a, uint32_t b, uint32_t c, uint32_t d) { return HashCombine(Hash3(a, b, c), d); }
 // Uniform in [0, 1).
@@ -51,8 +53,8 @@ inline double ValueNoise(uint32_t seed, double x, double y) {
 // mean, 0.5, is used instead) so that distant surfaces do not alias into
 // view-dependent speckle, which would make SIFT features unstable across views.
 // `base_wavelength` and `footprint` are in metres.
-inline double Fbm(uint32_t seed, double u, double v, double base_wavelength, int octaves,
-                  double footprint, double gain = 0.5) {
+inline double Fbm(uint32_t seed, double u, double v, double base_wavelength, int octaves, double footprint,
+                  double gain = 0.5) {
   double sum = 0.0, norm = 0.0, amp = 1.0, wavelength = base_wavelength;
   for (int o = 0; o < octaves; ++o) {
     const double visibility = std::fmin(1.0, std::fmax(0.0, wavelength / (2.0 * footprint) - 1.0));

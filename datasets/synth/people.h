@@ -6,11 +6,10 @@
 // a pure function of (person, time), so every frame and every test can rebuild it.
 // The pelvis bobs so that the lower foot always rests on the floor: the lowest
 // point of the body is exactly z = 0 at every time.
-#include <cstdint>
-#include <vector>
-
 #include <Eigen/Core>
 #include <Eigen/Geometry>
+#include <cstdint>
+#include <vector>
 
 #include "datasets/synth/venue.h"
 
@@ -30,23 +29,23 @@ struct BodyPart {
 };
 
 struct PersonSpec {
-  int id = 1;               // instance id written to masks (>= 1)
-  double height = 1.75;     // metres, top of head
-  double girth = 1.0;       // width scale of the body
-  double speed = 1.2;       // m/s along the path (0 = standing)
-  double stride = 1.4;      // metres per gait cycle (two steps)
-  double phase0 = 0.0;      // start offset along the path, metres
-  double idle_heading = 0;  // heading of a standing person, radians
-  uint32_t seed = 0;        // clothing colours and patterns
+  int id = 1;                         // instance id written to masks (>= 1)
+  double height = 1.75;               // metres, top of head
+  double girth = 1.0;                 // width scale of the body
+  double speed = 1.2;                 // m/s along the path (0 = standing)
+  double stride = 1.4;                // metres per gait cycle (two steps)
+  double phase0 = 0.0;                // start offset along the path, metres
+  double idle_heading = 0;            // heading of a standing person, radians
+  uint32_t seed = 0;                  // clothing colours and patterns
   std::vector<Eigen::Vector2d> path;  // polyline walked forth and back (>= 2 points)
   double path_length = 0.0;
 };
 
 struct PersonState {
   int id = 1;
-  uint32_t seed = 0;  // the spec's clothing seed
+  uint32_t seed = 0;                                   // the spec's clothing seed
   Eigen::Vector2d position = Eigen::Vector2d::Zero();  // floor point under the pelvis
-  double heading = 0.0;  // radians, direction of travel (0 = +x, pi/2 = +y)
+  double heading = 0.0;                                // radians, direction of travel (0 = +x, pi/2 = +y)
   double height = 1.75;
   double gait_phase = 0.0;  // radians
   double cos_heading = 1.0, sin_heading = 0.0;

@@ -1,11 +1,11 @@
 #include "datasets/synth/renderer.h"
 
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <cmath>
 #include <limits>
-
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
 
 #include "datasets/synth/materials.h"
 #include "datasets/synth/noise.h"
@@ -88,7 +88,7 @@ inline bool RayCapsule(const Vec3& o, const Vec3& d, double dd, const Vec3& pa, 
     // Cap sphere on the side the body hit fell.
     return RaySphere(o, d, dd, y <= 0 ? pa : pb, r, t);
   }
-  double t1, t2;
+  double t1 = kInf, t2 = kInf;
   const bool h1 = RaySphere(o, d, dd, pa, r, &t1), h2 = RaySphere(o, d, dd, pb, r, &t2);
   if (!h1 && !h2) return false;
   *t = h1 && h2 ? std::min(t1, t2) : (h1 ? t1 : t2);
@@ -96,8 +96,8 @@ inline bool RayCapsule(const Vec3& o, const Vec3& d, double dd, const Vec3& pa, 
 }
 
 // Box of half extents `half` centred at c, yawed by the person's heading.
-inline bool RayYawBox(const Vec3& o, const Vec3& d, const PersonState& p, const BodyPart& part, double t_max,
-                      double* t, int* axis) {
+inline bool RayYawBox(const Vec3& o, const Vec3& d, const PersonState& p, const BodyPart& part, double t_max, double* t,
+                      int* axis) {
   const Vec3 rel = o - part.a;
   const Vec3 lo(rel.x() * p.cos_heading + rel.y() * p.sin_heading, -rel.x() * p.sin_heading + rel.y() * p.cos_heading,
                 rel.z());
@@ -124,9 +124,15 @@ inline bool RayPerson(const Vec3& o, const Vec3& d, const Vec3& inv_d, double dd
     int axis = 0;
     bool hit = false;
     switch (part.shape) {
-      case BodyShape::kCapsule: hit = RayCapsule(o, d, dd, part.a, part.b, part.radius, &t); break;
-      case BodyShape::kSphere: hit = RaySphere(o, d, dd, part.a, part.radius, &t); break;
-      case BodyShape::kBox: hit = RayYawBox(o, d, p, part, t_max, &t, &axis); break;
+      case BodyShape::kCapsule:
+        hit = RayCapsule(o, d, dd, part.a, part.b, part.radius, &t);
+        break;
+      case BodyShape::kSphere:
+        hit = RaySphere(o, d, dd, part.a, part.radius, &t);
+        break;
+      case BodyShape::kBox:
+        hit = RayYawBox(o, d, p, part, t_max, &t, &axis);
+        break;
     }
     if (hit && t < t_max) {
       t_max = t;
@@ -140,7 +146,8 @@ inline bool RayPerson(const Vec3& o, const Vec3& d, const Vec3& inv_d, double dd
 
 Vec3 PersonNormal(const PersonState& p, const BodyPart& part, const Vec3& x) {
   switch (part.shape) {
-    case BodyShape::kSphere: return (x - part.a).normalized();
+    case BodyShape::kSphere:
+      return (x - part.a).normalized();
     case BodyShape::kCapsule: {
       const Vec3 ba = part.b - part.a;
       const double s = std::clamp((x - part.a).dot(ba) / std::max(ba.squaredNorm(), 1e-12), 0.0, 1.0);
@@ -148,8 +155,8 @@ Vec3 PersonNormal(const PersonState& p, const BodyPart& part, const Vec3& x) {
     }
     case BodyShape::kBox: {
       const Vec3 rel = x - part.a;
-      const Vec3 l(rel.x() * p.cos_heading + rel.y() * p.sin_heading, -rel.x() * p.sin_heading + rel.y() * p.cos_heading,
-                   rel.z());
+      const Vec3 l(rel.x() * p.cos_heading + rel.y() * p.sin_heading,
+                   -rel.x() * p.sin_heading + rel.y() * p.cos_heading, rel.z());
       const Vec3 r = l.cwiseQuotient(part.b).cwiseAbs();
       int a = 0;
       if (r[1] > r[a]) a = 1;
@@ -285,7 +292,8 @@ RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<P
     bin(venue_->rects[i].min, venue_->rects[i].max, kRect, static_cast<int>(i));
   for (size_t i = 0; i < venue_->boxes.size(); ++i)
     bin(venue_->boxes[i].min, venue_->boxes[i].max, kBox, static_cast<int>(i));
-  for (size_t i = 0; i < people.size(); ++i) bin(people[i].bounds.min(), people[i].bounds.max(), kPerson, static_cast<int>(i));
+  for (size_t i = 0; i < people.size(); ++i)
+    bin(people[i].bounds.min(), people[i].bounds.max(), kPerson, static_cast<int>(i));
   for (auto& b : bins)
     std::stable_sort(b.begin(), b.end(), [](const Candidate& a, const Candidate& c) { return a.min_z < c.min_z; });
 
@@ -352,7 +360,6 @@ RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<P
             continue;
           }
           const Vec3 p = origin + hit.t * d;
-          const double cos_view = 1.0 / std::sqrt(dd);  // |d_unit . optical axis|
           Vec3 color;
           if (hit.kind == kPerson) {
             const PersonState& person = people[hit.index];
@@ -389,12 +396,11 @@ RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<P
             Vec3 n = Vec3::Zero();
             n[hit.axis] = hit.sign;
             const double incidence = std::fabs(d[hit.axis]) / std::sqrt(dd);
-            sh.footprint = hit.t / focal / std::max(0.15, incidence) * 1.0;
+            sh.footprint = hit.t / focal / std::max(0.15, incidence);
             const SurfaceColor sc = ShadeStatic(sh);
             color = sc.albedo * irradiance(sh.point, n) + Vec3::Constant(sc.emission);
             mask_row[x] = 0;
           }
-          (void)cos_view;
           rgb[0] = static_cast<float>(color.x());
           rgb[1] = static_cast<float>(color.y());
           rgb[2] = static_cast<float>(color.z());

@@ -6,10 +6,9 @@
 // sorted by nearest depth) keeps the cost to a handful of intersection tests per
 // pixel. Rendering is parallel over tiles (TBB) and every pixel depends only on its
 // own ray, so the output does not depend on the thread count.
-#include <vector>
-
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
+#include <vector>
 
 #include "core/camera.h"
 #include "core/rigid3.h"
@@ -44,7 +43,7 @@ class Renderer {
   Camera camera_;
   bool binning_ = true;
   int tiles_x_ = 0, tiles_y_ = 0;
-  std::vector<Eigen::Vector2d> rays_;        // normalised (x/z, y/z) per pixel
+  std::vector<Eigen::Vector2d> rays_;         // normalised (x/z, y/z) per pixel
   std::vector<Eigen::Vector4d> tile_bounds_;  // min x, min y, max x, max y of rays per tile
   int light_dims_[3] = {0, 0, 0};
   std::vector<float> light_grid_;  // 6 axis irradiances per grid node

@@ -2,17 +2,17 @@
 // frames and the kapture / scene.json output.
 #include "datasets/synth_venue.h"
 
+#include <fmt/format.h>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
 #include <algorithm>
 #include <atomic>
 #include <cmath>
 #include <mutex>
-#include <set>
-
-#include <fmt/format.h>
 #include <nlohmann/json.hpp>
 #include <opencv2/imgcodecs.hpp>
-#include <tbb/blocked_range.h>
-#include <tbb/parallel_for.h>
+#include <set>
 
 #include "core/depth_io.h"
 #include "core/error.h"
@@ -27,9 +27,12 @@ namespace dnd {
 
 std::string SynthPresetToString(SynthPreset preset) {
   switch (preset) {
-    case SynthPreset::kTiny: return "tiny";
-    case SynthPreset::kSmall: return "small";
-    case SynthPreset::kVenue: return "venue";
+    case SynthPreset::kTiny:
+      return "tiny";
+    case SynthPreset::kSmall:
+      return "small";
+    case SynthPreset::kVenue:
+      return "venue";
   }
   return "tiny";
 }
@@ -224,27 +227,43 @@ nlohmann::json SceneJson(const SynthScene& scene, const std::vector<Job>& jobs, 
   for (const auto& r : v.rects) {
     Eigen::Vector3d n = Eigen::Vector3d::Zero();
     n[r.axis] = r.value <= 1e-9 ? 1.0 : -1.0;
-    planes.push_back({{"name", r.name}, {"axis", r.axis}, {"normal", Vec(n)}, {"offset", r.value},
-                      {"min", Vec(r.min)}, {"max", Vec(r.max)}, {"material", synth::MaterialName(r.material)}});
+    planes.push_back({{"name", r.name},
+                      {"axis", r.axis},
+                      {"normal", Vec(n)},
+                      {"offset", r.value},
+                      {"min", Vec(r.min)},
+                      {"max", Vec(r.max)},
+                      {"material", synth::MaterialName(r.material)}});
   }
   j["planes"] = planes;
   nlohmann::json boxes = nlohmann::json::array();
   for (const auto& b : v.boxes)
-    boxes.push_back({{"name", b.name}, {"min", Vec(b.min)}, {"max", Vec(b.max)}, {"material", synth::MaterialName(b.material)}});
+    boxes.push_back(
+        {{"name", b.name}, {"min", Vec(b.min)}, {"max", Vec(b.max)}, {"material", synth::MaterialName(b.material)}});
   j["boxes"] = boxes;
-  j["walkable"] = {{"min", {v.walkable.min().x(), v.walkable.min().y()}}, {"max", {v.walkable.max().x(), v.walkable.max().y()}}};
+  j["walkable"] = {{"min", {v.walkable.min().x(), v.walkable.min().y()}},
+                   {"max", {v.walkable.max().x(), v.walkable.max().y()}}};
   nlohmann::json lights = nlohmann::json::array();
   for (const auto& l : v.lights) lights.push_back(Vec(l.position));
   j["lights"] = lights;
   j["cameras"] = {{"cam0",
-                   {{"model", CameraModelToString(scene.camera.model)}, {"width", scene.camera.width},
-                    {"height", scene.camera.height}, {"params", scene.camera.params}}}};
+                   {{"model", CameraModelToString(scene.camera.model)},
+                    {"width", scene.camera.width},
+                    {"height", scene.camera.height},
+                    {"params", scene.camera.params}}}};
   nlohmann::json specs = nlohmann::json::array();
   for (const auto& p : scene.crowd) {
     nlohmann::json path = nlohmann::json::array();
     for (const auto& q : p.path) path.push_back({q.x(), q.y()});
-    specs.push_back({{"id", p.id}, {"height", p.height}, {"girth", p.girth}, {"speed", p.speed}, {"stride", p.stride},
-                     {"phase0", p.phase0}, {"idle_heading", p.idle_heading}, {"seed", p.seed}, {"path", path}});
+    specs.push_back({{"id", p.id},
+                     {"height", p.height},
+                     {"girth", p.girth},
+                     {"speed", p.speed},
+                     {"stride", p.stride},
+                     {"phase0", p.phase0},
+                     {"idle_heading", p.idle_heading},
+                     {"seed", p.seed},
+                     {"path", path}});
   }
   j["people_specs"] = specs;
   j["mapping_people"] = scene.options.mapping_people;
@@ -252,8 +271,11 @@ nlohmann::json SceneJson(const SynthScene& scene, const std::vector<Job>& jobs, 
   for (size_t i = 0; i < jobs.size(); ++i) {
     const Job& job = jobs[i];
     const char* part = job.part == Part::kMapping ? "mapping" : job.part == Part::kQuery ? "query" : "train";
-    frames.push_back({{"part", part}, {"image", job.frame->image_path}, {"timestamp", job.frame->timestamp},
-                      {"time_s", job.frame->time_s}, {"cam_from_world", PoseJson(job.frame->cam_from_world)},
+    frames.push_back({{"part", part},
+                      {"image", job.frame->image_path},
+                      {"timestamp", job.frame->timestamp},
+                      {"time_s", job.frame->time_s},
+                      {"cam_from_world", PoseJson(job.frame->cam_from_world)},
                       {"people", stats[i].people}});
   }
   j["frames"] = frames;
@@ -283,7 +305,8 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
   };
   add_run(Part::kMapping, scene.mapping, 0);
   add_run(Part::kQuery, scene.query, 1000000);
-  for (size_t s = 0; s < scene.train.size(); ++s) add_run(Part::kTrain, scene.train[s], 2000000 + 10000 * static_cast<uint32_t>(s));
+  for (size_t s = 0; s < scene.train.size(); ++s)
+    add_run(Part::kTrain, scene.train[s], 2000000 + 10000 * static_cast<uint32_t>(s));
 
   std::vector<FrameStats> stats(jobs.size());
   const uint32_t seed32 = static_cast<uint32_t>(options.seed ^ (options.seed >> 32));
@@ -448,7 +471,8 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
   summary.query_person_pixels_percent = qn ? 100.0 * qp / qn : 0.0;
   summary.train_person_pixels_percent = tn ? 100.0 * tp / tn : 0.0;
   summary.query_frames_with_people_percent = summary.query_frames ? 100.0 * with_people / summary.query_frames : 0.0;
-  summary.mean_people_in_query_view = summary.query_frames ? static_cast<double>(visible_sum) / summary.query_frames : 0.0;
+  summary.mean_people_in_query_view =
+      summary.query_frames ? static_cast<double>(visible_sum) / summary.query_frames : 0.0;
   staging.Commit();
   summary.seconds = timer.ElapsedMs() / 1000.0;
   summary.ms_per_frame = jobs.empty() ? 0.0 : timer.ElapsedMs() / jobs.size();

@@ -1,18 +1,18 @@
 #include "datasets/synth/venue.h"
 
+#include <fmt/format.h>
+
 #include <algorithm>
 #include <cmath>
-
-#include <fmt/format.h>
 
 #include "datasets/synth/noise.h"
 
 namespace dnd::synth {
 namespace {
 
-constexpr double kStepRise = 0.2;   // metres per step of the level change
-constexpr int kSteps = 3;           // platform top = kSteps * kStepRise
-constexpr double kStepRun = 0.32;   // tread depth
+constexpr double kStepRise = 0.2;  // metres per step of the level change
+constexpr int kSteps = 3;          // platform top = kSteps * kStepRise
+constexpr double kStepRun = 0.32;  // tread depth
 constexpr double kPlatformDepth = 3.5;
 
 Eigen::AlignedBox2d Footprint(const StaticBox& box) {
@@ -33,8 +33,8 @@ struct Builder {
 
   uint32_t Seed() { return next_seed = Hash32(next_seed + 0x632BE5ABU); }
 
-  StaticBox& AddBox(const std::string& name, const Eigen::Vector3d& mn, const Eigen::Vector3d& mx,
-                    Material material, bool obstacle = true) {
+  StaticBox& AddBox(const std::string& name, const Eigen::Vector3d& mn, const Eigen::Vector3d& mx, Material material,
+                    bool obstacle = true) {
     StaticBox box;
     box.name = name;
     box.min = mn;
@@ -62,8 +62,7 @@ struct Builder {
   }
 
   // Posters (kind 0) on a face spanning [u0,u1] x [v0,v1], v being height.
-  void AddPosters(std::vector<Decal>* decals, int axis, int sign, double u0, double u1, double v_floor,
-                  int count) {
+  void AddPosters(std::vector<Decal>* decals, int axis, int sign, double u0, double u1, double v_floor, int count) {
     const double span = u1 - u0;
     for (int i = 0; i < count; ++i) {
       const double w = std::min(span * 0.8 / count, rng.Uniform(0.7, 1.4));
@@ -111,9 +110,9 @@ struct Builder {
       // Low-texture sections are real but rare: never adjacent, never on the end
       // walls, at most 3.5 m wide.
       Material m = r < 0.18 && !previous_plain && !is_end_wall ? Material::kPlainWall
-                   : r < 0.48 ? Material::kPanelWall
-                   : r < 0.74 ? Material::kStoneWall
-                              : Material::kShopFront;
+                   : r < 0.48                                  ? Material::kPanelWall
+                   : r < 0.74                                  ? Material::kStoneWall
+                                                               : Material::kShopFront;
       if (m == Material::kPlainWall) w = std::min(w, 3.5);
       if (length - (u + w) < 1.5) {  // no sliver at the end
         w = length - u;
@@ -147,18 +146,30 @@ struct Builder {
 
 const char* MaterialName(Material material) {
   switch (material) {
-    case Material::kFloorTiles: return "floor_tiles";
-    case Material::kCeiling: return "ceiling";
-    case Material::kPlainWall: return "plain_wall";
-    case Material::kPanelWall: return "panel_wall";
-    case Material::kStoneWall: return "stone_wall";
-    case Material::kShopFront: return "shop_front";
-    case Material::kPillar: return "pillar";
-    case Material::kWood: return "wood";
-    case Material::kMetal: return "metal";
-    case Material::kKiosk: return "kiosk";
-    case Material::kConcrete: return "concrete";
-    case Material::kStep: return "step";
+    case Material::kFloorTiles:
+      return "floor_tiles";
+    case Material::kCeiling:
+      return "ceiling";
+    case Material::kPlainWall:
+      return "plain_wall";
+    case Material::kPanelWall:
+      return "panel_wall";
+    case Material::kStoneWall:
+      return "stone_wall";
+    case Material::kShopFront:
+      return "shop_front";
+    case Material::kPillar:
+      return "pillar";
+    case Material::kWood:
+      return "wood";
+    case Material::kMetal:
+      return "metal";
+    case Material::kKiosk:
+      return "kiosk";
+    case Material::kConcrete:
+      return "concrete";
+    case Material::kStep:
+      return "step";
   }
   return "unknown";
 }
@@ -183,8 +194,7 @@ bool Venue::SegmentFree(const Eigen::Vector2d& a, const Eigen::Vector2d& b, doub
 double Venue::FloorHeightAt(double x, double y) const {
   double z = 0.0;
   for (const auto& box : boxes)
-    if (box.material == Material::kStep && x >= box.min.x() && x <= box.max.x() && y >= box.min.y() &&
-        y <= box.max.y())
+    if (box.material == Material::kStep && x >= box.min.x() && x <= box.max.x() && y >= box.min.y() && y <= box.max.y())
       z = std::max(z, box.max.z());
   return z;
 }
@@ -224,8 +234,7 @@ Venue BuildVenue(const VenueParams& params, uint64_t seed) {
   b.AddWall("wall_east", 0, L, -1, W, H, true);
 
   // Platform and steps (their tops are walkable surfaces above z = 0).
-  StaticBox& platform = b.AddBox("platform", {platform_x0, py0, 0}, {L, py1, kSteps * kStepRise}, Material::kStep);
-  (void)platform;
+  b.AddBox("platform", {platform_x0, py0, 0}, {L, py1, kSteps * kStepRise}, Material::kStep);
   for (int k = 1; k <= kSteps; ++k)
     b.AddBox(fmt::format("step_{}", k), {steps_x0 + (k - 1) * kStepRun, py0, 0}, {platform_x0, py1, k * kStepRise},
              Material::kStep);
@@ -242,9 +251,7 @@ Venue BuildVenue(const VenueParams& params, uint64_t seed) {
     const double gx = steps_x0 - 0.7;
     int i = 0;
     for (double y = py0; y + 0.2 <= py1 + 1e-9; y += 0.85, ++i) {
-      StaticBox& t = b.AddBox(fmt::format("turnstile_{}", i), {gx - 0.45, y, 0}, {gx + 0.45, y + 0.2, 1.0},
-                              Material::kMetal);
-      (void)t;
+      b.AddBox(fmt::format("turnstile_{}", i), {gx - 0.45, y, 0}, {gx + 0.45, y + 0.2, 1.0}, Material::kMetal);
     }
   }
 
@@ -340,9 +347,8 @@ Venue BuildVenue(const VenueParams& params, uint64_t seed) {
       const double bx = x + b.rng.Uniform(0.0, 1.0);
       b.AddBox(fmt::format("wall_bench_{}_{}", side, static_cast<int>(x)), {bx, y0, 0}, {bx + 1.8, y0 + 0.5, 0.45},
                Material::kWood);
-      b.AddBox(fmt::format("wall_bench_back_{}_{}", side, static_cast<int>(x)),
-               {bx, side == 0 ? y0 : y0 + 0.4, 0.45}, {bx + 1.8, side == 0 ? y0 + 0.1 : y0 + 0.5, 0.9},
-               Material::kWood, false);
+      b.AddBox(fmt::format("wall_bench_back_{}_{}", side, static_cast<int>(x)), {bx, side == 0 ? y0 : y0 + 0.4, 0.45},
+               {bx + 1.8, side == 0 ? y0 + 0.1 : y0 + 0.5, 0.9}, Material::kWood, false);
     }
   // Nobody walks onto the platform or the steps.
   v.obstacles.push_back(Eigen::AlignedBox2d(Eigen::Vector2d(steps_x0, py0), Eigen::Vector2d(L, py1)));

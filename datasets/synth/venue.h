@@ -6,19 +6,18 @@
 // the main floor is z = 0, metres; the hall spans [0, size.x] x [0, size.y] x
 // [0, size.z]. Being analytic, the geometry is also written to scene.json so that
 // tests can compute true surfaces independently of the renderer.
+#include <Eigen/Core>
+#include <Eigen/Geometry>
 #include <cstdint>
 #include <string>
 #include <vector>
-
-#include <Eigen/Core>
-#include <Eigen/Geometry>
 
 namespace dnd::synth {
 
 enum class Material : uint8_t {
   kFloorTiles,
   kCeiling,
-  kPlainWall,   // low texture on purpose: completion must cope with such walls
+  kPlainWall,  // low texture on purpose: completion must cope with such walls
   kPanelWall,
   kStoneWall,
   kShopFront,
@@ -33,8 +32,8 @@ const char* MaterialName(Material material);
 
 // A rectangle of texture drawn on a face (kind: 0 = poster, 1 = sign, 2 = lamp).
 struct Decal {
-  int axis = 0;      // face normal axis
-  int sign = 1;      // +1: face looking along +axis; -1: along -axis
+  int axis = 0;                           // face normal axis
+  int sign = 1;                           // +1: face looking along +axis; -1: along -axis
   double u0 = 0, v0 = 0, u1 = 0, v1 = 0;  // extents in the face's (u, v) axes, metres
   int kind = 0;
   uint32_t seed = 0;

@@ -1,12 +1,11 @@
 // Same options -> same bytes (whatever the thread count); options are checked;
 // the optional outputs (LiDAR, distortion, blur, exposure) are written as documented.
 #include <gtest/gtest.h>
+#include <tbb/global_control.h>
 
 #include <fstream>
 #include <map>
 #include <sstream>
-
-#include <tbb/global_control.h>
 
 #include "core/depth_io.h"
 #include "core/error.h"

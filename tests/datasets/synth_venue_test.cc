@@ -2,6 +2,8 @@
 // depth against the analytic geometry of scene.json, depth consistency between
 // frames, masks against an independent signed-distance model of the people,
 // feet on the floor, SIFT richness.
+#include "datasets/synth_venue.h"
+
 #include <gtest/gtest.h>
 
 #include <algorithm>
@@ -9,15 +11,13 @@
 #include <fstream>
 #include <limits>
 #include <map>
-#include <set>
-
 #include <nlohmann/json.hpp>
+#include <set>
 
 #include "core/depth_io.h"
 #include "core/features.h"
 #include "datasets/kapture.h"
 #include "datasets/synth/synth_scene.h"
-#include "datasets/synth_venue.h"
 #include "tests/test_util.h"
 
 namespace dnd {
@@ -115,7 +115,8 @@ std::vector<Box> SynthTinyTest::boxes_;
 // Signed distance from x to a body part (negative inside).
 double PartDistance(const synth::PersonState& p, const synth::BodyPart& part, const Vec3& x) {
   switch (part.shape) {
-    case synth::BodyShape::kSphere: return (x - part.a).norm() - part.radius;
+    case synth::BodyShape::kSphere:
+      return (x - part.a).norm() - part.radius;
     case synth::BodyShape::kCapsule: {
       const Vec3 ba = part.b - part.a;
       const double s = std::clamp((x - part.a).dot(ba) / ba.squaredNorm(), 0.0, 1.0);
@@ -123,7 +124,8 @@ double PartDistance(const synth::PersonState& p, const synth::BodyPart& part, co
     }
     case synth::BodyShape::kBox: {
       const Vec3 r = x - part.a;
-      const Vec3 l(r.x() * p.cos_heading + r.y() * p.sin_heading, -r.x() * p.sin_heading + r.y() * p.cos_heading, r.z());
+      const Vec3 l(r.x() * p.cos_heading + r.y() * p.sin_heading, -r.x() * p.sin_heading + r.y() * p.cos_heading,
+                   r.z());
       const Vec3 q = l.cwiseAbs() - part.b;
       return q.cwiseMax(0.0).norm() + std::min(q.maxCoeff(), 0.0);
     }
@@ -200,7 +202,8 @@ TEST_F(SynthTinyTest, DepthMatchesSceneGeometry) {
     for (size_t i = 0; i < k.records_camera.size(); i += 3) {
       const KaptureRecord& r = k.records_camera[i];
       const Rigid3d pose = *k.CamFromWorld(r);
-      const cv::Mat depth = ReadKaptureDepth(RecordPath(*dir_ / part, *k.DepthRecordFor(r)).string(), cam.width, cam.height);
+      const cv::Mat depth =
+          ReadKaptureDepth(RecordPath(*dir_ / part, *k.DepthRecordFor(r)).string(), cam.width, cam.height);
       const cv::Mat mask = ReadMask16(MaskPath(*dir_ / part, r.path).string());
       const Vec3 o = CameraCenterInWorld(pose);
       const Eigen::Matrix3d world_R = pose.RotationMatrix().transpose();
@@ -237,8 +240,10 @@ TEST_F(SynthTinyTest, DepthIsConsistentAcrossFrames) {
     const KaptureRecord& ra = k.records_camera[i];
     const KaptureRecord& rb = k.records_camera[i + 1];
     const Rigid3d pa = *k.CamFromWorld(ra), pb = *k.CamFromWorld(rb);
-    const cv::Mat da = ReadKaptureDepth(RecordPath(*dir_ / "mapping", *k.DepthRecordFor(ra)).string(), cam.width, cam.height);
-    const cv::Mat db = ReadKaptureDepth(RecordPath(*dir_ / "mapping", *k.DepthRecordFor(rb)).string(), cam.width, cam.height);
+    const cv::Mat da =
+        ReadKaptureDepth(RecordPath(*dir_ / "mapping", *k.DepthRecordFor(ra)).string(), cam.width, cam.height);
+    const cv::Mat db =
+        ReadKaptureDepth(RecordPath(*dir_ / "mapping", *k.DepthRecordFor(rb)).string(), cam.width, cam.height);
     const cv::Mat ma = ReadMask16(MaskPath(*dir_ / "mapping", ra.path).string());
     const cv::Mat mb = ReadMask16(MaskPath(*dir_ / "mapping", rb.path).string());
     const Rigid3d b_from_a = pb * pa.Inverse();
@@ -287,7 +292,8 @@ TEST_F(SynthTinyTest, MasksAreExactlyWherePeopleAreNearest) {
   for (size_t i = 0; i < k.records_camera.size(); i += 2) {
     const KaptureRecord& r = k.records_camera[i];
     const Rigid3d pose = *k.CamFromWorld(r);
-    const cv::Mat depth = ReadKaptureDepth(RecordPath(*dir_ / "query_gt", *k.DepthRecordFor(r)).string(), cam.width, cam.height);
+    const cv::Mat depth =
+        ReadKaptureDepth(RecordPath(*dir_ / "query_gt", *k.DepthRecordFor(r)).string(), cam.width, cam.height);
     const cv::Mat mask = ReadMask16(MaskPath(*dir_ / "query_gt", r.path).string());
     const Vec3 o = CameraCenterInWorld(pose);
     // The frame's clock from scene.json.
@@ -328,11 +334,7 @@ TEST_F(SynthTinyTest, MasksAreExactlyWherePeopleAreNearest) {
         if (id) {
           ++person_pixels;
           ASSERT_TRUE(by_id.count(id)) << "mask id " << id << " not in frame " << r.path;
-          const bool ok = !crossed && std::abs(PersonDistance(*by_id[id], o + gt * d)) < 2e-3;
-          if (!ok && getenv("SYNTH_DEBUG"))
-            std::cout << "fail id " << id << " crossed " << crossed << " t " << t << " gt " << gt << " dist "
-                      << PersonDistance(*by_id[id], o + gt * d) << "\n";
-          person_ok += ok;
+          person_ok += !crossed && std::abs(PersonDistance(*by_id[id], o + gt * d)) < 2e-3;
         } else {
           ++background;
           background_ok += !crossed;
@@ -353,9 +355,12 @@ TEST_F(SynthTinyTest, PeopleStandOnTheFloor) {
       const synth::PersonState s = synth::PersonAt(spec, t);
       double lowest = kInf;
       for (const auto& part : s.parts) {
-        if (part.shape == synth::BodyShape::kBox) lowest = std::min(lowest, part.a.z() - part.b.z());
-        else if (part.shape == synth::BodyShape::kSphere) lowest = std::min(lowest, part.a.z() - part.radius);
-        else lowest = std::min(lowest, std::min(part.a.z(), part.b.z()) - part.radius);
+        if (part.shape == synth::BodyShape::kBox)
+          lowest = std::min(lowest, part.a.z() - part.b.z());
+        else if (part.shape == synth::BodyShape::kSphere)
+          lowest = std::min(lowest, part.a.z() - part.radius);
+        else
+          lowest = std::min(lowest, std::min(part.a.z(), part.b.z()) - part.radius);
       }
       EXPECT_NEAR(lowest, 0.0, 1e-9) << "person " << spec.id << " at t=" << t;
     }
@@ -366,57 +371,55 @@ TEST_F(SynthTinyTest, PeopleStandOnTheFloor) {
   // ray (unless the supporting foot is hidden and only the swinging one is seen).
   int checked = 0, touching = 0;
   for (const std::string part : {"mapping", "query_gt"}) {
-  const Kapture k = Read(part);
-  const Camera& cam = k.Sensor("cam0").camera;
-  for (const auto& r : k.records_camera) {
-    const Rigid3d pose = *k.CamFromWorld(r);
-    const cv::Mat depth = ReadKaptureDepth(RecordPath(*dir_ / part, *k.DepthRecordFor(r)).string(), cam.width, cam.height);
-    const cv::Mat mask = ReadMask16(MaskPath(*dir_ / part, r.path).string());
-    const Vec3 o = CameraCenterInWorld(pose);
-    const Eigen::Matrix3d world_R = pose.RotationMatrix().transpose();
-    auto ray = [&](int x, int y) {
-      const Vec3 n = cam.CamFromImg(Eigen::Vector2d(x, y));
-      return Vec3(world_R * (n / n.z()));
-    };
-    std::map<int, std::pair<double, cv::Point>> lowest;  // id -> (z, pixel)
-    for (int y = 0; y < mask.rows; ++y)
-      for (int x = 0; x < mask.cols; ++x)
-        if (int id = mask.at<uint16_t>(y, x)) {
-          const double z = (o + depth.at<float>(y, x) * ray(x, y)).z();
-          EXPECT_GT(z, -1e-3) << "person " << id << " below the floor in " << r.path;
-          auto it = lowest.find(id);
-          if (it == lowest.end() || z < it->second.first) lowest[id] = {z, cv::Point(x, y)};
+    const Kapture k = Read(part);
+    const Camera& cam = k.Sensor("cam0").camera;
+    for (const auto& r : k.records_camera) {
+      const Rigid3d pose = *k.CamFromWorld(r);
+      const cv::Mat depth =
+          ReadKaptureDepth(RecordPath(*dir_ / part, *k.DepthRecordFor(r)).string(), cam.width, cam.height);
+      const cv::Mat mask = ReadMask16(MaskPath(*dir_ / part, r.path).string());
+      const Vec3 o = CameraCenterInWorld(pose);
+      const Eigen::Matrix3d world_R = pose.RotationMatrix().transpose();
+      auto ray = [&](int x, int y) {
+        const Vec3 n = cam.CamFromImg(Eigen::Vector2d(x, y));
+        return Vec3(world_R * (n / n.z()));
+      };
+      std::map<int, std::pair<double, cv::Point>> lowest;  // id -> (z, pixel)
+      for (int y = 0; y < mask.rows; ++y)
+        for (int x = 0; x < mask.cols; ++x)
+          if (int id = mask.at<uint16_t>(y, x)) {
+            const double z = (o + depth.at<float>(y, x) * ray(x, y)).z();
+            EXPECT_GT(z, -1e-3) << "person " << id << " below the floor in " << r.path;
+            auto it = lowest.find(id);
+            if (it == lowest.end() || z < it->second.first) lowest[id] = {z, cv::Point(x, y)};
+          }
+      // Only people in full view: not touching another person or the image border
+      // (otherwise the supporting foot may be hidden and only the swinging one seen).
+      std::set<int> partial;
+      for (int y = 0; y < mask.rows; ++y)
+        for (int x = 0; x < mask.cols; ++x) {
+          const int id = mask.at<uint16_t>(y, x);
+          if (!id) continue;
+          if (x == 0 || y == 0 || x + 1 == mask.cols || y + 1 == mask.rows) partial.insert(id);
+          for (const cv::Point nb :
+               {cv::Point(x + 1, y), cv::Point(x, y + 1), cv::Point(x - 1, y), cv::Point(x, y - 1)}) {
+            if (nb.x < 0 || nb.y < 0 || nb.x >= mask.cols || nb.y >= mask.rows) continue;
+            const int other = mask.at<uint16_t>(nb.y, nb.x);
+            if (other && other != id) partial.insert(id);
+          }
         }
-    // Only people in full view: not touching another person or the image border
-    // (otherwise the supporting foot may be hidden and only the swinging one seen).
-    std::set<int> partial;
-    for (int y = 0; y < mask.rows; ++y)
-      for (int x = 0; x < mask.cols; ++x) {
-        const int id = mask.at<uint16_t>(y, x);
-        if (!id) continue;
-        if (x == 0 || y == 0 || x + 1 == mask.cols || y + 1 == mask.rows) partial.insert(id);
-        for (const cv::Point nb : {cv::Point(x + 1, y), cv::Point(x, y + 1), cv::Point(x - 1, y), cv::Point(x, y - 1)}) {
-          if (nb.x < 0 || nb.y < 0 || nb.x >= mask.cols || nb.y >= mask.rows) continue;
-          const int other = mask.at<uint16_t>(nb.y, nb.x);
-          if (other && other != id) partial.insert(id);
-        }
+      for (const auto& [id, zp] : lowest) {
+        if (partial.count(id)) continue;
+        const cv::Point px = zp.second;
+        if (px.y + 1 >= mask.rows || mask.at<uint16_t>(px.y + 1, px.x) != 0) continue;
+        const Vec3 below = ray(px.x, px.y + 1);
+        if (below.z() >= 0 || std::abs(depth.at<float>(px.y + 1, px.x) + o.z() / below.z()) > 1e-3) continue;
+        const Vec3 d = ray(px.x, px.y);
+        const double gt = depth.at<float>(px.y, px.x), floor_depth = -o.z() / d.z();
+        ++checked;
+        touching += zp.first < 0.04 && std::abs(gt - floor_depth) < 0.03 + 0.04 * floor_depth;
       }
-    for (const auto& [id, zp] : lowest) {
-      if (partial.count(id)) continue;
-      const cv::Point px = zp.second;
-      if (px.y + 1 >= mask.rows || mask.at<uint16_t>(px.y + 1, px.x) != 0) continue;
-      const Vec3 below = ray(px.x, px.y + 1);
-      if (below.z() >= 0 || std::abs(depth.at<float>(px.y + 1, px.x) + o.z() / below.z()) > 1e-3) continue;
-      const Vec3 d = ray(px.x, px.y);
-      const double gt = depth.at<float>(px.y, px.x), floor_depth = -o.z() / d.z();
-      ++checked;
-      const bool ok = zp.first < 0.04 && std::abs(gt - floor_depth) < 0.03 + 0.04 * floor_depth;
-      if (!ok && getenv("SYNTH_DEBUG"))
-        std::cout << r.path << " person " << id << " z " << zp.first << " px " << px << " gt " << gt << " floor "
-                  << floor_depth << "\n";
-      touching += ok;
     }
-  }
   }
   EXPECT_GE(checked, 10);
   EXPECT_GE(static_cast<double>(touching) / checked, 0.85) << touching << "/" << checked;
@@ -429,7 +432,8 @@ TEST_F(SynthTinyTest, SiftFindsEnoughFeatures) {
   for (const std::string part : {"mapping", "query"}) {
     const Kapture k = Read(part);
     for (const auto& r : k.records_camera)
-      counts.push_back(static_cast<int>(ExtractRootSift(ReadImage(RecordPath(*dir_ / part, r).string())).keypoints.size()));
+      counts.push_back(
+          static_cast<int>(ExtractRootSift(ReadImage(RecordPath(*dir_ / part, r).string())).keypoints.size()));
   }
   std::vector<int> sorted = counts;
   std::sort(sorted.begin(), sorted.end());
