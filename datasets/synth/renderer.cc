@@ -299,6 +299,38 @@ RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<P
 
   auto irradiance = [this](const Vec3& x, const Vec3& n) { return Irradiance(x, n); };
 
+  // Soft contact shadows of the people on the main floor, stamped into a floor
+  // grid for this instant (a function of the floor point only, so every pixel
+  // seeing the same floor point sees the same shadow).
+  const double shadow_cell = std::max(0.05, std::max(venue_->size.x(), venue_->size.y()) / 1000.0);
+  const int sx = static_cast<int>(std::ceil(venue_->size.x() / shadow_cell)) + 1;
+  const int sy = static_cast<int>(std::ceil(venue_->size.y() / shadow_cell)) + 1;
+  std::vector<float> shadow;
+  if (!people.empty()) {
+    shadow.assign(static_cast<size_t>(sx) * sy, 1.0f);
+    constexpr double kSigma = 0.2;
+    for (const PersonState& p : people) {
+      const int x0 = std::max(0, static_cast<int>((p.position.x() - 3 * kSigma) / shadow_cell));
+      const int x1 = std::min(sx - 1, static_cast<int>((p.position.x() + 3 * kSigma) / shadow_cell) + 1);
+      const int y0 = std::max(0, static_cast<int>((p.position.y() - 3 * kSigma) / shadow_cell));
+      const int y1 = std::min(sy - 1, static_cast<int>((p.position.y() + 3 * kSigma) / shadow_cell) + 1);
+      for (int y = y0; y <= y1; ++y)
+        for (int x = x0; x <= x1; ++x) {
+          const double d2 = (Eigen::Vector2d(x * shadow_cell, y * shadow_cell) - p.position).squaredNorm();
+          shadow[static_cast<size_t>(y) * sx + x] *= static_cast<float>(1.0 - 0.5 * std::exp(-0.5 * d2 / (kSigma * kSigma)));
+        }
+    }
+  }
+  auto floor_shadow = [&](const Vec3& x) {
+    if (shadow.empty()) return 1.0;
+    const double gx = std::clamp(x.x() / shadow_cell, 0.0, sx - 1.001), gy = std::clamp(x.y() / shadow_cell, 0.0, sy - 1.001);
+    const int ix = static_cast<int>(gx), iy = static_cast<int>(gy);
+    const double fx = gx - ix, fy = gy - iy;
+    const float* r0 = &shadow[static_cast<size_t>(iy) * sx + ix];
+    const float* r1 = r0 + sx;
+    return (r0[0] * (1 - fx) + r0[1] * fx) * (1 - fy) + (r1[0] * (1 - fx) + r1[1] * fx) * fy;
+  };
+
   tbb::parallel_for(tbb::blocked_range<size_t>(0, num_tiles), [&](const tbb::blocked_range<size_t>& range) {
     for (size_t tile = range.begin(); tile != range.end(); ++tile) {
       const std::vector<Candidate>& cands = bins[tile];
@@ -398,7 +430,9 @@ RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<P
             const double incidence = std::fabs(d[hit.axis]) / std::sqrt(dd);
             sh.footprint = hit.t / focal / std::max(0.15, incidence);
             const SurfaceColor sc = ShadeStatic(sh);
-            color = sc.albedo * irradiance(sh.point, n) + Vec3::Constant(sc.emission);
+            double light = irradiance(sh.point, n);
+            if (hit.kind == kRect && hit.axis == 2 && hit.sign > 0 && sh.point.z() == 0.0) light *= floor_shadow(sh.point);
+            color = sc.albedo * light + Vec3::Constant(sc.emission);
             mask_row[x] = 0;
           }
           rgb[0] = static_cast<float>(color.x());

@@ -97,9 +97,9 @@ bool SynthOptions::Check(std::string* why) const {
 std::string SynthSummary::OneLine() const {
   return fmt::format(
       "synth: {} mapping + {} query + {} train frames ({}x{}), {} people; query crowd {:.1f}% person pixels, "
-      "{:.0f}% of query frames with people; {:.1f} s ({:.0f} ms/frame)",
+      "{:.1f} people in view, {:.0f}% of query frames with people; train crowd {:.1f}%; {:.1f} s ({:.0f} ms/frame)",
       mapping_frames, query_frames, train_frames, width, height, people, query_person_pixels_percent,
-      query_frames_with_people_percent, seconds, ms_per_frame);
+      mean_people_in_query_view, query_frames_with_people_percent, train_person_pixels_percent, seconds, ms_per_frame);
 }
 
 std::string SynthSummary::ToJson() const {
