@@ -3,6 +3,7 @@
 #include <iostream>
 #include <memory>
 #include <sstream>
+#include <vector>
 
 #include <fmt/format.h>
 
@@ -15,7 +16,8 @@ namespace {
 
 struct TrainFlags {
   TrainNetworkOptions options;
-  std::string map, input, out, supervised, resume, log, up = "0,0,1";
+  std::vector<std::string> maps, inputs, supervised;
+  std::string out, resume, log, up = "0,0,1";
 };
 
 Eigen::Vector3d ParseUp(const std::string& text) {
@@ -30,14 +32,15 @@ Eigen::Vector3d ParseUp(const std::string& text) {
 void RunTrain(TrainFlags flags) {
   ApplyThreads(flags.options.threads);
   TrainNetworkOptions& o = flags.options;
-  o.map = flags.map;
-  o.input = flags.input;
+  o.maps.assign(flags.maps.begin(), flags.maps.end());
+  o.inputs.assign(flags.inputs.begin(), flags.inputs.end());
   o.out = flags.out;
-  o.supervised = flags.supervised;
+  o.supervised.assign(flags.supervised.begin(), flags.supervised.end());
   o.resume = flags.resume;
   o.log = flags.log;
   o.up_in_world = ParseUp(flags.up);
-  if (!fs::is_directory(o.map)) throw InputError(flags.map, 0, "map bundle folder not found");
+  for (const auto& m : o.maps)
+    if (!fs::is_directory(m)) throw InputError(m.string(), 0, "map bundle folder not found");
   if (!o.supervised.empty())
     std::cerr << "NOTE: --supervised trains on ground-truth depth: an upper bound for comparison, "
                  "not the self-supervised method.\n";
@@ -64,8 +67,10 @@ void AddTrainCommand(CLI::App& app) {
       "Writes M.pt (weights) and M.json (architecture), a loss log CSV and a checkpoint\n"
       "M.ckpt.pt every --checkpoint-every steps (continue with --resume M.ckpt.pt).\n"
       "Example: dnd train --map MAP --input DATA/train --out models/my.pt --steps 2000 --threads 2");
-  cmd->add_option("--map", flags->map, "Map bundle folder (from dnd map)")->required();
-  cmd->add_option("--input", flags->input, "Training kapture folder, e.g. DATA/train")->required();
+  cmd->add_option("--map", flags->maps, "Map bundle folder (from dnd map); repeat with --input to mix venues")
+      ->required();
+  cmd->add_option("--input", flags->inputs, "Training kapture folder, e.g. DATA/train (one per --map, in order)")
+      ->required();
   cmd->add_option("--out", flags->out, "Model file to write (.pt; the .json goes beside it)")->required();
   cmd->add_option("--size", o.size, "Architecture: small (ResNet-18 layout, quarter width, CPU), "
                                     "base (half width), paper (ResNet-34, full width; for a GPU)")
@@ -85,12 +90,14 @@ void AddTrainCommand(CLI::App& app) {
   cmd->add_flag("--photometric-only", o.photometric_only, "Ablation: the photometric loss alone");
   cmd->add_option("--supervised", flags->supervised,
                   "UPPER BOUND, not self-supervised: kapture folder with GT depth records for the "
-                  "training images; trains with L1 to GT instead of the self-supervised losses");
+                  "training images (one per --input); trains with L1 to GT instead of the self-supervised losses");
   cmd->add_option("--resume", flags->resume, "Checkpoint to continue from (M.ckpt.pt)");
   cmd->add_option("--checkpoint-every", o.checkpoint_every, "Steps between checkpoints")->capture_default_str();
   cmd->add_option("--log", flags->log, "Loss log CSV (default M.pt.loss.csv)");
   cmd->add_option("--scales", o.num_scales, "Output scales used in the losses (1-4)")->capture_default_str();
   cmd->add_option("--up", flags->up, "Venue up axis in world coordinates (for NSC)")->capture_default_str();
+  cmd->add_option("--time-limit", o.time_limit_s, "Stop after this many seconds and save (0 = none)")
+      ->capture_default_str();
   cmd->add_option("--seed", o.seed, "Seed (initial weights, batch order)")->capture_default_str();
   cmd->add_option("--loader-threads", o.loader_threads, "Background data-loading threads")->capture_default_str();
   cmd->add_option("--threads", o.threads, "Compute threads (0 = all cores)")->capture_default_str();

@@ -98,27 +98,28 @@ CompletionNetImpl::CompletionNetImpl(const NetworkConfig& cfg) : config(cfg) {
 torch::Tensor PushPullFill(const torch::Tensor& sparse_depth, double min_depth, double max_depth) {
   namespace F = torch::nn::functional;
   const torch::Tensor valid = (sparse_depth > 0).to(sparse_depth.dtype());
-  std::vector<torch::Tensor> sums = {valid / sparse_depth.clamp_min(1e-6) * valid}, weights = {valid};
-  while (sums.back().size(2) > 1 && sums.back().size(3) > 1) {
-    sums.push_back(torch::avg_pool2d(sums.back(), 2, 2, 0, true));
-    weights.push_back(torch::avg_pool2d(weights.back(), 2, 2, 0, true));
+  // Pull: per level the weighted mean inverse depth of the 2x2 children and the
+  // coverage (sum of child weights, saturated at 1), as Gortler et al.'s push-pull.
+  std::vector<torch::Tensor> values = {valid / sparse_depth.clamp_min(1e-6)}, weights = {valid};
+  while (values.back().size(2) > 1 && values.back().size(3) > 1) {
+    const torch::Tensor w = weights.back();
+    const torch::Tensor s = torch::avg_pool2d(w * values.back(), 2, 2, 0, true) * 4.0;
+    const torch::Tensor ws = torch::avg_pool2d(w, 2, 2, 0, true) * 4.0;
+    values.push_back(s / ws.clamp_min(1e-12));
+    weights.push_back(ws.clamp_max(1.0));
   }
   const double fallback = 1.0 / std::sqrt(min_depth * max_depth);
-  torch::Tensor est = torch::where(weights.back() > 0, sums.back() / weights.back().clamp_min(1e-12),
-                                   torch::full_like(sums.back(), fallback));
-  for (int l = int(sums.size()) - 2; l >= 0; --l) {
+  torch::Tensor est =
+      torch::where(weights.back() > 0, values.back(), torch::full_like(values.back(), fallback));
+  // Push: coarse estimates fill what finer levels do not cover.
+  for (int l = int(values.size()) - 2; l >= 0; --l) {
     const torch::Tensor up = F::interpolate(
         est, F::InterpolateFuncOptions()
-                 .size(std::vector<int64_t>{sums[l].size(2), sums[l].size(3)})
+                 .size(std::vector<int64_t>{values[l].size(2), values[l].size(3)})
                  .mode(torch::kBilinear)
                  .align_corners(false));
-    // Blend by coverage: a cell fully covered by prior points keeps their mean.
-    const torch::Tensor w = weights[l].clamp_max(1.0);
-    const torch::Tensor mean = sums[l] / weights[l].clamp_min(1e-12);
-    est = torch::where(weights[l] > 0, w * mean + (1 - w) * up, up);
+    est = weights[l] * values[l] + (1 - weights[l]) * up;
   }
-  // Exact prior values where present.
-  est = torch::where(valid > 0, 1.0 / sparse_depth.clamp_min(1e-6), est);
   return (1.0 / est.clamp_min(1e-6)).clamp(min_depth, max_depth);
 }
 

@@ -26,7 +26,7 @@ struct CompletionNetImpl : torch::nn::Module {
   explicit CompletionNetImpl(const NetworkConfig& config);
 
   // rgb: Bx3xHxW in [0,1]; sparse_depth: Bx1xHxW metres (0 = no prior); H, W
-  // divisible by 32. Returns depth in metres, Bx1xhxw, at scales 1, 1/2, 1/4, 1/8
+  // multiples of 8. Returns depth in metres, Bx1xhxw, at scales 1, 1/2, 1/4, 1/8
   // (index 0 = full resolution), in [min_depth, max_depth]. With output
   // "prior_residual" each is PushPullFill(prior) * exp(range * tanh(logits)).
   std::vector<torch::Tensor> forward(const torch::Tensor& rgb, const torch::Tensor& sparse_depth);

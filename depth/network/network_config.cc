@@ -33,9 +33,10 @@ bool NetworkConfig::Check(std::string* why) const {
   for (int b : blocks)
     if (b < 1 || b > 64) return fail("blocks per stage must be in [1, 64]");
   if (width < 4 || width > 512) return fail("width must be in [4, 512]");
-  // Five stride-2 stages: the internal size must divide by 32.
-  if (input_width < 64 || input_height < 64 || input_width % 32 || input_height % 32)
-    return fail("input size must be >= 64 and a multiple of 32");
+  // The decoder resizes to each skip's size, so any size works; multiples of 8
+  // keep the 1/2, 1/4, 1/8 outputs exact.
+  if (input_width < 64 || input_height < 64 || input_width % 8 || input_height % 8)
+    return fail("input size must be >= 64 and a multiple of 8");
   if (!(min_depth > 0) || !(max_depth > min_depth)) return fail("need 0 < min_depth < max_depth");
   if (output != "log_depth" && output != "prior_residual")
     return fail("output must be log_depth or prior_residual");

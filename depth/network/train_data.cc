@@ -25,40 +25,50 @@ std::string SequenceOf(const std::string& image_path) {
 TrainDataset::TrainDataset(const TrainDataOptions& options) : options_(options) {
   std::string why;
   if (!options.reproject.Check(&why)) throw InputError("reprojection options: " + why);
-  if (!fs::is_directory(options.input)) throw InputError(options.input.string(), 0, "training input folder not found");
-  kapture_ = ReadKapture(options.input);
-  if (!kapture_.HasTrajectories())
-    throw InputError((options.input / "sensors" / "trajectories.txt").string(), 0,
-                     "training needs poses (trajectories.txt)");
-  if (!options.supervised.empty()) {
-    supervised_ = ReadKapture(options.supervised);
-    if (!supervised_.HasDepth())
-      throw InputError(options.supervised.string(), 0, "--supervised needs a kapture with depth records");
+  if (options.inputs.empty() || options.inputs.size() != options.maps.size())
+    throw InputError("training needs one map per input folder");
+  if (!options.supervised.empty() && options.supervised.size() != options.inputs.size())
+    throw InputError("--supervised needs one GT folder per input folder");
+  for (size_t si = 0; si < options.inputs.size(); ++si) {
+    Source src;
+    src.input = options.inputs[si];
+    if (!fs::is_directory(src.input)) throw InputError(src.input.string(), 0, "training input folder not found");
+    src.kapture = ReadKapture(src.input);
+    if (!src.kapture.HasTrajectories())
+      throw InputError((src.input / "sensors" / "trajectories.txt").string(), 0,
+                       "training needs poses (trajectories.txt)");
+    if (!options.supervised.empty()) {
+      src.supervised_dir = options.supervised[si];
+      src.supervised = ReadKapture(src.supervised_dir);
+      if (!src.supervised.HasDepth())
+        throw InputError(src.supervised_dir.string(), 0, "--supervised needs a kapture with depth records");
+    }
+    src.map = MapBundle::Load(options.maps[si]);
+    std::vector<KaptureRecord> records = src.kapture.records_camera;
+    std::stable_sort(records.begin(), records.end(), [](const KaptureRecord& a, const KaptureRecord& b) {
+      const std::string sa = SequenceOf(a.path), sb = SequenceOf(b.path);
+      if (sa != sb) return sa < sb;
+      if (a.sensor_id != b.sensor_id) return a.sensor_id < b.sensor_id;
+      return a.timestamp < b.timestamp;
+    });
+    for (const auto& r : records)
+      if (!src.kapture.CamFromWorld(r))
+        throw InputError((src.input / "sensors" / "records_camera.txt").string(), 0,
+                         "image " + r.path + " has no pose in trajectories.txt");
+    const size_t base = records_.size();
+    for (const auto& r : records) records_.push_back({si, r});
+    for (size_t i = base; i < records_.size();) {
+      size_t j = i;
+      while (j < records_.size() && SequenceOf(records_[j].record.path) == SequenceOf(records_[i].record.path) &&
+             records_[j].record.sensor_id == records_[i].record.sensor_id)
+        ++j;
+      ++num_sequences_;
+      for (size_t k = i + 1; k + 1 < j; ++k) targets_.push_back({k - 1, k, k + 1});
+      i = j;
+    }
+    sources_.push_back(std::move(src));
   }
-  map_ = MapBundle::Load(options.map);
-
-  records_ = kapture_.records_camera;
-  std::stable_sort(records_.begin(), records_.end(), [](const KaptureRecord& a, const KaptureRecord& b) {
-    const std::string sa = SequenceOf(a.path), sb = SequenceOf(b.path);
-    if (sa != sb) return sa < sb;
-    if (a.sensor_id != b.sensor_id) return a.sensor_id < b.sensor_id;
-    return a.timestamp < b.timestamp;
-  });
-  for (const auto& r : records_)
-    if (!kapture_.CamFromWorld(r))
-      throw InputError((options.input / "sensors" / "records_camera.txt").string(), 0,
-                       "image " + r.path + " has no pose in trajectories.txt");
-  for (size_t i = 0; i < records_.size();) {
-    size_t j = i;
-    while (j < records_.size() && SequenceOf(records_[j].path) == SequenceOf(records_[i].path) &&
-           records_[j].sensor_id == records_[i].sensor_id)
-      ++j;
-    ++num_sequences_;
-    for (size_t k = i + 1; k + 1 < j; ++k) targets_.push_back({k - 1, k, k + 1});
-    i = j;
-  }
-  if (targets_.empty())
-    throw InputError(options.input.string(), 0, "no sequence has three consecutive frames to train on");
+  if (targets_.empty()) throw InputError("no training sequence has three consecutive frames");
 }
 
 std::shared_ptr<const TrainFrame> TrainDataset::Frame(size_t index) const {
@@ -67,34 +77,35 @@ std::shared_ptr<const TrainFrame> TrainDataset::Frame(size_t index) const {
     auto it = frames_.find(index);
     if (it != frames_.end()) return it->second;
   }
-  const KaptureRecord& record = records_[index];
-  const Camera& camera = kapture_.Sensor(record.sensor_id).camera;
+  const Source& src = sources_[records_[index].source];
+  const KaptureRecord& record = records_[index].record;
+  const Camera& camera = src.kapture.Sensor(record.sensor_id).camera;
   const cv::Size size(options_.width, options_.height);
   auto frame = std::make_shared<TrainFrame>();
-  cv::Mat image = ReadImage(RecordPath(options_.input, record).string());
+  cv::Mat image = ReadImage(RecordPath(src.input, record).string());
   if (image.cols != camera.width || image.rows != camera.height)
-    throw InputError(RecordPath(options_.input, record).string(), 0,
+    throw InputError(RecordPath(src.input, record).string(), 0,
                      fmt::format("image is {}x{}, its sensor says {}x{}", image.cols, image.rows,
                                  camera.width, camera.height));
   frame->rgb = NetworkImage(image, size);
-  frame->cam_from_world = *kapture_.CamFromWorld(record);
-  const fs::path mask_path = MaskPath(options_.input, record.path);
+  frame->cam_from_world = *src.kapture.CamFromWorld(record);
+  const fs::path mask_path = MaskPath(src.input, record.path);
   cv::Mat mask = fs::exists(mask_path) ? ReadMask16(mask_path.string())
                                        : cv::Mat(camera.height, camera.width, CV_16U, cv::Scalar(0));
-  SparsePrior prior = ReprojectMap(map_, camera, frame->cam_from_world, options_.reproject);
+  SparsePrior prior = ReprojectMap(src.map, camera, frame->cam_from_world, options_.reproject);
   RemovePriorInsideMask(&prior.depth, mask);
   frame->sparse = ResizeSparseDepth(prior.depth, size);
   frame->ids = ResizeInstanceMask(mask, size);
   if (frame->ids.type() != CV_16U) frame->ids.convertTo(frame->ids, CV_16U);
   const Camera scaled = camera.Scaled(options_.width, options_.height);
   frame->K = scaled.CalibrationMatrix();
-  if (!options_.supervised.empty()) {
+  if (!src.supervised_dir.empty()) {
     const KaptureRecord* depth_record = nullptr;
-    for (const auto& r : supervised_.records_camera)
-      if (r.path == record.path) depth_record = supervised_.DepthRecordFor(r);
+    for (const auto& r : src.supervised.records_camera)
+      if (r.path == record.path) depth_record = src.supervised.DepthRecordFor(r);
     if (!depth_record)
-      throw InputError(options_.supervised.string(), 0, "no GT depth for image " + record.path);
-    cv::Mat gt = ReadKaptureDepth(RecordPath(options_.supervised, *depth_record).string(), camera.width,
+      throw InputError(src.supervised_dir.string(), 0, "no GT depth for image " + record.path);
+    cv::Mat gt = ReadKaptureDepth(RecordPath(src.supervised_dir, *depth_record).string(), camera.width,
                                   camera.height);
     cv::resize(gt, frame->gt, size, 0, 0, cv::INTER_NEAREST);
   }

@@ -31,9 +31,10 @@
 namespace dnd {
 
 struct TrainDataOptions {
-  fs::path input;                  // DATASET/train (kapture with trajectories)
-  fs::path map;                    // map bundle directory
-  fs::path supervised;             // optional kapture with GT depth for the same images (upper bound)
+  // Recordings and the map of their venue, pairwise (several venues may be mixed).
+  std::vector<fs::path> inputs;    // DATASET/train folders (kapture with trajectories)
+  std::vector<fs::path> maps;      // map bundle directory of each input
+  std::vector<fs::path> supervised;  // optional: per input a kapture with GT depth (upper bound)
   int width = 320;                 // network input, pixels
   int height = 240;
   Eigen::Vector3d up_in_world = Eigen::Vector3d::UnitZ();  // venue up axis (synthetic venue: +z)
@@ -74,11 +75,18 @@ class TrainDataset {
   std::shared_ptr<const TrainFrame> Frame(size_t record) const;
   cv::Mat Flow(size_t from, size_t to) const;
 
+  struct Source {
+    fs::path input, supervised_dir;
+    Kapture kapture, supervised;
+    MapBundle map;
+  };
+  struct Record {
+    size_t source;
+    KaptureRecord record;
+  };
   TrainDataOptions options_;
-  Kapture kapture_;
-  Kapture supervised_;
-  MapBundle map_;
-  std::vector<KaptureRecord> records_;   // sorted by sequence, then timestamp
+  std::vector<Source> sources_;
+  std::vector<Record> records_;   // per source sorted by sequence, then timestamp
   std::vector<std::array<size_t, 3>> targets_;  // (t-1, t, t+1) record indices
   size_t num_sequences_ = 0;
   mutable std::mutex mutex_;

@@ -65,6 +65,12 @@ TrainBatch MakeBatch(const std::vector<TrainSample>& samples, bool supervised) {
   return b;
 }
 
+std::vector<std::string> PathStrings(const std::vector<fs::path>& paths) {
+  std::vector<std::string> out;
+  for (const auto& p : paths) out.push_back(p.string());
+  return out;
+}
+
 struct RunningMean {
   std::deque<LossTerms> window;
   void Add(const LossTerms& t) {
@@ -91,7 +97,10 @@ bool TrainNetworkOptions::Check(std::string* why) const {
     if (why) *why = m;
     return false;
   };
-  if (map.empty() || input.empty() || out.empty()) return fail("--map, --input and --out are required");
+  if (maps.empty() || inputs.empty() || out.empty()) return fail("--map, --input and --out are required");
+  if (maps.size() != inputs.size()) return fail("give one --map per --input (pairwise, in order)");
+  if (!supervised.empty() && supervised.size() != inputs.size())
+    return fail("give one --supervised folder per --input");
   if (out.extension() != ".pt") return fail("--out must end in .pt (the architecture goes to .json beside it)");
   if (batch < 1 || batch > 64) return fail("--batch must be in [1, 64]");
   if (steps < 0 || epochs < 1) return fail("--steps must be >= 0 and --epochs >= 1");
@@ -133,8 +142,8 @@ TrainNetworkReport TrainNetwork(const TrainNetworkOptions& options) {
   }
 
   TrainDataOptions dopt;
-  dopt.input = options.input;
-  dopt.map = options.map;
+  dopt.inputs = options.inputs;
+  dopt.maps = options.maps;
   dopt.supervised = options.supervised;
   dopt.width = config.input_width;
   dopt.height = config.input_height;
@@ -178,6 +187,7 @@ TrainNetworkReport TrainNetwork(const TrainNetworkOptions& options) {
     log.flush();
     if (trainer.step() % options.checkpoint_every == 0) trainer.SaveCheckpoint(checkpoint);
     bar.Tick();
+    if (options.time_limit_s > 0 && secs > options.time_limit_s) break;
   }
   bar.Finish();
   report.steps = trainer.step();
@@ -190,10 +200,10 @@ TrainNetworkReport TrainNetwork(const TrainNetworkOptions& options) {
   nlohmann::json training = {
       {"steps", report.steps}, {"batch", options.batch}, {"learning_rate", options.learning_rate},
       {"seconds", report.seconds}, {"samples", report.samples}, {"sequences", report.sequences},
-      {"supervised", topt.supervised},
+      {"supervised", topt.supervised}, {"planned_steps", topt.total_steps},
       {"weights", {{"depth", lo.depth_weight}, {"photometric", lo.photometric_weight},
                    {"smoothness", lo.smoothness_weight}, {"fsc", lo.fsc_weight}, {"nsc", lo.nsc_weight}}},
-      {"final_loss", report.total}, {"input", options.input.string()}, {"map", options.map.string()},
+      {"final_loss", report.total}, {"inputs", PathStrings(options.inputs)}, {"maps", PathStrings(options.maps)},
       {"seed", options.seed}};
   SaveCompletionNet(trainer.net(), options.out, nlohmann::json{{"training", training}});
   // The written pair must load through the same path `dnd depth` uses.

@@ -3,6 +3,7 @@
 // recordings (DESIGN.md §6). Public, libtorch-free entry point for the CLI.
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 
@@ -11,8 +12,10 @@
 namespace dnd {
 
 struct TrainNetworkOptions {
-  fs::path map;          // map bundle (sparse priors are reprojected from it per frame)
-  fs::path input;        // DATASET/train: kapture sequences with poses and optional masks
+  // Pairwise: DATASET/train folders (kapture sequences with poses and optional
+  // masks) and the map bundle of each one's venue (priors are reprojected from it).
+  std::vector<fs::path> maps;
+  std::vector<fs::path> inputs;
   fs::path out;          // model file M.pt (M.json is written beside it)
   std::string size = "small";  // small | base | paper
   int epochs = 10;       // used when steps == 0
@@ -24,13 +27,15 @@ struct TrainNetworkOptions {
   double fsc_weight = 0.1, nsc_weight = 0.001;
   bool no_fsc = false, no_nsc = false;
   bool photometric_only = false;  // only L_ph (the paper's ablation row)
-  fs::path supervised;   // kapture with GT depth: supervised L1 instead (an upper bound, not self-supervised)
+  // Per input a kapture with GT depth: supervised L1 instead (an upper bound, not self-supervised).
+  std::vector<fs::path> supervised;
   fs::path resume;       // checkpoint to continue from (<out>.ckpt.pt)
   int threads = 0;       // libtorch intra-op threads (0 = default)
   int loader_threads = 1;
   int checkpoint_every = 200;  // steps
   fs::path log;          // loss log CSV (empty = <out>.loss.csv)
   int num_scales = 4;
+  double time_limit_s = 0;  // stop early (and save) after this much wall time; 0 = none
   uint64_t seed = 1;
   Eigen::Vector3d up_in_world = Eigen::Vector3d::UnitZ();
   bool Check(std::string* why) const;
