@@ -252,14 +252,17 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
   // --poses unknown: a similarity from COLMAP's frame to the known camera centres.
   Sim3d metric_from_colmap;
   if (!known) {
-    std::vector<Eigen::Vector3d> src, dst;
+    std::vector<Rigid3d> src, dst;
     for (const auto& [id, ci] : model.images) {
       const size_t i = id - 1;
       if (i >= images.size() || !images[i].has_pose) continue;
-      src.push_back(CameraCenterInWorld(ci.cam_from_world));
-      dst.push_back(CameraCenterInWorld(images[i].cam_from_world));
+      src.push_back(ci.cam_from_world);
+      dst.push_back(images[i].cam_from_world);
     }
-    const Sim3RansacResult align = EstimateSim3Ransac(src, dst, options.alignment);
+    // Orientations as well as centres: a straight mapping walk leaves a
+    // centres-only similarity free to spin about the walking line.
+    const Sim3RansacResult align =
+        EstimateSim3FromPosesRansac(src, dst, options.alignment, options.alignment_max_rotation_deg);
     if (!align.success)
       throw InputError(kapture_dir.string(), 0,
                        "cannot align the unknown-pose reconstruction to the known camera positions (" +
@@ -563,6 +566,8 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
     for (const BuildImage& im : images) pair_poses.push_back(im.cam_from_world);
   std::vector<cv::Mat> pair_descriptors;
   PairSelectionOptions pair_options = options.pairs;
+  // Known poses find revisits by pose already; appearance pairs are for unknown poses.
+  if (known) pair_options.retrieval_neighbors = 0;
   if (pair_options.retrieval_neighbors > 0)
     for (const BuildImage& im : images) pair_descriptors.push_back(im.features.descriptors);
   const auto pairs = SelectImagePairs(static_cast<int>(images.size()), pair_poses, pair_descriptors, pair_options);
@@ -590,8 +595,10 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
       edge += im.lifted.num_on_edge;
       total += static_cast<int64_t>(im.features.keypoints.size());
     }
-    report.notes.push_back(fmt::format("{} of {} keypoints lifted ({} without depth, {} on depth edges), {} matches",
-                                       tracks.lifted_keypoints, total, no_depth, edge, tracks.matches));
+    report.notes.push_back(fmt::format(
+        "{} of {} keypoints lifted ({} without depth, {} on depth edges), {} matches joined, {} matches refused "
+        "(tracks disagreed or shared a view)",
+        tracks.lifted_keypoints, total, no_depth, edge, tracks.matches, tracks.split_observations));
     clock.Done("tracks");
   } else {
     SfmOutput sfm = RunSfm(images, kapture, kapture_dir, known, pairs, options, &report, &clock);

@@ -63,6 +63,7 @@ struct MapBuildOptions {
   double max_reprojection_error_px = 4.0;  // SfM points with a larger mean error are dropped
   int min_track_length_sfm = 2;            // SfM points seen by fewer images are dropped
   Sim3RansacOptions alignment;             // --poses unknown: COLMAP frame -> metric
+  double alignment_max_rotation_deg = 2.0; // ... inlier cameras agree in rotation within this
   int min_registered_images = 3;           // fewer: the build fails
 
   // --dense: fusion of the sensor depth maps, then PCL filtering.

@@ -2,7 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
+#include <iterator>
 #include <numeric>
+#include <tuple>
 
 #include <fmt/format.h>
 #include <tbb/parallel_for.h>
@@ -53,9 +55,10 @@ struct KeypointGrid {
 // For each valid keypoint of `a`, the best keypoint of `b` (or -1): within the
 // radius of a's projection into b, descriptor close, 3D point agreeing.
 std::vector<int> GuidedBest(const DepthTrackView& a, const DepthTrackView& b, const KeypointGrid& grid_b,
-                            const DepthLiftingOptions& o) {
+                            const DepthLiftingOptions& o, std::vector<int>* best_distance = nullptr) {
   const auto& kps_a = *a.keypoints;
   std::vector<int> best(kps_a.size(), -1);
+  if (best_distance) best_distance->assign(kps_a.size(), 0);
   const int max_desc = static_cast<int>(std::lround(o.max_descriptor_distance * o.max_descriptor_distance * 512 * 512));
   const double r2 = o.match_radius_px * o.match_radius_px;
   const Camera& cam_b = *b.camera;
@@ -83,6 +86,7 @@ std::vector<int> GuidedBest(const DepthTrackView& a, const DepthTrackView& b, co
       }
     });
     best[i] = best_j;
+    if (best_distance) (*best_distance)[i] = best_d;
   }
   return best;
 }
@@ -202,78 +206,93 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
                        options.match_radius_px);
 
   // Mutual best guided matches per pair, computed in parallel, joined in pair order.
-  std::vector<std::vector<std::pair<int, int>>> pair_matches(pairs.size());
+  struct Match {
+    int distance;  // squared uint8 descriptor distance
+    int node_a, node_b;
+    bool operator<(const Match& o) const {
+      return std::tie(distance, node_a, node_b) < std::tie(o.distance, o.node_a, o.node_b);
+    }
+  };
+  std::vector<std::vector<Match>> pair_matches(pairs.size());
   tbb::parallel_for(size_t{0}, pairs.size(), [&](size_t k) {
     const auto [a, b] = pairs[k];
     if (a < 0 || b < 0 || a >= nv || b >= nv || a == b) return;
-    const std::vector<int> ab = GuidedBest(views[a], views[b], grids[b], options);
+    std::vector<int> dist;
+    const std::vector<int> ab = GuidedBest(views[a], views[b], grids[b], options, &dist);
     const std::vector<int> ba = GuidedBest(views[b], views[a], grids[a], options);
     for (size_t i = 0; i < ab.size(); ++i)
-      if (ab[i] >= 0 && ba[ab[i]] == static_cast<int>(i)) pair_matches[k].push_back({static_cast<int>(i), ab[i]});
+      if (ab[i] >= 0 && ba[ab[i]] == static_cast<int>(i))
+        pair_matches[k].push_back({dist[i], offset[a] + static_cast<int>(i), offset[b] + ab[i]});
   });
 
+  // Tracks grow by joining mutual matches, best descriptor distance first, but only
+  // when the two tracks come from disjoint views and their mean points agree:
+  // plain union-find would chain (A~B, B~C) into components whose ends disagree.
+  std::vector<Match> matches;
+  for (auto& m : pair_matches) matches.insert(matches.end(), m.begin(), m.end());
+  std::sort(matches.begin(), matches.end());
+  std::vector<int> view_of(offset[nv]);
+  for (int v = 0; v < nv; ++v)
+    for (int i = offset[v]; i < offset[v + 1]; ++i) view_of[i] = v;
+  auto lifted_point = [&](int node) -> const Eigen::Vector3d& {
+    return views[view_of[node]].lifted->points_in_world[node - offset[view_of[node]]];
+  };
+  auto lifted_depth = [&](int node) {
+    return static_cast<double>(views[view_of[node]].lifted->depths[node - offset[view_of[node]]]);
+  };
   DepthTracksResult result;
   UnionFind uf(offset[nv]);
-  for (size_t k = 0; k < pairs.size(); ++k)
-    for (const auto& [i, j] : pair_matches[k]) {
-      uf.Join(offset[pairs[k].first] + i, offset[pairs[k].second] + j);
-      ++result.matches;
+  std::vector<Eigen::Vector3d> sum(offset[nv]);
+  std::vector<int> count(offset[nv], 1);
+  std::vector<std::vector<int>> track_views(offset[nv]);
+  for (int n = 0; n < offset[nv]; ++n) {
+    sum[n] = lifted_point(n);
+    track_views[n] = {view_of[n]};
+  }
+  for (const Match& m : matches) {
+    int ra = uf.Find(m.node_a), rb = uf.Find(m.node_b);
+    if (ra == rb) continue;
+    const std::vector<int>& va = track_views[ra];
+    const std::vector<int>& vb = track_views[rb];
+    bool shared = false;
+    for (size_t i = 0, j = 0; i < va.size() && j < vb.size();) {
+      if (va[i] == vb[j]) {
+        shared = true;
+        break;
+      }
+      va[i] < vb[j] ? ++i : ++j;
     }
+    const double tol = options.max_point_distance_rel * std::min(lifted_depth(m.node_a), lifted_depth(m.node_b)) +
+                       options.max_point_distance_abs_m;
+    if (shared || (sum[ra] / count[ra] - sum[rb] / count[rb]).norm() > tol) {
+      ++result.split_observations;
+      continue;
+    }
+    uf.Join(ra, rb);
+    const int root = uf.Find(ra), other = root == ra ? rb : ra;
+    sum[root] += sum[other];
+    count[root] += count[other];
+    std::vector<int> merged;
+    std::merge(va.begin(), va.end(), vb.begin(), vb.end(), std::back_inserter(merged));
+    track_views[root] = std::move(merged);
+    std::vector<int>().swap(track_views[other]);
+    ++result.matches;
+  }
 
   // Tracks in order of their smallest node: deterministic point ids.
   std::vector<int> track_of_root(offset[nv], -1);
-  std::vector<std::vector<std::pair<int, int>>> tracks;  // (view, keypoint)
+  std::vector<std::vector<std::pair<int, int>>> clean;  // (view, keypoint)
   for (int v = 0; v < nv; ++v)
     for (int i = 0; i < offset[v + 1] - offset[v]; ++i) {
       if (!views[v].lifted->valid[i]) continue;
       ++result.lifted_keypoints;
       const int root = uf.Find(offset[v] + i);
       if (track_of_root[root] < 0) {
-        track_of_root[root] = static_cast<int>(tracks.size());
-        tracks.emplace_back();
+        track_of_root[root] = static_cast<int>(clean.size());
+        clean.emplace_back();
       }
-      tracks[track_of_root[root]].push_back({v, i});
+      clean[track_of_root[root]].push_back({v, i});
     }
-
-  // Union-find joins chains (A~B, B~C) whose ends may disagree, so each track is
-  // cleaned: observations far from the track's median point, and second
-  // observations from one view, are split off into their own points.
-  std::vector<std::vector<std::pair<int, int>>> clean;
-  clean.reserve(tracks.size());
-  for (auto& track : tracks) {
-    if (track.size() == 1) {
-      clean.push_back(std::move(track));
-      continue;
-    }
-    Eigen::Vector3d median;
-    for (int a = 0; a < 3; ++a) {
-      std::vector<double> c;
-      for (const auto& [v, i] : track) c.push_back(views[v].lifted->points_in_world[i][a]);
-      std::nth_element(c.begin(), c.begin() + c.size() / 2, c.end());
-      median[a] = c[c.size() / 2];
-    }
-    std::vector<std::pair<double, std::pair<int, int>>> ranked;
-    for (const auto& obs : track)
-      ranked.push_back({(views[obs.first].lifted->points_in_world[obs.second] - median).norm(), obs});
-    std::sort(ranked.begin(), ranked.end());
-    std::vector<std::pair<int, int>> kept;
-    std::vector<char> view_used(nv, 0);
-    for (const auto& [dist, obs] : ranked) {
-      const double tol = options.max_point_distance_rel * views[obs.first].lifted->depths[obs.second] +
-                         options.max_point_distance_abs_m;
-      if ((kept.empty() || dist <= tol) && !view_used[obs.first]) {
-        kept.push_back(obs);
-        view_used[obs.first] = 1;
-      } else {
-        clean.push_back({obs});
-        ++result.split_observations;
-      }
-    }
-    std::sort(kept.begin(), kept.end());
-    clean.push_back(std::move(kept));
-  }
-  // Deterministic point order: by the track's first observation.
-  std::sort(clean.begin(), clean.end());
 
   result.point_ids.resize(nv);
   for (int v = 0; v < nv; ++v) result.point_ids[v].assign(views[v].keypoints->size(), -1);

@@ -5,8 +5,9 @@
 // structure as an SfM map. Merging uses guided matching: a lifted keypoint of view
 // A is projected into a neighbour view B and matched to B's keypoints within a
 // pixel radius whose descriptors are close AND whose lifted 3D points agree; mutual
-// best matches are joined (union-find) into tracks. A track's point is the mean of
-// its lifted observations.
+// best matches are joined into tracks, best first, as long as the two tracks share
+// no view and their mean points agree. A track's point is the mean of its lifted
+// observations.
 //
 // Frames and units: depth is z-depth in metres registered pixel-for-pixel to the
 // (possibly distorted) colour image; it may have another resolution, in which case
@@ -74,7 +75,7 @@ struct DepthTracksResult {
   std::vector<std::vector<int32_t>> point_ids;  // per view, per keypoint (-1 = none)
   int64_t lifted_keypoints = 0;
   int64_t matches = 0;          // mutual guided matches joined
-  int64_t split_observations = 0;  // split off tracks they disagreed with
+  int64_t split_observations = 0;  // matches not joined: their tracks disagreed or shared a view
   int64_t dropped_short_tracks = 0;
 };
 

@@ -4,6 +4,7 @@
 #include <cmath>
 #include <random>
 
+#include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <fmt/format.h>
 
@@ -159,6 +160,139 @@ Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
   result.inliers = best_inliers;
   result.num_inliers = best;
   result.rms_error_m = std::sqrt(sum2 / best);
+  result.max_error_m = max_e;
+  return result;
+}
+
+namespace {
+
+// Scale and translation of dst = s R src + t for a fixed R, least squares.
+bool SolveScaleTranslation(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
+                           const std::vector<int>& use, const Eigen::Quaterniond& r, Sim3d* out) {
+  if (use.size() < 2) return false;
+  Eigen::Vector3d ma = Eigen::Vector3d::Zero(), mb = Eigen::Vector3d::Zero();
+  for (int i : use) {
+    ma += r * src[i];
+    mb += dst[i];
+  }
+  ma /= static_cast<double>(use.size());
+  mb /= static_cast<double>(use.size());
+  double num = 0, den = 0;
+  for (int i : use) {
+    const Eigen::Vector3d a = r * src[i] - ma, b = dst[i] - mb;
+    num += a.dot(b);
+    den += a.squaredNorm();
+  }
+  if (den < 1e-18 || !(num > 0)) return false;
+  out->rotation = r;
+  out->scale = num / den;
+  out->translation = mb - out->scale * ma;
+  return true;
+}
+
+}  // namespace
+
+Sim3RansacResult EstimateSim3FromPosesRansac(const std::vector<Rigid3d>& cam_from_src,
+                                             const std::vector<Rigid3d>& cam_from_dst,
+                                             const Sim3RansacOptions& options, double max_rotation_deg) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("Sim3RansacOptions: " + why);
+  if (cam_from_src.size() != cam_from_dst.size())
+    throw InputError(fmt::format("pose alignment: {} source vs {} target poses", cam_from_src.size(),
+                                 cam_from_dst.size()));
+  Sim3RansacResult result;
+  const int n = static_cast<int>(cam_from_src.size());
+  if (n < options.min_inliers) {
+    result.reason = fmt::format("{} posed cameras, need at least {}", n, options.min_inliers);
+    return result;
+  }
+  std::vector<Eigen::Vector3d> src(n), dst(n);
+  std::vector<Eigen::Quaterniond> rot(n);  // dst_from_src per camera
+  for (int i = 0; i < n; ++i) {
+    src[i] = CameraCenterInWorld(cam_from_src[i]);
+    dst[i] = CameraCenterInWorld(cam_from_dst[i]);
+    rot[i] = (cam_from_dst[i].rotation.conjugate() * cam_from_src[i].rotation).normalized();
+  }
+  const double thr2 = options.max_error_m * options.max_error_m;
+  const double max_rot = max_rotation_deg * M_PI / 180.0;
+  auto score = [&](const Sim3d& s, std::vector<char>* inl) {
+    int c = 0;
+    inl->assign(n, 0);
+    for (int i = 0; i < n; ++i)
+      if ((s * src[i] - dst[i]).squaredNorm() <= thr2 && s.rotation.angularDistance(rot[i]) <= max_rot) {
+        (*inl)[i] = 1;
+        ++c;
+      }
+    return c;
+  };
+  std::mt19937_64 rng(options.seed);
+  std::uniform_int_distribution<int> pick(0, n - 1);
+  int best = -1;
+  Sim3d best_sim3;
+  std::vector<char> best_inliers, inl;
+  int needed = options.max_iterations, it = 0;
+  for (; it < std::min(needed, options.max_iterations); ++it) {
+    const int i0 = pick(rng), i1 = pick(rng);
+    if (i0 == i1) continue;
+    Sim3d s;
+    if (!SolveScaleTranslation(src, dst, {i0, i1}, rot[i0], &s)) continue;
+    const int c = score(s, &inl);
+    if (c > best) {
+      best = c;
+      best_sim3 = s;
+      best_inliers = inl;
+      const double w = static_cast<double>(c) / n;
+      const double p_fail = 1.0 - w * w;
+      if (c >= 2)
+        needed = p_fail <= 1e-12 ? it + 1
+                                 : static_cast<int>(std::min<double>(
+                                       options.max_iterations,
+                                       std::ceil(std::log(1 - options.confidence) / std::log(p_fail))));
+    }
+  }
+  result.iterations = it;
+  if (best < options.min_inliers) {
+    result.reason = fmt::format("only {} of {} cameras agree within {} m and {} deg", std::max(best, 0), n,
+                                options.max_error_m, max_rotation_deg);
+    return result;
+  }
+  for (int round = 0; round < 5; ++round) {
+    std::vector<int> use;
+    Eigen::Matrix4d acc = Eigen::Matrix4d::Zero();
+    for (int i = 0; i < n; ++i)
+      if (best_inliers[i]) {
+        use.push_back(i);
+        Eigen::Vector4d q = rot[i].coeffs();
+        if (q.dot(best_sim3.rotation.coeffs()) < 0) q = -q;
+        acc += q * q.transpose();
+      }
+    // Chordal L2 mean of quaternions: the dominant eigenvector of sum q q^T.
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eig(acc);
+    const Eigen::Vector4d q = eig.eigenvectors().col(3);
+    Sim3d refined;
+    if (!SolveScaleTranslation(src, dst, use, Eigen::Quaterniond(q(3), q(0), q(1), q(2)).normalized(), &refined))
+      break;
+    const int c = score(refined, &inl);
+    if (c < best) break;
+    const bool same = inl == best_inliers;
+    best = c;
+    best_sim3 = refined;
+    best_inliers = inl;
+    if (same) break;
+  }
+  double sum2 = 0, max_e = 0;
+  for (int i = 0; i < n; ++i)
+    if (best_inliers[i]) {
+      const double e = (best_sim3 * src[i] - dst[i]).norm();
+      sum2 += e * e;
+      max_e = std::max(max_e, e);
+    }
+  result.success = best >= options.min_inliers;
+  if (!result.success) result.reason = fmt::format("only {} inliers after refinement", best);
+  result.sim3 = best_sim3;
+  result.inliers = best_inliers;
+  result.num_inliers = best;
+  result.rms_error_m = std::sqrt(sum2 / std::max(1, best));
   result.max_error_m = max_e;
   return result;
 }

@@ -60,4 +60,15 @@ Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
                                     const std::vector<Eigen::Vector3d>& dst,
                                     const Sim3RansacOptions& options = {});
 
+// Robust similarity from posed cameras: cam_from_src[i] and cam_from_dst[i] are the
+// same camera in the two frames. Unlike centres alone, this stays determined when
+// the camera centres are (nearly) collinear, as on a straight mapping walk: each
+// hypothesis takes its rotation from one camera (dst_from_src = R_dst^T R_src) and
+// scale and translation from two centres; inliers must agree in centre (max_error_m)
+// and rotation (max_rotation_deg); the refinement averages the inliers' rotations
+// (chordal mean) and solves scale and translation by least squares.
+Sim3RansacResult EstimateSim3FromPosesRansac(const std::vector<Rigid3d>& cam_from_src,
+                                             const std::vector<Rigid3d>& cam_from_dst,
+                                             const Sim3RansacOptions& options = {}, double max_rotation_deg = 2.0);
+
 }  // namespace dnd

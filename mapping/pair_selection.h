@@ -21,7 +21,8 @@ struct PairSelectionOptions {
   int pose_neighbors = 8;           // plus its N nearest by camera centre (poses known)
   double max_pose_distance_m = 4.0;  // pose neighbours farther than this are skipped
   double max_view_angle_deg = 60.0;  // ... and those whose optical axes differ more
-  int retrieval_neighbors = 3;      // plus its N most similar by visual words (0 = off)
+  int retrieval_neighbors = 3;      // plus its N most similar by visual words (0 = off;
+                                    // BuildMap uses them only when poses are unknown)
   int vocabulary_size = 256;        // visual words for retrieval pairs
   uint64_t seed = 0;                // k-means seed for the vocabulary
   bool Check(std::string* why) const;

@@ -91,3 +91,39 @@ TEST(MetricAlignment, TransformPoseKeepsProjectionsAndScalesDepth) {
 
 }  // namespace
 }  // namespace dnd
+
+namespace dnd {
+namespace {
+
+TEST(MetricAlignment, PoseRansacHandlesACollinearWalkAndOutliers) {
+  const Sim3d truth = KnownSim3();
+  std::vector<Rigid3d> metric, colmap;
+  for (int i = 0; i < 12; ++i) {
+    // Centres on a straight line: centres alone cannot fix the roll about it.
+    const Eigen::Vector3d c(0.3 * i, 0.1 * i, 1.5);
+    const Eigen::Quaterniond r(Eigen::AngleAxisd(0.2 * i, Eigen::Vector3d::UnitZ()) *
+                               Eigen::AngleAxisd(1.6, Eigen::Vector3d::UnitX()));
+    const Rigid3d cam_from_metric(r, -(r * c));
+    metric.push_back(cam_from_metric);
+    // The same camera in a frame where metric = truth * colmap.
+    const Sim3d colmap_from_metric = truth.Inverse();
+    Rigid3d cam_from_colmap = colmap_from_metric.TransformPose(cam_from_metric);
+    if (i == 4) cam_from_colmap.translation += Eigen::Vector3d(0.5, 0.0, 0.0);  // an outlier
+    colmap.push_back(cam_from_colmap);
+  }
+  const Sim3RansacResult r = EstimateSim3FromPosesRansac(colmap, metric);
+  ASSERT_TRUE(r.success) << r.reason;
+  EXPECT_EQ(r.num_inliers, 11);
+  EXPECT_FALSE(r.inliers[4]);
+  EXPECT_NEAR(r.sim3.scale, truth.scale, 1e-9);
+  EXPECT_LT(r.sim3.rotation.angularDistance(truth.rotation), 1e-9);
+  for (int i = 0; i < 12; ++i) {
+    if (i == 4) continue;
+    const Rigid3d aligned = r.sim3.TransformPose(colmap[i]);
+    EXPECT_LT(CenterErrorM(aligned, metric[i]), 1e-9);
+    EXPECT_LT(RotationErrorDeg(aligned, metric[i]), 1e-6);
+  }
+}
+
+}  // namespace
+}  // namespace dnd
