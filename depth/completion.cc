@@ -6,11 +6,6 @@
 
 namespace dnd {
 
-// Until the network backend is linked into this build, the reference stays weak
-// so that the baselines work on their own.
-std::unique_ptr<DepthCompleter> CreateNetworkCompleter(const CompletionOptions& options)
-    __attribute__((weak));
-
 std::string CompletionMethodToString(CompletionMethod method) {
   switch (method) {
     case CompletionMethod::kNetwork: return "network";
@@ -47,7 +42,6 @@ std::unique_ptr<DepthCompleter> DepthCompleter::Create(const CompletionOptions& 
   std::string why;
   if (!options.Check(&why)) throw InputError("completion options: " + why);
   if (options.method != CompletionMethod::kNetwork) return CreateBaselineCompleter(options);
-  if (!CreateNetworkCompleter) throw InputError("the network completion backend is not part of this build");
   return CreateNetworkCompleter(options);
 }
 

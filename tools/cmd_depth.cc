@@ -1,9 +1,211 @@
+// `dnd depth`: dense metric depth for query images at given poses (DESIGN.md §5).
+#include <algorithm>
+#include <fstream>
+#include <mutex>
+#include <sstream>
+
+#include <fmt/format.h>
+#include <tbb/parallel_for.h>
+
+#include "core/depth_io.h"
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/progress.h"
+#include "datasets/kapture.h"
+#include "depth/depth_pipeline.h"
+#include "mapping/map_bundle.h"
 #include "tools/commands.h"
+#include "tools/query_output.h"
 
 namespace dnd {
+namespace {
+
+struct DepthFlags {
+  std::string map, input, poses, out;
+  std::string method = "network";
+  std::string model;
+  std::string masks = "appearance";
+  std::string gt;
+  std::string detector;
+  double max_depth = 20.0;
+  double preview_max_depth = 10.0;
+  int splat_radius = 1;
+  int threads = 0;
+};
+
+// A stand-alone kapture trajectories file: "timestamp, device_id, qw, qx, qy, qz,
+// tx, ty, tz" (device_from_world), '#' comments.
+std::map<std::pair<int64_t, std::string>, Rigid3d> ReadPoses(const fs::path& path) {
+  std::istringstream in(ReadTextFile(path));
+  std::map<std::pair<int64_t, std::string>, Rigid3d> poses;
+  std::string line;
+  int number = 0;
+  while (std::getline(in, line)) {
+    ++number;
+    const auto first = line.find_first_not_of(" \t\r");
+    if (first == std::string::npos || line[first] == '#') continue;
+    std::vector<std::string> fields;
+    std::stringstream row(line);
+    std::string field;
+    while (std::getline(row, field, ',')) {
+      const auto b = field.find_first_not_of(" \t\r"), e = field.find_last_not_of(" \t\r");
+      fields.push_back(b == std::string::npos ? "" : field.substr(b, e - b + 1));
+    }
+    if (fields.size() != 9) throw InputError(path.string(), number, "expected 9 comma-separated fields");
+    try {
+      double v[7];
+      for (int i = 0; i < 7; ++i) v[i] = std::stod(fields[2 + i]);
+      poses[{std::stoll(fields[0]), fields[1]}] = CamFromWorldFromKapture(v[0], v[1], v[2], v[3], v[4], v[5], v[6]);
+    } catch (const std::logic_error&) {
+      throw InputError(path.string(), number, "malformed number");
+    }
+  }
+  return poses;
+}
+
+void RequireDirectory(const std::string& path, const std::string& flag) {
+  if (path.empty()) throw InputError(flag + " is required");
+  if (!fs::is_directory(path)) throw InputError(path, 0, flag + ": no such folder");
+}
+
+void RunDepth(const DepthFlags& flags) {
+  ApplyThreads(flags.threads);
+  RequireDirectory(flags.map, "--map");
+  RequireDirectory(flags.input, "--input");
+  if (!fs::is_regular_file(flags.poses)) throw InputError(flags.poses, 0, "--poses: no such file");
+  if (flags.out.empty()) throw InputError("--out is required");
+
+  DepthPipelineOptions options;
+  options.completion.method = CompletionMethodFromString(flags.method);
+  options.completion.model_path = flags.model;
+  options.completion.max_depth = flags.max_depth;
+  options.completion.threads = flags.threads;
+  options.reproject.splat_radius = flags.splat_radius;
+  options.occluders.source = OccluderMaskSourceFromString(flags.masks);
+  options.detector.model_dir = flags.detector;
+  if (options.occluders.source == OccluderMaskSource::kGt) RequireDirectory(flags.gt, "--gt (for --masks gt)");
+  if (options.occluders.source == OccluderMaskSource::kDetector) RequireDirectory(flags.detector, "--detector");
+  std::string why;
+  if (!options.Check(&why)) throw InputError("bad option: " + why);
+
+  Kapture query = ReadKapture(flags.input);
+  query.trajectories = ReadPoses(flags.poses);
+  struct Frame {
+    KaptureRecord record;
+    Rigid3d cam_from_world;
+  };
+  std::vector<Frame> frames;
+  for (const KaptureRecord& record : query.records_camera)
+    if (auto pose = query.CamFromWorld(record)) frames.push_back({record, *pose});
+  if (frames.empty())
+    throw InputError(flags.poses, 0, "no image of " + flags.input + " has a pose in this file");
+  const int without_pose = static_cast<int>(query.records_camera.size() - frames.size());
+
+  const MapBundle map = MapBundle::Load(flags.map);
+  const DepthPipeline pipeline(map, options);
+
+  StagingDir staging(flags.out);
+  PredictionWriter writer(staging.path(), query);
+  std::vector<nlohmann::json> logs(frames.size());
+  std::atomic<int> missing_masks{0};
+  {
+    ProgressBar bar("depth", frames.size());
+    tbb::parallel_for(size_t(0), frames.size(), [&](size_t i) {
+      const Frame& frame = frames[i];
+      const cv::Mat image = ReadImage(RecordPath(flags.input, frame.record).string());
+      const Camera& camera = query.Sensor(frame.record.sensor_id).camera;
+      cv::Mat mask;
+      if (options.occluders.source == OccluderMaskSource::kGt) {
+        const fs::path mask_path = MaskPath(flags.gt, frame.record.path);
+        if (fs::exists(mask_path)) mask = ReadMask16(mask_path.string());
+        else ++missing_masks;  // no mask file: nobody in the frame
+      }
+      const DepthFrame result = pipeline.Run(image, camera, frame.cam_from_world, mask);
+      writer.Add(frame.record, result.depth, frame.cam_from_world, flags.preview_max_depth);
+      nlohmann::json log = result.Summary();
+      log["image"] = frame.record.path;
+      logs[i] = std::move(log);
+      bar.Tick();
+    });
+  }
+  writer.Finish();
+
+  double prior_points = 0, removed = 0, prior_pixels = 0, ms_reproject = 0, ms_filter = 0, ms_complete = 0;
+  for (const auto& log : logs) {
+    prior_points += log["prior_points"].get<double>();
+    prior_pixels += log["prior_pixels"].get<double>();
+    removed += log["removed_pixels"].get<double>();
+    ms_reproject += log["timing_ms"]["reproject"].get<double>();
+    ms_filter += log["timing_ms"]["filter"].get<double>();
+    ms_complete += log["timing_ms"]["complete"].get<double>();
+  }
+  const double n = static_cast<double>(frames.size());
+  const nlohmann::json summary = {
+      {"frames", frames.size()},
+      {"frames_without_pose", without_pose},
+      {"method", flags.method},
+      {"masks", flags.masks},
+      {"floor_plane", {pipeline.floor_plane_in_world()[0], pipeline.floor_plane_in_world()[1],
+                       pipeline.floor_plane_in_world()[2], pipeline.floor_plane_in_world()[3]}},
+      {"floor_source", pipeline.floor_source()},
+      {"frames_without_mask", missing_masks.load()},
+      {"mean_prior_points", prior_points / n},
+      {"removed_pixel_fraction", prior_pixels > 0 ? removed / prior_pixels : 0.0},
+      {"mean_ms", {{"reproject", ms_reproject / n}, {"filter", ms_filter / n}, {"complete", ms_complete / n}}},
+      {"per_frame", logs}};
+  WriteTextFile(staging.path() / "depth_log.json", summary.dump(2) + "\n");
+  staging.Commit();
+
+  fmt::print("depth: {} frames ({} without a pose skipped), method {}, masks {}\n", frames.size(), without_pose,
+             flags.method, flags.masks);
+  fmt::print("  prior: {:.0f} map points per frame, {:.1f} % of prior pixels removed as occluded\n",
+             prior_points / n, prior_pixels > 0 ? 100.0 * removed / prior_pixels : 0.0);
+  fmt::print("  ms per frame: reproject {:.1f}, occluders {:.1f}, complete {:.1f}\n", ms_reproject / n,
+             ms_filter / n, ms_complete / n);
+  fmt::print("  wrote {}\n", flags.out);
+}
+
+}  // namespace
 
 void AddDepthCommand(CLI::App& app) {
-  AddNotImplementedCommand(app, "depth", "Metric dense depth for posed query images (network or baselines)");
+  auto flags = std::make_shared<DepthFlags>();
+  CLI::App* sub = app.add_subcommand(
+      "depth",
+      "Metric dense depth for posed query images: project the map at each pose (sparse prior), "
+      "remove prior points that land on people, complete to dense depth");
+  sub->footer(
+      "Every image of --input with a pose in --poses gets a prediction. PRED is a kapture folder:\n"
+      "  sensors/sensors.txt (depth sensors <camera>_depth), sensors/records_depth.txt,\n"
+      "  sensors/records_data/<image path with .depth> (float32 metres, 0 = none),\n"
+      "  sensors/trajectories.txt (the poses used), preview/<image path>.png (colour previews),\n"
+      "  depth_log.json (prior points, removed pixels and time per frame).\n"
+      "Masks (removal of occluded prior points): appearance compares each map point's colour\n"
+      "with the query pixel; gt uses --gt DIR/query_gt/masks; detector runs the person detector\n"
+      "in --detector (a folder with one .cfg and one .weights, e.g. Yolo-Fastest body); none keeps all.\n"
+      "Example: dnd depth --map MAP --input DS/query --poses EST.txt --out PRED --method ipbasic\n"
+      "Then:    dnd eval depth --gt DS/query_gt --pred PRED --json eval.json");
+  sub->add_option("--map", flags->map, "Map bundle folder (from dnd map)")->required();
+  sub->add_option("--input", flags->input, "Query kapture folder (DATASET/query)")->required();
+  sub->add_option("--poses", flags->poses,
+                  "Poses: a kapture trajectories file (timestamp, device, qw..tz, world->camera), "
+                  "e.g. from dnd localize or DATASET/query_gt/sensors/trajectories.txt")
+      ->required();
+  sub->add_option("--out", flags->out, "Output prediction folder (written atomically)")->required();
+  sub->add_option("--method", flags->method,
+                  "network (learned), prior (the sparse prior as it is), nearest, ipbasic "
+                  "(Ku et al. 2018), bilateral (RGB-guided), ground-contact (people at floor contact depth)")
+      ->capture_default_str();
+  sub->add_option("--model", flags->model, "Network model .pt (default: the shipped model)");
+  sub->add_option("--masks", flags->masks, "Occluder removal: none, appearance, gt, detector")->capture_default_str();
+  sub->add_option("--gt", flags->gt, "DATASET/query_gt, whose masks/ --masks gt uses");
+  sub->add_option("--detector", flags->detector, "Person detector folder for --masks detector");
+  sub->add_option("--max-depth", flags->max_depth, "Largest output depth, metres")->capture_default_str();
+  sub->add_option("--preview-max-depth", flags->preview_max_depth, "Depth at the end of the preview colour map, metres")
+      ->capture_default_str();
+  sub->add_option("--splat-radius", flags->splat_radius, "Pixels each projected map point covers around it")
+      ->capture_default_str();
+  sub->add_option("--threads", flags->threads, "Worker threads (0 = all cores)")->capture_default_str();
+  sub->callback([flags] { RunDepth(*flags); });
 }
 
 }  // namespace dnd

@@ -199,10 +199,10 @@ TEST(PriorCmdDepth, BadInputFailsCleanly) {
   const fs::path pred = f.root / "pred";
   std::string output;
   const std::string base = test::DndBinary().string() + " depth --input " + f.query.string() + " --poses " +
-                           f.poses.string() + " --out " + pred.string() + " --method nearest";
-  EXPECT_EQ(test::RunCommand(base + " --map " + (f.root / "nomap").string(), &output), 2) << output;
+                           f.poses.string() + " --out " + pred.string();
+  EXPECT_EQ(test::RunCommand(base + " --method nearest --map " + (f.root / "nomap").string(), &output), 2) << output;
   EXPECT_NE(output.find("nomap"), std::string::npos);
-  EXPECT_EQ(test::RunCommand(base + " --map " + f.map.string() + " --masks gt", &output), 2) << output;
+  EXPECT_EQ(test::RunCommand(base + " --method nearest --map " + f.map.string() + " --masks gt", &output), 2) << output;
   EXPECT_EQ(test::RunCommand(base + " --map " + f.map.string() + " --method warp", &output), 2) << output;
   WriteTextFile(f.root / "bad.txt", "0, cam0, 1, 0, 0\n");
   EXPECT_EQ(test::RunCommand(test::DndBinary().string() + " depth --map " + f.map.string() + " --input " +
