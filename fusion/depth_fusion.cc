@@ -186,21 +186,96 @@ DepthFusionResult FuseDepthMaps(const std::vector<FusionView>& views, const Dept
   const float min_cos = static_cast<float>(std::cos(options.max_normal_angle_deg * M_PI / 180.0));
   const float min_conf = static_cast<float>(options.min_confidence);
   const int step = options.pixel_step;
+  const int k_views = options.min_consistent_views;
+  enum Status { kNotCandidate, kInconsistent, kDuplicate, kEmitted };
 
-  for (int i = 0; i < n; ++i) {
+  // Tests pixel (x, y) of view i against its neighbours. With `consistent` (the
+  // first pass's masks), a pixel whose witness in an earlier view is itself a
+  // consistent source pixel is a duplicate: that view emits the same point.
+  auto fuse_pixel = [&](int i, int x, int y, const std::vector<cv::Mat>* consistent, FusedPoint* out) -> Status {
     const FusionView& v = views[i];
     const PreparedView& p = prep[i];
-    const std::vector<int>& nbrs = result.neighbors[i];
-    if (static_cast<int>(nbrs.size()) + 1 < options.min_consistent_views) {
-      // Still count the candidates so the statistics stay honest.
-      for (int y = 0; y < p.height; y += step)
-        for (int x = 0; x < p.width; x += step)
-          if (DepthUsable(v.depth.at<float>(y, x), options) && ConfidenceAt(v, p, x, y) >= min_conf) {
-            ++result.candidate_pixels;
-            ++result.inconsistent_pixels;
-          }
-      continue;
+    const float d = v.depth.at<float>(y, x);
+    if (!DepthUsable(d, options)) return kNotCandidate;
+    const float conf = ConfidenceAt(v, p, x, y);
+    if (conf < min_conf) return kNotCandidate;
+    const Eigen::Vector3f point_in_cam = p.rays[static_cast<size_t>(y) * p.width + x] * d;
+    const Eigen::Vector3f point_in_world = p.R_world_from_cam * (point_in_cam - p.t_cam_from_world);
+    Eigen::Vector3f normal_in_world = Eigen::Vector3f::Zero();
+    if (p.has_normal) {
+      const cv::Vec3f nc = v.normal.at<cv::Vec3f>(y, x);
+      normal_in_world = p.R_world_from_cam * Eigen::Vector3f(nc[0], nc[1], nc[2]);
     }
+    Eigen::Vector3f sum_point = point_in_world, sum_normal = normal_in_world;
+    Eigen::Vector3f sum_color = Eigen::Vector3f::Zero();
+    int color_count = 0;
+    if (p.has_image) {
+      sum_color = ColorAt(v, p, x, y);
+      color_count = 1;
+    }
+    float sum_conf = conf;
+    int count = 1;
+    bool duplicate = false;
+    for (int j : result.neighbors[i]) {
+      const FusionView& w = views[j];
+      const PreparedView& q = prep[j];
+      int xj, yj;
+      float zj;
+      if (!ProjectToPixel(w, q, point_in_world, &xj, &yj, &zj)) continue;
+      const float dj = w.depth.at<float>(yj, xj);
+      if (!DepthUsable(dj, options)) continue;
+      if (std::abs(zj - dj) > max_rel * dj) continue;
+      const float cj = ConfidenceAt(w, q, xj, yj);
+      if (cj < min_conf) continue;
+      Eigen::Vector3f nj_world = Eigen::Vector3f::Zero();
+      if (q.has_normal) {
+        const cv::Vec3f nc = w.normal.at<cv::Vec3f>(yj, xj);
+        nj_world = q.R_world_from_cam * Eigen::Vector3f(nc[0], nc[1], nc[2]);
+        if (p.has_normal && normal_in_world.dot(nj_world) < min_cos) continue;
+      }
+      ++count;
+      if (!out) continue;  // first pass: only the count matters
+      if (consistent && j < i && (*consistent)[j].at<uint8_t>(yj, xj)) duplicate = true;
+      const Eigen::Vector3f wj =
+          q.R_world_from_cam * (q.rays[static_cast<size_t>(yj) * q.width + xj] * dj - q.t_cam_from_world);
+      sum_point += wj;
+      sum_normal += nj_world;
+      sum_conf += cj;
+      if (q.has_image) {
+        sum_color += ColorAt(w, q, xj, yj);
+        ++color_count;
+      }
+    }
+    if (count < k_views) return kInconsistent;
+    if (!out) return kEmitted;
+    if (duplicate) return kDuplicate;
+    out->point_in_world = sum_point / static_cast<float>(count);
+    const float nn = sum_normal.norm();
+    out->normal = nn > 1e-6f ? Eigen::Vector3f(sum_normal / nn) : Eigen::Vector3f::Zero();
+    if (color_count > 0) {
+      const Eigen::Vector3f c = sum_color / static_cast<float>(color_count);
+      for (int k = 0; k < 3; ++k) out->color[k] = static_cast<uint8_t>(std::clamp(std::lround(c[k]), 0L, 255L));
+    }
+    out->confidence = sum_conf / static_cast<float>(count);
+    out->num_views = count;
+    return kEmitted;
+  };
+
+  // Pass 1 (deduplicate only): which source pixels are consistent.
+  std::vector<cv::Mat> consistent;
+  if (options.deduplicate) {
+    consistent.resize(n);
+    tbb::parallel_for(0, n, [&](int i) {
+      consistent[i] = cv::Mat(prep[i].height, prep[i].width, CV_8UC1, cv::Scalar(0));
+      for (int y = 0; y < prep[i].height; y += step)
+        for (int x = 0; x < prep[i].width; x += step)
+          if (fuse_pixel(i, x, y, nullptr, nullptr) == kEmitted) consistent[i].at<uint8_t>(y, x) = 1;
+    });
+  }
+
+  // Pass 2: the points, in view and row order (deterministic).
+  for (int i = 0; i < n; ++i) {
+    const PreparedView& p = prep[i];
     const int rows = (p.height + step - 1) / step;
     std::vector<std::vector<FusedPoint>> row_points(rows);
     std::vector<int64_t> row_candidates(rows, 0), row_inconsistent(rows, 0), row_duplicates(rows, 0);
@@ -208,76 +283,13 @@ DepthFusionResult FuseDepthMaps(const std::vector<FusionView>& views, const Dept
       for (int ry = range.begin(); ry < range.end(); ++ry) {
         const int y = ry * step;
         for (int x = 0; x < p.width; x += step) {
-          const float d = v.depth.at<float>(y, x);
-          if (!DepthUsable(d, options)) continue;
-          const float conf = ConfidenceAt(v, p, x, y);
-          if (conf < min_conf) continue;
-          ++row_candidates[ry];
-          const Eigen::Vector3f point_in_cam = p.rays[static_cast<size_t>(y) * p.width + x] * d;
-          const Eigen::Vector3f point_in_world = p.R_world_from_cam * (point_in_cam - p.t_cam_from_world);
-          Eigen::Vector3f normal_in_world = Eigen::Vector3f::Zero();
-          if (p.has_normal) {
-            const cv::Vec3f nc = v.normal.at<cv::Vec3f>(y, x);
-            normal_in_world = p.R_world_from_cam * Eigen::Vector3f(nc[0], nc[1], nc[2]);
-          }
-          Eigen::Vector3f sum_point = point_in_world, sum_normal = normal_in_world;
-          Eigen::Vector3f sum_color = Eigen::Vector3f::Zero();
-          int color_count = 0;
-          if (p.has_image) {
-            sum_color = ColorAt(v, p, x, y);
-            color_count = 1;
-          }
-          float sum_conf = conf;
-          int count = 1;
-          bool confirmed_by_earlier = false;
-          for (int j : nbrs) {
-            const FusionView& w = views[j];
-            const PreparedView& q = prep[j];
-            int xj, yj;
-            float zj;
-            if (!ProjectToPixel(w, q, point_in_world, &xj, &yj, &zj)) continue;
-            const float dj = w.depth.at<float>(yj, xj);
-            if (!DepthUsable(dj, options)) continue;
-            if (std::abs(zj - dj) > max_rel * dj) continue;
-            const float cj = ConfidenceAt(w, q, xj, yj);
-            if (cj < min_conf) continue;
-            Eigen::Vector3f nj_world = Eigen::Vector3f::Zero();
-            if (q.has_normal) {
-              const cv::Vec3f nc = w.normal.at<cv::Vec3f>(yj, xj);
-              nj_world = q.R_world_from_cam * Eigen::Vector3f(nc[0], nc[1], nc[2]);
-              if (p.has_normal && normal_in_world.dot(nj_world) < min_cos) continue;
-            }
-            const Eigen::Vector3f wj = q.R_world_from_cam *
-                                       (q.rays[static_cast<size_t>(yj) * q.width + xj] * dj - q.t_cam_from_world);
-            sum_point += wj;
-            sum_normal += nj_world;
-            sum_conf += cj;
-            if (q.has_image) {
-              sum_color += ColorAt(w, q, xj, yj);
-              ++color_count;
-            }
-            ++count;
-            if (j < i) confirmed_by_earlier = true;
-          }
-          if (count < options.min_consistent_views) {
-            ++row_inconsistent[ry];
-            continue;
-          }
-          if (options.deduplicate && confirmed_by_earlier) {
-            ++row_duplicates[ry];
-            continue;
-          }
           FusedPoint fp;
-          fp.point_in_world = sum_point / static_cast<float>(count);
-          const float nn = sum_normal.norm();
-          if (nn > 1e-6f) fp.normal = sum_normal / nn;
-          if (color_count > 0) {
-            const Eigen::Vector3f c = sum_color / static_cast<float>(color_count);
-            for (int k = 0; k < 3; ++k) fp.color[k] = static_cast<uint8_t>(std::clamp(std::lround(c[k]), 0L, 255L));
-          }
-          fp.confidence = sum_conf / static_cast<float>(count);
-          fp.num_views = count;
-          row_points[ry].push_back(fp);
+          const Status status = fuse_pixel(i, x, y, options.deduplicate ? &consistent : nullptr, &fp);
+          if (status == kNotCandidate) continue;
+          ++row_candidates[ry];
+          if (status == kInconsistent) ++row_inconsistent[ry];
+          if (status == kDuplicate) ++row_duplicates[ry];
+          if (status == kEmitted) row_points[ry].push_back(fp);
         }
       }
     });

@@ -66,9 +66,10 @@ struct DepthFusionOptions {
   // and only those with at least min_overlap of the sampled points inside.
   int max_neighbors = 8;
   double min_overlap = 0.05;
-  // Duplicate suppression: a pixel of view i that is confirmed by a view j < i is
-  // left to view j (which emits the same surface point), so each surface point is
-  // emitted about once. Deterministic (no shared mutable state across threads).
+  // Duplicate suppression: a pixel of view i whose witness in a view j < i is
+  // itself a consistent source pixel of j is left to j (which emits the same
+  // surface point), so each surface point is emitted about once. Costs a second
+  // pass; deterministic (no shared mutable state across threads).
   bool deduplicate = true;
 
   bool Check(std::string* why) const;

@@ -101,7 +101,7 @@ struct MvsViewResult {
 struct MvsResult {
   std::vector<MvsViewResult> views;  // one per input view, same order
   std::vector<FusedPoint> points;    // fused + filtered cloud (world frame)
-  DepthFusionResult fusion;          // fusion statistics (its points are moved out)
+  DepthFusionResult fusion;          // fusion statistics and the unfiltered fused points
   PointCloudFilterReport filter;
   double seconds_stereo = 0.0;
   double seconds_fusion = 0.0;

@@ -170,8 +170,6 @@ MvsResult ComputeMvs(const std::vector<MvsView>& views, const MvsOptions& option
     }
     result.fusion = FuseDepthMaps(fusion_views, options.fusion);
     result.points = FilterPointCloud(result.fusion.points, options.filter, &result.filter);
-    result.fusion.points.clear();
-    result.fusion.points.shrink_to_fit();
     result.seconds_fusion = fusion_timer.ElapsedMs() / 1000.0;
   }
   return result;

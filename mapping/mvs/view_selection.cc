@@ -12,9 +12,12 @@ namespace {
 
 // Triangulation-angle weight: too small an angle gives poorly conditioned depth,
 // so pairs below the minimum score 0 and the weight saturates at 4x the minimum
-// (COLMAP's view selection uses the same idea).
+// (COLMAP's view selection uses the same idea); very wide angles foreshorten the
+// window beyond what NCC tolerates, so the weight falls again from 30 to 60 degrees.
 double AngleWeight(double angle_rad, double min_angle_rad) {
   if (angle_rad < min_angle_rad) return 0.0;
+  constexpr double kWide = 30.0 * M_PI / 180.0, kTooWide = 60.0 * M_PI / 180.0;
+  if (angle_rad > kWide) return std::max(0.0, (kTooWide - angle_rad) / (kTooWide - kWide));
   return std::min(1.0, angle_rad / (4.0 * min_angle_rad));
 }
 
@@ -59,33 +62,32 @@ std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
     const WorkingView& ref = working[i];
     const bool use_ids = have_ids && !views[i].point_ids.empty();
     if (!use_ids) {
-      // Frustum overlap: a grid of the reference's rays at the middle of its depth
-      // range (geometric mean), projected into the candidate.
-      const double depth = std::sqrt(ref.min_depth * ref.max_depth);
+      // Frustum overlap: a grid of the reference's rays at five depths spread
+      // evenly in inverse depth over its range, projected into the candidate; each
+      // sample that lands inside scores its triangulation-angle weight.
       const Rigid3d world_from_ref = ref.cam_from_world.Inverse();
       std::vector<Eigen::Vector3d> samples;
-      for (int gy = 0; gy < 8; ++gy)
-        for (int gx = 0; gx < 8; ++gx) {
-          const Eigen::Vector3d px((gx + 0.5) * ref.camera.width / 8.0, (gy + 0.5) * ref.camera.height / 8.0, 1.0);
-          samples.push_back(world_from_ref * (ref.K_inv * px * depth));
-        }
+      for (int level = 0; level < 5; ++level) {
+        const double inv = 1.0 / ref.max_depth + (level + 0.5) / 5.0 * (1.0 / ref.min_depth - 1.0 / ref.max_depth);
+        for (int gy = 0; gy < 6; ++gy)
+          for (int gx = 0; gx < 8; ++gx) {
+            const Eigen::Vector3d px((gx + 0.5) * ref.camera.width / 8.0, (gy + 0.5) * ref.camera.height / 6.0, 1.0);
+            samples.push_back(world_from_ref * (ref.K_inv * px / inv));
+          }
+      }
       for (int j = 0; j < n; ++j) {
         if (j == i) continue;
         const WorkingView& src = working[j];
-        int inside = 0;
-        double angle_sum = 0.0;
+        double sum = 0.0;
         for (const auto& s : samples) {
           const Eigen::Vector3d pc = src.cam_from_world * s;
           if (pc.z() <= 1e-6) continue;
           const Eigen::Vector3d q = src.K * pc;
           const double u = q.x() / q.z(), v = q.y() / q.z();
           if (u < 0 || v < 0 || u > src.camera.width - 1 || v > src.camera.height - 1) continue;
-          ++inside;
-          angle_sum += TriangulationAngle(s, ref.center_in_world, src.center_in_world);
+          sum += AngleWeight(TriangulationAngle(s, ref.center_in_world, src.center_in_world), min_angle);
         }
-        if (inside == 0) continue;
-        const double overlap = static_cast<double>(inside) / samples.size();
-        score[i][j] = overlap * AngleWeight(angle_sum / inside, min_angle);
+        score[i][j] = sum / samples.size();
       }
     }
     std::vector<std::pair<double, int>> ranked;

@@ -114,6 +114,23 @@ TEST(DepthFusion, DeduplicationEmitsEachSurfacePointAboutOnce) {
     ASSERT_EQ(again.points[i].point_in_world, dedup.points[i].point_in_world);
 }
 
+TEST(DepthFusion, DeduplicationWithOneSidedNeighbours) {
+  // View 0 lists one neighbour only, so it can never reach k = 3 by itself; its
+  // pixels must not make the other views' points count as duplicates.
+  const auto planes = test::MakePlanesScene();
+  auto views = ToFusionViews(test::RenderPlanesViews(4, 64, 48, 0.1, planes));
+  views[0].neighbors = {1};
+  views[1].neighbors = {0, 2, 3};
+  views[2].neighbors = {0, 1, 3};
+  views[3].neighbors = {0, 1, 2};
+  DepthFusionOptions options;
+  options.min_consistent_views = 3;
+  const DepthFusionResult result = FuseDepthMaps(views, options);
+  // About one view's worth of surface, emitted once.
+  EXPECT_GT(result.points.size(), 0.6 * 64 * 48) << result.Summary();
+  EXPECT_LT(result.points.size(), 1.5 * 64 * 48) << result.Summary();
+}
+
 TEST(DepthFusion, BadInputThrows) {
   const auto planes = test::MakePlanesScene();
   auto views = ToFusionViews(test::RenderPlanesViews(2, 64, 48, 0.1, planes));

@@ -1,0 +1,332 @@
+// CPU MVS benchmark: ms per view at 320x240 and 640x480 with N neighbours on 2
+// threads (rendered textured planes with analytic depth), printed as JSON with the
+// depth accuracy. The baseline in the same run is the same PatchMatch reduced to
+// its cheapest setting (1 photometric iteration, no geometric pass), which shows
+// what the extra iterations buy. COLMAP's own patch_match_stereo needs CUDA, so it
+// cannot be the baseline on this machine.
+//
+// With `--dataset DIR` (a dnd dataset: DIR/mapping with GT depth, DIR/query_gt),
+// it also runs MVS on DIR/mapping at GT poses and reports per-view depth accuracy
+// against the GT depth, and the fused cloud's coverage and AbsRel when projected
+// (splat radius 1, nearest wins) into the DIR/query_gt frames.
+//
+// Usage: mvs_bench [--threads 2] [--neighbors 4] [--dataset DIR] [--max-image-size 320] [--max-views N]
+//                  [--gt-points] [--fusion-k K] [--fusion-rel R] [--fusion-normal-deg A] [--iterations N]
+// --gt-points hands MVS sparse points sampled from the GT depth (ids = 10 cm voxels),
+// as an SfM map would, for the depth range and neighbour choice.
+#include <tbb/global_control.h>
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <cstdlib>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/colorize.h"
+#include "core/depth_io.h"
+#include "core/timer.h"
+#include "datasets/kapture.h"
+#include "mapping/mvs.h"
+#include "tests/fusion/synthetic_planes.h"
+
+namespace {
+
+using dnd::MvsOptions;
+using dnd::MvsResult;
+using dnd::MvsView;
+
+struct Accuracy {
+  double abs_rel = 0, median_rel = 0, valid_fraction = 0, within_1pct = 0, over_10pct = 0;
+  long pixels = 0;
+};
+
+Accuracy Compare(const std::vector<cv::Mat>& est, const std::vector<cv::Mat>& gt) {
+  std::vector<double> rel;
+  long gt_pixels = 0;
+  for (size_t i = 0; i < est.size(); ++i)
+    for (int y = 0; y < gt[i].rows; ++y)
+      for (int x = 0; x < gt[i].cols; ++x) {
+        const float g = gt[i].at<float>(y, x);
+        if (!(g > 0)) continue;
+        ++gt_pixels;
+        const float e = est[i].at<float>(y, x);
+        if (e > 0) rel.push_back(std::abs(e - g) / g);
+      }
+  Accuracy a;
+  a.pixels = static_cast<long>(rel.size());
+  if (rel.empty() || gt_pixels == 0) return a;
+  double sum = 0;
+  for (double r : rel) sum += r;
+  a.abs_rel = sum / rel.size();
+  a.valid_fraction = static_cast<double>(rel.size()) / gt_pixels;
+  a.within_1pct = std::count_if(rel.begin(), rel.end(), [](double r) { return r < 0.01; }) / double(rel.size());
+  a.over_10pct = std::count_if(rel.begin(), rel.end(), [](double r) { return r > 0.1; }) / double(rel.size());
+  std::nth_element(rel.begin(), rel.begin() + rel.size() / 2, rel.end());
+  a.median_rel = rel[rel.size() / 2];
+  return a;
+}
+
+nlohmann::json ToJson(const Accuracy& a) {
+  return {{"abs_rel", a.abs_rel}, {"median_rel", a.median_rel}, {"valid_fraction", a.valid_fraction},
+          {"within_1pct", a.within_1pct}, {"over_10pct", a.over_10pct}, {"pixels", a.pixels}};
+}
+
+// GT depth of a view in the MVS working camera (rendered again at that camera).
+nlohmann::json RunPlanes(int width, int height, int neighbors, const MvsOptions& base, const std::string& label) {
+  const auto planes = dnd::test::MakePlanesScene();
+  const int count = neighbors + 1;
+  const auto synth = dnd::test::RenderPlanesViews(count, width, height, 0.15, planes);
+  std::vector<MvsView> views;
+  for (const auto& s : synth) {
+    MvsView v;
+    v.image = s.image;
+    v.camera = s.camera;
+    v.cam_from_world = s.cam_from_world;
+    v.min_depth = 1.0;
+    v.max_depth = 8.0;
+    views.push_back(v);
+  }
+  MvsOptions options = base;
+  options.num_neighbors = neighbors;
+  options.max_image_size = std::max(width, height);
+  options.fuse = false;
+  dnd::Timer timer;
+  const MvsResult result = ComputeMvs(views, options);
+  const double ms = timer.ElapsedMs();
+  std::vector<cv::Mat> est, gt;
+  for (size_t i = 0; i < synth.size(); ++i) {
+    est.push_back(result.views[i].depth);
+    gt.push_back(synth[i].depth);
+  }
+  return {{"config", label},
+          {"width", width},
+          {"height", height},
+          {"views", count},
+          {"neighbors", neighbors},
+          {"iterations", options.num_iterations},
+          {"geom_iterations", options.geometric_consistency ? options.geom_iterations : 0},
+          {"ms_per_view", ms / count},
+          {"accuracy", ToJson(Compare(est, gt))}};
+}
+
+nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int max_views, bool gt_points) {
+  const dnd::fs::path root(dir);
+  const dnd::fs::path mapping_root = root / "mapping";
+  const dnd::Kapture mapping = dnd::ReadKapture(mapping_root);
+  std::vector<MvsView> views;
+  std::vector<cv::Mat> gt_depth;
+  for (const auto& rec : mapping.records_camera) {
+    const auto pose = mapping.CamFromWorld(rec);
+    if (!pose) continue;
+    if (max_views > 0 && static_cast<int>(views.size()) >= max_views) break;
+    MvsView v;
+    v.name = rec.path;
+    v.image = dnd::ReadImage(dnd::RecordPath(mapping_root, rec).string());
+    v.camera = mapping.Sensor(rec.sensor_id).camera;
+    v.cam_from_world = *pose;
+    const dnd::KaptureRecord* d = mapping.DepthRecordFor(rec);
+    gt_depth.push_back(d ? dnd::ReadKaptureDepth(dnd::RecordPath(mapping_root, *d).string(), v.camera.width,
+                                                 v.camera.height)
+                         : cv::Mat());
+    if (gt_points && !gt_depth.back().empty()) {
+      // Stand-in for SfM tracks: GT surface points on a 16 px grid, identified by
+      // their 10 cm voxel, so views that see the same voxel share a "point".
+      const cv::Mat& g = gt_depth.back();
+      const dnd::Rigid3d world_from_cam = v.cam_from_world.Inverse();
+      for (int y = 8; y < g.rows; y += 16)
+        for (int x = 8; x < g.cols; x += 16) {
+          const float z = g.at<float>(y, x);
+          if (!(z > 0)) continue;
+          const Eigen::Vector3d p = world_from_cam * (v.camera.CamFromImg(Eigen::Vector2d(x, y)) * z);
+          const Eigen::Vector3i c = (p / 0.1).array().floor().cast<int>();
+          v.points_in_world.push_back(p);
+          v.point_ids.push_back((static_cast<int64_t>(c.x() + 1000) * 2000 + (c.y() + 1000)) * 2000 + (c.z() + 1000));
+        }
+    }
+    views.push_back(v);
+  }
+  dnd::Timer timer;
+  const MvsResult result = ComputeMvs(views, options);
+  const double seconds = timer.ElapsedMs() / 1000.0;
+  // Per-view accuracy (GT resized to the working resolution with nearest samples).
+  std::vector<cv::Mat> est, gt;
+  for (size_t i = 0; i < views.size(); ++i) {
+    if (gt_depth[i].empty()) continue;
+    cv::Mat g;
+    cv::resize(gt_depth[i], g, result.views[i].depth.size(), 0, 0, cv::INTER_NEAREST);
+    est.push_back(result.views[i].depth);
+    gt.push_back(g);
+    // Optional previews for a look at the maps: MVS_BENCH_DUMP=folder.
+    if (const char* dump = std::getenv("MVS_BENCH_DUMP")) {
+      cv::Mat row;
+      cv::Mat img;
+      cv::resize(views[i].image, img, g.size(), 0, 0, cv::INTER_AREA);
+      dnd::ColorizeOptions c;
+      c.legend = false;
+      c.min_value = 0.5;
+      c.max_value = 15.0;
+      cv::hconcat(std::vector<cv::Mat>{img, dnd::ColorizeDepth(result.views[i].depth, c), dnd::ColorizeDepth(g, c)}, row);
+      dnd::WriteImage(std::string(dump) + "/view" + std::to_string(i) + ".png", row);
+    }
+  }
+  // Upper bound for the fusion: the GT depth maps fused with the same neighbours.
+  std::string gt_fusion;
+  if (est.size() == views.size()) {
+    std::vector<dnd::FusionView> fv(views.size());
+    for (size_t i = 0; i < views.size(); ++i) {
+      fv[i].camera = result.views[i].camera;
+      fv[i].cam_from_world = result.views[i].cam_from_world;
+      fv[i].depth = gt[i];
+      fv[i].neighbors = result.views[i].neighbors;
+    }
+    gt_fusion = dnd::FuseDepthMaps(fv, options.fusion).Summary();
+  }
+  std::vector<int> neighbor_counts;
+  for (const auto& v : result.views) neighbor_counts.push_back(static_cast<int>(v.neighbors.size()));
+  nlohmann::json out_cloud;
+  nlohmann::json out = {{"dataset", dir},
+                        {"gt_fusion_same_neighbors", gt_fusion},
+                        {"neighbors_per_view", neighbor_counts},
+                        {"neighbors_of_view0", result.views.empty() ? std::vector<int>{} : result.views[0].neighbors},
+                        {"views", views.size()},
+                        {"seconds", seconds},
+                        {"seconds_stereo", result.seconds_stereo},
+                        {"seconds_fusion", result.seconds_fusion},
+                        {"points", result.points.size()},
+                        {"summary", result.Summary()},
+                        {"filter", result.filter.Summary()},
+                        {"fusion", result.fusion.Summary()},
+                        {"per_view_depth", ToJson(Compare(est, gt))}};
+
+  // Cloud accuracy: a point is on a surface when some mapping view's GT depth
+  // passes through it (relative distance along that view's ray).
+  {
+    std::vector<double> best_rel;
+    for (const auto& p : result.points) {
+      double best = 1e9;
+      for (size_t i = 0; i < views.size(); ++i) {
+        if (gt_depth[i].empty()) continue;
+        const Eigen::Vector3d pc = views[i].cam_from_world * p.point_in_world.cast<double>();
+        if (pc.z() < 0.1) continue;
+        const Eigen::Vector2d px = views[i].camera.ImgFromCam(pc);
+        const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
+        if (u < 0 || v < 0 || u >= gt_depth[i].cols || v >= gt_depth[i].rows) continue;
+        const float g = gt_depth[i].at<float>(v, u);
+        if (g > 0) best = std::min(best, std::abs(pc.z() - g) / g);
+      }
+      best_rel.push_back(best);
+    }
+    if (!best_rel.empty()) {
+      const double n = static_cast<double>(best_rel.size());
+      std::sort(best_rel.begin(), best_rel.end());
+      out_cloud = {{"median_rel_to_nearest_gt_surface", best_rel[best_rel.size() / 2]},
+                   {"within_1pct", std::count_if(best_rel.begin(), best_rel.end(), [](double r) { return r < 0.01; }) / n},
+                   {"over_5pct", std::count_if(best_rel.begin(), best_rel.end(), [](double r) { return r > 0.05; }) / n}};
+    }
+  }
+
+  // The cloud as a depth prior at the query GT poses.
+  out["cloud_accuracy"] = out_cloud;
+  const dnd::fs::path gt_root = root / "query_gt";
+  if (dnd::fs::exists(gt_root / "sensors" / "trajectories.txt")) {
+    const dnd::Kapture query = dnd::ReadKapture(gt_root);
+    std::vector<cv::Mat> prior, qgt;
+    for (const auto& rec : query.records_camera) {
+      const auto pose = query.CamFromWorld(rec);
+      const dnd::KaptureRecord* d = query.DepthRecordFor(rec);
+      if (!pose || !d) continue;
+      const dnd::Camera& cam = query.Sensor(rec.sensor_id).camera;
+      cv::Mat depth(cam.height, cam.width, CV_32FC1, cv::Scalar(0));
+      for (const auto& p : result.points) {
+        const Eigen::Vector3d pc = *pose * p.point_in_world.cast<double>();
+        if (pc.z() < 0.1) continue;
+        const Eigen::Vector2d px = cam.ImgFromCam(pc);
+        const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
+        for (int dy = -1; dy <= 1; ++dy)
+          for (int dx = -1; dx <= 1; ++dx) {
+            const int x = u + dx, y = v + dy;
+            if (x < 0 || y < 0 || x >= cam.width || y >= cam.height) continue;
+            float& z = depth.at<float>(y, x);
+            if (z == 0 || pc.z() < z) z = static_cast<float>(pc.z());
+          }
+      }
+      // Points seen through a surface are dropped as depth/reproject_map.cc does
+      // (its defaults: 7 px window, 10 % behind the local minimum).
+      cv::Mat for_min = depth.clone();
+      for_min.setTo(1e9, depth == 0);
+      cv::Mat local_min;
+      cv::erode(for_min, local_min, cv::getStructuringElement(cv::MORPH_RECT, {7, 7}));
+      depth.setTo(0, depth > 1.1 * local_min);
+      prior.push_back(depth);
+      cv::Mat g = dnd::ReadKaptureDepth(dnd::RecordPath(gt_root, *d).string(), cam.width, cam.height);
+      // People are not in the map; their pixels say nothing about the map's accuracy.
+      const dnd::fs::path mask_path = dnd::MaskPath(gt_root, rec.path);
+      if (dnd::fs::exists(mask_path)) g.setTo(0, dnd::ReadMask16(mask_path.string()) > 0);
+      qgt.push_back(g);
+    }
+    const Accuracy a = Compare(prior, qgt);
+    out["query_prior_static"] = {{"frames", prior.size()}, {"coverage", a.valid_fraction}, {"abs_rel", a.abs_rel},
+                                 {"median_rel", a.median_rel}, {"over_10pct", a.over_10pct}, {"splat_radius", 1},
+                                 {"note", "person pixels (query_gt masks) excluded; see-through filter 7 px / 10 %"}};
+  }
+  return out;
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int threads = 2, neighbors = 4, max_image_size = 320, max_views = 0;
+  std::string dataset;
+  bool skip_planes = false, gt_points = false;
+  int fusion_k = 0, iterations = 0;
+  double fusion_rel = 0, fusion_normal = 0;
+  for (int i = 1; i < argc; ++i) {
+    const std::string a = argv[i];
+    auto next = [&]() -> std::string { return i + 1 < argc ? argv[++i] : ""; };
+    if (a == "--threads") threads = std::stoi(next());
+    else if (a == "--neighbors") neighbors = std::stoi(next());
+    else if (a == "--dataset") dataset = next();
+    else if (a == "--max-image-size") max_image_size = std::stoi(next());
+    else if (a == "--skip-planes") skip_planes = true;
+    else if (a == "--gt-points") gt_points = true;
+    else if (a == "--max-views") max_views = std::stoi(next());
+    else if (a == "--fusion-k") fusion_k = std::stoi(next());
+    else if (a == "--fusion-rel") fusion_rel = std::stod(next());
+    else if (a == "--fusion-normal-deg") fusion_normal = std::stod(next());
+    else if (a == "--iterations") iterations = std::stoi(next());
+    else {
+      std::fprintf(stderr, "usage: mvs_bench [--threads N] [--neighbors N] [--dataset DIR] [--max-image-size PX] [--max-views N] [--gt-points] [--skip-planes]\n");
+      return 2;
+    }
+  }
+  tbb::global_control control(tbb::global_control::max_allowed_parallelism, threads);
+  cv::setNumThreads(threads);
+  nlohmann::json out = {{"threads", threads}};
+  MvsOptions defaults;
+  MvsOptions cheapest = defaults;
+  cheapest.num_iterations = 1;
+  cheapest.geometric_consistency = false;
+  if (!skip_planes) {
+    for (auto [w, h] : {std::pair{320, 240}, std::pair{640, 480}}) {
+      out["planes"].push_back(RunPlanes(w, h, neighbors, defaults, "default"));
+      out["planes"].push_back(RunPlanes(w, h, neighbors, cheapest, "baseline_1_iteration_no_geometric"));
+    }
+  }
+  if (!dataset.empty()) {
+    MvsOptions options = defaults;
+    options.max_image_size = max_image_size;
+    if (fusion_k > 0) options.fusion.min_consistent_views = fusion_k;
+    if (fusion_rel > 0) options.fusion.max_relative_depth_error = fusion_rel;
+    if (fusion_normal > 0) options.fusion.max_normal_angle_deg = fusion_normal;
+    if (iterations > 0) options.num_iterations = iterations;
+    out["dataset"] = RunDataset(dataset, options, max_views, gt_points);
+  }
+  std::printf("%s\n", out.dump(2).c_str());
+  return 0;
+}
