@@ -22,6 +22,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/depth_io.h"
+#include "core/error.h"
 #include "core/timer.h"
 #include "datasets/kapture.h"
 #include "tools/commands.h"
