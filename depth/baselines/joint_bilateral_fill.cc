@@ -18,6 +18,7 @@ bool JointBilateralOptions::Check(std::string* why) const {
   if (!(radius_factor >= 1.0)) return fail("radius_factor must be >= 1");
   if (!(min_radius >= 1.0)) return fail("min_radius must be >= 1 pixel");
   if (!(sigma_colour > 0)) return fail("sigma_colour must be > 0");
+  if (max_samples_per_pixel < 16) return fail("max_samples_per_pixel must be >= 16");
   return true;
 }
 
@@ -87,19 +88,34 @@ cv::Mat JointBilateralFill(const cv::Mat& sparse_depth, const cv::Mat& image,
         const int cy1 = std::min(cells_y - 1, static_cast<int>((v + radius) / kCell));
         double sum = 0, weight = 0, spatial_sum = 0, spatial_weight = 0;
         const cv::Vec3b c = guide[u];
+        // Inside large holes the support holds thousands of samples; a strided
+        // subset (buckets are in raster order, so it stays spread out) keeps the
+        // cost per pixel bounded without changing the weighted mean much.
+        size_t in_range = 0;
         for (int cy = cy0; cy <= cy1; ++cy)
-          for (int cx = cx0; cx <= cx1; ++cx)
-            for (const Sample& s : buckets[cy * cells_x + cx]) {
-              const double du = s.u - u, dv = s.v - v;
-              const double dist2 = du * du + dv * dv;
-              if (dist2 > radius2) continue;
-              const double ws = std::exp(-dist2 * inv_two_sigma2);
-              const int diff = std::abs(c[0] - s.colour[0]) + std::abs(c[1] - s.colour[1]) +
-                               std::abs(c[2] - s.colour[2]);
-              const double w = ws * range_weight[diff];
-              sum += w * s.depth, weight += w;
-              spatial_sum += ws * s.depth, spatial_weight += ws;
+          for (int cx = cx0; cx <= cx1; ++cx) in_range += buckets[cy * cells_x + cx].size();
+        auto accumulate = [&](size_t stride) {
+          for (int cy = cy0; cy <= cy1; ++cy)
+            for (int cx = cx0; cx <= cx1; ++cx) {
+              const auto& bucket = buckets[cy * cells_x + cx];
+              for (size_t k = (u + v) % stride; k < bucket.size(); k += stride) {
+                const Sample& s = bucket[k];
+                const double du = s.u - u, dv = s.v - v;
+                const double dist2 = du * du + dv * dv;
+                if (dist2 > radius2) continue;
+                const double ws = std::exp(-dist2 * inv_two_sigma2);
+                const int diff = std::abs(c[0] - s.colour[0]) + std::abs(c[1] - s.colour[1]) +
+                                 std::abs(c[2] - s.colour[2]);
+                const double w = ws * range_weight[diff];
+                sum += w * s.depth, weight += w;
+                spatial_sum += ws * s.depth, spatial_weight += ws;
+              }
             }
+        };
+        const size_t stride = std::max<size_t>(1, in_range / options.max_samples_per_pixel);
+        accumulate(stride);
+        // The nearest sample is always within the radius; visit all when the subset missed.
+        if (spatial_weight == 0 && stride > 1) accumulate(1);
         // Where no sample shares the pixel's colour, fall back to spatial weights.
         if (weight > 1e-6 * spatial_weight && weight > 0) out[u] = static_cast<float>(sum / weight);
         else if (spatial_weight > 0) out[u] = static_cast<float>(spatial_sum / spatial_weight);

@@ -17,6 +17,7 @@ struct JointBilateralOptions {
   double min_radius = 4.0;      // pixels
   double sigma_colour = 12.0;   // mean absolute BGR difference, 0..255 levels
   bool keep_prior = true;       // valid prior pixels keep their value
+  int max_samples_per_pixel = 64;   // larger supports are visited with a stride (speed bound)
   bool Check(std::string* why) const;
 };
 
