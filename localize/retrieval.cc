@@ -21,6 +21,7 @@ bool RetrievalOptions::Check(std::string* why) const {
     return fail("max_training_descriptors must be >= vocabulary_size");
   if (kmeans_iterations < 1) return fail("kmeans_iterations must be >= 1");
   if (pca_dims < 0) return fail("pca_dims must be >= 0 (0 = no PCA)");
+  if (pca_min_images < 0) return fail("pca_min_images must be >= 0");
   if (!(whitening_regularization >= 0)) return fail("whitening_regularization must be >= 0");
   return true;
 }
@@ -315,7 +316,7 @@ class VladIndex : public RetrievalIndex {
   void LearnProjection(const RowMatrixXf& raw) {
     const int n = static_cast<int>(raw.rows());
     const int dims = std::min<int>({options_.pca_dims, n - 1, static_cast<int>(raw.cols())});
-    if (options_.pca_dims == 0 || dims < 1) {
+    if (options_.pca_dims == 0 || dims < 1 || n < options_.pca_min_images) {
       mean_.resize(0);
       projection_.resize(0, 0);
       return;
@@ -379,7 +380,8 @@ void BuildRetrievalIndex(MapBundle* map, const RetrievalOptions& options) {
   map->retrieval_blob = index->Serialize();
   map->info["retrieval"] = {{"method", "vlad"},
                             {"vocabulary_size", options.vocabulary_size},
-                            {"pca_dims", index->Dimensions()},
+                            {"dimensions", index->Dimensions()},
+                            {"pca", index->Dimensions() < options.vocabulary_size * 128},
                             {"whiten", options.whiten},
                             {"whitening_regularization", options.whitening_regularization},
                             {"seed", options.seed},

@@ -8,6 +8,13 @@
 // weights are needed: the vocabulary (seeded k-means) and the PCA are learned from
 // the map's own database images when the map is built.
 //
+// Whitening learned on the database itself overfits when the database is small
+// (Jegou & Chum learn it on an independent set): on the synthetic `tiny` venue
+// (40 images) it lowered the correct matches reachable through the top-5 from 1862
+// to 1541, and PCA without whitening to 1790. So the PCA stage only runs from
+// `pca_min_images` database images up; below, the raw intra-normalised VLAD is
+// used (at 256 words x 128 = 32768 floats per image).
+//
 // The index is stored opaquely in MapBundle::retrieval_blob (retrieval.bin).
 #include <cstdint>
 #include <memory>
@@ -21,12 +28,13 @@
 namespace dnd {
 
 struct RetrievalOptions {
-  int vocabulary_size = 64;       // VLAD visual words (k-means centres)
+  int vocabulary_size = 256;      // VLAD visual words (k-means centres)
   int max_training_descriptors = 100000;  // sampled (seeded) from all database images for k-means
-  int kmeans_iterations = 25;     // Lloyd iterations (k-means++ seeding)
+  int kmeans_iterations = 20;     // Lloyd iterations (k-means++ seeding)
   // PCA output dimensions; clamped to (number of database images - 1) and to the raw
   // VLAD size (vocabulary_size * 128). 0 = keep the raw intra-normalised VLAD (no PCA).
   int pca_dims = 256;
+  int pca_min_images = 1000;      // fewer database images: no PCA / whitening (see above)
   bool whiten = true;             // divide by sqrt(eigenvalue) after projecting
   // Regulariser added to every eigenvalue before whitening, as a fraction of the
   // largest one, so that near-zero components are not amplified into noise.

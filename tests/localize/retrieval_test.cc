@@ -38,10 +38,15 @@ std::vector<Rigid3d>* RetrievalTest::poses_ = nullptr;
 std::vector<cv::Mat>* RetrievalTest::descriptors_ = nullptr;
 
 TEST_F(RetrievalTest, DatabaseImageRetrievesItselfFirst) {
-  auto index = RetrievalIndex::Create(RetrievalOptions{});
+  RetrievalOptions with_pca;
+  with_pca.vocabulary_size = 64;
+  with_pca.pca_min_images = 0;
+  for (const RetrievalOptions& options : {RetrievalOptions{}, with_pca}) {
+  auto index = RetrievalIndex::Create(options);
   index->Build(*descriptors_);
   ASSERT_EQ(index->NumImages(), 12);
-  EXPECT_EQ(index->Dimensions(), 11);  // PCA clamped to N - 1
+  // Default: small database, raw VLAD; with PCA: clamped to N - 1 dimensions.
+  EXPECT_EQ(index->Dimensions(), options.pca_min_images == 0 ? 11 : 256 * 128);
   for (int i = 0; i < 12; ++i) {
     const auto top = index->Query((*descriptors_)[i], 5);
     ASSERT_EQ(top.size(), 5u);
@@ -49,14 +54,16 @@ TEST_F(RetrievalTest, DatabaseImageRetrievesItselfFirst) {
     EXPECT_NEAR(top[0].score, 1.0, 1e-4);
     for (size_t k = 1; k < top.size(); ++k) EXPECT_LE(top[k].score, top[k - 1].score);
   }
+  }
 }
 
 TEST_F(RetrievalTest, NovelViewRetrievesANeighbour) {
-  // Without whitening the raw VLAD similarity is what ranks, and with it; both
-  // must put an adjacent database view in the top 2 for a view half-way between.
-  for (bool whiten : {false, true}) {
+  // Raw VLAD, PCA and PCA + whitening must all put an adjacent database view in the
+  // top 2 for a view half-way between two.
+  for (int pca : {0, 1, 2}) {
     RetrievalOptions options;
-    options.whiten = whiten;
+    options.pca_min_images = pca == 0 ? 1000 : 0;
+    options.whiten = pca == 2;
     auto index = RetrievalIndex::Create(options);
     index->Build(*descriptors_);
     int hits = 0;
@@ -70,7 +77,7 @@ TEST_F(RetrievalTest, NovelViewRetrievesANeighbour) {
       for (const auto& m : top) hit |= (m.image_index == i || m.image_index == (i + 1) % 12);
       hits += hit;
     }
-    EXPECT_EQ(hits, 4) << "whiten=" << whiten;
+    EXPECT_EQ(hits, 4) << "pca/whitening variant " << pca;
   }
 }
 

@@ -1,0 +1,89 @@
+// End to end on the synthetic venue (`tiny` preset: crowds in the query frames):
+// render -> map from the mapping run (sensor depth, known poses) -> retrieval index
+// -> localise every query -> compare with query_gt. In-process, so it does not
+// depend on the dnd executable.
+#include <algorithm>
+#include <cstdlib>
+
+#include <opencv2/imgcodecs.hpp>
+#include <tbb/parallel_for.h>
+
+#include <gtest/gtest.h>
+
+#include "datasets/kapture.h"
+#include "datasets/synth_venue.h"
+#include "localize/localizer.h"
+#include "localize/retrieval.h"
+#include "mapping/build_map.h"
+#include "tests/test_util.h"
+
+namespace dnd {
+namespace {
+
+TEST(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
+  const fs::path dir = test::MakeTempDir("dnd_loc_tiny");
+  SynthOptions synth;
+  synth.preset = SynthPreset::kTiny;
+  synth.seed = 1;
+  GenerateSyntheticVenue(synth, dir / "ds");
+
+  MapBuildOptions map_options;
+  map_options.source = MapSource::kDepth;
+  map_options.progress = false;
+  if (const char* e = std::getenv("DND_CT")) map_options.features.contrast_threshold = std::atof(e);
+  if (const char* e = std::getenv("DND_MAXF")) map_options.features.max_features = std::atoi(e);
+  MapBundle built = BuildMap(dir / "ds" / "mapping", map_options);
+  BuildRetrievalIndex(&built);
+  auto map = std::make_shared<const MapBundle>(std::move(built));
+  LocalizerOptions options;
+  options.features = map_options.features;
+  if (const char* e = std::getenv("DND_RATIO")) options.ratio_test = std::atof(e);
+  if (const char* e = std::getenv("DND_MUTUAL")) options.mutual_check = std::atoi(e);
+  if (const char* e = std::getenv("DND_TOPK")) options.top_k = std::atoi(e);
+  auto localizer = Localizer::Create(map, options);
+
+  const Kapture query = ReadKapture(dir / "ds" / "query");
+  const Kapture gt = ReadKapture(dir / "ds" / "query_gt");
+  const size_t n = query.records_camera.size();
+  ASSERT_GT(n, 0u);
+  std::vector<LocalizationResult> results(n);
+  tbb::parallel_for(size_t(0), n, [&](size_t i) {
+    const KaptureRecord& record = query.records_camera[i];
+    const cv::Mat image = cv::imread(RecordPath(dir / "ds" / "query", record).string(), cv::IMREAD_COLOR);
+    results[i] = localizer->Localize(image, query.Sensor(record.sensor_id).camera);
+  });
+  int registered = 0, within = 0;
+  std::vector<double> t_err, r_err;
+  for (size_t i = 0; i < n; ++i) {
+    const KaptureRecord& record = query.records_camera[i];
+    auto gt_record = std::find_if(gt.records_camera.begin(), gt.records_camera.end(), [&](const KaptureRecord& r) {
+      return r.timestamp == record.timestamp && r.sensor_id == record.sensor_id;
+    });
+    ASSERT_NE(gt_record, gt.records_camera.end());
+    const auto gt_pose = gt.CamFromWorld(*gt_record);
+    ASSERT_TRUE(gt_pose.has_value());
+    if (!results[i].registered) {
+      std::printf("query %s: %s\n", record.path.c_str(), results[i].ToJson().dump().c_str());
+      continue;
+    }
+    ++registered;
+    const double te = CenterErrorM(results[i].cam_from_world, *gt_pose);
+    const double re = RotationErrorDeg(results[i].cam_from_world, *gt_pose);
+    t_err.push_back(te);
+    r_err.push_back(re);
+    within += (te <= 0.1 && re <= 1.0);
+  }
+  std::sort(t_err.begin(), t_err.end());
+  std::sort(r_err.begin(), r_err.end());
+  const double median_t = t_err.empty() ? 0 : t_err[t_err.size() / 2];
+  const double median_r = r_err.empty() ? 0 : r_err[r_err.size() / 2];
+  std::printf("tiny: %d / %zu registered, recall(0.1 m, 1 deg) %.3f, median %.4f m %.4f deg\n", registered, n,
+              double(within) / n, median_t, median_r);
+  EXPECT_GE(registered, 0.9 * n);
+  EXPECT_GE(within, 0.9 * n);
+  if (!std::getenv("DND_KEEP_TMP")) fs::remove_all(dir);
+  else std::printf("kept %s\n", dir.c_str());
+}
+
+}  // namespace
+}  // namespace dnd
