@@ -62,6 +62,7 @@ TEST_F(RetrievalTest, NovelViewRetrievesANeighbour) {
   // top 2 for a view half-way between two.
   for (int pca : {0, 1, 2}) {
     RetrievalOptions options;
+    options.vocabulary_size = 64;  // keeps the test fast
     options.pca_min_images = pca == 0 ? 1000 : 0;
     options.whiten = pca == 2;
     auto index = RetrievalIndex::Create(options);
@@ -84,6 +85,7 @@ TEST_F(RetrievalTest, NovelViewRetrievesANeighbour) {
 TEST_F(RetrievalTest, SerializationRoundTripAndDeterminism) {
   RetrievalOptions options;
   options.seed = 9;
+  options.vocabulary_size = 64;
   auto a = RetrievalIndex::Create(options);
   a->Build(*descriptors_);
   auto b = RetrievalIndex::Create(options);
@@ -110,7 +112,9 @@ TEST_F(RetrievalTest, MapBundleIndexAndErrors) {
     map.images.push_back(image);
   }
   EXPECT_THROW(LoadRetrievalIndex(map), InputError);  // no index yet
-  BuildRetrievalIndex(&map);
+  RetrievalOptions small;
+  small.vocabulary_size = 32;
+  BuildRetrievalIndex(&map, small);
   EXPECT_EQ(map.info["retrieval"]["method"], "vlad");
   auto index = LoadRetrievalIndex(map);
   EXPECT_EQ(index->Query(map.images[7].descriptors, 1)[0].image_index, 7);

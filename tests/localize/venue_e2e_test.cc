@@ -12,6 +12,7 @@
 
 #include "datasets/kapture.h"
 #include "datasets/synth_venue.h"
+#include "datasets/tum_import.h"
 #include "localize/localizer.h"
 #include "localize/retrieval.h"
 #include "mapping/build_map.h"
@@ -83,6 +84,58 @@ TEST(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
   EXPECT_GE(within, 0.9 * n);
   if (!std::getenv("DND_KEEP_TMP")) fs::remove_all(dir);
   else std::printf("kept %s\n", dir.c_str());
+}
+
+// Real RGB-D frames (TUM fr1/rpy, distorted FULL_OPENCV camera): map from the
+// mapping frames with their sensor depth, every 5th frame a query.
+TEST(TumEndToEnd, Fr1DepthMapMedianWithin3cm1deg) {
+  const fs::path data = test::SharedDataDir();
+  DND_REQUIRE_SHARED_DATA(data);
+  const fs::path dir = test::MakeTempDir("dnd_loc_tum");
+  TumImportOptions import_options;
+  import_options.query_every = 5;
+  ImportTum(data / "tum_fr1_rpy_dev", dir / "ds", import_options);
+  MapBuildOptions map_options;
+  map_options.source = MapSource::kDepth;
+  map_options.progress = false;
+  MapBundle built = BuildMap(dir / "ds" / "mapping", map_options);
+  BuildRetrievalIndex(&built);
+  auto map = std::make_shared<const MapBundle>(std::move(built));
+  LocalizerOptions options;
+  options.features = map_options.features;
+  auto localizer = Localizer::Create(map, options);
+  const Kapture query = ReadKapture(dir / "ds" / "query");
+  const Kapture gt = ReadKapture(dir / "ds" / "query_gt");
+  const size_t n = query.records_camera.size();
+  ASSERT_GT(n, 0u);
+  std::vector<LocalizationResult> results(n);
+  tbb::parallel_for(size_t(0), n, [&](size_t i) {
+    const KaptureRecord& record = query.records_camera[i];
+    const cv::Mat image = cv::imread(RecordPath(dir / "ds" / "query", record).string(), cv::IMREAD_COLOR);
+    results[i] = localizer->Localize(image, query.Sensor(record.sensor_id).camera);
+  });
+  int registered = 0;
+  std::vector<double> t_err, r_err;
+  for (size_t i = 0; i < n; ++i) {
+    const KaptureRecord& record = query.records_camera[i];
+    auto gt_record = std::find_if(gt.records_camera.begin(), gt.records_camera.end(), [&](const KaptureRecord& r) {
+      return r.timestamp == record.timestamp && r.sensor_id == record.sensor_id;
+    });
+    ASSERT_NE(gt_record, gt.records_camera.end());
+    if (!results[i].registered) continue;
+    ++registered;
+    t_err.push_back(CenterErrorM(results[i].cam_from_world, *gt.CamFromWorld(*gt_record)));
+    r_err.push_back(RotationErrorDeg(results[i].cam_from_world, *gt.CamFromWorld(*gt_record)));
+  }
+  ASSERT_FALSE(t_err.empty());
+  std::sort(t_err.begin(), t_err.end());
+  std::sort(r_err.begin(), r_err.end());
+  std::printf("tum fr1: %d / %zu registered, median %.4f m %.4f deg\n", registered, n, t_err[t_err.size() / 2],
+              r_err[r_err.size() / 2]);
+  EXPECT_GE(registered, 0.9 * n);
+  EXPECT_LE(t_err[t_err.size() / 2], 0.03);
+  EXPECT_LE(r_err[r_err.size() / 2], 1.0);
+  fs::remove_all(dir);
 }
 
 }  // namespace
