@@ -63,7 +63,7 @@ Eigen::Vector2d RandomFreePoint(const Venue& venue, Rng& rng, double clearance) 
 double FreeDistance(const Venue& venue, const Eigen::Vector2d& p, double heading) {
   const Eigen::Vector2d dir(std::cos(heading), std::sin(heading));
   double d = 0.0;
-  while (d < 60.0 && venue.IsFree(p + d * dir, 0.0)) d += 0.2;
+  while (d < 60.0 && venue.IsFree(p + d * dir, 0.3)) d += 0.2;
   return d;
 }
 
@@ -126,7 +126,7 @@ std::vector<CameraFrame> QueryRuns(const Venue& venue, int frames, int frames_pe
   std::vector<CameraFrame> out;
   const int runs = (frames + frames_per_run - 1) / frames_per_run;
   for (int r = 0; r < runs; ++r) {
-    Eigen::Vector2d p = RandomFreePoint(venue, rng, 0.6);
+    Eigen::Vector2d p = RandomFreePoint(venue, rng, 0.8);
     double heading = OpenHeading(venue, p, rng);
     const double look = rng.Uniform(-0.35, 0.35);
     const double height = rng.Uniform(1.4, 1.8);
@@ -137,7 +137,7 @@ std::vector<CameraFrame> QueryRuns(const Venue& venue, int frames, int frames_pe
         const double step = rng.Uniform(0.35, 0.65);
         for (int attempt = 0; attempt < 9; ++attempt) {
           const Eigen::Vector2d q = p + step * Eigen::Vector2d(std::cos(heading), std::sin(heading));
-          if (venue.SegmentFree(p, q, 0.5)) {
+          if (venue.SegmentFree(p, q, 0.7)) {
             p = q;
             break;
           }
@@ -168,7 +168,7 @@ std::vector<CameraFrame> TrainSequence(const Venue& venue, int sequence, int fra
   const int64_t period_us = static_cast<int64_t>(std::llround(1e6 / fps));
   const int64_t base_us = (2000 + 100 * static_cast<int64_t>(sequence)) * 1000000LL;
   double target = heading;
-  bool has_target = false;
+  bool has_target = false, blocked = false;
   std::vector<CameraFrame> out;
   for (int i = 0; i < frames; ++i) {
     CameraFrame f;
@@ -177,21 +177,23 @@ std::vector<CameraFrame> TrainSequence(const Venue& venue, int sequence, int fra
     const double t = i * period_us * 1e-6;
     if (i > 0) {
       const double dt = period_us * 1e-6;
-      if (FreeDistance(venue, p, heading) < 3.5) {
-        // Steer smoothly towards an open direction, as a walker avoiding a wall would.
-        if (!has_target) {
+      if (blocked || FreeDistance(venue, p, heading) < 3.5) {
+        // Steer smoothly towards an open direction, as a walker avoiding a wall
+        // would (a new one whenever the way is blocked).
+        if (!has_target || blocked) {
           target = OpenHeading(venue, p, rng);
           has_target = true;
         }
         const double diff = std::remainder(target - heading, 2 * kPi);
-        omega = std::clamp(2.0 * diff, -1.2, 1.2);
+        omega = std::clamp(2.5 * diff, -1.5, 1.5);
       } else {
         has_target = false;
         omega = std::clamp(omega * 0.9 + 0.4 * Gauss(rng) * std::sqrt(dt), -0.5, 0.5);
       }
       heading += omega * dt;
       const Eigen::Vector2d q = p + speed * dt * Eigen::Vector2d(std::cos(heading), std::sin(heading));
-      if (venue.IsFree(q, 0.4)) p = q;
+      blocked = !venue.IsFree(q, 0.7);
+      if (!blocked) p = q;
     }
     f.image_path = fmt::format("seq{:02d}/{:06d}.png", sequence, i);
     const double yaw = heading + 0.12 * std::sin(2 * kPi * 0.3 * t);

@@ -104,16 +104,20 @@ struct Builder {
     double u = 0.0;
     int index = 0;
     bool previous_plain = true;  // no plain section at a corner
+    // Each long wall has one low-texture section (the second or third) and maybe
+    // another: real venues have them, and that is where completion matters.
+    const int forced_plain = is_end_wall ? -1 : rng.UniformInt(1, 2);
     while (u < length - 1e-9) {
       double w = rng.Uniform(2.5, 5.0);
-      const double r = rng.Uniform();
-      // Low-texture sections are real but rare: never adjacent, never on the end
-      // walls, at most 3.5 m wide.
-      Material m = r < 0.18 && !previous_plain && !is_end_wall ? Material::kPlainWall
-                   : r < 0.48                                  ? Material::kPanelWall
+      double r = rng.Uniform();
+      if (index == forced_plain) r = 0.0;
+      // Low-texture sections are never adjacent, never on the end walls, at most
+      // 3.5 m wide.
+      Material m = r < 0.1 && !previous_plain && !is_end_wall ? Material::kPlainWall
+                   : r < 0.45                                  ? Material::kPanelWall
                    : r < 0.74                                  ? Material::kStoneWall
                                                                : Material::kShopFront;
-      if (m == Material::kPlainWall) w = std::min(w, 3.5);
+      if (m == Material::kPlainWall) w = std::min(w, 2.5);
       if (length - (u + w) < 1.5) {  // no sliver at the end
         w = length - u;
         if (m == Material::kPlainWall) m = Material::kPanelWall;
@@ -241,7 +245,7 @@ Venue BuildVenue(const VenueParams& params, uint64_t seed) {
 
   // The mapping robot's loop, kept free: objects go inside it (with margin) or
   // against the walls outside it.
-  v.mapping_loop = Eigen::AlignedBox2d(Eigen::Vector2d(2.2, 2.2), Eigen::Vector2d(steps_x0 - 1.4, W - 2.2));
+  v.mapping_loop = Eigen::AlignedBox2d(Eigen::Vector2d(2.2, 2.2), Eigen::Vector2d(steps_x0 - 2.2, W - 2.2));
   v.walkable = Eigen::AlignedBox2d(Eigen::Vector2d(0.4, 0.4), Eigen::Vector2d(L - 0.4, W - 0.4));
   const Eigen::AlignedBox2d interior(v.mapping_loop.min() + Eigen::Vector2d(1.0, 1.0),
                                      v.mapping_loop.max() - Eigen::Vector2d(1.0, 1.0));
