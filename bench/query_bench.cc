@@ -2,7 +2,7 @@
 // throughput with 2 server threads and 2 clients; the baseline, measured in the
 // same run, is the same pipeline called in-process (no HTTP, no PNG coding), so
 // the difference is the service's own cost. Target (DESIGN.md §8): median <= 100 ms.
-// Usage: query_bench [--dataset DIR --map MAP] [--dnd PATH] [--requests N]
+// Usage: query_bench [--dataset DIR --map MAP] [--dnd PATH] [--requests N] [--method M]
 // Without --dataset, renders the synthetic venue at 640x480 (seed 11) and maps it
 // with the dnd binary (default: ../dnd beside this executable).
 #include <unistd.h>
@@ -56,12 +56,14 @@ int main(int argc, char** argv) {
   std::error_code ec;
   fs::path dnd = fs::read_symlink("/proc/self/exe", ec).parent_path().parent_path() / "dnd";
   int requests = 40;
+  std::string method = "network";
   for (int i = 1; i + 1 < argc; i += 2) {
     const std::string a = argv[i];
     if (a == "--dataset") dataset = argv[i + 1];
     else if (a == "--map") map = argv[i + 1];
     else if (a == "--dnd") dnd = argv[i + 1];
     else if (a == "--requests") requests = std::atoi(argv[i + 1]);
+    else if (a == "--method") method = argv[i + 1];
   }
   ApplyThreads(2);
   nlohmann::json out;
@@ -70,6 +72,7 @@ int main(int argc, char** argv) {
       const fs::path tmp = fs::temp_directory_path() / ("dnd_query_bench_" + std::to_string(::getpid()));
       dataset = tmp / "dataset";
       map = tmp / "map";
+      out["dataset"] = dataset.string();
       const std::string synth = dnd.string() + " synth --preset tiny --seed 11 --width 640 --height 480 --threads 2 --out " +
                                 dataset.string() + " >&2";
       const std::string mapping = dnd.string() + " map --threads 2 --input " + (dataset / "mapping").string() +
@@ -93,7 +96,17 @@ int main(int argc, char** argv) {
 
     QueryPipelineOptions options;
     options.depth.completion.threads = 2;
-    std::shared_ptr<const QueryPipeline> pipeline = QueryPipeline::Load(map, options);
+    options.depth.completion.method = CompletionMethodFromString(method);
+    std::shared_ptr<const QueryPipeline> pipeline;
+    try {
+      pipeline = QueryPipeline::Load(map, options);
+    } catch (const InputError& e) {
+      if (options.depth.completion.method != CompletionMethod::kNetwork) throw;
+      // No shipped model yet: measure the service with a classical completion, and say so.
+      out["note"] = std::string("network unavailable (") + e.what() + "); measured with ipbasic";
+      options.depth.completion.method = CompletionMethod::kIpBasic;
+      pipeline = QueryPipeline::Load(map, options);
+    }
     out["pipeline"] = pipeline->Describe();
 
     // Baseline: in-process, sequential.
