@@ -162,3 +162,60 @@ TEST(DepthMap, CommandLineFailureLeavesNoBundle) {
 
 }  // namespace
 }  // namespace dnd
+
+namespace dnd {
+namespace {
+
+// Coverage and AbsRel of a cloud's projection at the held-out poses.
+test::DepthAgreement DenseAgreement(const std::vector<Eigen::Vector3f>& pts, const Camera& camera, int* gt_pixels) {
+  double weighted = 0;
+  test::DepthAgreement all;
+  *gt_pixels = 0;
+  for (const Rigid3d& pose : test::MiniQueryPoses(3)) {
+    cv::Mat bgr, gt;
+    test::RenderMini(camera, pose, &bgr, &gt);
+    const auto a = test::CompareDepth(test::ProjectPoints(pts, camera, pose, 0.01), gt);
+    weighted += a.abs_rel * a.pixels;
+    all.pixels += a.pixels;
+    *gt_pixels += cv::countNonZero(gt > 0.1f);
+  }
+  all.abs_rel = weighted / std::max(1, all.pixels);
+  return all;
+}
+
+TEST(DepthMap, DenseFusionAndMvsAddDenseClouds) {
+  const fs::path root = test::MakeTempDir("depth_map") / "mapping";
+  const Camera camera = test::MiniCamera(false);
+  test::WriteMiniKapture(root, camera, test::MiniMappingPoses(6), true);
+  MapBuildOptions o = QuietOptions();
+  o.dense = true;
+  MapBuildReport report;
+  const MapBundle fused = BuildMap(root, o, &report);
+  ASSERT_FALSE(fused.dense.empty());
+  int gt_pixels = 0;
+  const auto sparse = DenseAgreement(test::PointsOf(fused), camera, &gt_pixels);
+  std::vector<Eigen::Vector3f> dense_pts;
+  for (const DensePoint& p : fused.dense) dense_pts.push_back(p.point_in_world);
+  const auto dense = DenseAgreement(dense_pts, camera, &gt_pixels);
+  std::printf("--dense: %zu dense points; coverage %.3f (sparse %.3f), AbsRel %.4f (sparse %.4f)\n",
+              fused.dense.size(), static_cast<double>(dense.pixels) / gt_pixels,
+              static_cast<double>(sparse.pixels) / gt_pixels, dense.abs_rel, sparse.abs_rel);
+  EXPECT_GE(dense.pixels, 3 * sparse.pixels);
+  EXPECT_LE(dense.abs_rel, 0.02);
+
+  o.dense = false;
+  o.mvs = true;
+  o.mvs_options.max_image_size = 240;  // keeps the test short; 320 x 240 views at 3/4 scale
+  const MapBundle mvs = BuildMap(root, o, &report);
+  ASSERT_FALSE(mvs.dense.empty()) << report.Summary();
+  dense_pts.clear();
+  for (const DensePoint& p : mvs.dense) dense_pts.push_back(p.point_in_world);
+  const auto m = DenseAgreement(dense_pts, camera, &gt_pixels);
+  std::printf("--mvs: %zu dense points; coverage %.3f (sparse %.3f), AbsRel %.4f\n", mvs.dense.size(),
+              static_cast<double>(m.pixels) / gt_pixels, static_cast<double>(sparse.pixels) / gt_pixels, m.abs_rel);
+  EXPECT_GE(m.pixels, 3 * sparse.pixels);
+  EXPECT_LE(m.abs_rel, 0.03);
+}
+
+}  // namespace
+}  // namespace dnd
