@@ -4,9 +4,10 @@
 // query poses). Baseline in the same run: OpenCV's solvePnPRansac (+ its LM
 // refinement) on the same 2D-3D matches. Prints JSON.
 //
-//   localize_bench [--threads 2] [--queries 20]
+//   localize_bench [--threads 2] [--queries 20] [--checks C] [--trees T] [--max-features N] [--top-k K]
 #include <algorithm>
 #include <cstdio>
+#include <ctime>
 #include <cstring>
 #include <map>
 #include <numeric>
@@ -33,6 +34,13 @@ double Median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
+// Process CPU time (all threads), ms: robust to other processes on a loaded machine.
+double CpuMs() {
+  timespec ts;
+  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
+  return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
+}
+
 double Mean(const std::vector<double>& v) {
   return v.empty() ? 0.0 : std::accumulate(v.begin(), v.end(), 0.0) / v.size();
 }
@@ -48,9 +56,14 @@ dnd::Rigid3d QueryPose(int i, int n) {
 
 int main(int argc, char** argv) {
   int threads = 2, num_queries = 20;
+  dnd::LocalizerOptions options;
   for (int i = 1; i + 1 < argc; ++i) {
     if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[++i]);
     else if (!std::strcmp(argv[i], "--queries")) num_queries = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--checks")) options.flann_checks = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--trees")) options.flann_trees = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--max-features")) options.features.max_features = std::atoi(argv[++i]);
+    else if (!std::strcmp(argv[i], "--top-k")) options.top_k = std::atoi(argv[++i]);
   }
   tbb::global_control control(tbb::global_control::max_allowed_parallelism, threads);
   cv::setNumThreads(threads);
@@ -61,7 +74,6 @@ int main(int argc, char** argv) {
   auto map = std::make_shared<dnd::MapBundle>(
       dnd::test::BuildRoomMap(scene, camera, dnd::test::RingPoses(24, 1.0, 1.5)));
   const double map_s = map_timer.ElapsedMs() / 1000.0;
-  dnd::LocalizerOptions options;
   dnd::Timer load_timer;
   auto localizer = dnd::Localizer::Create(map, options);
   const double load_ms = load_timer.ElapsedMs();
@@ -88,6 +100,14 @@ int main(int argc, char** argv) {
     }
     features[i] = dnd::ExtractRootSift(images[i], options.features);
   }
+  // CPU time per query: features alone, then everything after features.
+  double cpu0 = CpuMs();
+  for (int i = 0; i < num_queries; ++i) dnd::ExtractRootSift(images[i], options.features);
+  const double cpu_features = (CpuMs() - cpu0) / num_queries;
+  cpu0 = CpuMs();
+  for (int i = 0; i < num_queries; ++i) localizer->LocalizeFeatures(features[i], camera);
+  const double cpu_rest = (CpuMs() - cpu0) / num_queries;
+
   // Throughput: queries in parallel over the threads.
   dnd::Timer tp_timer;
   tbb::parallel_for(0, num_queries, [&](int i) { localizer->Localize(images[i], camera); });
@@ -186,6 +206,8 @@ int main(int argc, char** argv) {
   out["benchmark"] = "localize";
   out["scene"] = "rendered room, 24 database views, FULL_OPENCV 640x480";
   out["threads"] = threads;
+  out["options"] = {{"top_k", options.top_k}, {"flann_checks", options.flann_checks},
+                    {"flann_trees", options.flann_trees}, {"max_features", options.features.max_features}};
   out["queries"] = num_queries;
   out["map_build_s"] = map_s;
   out["localizer_load_ms"] = load_ms;
@@ -193,6 +215,8 @@ int main(int argc, char** argv) {
   for (const auto& [stage, v] : stage_ms) stages[stage] = {{"median_ms", Median(v)}, {"mean_ms", Mean(v)}};
   out["latency_per_stage"] = stages;
   out["throughput_queries_per_s"] = throughput;
+  out["cpu_ms_per_query"] = {{"features", cpu_features}, {"retrieval_to_refinement", cpu_rest},
+                             {"total", cpu_features + cpu_rest}};
   out["registered"] = registered;
   out["median_t_m"] = Median(t_err);
   out["median_r_deg"] = Median(r_err);

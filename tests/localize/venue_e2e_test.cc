@@ -31,16 +31,11 @@ TEST(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
   MapBuildOptions map_options;
   map_options.source = MapSource::kDepth;
   map_options.progress = false;
-  if (const char* e = std::getenv("DND_CT")) map_options.features.contrast_threshold = std::atof(e);
-  if (const char* e = std::getenv("DND_MAXF")) map_options.features.max_features = std::atoi(e);
   MapBundle built = BuildMap(dir / "ds" / "mapping", map_options);
   BuildRetrievalIndex(&built);
   auto map = std::make_shared<const MapBundle>(std::move(built));
   LocalizerOptions options;
   options.features = map_options.features;
-  if (const char* e = std::getenv("DND_RATIO")) options.ratio_test = std::atof(e);
-  if (const char* e = std::getenv("DND_MUTUAL")) options.mutual_check = std::atoi(e);
-  if (const char* e = std::getenv("DND_TOPK")) options.top_k = std::atoi(e);
   auto localizer = Localizer::Create(map, options);
 
   const Kapture query = ReadKapture(dir / "ds" / "query");
@@ -64,7 +59,7 @@ TEST(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
     const auto gt_pose = gt.CamFromWorld(*gt_record);
     ASSERT_TRUE(gt_pose.has_value());
     if (!results[i].registered) {
-      std::printf("query %s: %s\n", record.path.c_str(), results[i].ToJson().dump().c_str());
+      std::printf("query %s: %s\n", record.path.c_str(), results[i].Summary().c_str());
       continue;
     }
     ++registered;
@@ -73,6 +68,9 @@ TEST(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
     t_err.push_back(te);
     r_err.push_back(re);
     within += (te <= 0.1 && re <= 1.0);
+    if (te > 0.1 || re > 1.0) {
+      std::printf("query %s off by %.3f m %.3f deg: %s\n", record.path.c_str(), te, re, results[i].Summary().c_str());
+    }
   }
   std::sort(t_err.begin(), t_err.end());
   std::sort(r_err.begin(), r_err.end());
@@ -82,8 +80,7 @@ TEST(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
               double(within) / n, median_t, median_r);
   EXPECT_GE(registered, 0.9 * n);
   EXPECT_GE(within, 0.9 * n);
-  if (!std::getenv("DND_KEEP_TMP")) fs::remove_all(dir);
-  else std::printf("kept %s\n", dir.c_str());
+  fs::remove_all(dir);
 }
 
 // Real RGB-D frames (TUM fr1/rpy, distorted FULL_OPENCV camera): map from the
