@@ -31,7 +31,9 @@ int main(int argc, char** argv) {
     app.parse(argc, argv);
     return 0;
   } catch (const CLI::ParseError& e) {
-    return app.exit(e);
+    // --help / --version exit 0; a bad flag prints CLI11's one-line reason and exits 2
+    // like any other bad input.
+    return app.exit(e) == 0 ? 0 : 2;
   } catch (const dnd::NotImplemented& e) {
     std::cerr << "dnd: " << e.what() << "\n";
     return 3;
