@@ -20,6 +20,7 @@
 #include <cmath>
 #include <cstdio>
 #include <cstdlib>
+#include <ctime>
 #include <cstring>
 #include <string>
 #include <vector>
@@ -97,8 +98,10 @@ nlohmann::json RunPlanes(int width, int height, int neighbors, const MvsOptions&
   options.max_image_size = std::max(width, height);
   options.fuse = false;
   dnd::Timer timer;
+  const std::clock_t cpu_start = std::clock();
   const MvsResult result = ComputeMvs(views, options);
   const double ms = timer.ElapsedMs();
+  const double cpu_ms = 1000.0 * (std::clock() - cpu_start) / CLOCKS_PER_SEC;
   std::vector<cv::Mat> est, gt;
   for (size_t i = 0; i < synth.size(); ++i) {
     est.push_back(result.views[i].depth);
@@ -112,6 +115,7 @@ nlohmann::json RunPlanes(int width, int height, int neighbors, const MvsOptions&
           {"iterations", options.num_iterations},
           {"geom_iterations", options.geometric_consistency ? options.geom_iterations : 0},
           {"ms_per_view", ms / count},
+          {"cpu_ms_per_view", cpu_ms / count},  // all threads; wall time depends on machine load
           {"accuracy", ToJson(Compare(est, gt))}};
 }
 
@@ -242,6 +246,10 @@ nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int
       const dnd::KaptureRecord* d = query.DepthRecordFor(rec);
       if (!pose || !d) continue;
       const dnd::Camera& cam = query.Sensor(rec.sensor_id).camera;
+      cv::Mat g = dnd::ReadKaptureDepth(dnd::RecordPath(gt_root, *d).string(), cam.width, cam.height);
+      // People are not in the map; their pixels say nothing about the map's accuracy.
+      const dnd::fs::path mask_path = dnd::MaskPath(gt_root, rec.path);
+      if (dnd::fs::exists(mask_path)) g.setTo(0, dnd::ReadMask16(mask_path.string()) > 0);
       cv::Mat depth(cam.height, cam.width, CV_32FC1, cv::Scalar(0));
       for (const auto& p : result.points) {
         const Eigen::Vector3d pc = *pose * p.point_in_world.cast<double>();
@@ -263,11 +271,25 @@ nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int
       cv::Mat local_min;
       cv::erode(for_min, local_min, cv::getStructuringElement(cv::MORPH_RECT, {7, 7}));
       depth.setTo(0, depth > 1.1 * local_min);
+      if (const char* dump = std::getenv("MVS_BENCH_DUMP")) {
+        dnd::ColorizeOptions c;
+        c.legend = false;
+        c.min_value = 0.5;
+        c.max_value = 15.0;
+        cv::Mat row, err(depth.size(), CV_8UC3, cv::Scalar(0, 0, 0));
+        for (int y = 0; y < depth.rows; ++y)
+          for (int x = 0; x < depth.cols; ++x) {
+            const float z = depth.at<float>(y, x), gz = g.at<float>(y, x);
+            if (z > 0 && gz > 0)
+              err.at<cv::Vec3b>(y, x) = std::abs(z - gz) > 0.1 * gz ? (z > gz ? cv::Vec3b(0, 0, 255) : cv::Vec3b(255, 0, 0))
+                                                                   : cv::Vec3b(0, 255, 0);
+          }
+        cv::hconcat(std::vector<cv::Mat>{dnd::ReadImage(dnd::RecordPath(root / "query", rec).string()), dnd::ColorizeDepth(depth, c),
+                                         dnd::ColorizeDepth(g, c), err},
+                    row);
+        dnd::WriteImage(std::string(dump) + "/query" + std::to_string(prior.size()) + ".png", row);
+      }
       prior.push_back(depth);
-      cv::Mat g = dnd::ReadKaptureDepth(dnd::RecordPath(gt_root, *d).string(), cam.width, cam.height);
-      // People are not in the map; their pixels say nothing about the map's accuracy.
-      const dnd::fs::path mask_path = dnd::MaskPath(gt_root, rec.path);
-      if (dnd::fs::exists(mask_path)) g.setTo(0, dnd::ReadMask16(mask_path.string()) > 0);
       qgt.push_back(g);
     }
     const Accuracy a = Compare(prior, qgt);

@@ -81,7 +81,14 @@ struct MvsOptions {
   uint64_t seed = 7;
   // Fusion into a cloud; skipped when fuse is false.
   bool fuse = true;
-  DepthFusionOptions fusion;      // its min_consistent_views is the k of the cloud
+  // Its min_consistent_views is the k of the cloud. PatchMatch normals are too
+  // noisy for a normal test (on the synthetic venue a 20 degree test rejected 95 %
+  // of depth-consistent pixels), so the MVS default checks depth only.
+  DepthFusionOptions fusion = [] {
+    DepthFusionOptions f;
+    f.max_normal_angle_deg = 180.0;
+    return f;
+  }();
   PointCloudFilterOptions filter;
 
   bool Check(std::string* why) const;

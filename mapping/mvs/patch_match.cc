@@ -333,19 +333,19 @@ class Sweep {
   }
 
   void Propagate(int x, int y) {
-    // Red-black pattern (Galliani et al. 2015): the four adjacent pixels, and in each
-    // of the four directions the cheapest of the pixels at odd distances 3..11
-    // (all of the other colour, so they are not being written in this half-sweep).
+    // Red-black pattern (Galliani et al. 2015): in each of the four directions the
+    // cheapest of the pixels at odd distances 1..11 (all of the other colour, so
+    // they are not being written in this half-sweep). Picking one per direction by
+    // its stored cost, rather than evaluating near and far ones, halves the cost
+    // evaluations for the same propagation reach.
     const Eigen::Vector3f ray = Ray(static_cast<float>(x), static_cast<float>(y));
     static constexpr int kDirs[4][2] = {{1, 0}, {-1, 0}, {0, 1}, {0, -1}};
-    std::array<std::pair<int, int>, 8> candidates;
+    std::array<std::pair<int, int>, 4> candidates;
     int count = 0;
     for (const auto& dir : kDirs) {
-      const int qx = x + dir[0], qy = y + dir[1];
-      if (qx >= 0 && qy >= 0 && qx < width_ && qy < height_) candidates[count++] = {qx, qy};
       int best_x = -1, best_y = -1;
       float best_cost = kInvalidCost;
-      for (int dist = 3; dist <= 11; dist += 2) {
+      for (int dist = 1; dist <= 11; dist += 2) {
         const int fx = x + dir[0] * dist, fy = y + dir[1] * dist;
         if (fx < 0 || fy < 0 || fx >= width_ || fy >= height_) break;
         const float c = cost_[Index(fx, fy)];
@@ -360,7 +360,7 @@ class Sweep {
     // Converged regions share one plane: a candidate equal to the current
     // hypothesis or to one tried already costs the same, so skip it (this removes
     // most evaluations after the first iteration).
-    std::array<std::pair<const Eigen::Vector3f*, float>, 8> tried;
+    std::array<std::pair<const Eigen::Vector3f*, float>, 4> tried;
     int num_tried = 0;
     const size_t self = Index(x, y);
     for (int k = 0; k < count; ++k) {
