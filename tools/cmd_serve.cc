@@ -3,6 +3,7 @@
 #include <signal.h>
 
 #include <iostream>
+#include <map>
 #include <thread>
 
 #include "core/error.h"
@@ -55,9 +56,10 @@ void RunServe(const ServeFlags& flags) {
     std::cerr << "dnd serve: signal " << sig << ", stopping\n";
     server.Stop();
   });
+  std::map<std::string, Camera> all = pipeline->Cameras();
+  for (const auto& [id, c] : options.extra_cameras) all[id] = c;
   std::string cams;
-  for (const auto& [id, c] : pipeline->Cameras()) cams += " " + id;
-  for (const auto& [id, c] : options.extra_cameras) cams += " " + id;
+  for (const auto& [id, c] : all) cams += " " + id;
   std::cout << "dnd serve: listening on http://" << flags.host << ":" << port << " (map "
             << pipeline->Describe().dump() << "; cameras:" << cams << ")" << std::endl;
   server.Run();
@@ -82,7 +84,8 @@ void AddServeCommand(CLI::App& app) {
       "(base64 16-bit PNG, millimetres; with depth=1)}; bad input -> 400 {\"error\"};\n"
       "a full queue -> 503. SIGTERM or Ctrl-C stops it gracefully.\n"
       "Example: dnd serve --map MAP --cameras DATA/query --port 8080 &\n"
-      "  curl -s --data-binary @frame.png 'http://localhost:8080/v1/query?camera=cam0&depth=1'");
+      "  curl -s -H 'Content-Type: image/png' --data-binary @frame.png \\\n"
+      "       'http://localhost:8080/v1/query?camera=cam0&depth=1'");
   cmd->add_option("--map", flags->map, "Map bundle folder (from dnd map)")->required();
   cmd->add_option("--port", flags->port, "TCP port (0 = any free port, printed)")->capture_default_str();
   cmd->add_option("--host", flags->host, "Interface to listen on")->capture_default_str();

@@ -200,7 +200,11 @@ QueryServer::QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const Qu
     if (!res.body.empty()) return;
     std::string message = "HTTP " + std::to_string(res.status);
     if (res.status == 404) message = "no such endpoint: use GET /v1/health or POST /v1/query?camera=<id>";
-    if (res.status == 413) message = "body too large";
+    // httplib caps form-encoded bodies at 8 KB: curl's --data-binary sends that type
+    // unless told otherwise.
+    if (res.status == 413)
+      message = "body too large, or sent as a form: send the image with "
+                "'Content-Type: image/jpeg' (or image/png, application/octet-stream)";
     res.set_content(nlohmann::json{{"error", message}}.dump(), "application/json");
   });
 }

@@ -150,6 +150,9 @@ TEST(QueryServer, BadInputGets400WithJsonError) {
   const std::string png = Png(64, 48);
   ExpectJsonError(c.Post("/v1/query?camera=cam0", png.substr(0, png.size() / 2), "image/png"), 400, "decodable");
   ExpectJsonError(c.Get("/v1/nothing"), 404, "no such endpoint");
+  // curl --data-binary without -H sends a form type, which the HTTP layer caps at 8 KB.
+  ExpectJsonError(c.Post("/v1/query?camera=cam0", std::string(20000, 'x'), "application/x-www-form-urlencoded"),
+                  413, "Content-Type");
   EXPECT_EQ(pipeline->calls, 0);  // nothing bad reached the pipeline
   EXPECT_EQ(s.server->stats().bad, 7);
 }
@@ -162,7 +165,13 @@ TEST(QueryServer, TwentyFourConcurrentQueriesAllAnswered) {
   std::vector<std::thread> clients;
   for (int i = 0; i < 24; ++i) {
     clients.emplace_back([&] {
-      auto res = s.Client().Post("/v1/query?camera=cam0&depth=1", png, "image/png");
+      // httplib 0.11 listens with a backlog of 5: a burst of simultaneous connects can
+      // see a refused connection (no HTTP answer at all); a client then reconnects.
+      httplib::Result res;
+      for (int attempt = 0; attempt < 5 && !res; ++attempt) {
+        res = s.Client().Post("/v1/query?camera=cam0&depth=1", png, "image/png");
+        if (!res) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      }
       if (res && res->status == 200 && nlohmann::json::parse(res->body).contains("depth_png")) ++ok;
     });
   }
