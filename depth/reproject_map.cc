@@ -18,6 +18,8 @@ bool ReprojectOptions::Check(std::string* why) const {
   if (splat_radius < 0 || splat_radius > 10) return fail("splat_radius must be in [0, 10] pixels");
   if (!(see_through_ratio > 0)) return fail("see_through_ratio must be > 0");
   if (see_through_window < 1) return fail("see_through_window must be >= 1 pixel");
+  if (!(occlusion_footprint >= 0)) return fail("occlusion_footprint must be >= 0 m");
+  if (max_footprint_px < 1 || max_footprint_px > 64) return fail("max_footprint_px must be in [1, 64]");
   if (!(min_depth > 0) || !(max_depth > min_depth))
     return fail("depth range must satisfy 0 < min_depth < max_depth");
   return true;
@@ -141,6 +143,36 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
   cv::Mat local_min;
   const int window = options.see_through_window | 1;  // odd
   cv::erode(for_min, local_min, cv::getStructuringElement(cv::MORPH_RECT, {window, window}));
+
+  // Footprint occlusion (see ReprojectOptions): points are binned by footprint
+  // size into power-of-two levels; per level a min filter of that size spreads
+  // each point's depth over its footprint, so the cost does not grow with the
+  // number of points.
+  if (options.occlusion_footprint > 0) {
+    const double focal = camera.FocalX();
+    std::vector<cv::Mat> levels;
+    std::vector<int> level_radius;
+    for (int radius = 1; radius <= options.max_footprint_px; radius *= 2) {
+      levels.emplace_back(height, width, CV_32F, cv::Scalar(std::numeric_limits<float>::max()));
+      level_radius.push_back(radius);
+    }
+    for (size_t i = 0; i < projected.size(); ++i) {
+      if (!keep[i]) continue;
+      const Projected& p = projected[i];
+      if (p.u < 0 || p.v < 0 || p.u >= width || p.v >= height) continue;
+      const double footprint = focal * options.occlusion_footprint / p.depth;
+      int level = 0;
+      while (level + 1 < static_cast<int>(levels.size()) && level_radius[level + 1] <= footprint) ++level;
+      float& z = levels[level].at<float>(p.v, p.u);
+      z = std::min(z, p.depth);
+    }
+    for (size_t l = 0; l < levels.size(); ++l) {
+      const int size = 2 * level_radius[l] + 1;
+      cv::Mat spread;
+      cv::erode(levels[l], spread, cv::getStructuringElement(cv::MORPH_RECT, {size, size}));
+      local_min = cv::min(local_min, spread);
+    }
+  }
 
   SparsePrior prior;
   prior.depth = cv::Mat(height, width, CV_32F, cv::Scalar(0));

@@ -18,6 +18,12 @@ struct ReprojectOptions {
   double see_through_ratio = 0.1; // a point farther than (1+ratio) x the local minimum depth
                                   // in its neighbourhood is behind a surface: dropped
   int see_through_window = 7;     // pixels, neighbourhood for that test
+  // Surfaces a sparse map samples coarsely still hide what is behind them: each
+  // point also occludes a square of half-size focal * footprint / depth pixels
+  // (capped at max_footprint_px), and points farther than (1+ratio) x the nearest
+  // footprint covering them are dropped. 0 disables this test.
+  double occlusion_footprint = 0.1;  // metres, about the map's point spacing on a surface
+  int max_footprint_px = 16;         // pixels
   double min_depth = 0.1;         // metres
   double max_depth = 50.0;        // metres
   bool use_dense = true;          // also project map.dense when present

@@ -30,6 +30,7 @@ struct DepthFlags {
   double max_depth = 20.0;
   double preview_max_depth = 10.0;
   int splat_radius = 1;
+  double occlusion_footprint = 0.1;
   int threads = 0;
 };
 
@@ -81,6 +82,7 @@ void RunDepth(const DepthFlags& flags) {
   options.completion.max_depth = flags.max_depth;
   options.completion.threads = flags.threads;
   options.reproject.splat_radius = flags.splat_radius;
+  options.reproject.occlusion_footprint = flags.occlusion_footprint;
   options.occluders.source = OccluderMaskSourceFromString(flags.masks);
   options.detector.model_dir = flags.detector;
   if (options.occluders.source == OccluderMaskSource::kGt) RequireDirectory(flags.gt, "--gt (for --masks gt)");
@@ -203,6 +205,10 @@ void AddDepthCommand(CLI::App& app) {
   sub->add_option("--preview-max-depth", flags->preview_max_depth, "Depth at the end of the preview colour map, metres")
       ->capture_default_str();
   sub->add_option("--splat-radius", flags->splat_radius, "Pixels each projected map point covers around it")
+      ->capture_default_str();
+  sub->add_option("--occlusion-footprint", flags->occlusion_footprint,
+                  "Metres each map point hides around it (drops points seen through sparsely mapped "
+                  "surfaces; about the map's point spacing; 0 = off)")
       ->capture_default_str();
   sub->add_option("--threads", flags->threads, "Worker threads (0 = all cores)")->capture_default_str();
   sub->callback([flags] { RunDepth(*flags); });
