@@ -167,12 +167,15 @@ TEST(QueryServer, TwentyFourConcurrentQueriesAllAnswered) {
     clients.emplace_back([&] {
       // httplib 0.11 listens with a backlog of 5: a burst of simultaneous connects can
       // see a refused connection (no HTTP answer at all); a client then reconnects.
-      httplib::Result res;
-      for (int attempt = 0; attempt < 5 && !res; ++attempt) {
-        res = s.Client().Post("/v1/query?camera=cam0&depth=1", png, "image/png");
-        if (!res) std::this_thread::sleep_for(std::chrono::milliseconds(50));
+      for (int attempt = 0; attempt < 5; ++attempt) {
+        auto res = s.Client().Post("/v1/query?camera=cam0&depth=1", png, "image/png");
+        if (!res) {
+          std::this_thread::sleep_for(std::chrono::milliseconds(50));
+          continue;
+        }
+        if (res->status == 200 && nlohmann::json::parse(res->body).contains("depth_png")) ++ok;
+        break;
       }
-      if (res && res->status == 200 && nlohmann::json::parse(res->body).contains("depth_png")) ++ok;
     });
   }
   for (auto& t : clients) t.join();
