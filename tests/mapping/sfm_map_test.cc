@@ -92,6 +92,7 @@ TEST(SfmMap, UnknownPosesAreAlignedToTheKnownCentres) {
   test::WriteMiniKapture(root, camera, poses, false);
   MapBuildOptions o = SfmOptions();
   o.poses = MapPoses::kUnknown;
+  o.threads = 1;  // COLMAP's mapper is only deterministic single-threaded
   o.pairs.sequential_overlap = 3;
   o.pairs.retrieval_neighbors = 2;
   o.features.max_features = 1000;
