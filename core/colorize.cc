@@ -20,6 +20,8 @@ double Percentile(std::vector<float>& values, double q) {
 }  // namespace
 
 cv::Mat ColorizeDepth(const cv::Mat& depth, const ColorizeOptions& options) {
+  // cv::applyColorMap divides by the image size: an empty map has no preview.
+  if (depth.empty()) return cv::Mat();
   cv::Mat d;
   depth.convertTo(d, CV_32F);
   std::vector<float> valid;

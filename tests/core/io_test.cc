@@ -81,6 +81,7 @@ TEST(Colorize, InvalidIsBlackAndLegendAppended) {
   EXPECT_NE(c.at<cv::Vec3b>(20, 20), cv::Vec3b(0, 0, 0));
   options.legend = true;
   EXPECT_GT(ColorizeDepth(depth, options).rows, depth.rows);
+  EXPECT_TRUE(ColorizeDepth(cv::Mat(), options).empty());
 }
 
 TEST(Fs, StagingDirLeavesNothingUnlessCommitted) {
