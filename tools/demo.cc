@@ -110,9 +110,14 @@ DemoResult RunDemo(const DemoOptions& o) {
 
   // 2. Map.
   if (o.map.empty() && have_dataset) {
-    const std::string cmd = fmt::format("{} map --input {} --out {} --threads {}", dnd,
-                                        Quote((dataset / "mapping").string()), Quote(map_dir.string()), threads);
-    reproduce += fmt::format("dnd map --input {} --out {}\n", (dataset / "mapping").string(), map_dir.string());
+    // With depth records (the synthetic venue, RGB-D imports) the fused dense cloud
+    // covers untextured surfaces too, so far points no longer show through them in
+    // the prior (tiny seed 7, GT poses and masks: prior AbsRel 0.42 sparse, 0.021 dense).
+    const bool has_depth = fs::exists(dataset / "mapping" / "sensors" / "records_depth.txt");
+    const std::string dense = has_depth ? " --dense" : "";
+    const std::string cmd = fmt::format("{} map --input {} --out {} --threads {}{}", dnd,
+                                        Quote((dataset / "mapping").string()), Quote(map_dir.string()), threads, dense);
+    reproduce += fmt::format("dnd map --input {} --out {}{}\n", (dataset / "mapping").string(), map_dir.string(), dense);
     Timer t;
     const int code = RunStage(cmd);
     report.stage_times.push_back({"map (dnd map)", t.ElapsedMs() / 1000, 0, ""});
