@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <unordered_map>
 
 #include <fmt/format.h>
@@ -27,6 +28,16 @@ bool LocalizerOptions::Check(std::string* why) const {
   if (flann_trees < 1) return fail("flann_trees must be >= 1");
   if (flann_checks < 1) return fail("flann_checks must be >= 1");
   if (!(max_refinement_shift_m > 0)) return fail("max_refinement_shift_m must be > 0");
+  if (active_search_rounds < 0) return fail("active_search_rounds must be >= 0");
+  if (!(active_search_radius_px > 0)) return fail("active_search_radius_px must be > 0");
+  if (!(active_search_initial_radius_px > 0)) return fail("active_search_initial_radius_px must be > 0");
+  if (!(active_search_ratio > 0 && active_search_ratio <= 1)) return fail("active_search_ratio must be in (0, 1]");
+  if (!(active_search_max_descriptor_distance > 0)) return fail("active_search_max_descriptor_distance must be > 0");
+  if (!(active_search_max_distance_m > 0)) return fail("active_search_max_distance_m must be > 0");
+  if (!(active_search_max_angle_deg > 0 && active_search_max_angle_deg <= 180)) {
+    return fail("active_search_max_angle_deg must be in (0, 180]");
+  }
+  if (!(active_search_ransac_px > 0)) return fail("active_search_ransac_px must be > 0");
   if (features.max_features < 0) return fail("features.max_features must be >= 0");
   std::string sub;
   if (!refinement.Check(&sub)) return fail(sub);
@@ -40,8 +51,9 @@ std::string LocalizationResult::Summary() const {
     return fmt::format("not registered: {} ({} matches, {} inliers, {:.1f} ms)", reason, num_matches,
                        num_inliers, ms);
   }
-  return fmt::format("registered: {} / {} inliers ({:.0f}%), {:.2f} px, {:.1f} ms", num_inliers,
-                     num_matches, 100.0 * inlier_ratio, reprojection_error_px, ms);
+  return fmt::format("registered: {} / {} inliers ({:.0f}%), {:.2f} px, active search {} matches ({} rounds kept), {:.1f} ms",
+                     num_inliers, num_matches, 100.0 * inlier_ratio, reprojection_error_px, active_search_matches,
+                     active_search_rounds, ms);
 }
 
 nlohmann::json LocalizationResult::ToJson() const {
@@ -76,6 +88,8 @@ nlohmann::json LocalizationResult::ToJson() const {
   j["inlier_ratio"] = inlier_ratio;
   j["reprojection_error_px"] = reprojection_error_px;
   j["ransac_trials"] = ransac_trials;
+  j["active_search_matches"] = active_search_matches;
+  j["active_search_rounds"] = active_search_rounds;
   j["timing_ms"] = timing_ms;
   return j;
 }
@@ -149,7 +163,7 @@ class LocalizerImpl : public Localizer {
     camera.Validate("query camera");
     LocalizationResult result;
     result.timing_ms = {{"features", 0.0}, {"retrieval", 0.0}, {"matching", 0.0},
-                        {"ransac", 0.0}, {"refinement", 0.0}, {"total", 0.0}};
+                        {"ransac", 0.0}, {"refinement", 0.0}, {"active_search", 0.0}, {"total", 0.0}};
     Timer total;
     Timer stage;
     result.num_features = static_cast<int>(features.keypoints.size());
@@ -234,29 +248,64 @@ class LocalizerImpl : public Localizer {
     Rigid3d pose = ransac.cam_from_world;
     std::vector<char> inliers = ransac.inlier_mask;
     PoseRefinementReport refined;
-    const double t2 = options_.max_reprojection_px * options_.max_reprojection_px;
-    for (int pass = 0; pass < 2; ++pass) {
-      std::vector<Eigen::Vector2d> inlier_pixels;
-      std::vector<Eigen::Vector3d> inlier_points;
-      for (size_t i = 0; i < inliers.size(); ++i) {
-        if (inliers[i]) {
-          inlier_pixels.push_back(pixels[i]);
-          inlier_points.push_back(points[i]);
-        }
-      }
-      PoseRefinementOptions refinement = options_.refinement;
-      refinement.compute_covariance = options_.refinement.compute_covariance && pass == 1;
-      refined = RefineAbsolutePose(camera, inlier_pixels, inlier_points, pose, refinement);
-      if (!refined.success) return finish(refined.reason);
-      pose = refined.cam_from_world;
-      for (size_t i = 0; i < pixels.size(); ++i) {
-        inliers[i] = SquaredReprojectionError(camera, pose, pixels[i], points[i]) <= t2;
-      }
+    std::string refine_failure;
+    if (!Refine(camera, pixels, points, options_.max_reprojection_px, &pose, &inliers, &refined, &refine_failure)) {
+      return finish(refine_failure);
     }
     result.timing_ms["refinement"] = stage.ElapsedMs();
     if (CenterErrorM(pose, ransac.cam_from_world) > options_.max_refinement_shift_m) {
       return finish("refinement moved the RANSAC pose too far (unstable)");
     }
+
+    // 5. Active search: re-match around the projections of nearby map points, then
+    // re-estimate on the enlarged set. A round is kept only when it explains more
+    // correspondences than the pose it started from.
+    stage.Restart();
+    // Compared at the active-search threshold so that rounds compete fairly.
+    auto count_within = [&](const Rigid3d& p, const std::vector<Eigen::Vector2d>& px,
+                            const std::vector<Eigen::Vector3d>& pts) {
+      const double t2 = options_.active_search_ransac_px * options_.active_search_ransac_px;
+      int n = 0;
+      for (size_t i = 0; i < px.size(); ++i) n += SquaredReprojectionError(camera, p, px[i], pts[i]) <= t2;
+      return n;
+    };
+    int kept_inliers = count_within(pose, pixels, points);
+    if (options_.active_search_rounds > 0) {
+      const cv::Mat query_float = features.DescriptorsFloat();
+      for (int round = 0; round < options_.active_search_rounds; ++round) {
+        std::vector<Eigen::Vector2d> as_pixels;
+        std::vector<Eigen::Vector3d> as_points;
+        const double radius = std::max(options_.active_search_radius_px,
+                                       options_.active_search_initial_radius_px / std::pow(2.0, round));
+        ActiveSearch(features, query_float, camera, pose, retrieved, radius, &as_pixels, &as_points);
+        result.active_search_matches = static_cast<int>(as_pixels.size());
+        if (static_cast<int>(as_pixels.size()) < options_.min_inliers) break;
+        AbsolutePoseOptions as_options = pose_options;
+        as_options.ransac.max_error = options_.active_search_ransac_px;
+        as_options.ransac.seed = options_.seed + 7919ull * (round + 1);
+        const AbsolutePoseReport as_ransac = EstimateAbsolutePose(camera, as_pixels, as_points, as_options);
+        if (!as_ransac.success) break;
+        Rigid3d as_pose = as_ransac.cam_from_world;
+        std::vector<char> as_inliers = as_ransac.inlier_mask;
+        PoseRefinementReport as_refined;
+        std::string why;
+        if (!Refine(camera, as_pixels, as_points, options_.active_search_ransac_px, &as_pose, &as_inliers,
+                    &as_refined, &why)) {
+          break;
+        }
+        const int as_count = static_cast<int>(std::count(as_inliers.begin(), as_inliers.end(), 1));
+        if (as_count <= kept_inliers || CenterErrorM(as_pose, pose) > options_.max_refinement_shift_m) break;
+        pose = as_pose;
+        pixels = std::move(as_pixels);
+        points = std::move(as_points);
+        inliers = std::move(as_inliers);
+        refined = as_refined;
+        kept_inliers = as_count;
+        result.num_matches = static_cast<int>(pixels.size());
+        result.active_search_rounds = round + 1;
+      }
+    }
+    result.timing_ms["active_search"] = stage.ElapsedMs();
     int count = 0;
     double error_sum = 0.0;
     for (size_t i = 0; i < pixels.size(); ++i) {
@@ -280,6 +329,144 @@ class LocalizerImpl : public Localizer {
   }
 
  private:
+  // Two Ceres passes over the inliers (re-collected at `threshold_px` after each).
+  // The covariance is computed on the last pass when the options ask for it.
+  bool Refine(const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
+              const std::vector<Eigen::Vector3d>& points, double threshold_px, Rigid3d* pose,
+              std::vector<char>* inliers, PoseRefinementReport* refined, std::string* why) const {
+    const double t2 = threshold_px * threshold_px;
+    for (int pass = 0; pass < 2; ++pass) {
+      std::vector<Eigen::Vector2d> inlier_pixels;
+      std::vector<Eigen::Vector3d> inlier_points;
+      for (size_t i = 0; i < inliers->size(); ++i) {
+        if ((*inliers)[i]) {
+          inlier_pixels.push_back(pixels[i]);
+          inlier_points.push_back(points[i]);
+        }
+      }
+      PoseRefinementOptions refinement = options_.refinement;
+      refinement.compute_covariance = options_.refinement.compute_covariance && pass == 1;
+      *refined = RefineAbsolutePose(camera, inlier_pixels, inlier_points, *pose, refinement);
+      if (!refined->success) {
+        *why = refined->reason;
+        return false;
+      }
+      *pose = refined->cam_from_world;
+      for (size_t i = 0; i < pixels.size(); ++i) {
+        (*inliers)[i] = SquaredReprojectionError(camera, *pose, pixels[i], points[i]) <= t2;
+      }
+    }
+    return true;
+  }
+
+  // Pose-guided 2D-3D matching (Sattler et al., "Efficient & Effective Prioritized
+  // Matching for Large-Scale Image-Based Localization", TPAMI 2017, active search):
+  // the points seen by the retrieved images and by database images near `pose` are
+  // projected into the query; a keypoint is compared only with points projected
+  // within the radius, each point by its closest observation descriptor, and kept
+  // when the best point passes the ratio test against the second best.
+  void ActiveSearch(const Features& features, const cv::Mat& query_float, const Camera& camera,
+                    const Rigid3d& pose, const std::vector<RetrievalMatch>& retrieved, double radius,
+                    std::vector<Eigen::Vector2d>* out_pixels, std::vector<Eigen::Vector3d>* out_points) const {
+    const Eigen::Vector3d center = CameraCenterInWorld(pose);
+    const Eigen::Vector3d axis = pose.rotation.inverse() * Eigen::Vector3d::UnitZ();
+    const double cos_max = std::cos(options_.active_search_max_angle_deg * M_PI / 180.0);
+    std::vector<char> selected(map_->images.size(), 0);
+    for (const RetrievalMatch& m : retrieved) selected[m.image_index] = 1;
+    for (size_t i = 0; i < map_->images.size(); ++i) {
+      if (selected[i]) continue;
+      const Rigid3d& db = map_->images[i].cam_from_world;
+      if ((CameraCenterInWorld(db) - center).norm() > options_.active_search_max_distance_m) continue;
+      const Eigen::Vector3d db_axis = db.rotation.inverse() * Eigen::Vector3d::UnitZ();
+      if (db_axis.dot(axis) < cos_max) continue;
+      selected[i] = 1;
+    }
+    // Observations (image, indexed row) per point, in image order for determinism.
+    std::unordered_map<int32_t, int> slot_of_point;
+    std::vector<int32_t> slot_point;
+    std::vector<std::vector<std::pair<int, int>>> slot_observations;
+    for (size_t i = 0; i < map_->images.size(); ++i) {
+      if (!selected[i]) continue;
+      const DatabaseEntry& entry = database_[i];
+      for (size_t k = 0; k < entry.point_ids.size(); ++k) {
+        const int32_t id = entry.point_ids[k];
+        auto [it, inserted] = slot_of_point.emplace(id, static_cast<int>(slot_point.size()));
+        if (inserted) {
+          slot_point.push_back(id);
+          slot_observations.emplace_back();
+        }
+        slot_observations[it->second].emplace_back(static_cast<int>(i), static_cast<int>(k));
+      }
+    }
+    // Project into a grid of radius-sized cells.
+    const int cols = std::max(1, static_cast<int>(std::ceil(camera.width / radius)));
+    const int rows = std::max(1, static_cast<int>(std::ceil(camera.height / radius)));
+    std::vector<std::vector<int>> grid(static_cast<size_t>(cols) * rows);
+    std::vector<Eigen::Vector2d> projected(slot_point.size());
+    for (size_t s = 0; s < slot_point.size(); ++s) {
+      const Eigen::Vector3d point_in_cam = pose * map_->points[slot_point[s]].point_in_world.cast<double>();
+      if (point_in_cam.z() < 1e-3) continue;
+      const Eigen::Vector2d uv = camera.ImgFromCam(point_in_cam);
+      if (!(uv.x() >= -0.5 && uv.y() >= -0.5 && uv.x() < camera.width - 0.5 && uv.y() < camera.height - 0.5)) continue;
+      projected[s] = uv;
+      const int cx = std::clamp(static_cast<int>((uv.x() + 0.5) / radius), 0, cols - 1);
+      const int cy = std::clamp(static_cast<int>((uv.y() + 0.5) / radius), 0, rows - 1);
+      grid[static_cast<size_t>(cy) * cols + cx].push_back(static_cast<int>(s));
+    }
+    const double r2 = radius * radius;
+    const float ratio2 = static_cast<float>(options_.active_search_ratio * options_.active_search_ratio);
+    const float max_d2 = static_cast<float>(options_.active_search_max_descriptor_distance *
+                                            options_.active_search_max_descriptor_distance);
+    struct Best {
+      int keypoint = -1;
+      float d2 = 0.f;
+    };
+    std::vector<Best> best_for_slot(slot_point.size());
+    for (int q = 0; q < static_cast<int>(features.keypoints.size()); ++q) {
+      const cv::Point2f& pt = features.keypoints[q].pt;
+      const int cx = static_cast<int>((pt.x + 0.5) / radius);
+      const int cy = static_cast<int>((pt.y + 0.5) / radius);
+      const float* fq = query_float.ptr<float>(q);
+      int best = -1;
+      float best_d2 = std::numeric_limits<float>::infinity();
+      float second_d2 = std::numeric_limits<float>::infinity();
+      for (int gy = std::max(0, cy - 1); gy <= std::min(rows - 1, cy + 1); ++gy) {
+        for (int gx = std::max(0, cx - 1); gx <= std::min(cols - 1, cx + 1); ++gx) {
+          for (int s : grid[static_cast<size_t>(gy) * cols + gx]) {
+            if ((projected[s] - Eigen::Vector2d(pt.x, pt.y)).squaredNorm() > r2) continue;
+            float d2 = std::numeric_limits<float>::infinity();
+            for (const auto& [image, row] : slot_observations[s]) {
+              const float* fd = database_[image].index->descriptors().ptr<float>(row);
+              float acc = 0.f;
+              for (int c = 0; c < 128; ++c) {
+                const float diff = fq[c] - fd[c];
+                acc += diff * diff;
+              }
+              d2 = std::min(d2, acc);
+            }
+            if (d2 < best_d2) {
+              second_d2 = best_d2;
+              best_d2 = d2;
+              best = s;
+            } else if (d2 < second_d2) {
+              second_d2 = d2;
+            }
+          }
+        }
+      }
+      if (best < 0 || best_d2 > max_d2) continue;
+      if (std::isfinite(second_d2) && best_d2 >= ratio2 * second_d2) continue;
+      Best& b = best_for_slot[best];
+      if (b.keypoint < 0 || best_d2 < b.d2) b = Best{q, best_d2};
+    }
+    for (size_t s = 0; s < slot_point.size(); ++s) {
+      if (best_for_slot[s].keypoint < 0) continue;
+      const cv::Point2f& pt = features.keypoints[best_for_slot[s].keypoint].pt;
+      out_pixels->emplace_back(pt.x, pt.y);
+      out_points->push_back(map_->points[slot_point[s]].point_in_world.cast<double>());
+    }
+  }
+
   std::shared_ptr<const MapBundle> map_;
   LocalizerOptions options_;
   MatchingOptions matching_;

@@ -39,6 +39,23 @@ struct LocalizerOptions {
   PoseRefinementOptions refinement;
   // A RANSAC pose whose refinement moves it more than this is rejected as unstable.
   double max_refinement_shift_m = 0.5;
+  // Pose-guided re-matching ("active search", Sattler, Leibe & Kobbelt, ECCV 2012 /
+  // TPAMI 2017): the map points seen by database images near the estimated pose are
+  // projected into the query, each query keypoint is matched only against points
+  // projected within a radius (ratio test among them), and the pose is re-estimated
+  // on the enlarged set. It recovers correspondences that image-to-image matching
+  // misses (frames half covered by people, where the first set is few and clustered).
+  int active_search_rounds = 3;                 // 0 disables
+  // Search window around each projection: the first round uses the initial radius (the
+  // first pose can be well off when its correspondences are clustered), each later
+  // round halves it down to active_search_radius_px.
+  double active_search_initial_radius_px = 40.0;
+  double active_search_radius_px = 10.0;
+  double active_search_ratio = 0.8;             // Lowe ratio between the two best points
+  double active_search_max_descriptor_distance = 0.7;  // L2 on unit RootSIFT; lone candidates
+  double active_search_max_distance_m = 5.0;    // database images whose centre is this close...
+  double active_search_max_angle_deg = 60.0;    // ...and whose optical axis is this close
+  double active_search_ransac_px = 4.0;         // LO-RANSAC / inlier threshold on the new set
   bool Check(std::string* why) const;
 };
 
@@ -58,6 +75,8 @@ struct LocalizationResult {
   // left perturbation) then translation (m); see PoseRefinementReport.
   Eigen::Matrix<double, 6, 6> covariance = Eigen::Matrix<double, 6, 6>::Zero();  // [rot(rad); t(m)]
   int ransac_trials = 0;
+  int active_search_matches = 0;      // correspondences found by pose-guided re-matching (last round)
+  int active_search_rounds = 0;       // rounds whose pose was kept
   std::map<std::string, double> timing_ms;  // features, retrieval, matching, ransac, refinement, total
   std::string Summary() const;  // one line
   nlohmann::json ToJson() const;
