@@ -51,9 +51,12 @@ std::string LocalizationResult::Summary() const {
     return fmt::format("not registered: {} ({} matches, {} inliers, {:.1f} ms)", reason, num_matches,
                        num_inliers, ms);
   }
-  return fmt::format("registered: {} / {} inliers ({:.0f}%), {:.2f} px, active search {} matches ({} rounds kept), {:.1f} ms",
+  return fmt::format("registered: {} / {} inliers ({:.0f}%), {:.2f} px, active search {} matches ({} rounds kept), "
+                     "1-sigma {:.2f} deg {:.3f} m, {:.1f} ms",
                      num_inliers, num_matches, 100.0 * inlier_ratio, reprojection_error_px, active_search_matches,
-                     active_search_rounds, ms);
+                     active_search_rounds,
+                     std::sqrt(std::max(0.0, covariance.topLeftCorner<3, 3>().trace())) * 180.0 / M_PI,
+                     std::sqrt(std::max(0.0, covariance.bottomRightCorner<3, 3>().trace())), ms);
 }
 
 nlohmann::json LocalizationResult::ToJson() const {
@@ -253,8 +256,13 @@ class LocalizerImpl : public Localizer {
       return finish(refine_failure);
     }
     result.timing_ms["refinement"] = stage.ElapsedMs();
-    if (CenterErrorM(pose, ransac.cam_from_world) > options_.max_refinement_shift_m) {
-      return finish("refinement moved the RANSAC pose too far (unstable)");
+    // An unstable refinement (few, clustered correspondences) gets a second chance:
+    // active search from the RANSAC pose must then succeed for the query to register.
+    const bool unstable = CenterErrorM(pose, ransac.cam_from_world) > options_.max_refinement_shift_m;
+    if (unstable) {
+      if (options_.active_search_rounds == 0) return finish("refinement moved the RANSAC pose too far (unstable)");
+      pose = ransac.cam_from_world;
+      inliers = ransac.inlier_mask;
     }
 
     // 5. Active search: re-match around the projections of nearby map points, then
@@ -269,16 +277,26 @@ class LocalizerImpl : public Localizer {
       for (size_t i = 0; i < px.size(); ++i) n += SquaredReprojectionError(camera, p, px[i], pts[i]) <= t2;
       return n;
     };
-    int kept_inliers = count_within(pose, pixels, points);
-    if (options_.active_search_rounds > 0) {
-      const cv::Mat query_float = features.DescriptorsFloat();
+    struct Hypothesis {
+      Rigid3d pose;
+      std::vector<Eigen::Vector2d> pixels;
+      std::vector<Eigen::Vector3d> points;
+      std::vector<char> inliers;
+      PoseRefinementReport refined;
+      int kept_inliers = 0;
+      int rounds = 0;
+      int matches = 0;
+    };
+    const cv::Mat query_float = options_.active_search_rounds > 0 ? features.DescriptorsFloat() : cv::Mat();
+    auto run_active_search = [&](Hypothesis* h) {
+      h->kept_inliers = count_within(h->pose, h->pixels, h->points);
       for (int round = 0; round < options_.active_search_rounds; ++round) {
         std::vector<Eigen::Vector2d> as_pixels;
         std::vector<Eigen::Vector3d> as_points;
         const double radius = std::max(options_.active_search_radius_px,
                                        options_.active_search_initial_radius_px / std::pow(2.0, round));
-        ActiveSearch(features, query_float, camera, pose, retrieved, radius, &as_pixels, &as_points);
-        result.active_search_matches = static_cast<int>(as_pixels.size());
+        ActiveSearch(features, query_float, camera, h->pose, retrieved, radius, &as_pixels, &as_points);
+        h->matches = static_cast<int>(as_pixels.size());
         if (static_cast<int>(as_pixels.size()) < options_.min_inliers) break;
         AbsolutePoseOptions as_options = pose_options;
         as_options.ransac.max_error = options_.active_search_ransac_px;
@@ -294,18 +312,57 @@ class LocalizerImpl : public Localizer {
           break;
         }
         const int as_count = static_cast<int>(std::count(as_inliers.begin(), as_inliers.end(), 1));
-        if (as_count <= kept_inliers || CenterErrorM(as_pose, pose) > options_.max_refinement_shift_m) break;
-        pose = as_pose;
-        pixels = std::move(as_pixels);
-        points = std::move(as_points);
-        inliers = std::move(as_inliers);
-        refined = as_refined;
-        kept_inliers = as_count;
-        result.num_matches = static_cast<int>(pixels.size());
-        result.active_search_rounds = round + 1;
+        if (as_count <= h->kept_inliers || CenterErrorM(as_pose, h->pose) > options_.max_refinement_shift_m) break;
+        h->pose = as_pose;
+        h->pixels = std::move(as_pixels);
+        h->points = std::move(as_points);
+        h->inliers = std::move(as_inliers);
+        h->refined = as_refined;
+        h->kept_inliers = as_count;
+        h->rounds = round + 1;
+      }
+    };
+    Hypothesis primary{pose, pixels, points, inliers, refined};
+    if (options_.active_search_rounds > 0) {
+      run_active_search(&primary);
+      // A second hypothesis from the correspondences the first RANSAC model rejected:
+      // with few, clustered matches a wrong model can win the first RANSAC, while the
+      // right one then explains more of the re-matched points.
+      std::vector<Eigen::Vector2d> rest_pixels;
+      std::vector<Eigen::Vector3d> rest_points;
+      for (size_t i = 0; i < ransac.inlier_mask.size(); ++i) {
+        if (ransac.inlier_mask[i]) continue;
+        rest_pixels.push_back(pixels[i]);
+        rest_points.push_back(points[i]);
+      }
+      if (static_cast<int>(rest_pixels.size()) >= options_.min_inliers) {
+        AbsolutePoseOptions rest_options = pose_options;
+        rest_options.ransac.seed = options_.seed + 104729ull;
+        const AbsolutePoseReport rest = EstimateAbsolutePose(camera, rest_pixels, rest_points, rest_options);
+        if (rest.success && rest.num_inliers >= options_.min_inliers) {
+          Hypothesis second{rest.cam_from_world, rest_pixels, rest_points, rest.inlier_mask, {}};
+          std::string why;
+          if (Refine(camera, second.pixels, second.points, options_.max_reprojection_px, &second.pose,
+                     &second.inliers, &second.refined, &why) &&
+              CenterErrorM(second.pose, rest.cam_from_world) <= options_.max_refinement_shift_m) {
+            run_active_search(&second);
+            if (second.rounds > 0 && second.kept_inliers > primary.kept_inliers) primary = std::move(second);
+          }
+        }
       }
     }
+    pose = primary.pose;
+    pixels = std::move(primary.pixels);
+    points = std::move(primary.points);
+    inliers = std::move(primary.inliers);
+    refined = primary.refined;
+    result.num_matches = static_cast<int>(pixels.size());
+    result.active_search_rounds = primary.rounds;
+    result.active_search_matches = primary.matches;
     result.timing_ms["active_search"] = stage.ElapsedMs();
+    if (unstable && result.active_search_rounds == 0) {
+      return finish("refinement moved the RANSAC pose too far (unstable)");
+    }
     int count = 0;
     double error_sum = 0.0;
     for (size_t i = 0; i < pixels.size(); ++i) {
