@@ -267,6 +267,16 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
       throw InputError(kapture_dir.string(), 0,
                        "cannot align the unknown-pose reconstruction to the known camera positions (" +
                            align.reason + "); refusing to write an unscaled map");
+    const int needed = static_cast<int>(std::ceil(options.alignment_min_inlier_ratio * static_cast<double>(src.size())));
+    if (align.num_inliers < needed)
+      throw InputError(kapture_dir.string(), 0,
+                       fmt::format("the unknown-pose reconstruction disagrees with the known camera positions: only "
+                                   "{} of {} registered cameras fit one similarity within {} m and {} deg (need {}); "
+                                   "COLMAP's model is probably wrong (a near-planar or low-parallax scene: try fewer "
+                                   "wide-baseline pairs, e.g. --retrieval-pairs 0, or --poses known); refusing "
+                                   "to write a map that is wrong away from those cameras",
+                                   align.num_inliers, src.size(), options.alignment.max_error_m,
+                                   options.alignment_max_rotation_deg, needed));
     metric_from_colmap = align.sim3;
     report->alignment_rms_m = align.rms_error_m;
     report->alignment_inliers = align.num_inliers;
@@ -417,6 +427,8 @@ bool MapBuildOptions::Check(std::string* why) const {
   if (!depth.Check(&sub)) return fail("depth: " + sub);
   if (!colmap.Check(&sub)) return fail("colmap: " + sub);
   if (!alignment.Check(&sub)) return fail("alignment: " + sub);
+  if (!(alignment_min_inlier_ratio >= 0 && alignment_min_inlier_ratio <= 1))
+    return fail("alignment_min_inlier_ratio must be in [0, 1]");
   if (!(max_reprojection_error_px > 0)) return fail("max_reprojection_error_px must be > 0");
   if (min_track_length_sfm < 2) return fail("min_track_length_sfm must be >= 2");
   if (min_registered_images < 1) return fail("min_registered_images must be >= 1");

@@ -64,6 +64,11 @@ struct MapBuildOptions {
   int min_track_length_sfm = 2;            // SfM points seen by fewer images are dropped
   Sim3RansacOptions alignment;             // --poses unknown: COLMAP frame -> metric
   double alignment_max_rotation_deg = 2.0; // ... inlier cameras agree in rotation within this
+  // ... and at least this fraction of the registered posed cameras must be inliers:
+  // fewer means COLMAP's model is internally consistent but wrong (e.g. a
+  // homography-initialised near-planar pair resolved to the wrong decomposition),
+  // and the build fails instead of writing a map that is right only near a few cameras.
+  double alignment_min_inlier_ratio = 0.8;
   int min_registered_images = 3;           // fewer: the build fails
 
   // --dense: fusion of the sensor depth maps, then PCL filtering.

@@ -94,7 +94,13 @@ TEST(SfmMap, UnknownPosesAreAlignedToTheKnownCentres) {
   o.poses = MapPoses::kUnknown;
   o.threads = 1;  // COLMAP's mapper is only deterministic single-threaded
   o.pairs.sequential_overlap = 3;
-  o.pairs.retrieval_neighbors = 2;
+  // Sequential pairs only. Every pair of this walk verifies as PLANAR_OR_PANORAMIC
+  // (25 cm steps in front of metres-deep walls), so COLMAP may initialise from a
+  // homography; the wide retrieval pairs (e.g. images 2-7) made it start from such a
+  // pair and settle, at 0.1 px reprojection error, on a model whose images 3..9 turn
+  // 3.5 deg per step instead of 7 (GT), depending on a handful of verified matches.
+  // Neighbouring pairs give the right model (7.0 deg steps) every time.
+  o.pairs.retrieval_neighbors = 0;
   o.features.max_features = 1000;
   MapBuildReport report;
   const MapBundle map = BuildMap(root, o, &report);
