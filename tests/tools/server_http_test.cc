@@ -8,6 +8,7 @@
 #include <sys/socket.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <atomic>
 #include <chrono>
 #include <random>
@@ -166,15 +167,19 @@ TEST(QueryServer, TwentyFourConcurrentQueriesAllAnswered) {
   for (int i = 0; i < 24; ++i) {
     clients.emplace_back([&] {
       // httplib 0.11 listens with a backlog of 5: a burst of simultaneous connects can
-      // see a refused connection (no HTTP answer at all); a client then reconnects.
-      for (int attempt = 0; attempt < 5; ++attempt) {
+      // see a refused or reset connection (no HTTP answer at all), the more so on a
+      // loaded machine. A client then reconnects with exponential backoff for up to
+      // ~15 s; every one of the 24 must still get a 200 with depth.
+      int delay_ms = 20;
+      for (auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(15);;) {
         auto res = s.Client().Post("/v1/query?camera=cam0&depth=1", png, "image/png");
-        if (!res) {
-          std::this_thread::sleep_for(std::chrono::milliseconds(50));
-          continue;
+        if (res) {
+          if (res->status == 200 && nlohmann::json::parse(res->body).contains("depth_png")) ++ok;
+          break;
         }
-        if (res->status == 200 && nlohmann::json::parse(res->body).contains("depth_png")) ++ok;
-        break;
+        if (std::chrono::steady_clock::now() > deadline) break;
+        std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
+        delay_ms = std::min(delay_ms * 2, 1000);
       }
     });
   }
