@@ -118,6 +118,35 @@ TEST(SfmMap, UnknownPosesAreAlignedToTheKnownCentres) {
   EXPECT_LT(worst, 0.02);
 }
 
+// With the wide retrieval pairs COLMAP's mapper often settles on a wrong model of this
+// walk (see above). Whichever model it builds, BuildMap must never return a map that
+// is wrong away from a few cameras: it is either accurate or an InputError that says so.
+TEST(SfmMap, UnknownPosesNeverReturnAWrongModel) {
+  REQUIRE_COLMAP();
+  const fs::path root = test::MakeTempDir("sfm_map") / "mapping";
+  const auto poses = test::MiniMappingPoses(10);
+  test::WriteMiniKapture(root, test::MiniCamera(false), poses, false);
+  MapBuildOptions o = SfmOptions();
+  o.poses = MapPoses::kUnknown;
+  o.threads = 1;
+  o.pairs.sequential_overlap = 3;
+  o.pairs.retrieval_neighbors = 2;
+  o.features.max_features = 1000;
+  try {
+    const MapBundle map = BuildMap(root, o);
+    std::printf("the mapper found the right model this time\n");
+    for (const MapImage& im : map.images) {
+      const int index = std::stoi(fs::path(im.name).stem().string());
+      EXPECT_LT(CenterErrorM(im.cam_from_world, poses[index]), 0.02) << im.name;
+      EXPECT_LT(RotationErrorDeg(im.cam_from_world, poses[index]), 0.5) << im.name;
+    }
+  } catch (const InputError& e) {
+    std::printf("refused: %s\n", e.what());
+    EXPECT_NE(std::string(e.what()).find("disagrees with the known camera positions"), std::string::npos)
+        << e.what();
+  }
+}
+
 TEST(SfmMap, ColmapFailureIsAnInputErrorWithItsLog) {
   const fs::path base = test::MakeTempDir("sfm_map");
   const fs::path root = base / "mapping";
