@@ -184,21 +184,31 @@ torch::Tensor FscLoss(const torch::Tensor& depth, const torch::Tensor& source_de
 
 torch::Tensor NscLoss(const torch::Tensor& depth, const torch::Tensor& K,
                       const torch::Tensor& up_in_cam, const torch::Tensor& person_ids,
-                      const LossOptions& options) {
+                      const LossOptions& options, const torch::Tensor& floor_in_cam) {
   const int64_t h = depth.size(2), w = depth.size(3);
-  auto points = BackprojectDepth(depth, K).detach();
-  auto normals = NormalsFromDepth(depth.detach(), K);
+  const bool given_floor = floor_in_cam.defined();
+  torch::Tensor points, normals;
+  if (!given_floor) {
+    points = BackprojectDepth(depth, K).detach();
+    normals = NormalsFromDepth(depth.detach(), K);
+  }
   auto Kinv = torch::inverse(K);
   const double cos_max = std::cos(options.ground_max_angle_deg * M_PI / 180.0);
   torch::Tensor total = torch::zeros({}, depth.options());
   int count = 0;
   for (int64_t b = 0; b < depth.size(0); ++b) {
-    auto up = up_in_cam[b].view({3, 1, 1});
-    auto cosang = (normals[b] * up).sum(0);
-    auto ground = (cosang > cos_max) & (person_ids[b][0] <= 0);
-    if (ground.sum().item<int64_t>() < options.ground_min_pixels) continue;
-    auto heights = (points[b] * up).sum(0).masked_select(ground);
-    auto d = -Median(heights);  // plane up . X + d = 0
+    torch::Tensor up, d;
+    if (given_floor) {
+      up = floor_in_cam[b].slice(0, 0, 3);
+      d = floor_in_cam[b][3];
+    } else {
+      up = up_in_cam[b];
+      auto cosang = (normals[b] * up.view({3, 1, 1})).sum(0);
+      auto ground = (cosang > cos_max) & (person_ids[b][0] <= 0);
+      if (ground.sum().item<int64_t>() < options.ground_min_pixels) continue;
+      auto heights = (points[b] * up.view({3, 1, 1})).sum(0).masked_select(ground);
+      d = -Median(heights);  // plane up . X + d = 0
+    }
     auto ids_b = person_ids[b][0];
     auto ids = std::get<0>(at::_unique(ids_b.flatten())).to(torch::kFloat);
     auto rows = torch::arange(h, depth.options()).view({h, 1}).expand({h, w});
@@ -208,13 +218,18 @@ torch::Tensor NscLoss(const torch::Tensor& depth, const torch::Tensor& K,
       if (id <= 0) continue;
       auto m = ids_b == id;
       if (m.sum().item<int64_t>() < options.min_instance_pixels) continue;
-      const float lowest = rows.masked_select(m).max().item<float>();
-      auto bottom = m & (rows > lowest - options.contact_rows);
+      const int64_t lowest = static_cast<int64_t>(rows.masked_select(m).max().item<float>());
+      if (lowest >= h - 1) continue;  // the contact is outside the image
+      auto bottom = m & (rows > float(lowest - options.contact_rows));
+      // Occluded from below: another person's mask right under the lowest pixels.
+      auto below = ids_b.slice(0, lowest + 1, std::min(h, lowest + 3));
+      auto bottom_cols = m[lowest].view({1, w}).expand_as(below);
+      if (((below > 0) & (below != id) & bottom_cols).any().item<bool>()) continue;
       auto u = cols.masked_select(bottom).mean();
       auto v = rows.masked_select(bottom).mean();
       auto pix = torch::stack({u, v, torch::ones({}, depth.options())}).view({3, 1});
       auto ray = torch::matmul(Kinv[b], pix).view({3});  // z = 1
-      auto denom = (ray * up_in_cam[b]).sum();
+      auto denom = (ray * up).sum();
       // The ray must descend towards the floor (up . ray < 0 for a floor below).
       if (denom.item<float>() > -1e-4) continue;
       auto contact = (-d / denom).detach();

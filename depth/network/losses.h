@@ -85,8 +85,16 @@ torch::Tensor FscLoss(const torch::Tensor& depth, const torch::Tensor& source_de
 // through the mean of its lowest mask pixels meets the plane at the contact depth,
 // and all that person's pixels are pulled to it (L1, metres). The plane and the
 // contact depth are targets (no gradient through them).
+// `floor_in_cam` (Bx4: unit up n and offset d of n . X + d = 0 in the camera, from
+// the metric map's floor) replaces the plane estimated from the prediction when
+// given (an undefined tensor: estimate, as the paper does); a prediction early in
+// training has no trustworthy normals, the map's floor is exact.
+// A person whose lowest mask row is not its contact is skipped: one touching the
+// image's bottom border (the feet are outside), or one standing behind another
+// person whose mask continues right below its lowest pixels (the feet are hidden);
+// their contact ray would meet the floor beyond them and pull them too far.
 torch::Tensor NscLoss(const torch::Tensor& depth, const torch::Tensor& K,
                       const torch::Tensor& up_in_cam, const torch::Tensor& person_ids,
-                      const LossOptions& options);
+                      const LossOptions& options, const torch::Tensor& floor_in_cam = {});
 
 }  // namespace dnd

@@ -14,6 +14,7 @@
 #include <map>
 #include <memory>
 #include <mutex>
+#include <optional>
 #include <string>
 #include <thread>
 #include <vector>
@@ -58,6 +59,9 @@ struct TrainSample {
   std::array<cv::Mat, 2> flow;                // CV_32FC2 target pixel -> source pixel (empty if off)
   std::array<Eigen::Matrix4d, 2> source_from_target;
   Eigen::Vector3d up_in_cam;
+  // The map's floor n . X + d = 0 (n unit up) in the target camera, when the map
+  // has one (manifest "floor_plane"): NSC's plane.
+  std::optional<Eigen::Vector4d> floor_in_cam;
 };
 
 class TrainDataset {
@@ -79,6 +83,7 @@ class TrainDataset {
     fs::path input, supervised_dir;
     Kapture kapture, supervised;
     MapBundle map;
+    std::optional<Eigen::Vector4d> floor_in_world;
   };
   struct Record {
     size_t source;

@@ -34,7 +34,7 @@ torch::Tensor Matrix(const Eigen::MatrixXd& m) {
 
 TrainBatch MakeBatch(const std::vector<TrainSample>& samples, bool supervised) {
   TrainBatch b;
-  std::vector<torch::Tensor> img, sparse, ids, K, up, gt;
+  std::vector<torch::Tensor> img, sparse, ids, K, up, gt, floor;
   std::array<std::vector<torch::Tensor>, 2> simg, ssparse, pose, flow;
   for (const auto& s : samples) {
     img.push_back(TensorFromMat(s.target->rgb));
@@ -42,6 +42,7 @@ TrainBatch MakeBatch(const std::vector<TrainSample>& samples, bool supervised) {
     ids.push_back(TensorFromMat(s.target->ids));
     K.push_back(Matrix(s.target->K));
     up.push_back(Matrix(s.up_in_cam.transpose()).view({1, 3}));
+    if (s.floor_in_cam) floor.push_back(Matrix(s.floor_in_cam->transpose()).view({1, 4}));
     if (supervised) gt.push_back(TensorFromMat(s.target->gt));
     for (int k = 0; k < 2; ++k) {
       simg[k].push_back(TensorFromMat(s.sources[k]->rgb));
@@ -55,6 +56,8 @@ TrainBatch MakeBatch(const std::vector<TrainSample>& samples, bool supervised) {
   b.person_ids = Stack(ids);
   b.K = Stack(K);
   b.up_in_cam = Stack(up);
+  // NSC takes the map's floor only when every sample of the batch has it.
+  if (floor.size() == samples.size()) b.floor_in_cam = Stack(floor);
   if (supervised) b.gt_depth = Stack(gt);
   for (int k = 0; k < 2; ++k) {
     b.source_images.push_back(Stack(simg[k]));

@@ -104,7 +104,7 @@ torch::Tensor Trainer::Losses(const TrainBatch& batch, LossTerms* terms) {
     fsc_l = fsc_l / double(batch.source_images.size());
   }
   if (lo.nsc_weight > 0 && has_people)
-    nsc_l = NscLoss(outputs[0], batch.K, batch.up_in_cam, batch.person_ids, lo);
+    nsc_l = NscLoss(outputs[0], batch.K, batch.up_in_cam, batch.person_ids, lo, batch.floor_in_cam);
   total = lo.depth_weight * depth_l + lo.photometric_weight * photo_l + lo.smoothness_weight * smooth_l +
           lo.fsc_weight * fsc_l + lo.nsc_weight * nsc_l;
   terms->depth = depth_l.item<double>();

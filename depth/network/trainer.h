@@ -23,6 +23,7 @@ struct TrainBatch {
   torch::Tensor person_ids;    // Bx1xHxW float, 0 = background, k = person instance k
   torch::Tensor K;             // Bx3x3 intrinsics at H x W
   torch::Tensor up_in_cam;     // Bx3 venue up axis in the target camera frame (unit)
+  torch::Tensor floor_in_cam;  // Bx4 the map's floor (unit up, offset) in the target camera; undefined = none
   // Neighbour frames (the paper's t-1, t+1), all with the same B.
   std::vector<torch::Tensor> source_images;        // Bx3xHxW
   std::vector<torch::Tensor> source_sparse_depth;  // Bx1xHxW (the neighbour's own prior)

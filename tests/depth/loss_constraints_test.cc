@@ -75,6 +75,37 @@ TEST(LossNsc, NoFloorNoConstraint) {
   EXPECT_EQ(NscLoss(s.depth, s.K, s.up, s.ids, LossOptions()).item<double>(), 0.0);
 }
 
+TEST(LossNsc, GivenFloorPlaneReplacesTheEstimate) {
+  // The map's floor: up = -y in this camera, 1.5 m below it (n . X + d = 0, d = 1.5).
+  const torch::Tensor floor = torch::tensor({0.f, -1.f, 0.f, float(kCameraHeight)}).view({1, 4});
+  FloorScene s = MakeFloorScene(6.0);
+  EXPECT_NEAR(NscLoss(s.depth, s.K, s.up, s.ids, LossOptions(), floor).item<double>(), 6.0 - s.contact, 1e-3);
+  // Without ground pixels in the prediction the given floor still constrains.
+  s.depth.fill_(5.0);
+  s.depth.slice(2, 40, 66).slice(3, 40, 51).fill_(3.0);
+  EXPECT_NEAR(NscLoss(s.depth, s.K, s.up, s.ids, LossOptions(), floor).item<double>(), s.contact - 3.0, 1e-3);
+  // A floor 0.5 m higher moves the contact (and the loss) accordingly.
+  const torch::Tensor higher = torch::tensor({0.f, -1.f, 0.f, float(kCameraHeight - 0.5)}).view({1, 4});
+  const double higher_contact = (kCameraHeight - 0.5) * kF / (64.0 - kCy);
+  EXPECT_NEAR(NscLoss(s.depth, s.K, s.up, s.ids, LossOptions(), higher).item<double>(), 3.0 - higher_contact, 1e-3);
+}
+
+TEST(LossNsc, SkipsPeopleWhoseFeetAreHidden) {
+  // Cut at the image border: the lowest row is the last one.
+  FloorScene s = MakeFloorScene(6.0);
+  s.ids.zero_();
+  s.ids.slice(2, 40, kH).slice(3, 40, 51).fill_(1.0);
+  EXPECT_EQ(NscLoss(s.depth, s.K, s.up, s.ids, LossOptions()).item<double>(), 0.0);
+  // Standing behind person 2, whose mask continues right below person 1's lowest row.
+  FloorScene t = MakeFloorScene(6.0);
+  t.ids.slice(2, 66, 70).slice(3, 38, 53).fill_(2.0);
+  t.depth.slice(2, 66, 70).slice(3, 38, 53).fill_(3.0);
+  const double loss = NscLoss(t.depth, t.K, t.up, t.ids, LossOptions()).item<double>();
+  // Only person 2 counts: its contact from rows 67..69.
+  const double contact2 = kCameraHeight * kF / (68.0 - kCy);
+  EXPECT_NEAR(loss, std::abs(3.0 - contact2), 1e-3);
+}
+
 // A person whose depth has a shape (a slanted, wavy front) and a texture that moves
 // with it; the source frame shows it translated by (6, 3) pixels and 1.25x farther.
 struct MovingPerson {
