@@ -69,25 +69,26 @@ bool Sim3RansacOptions::Check(std::string* why) const {
   return true;
 }
 
-Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
-                                    const std::vector<Eigen::Vector3d>& dst,
-                                    const Sim3RansacOptions& options) {
-  std::string why;
-  if (!options.Check(&why)) throw InputError("Sim3RansacOptions: " + why);
-  if (src.size() != dst.size())
-    throw InputError(fmt::format("similarity alignment: {} source vs {} target points", src.size(), dst.size()));
-  Sim3RansacResult result;
-  const int n = static_cast<int>(src.size());
-  if (n < options.min_inliers) {
-    result.reason = fmt::format("{} correspondences, need at least {}", n, options.min_inliers);
-    return result;
-  }
-  const double thr2 = options.max_error_m * options.max_error_m;
+namespace {
+
+// RANSAC over minimal samples of `sample_size` distinct indices of [0, n), with
+// adaptive stopping and a local optimisation (refit on the inliers until the set
+// stops growing), shared by the point and the pose estimators:
+//   fit_sample(const int* sample, Sim3d*) -> bool   a hypothesis from one sample
+//   fit_inliers(inliers, current, Sim3d*) -> bool   the refit on an inlier set
+//   is_inlier(const Sim3d&, int i) -> bool
+// Fills `result` (success with the model, inliers and errors, or only the
+// iterations); returns the best hypothesis' inlier count (-1 when none was fit),
+// for the caller's failure reason.
+template <typename FitSample, typename FitInliers, typename IsInlier>
+int RunSim3Ransac(int n, int sample_size, const Sim3RansacOptions& options, const std::vector<Eigen::Vector3d>& src,
+                  const std::vector<Eigen::Vector3d>& dst, FitSample fit_sample, FitInliers fit_inliers,
+                  IsInlier is_inlier, Sim3RansacResult* result) {
   auto score = [&](const Sim3d& s, std::vector<char>* inl) {
     int count = 0;
     inl->assign(n, 0);
     for (int i = 0; i < n; ++i)
-      if ((s * src[i] - dst[i]).squaredNorm() <= thr2) {
+      if (is_inlier(s, i)) {
         (*inl)[i] = 1;
         ++count;
       }
@@ -100,11 +101,15 @@ Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
   std::vector<char> best_inliers, inl;
   int needed = options.max_iterations;
   int it = 0;
+  int sample[3];
   for (; it < std::min(needed, options.max_iterations); ++it) {
-    int i0 = pick(rng), i1 = pick(rng), i2 = pick(rng);
-    if (i0 == i1 || i1 == i2 || i0 == i2) continue;
+    for (int k = 0; k < sample_size; ++k) sample[k] = pick(rng);
+    bool distinct = true;
+    for (int a = 0; a < sample_size; ++a)
+      for (int b = a + 1; b < sample_size; ++b) distinct = distinct && sample[a] != sample[b];
+    if (!distinct) continue;
     Sim3d s;
-    if (!EstimateSim3Umeyama({src[i0], src[i1], src[i2]}, {dst[i0], dst[i1], dst[i2]}, &s)) continue;
+    if (!fit_sample(sample, &s)) continue;
     const int c = score(s, &inl);
     if (c > best) {
       best = c;
@@ -112,30 +117,22 @@ Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
       best_inliers = inl;
       // Adaptive stopping (only once a model explains a full sample, else log(1) = 0).
       const double w = static_cast<double>(c) / n;
-      const double p_fail = 1.0 - w * w * w;
-      if (c >= 3)
+      double w_sample = 1.0;
+      for (int k = 0; k < sample_size; ++k) w_sample *= w;
+      const double p_fail = 1.0 - w_sample;
+      if (c >= sample_size)
         needed = p_fail <= 1e-12 ? it + 1
                                  : static_cast<int>(std::min<double>(
                                        options.max_iterations,
                                        std::ceil(std::log(1 - options.confidence) / std::log(p_fail))));
     }
   }
-  result.iterations = it;
-  if (best < options.min_inliers) {
-    result.reason = fmt::format("only {} of {} correspondences agree within {} m", std::max(best, 0), n,
-                                options.max_error_m);
-    return result;
-  }
-  // Local optimisation: refit on the inliers until the set stops growing.
+  result->iterations = it;
+  if (best < options.min_inliers) return best;
+  // The refit never lowers `best`, so the result stays above min_inliers.
   for (int round = 0; round < 5; ++round) {
-    std::vector<Eigen::Vector3d> a, b;
-    for (int i = 0; i < n; ++i)
-      if (best_inliers[i]) {
-        a.push_back(src[i]);
-        b.push_back(dst[i]);
-      }
     Sim3d refined;
-    if (!EstimateSim3Umeyama(a, b, &refined)) break;
+    if (!fit_inliers(best_inliers, best_sim3, &refined)) break;
     const int c = score(refined, &inl);
     if (c < best) break;
     const bool same = inl == best_inliers;
@@ -144,10 +141,6 @@ Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
     best_inliers = inl;
     if (same) break;
   }
-  if (best < options.min_inliers) {
-    result.reason = fmt::format("only {} inliers after refinement", best);
-    return result;
-  }
   double sum2 = 0, max_e = 0;
   for (int i = 0; i < n; ++i)
     if (best_inliers[i]) {
@@ -155,16 +148,14 @@ Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
       sum2 += e * e;
       max_e = std::max(max_e, e);
     }
-  result.success = true;
-  result.sim3 = best_sim3;
-  result.inliers = best_inliers;
-  result.num_inliers = best;
-  result.rms_error_m = std::sqrt(sum2 / best);
-  result.max_error_m = max_e;
-  return result;
+  result->success = true;
+  result->sim3 = best_sim3;
+  result->inliers = best_inliers;
+  result->num_inliers = best;
+  result->rms_error_m = std::sqrt(sum2 / best);
+  result->max_error_m = max_e;
+  return best;
 }
-
-namespace {
 
 // Scale and translation of dst = s R src + t for a fixed R, least squares.
 bool SolveScaleTranslation(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
@@ -192,6 +183,40 @@ bool SolveScaleTranslation(const std::vector<Eigen::Vector3d>& src, const std::v
 
 }  // namespace
 
+Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
+                                    const std::vector<Eigen::Vector3d>& dst,
+                                    const Sim3RansacOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("Sim3RansacOptions: " + why);
+  if (src.size() != dst.size())
+    throw InputError(fmt::format("similarity alignment: {} source vs {} target points", src.size(), dst.size()));
+  Sim3RansacResult result;
+  const int n = static_cast<int>(src.size());
+  if (n < options.min_inliers) {
+    result.reason = fmt::format("{} correspondences, need at least {}", n, options.min_inliers);
+    return result;
+  }
+  const double thr2 = options.max_error_m * options.max_error_m;
+  auto fit_sample = [&](const int* i, Sim3d* s) {
+    return EstimateSim3Umeyama({src[i[0]], src[i[1]], src[i[2]]}, {dst[i[0]], dst[i[1]], dst[i[2]]}, s);
+  };
+  auto fit_inliers = [&](const std::vector<char>& inliers, const Sim3d&, Sim3d* s) {
+    std::vector<Eigen::Vector3d> a, b;
+    for (int i = 0; i < n; ++i)
+      if (inliers[i]) {
+        a.push_back(src[i]);
+        b.push_back(dst[i]);
+      }
+    return EstimateSim3Umeyama(a, b, s);
+  };
+  auto is_inlier = [&](const Sim3d& s, int i) { return (s * src[i] - dst[i]).squaredNorm() <= thr2; };
+  const int best = RunSim3Ransac(n, 3, options, src, dst, fit_sample, fit_inliers, is_inlier, &result);
+  if (!result.success)
+    result.reason = fmt::format("only {} of {} correspondences agree within {} m", std::max(best, 0), n,
+                                options.max_error_m);
+  return result;
+}
+
 Sim3RansacResult EstimateSim3FromPosesRansac(const std::vector<Rigid3d>& cam_from_src,
                                              const std::vector<Rigid3d>& cam_from_dst,
                                              const Sim3RansacOptions& options, double max_rotation_deg) {
@@ -215,85 +240,31 @@ Sim3RansacResult EstimateSim3FromPosesRansac(const std::vector<Rigid3d>& cam_fro
   }
   const double thr2 = options.max_error_m * options.max_error_m;
   const double max_rot = max_rotation_deg * M_PI / 180.0;
-  auto score = [&](const Sim3d& s, std::vector<char>* inl) {
-    int c = 0;
-    inl->assign(n, 0);
-    for (int i = 0; i < n; ++i)
-      if ((s * src[i] - dst[i]).squaredNorm() <= thr2 && s.rotation.angularDistance(rot[i]) <= max_rot) {
-        (*inl)[i] = 1;
-        ++c;
-      }
-    return c;
+  auto fit_sample = [&](const int* i, Sim3d* s) {
+    return SolveScaleTranslation(src, dst, {i[0], i[1]}, rot[i[0]], s);
   };
-  std::mt19937_64 rng(options.seed);
-  std::uniform_int_distribution<int> pick(0, n - 1);
-  int best = -1;
-  Sim3d best_sim3;
-  std::vector<char> best_inliers, inl;
-  int needed = options.max_iterations, it = 0;
-  for (; it < std::min(needed, options.max_iterations); ++it) {
-    const int i0 = pick(rng), i1 = pick(rng);
-    if (i0 == i1) continue;
-    Sim3d s;
-    if (!SolveScaleTranslation(src, dst, {i0, i1}, rot[i0], &s)) continue;
-    const int c = score(s, &inl);
-    if (c > best) {
-      best = c;
-      best_sim3 = s;
-      best_inliers = inl;
-      const double w = static_cast<double>(c) / n;
-      const double p_fail = 1.0 - w * w;
-      if (c >= 2)
-        needed = p_fail <= 1e-12 ? it + 1
-                                 : static_cast<int>(std::min<double>(
-                                       options.max_iterations,
-                                       std::ceil(std::log(1 - options.confidence) / std::log(p_fail))));
-    }
-  }
-  result.iterations = it;
-  if (best < options.min_inliers) {
-    result.reason = fmt::format("only {} of {} cameras agree within {} m and {} deg", std::max(best, 0), n,
-                                options.max_error_m, max_rotation_deg);
-    return result;
-  }
-  for (int round = 0; round < 5; ++round) {
+  auto fit_inliers = [&](const std::vector<char>& inliers, const Sim3d& current, Sim3d* s) {
     std::vector<int> use;
     Eigen::Matrix4d acc = Eigen::Matrix4d::Zero();
     for (int i = 0; i < n; ++i)
-      if (best_inliers[i]) {
+      if (inliers[i]) {
         use.push_back(i);
         Eigen::Vector4d q = rot[i].coeffs();
-        if (q.dot(best_sim3.rotation.coeffs()) < 0) q = -q;
+        if (q.dot(current.rotation.coeffs()) < 0) q = -q;
         acc += q * q.transpose();
       }
     // Chordal L2 mean of quaternions: the dominant eigenvector of sum q q^T.
     Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eig(acc);
     const Eigen::Vector4d q = eig.eigenvectors().col(3);
-    Sim3d refined;
-    if (!SolveScaleTranslation(src, dst, use, Eigen::Quaterniond(q(3), q(0), q(1), q(2)).normalized(), &refined))
-      break;
-    const int c = score(refined, &inl);
-    if (c < best) break;
-    const bool same = inl == best_inliers;
-    best = c;
-    best_sim3 = refined;
-    best_inliers = inl;
-    if (same) break;
-  }
-  double sum2 = 0, max_e = 0;
-  for (int i = 0; i < n; ++i)
-    if (best_inliers[i]) {
-      const double e = (best_sim3 * src[i] - dst[i]).norm();
-      sum2 += e * e;
-      max_e = std::max(max_e, e);
-    }
-  result.success = best >= options.min_inliers;
-  if (!result.success) result.reason = fmt::format("only {} inliers after refinement", best);
-  result.sim3 = best_sim3;
-  result.inliers = best_inliers;
-  result.num_inliers = best;
-  result.rms_error_m = std::sqrt(sum2 / std::max(1, best));
-  result.max_error_m = max_e;
+    return SolveScaleTranslation(src, dst, use, Eigen::Quaterniond(q(3), q(0), q(1), q(2)).normalized(), s);
+  };
+  auto is_inlier = [&](const Sim3d& s, int i) {
+    return (s * src[i] - dst[i]).squaredNorm() <= thr2 && s.rotation.angularDistance(rot[i]) <= max_rot;
+  };
+  const int best = RunSim3Ransac(n, 2, options, src, dst, fit_sample, fit_inliers, is_inlier, &result);
+  if (!result.success)
+    result.reason = fmt::format("only {} of {} cameras agree within {} m and {} deg", std::max(best, 0), n,
+                                options.max_error_m, max_rotation_deg);
   return result;
 }
 
