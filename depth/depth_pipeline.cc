@@ -1,5 +1,10 @@
 #include "depth/depth_pipeline.h"
 
+#include <random>
+#include <unordered_map>
+#include <utility>
+#include <vector>
+
 #include "core/error.h"
 #include "core/timer.h"
 #include "depth/baselines/floor_plane.h"
@@ -8,6 +13,10 @@ namespace dnd {
 
 bool DepthPipelineOptions::Check(std::string* why) const {
   if (!reproject.Check(why) || !occluders.Check(why) || !completion.Check(why)) return false;
+  if (prior_budget.max_points < 0) {
+    if (why) *why = "prior_budget.max_points must be >= 0 (0 = all points)";
+    return false;
+  }
   if (occluders.source == OccluderMaskSource::kDetector && !detector.Check(why)) return false;
   return true;
 }
@@ -50,12 +59,19 @@ DepthPipeline::~DepthPipeline() = default;
 
 DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
                               const cv::Mat& given_mask) const {
+  return Run(image, camera, cam_from_world, given_mask, options_.prior_budget);
+}
+
+DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
+                              const cv::Mat& given_mask, const PriorBudget& budget) const {
   if (image.type() != CV_8UC3 || image.cols != camera.width || image.rows != camera.height)
     throw InputError("depth pipeline: image is not CV_8UC3 of the camera's size (" +
                      std::to_string(camera.width) + "x" + std::to_string(camera.height) + ")");
   DepthFrame frame;
   Timer timer;
   frame.prior = ReprojectMap(map_, camera, cam_from_world, options_.reproject);
+  // Thinned before the occluder filter, so that the filter sees the budgeted prior.
+  SubsamplePrior(&frame.prior, budget.max_points, budget.seed);
   frame.reproject_ms = timer.ElapsedMs();
 
   timer.Restart();
@@ -86,6 +102,35 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
   }
   frame.complete_ms = timer.ElapsedMs();
   return frame;
+}
+
+int SubsamplePrior(SparsePrior* prior, int max_points, uint64_t seed) {
+  if (max_points <= 0 || prior->depth.empty()) return prior->num_points;
+  // Group pixels by map point; a dense-cloud pixel is its own point. `order` is in
+  // pixel order (not hash order), so the same seed gives the same subset.
+  std::unordered_map<int64_t, std::vector<int>> pixels_of;
+  std::vector<int64_t> order;
+  const int n = prior->depth.rows * prior->depth.cols;
+  for (int i = 0; i < n; ++i) {
+    if (prior->depth.at<float>(i) <= 0) continue;
+    const int id = prior->point_id.empty() ? -2 : prior->point_id.at<int32_t>(i);
+    const int64_t key = id >= 0 ? id : -1 - static_cast<int64_t>(i);
+    auto& list = pixels_of[key];
+    if (list.empty()) order.push_back(key);
+    list.push_back(i);
+  }
+  if (static_cast<int>(order.size()) <= max_points) return prior->num_points = static_cast<int>(order.size());
+  std::mt19937_64 rng(seed);
+  // Fisher-Yates on raw draws: std::shuffle's use of the engine is implementation-defined.
+  for (size_t k = order.size() - 1; k > 0; --k) std::swap(order[k], order[rng() % (k + 1)]);
+  for (size_t k = max_points; k < order.size(); ++k) {
+    for (int i : pixels_of[order[k]]) {
+      prior->depth.at<float>(i) = 0;
+      if (!prior->mask.empty()) prior->mask.at<uint8_t>(i) = 0;
+      if (!prior->point_id.empty()) prior->point_id.at<int32_t>(i) = -1;
+    }
+  }
+  return prior->num_points = max_points;
 }
 
 }  // namespace dnd

@@ -1,9 +1,11 @@
 #pragma once
-// The per-frame depth pipeline that `dnd depth`, `dnd query`, the server and the
-// demo share: project the map at a pose (sparse prior), remove occluded points,
-// complete to dense metric depth. One object holds the map reference, the
+// The per-frame depth pipeline that `dnd depth`, `dnd query`, the server, the demo
+// and the robustness studies share: project the map at a pose (sparse prior),
+// optionally thin it to a point budget, remove occluded points, complete to dense
+// metric depth. One object holds the map reference, the
 // completion method and the optional person detector, so a service loads them
 // once and calls Run() per frame.
+#include <cstdint>
 #include <memory>
 #include <mutex>
 #include <optional>
@@ -23,8 +25,16 @@
 
 namespace dnd {
 
+// The sparse-point-budget study (paper Fig. 6a): the projected prior is uniformly
+// subsampled to `max_points` distinct map points before the occluder filter.
+struct PriorBudget {
+  int max_points = 0;  // > 0: keep at most this many map points; 0 = keep all
+  uint64_t seed = 0;   // of the subset
+};
+
 struct DepthPipelineOptions {
   ReprojectOptions reproject;
+  PriorBudget prior_budget;             // default: every projected point
   OccluderFilterOptions occluders;      // source kDetector needs detector.model_dir
   PersonDetectorOptions detector;
   CompletionOptions completion;
@@ -32,7 +42,8 @@ struct DepthPipelineOptions {
 };
 
 struct DepthFrame {
-  SparsePrior prior;               // the map as projected (before occluder removal)
+  SparsePrior prior;               // the map as projected, within the point budget
+                                   // (before occluder removal)
   OccluderFilterResult filtered;   // prior without occluded points, occluder mask
   cv::Mat depth;                   // CV_32F metres from the completion method
   int detections = 0;              // person boxes (detector source only)
@@ -55,6 +66,10 @@ class DepthPipeline {
   // from several threads. Throws InputError on inconsistent input.
   DepthFrame Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
                  const cv::Mat& given_mask = {}) const;
+  // The same with `budget` in place of options().prior_budget (max_points <= 0 keeps
+  // all), for studies that draw a subset per frame, each with its own seed.
+  DepthFrame Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
+                 const cv::Mat& given_mask, const PriorBudget& budget) const;
 
   const Eigen::Vector4d& floor_plane_in_world() const { return floor_plane_in_world_; }
   const std::string& floor_source() const { return floor_source_; }  // "map", "estimated", "default"
@@ -70,5 +85,10 @@ class DepthPipeline {
   bool serialize_completion_ = false;  // the network backend is not re-entrant
   mutable std::mutex completion_mutex_;
 };
+
+// Uniformly subsamples the points of a sparse prior to at most `max_points` distinct
+// map points (all pixels of a kept point stay), seeded. Dense-cloud pixels
+// (point id -2) count one point each. Returns the number of points kept.
+int SubsamplePrior(SparsePrior* prior, int max_points, uint64_t seed);
 
 }  // namespace dnd

@@ -4,8 +4,6 @@
 #include <condition_variable>
 #include <functional>
 #include <mutex>
-#include <random>
-#include <unordered_map>
 #include <utility>
 #include <vector>
 
@@ -51,35 +49,6 @@ nlohmann::json QueryResult::ToJson() const {
   j["removed_pixels"] = removed_pixels;
   j["timing_ms"] = timing_ms;
   return j;
-}
-
-int SubsamplePrior(SparsePrior* prior, int max_points, uint64_t seed) {
-  if (max_points <= 0 || prior->depth.empty()) return prior->num_points;
-  // Group pixels by map point; a dense-cloud pixel is its own point. `order` is in
-  // pixel order (not hash order), so the same seed gives the same subset.
-  std::unordered_map<int64_t, std::vector<int>> pixels_of;
-  std::vector<int64_t> order;
-  const int n = prior->depth.rows * prior->depth.cols;
-  for (int i = 0; i < n; ++i) {
-    if (prior->depth.at<float>(i) <= 0) continue;
-    const int id = prior->point_id.empty() ? -2 : prior->point_id.at<int32_t>(i);
-    const int64_t key = id >= 0 ? id : -1 - static_cast<int64_t>(i);
-    auto& list = pixels_of[key];
-    if (list.empty()) order.push_back(key);
-    list.push_back(i);
-  }
-  if (static_cast<int>(order.size()) <= max_points) return prior->num_points = static_cast<int>(order.size());
-  std::mt19937_64 rng(seed);
-  // Fisher-Yates on raw draws: std::shuffle's use of the engine is implementation-defined.
-  for (size_t k = order.size() - 1; k > 0; --k) std::swap(order[k], order[rng() % (k + 1)]);
-  for (size_t k = max_points; k < order.size(); ++k) {
-    for (int i : pixels_of[order[k]]) {
-      prior->depth.at<float>(i) = 0;
-      if (!prior->mask.empty()) prior->mask.at<uint8_t>(i) = 0;
-      if (!prior->point_id.empty()) prior->point_id.at<int32_t>(i) = -1;
-    }
-  }
-  return prior->num_points = max_points;
 }
 
 namespace {
@@ -157,12 +126,8 @@ class QueryPipelineImpl : public QueryPipeline {
         options_.parallel_completions);
     // The first one now, so that a model that cannot load fails here.
     auto first = std::make_unique<DepthPipeline>(*map_, options_.depth);
-    floor_ = first->floor_plane_in_world();
     floor_source_ = first->floor_source();
     depth_->Put(std::move(first));
-    const CompletionOptions completion = options_.depth.completion;
-    completers_ = std::make_unique<Pool<DepthCompleter>>(
-        [completion] { return DepthCompleter::Create(completion); }, options_.parallel_completions);
   }
 
   QueryResult Query(const cv::Mat& image, const Camera& camera, bool want_depth) const override {
@@ -174,7 +139,7 @@ class QueryPipelineImpl : public QueryPipeline {
     result.timing_ms["localize"] = timer.ElapsedMs();
     for (const auto& [stage, ms] : result.localization.timing_ms) result.timing_ms["localize." + stage] = ms;
     if (want_depth && result.localization.registered)
-      MakeDepth(image, camera, result.localization.cam_from_world, cv::Mat(), &result);
+      MakeDepth(image, camera, result.localization.cam_from_world, cv::Mat(), options_.depth.prior_budget, &result);
     result.timing_ms["total"] = total.ElapsedMs();
     return result;
   }
@@ -186,11 +151,9 @@ class QueryPipelineImpl : public QueryPipeline {
     QueryResult result;
     result.localization.registered = true;
     result.localization.cam_from_world = cam_from_world;
-    if (max_prior_points > 0) {
-      MakeDepthWithBudget(image, camera, cam_from_world, person_mask, max_prior_points, seed, &result);
-    } else {
-      MakeDepth(image, camera, cam_from_world, person_mask, &result);
-    }
+    PriorBudget budget = options_.depth.prior_budget;
+    if (max_prior_points > 0) budget = {max_prior_points, seed};
+    MakeDepth(image, camera, cam_from_world, person_mask, budget, &result);
     result.timing_ms["total"] = total.ElapsedMs();
     return result;
   }
@@ -219,11 +182,11 @@ class QueryPipelineImpl : public QueryPipeline {
   }
 
   void MakeDepth(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
-                 const cv::Mat& person_mask, QueryResult* result) const {
+                 const cv::Mat& person_mask, const PriorBudget& budget, QueryResult* result) const {
     DepthFrame frame;
     {
       auto depth = depth_->Acquire();
-      frame = depth->Run(image, camera, cam_from_world, person_mask);
+      frame = depth->Run(image, camera, cam_from_world, person_mask, budget);
     }
     result->prior_points = frame.prior.num_points;
     result->removed_pixels = frame.filtered.removed_pixels;
@@ -235,46 +198,10 @@ class QueryPipelineImpl : public QueryPipeline {
     result->timing_ms["complete"] = frame.complete_ms;
   }
 
-  // The point-budget study needs the prior thinned between projection and the
-  // occluder filter, which DepthPipeline does in one call; the same steps here.
-  void MakeDepthWithBudget(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
-                           const cv::Mat& person_mask, int max_points, uint64_t seed,
-                           QueryResult* result) const {
-    Timer timer;
-    SparsePrior prior = ReprojectMap(*map_, camera, cam_from_world, options_.depth.reproject);
-    SubsamplePrior(&prior, max_points, seed);
-    result->timing_ms["reproject"] = timer.ElapsedMs();
-    timer.Restart();
-    const bool use_mask = options_.depth.occluders.source == OccluderMaskSource::kGt;
-    OccluderFilterOptions occluders = options_.depth.occluders;
-    // A detector is not kept for this path: fall back to the appearance test.
-    if (occluders.source == OccluderMaskSource::kDetector) occluders.source = OccluderMaskSource::kAppearance;
-    const OccluderFilterResult filtered =
-        FilterOccluders(prior, image, use_mask ? person_mask : cv::Mat(), occluders);
-    result->timing_ms["occluders"] = timer.ElapsedMs();
-    result->prior_points = prior.num_points;
-    result->removed_pixels = filtered.removed_pixels;
-    result->prior = filtered.depth;
-    result->occluder_mask = filtered.person_mask;
-    timer.Restart();
-    CompletionInput input;
-    input.image = image;
-    input.sparse_depth = filtered.depth;
-    input.person_mask = filtered.person_mask;
-    input.camera = camera;
-    input.cam_from_world = cam_from_world;
-    input.floor_plane_in_world = floor_;
-    auto completer = completers_->Acquire();
-    result->depth = completer->Complete(input);
-    result->timing_ms["complete"] = timer.ElapsedMs();
-  }
-
   std::shared_ptr<const MapBundle> map_;
   QueryPipelineOptions options_;
   std::unique_ptr<Localizer> localizer_;
   std::unique_ptr<Pool<DepthPipeline>> depth_;
-  std::unique_ptr<Pool<DepthCompleter>> completers_;
-  Eigen::Vector4d floor_ = Eigen::Vector4d(0, 0, 1, 0);
   std::string floor_source_;
 };
 

@@ -70,7 +70,8 @@ class QueryPipeline {
   // Prior and completion at a given pose (no localisation): the studies' path at GT or
   // perturbed poses. `person_mask` (optional, CV_16U/CV_8U, > 0 = person) feeds the
   // occluder filter. `max_prior_points` > 0 keeps a uniform random subset of the
-  // prior's points (seeded by `seed`), for the point-budget study.
+  // prior's points (seeded by `seed`), for the point-budget study; 0 uses
+  // options.depth.prior_budget, as Query() does (default: all points).
   virtual QueryResult DepthAtPose(const cv::Mat& image, const Camera& camera,
                                   const Rigid3d& cam_from_world, const cv::Mat& person_mask,
                                   int max_prior_points = 0, uint64_t seed = 0) const = 0;
@@ -90,10 +91,5 @@ class QueryPipeline {
   static std::unique_ptr<QueryPipeline> Load(const fs::path& map_dir,
                                              const QueryPipelineOptions& options);
 };
-
-// Uniformly subsamples the points of a sparse prior to at most `max_points` distinct
-// map points (all pixels of a kept point stay), seeded. Dense-cloud pixels
-// (point id -2) count one point each. Returns the number of points kept.
-int SubsamplePrior(SparsePrior* prior, int max_points, uint64_t seed);
 
 }  // namespace dnd

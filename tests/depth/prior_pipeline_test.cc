@@ -5,6 +5,7 @@
 
 #include <cmath>
 #include <random>
+#include <set>
 
 #include "core/depth_io.h"
 #include "core/error.h"
@@ -121,6 +122,40 @@ TEST(PriorPipeline, AppearanceMasksFindThePersonWithoutGroundTruth) {
   const DepthPipeline unfiltered(room.map, options);
   const DepthFrame raw = unfiltered.Run(room.image, room.camera, room.cam_from_world);
   EXPECT_LT(PersonAbsRel(frame.depth, room), PersonAbsRel(raw.depth, room));
+}
+
+TEST(PriorPipeline, PointBudgetThinsThePriorToWholeMapPointsBeforeTheOccluderFilter) {
+  const Room room = MakeRoom();
+  DepthPipelineOptions options;
+  options.completion.method = CompletionMethod::kNearest;
+  options.occluders.source = OccluderMaskSource::kGt;
+  options.prior_budget.max_points = 100;
+  options.prior_budget.seed = 7;
+  const DepthPipeline pipeline(room.map, options);
+  const DepthFrame a = pipeline.Run(room.image, room.camera, room.cam_from_world, room.person);
+  EXPECT_EQ(a.prior.num_points, 100);
+  std::set<int> ids;
+  for (int i = 0; i < kW * kH; ++i)
+    if (a.prior.depth.at<float>(i) > 0) ids.insert(a.prior.point_id.at<int32_t>(i));
+  EXPECT_EQ(ids.size(), 100u);
+  // The filter and the completion see only the budgeted points.
+  EXPECT_EQ(cv::countNonZero((a.filtered.depth > 0) & (a.prior.depth == 0)), 0);
+  EXPECT_EQ(cv::countNonZero((a.filtered.depth > 0) & (room.person > 0)), 0);
+  EXPECT_EQ(cv::countNonZero(a.depth > 0), kW * kH);
+  // Seeded: the same seed gives the same subset, another seed another one; a
+  // per-frame budget replaces the options' (0 keeps every point).
+  const DepthFrame b = pipeline.Run(room.image, room.camera, room.cam_from_world, room.person);
+  EXPECT_EQ(cv::countNonZero(a.prior.depth != b.prior.depth), 0);
+  const DepthFrame c = pipeline.Run(room.image, room.camera, room.cam_from_world, room.person, PriorBudget{100, 8});
+  EXPECT_EQ(c.prior.num_points, 100);
+  EXPECT_GT(cv::countNonZero(a.prior.depth != c.prior.depth), 0);
+  const DepthFrame all = pipeline.Run(room.image, room.camera, room.cam_from_world, room.person, PriorBudget{});
+  EXPECT_GT(all.prior.num_points, 1000);
+
+  options.prior_budget.max_points = -1;
+  std::string why;
+  EXPECT_FALSE(options.Check(&why));
+  EXPECT_THROW(DepthPipeline(room.map, options), InputError);
 }
 
 TEST(PriorPipeline, WrongImageSizeIsAnInputError) {

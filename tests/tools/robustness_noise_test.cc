@@ -3,7 +3,7 @@
 
 #include <set>
 
-#include "tools/query_pipeline.h"
+#include "depth/depth_pipeline.h"
 #include "tools/robustness.h"
 
 namespace dnd {
