@@ -11,9 +11,10 @@
 // (splat radius 1, nearest wins) into the DIR/query_gt frames.
 //
 // Usage: mvs_bench [--threads 2] [--neighbors 4] [--dataset DIR] [--max-image-size 320] [--max-views N]
-//                  [--gt-points] [--fusion-k K] [--fusion-rel R] [--fusion-normal-deg A] [--iterations N]
+//                  [--gt-points | --map MAP] [--fusion-k K] [--fusion-rel R] [--fusion-normal-deg A] [--iterations N]
 // --gt-points hands MVS sparse points sampled from the GT depth (ids = 10 cm voxels),
-// as an SfM map would, for the depth range and neighbour choice.
+// as an SfM map would, for the depth range and neighbour choice; --map MAP hands it
+// the sparse points of a map bundle instead, as `dnd map --mvs` does.
 #include <tbb/global_control.h>
 
 #include <algorithm>
@@ -22,6 +23,7 @@
 #include <cstdlib>
 #include <ctime>
 #include <cstring>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -33,6 +35,7 @@
 #include "core/depth_io.h"
 #include "core/timer.h"
 #include "datasets/kapture.h"
+#include "mapping/map_bundle.h"
 #include "mapping/mvs.h"
 #include "tests/fusion/synthetic_planes.h"
 
@@ -119,8 +122,16 @@ nlohmann::json RunPlanes(int width, int height, int neighbors, const MvsOptions&
           {"accuracy", ToJson(Compare(est, gt))}};
 }
 
-nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int max_views, bool gt_points) {
+nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int max_views, bool gt_points,
+                          const std::string& map_dir) {
   const dnd::fs::path root(dir);
+  // --map: the sparse points of a map bundle, as `dnd map --mvs` hands them over.
+  dnd::MapBundle map;
+  std::map<std::string, const dnd::MapImage*> map_images;
+  if (!map_dir.empty()) {
+    map = dnd::MapBundle::Load(map_dir);
+    for (const auto& im : map.images) map_images[im.name] = &im;
+  }
   const dnd::fs::path mapping_root = root / "mapping";
   const dnd::Kapture mapping = dnd::ReadKapture(mapping_root);
   std::vector<MvsView> views;
@@ -138,7 +149,14 @@ nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int
     gt_depth.push_back(d ? dnd::ReadKaptureDepth(dnd::RecordPath(mapping_root, *d).string(), v.camera.width,
                                                  v.camera.height)
                          : cv::Mat());
-    if (gt_points && !gt_depth.back().empty()) {
+    if (auto it = map_images.find(rec.path); it != map_images.end()) {
+      const dnd::MapImage& mi = *it->second;
+      for (size_t k = 0; k < mi.point_ids.size(); ++k)
+        if (mi.point_ids[k] >= 0) {
+          v.points_in_world.push_back(map.points[mi.point_ids[k]].point_in_world.cast<double>());
+          v.point_ids.push_back(mi.point_ids[k]);
+        }
+    } else if (gt_points && !gt_depth.back().empty()) {
       // Stand-in for SfM tracks: GT surface points on a 16 px grid, identified by
       // their 10 cm voxel, so views that see the same voxel share a "point".
       const cv::Mat& g = gt_depth.back();
@@ -177,6 +195,14 @@ nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int
       c.max_value = 15.0;
       cv::hconcat(std::vector<cv::Mat>{img, dnd::ColorizeDepth(result.views[i].depth, c), dnd::ColorizeDepth(g, c)}, row);
       dnd::WriteImage(std::string(dump) + "/view" + std::to_string(i) + ".png", row);
+      // Raw float32 maps for offline analysis (kapture .depth layout).
+      const std::string stem = std::string(dump) + "/view" + std::to_string(i);
+      dnd::WriteKaptureDepth(stem + "_est.depth", result.views[i].depth);
+      dnd::WriteKaptureDepth(stem + "_gt.depth", g);
+      dnd::WriteKaptureDepth(stem + "_conf.depth", result.views[i].confidence);
+      cv::Mat gray;
+      cv::cvtColor(img, gray, cv::COLOR_BGR2GRAY);
+      dnd::WriteImage(stem + "_gray.png", gray);
     }
   }
   // Upper bound for the fusion: the GT depth maps fused with the same neighbours.
@@ -192,12 +218,16 @@ nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int
     gt_fusion = dnd::FuseDepthMaps(fv, options.fusion).Summary();
   }
   std::vector<int> neighbor_counts;
-  for (const auto& v : result.views) neighbor_counts.push_back(static_cast<int>(v.neighbors.size()));
+  std::vector<std::vector<int>> all_neighbors;
+  for (const auto& v : result.views) {
+    neighbor_counts.push_back(static_cast<int>(v.neighbors.size()));
+    all_neighbors.push_back(v.neighbors);
+  }
   nlohmann::json out_cloud;
   nlohmann::json out = {{"dataset", dir},
                         {"gt_fusion_same_neighbors", gt_fusion},
                         {"neighbors_per_view", neighbor_counts},
-                        {"neighbors_of_view0", result.views.empty() ? std::vector<int>{} : result.views[0].neighbors},
+                        {"neighbors", all_neighbors},
                         {"views", views.size()},
                         {"seconds", seconds},
                         {"seconds_stereo", result.seconds_stereo},
@@ -304,7 +334,7 @@ nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int
 
 int main(int argc, char** argv) {
   int threads = 2, neighbors = 4, max_image_size = 320, max_views = 0;
-  std::string dataset;
+  std::string dataset, map_dir;
   bool skip_planes = false, gt_points = false;
   int fusion_k = 0, iterations = 0;
   double fusion_rel = 0, fusion_normal = 0;
@@ -317,6 +347,7 @@ int main(int argc, char** argv) {
     else if (a == "--max-image-size") max_image_size = std::stoi(next());
     else if (a == "--skip-planes") skip_planes = true;
     else if (a == "--gt-points") gt_points = true;
+    else if (a == "--map") map_dir = next();
     else if (a == "--max-views") max_views = std::stoi(next());
     else if (a == "--fusion-k") fusion_k = std::stoi(next());
     else if (a == "--fusion-rel") fusion_rel = std::stod(next());
@@ -347,7 +378,7 @@ int main(int argc, char** argv) {
     if (fusion_rel > 0) options.fusion.max_relative_depth_error = fusion_rel;
     if (fusion_normal > 0) options.fusion.max_normal_angle_deg = fusion_normal;
     if (iterations > 0) options.num_iterations = iterations;
-    out["dataset"] = RunDataset(dataset, options, max_views, gt_points);
+    out["dataset"] = RunDataset(dataset, options, max_views, gt_points, map_dir);
   }
   std::printf("%s\n", out.dump(2).c_str());
   return 0;

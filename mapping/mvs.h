@@ -48,8 +48,9 @@ struct MvsOptions {
   // Working resolution: images are downscaled so that the longer side is at most
   // this many pixels (0 = keep).
   int max_image_size = 320;
-  // Neighbour views per reference view (3-8 is sensible). Chosen by shared sparse
-  // points weighted by triangulation angle, or by frustum overlap and baseline.
+  // Neighbour views per reference view (3-8 is sensible). Chosen greedily so that
+  // each of the reference's sparse points (or, without points, frustum samples) is
+  // seen by num_best_views of them at a useful triangulation angle.
   int num_neighbors = 5;
   double min_triangulation_angle_deg = 2.0;  // pairs with less are poor neighbours
   // Fallback depth range when a view has neither a range nor sparse points, metres.
@@ -60,6 +61,11 @@ struct MvsOptions {
   int window_step = 2;     // pixels between samples
   double sigma_color = 0.2;     // bilateral weight, intensity in [0, 1]
   double sigma_spatial = 4.0;   // bilateral weight, pixels
+  // Texture gate: a pixel gets no depth when its window's intensity, after its
+  // best affine fit (a shading ramp, which NCC cannot localise) is removed, varies
+  // by less than this standard deviation (intensity in [0, 1]; 0.004 is about one
+  // grey level). Plain walls then stay empty instead of taking random planes.
+  double min_texture_std = 0.004;
   int num_iterations = 3;       // red + black half-sweeps per iteration
   // Cost per pixel = mean over the best `num_best_views` neighbour costs.
   int num_best_views = 3;

@@ -17,6 +17,7 @@ namespace dnd::mvs_internal {
 namespace {
 
 constexpr float kInvalidCost = 2.0f;
+constexpr float kOutsideViewCost = 1.0f;
 constexpr int kMaxNeighbors = 16;
 
 // splitmix64: a tiny, good, seedable generator; one per pixel and pass, so the
@@ -92,6 +93,7 @@ class Sweep {
       geom_weight_ = static_cast<float>(geometric->weight);
       geom_max_error_ = static_cast<float>(geometric->max_error_px);
     }
+    min_texture_var_ = static_cast<float>(options.min_texture_std * options.min_texture_std);
     num_best_ = std::max(1, std::min<int>(options.num_best_views, static_cast<int>(sources_.size())));
     for (int dy = -options.window_radius; dy <= options.window_radius; dy += options.window_step)
       for (int dx = -options.window_radius; dx <= options.window_radius; dx += options.window_step)
@@ -217,13 +219,39 @@ class Sweep {
           }
           float var = 0.f;
           for (int k = 0; k < m; ++k) var += weights_[base + k] * (vals[k] - mean) * (vals[k] - mean);
-          // Below ~1 grey level of contrast NCC is noise.
-          if (var < 1e-5f) continue;
+          if (var < 1e-5f) continue;  // below ~1 grey level of contrast NCC is noise
+          // A window whose intensity is (nearly) an affine function of the pixel
+          // position - a plain wall's shading ramp - matches every plane equally
+          // well: NCC is invariant to gain and offset, and a homography maps a ramp
+          // to a ramp. Only the variance left after the best (weighted) affine fit
+          // localises the match, so such windows get no depth at all.
+          if (min_texture_var_ > 0.f && AffineResidualVariance(&weights_[base], vals.data()) < min_texture_var_)
+            continue;
           textured_[Index(x, y)] = 1;
           const float inv_std = 1.f / std::sqrt(var);
           for (int k = 0; k < m; ++k) rhat_[base + k] = (vals[k] - mean) * inv_std;
         }
     });
+  }
+
+  // Weighted least-squares fit of I = a + b dx + c dy over the window samples;
+  // returns the weighted variance of the residual (weights sum to 1).
+  float AffineResidualVariance(const float* w, const float* vals) const {
+    const int m = static_cast<int>(offsets_.size());
+    Eigen::Matrix3f normal_matrix = Eigen::Matrix3f::Zero();
+    Eigen::Vector3f rhs = Eigen::Vector3f::Zero();
+    for (int k = 0; k < m; ++k) {
+      const Eigen::Vector3f f(1.f, offsets_[k].first, offsets_[k].second);
+      normal_matrix.noalias() += w[k] * f * f.transpose();
+      rhs.noalias() += w[k] * vals[k] * f;
+    }
+    const Eigen::Vector3f coef = normal_matrix.ldlt().solve(rhs);
+    float res = 0.f;
+    for (int k = 0; k < m; ++k) {
+      const float r = vals[k] - (coef[0] + coef[1] * offsets_[k].first + coef[2] * offsets_[k].second);
+      res += w[k] * r * r;
+    }
+    return res;
   }
 
   // Aggregated matching cost of the plane (d, n) at pixel (x, y).
@@ -247,7 +275,11 @@ class Sweep {
       const Eigen::Matrix3f H = sv.A + sv.b * m_vec.transpose();
       const Eigen::Vector3f base = H * Eigen::Vector3f(static_cast<float>(x), static_cast<float>(y), 1.f);
       const Eigen::Vector3f hx = H.col(0), hy = H.col(1);
-      float cost = kInvalidCost;
+      // A view the window falls outside of gives no evidence either way: it costs
+      // as much as an uncorrelated match (NCC 0), so a pixel seen well by two of
+      // the best-num_best_views neighbours can still pass max_cost, while
+      // hypotheses seen by more views are preferred.
+      float cost = kOutsideViewCost;
       // The window maps to a convex quadrilateral when all corners are in front
       // of the source camera, so checking the corners bounds every sample.
       const float umax = static_cast<float>(sv.width - 1) - 1e-3f, vmax = static_cast<float>(sv.height - 1) - 1e-3f;
@@ -281,7 +313,7 @@ class Sweep {
           swrs += rh[k] * wv;
         }
         const float var = swss - sws * sws;
-        if (var > 1e-7f) cost = std::clamp(1.f - swrs / std::sqrt(var), 0.f, 2.f);
+        cost = var > 1e-7f ? std::clamp(1.f - swrs / std::sqrt(var), 0.f, 2.f) : kInvalidCost;
       }
       if (sv.prior && geom_weight_ > 0.f) cost += geom_weight_ * GeometricError(x, y, point, sv);
       costs[s] = cost;
@@ -408,6 +440,7 @@ class Sweep {
   float min_depth_ = 0, max_depth_ = 0;
   std::vector<SourceView> sources_;
   int num_best_ = 1;
+  float min_texture_var_ = 0.f;
   float geom_weight_ = 0.f, geom_max_error_ = 3.f;
   std::vector<std::pair<float, float>> offsets_;
   std::vector<float> weights_, rhat_;

@@ -26,6 +26,53 @@ double TriangulationAngle(const Eigen::Vector3d& point, const Eigen::Vector3d& c
   return std::acos(std::clamp(a.dot(b), -1.0, 1.0));
 }
 
+// Greedy multi-cover over the reference's sparse points: each point wants to be
+// seen by `target` neighbours (the views its cost is averaged over), and the next
+// neighbour is the view that adds the most angle-weighted sightings of points not
+// yet covered. Ranking views by their total shared points instead picks several
+// views of the same image part and leaves the rest of the image with fewer than
+// `target` neighbours (no depth there); on the synthetic venue this raised the
+// share of pixels seen by >= 3 chosen neighbours from 0.60 to about 0.74.
+std::vector<int> GreedyCover(const std::vector<std::vector<std::pair<int, double>>>& seen_by, int num_views,
+                             int target, int max_neighbors) {
+  std::vector<int> cover(seen_by.size(), 0);
+  std::vector<char> taken(num_views, 0);
+  std::vector<int> chosen;
+  double first_gain = 0.0;
+  while (static_cast<int>(chosen.size()) < max_neighbors) {
+    std::vector<double> gain(num_views, 0.0);
+    for (size_t p = 0; p < seen_by.size(); ++p) {
+      // Points covered already still count a little: spare views stand in for a
+      // neighbour that turns out occluded at a pixel.
+      const double need = cover[p] < target ? 1.0 : 0.1;
+      for (const auto& [j, w] : seen_by[p])
+        if (!taken[j]) gain[j] += need * w;
+    }
+    int best = -1;
+    for (int j = 0; j < num_views; ++j)
+      if (!taken[j] && gain[j] > 0 && (best < 0 || gain[j] > gain[best])) best = j;
+    // Candidates far weaker than the first add noise, not evidence.
+    if (best < 0 || (first_gain > 0 && gain[best] < 0.05 * first_gain)) break;
+    if (first_gain == 0) first_gain = gain[best];
+    taken[best] = 1;
+    chosen.push_back(best);
+    for (size_t p = 0; p < seen_by.size(); ++p)
+      for (const auto& [j, w] : seen_by[p])
+        if (j == best && w > 0) ++cover[p];
+  }
+  return chosen;
+}
+
+struct VoxelKey {
+  int64_t x, y, z;
+  bool operator==(const VoxelKey& o) const { return x == o.x && y == o.y && z == o.z; }
+};
+struct VoxelHash {
+  size_t operator()(const VoxelKey& k) const {
+    return static_cast<size_t>(k.x * 73856093LL ^ k.y * 19349663LL ^ k.z * 83492791LL);
+  }
+};
+
 }  // namespace
 
 std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
@@ -33,75 +80,90 @@ std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
   const int n = static_cast<int>(views.size());
   const double min_angle = options.min_triangulation_angle_deg * M_PI / 180.0;
   std::vector<std::vector<int>> neighbors(n);
+  const int target = std::max(1, options.num_best_views);
 
-  // Index of sparse points: id -> (view, position) lists.
-  std::unordered_map<int64_t, std::vector<std::pair<int, Eigen::Vector3d>>> observers;
-  bool have_ids = false;
+  // Who saw each sparse point: by id (a track), and by position, because maps
+  // lifted from sensor depth have short tracks (the same surface spot seen by two
+  // views is often two points): a view sees a point when it has a point of its own
+  // within a depth-relative radius of it.
+  constexpr double kVoxel = 0.1;  // metres, >= the largest search radius below
+  auto key_of = [](const Eigen::Vector3d& p) {
+    return VoxelKey{static_cast<int64_t>(std::floor(p.x() / kVoxel)), static_cast<int64_t>(std::floor(p.y() / kVoxel)),
+                    static_cast<int64_t>(std::floor(p.z() / kVoxel))};
+  };
+  std::unordered_map<int64_t, std::vector<int>> views_of_id;
+  std::unordered_map<VoxelKey, std::vector<std::pair<int, Eigen::Vector3d>>, VoxelHash> grid;
+  bool have_points = false;
   for (int i = 0; i < n; ++i)
-    for (size_t k = 0; k < views[i].point_ids.size(); ++k) {
-      if (views[i].point_ids[k] < 0) continue;
-      observers[views[i].point_ids[k]].emplace_back(i, views[i].points_in_world[k]);
-      have_ids = true;
+    for (size_t k = 0; k < views[i].points_in_world.size(); ++k) {
+      const Eigen::Vector3d& p = views[i].points_in_world[k];
+      if (k < views[i].point_ids.size() && views[i].point_ids[k] >= 0) views_of_id[views[i].point_ids[k]].push_back(i);
+      grid[key_of(p)].emplace_back(i, p);
+      have_points = true;
     }
 
-  std::vector<std::vector<double>> score(n, std::vector<double>(n, 0.0));
-  if (have_ids) {
-    for (const auto& [id, obs] : observers)
-      for (size_t a = 0; a < obs.size(); ++a)
-        for (size_t b = a + 1; b < obs.size(); ++b) {
-          const int i = obs[a].first, j = obs[b].first;
-          if (i == j) continue;
-          const double w =
-              AngleWeight(TriangulationAngle(obs[a].second, working[i].center_in_world, working[j].center_in_world),
-                          min_angle);
-          score[i][j] += w;
-          score[j][i] += w;
-        }
-  }
   tbb::parallel_for(0, n, [&](int i) {
     const WorkingView& ref = working[i];
-    const bool use_ids = have_ids && !views[i].point_ids.empty();
-    if (!use_ids) {
-      // Frustum overlap: a grid of the reference's rays at five depths spread
-      // evenly in inverse depth over its range, projected into the candidate; each
-      // sample that lands inside scores its triangulation-angle weight.
-      const Rigid3d world_from_ref = ref.cam_from_world.Inverse();
-      std::vector<Eigen::Vector3d> samples;
-      for (int level = 0; level < 5; ++level) {
-        const double inv = 1.0 / ref.max_depth + (level + 0.5) / 5.0 * (1.0 / ref.min_depth - 1.0 / ref.max_depth);
-        for (int gy = 0; gy < 6; ++gy)
-          for (int gx = 0; gx < 8; ++gx) {
-            const Eigen::Vector3d px((gx + 0.5) * ref.camera.width / 8.0, (gy + 0.5) * ref.camera.height / 6.0, 1.0);
-            samples.push_back(world_from_ref * (ref.K_inv * px / inv));
-          }
-      }
-      for (int j = 0; j < n; ++j) {
-        if (j == i) continue;
-        const WorkingView& src = working[j];
-        double sum = 0.0;
-        for (const auto& s : samples) {
-          const Eigen::Vector3d pc = src.cam_from_world * s;
-          if (pc.z() <= 1e-6) continue;
-          const Eigen::Vector3d q = src.K * pc;
-          const double u = q.x() / q.z(), v = q.y() / q.z();
-          if (u < 0 || v < 0 || u > src.camera.width - 1 || v > src.camera.height - 1) continue;
-          sum += AngleWeight(TriangulationAngle(s, ref.center_in_world, src.center_in_world), min_angle);
+    if (have_points && !views[i].points_in_world.empty()) {
+      std::vector<std::vector<std::pair<int, double>>> seen_by;
+      std::vector<char> sees(n);
+      for (size_t k = 0; k < views[i].points_in_world.size(); ++k) {
+        const Eigen::Vector3d& p = views[i].points_in_world[k];
+        const double depth = (ref.cam_from_world * p).z();
+        if (!(depth > 0)) continue;
+        std::fill(sees.begin(), sees.end(), 0);
+        if (k < views[i].point_ids.size() && views[i].point_ids[k] >= 0)
+          for (int j : views_of_id[views[i].point_ids[k]]) sees[j] = 1;
+        const double radius = std::clamp(0.015 * depth, 0.02, kVoxel);
+        const VoxelKey c = key_of(p);
+        for (int64_t dx = -1; dx <= 1; ++dx)
+          for (int64_t dy = -1; dy <= 1; ++dy)
+            for (int64_t dz = -1; dz <= 1; ++dz) {
+              const auto it = grid.find(VoxelKey{c.x + dx, c.y + dy, c.z + dz});
+              if (it == grid.end()) continue;
+              for (const auto& [j, q] : it->second)
+                if ((q - p).squaredNorm() <= radius * radius) sees[j] = 1;
+            }
+        std::vector<std::pair<int, double>> row;
+        for (int j = 0; j < n; ++j) {
+          if (j == i || !sees[j]) continue;
+          const double w = AngleWeight(TriangulationAngle(p, ref.center_in_world, working[j].center_in_world), min_angle);
+          if (w > 0) row.emplace_back(j, w);
         }
-        score[i][j] = sum / samples.size();
+        if (!row.empty()) seen_by.push_back(std::move(row));
+      }
+      neighbors[i] = GreedyCover(seen_by, n, target, options.num_neighbors);
+      return;
+    }
+    // No sparse points: frustum overlap. A grid of the reference's rays at five
+    // depths spread evenly in inverse depth over its range, projected into each
+    // candidate; every sample that lands inside is a "point" the candidate sees,
+    // weighted by its triangulation angle, and the same greedy cover chooses.
+    const Rigid3d world_from_ref = ref.cam_from_world.Inverse();
+    std::vector<Eigen::Vector3d> samples;
+    for (int level = 0; level < 5; ++level) {
+      const double inv = 1.0 / ref.max_depth + (level + 0.5) / 5.0 * (1.0 / ref.min_depth - 1.0 / ref.max_depth);
+      for (int gy = 0; gy < 6; ++gy)
+        for (int gx = 0; gx < 8; ++gx) {
+          const Eigen::Vector3d px((gx + 0.5) * ref.camera.width / 8.0, (gy + 0.5) * ref.camera.height / 6.0, 1.0);
+          samples.push_back(world_from_ref * (ref.K_inv * px / inv));
+        }
+    }
+    std::vector<std::vector<std::pair<int, double>>> seen_by(samples.size());
+    for (int j = 0; j < n; ++j) {
+      if (j == i) continue;
+      const WorkingView& src = working[j];
+      for (size_t k = 0; k < samples.size(); ++k) {
+        const Eigen::Vector3d pc = src.cam_from_world * samples[k];
+        if (pc.z() <= 1e-6) continue;
+        const Eigen::Vector3d q = src.K * pc;
+        const double u = q.x() / q.z(), v = q.y() / q.z();
+        if (u < 0 || v < 0 || u > src.camera.width - 1 || v > src.camera.height - 1) continue;
+        const double w = AngleWeight(TriangulationAngle(samples[k], ref.center_in_world, src.center_in_world), min_angle);
+        if (w > 0) seen_by[k].emplace_back(j, w);
       }
     }
-    std::vector<std::pair<double, int>> ranked;
-    for (int j = 0; j < n; ++j)
-      if (j != i && score[i][j] > 0) ranked.emplace_back(score[i][j], j);
-    std::sort(ranked.begin(), ranked.end(), [](const auto& a, const auto& b) {
-      return a.first != b.first ? a.first > b.first : a.second < b.second;
-    });
-    // Drop candidates far weaker than the best: they add noise, not evidence.
-    for (const auto& [s, j] : ranked) {
-      if (static_cast<int>(neighbors[i].size()) >= options.num_neighbors) break;
-      if (s < 0.05 * ranked.front().first) break;
-      neighbors[i].push_back(j);
-    }
+    neighbors[i] = GreedyCover(seen_by, n, target, options.num_neighbors);
   });
   return neighbors;
 }
