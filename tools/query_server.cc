@@ -1,7 +1,12 @@
 #include "tools/query_server.h"
 
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
 #include <condition_variable>
+#include <cstring>
 #include <mutex>
 #include <thread>
 
@@ -22,6 +27,24 @@
 #include <httplib.h>
 
 namespace dnd {
+namespace {
+
+// Debian's libcpp-httplib.so (0.11) listens with its compiled-in backlog of 5, so a
+// burst of connects overflows the accept queue and the kernel drops the rest
+// (clients see refused or reset connections). CPPHTTPLIB_LISTEN_BACKLOG here cannot
+// change the library's code and the Server API has no setting, but Linux lets a
+// listening socket be listened on again to change its backlog.
+class HttpServer : public httplib::Server {
+ public:
+  ~HttpServer() override {
+    // Bound but never run: httplib's stop() only closes a running server's socket.
+    const socket_t sock = svr_sock_.exchange(INVALID_SOCKET);
+    if (sock != INVALID_SOCKET) ::close(sock);
+  }
+  bool SetListenBacklog(int backlog) { return svr_sock_ != INVALID_SOCKET && ::listen(svr_sock_, backlog) == 0; }
+};
+
+}  // namespace
 
 bool QueryServerOptions::Check(std::string* why) const {
   auto fail = [&](const std::string& m) {
@@ -33,6 +56,7 @@ bool QueryServerOptions::Check(std::string* why) const {
   if (queue < 0 || queue > 4096) return fail("queue must be in [0, 4096]");
   if (max_body_bytes < 1024) return fail("max_body_bytes must be at least 1024");
   if (read_timeout_s < 1) return fail("read_timeout_s must be >= 1");
+  if (listen_backlog < 1 || listen_backlog > 65535) return fail("listen_backlog must be in [1, 65535]");
   return true;
 }
 
@@ -40,7 +64,7 @@ struct QueryServer::Impl {
   std::shared_ptr<const QueryPipeline> pipeline;
   QueryServerOptions options;
   std::map<std::string, Camera> cameras;
-  httplib::Server server;
+  HttpServer server;
   int port = -1;
   std::atomic<bool> stop_requested{false};
   std::atomic<bool> in_run{false};
@@ -223,6 +247,9 @@ int QueryServer::Bind() {
   if (impl_->port <= 0)
     throw InputError("serve: cannot listen on " + o.host + ":" + std::to_string(o.port) +
                      " (in use or not permitted)");
+  if (!impl_->server.SetListenBacklog(o.listen_backlog))
+    throw InputError("serve: cannot set the listen backlog of " + o.host + ":" + std::to_string(impl_->port) +
+                     " to " + std::to_string(o.listen_backlog) + ": " + std::strerror(errno));
   return impl_->port;
 }
 

@@ -30,6 +30,8 @@ struct QueryServerOptions {
   int queue = 32;                // queries allowed to wait for a thread; beyond: 503
   std::size_t max_body_bytes = 32u << 20;  // larger bodies are refused (413 by the HTTP layer)
   int read_timeout_s = 5;        // a client that stops sending is dropped after this
+  int listen_backlog = 1024;     // connections the kernel queues before they are accepted
+                                 // (capped by net.core.somaxconn); beyond, connects fail
   // Cameras beyond the map's (e.g. the query rig's sensors.txt), by sensor id.
   std::map<std::string, Camera> extra_cameras;
   bool Check(std::string* why) const;

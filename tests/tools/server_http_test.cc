@@ -5,12 +5,15 @@
 
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
 #include <algorithm>
 #include <atomic>
+#include <cerrno>
 #include <chrono>
+#include <cstring>
 #include <random>
 #include <thread>
 
@@ -166,26 +169,61 @@ TEST(QueryServer, TwentyFourConcurrentQueriesAllAnswered) {
   std::vector<std::thread> clients;
   for (int i = 0; i < 24; ++i) {
     clients.emplace_back([&] {
-      // httplib 0.11 listens with a backlog of 5: a burst of simultaneous connects can
-      // see a refused or reset connection (no HTTP answer at all), the more so on a
-      // loaded machine. A client then reconnects with exponential backoff for up to
-      // ~15 s; every one of the 24 must still get a 200 with depth.
-      int delay_ms = 20;
-      for (auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(15);;) {
-        auto res = s.Client().Post("/v1/query?camera=cam0&depth=1", png, "image/png");
-        if (res) {
-          if (res->status == 200 && nlohmann::json::parse(res->body).contains("depth_png")) ++ok;
-          break;
-        }
-        if (std::chrono::steady_clock::now() > deadline) break;
-        std::this_thread::sleep_for(std::chrono::milliseconds(delay_ms));
-        delay_ms = std::min(delay_ms * 2, 1000);
-      }
+      // One try each: the listen backlog holds the whole burst (see the next test).
+      auto res = s.Client().Post("/v1/query?camera=cam0&depth=1", png, "image/png");
+      if (res && res->status == 200 && nlohmann::json::parse(res->body).contains("depth_png")) ++ok;
     });
   }
   for (auto& t : clients) t.join();
   EXPECT_EQ(ok, 24);
   EXPECT_EQ(pipeline->calls, 24);
+}
+
+// httplib's compiled-in backlog is 5: with it, a burst of connects to a server that
+// has not accepted yet overflows the queue and the kernel drops the rest (they would
+// never connect here, as nothing accepts). The server raises it once bound.
+TEST(QueryServer, ListenBacklogQueuesABurstOfConnectsBeforeAnyIsAccepted) {
+  QueryServerOptions options;
+  options.host = "127.0.0.1";
+  options.port = 0;
+  options.listen_backlog = 128;
+  QueryServer server(std::make_shared<FakePipeline>(), options);
+  const int port = server.Bind();  // listening, but Run() (the accept loop) never starts
+  constexpr int kConnects = 64;
+  std::vector<int> fds;
+  for (int i = 0; i < kConnects; ++i) {
+    const int fd = ::socket(AF_INET, SOCK_STREAM | SOCK_NONBLOCK, 0);
+    ASSERT_GE(fd, 0);
+    sockaddr_in addr{};
+    addr.sin_family = AF_INET;
+    addr.sin_port = htons(port);
+    addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    const int rc = ::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr));
+    ASSERT_TRUE(rc == 0 || errno == EINPROGRESS) << std::strerror(errno);
+    fds.push_back(fd);
+  }
+  // A dropped SYN is retried after 1 s and 3 s and dropped again: the deadline only
+  // bounds the wait for connects that would never complete.
+  int connected = 0;
+  std::vector<char> done(kConnects, 0);
+  for (auto deadline = std::chrono::steady_clock::now() + std::chrono::seconds(5);
+       connected < kConnects && std::chrono::steady_clock::now() < deadline;) {
+    for (int i = 0; i < kConnects; ++i) {
+      if (done[i]) continue;
+      pollfd p{fds[i], POLLOUT, 0};
+      if (::poll(&p, 1, 0) == 1) {
+        int error = -1;
+        socklen_t len = sizeof(error);
+        ::getsockopt(fds[i], SOL_SOCKET, SO_ERROR, &error, &len);
+        EXPECT_EQ(error, 0) << std::strerror(error);
+        done[i] = 1;
+        ++connected;
+      }
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(10));
+  }
+  EXPECT_EQ(connected, kConnects);
+  for (int fd : fds) ::close(fd);
 }
 
 TEST(QueryServer, FullQueueAnswers503AndRecovers) {
@@ -281,6 +319,9 @@ TEST(QueryServer, InvalidOptionsAndUnusableAddressAreInputErrors) {
   QueryServerOptions bad;
   bad.threads = 0;
   EXPECT_THROW(QueryServer(std::make_shared<FakePipeline>(), bad), InputError);
+  QueryServerOptions no_backlog;
+  no_backlog.listen_backlog = 0;
+  EXPECT_THROW(QueryServer(std::make_shared<FakePipeline>(), no_backlog), InputError);
   QueryServerOptions nowhere;
   nowhere.host = "256.0.0.1";  // not an address
   nowhere.port = 0;
