@@ -19,6 +19,8 @@ bool GroundContactOptions::Check(std::string* why) const {
   if (!floor.Check(why)) return false;
   if (!(contact_band >= 0 && contact_band < 1)) return fail("contact_band must be in [0, 1)");
   if (min_instance_pixels < 1) return fail("min_instance_pixels must be >= 1");
+  if (!(head_width > 0)) return fail("head_width must be > 0 metres");
+  if (min_head_pixels < 1) return fail("min_head_pixels must be >= 1");
   if (!(min_depth > 0 && max_depth > min_depth)) return fail("need 0 < min_depth < max_depth");
   return true;
 }
@@ -102,40 +104,18 @@ cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactO
       p.max_y = std::max(p.max_y, v);
     }
 
-  for (auto& [label, pixels] : instances) {
-    PersonContact contact;
-    contact.instance = label;
-    contact.pixels = static_cast<int>(pixels.points.size());
-    if (contact.pixels < options.min_instance_pixels) {
-      out.people.push_back(contact);
-      continue;
-    }
-    const int band = std::max(0, static_cast<int>(options.contact_band * (pixels.max_y - pixels.min_y + 1)));
-    std::vector<int> xs;
-    for (const cv::Point& p : pixels.points)
-      if (p.y >= pixels.max_y - band) xs.push_back(p.x);
-    std::nth_element(xs.begin(), xs.begin() + xs.size() / 2, xs.end());
-    // The contact lies at the lower edge of the lowest pixels, half a pixel below
-    // their centres.
-    contact.contact_pixel = Eigen::Vector2d(xs[xs.size() / 2], pixels.max_y + 0.5);
-    contact.touches_border = pixels.max_y >= labels.rows - 1;
-    const Eigen::Vector3d ray = input.camera.CamFromImg(contact.contact_pixel);
-    const double denominator = n_cam.dot(ray);
-    const double t = std::abs(denominator) > 1e-9 ? -d_cam / denominator : -1.0;
-    if (!(t >= options.min_depth && t <= options.max_depth)) {
-      out.people.push_back(contact);
-      continue;  // the ray misses the floor in front of the camera: keep the background fill
-    }
-    contact.contact_depth = t;
-    const Eigen::Vector3d contact_in_cam = ray * t;
-    // Billboard normal: the viewing direction with its up component removed.
-    const Eigen::Vector3d up_cam = n_cam.normalized();
-    Eigen::Vector3d normal = contact_in_cam - contact_in_cam.dot(up_cam) * up_cam;
+  const Eigen::Vector3d up_cam = n_cam.normalized();
+  const double focal = 0.5 * (input.camera.FocalX() + input.camera.FocalY());
+  // Paints the person as a vertical billboard through `anchor` (camera
+  // coordinates) facing the camera; returns false when the anchor is unusable.
+  auto paint = [&](const Pixels& pixels, const Eigen::Vector3d& anchor) {
+    if (!(anchor.z() >= options.min_depth && anchor.z() <= options.max_depth)) return false;
+    Eigen::Vector3d normal = anchor - anchor.dot(up_cam) * up_cam;
     const bool billboard = options.vertical_billboard && normal.norm() > 1e-6;
     if (billboard) normal.normalize();
-    const double offset = billboard ? normal.dot(contact_in_cam) : 0.0;
+    const double offset = billboard ? normal.dot(anchor) : 0.0;
     for (const cv::Point& p : pixels.points) {
-      double depth = t * ray.z();
+      double depth = anchor.z();
       if (billboard) {
         const Eigen::Vector3d r = input.camera.CamFromImg({p.x, p.y});
         const double nr = normal.dot(r);
@@ -144,7 +124,91 @@ cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactO
       }
       dense.at<float>(p.y, p.x) = static_cast<float>(depth);
     }
-    out.people.push_back(contact);
+    return true;
+  };
+
+  // People whose contact is visible first: those standing behind them are then
+  // bounded by their depth.
+  std::map<int, double> painted_depth;
+  for (int pass = 0; pass < 2; ++pass) {
+    for (auto& [label, pixels] : instances) {
+      PersonContact contact;
+      contact.instance = label;
+      contact.pixels = static_cast<int>(pixels.points.size());
+      contact.depth_source = "background";
+      if (contact.pixels < options.min_instance_pixels) {
+        if (pass == 0) out.people.push_back(contact);
+        continue;
+      }
+      const int band = std::max(0, static_cast<int>(options.contact_band * (pixels.max_y - pixels.min_y + 1)));
+      std::vector<int> xs;
+      std::vector<int> row_width(pixels.max_y - pixels.min_y + 1, 0);
+      for (const cv::Point& p : pixels.points) {
+        if (p.y >= pixels.max_y - band) xs.push_back(p.x);
+        ++row_width[p.y - pixels.min_y];
+      }
+      std::nth_element(xs.begin(), xs.begin() + xs.size() / 2, xs.end());
+      // The contact lies at the lower edge of the lowest pixels, half a pixel below
+      // their centres.
+      contact.contact_pixel = Eigen::Vector2d(xs[xs.size() / 2], pixels.max_y + 0.5);
+      contact.touches_border = pixels.max_y >= labels.rows - 1;
+      double occluder_depth = 0;
+      for (const cv::Point& p : pixels.points) {
+        if (p.y != pixels.max_y) continue;
+        for (int v = p.y + 1; v <= std::min(labels.rows - 1, p.y + 2); ++v) {
+          const int below = labels.at<int>(v, p.x);
+          if (below > 0 && below != label) {
+            contact.occluded_below = true;
+            if (auto it = painted_depth.find(below); it != painted_depth.end())
+              occluder_depth = std::max(occluder_depth, it->second);
+          }
+        }
+      }
+      const bool feet_hidden = contact.touches_border || contact.occluded_below;
+      if ((pass == 0) == feet_hidden) continue;  // hidden feet wait for the second pass
+
+      const Eigen::Vector3d ray = input.camera.CamFromImg(contact.contact_pixel);
+      const double denominator = n_cam.dot(ray);
+      const double t = std::abs(denominator) > 1e-9 ? -d_cam / denominator : -1.0;
+      if (t >= options.min_depth && t <= options.max_depth) contact.contact_depth = t;
+
+      Eigen::Vector3d anchor = Eigen::Vector3d::Zero();
+      if (!feet_hidden && contact.contact_depth > 0) {
+        anchor = ray * t;
+        contact.depth_source = "contact";
+      } else if (feet_hidden) {
+        // Head: the widest rows from the top until the width drops at the neck.
+        int best = 0, best_row = pixels.min_y;
+        for (int i = 0; i < static_cast<int>(row_width.size()); ++i) {
+          if (row_width[i] > best) best = row_width[i], best_row = pixels.min_y + i;
+          if (i > 2 && row_width[i] < 0.8 * best) break;
+          if (i > 1.6 * std::max(best, 3)) break;
+        }
+        const bool head_visible = pixels.min_y > 0 && best >= options.min_head_pixels;
+        if (head_visible) {
+          contact.head_width_px = best;
+          double z = focal * options.head_width / best;
+          z = std::max(z, occluder_depth);
+          if (contact.contact_depth > 0) z = std::min(z, contact.contact_depth);
+          std::vector<int> head_xs;
+          for (const cv::Point& p : pixels.points)
+            if (p.y == best_row) head_xs.push_back(p.x);
+          std::nth_element(head_xs.begin(), head_xs.begin() + head_xs.size() / 2, head_xs.end());
+          anchor = input.camera.CamFromImg({head_xs[head_xs.size() / 2], best_row}) * z;
+          contact.depth_source = "head";
+        } else if (contact.contact_depth > 0) {
+          anchor = ray * std::max(t, occluder_depth);
+          contact.depth_source = "contact (upper bound)";
+        }
+      }
+      if (contact.depth_source != "background" && paint(pixels, anchor)) {
+        contact.depth = anchor.z();
+        painted_depth[label] = anchor.z();
+      } else {
+        contact.depth_source = "background";
+      }
+      out.people.push_back(contact);
+    }
   }
   return dense;
 }

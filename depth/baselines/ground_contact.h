@@ -8,6 +8,13 @@
 // plane, and the billboard faces the camera (its normal is the horizontal part of
 // the viewing direction), so for a level camera every person pixel gets the
 // contact depth.
+// When the contact is not visible (the person is cut by the image's bottom border,
+// or stands behind another person whose mask continues right below its lowest
+// pixels), the ray through the lowest pixels meets the floor beyond the person, so
+// the depth comes from the head instead: z = f * head_width / head width in pixels
+// (the head is the widest part of the mask above the neck), never nearer than the
+// person in front. Without a measurable head the contact depth stays (an upper
+// bound).
 #include <string>
 #include <vector>
 
@@ -26,6 +33,10 @@ struct GroundContactOptions {
                                    // whose pixels define the contact column (median x)
   int min_instance_pixels = 30;    // smaller instances are left to the background completion
   bool vertical_billboard = true;  // false: constant z = contact depth over the whole person
+  double head_width = 0.22;        // metres; head width (ear to ear with hair) for people whose feet are
+                                   // hidden. The synthetic venue's people measure 0.223 m (median, 9 %
+                                   // spread, dnd synth seeds 100-103); real adults about 0.16 m.
+  int min_head_pixels = 6;         // narrower heads give no estimate
   FloorPlaneOptions floor;         // used when the input has no floor plane
   double min_depth = 0.1, max_depth = 20.0;  // metres; contacts outside are rejected
   bool Check(std::string* why) const;
@@ -37,6 +48,10 @@ struct PersonContact {
   Eigen::Vector2d contact_pixel = Eigen::Vector2d::Zero();  // OpenCV pixel convention
   double contact_depth = 0;  // metres, z in the camera; 0 when the ray misses the floor
   bool touches_border = false;  // lowest row on the image border: the real contact is hidden
+  bool occluded_below = false;  // another person's mask right below the lowest pixels
+  double head_width_px = 0;     // measured head width (0 = none)
+  double depth = 0;             // metres, z painted at the anchor (0 = left to the background)
+  std::string depth_source;     // "contact", "head", "contact (upper bound)" or "background"
 };
 
 struct GroundContactReport {

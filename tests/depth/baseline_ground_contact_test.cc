@@ -4,6 +4,7 @@
 
 #include <cmath>
 #include <random>
+#include <vector>
 
 #include "depth/baselines/floor_plane.h"
 #include "depth/baselines/ground_contact.h"
@@ -23,7 +24,23 @@ struct Scene {
   cv::Mat depth, person;  // GT z-depth; CV_16U person mask (1 = person)
 };
 
-Scene MakeScene(double pitch_deg, double person_y) {
+// A person's front face stands at y; a plain box (x in x0 +- 0.3, z in [0, 1.7]),
+// or a body with a neck and a head: body +-0.3 to 1.58 m, neck +-0.05 to 1.65 m,
+// head +-0.11 (0.22 m wide) to 1.9 m.
+struct PersonBox {
+  double y = 4.0, x = 0.0;
+  bool head = false;
+  double body_half_width = 0.3;
+  double HalfWidthAt(double z) const {
+    if (z < 0) return -1;
+    if (!head) return z <= 1.7 ? body_half_width : -1;
+    if (z <= 1.58) return body_half_width;
+    if (z <= 1.65) return 0.05;
+    return z <= 1.9 ? 0.11 : -1;
+  }
+};
+
+Scene MakeScene(double pitch_deg, const std::vector<PersonBox>& people) {
   Scene scene;
   Eigen::Matrix3d level;  // rows: camera x, y (down), z (forward) in world coordinates
   level << 1, 0, 0, 0, 0, -1, 0, 1, 0;
@@ -39,19 +56,22 @@ Scene MakeScene(double pitch_deg, double person_y) {
       const Eigen::Vector3d ray_cam = scene.camera.CamFromImg(Eigen::Vector2d(u, v));
       const Eigen::Vector3d dir = Rt * ray_cam;  // world direction, scaled so that z_cam = 1
       double best = 1e9;
-      bool is_person = false;
+      int person_id = 0;
       if (dir.z() < 0) best = std::min(best, -centre.z() / dir.z());             // floor
       if (dir.y() > 0) best = std::min(best, (10.0 - centre.y()) / dir.y());      // wall
-      if (dir.y() > 0) {
-        const double t = (person_y - centre.y()) / dir.y();
+      for (size_t i = 0; i < people.size() && dir.y() > 0; ++i) {
+        const double t = (people[i].y - centre.y()) / dir.y();
         const Eigen::Vector3d hit = centre + t * dir;
-        if (std::abs(hit.x()) <= 0.3 && hit.z() >= 0 && hit.z() <= 1.7 && t < best) best = t, is_person = true;
+        if (std::abs(hit.x() - people[i].x) <= people[i].HalfWidthAt(hit.z()) && t < best)
+          best = t, person_id = static_cast<int>(i) + 1;
       }
       if (best < 1e9) scene.depth.at<float>(v, u) = static_cast<float>(best);
-      if (is_person) scene.person.at<uint16_t>(v, u) = 1;
+      scene.person.at<uint16_t>(v, u) = static_cast<uint16_t>(person_id);
     }
   return scene;
 }
+
+Scene MakeScene(double pitch_deg, double person_y) { return MakeScene(pitch_deg, {PersonBox{person_y}}); }
 
 CompletionInput PriorFromScene(const Scene& scene, double fraction, uint32_t seed) {
   std::mt19937 rng(seed);
@@ -129,6 +149,58 @@ TEST(BaselineGroundContact, WithoutMaskItIsTheBackgroundCompletion) {
   const cv::Mat pred = GroundContactComplete(input);
   const cv::Mat background = IpBasicComplete(input.sparse_depth);
   EXPECT_EQ(cv::norm(pred, background, cv::NORM_INF), 0.0);
+}
+
+double MeanPersonRelError(const cv::Mat& pred, const Scene& scene, int id) {
+  double sum = 0;
+  int n = 0;
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u)
+      if (scene.person.at<uint16_t>(v, u) == id) {
+        const double g = scene.depth.at<float>(v, u);
+        sum += std::abs(pred.at<float>(v, u) - g) / g, ++n;
+      }
+  return n ? sum / n : 0;
+}
+
+TEST(BaselineGroundContact, PersonCutByTheBottomBorderGetsItsDepthFromTheHead) {
+  // 1.2 m in front of a level camera at 1.5 m: the feet are below the image.
+  const Scene scene = MakeScene(0, {PersonBox{1.2, 0.0, true}});
+  CompletionInput input = PriorFromScene(scene, 0.02, 5);
+  input.floor_plane_in_world = DefaultFloorPlane();
+  GroundContactReport report;
+  const cv::Mat pred = GroundContactComplete(input, {}, &report);
+  ASSERT_EQ(report.people.size(), 1u);
+  EXPECT_TRUE(report.people[0].touches_border);
+  EXPECT_EQ(report.people[0].depth_source, "head");
+  EXPECT_NEAR(report.people[0].head_width_px, 250 * 0.22 / 1.2, 2.0);
+  EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.05);
+  // The old rule (contact at the lowest visible row) puts it at the floor depth of
+  // the bottom row, 1.6 m.
+  EXPECT_GT(report.people[0].contact_depth, 1.5);
+}
+
+TEST(BaselineGroundContact, PersonBehindAnotherIsNotPushedToTheFloorBeyond) {
+  // Person 2 at 5.5 m stands behind a broad person 1 at 3.3 m: only its head shows,
+  // right above person 1's shoulder, so its lowest visible pixels lie on person 1
+  // (and the ray through them rises above the horizon: no floor contact at all).
+  const Scene scene = MakeScene(0, {PersonBox{3.3, 0.0, true, 0.4}, PersonBox{5.5, 0.33, true}});
+  CompletionInput input = PriorFromScene(scene, 0.02, 6);
+  input.floor_plane_in_world = DefaultFloorPlane();
+  GroundContactReport report;
+  const cv::Mat pred = GroundContactComplete(input, {}, &report);
+  ASSERT_EQ(report.people.size(), 2u);
+  for (const PersonContact& p : report.people) {
+    if (p.instance == 1) {
+      EXPECT_EQ(p.depth_source, "contact");
+      EXPECT_FALSE(p.occluded_below);
+    } else {
+      EXPECT_TRUE(p.occluded_below);
+      EXPECT_EQ(p.depth_source, "head");
+    }
+  }
+  EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.02);
+  EXPECT_LT(MeanPersonRelError(pred, scene, 2), 0.12);  // a 10 px head, +-1 px
 }
 
 TEST(BaselineFloorPlane, LowestHorizontalPeakIsTheFloor) {
