@@ -95,6 +95,11 @@ void AddTrainCommand(CLI::App& app) {
   cmd->add_option("--checkpoint-every", o.checkpoint_every, "Steps between checkpoints")->capture_default_str();
   cmd->add_option("--log", flags->log, "Loss log CSV (default M.pt.loss.csv)");
   cmd->add_option("--scales", o.num_scales, "Output scales used in the losses (1-4)")->capture_default_str();
+  cmd->add_option("--prior-masks", o.prior_masks,
+                  "Occluder removal in the training prior: appearance (as at query time: the network learns to "
+                  "overrule background points left on people), gt (the training masks), none")
+      ->check(CLI::IsMember({"appearance", "gt", "none"}))
+      ->capture_default_str();
   cmd->add_option("--up", flags->up, "Venue up axis in world coordinates (for NSC)")->capture_default_str();
   cmd->add_option("--time-limit", o.time_limit_s, "Stop after this many seconds and save (0 = none)")
       ->capture_default_str();

@@ -95,7 +95,14 @@ std::shared_ptr<const TrainFrame> TrainDataset::Frame(size_t index) const {
   cv::Mat mask = fs::exists(mask_path) ? ReadMask16(mask_path.string())
                                        : cv::Mat(camera.height, camera.width, CV_16U, cv::Scalar(0));
   SparsePrior prior = ReprojectMap(src.map, camera, frame->cam_from_world, options_.reproject);
-  RemovePriorInsideMask(&prior.depth, mask);
+  if (options_.prior_occluders.source == OccluderMaskSource::kGt) {
+    RemovePriorInsideMask(&prior.depth, mask);
+  } else {
+    // Exactly what the query side does (DepthPipeline, then the network completer).
+    OccluderFilterResult filtered = FilterOccluders(prior, image, mask, options_.prior_occluders);
+    if (!filtered.person_mask.empty()) RemovePriorInsideMask(&filtered.depth, filtered.person_mask);
+    prior.depth = filtered.depth;
+  }
   frame->sparse = ResizeSparseDepth(prior.depth, size);
   frame->ids = ResizeInstanceMask(mask, size);
   if (frame->ids.type() != CV_16U) frame->ids.convertTo(frame->ids, CV_16U);

@@ -26,6 +26,7 @@
 #include "core/fs.h"
 #include "core/rigid3.h"
 #include "datasets/kapture.h"
+#include "depth/occluder_filter.h"
 #include "depth/reproject_map.h"
 #include "mapping/map_bundle.h"
 
@@ -40,13 +41,19 @@ struct TrainDataOptions {
   int height = 240;
   Eigen::Vector3d up_in_world = Eigen::Vector3d::UnitZ();  // venue up axis (synthetic venue: +z)
   ReprojectOptions reproject;      // the sparse prior
+  // How people leave the training prior. kAppearance (default): the query-time
+  // filter (map colour vs image), whose misses leave background points on people,
+  // as at inference, so that the network learns to overrule them; kGt: the
+  // training masks (a clean prior the query side never sees). The masks feed
+  // the losses either way.
+  OccluderFilterOptions prior_occluders;
   bool flow = true;                // compute DIS flow (FSC); off saves time when FSC is off
   bool cache = true;               // keep decoded frames and flows in memory after first use
 };
 
 struct TrainFrame {
   cv::Mat rgb;          // CV_32FC3 RGB [0,1], network size
-  cv::Mat sparse;       // CV_32F metres, person pixels removed
+  cv::Mat sparse;       // CV_32F metres, occluded points removed (TrainDataOptions::prior_occluders)
   cv::Mat ids;          // CV_16U person instance ids
   cv::Mat gt;           // CV_32F metres or empty
   Eigen::Matrix3d K;    // pinhole intrinsics at network size (distortion ignored)

@@ -152,6 +152,9 @@ TrainNetworkReport TrainNetwork(const TrainNetworkOptions& options) {
   dopt.height = config.input_height;
   dopt.up_in_world = options.up_in_world;
   dopt.reproject.max_depth = config.max_depth;
+  dopt.prior_occluders.source = OccluderMaskSourceFromString(options.prior_masks);
+  if (dopt.prior_occluders.source == OccluderMaskSource::kDetector)
+    throw InputError("--prior-masks: the detector is not available in training (use appearance, gt or none)");
   dopt.flow = lo.fsc_weight > 0 && !topt.supervised;
   TrainDataset dataset(dopt);
 

@@ -38,6 +38,7 @@ struct TrainNetworkOptions {
   double time_limit_s = 0;  // stop early (and save) after this much wall time; 0 = none
   uint64_t seed = 1;
   Eigen::Vector3d up_in_world = Eigen::Vector3d::UnitZ();
+  std::string prior_masks = "appearance";  // occluder removal in the training prior: appearance | gt | none
   bool Check(std::string* why) const;
 };
 
