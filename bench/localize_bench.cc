@@ -1,15 +1,25 @@
 // Localisation latency per stage (features, retrieval, matching, RANSAC,
-// refinement) at 640x480 on a fixed number of threads, on the rendered room scene
-// of the localisation tests (distorted TUM fr1 camera, 24 database views, novel
-// query poses). Baseline in the same run: OpenCV's solvePnPRansac (+ its LM
-// refinement) on the same 2D-3D matches. Prints JSON.
+// refinement, active search) at 640x480 on a fixed number of threads, and accuracy,
+// for two localiser configurations in the same run: `session1` (the parameters of
+// the first version: 128 FLANN checks, exact mutual check, the k images matched one
+// after the other) and `default` (LocalizerOptions{}). Scenes: the rendered room of
+// the localisation tests (distorted TUM fr1 camera, 24 database views, novel query
+// poses; the default) or a dataset with a map (`--dataset DIR --map MAP`: DIR/query,
+// DIR/query_gt, e.g. `dnd synth --preset tiny` + `dnd map --dense`, or an imported
+// TUM sequence). Baselines in the same run: OpenCV's solvePnPRansac (+ its LM
+// refinement) on the same 2D-3D matches as our LO-RANSAC + Ceres, and, with
+// `--colmap`, COLMAP's own image_registrator on the same queries against the same
+// map (see localize/colmap_baseline notes in docs/localize.md). Prints JSON.
 //
-//   localize_bench [--threads 2] [--queries 20] [--checks C] [--trees T] [--max-features N] [--top-k K]
+//   localize_bench [--threads 2] [--queries 20] [--dataset DIR --map MAP] [--colmap]
+//                  [--only session1|default] [--checks C] [--mutual-checks M] [--exhaustive-max-pairs P] [--trees T] [--max-features N] [--top-k K]
 #include <algorithm>
 #include <cstdio>
-#include <ctime>
+#include <cstdlib>
 #include <cstring>
+#include <ctime>
 #include <map>
+#include <optional>
 #include <numeric>
 #include <set>
 #include <string>
@@ -18,10 +28,13 @@
 #include <nlohmann/json.hpp>
 #include <opencv2/calib3d.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/imgcodecs.hpp>
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 
+#include "core/fs.h"
 #include "core/timer.h"
+#include "datasets/kapture.h"
 #include "localize/localizer.h"
 #include "localize/matching.h"
 #include "localize/retrieval.h"
@@ -34,15 +47,19 @@ double Median(std::vector<double> v) {
   std::sort(v.begin(), v.end());
   return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
 }
-// Process CPU time (all threads), ms: robust to other processes on a loaded machine.
+double Mean(const std::vector<double>& v) {
+  return v.empty() ? 0.0 : std::accumulate(v.begin(), v.end(), 0.0) / v.size();
+}
+// Process CPU time (all threads), ms: less sensitive than wall time to other
+// processes on a loaded machine.
 double CpuMs() {
   timespec ts;
   clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
   return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
 }
-
-double Mean(const std::vector<double>& v) {
-  return v.empty() ? 0.0 : std::accumulate(v.begin(), v.end(), 0.0) / v.size();
+double LoadAverage() {
+  double load[1] = {0};
+  return getloadavg(load, 1) == 1 ? load[0] : -1.0;
 }
 
 dnd::Rigid3d QueryPose(int i, int n) {
@@ -52,88 +69,115 @@ dnd::Rigid3d QueryPose(int i, int n) {
                                 yaw + 0.08 * ((i % 3) - 1), 0.05 + 0.05 * (i % 3));
 }
 
-}  // namespace
+struct Query {
+  std::string name;
+  cv::Mat image;
+  dnd::Camera camera;
+  dnd::Rigid3d gt;
+};
 
-int main(int argc, char** argv) {
-  int threads = 2, num_queries = 20;
-  dnd::LocalizerOptions options;
-  for (int i = 1; i + 1 < argc; ++i) {
-    if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--queries")) num_queries = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--checks")) options.flann_checks = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--trees")) options.flann_trees = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--max-features")) options.features.max_features = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--top-k")) options.top_k = std::atoi(argv[++i]);
+// Errors of registered queries, recall over all queries at the three thresholds of
+// `dnd eval pose`.
+nlohmann::json Accuracy(const std::vector<std::optional<dnd::Rigid3d>>& est, const std::vector<Query>& queries) {
+  std::vector<double> t_err, r_err;
+  int within[3] = {0, 0, 0};
+  const double t_max[3] = {0.1, 0.25, 1.0}, r_max[3] = {1.0, 2.0, 5.0};
+  for (size_t i = 0; i < queries.size(); ++i) {
+    if (!est[i]) continue;
+    const double t = dnd::CenterErrorM(*est[i], queries[i].gt);
+    const double r = dnd::RotationErrorDeg(*est[i], queries[i].gt);
+    t_err.push_back(t);
+    r_err.push_back(r);
+    for (int k = 0; k < 3; ++k) within[k] += (t <= t_max[k] && r <= r_max[k]);
   }
-  tbb::global_control control(tbb::global_control::max_allowed_parallelism, threads);
-  cv::setNumThreads(threads);
+  const double n = std::max<size_t>(1, queries.size());
+  return {{"registered", t_err.size()},
+          {"median_t_m", Median(t_err)},
+          {"median_r_deg", Median(r_err)},
+          {"recall", {{"0.1m_1deg", within[0] / n}, {"0.25m_2deg", within[1] / n}, {"1m_5deg", within[2] / n}}}};
+}
 
-  const dnd::test::RoomScene scene = dnd::test::RoomScene::Make(5);
-  const dnd::Camera camera = dnd::test::TumFr1Camera();
-  dnd::Timer map_timer;
-  auto map = std::make_shared<dnd::MapBundle>(
-      dnd::test::BuildRoomMap(scene, camera, dnd::test::RingPoses(24, 1.0, 1.5)));
-  const double map_s = map_timer.ElapsedMs() / 1000.0;
+// One localiser configuration: load time, per-stage latency with one query at a
+// time (each gets all threads), CPU per query, throughput with queries in
+// parallel, accuracy.
+nlohmann::json RunConfig(const std::shared_ptr<const dnd::MapBundle>& map, const dnd::LocalizerOptions& options,
+                         const std::vector<Query>& queries, std::vector<dnd::LocalizationResult>* results_out) {
+  nlohmann::json out;
+  out["options"] = {{"top_k", options.top_k},
+                    {"flann_checks", options.flann_checks},
+                    {"flann_mutual_checks", options.flann_mutual_checks},
+                    {"flann_trees", options.flann_trees},
+                    {"parallel_matching", options.parallel_matching},
+                    {"exhaustive_max_pairs", options.exhaustive_max_pairs},
+                    {"max_features", options.features.max_features},
+                    {"active_search_rounds", options.active_search_rounds}};
   dnd::Timer load_timer;
   auto localizer = dnd::Localizer::Create(map, options);
-  const double load_ms = load_timer.ElapsedMs();
-
-  std::vector<cv::Mat> images(num_queries);
-  std::vector<dnd::Rigid3d> gts(num_queries);
-  for (int i = 0; i < num_queries; ++i) {
-    gts[i] = QueryPose(i, num_queries);
-    scene.Render(camera, gts[i], &images[i]);
-  }
-
-  // Latency: one query at a time, the threads available to each.
+  out["localizer_load_ms"] = load_timer.ElapsedMs();
+  const int n = static_cast<int>(queries.size());
   std::map<std::string, std::vector<double>> stage_ms;
-  std::vector<double> t_err, r_err;
-  int registered = 0;
-  std::vector<dnd::Features> features(num_queries);
-  for (int i = 0; i < num_queries; ++i) {
-    const dnd::LocalizationResult r = localizer->Localize(images[i], camera);
-    for (const auto& [stage, ms] : r.timing_ms) stage_ms[stage].push_back(ms);
-    if (r.registered) {
-      ++registered;
-      t_err.push_back(dnd::CenterErrorM(r.cam_from_world, gts[i]));
-      r_err.push_back(dnd::RotationErrorDeg(r.cam_from_world, gts[i]));
-    }
-    features[i] = dnd::ExtractRootSift(images[i], options.features);
+  std::vector<dnd::LocalizationResult> results(n);
+  std::vector<dnd::Features> features(n);
+  for (int i = 0; i < n; ++i) {
+    results[i] = localizer->Localize(queries[i].image, queries[i].camera);
+    for (const auto& [stage, ms] : results[i].timing_ms) stage_ms[stage].push_back(ms);
+    features[i] = dnd::ExtractRootSift(queries[i].image, options.features);
   }
   // CPU time per query: features alone, then everything after features.
   double cpu0 = CpuMs();
-  for (int i = 0; i < num_queries; ++i) dnd::ExtractRootSift(images[i], options.features);
-  const double cpu_features = (CpuMs() - cpu0) / num_queries;
+  for (int i = 0; i < n; ++i) dnd::ExtractRootSift(queries[i].image, options.features);
+  const double cpu_features = (CpuMs() - cpu0) / n;
   cpu0 = CpuMs();
-  for (int i = 0; i < num_queries; ++i) localizer->LocalizeFeatures(features[i], camera);
-  const double cpu_rest = (CpuMs() - cpu0) / num_queries;
-
-  // Throughput: queries in parallel over the threads.
+  for (int i = 0; i < n; ++i) localizer->LocalizeFeatures(features[i], queries[i].camera);
+  const double cpu_rest = (CpuMs() - cpu0) / n;
   dnd::Timer tp_timer;
-  tbb::parallel_for(0, num_queries, [&](int i) { localizer->Localize(images[i], camera); });
-  const double throughput = num_queries / (tp_timer.ElapsedMs() / 1000.0);
+  tbb::parallel_for(0, n, [&](int i) { localizer->Localize(queries[i].image, queries[i].camera); });
+  out["throughput_queries_per_s"] = n / (tp_timer.ElapsedMs() / 1000.0);
 
-  // Baseline on the same 2D-3D matches: our RANSAC + refinement vs OpenCV's
-  // solvePnPRansac (SOLVEPNP_AP3P minimal solver, distortion given) + solvePnPRefineLM.
-  auto retrieval = dnd::LoadRetrievalIndex(*map);
+  nlohmann::json stages;
+  for (const auto& [stage, v] : stage_ms) stages[stage] = {{"median_ms", Median(v)}, {"mean_ms", Mean(v)}};
+  out["latency_per_stage"] = stages;
+  out["cpu_ms_per_query"] = {{"features", cpu_features}, {"retrieval_to_end", cpu_rest},
+                             {"total", cpu_features + cpu_rest}};
+  std::vector<std::optional<dnd::Rigid3d>> est(n);
+  nlohmann::json per_query = nlohmann::json::array();
+  for (int i = 0; i < n; ++i) {
+    const dnd::LocalizationResult& r = results[i];
+    nlohmann::json q = {{"query", queries[i].name}, {"registered", r.registered}, {"matches", r.num_matches},
+                        {"inliers", r.num_inliers}};
+    if (r.registered) {
+      est[i] = r.cam_from_world;
+      q["t_err_m"] = dnd::CenterErrorM(r.cam_from_world, queries[i].gt);
+      q["r_err_deg"] = dnd::RotationErrorDeg(r.cam_from_world, queries[i].gt);
+    } else {
+      q["reason"] = r.reason;
+    }
+    per_query.push_back(q);
+  }
+  out["per_query"] = per_query;
+  out["accuracy"] = Accuracy(est, queries);
+  if (results_out) *results_out = std::move(results);
+  return out;
+}
+
+// Our LO-RANSAC + Ceres against OpenCV's solvePnPRansac (SOLVEPNP_AP3P minimal
+// solver, distortion given) + solvePnPRefineLM on the same 2D-3D matches.
+nlohmann::json PnpOnSameMatches(const dnd::MapBundle& map, const dnd::LocalizerOptions& options,
+                                const std::vector<Query>& queries) {
+  auto retrieval = dnd::LoadRetrievalIndex(map);
   dnd::MatchingOptions mopts;
-  std::vector<double> ours_ms, cv_ms, ours_t, cv_t, ours_r, cv_r;
-  int cv_registered = 0, ours_registered = 0;
-  cv::Mat K = cv::Mat::eye(3, 3, CV_64F);
-  K.at<double>(0, 0) = camera.params[0];
-  K.at<double>(1, 1) = camera.params[1];
-  K.at<double>(0, 2) = camera.params[2];
-  K.at<double>(1, 2) = camera.params[3];
-  cv::Mat dist(1, 8, CV_64F);
-  for (int k = 0; k < 8; ++k) dist.at<double>(k) = camera.params[4 + k];
-  for (int i = 0; i < num_queries; ++i) {
-    const auto top = retrieval->Query(features[i].descriptors, options.top_k);
-    dnd::DescriptorIndex query_index(features[i].DescriptorsFloat(), dnd::DescriptorIndex::Kind::kSingleTree, mopts);
+  std::vector<double> ours_ms, cv_ms;
+  std::vector<std::optional<dnd::Rigid3d>> ours(queries.size()), theirs(queries.size());
+  for (size_t i = 0; i < queries.size(); ++i) {
+    const dnd::Camera& camera = queries[i].camera;
+    const dnd::Features features = dnd::ExtractRootSift(queries[i].image, options.features);
+    const auto top = retrieval->Query(features.descriptors, options.top_k);
+    const auto query_index = dnd::DescriptorIndex::ForQuery(features.DescriptorsFloat(), mopts);
     std::vector<Eigen::Vector2d> pixels;
     std::vector<Eigen::Vector3d> points;
     std::set<int32_t> seen;
     for (const auto& m : top) {
-      const dnd::MapImage& db = map->images[m.image_index];
+      const dnd::MapImage& db = map.images[m.image_index];
       dnd::Features f;
       std::vector<int32_t> ids;
       std::vector<int> rows;
@@ -143,12 +187,12 @@ int main(int argc, char** argv) {
         db.descriptors.row(rows[k]).copyTo(f.descriptors.row(k));
         ids.push_back(db.point_ids[rows[k]]);
       }
-      dnd::DescriptorIndex db_index(f.DescriptorsFloat(), dnd::DescriptorIndex::Kind::kRandomizedForest, mopts);
-      for (const auto& dm : dnd::MatchDescriptors(query_index, db_index, mopts)) {
+      const auto db_index = dnd::DescriptorIndex::ForDatabase(f.DescriptorsFloat(), mopts);
+      for (const auto& dm : dnd::MatchDescriptors(*query_index, *db_index, mopts)) {
         if (!seen.insert(ids[dm.database_index]).second) continue;
-        const auto& pt = features[i].keypoints[dm.query_index].pt;
+        const auto& pt = features.keypoints[dm.query_index].pt;
         pixels.emplace_back(pt.x, pt.y);
-        points.push_back(map->points[ids[dm.database_index]].point_in_world.cast<double>());
+        points.push_back(map.points[ids[dm.database_index]].point_in_world.cast<double>());
       }
     }
     if (pixels.size() < 10) continue;
@@ -156,20 +200,31 @@ int main(int argc, char** argv) {
     dnd::AbsolutePoseOptions apo;
     apo.ransac.max_error = options.max_reprojection_px;
     const auto est = dnd::EstimateAbsolutePose(camera, pixels, points, apo);
-    dnd::Rigid3d pose = est.cam_from_world;
     if (est.success) {
       std::vector<Eigen::Vector2d> ip;
       std::vector<Eigen::Vector3d> iw;
       for (size_t k = 0; k < pixels.size(); ++k) if (est.inlier_mask[k]) { ip.push_back(pixels[k]); iw.push_back(points[k]); }
       dnd::PoseRefinementOptions ro;
       ro.compute_covariance = false;
-      pose = dnd::RefineAbsolutePose(camera, ip, iw, pose, ro).cam_from_world;
+      ours[i] = dnd::RefineAbsolutePose(camera, ip, iw, est.cam_from_world, ro).cam_from_world;
     }
     ours_ms.push_back(t1.ElapsedMs());
-    if (est.success) {
-      ++ours_registered;
-      ours_t.push_back(dnd::CenterErrorM(pose, gts[i]));
-      ours_r.push_back(dnd::RotationErrorDeg(pose, gts[i]));
+
+    cv::Mat K = cv::Mat::eye(3, 3, CV_64F), dist = cv::Mat::zeros(1, 8, CV_64F);
+    const std::vector<double>& p = camera.params;
+    if (camera.model == dnd::CameraModel::kSimplePinhole) {
+      K.at<double>(0, 0) = K.at<double>(1, 1) = p[0];
+      K.at<double>(0, 2) = p[1];
+      K.at<double>(1, 2) = p[2];
+    } else if (camera.model == dnd::CameraModel::kPinhole || camera.model == dnd::CameraModel::kOpenCV ||
+               camera.model == dnd::CameraModel::kFullOpenCV) {
+      K.at<double>(0, 0) = p[0];
+      K.at<double>(1, 1) = p[1];
+      K.at<double>(0, 2) = p[2];
+      K.at<double>(1, 2) = p[3];
+      for (size_t k = 4; k < p.size() && k < 12; ++k) dist.at<double>(k - 4) = p[k];
+    } else {
+      continue;  // the comparison only covers the models OpenCV shares
     }
     std::vector<cv::Point2f> ip;
     std::vector<cv::Point3f> iw;
@@ -190,42 +245,110 @@ int main(int argc, char** argv) {
     }
     cv_ms.push_back(t2.ElapsedMs());
     if (ok) {
-      ++cv_registered;
       cv::Mat R;
       cv::Rodrigues(rvec, R);
       Eigen::Matrix3d Re;
       for (int a = 0; a < 3; ++a) for (int b = 0; b < 3; ++b) Re(a, b) = R.at<double>(a, b);
-      const dnd::Rigid3d cv_pose = dnd::Rigid3d::FromMatrix(
-          Re, Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
-      cv_t.push_back(dnd::CenterErrorM(cv_pose, gts[i]));
-      cv_r.push_back(dnd::RotationErrorDeg(cv_pose, gts[i]));
+      theirs[i] = dnd::Rigid3d::FromMatrix(Re, Eigen::Vector3d(tvec.at<double>(0), tvec.at<double>(1), tvec.at<double>(2)));
     }
   }
+  nlohmann::json ours_json = Accuracy(ours, queries), theirs_json = Accuracy(theirs, queries);
+  ours_json["median_ms"] = Median(ours_ms);
+  theirs_json["median_ms"] = Median(cv_ms);
+  return {{"dnd_lo_ransac_p3p_ceres", ours_json}, {"opencv_solvePnPRansac_ap3p_lm", theirs_json}};
+}
+
+}  // namespace
+
+int main(int argc, char** argv) {
+  int threads = 2, num_queries = 20;
+  std::string dataset, map_dir, only;
+  dnd::LocalizerOptions options;
+  for (int i = 1; i < argc; ++i) {
+    const bool has_value = i + 1 < argc;
+    if (has_value && !std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--queries")) num_queries = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--dataset")) dataset = argv[++i];
+    else if (has_value && !std::strcmp(argv[i], "--map")) map_dir = argv[++i];
+    else if (has_value && !std::strcmp(argv[i], "--only")) only = argv[++i];
+    else if (has_value && !std::strcmp(argv[i], "--checks")) options.flann_checks = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--mutual-checks")) options.flann_mutual_checks = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--exhaustive-max-pairs")) options.exhaustive_max_pairs = std::atoll(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--trees")) options.flann_trees = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--max-features")) options.features.max_features = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--top-k")) options.top_k = std::atoi(argv[++i]);
+    else {
+      std::fprintf(stderr, "unknown or incomplete argument '%s'\n", argv[i]);
+      return 2;
+    }
+  }
+  if (dataset.empty() != map_dir.empty()) {
+    std::fprintf(stderr, "--dataset and --map go together\n");
+    return 2;
+  }
+  tbb::global_control control(tbb::global_control::max_allowed_parallelism, threads);
+  cv::setNumThreads(threads);
+  const double load_start = LoadAverage();
 
   nlohmann::json out;
   out["benchmark"] = "localize";
-  out["scene"] = "rendered room, 24 database views, FULL_OPENCV 640x480";
   out["threads"] = threads;
-  out["options"] = {{"top_k", options.top_k}, {"flann_checks", options.flann_checks},
-                    {"flann_trees", options.flann_trees}, {"max_features", options.features.max_features}};
-  out["queries"] = num_queries;
-  out["map_build_s"] = map_s;
-  out["localizer_load_ms"] = load_ms;
-  nlohmann::json stages;
-  for (const auto& [stage, v] : stage_ms) stages[stage] = {{"median_ms", Median(v)}, {"mean_ms", Mean(v)}};
-  out["latency_per_stage"] = stages;
-  out["throughput_queries_per_s"] = throughput;
-  out["cpu_ms_per_query"] = {{"features", cpu_features}, {"retrieval_to_refinement", cpu_rest},
-                             {"total", cpu_features + cpu_rest}};
-  out["registered"] = registered;
-  out["median_t_m"] = Median(t_err);
-  out["median_r_deg"] = Median(r_err);
+  std::shared_ptr<const dnd::MapBundle> map;
+  std::vector<Query> queries;
+  if (dataset.empty()) {
+    const dnd::test::RoomScene scene = dnd::test::RoomScene::Make(5);
+    const dnd::Camera camera = dnd::test::TumFr1Camera();
+    dnd::Timer map_timer;
+    map = std::make_shared<dnd::MapBundle>(dnd::test::BuildRoomMap(scene, camera, dnd::test::RingPoses(24, 1.0, 1.5)));
+    out["map_build_s"] = map_timer.ElapsedMs() / 1000.0;
+    out["scene"] = "rendered room, 24 database views, FULL_OPENCV 640x480";
+    for (int i = 0; i < num_queries; ++i) {
+      Query q;
+      q.name = "room_" + std::to_string(i);
+      q.camera = camera;
+      q.gt = QueryPose(i, num_queries);
+      scene.Render(camera, q.gt, &q.image);
+      queries.push_back(std::move(q));
+    }
+  } else {
+    map = std::make_shared<const dnd::MapBundle>(dnd::MapBundle::Load(map_dir));
+    const dnd::fs::path query_dir = dnd::fs::path(dataset) / "query", gt_dir = dnd::fs::path(dataset) / "query_gt";
+    const dnd::Kapture query = dnd::ReadKapture(query_dir), gt = dnd::ReadKapture(gt_dir);
+    for (const dnd::KaptureRecord& record : query.records_camera) {
+      auto g = std::find_if(gt.records_camera.begin(), gt.records_camera.end(), [&](const dnd::KaptureRecord& r) {
+        return r.timestamp == record.timestamp && r.sensor_id == record.sensor_id;
+      });
+      if (g == gt.records_camera.end() || !gt.CamFromWorld(*g)) continue;
+      Query q;
+      q.name = record.path;
+      q.camera = query.Sensor(record.sensor_id).camera;
+      q.gt = *gt.CamFromWorld(*g);
+      q.image = cv::imread(dnd::RecordPath(query_dir, record).string(), cv::IMREAD_COLOR);
+      if (q.image.empty()) continue;
+      queries.push_back(std::move(q));
+    }
+    out["scene"] = dataset + " with map " + map_dir;
+  }
+  out["queries"] = queries.size();
+  out["database_images"] = map->images.size();
+  if (queries.empty()) {
+    std::fprintf(stderr, "no queries\n");
+    return 1;
+  }
+
+  // The first version's matching parameters, on the same code.
+  dnd::LocalizerOptions session1 = options;
+  session1.flann_checks = 128;
+  session1.flann_mutual_checks = 0;
+  session1.parallel_matching = false;
+  session1.exhaustive_max_pairs = 0;
+  nlohmann::json configs;
+  if (only.empty() || only == "session1") configs["session1"] = RunConfig(map, session1, queries, nullptr);
+  if (only.empty() || only == "default") configs["default"] = RunConfig(map, options, queries, nullptr);
+  out["configs"] = configs;
   out["target_total_ms"] = 60.0;
-  out["pnp_on_same_matches"] = {
-      {"dnd_lo_ransac_p3p_ceres", {{"median_ms", Median(ours_ms)}, {"registered", ours_registered},
-                                   {"median_t_m", Median(ours_t)}, {"median_r_deg", Median(ours_r)}}},
-      {"opencv_solvePnPRansac_ap3p_lm", {{"median_ms", Median(cv_ms)}, {"registered", cv_registered},
-                                         {"median_t_m", Median(cv_t)}, {"median_r_deg", Median(cv_r)}}}};
+  out["pnp_on_same_matches"] = PnpOnSameMatches(*map, options, queries);
+  out["load_average"] = {{"start", load_start}, {"end", LoadAverage()}};
   std::printf("%s\n", out.dump(2).c_str());
   return 0;
 }

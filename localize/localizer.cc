@@ -11,6 +11,7 @@
 #include "core/error.h"
 #include "core/timer.h"
 #include "localize/absolute_pose.h"
+#include "localize/internal/loransac.h"
 #include "localize/matching.h"
 #include "localize/retrieval.h"
 
@@ -27,6 +28,8 @@ bool LocalizerOptions::Check(std::string* why) const {
   if (!(ransac_confidence > 0 && ransac_confidence < 1)) return fail("ransac_confidence must be in (0, 1)");
   if (flann_trees < 1) return fail("flann_trees must be >= 1");
   if (flann_checks < 1) return fail("flann_checks must be >= 1");
+  if (flann_mutual_checks < 0) return fail("flann_mutual_checks must be >= 0 (0 = exact)");
+  if (exhaustive_max_pairs < 0) return fail("exhaustive_max_pairs must be >= 0");
   if (!(max_refinement_shift_m > 0)) return fail("max_refinement_shift_m must be > 0");
   if (active_search_rounds < 0) return fail("active_search_rounds must be >= 0");
   if (!(active_search_radius_px > 0)) return fail("active_search_radius_px must be > 0");
@@ -99,6 +102,10 @@ nlohmann::json LocalizationResult::ToJson() const {
 
 namespace {
 
+// A unit RootSIFT row; Eigen vectorises the fixed-size distance (a plain float
+// loop is not, without -ffast-math).
+using Descriptor128 = Eigen::Map<const Eigen::Matrix<float, 128, 1>>;
+
 // One database image as the matcher needs it: only keypoints that see a 3D point
 // (the others cannot give 2D-3D correspondences and would only dilute the ratio test).
 struct DatabaseEntry {
@@ -114,17 +121,23 @@ class LocalizerImpl : public Localizer {
     matching_.mutual_check = options_.mutual_check;
     matching_.kdtree_count = options_.flann_trees;
     matching_.checks = options_.flann_checks;
+    matching_.mutual_checks = options_.flann_mutual_checks;
+    matching_.exhaustive_max_pairs = options_.exhaustive_max_pairs;
     matching_.seed = options_.seed;
     retrieval_ = LoadRetrievalIndex(*map_);
     const int num_points = static_cast<int>(map_->points.size());
     database_.resize(map_->images.size());
-    for (size_t i = 0; i < map_->images.size(); ++i) {
-      const MapImage& image = map_->images[i];
+    for (const MapImage& image : map_->images) {
       if (image.descriptors.rows != static_cast<int>(image.point_ids.size()) ||
           (!image.descriptors.empty() && (image.descriptors.cols != 128 || image.descriptors.type() != CV_8U))) {
         throw InputError("images.bin", 0,
                          "database image '" + image.name + "' has inconsistent descriptors / point ids");
       }
+    }
+    // The forests are built in parallel; each has its own seed, so the result does
+    // not depend on the order or the thread that builds it.
+    tbb::parallel_for(size_t(0), map_->images.size(), [&](size_t i) {
+      const MapImage& image = map_->images[i];
       Features subset;
       DatabaseEntry& entry = database_[i];
       std::vector<int> rows;
@@ -137,13 +150,11 @@ class LocalizerImpl : public Localizer {
         image.descriptors.row(rows[k]).copyTo(subset.descriptors.row(static_cast<int>(k)));
         entry.point_ids.push_back(image.point_ids[rows[k]]);
       }
-      // Each forest gets its own seed so that the build order does not matter.
       MatchingOptions per_image = matching_;
       per_image.seed = options_.seed + 1000003ull * (i + 1);
-      entry.index = std::make_unique<DescriptorIndex>(
-          subset.descriptors.empty() ? cv::Mat(0, 128, CV_32F) : subset.DescriptorsFloat(),
-          DescriptorIndex::Kind::kRandomizedForest, per_image);
-    }
+      entry.index = DescriptorIndex::ForDatabase(
+          subset.descriptors.empty() ? cv::Mat(0, 128, CV_32F) : subset.DescriptorsFloat(), per_image);
+    });
   }
 
   LocalizationResult Localize(const cv::Mat& image, const Camera& camera) const override {
@@ -189,17 +200,27 @@ class LocalizerImpl : public Localizer {
 
     // 2. Matching, lifted to 2D-3D, merged over the retrieved images. A 3D point
     // matched more than once keeps its closest descriptor.
-    const DescriptorIndex query_index(features.DescriptorsFloat(), DescriptorIndex::Kind::kSingleTree,
-                                      matching_);
+    // The k images are matched in parallel; the merge then runs in retrieval order,
+    // so the correspondences do not depend on which thread finished first.
+    const std::unique_ptr<DescriptorIndex> query_index = DescriptorIndex::ForQuery(features.DescriptorsFloat(), matching_);
+    std::vector<std::vector<DescriptorMatch>> per_image(retrieved.size());
+    auto match_image = [&](size_t r) {
+      per_image[r] = MatchDescriptors(*query_index, *database_[retrieved[r].image_index].index, matching_);
+    };
+    if (options_.parallel_matching) {
+      tbb::parallel_for(size_t(0), retrieved.size(), match_image, tbb::simple_partitioner());
+    } else {
+      for (size_t r = 0; r < retrieved.size(); ++r) match_image(r);
+    }
     struct Candidate {
       int keypoint;
       float distance;
     };
     std::unordered_map<int32_t, Candidate> by_point;
     std::vector<int32_t> point_order;  // first-seen order, for determinism
-    for (const RetrievalMatch& m : retrieved) {
-      const DatabaseEntry& entry = database_[m.image_index];
-      const std::vector<DescriptorMatch> matches = MatchDescriptors(query_index, *entry.index, matching_);
+    for (size_t r = 0; r < retrieved.size(); ++r) {
+      const DatabaseEntry& entry = database_[retrieved[r].image_index];
+      const std::vector<DescriptorMatch>& matches = per_image[r];
       result.matches_per_image.push_back(static_cast<int>(matches.size()));
       for (const DescriptorMatch& dm : matches) {
         const int32_t point_id = entry.point_ids[dm.database_index];
@@ -232,10 +253,9 @@ class LocalizerImpl : public Localizer {
     AbsolutePoseOptions pose_options;
     pose_options.ransac.max_error = options_.max_reprojection_px;
     pose_options.ransac.confidence = options_.ransac_confidence;
-    pose_options.ransac.max_iterations = options_.ransac_max_iterations;
-    pose_options.ransac.min_iterations = std::min(50, options_.ransac_max_iterations);
     pose_options.ransac.seed = options_.seed;
-    const AbsolutePoseReport ransac = EstimateAbsolutePose(camera, pixels, points, pose_options);
+    const AbsolutePoseReport ransac =
+        EstimateAbsolutePose(camera, pixels, points, WithIterationCap(pose_options, pixels.size()));
     result.ransac_trials = ransac.num_trials;
     result.num_inliers = ransac.num_inliers;
     result.inlier_ratio = result.num_matches > 0 ? double(ransac.num_inliers) / result.num_matches : 0.0;
@@ -301,7 +321,8 @@ class LocalizerImpl : public Localizer {
         AbsolutePoseOptions as_options = pose_options;
         as_options.ransac.max_error = options_.active_search_ransac_px;
         as_options.ransac.seed = options_.seed + 7919ull * (round + 1);
-        const AbsolutePoseReport as_ransac = EstimateAbsolutePose(camera, as_pixels, as_points, as_options);
+        const AbsolutePoseReport as_ransac =
+            EstimateAbsolutePose(camera, as_pixels, as_points, WithIterationCap(as_options, as_pixels.size()));
         if (!as_ransac.success) break;
         Rigid3d as_pose = as_ransac.cam_from_world;
         std::vector<char> as_inliers = as_ransac.inlier_mask;
@@ -338,7 +359,8 @@ class LocalizerImpl : public Localizer {
       if (static_cast<int>(rest_pixels.size()) >= options_.min_inliers) {
         AbsolutePoseOptions rest_options = pose_options;
         rest_options.ransac.seed = options_.seed + 104729ull;
-        const AbsolutePoseReport rest = EstimateAbsolutePose(camera, rest_pixels, rest_points, rest_options);
+        const AbsolutePoseReport rest =
+            EstimateAbsolutePose(camera, rest_pixels, rest_points, WithIterationCap(rest_options, rest_pixels.size()));
         if (rest.success && rest.num_inliers >= options_.min_inliers) {
           Hypothesis second{rest.cam_from_world, rest_pixels, rest_points, rest.inlier_mask, {}};
           std::string why;
@@ -386,6 +408,19 @@ class LocalizerImpl : public Localizer {
   }
 
  private:
+  // RANSAC needs no more samples than it takes to draw, with the target confidence,
+  // one all-inlier sample of the weakest model that would still be accepted
+  // (min_inliers of n correspondences): a model with fewer inliers is rejected
+  // anyway. Without this cap a hopeless set (the outliers of the first model, a few
+  // dozen points) ran all ransac_max_iterations samples, ~40 % of a query's time.
+  AbsolutePoseOptions WithIterationCap(AbsolutePoseOptions pose_options, size_t n) const {
+    const double weakest = std::min(1.0, static_cast<double>(options_.min_inliers) / std::max<size_t>(1, n));
+    pose_options.ransac.max_iterations = internal::RequiredIterations(
+        weakest, 3, options_.ransac_confidence, options_.ransac_max_iterations);
+    pose_options.ransac.min_iterations = std::min(50, pose_options.ransac.max_iterations);
+    return pose_options;
+  }
+
   // Two Ceres passes over the inliers (re-collected at `threshold_px` after each).
   // The covariance is computed on the last pass when the options ask for it.
   bool Refine(const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
@@ -483,7 +518,7 @@ class LocalizerImpl : public Localizer {
       const cv::Point2f& pt = features.keypoints[q].pt;
       const int cx = static_cast<int>((pt.x + 0.5) / radius);
       const int cy = static_cast<int>((pt.y + 0.5) / radius);
-      const float* fq = query_float.ptr<float>(q);
+      const Descriptor128 fq(query_float.ptr<float>(q));
       int best = -1;
       float best_d2 = std::numeric_limits<float>::infinity();
       float second_d2 = std::numeric_limits<float>::infinity();
@@ -493,13 +528,8 @@ class LocalizerImpl : public Localizer {
             if ((projected[s] - Eigen::Vector2d(pt.x, pt.y)).squaredNorm() > r2) continue;
             float d2 = std::numeric_limits<float>::infinity();
             for (const auto& [image, row] : slot_observations[s]) {
-              const float* fd = database_[image].index->descriptors().ptr<float>(row);
-              float acc = 0.f;
-              for (int c = 0; c < 128; ++c) {
-                const float diff = fq[c] - fd[c];
-                acc += diff * diff;
-              }
-              d2 = std::min(d2, acc);
+              const Descriptor128 fd(database_[image].index->descriptors().ptr<float>(row));
+              d2 = std::min(d2, (fq - fd).squaredNorm());
             }
             if (d2 < best_d2) {
               second_d2 = best_d2;

@@ -34,7 +34,12 @@ struct LocalizerOptions {
   // Matching (localize/matching.h): mutual check and FLANN effort.
   bool mutual_check = true;
   int flann_trees = 4;               // randomised k-d trees per database image
-  int flann_checks = 128;            // leaves visited per nearest-neighbour search
+  int flann_checks = 32;             // leaves visited per search of a database image's forest
+  int flann_mutual_checks = 16;      // leaves visited per mutual-check search (0 = exact)
+  // Query x database-image descriptor pairs up to which matching is exact (one
+  // GEMM) instead of FLANN; 0 = always FLANN (see MatchingOptions).
+  int64_t exhaustive_max_pairs = 1000000;
+  bool parallel_matching = true;     // match the top-k images concurrently (TBB)
   // Ceres refinement after RANSAC (robust loss over all inliers, pixels).
   PoseRefinementOptions refinement;
   // A RANSAC pose whose refinement moves it more than this is rejected as unstable.

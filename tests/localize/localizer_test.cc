@@ -73,6 +73,33 @@ TEST_F(LocalizerTest, ConcurrentQueriesMatchSequentialOnes) {
   }
 }
 
+// Two localisers built from one map (their FLANN forests built separately), with
+// queries and matching running in parallel, give bit-identical results: the forests
+// are seeded (Debian's libflann seeded them from std::random_device, so runs of
+// `dnd localize` differed) and the per-image matches merge in retrieval order.
+TEST_F(LocalizerTest, TwoLocalizersOnOneMapAgreeBitForBit) {
+  LocalizerOptions options;
+  options.exhaustive_max_pairs = 0;  // FLANN for every image, the randomised path
+  auto first = Localizer::Create(map_, options);
+  auto second = Localizer::Create(map_, options);
+  constexpr int kQueries = 4;
+  std::vector<cv::Mat> images(kQueries);
+  for (int i = 0; i < kQueries; ++i) scene_->Render(*camera_, QueryPose(i), &images[i]);
+  std::vector<LocalizationResult> a(kQueries), b(kQueries);
+  tbb::parallel_for(0, kQueries, [&](int i) { a[i] = first->Localize(images[i], *camera_); });
+  tbb::parallel_for(0, kQueries, [&](int i) { b[i] = second->Localize(images[i], *camera_); });
+  for (int i = 0; i < kQueries; ++i) {
+    ASSERT_TRUE(a[i].registered) << a[i].reason;
+    nlohmann::json ja = a[i].ToJson(), jb = b[i].ToJson();
+    ja.erase("timing_ms");
+    jb.erase("timing_ms");
+    EXPECT_EQ(ja.dump(), jb.dump()) << "query " << i;
+    EXPECT_EQ(a[i].matches_per_image, b[i].matches_per_image);
+    EXPECT_EQ(a[i].cam_from_world.rotation.coeffs(), b[i].cam_from_world.rotation.coeffs());
+    EXPECT_EQ(a[i].cam_from_world.translation, b[i].cam_from_world.translation);
+  }
+}
+
 TEST_F(LocalizerTest, UnlocalisableFrameIsReportedNotPosed) {
   auto localizer = Localizer::Create(map_, LocalizerOptions{});
   // A textured image from elsewhere (another room's texture, never mapped).
@@ -99,6 +126,9 @@ TEST_F(LocalizerTest, BadInputThrows) {
   LocalizerOptions bad;
   bad.top_k = 0;
   EXPECT_THROW(Localizer::Create(map_, bad), InputError);
+  LocalizerOptions bad_matching;
+  bad_matching.flann_mutual_checks = -1;
+  EXPECT_THROW(Localizer::Create(map_, bad_matching), InputError);
 }
 
 }  // namespace

@@ -10,6 +10,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/fs.h"
 #include "datasets/kapture.h"
 #include "datasets/synth_venue.h"
 #include "datasets/tum_import.h"
@@ -79,12 +80,35 @@ TEST(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
   std::printf("tiny: %d / %zu registered, recall(0.1 m, 1 deg) %.3f, median %.4f m %.4f deg\n", registered, n,
               double(within) / n, median_t, median_r);
   EXPECT_GE(registered, 0.9 * n);
-  // The product target is recall >= 0.9 (14 of 15). It is reached in most runs but
-  // not all: identical seeds give slightly different matches from run to run
-  // (upstream of localize/, not yet traced), and frame q01/000000, half covered by a
-  // person, lands at 0.20 m or 0.89 m. This guards the floor measured over repeated
-  // runs (13 of 15) so that a regression fails while the remaining gap stays open.
+  // The product target is recall >= 0.9 (14 of 15). Runs used to differ (libflann
+  // seeded its forests from std::random_device; now deterministic, see
+  // LocalizerTest.TwoLocalizersOnOneMapAgreeBitForBit). Frame q01/000000, half
+  // covered by a person, stays the one miss on this seed; the floor guards against
+  // regressions while the gap on other seeds stays open (docs/localize.md).
   EXPECT_GE(within, 0.85 * n);
+  fs::remove_all(dir);
+}
+
+// `dnd localize` is deterministic: the same map and queries give the same
+// trajectories file byte for byte, twice in a row, with queries and matching in
+// parallel (2 threads). Seed 11, dense map as the demo builds it.
+TEST(VenueEndToEnd, LocalizeCommandIsDeterministic) {
+  const test::DndWorld world =
+      test::CachedDndWorld("loc_tiny11_dense", "--preset tiny --seed 11 --threads 2", "--dense --threads 2");
+  DND_REQUIRE_WORLD(world);
+  const fs::path dir = test::MakeTempDir("dnd_loc_det");
+  std::string runs[2];
+  for (int run = 0; run < 2; ++run) {
+    const fs::path out = dir / ("est_" + std::to_string(run) + ".txt");
+    std::string output;
+    const std::string command = test::DndBinary().string() + " localize --map " + world.map.string() +
+                                " --input " + (world.dataset / "query").string() + " --out " + out.string() +
+                                " --threads 2";
+    ASSERT_EQ(test::RunCommand(command, &output), 0) << test::Tail(output);
+    runs[run] = ReadTextFile(out);
+  }
+  EXPECT_GT(std::count(runs[0].begin(), runs[0].end(), '\n'), 2 + 10) << runs[0];  // header + most queries
+  EXPECT_EQ(runs[0], runs[1]);
   fs::remove_all(dir);
 }
 
