@@ -4,13 +4,13 @@
 #include <gtest/gtest.h>
 
 #include <cmath>
-#include <random>
 #include <set>
 
 #include "core/depth_io.h"
 #include "core/error.h"
 #include "datasets/kapture.h"
 #include "depth/depth_pipeline.h"
+#include "tests/depth/room_scene.h"
 #include "tests/test_util.h"
 
 namespace dnd {
@@ -18,61 +18,9 @@ namespace {
 
 constexpr int kW = 320, kH = 240;
 
-// World: z up, floor z = 0, wall y = 8; the person is a box with its front face at
-// y = 4, x in [-0.4, 0.4], z in [0, 1.8]. Camera at (0, 0, 1.5) looking along +y,
-// pitched down 10 degrees.
-cv::Vec3b Texture(const Eigen::Vector3d& p) {
-  auto channel = [](double a) { return static_cast<uint8_t>(128 + 100 * std::sin(a)); };
-  return cv::Vec3b(channel(7 * p.x() + 3 * p.z()), channel(5 * p.y() - 4 * p.x()), channel(6 * p.z() + 2 * p.y() + 1));
-}
+using test::Room;
 
-struct Room {
-  Camera camera = Camera::Pinhole(kW, kH, 260, 260, 159.5, 119.5);
-  Rigid3d cam_from_world;
-  cv::Mat image, depth, person;
-  MapBundle map;
-};
-
-Room MakeRoom() {
-  Room room;
-  Eigen::Matrix3d level;
-  level << 1, 0, 0, 0, 0, -1, 0, 1, 0;
-  const Eigen::Matrix3d R = Eigen::AngleAxisd(10 * M_PI / 180, Eigen::Vector3d::UnitX()).toRotationMatrix() * level;
-  const Eigen::Vector3d centre(0, 0, 1.5);
-  room.cam_from_world = Rigid3d::FromMatrix(R, -R * centre);
-  room.image = cv::Mat(kH, kW, CV_8UC3);
-  room.depth = cv::Mat(kH, kW, CV_32F, cv::Scalar(0));
-  room.person = cv::Mat(kH, kW, CV_16U, cv::Scalar(0));
-  for (int v = 0; v < kH; ++v)
-    for (int u = 0; u < kW; ++u) {
-      const Eigen::Vector3d dir = R.transpose() * room.camera.CamFromImg(Eigen::Vector2d(u, v));
-      double t = 1e9;
-      bool person = false;
-      if (dir.z() < 0) t = std::min(t, -centre.z() / dir.z());
-      if (dir.y() > 0) t = std::min(t, (8.0 - centre.y()) / dir.y());
-      if (dir.y() > 0) {
-        const double tp = (4.0 - centre.y()) / dir.y();
-        const Eigen::Vector3d hit = centre + tp * dir;
-        if (std::abs(hit.x()) <= 0.4 && hit.z() >= 0 && hit.z() <= 1.8 && tp < t) t = tp, person = true;
-      }
-      room.depth.at<float>(v, u) = static_cast<float>(t);
-      room.image.at<cv::Vec3b>(v, u) = person ? cv::Vec3b(230, 20, 20) : Texture(centre + t * dir);
-      if (person) room.person.at<uint16_t>(v, u) = 1;
-    }
-  // The map: the room's surfaces (no person), sampled and coloured by their texture.
-  std::mt19937 rng(5);
-  std::uniform_real_distribution<double> x(-4, 4), y(0.5, 8), z(0, 3);
-  for (int i = 0; i < 6000; ++i) {
-    const bool floor = i % 2 == 0;
-    const Eigen::Vector3d p = floor ? Eigen::Vector3d(x(rng), y(rng), 0) : Eigen::Vector3d(x(rng), 8, z(rng));
-    MapPoint point;
-    point.point_in_world = p.cast<float>();
-    const cv::Vec3b bgr = Texture(p);
-    point.color << bgr[2], bgr[1], bgr[0];
-    room.map.points.push_back(point);
-  }
-  return room;
-}
+Room MakeRoom() { return test::MakeRoom(Camera::Pinhole(kW, kH, 260, 260, 159.5, 119.5), 6000); }
 
 double PersonAbsRel(const cv::Mat& pred, const Room& room) {
   double sum = 0;
