@@ -28,10 +28,7 @@
 #include "tools/commands.h"
 #include "tools/query_server.h"
 
-#define CPPHTTPLIB_OPENSSL_SUPPORT
-#define CPPHTTPLIB_ZLIB_SUPPORT
-#define CPPHTTPLIB_BROTLI_SUPPORT
-#include <httplib.h>
+#include "tests/tools/server_test_util.h"  // last: see there
 
 using namespace dnd;
 
@@ -127,12 +124,8 @@ int main(int argc, char** argv) {
     for (auto& [s, v] : stages) per_stage[s] = Stats(v)["median_ms"];
     out["stage_median_ms"] = per_stage;
 
-    QueryServerOptions server_options;
-    server_options.host = "127.0.0.1";
-    server_options.port = 0;
+    QueryServerOptions server_options = test::LoopbackServerOptions(&query);
     server_options.threads = 2;
-    for (const auto& [id, s] : query.sensors)
-      if (s.type == "camera") server_options.extra_cameras[id] = s.camera;
     QueryServer server(pipeline, server_options);
     const int port = server.Bind();
     std::thread thread([&] { server.Run(); });

@@ -4,87 +4,32 @@
 // run on them. While a stage is not implemented (exit 3), the tests skip and say so.
 #include <gtest/gtest.h>
 
-#include <fcntl.h>
-#include <sys/file.h>
-#include <unistd.h>
-
-#include <fstream>
 #include <iostream>
 
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/depth_io.h"
+#include "core/fs.h"
 #include "datasets/kapture.h"
 #include "tests/test_util.h"
 #include "tools/query_server.h"
 #include "tools/report/base64.h"
 #include "tools/robustness.h"
 
-#define CPPHTTPLIB_OPENSSL_SUPPORT
-#define CPPHTTPLIB_ZLIB_SUPPORT
-#define CPPHTTPLIB_BROTLI_SUPPORT
-#include <httplib.h>
+#include "tests/tools/server_test_util.h"  // last: see there
 
 namespace dnd {
 namespace {
 
-struct TinyWorld {
-  fs::path dataset, map;
-  std::string skip;  // non-empty: a stage is missing
-  std::string fail;  // non-empty: a stage failed
-};
-
-std::string Tail(const std::string& s) { return s.size() > 3000 ? s.substr(s.size() - 3000) : s; }
-
-const TinyWorld& World() {
-  static const TinyWorld world = [] {
-    TinyWorld w;
-    const fs::path dnd = test::DndBinary();
-    if (!fs::exists(dnd)) {
-      w.skip = "the dnd binary is not built (" + dnd.string() + ")";
-      return w;
-    }
-    const auto stamp = fs::last_write_time(dnd).time_since_epoch().count();
-    const fs::path cache = fs::temp_directory_path() /
-                           ("dnd_e2e_tiny7_" + std::to_string(::getuid())) /
-                           (std::to_string(fs::file_size(dnd)) + "_" + std::to_string(stamp));
-    fs::create_directories(cache);
-    // One process generates; parallel test processes wait for it.
-    const int lock = ::open((cache / "lock").c_str(), O_CREAT | O_RDWR, 0644);
-    if (lock >= 0) ::flock(lock, LOCK_EX);
-    w.dataset = cache / "dataset";
-    w.map = cache / "map";
-    std::string out;
-    if (!fs::exists(w.dataset / "query_gt")) {
-      const int code = test::RunCommand(dnd.string() + " synth --preset tiny --seed 7 --threads 2 --out " +
-                                        w.dataset.string(), &out);
-      if (code == 3) w.skip = "dnd synth is not implemented yet";
-      else if (code != 0) w.fail = "dnd synth failed:\n" + Tail(out);
-    }
-    if (w.skip.empty() && w.fail.empty() && !fs::exists(w.map / "manifest.json")) {
-      const int code = test::RunCommand(dnd.string() + " map --threads 2 --input " + (w.dataset / "mapping").string() +
-                                        " --out " + w.map.string(), &out);
-      if (code == 3) w.skip = "dnd map is not implemented yet";
-      else if (code != 0) w.fail = "dnd map failed:\n" + Tail(out);
-    }
-    if (lock >= 0) ::close(lock);
-    return w;
-  }();
+const test::DndWorld& World() {
+  static const test::DndWorld world =
+      test::CachedDndWorld("e2e_tiny7", "--preset tiny --seed 7 --threads 2", "--threads 2");
   return world;
 }
 
-#define DND_REQUIRE_TINY_WORLD()                                  \
-  do {                                                            \
-    if (!World().skip.empty()) GTEST_SKIP() << World().skip;      \
-    ASSERT_TRUE(World().fail.empty()) << World().fail;            \
-  } while (0)
+#define DND_REQUIRE_TINY_WORLD() DND_REQUIRE_WORLD(World())
 
 bool ShippedModelPresent() { return fs::exists(test::SourceDir() / "models" / "dnd_small.pt"); }
-
-std::string Slurp(const fs::path& p) {
-  std::ifstream in(p);
-  return std::string(std::istreambuf_iterator<char>(in), {});
-}
 
 TEST(QueryEndToEnd, DemoWritesACompleteReport) {
   DND_REQUIRE_TINY_WORLD();
@@ -97,14 +42,14 @@ TEST(QueryEndToEnd, DemoWritesACompleteReport) {
   if (!ShippedModelPresent()) {
     // Honest about it: non-zero exit, and the report names the part that did not run.
     EXPECT_NE(code, 0);
-    const std::string html = Slurp(out / "report.html");
+    const std::string html = ReadTextFile(out / "report.html");
     EXPECT_NE(html.find("id=\"problems\""), std::string::npos);
     EXPECT_NE(html.find("network completion could not start"), std::string::npos);
     GTEST_SKIP() << "models/dnd_small.pt is not shipped yet; the demo reported the missing network";
   }
-  EXPECT_EQ(code, 0) << Tail(log);
+  EXPECT_EQ(code, 0) << test::Tail(log);
   EXPECT_NE(log.find("report: "), std::string::npos);
-  const std::string html = Slurp(out / "report.html");
+  const std::string html = ReadTextFile(out / "report.html");
   EXPECT_EQ(html.find("id=\"problems\""), std::string::npos) << "the report lists parts that did not run";
   EXPECT_NE(html.find("<table class=\"eigen\" data-part=\"F+B\""), std::string::npos);
   EXPECT_NE(html.find("<table class=\"eigen\" data-part=\"F\""), std::string::npos);
@@ -112,24 +57,19 @@ TEST(QueryEndToEnd, DemoWritesACompleteReport) {
   size_t images = 0;
   for (size_t p = html.find("data:image/png;base64,"); p != std::string::npos; p = html.find("data:image/png;base64,", p + 1)) ++images;
   EXPECT_GE(images, 2u + 3u * 5u);
-  const auto eval = nlohmann::json::parse(Slurp(out / "eval_depth.json"));
+  const auto eval = nlohmann::json::parse(ReadTextFile(out / "eval_depth.json"));
   for (const char* dense : {"network", "ipbasic", "nearest"}) {
     ASSERT_TRUE(eval.contains(dense)) << eval.dump();
     EXPECT_GT(eval[dense]["F+B"]["coverage"].get<double>(), 0.8) << dense;
   }
-  const auto pose = nlohmann::json::parse(Slurp(out / "eval_pose.json"));
+  const auto pose = nlohmann::json::parse(ReadTextFile(out / "eval_pose.json"));
   EXPECT_GE(pose["registered"].get<int>(), pose["queries"].get<int>() / 2);
   // The browser sees the same page.
-  if (fs::exists("/usr/bin/chromium")) {
-    const fs::path profile = test::MakeTempDir("chromium");
-    std::string dom;
-    test::RunCommand("timeout 120 /usr/bin/chromium --headless --no-sandbox --disable-gpu --disable-quic "
-                     "--no-first-run --disable-background-networking --disable-component-update "
-                     "--disable-sync --user-data-dir=" + profile.string() + " --dump-dom file://" +
-                     (out / "report.html").string() + " 2>/dev/null", &dom);
-    EXPECT_NE(dom.find("<table class=\"eigen\" data-part=\"F\""), std::string::npos);
+  if (test::ChromiumAvailable()) {
+    std::string why;
+    const std::string dom = test::ChromiumDom(out / "report.html", &why);
+    EXPECT_NE(dom.find("<table class=\"eigen\" data-part=\"F\""), std::string::npos) << why;
     EXPECT_NE(dom.find("<svg"), std::string::npos);
-    fs::remove_all(profile);
   }
   fs::remove_all(out);
 }
@@ -141,7 +81,7 @@ TEST(QueryEndToEnd, QueryCommandWritesDepthAndPoses) {
   const int code = test::RunCommand(test::DndBinary().string() + " query --threads 2 --method ipbasic --map " +
                                         World().map.string() + " --input " + (World().dataset / "query").string() +
                                         " --out " + out.string(), &log);
-  ASSERT_EQ(code, 0) << Tail(log);
+  ASSERT_EQ(code, 0) << test::Tail(log);
   const Kapture pred = ReadKapture(out);
   const Kapture query = ReadKapture(World().dataset / "query");
   EXPECT_GE(pred.records_depth.size(), query.records_camera.size() * 8 / 10);
@@ -181,19 +121,14 @@ TEST(QueryEndToEnd, ServerAnswersARealQueryWithPoseAndDepth) {
   std::shared_ptr<const QueryPipeline> pipeline = QueryPipeline::Load(World().map, options);
   const Kapture query = ReadKapture(World().dataset / "query");
   const Kapture gt = ReadKapture(World().dataset / "query_gt");
-  QueryServerOptions server_options;
-  server_options.host = "127.0.0.1";
-  server_options.port = 0;
-  for (const auto& [id, s] : query.sensors)
-    if (s.type == "camera") server_options.extra_cameras[id] = s.camera;
-  QueryServer server(pipeline, server_options);
+  QueryServer server(pipeline, test::LoopbackServerOptions(&query));
   const int port = server.Bind();
   std::thread thread([&] { server.Run(); });
 
   int registered = 0, tried = 0;
   for (size_t i = 0; i < query.records_camera.size() && tried < 3; i += 4, ++tried) {
     const auto& record = query.records_camera[i];
-    const std::string body = Slurp(RecordPath(World().dataset / "query", record));
+    const std::string body = ReadTextFile(RecordPath(World().dataset / "query", record));
     httplib::Client client("127.0.0.1", port);
     client.set_read_timeout(120, 0);
     auto res = client.Post(("/v1/query?depth=1&camera=" + record.sensor_id).c_str(), body, "image/png");

@@ -179,32 +179,13 @@ TEST(HtmlReport, SelfContainedWithTablesImagesAndPlots) {
   EXPECT_EQ(decoded, 6);
 }
 
-// Renders `html_path` in headless Chromium and returns the DOM it built, or "" and
-// a reason when Chromium is absent.
-std::string ChromiumDom(const fs::path& html_path, std::string* why) {
-  if (!fs::exists("/usr/bin/chromium")) {
-    *why = "/usr/bin/chromium is absent (apt-get install chromium); skipping the browser check";
-    return "";
-  }
-  const fs::path profile = test::MakeTempDir("chromium_profile");
-  const std::string cmd =
-      "timeout 90 /usr/bin/chromium --headless --no-sandbox --disable-gpu --disable-quic --no-first-run "
-      "--disable-background-networking --disable-component-update --disable-sync --user-data-dir=" +
-      profile.string() + " --dump-dom 'file://" + fs::absolute(html_path).string() + "' 2>/dev/null";
-  std::string dom;
-  const int code = test::RunCommand(cmd, &dom);
-  fs::remove_all(profile);
-  if (code != 0) *why = "chromium exited with " + std::to_string(code);
-  return dom;
-}
-
 TEST(HtmlReport, OpensInHeadlessChromiumWithAllImagesAndTables) {
   const fs::path dir = test::MakeTempDir("report_chromium");
   const fs::path path = dir / "report.html";
   WriteHtmlReport(path, SampleReport());
   std::string why;
-  const std::string dom = ChromiumDom(path, &why);
-  if (dom.empty() && why.find("absent") != std::string::npos) GTEST_SKIP() << why;
+  if (!test::ChromiumAvailable()) GTEST_SKIP() << "/usr/bin/chromium is absent (apt-get install chromium)";
+  const std::string dom = test::ChromiumDom(path, &why);
   ASSERT_FALSE(dom.empty()) << why;
   // The browser parsed the page into the expected elements.
   EXPECT_NE(dom.find("<h1>test report</h1>"), std::string::npos);

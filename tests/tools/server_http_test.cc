@@ -24,10 +24,7 @@
 #include "tools/query_server.h"
 #include "tools/report/base64.h"
 
-#define CPPHTTPLIB_OPENSSL_SUPPORT
-#define CPPHTTPLIB_ZLIB_SUPPORT
-#define CPPHTTPLIB_BROTLI_SUPPORT
-#include <httplib.h>
+#include "tests/tools/server_test_util.h"  // last: see there
 
 namespace dnd {
 namespace {
@@ -64,9 +61,7 @@ class FakePipeline : public QueryPipeline {
 
 struct RunningServer {
   explicit RunningServer(std::shared_ptr<const QueryPipeline> pipeline, int threads = 2, int queue = 32) {
-    QueryServerOptions options;
-    options.host = "127.0.0.1";
-    options.port = 0;
+    QueryServerOptions options = test::LoopbackServerOptions();
     options.threads = threads;
     options.queue = queue;
     options.read_timeout_s = 2;
@@ -183,9 +178,7 @@ TEST(QueryServer, TwentyFourConcurrentQueriesAllAnswered) {
 // has not accepted yet overflows the queue and the kernel drops the rest (they would
 // never connect here, as nothing accepts). The server raises it once bound.
 TEST(QueryServer, ListenBacklogQueuesABurstOfConnectsBeforeAnyIsAccepted) {
-  QueryServerOptions options;
-  options.host = "127.0.0.1";
-  options.port = 0;
+  QueryServerOptions options = test::LoopbackServerOptions();
   options.listen_backlog = 128;
   QueryServer server(std::make_shared<FakePipeline>(), options);
   const int port = server.Bind();  // listening, but Run() (the accept loop) never starts
@@ -330,10 +323,7 @@ TEST(QueryServer, InvalidOptionsAndUnusableAddressAreInputErrors) {
 }
 
 TEST(QueryServer, StopBeforeRunReturnsAtOnce) {
-  QueryServerOptions options;
-  options.host = "127.0.0.1";
-  options.port = 0;
-  QueryServer server(std::make_shared<FakePipeline>(), options);
+  QueryServer server(std::make_shared<FakePipeline>(), test::LoopbackServerOptions());
   server.Bind();
   server.Stop();
   server.Run();  // must not block
