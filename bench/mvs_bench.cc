@@ -12,6 +12,13 @@
 //
 // Usage: mvs_bench [--threads 2] [--neighbors 4] [--dataset DIR] [--max-image-size 320] [--max-views N]
 //                  [--gt-points | --map MAP] [--fusion-k K] [--fusion-rel R] [--fusion-normal-deg A] [--iterations N]
+//                  [--window-radius PX] [--window-step PX] [--geom-iterations N] [--geom-window-step PX]
+//                  [--min-texture-std S] [--save-stereo DIR | --load-stereo DIR]
+//                  [--fusion-variants k:rel,k:rel,...]
+// --save-stereo keeps the per-view maps; --load-stereo fuses saved maps instead of
+// running stereo (PINHOLE datasets within --max-image-size), so fusion variants can
+// be compared quickly. Every run also reports the cloud reprojected by ReprojectMap
+// (what `dnd depth --method prior` projects) with and without the --map points.
 // --gt-points hands MVS sparse points sampled from the GT depth (ids = 10 cm voxels),
 // as an SfM map would, for the depth range and neighbour choice; --map MAP hands it
 // the sparse points of a map bundle instead, as `dnd map --mvs` does.
@@ -27,6 +34,8 @@
 #include <string>
 #include <vector>
 
+#include <fstream>
+
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 #include <opencv2/imgproc.hpp>
@@ -35,6 +44,10 @@
 #include "core/depth_io.h"
 #include "core/timer.h"
 #include "datasets/kapture.h"
+#include "depth/reproject_map.h"
+#include "fusion/depth_fusion.h"
+#include "fusion/observing_views.h"
+#include "fusion/point_cloud_filter.h"
 #include "mapping/map_bundle.h"
 #include "mapping/mvs.h"
 #include "tests/fusion/synthetic_planes.h"
@@ -122,8 +135,146 @@ nlohmann::json RunPlanes(int width, int height, int neighbors, const MvsOptions&
           {"accuracy", ToJson(Compare(est, gt))}};
 }
 
-nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int max_views, bool gt_points,
-                          const std::string& map_dir) {
+// The cloud as `dnd depth --method prior` sees it: ReprojectMap (its defaults) of
+// `map` (the sparse points of --map, possibly none) with `dense` as its dense cloud,
+// at the query GT poses, against the GT depth without person pixels (as --masks gt).
+nlohmann::json EvaluateReprojectedPrior(const dnd::fs::path& root, dnd::MapBundle map,
+                                        const std::vector<dnd::FusedPoint>& dense) {
+  map.dense.clear();
+  for (const auto& p : dense) map.dense.push_back({p.point_in_world, p.normal, p.color});
+  const dnd::fs::path gt_root = root / "query_gt";
+  if (!dnd::fs::exists(gt_root / "sensors" / "trajectories.txt")) return {};
+  const dnd::Kapture query = dnd::ReadKapture(gt_root);
+  std::vector<cv::Mat> prior, qgt;
+  for (const auto& rec : query.records_camera) {
+    const auto pose = query.CamFromWorld(rec);
+    const dnd::KaptureRecord* d = query.DepthRecordFor(rec);
+    if (!pose || !d) continue;
+    const dnd::Camera& cam = query.Sensor(rec.sensor_id).camera;
+    cv::Mat g = dnd::ReadKaptureDepth(dnd::RecordPath(gt_root, *d).string(), cam.width, cam.height);
+    const dnd::fs::path mask_path = dnd::MaskPath(gt_root, rec.path);
+    cv::Mat depth = dnd::ReprojectMap(map, cam, *pose).depth.clone();
+    if (dnd::fs::exists(mask_path)) {
+      const cv::Mat people = dnd::ReadMask16(mask_path.string()) > 0;
+      g.setTo(0, people);
+      depth.setTo(0, people);
+    }
+    // The evaluation's GT range (dnd eval depth: 0.1 to 10 m).
+    g.setTo(0, g > 10.f);
+    prior.push_back(depth);
+    qgt.push_back(g);
+  }
+  const Accuracy a = Compare(prior, qgt);
+  return {{"frames", prior.size()}, {"coverage", a.valid_fraction}, {"abs_rel", a.abs_rel},
+          {"median_rel", a.median_rel}, {"over_10pct", a.over_10pct}};
+}
+
+// Per-view maps saved by --save-stereo, so fusion variants can be tried without
+// running stereo again.
+void SaveStereo(const std::string& dir, const MvsResult& result) {
+  dnd::fs::create_directories(dir);
+  nlohmann::json neighbors = nlohmann::json::array();
+  for (size_t i = 0; i < result.views.size(); ++i) {
+    const std::string stem = dir + "/view" + std::to_string(i);
+    dnd::WriteKaptureDepth(stem + "_depth.depth", result.views[i].depth);
+    dnd::WriteKaptureDepth(stem + "_confidence.depth", result.views[i].confidence);
+    neighbors.push_back(result.views[i].neighbors);
+  }
+  std::ofstream(dir + "/neighbors.json") << neighbors.dump();
+}
+
+MvsResult LoadStereo(const std::string& dir, const std::vector<MvsView>& views) {
+  MvsResult result;
+  nlohmann::json neighbors;
+  std::ifstream(dir + "/neighbors.json") >> neighbors;
+  for (size_t i = 0; i < views.size(); ++i) {
+    dnd::MvsViewResult v;
+    // Working camera = input camera: only PINHOLE inputs within max_image_size.
+    v.camera = views[i].camera;
+    v.cam_from_world = views[i].cam_from_world;
+    const std::string stem = dir + "/view" + std::to_string(i);
+    v.depth = dnd::ReadKaptureDepth(stem + "_depth.depth", v.camera.width, v.camera.height);
+    v.confidence = dnd::ReadKaptureDepth(stem + "_confidence.depth", v.camera.width, v.camera.height);
+    v.neighbors = neighbors.at(i).get<std::vector<int>>();
+    v.valid_fraction = cv::countNonZero(v.depth) / static_cast<double>(v.depth.total());
+    result.views.push_back(v);
+  }
+  return result;
+}
+
+std::vector<dnd::FusedPoint> Fuse(const MvsResult& result, const std::vector<MvsView>& views,
+                                  const dnd::DepthFusionOptions& fusion, const dnd::PointCloudFilterOptions& filter,
+                                  std::string* summary) {
+  std::vector<dnd::FusionView> fv(result.views.size());
+  for (size_t i = 0; i < fv.size(); ++i) {
+    fv[i].camera = result.views[i].camera;
+    fv[i].cam_from_world = result.views[i].cam_from_world;
+    fv[i].depth = result.views[i].depth;
+    fv[i].confidence = result.views[i].confidence;
+    fv[i].neighbors = result.views[i].neighbors;
+    if (views[i].image.cols == fv[i].camera.width && views[i].image.rows == fv[i].camera.height)
+      fv[i].image = views[i].image;
+  }
+  const dnd::DepthFusionResult fused = dnd::FuseDepthMaps(fv, fusion);
+  dnd::PointCloudFilterReport report;
+  std::vector<dnd::FusedPoint> points = dnd::FilterPointCloud(fused.points, filter, &report);
+  if (summary) *summary = fused.Summary() + "; " + report.Summary();
+  return points;
+}
+
+// Experiment: the fused cloud as sparse map points observed by the views that see
+// them (FusedPoint::views, fusion/observing_views.h), with stand-in keypoints, so
+// that ReprojectMap's visibility tests (observer directions, tangent planes,
+// discs), which skip dense points, apply to them too. `image_of_view` maps view
+// index -> map.images index.
+dnd::MapBundle AsObservedPoints(dnd::MapBundle map, const std::vector<dnd::FusedPoint>& points,
+                                const MvsResult& result, const std::vector<int>& image_of_view) {
+  map.dense.clear();
+  std::vector<std::vector<cv::KeyPoint>> extra_keypoints(map.images.size());
+  std::vector<std::vector<int32_t>> extra_ids(map.images.size());
+  for (const auto& p : points) {
+    const int id = static_cast<int>(map.points.size());
+    int observers = 0;
+    for (int i : p.views) {
+      if (image_of_view[i] < 0) continue;
+      const auto& v = result.views[i];
+      const Eigen::Vector3d pc = v.cam_from_world * p.point_in_world.cast<double>();
+      const Eigen::Vector2d px = v.camera.ImgFromCam(pc);
+      extra_keypoints[image_of_view[i]].emplace_back(static_cast<float>(px.x()), static_cast<float>(px.y()), 1.f);
+      extra_ids[image_of_view[i]].push_back(id);
+      ++observers;
+    }
+    dnd::MapPoint mp;
+    mp.point_in_world = p.point_in_world;
+    mp.color = p.color;
+    mp.track_length = static_cast<uint32_t>(observers);
+    map.points.push_back(mp);
+  }
+  for (size_t k = 0; k < map.images.size(); ++k) {
+    auto& im = map.images[k];
+    im.keypoints.insert(im.keypoints.end(), extra_keypoints[k].begin(), extra_keypoints[k].end());
+    im.point_ids.insert(im.point_ids.end(), extra_ids[k].begin(), extra_ids[k].end());
+    cv::Mat extra(static_cast<int>(extra_ids[k].size()), 128, CV_8U, cv::Scalar(0));
+    if (im.descriptors.empty()) im.descriptors = extra;
+    else if (!extra.empty()) cv::vconcat(im.descriptors, extra, im.descriptors);
+  }
+  return map;
+}
+
+struct DatasetRun {
+  std::string dir, map_dir, save_stereo, load_stereo;
+  int max_views = 0;
+  bool gt_points = false;
+  bool observed_points = false;  // also reproject the cloud as observed sparse points
+  // Fusion variants "k:relative_error" tried on the same maps (reprojected prior each).
+  std::vector<std::pair<int, double>> fusion_variants;
+};
+
+nlohmann::json RunDataset(const DatasetRun& run, const MvsOptions& options) {
+  const std::string& dir = run.dir;
+  const std::string& map_dir = run.map_dir;
+  const int max_views = run.max_views;
+  const bool gt_points = run.gt_points;
   const dnd::fs::path root(dir);
   // --map: the sparse points of a map bundle, as `dnd map --mvs` hands them over.
   dnd::MapBundle map;
@@ -174,8 +325,24 @@ nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int
     views.push_back(v);
   }
   dnd::Timer timer;
-  const MvsResult result = ComputeMvs(views, options);
+  MvsResult result;
+  if (!run.load_stereo.empty()) {
+    result = LoadStereo(run.load_stereo, views);
+    std::string summary;
+    result.points = Fuse(result, views, options.fusion, options.filter, &summary);
+    std::vector<dnd::FusionView> fv(result.views.size());
+    for (size_t i = 0; i < fv.size(); ++i) {
+      fv[i].camera = result.views[i].camera;
+      fv[i].cam_from_world = result.views[i].cam_from_world;
+      fv[i].depth = result.views[i].depth;
+    }
+    dnd::AttachObservingViews(fv, options.fusion.max_relative_depth_error, &result.points);
+    std::fprintf(stderr, "loaded stereo from %s; %s\n", run.load_stereo.c_str(), summary.c_str());
+  } else {
+    result = ComputeMvs(views, options);
+  }
   const double seconds = timer.ElapsedMs() / 1000.0;
+  if (!run.save_stereo.empty()) SaveStereo(run.save_stereo, result);
   // Per-view accuracy (GT resized to the working resolution with nearest samples).
   std::vector<cv::Mat> est, gt;
   for (size_t i = 0; i < views.size(); ++i) {
@@ -327,6 +494,31 @@ nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int
                                  {"median_rel", a.median_rel}, {"over_10pct", a.over_10pct}, {"splat_radius", 1},
                                  {"note", "person pixels (query_gt masks) excluded; see-through filter 7 px / 10 %"}};
   }
+  out["query_prior_reprojected"] = {{"map_and_dense", EvaluateReprojectedPrior(root, map, result.points)},
+                                    {"map_only", EvaluateReprojectedPrior(root, map, {})}};
+  if (run.observed_points && !map.images.empty()) {
+    std::vector<int> image_of_view(views.size(), -1);
+    for (size_t i = 0; i < views.size(); ++i)
+      for (size_t k = 0; k < map.images.size(); ++k)
+        if (map.images[k].name == views[i].name) image_of_view[i] = static_cast<int>(k);
+    dnd::Timer t;
+    out["query_prior_reprojected"]["map_and_cloud_as_observed_points"] =
+        EvaluateReprojectedPrior(root, AsObservedPoints(map, result.points, result, image_of_view), {});
+    out["query_prior_reprojected"]["seconds_observed_points"] = t.ElapsedMs() / 1000.0;
+  }
+  for (const auto& [k, rel] : run.fusion_variants) {
+    dnd::DepthFusionOptions fusion = options.fusion;
+    fusion.min_consistent_views = k;
+    fusion.max_relative_depth_error = rel;
+    std::string summary;
+    const std::vector<dnd::FusedPoint> points = Fuse(result, views, fusion, options.filter, &summary);
+    out["fusion_variants"].push_back({{"k", k},
+                                      {"max_relative_depth_error", rel},
+                                      {"points", points.size()},
+                                      {"summary", summary},
+                                      {"map_and_dense", EvaluateReprojectedPrior(root, map, points)},
+                                      {"dense_only", EvaluateReprojectedPrior(root, dnd::MapBundle{}, points)}});
+  }
   return out;
 }
 
@@ -334,9 +526,11 @@ nlohmann::json RunDataset(const std::string& dir, const MvsOptions& options, int
 
 int main(int argc, char** argv) {
   int threads = 2, neighbors = 4, max_image_size = 320, max_views = 0;
-  std::string dataset, map_dir;
+  std::string dataset;
+  DatasetRun run;
   bool skip_planes = false, gt_points = false;
-  int fusion_k = 0, iterations = 0;
+  int fusion_k = 0, iterations = 0, window_radius = 0, window_step = 0, geom_iterations = -1, geom_window_step = -1;
+  double min_texture_std = -1;
   double fusion_rel = 0, fusion_normal = 0;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -347,12 +541,31 @@ int main(int argc, char** argv) {
     else if (a == "--max-image-size") max_image_size = std::stoi(next());
     else if (a == "--skip-planes") skip_planes = true;
     else if (a == "--gt-points") gt_points = true;
-    else if (a == "--map") map_dir = next();
+    else if (a == "--map") run.map_dir = next();
+    else if (a == "--save-stereo") run.save_stereo = next();
+    else if (a == "--observed-points") run.observed_points = true;
+    else if (a == "--load-stereo") run.load_stereo = next();
+    else if (a == "--fusion-variants") {
+      // "k:rel,k:rel"
+      std::string list = next();
+      for (size_t pos = 0; pos < list.size();) {
+        const size_t comma = std::min(list.find(',', pos), list.size());
+        const std::string item = list.substr(pos, comma - pos);
+        const size_t colon = item.find(':');
+        if (colon != std::string::npos) run.fusion_variants.emplace_back(std::stoi(item.substr(0, colon)), std::stod(item.substr(colon + 1)));
+        pos = comma + 1;
+      }
+    }
     else if (a == "--max-views") max_views = std::stoi(next());
     else if (a == "--fusion-k") fusion_k = std::stoi(next());
     else if (a == "--fusion-rel") fusion_rel = std::stod(next());
     else if (a == "--fusion-normal-deg") fusion_normal = std::stod(next());
     else if (a == "--iterations") iterations = std::stoi(next());
+    else if (a == "--window-radius") window_radius = std::stoi(next());
+    else if (a == "--window-step") window_step = std::stoi(next());
+    else if (a == "--geom-iterations") geom_iterations = std::stoi(next());
+    else if (a == "--geom-window-step") geom_window_step = std::stoi(next());
+    else if (a == "--min-texture-std") min_texture_std = std::stod(next());
     else {
       std::fprintf(stderr, "usage: mvs_bench [--threads N] [--neighbors N] [--dataset DIR] [--max-image-size PX] [--max-views N] [--gt-points] [--skip-planes]\n");
       return 2;
@@ -378,7 +591,15 @@ int main(int argc, char** argv) {
     if (fusion_rel > 0) options.fusion.max_relative_depth_error = fusion_rel;
     if (fusion_normal > 0) options.fusion.max_normal_angle_deg = fusion_normal;
     if (iterations > 0) options.num_iterations = iterations;
-    out["dataset"] = RunDataset(dataset, options, max_views, gt_points, map_dir);
+    if (window_radius > 0) options.window_radius = window_radius;
+    if (window_step > 0) options.window_step = window_step;
+    if (geom_iterations >= 0) options.geom_iterations = geom_iterations;
+    if (geom_window_step >= 0) options.geom_window_step = geom_window_step;
+    if (min_texture_std >= 0) options.min_texture_std = min_texture_std;
+    run.dir = dataset;
+    run.max_views = max_views;
+    run.gt_points = gt_points;
+    out["dataset"] = RunDataset(run, options);
   }
   std::printf("%s\n", out.dump(2).c_str());
   return 0;

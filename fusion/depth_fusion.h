@@ -31,6 +31,9 @@ struct FusedPoint {
   Eigen::Matrix<uint8_t, 3, 1> color = Eigen::Matrix<uint8_t, 3, 1>::Zero();  // RGB
   float confidence = 0.f;  // mean confidence of the agreeing measurements, [0, 1]
   int num_views = 0;       // views that agree on this point (the source view included)
+  // Indices of the views that see this point (fusion/observing_views.h); empty when
+  // not computed. FuseDepthMaps and the filters leave it empty.
+  std::vector<int> views;
 };
 
 struct FusionView {

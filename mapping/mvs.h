@@ -83,6 +83,9 @@ struct MvsOptions {
   int geom_iterations = 1;
   double geom_weight = 0.2;
   double geom_max_error_px = 3.0;
+  // Window step of the geometric pass (0 = window_step): 1 samples the window
+  // densely where the maps are polished (more precise depth and normals).
+  int geom_window_step = 0;
   // Seed for the random initialisation and refinement; same seed -> same maps.
   uint64_t seed = 7;
   // Fusion into a cloud; skipped when fuse is false.
@@ -113,7 +116,9 @@ struct MvsViewResult {
 
 struct MvsResult {
   std::vector<MvsViewResult> views;  // one per input view, same order
-  std::vector<FusedPoint> points;    // fused + filtered cloud (world frame)
+  // Fused + filtered cloud (world frame); FusedPoint::views lists the input views
+  // (indices) whose depth map sees each point.
+  std::vector<FusedPoint> points;
   DepthFusionResult fusion;          // fusion statistics and the unfiltered fused points
   PointCloudFilterReport filter;
   double seconds_stereo = 0.0;

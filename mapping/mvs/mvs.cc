@@ -9,6 +9,7 @@
 #include "core/error.h"
 #include "core/progress.h"
 #include "core/timer.h"
+#include "fusion/observing_views.h"
 #include "mapping/mvs/internal.h"
 
 namespace dnd {
@@ -32,6 +33,7 @@ bool MvsOptions::Check(std::string* why) const {
   if (!(max_cost > 0 && max_cost <= 2)) return fail("max_cost must be in (0, 2]");
   if (!(geom_max_reproj_px > 0) || !(geom_max_rel_depth > 0)) return fail("geometric thresholds must be > 0");
   if (geom_min_views < 0) return fail("geom_min_views must be >= 0");
+  if (geom_window_step < 0) return fail("geom_window_step must be >= 0");
   if (geom_iterations < 0 || geom_weight < 0 || !(geom_max_error_px > 0))
     return fail("need geom_iterations >= 0, geom_weight >= 0, geom_max_error_px > 0");
   if (!fusion.Check(why) || !filter.Check(why)) return false;
@@ -95,6 +97,10 @@ MvsResult ComputeMvs(const std::vector<MvsView>& views, const MvsOptions& option
   if (geometric_pass) {
     // Jacobi style: every view reads its neighbours' photometric maps, so the
     // result does not depend on the view order.
+    // The geometric pass polishes converged maps: a denser window there buys most
+    // of the precision of a dense window everywhere at a fraction of its cost.
+    MvsOptions polish = options;
+    if (options.geom_window_step > 0) polish.window_step = std::min(options.geom_window_step, options.window_radius);
     std::vector<DepthNormalMap> refined(n);
     ProgressBar bar("MVS geometric", static_cast<size_t>(n));
     for (int i = 0; i < n; ++i) {
@@ -104,7 +110,7 @@ MvsResult ComputeMvs(const std::vector<MvsView>& views, const MvsOptions& option
         for (int j : neighbors[i]) prior.neighbor_maps.push_back(maps[j].depth.empty() ? nullptr : &maps[j]);
         prior.weight = options.geom_weight;
         prior.max_error_px = options.geom_max_error_px;
-        refined[i] = RunPatchMatch(working[i], neighbor_views(i), options, view_seed(i, 1), options.geom_iterations,
+        refined[i] = RunPatchMatch(working[i], neighbor_views(i), polish, view_seed(i, 1), options.geom_iterations,
                                    &maps[i], &prior);
       }
       seconds[i] += t.ElapsedMs() / 1000.0;
@@ -171,6 +177,9 @@ MvsResult ComputeMvs(const std::vector<MvsView>& views, const MvsOptions& option
     }
     result.fusion = FuseDepthMaps(fusion_views, options.fusion);
     result.points = FilterPointCloud(result.fusion.points, options.filter, &result.filter);
+    // Which views see each point, from all views' maps, for visibility tests
+    // downstream (a point seen from one side of a surface only).
+    AttachObservingViews(fusion_views, options.fusion.max_relative_depth_error, &result.points);
     result.seconds_fusion = fusion_timer.ElapsedMs() / 1000.0;
   }
   return result;

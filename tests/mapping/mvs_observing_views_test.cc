@@ -1,0 +1,92 @@
+// Which views see a fused point (fusion/observing_views.h), as MVS attaches it to
+// its cloud: known answers with exact depth maps, including an occluded view and
+// one that looks elsewhere.
+#include <gtest/gtest.h>
+
+#include <vector>
+
+#include "core/error.h"
+#include "fusion/observing_views.h"
+#include "mapping/mvs.h"
+#include "tests/fusion/synthetic_planes.h"
+
+namespace dnd {
+namespace {
+
+FusionView ToFusionView(const test::SynthView& s) {
+  FusionView f;
+  f.camera = s.camera;
+  f.cam_from_world = s.cam_from_world;
+  f.depth = s.depth;
+  return f;
+}
+
+TEST(MvsObservingViews, OccludedAndOutsideViewsAreNotObservers) {
+  // Back wall at z = 4; a small screen at z = 1 in front of camera 1 only.
+  std::vector<test::SynthPlane> planes = test::MakePlanesScene();
+  planes.push_back(test::MakePlane({1.0, 0.0, 1.0}, {1, 0, 0}, {0, 1, 0}, 0.3, 0.3, 41));
+  const Camera camera = Camera::Pinhole(80, 60, 72, 72, 39.5, 29.5);
+  std::vector<test::SynthView> synth;
+  synth.push_back(test::RenderView(planes, camera, test::LookAt({0, 0, 0}, {0, 0, 4})));      // sees it
+  synth.push_back(test::RenderView(planes, camera, test::LookAt({1.0, 0, 0}, {1.0, 0, 4})));  // screen in front
+  synth.push_back(test::RenderView(planes, camera, test::LookAt({0, 0, 0}, {4, 0, 0.5})));    // looks away
+  synth.push_back(test::RenderView(planes, camera, test::LookAt({0.3, 0, 0}, {0.5, 0, 4})));  // sees it
+  std::vector<FusionView> views;
+  for (const auto& s : synth) views.push_back(ToFusionView(s));
+  views.push_back(views[0]);
+  views.back().depth = cv::Mat();  // a view without a depth map is skipped
+
+  // A wall point that camera 1 sees through the screen's middle.
+  FusedPoint p;
+  p.point_in_world = Eigen::Vector3f(1.0f, 0.0f, 4.0f);
+  std::vector<FusedPoint> points = {p, p};
+  points[1].point_in_world = Eigen::Vector3f(1.0f, 0.0f, 4.2f);  // 5 % behind the wall: nobody sees it
+  AttachObservingViews(views, 0.01, &points);
+  EXPECT_EQ(points[0].views, (std::vector<int>{0, 3}));
+  EXPECT_TRUE(points[1].views.empty());
+
+  views[0].depth = cv::Mat(10, 10, CV_32FC1, cv::Scalar(1));
+  EXPECT_THROW(AttachObservingViews(views, 0.01, &points), InputError);
+}
+
+// Every point of the MVS cloud lists the views that see it: at least the k views
+// fusion required, each of which indeed sees it in the exact depth.
+TEST(MvsObservingViews, CloudPointsCarryTheirObservers) {
+  const auto planes = test::MakePlanesScene();
+  const auto synth = test::RenderPlanesViews(4, 96, 72, 0.15, planes);
+  std::vector<MvsView> views;
+  for (const auto& s : synth) {
+    MvsView v;
+    v.image = s.image;
+    v.camera = s.camera;
+    v.cam_from_world = s.cam_from_world;
+    v.min_depth = 1.0;
+    v.max_depth = 8.0;
+    views.push_back(v);
+  }
+  MvsOptions options;
+  options.num_neighbors = 3;
+  options.num_iterations = 2;
+  options.fusion.min_consistent_views = 3;
+  const MvsResult result = ComputeMvs(views, options);
+  ASSERT_GT(result.points.size(), 500u) << result.Summary();
+  int checked = 0, confirmed = 0, with_enough = 0;
+  for (const auto& p : result.points) {
+    with_enough += p.views.size() >= 2;  // voxel centroids may drift off one view's pixel
+    for (int j : p.views) {
+      ASSERT_GE(j, 0);
+      ASSERT_LT(j, 4);
+      const Eigen::Vector3d pc = synth[j].cam_from_world * p.point_in_world.cast<double>();
+      const Eigen::Vector2d px = synth[j].camera.ImgFromCam(pc);
+      const int u = static_cast<int>(std::lround(px.x())), w = static_cast<int>(std::lround(px.y()));
+      const float g = synth[j].depth.at<float>(w, u);
+      ++checked;
+      confirmed += g > 0 && std::abs(pc.z() - g) < 0.03 * g;
+    }
+  }
+  EXPECT_GT(with_enough, 0.95 * result.points.size());
+  EXPECT_GT(confirmed, 0.97 * checked);
+}
+
+}  // namespace
+}  // namespace dnd
