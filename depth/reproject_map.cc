@@ -2,8 +2,16 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstring>
 #include <limits>
+#include <map>
+#include <memory>
+#include <mutex>
+#include <string>
+#include <utility>
 
+#include <Eigen/Eigenvalues>
+#include <flann/flann.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
@@ -20,6 +28,12 @@ bool ReprojectOptions::Check(std::string* why) const {
   if (see_through_window < 1) return fail("see_through_window must be >= 1 pixel");
   if (!(occlusion_footprint >= 0)) return fail("occlusion_footprint must be >= 0 m");
   if (max_footprint_px < 1 || max_footprint_px > 64) return fail("max_footprint_px must be in [1, 64]");
+  if (!(min_elevation_deg > -90 && min_elevation_deg < 90))
+    return fail("min_elevation_deg must be in (-90, 90)");
+  if (!(max_view_angle_deg > 0 && max_view_angle_deg <= 180))
+    return fail("max_view_angle_deg must be in (0, 180]");
+  if (!(max_distance_ratio >= 1)) return fail("max_distance_ratio must be >= 1");
+  if (!(disc_spacing_factor >= 0)) return fail("disc_spacing_factor must be >= 0");
   if (!(min_depth > 0) || !(max_depth > min_depth))
     return fail("depth range must satisfy 0 < min_depth < max_depth");
   return true;
@@ -27,12 +41,28 @@ bool ReprojectOptions::Check(std::string* why) const {
 
 namespace {
 
-// A point's candidate pixel after projection.
-struct Projected {
-  int u, v;
-  float depth;
-  int index;  // into the concatenation [points, dense]
-};
+// Tangent planes from the k nearest map points within a radius: sparse maps sample
+// a surface every few centimetres to decimetres, so 10 neighbours within 0.5 m
+// span a patch without reaching across a room. A patch is flat when its smallest
+// PCA eigenvalue is below kMaxFlatness x the middle one (thickness under ~30 % of
+// its width).
+constexpr int kNormalNeighbours = 10;
+constexpr int kMinNormalNeighbours = 6;
+constexpr float kNormalRadius = 0.5f;  // metres
+constexpr double kMaxFlatness = 0.1;
+constexpr int kSpacingNeighbour = 4;  // index in the k-NN list, 0 = the point itself
+
+// Free-space carving: a database image that observed a point Y along a ray also
+// saw that the ray is empty in front of Y. A map point X that projects into the
+// cell of Y's keypoint clearly in front of Y (by kSeenThroughRatio) was seen
+// through; seen through by kMinSeenThrough images, X is not solid: a person who
+// walked by during the recording, or a lifting error. Cells of kCarveCell pixels
+// keep the nearest observed depth, so a cell across an edge that holds any
+// foreground keypoint does not carve the foreground; needing two images keeps a
+// single cell of background beside an edge from doing it.
+constexpr int kCarveCell = 8;  // pixels
+constexpr double kSeenThroughRatio = 0.1;
+constexpr int kMinSeenThrough = 2;
 
 // Bounds of the normalised image plane that the image covers, with a margin. High
 // order distortion polynomials (FULL_OPENCV's rational model) fold back outside
@@ -71,10 +101,266 @@ FieldOfView ComputeFieldOfView(const Camera& camera) {
   return fov;
 }
 
+std::vector<uint16_t> CountSeenThrough(const MapBundle& map) {
+  const int num_points = static_cast<int>(map.points.size());
+  std::vector<uint16_t> count(num_points, 0);
+  std::vector<int> observed_in(num_points, -1);
+  std::map<std::string, FieldOfView> fov_of;
+  for (size_t k = 0; k < map.images.size(); ++k) {
+    const MapImage& image = map.images[k];
+    const auto camera_it = map.cameras.find(image.camera_id);
+    if (camera_it == map.cameras.end()) continue;
+    const Camera& camera = camera_it->second;
+    if (!fov_of.count(image.camera_id)) fov_of[image.camera_id] = ComputeFieldOfView(camera);
+    const FieldOfView& fov = fov_of[image.camera_id];
+    const int cells_x = (camera.width + kCarveCell - 1) / kCarveCell;
+    const int cells_y = (camera.height + kCarveCell - 1) / kCarveCell;
+    std::vector<float> free_depth(static_cast<size_t>(cells_x) * cells_y, 0.f);  // 0 = unknown
+    const Eigen::Matrix3d R = image.cam_from_world.RotationMatrix();
+    const Eigen::Vector3d t = image.cam_from_world.translation;
+    const size_t num_keypoints = std::min(image.keypoints.size(), image.point_ids.size());
+    for (size_t j = 0; j < num_keypoints; ++j) {
+      const int id = image.point_ids[j];
+      if (id < 0 || id >= num_points) continue;
+      observed_in[id] = static_cast<int>(k);
+      const float z = static_cast<float>((R * map.points[id].point_in_world.cast<double>() + t).z());
+      const int cx = static_cast<int>(std::lround(image.keypoints[j].pt.x)) / kCarveCell;
+      const int cy = static_cast<int>(std::lround(image.keypoints[j].pt.y)) / kCarveCell;
+      if (!(z > 0) || cx < 0 || cy < 0 || cx >= cells_x || cy >= cells_y) continue;
+      float& cell = free_depth[cy * cells_x + cx];
+      cell = cell == 0.f ? z : std::min(cell, z);
+    }
+    cv::parallel_for_(cv::Range(0, num_points), [&](const cv::Range& range) {
+      for (int i = range.start; i < range.end; ++i) {
+        if (observed_in[i] == static_cast<int>(k)) continue;
+        const Eigen::Vector3d point_in_cam = R * map.points[i].point_in_world.cast<double>() + t;
+        const double z = point_in_cam.z();
+        if (!(z > 0)) continue;
+        const double x = point_in_cam.x() / z, y = point_in_cam.y() / z;
+        if (x < fov.x_min || x > fov.x_max || y < fov.y_min || y > fov.y_max) continue;
+        const Eigen::Vector2d pixel = camera.ImgFromCam(point_in_cam);
+        const int cx = static_cast<int>(std::lround(pixel.x())) / kCarveCell;
+        const int cy = static_cast<int>(std::lround(pixel.y())) / kCarveCell;
+        if (pixel.x() < 0 || pixel.y() < 0 || cx >= cells_x || cy >= cells_y) continue;
+        const float free = free_depth[cy * cells_x + cx];
+        if (free > 0 && z * (1 + kSeenThroughRatio) < free && count[i] < UINT16_MAX) ++count[i];
+      }
+    });
+  }
+  return count;
+}
+
+
+}  // namespace
+
+MapVisibility::MapVisibility(const MapBundle& map)
+    : begin_(map.points.size() + 1, 0),
+      normals_(map.points.size(), Eigen::Vector3f::Zero()),
+      spacing_(map.points.size(), 0.f) {
+  const int num_points = static_cast<int>(map.points.size());
+  centers_.reserve(map.images.size());
+  for (const MapImage& image : map.images) centers_.push_back(CameraCenterInWorld(image.cam_from_world));
+  // Counting sort of the (point, image) observations by point.
+  for (const MapImage& image : map.images)
+    for (int32_t id : image.point_ids)
+      if (id >= 0 && id < num_points) ++begin_[id + 1];
+  for (int i = 0; i < num_points; ++i) begin_[i + 1] += begin_[i];
+  image_of_.resize(begin_[num_points]);
+  std::vector<int> fill(begin_.begin(), begin_.end() - 1);
+  for (size_t k = 0; k < map.images.size(); ++k)
+    for (int32_t id : map.images[k].point_ids)
+      if (id >= 0 && id < num_points) image_of_[fill[id]++] = static_cast<int>(k);
+  const std::vector<uint16_t> seen_through = CountSeenThrough(map);
+  seen_through_.assign(num_points, 0);
+  std::vector<int> solid;  // the points the tangent planes are fitted to
+  for (int i = 0; i < num_points; ++i) {
+    if (seen_through[i] >= kMinSeenThrough)
+      seen_through_[i] = 1;
+    else
+      solid.push_back(i);
+  }
+  const int num_solid = static_cast<int>(solid.size());
+  if (num_solid < kMinNormalNeighbours + 1) return;
+
+  std::vector<float> xyz(3 * static_cast<size_t>(num_solid));
+  for (int s = 0; s < num_solid; ++s)
+    for (int c = 0; c < 3; ++c) xyz[3 * s + c] = map.points[solid[s]].point_in_world[c];
+  const flann::Matrix<float> data(xyz.data(), num_solid, 3);
+  flann::Index<flann::L2_Simple<float>> index(data, flann::KDTreeSingleIndexParams(12, false));
+  index.buildIndex();
+  const int k = std::min(kNormalNeighbours + 1, num_solid);  // + the point itself
+  std::vector<int> indices(static_cast<size_t>(num_solid) * k);
+  std::vector<float> distances(indices.size());
+  flann::Matrix<int> index_matrix(indices.data(), num_solid, k);
+  flann::Matrix<float> distance_matrix(distances.data(), num_solid, k);
+  index.knnSearch(data, index_matrix, distance_matrix, k, flann::SearchParams(flann::FLANN_CHECKS_UNLIMITED));
+
+  cv::parallel_for_(cv::Range(0, num_solid), [&](const cv::Range& range) {
+    for (int s = range.start; s < range.end; ++s) {
+      const int i = solid[s];
+      if (k > kSpacingNeighbour) spacing_[i] = std::sqrt(distances[s * k + kSpacingNeighbour]);
+      if (begin_[i] == begin_[i + 1]) continue;
+      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+      Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
+      int n = 0;
+      for (int j = 0; j < k; ++j) {
+        if (distances[s * k + j] > kNormalRadius * kNormalRadius) continue;
+        const Eigen::Vector3d p = map.points[solid[indices[s * k + j]]].point_in_world.cast<double>();
+        mean += p;
+        scatter += p * p.transpose();
+        ++n;
+      }
+      if (n < kMinNormalNeighbours) continue;
+      mean /= n;
+      const Eigen::Matrix3d covariance = scatter / n - mean * mean.transpose();
+      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(covariance);
+      const Eigen::Vector3d eigenvalues = solver.eigenvalues();  // ascending
+      if (!(eigenvalues(0) <= kMaxFlatness * eigenvalues(1))) continue;
+      Eigen::Vector3d normal = solver.eigenvectors().col(0);
+      // Face the observers; observers on both sides mean the patch is not one
+      // opaque surface (thin structures, merged tracks across an edge): no normal.
+      const Eigen::Vector3d point = map.points[i].point_in_world.cast<double>();
+      int above = 0, below = 0;
+      for (int o = begin_[i]; o < begin_[i + 1]; ++o) {
+        const double side = normal.dot(centers_[image_of_[o]] - point);
+        (side >= 0 ? above : below)++;
+      }
+      if (above > 0 && below > 0) continue;
+      if (below > 0) normal = -normal;
+      normals_[i] = normal.cast<float>();
+    }
+  });
+}
+
+bool MapVisibility::Visible(int point, const Eigen::Vector3d& point_in_world, const Eigen::Vector3d& query_center,
+                            const ReprojectOptions& options) const {
+  if (point < 0 || point >= num_points() || begin_[point] == begin_[point + 1]) return true;
+  const Eigen::Vector3d to_query = query_center - point_in_world;
+  const double query_distance = to_query.norm();
+  if (!(query_distance > 0)) return false;
+  const Eigen::Vector3f& normal = normals_[point];
+  const bool flat = normal.squaredNorm() > 0.5f;
+  if (flat && normal.cast<double>().dot(to_query) <
+                  std::sin(options.min_elevation_deg * M_PI / 180.0) * query_distance)
+    return false;
+  // On a flat patch every observer is on the query's side; elsewhere an observer
+  // must look from near the query's direction.
+  const double cos_max = flat ? -1.0 : std::cos(options.max_view_angle_deg * M_PI / 180.0);
+  for (int k = begin_[point]; k < begin_[point + 1]; ++k) {
+    const Eigen::Vector3d to_observer = centers_[image_of_[k]] - point_in_world;
+    const double observer_distance = to_observer.norm();
+    if (query_distance > options.max_distance_ratio * observer_distance) continue;
+    if (to_query.dot(to_observer) >= cos_max * query_distance * observer_distance) return true;
+  }
+  return false;
+}
+
+namespace {
+
+// A point's candidate pixel after projection.
+struct Projected {
+  int u, v;
+  float depth;
+  int index;  // into the concatenation [points, dense]
+};
+
+// A sparse point on a flat patch as an occluder: a disc in its tangent plane
+// (camera frame).
+struct Disc {
+  Eigen::Vector3d center, normal;
+  double radius;
+};
+
+// Whether the segment from the camera centre to `point` (camera frame) crosses
+// `disc` at a depth below depth(point) / (1 + ratio).
+bool DiscHides(const Disc& disc, const Eigen::Vector3d& point, double ratio) {
+  const double along = disc.normal.dot(point);
+  if (std::abs(along) < 1e-12) return false;
+  const double s = disc.normal.dot(disc.center) / along;  // crossing = s * point
+  if (!(s > 0 && s * (1 + ratio) < 1)) return false;
+  return (s * point - disc.center).squaredNorm() <= disc.radius * disc.radius;
+}
+
+// 64-bit hash of everything MapVisibility reads from a map.
+class ContentHash {
+ public:
+  void Add(uint64_t word) {
+    hash_ ^= word * 0x9E3779B97F4A7C15ull;
+    hash_ = ((hash_ << 31) | (hash_ >> 33)) * 0xC2B2AE3D27D4EB4Full;
+  }
+  void Add(double value) {
+    uint64_t word;
+    std::memcpy(&word, &value, sizeof word);
+    Add(word);
+  }
+  void Add(const std::string& text) {
+    Add(static_cast<uint64_t>(text.size()));
+    for (unsigned char c : text) Add(static_cast<uint64_t>(c));
+  }
+  uint64_t value() const { return hash_; }
+
+ private:
+  uint64_t hash_ = 0x84222325CBF29CE4ull;
+};
+
+uint64_t VisibilityKey(const MapBundle& map) {
+  ContentHash hash;
+  hash.Add(static_cast<uint64_t>(map.points.size()));
+  for (const MapPoint& point : map.points) {
+    uint64_t xy, z;
+    std::memcpy(&xy, point.point_in_world.data(), sizeof xy);
+    uint32_t z32;
+    std::memcpy(&z32, point.point_in_world.data() + 2, sizeof z32);
+    z = z32;
+    hash.Add(xy);
+    hash.Add(z);
+  }
+  for (const auto& [id, camera] : map.cameras) {
+    hash.Add(id);
+    hash.Add(static_cast<uint64_t>(camera.model));
+    hash.Add(static_cast<uint64_t>(camera.width) << 32 | static_cast<uint32_t>(camera.height));
+    for (double param : camera.params) hash.Add(param);
+  }
+  hash.Add(static_cast<uint64_t>(map.images.size()));
+  for (const MapImage& image : map.images) {
+    hash.Add(image.camera_id);
+    for (int c = 0; c < 4; ++c) hash.Add(image.cam_from_world.rotation.coeffs()[c]);
+    for (int c = 0; c < 3; ++c) hash.Add(image.cam_from_world.translation[c]);
+    hash.Add(static_cast<uint64_t>(image.keypoints.size()));
+    for (const cv::KeyPoint& keypoint : image.keypoints) {
+      uint64_t xy;
+      std::memcpy(&xy, &keypoint.pt, sizeof xy);
+      hash.Add(xy);
+    }
+    hash.Add(static_cast<uint64_t>(image.point_ids.size()));
+    for (int32_t id : image.point_ids) hash.Add(static_cast<uint64_t>(static_cast<uint32_t>(id)));
+  }
+  return hash.value();
+}
+
+// The MapVisibility of maps reprojected without one, by content, most recent first.
+std::shared_ptr<const MapVisibility> SharedVisibility(const MapBundle& map) {
+  constexpr size_t kKept = 4;
+  static std::mutex mutex;
+  static std::vector<std::pair<uint64_t, std::shared_ptr<const MapVisibility>>> kept;
+  const uint64_t key = VisibilityKey(map);
+  std::lock_guard<std::mutex> lock(mutex);
+  for (size_t i = 0; i < kept.size(); ++i) {
+    if (kept[i].first != key) continue;
+    std::rotate(kept.begin(), kept.begin() + i, kept.begin() + i + 1);
+    return kept.front().second;
+  }
+  auto visibility = std::make_shared<const MapVisibility>(map);
+  kept.insert(kept.begin(), {key, visibility});
+  if (kept.size() > kKept) kept.pop_back();
+  return visibility;
+}
+
 }  // namespace
 
 SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
-                         const Rigid3d& cam_from_world, const ReprojectOptions& options) {
+                         const Rigid3d& cam_from_world, const ReprojectOptions& options,
+                         const MapVisibility* visibility) {
   std::string why;
   if (!options.Check(&why)) throw InputError("ReprojectOptions: " + why);
   camera.Validate("ReprojectMap camera");
@@ -86,10 +372,27 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
   const Eigen::Vector3d t = cam_from_world.translation;
   const FieldOfView fov = ComputeFieldOfView(camera);
   const bool distorted = camera.HasDistortion();
+  const double focal = camera.FocalX();
+  const Eigen::Vector3d query_center = CameraCenterInWorld(cam_from_world);
+  const bool test_visibility = options.test_visibility && num_sparse > 0 && !map.images.empty();
+  std::shared_ptr<const MapVisibility> shared_visibility;
+  if (test_visibility && visibility == nullptr) {
+    shared_visibility = SharedVisibility(map);
+    visibility = shared_visibility.get();
+  }
+  if (test_visibility && visibility->num_points() != num_sparse)
+    throw InputError("ReprojectMap: the MapVisibility was built for another map");
+  const bool use_discs = test_visibility && options.disc_spacing_factor > 0;
+  auto is_disc = [&](int index) {
+    return use_discs && index < num_sparse && visibility->normal(index).squaredNorm() > 0.5f;
+  };
 
-  // Projection is independent per point; the z-buffer below is serial.
+  // Projection is independent per point; the z-buffer below is serial. keep: 0 =
+  // out of view, 1 = drawn, 2 = hidden (fails a visibility test: not drawn, still
+  // occludes what is behind it).
+  enum : uint8_t { kOut = 0, kDrawn = 1, kHidden = 2 };
   std::vector<Projected> projected(num_sparse + num_dense);
-  std::vector<uint8_t> keep(projected.size(), 0);
+  std::vector<uint8_t> keep(projected.size(), kOut);
   cv::parallel_for_(cv::Range(0, num_sparse + num_dense), [&](const cv::Range& range) {
     for (int i = range.start; i < range.end; ++i) {
       const Eigen::Vector3d point_in_world =
@@ -112,22 +415,88 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
       if (u < -options.splat_radius || v < -options.splat_radius ||
           u >= width + options.splat_radius || v >= height + options.splat_radius)
         continue;
+      if (test_visibility && i < num_sparse && visibility->seen_through(i)) continue;
       projected[i] = {u, v, static_cast<float>(z), i};
-      keep[i] = 1;
+      const bool visible = !test_visibility || i >= num_sparse ||
+                           visibility->Visible(i, point_in_world, query_center, options);
+      keep[i] = visible ? kDrawn : kHidden;
     }
   });
 
+  // Disc occlusion (see ReprojectOptions::disc_spacing_factor): discs are binned
+  // into image tiles by their projected extent; each drawn sparse point is tested
+  // against the discs of its tile, exactly, in 3D.
+  if (use_discs) {
+    constexpr int kTile = 16;
+    const int tiles_x = (width + kTile - 1) / kTile, tiles_y = (height + kTile - 1) / kTile;
+    std::vector<Disc> discs;
+    std::vector<std::vector<int>> tile_discs(static_cast<size_t>(tiles_x) * tiles_y);
+    for (int i = 0; i < num_sparse; ++i) {
+      if (keep[i] == kOut || !is_disc(i)) continue;
+      const Projected& p = projected[i];
+      Disc disc;
+      disc.center = R * map.points[i].point_in_world.cast<double>() + t;
+      disc.normal = R * visibility->normal(i).cast<double>();
+      disc.radius = std::max(options.occlusion_footprint,
+                             options.disc_spacing_factor * visibility->spacing(i));
+      // The disc's near edge may be up to `radius` closer than its centre.
+      const double near = std::max(options.min_depth, disc.center.z() - disc.radius);
+      const int reach = static_cast<int>(std::min<double>(options.max_footprint_px,
+                                                          std::ceil(focal * disc.radius / near)));
+      const int tx0 = std::max(0, (p.u - reach) / kTile), tx1 = std::min(tiles_x - 1, (p.u + reach) / kTile);
+      const int ty0 = std::max(0, (p.v - reach) / kTile), ty1 = std::min(tiles_y - 1, (p.v + reach) / kTile);
+      if (p.u + reach < 0 || p.v + reach < 0) continue;
+      const int id = static_cast<int>(discs.size());
+      discs.push_back(disc);
+      for (int ty = ty0; ty <= ty1; ++ty)
+        for (int tx = tx0; tx <= tx1; ++tx) tile_discs[ty * tiles_x + tx].push_back(id);
+    }
+    // Nearest first, so that a point stops at the first disc that cannot reach in
+    // front of it.
+    std::vector<double> near_depth(discs.size());
+    for (size_t d = 0; d < discs.size(); ++d) near_depth[d] = discs[d].center.z() - discs[d].radius;
+    cv::parallel_for_(cv::Range(0, static_cast<int>(tile_discs.size())), [&](const cv::Range& range) {
+      for (int tile = range.start; tile < range.end; ++tile)
+        std::sort(tile_discs[tile].begin(), tile_discs[tile].end(),
+                  [&](int a, int b) { return near_depth[a] < near_depth[b]; });
+    });
+    std::vector<uint8_t> hidden(num_sparse, 0);
+    cv::parallel_for_(cv::Range(0, num_sparse), [&](const cv::Range& range) {
+      for (int i = range.start; i < range.end; ++i) {
+        if (keep[i] != kDrawn) continue;
+        const Projected& p = projected[i];
+        const int tx = std::clamp(p.u, 0, width - 1) / kTile, ty = std::clamp(p.v, 0, height - 1) / kTile;
+        const Eigen::Vector3d point = R * map.points[i].point_in_world.cast<double>() + t;
+        const double reach_depth = point.z() / (1 + options.see_through_ratio);
+        for (int id : tile_discs[ty * tiles_x + tx]) {
+          if (near_depth[id] >= reach_depth) break;
+          if (DiscHides(discs[id], point, options.see_through_ratio)) {
+            hidden[i] = 1;
+            break;
+          }
+        }
+      }
+    });
+    for (int i = 0; i < num_sparse; ++i)
+      if (hidden[i]) keep[i] = kHidden;
+  }
+
+  // zbuffer/winner: the drawn points; for_min: every point in view, hidden ones
+  // included, as occluders (max = none).
   cv::Mat zbuffer(height, width, CV_32F, cv::Scalar(0));
   cv::Mat winner(height, width, CV_32S, cv::Scalar(-1));
+  cv::Mat for_min(height, width, CV_32F, cv::Scalar(std::numeric_limits<float>::max()));
   const int r = options.splat_radius;
   for (size_t i = 0; i < projected.size(); ++i) {
-    if (!keep[i]) continue;
+    if (keep[i] == kOut) continue;
     const Projected& p = projected[i];
     for (int v = std::max(0, p.v - r); v <= std::min(height - 1, p.v + r); ++v) {
       float* z_row = zbuffer.ptr<float>(v);
       int* id_row = winner.ptr<int>(v);
+      float* min_row = for_min.ptr<float>(v);
       for (int u = std::max(0, p.u - r); u <= std::min(width - 1, p.u + r); ++u) {
-        if (z_row[u] == 0.f || p.depth < z_row[u]) {
+        min_row[u] = std::min(min_row[u], p.depth);
+        if (keep[i] == kDrawn && (z_row[u] == 0.f || p.depth < z_row[u])) {
           z_row[u] = p.depth;
           id_row[u] = p.index;
         }
@@ -138,18 +507,17 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
   // See-through test: with a sparse cloud the front surface does not cover its
   // pixels, so points of the surfaces behind it show through the gaps. A point much
   // farther than the nearest depth in its neighbourhood is such a point.
-  cv::Mat for_min = zbuffer.clone();
-  for_min.setTo(std::numeric_limits<float>::max(), zbuffer == 0);
   cv::Mat local_min;
   const int window = options.see_through_window | 1;  // odd
   cv::erode(for_min, local_min, cv::getStructuringElement(cv::MORPH_RECT, {window, window}));
 
-  // Footprint occlusion (see ReprojectOptions): points are binned by footprint
-  // size into power-of-two levels; per level a min filter of that size spreads
-  // each point's depth over its footprint, so the cost does not grow with the
-  // number of points.
+  // Footprint occlusion (see ReprojectOptions) for the points that are not discs:
+  // points are binned by footprint size into power-of-two levels; per level a min
+  // filter of that size spreads each point's depth over its footprint, so the cost
+  // does not grow with the number of points. (A square footprint on a surface seen
+  // at a grazing angle hides that surface's own farther points: flat patches are
+  // discs instead.)
   if (options.occlusion_footprint > 0) {
-    const double focal = camera.FocalX();
     std::vector<cv::Mat> levels;
     std::vector<int> level_radius;
     for (int radius = 1; radius <= options.max_footprint_px; radius *= 2) {
@@ -157,7 +525,7 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
       level_radius.push_back(radius);
     }
     for (size_t i = 0; i < projected.size(); ++i) {
-      if (!keep[i]) continue;
+      if (keep[i] == kOut || is_disc(static_cast<int>(i))) continue;
       const Projected& p = projected[i];
       if (p.u < 0 || p.v < 0 || p.u >= width || p.v >= height) continue;
       const double footprint = focal * options.occlusion_footprint / p.depth;

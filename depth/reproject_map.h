@@ -1,7 +1,9 @@
 #pragma once
 // The sparse depth prior (DESIGN.md §6): the map's points projected at a pose
 // through the camera model, z-buffered with a small splat radius, points seen
-// through surfaces dropped.
+// through surfaces dropped: by a z-buffer over each point's footprint, and for
+// sparse points by what the map's own observations say about where they can be
+// seen from (MapVisibility).
 #include <cstdint>
 #include <vector>
 
@@ -23,7 +25,31 @@ struct ReprojectOptions {
   // (capped at max_footprint_px), and points farther than (1+ratio) x the nearest
   // footprint covering them are dropped. 0 disables this test.
   double occlusion_footprint = 0.1;  // metres, about the map's point spacing on a surface
-  int max_footprint_px = 16;         // pixels
+  int max_footprint_px = 32;         // pixels, also caps how far a disc (below) reaches
+  // Visibility from the map's own observations (MapVisibility; sparse points only,
+  // dense points are left to the tests above):
+  // - points that database images saw other points through are dropped, and do not
+  //   occlude either (people who walked by while the venue was recorded);
+  // - a point on a locally flat patch is visible only from the side of its tangent
+  //   plane its observers were on: the query must be at least min_elevation_deg
+  //   above that plane (the far face of a wall or pillar was observed from behind);
+  // - a point without a tangent plane needs an observer within max_view_angle_deg
+  //   of the query's direction, as seen from the point;
+  // - and the query may be at most max_distance_ratio x farther from the point than
+  //   such an observer (a far query may look through surfaces nobody observed).
+  // A point failing the last three is not drawn but still occludes: the back of a
+  // pillar hides what is behind the pillar.
+  bool test_visibility = true;
+  double min_elevation_deg = 2.0;    // degrees above the tangent plane; may be negative
+  double max_view_angle_deg = 60.0;  // degrees, (0, 180]
+  double max_distance_ratio = 3.0;   // >= 1
+  // Sparse points on flat patches occlude as discs in their tangent plane, of radius
+  // disc_spacing_factor x the map's local spacing there (MapVisibility::spacing, at
+  // least occlusion_footprint), instead of a square footprint: a wall sampled every
+  // 20 cm still hides what is behind it, and a floor seen at a grazing angle does
+  // not hide its own farther points. 0: square footprints for every point. Needs
+  // test_visibility.
+  double disc_spacing_factor = 2.5;
   double min_depth = 0.1;         // metres
   double max_depth = 50.0;        // metres
   bool use_dense = true;          // also project map.dense when present
@@ -38,7 +64,47 @@ struct SparsePrior {
   int num_points = 0;  // distinct map points that survived
 };
 
+// What the map knows about where each sparse point can be seen from: the centres
+// of the database cameras that observed it (MapImage::point_ids); where its
+// neighbours in the map are locally flat, its tangent plane (normal facing those
+// cameras) and the map's spacing there; and whether database images saw through it
+// (free-space carving against their keypoints' points). Built once per map (0.15 s
+// for the 21k points and 95 images of the TUM dev map, 2 loaded cores); the map
+// must not change while this is used with it.
+class MapVisibility {
+ public:
+  explicit MapVisibility(const MapBundle& map);
+  // Whether the visibility test of ReprojectOptions passes for map.points[point],
+  // at `point_in_world`, seen from `query_center`. True for a point nobody observed.
+  bool Visible(int point, const Eigen::Vector3d& point_in_world, const Eigen::Vector3d& query_center,
+               const ReprojectOptions& options) const;
+  // Unit normal facing the observers, or zero where the neighbourhood is not flat
+  // (or the point has no observers).
+  const Eigen::Vector3f& normal(int point) const { return normals_[point]; }
+  int num_points() const { return static_cast<int>(normals_.size()); }
+  // Distance to the 4th nearest other map point, metres (0 when unknown): the map's
+  // sampling spacing around the point.
+  float spacing(int point) const { return spacing_[point]; }
+  // Whether database images saw other points through this one, i.e. it is not
+  // solid (someone who walked by while the venue was recorded, a lifting error):
+  // such a point is neither drawn nor an occluder.
+  bool seen_through(int point) const { return seen_through_[point] != 0; }
+
+ private:
+  std::vector<Eigen::Vector3d> centers_;  // per database image, world frame
+  std::vector<int> begin_;                // per point, into image_of_; size points + 1
+  std::vector<int> image_of_;             // observing image indices, grouped by point
+  std::vector<Eigen::Vector3f> normals_;
+  std::vector<float> spacing_;
+  std::vector<uint8_t> seen_through_;
+};
+
+// `visibility` must be built from `map`. When it is null and the visibility test is
+// on, ReprojectMap uses one it keeps for maps of the same content (a hash of the
+// points, images and cameras, ~1 ms per 10^5 keypoints; the last 4 maps are kept),
+// so callers need not hold one; holding one skips the hash.
 SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
-                         const Rigid3d& cam_from_world, const ReprojectOptions& options = {});
+                         const Rigid3d& cam_from_world, const ReprojectOptions& options = {},
+                         const MapVisibility* visibility = nullptr);
 
 }  // namespace dnd

@@ -1,9 +1,14 @@
-// ReprojectMap against analytic answers: points on known planes at known poses.
+// ReprojectMap against analytic answers: points on known planes at known poses,
+// and its visibility tests on small scenes whose visible points are known.
 #include <gtest/gtest.h>
 
 #include <cmath>
 #include <random>
+#include <set>
+#include <string>
+#include <vector>
 
+#include "core/error.h"
 #include "depth/reproject_map.h"
 
 namespace dnd {
@@ -197,6 +202,287 @@ TEST(PriorReproject, InvalidOptionsThrow) {
   EXPECT_FALSE(options.Check(&why));
   EXPECT_FALSE(why.empty());
   EXPECT_THROW(ReprojectMap(MapBundle(), Camera::Pinhole(8, 8, 5, 5, 4, 4), Rigid3d(), options), std::exception);
+}
+
+// ---- Visibility from the map's observations (MapVisibility) ----
+
+// A camera at `center` (query camera frame = world, y down) looking along `direction`.
+Rigid3d LookFrom(const Eigen::Vector3d& center, const Eigen::Vector3d& direction) {
+  const Eigen::Vector3d z = direction.normalized();
+  const Eigen::Vector3d x = Eigen::Vector3d::UnitY().cross(z).normalized();
+  const Eigen::Vector3d y = z.cross(x);
+  Eigen::Matrix3d R;
+  R << x.transpose(), y.transpose(), z.transpose();
+  return Rigid3d::FromMatrix(R, -R * center);
+}
+
+const Camera& TestCamera() {
+  static const Camera camera = Camera::Pinhole(320, 240, 250, 250, 159.5, 119.5);
+  return camera;
+}
+
+// Appends a grid of points on the plane z = depth (world), x in [x0, x1], y in
+// [y0, y1], every `step` metres; returns their indices.
+std::vector<int> AddGridZ(MapBundle* map, double depth, double x0, double x1, double y0, double y1, double step) {
+  std::vector<int> ids;
+  for (double x = x0; x <= x1 + 1e-9; x += step)
+    for (double y = y0; y <= y1 + 1e-9; y += step) {
+      MapPoint p;
+      p.point_in_world = Eigen::Vector3f(x, y, depth);
+      ids.push_back(static_cast<int>(map->points.size()));
+      map->points.push_back(p);
+    }
+  return ids;
+}
+
+// A database image of TestCamera at `cam_from_world` that observed `ids`: its
+// keypoints are their projections (points outside its image are skipped).
+void AddObserver(MapBundle* map, const Rigid3d& cam_from_world, const std::vector<int>& ids) {
+  const Camera& camera = TestCamera();
+  map->cameras["cam"] = camera;
+  MapImage image;
+  image.name = "db" + std::to_string(map->images.size()) + ".png";
+  image.camera_id = "cam";
+  image.cam_from_world = cam_from_world;
+  for (int id : ids) {
+    const Eigen::Vector3d point_in_cam = cam_from_world * map->points[id].point_in_world.cast<double>();
+    if (point_in_cam.z() <= 0) continue;
+    const Eigen::Vector2d pixel = camera.ImgFromCam(point_in_cam);
+    if (pixel.x() < 0 || pixel.y() < 0 || pixel.x() > camera.width - 1 || pixel.y() > camera.height - 1) continue;
+    image.keypoints.emplace_back(static_cast<float>(pixel.x()), static_cast<float>(pixel.y()), 4.f);
+    image.point_ids.push_back(id);
+  }
+  image.descriptors = cv::Mat::zeros(static_cast<int>(image.keypoints.size()), 128, CV_8U);
+  map->images.push_back(image);
+}
+
+// Distinct map points among `ids` that won a pixel.
+int DrawnAmong(const SparsePrior& prior, const std::vector<int>& ids) {
+  std::set<int> wanted(ids.begin(), ids.end()), drawn;
+  for (int v = 0; v < prior.point_id.rows; ++v)
+    for (int u = 0; u < prior.point_id.cols; ++u) {
+      const int id = prior.point_id.at<int>(v, u);
+      if (wanted.count(id)) drawn.insert(id);
+    }
+  return static_cast<int>(drawn.size());
+}
+
+TEST(PriorVisibility, TangentPlanesFaceTheObservers) {
+  MapBundle map;
+  const std::vector<int> wall = AddGridZ(&map, 3.0, -1, 1, -1, 1, 0.1);
+  MapPoint lone;
+  lone.point_in_world = Eigen::Vector3f(5, 0, 3);
+  map.points.push_back(lone);
+  AddObserver(&map, LookFrom({0, 0, 0}, {0, 0, 1}), wall);
+  AddObserver(&map, LookFrom({5, 0, 0}, {0, 0, 1}), {static_cast<int>(map.points.size()) - 1});
+  const MapVisibility visibility(map);
+  ASSERT_EQ(visibility.num_points(), static_cast<int>(map.points.size()));
+  const int centre = wall[wall.size() / 2];
+  EXPECT_NEAR(visibility.normal(centre).z(), -1.0, 1e-4);  // towards the observer at z = 0
+  EXPECT_NEAR(visibility.spacing(centre), 0.1, 1e-4);     // 4 grid neighbours at one step
+  EXPECT_FALSE(visibility.seen_through(centre));
+  EXPECT_EQ(visibility.normal(static_cast<int>(map.points.size()) - 1).norm(), 0.f);  // alone: no plane
+}
+
+TEST(PriorVisibility, BackOfAWallObservedFromTheOtherSideIsDropped) {
+  // The query at the origin looks at a wall at z = 4 whose points were observed
+  // only from z = 8, i.e. from behind: the query sees the wall's other face.
+  MapBundle map;
+  const std::vector<int> wall = AddGridZ(&map, 4.0, -1, 1, -0.6, 0.6, 0.1);
+  AddObserver(&map, LookFrom({0, 0, 8}, {0, 0, -1}), wall);
+  const SparsePrior prior = ReprojectMap(map, TestCamera(), Rigid3d());
+  EXPECT_EQ(DrawnAmong(prior, wall), 0);
+  EXPECT_EQ(cv::countNonZero(prior.depth), 0);
+
+  ReprojectOptions no_visibility;
+  no_visibility.test_visibility = false;
+  EXPECT_GT(DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d(), no_visibility), wall), 200);
+
+  // Observed from the query's side (0.5 m beside it): every point is kept.
+  MapBundle seen_from_front = map;
+  seen_from_front.images.clear();
+  AddObserver(&seen_from_front, LookFrom({0.5, 0, 0}, {0, 0, 1}), wall);
+  EXPECT_EQ(DrawnAmong(ReprojectMap(seen_from_front, TestCamera(), Rigid3d()), wall),
+            static_cast<int>(wall.size()));
+}
+
+TEST(PriorVisibility, PointWithoutTangentPlaneNeedsAnObserverNearTheQueryDirection) {
+  // One point 4 m ahead; the angle at the point between the rays to the query
+  // (origin) and to the observer decides.
+  auto drawn_when_observed_from = [](const Eigen::Vector3d& observer) {
+    MapBundle map;
+    MapPoint p;
+    p.point_in_world = Eigen::Vector3f(0, 0, 4);
+    map.points.push_back(p);
+    AddObserver(&map, LookFrom(observer, Eigen::Vector3d(0, 0, 4) - observer), {0});
+    return DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d()), {0});
+  };
+  EXPECT_EQ(drawn_when_observed_from({1.5, 0, 0}), 1);   // 20.6 degrees
+  EXPECT_EQ(drawn_when_observed_from({4.0, 0, 1.0}), 1);  // 53.1 degrees
+  EXPECT_EQ(drawn_when_observed_from({4.0, 0, 4.0}), 0);  // 90 degrees
+  EXPECT_EQ(drawn_when_observed_from({0, 0, 8}), 0);      // 180 degrees: from behind
+}
+
+TEST(PriorVisibility, QueryFarBeyondItsObserversIsDropped) {
+  // Point 10 m ahead on the optical axis, observed from straight in front of it.
+  auto drawn_when_observer_at = [](double observer_z) {
+    MapBundle map;
+    MapPoint p;
+    p.point_in_world = Eigen::Vector3f(0, 0, 10);
+    map.points.push_back(p);
+    AddObserver(&map, LookFrom({0, 0, observer_z}, {0, 0, 1}), {0});
+    return DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d()), {0});
+  };
+  EXPECT_EQ(drawn_when_observer_at(5.0), 1);  // observer 5 m away: 10 <= 3 x 5
+  EXPECT_EQ(drawn_when_observer_at(7.0), 0);  // 3 m away: 10 > 3 x 3
+}
+
+TEST(PriorVisibility, HiddenBackFacesStillOcclude) {
+  // A pillar face at z = 3 seen only from behind (x in [-0.5, 0.5]) in front of a
+  // wall at z = 6 seen from the query's side. The wall behind the pillar is hidden
+  // by the pillar's back face, the rest of the wall is drawn, the back face is not.
+  MapBundle map;
+  const std::vector<int> back = AddGridZ(&map, 3.0, -0.5, 0.5, -0.8, 0.8, 0.1);
+  const std::vector<int> wall = AddGridZ(&map, 6.0, -3.5, 3.5, -2.0, 2.0, 0.1);
+  AddObserver(&map, LookFrom({0, 0, 7}, {0, 0, -1}), back);
+  AddObserver(&map, LookFrom({0, 0, 0}, {0, 0, 1}), wall);
+  const SparsePrior prior = ReprojectMap(map, TestCamera(), Rigid3d());
+  EXPECT_EQ(DrawnAmong(prior, back), 0);
+  int behind = 0, beside = 0;
+  for (int v = 0; v < prior.depth.rows; ++v)
+    for (int u = 0; u < prior.depth.cols; ++u) {
+      const float d = prior.depth.at<float>(v, u);
+      if (d == 0) continue;
+      EXPECT_NEAR(d, 6.0, 1e-4);
+      const Eigen::Vector3d ray = TestCamera().CamFromImg(Eigen::Vector2d(u, v));
+      // The pillar face spans |x| <= 0.5, |y| <= 0.8 at z = 3.
+      if (std::abs(ray.x() * 3) < 0.45 && std::abs(ray.y() * 3) < 0.75) ++behind;
+      if (std::abs(ray.x() * 3) > 0.8) ++beside;
+    }
+  EXPECT_EQ(behind, 0);
+  EXPECT_GT(beside, 1000);
+}
+
+TEST(PriorVisibility, SparselySampledWallHidesTheBackgroundInItsGaps) {
+  // A wall at z = 2 sampled every 0.2 m (25 px at f = 250) in front of a
+  // background at z = 5 sampled every 0.05 m, both observed from the query.
+  MapBundle map;
+  const std::vector<int> wall = AddGridZ(&map, 2.0, -0.6, 0.6, -0.4, 0.4, 0.2);
+  const std::vector<int> background = AddGridZ(&map, 5.0, -3.0, 3.0, -2.4, 2.4, 0.05);
+  AddObserver(&map, LookFrom({0, 0, 0}, {0, 0, 1}), wall);
+  AddObserver(&map, LookFrom({0.2, 0, 0}, {0, 0, 1}), background);
+  auto background_inside_wall = [&](const SparsePrior& prior) {
+    int count = 0;
+    for (int v = 0; v < prior.depth.rows; ++v)
+      for (int u = 0; u < prior.depth.cols; ++u) {
+        if (prior.depth.at<float>(v, u) < 4.0f) continue;
+        const Eigen::Vector3d ray = TestCamera().CamFromImg(Eigen::Vector2d(u, v));
+        if (std::abs(ray.x() * 2) < 0.55 && std::abs(ray.y() * 2) < 0.35) ++count;
+      }
+    return count;
+  };
+  ReprojectOptions options;
+  options.occlusion_footprint = 0.03;  // square footprints alone leave the gaps open
+  options.disc_spacing_factor = 0;
+  EXPECT_GT(background_inside_wall(ReprojectMap(map, TestCamera(), Rigid3d(), options)), 500);
+  options.disc_spacing_factor = 2.5;  // discs of 2.5 x 0.2 m close them
+  const SparsePrior prior = ReprojectMap(map, TestCamera(), Rigid3d(), options);
+  EXPECT_EQ(background_inside_wall(prior), 0);
+  EXPECT_EQ(DrawnAmong(prior, wall), static_cast<int>(wall.size()));
+  EXPECT_GT(DrawnAmong(prior, background), 3000);  // around the wall
+}
+
+TEST(PriorVisibility, FloorAtAGrazingAngleKeepsItsFartherPoints) {
+  // Floor 1.5 m below the camera (y = 1.5, y down) from 2 to 5 m ahead, every 0.1 m:
+  // rows 2.3 px apart at 5 m. A square footprint of 0.3 m covers farther floor
+  // points (more than 10 % deeper) in the rows above; a disc in the floor does not.
+  MapBundle map;
+  std::vector<int> floor;
+  for (double z = 2.0; z <= 5.0 + 1e-9; z += 0.1)
+    for (double x = -1.0; x <= 1.0 + 1e-9; x += 0.1) {
+      MapPoint p;
+      p.point_in_world = Eigen::Vector3f(x, 1.5, z);
+      floor.push_back(static_cast<int>(map.points.size()));
+      map.points.push_back(p);
+    }
+  AddObserver(&map, LookFrom({0, 0, 0}, {0, 0.4, 1}), floor);
+  ASSERT_EQ(map.images[0].point_ids.size(), floor.size());  // the observer saw all of it
+  int in_view = 0;  // the query looks straight ahead: the floor from 3.2 m on
+  for (int id : floor) {
+    const Eigen::Vector2d pixel = TestCamera().ImgFromCam(map.points[id].point_in_world.cast<double>());
+    in_view += std::lround(pixel.y()) < TestCamera().height && std::lround(pixel.x()) >= 0 &&
+               std::lround(pixel.x()) < TestCamera().width;
+  }
+  ASSERT_GT(in_view, 200);
+  ReprojectOptions options;
+  options.splat_radius = 0;
+  options.occlusion_footprint = 0.3;
+  const int with_discs = DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d(), options), floor);
+  options.disc_spacing_factor = 0;
+  const int with_squares = DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d(), options), floor);
+  EXPECT_EQ(with_discs, in_view);
+  EXPECT_LT(with_squares, 0.8 * in_view);
+}
+
+TEST(PriorVisibility, PointsDatabaseImagesSawThroughAreNotSolid) {
+  // A wall at z = 5 observed by three database images; a patch at z = 3 (someone
+  // standing there during one recording) observed by the first only. The other two
+  // saw the wall through the patch: it is neither drawn nor an occluder.
+  MapBundle map;
+  const std::vector<int> wall = AddGridZ(&map, 5.0, -2.5, 2.5, -1.8, 1.8, 0.04);
+  const std::vector<int> ghost = AddGridZ(&map, 3.0, -0.3, 0.3, -0.3, 0.3, 0.1);
+  std::vector<int> first = wall;
+  first.insert(first.end(), ghost.begin(), ghost.end());
+  AddObserver(&map, LookFrom({0.1, 0, 0}, {0, 0, 1}), first);
+  AddObserver(&map, LookFrom({-0.1, 0, 0}, {0, 0, 1}), wall);
+  AddObserver(&map, LookFrom({0, 0.1, 0}, {0, 0, 1}), wall);
+  const MapVisibility visibility(map);
+  for (int id : ghost) EXPECT_TRUE(visibility.seen_through(id)) << id;
+  int wall_seen_through = 0;
+  for (int id : wall) wall_seen_through += visibility.seen_through(id);
+  EXPECT_EQ(wall_seen_through, 0);
+
+  const SparsePrior prior = ReprojectMap(map, TestCamera(), Rigid3d(), {}, &visibility);
+  EXPECT_EQ(DrawnAmong(prior, ghost), 0);
+  // The wall behind the patch (|x|, |y| <= 0.5 at z = 5) is drawn.
+  int behind = 0;
+  for (int id : wall) {
+    const Eigen::Vector3f& p = map.points[id].point_in_world;
+    if (std::abs(p.x()) < 0.45f && std::abs(p.y()) < 0.45f) behind += DrawnAmong(prior, {id});
+  }
+  EXPECT_GT(behind, 400);
+}
+
+TEST(PriorVisibility, SharedVisibilityFollowsTheMapsContent) {
+  // Without a MapVisibility, ReprojectMap keeps one per map content: changing where
+  // the wall was observed from changes the answer.
+  MapBundle map;
+  const std::vector<int> wall = AddGridZ(&map, 4.0, -1, 1, -0.6, 0.6, 0.1);
+  AddObserver(&map, LookFrom({0, 0, 8}, {0, 0, -1}), wall);
+  EXPECT_EQ(DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d()), wall), 0);
+  map.images[0].cam_from_world = LookFrom({0, 0, 0}, {0, 0, 1});
+  for (size_t k = 0; k < map.images[0].point_ids.size(); ++k) {  // keypoints follow the pose
+    const Eigen::Vector3d point_in_cam =
+        map.images[0].cam_from_world * map.points[map.images[0].point_ids[k]].point_in_world.cast<double>();
+    const Eigen::Vector2d pixel = TestCamera().ImgFromCam(point_in_cam);
+    map.images[0].keypoints[k].pt = cv::Point2f(pixel.x(), pixel.y());
+  }
+  EXPECT_EQ(DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d()), wall), static_cast<int>(wall.size()));
+}
+
+TEST(PriorVisibility, VisibilityOfAnotherMapIsRefused) {
+  MapBundle map;
+  const std::vector<int> wall = AddGridZ(&map, 4.0, -1, 1, -0.6, 0.6, 0.1);
+  AddObserver(&map, LookFrom({0, 0, 0}, {0, 0, 1}), wall);
+  MapBundle other = map;
+  other.points.pop_back();
+  const MapVisibility visibility(other);
+  EXPECT_THROW(ReprojectMap(map, TestCamera(), Rigid3d(), {}, &visibility), InputError);
+  ReprojectOptions options;
+  options.max_distance_ratio = 0.5;
+  std::string why;
+  EXPECT_FALSE(options.Check(&why));
+  EXPECT_FALSE(why.empty());
 }
 
 }  // namespace
