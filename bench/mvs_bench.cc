@@ -14,11 +14,13 @@
 //                  [--gt-points | --map MAP] [--fusion-k K] [--fusion-rel R] [--fusion-normal-deg A] [--iterations N]
 //                  [--window-radius PX] [--window-step PX] [--geom-iterations N] [--geom-window-step PX]
 //                  [--min-texture-std S] [--save-stereo DIR | --load-stereo DIR]
-//                  [--fusion-variants k:rel,k:rel,...]
+//                  [--fusion-variants k:rel,k:rel,...] [--max-seen-through N] [--seen-through-margin R]
 // --save-stereo keeps the per-view maps; --load-stereo fuses saved maps instead of
 // running stereo (PINHOLE datasets within --max-image-size), so fusion variants can
 // be compared quickly. Every run also reports the cloud reprojected by ReprojectMap
-// (what `dnd depth --method prior` projects) with and without the --map points.
+// (what `dnd depth --method prior` projects) with and without the --map points;
+// MVS_BENCH_PRIOR_OUT=DIR writes the --observed-points priors there in the layout
+// of `dnd depth --out`.
 // --gt-points hands MVS sparse points sampled from the GT depth (ids = 10 cm voxels),
 // as an SfM map would, for the depth range and neighbour choice; --map MAP hands it
 // the sparse points of a map bundle instead, as `dnd map --mvs` does.
@@ -139,7 +141,7 @@ nlohmann::json RunPlanes(int width, int height, int neighbors, const MvsOptions&
 // `map` (the sparse points of --map, possibly none) with `dense` as its dense cloud,
 // at the query GT poses, against the GT depth without person pixels (as --masks gt).
 nlohmann::json EvaluateReprojectedPrior(const dnd::fs::path& root, dnd::MapBundle map,
-                                        const std::vector<dnd::FusedPoint>& dense) {
+                                        const std::vector<dnd::FusedPoint>& dense, const std::string& write_to = "") {
   map.dense.clear();
   for (const auto& p : dense) map.dense.push_back({p.point_in_world, p.normal, p.color});
   const dnd::fs::path gt_root = root / "query_gt";
@@ -158,6 +160,12 @@ nlohmann::json EvaluateReprojectedPrior(const dnd::fs::path& root, dnd::MapBundl
       const cv::Mat people = dnd::ReadMask16(mask_path.string()) > 0;
       g.setTo(0, people);
       depth.setTo(0, people);
+    }
+    if (!write_to.empty()) {
+      // As `dnd depth` lays out its predictions, for offline analysis.
+      const dnd::fs::path out = dnd::fs::path(write_to) / "sensors" / "records_data" / d->path;
+      dnd::fs::create_directories(out.parent_path());
+      dnd::WriteKaptureDepth(out.string(), depth);
     }
     // The evaluation's GT range (dnd eval depth: 0.1 to 10 m).
     g.setTo(0, g > 10.f);
@@ -336,6 +344,15 @@ nlohmann::json RunDataset(const DatasetRun& run, const MvsOptions& options) {
       fv[i].cam_from_world = result.views[i].cam_from_world;
       fv[i].depth = result.views[i].depth;
     }
+    if (options.max_seen_through >= 0) {
+      const std::vector<int> seen = dnd::CountSeenThrough(fv, options.seen_through_margin, result.points);
+      std::vector<dnd::FusedPoint> kept;
+      for (size_t k = 0; k < result.points.size(); ++k)
+        if (seen[k] <= options.max_seen_through) kept.push_back(result.points[k]);
+      std::fprintf(stderr, "free-space test: %zu of %zu points seen through by > %d views\n",
+                   result.points.size() - kept.size(), result.points.size(), options.max_seen_through);
+      result.points = std::move(kept);
+    }
     dnd::AttachObservingViews(fv, options.fusion.max_relative_depth_error, &result.points);
     std::fprintf(stderr, "loaded stereo from %s; %s\n", run.load_stereo.c_str(), summary.c_str());
   } else {
@@ -503,7 +520,8 @@ nlohmann::json RunDataset(const DatasetRun& run, const MvsOptions& options) {
         if (map.images[k].name == views[i].name) image_of_view[i] = static_cast<int>(k);
     dnd::Timer t;
     out["query_prior_reprojected"]["map_and_cloud_as_observed_points"] =
-        EvaluateReprojectedPrior(root, AsObservedPoints(map, result.points, result, image_of_view), {});
+        EvaluateReprojectedPrior(root, AsObservedPoints(map, result.points, result, image_of_view), {},
+                                 std::getenv("MVS_BENCH_PRIOR_OUT") ? std::getenv("MVS_BENCH_PRIOR_OUT") : "");
     out["query_prior_reprojected"]["seconds_observed_points"] = t.ElapsedMs() / 1000.0;
   }
   for (const auto& [k, rel] : run.fusion_variants) {
@@ -530,7 +548,8 @@ int main(int argc, char** argv) {
   DatasetRun run;
   bool skip_planes = false, gt_points = false;
   int fusion_k = 0, iterations = 0, window_radius = 0, window_step = 0, geom_iterations = -1, geom_window_step = -1;
-  double min_texture_std = -1;
+  double min_texture_std = -1, seen_through_margin = -1;
+  int max_seen_through = -2;
   double fusion_rel = 0, fusion_normal = 0;
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
@@ -566,6 +585,8 @@ int main(int argc, char** argv) {
     else if (a == "--geom-iterations") geom_iterations = std::stoi(next());
     else if (a == "--geom-window-step") geom_window_step = std::stoi(next());
     else if (a == "--min-texture-std") min_texture_std = std::stod(next());
+    else if (a == "--max-seen-through") max_seen_through = std::stoi(next());
+    else if (a == "--seen-through-margin") seen_through_margin = std::stod(next());
     else {
       std::fprintf(stderr, "usage: mvs_bench [--threads N] [--neighbors N] [--dataset DIR] [--max-image-size PX] [--max-views N] [--gt-points] [--skip-planes]\n");
       return 2;
@@ -596,6 +617,8 @@ int main(int argc, char** argv) {
     if (geom_iterations >= 0) options.geom_iterations = geom_iterations;
     if (geom_window_step >= 0) options.geom_window_step = geom_window_step;
     if (min_texture_std >= 0) options.min_texture_std = min_texture_std;
+    if (max_seen_through >= -1) options.max_seen_through = max_seen_through;
+    if (seen_through_margin > 0) options.seen_through_margin = seen_through_margin;
     run.dir = dataset;
     run.max_views = max_views;
     run.gt_points = gt_points;

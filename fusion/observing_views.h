@@ -18,4 +18,13 @@ namespace dnd {
 void AttachObservingViews(const std::vector<FusionView>& views, double max_relative_depth_error,
                           std::vector<FusedPoint>* points);
 
+// Free-space test: a view whose depth map, where the point projects, is farther
+// than the point by more than `margin` (relative) looked through the point's
+// position, so it saw that space empty. Returns per point the number of views that
+// saw through it: points floating in front of surfaces (a foreground plane fattened
+// over the background beside it, a person who walked by) collect such views, points
+// on surfaces do not.
+std::vector<int> CountSeenThrough(const std::vector<FusionView>& views, double margin,
+                                  const std::vector<FusedPoint>& points);
+
 }  // namespace dnd

@@ -36,6 +36,7 @@ bool MvsOptions::Check(std::string* why) const {
   if (geom_window_step < 0) return fail("geom_window_step must be >= 0");
   if (geom_iterations < 0 || geom_weight < 0 || !(geom_max_error_px > 0))
     return fail("need geom_iterations >= 0, geom_weight >= 0, geom_max_error_px > 0");
+  if (!(seen_through_margin > 0 && seen_through_margin < 1)) return fail("seen_through_margin must be in (0, 1)");
   if (!fusion.Check(why) || !filter.Check(why)) return false;
   return true;
 }
@@ -44,8 +45,10 @@ std::string MvsResult::Summary() const {
   double valid = 0;
   for (const auto& v : views) valid += v.valid_fraction;
   if (!views.empty()) valid /= views.size();
-  return fmt::format("MVS: {} views, {:.1f}% pixels with depth on average, {} fused points ({:.1f} s stereo, {:.1f} s fusion)",
-                     views.size(), 100.0 * valid, points.size(), seconds_stereo, seconds_fusion);
+  return fmt::format(
+      "MVS: {} views, {:.1f}% pixels with depth on average, {} fused points ({} seen through dropped; {:.1f} s stereo, "
+      "{:.1f} s fusion)",
+      views.size(), 100.0 * valid, points.size(), seen_through_removed, seconds_stereo, seconds_fusion);
 }
 
 MvsResult ComputeMvs(const std::vector<MvsView>& views, const MvsOptions& options) {
@@ -177,6 +180,14 @@ MvsResult ComputeMvs(const std::vector<MvsView>& views, const MvsOptions& option
     }
     result.fusion = FuseDepthMaps(fusion_views, options.fusion);
     result.points = FilterPointCloud(result.fusion.points, options.filter, &result.filter);
+    if (options.max_seen_through >= 0) {
+      const std::vector<int> seen_through = CountSeenThrough(fusion_views, options.seen_through_margin, result.points);
+      std::vector<FusedPoint> kept;
+      for (size_t k = 0; k < result.points.size(); ++k)
+        if (seen_through[k] <= options.max_seen_through) kept.push_back(std::move(result.points[k]));
+      result.seen_through_removed = result.points.size() - kept.size();
+      result.points = std::move(kept);
+    }
     // Which views see each point, from all views' maps, for visibility tests
     // downstream (a point seen from one side of a surface only).
     AttachObservingViews(fusion_views, options.fusion.max_relative_depth_error, &result.points);

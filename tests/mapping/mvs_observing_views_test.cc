@@ -1,6 +1,6 @@
-// Which views see a fused point (fusion/observing_views.h), as MVS attaches it to
-// its cloud: known answers with exact depth maps, including an occluded view and
-// one that looks elsewhere.
+// Which views see a fused point and which looked through it (fusion/
+// observing_views.h), as MVS uses them on its cloud: known answers with exact depth
+// maps, including an occluded view and one that looks elsewhere.
 #include <gtest/gtest.h>
 
 #include <vector>
@@ -44,6 +44,12 @@ TEST(MvsObservingViews, OccludedAndOutsideViewsAreNotObservers) {
   AttachObservingViews(views, 0.01, &points);
   EXPECT_EQ(points[0].views, (std::vector<int>{0, 3}));
   EXPECT_TRUE(points[1].views.empty());
+
+  // Free space: a point floating 1 m in front of the wall is seen through by the
+  // two views that see the wall there; camera 1's screen hides it (not through).
+  std::vector<FusedPoint> floating = {p, p};
+  floating[0].point_in_world = Eigen::Vector3f(1.0f, 0.0f, 3.0f);
+  EXPECT_EQ(CountSeenThrough(views, 0.03, floating), (std::vector<int>{2, 0}));
 
   views[0].depth = cv::Mat(10, 10, CV_32FC1, cv::Scalar(1));
   EXPECT_THROW(AttachObservingViews(views, 0.01, &points), InputError);
