@@ -1,5 +1,6 @@
 // dnd eval depth | pose: the evaluation protocol of DESIGN.md §7 over folders, with
 // the JSON of §5, a per-frame CSV beside it and a Markdown table on stdout.
+// dnd eval map: map points' distance to the true surfaces of a synthetic scene.
 #include <iostream>
 #include <memory>
 
@@ -8,6 +9,8 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "datasets/kapture.h"
+#include "mapping/map_bundle.h"
+#include "mapping/surface_distance.h"
 #include "tools/commands.h"
 #include "tools/eval_depth.h"
 #include "tools/eval_pose.h"
@@ -23,6 +26,11 @@ struct DepthFlags {
 
 struct PoseFlags {
   std::string gt, est, json, csv;
+  int threads = 0;
+};
+
+struct MapFlags {
+  std::string map, scene, json;
   int threads = 0;
 };
 
@@ -73,13 +81,30 @@ void RunEvalPose(const PoseFlags& flags) {
             << "  per-query CSV: " << CsvBeside(flags.json, flags.csv).string() << "\n";
 }
 
+void RunEvalMap(const MapFlags& flags) {
+  ApplyThreads(flags.threads);
+  RequireDir(flags.map, "map");
+  const AnalyticScene scene = AnalyticScene::Load(flags.scene);
+  const MapBundle map = MapBundle::Load(flags.map);
+  const MapSurfaceDistance result = MeasureSurfaceDistance(map, scene);
+  nlohmann::json out = result.ToJson();
+  out["map"] = flags.map;
+  out["scene"] = flags.scene;
+  if (!flags.json.empty()) WriteTextFile(flags.json, out.dump(2) + "\n");
+  std::cout << "Map points' distance to the nearest surface of " << flags.scene << " ("
+            << scene.planes.size() << " rectangles, " << scene.boxes.size() << " boxes):\n\n"
+            << result.ToMarkdown();
+  if (!flags.json.empty()) std::cout << "\nJSON: " << flags.json << "\n";
+}
+
 }  // namespace
 
 void AddEvalCommand(CLI::App& app) {
   CLI::App* eval = app.add_subcommand(
       "eval",
       "Evaluate predicted depth or estimated poses against the ground truth of a dataset\n"
-      "(DIR/query_gt from dnd synth or dnd import). See 'dnd eval depth --help', 'dnd eval pose --help'.");
+      "(DIR/query_gt from dnd synth or dnd import), or a map against a synthetic scene's surfaces.\n"
+      "See 'dnd eval depth --help', 'dnd eval pose --help', 'dnd eval map --help'.");
   eval->require_subcommand(1);
 
   auto d = std::make_shared<DepthFlags>();
@@ -135,6 +160,25 @@ void AddEvalCommand(CLI::App& app) {
   pose->add_option("--csv", p->csv, "Per-query CSV path (default: the JSON path with .csv)");
   pose->add_option("--threads", p->threads, "Threads (0 = all cores)")->capture_default_str();
   pose->callback([p] { RunEvalPose(*p); });
+
+  auto m = std::make_shared<MapFlags>();
+  CLI::App* map = eval->add_subcommand(
+      "map",
+      "Map points' distance to the true surfaces of a synthetic scene (scene.json)");
+  map->footer(
+      "Distance of every map point (points.bin) and, separately, every dense point (dense.bin)\n"
+      "to the nearest analytic surface of a dnd synth scene.json: its rectangles ('planes') and\n"
+      "the faces of its solid boxes (a point inside a box counts its distance to the nearest face).\n"
+      "People are not in scene.json: points on people who walked through the mapping recording\n"
+      "count as far from every surface. Prints median, 90th percentile, mean and the fractions\n"
+      "within 1 cm and 5 cm; --json writes {\"sparse\": {points, median_m, p90_m, mean_m,\n"
+      "within_1cm, within_5cm}, \"dense\": {...} (when the map has a dense cloud), \"map\", \"scene\"}.\n"
+      "Example: dnd eval map --map MAP --scene DATA/scene.json --json map_eval.json");
+  map->add_option("--map", m->map, "Map bundle folder (dnd map --out)")->required();
+  map->add_option("--scene", m->scene, "scene.json of the synthetic dataset the map was built from")->required();
+  map->add_option("--json", m->json, "Output JSON file (optional)");
+  map->add_option("--threads", m->threads, "Threads (0 = all cores)")->capture_default_str();
+  map->callback([m] { RunEvalMap(*m); });
 }
 
 }  // namespace dnd
