@@ -136,13 +136,16 @@ std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
       return;
     }
     // No sparse points: frustum overlap. A grid of the reference's rays at five
-    // depths spread evenly in inverse depth over its range, projected into each
-    // candidate; every sample that lands inside is a "point" the candidate sees,
-    // weighted by its triangulation angle, and the same greedy cover chooses.
+    // depths spread evenly in log depth over its range (even in inverse depth, a
+    // wide fallback range such as 0.2-20 m would put four of five within 2 m),
+    // projected into each candidate; every sample that lands inside is a "point"
+    // the candidate sees, weighted by its triangulation angle, and the same greedy
+    // cover chooses.
     const Rigid3d world_from_ref = ref.cam_from_world.Inverse();
     std::vector<Eigen::Vector3d> samples;
     for (int level = 0; level < 5; ++level) {
-      const double inv = 1.0 / ref.max_depth + (level + 0.5) / 5.0 * (1.0 / ref.min_depth - 1.0 / ref.max_depth);
+      const double inv =
+          1.0 / (ref.min_depth * std::pow(ref.max_depth / ref.min_depth, (level + 0.5) / 5.0));
       for (int gy = 0; gy < 6; ++gy)
         for (int gx = 0; gx < 8; ++gx) {
           const Eigen::Vector3d px((gx + 0.5) * ref.camera.width / 8.0, (gy + 0.5) * ref.camera.height / 6.0, 1.0);
