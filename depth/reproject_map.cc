@@ -34,6 +34,7 @@ bool ReprojectOptions::Check(std::string* why) const {
     return fail("max_view_angle_deg must be in (0, 180]");
   if (!(max_distance_ratio >= 1)) return fail("max_distance_ratio must be >= 1");
   if (!(disc_spacing_factor >= 0)) return fail("disc_spacing_factor must be >= 0");
+  if (max_disc_px < 1 || max_disc_px > 256) return fail("max_disc_px must be in [1, 256]");
   if (!(min_depth > 0) || !(max_depth > min_depth))
     return fail("depth range must satisfy 0 < min_depth < max_depth");
   return true;
@@ -441,7 +442,7 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
                              options.disc_spacing_factor * visibility->spacing(i));
       // The disc's near edge may be up to `radius` closer than its centre.
       const double near = std::max(options.min_depth, disc.center.z() - disc.radius);
-      const int reach = static_cast<int>(std::min<double>(options.max_footprint_px,
+      const int reach = static_cast<int>(std::min<double>(options.max_disc_px,
                                                           std::ceil(focal * disc.radius / near)));
       const int tx0 = std::max(0, (p.u - reach) / kTile), tx1 = std::min(tiles_x - 1, (p.u + reach) / kTile);
       const int ty0 = std::max(0, (p.v - reach) / kTile), ty1 = std::min(tiles_y - 1, (p.v + reach) / kTile);

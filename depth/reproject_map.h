@@ -25,7 +25,7 @@ struct ReprojectOptions {
   // (capped at max_footprint_px), and points farther than (1+ratio) x the nearest
   // footprint covering them are dropped. 0 disables this test.
   double occlusion_footprint = 0.1;  // metres, about the map's point spacing on a surface
-  int max_footprint_px = 32;         // pixels, also caps how far a disc (below) reaches
+  int max_footprint_px = 16;         // pixels
   // Visibility from the map's own observations (MapVisibility; sparse points only,
   // dense points are left to the tests above):
   // - points that database images saw other points through are dropped, and do not
@@ -48,8 +48,9 @@ struct ReprojectOptions {
   // least occlusion_footprint), instead of a square footprint: a wall sampled every
   // 20 cm still hides what is behind it, and a floor seen at a grazing angle does
   // not hide its own farther points. 0: square footprints for every point. Needs
-  // test_visibility.
+  // test_visibility. A disc reaches at most max_disc_px from its point's pixel.
   double disc_spacing_factor = 2.5;
+  int max_disc_px = 32;  // pixels
   double min_depth = 0.1;         // metres
   double max_depth = 50.0;        // metres
   bool use_dense = true;          // also project map.dense when present
