@@ -19,8 +19,8 @@
 // running stereo (PINHOLE datasets within --max-image-size), so fusion variants can
 // be compared quickly. Every run also reports the cloud reprojected by ReprojectMap
 // (what `dnd depth --method prior` projects) with and without the --map points;
-// MVS_BENCH_PRIOR_OUT=DIR writes the --observed-points priors there in the layout
-// of `dnd depth --out`.
+// MVS_BENCH_PRIOR_OUT=DIR writes the --observed-points priors there (and to DIR_bare
+// without the --map points) in the layout of `dnd depth --out`.
 // --gt-points hands MVS sparse points sampled from the GT depth (ids = 10 cm voxels),
 // as an SfM map would, for the depth range and neighbour choice; --map MAP hands it
 // the sparse points of a map bundle instead, as `dnd map --mvs` does.
@@ -523,6 +523,13 @@ nlohmann::json RunDataset(const DatasetRun& run, const MvsOptions& options) {
         EvaluateReprojectedPrior(root, AsObservedPoints(map, result.points, result, image_of_view), {},
                                  std::getenv("MVS_BENCH_PRIOR_OUT") ? std::getenv("MVS_BENCH_PRIOR_OUT") : "");
     out["query_prior_reprojected"]["seconds_observed_points"] = t.ElapsedMs() / 1000.0;
+    // The same without the --map points (their own errors aside).
+    dnd::MapBundle bare = map;
+    bare.points.clear();
+    for (auto& im : bare.images) std::fill(im.point_ids.begin(), im.point_ids.end(), -1);
+    out["query_prior_reprojected"]["cloud_as_observed_points"] =
+        EvaluateReprojectedPrior(root, AsObservedPoints(bare, result.points, result, image_of_view), {},
+                                 std::getenv("MVS_BENCH_PRIOR_OUT") ? std::getenv("MVS_BENCH_PRIOR_OUT") + std::string("_bare") : "");
   }
   for (const auto& [k, rel] : run.fusion_variants) {
     dnd::DepthFusionOptions fusion = options.fusion;
