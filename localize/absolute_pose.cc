@@ -1,5 +1,6 @@
 #include "localize/absolute_pose.h"
 
+#include <algorithm>
 #include <array>
 #include <cmath>
 #include <limits>
@@ -26,7 +27,18 @@ bool RansacOptions::Check(std::string* why) const {
   return true;
 }
 
-bool AbsolutePoseOptions::Check(std::string* why) const { return ransac.Check(why); }
+bool AbsolutePoseOptions::Check(std::string* why) const {
+  if (!ransac.Check(why)) return false;
+  if (ransac.max_alternatives < 0) {
+    if (why) *why = "ransac max_alternatives must be >= 0";
+    return false;
+  }
+  if (!(alternative_min_rotation_deg >= 0) || !(alternative_min_center_distance_m >= 0)) {
+    if (why) *why = "alternative thresholds must be >= 0";
+    return false;
+  }
+  return true;
+}
 
 double SquaredReprojectionError(const Camera& camera, const Rigid3d& cam_from_world,
                                 const Eigen::Vector2d& pixel, const Eigen::Vector3d& point_in_world) {
@@ -44,8 +56,10 @@ class AbsolutePoseEstimator {
   static constexpr int kMinSampleSize = 3;
 
   AbsolutePoseEstimator(const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
-                        const std::vector<Eigen::Vector3d>& points_in_world)
-      : camera_(camera), pixels_(pixels), points_(points_in_world) {
+                        const std::vector<Eigen::Vector3d>& points_in_world, const AbsolutePoseOptions& options)
+      : camera_(camera), pixels_(pixels), points_(points_in_world),
+        min_rotation_deg_(options.alternative_min_rotation_deg),
+        min_center_distance_m_(options.alternative_min_center_distance_m) {
     bearings_.reserve(pixels.size());
     for (const auto& p : pixels) bearings_.push_back(camera.CamFromImg(p).normalized());
   }
@@ -98,6 +112,10 @@ class AbsolutePoseEstimator {
     return true;
   }
 
+  bool Distinct(const Model& a, const Model& b) const {
+    return RotationErrorDeg(a, b) >= min_rotation_deg_ || CenterErrorM(a, b) >= min_center_distance_m_;
+  }
+
   void SquaredResiduals(const Model& model, std::vector<double>* squared) const {
     squared->resize(pixels_.size());
     const Eigen::Matrix3d R = model.RotationMatrix();
@@ -114,6 +132,7 @@ class AbsolutePoseEstimator {
   const std::vector<Eigen::Vector2d>& pixels_;
   const std::vector<Eigen::Vector3d>& points_;
   std::vector<Eigen::Vector3d> bearings_;
+  double min_rotation_deg_, min_center_distance_m_;
 };
 
 }  // namespace
@@ -133,7 +152,7 @@ AbsolutePoseReport EstimateAbsolutePose(const Camera& camera,
     report.reason = "too few 2D-3D correspondences (" + std::to_string(pixels.size()) + " < 4)";
     return report;
   }
-  AbsolutePoseEstimator estimator(camera, pixels, points_in_world);
+  AbsolutePoseEstimator estimator(camera, pixels, points_in_world, options);
   internal::LoRansac<AbsolutePoseEstimator> ransac(estimator, options.ransac);
   const RansacReport<Rigid3d> r = ransac.Estimate();
   report.num_trials = r.num_trials;
@@ -146,6 +165,14 @@ AbsolutePoseReport EstimateAbsolutePose(const Camera& camera,
   report.cam_from_world = r.model;
   report.inlier_mask = r.inlier_mask;
   report.num_inliers = r.num_inliers;
+  report.alternatives = r.alternatives;
+  const double t2 = options.ransac.max_error * options.ransac.max_error;
+  std::vector<double> squared;
+  for (const Rigid3d& alternative : r.alternatives) {
+    estimator.SquaredResiduals(alternative, &squared);
+    report.alternative_inliers.push_back(
+        static_cast<int>(std::count_if(squared.begin(), squared.end(), [&](double e) { return e <= t2; })));
+  }
   return report;
 }
 

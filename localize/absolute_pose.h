@@ -17,6 +17,10 @@ namespace dnd {
 
 struct AbsolutePoseOptions {
   RansacOptions ransac;  // ransac.max_error in pixels
+  // Two poses are different hypotheses (ransac.max_alternatives) when they differ by
+  // at least this rotation or camera-centre distance.
+  double alternative_min_rotation_deg = 2.0;
+  double alternative_min_center_distance_m = 0.25;
   bool Check(std::string* why) const;
 };
 
@@ -43,6 +47,10 @@ struct AbsolutePoseReport {
   int num_inliers = 0;
   int num_trials = 0;
   int num_local_optimizations = 0;
+  // Runner-up poses (options.ransac.max_alternatives), cheapest first, locally
+  // optimised, each with its inlier count at ransac.max_error.
+  std::vector<Rigid3d> alternatives;
+  std::vector<int> alternative_inliers;
 };
 
 struct PoseRefinementReport {

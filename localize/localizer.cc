@@ -32,15 +32,21 @@ bool LocalizerOptions::Check(std::string* why) const {
   if (exhaustive_max_pairs < 0) return fail("exhaustive_max_pairs must be >= 0");
   if (!(max_refinement_shift_m > 0)) return fail("max_refinement_shift_m must be > 0");
   if (active_search_rounds < 0) return fail("active_search_rounds must be >= 0");
-  if (!(active_search_radius_px > 0)) return fail("active_search_radius_px must be > 0");
-  if (!(active_search_initial_radius_px > 0)) return fail("active_search_initial_radius_px must be > 0");
+  if (!(active_search_radius_deg > 0 && active_search_radius_deg < 45)) {
+    return fail("active_search_radius_deg must be in (0, 45)");
+  }
+  if (!(active_search_initial_radius_deg > 0 && active_search_initial_radius_deg < 45)) {
+    return fail("active_search_initial_radius_deg must be in (0, 45)");
+  }
   if (!(active_search_ratio > 0 && active_search_ratio <= 1)) return fail("active_search_ratio must be in (0, 1]");
   if (!(active_search_max_descriptor_distance > 0)) return fail("active_search_max_descriptor_distance must be > 0");
   if (!(active_search_max_distance_m > 0)) return fail("active_search_max_distance_m must be > 0");
-  if (!(active_search_max_angle_deg > 0 && active_search_max_angle_deg <= 180)) {
-    return fail("active_search_max_angle_deg must be in (0, 180]");
-  }
   if (!(active_search_ransac_px > 0)) return fail("active_search_ransac_px must be > 0");
+  if (ransac_alternatives < 0) return fail("ransac_alternatives must be >= 0");
+  if (active_search_words < 0) return fail("active_search_words must be >= 0");
+  if (!(min_alternative_inlier_fraction >= 0 && min_alternative_inlier_fraction <= 1)) {
+    return fail("min_alternative_inlier_fraction must be in [0, 1]");
+  }
   if (features.max_features < 0) return fail("features.max_features must be >= 0");
   std::string sub;
   if (!refinement.Check(&sub)) return fail(sub);
@@ -110,6 +116,7 @@ using Descriptor128 = Eigen::Map<const Eigen::Matrix<float, 128, 1>>;
 // (the others cannot give 2D-3D correspondences and would only dilute the ratio test).
 struct DatabaseEntry {
   std::vector<int32_t> point_ids;  // per indexed row
+  std::vector<int> words;          // nearest visual word per indexed row (active search)
   std::unique_ptr<DescriptorIndex> index;
 };
 
@@ -152,9 +159,11 @@ class LocalizerImpl : public Localizer {
       }
       MatchingOptions per_image = matching_;
       per_image.seed = options_.seed + 1000003ull * (i + 1);
+      if (options_.active_search_words > 0) entry.words = retrieval_->NearestWords(subset.descriptors, 1);
       entry.index = DescriptorIndex::ForDatabase(
           subset.descriptors.empty() ? cv::Mat(0, 128, CV_32F) : subset.DescriptorsFloat(), per_image);
     });
+    for (const MapImage& image : map_->images) image_centers_.push_back(CameraCenterInWorld(image.cam_from_world));
   }
 
   LocalizationResult Localize(const cv::Mat& image, const Camera& camera) const override {
@@ -175,37 +184,66 @@ class LocalizerImpl : public Localizer {
 
   LocalizationResult LocalizeFeatures(const Features& features, const Camera& camera) const override {
     camera.Validate("query camera");
+    Timer total;
+    if (features.keypoints.size() < 4) {
+      LocalizationResult result = EmptyResult(features);
+      result.reason = "too few features in the query image";
+      result.timing_ms["total"] = total.ElapsedMs();
+      return result;
+    }
+    // 1. Retrieval.
+    Timer stage;
+    const std::vector<RetrievalMatch> retrieved = retrieval_->Query(features.descriptors, options_.top_k);
+    const double retrieval_ms = stage.ElapsedMs();
+    stage.Restart();
+    const cv::Mat query_float = features.DescriptorsFloat();
+    const std::unique_ptr<DescriptorIndex> query_index = DescriptorIndex::ForQuery(query_float, matching_);
+    const double query_index_ms = stage.ElapsedMs();
+    stage.Restart();
+    const std::vector<int> query_words = options_.active_search_rounds > 0 && options_.active_search_words > 0
+                                             ? retrieval_->NearestWords(features.descriptors, options_.active_search_words)
+                                             : std::vector<int>();
+    const double query_words_ms = stage.ElapsedMs();
+    LocalizationResult result = Attempt(features, query_float, query_words, *query_index, camera, retrieved);
+    result.timing_ms["retrieval"] = retrieval_ms;
+    result.timing_ms["matching"] += query_index_ms;
+    result.timing_ms["active_search"] += query_words_ms;
+    result.timing_ms["total"] = total.ElapsedMs();
+    return result;
+  }
+
+ private:
+  LocalizationResult EmptyResult(const Features& features) const {
     LocalizationResult result;
     result.timing_ms = {{"features", 0.0}, {"retrieval", 0.0}, {"matching", 0.0},
                         {"ransac", 0.0}, {"refinement", 0.0}, {"active_search", 0.0}, {"total", 0.0}};
-    Timer total;
-    Timer stage;
     result.num_features = static_cast<int>(features.keypoints.size());
+    return result;
+  }
+
+  // Matching, pose and active search against the given retrieved images.
+  LocalizationResult Attempt(const Features& features, const cv::Mat& query_float, const std::vector<int>& query_words,
+                             const DescriptorIndex& query_index, const Camera& camera,
+                             const std::vector<RetrievalMatch>& retrieved) const {
+    LocalizationResult result = EmptyResult(features);
     auto finish = [&](const std::string& reason) {
       result.registered = reason.empty();
       result.reason = reason;
-      result.timing_ms["total"] = total.ElapsedMs();
       return result;
     };
-    if (features.keypoints.size() < 4) return finish("too few features in the query image");
-
-    // 1. Retrieval.
-    const std::vector<RetrievalMatch> retrieved = retrieval_->Query(features.descriptors, options_.top_k);
     for (const RetrievalMatch& m : retrieved) {
       result.retrieved.push_back(map_->images[m.image_index].name);
       result.retrieval_scores.push_back(m.score);
     }
-    result.timing_ms["retrieval"] = stage.ElapsedMs();
-    stage.Restart();
+    Timer stage;
 
     // 2. Matching, lifted to 2D-3D, merged over the retrieved images. A 3D point
     // matched more than once keeps its closest descriptor.
     // The k images are matched in parallel; the merge then runs in retrieval order,
     // so the correspondences do not depend on which thread finished first.
-    const std::unique_ptr<DescriptorIndex> query_index = DescriptorIndex::ForQuery(features.DescriptorsFloat(), matching_);
     std::vector<std::vector<DescriptorMatch>> per_image(retrieved.size());
     auto match_image = [&](size_t r) {
-      per_image[r] = MatchDescriptors(*query_index, *database_[retrieved[r].image_index].index, matching_);
+      per_image[r] = MatchDescriptors(query_index, *database_[retrieved[r].image_index].index, matching_);
     };
     if (options_.parallel_matching) {
       tbb::parallel_for(size_t(0), retrieved.size(), match_image, tbb::simple_partitioner());
@@ -254,6 +292,7 @@ class LocalizerImpl : public Localizer {
     pose_options.ransac.max_error = options_.max_reprojection_px;
     pose_options.ransac.confidence = options_.ransac_confidence;
     pose_options.ransac.seed = options_.seed;
+    pose_options.ransac.max_alternatives = options_.active_search_rounds > 0 ? options_.ransac_alternatives : 0;
     const AbsolutePoseReport ransac =
         EstimateAbsolutePose(camera, pixels, points, WithIterationCap(pose_options, pixels.size()));
     result.ransac_trials = ransac.num_trials;
@@ -307,15 +346,16 @@ class LocalizerImpl : public Localizer {
       int rounds = 0;
       int matches = 0;
     };
-    const cv::Mat query_float = options_.active_search_rounds > 0 ? features.DescriptorsFloat() : cv::Mat();
+    const double focal_px = 0.5 * (camera.FocalX() + camera.FocalY());
+    const double initial_radius_px = focal_px * std::tan(options_.active_search_initial_radius_deg * M_PI / 180.0);
+    const double final_radius_px = focal_px * std::tan(options_.active_search_radius_deg * M_PI / 180.0);
     auto run_active_search = [&](Hypothesis* h) {
       h->kept_inliers = count_within(h->pose, h->pixels, h->points);
       for (int round = 0; round < options_.active_search_rounds; ++round) {
         std::vector<Eigen::Vector2d> as_pixels;
         std::vector<Eigen::Vector3d> as_points;
-        const double radius = std::max(options_.active_search_radius_px,
-                                       options_.active_search_initial_radius_px / std::pow(2.0, round));
-        ActiveSearch(features, query_float, camera, h->pose, retrieved, radius, &as_pixels, &as_points);
+        const double radius = std::max(final_radius_px, initial_radius_px / std::pow(2.0, round));
+        ActiveSearch(features, query_float, query_words, camera, h->pose, retrieved, radius, &as_pixels, &as_points);
         h->matches = static_cast<int>(as_pixels.size());
         if (static_cast<int>(as_pixels.size()) < options_.min_inliers) break;
         AbsolutePoseOptions as_options = pose_options;
@@ -343,9 +383,26 @@ class LocalizerImpl : public Localizer {
         h->rounds = round + 1;
       }
     };
+    const std::vector<Eigen::Vector2d> pixels_first = pixels;
+    const std::vector<Eigen::Vector3d> points_first = points;
     Hypothesis primary{pose, pixels, points, inliers, refined};
+    // Poses that active search started from or ended at: a further hypothesis that
+    // refines to one of them would only repeat the search.
+    std::vector<Rigid3d> searched;
+    auto search_if_new = [&](Hypothesis* h) {
+      for (const Rigid3d& p : searched) {
+        if (RotationErrorDeg(p, h->pose) < pose_options.alternative_min_rotation_deg &&
+            CenterErrorM(p, h->pose) < pose_options.alternative_min_center_distance_m) {
+          return false;
+        }
+      }
+      searched.push_back(h->pose);
+      run_active_search(h);
+      searched.push_back(h->pose);
+      return true;
+    };
     if (options_.active_search_rounds > 0) {
-      run_active_search(&primary);
+      search_if_new(&primary);
       // A second hypothesis from the correspondences the first RANSAC model rejected:
       // with few, clustered matches a wrong model can win the first RANSAC, while the
       // right one then explains more of the re-matched points.
@@ -353,8 +410,8 @@ class LocalizerImpl : public Localizer {
       std::vector<Eigen::Vector3d> rest_points;
       for (size_t i = 0; i < ransac.inlier_mask.size(); ++i) {
         if (ransac.inlier_mask[i]) continue;
-        rest_pixels.push_back(pixels[i]);
-        rest_points.push_back(points[i]);
+        rest_pixels.push_back(pixels_first[i]);
+        rest_points.push_back(points_first[i]);
       }
       if (static_cast<int>(rest_pixels.size()) >= options_.min_inliers) {
         AbsolutePoseOptions rest_options = pose_options;
@@ -367,9 +424,33 @@ class LocalizerImpl : public Localizer {
           if (Refine(camera, second.pixels, second.points, options_.max_reprojection_px, &second.pose,
                      &second.inliers, &second.refined, &why) &&
               CenterErrorM(second.pose, rest.cam_from_world) <= options_.max_refinement_shift_m) {
-            run_active_search(&second);
-            if (second.rounds > 0 && second.kept_inliers > primary.kept_inliers) primary = std::move(second);
+            if (search_if_new(&second) && second.rounds > 0 && second.kept_inliers > primary.kept_inliers) {
+              primary = std::move(second);
+            }
           }
+        }
+      }
+      // The first RANSAC's runner-up poses (distinct hypotheses that explain a good
+      // share of the same matches), each verified the same way.
+      const int min_alternative_inliers = std::max(
+          options_.min_inliers, static_cast<int>(std::ceil(options_.min_alternative_inlier_fraction * ransac.num_inliers)));
+      for (size_t a = 0; a < ransac.alternatives.size(); ++a) {
+        if (ransac.alternative_inliers[a] < min_alternative_inliers) continue;
+        Hypothesis alternative{ransac.alternatives[a], pixels_first, points_first, {}, {}};
+        alternative.inliers.resize(pixels_first.size());
+        const double t2 = options_.max_reprojection_px * options_.max_reprojection_px;
+        for (size_t i = 0; i < pixels_first.size(); ++i) {
+          alternative.inliers[i] =
+              SquaredReprojectionError(camera, alternative.pose, pixels_first[i], points_first[i]) <= t2;
+        }
+        std::string why;
+        if (!Refine(camera, alternative.pixels, alternative.points, options_.max_reprojection_px, &alternative.pose,
+                    &alternative.inliers, &alternative.refined, &why) ||
+            CenterErrorM(alternative.pose, ransac.alternatives[a]) > options_.max_refinement_shift_m) {
+          continue;
+        }
+        if (search_if_new(&alternative) && alternative.rounds > 0 && alternative.kept_inliers > primary.kept_inliers) {
+          primary = std::move(alternative);
         }
       }
     }
@@ -384,6 +465,25 @@ class LocalizerImpl : public Localizer {
     result.timing_ms["active_search"] = stage.ElapsedMs();
     if (unstable && result.active_search_rounds == 0) {
       return finish("refinement moved the RANSAC pose too far (unstable)");
+    }
+    // The covariance once, at the chosen pose over its inliers (the refinements
+    // of the hypotheses skip it).
+    if (options_.refinement.compute_covariance) {
+      stage.Restart();
+      std::vector<Eigen::Vector2d> inlier_pixels;
+      std::vector<Eigen::Vector3d> inlier_points;
+      for (size_t i = 0; i < pixels.size(); ++i) {
+        if (!inliers[i]) continue;
+        inlier_pixels.push_back(pixels[i]);
+        inlier_points.push_back(points[i]);
+      }
+      const PoseRefinementReport final_refinement =
+          RefineAbsolutePose(camera, inlier_pixels, inlier_points, pose, options_.refinement);
+      if (final_refinement.success) {
+        pose = final_refinement.cam_from_world;
+        refined = final_refinement;
+      }
+      result.timing_ms["refinement"] += stage.ElapsedMs();
     }
     int count = 0;
     double error_sum = 0.0;
@@ -407,7 +507,6 @@ class LocalizerImpl : public Localizer {
     return finish("");
   }
 
- private:
   // RANSAC needs no more samples than it takes to draw, with the target confidence,
   // one all-inlier sample of the weakest model that would still be accepted
   // (min_inliers of n correspondences): a model with fewer inliers is rejected
@@ -422,7 +521,7 @@ class LocalizerImpl : public Localizer {
   }
 
   // Two Ceres passes over the inliers (re-collected at `threshold_px` after each).
-  // The covariance is computed on the last pass when the options ask for it.
+  // No covariance (computed once for the chosen pose).
   bool Refine(const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
               const std::vector<Eigen::Vector3d>& points, double threshold_px, Rigid3d* pose,
               std::vector<char>* inliers, PoseRefinementReport* refined, std::string* why) const {
@@ -437,7 +536,7 @@ class LocalizerImpl : public Localizer {
         }
       }
       PoseRefinementOptions refinement = options_.refinement;
-      refinement.compute_covariance = options_.refinement.compute_covariance && pass == 1;
+      refinement.compute_covariance = false;
       *refined = RefineAbsolutePose(camera, inlier_pixels, inlier_points, *pose, refinement);
       if (!refined->success) {
         *why = refined->reason;
@@ -457,50 +556,82 @@ class LocalizerImpl : public Localizer {
   // projected into the query; a keypoint is compared only with points projected
   // within the radius, each point by its closest observation descriptor, and kept
   // when the best point passes the ratio test against the second best.
-  void ActiveSearch(const Features& features, const cv::Mat& query_float, const Camera& camera,
+  void ActiveSearch(const Features& features, const cv::Mat& query_float, const std::vector<int>& query_words,
+                    const Camera& camera,
                     const Rigid3d& pose, const std::vector<RetrievalMatch>& retrieved, double radius,
                     std::vector<Eigen::Vector2d>* out_pixels, std::vector<Eigen::Vector3d>* out_points) const {
+    // Candidates: the points of the retrieved images and of every database image
+    // within active_search_max_distance_m, through all their observations.
+    // Selecting images by a 5 m distance and a 60 deg optical-axis limit (or, per
+    // observation, by a 60-90 deg view-angle limit) missed much of what a query sees
+    // from off the mapping path; the matches of a small, far patch then fitted a
+    // pose 0.2-5 m off (docs/localize.md).
     const Eigen::Vector3d center = CameraCenterInWorld(pose);
-    const Eigen::Vector3d axis = pose.rotation.inverse() * Eigen::Vector3d::UnitZ();
-    const double cos_max = std::cos(options_.active_search_max_angle_deg * M_PI / 180.0);
     std::vector<char> selected(map_->images.size(), 0);
     for (const RetrievalMatch& m : retrieved) selected[m.image_index] = 1;
     for (size_t i = 0; i < map_->images.size(); ++i) {
-      if (selected[i]) continue;
-      const Rigid3d& db = map_->images[i].cam_from_world;
-      if ((CameraCenterInWorld(db) - center).norm() > options_.active_search_max_distance_m) continue;
-      const Eigen::Vector3d db_axis = db.rotation.inverse() * Eigen::Vector3d::UnitZ();
-      if (db_axis.dot(axis) < cos_max) continue;
-      selected[i] = 1;
+      if ((image_centers_[i] - center).norm() <= options_.active_search_max_distance_m) selected[i] = 1;
     }
-    // Observations (image, indexed row) per point, in image order for determinism.
-    std::unordered_map<int32_t, int> slot_of_point;
+    // Normalised-coordinate box of the image (its border unprojected, with a margin
+    // for distortion): points outside it skip the (distorted) projection.
+    double min_x = std::numeric_limits<double>::infinity(), max_x = -min_x, min_y = min_x, max_y = -min_x;
+    for (int e = 0; e <= 8; ++e) {
+      const double u = (camera.width - 1.0) * e / 8.0, v = (camera.height - 1.0) * e / 8.0;
+      for (const Eigen::Vector2d& border : {Eigen::Vector2d(u, -0.5), Eigen::Vector2d(u, camera.height - 0.5),
+                                            Eigen::Vector2d(-0.5, v), Eigen::Vector2d(camera.width - 0.5, v)}) {
+        const Eigen::Vector3d n = camera.CamFromImg(border);
+        min_x = std::min(min_x, n.x());
+        max_x = std::max(max_x, n.x());
+        min_y = std::min(min_y, n.y());
+        max_y = std::max(max_y, n.y());
+      }
+    }
+    const double margin_x = 0.2 * (max_x - min_x), margin_y = 0.2 * (max_y - min_y);
+    min_x -= margin_x;
+    max_x += margin_x;
+    min_y -= margin_y;
+    max_y += margin_y;
+    // Observations (image, indexed row) of the points that project into the image,
+    // in image order for determinism; each point projected once.
+    constexpr int kUnseen = -1, kOutside = -2;
+    std::vector<int> slot_of_point(map_->points.size(), kUnseen);
     std::vector<int32_t> slot_point;
+    std::vector<Eigen::Vector2d> projected;
     std::vector<std::vector<std::pair<int, int>>> slot_observations;
     for (size_t i = 0; i < map_->images.size(); ++i) {
       if (!selected[i]) continue;
       const DatabaseEntry& entry = database_[i];
       for (size_t k = 0; k < entry.point_ids.size(); ++k) {
         const int32_t id = entry.point_ids[k];
-        auto [it, inserted] = slot_of_point.emplace(id, static_cast<int>(slot_point.size()));
-        if (inserted) {
+        int& slot = slot_of_point[id];
+        if (slot == kOutside) continue;
+        if (slot == kUnseen) {
+          const Eigen::Vector3d point_in_cam = pose * map_->points[id].point_in_world.cast<double>();
+          const double z = point_in_cam.z();
+          if (z < 1e-3 || point_in_cam.x() < min_x * z || point_in_cam.x() > max_x * z ||
+              point_in_cam.y() < min_y * z || point_in_cam.y() > max_y * z) {
+            slot = kOutside;
+            continue;
+          }
+          const Eigen::Vector2d uv = camera.ImgFromCam(point_in_cam);
+          if (!(uv.x() >= -0.5 && uv.y() >= -0.5 && uv.x() < camera.width - 0.5 && uv.y() < camera.height - 0.5)) {
+            slot = kOutside;
+            continue;
+          }
+          slot = static_cast<int>(slot_point.size());
           slot_point.push_back(id);
+          projected.push_back(uv);
           slot_observations.emplace_back();
         }
-        slot_observations[it->second].emplace_back(static_cast<int>(i), static_cast<int>(k));
+        slot_observations[slot].emplace_back(static_cast<int>(i), static_cast<int>(k));
       }
     }
-    // Project into a grid of radius-sized cells.
+    // A grid of radius-sized cells over the projections.
     const int cols = std::max(1, static_cast<int>(std::ceil(camera.width / radius)));
     const int rows = std::max(1, static_cast<int>(std::ceil(camera.height / radius)));
     std::vector<std::vector<int>> grid(static_cast<size_t>(cols) * rows);
-    std::vector<Eigen::Vector2d> projected(slot_point.size());
     for (size_t s = 0; s < slot_point.size(); ++s) {
-      const Eigen::Vector3d point_in_cam = pose * map_->points[slot_point[s]].point_in_world.cast<double>();
-      if (point_in_cam.z() < 1e-3) continue;
-      const Eigen::Vector2d uv = camera.ImgFromCam(point_in_cam);
-      if (!(uv.x() >= -0.5 && uv.y() >= -0.5 && uv.x() < camera.width - 0.5 && uv.y() < camera.height - 0.5)) continue;
-      projected[s] = uv;
+      const Eigen::Vector2d& uv = projected[s];
       const int cx = std::clamp(static_cast<int>((uv.x() + 0.5) / radius), 0, cols - 1);
       const int cy = std::clamp(static_cast<int>((uv.y() + 0.5) / radius), 0, rows - 1);
       grid[static_cast<size_t>(cy) * cols + cx].push_back(static_cast<int>(s));
@@ -514,6 +645,11 @@ class LocalizerImpl : public Localizer {
       float d2 = 0.f;
     };
     std::vector<Best> best_for_slot(slot_point.size());
+    // A keypoint meets only the observations whose visual word is among its nearest
+    // (Sattler et al.'s vocabulary-based search): a true match shares one almost
+    // always, and ~1 % of the pairs within the radius remain to compare.
+    const int words_per_keypoint =
+        features.keypoints.empty() ? 0 : static_cast<int>(query_words.size() / features.keypoints.size());
     for (int q = 0; q < static_cast<int>(features.keypoints.size()); ++q) {
       const cv::Point2f& pt = features.keypoints[q].pt;
       const int cx = static_cast<int>((pt.x + 0.5) / radius);
@@ -528,6 +664,11 @@ class LocalizerImpl : public Localizer {
             if ((projected[s] - Eigen::Vector2d(pt.x, pt.y)).squaredNorm() > r2) continue;
             float d2 = std::numeric_limits<float>::infinity();
             for (const auto& [image, row] : slot_observations[s]) {
+              if (words_per_keypoint > 0) {
+                const int word = database_[image].words[row];
+                const int* own = query_words.data() + static_cast<size_t>(q) * words_per_keypoint;
+                if (std::find(own, own + words_per_keypoint, word) == own + words_per_keypoint) continue;
+              }
               const Descriptor128 fd(database_[image].index->descriptors().ptr<float>(row));
               d2 = std::min(d2, (fq - fd).squaredNorm());
             }
@@ -559,6 +700,7 @@ class LocalizerImpl : public Localizer {
   MatchingOptions matching_;
   std::unique_ptr<RetrievalIndex> retrieval_;
   std::vector<DatabaseEntry> database_;
+  std::vector<Eigen::Vector3d> image_centers_;     // database camera centres (world)
 };
 
 }  // namespace

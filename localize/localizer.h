@@ -51,16 +51,30 @@ struct LocalizerOptions {
   // on the enlarged set. It recovers correspondences that image-to-image matching
   // misses (frames half covered by people, where the first set is few and clustered).
   int active_search_rounds = 3;                 // 0 disables
-  // Search window around each projection: the first round uses the initial radius (the
-  // first pose can be well off when its correspondences are clustered), each later
-  // round halves it down to active_search_radius_px.
-  double active_search_initial_radius_px = 40.0;
-  double active_search_radius_px = 10.0;
+  // Search window around each projection, as an angle (the pose's uncertainty;
+  // converted with the query camera's focal length): the first round uses the
+  // initial radius (the first pose can be well off when its correspondences are
+  // clustered), each later round halves it down to active_search_radius_deg. At
+  // TUM's 517 px focal length 4.5 and 1.15 deg are 41 and 10 px; at the synthetic
+  // venue's 256 px, 20 and 5 px.
+  double active_search_initial_radius_deg = 4.5;
+  double active_search_radius_deg = 1.15;
   double active_search_ratio = 0.8;             // Lowe ratio between the two best points
   double active_search_max_descriptor_distance = 0.7;  // L2 on unit RootSIFT; lone candidates
-  double active_search_max_distance_m = 5.0;    // database images whose centre is this close...
-  double active_search_max_angle_deg = 60.0;    // ...and whose optical axis is this close
+  // The points searched: those of the retrieved images and of every database image
+  // whose centre is within this distance of the hypothesis (a bound on the work in
+  // large venues).
+  double active_search_max_distance_m = 30.0;
   double active_search_ransac_px = 4.0;         // LO-RANSAC / inlier threshold on the new set
+  // A query keypoint is compared only with the observations whose visual word (of
+  // the retrieval vocabulary) is among its this many nearest words; 0 = all.
+  int active_search_words = 3;
+  // The first RANSAC's runner-up poses (distinct hypotheses) verified by active
+  // search as well, when they explain at least this fraction of its best model's
+  // inliers: a small, far patch of matches admits a second, flipped pose that MSAC
+  // may prefer, while only the right one finds more matches around it.
+  int ransac_alternatives = 2;
+  double min_alternative_inlier_fraction = 0.5;
   bool Check(std::string* why) const;
 };
 

@@ -17,6 +17,7 @@ struct RansacOptions {
   int max_iterations = 10000;    // samples drawn at most
   int local_optimization_steps = 5;   // inner LO iterations when a best model is found
   double local_optimization_threshold_factor = 2.0;  // LO gathers inliers at factor*max_error, then tightens
+  int max_alternatives = 0;      // runner-up models (distinct hypotheses) reported besides the best
   uint64_t seed = 0;             // sampler seed (same seed -> same result)
   bool Check(std::string* why) const;
 };
@@ -31,6 +32,7 @@ struct RansacReport {
   int num_trials = 0;             // samples drawn
   int num_local_optimizations = 0;
   double score = 0.0;             // MSAC cost of the model (lower is better)
+  std::vector<Model> alternatives;  // runner-up hypotheses, cheapest first (max_alternatives)
 };
 
 }  // namespace dnd

@@ -214,6 +214,27 @@ class VladIndex : public RetrievalIndex {
     return std::vector<float>(v.data(), v.data() + v.size());
   }
 
+  std::vector<int> NearestWords(const cv::Mat& descriptors, int k) const override {
+    const RowMatrixXf x = ToUnitFloat(descriptors);
+    const int words = static_cast<int>(centres_.rows());
+    const int keep = std::max(1, std::min(k, words));
+    std::vector<int> out(static_cast<size_t>(x.rows()) * keep);
+    if (x.rows() == 0) return out;
+    const RowMatrixXf scores = (x * centres_.transpose()).rowwise() - half_sq_norms_.transpose();
+    std::vector<int> order(words);
+    for (int r = 0; r < x.rows(); ++r) {
+      std::iota(order.begin(), order.end(), 0);
+      // Ties broken by index, so the words are deterministic.
+      std::partial_sort(order.begin(), order.begin() + keep, order.end(), [&](int a, int b) {
+        return scores(r, a) > scores(r, b) || (scores(r, a) == scores(r, b) && a < b);
+      });
+      std::copy(order.begin(), order.begin() + keep, out.begin() + static_cast<size_t>(r) * keep);
+    }
+    return out;
+  }
+
+  int VocabularySize() const override { return static_cast<int>(centres_.rows()); }
+
   std::vector<RetrievalMatch> Query(const cv::Mat& descriptors, int k) const override {
     const Eigen::VectorXf v = Project(RawVlad(ToUnitFloat(descriptors)));
     const Eigen::VectorXf scores = database_ * v;

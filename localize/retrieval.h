@@ -76,6 +76,12 @@ class RetrievalIndex {
   // smaller than k).
   virtual std::vector<RetrievalMatch> Query(const cv::Mat& descriptors, int k) const = 0;
 
+  // The k nearest visual words (vocabulary centres) of each row of `descriptors`
+  // (N x 128 RootSIFT, CV_8U or CV_32F), nearest first: N x min(k, VocabularySize())
+  // row-major. Lets callers compare only descriptors that share a word.
+  virtual std::vector<int> NearestWords(const cv::Mat& descriptors, int k) const = 0;
+  virtual int VocabularySize() const = 0;
+
   virtual int NumImages() const = 0;
   virtual int Dimensions() const = 0;  // length of a global descriptor
   virtual std::vector<uint8_t> Serialize() const = 0;

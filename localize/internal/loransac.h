@@ -9,11 +9,20 @@
 //   bool EstimateNonMinimal(const std::vector<int>& indices, Model* model) const;
 //   // Squared residual of every datum under `model`.
 //   void SquaredResiduals(const Model& model, std::vector<double>* squared) const;
+//   // Whether two models are different hypotheses (only used for alternatives).
+//   bool Distinct(const Model& a, const Model& b) const;
 // Support is the MSAC cost (Torr & Zisserman 2000): sum of min(r^2, T^2), which
 // ranks models better than an inlier count. Local optimisation (Lebeda et al. 2012,
 // "LO+"): on a new best model, re-estimate from its inliers gathered at a looser
 // threshold, tightening towards max_error, and keep the result when it scores
 // better. Stopping is adaptive on the best inlier ratio.
+//
+// With options.max_alternatives > 0 the runner-up models are kept too: the
+// cheapest models distinct from the best (and from each other), locally optimised
+// at the end. Data that two models explain almost equally well (a small, far patch
+// of points seen through a narrow field of view admits a second, flipped pose) then
+// keeps both for a later, independent check; MSAC alone prefers whichever got the
+// local optimisation first.
 #include <algorithm>
 #include <cmath>
 #include <limits>
@@ -83,6 +92,26 @@ class LoRansac {
     Model best_model{};
     int best_inliers = 0;
     int needed = options_.max_iterations;
+    // Runner-up models, cheapest first, each distinct from the best and the others.
+    std::vector<std::pair<double, Model>> runners_up;
+    const int keep = std::max(0, options_.max_alternatives);
+    auto offer_runner_up = [&](double cost, const Model& model) {
+      if (keep == 0 || !estimator_.Distinct(model, best_model)) return;
+      for (auto& [c, m] : runners_up) {
+        if (estimator_.Distinct(model, m)) continue;
+        if (cost < c) {  // the same hypothesis, cheaper: replace it
+          c = cost;
+          m = model;
+          std::sort(runners_up.begin(), runners_up.end(),
+                    [](const auto& a, const auto& b) { return a.first < b.first; });
+        }
+        return;
+      }
+      if (static_cast<int>(runners_up.size()) == keep && cost >= runners_up.back().first) return;
+      runners_up.emplace_back(cost, model);
+      std::sort(runners_up.begin(), runners_up.end(), [](const auto& a, const auto& b) { return a.first < b.first; });
+      if (static_cast<int>(runners_up.size()) > keep) runners_up.pop_back();
+    };
 
     int trial = 0;
     for (; trial < options_.max_iterations; ++trial) {
@@ -93,7 +122,21 @@ class LoRansac {
       for (const Model& model : models) {
         int inliers = 0;
         const double cost = Score(model, t2, &squared, &inliers);
-        if (cost >= best_cost) continue;
+        if (cost >= best_cost) {
+          offer_runner_up(cost, model);
+          continue;
+        }
+        if (keep > 0 && best_inliers > 0) {
+          // The old best becomes a runner-up unless it is the same hypothesis; runners-up
+          // that are the new best's hypothesis go.
+          const Model old_best = best_model;
+          const double old_cost = best_cost;
+          best_model = model;
+          runners_up.erase(std::remove_if(runners_up.begin(), runners_up.end(),
+                                          [&](const auto& r) { return !estimator_.Distinct(r.second, model); }),
+                           runners_up.end());
+          offer_runner_up(old_cost, old_best);
+        }
         best_cost = cost;
         best_model = model;
         best_inliers = inliers;
@@ -106,6 +149,11 @@ class LoRansac {
           best_cost = lo_cost;
           best_model = lo_model;
           best_inliers = lo_inliers;
+          if (keep > 0) {
+            runners_up.erase(std::remove_if(runners_up.begin(), runners_up.end(),
+                                            [&](const auto& r) { return !estimator_.Distinct(r.second, lo_model); }),
+                             runners_up.end());
+          }
         }
         needed = RequiredIterations(static_cast<double>(best_inliers) / n, kS,
                                     options_.confidence, options_.max_iterations);
@@ -125,6 +173,17 @@ class LoRansac {
         report.inlier_mask[i] = 1;
         ++report.num_inliers;
       }
+    }
+    for (auto& [cost, model] : runners_up) {
+      double lo_cost = cost;
+      int lo_inliers = 0;
+      Score(model, t2, &squared, &lo_inliers);
+      Model lo_model = model;
+      if (LocalOptimize(&lo_model, &lo_cost, &lo_inliers, &report.num_local_optimizations) &&
+          estimator_.Distinct(lo_model, best_model)) {
+        model = lo_model;
+      }
+      report.alternatives.push_back(model);
     }
     return report;
   }

@@ -53,6 +53,47 @@ TEST(AbsolutePose, SameSeedSameResult) {
   EXPECT_EQ(a.cam_from_world.translation, b.cam_from_world.translation);
 }
 
+// Correspondences that two poses explain (150 from one, 100 from another): the
+// best model is the first, and with max_alternatives the second comes back as a
+// runner-up, locally optimised, with its own inlier count.
+TEST(AbsolutePose, RansacReportsADistinctRunnerUp) {
+  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  std::mt19937_64 rng(17);
+  const Rigid3d first = test::RandomPose(rng), second = test::RandomPose(rng);
+  auto c = test::MakeCorrespondences(camera, first, 150, 0.0, 0.5, rng);
+  const auto other = test::MakeCorrespondences(camera, second, 100, 0.0, 0.5, rng);
+  c.pixels.insert(c.pixels.end(), other.pixels.begin(), other.pixels.end());
+  c.points_in_world.insert(c.points_in_world.end(), other.points_in_world.begin(), other.points_in_world.end());
+  AbsolutePoseOptions options;
+  options.ransac.max_error = 3.0;
+  options.ransac.min_iterations = 500;  // enough samples to meet the second pose
+  const AbsolutePoseReport plain = EstimateAbsolutePose(camera, c.pixels, c.points_in_world, options);
+  ASSERT_TRUE(plain.success);
+  EXPECT_TRUE(plain.alternatives.empty());
+  options.ransac.max_alternatives = 2;
+  const AbsolutePoseReport report = EstimateAbsolutePose(camera, c.pixels, c.points_in_world, options);
+  ASSERT_TRUE(report.success);
+  EXPECT_LT(RotationErrorDeg(report.cam_from_world, first), 0.1);
+  ASSERT_FALSE(report.alternatives.empty());
+  ASSERT_EQ(report.alternatives.size(), report.alternative_inliers.size());
+  EXPECT_LT(RotationErrorDeg(report.alternatives[0], second), 0.1);
+  EXPECT_LT(CenterErrorM(report.alternatives[0], second), 0.02);
+  EXPECT_GE(report.alternative_inliers[0], 95);
+  EXPECT_LE(report.alternative_inliers[0], 105);
+  ASSERT_LE(report.alternatives.size(), 2u);
+  // Every runner-up is a different hypothesis from the best and from the others.
+  for (size_t i = 0; i < report.alternatives.size(); ++i) {
+    EXPECT_TRUE(RotationErrorDeg(report.alternatives[i], report.cam_from_world) >= 2.0 ||
+                CenterErrorM(report.alternatives[i], report.cam_from_world) >= 0.25);
+    for (size_t j = 0; j < i; ++j) {
+      EXPECT_TRUE(RotationErrorDeg(report.alternatives[i], report.alternatives[j]) >= 2.0 ||
+                  CenterErrorM(report.alternatives[i], report.alternatives[j]) >= 0.25);
+    }
+  }
+  // The best model is the same with or without runner-ups kept.
+  EXPECT_LT(RotationErrorDeg(report.cam_from_world, plain.cam_from_world), 1e-6);
+}
+
 TEST(AbsolutePose, FailsWithReasonOnTooFewOrRandomData) {
   const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
   std::mt19937_64 rng(5);

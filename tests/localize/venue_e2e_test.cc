@@ -22,11 +22,15 @@
 namespace dnd {
 namespace {
 
-TEST(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
-  const fs::path dir = test::MakeTempDir("dnd_loc_tiny");
+// Seeds 1, 7 and 11: seed 7 has queries that see a small, far patch of the map
+// (RANSAC runner-up poses), seed 11 one whose right pose needs the runner-ups too.
+class VenueEndToEnd : public ::testing::TestWithParam<int> {};
+
+TEST_P(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
+  const fs::path dir = test::MakeTempDir("dnd_loc_tiny" + std::to_string(GetParam()));
   SynthOptions synth;
   synth.preset = SynthPreset::kTiny;
-  synth.seed = 1;
+  synth.seed = GetParam();
   GenerateSyntheticVenue(synth, dir / "ds");
 
   MapBuildOptions map_options;
@@ -77,22 +81,21 @@ TEST(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
   std::sort(r_err.begin(), r_err.end());
   const double median_t = t_err.empty() ? 0 : t_err[t_err.size() / 2];
   const double median_r = r_err.empty() ? 0 : r_err[r_err.size() / 2];
-  std::printf("tiny: %d / %zu registered, recall(0.1 m, 1 deg) %.3f, median %.4f m %.4f deg\n", registered, n,
-              double(within) / n, median_t, median_r);
+  std::printf("tiny seed %d: %d / %zu registered, recall(0.1 m, 1 deg) %.3f, median %.4f m %.4f deg\n", GetParam(),
+              registered, n, double(within) / n, median_t, median_r);
+  // The product targets: >= 90 % registered, recall at (0.1 m, 1 deg) >= 0.9 (at the
+  // last measurement 15/15, 14/15 and 14/15 within on seeds 1, 7, 11; docs/localize.md).
   EXPECT_GE(registered, 0.9 * n);
-  // The product target is recall >= 0.9 (14 of 15). Runs used to differ (libflann
-  // seeded its forests from std::random_device; now deterministic, see
-  // LocalizerTest.TwoLocalizersOnOneMapAgreeBitForBit). Frame q01/000000, half
-  // covered by a person, stays the one miss on this seed; the floor guards against
-  // regressions while the gap on other seeds stays open (docs/localize.md).
-  EXPECT_GE(within, 0.85 * n);
+  EXPECT_GE(within, 0.9 * n);
   fs::remove_all(dir);
 }
+
+INSTANTIATE_TEST_SUITE_P(Seeds, VenueEndToEnd, ::testing::Values(1, 7, 11));
 
 // `dnd localize` is deterministic: the same map and queries give the same
 // trajectories file byte for byte, twice in a row, with queries and matching in
 // parallel (2 threads). Seed 11, dense map as the demo builds it.
-TEST(VenueEndToEnd, LocalizeCommandIsDeterministic) {
+TEST(VenueCommandEndToEnd, LocalizeCommandIsDeterministic) {
   const test::DndWorld world =
       test::CachedDndWorld("loc_tiny11_dense", "--preset tiny --seed 11 --threads 2", "--dense --threads 2");
   DND_REQUIRE_WORLD(world);
