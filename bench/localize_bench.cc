@@ -39,6 +39,8 @@
 #include "localize/localizer.h"
 #include "localize/matching.h"
 #include "localize/retrieval.h"
+#include "datasets/colmap_model.h"
+#include "mapping/colmap_driver.h"
 #include "tests/localize/test_scene.h"
 
 namespace {
@@ -262,11 +264,141 @@ nlohmann::json PnpOnSameMatches(const dnd::MapBundle& map, const dnd::LocalizerO
   return {{"dnd_lo_ransac_p3p_ceres", ours_json}, {"opencv_solvePnPRansac_ap3p_lm", theirs_json}};
 }
 
+// COLMAP 3.8's image_registrator (CPU, headless) on the same queries against the
+// same map: a database with the map's images (their keypoints and descriptors) and
+// the queries' RootSIFT (the extractor dnd uses), pairs query x its top-k images
+// of our retrieval (the same shortlist as ours), matched and verified by
+// matches_importer; the map as a COLMAP model (poses, every keypoint as a point2D,
+// the map's points and tracks). Consecutive database images are matched as well,
+// only so that every model image is in COLMAP's correspondence graph (it looks up
+// every triangulated observation there); that step is not timed. Intrinsics stay
+// fixed (its absolute-pose refinement follows Mapper.ba_refine_*), and calibrated
+// distortion is not taken for bogus (TUM's k3 = 1.16 is above max_extra_param's
+// default 1, which failed every registration). Timed per query: matches_importer on the query pairs and
+// image_registrator (each a process run over all queries, so their start-up and
+// database loading are shared).
+nlohmann::json ColmapRegistrator(const dnd::MapBundle& map, const dnd::LocalizerOptions& options,
+                                 const std::vector<Query>& queries, int threads, const dnd::fs::path& workspace) {
+  dnd::fs::remove_all(workspace);
+  dnd::fs::create_directories(workspace);
+  dnd::ColmapDriverOptions driver_options;
+  driver_options.threads = threads;
+  dnd::ColmapDriver colmap(driver_options, workspace);
+  auto retrieval = dnd::LoadRetrievalIndex(map);
+
+  std::vector<dnd::ColmapDatabaseCamera> cameras;
+  std::map<std::string, uint32_t> camera_of_map;
+  for (const auto& [id, camera] : map.cameras) {
+    camera_of_map[id] = static_cast<uint32_t>(cameras.size() + 1);
+    cameras.push_back({static_cast<uint32_t>(cameras.size() + 1), camera});
+  }
+  std::vector<dnd::ColmapDatabaseImage> images;
+  std::vector<std::string> names;
+  dnd::ColmapModel model;
+  for (const dnd::ColmapDatabaseCamera& c : cameras) model.cameras[c.camera_id] = dnd::ColmapCamera{c.camera_id, c.camera};
+  for (size_t i = 0; i < map.images.size(); ++i) {
+    const dnd::MapImage& db = map.images[i];
+    dnd::ColmapDatabaseImage d;
+    d.image_id = static_cast<uint32_t>(i + 1);
+    d.camera_id = camera_of_map.at(db.camera_id);
+    d.name = "db/" + db.name;
+    d.keypoints = db.keypoints;
+    d.descriptors = db.descriptors;
+    names.push_back(d.name);
+    dnd::ColmapImage ci;
+    ci.image_id = d.image_id;
+    ci.camera_id = d.camera_id;
+    ci.name = d.name;
+    ci.cam_from_world = db.cam_from_world;
+    for (size_t k = 0; k < db.keypoints.size(); ++k) {
+      ci.points2D.emplace_back(db.keypoints[k].pt.x, db.keypoints[k].pt.y);
+      const int32_t p = db.point_ids[k];
+      ci.point3D_ids.push_back(p >= 0 ? static_cast<uint64_t>(p) + 1 : dnd::kColmapInvalidPoint3DId);
+      if (p < 0) continue;
+      dnd::ColmapPoint3D& point = model.points3D[static_cast<uint64_t>(p) + 1];
+      point.point3D_id = static_cast<uint64_t>(p) + 1;
+      point.point_in_world = map.points[p].point_in_world.cast<double>();
+      point.error = -1.0;
+      point.track.push_back({d.image_id, static_cast<uint32_t>(k)});
+    }
+    model.images[ci.image_id] = std::move(ci);
+    images.push_back(std::move(d));
+  }
+  std::vector<std::pair<int, int>> db_pairs, query_pairs;
+  for (int i = 0; i + 1 < static_cast<int>(map.images.size()); ++i) {
+    db_pairs.emplace_back(i, i + 1);
+    if (i + 2 < static_cast<int>(map.images.size())) db_pairs.emplace_back(i, i + 2);
+  }
+  for (size_t q = 0; q < queries.size(); ++q) {
+    const dnd::Features features = dnd::ExtractRootSift(queries[q].image, options.features);
+    dnd::ColmapDatabaseImage d;
+    d.image_id = static_cast<uint32_t>(images.size() + 1);
+    d.camera_id = static_cast<uint32_t>(cameras.size() + 1);
+    cameras.push_back({d.camera_id, queries[q].camera});
+    d.name = "query/" + std::to_string(q) + ".png";
+    d.keypoints = features.keypoints;
+    d.descriptors = features.descriptors;
+    const int index = static_cast<int>(names.size());
+    names.push_back(d.name);
+    images.push_back(std::move(d));
+    for (const auto& m : retrieval->Query(features.descriptors, options.top_k)) query_pairs.emplace_back(index, m.image_index);
+  }
+  const dnd::fs::path database = workspace / "database.db";
+  colmap.CreateDatabase(database, cameras, images);
+  const dnd::fs::path model_dir = workspace / "map_model", out_dir = workspace / "registered";
+  dnd::WriteColmapModel(model_dir, model, dnd::ColmapFormat::kBinary);
+  dnd::fs::create_directories(out_dir);
+  auto match = [&](const std::vector<std::pair<int, int>>& pairs, const std::string& file) {
+    dnd::WriteColmapPairs(workspace / file, names, pairs);
+    colmap.Run("matches_importer", {{"database_path", database.string()},
+                                    {"match_list_path", (workspace / file).string()},
+                                    {"match_type", "pairs"},
+                                    {"SiftMatching.use_gpu", "0"},
+                                    {"SiftMatching.num_threads", colmap.NumThreadsArg()}});
+  };
+  match(db_pairs, "db_pairs.txt");
+  dnd::Timer match_timer;
+  match(query_pairs, "query_pairs.txt");
+  const double match_ms = match_timer.ElapsedMs();
+  dnd::Timer register_timer;
+  colmap.Run("image_registrator", {{"database_path", database.string()},
+                                   {"input_path", model_dir.string()},
+                                   {"output_path", out_dir.string()},
+                                   {"Mapper.num_threads", colmap.NumThreadsArg()},
+                                   {"Mapper.ba_refine_focal_length", "0"},
+                                   {"Mapper.ba_refine_extra_params", "0"},
+                                   {"Mapper.max_extra_param", "1e9"}});
+  const double register_ms = register_timer.ElapsedMs();
+  const dnd::ColmapModel registered = dnd::ReadColmapModel(out_dir);
+  std::vector<std::optional<dnd::Rigid3d>> est(queries.size());
+  for (size_t q = 0; q < queries.size(); ++q) {
+    const dnd::ColmapImage* image = registered.FindImageByName("query/" + std::to_string(q) + ".png");
+    if (image) est[q] = image->cam_from_world;
+  }
+  nlohmann::json out = Accuracy(est, queries);
+  nlohmann::json per_query = nlohmann::json::array();
+  for (size_t q = 0; q < queries.size(); ++q) {
+    nlohmann::json j = {{"query", queries[q].name}, {"registered", est[q].has_value()}};
+    if (est[q]) {
+      j["t_err_m"] = dnd::CenterErrorM(*est[q], queries[q].gt);
+      j["r_err_deg"] = dnd::RotationErrorDeg(*est[q], queries[q].gt);
+    }
+    per_query.push_back(j);
+  }
+  out["per_query"] = per_query;
+  const double n = static_cast<double>(queries.size());
+  out["ms_per_query"] = {{"matches_importer", match_ms / n}, {"image_registrator", register_ms / n},
+                         {"total_without_features", (match_ms + register_ms) / n}};
+  out["pairs_per_query"] = options.top_k;
+  return out;
+}
+
 }  // namespace
 
 int main(int argc, char** argv) {
   int threads = 2, num_queries = 20;
   std::string dataset, map_dir, only;
+  bool with_colmap = false;
   dnd::LocalizerOptions options;
   for (int i = 1; i < argc; ++i) {
     const bool has_value = i + 1 < argc;
@@ -275,6 +407,7 @@ int main(int argc, char** argv) {
     else if (has_value && !std::strcmp(argv[i], "--dataset")) dataset = argv[++i];
     else if (has_value && !std::strcmp(argv[i], "--map")) map_dir = argv[++i];
     else if (has_value && !std::strcmp(argv[i], "--only")) only = argv[++i];
+    else if (!std::strcmp(argv[i], "--colmap")) with_colmap = true;
     else if (has_value && !std::strcmp(argv[i], "--checks")) options.flann_checks = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--mutual-checks")) options.flann_mutual_checks = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--exhaustive-max-pairs")) options.exhaustive_max_pairs = std::atoll(argv[++i]);
@@ -356,6 +489,10 @@ int main(int argc, char** argv) {
   out["configs"] = configs;
   out["target_total_ms"] = 60.0;
   out["pnp_on_same_matches"] = PnpOnSameMatches(*map, options, queries);
+  if (with_colmap) {
+    out["colmap_image_registrator"] =
+        ColmapRegistrator(*map, options, queries, threads, dnd::fs::temp_directory_path() / "dnd_localize_bench_colmap");
+  }
   out["load_average"] = {{"start", load_start}, {"end", LoadAverage()}};
   std::printf("%s\n", out.dump(2).c_str());
   return 0;
