@@ -13,7 +13,7 @@
 //
 //   localize_bench [--threads 2] [--queries 20] [--dataset DIR --map MAP] [--colmap]
 //                  [--only session1|default] [--checks C] [--mutual-checks M] [--exhaustive-max-pairs P] [--trees T] [--max-features N] [--top-k K]
-//                  [--alternatives A] [--as-words W] [--as-max-distance M] [--as-rounds R]
+//                  [--alternatives A] [--as-words W] [--as-max-distance M] [--as-rounds R] [--as-skip-inliers N]
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -116,7 +116,8 @@ nlohmann::json RunConfig(const std::shared_ptr<const dnd::MapBundle>& map, const
                     {"active_search_rounds", options.active_search_rounds},
                     {"ransac_alternatives", options.ransac_alternatives},
                     {"active_search_words", options.active_search_words},
-                    {"active_search_max_distance_m", options.active_search_max_distance_m}};
+                    {"active_search_max_distance_m", options.active_search_max_distance_m},
+                    {"active_search_skip_inliers", options.active_search_skip_inliers}};
   dnd::Timer load_timer;
   auto localizer = dnd::Localizer::Create(map, options);
   out["localizer_load_ms"] = load_timer.ElapsedMs();
@@ -418,6 +419,7 @@ int main(int argc, char** argv) {
     else if (has_value && !std::strcmp(argv[i], "--as-words")) options.active_search_words = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--as-max-distance")) options.active_search_max_distance_m = std::atof(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--as-rounds")) options.active_search_rounds = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--as-skip-inliers")) options.active_search_skip_inliers = std::atoi(argv[++i]);
     else {
       std::fprintf(stderr, "unknown or incomplete argument '%s'\n", argv[i]);
       return 2;

@@ -43,6 +43,7 @@ bool LocalizerOptions::Check(std::string* why) const {
   if (!(active_search_max_distance_m > 0)) return fail("active_search_max_distance_m must be > 0");
   if (!(active_search_ransac_px > 0)) return fail("active_search_ransac_px must be > 0");
   if (ransac_alternatives < 0) return fail("ransac_alternatives must be >= 0");
+  if (active_search_skip_inliers < 0) return fail("active_search_skip_inliers must be >= 0");
   if (active_search_words < 0) return fail("active_search_words must be >= 0");
   if (!(min_alternative_inlier_fraction >= 0 && min_alternative_inlier_fraction <= 1)) {
     return fail("min_alternative_inlier_fraction must be in [0, 1]");
@@ -401,7 +402,10 @@ class LocalizerImpl : public Localizer {
       searched.push_back(h->pose);
       return true;
     };
-    if (options_.active_search_rounds > 0) {
+    const bool search = options_.active_search_rounds > 0 &&
+                        (options_.active_search_skip_inliers == 0 || ransac.num_inliers < options_.active_search_skip_inliers ||
+                         unstable);
+    if (search) {
       search_if_new(&primary);
       // A second hypothesis from the correspondences the first RANSAC model rejected:
       // with few, clustered matches a wrong model can win the first RANSAC, while the

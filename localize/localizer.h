@@ -74,6 +74,11 @@ struct LocalizerOptions {
   // inliers: a small, far patch of matches admits a second, flipped pose that MSAC
   // may prefer, while only the right one finds more matches around it.
   int ransac_alternatives = 2;
+  // A first RANSAC model with at least this many inliers (and a stable refinement)
+  // skips active search, whose gains are on queries with few, clustered matches: on
+  // TUM (hundreds of inliers) it halves the CPU time after features and leaves the
+  // accuracy as it is; 0 = always search.
+  int active_search_skip_inliers = 150;
   double min_alternative_inlier_fraction = 0.5;
   bool Check(std::string* why) const;
 };
