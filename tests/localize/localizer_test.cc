@@ -1,5 +1,7 @@
 #include "localize/localizer.h"
 
+#include <functional>
+
 #include <tbb/parallel_for.h>
 
 #include <gtest/gtest.h>
@@ -129,6 +131,20 @@ TEST_F(LocalizerTest, BadInputThrows) {
   LocalizerOptions bad_matching;
   bad_matching.flann_mutual_checks = -1;
   EXPECT_THROW(Localizer::Create(map_, bad_matching), InputError);
+  // The runner-up and active-search options are checked too.
+  const std::vector<std::function<void(LocalizerOptions*)>> bad_options = {
+      [](LocalizerOptions* o) { o->ransac_alternatives = -1; },
+      [](LocalizerOptions* o) { o->min_alternative_inlier_fraction = 1.5; },
+      [](LocalizerOptions* o) { o->active_search_words = -1; },
+      [](LocalizerOptions* o) { o->active_search_skip_inliers = -1; },
+      [](LocalizerOptions* o) { o->active_search_radius_deg = 50; },
+      [](LocalizerOptions* o) { o->active_search_initial_radius_deg = 0; },
+  };
+  for (size_t i = 0; i < bad_options.size(); ++i) {
+    LocalizerOptions o;
+    bad_options[i](&o);
+    EXPECT_THROW(Localizer::Create(map_, o), InputError) << "option " << i;
+  }
 }
 
 }  // namespace
