@@ -13,7 +13,7 @@
 //
 //   localize_bench [--threads 2] [--queries 20] [--dataset DIR --map MAP] [--colmap]
 //                  [--only session1|default] [--checks C] [--mutual-checks M] [--exhaustive-max-pairs P] [--trees T] [--max-features N] [--top-k K]
-//                  [--alternatives A] [--as-words W] [--as-max-distance M] [--as-rounds R] [--as-skip-inliers N]
+//                  [--fallback-top-k K] [--alternatives A] [--as-words W] [--as-max-distance M] [--as-rounds R] [--as-skip-inliers N]
 #include <algorithm>
 #include <cstdio>
 #include <cstdlib>
@@ -114,6 +114,7 @@ nlohmann::json RunConfig(const std::shared_ptr<const dnd::MapBundle>& map, const
                     {"exhaustive_max_pairs", options.exhaustive_max_pairs},
                     {"max_features", options.features.max_features},
                     {"active_search_rounds", options.active_search_rounds},
+                    {"fallback_top_k", options.fallback_top_k},
                     {"ransac_alternatives", options.ransac_alternatives},
                     {"active_search_words", options.active_search_words},
                     {"active_search_max_distance_m", options.active_search_max_distance_m},
@@ -415,6 +416,7 @@ int main(int argc, char** argv) {
     else if (has_value && !std::strcmp(argv[i], "--trees")) options.flann_trees = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--max-features")) options.features.max_features = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--top-k")) options.top_k = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--fallback-top-k")) options.fallback_top_k = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--alternatives")) options.ransac_alternatives = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--as-words")) options.active_search_words = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--as-max-distance")) options.active_search_max_distance_m = std::atof(argv[++i]);

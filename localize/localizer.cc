@@ -20,6 +20,7 @@ namespace dnd {
 bool LocalizerOptions::Check(std::string* why) const {
   auto fail = [&](const std::string& m) { if (why) *why = m; return false; };
   if (top_k < 1) return fail("top_k must be >= 1");
+  if (fallback_top_k < 0) return fail("fallback_top_k must be >= 0");
   if (!(ratio_test > 0 && ratio_test <= 1)) return fail("ratio_test must be in (0, 1]");
   if (!(max_reprojection_px > 0)) return fail("max_reprojection_px must be > 0");
   if (min_inliers < 4) return fail("min_inliers must be >= 4");
@@ -95,6 +96,7 @@ nlohmann::json LocalizationResult::ToJson() const {
     retrieved_json.push_back(r);
   }
   j["retrieved"] = retrieved_json;
+  if (!fallback_reason.empty()) j["fallback_reason"] = fallback_reason;
   j["features"] = num_features;
   j["matches"] = num_matches;
   j["inliers"] = num_inliers;
@@ -192,9 +194,10 @@ class LocalizerImpl : public Localizer {
       result.timing_ms["total"] = total.ElapsedMs();
       return result;
     }
-    // 1. Retrieval.
+    // 1. Retrieval, ranked as far as the fallback may need.
     Timer stage;
-    const std::vector<RetrievalMatch> retrieved = retrieval_->Query(features.descriptors, options_.top_k);
+    const std::vector<RetrievalMatch> ranked =
+        retrieval_->Query(features.descriptors, std::max(options_.top_k, options_.fallback_top_k));
     const double retrieval_ms = stage.ElapsedMs();
     stage.Restart();
     const cv::Mat query_float = features.DescriptorsFloat();
@@ -205,7 +208,22 @@ class LocalizerImpl : public Localizer {
                                              ? retrieval_->NearestWords(features.descriptors, options_.active_search_words)
                                              : std::vector<int>();
     const double query_words_ms = stage.ElapsedMs();
-    LocalizationResult result = Attempt(features, query_float, query_words, *query_index, camera, retrieved);
+    auto top = [&](int k) {
+      return std::vector<RetrievalMatch>(ranked.begin(), ranked.begin() + std::min<size_t>(k, ranked.size()));
+    };
+    LocalizationResult result = Attempt(features, query_float, query_words, *query_index, camera, top(options_.top_k));
+    // A query whose top-k images give too few consistent matches (a view the nearest
+    // database images barely share: low retrieval scores among similar-looking
+    // shop fronts) gets one more attempt over a wider shortlist; its stage times add
+    // to the first attempt's.
+    if (!result.registered && options_.fallback_top_k > options_.top_k &&
+        static_cast<int>(ranked.size()) > options_.top_k) {
+      LocalizationResult wider =
+          Attempt(features, query_float, query_words, *query_index, camera, top(options_.fallback_top_k));
+      for (const auto& [name, ms] : result.timing_ms) wider.timing_ms[name] += ms;
+      wider.fallback_reason = result.reason;
+      result = std::move(wider);
+    }
     result.timing_ms["retrieval"] = retrieval_ms;
     result.timing_ms["matching"] += query_index_ms;
     result.timing_ms["active_search"] += query_words_ms;

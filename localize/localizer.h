@@ -23,6 +23,9 @@ namespace dnd {
 
 struct LocalizerOptions {
   int top_k = 5;                     // database images retrieved (the paper's k)
+  // A query not registered with the top_k images is tried once more with this many
+  // (0 or <= top_k: no second attempt).
+  int fallback_top_k = 20;
   FeatureOptions features;           // must match what the map was built with
   double ratio_test = 0.8;           // Lowe ratio for 2D-2D matches
   double max_reprojection_px = 6.0;  // RANSAC inlier threshold, pixels
@@ -86,6 +89,9 @@ struct LocalizerOptions {
 struct LocalizationResult {
   bool registered = false;
   std::string reason;                 // why not registered (empty when registered)
+  // Non-empty when the top_k attempt failed (its reason) and the result comes from
+  // the wider fallback_top_k attempt.
+  std::string fallback_reason;
   Rigid3d cam_from_world;             // valid only when registered
   std::vector<std::string> retrieved;  // database image names, best first
   std::vector<double> retrieval_scores;  // cosine similarity per retrieved image
