@@ -143,7 +143,7 @@ nlohmann::json RunPlanes(int width, int height, int neighbors, const MvsOptions&
 nlohmann::json EvaluateReprojectedPrior(const dnd::fs::path& root, dnd::MapBundle map,
                                         const std::vector<dnd::FusedPoint>& dense, const std::string& write_to = "") {
   map.dense.clear();
-  for (const auto& p : dense) map.dense.push_back({p.point_in_world, p.normal, p.color});
+  for (const auto& p : dense) map.dense.push_back({p.point_in_world, p.normal, p.color, {}});
   const dnd::fs::path gt_root = root / "query_gt";
   if (!dnd::fs::exists(gt_root / "sensors" / "trajectories.txt")) return {};
   const dnd::Kapture query = dnd::ReadKapture(gt_root);

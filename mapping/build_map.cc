@@ -325,7 +325,7 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
 std::vector<DensePoint> ToDense(const std::vector<FusedPoint>& fused) {
   std::vector<DensePoint> dense;
   dense.reserve(fused.size());
-  for (const FusedPoint& p : fused) dense.push_back({p.point_in_world, p.normal, p.color});
+  for (const FusedPoint& p : fused) dense.push_back({p.point_in_world, p.normal, p.color, {}});
   return dense;
 }
 
@@ -362,8 +362,10 @@ std::vector<DensePoint> FuseSensorDepth(const MapBundle& map, const std::vector<
 std::vector<DensePoint> RunMvs(const MapBundle& map, const std::vector<BuildImage>& images,
                                const std::vector<int>& bundle_index, const MapBuildOptions& options) {
   std::vector<MvsView> views;
+  std::vector<uint32_t> image_of_view;  // MVS view -> index into map.images
   for (size_t i = 0; i < images.size(); ++i) {
     if (bundle_index[i] < 0) continue;
+    image_of_view.push_back(static_cast<uint32_t>(bundle_index[i]));
     const MapImage& mi = map.images[bundle_index[i]];
     MvsView v;
     v.name = mi.name;
@@ -378,7 +380,16 @@ std::vector<DensePoint> RunMvs(const MapBundle& map, const std::vector<BuildImag
     views.push_back(std::move(v));
   }
   const MvsResult result = ComputeMvs(views, options.mvs_options);
-  return ToDense(result.points);
+  std::vector<DensePoint> dense = ToDense(result.points);
+  for (size_t p = 0; p < dense.size(); ++p) {
+    for (int view : result.points[p].views) {
+      if (view < 0 || view >= static_cast<int>(image_of_view.size()))
+        throw InternalError(fmt::format("MVS point observed by view {} of {}", view, image_of_view.size()));
+      dense[p].views.push_back(image_of_view[view]);
+    }
+    std::sort(dense[p].views.begin(), dense[p].views.end());
+  }
+  return dense;
 }
 
 }  // namespace

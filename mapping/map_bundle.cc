@@ -234,26 +234,37 @@ std::vector<MapImage> DecodeImages(const std::string& payload, const std::string
   return images;
 }
 
-std::string EncodeDense(const std::vector<DensePoint>& dense) {
+std::string EncodeDense(const std::vector<DensePoint>& dense, size_t num_images) {
   Writer w;
   w.Put<uint64_t>(dense.size());
   for (const DensePoint& p : dense) {
     w.PutBytes(p.point_in_world.data(), 3 * sizeof(float));
     w.PutBytes(p.normal.data(), 3 * sizeof(float));
     w.PutBytes(p.color.data(), 3);
+    for (uint32_t view : p.views)
+      if (view >= num_images)
+        throw InternalError(fmt::format("dense point observed by image {} of {}", view, num_images));
+    w.Put<uint32_t>(static_cast<uint32_t>(p.views.size()));
+    if (!p.views.empty()) w.PutBytes(p.views.data(), p.views.size() * sizeof(uint32_t));
   }
   return w.bytes();
 }
 
-std::vector<DensePoint> DecodeDense(const std::string& payload, const std::string& file) {
+std::vector<DensePoint> DecodeDense(const std::string& payload, const std::string& file, size_t num_images) {
   Reader r(payload, file);
   const uint64_t n = r.Get<uint64_t>();
-  if (n > payload.size() / 27) r.Fail("dense point count larger than the file");
+  if (n > payload.size() / 31) r.Fail("dense point count larger than the file");
   std::vector<DensePoint> dense(n);
   for (DensePoint& p : dense) {
     r.GetBytes(p.point_in_world.data(), 3 * sizeof(float));
     r.GetBytes(p.normal.data(), 3 * sizeof(float));
     r.GetBytes(p.color.data(), 3);
+    const uint32_t num_views = r.Get<uint32_t>();
+    if (num_views > num_images) r.Fail(fmt::format("dense point observed by {} of {} images", num_views, num_images));
+    p.views.resize(num_views);
+    if (num_views > 0) r.GetBytes(p.views.data(), num_views * sizeof(uint32_t));
+    for (uint32_t view : p.views)
+      if (view >= num_images) r.Fail(fmt::format("dense point observed by image {} of {}", view, num_images));
   }
   if (!r.AtEnd()) r.Fail("trailing bytes");
   return dense;
@@ -307,7 +318,7 @@ void MapBundle::Save(const fs::path& dir) const {
   WritePly(root / "points.ply", points);
   WriteStore(root / "points.bin", kMagicPoints, EncodePoints(points));
   WriteStore(root / "images.bin", kMagicImages, EncodeImages(images));
-  if (!dense.empty()) WriteStore(root / "dense.bin", kMagicDense, EncodeDense(dense));
+  if (!dense.empty()) WriteStore(root / "dense.bin", kMagicDense, EncodeDense(dense, images.size()));
   if (!retrieval_blob.empty())
     WriteStore(root / "retrieval.bin", kMagicRetrieval,
                std::string(retrieval_blob.begin(), retrieval_blob.end()));
@@ -365,7 +376,7 @@ MapBundle MapBundle::Load(const fs::path& dir) {
                                                     " that the manifest does not list");
   if (num_dense > 0) {
     const fs::path dense_path = dir / "dense.bin";
-    map.dense = DecodeDense(ReadStore(dense_path, kMagicDense), dense_path.string());
+    map.dense = DecodeDense(ReadStore(dense_path, kMagicDense), dense_path.string(), map.images.size());
     if (map.dense.size() != num_dense)
       throw InputError(dense_path.string(), 0, "damaged map bundle: dense point count differs from the manifest");
   }

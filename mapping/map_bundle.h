@@ -9,7 +9,8 @@
 //   points.bin      per-point xyz, rgb, reprojection error, track length
 //   images.bin      database images: name, camera id, cam_from_world, keypoints,
 //                   RootSIFT descriptors (uint8), keypoint -> point id (-1 = none)
-//   dense.bin       optional dense cloud (xyz, rgb, normal) from MVS / depth fusion
+//   dense.bin       optional dense cloud (xyz, normal, rgb, observing image indices)
+//                   from MVS / depth fusion
 //   retrieval.bin   optional retrieval index written by localize/ (opaque here)
 // Written to a staging dir and renamed on success (core/fs.h).
 #include <cstdint>
@@ -27,7 +28,8 @@
 
 namespace dnd {
 
-inline constexpr int kMapBundleVersion = 1;
+// 2: dense points carry their observing images (DensePoint::views).
+inline constexpr int kMapBundleVersion = 2;
 
 struct MapPoint {
   Eigen::Vector3f point_in_world = Eigen::Vector3f::Zero();
@@ -49,6 +51,12 @@ struct DensePoint {
   Eigen::Vector3f point_in_world;
   Eigen::Vector3f normal;
   Eigen::Matrix<uint8_t, 3, 1> color;
+  // Indices into MapBundle::images (ascending) of the images whose depth maps see
+  // this point (FusedPoint::views), the dense counterpart of a sparse point's
+  // keypoint observations: the depth prior's visibility tests need them to keep a
+  // point observed from one side of a surface from showing through it on the
+  // other. Empty when unknown (sensor depth fusion does not record them).
+  std::vector<uint32_t> views;
 };
 
 struct MapBundle {

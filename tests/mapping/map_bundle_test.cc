@@ -37,7 +37,9 @@ MapBundle SampleBundle() {
     }
     map.images.push_back(im);
   }
-  map.dense.push_back({Eigen::Vector3f(1, 2, 3), Eigen::Vector3f(0, 0, 1), Eigen::Matrix<uint8_t, 3, 1>(1, 2, 3)});
+  map.dense.push_back({Eigen::Vector3f(1, 2, 3), Eigen::Vector3f(0, 0, 1), Eigen::Matrix<uint8_t, 3, 1>(1, 2, 3), {0, 1}});
+  map.dense.push_back({Eigen::Vector3f(4, 5, 6), Eigen::Vector3f(1, 0, 0), Eigen::Matrix<uint8_t, 3, 1>(4, 5, 6), {}});
+  map.dense.push_back({Eigen::Vector3f(-1, 0, 2), Eigen::Vector3f(0, 1, 0), Eigen::Matrix<uint8_t, 3, 1>(7, 8, 9), {1}});
   map.retrieval_blob = {1, 2, 3, 4, 250};
   map.info = {{"source", "depth"}, {"floor_plane", {0.0, 0.0, 1.0, 0.0}}, {"timings_s", {{"features", 1.5}}}};
   return map;
@@ -82,6 +84,7 @@ void ExpectEqual(const MapBundle& a, const MapBundle& b) {
     EXPECT_EQ(a.dense[i].point_in_world, b.dense[i].point_in_world);
     EXPECT_EQ(a.dense[i].normal, b.dense[i].normal);
     EXPECT_EQ(a.dense[i].color, b.dense[i].color);
+    EXPECT_EQ(a.dense[i].views, b.dense[i].views);
   }
   EXPECT_EQ(a.retrieval_blob, b.retrieval_blob);
   EXPECT_EQ(a.info, b.info);
@@ -158,6 +161,30 @@ TEST(MapBundle, RefusesAnotherFormatVersion) {
     EXPECT_NE(std::string(e.what()).find("version"), std::string::npos) << e.what();
     EXPECT_NE(std::string(e.what()).find("manifest.json"), std::string::npos) << e.what();
   }
+}
+
+// Version 1 bundles stored dense points without their observing images; reading
+// one as version 2 would misparse dense.bin: it is refused, with the way out.
+TEST(MapBundle, RefusesVersion1WithoutDenseObservers) {
+  const fs::path dir = test::MakeTempDir("map_bundle") / "map";
+  SampleBundle().Save(dir);
+  nlohmann::json manifest = nlohmann::json::parse(Slurp(dir / "manifest.json"));
+  manifest["version"] = 1;
+  Spit(dir / "manifest.json", manifest.dump());
+  try {
+    MapBundle::Load(dir);
+    FAIL() << "a version 1 bundle loaded";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("version 1 is not supported"), std::string::npos) << e.what();
+    EXPECT_NE(std::string(e.what()).find("rebuild the map"), std::string::npos) << e.what();
+  }
+}
+
+TEST(MapBundle, DenseObserversOutsideTheImagesAreRefused) {
+  const fs::path dir = test::MakeTempDir("map_bundle") / "map";
+  MapBundle map = SampleBundle();
+  map.dense[0].views = {0, 2};  // the bundle has 2 images
+  EXPECT_THROW(map.Save(dir), InternalError);
 }
 
 // Each damage must be an InputError naming the damaged file.
