@@ -102,10 +102,35 @@ FieldOfView ComputeFieldOfView(const Camera& camera) {
   return fov;
 }
 
-std::vector<uint16_t> CountSeenThrough(const MapBundle& map) {
-  const int num_points = static_cast<int>(map.points.size());
+// The map's points as MapVisibility indexes them: map.points, then map.dense.
+class MapPoints {
+ public:
+  explicit MapPoints(const MapBundle& map)
+      : map_(map), num_sparse_(static_cast<int>(map.points.size())),
+        size_(num_sparse_ + static_cast<int>(map.dense.size())) {}
+  int size() const { return size_; }
+  const Eigen::Vector3f& position(int i) const {
+    return i < num_sparse_ ? map_.points[i].point_in_world : map_.dense[i - num_sparse_].point_in_world;
+  }
+  // Dense points without observing images (sensor depth fusion) stay out of the
+  // visibility model: drawn as before, left to the z-buffer tests.
+  bool modeled(int i) const { return i < num_sparse_ || !map_.dense[i - num_sparse_].views.empty(); }
+
+ private:
+  const MapBundle& map_;
+  int num_sparse_, size_;
+};
+
+std::vector<uint16_t> CountSeenThrough(const MapBundle& map, const MapPoints& points) {
+  const int num_sparse = static_cast<int>(map.points.size());
+  const int num_points = points.size();
   std::vector<uint16_t> count(num_points, 0);
   std::vector<int> observed_in(num_points, -1);
+  // Per image, the dense points its depth map saw: their pixels carve like keypoints.
+  std::vector<std::vector<int>> dense_of_image(map.images.size());
+  for (size_t d = 0; d < map.dense.size(); ++d)
+    for (uint32_t k : map.dense[d].views)
+      if (k < map.images.size()) dense_of_image[k].push_back(num_sparse + static_cast<int>(d));
   std::map<std::string, FieldOfView> fov_of;
   for (size_t k = 0; k < map.images.size(); ++k) {
     const MapImage& image = map.images[k];
@@ -119,22 +144,32 @@ std::vector<uint16_t> CountSeenThrough(const MapBundle& map) {
     std::vector<float> free_depth(static_cast<size_t>(cells_x) * cells_y, 0.f);  // 0 = unknown
     const Eigen::Matrix3d R = image.cam_from_world.RotationMatrix();
     const Eigen::Vector3d t = image.cam_from_world.translation;
+    auto observe = [&](const Eigen::Vector2d& pixel, float z) {
+      const int cx = static_cast<int>(std::lround(pixel.x())) / kCarveCell;
+      const int cy = static_cast<int>(std::lround(pixel.y())) / kCarveCell;
+      if (!(z > 0) || cx < 0 || cy < 0 || cx >= cells_x || cy >= cells_y) return;
+      float& cell = free_depth[cy * cells_x + cx];
+      cell = cell == 0.f ? z : std::min(cell, z);
+    };
     const size_t num_keypoints = std::min(image.keypoints.size(), image.point_ids.size());
     for (size_t j = 0; j < num_keypoints; ++j) {
       const int id = image.point_ids[j];
-      if (id < 0 || id >= num_points) continue;
+      if (id < 0 || id >= num_sparse) continue;
       observed_in[id] = static_cast<int>(k);
       const float z = static_cast<float>((R * map.points[id].point_in_world.cast<double>() + t).z());
-      const int cx = static_cast<int>(std::lround(image.keypoints[j].pt.x)) / kCarveCell;
-      const int cy = static_cast<int>(std::lround(image.keypoints[j].pt.y)) / kCarveCell;
-      if (!(z > 0) || cx < 0 || cy < 0 || cx >= cells_x || cy >= cells_y) continue;
-      float& cell = free_depth[cy * cells_x + cx];
-      cell = cell == 0.f ? z : std::min(cell, z);
+      const cv::Point2f& kp = image.keypoints[j].pt;
+      observe(Eigen::Vector2d(kp.x, kp.y), z);
+    }
+    for (int id : dense_of_image[k]) {
+      observed_in[id] = static_cast<int>(k);
+      const Eigen::Vector3d point_in_cam = R * points.position(id).cast<double>() + t;
+      if (!(point_in_cam.z() > 0)) continue;
+      observe(camera.ImgFromCam(point_in_cam), static_cast<float>(point_in_cam.z()));
     }
     cv::parallel_for_(cv::Range(0, num_points), [&](const cv::Range& range) {
       for (int i = range.start; i < range.end; ++i) {
-        if (observed_in[i] == static_cast<int>(k)) continue;
-        const Eigen::Vector3d point_in_cam = R * map.points[i].point_in_world.cast<double>() + t;
+        if (observed_in[i] == static_cast<int>(k) || !points.modeled(i)) continue;
+        const Eigen::Vector3d point_in_cam = R * points.position(i).cast<double>() + t;
         const double z = point_in_cam.z();
         if (!(z > 0)) continue;
         const double x = point_in_cam.x() / z, y = point_in_cam.y() / z;
@@ -155,26 +190,36 @@ std::vector<uint16_t> CountSeenThrough(const MapBundle& map) {
 }  // namespace
 
 MapVisibility::MapVisibility(const MapBundle& map)
-    : begin_(map.points.size() + 1, 0),
-      normals_(map.points.size(), Eigen::Vector3f::Zero()),
-      spacing_(map.points.size(), 0.f) {
-  const int num_points = static_cast<int>(map.points.size());
+    : begin_(map.points.size() + map.dense.size() + 1, 0),
+      normals_(map.points.size() + map.dense.size(), Eigen::Vector3f::Zero()),
+      spacing_(map.points.size() + map.dense.size(), 0.f) {
+  const MapPoints points(map);
+  const int num_sparse = static_cast<int>(map.points.size());
+  const int num_points = points.size();
+  const int num_images = static_cast<int>(map.images.size());
   centers_.reserve(map.images.size());
   for (const MapImage& image : map.images) centers_.push_back(CameraCenterInWorld(image.cam_from_world));
   // Counting sort of the (point, image) observations by point.
   for (const MapImage& image : map.images)
     for (int32_t id : image.point_ids)
-      if (id >= 0 && id < num_points) ++begin_[id + 1];
+      if (id >= 0 && id < num_sparse) ++begin_[id + 1];
+  for (size_t d = 0; d < map.dense.size(); ++d)
+    for (uint32_t k : map.dense[d].views)
+      if (static_cast<int64_t>(k) < num_images) ++begin_[num_sparse + d + 1];
   for (int i = 0; i < num_points; ++i) begin_[i + 1] += begin_[i];
   image_of_.resize(begin_[num_points]);
   std::vector<int> fill(begin_.begin(), begin_.end() - 1);
   for (size_t k = 0; k < map.images.size(); ++k)
     for (int32_t id : map.images[k].point_ids)
-      if (id >= 0 && id < num_points) image_of_[fill[id]++] = static_cast<int>(k);
-  const std::vector<uint16_t> seen_through = CountSeenThrough(map);
+      if (id >= 0 && id < num_sparse) image_of_[fill[id]++] = static_cast<int>(k);
+  for (size_t d = 0; d < map.dense.size(); ++d)
+    for (uint32_t k : map.dense[d].views)
+      if (static_cast<int64_t>(k) < num_images) image_of_[fill[num_sparse + d]++] = static_cast<int>(k);
+  const std::vector<uint16_t> seen_through = CountSeenThrough(map, points);
   seen_through_.assign(num_points, 0);
   std::vector<int> solid;  // the points the tangent planes are fitted to
   for (int i = 0; i < num_points; ++i) {
+    if (!points.modeled(i)) continue;
     if (seen_through[i] >= kMinSeenThrough)
       seen_through_[i] = 1;
     else
@@ -185,7 +230,7 @@ MapVisibility::MapVisibility(const MapBundle& map)
 
   std::vector<float> xyz(3 * static_cast<size_t>(num_solid));
   for (int s = 0; s < num_solid; ++s)
-    for (int c = 0; c < 3; ++c) xyz[3 * s + c] = map.points[solid[s]].point_in_world[c];
+    for (int c = 0; c < 3; ++c) xyz[3 * s + c] = points.position(solid[s])[c];
   const flann::Matrix<float> data(xyz.data(), num_solid, 3);
   flann::Index<flann::L2_Simple<float>> index(data, flann::KDTreeSingleIndexParams(12, false));
   index.buildIndex();
@@ -206,7 +251,7 @@ MapVisibility::MapVisibility(const MapBundle& map)
       int n = 0;
       for (int j = 0; j < k; ++j) {
         if (distances[s * k + j] > kNormalRadius * kNormalRadius) continue;
-        const Eigen::Vector3d p = map.points[solid[indices[s * k + j]]].point_in_world.cast<double>();
+        const Eigen::Vector3d p = points.position(solid[indices[s * k + j]]).cast<double>();
         mean += p;
         scatter += p * p.transpose();
         ++n;
@@ -220,7 +265,7 @@ MapVisibility::MapVisibility(const MapBundle& map)
       Eigen::Vector3d normal = solver.eigenvectors().col(0);
       // Face the observers; observers on both sides mean the patch is not one
       // opaque surface (thin structures, merged tracks across an edge): no normal.
-      const Eigen::Vector3d point = map.points[i].point_in_world.cast<double>();
+      const Eigen::Vector3d point = points.position(i).cast<double>();
       int above = 0, below = 0;
       for (int o = begin_[i]; o < begin_[i + 1]; ++o) {
         const double side = normal.dot(centers_[image_of_[o]] - point);
@@ -316,6 +361,17 @@ uint64_t VisibilityKey(const MapBundle& map) {
     hash.Add(xy);
     hash.Add(z);
   }
+  hash.Add(static_cast<uint64_t>(map.dense.size()));
+  for (const DensePoint& point : map.dense) {
+    uint64_t xy;
+    uint32_t z;
+    std::memcpy(&xy, point.point_in_world.data(), sizeof xy);
+    std::memcpy(&z, point.point_in_world.data() + 2, sizeof z);
+    hash.Add(xy);
+    hash.Add(static_cast<uint64_t>(z));
+    hash.Add(static_cast<uint64_t>(point.views.size()));
+    for (uint32_t view : point.views) hash.Add(static_cast<uint64_t>(view));
+  }
   for (const auto& [id, camera] : map.cameras) {
     hash.Add(id);
     hash.Add(static_cast<uint64_t>(camera.model));
@@ -375,17 +431,25 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
   const bool distorted = camera.HasDistortion();
   const double focal = camera.FocalX();
   const Eigen::Vector3d query_center = CameraCenterInWorld(cam_from_world);
-  const bool test_visibility = options.test_visibility && num_sparse > 0 && !map.images.empty();
+  const bool any_dense_views = std::any_of(map.dense.begin(), map.dense.end(),
+                                           [](const DensePoint& p) { return !p.views.empty(); });
+  const bool test_visibility =
+      options.test_visibility && (num_sparse > 0 || any_dense_views) && !map.images.empty();
   std::shared_ptr<const MapVisibility> shared_visibility;
   if (test_visibility && visibility == nullptr) {
     shared_visibility = SharedVisibility(map);
     visibility = shared_visibility.get();
   }
-  if (test_visibility && visibility->num_points() != num_sparse)
+  if (test_visibility && visibility->num_points() != num_sparse + static_cast<int>(map.dense.size()))
     throw InputError("ReprojectMap: the MapVisibility was built for another map");
   const bool use_discs = test_visibility && options.disc_spacing_factor > 0;
-  auto is_disc = [&](int index) {
-    return use_discs && index < num_sparse && visibility->normal(index).squaredNorm() > 0.5f;
+  auto is_disc = [&](int index) { return use_discs && visibility->normal(index).squaredNorm() > 0.5f; };
+  // Dense points without observing images keep to the z-buffer tests, as before
+  // they could have observers: tested against the sparse points' discs too, a
+  // --dense map's prior lost coverage (tiny seed 7: 0.62 -> 0.58).
+  auto modeled = [&](int index) { return index < num_sparse || !map.dense[index - num_sparse].views.empty(); };
+  auto position = [&](int index) -> const Eigen::Vector3f& {
+    return index < num_sparse ? map.points[index].point_in_world : map.dense[index - num_sparse].point_in_world;
   };
 
   // Projection is independent per point; the z-buffer below is serial. keep: 0 =
@@ -396,9 +460,7 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
   std::vector<uint8_t> keep(projected.size(), kOut);
   cv::parallel_for_(cv::Range(0, num_sparse + num_dense), [&](const cv::Range& range) {
     for (int i = range.start; i < range.end; ++i) {
-      const Eigen::Vector3d point_in_world =
-          (i < num_sparse ? map.points[i].point_in_world : map.dense[i - num_sparse].point_in_world)
-              .cast<double>();
+      const Eigen::Vector3d point_in_world = position(i).cast<double>();
       const Eigen::Vector3d point_in_cam = R * point_in_world + t;
       const double z = point_in_cam.z();
       if (!(z >= options.min_depth && z <= options.max_depth)) continue;
@@ -416,27 +478,26 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
       if (u < -options.splat_radius || v < -options.splat_radius ||
           u >= width + options.splat_radius || v >= height + options.splat_radius)
         continue;
-      if (test_visibility && i < num_sparse && visibility->seen_through(i)) continue;
+      if (test_visibility && visibility->seen_through(i)) continue;
       projected[i] = {u, v, static_cast<float>(z), i};
-      const bool visible = !test_visibility || i >= num_sparse ||
-                           visibility->Visible(i, point_in_world, query_center, options);
+      const bool visible = !test_visibility || visibility->Visible(i, point_in_world, query_center, options);
       keep[i] = visible ? kDrawn : kHidden;
     }
   });
 
   // Disc occlusion (see ReprojectOptions::disc_spacing_factor): discs are binned
-  // into image tiles by their projected extent; each drawn sparse point is tested
-  // against the discs of its tile, exactly, in 3D.
+  // into image tiles by their projected extent; each drawn point is tested against
+  // the discs of its tile, exactly, in 3D.
   if (use_discs) {
     constexpr int kTile = 16;
     const int tiles_x = (width + kTile - 1) / kTile, tiles_y = (height + kTile - 1) / kTile;
     std::vector<Disc> discs;
     std::vector<std::vector<int>> tile_discs(static_cast<size_t>(tiles_x) * tiles_y);
-    for (int i = 0; i < num_sparse; ++i) {
+    for (int i = 0; i < num_sparse + num_dense; ++i) {
       if (keep[i] == kOut || !is_disc(i)) continue;
       const Projected& p = projected[i];
       Disc disc;
-      disc.center = R * map.points[i].point_in_world.cast<double>() + t;
+      disc.center = R * position(i).cast<double>() + t;
       disc.normal = R * visibility->normal(i).cast<double>();
       disc.radius = std::max(options.occlusion_footprint,
                              options.disc_spacing_factor * visibility->spacing(i));
@@ -461,13 +522,13 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
         std::sort(tile_discs[tile].begin(), tile_discs[tile].end(),
                   [&](int a, int b) { return near_depth[a] < near_depth[b]; });
     });
-    std::vector<uint8_t> hidden(num_sparse, 0);
-    cv::parallel_for_(cv::Range(0, num_sparse), [&](const cv::Range& range) {
+    std::vector<uint8_t> hidden(num_sparse + num_dense, 0);
+    cv::parallel_for_(cv::Range(0, num_sparse + num_dense), [&](const cv::Range& range) {
       for (int i = range.start; i < range.end; ++i) {
-        if (keep[i] != kDrawn) continue;
+        if (keep[i] != kDrawn || !modeled(i)) continue;
         const Projected& p = projected[i];
         const int tx = std::clamp(p.u, 0, width - 1) / kTile, ty = std::clamp(p.v, 0, height - 1) / kTile;
-        const Eigen::Vector3d point = R * map.points[i].point_in_world.cast<double>() + t;
+        const Eigen::Vector3d point = R * position(i).cast<double>() + t;
         const double reach_depth = point.z() / (1 + options.see_through_ratio);
         for (int id : tile_discs[ty * tiles_x + tx]) {
           if (near_depth[id] >= reach_depth) break;
@@ -478,7 +539,7 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
         }
       }
     });
-    for (int i = 0; i < num_sparse; ++i)
+    for (int i = 0; i < num_sparse + num_dense; ++i)
       if (hidden[i]) keep[i] = kHidden;
   }
 

@@ -2,8 +2,9 @@
 // The sparse depth prior (DESIGN.md §6): the map's points projected at a pose
 // through the camera model, z-buffered with a small splat radius, points seen
 // through surfaces dropped: by a z-buffer over each point's footprint, and for
-// sparse points by what the map's own observations say about where they can be
-// seen from (MapVisibility).
+// points with observers (sparse points; dense points with DensePoint::views) by
+// what the map's own observations say about where they can be seen from
+// (MapVisibility).
 #include <cstdint>
 #include <vector>
 
@@ -26,8 +27,9 @@ struct ReprojectOptions {
   // footprint covering them are dropped. 0 disables this test.
   double occlusion_footprint = 0.1;  // metres, about the map's point spacing on a surface
   int max_footprint_px = 16;         // pixels
-  // Visibility from the map's own observations (MapVisibility; sparse points only,
-  // dense points are left to the tests above):
+  // Visibility from the map's own observations (MapVisibility; sparse points and
+  // dense points with observing images; dense points without them are left to the
+  // tests above):
   // - points that database images saw other points through are dropped, and do not
   //   occlude either (people who walked by while the venue was recorded);
   // - a point on a locally flat patch is visible only from the side of its tangent
@@ -43,7 +45,7 @@ struct ReprojectOptions {
   double min_elevation_deg = 2.0;    // degrees above the tangent plane; may be negative
   double max_view_angle_deg = 60.0;  // degrees, (0, 180]
   double max_distance_ratio = 3.0;   // >= 1
-  // Sparse points on flat patches occlude as discs in their tangent plane, of radius
+  // Points on flat patches occlude as discs in their tangent plane, of radius
   // disc_spacing_factor x the map's local spacing there (MapVisibility::spacing, at
   // least occlusion_footprint), instead of a square footprint: a wall sampled every
   // 20 cm still hides what is behind it, and a floor seen at a grazing angle does
@@ -65,8 +67,11 @@ struct SparsePrior {
   int num_points = 0;  // distinct map points that survived
 };
 
-// What the map knows about where each sparse point can be seen from: the centres
-// of the database cameras that observed it (MapImage::point_ids); where its
+// What the map knows about where each point can be seen from. Points are indexed
+// map.points first, then map.dense (index points.size() + j is map.dense[j]).
+// The centres of the database cameras that observed it (MapImage::point_ids for a
+// sparse point, DensePoint::views for a dense one; a dense point without views is
+// left out: no observers, no tangent plane, never seen through); where its
 // neighbours in the map are locally flat, its tangent plane (normal facing those
 // cameras) and the map's spacing there; and whether database images saw through it
 // (free-space carving against their keypoints' points). Built once per map (0.15 s

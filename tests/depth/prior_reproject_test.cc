@@ -470,6 +470,73 @@ TEST(PriorVisibility, SharedVisibilityFollowsTheMapsContent) {
   EXPECT_EQ(DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d()), wall), static_cast<int>(wall.size()));
 }
 
+// Appends a grid of dense points on the plane z = depth (world), observed by the
+// map images `views`; returns their indices into map->dense.
+std::vector<int> AddDenseGridZ(MapBundle* map, double depth, double x0, double x1, double y0, double y1,
+                               double step, const std::vector<uint32_t>& views) {
+  std::vector<int> ids;
+  for (double x = x0; x <= x1 + 1e-9; x += step)
+    for (double y = y0; y <= y1 + 1e-9; y += step) {
+      DensePoint p;
+      p.point_in_world = Eigen::Vector3f(x, y, depth);
+      p.normal = Eigen::Vector3f(0, 0, -1);
+      p.color << 10, 20, 30;
+      p.views = views;
+      ids.push_back(static_cast<int>(map->dense.size()));
+      map->dense.push_back(p);
+    }
+  return ids;
+}
+
+TEST(PriorVisibility, DenseBackOfAWallObservedFromTheOtherSideIsDropped) {
+  // An MVS wall at z = 4 whose depth maps all looked from z = 8: from the origin
+  // the query sees the wall's other face, which no view saw.
+  MapBundle map;
+  AddObserver(&map, LookFrom({0, 0, 8}, {0, 0, -1}), {});
+  AddDenseGridZ(&map, 4.0, -1, 1, -0.6, 0.6, 0.02, {0});
+  const MapVisibility visibility(map);
+  ASSERT_EQ(visibility.num_points(), static_cast<int>(map.dense.size()));
+  EXPECT_NEAR(visibility.normal(static_cast<int>(map.dense.size()) / 2).z(), 1.0, 1e-4);  // towards z = 8
+  EXPECT_EQ(cv::countNonZero(ReprojectMap(map, TestCamera(), Rigid3d()).depth), 0);
+
+  // Dense points without observing images (sensor depth fusion) are drawn as before.
+  MapBundle unobserved = map;
+  for (DensePoint& p : unobserved.dense) p.views.clear();
+  EXPECT_GT(cv::countNonZero(ReprojectMap(unobserved, TestCamera(), Rigid3d()).depth), 8000);  // ~125 x 75 px
+
+  // Seen from behind the observers, the same wall is drawn.
+  const Rigid3d behind = LookFrom({0, 0, 9}, {0, 0, -1});
+  EXPECT_GT(cv::countNonZero(ReprojectMap(map, TestCamera(), behind).depth), 4000);  // ~100 x 60 px
+}
+
+TEST(PriorVisibility, DensePointTheViewsLookedThroughIsDropped) {
+  // Two views at z = 0 saw a dense wall at z = 4 through where a dense point floats
+  // at z = 2 (seen by a third view from the side): it is not solid.
+  MapBundle map;
+  AddObserver(&map, LookFrom({0, 0, 0}, {0, 0, 1}), {});
+  AddObserver(&map, LookFrom({0.3, 0, 0}, {0, 0, 1}), {});
+  AddObserver(&map, LookFrom({-2, 0, 2}, {1, 0, 0}), {});
+  AddDenseGridZ(&map, 4.0, -1.5, 1.5, -1, 1, 0.05, {0, 1});
+  DensePoint floating;
+  floating.point_in_world = Eigen::Vector3f(0, 0, 2);
+  floating.normal = Eigen::Vector3f(-1, 0, 0);
+  floating.color << 1, 2, 3;
+  floating.views = {2};
+  map.dense.push_back(floating);
+  const int floating_id = static_cast<int>(map.dense.size()) - 1;
+  const MapVisibility visibility(map);
+  ASSERT_EQ(visibility.num_points(), static_cast<int>(map.dense.size()));
+  EXPECT_TRUE(visibility.seen_through(floating_id));
+  EXPECT_FALSE(visibility.seen_through(0));
+  ReprojectOptions options;
+  options.splat_radius = 0;
+  EXPECT_NEAR(ReprojectMap(map, TestCamera(), Rigid3d(), options).depth.at<float>(120, 160), 4.0, 1e-3);
+
+  // Without its observers nothing says it is not solid: it wins its pixel.
+  map.dense[floating_id].views.clear();
+  EXPECT_NEAR(ReprojectMap(map, TestCamera(), Rigid3d(), options).depth.at<float>(120, 160), 2.0, 1e-3);
+}
+
 TEST(PriorVisibility, VisibilityOfAnotherMapIsRefused) {
   MapBundle map;
   const std::vector<int> wall = AddGridZ(&map, 4.0, -1, 1, -0.6, 0.6, 0.1);
