@@ -80,8 +80,9 @@ struct SparsePrior {
 class MapVisibility {
  public:
   explicit MapVisibility(const MapBundle& map);
-  // Whether the visibility test of ReprojectOptions passes for map.points[point],
-  // at `point_in_world`, seen from `query_center`. True for a point nobody observed.
+  // Whether the visibility test of ReprojectOptions passes for point `point` (index
+  // as above), at `point_in_world`, seen from `query_center`. True for a point
+  // nobody observed.
   bool Visible(int point, const Eigen::Vector3d& point_in_world, const Eigen::Vector3d& query_center,
                const ReprojectOptions& options) const;
   // Unit normal facing the observers, or zero where the neighbourhood is not flat

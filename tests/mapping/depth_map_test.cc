@@ -215,6 +215,26 @@ TEST(DepthMap, DenseFusionAndMvsAddDenseClouds) {
               static_cast<double>(m.pixels) / gt_pixels, static_cast<double>(sparse.pixels) / gt_pixels, m.abs_rel);
   EXPECT_GE(m.pixels, 3 * sparse.pixels);
   EXPECT_LE(m.abs_rel, 0.03);
+
+  // MVS points carry the map images that see them (the depth prior's visibility
+  // tests read them); sensor depth fusion records none.
+  for (const DensePoint& p : fused.dense) EXPECT_TRUE(p.views.empty());
+  size_t without_views = 0, outside = 0;
+  for (const DensePoint& p : mvs.dense) {
+    without_views += p.views.empty();
+    EXPECT_TRUE(std::is_sorted(p.views.begin(), p.views.end()));
+    for (uint32_t k : p.views) {
+      ASSERT_LT(k, mvs.images.size());
+      const MapImage& image = mvs.images[k];
+      const Camera& cam = mvs.cameras.at(image.camera_id);
+      const Eigen::Vector3d point_in_cam = image.cam_from_world * p.point_in_world.cast<double>();
+      const Eigen::Vector2d pixel = cam.ImgFromCam(point_in_cam);
+      outside += !(point_in_cam.z() > 0 && pixel.x() > -1 && pixel.y() > -1 && pixel.x() < cam.width &&
+                   pixel.y() < cam.height);
+    }
+  }
+  EXPECT_EQ(without_views, 0u);
+  EXPECT_EQ(outside, 0u);
 }
 
 }  // namespace
