@@ -444,13 +444,8 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
     throw InputError("ReprojectMap: the MapVisibility was built for another map");
   const bool use_discs = test_visibility && options.disc_spacing_factor > 0;
   auto is_disc = [&](int index) { return use_discs && visibility->normal(index).squaredNorm() > 0.5f; };
-  // Dense points without observing images keep to the z-buffer tests, as before
-  // they could have observers: tested against the sparse points' discs too, a
-  // --dense map's prior lost coverage (tiny seed 7: 0.62 -> 0.58).
-  auto modeled = [&](int index) { return index < num_sparse || !map.dense[index - num_sparse].views.empty(); };
-  auto position = [&](int index) -> const Eigen::Vector3f& {
-    return index < num_sparse ? map.points[index].point_in_world : map.dense[index - num_sparse].point_in_world;
-  };
+  const MapPoints points(map);
+  auto position = [&](int index) -> const Eigen::Vector3f& { return points.position(index); };
 
   // Projection is independent per point; the z-buffer below is serial. keep: 0 =
   // out of view, 1 = drawn, 2 = hidden (fails a visibility test: not drawn, still
@@ -525,7 +520,10 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
     std::vector<uint8_t> hidden(num_sparse + num_dense, 0);
     cv::parallel_for_(cv::Range(0, num_sparse + num_dense), [&](const cv::Range& range) {
       for (int i = range.start; i < range.end; ++i) {
-        if (keep[i] != kDrawn || !modeled(i)) continue;
+        // Dense points without observing images keep to the z-buffer tests, as
+        // before they could have observers: tested against the sparse points'
+        // discs too, a --dense map's prior lost coverage (tiny seed 7: 0.62 -> 0.58).
+        if (keep[i] != kDrawn || !points.modeled(i)) continue;
         const Projected& p = projected[i];
         const int tx = std::clamp(p.u, 0, width - 1) / kTile, ty = std::clamp(p.v, 0, height - 1) / kTile;
         const Eigen::Vector3d point = R * position(i).cast<double>() + t;
