@@ -27,6 +27,16 @@ CompletionMethod CompletionMethodFromString(const std::string& name) {
                    "' (expected network, prior, nearest, ipbasic, bilateral or ground-contact)");
 }
 
+std::string PeopleDepthToString(PeopleDepth people) {
+  return people == PeopleDepth::kNetwork ? "network" : "contact";
+}
+
+PeopleDepth PeopleDepthFromString(const std::string& name) {
+  if (name == "network") return PeopleDepth::kNetwork;
+  if (name == "contact") return PeopleDepth::kContact;
+  throw InputError("unknown people depth source '" + name + "' (expected contact or network)");
+}
+
 bool CompletionOptions::Check(std::string* why) const {
   auto fail = [&](const std::string& message) {
     if (why) *why = message;

@@ -31,9 +31,17 @@ struct CompletionInput {
   std::optional<Eigen::Vector4d> floor_plane_in_world;  // n.x + d = 0, n = up
 };
 
+// Where the network method takes people's depth from: kContact paints each person
+// of the person mask at its ground contact (depth/baselines/ground_contact.h) over
+// the network's prediction, kNetwork keeps the network's own.
+enum class PeopleDepth { kNetwork, kContact };
+std::string PeopleDepthToString(PeopleDepth people);        // "network", "contact"
+PeopleDepth PeopleDepthFromString(const std::string& name);  // throws InputError
+
 struct CompletionOptions {
   CompletionMethod method = CompletionMethod::kNetwork;
   std::string model_path;    // network: .pt file (+ .json beside it); empty = shipped default
+  PeopleDepth people = PeopleDepth::kContact;  // network only
   double min_depth = 0.1;    // metres
   double max_depth = 20.0;   // metres
   int threads = 0;           // 0 = library default

@@ -18,6 +18,7 @@ bool DepthPipelineOptions::Check(std::string* why) const {
     return false;
   }
   if (occluders.source == OccluderMaskSource::kDetector && !detector.Check(why)) return false;
+  if (occluders.source == OccluderMaskSource::kLearned && !segmenter.Check(why)) return false;
   return true;
 }
 
@@ -37,6 +38,7 @@ DepthPipeline::DepthPipeline(const MapBundle& map, const DepthPipelineOptions& o
   serialize_completion_ = options.completion.method == CompletionMethod::kNetwork;
   if (options.occluders.source == OccluderMaskSource::kDetector)
     detector_ = std::make_unique<PersonDetector>(options.detector);
+  if (options.occluders.source == OccluderMaskSource::kLearned) segmenter_ = PersonSegmenter::Load(options.segmenter);
   if (auto plane = FloorPlaneFromJson(map.info)) {
     floor_plane_in_world_ = *plane;
     floor_source_ = "map";
@@ -82,6 +84,8 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
     const std::vector<PersonBox> boxes = detector_->Detect(image);
     frame.detections = static_cast<int>(boxes.size());
     mask = BoxesToInstanceMask(boxes, image.size());
+  } else if (options_.occluders.source == OccluderMaskSource::kLearned) {
+    mask = segmenter_->Instances(image);
   }
   frame.filtered = FilterOccluders(frame.prior, image, mask, options_.occluders);
   frame.filter_ms = timer.ElapsedMs();

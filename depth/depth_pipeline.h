@@ -3,7 +3,7 @@
 // and the robustness studies share: project the map at a pose (sparse prior),
 // optionally thin it to a point budget, remove occluded points, complete to dense
 // metric depth. One object holds the map reference, the
-// completion method and the optional person detector, so a service loads them
+// completion method and the optional person detector or segmenter, so a service loads them
 // once and calls Run() per frame.
 #include <cstdint>
 #include <memory>
@@ -20,6 +20,7 @@
 #include "depth/completion.h"
 #include "depth/occluder_filter.h"
 #include "depth/person_detector.h"
+#include "depth/person_segmenter.h"
 #include "depth/reproject_map.h"
 #include "mapping/map_bundle.h"
 
@@ -37,6 +38,7 @@ struct DepthPipelineOptions {
   PriorBudget prior_budget;             // default: every projected point
   OccluderFilterOptions occluders;      // source kDetector needs detector.model_dir
   PersonDetectorOptions detector;
+  PersonSegmenterOptions segmenter;     // for source kLearned (empty model_path = shipped)
   CompletionOptions completion;
   bool Check(std::string* why) const;
 };
@@ -80,6 +82,7 @@ class DepthPipeline {
   DepthPipelineOptions options_;
   std::unique_ptr<DepthCompleter> completer_;
   std::unique_ptr<PersonDetector> detector_;
+  std::unique_ptr<PersonSegmenter> segmenter_;
   Eigen::Vector4d floor_plane_in_world_;
   std::string floor_source_;
   bool serialize_completion_ = false;  // the network backend is not re-entrant

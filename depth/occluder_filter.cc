@@ -16,15 +16,16 @@ std::string OccluderMaskSourceToString(OccluderMaskSource source) {
     case OccluderMaskSource::kAppearance: return "appearance";
     case OccluderMaskSource::kGt: return "gt";
     case OccluderMaskSource::kDetector: return "detector";
+    case OccluderMaskSource::kLearned: return "learned";
   }
   return "unknown";
 }
 
 OccluderMaskSource OccluderMaskSourceFromString(const std::string& name) {
   for (auto source : {OccluderMaskSource::kNone, OccluderMaskSource::kAppearance, OccluderMaskSource::kGt,
-                      OccluderMaskSource::kDetector})
+                      OccluderMaskSource::kDetector, OccluderMaskSource::kLearned})
     if (name == OccluderMaskSourceToString(source)) return source;
-  throw InputError("unknown mask source '" + name + "' (expected none, appearance, gt or detector)");
+  throw InputError("unknown mask source '" + name + "' (expected learned, appearance, gt, detector or none)");
 }
 
 bool AppearanceTestOptions::Check(std::string* why) const {
@@ -189,6 +190,7 @@ OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& im
       removal |= result.person_mask > 0;
       break;
     case OccluderMaskSource::kGt:
+    case OccluderMaskSource::kLearned:
       removal = Dilate(ToBinary(given_mask, size), options.mask_dilation);
       result.person_mask = ToInstances(given_mask, size);
       break;

@@ -9,6 +9,8 @@
 //               median ratio) and small misalignment (best match in a patch); a
 //               point whose neighbourhood is mostly inconsistent goes too, because
 //               clothing can match the background by chance.
+//   learned     the person segmenter's instances (depth/person_segmenter.h),
+//               computed by the caller from the image and handled like gt.
 //   gt          given instance masks (evaluation, ablations): points inside go.
 //   detector    person boxes from a detector (depth/person_detector.h), turned into
 //               a mask: the whole box, or box ∩ appearance-inconsistent points.
@@ -23,8 +25,8 @@
 
 namespace dnd {
 
-enum class OccluderMaskSource { kNone, kAppearance, kGt, kDetector };
-std::string OccluderMaskSourceToString(OccluderMaskSource source);   // "none", "appearance", "gt", "detector"
+enum class OccluderMaskSource { kNone, kAppearance, kGt, kDetector, kLearned };
+std::string OccluderMaskSourceToString(OccluderMaskSource source);   // "none", "appearance", "gt", "detector", "learned"
 OccluderMaskSource OccluderMaskSourceFromString(const std::string& name);  // throws InputError
 
 enum class DetectorMaskMode { kBox, kBoxAndInconsistent };
@@ -62,7 +64,7 @@ struct OccluderFilterResult {
 cv::Mat AppearanceInconsistency(const SparsePrior& prior, const cv::Mat& image,
                                 const AppearanceTestOptions& options = {});
 
-// `image`: CV_8UC3 BGR of the prior's size. `given_mask`: for kGt and kDetector, a
+// `image`: CV_8UC3 BGR of the prior's size. `given_mask`: for kGt, kLearned and kDetector, a
 // CV_16U instance mask or CV_8U (non-zero = occluder) of the same size; ignored
 // otherwise (an empty one removes nothing). Throws InputError on size or type
 // mismatch.

@@ -27,6 +27,8 @@ struct DepthFlags {
   std::string masks = "appearance";
   std::string gt;
   std::string detector;
+  std::string segmenter;
+  std::string people = "contact";
   double max_depth = 20.0;
   double preview_max_depth = 10.0;
   int splat_radius = 1;
@@ -80,11 +82,13 @@ void RunDepth(const DepthFlags& flags) {
   options.completion.method = CompletionMethodFromString(flags.method);
   options.completion.model_path = flags.model;
   options.completion.max_depth = flags.max_depth;
+  options.completion.people = PeopleDepthFromString(flags.people);
   options.completion.threads = flags.threads;
   options.reproject.splat_radius = flags.splat_radius;
   options.reproject.occlusion_footprint = flags.occlusion_footprint;
   options.occluders.source = OccluderMaskSourceFromString(flags.masks);
   options.detector.model_dir = flags.detector;
+  options.segmenter.model_path = flags.segmenter;
   if (options.occluders.source == OccluderMaskSource::kGt) RequireDirectory(flags.gt, "--gt (for --masks gt)");
   if (options.occluders.source == OccluderMaskSource::kDetector) RequireDirectory(flags.detector, "--detector");
   std::string why;
@@ -147,6 +151,7 @@ void RunDepth(const DepthFlags& flags) {
       {"frames_without_pose", without_pose},
       {"method", flags.method},
       {"masks", flags.masks},
+      {"people", flags.people},
       {"floor_plane", {pipeline.floor_plane_in_world()[0], pipeline.floor_plane_in_world()[1],
                        pipeline.floor_plane_in_world()[2], pipeline.floor_plane_in_world()[3]}},
       {"floor_source", pipeline.floor_source()},
@@ -181,8 +186,9 @@ void AddDepthCommand(CLI::App& app) {
       "  sensors/records_data/<image path with .depth> (float32 metres, 0 = none),\n"
       "  sensors/trajectories.txt (the poses used), preview/<image path>.png (colour previews),\n"
       "  depth_log.json (prior points, removed pixels and time per frame).\n"
-      "Masks (removal of occluded prior points): appearance compares each map point's colour\n"
-      "with the query pixel; gt uses --gt DIR/query_gt/masks; detector runs the person detector\n"
+      "Masks (removal of occluded prior points): learned runs the person segmenter on the image\n"
+      "(--segmenter, default the shipped models/person_segmenter.pt); appearance compares each map\n"
+      "point's colour with the query pixel; gt uses --gt DIR/query_gt/masks; detector runs the person detector\n"
       "in --detector (a folder with one .cfg and one .weights, e.g. Yolo-Fastest body); none keeps all.\n"
       "Example: dnd depth --map MAP --input DS/query --poses EST.txt --out PRED --method ipbasic\n"
       "Then:    dnd eval depth --gt DS/query_gt --pred PRED --json eval.json");
@@ -198,9 +204,16 @@ void AddDepthCommand(CLI::App& app) {
                   "(Ku et al. 2018), bilateral (RGB-guided), ground-contact (people at floor contact depth)")
       ->capture_default_str();
   sub->add_option("--model", flags->model, "Network model .pt (default: the shipped model)");
-  sub->add_option("--masks", flags->masks, "Occluder removal: none, appearance, gt, detector")->capture_default_str();
+  sub->add_option("--people", flags->people,
+                  "With --method network, people's depth: contact (each person of the masks painted at its "
+                  "ground contact over the prediction) or network (the network's own)")
+      ->check(CLI::IsMember({"contact", "network"}))
+      ->capture_default_str();
+  sub->add_option("--masks", flags->masks, "Occluder removal: learned, appearance, gt, detector, none")->capture_default_str();
   sub->add_option("--gt", flags->gt, "DATASET/query_gt, whose masks/ --masks gt uses");
   sub->add_option("--detector", flags->detector, "Person detector folder for --masks detector");
+  sub->add_option("--segmenter", flags->segmenter,
+                  "Person segmenter .pt for --masks learned (default: the shipped models/person_segmenter.pt)");
   sub->add_option("--max-depth", flags->max_depth, "Largest output depth, metres")->capture_default_str();
   sub->add_option("--preview-max-depth", flags->preview_max_depth, "Depth at the end of the preview colour map, metres")
       ->capture_default_str();

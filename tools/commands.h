@@ -14,6 +14,7 @@ void AddLocalizeCommand(CLI::App& app);
 void AddDepthCommand(CLI::App& app);
 void AddQueryCommand(CLI::App& app);
 void AddTrainCommand(CLI::App& app);
+void AddTrainSegmenterCommand(CLI::App& app);
 void AddEvalCommand(CLI::App& app);
 void AddRobustnessCommand(CLI::App& app);
 void AddServeCommand(CLI::App& app);

@@ -21,6 +21,7 @@ int main(int argc, char** argv) {
   dnd::AddDepthCommand(app);
   dnd::AddQueryCommand(app);
   dnd::AddTrainCommand(app);
+  dnd::AddTrainSegmenterCommand(app);
   dnd::AddEvalCommand(app);
   dnd::AddRobustnessCommand(app);
   dnd::AddServeCommand(app);

@@ -11,13 +11,21 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
       ->capture_default_str();
   command->add_option("--model", flags->model,
                       "Network model (.pt with its .json beside it); default: the shipped models/dnd_small.pt");
+  command->add_option("--people", flags->people,
+                      "With --method network, people's depth: contact (each person found by the occluder "
+                      "masks painted at its ground contact over the prediction) or network (the network's own)")
+      ->check(CLI::IsMember({"contact", "network"}))
+      ->capture_default_str();
   command->add_option("--occluders", flags->occluders,
-                      "Removal of prior points that land on people: appearance (map colour vs "
+                      "Removal of prior points that land on people: learned (the person segmenter "
+                      "on the image), appearance (map colour vs "
                       "query pixel), gt (inside GT person masks, where the command has them), "
                       "detector (person boxes from --detector), none")
       ->capture_default_str();
   command->add_option("--detector", flags->detector,
                       "Person detector folder (<name>.cfg + <name>.weights) for --occluders detector");
+  command->add_option("--segmenter", flags->segmenter,
+                      "Person segmenter .pt for --occluders learned; default: the shipped models/person_segmenter.pt");
   if (with_localizer)
     command->add_option("--top-k", flags->top_k, "Database images retrieved per query")->capture_default_str();
   command->add_option("--max-depth", flags->max_depth, "Largest depth the completion outputs, metres")
@@ -29,9 +37,11 @@ QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags, int th
   options.depth.completion.method = CompletionMethodFromString(flags.method);
   options.depth.completion.model_path = flags.model;
   options.depth.completion.max_depth = flags.max_depth;
+  options.depth.completion.people = PeopleDepthFromString(flags.people);
   options.depth.completion.threads = threads;
   options.depth.occluders.source = OccluderMaskSourceFromString(flags.occluders);
   options.depth.detector.model_dir = flags.detector;
+  options.depth.segmenter.model_path = flags.segmenter;
   options.localizer.top_k = flags.top_k;
   std::string why;
   if (!options.Check(&why)) throw InputError("bad option: " + why);

@@ -69,17 +69,28 @@ cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactO
   std::string why;
   if (!options.Check(&why)) throw InputError("GroundContactOptions: " + why);
   if (input.sparse_depth.type() != CV_32FC1) throw InputError("GroundContactComplete: depth must be CV_32FC1");
+  cv::Mat background_prior = input.sparse_depth.clone();
+  if (!input.person_mask.empty() && input.person_mask.size() == background_prior.size())
+    background_prior.setTo(0, input.person_mask > 0);
+  cv::Mat dense = IpBasicComplete(background_prior, options.background);
+  PaintPeopleAtGroundContact(input, options, &dense, report);
+  return dense;
+}
+
+void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContactOptions& options, cv::Mat* dense_out,
+                                GroundContactReport* report) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("GroundContactOptions: " + why);
+  if (!dense_out || dense_out->type() != CV_32FC1 || dense_out->size() != input.sparse_depth.size())
+    throw InputError("PaintPeopleAtGroundContact: depth must be CV_32FC1 of the prior's size");
   const bool has_mask = !input.person_mask.empty();
   if (has_mask && input.person_mask.size() != input.sparse_depth.size())
     throw InputError("GroundContactComplete: person_mask size differs from the depth's");
-
-  cv::Mat background_prior = input.sparse_depth.clone();
-  if (has_mask) background_prior.setTo(0, input.person_mask > 0);
-  cv::Mat dense = IpBasicComplete(background_prior, options.background);
+  cv::Mat& dense = *dense_out;
   GroundContactReport local_report;
   GroundContactReport& out = report ? *report : local_report;
   out.people.clear();
-  if (!has_mask) return dense;
+  if (!has_mask) return;
 
   const Eigen::Vector4d plane_in_world = ChooseFloor(input, options, &out.floor_source);
   out.floor_plane_in_world = plane_in_world;
@@ -210,7 +221,6 @@ cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactO
       out.people.push_back(contact);
     }
   }
-  return dense;
 }
 
 }  // namespace dnd

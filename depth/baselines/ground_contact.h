@@ -67,4 +67,10 @@ struct GroundContactReport {
 cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactOptions& options = {},
                               GroundContactReport* report = nullptr);
 
+// The people part alone: paints each person instance of input.person_mask onto
+// `depth` (CV_32F, the prior's size; e.g. a network's prediction) as above;
+// pixels of people without a usable contact or head keep their value.
+void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContactOptions& options, cv::Mat* depth,
+                                GroundContactReport* report = nullptr);
+
 }  // namespace dnd

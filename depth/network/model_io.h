@@ -15,6 +15,22 @@ namespace dnd {
 // M.pt -> M.json.
 fs::path ModelJsonPath(const fs::path& model_path);
 
+// A model shipped in the repository: $<env_var> when set, else models/<file_name>
+// in the source tree this library was built from, else next to (or above) the
+// running executable; when none exists, the source-tree path (the loader then
+// names it in its error).
+fs::path ShippedModelPath(const std::string& file_name, const char* env_var);
+
+// Any module: weights to M.pt (temporary name + rename) and `json` to M.json.
+void SaveModuleWithJson(torch::nn::Module& module, const fs::path& model_path, const nlohmann::json& json);
+// M.json parsed; throws InputError naming it when the model file, the JSON or its
+// syntax is missing or wrong.
+nlohmann::json ReadModelJson(const fs::path& model_path);
+// Loads M.pt into `module` (built from the JSON beforehand) and checks that every
+// parameter and buffer kept its shape (torch's loader does not); throws InputError
+// naming the file otherwise.
+void LoadModuleChecked(torch::nn::Module& module, const fs::path& model_path);
+
 // Writes both files atomically (temporary name + rename). `extra` is merged into
 // the JSON (training provenance: command, steps, losses); it never affects loading.
 void SaveCompletionNet(CompletionNet net, const fs::path& model_path,

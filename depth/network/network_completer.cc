@@ -13,6 +13,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "depth/baselines/ground_contact.h"
 #include "depth/network/model_io.h"
 #include "depth/network/network_input.h"
 #include "depth/network/tensor_convert.h"
@@ -20,21 +21,8 @@
 namespace dnd {
 namespace {
 
-// The shipped default: $DND_MODEL, else models/dnd_small.pt in the source tree
-// this library was built from, else next to (or above) the running executable.
-fs::path DefaultModelPath() {
-  if (const char* env = std::getenv("DND_MODEL"); env && *env) return env;
-  const fs::path rel = fs::path("models") / "dnd_small.pt";
-  // __FILE__ is depth/network/network_completer.cc under the source root.
-  const fs::path source_root = fs::path(__FILE__).parent_path().parent_path().parent_path();
-  if (fs::exists(source_root / rel)) return source_root / rel;
-  std::error_code ec;
-  fs::path exe = fs::read_symlink("/proc/self/exe", ec);
-  for (fs::path dir = exe.parent_path(); !ec && !dir.empty() && dir != dir.root_path();
-       dir = dir.parent_path())
-    if (fs::exists(dir / rel)) return dir / rel;
-  return source_root / rel;  // missing: the loader names it in its error
-}
+// The shipped default: $DND_MODEL, else models/dnd_small.pt (see ShippedModelPath).
+fs::path DefaultModelPath() { return ShippedModelPath("dnd_small.pt", "DND_MODEL"); }
 
 // A prediction whose median ratio to the prior is outside this band is rescaled:
 // the prior is metric by construction, and a network trained on another venue can
@@ -90,6 +78,12 @@ class NetworkCompleter final : public DepthCompleter {
       if (scale > kMaxScaleDeviation || scale < 1.0 / kMaxScaleDeviation) pred *= scale;
     }
     cv::min(cv::max(pred, options_.min_depth), options_.max_depth, pred);
+    if (options_.people == PeopleDepth::kContact && !input.person_mask.empty()) {
+      GroundContactOptions contact;
+      contact.min_depth = options_.min_depth;
+      contact.max_depth = options_.max_depth;
+      PaintPeopleAtGroundContact(input, contact, &pred);
+    }
     return pred;
   }
 

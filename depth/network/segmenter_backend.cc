@@ -1,0 +1,59 @@
+// The learned PersonSegmenter: libtorch stays inside depth/network/.
+#include <mutex>
+
+#include <opencv2/imgproc.hpp>
+#include <torch/torch.h>
+
+#include "core/error.h"
+#include "depth/network/model_io.h"
+#include "depth/network/network_input.h"
+#include "depth/network/segmenter_net.h"
+#include "depth/network/tensor_convert.h"
+#include "depth/person_segmenter.h"
+
+namespace dnd {
+namespace {
+
+class NetworkPersonSegmenter final : public PersonSegmenter {
+ public:
+  NetworkPersonSegmenter(const PersonSegmenterOptions& options, const fs::path& path)
+      : net_(LoadPersonSegmenter(path)) {
+    options_ = options;
+    model_path_ = path;
+  }
+
+  PersonProbabilities Predict(const cv::Mat& bgr) const override {
+    if (bgr.empty() || bgr.type() != CV_8UC3) throw InputError("person segmenter needs an 8-bit BGR image");
+    const SegmenterConfig& config = net_->config;
+    const cv::Mat rgb = NetworkImage(bgr, cv::Size(config.input_width, config.input_height));
+    torch::Tensor probability;
+    {
+      // BatchNorm in eval mode reads its statistics only, but libtorch does not
+      // promise re-entrant modules: one forward at a time.
+      std::lock_guard<std::mutex> lock(mutex_);
+      torch::NoGradGuard no_grad;
+      probability = torch::sigmoid(net_->forward(TensorFromMat(rgb)));
+    }
+    PersonProbabilities out{MatFromTensor(probability.select(1, 0)), MatFromTensor(probability.select(1, 1))};
+    for (cv::Mat* m : {&out.person, &out.boundary})
+      if (m->size() != bgr.size()) cv::resize(*m, *m, bgr.size(), 0, 0, cv::INTER_LINEAR);
+    return out;
+  }
+
+ private:
+  mutable PersonSegmenterNet net_;
+  mutable std::mutex mutex_;
+};
+
+}  // namespace
+
+fs::path DefaultSegmenterPath() { return ShippedModelPath("person_segmenter.pt", "DND_SEGMENTER"); }
+
+std::unique_ptr<PersonSegmenter> PersonSegmenter::Load(const PersonSegmenterOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("person segmenter options: " + why);
+  const fs::path path = options.model_path.empty() ? DefaultSegmenterPath() : fs::path(options.model_path);
+  return std::make_unique<NetworkPersonSegmenter>(options, path);
+}
+
+}  // namespace dnd

@@ -1,0 +1,252 @@
+#include "depth/network/train_segmenter.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <deque>
+#include <fstream>
+#include <random>
+
+#include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+#include <tbb/parallel_for.h>
+#include <torch/torch.h>
+
+#include "core/depth_io.h"
+#include "core/error.h"
+#include "core/progress.h"
+#include "datasets/kapture.h"
+#include "depth/network/network_input.h"
+#include "depth/network/segmenter_net.h"
+#include "depth/network/tensor_convert.h"
+
+namespace dnd {
+namespace {
+
+struct Frame {
+  cv::Mat rgb;     // CV_32FC3 in [0,1], the net's input size
+  cv::Mat target;  // CV_32FC2 0/1: person, boundary between two people
+};
+
+// Person pixels within 2 px of another person's pixels (instance ids differ).
+cv::Mat InstanceBoundaries(const cv::Mat& instances) {
+  const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_RECT, {5, 5});
+  cv::Mat max_id, min_id, background_high = instances.clone();
+  background_high.setTo(65535, instances == 0);
+  cv::dilate(instances, max_id, kernel);
+  cv::erode(background_high, min_id, kernel);
+  return (instances > 0) & ((max_id != instances) | (min_id != instances));
+}
+
+// Every camera record of a kapture with its mask, resized to the net's input as
+// inference does.
+std::vector<Frame> LoadFrames(const fs::path& images_root, const fs::path& masks_root, const cv::Size& size) {
+  const Kapture kapture = ReadKapture(images_root);
+  if (kapture.records_camera.empty()) throw InputError(images_root.string(), 0, "no camera records to train on");
+  std::vector<Frame> frames(kapture.records_camera.size());
+  tbb::parallel_for(size_t(0), frames.size(), [&](size_t i) {
+    const KaptureRecord& record = kapture.records_camera[i];
+    const fs::path mask_path = MaskPath(masks_root, record.path);
+    if (!fs::exists(mask_path))
+      throw InputError(mask_path.string(), 0, "person mask of " + record.path + " not found (training needs masks)");
+    frames[i].rgb = NetworkImage(ReadImage(RecordPath(images_root, record).string()), size);
+    cv::Mat instances = ResizeInstanceMask(ReadMask16(mask_path.string()), size);
+    if (instances.type() != CV_16U) instances.convertTo(instances, CV_16U);
+    cv::Mat person, boundary;
+    cv::Mat(instances > 0).convertTo(person, CV_32F, 1.0 / 255.0);
+    InstanceBoundaries(instances).convertTo(boundary, CV_32F, 1.0 / 255.0);
+    cv::merge(std::vector<cv::Mat>{person, boundary}, frames[i].target);
+  });
+  return frames;
+}
+
+// A random crop, flipped half the time, with a per-channel gain and an offset (the
+// venue's lighting and the cameras' exposure vary).
+void Augment(const Frame& frame, const cv::Size& crop, std::mt19937_64& rng, cv::Mat* rgb, cv::Mat* target) {
+  std::uniform_int_distribution<int> x0(0, frame.rgb.cols - crop.width), y0(0, frame.rgb.rows - crop.height);
+  const cv::Rect roi(x0(rng), y0(rng), crop.width, crop.height);
+  *rgb = frame.rgb(roi).clone();
+  *target = frame.target(roi).clone();
+  if (rng() & 1) {
+    cv::flip(*rgb, *rgb, 1);
+    cv::flip(*target, *target, 1);
+  }
+  std::uniform_real_distribution<double> gain(0.8, 1.2), offset(-0.06, 0.06);
+  const double o = offset(rng);
+  const cv::Scalar g(gain(rng), gain(rng), gain(rng));
+  cv::multiply(*rgb, g, *rgb);
+  *rgb += cv::Scalar(o, o, o);
+  cv::min(cv::max(*rgb, 0.0), 1.0, *rgb);
+}
+
+torch::Tensor DiceLoss(const torch::Tensor& probability, const torch::Tensor& target) {
+  const auto intersection = (probability * target).sum();
+  return 1 - (2 * intersection + 1) / (probability.sum() + target.sum() + 1);
+}
+
+}  // namespace
+
+bool TrainSegmenterOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& msg) {
+    if (why) *why = msg;
+    return false;
+  };
+  if (inputs.empty()) return fail("at least one --input is needed");
+  if (val_images.size() != val_masks.size()) return fail("--val-images and --val-masks must pair up");
+  if (out.empty()) return fail("--out is needed");
+  if (steps < 1 || batch < 1) return fail("steps and batch must be >= 1");
+  if (crop_width % 16 || crop_height % 16 || crop_width < 32 || crop_height < 32)
+    return fail("crop size must be >= 32 and a multiple of 16");
+  if (crop_width > input_width || crop_height > input_height) return fail("crop must fit in the input size");
+  if (!(learning_rate > 0) || !(positive_weight > 0)) return fail("learning rate and positive weight must be > 0");
+  SegmenterConfig config;
+  config.width = width;
+  config.input_width = input_width;
+  config.input_height = input_height;
+  return config.Check(why);
+}
+
+std::string TrainSegmenterReport::Summary() const {
+  std::string s = fmt::format("segmenter: {} steps on {} frames in {:.0f} s; loss {:.4f} -> {:.4f}; train IoU {:.3f}",
+                              steps, frames, seconds, first_loss, last_loss, train_iou);
+  if (val_frames > 0)
+    s += fmt::format("; held-out ({} frames) IoU {:.3f}, precision {:.3f}, recall {:.3f}", val_frames, val.Iou(),
+                     val.Precision(), val.Recall());
+  return s;
+}
+
+MaskOverlap ScoreSegmenter(const PersonSegmenter& segmenter, const fs::path& images_root, const fs::path& masks_root,
+                           int64_t* frames) {
+  const Kapture kapture = ReadKapture(images_root);
+  MaskOverlap overlap;
+  for (const KaptureRecord& record : kapture.records_camera) {
+    const fs::path mask_path = MaskPath(masks_root, record.path);
+    if (!fs::exists(mask_path)) throw InputError(mask_path.string(), 0, "person mask of " + record.path + " not found");
+    const cv::Mat image = ReadImage(RecordPath(images_root, record).string());
+    overlap.Add(segmenter.Instances(image), ReadMask16(mask_path.string()));
+    if (frames) ++*frames;
+  }
+  return overlap;
+}
+
+TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("train-segmenter: " + why);
+  if (options.threads > 0) torch::set_num_threads(options.threads);
+  torch::manual_seed(options.seed);
+  std::mt19937_64 rng(options.seed);
+  const auto start = std::chrono::steady_clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+
+  SegmenterConfig config;
+  config.width = options.width;
+  config.input_width = options.input_width;
+  config.input_height = options.input_height;
+  const cv::Size size(config.input_width, config.input_height), crop(options.crop_width, options.crop_height);
+  std::vector<Frame> frames;
+  for (const fs::path& input : options.inputs) {
+    std::vector<Frame> more = LoadFrames(input, input, size);
+    frames.insert(frames.end(), std::make_move_iterator(more.begin()), std::make_move_iterator(more.end()));
+  }
+
+  PersonSegmenterNet net(config);
+  net->train();
+  torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(options.learning_rate));
+  const fs::path log_path = options.log.empty() ? fs::path(options.out.string() + ".loss.csv") : options.log;
+  if (log_path.has_parent_path()) fs::create_directories(log_path.parent_path());
+  std::ofstream log(log_path);
+  if (!log) throw InputError(log_path.string(), 0, "cannot write the loss log");
+  log << "step,loss,bce,dice,boundary_bce,iou,lr,seconds\n";
+
+  TrainSegmenterReport report;
+  report.frames = static_cast<int64_t>(frames.size());
+  std::deque<double> losses, ious;
+  double first_sum = 0;
+  const int64_t window = std::min<int64_t>(50, options.steps);
+  ProgressBar progress("train-segmenter", static_cast<size_t>(options.steps));
+  for (int64_t step = 0; step < options.steps; ++step) {
+    if (options.time_limit_s > 0 && elapsed() > options.time_limit_s) break;
+    double lr = options.learning_rate;
+    if (step >= options.steps * 0.6) lr *= 0.3;
+    if (step >= options.steps * 0.85) lr *= 0.3;
+    for (auto& group : optimizer.param_groups())
+      static_cast<torch::optim::AdamOptions&>(group.options()).lr(lr);
+
+    std::vector<torch::Tensor> rgbs, targets;
+    std::uniform_int_distribution<size_t> pick(0, frames.size() - 1);
+    for (int b = 0; b < options.batch; ++b) {
+      cv::Mat rgb, target;
+      Augment(frames[pick(rng)], crop, rng, &rgb, &target);
+      rgbs.push_back(TensorFromMat(rgb));
+      targets.push_back(TensorFromMat(target));
+    }
+    const torch::Tensor rgb = torch::cat(rgbs, 0), both = torch::cat(targets, 0);
+    const torch::Tensor logits = net->forward(rgb);
+    const torch::Tensor probability = torch::sigmoid(logits);
+    // Channel 0 person, channel 1 boundary (a few % of the pixels: weighted more).
+    const torch::Tensor target = both.select(1, 0), boundary = both.select(1, 1);
+    namespace F = torch::nn::functional;
+    const torch::Tensor bce = F::binary_cross_entropy_with_logits(
+        logits.select(1, 0), target,
+        F::BinaryCrossEntropyWithLogitsFuncOptions().weight(1 + (options.positive_weight - 1) * target));
+    const torch::Tensor boundary_bce = F::binary_cross_entropy_with_logits(
+        logits.select(1, 1), boundary, F::BinaryCrossEntropyWithLogitsFuncOptions().weight(1 + 4 * boundary));
+    const torch::Tensor dice = DiceLoss(probability.select(1, 0), target);
+    const torch::Tensor loss = bce + dice + boundary_bce + 0.5 * DiceLoss(probability.select(1, 1), boundary);
+    optimizer.zero_grad();
+    loss.backward();
+    optimizer.step();
+
+    const double loss_value = loss.item<double>();
+    const auto predicted = probability.detach().select(1, 0) > 0.5, truth = target > 0.5;
+    const double inter = (predicted & truth).sum().item<double>(), uni = (predicted | truth).sum().item<double>();
+    const double iou = uni > 0 ? inter / uni : 1.0;
+    if (step < window) first_sum += loss_value;
+    losses.push_back(loss_value);
+    ious.push_back(iou);
+    if (static_cast<int64_t>(losses.size()) > window) {
+      losses.pop_front();
+      ious.pop_front();
+    }
+    log << fmt::format("{},{:.5f},{:.5f},{:.5f},{:.5f},{:.4f},{:.2e},{:.1f}\n", step + 1, loss_value,
+                       bce.item<double>(), dice.item<double>(), boundary_bce.item<double>(), iou, lr, elapsed());
+    report.steps = step + 1;
+    progress.Tick();
+  }
+  progress.Finish();
+  log.flush();
+  if (report.steps == 0) throw InputError("train-segmenter: the time limit ended training before its first step");
+  report.first_loss = first_sum / std::min<int64_t>(window, report.steps);
+  for (double l : losses) report.last_loss += l / losses.size();
+  for (double i : ious) report.train_iou += i / ious.size();
+  report.seconds = elapsed();
+
+  net->eval();
+  nlohmann::json extra = {{"training",
+                           {{"steps", report.steps},
+                            {"frames", report.frames},
+                            {"batch", options.batch},
+                            {"crop", {options.crop_width, options.crop_height}},
+                            {"learning_rate", options.learning_rate},
+                            {"seed", options.seed},
+                            {"seconds", report.seconds},
+                            {"last_loss", report.last_loss},
+                            {"train_iou", report.train_iou}}}};
+  std::vector<std::string> inputs;
+  for (const auto& p : options.inputs) inputs.push_back(p.string());
+  extra["training"]["inputs"] = inputs;
+  SavePersonSegmenter(net, options.out, extra);
+
+  PersonSegmenterOptions load;
+  load.model_path = options.out.string();
+  const auto segmenter = PersonSegmenter::Load(load);
+  for (size_t i = 0; i < options.val_images.size(); ++i) {
+    const MaskOverlap o = ScoreSegmenter(*segmenter, options.val_images[i], options.val_masks[i], &report.val_frames);
+    report.val.intersection += o.intersection;
+    report.val.predicted += o.predicted;
+    report.val.truth += o.truth;
+  }
+  return report;
+}
+
+}  // namespace dnd

@@ -1,0 +1,53 @@
+#pragma once
+// `dnd train-segmenter`: supervised training of the person segmenter
+// (depth/person_segmenter.h) on the person masks of venue recordings. Public,
+// libtorch-free entry point for the CLI.
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "core/fs.h"
+#include "depth/person_segmenter.h"
+
+namespace dnd {
+
+struct TrainSegmenterOptions {
+  std::vector<fs::path> inputs;   // kapture folders with images and masks/<image>.png (e.g. DATA/train)
+  // Held-out frames, pairwise: a kapture with the images (DATA/query) and one with
+  // their masks (DATA/query_gt); scored after training, never trained on.
+  std::vector<fs::path> val_images, val_masks;
+  fs::path out;                   // M.pt (+ M.json)
+  int width = 16;                 // U-Net channels at full resolution
+  int input_width = 320, input_height = 240;  // frames are resized to this, as at inference
+  int64_t steps = 1500;
+  int batch = 8;
+  int crop_width = 192, crop_height = 144;    // random crops (multiples of 16) of the resized frames
+  double learning_rate = 2e-3;    // Adam; x0.3 after 60 % and again after 85 % of the steps
+  double positive_weight = 2.0;   // BCE weight of person pixels (they are ~20 % of a crowded frame)
+  double time_limit_s = 0;        // stop early and save after this much wall time; 0 = none
+  int threads = 0;                // libtorch intra-op threads (0 = default)
+  uint64_t seed = 1;
+  fs::path log;                   // loss log CSV (empty = <out>.loss.csv)
+  bool Check(std::string* why) const;
+};
+
+struct TrainSegmenterReport {
+  int64_t steps = 0, frames = 0;
+  double seconds = 0;
+  double first_loss = 0, last_loss = 0;  // means of the first / last min(50, steps) steps
+  double train_iou = 0;                  // over the last min(50, steps) batches, threshold 0.5
+  MaskOverlap val;                       // all held-out frames, through PersonSegmenter::Instances
+  int64_t val_frames = 0;
+  std::string Summary() const;
+};
+
+// Trains and writes options.out (+ .json) atomically. Throws InputError on bad
+// input (a folder without images, a frame without its mask, bad options).
+TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options);
+
+// Scores a segmenter on frames whose masks are known: images from `images_root`,
+// masks from `masks_root`/masks/<image>.png. Throws InputError when a mask is missing.
+MaskOverlap ScoreSegmenter(const PersonSegmenter& segmenter, const fs::path& images_root, const fs::path& masks_root,
+                           int64_t* frames = nullptr);
+
+}  // namespace dnd

@@ -1,0 +1,71 @@
+#pragma once
+// People in the query image, from the image alone: the learned occluder source
+// (`--masks learned`, the default). The DnD paper removes prior points inside Mask
+// R-CNN masks; our segmenter is a small U-Net trained from scratch on the person
+// masks of venue recordings (`dnd train-segmenter`, docs/training.md). No libtorch
+// type appears here.
+#include <memory>
+#include <string>
+
+#include <opencv2/core.hpp>
+
+#include "core/fs.h"
+
+namespace dnd {
+
+struct PersonSegmenterOptions {
+  std::string model_path;     // .pt (+ .json beside it); empty = the shipped default
+  double threshold = 0.5;     // probability above which a pixel is a person
+  double boundary_threshold = 0.5;  // above it, a person pixel lies between two people
+  int min_blob_pixels = 12;   // smaller instances are dropped (speckle)
+  bool Check(std::string* why) const;
+};
+
+// Per pixel, CV_32F in [0, 1] of the image's size: that it shows a person, and that
+// it lies on the boundary between two people who overlap in the image.
+struct PersonProbabilities {
+  cv::Mat person, boundary;
+};
+
+// Person instances (CV_16U, 0 = background): the person pixels off the boundaries
+// split into 4-connected cores; every other person pixel joins the core it reaches
+// first within the person mask (a flood fill); person blobs without a core are one
+// instance each; instances under min_blob_pixels are dropped. Throws InputError on
+// mismatched inputs.
+cv::Mat InstancesFromProbabilities(const PersonProbabilities& probabilities, const PersonSegmenterOptions& options);
+
+class PersonSegmenter {
+ public:
+  virtual ~PersonSegmenter() = default;
+  // `bgr`: CV_8UC3. Safe to call from several threads. Throws InputError on a
+  // wrong image type.
+  virtual PersonProbabilities Predict(const cv::Mat& bgr) const = 0;
+  // InstancesFromProbabilities(Predict(bgr), options()).
+  cv::Mat Instances(const cv::Mat& bgr) const;
+  const PersonSegmenterOptions& options() const { return options_; }
+  const fs::path& model_path() const { return model_path_; }
+
+  // Loads the model; throws InputError naming the file when it is missing or does
+  // not fit its JSON.
+  static std::unique_ptr<PersonSegmenter> Load(const PersonSegmenterOptions& options);
+
+ protected:
+  PersonSegmenterOptions options_;
+  fs::path model_path_;
+};
+
+// The shipped segmenter: $DND_SEGMENTER, else models/person_segmenter.pt in the
+// source tree or next to (or above) the executable.
+fs::path DefaultSegmenterPath();
+
+// Intersection over union of two binary masks (non-zero = person), and the
+// precision / recall of `predicted` against `truth`, summed over frames by the caller.
+struct MaskOverlap {
+  int64_t intersection = 0, predicted = 0, truth = 0;
+  void Add(const cv::Mat& predicted_mask, const cv::Mat& truth_mask);  // throws InputError on size mismatch
+  double Iou() const;
+  double Precision() const;
+  double Recall() const;
+};
+
+}  // namespace dnd

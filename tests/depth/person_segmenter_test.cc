@@ -1,0 +1,198 @@
+// The person segmenter (depth/person_segmenter.h, depth/network/segmenter_net.h,
+// depth/network/train_segmenter.h): model files round-trip and are checked when
+// they load, training on a small set of frames with known masks learns them, and
+// the shipped model finds the people of a rendered venue it was not trained on.
+#include <gtest/gtest.h>
+
+#include <random>
+
+#include <opencv2/imgcodecs.hpp>
+#include <opencv2/imgproc.hpp>
+
+#include "core/depth_io.h"
+#include "core/error.h"
+#include "datasets/kapture.h"
+#include "depth/depth_pipeline.h"
+#include "depth/network/segmenter_net.h"
+#include "depth/network/train_segmenter.h"
+#include "depth/person_segmenter.h"
+#include "tests/test_util.h"
+
+namespace dnd {
+namespace {
+
+// A kapture folder of `n` frames: a grey, blocky background with saturated
+// upright "figures" (a torso rectangle and a head disc), their instance masks in
+// masks/. Saturation is the cue a few training steps can learn.
+void WriteFigureFrames(const fs::path& root, int n, uint64_t seed, cv::Size size = {96, 64}) {
+  std::mt19937_64 rng(seed);
+  Kapture kapture;
+  KaptureSensor sensor;
+  sensor.id = "cam0";
+  sensor.camera = Camera::Pinhole(size.width, size.height, 80, 80, size.width / 2.0, size.height / 2.0);
+  kapture.sensors[sensor.id] = sensor;
+  fs::create_directories(RecordsDataDir(root));
+  for (int i = 0; i < n; ++i) {
+    cv::Mat image(size, CV_8UC3), mask(size, CV_16U, cv::Scalar(0));
+    for (int y = 0; y < size.height; y += 8)
+      for (int x = 0; x < size.width; x += 8) {
+        const int g = 60 + static_cast<int>(rng() % 140);
+        image(cv::Rect(x, y, 8, 8) & cv::Rect({}, size)).setTo(cv::Scalar(g, g, g));
+      }
+    const int figures = 1 + static_cast<int>(rng() % 3);
+    for (int f = 1; f <= figures; ++f) {
+      const int w = 8 + static_cast<int>(rng() % 10), h = 2 * w + static_cast<int>(rng() % 10);
+      const int x = static_cast<int>(rng() % (size.width - w)), y = static_cast<int>(rng() % (size.height - h));
+      cv::Scalar colour(rng() % 256, rng() % 256, rng() % 256);
+      const int c = static_cast<int>(rng() % 3);
+      colour[c] = 255;
+      colour[(c + 1) % 3] = 0;
+      const cv::Rect torso(x, y + w / 2, w, h - w / 2);
+      cv::rectangle(image, torso, colour, cv::FILLED);
+      cv::rectangle(mask, torso, cv::Scalar(f), cv::FILLED);
+      cv::circle(image, {x + w / 2, y + w / 3}, w / 3, colour, cv::FILLED);
+      cv::circle(mask, {x + w / 2, y + w / 3}, w / 3, cv::Scalar(f), cv::FILLED);
+    }
+    const std::string name = cv::format("frame%03d.png", i);
+    cv::imwrite((RecordsDataDir(root) / name).string(), image);
+    fs::create_directories(MaskPath(root, name).parent_path());
+    cv::imwrite(MaskPath(root, name).string(), mask);
+    kapture.records_camera.push_back({i, "cam0", name});
+  }
+  WriteKapture(root, kapture);
+}
+
+TrainSegmenterOptions TinyOptions(const fs::path& dir) {
+  TrainSegmenterOptions o;
+  o.inputs = {dir / "train"};
+  o.val_images = {dir / "val"};
+  o.val_masks = {dir / "val"};
+  o.out = dir / "seg.pt";
+  o.width = 8;
+  o.input_width = 96;
+  o.input_height = 64;
+  o.crop_width = 64;
+  o.crop_height = 48;
+  o.batch = 4;
+  o.steps = 120;
+  o.learning_rate = 3e-3;
+  o.threads = 1;
+  o.seed = 3;
+  return o;
+}
+
+TEST(PersonSegmenter, TrainingOnFramesWithMasksLearnsThem) {
+  const fs::path dir = test::MakeTempDir("dnd_segmenter_train");
+  WriteFigureFrames(dir / "train", 16, 1);
+  WriteFigureFrames(dir / "val", 4, 2);
+  const TrainSegmenterReport report = TrainSegmenter(TinyOptions(dir));
+  EXPECT_EQ(report.steps, 120);
+  EXPECT_EQ(report.frames, 16);
+  EXPECT_LT(report.last_loss, 0.85 * report.first_loss) << report.Summary();
+  ASSERT_EQ(report.val_frames, 4);
+  EXPECT_GT(report.val.Iou(), 0.6) << report.Summary();  // held-out frames
+  EXPECT_TRUE(fs::exists(dir / "seg.pt.loss.csv"));
+  fs::remove_all(dir);
+}
+
+TEST(PersonSegmenter, ModelRoundTripsAndMismatchesAreRefused) {
+  const fs::path dir = test::MakeTempDir("dnd_segmenter_io");
+  SegmenterConfig config;
+  config.width = 8;
+  config.input_width = 64;
+  config.input_height = 48;
+  torch::manual_seed(5);
+  PersonSegmenterNet net(config);
+  net->eval();
+  SavePersonSegmenter(net, dir / "m.pt", {{"note", "test"}});
+  PersonSegmenterOptions options;
+  options.model_path = (dir / "m.pt").string();
+  const auto loaded = PersonSegmenter::Load(options);
+  const cv::Mat image(48, 64, CV_8UC3, cv::Scalar(30, 120, 200));
+  const cv::Mat p = loaded->Predict(image).person;
+  ASSERT_EQ(p.type(), CV_32F);
+  ASSERT_EQ(p.size(), image.size());
+  {
+    torch::NoGradGuard no_grad;
+    const torch::Tensor rgb = torch::tensor({200.f / 255, 120.f / 255, 30.f / 255}).view({1, 3, 1, 1}).expand({1, 3, 48, 64});
+    const torch::Tensor expected = torch::sigmoid(net->forward(rgb.contiguous()));
+    EXPECT_NEAR(p.at<float>(10, 20), expected[0][0][10][20].item<float>(), 1e-5);
+  }
+  // Another width in the JSON: the weights no longer fit.
+  nlohmann::json json = nlohmann::json::parse(ReadTextFile(dir / "m.json"));
+  json["width"] = 12;
+  WriteTextFile(dir / "m.json", json.dump());
+  try {
+    PersonSegmenter::Load(options);
+    FAIL() << "a JSON of another width must be refused";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("m.pt"), std::string::npos) << e.what();
+  }
+  json["width"] = 8;
+  json["format"] = "dnd-completion-net";
+  WriteTextFile(dir / "m.json", json.dump());
+  EXPECT_THROW(PersonSegmenter::Load(options), InputError);
+  options.model_path = (dir / "absent.pt").string();
+  EXPECT_THROW(PersonSegmenter::Load(options), InputError);
+  fs::remove_all(dir);
+}
+
+TEST(PersonSegmenter, InstancesDropSpeckleAndSplitAtBoundaries) {
+  PersonProbabilities p;
+  p.person = cv::Mat(40, 60, CV_32F, cv::Scalar(0.1));
+  p.boundary = cv::Mat(40, 60, CV_32F, cv::Scalar(0.0));
+  p.person(cv::Rect(5, 5, 10, 20)).setTo(0.9);    // person 1: 200 px, alone
+  p.person(cv::Rect(30, 10, 20, 25)).setTo(0.7);  // persons 2 and 3 side by side: 500 px
+  p.boundary(cv::Rect(39, 10, 2, 25)).setTo(0.8); // ... with a boundary between them
+  p.person(cv::Rect(55, 2, 2, 2)).setTo(0.95);    // speckle: 4 px
+  PersonSegmenterOptions options;
+  const cv::Mat instances = InstancesFromProbabilities(p, options);
+  ASSERT_EQ(instances.type(), CV_16U);
+  double max_id = 0;
+  cv::minMaxLoc(instances, nullptr, &max_id);
+  EXPECT_EQ(max_id, 3);
+  EXPECT_EQ(cv::countNonZero(instances), 700);  // boundary pixels stay people
+  const uint16_t left = instances.at<uint16_t>(20, 32), right = instances.at<uint16_t>(20, 47);
+  EXPECT_NE(left, right);
+  EXPECT_EQ(instances.at<uint16_t>(20, 39), left);   // each boundary pixel joins its nearer side
+  EXPECT_EQ(instances.at<uint16_t>(20, 40), right);
+  EXPECT_NE(instances.at<uint16_t>(10, 10), left);
+  EXPECT_EQ(instances.at<uint16_t>(3, 56), 0);
+  // Without the boundary channel the pair is one blob.
+  p.boundary = cv::Mat();
+  cv::minMaxLoc(InstancesFromProbabilities(p, options), nullptr, &max_id);
+  EXPECT_EQ(max_id, 2);
+}
+
+TEST(PersonSegmenter, LearnedMaskSourceNeedsItsModel) {
+  EXPECT_EQ(OccluderMaskSourceFromString("learned"), OccluderMaskSource::kLearned);
+  MapBundle map;
+  DepthPipelineOptions options;
+  options.occluders.source = OccluderMaskSource::kLearned;
+  options.segmenter.model_path = "/nonexistent/seg.pt";
+  options.completion.method = CompletionMethod::kNearest;
+  try {
+    DepthPipeline pipeline(map, options);
+    FAIL() << "a missing segmenter must be refused";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("/nonexistent/seg.pt"), std::string::npos) << e.what();
+  }
+}
+
+// The shipped model on a rendered venue (seed 7: the demo's; the model was trained
+// on seeds >= 100) against the GT person masks of its query frames.
+TEST(PersonSegmenter, ShippedModelFindsThePeopleOfAnUnseenVenue) {
+  const fs::path model = DefaultSegmenterPath();
+  if (!fs::exists(model)) GTEST_SKIP() << "no shipped segmenter at " << model;
+  const test::DndWorld world =
+      test::CachedDndWorld("e2e_tiny7", "--preset tiny --seed 7 --threads 2", "--threads 2");
+  DND_REQUIRE_WORLD(world);
+  const auto segmenter = PersonSegmenter::Load({});
+  int64_t frames = 0;
+  const MaskOverlap overlap = ScoreSegmenter(*segmenter, world.dataset / "query", world.dataset / "query_gt", &frames);
+  EXPECT_EQ(frames, 15);
+  EXPECT_GT(overlap.Iou(), 0.6) << "precision " << overlap.Precision() << " recall " << overlap.Recall();
+}
+
+}  // namespace
+}  // namespace dnd

@@ -1,0 +1,69 @@
+// dnd train-segmenter: the person segmenter that finds occluders at query time.
+#include <iostream>
+#include <memory>
+#include <vector>
+
+#include "core/error.h"
+#include "depth/network/train_segmenter.h"
+#include "tools/commands.h"
+
+namespace dnd {
+namespace {
+
+struct TrainSegmenterFlags {
+  TrainSegmenterOptions options;
+  std::vector<std::string> inputs, val_images, val_masks;
+  std::string out, log;
+};
+
+void RunTrainSegmenter(TrainSegmenterFlags flags) {
+  ApplyThreads(flags.options.threads);
+  TrainSegmenterOptions& o = flags.options;
+  for (const auto& dir : flags.inputs) {
+    if (!fs::is_directory(dir)) throw InputError(dir, 0, "training folder not found");
+    o.inputs.emplace_back(dir);
+  }
+  for (const auto& dir : flags.val_images) o.val_images.emplace_back(dir);
+  for (const auto& dir : flags.val_masks) o.val_masks.emplace_back(dir);
+  o.out = flags.out;
+  o.log = flags.log;
+  const TrainSegmenterReport report = TrainSegmenter(o);
+  std::cout << report.Summary() << "\n";
+  std::cout << "model: " << o.out.string() << " (+ " << fs::path(o.out).replace_extension(".json").string() << ")\n";
+}
+
+}  // namespace
+
+void AddTrainSegmenterCommand(CLI::App& app) {
+  auto flags = std::make_shared<TrainSegmenterFlags>();
+  auto& o = flags->options;
+  CLI::App* cmd = app.add_subcommand(
+      "train-segmenter",
+      "Train the person segmenter (a small U-Net) that finds the people in a query image, so that\n"
+      "the map points behind them leave the depth prior (`dnd depth --masks learned`, the default).\n"
+      "Supervised by the person masks of venue recordings: each --input is a kapture folder with\n"
+      "images and masks/<image>.png (e.g. DATA/train from dnd synth). Held-out frames given by\n"
+      "--val-images DATA/query --val-masks DATA/query_gt are scored (IoU) after training.\n"
+      "Writes M.pt (weights) + M.json (architecture, provenance) and a loss log CSV.\n"
+      "Example: dnd train-segmenter --input s100/train --input s101/train --out models/person_segmenter.pt");
+  cmd->add_option("--input", flags->inputs, "Kapture folder with images and masks/ (repeat to mix venues)")->required();
+  cmd->add_option("--val-images", flags->val_images, "Held-out kapture with images (pairs with --val-masks)");
+  cmd->add_option("--val-masks", flags->val_masks, "Held-out kapture with masks/ for the --val-images");
+  cmd->add_option("--out", flags->out, "Model file to write (.pt; the .json goes beside it)")->required();
+  cmd->add_option("--steps", o.steps, "Optimisation steps")->capture_default_str();
+  cmd->add_option("--batch", o.batch, "Crops per step")->capture_default_str();
+  cmd->add_option("--crop-width", o.crop_width, "Crop width (multiple of 16)")->capture_default_str();
+  cmd->add_option("--crop-height", o.crop_height, "Crop height (multiple of 16)")->capture_default_str();
+  cmd->add_option("--width", o.width, "U-Net channels at full resolution")->capture_default_str();
+  cmd->add_option("--lr", o.learning_rate, "Adam learning rate (x0.3 at 60 % and 85 % of the steps)")
+      ->capture_default_str();
+  cmd->add_option("--positive-weight", o.positive_weight, "BCE weight of person pixels")->capture_default_str();
+  cmd->add_option("--log", flags->log, "Loss log CSV (default M.pt.loss.csv)");
+  cmd->add_option("--time-limit", o.time_limit_s, "Stop after this many seconds and save (0 = none)")
+      ->capture_default_str();
+  cmd->add_option("--seed", o.seed, "Seed (weights, crops)")->capture_default_str();
+  cmd->add_option("--threads", o.threads, "Compute threads (0 = all cores)")->capture_default_str();
+  cmd->callback([flags] { RunTrainSegmenter(*flags); });
+}
+
+}  // namespace dnd
