@@ -16,7 +16,7 @@ namespace dnd {
 struct PersonSegmenterOptions {
   std::string model_path;     // .pt (+ .json beside it); empty = the shipped default
   double threshold = 0.5;     // probability above which a pixel is a person
-  double boundary_threshold = 0.5;  // above it, a person pixel lies between two people
+  double boundary_threshold = 0.3;  // above it, a person pixel lies between two people (0.5: F 0.55, 0.3: 0.50 on tiny seed 7)
   int min_blob_pixels = 12;   // smaller instances are dropped (speckle)
   bool Check(std::string* why) const;
 };

@@ -29,6 +29,7 @@ struct DepthFlags {
   std::string detector;
   std::string segmenter;
   std::string people = "contact";
+  PersonSegmenterOptions segmenter_options;
   double max_depth = 20.0;
   double preview_max_depth = 10.0;
   int splat_radius = 1;
@@ -88,6 +89,7 @@ void RunDepth(const DepthFlags& flags) {
   options.reproject.occlusion_footprint = flags.occlusion_footprint;
   options.occluders.source = OccluderMaskSourceFromString(flags.masks);
   options.detector.model_dir = flags.detector;
+  options.segmenter = flags.segmenter_options;
   options.segmenter.model_path = flags.segmenter;
   if (options.occluders.source == OccluderMaskSource::kGt) RequireDirectory(flags.gt, "--gt (for --masks gt)");
   if (options.occluders.source == OccluderMaskSource::kDetector) RequireDirectory(flags.detector, "--detector");
@@ -128,6 +130,12 @@ void RunDepth(const DepthFlags& flags) {
       }
       const DepthFrame result = pipeline.Run(image, camera, frame.cam_from_world, mask);
       writer.Add(frame.record, result.depth, frame.cam_from_world, flags.preview_max_depth);
+      if (!result.filtered.person_mask.empty()) {
+        // The occluder instances, in the masks/ format, to look at or to score.
+        const fs::path mask_out = MaskPath(staging.path() / "occluders", frame.record.path);
+        fs::create_directories(mask_out.parent_path());
+        WriteMask16(mask_out.string(), result.filtered.person_mask);
+      }
       nlohmann::json log = result.Summary();
       log["image"] = frame.record.path;
       logs[i] = std::move(log);
@@ -185,7 +193,8 @@ void AddDepthCommand(CLI::App& app) {
       "  sensors/sensors.txt (depth sensors <camera>_depth), sensors/records_depth.txt,\n"
       "  sensors/records_data/<image path with .depth> (float32 metres, 0 = none),\n"
       "  sensors/trajectories.txt (the poses used), preview/<image path>.png (colour previews),\n"
-      "  depth_log.json (prior points, removed pixels and time per frame).\n"
+      "  depth_log.json (prior points, removed pixels and time per frame),\n"
+      "  occluders/masks/<image>.png (the person instances the occluder source found, 16-bit ids).\n"
       "Masks (removal of occluded prior points): learned runs the person segmenter on the image\n"
       "(--segmenter, default the shipped models/person_segmenter.pt); appearance compares each map\n"
       "point's colour with the query pixel; gt uses --gt DIR/query_gt/masks; detector runs the person detector\n"
@@ -214,6 +223,11 @@ void AddDepthCommand(CLI::App& app) {
   sub->add_option("--detector", flags->detector, "Person detector folder for --masks detector");
   sub->add_option("--segmenter", flags->segmenter,
                   "Person segmenter .pt for --masks learned (default: the shipped models/person_segmenter.pt)");
+  sub->add_option("--segmenter-threshold", flags->segmenter_options.threshold,
+                  "Person probability above which --masks learned marks a pixel")->capture_default_str();
+  sub->add_option("--boundary-threshold", flags->segmenter_options.boundary_threshold,
+                  "Between-people boundary probability above which --masks learned splits two people")
+      ->capture_default_str();
   sub->add_option("--max-depth", flags->max_depth, "Largest output depth, metres")->capture_default_str();
   sub->add_option("--preview-max-depth", flags->preview_max_depth, "Depth at the end of the preview colour map, metres")
       ->capture_default_str();

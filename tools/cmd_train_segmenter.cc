@@ -13,7 +13,7 @@ namespace {
 struct TrainSegmenterFlags {
   TrainSegmenterOptions options;
   std::vector<std::string> inputs, val_images, val_masks;
-  std::string out, log;
+  std::string out, log, init;
 };
 
 void RunTrainSegmenter(TrainSegmenterFlags flags) {
@@ -27,6 +27,7 @@ void RunTrainSegmenter(TrainSegmenterFlags flags) {
   for (const auto& dir : flags.val_masks) o.val_masks.emplace_back(dir);
   o.out = flags.out;
   o.log = flags.log;
+  o.init = flags.init;
   const TrainSegmenterReport report = TrainSegmenter(o);
   std::cout << report.Summary() << "\n";
   std::cout << "model: " << o.out.string() << " (+ " << fs::path(o.out).replace_extension(".json").string() << ")\n";
@@ -50,6 +51,7 @@ void AddTrainSegmenterCommand(CLI::App& app) {
   cmd->add_option("--val-images", flags->val_images, "Held-out kapture with images (pairs with --val-masks)");
   cmd->add_option("--val-masks", flags->val_masks, "Held-out kapture with masks/ for the --val-images");
   cmd->add_option("--out", flags->out, "Model file to write (.pt; the .json goes beside it)")->required();
+  cmd->add_option("--init", flags->init, "Start from this segmenter's weights (e.g. to continue a run)");
   cmd->add_option("--steps", o.steps, "Optimisation steps")->capture_default_str();
   cmd->add_option("--batch", o.batch, "Crops per step")->capture_default_str();
   cmd->add_option("--crop-width", o.crop_width, "Crop width (multiple of 16)")->capture_default_str();

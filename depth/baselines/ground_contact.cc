@@ -153,10 +153,17 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
       }
       const int band = std::max(0, static_cast<int>(options.contact_band * (pixels.max_y - pixels.min_y + 1)));
       std::vector<int> xs;
+      // Per row the longest run of the instance's pixels: a mask that merges two
+      // people would otherwise add their widths (points are in raster order).
       std::vector<int> row_width(pixels.max_y - pixels.min_y + 1, 0);
-      for (const cv::Point& p : pixels.points) {
+      int run = 0;
+      for (size_t k = 0; k < pixels.points.size(); ++k) {
+        const cv::Point& p = pixels.points[k];
         if (p.y >= pixels.max_y - band) xs.push_back(p.x);
-        ++row_width[p.y - pixels.min_y];
+        const bool continues = k > 0 && pixels.points[k - 1].y == p.y && pixels.points[k - 1].x == p.x - 1;
+        run = continues ? run + 1 : 1;
+        int& width = row_width[p.y - pixels.min_y];
+        width = std::max(width, run);
       }
       std::nth_element(xs.begin(), xs.begin() + xs.size() / 2, xs.end());
       // The contact lies at the lower edge of the lowest pixels, half a pixel below

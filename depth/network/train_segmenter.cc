@@ -150,6 +150,12 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
   }
 
   PersonSegmenterNet net(config);
+  if (!options.init.empty()) {
+    net = LoadPersonSegmenter(options.init);
+    if (net->config.width != config.width || net->config.levels != config.levels ||
+        net->config.input_width != config.input_width || net->config.input_height != config.input_height)
+      throw InputError(options.init.string(), 0, "--init model has another architecture than the options ask for");
+  }
   net->train();
   torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(options.learning_rate));
   const fs::path log_path = options.log.empty() ? fs::path(options.out.string() + ".loss.csv") : options.log;
@@ -211,6 +217,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
     log << fmt::format("{},{:.5f},{:.5f},{:.5f},{:.5f},{:.4f},{:.2e},{:.1f}\n", step + 1, loss_value,
                        bce.item<double>(), dice.item<double>(), boundary_bce.item<double>(), iou, lr, elapsed());
     report.steps = step + 1;
+    if (report.steps % 10 == 0) log.flush();  // the log is how a long run is followed
     progress.Tick();
   }
   progress.Finish();
@@ -229,6 +236,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
                             {"crop", {options.crop_width, options.crop_height}},
                             {"learning_rate", options.learning_rate},
                             {"seed", options.seed},
+                            {"init", options.init.string()},
                             {"seconds", report.seconds},
                             {"last_loss", report.last_loss},
                             {"train_iou", report.train_iou}}}};

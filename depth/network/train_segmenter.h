@@ -17,6 +17,7 @@ struct TrainSegmenterOptions {
   // their masks (DATA/query_gt); scored after training, never trained on.
   std::vector<fs::path> val_images, val_masks;
   fs::path out;                   // M.pt (+ M.json)
+  fs::path init;                  // optional: start from this model's weights (same architecture)
   int width = 16;                 // U-Net channels at full resolution
   int input_width = 320, input_height = 240;  // frames are resized to this, as at inference
   int64_t steps = 1500;
