@@ -36,7 +36,9 @@ struct PriorBudget {
 struct DepthPipelineOptions {
   ReprojectOptions reproject;
   PriorBudget prior_budget;             // default: every projected point
-  OccluderFilterOptions occluders;      // source kDetector needs detector.model_dir
+  // The learned segmenter by default (docs/depth_baselines.md compares the sources);
+  // source kDetector needs detector.model_dir.
+  OccluderFilterOptions occluders{OccluderMaskSource::kLearned};
   PersonDetectorOptions detector;
   PersonSegmenterOptions segmenter;     // for source kLearned (empty model_path = shipped)
   CompletionOptions completion;

@@ -24,7 +24,7 @@ struct DepthFlags {
   std::string map, input, poses, out;
   std::string method = "network";
   std::string model;
-  std::string masks = "appearance";
+  std::string masks = "learned";
   std::string gt;
   std::string detector;
   std::string segmenter;

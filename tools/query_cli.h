@@ -12,7 +12,7 @@ namespace dnd {
 struct PipelineFlags {
   std::string method = "network";
   std::string model;       // empty: the shipped default model
-  std::string occluders = "appearance";
+  std::string occluders = "learned";
   std::string detector;    // person detector folder (occluders = detector)
   std::string people = "contact";  // network: people's depth from their ground contact or the network
   std::string segmenter;   // person segmenter .pt (occluders = learned; empty = shipped)

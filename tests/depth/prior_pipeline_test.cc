@@ -56,7 +56,8 @@ TEST(PriorPipeline, AppearanceMasksFindThePersonWithoutGroundTruth) {
   const Room room = MakeRoom();
   DepthPipelineOptions options;
   options.completion.method = CompletionMethod::kIpBasic;
-  const DepthPipeline pipeline(room.map, options);  // appearance is the default
+  options.occluders.source = OccluderMaskSource::kAppearance;
+  const DepthPipeline pipeline(room.map, options);
   const DepthFrame frame = pipeline.Run(room.image, room.camera, room.cam_from_world);
   const int inside = cv::countNonZero((frame.prior.depth > 0) & (room.person > 0));
   const int inside_kept = cv::countNonZero((frame.filtered.depth > 0) & (room.person > 0));
