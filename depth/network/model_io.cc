@@ -22,8 +22,13 @@ fs::path ModelJsonPath(const fs::path& model_path) {
 fs::path ShippedModelPath(const std::string& file_name, const char* env_var) {
   if (const char* env = std::getenv(env_var); env && *env) return env;
   const fs::path rel = fs::path("models") / file_name;
-  // __FILE__ is depth/network/model_io.cc under the source root.
+#ifdef DND_SOURCE_DIR
+  // Absolute, from CMake: __FILE__ is relative when ccache rewrites paths (CCACHE_BASEDIR),
+  // and would then depend on the working directory.
+  const fs::path source_root = DND_SOURCE_DIR;
+#else
   const fs::path source_root = fs::path(__FILE__).parent_path().parent_path().parent_path();
+#endif
   if (fs::exists(source_root / rel)) return source_root / rel;
   std::error_code ec;
   const fs::path exe = fs::read_symlink("/proc/self/exe", ec);
