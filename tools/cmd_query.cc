@@ -37,7 +37,9 @@ void RunQuery(const QueryFlags& flags) {
   if (!fs::is_directory(flags.map)) throw InputError(flags.map, 0, "map bundle folder not found");
   const Kapture query = ReadKapture(flags.input);
   if (query.records_camera.empty()) throw InputError(flags.input, 0, "no camera records to query");
-  const QueryPipelineOptions options = PipelineOptionsFromFlags(flags.pipeline, flags.threads);
+  QueryPipelineOptions options = PipelineOptionsFromFlags(flags.pipeline, flags.threads);
+  // Given masks are what the occluder filter uses (whatever --occluders says).
+  if (!flags.masks.empty()) options.depth.occluders.source = OccluderMaskSource::kGt;
   std::cerr << "dnd query: loading map " << flags.map << "\n";
   auto pipeline = QueryPipeline::Load(flags.map, options);
 
@@ -109,7 +111,7 @@ void AddQueryCommand(CLI::App& app) {
   cmd->add_option("--out", flags->out, "Output folder (written atomically)")->required();
   cmd->add_option("--masks", flags->masks,
                   "Kapture folder with masks/<image>.png person masks (e.g. DATA/query_gt) for the "
-                  "occluder filter: an ablation with GT masks");
+                  "occluder filter (implies --occluders gt): an ablation with GT masks");
   cmd->add_option("--threads", flags->threads, "Threads (0 = all cores)")->capture_default_str();
   AddPipelineFlags(cmd, &flags->pipeline);
   cmd->callback([flags] { RunQuery(*flags); });

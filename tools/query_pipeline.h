@@ -30,7 +30,7 @@ namespace dnd {
 
 struct QueryPipelineOptions {
   LocalizerOptions localizer;
-  // Prior, occluder filter (appearance consistency by default; gt uses the mask given
+  // Prior, occluder filter (the learned segmenter by default; gt uses the mask given
   // to DepthAtPose) and completion method/model: depth/depth_pipeline.h.
   DepthPipelineOptions depth;
   int parallel_completions = 2;  // depth pipelines kept for concurrent queries (>= 1)
