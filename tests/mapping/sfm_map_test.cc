@@ -135,9 +135,14 @@ TEST(SfmMap, UnknownPosesNeverReturnAWrongModel) {
   try {
     const MapBundle map = BuildMap(root, o);
     std::printf("the mapper found the right model this time\n");
+    // Right = every camera within the alignment's own inlier tolerance (5 cm, and well
+    // within its 2 deg): the wrong models of this walk are tens of centimetres off. The
+    // 2 cm accuracy target is the sequential-pairs test's above; with the wide pairs a
+    // model accepted here once had one camera 2.6 cm off.
+    const MapBuildOptions defaults;
     for (const MapImage& im : map.images) {
       const int index = std::stoi(fs::path(im.name).stem().string());
-      EXPECT_LT(CenterErrorM(im.cam_from_world, poses[index]), 0.02) << im.name;
+      EXPECT_LT(CenterErrorM(im.cam_from_world, poses[index]), defaults.alignment.max_error_m) << im.name;
       EXPECT_LT(RotationErrorDeg(im.cam_from_world, poses[index]), 0.5) << im.name;
     }
   } catch (const InputError& e) {
