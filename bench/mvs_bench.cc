@@ -33,6 +33,7 @@
 #include <ctime>
 #include <cstring>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -53,6 +54,7 @@
 #include "mapping/map_bundle.h"
 #include "mapping/mvs.h"
 #include "tests/fusion/synthetic_planes.h"
+#include "tests/mapping/planes_mvs_views.h"
 
 namespace {
 
@@ -101,16 +103,7 @@ nlohmann::json RunPlanes(int width, int height, int neighbors, const MvsOptions&
   const auto planes = dnd::test::MakePlanesScene();
   const int count = neighbors + 1;
   const auto synth = dnd::test::RenderPlanesViews(count, width, height, 0.15, planes);
-  std::vector<MvsView> views;
-  for (const auto& s : synth) {
-    MvsView v;
-    v.image = s.image;
-    v.camera = s.camera;
-    v.cam_from_world = s.cam_from_world;
-    v.min_depth = 1.0;
-    v.max_depth = 8.0;
-    views.push_back(v);
-  }
+  std::vector<MvsView> views = dnd::test::ToMvsViews(synth);
   MvsOptions options = base;
   options.num_neighbors = neighbors;
   options.max_image_size = std::max(width, height);
@@ -137,33 +130,58 @@ nlohmann::json RunPlanes(int width, int height, int neighbors, const MvsOptions&
           {"accuracy", ToJson(Compare(est, gt))}};
 }
 
-// The cloud as `dnd depth --method prior` sees it: ReprojectMap (its defaults) of
-// `map` (the sparse points of --map, possibly none) with `dense` as its dense cloud,
-// at the query GT poses, against the GT depth without person pixels (as --masks gt).
-nlohmann::json EvaluateReprojectedPrior(const dnd::fs::path& root, dnd::MapBundle map,
-                                        const std::vector<dnd::FusedPoint>& dense, const std::string& write_to = "") {
-  map.dense.clear();
-  for (const auto& p : dense) map.dense.push_back({p.point_in_world, p.normal, p.color, {}});
+// The query frames with GT pose and depth (DATASET/query_gt), read once per run.
+struct QueryGtFrame {
+  dnd::KaptureRecord record;  // the image
+  std::string depth_path;     // its depth record, relative to records_data/
+  dnd::Camera camera;
+  dnd::Rigid3d cam_from_world;
+  cv::Mat gt;                 // CV_32F metres
+  cv::Mat people;             // CV_8U non-zero = person (query_gt masks); empty = none
+};
+
+// Empty when the dataset has no query_gt trajectories.
+std::optional<std::vector<QueryGtFrame>> LoadQueryGt(const dnd::fs::path& root) {
   const dnd::fs::path gt_root = root / "query_gt";
-  if (!dnd::fs::exists(gt_root / "sensors" / "trajectories.txt")) return {};
+  if (!dnd::fs::exists(gt_root / "sensors" / "trajectories.txt")) return std::nullopt;
   const dnd::Kapture query = dnd::ReadKapture(gt_root);
-  std::vector<cv::Mat> prior, qgt;
+  std::vector<QueryGtFrame> frames;
   for (const auto& rec : query.records_camera) {
     const auto pose = query.CamFromWorld(rec);
     const dnd::KaptureRecord* d = query.DepthRecordFor(rec);
     if (!pose || !d) continue;
-    const dnd::Camera& cam = query.Sensor(rec.sensor_id).camera;
-    cv::Mat g = dnd::ReadKaptureDepth(dnd::RecordPath(gt_root, *d).string(), cam.width, cam.height);
+    QueryGtFrame f;
+    f.record = rec;
+    f.depth_path = d->path;
+    f.camera = query.Sensor(rec.sensor_id).camera;
+    f.cam_from_world = *pose;
+    f.gt = dnd::ReadKaptureDepth(dnd::RecordPath(gt_root, *d).string(), f.camera.width, f.camera.height);
     const dnd::fs::path mask_path = dnd::MaskPath(gt_root, rec.path);
-    cv::Mat depth = dnd::ReprojectMap(map, cam, *pose).depth.clone();
-    if (dnd::fs::exists(mask_path)) {
-      const cv::Mat people = dnd::ReadMask16(mask_path.string()) > 0;
-      g.setTo(0, people);
-      depth.setTo(0, people);
+    if (dnd::fs::exists(mask_path)) f.people = dnd::ReadMask16(mask_path.string()) > 0;
+    frames.push_back(std::move(f));
+  }
+  return frames;
+}
+
+// The cloud as `dnd depth --method prior` sees it: ReprojectMap (its defaults) of
+// `map` (the sparse points of --map, possibly none) with `dense` as its dense cloud,
+// at the query GT poses, against the GT depth without person pixels (as --masks gt).
+nlohmann::json EvaluateReprojectedPrior(const std::optional<std::vector<QueryGtFrame>>& frames, dnd::MapBundle map,
+                                        const std::vector<dnd::FusedPoint>& dense, const std::string& write_to = "") {
+  if (!frames) return {};
+  map.dense.clear();
+  for (const auto& p : dense) map.dense.push_back({p.point_in_world, p.normal, p.color, {}});
+  std::vector<cv::Mat> prior, qgt;
+  for (const QueryGtFrame& f : *frames) {
+    cv::Mat g = f.gt.clone();
+    cv::Mat depth = dnd::ReprojectMap(map, f.camera, f.cam_from_world).depth.clone();
+    if (!f.people.empty()) {
+      g.setTo(0, f.people);
+      depth.setTo(0, f.people);
     }
     if (!write_to.empty()) {
       // As `dnd depth` lays out its predictions, for offline analysis.
-      const dnd::fs::path out = dnd::fs::path(write_to) / "sensors" / "records_data" / d->path;
+      const dnd::fs::path out = dnd::fs::path(write_to) / "sensors" / "records_data" / f.depth_path;
       dnd::fs::create_directories(out.parent_path());
       dnd::WriteKaptureDepth(out.string(), depth);
     }
@@ -451,22 +469,17 @@ nlohmann::json RunDataset(const DatasetRun& run, const MvsOptions& options) {
 
   // The cloud as a depth prior at the query GT poses.
   out["cloud_accuracy"] = out_cloud;
-  const dnd::fs::path gt_root = root / "query_gt";
-  if (dnd::fs::exists(gt_root / "sensors" / "trajectories.txt")) {
-    const dnd::Kapture query = dnd::ReadKapture(gt_root);
+  const auto query_gt = LoadQueryGt(root);
+  if (query_gt) {
     std::vector<cv::Mat> prior, qgt;
-    for (const auto& rec : query.records_camera) {
-      const auto pose = query.CamFromWorld(rec);
-      const dnd::KaptureRecord* d = query.DepthRecordFor(rec);
-      if (!pose || !d) continue;
-      const dnd::Camera& cam = query.Sensor(rec.sensor_id).camera;
-      cv::Mat g = dnd::ReadKaptureDepth(dnd::RecordPath(gt_root, *d).string(), cam.width, cam.height);
+    for (const QueryGtFrame& f : *query_gt) {
+      const dnd::Camera& cam = f.camera;
+      cv::Mat g = f.gt.clone();
       // People are not in the map; their pixels say nothing about the map's accuracy.
-      const dnd::fs::path mask_path = dnd::MaskPath(gt_root, rec.path);
-      if (dnd::fs::exists(mask_path)) g.setTo(0, dnd::ReadMask16(mask_path.string()) > 0);
+      if (!f.people.empty()) g.setTo(0, f.people);
       cv::Mat depth(cam.height, cam.width, CV_32FC1, cv::Scalar(0));
       for (const auto& p : result.points) {
-        const Eigen::Vector3d pc = *pose * p.point_in_world.cast<double>();
+        const Eigen::Vector3d pc = f.cam_from_world * p.point_in_world.cast<double>();
         if (pc.z() < 0.1) continue;
         const Eigen::Vector2d px = cam.ImgFromCam(pc);
         const int u = static_cast<int>(std::lround(px.x())), v = static_cast<int>(std::lround(px.y()));
@@ -498,7 +511,7 @@ nlohmann::json RunDataset(const DatasetRun& run, const MvsOptions& options) {
               err.at<cv::Vec3b>(y, x) = std::abs(z - gz) > 0.1 * gz ? (z > gz ? cv::Vec3b(0, 0, 255) : cv::Vec3b(255, 0, 0))
                                                                    : cv::Vec3b(0, 255, 0);
           }
-        cv::hconcat(std::vector<cv::Mat>{dnd::ReadImage(dnd::RecordPath(root / "query", rec).string()), dnd::ColorizeDepth(depth, c),
+        cv::hconcat(std::vector<cv::Mat>{dnd::ReadImage(dnd::RecordPath(root / "query", f.record).string()), dnd::ColorizeDepth(depth, c),
                                          dnd::ColorizeDepth(g, c), err},
                     row);
         dnd::WriteImage(std::string(dump) + "/query" + std::to_string(prior.size()) + ".png", row);
@@ -511,8 +524,8 @@ nlohmann::json RunDataset(const DatasetRun& run, const MvsOptions& options) {
                                  {"median_rel", a.median_rel}, {"over_10pct", a.over_10pct}, {"splat_radius", 1},
                                  {"note", "person pixels (query_gt masks) excluded; see-through filter 7 px / 10 %"}};
   }
-  out["query_prior_reprojected"] = {{"map_and_dense", EvaluateReprojectedPrior(root, map, result.points)},
-                                    {"map_only", EvaluateReprojectedPrior(root, map, {})}};
+  out["query_prior_reprojected"] = {{"map_and_dense", EvaluateReprojectedPrior(query_gt, map, result.points)},
+                                    {"map_only", EvaluateReprojectedPrior(query_gt, map, {})}};
   if (run.observed_points && !map.images.empty()) {
     std::vector<int> image_of_view(views.size(), -1);
     for (size_t i = 0; i < views.size(); ++i)
@@ -520,7 +533,7 @@ nlohmann::json RunDataset(const DatasetRun& run, const MvsOptions& options) {
         if (map.images[k].name == views[i].name) image_of_view[i] = static_cast<int>(k);
     dnd::Timer t;
     out["query_prior_reprojected"]["map_and_cloud_as_observed_points"] =
-        EvaluateReprojectedPrior(root, AsObservedPoints(map, result.points, result, image_of_view), {},
+        EvaluateReprojectedPrior(query_gt, AsObservedPoints(map, result.points, result, image_of_view), {},
                                  std::getenv("MVS_BENCH_PRIOR_OUT") ? std::getenv("MVS_BENCH_PRIOR_OUT") : "");
     out["query_prior_reprojected"]["seconds_observed_points"] = t.ElapsedMs() / 1000.0;
     // The same without the --map points (their own errors aside).
@@ -528,7 +541,7 @@ nlohmann::json RunDataset(const DatasetRun& run, const MvsOptions& options) {
     bare.points.clear();
     for (auto& im : bare.images) std::fill(im.point_ids.begin(), im.point_ids.end(), -1);
     out["query_prior_reprojected"]["cloud_as_observed_points"] =
-        EvaluateReprojectedPrior(root, AsObservedPoints(bare, result.points, result, image_of_view), {},
+        EvaluateReprojectedPrior(query_gt, AsObservedPoints(bare, result.points, result, image_of_view), {},
                                  std::getenv("MVS_BENCH_PRIOR_OUT") ? std::getenv("MVS_BENCH_PRIOR_OUT") + std::string("_bare") : "");
   }
   for (const auto& [k, rel] : run.fusion_variants) {
@@ -541,8 +554,8 @@ nlohmann::json RunDataset(const DatasetRun& run, const MvsOptions& options) {
                                       {"max_relative_depth_error", rel},
                                       {"points", points.size()},
                                       {"summary", summary},
-                                      {"map_and_dense", EvaluateReprojectedPrior(root, map, points)},
-                                      {"dense_only", EvaluateReprojectedPrior(root, dnd::MapBundle{}, points)}});
+                                      {"map_and_dense", EvaluateReprojectedPrior(query_gt, map, points)},
+                                      {"dense_only", EvaluateReprojectedPrior(query_gt, dnd::MapBundle{}, points)}});
   }
   return out;
 }

@@ -10,24 +10,10 @@
 
 #include "mapping/mvs.h"
 #include "tests/fusion/synthetic_planes.h"
+#include "tests/mapping/planes_mvs_views.h"
 
 namespace dnd {
 namespace {
-
-std::vector<MvsView> ToMvsViews(const std::vector<test::SynthView>& synth, double min_depth, double max_depth) {
-  std::vector<MvsView> views;
-  for (size_t i = 0; i < synth.size(); ++i) {
-    MvsView v;
-    v.name = "view" + std::to_string(i);
-    v.image = synth[i].image;
-    v.camera = synth[i].camera;
-    v.cam_from_world = synth[i].cam_from_world;
-    v.min_depth = min_depth;
-    v.max_depth = max_depth;
-    views.push_back(v);
-  }
-  return views;
-}
 
 double Median(std::vector<double> v) {
   if (v.empty()) return 1e9;
@@ -73,7 +59,7 @@ TEST(MvsKnownAnswer, SlantedTexturedPlaneDepthAndNormal) {
   MvsOptions options;
   options.num_neighbors = 4;
   options.fuse = false;
-  const MvsResult result = ComputeMvs(ToMvsViews(synth, 1.0, 8.0), options);
+  const MvsResult result = ComputeMvs(test::ToMvsViews(synth, 1.0, 8.0), options);
   for (size_t i = 1; i + 1 < synth.size(); ++i) {
     SCOPED_TRACE("view " + std::to_string(i));
     const MvsViewResult& v = result.views[i];
@@ -135,7 +121,7 @@ TEST(MvsKnownAnswer, UntexturedWallGetsNoDepth) {
   MvsOptions options;
   options.num_neighbors = 4;
   options.fuse = false;
-  const MvsResult result = ComputeMvs(ToMvsViews(synth, 1.0, 8.0), options);
+  const MvsResult result = ComputeMvs(test::ToMvsViews(synth, 1.0, 8.0), options);
   for (size_t i = 0; i < synth.size(); ++i) {
     SCOPED_TRACE("view " + std::to_string(i));
     const cv::Mat ids = PlaneIds(planes, synth[i]);

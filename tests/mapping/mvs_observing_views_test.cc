@@ -9,6 +9,7 @@
 #include "fusion/observing_views.h"
 #include "mapping/mvs.h"
 #include "tests/fusion/synthetic_planes.h"
+#include "tests/mapping/planes_mvs_views.h"
 
 namespace dnd {
 namespace {
@@ -60,16 +61,7 @@ TEST(MvsObservingViews, OccludedAndOutsideViewsAreNotObservers) {
 TEST(MvsObservingViews, CloudPointsCarryTheirObservers) {
   const auto planes = test::MakePlanesScene();
   const auto synth = test::RenderPlanesViews(4, 96, 72, 0.15, planes);
-  std::vector<MvsView> views;
-  for (const auto& s : synth) {
-    MvsView v;
-    v.image = s.image;
-    v.camera = s.camera;
-    v.cam_from_world = s.cam_from_world;
-    v.min_depth = 1.0;
-    v.max_depth = 8.0;
-    views.push_back(v);
-  }
+  std::vector<MvsView> views = test::ToMvsViews(synth);
   MvsOptions options;
   options.num_neighbors = 3;
   options.num_iterations = 2;

@@ -7,24 +7,10 @@
 
 #include "core/error.h"
 #include "tests/fusion/synthetic_planes.h"
+#include "tests/mapping/planes_mvs_views.h"
 
 namespace dnd {
 namespace {
-
-std::vector<MvsView> ToMvsViews(const std::vector<test::SynthView>& synth) {
-  std::vector<MvsView> views;
-  for (size_t i = 0; i < synth.size(); ++i) {
-    MvsView v;
-    v.name = "view" + std::to_string(i);
-    v.image = synth[i].image;
-    v.camera = synth[i].camera;
-    v.cam_from_world = synth[i].cam_from_world;
-    v.min_depth = 1.0;
-    v.max_depth = 8.0;
-    views.push_back(v);
-  }
-  return views;
-}
 
 struct DepthStats {
   double median_rel = 1.0;   // over valid estimates with GT
@@ -67,7 +53,7 @@ TEST(MvsPatchMatch, PlanesSceneDepthAndFusedCloud) {
   options.num_neighbors = 4;
   options.fusion.min_consistent_views = 3;
   options.filter.voxel_size = 0.01;
-  const MvsResult result = ComputeMvs(ToMvsViews(synth), options);
+  const MvsResult result = ComputeMvs(test::ToMvsViews(synth), options);
   ASSERT_EQ(result.views.size(), synth.size());
   for (size_t i = 0; i < synth.size(); ++i) {
     const DepthStats s = Compare(result.views[i].depth, synth[i].depth);
@@ -99,7 +85,7 @@ TEST(MvsPatchMatch, DistortedInputIsUndistortedAndDownscaled) {
   options.max_image_size = 120;
   options.num_neighbors = 3;
   options.fuse = false;
-  const MvsResult result = ComputeMvs(ToMvsViews(synth), options);
+  const MvsResult result = ComputeMvs(test::ToMvsViews(synth), options);
   ASSERT_EQ(result.views.size(), 4u);
   const MvsViewResult& v = result.views[1];
   EXPECT_EQ(v.camera.model, CameraModel::kPinhole);
@@ -124,7 +110,7 @@ TEST(MvsPatchMatch, DistortedInputIsUndistortedAndDownscaled) {
 
 TEST(MvsPatchMatch, SameSeedSameMaps) {
   const auto planes = test::MakePlanesScene();
-  const auto views = ToMvsViews(test::RenderPlanesViews(3, 64, 48, 0.15, planes));
+  const auto views = test::ToMvsViews(test::RenderPlanesViews(3, 64, 48, 0.15, planes));
   MvsOptions options;
   options.num_iterations = 2;
   options.fuse = false;
@@ -143,7 +129,7 @@ TEST(MvsPatchMatch, NeighboursBySharedPoints) {
   // Views 0..3; sparse points seen by (0,1) and (0,3) only, so view 0's neighbours
   // are 1 and 3 although view 2 overlaps too.
   const auto planes = test::MakePlanesScene();
-  auto views = ToMvsViews(test::RenderPlanesViews(4, 48, 36, 0.2, planes));
+  auto views = test::ToMvsViews(test::RenderPlanesViews(4, 48, 36, 0.2, planes));
   for (int k = 0; k < 50; ++k) {
     const Eigen::Vector3d p(-1.0 + 0.04 * k, 0.0, 4.0);
     for (int v : {0, 1, 3}) {
@@ -164,7 +150,7 @@ TEST(MvsPatchMatch, NeighboursBySharedPoints) {
 
 TEST(MvsPatchMatch, BadInputThrows) {
   const auto planes = test::MakePlanesScene();
-  auto views = ToMvsViews(test::RenderPlanesViews(2, 32, 24, 0.2, planes));
+  auto views = test::ToMvsViews(test::RenderPlanesViews(2, 32, 24, 0.2, planes));
   MvsOptions options;
   auto empty = views;
   empty[1].image = cv::Mat();
