@@ -27,9 +27,8 @@ struct DepthFlags {
   std::string masks = "learned";
   std::string gt;
   std::string detector;
-  std::string segmenter;
   std::string people = "contact";
-  PersonSegmenterOptions segmenter_options;
+  PersonSegmenterOptions segmenter;
   double max_depth = 20.0;
   double preview_max_depth = 10.0;
   int splat_radius = 1;
@@ -89,8 +88,7 @@ void RunDepth(const DepthFlags& flags) {
   options.reproject.occlusion_footprint = flags.occlusion_footprint;
   options.occluders.source = OccluderMaskSourceFromString(flags.masks);
   options.detector.model_dir = flags.detector;
-  options.segmenter = flags.segmenter_options;
-  options.segmenter.model_path = flags.segmenter;
+  options.segmenter = flags.segmenter;
   if (options.occluders.source == OccluderMaskSource::kGt) RequireDirectory(flags.gt, "--gt (for --masks gt)");
   if (options.occluders.source == OccluderMaskSource::kDetector) RequireDirectory(flags.detector, "--detector");
   std::string why;
@@ -221,11 +219,11 @@ void AddDepthCommand(CLI::App& app) {
   sub->add_option("--masks", flags->masks, "Occluder removal: learned, appearance, gt, detector, none")->capture_default_str();
   sub->add_option("--gt", flags->gt, "DATASET/query_gt, whose masks/ --masks gt uses");
   sub->add_option("--detector", flags->detector, "Person detector folder for --masks detector");
-  sub->add_option("--segmenter", flags->segmenter,
+  sub->add_option("--segmenter", flags->segmenter.model_path,
                   "Person segmenter .pt for --masks learned (default: the shipped models/person_segmenter.pt)");
-  sub->add_option("--segmenter-threshold", flags->segmenter_options.threshold,
+  sub->add_option("--segmenter-threshold", flags->segmenter.threshold,
                   "Person probability above which --masks learned marks a pixel")->capture_default_str();
-  sub->add_option("--boundary-threshold", flags->segmenter_options.boundary_threshold,
+  sub->add_option("--boundary-threshold", flags->segmenter.boundary_threshold,
                   "Between-people boundary probability above which --masks learned splits two people")
       ->capture_default_str();
   sub->add_option("--max-depth", flags->max_depth, "Largest output depth, metres")->capture_default_str();

@@ -62,6 +62,11 @@ Eigen::Vector4d ChooseFloor(const CompletionInput& input, const GroundContactOpt
   return DefaultFloorPlane();
 }
 
+void CheckPersonMaskSize(const CompletionInput& input) {
+  if (!input.person_mask.empty() && input.person_mask.size() != input.sparse_depth.size())
+    throw InputError("ground contact: person_mask size differs from the depth's");
+}
+
 }  // namespace
 
 cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactOptions& options,
@@ -69,9 +74,9 @@ cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactO
   std::string why;
   if (!options.Check(&why)) throw InputError("GroundContactOptions: " + why);
   if (input.sparse_depth.type() != CV_32FC1) throw InputError("GroundContactComplete: depth must be CV_32FC1");
+  CheckPersonMaskSize(input);
   cv::Mat background_prior = input.sparse_depth.clone();
-  if (!input.person_mask.empty() && input.person_mask.size() == background_prior.size())
-    background_prior.setTo(0, input.person_mask > 0);
+  if (!input.person_mask.empty()) background_prior.setTo(0, input.person_mask > 0);
   cv::Mat dense = IpBasicComplete(background_prior, options.background);
   PaintPeopleAtGroundContact(input, options, &dense, report);
   return dense;
@@ -83,9 +88,8 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
   if (!options.Check(&why)) throw InputError("GroundContactOptions: " + why);
   if (!dense_out || dense_out->type() != CV_32FC1 || dense_out->size() != input.sparse_depth.size())
     throw InputError("PaintPeopleAtGroundContact: depth must be CV_32FC1 of the prior's size");
+  CheckPersonMaskSize(input);
   const bool has_mask = !input.person_mask.empty();
-  if (has_mask && input.person_mask.size() != input.sparse_depth.size())
-    throw InputError("GroundContactComplete: person_mask size differs from the depth's");
   cv::Mat& dense = *dense_out;
   GroundContactReport local_report;
   GroundContactReport& out = report ? *report : local_report;
