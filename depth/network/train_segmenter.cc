@@ -152,8 +152,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
   PersonSegmenterNet net(config);
   if (!options.init.empty()) {
     net = LoadPersonSegmenter(options.init);
-    if (net->config.width != config.width || net->config.levels != config.levels ||
-        net->config.input_width != config.input_width || net->config.input_height != config.input_height)
+    if (net->config.ToJson() != config.ToJson())
       throw InputError(options.init.string(), 0, "--init model has another architecture than the options ask for");
   }
   net->train();
