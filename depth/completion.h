@@ -24,6 +24,12 @@ struct CompletionInput {
   cv::Mat image;          // CV_8UC3 BGR, camera resolution
   cv::Mat sparse_depth;   // CV_32F metres, 0 = no prior point (from ReprojectMap)
   cv::Mat person_mask;    // optional CV_16U instance mask or CV_8U (non-zero = person); may be empty
+  // Optional CV_32F of the image's size: per person pixel, the head width in pixels
+  // of the person it shows, from the person segmenter's scale output (empty = none).
+  cv::Mat person_head_width;
+  // Optional CV_32F of the image's size: the prior points that the occluder filter
+  // removed (the map behind the person mask), 0 elsewhere.
+  cv::Mat occluded_depth;
   Camera camera;
   Rigid3d cam_from_world;
   // Venue up axis in world coordinates and floor height (for ground-contact models);

@@ -77,7 +77,7 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
   frame.reproject_ms = timer.ElapsedMs();
 
   timer.Restart();
-  cv::Mat mask;
+  cv::Mat mask, head_width;
   if (options_.occluders.source == OccluderMaskSource::kGt) {
     mask = given_mask;
   } else if (options_.occluders.source == OccluderMaskSource::kDetector) {
@@ -85,7 +85,9 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
     frame.detections = static_cast<int>(boxes.size());
     mask = BoxesToInstanceMask(boxes, image.size());
   } else if (options_.occluders.source == OccluderMaskSource::kLearned) {
-    mask = segmenter_->Instances(image);
+    const PersonProbabilities people = segmenter_->Predict(image);
+    mask = InstancesFromProbabilities(people, segmenter_->options());
+    head_width = people.head_width;
   }
   frame.filtered = FilterOccluders(frame.prior, image, mask, options_.occluders);
   frame.filter_ms = timer.ElapsedMs();
@@ -95,6 +97,11 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
   input.image = image;
   input.sparse_depth = frame.filtered.depth;
   input.person_mask = frame.filtered.person_mask;
+  input.person_head_width = head_width;
+  if (!frame.filtered.person_mask.empty()) {
+    input.occluded_depth = frame.prior.depth.clone();
+    input.occluded_depth.setTo(0, frame.filtered.removed == 0);
+  }
   input.camera = camera;
   input.cam_from_world = cam_from_world;
   input.floor_plane_in_world = floor_plane_in_world_;

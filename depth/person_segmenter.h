@@ -22,9 +22,11 @@ struct PersonSegmenterOptions {
 };
 
 // Per pixel, CV_32F in [0, 1] of the image's size: that it shows a person, and that
-// it lies on the boundary between two people who overlap in the image.
+// it lies on the boundary between two people who overlap in the image. Models with
+// a scale output also give `head_width`: CV_32F pixels, the head width of the
+// person a pixel shows (meaningful on person pixels; empty for other models).
 struct PersonProbabilities {
-  cv::Mat person, boundary;
+  cv::Mat person, boundary, head_width;
 };
 
 // Person instances (CV_16U, 0 = background): the person pixels off the boundaries
@@ -42,6 +44,8 @@ class PersonSegmenter {
   virtual PersonProbabilities Predict(const cv::Mat& bgr) const = 0;
   // InstancesFromProbabilities(Predict(bgr), options()).
   cv::Mat Instances(const cv::Mat& bgr) const;
+  // True when Predict fills head_width.
+  virtual bool HasHeadWidth() const = 0;
   const PersonSegmenterOptions& options() const { return options_; }
   const fs::path& model_path() const { return model_path_; }
 

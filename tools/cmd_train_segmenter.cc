@@ -60,6 +60,11 @@ void AddTrainSegmenterCommand(CLI::App& app) {
   cmd->add_option("--lr", o.learning_rate, "Adam learning rate (x0.3 at 60 % and 85 % of the steps)")
       ->capture_default_str();
   cmd->add_option("--positive-weight", o.positive_weight, "BCE weight of person pixels")->capture_default_str();
+  cmd->add_flag("--scale", o.scale,
+                "Also learn each person's head width in pixels (a third output), from the masks' whole heads:\n"
+                "it gives the depth of people whose feet are hidden, also where their masks merge");
+  cmd->add_option("--scale-weight", o.scale_weight, "Weight of the head-width loss (L1 on its log)")
+      ->capture_default_str();
   cmd->add_option("--log", flags->log, "Loss log CSV (default M.pt.loss.csv)");
   cmd->add_option("--time-limit", o.time_limit_s, "Stop after this many seconds and save (0 = none)")
       ->capture_default_str();

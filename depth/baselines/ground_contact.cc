@@ -7,6 +7,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
+#include "depth/baselines/person_head.h"
 
 namespace dnd {
 
@@ -21,6 +22,7 @@ bool GroundContactOptions::Check(std::string* why) const {
   if (min_instance_pixels < 1) return fail("min_instance_pixels must be >= 1");
   if (!(head_width > 0)) return fail("head_width must be > 0 metres");
   if (min_head_pixels < 1) return fail("min_head_pixels must be >= 1");
+  if (refute_min_points < 1) return fail("refute_min_points must be >= 1");
   if (!(min_depth > 0 && max_depth > min_depth)) return fail("need 0 < min_depth < max_depth");
   return true;
 }
@@ -69,12 +71,36 @@ void CheckPersonMaskSize(const CompletionInput& input) {
 
 }  // namespace
 
-cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactOptions& options,
+int RestoreRefutedOccluders(CompletionInput* input, const GroundContactOptions& options) {
+  if (input->person_mask.empty() || input->occluded_depth.empty() || options.refute_margin < 0) return 0;
+  CheckPersonMaskSize(*input);
+  // New buffers: the input's mats usually share theirs with the caller's.
+  const cv::Mat labels = InstanceLabels(input->person_mask);
+  input->person_mask = cv::Mat();
+  labels.convertTo(input->person_mask, CV_16U);
+  input->sparse_depth = input->sparse_depth.clone();
+  cv::Mat scratch(input->sparse_depth.size(), CV_32F, cv::Scalar(0));
+  GroundContactReport report;
+  PaintPeopleAtGroundContact(*input, options, &scratch, &report);
+  int restored = 0;
+  for (const PersonContact& person : report.people) {
+    if (person.depth_source != "refuted") continue;
+    const cv::Mat pixels = input->person_mask == person.instance;
+    input->occluded_depth.copyTo(input->sparse_depth, pixels & (input->occluded_depth > 0));
+    input->person_mask.setTo(0, pixels);
+    ++restored;
+  }
+  return restored;
+}
+
+cv::Mat GroundContactComplete(const CompletionInput& given, const GroundContactOptions& options,
                               GroundContactReport* report) {
   std::string why;
   if (!options.Check(&why)) throw InputError("GroundContactOptions: " + why);
-  if (input.sparse_depth.type() != CV_32FC1) throw InputError("GroundContactComplete: depth must be CV_32FC1");
-  CheckPersonMaskSize(input);
+  if (given.sparse_depth.type() != CV_32FC1) throw InputError("GroundContactComplete: depth must be CV_32FC1");
+  CheckPersonMaskSize(given);
+  CompletionInput input = given;
+  RestoreRefutedOccluders(&input, options);
   cv::Mat background_prior = input.sparse_depth.clone();
   if (!input.person_mask.empty()) background_prior.setTo(0, input.person_mask > 0);
   cv::Mat dense = IpBasicComplete(background_prior, options.background);
@@ -119,6 +145,10 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
       p.max_y = std::max(p.max_y, v);
     }
 
+  if (!input.person_head_width.empty() &&
+      (input.person_head_width.type() != CV_32FC1 || input.person_head_width.size() != input.person_mask.size()))
+    throw InputError("ground contact: person_head_width must be CV_32F of the person mask's size");
+  const LearnedHead learned_head = input.person_head_width.empty() ? LearnedHead::kOff : options.learned_head;
   const Eigen::Vector3d up_cam = n_cam.normalized();
   const double focal = 0.5 * (input.camera.FocalX() + input.camera.FocalY());
   // Paints the person as a vertical billboard through `anchor` (camera
@@ -140,6 +170,20 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
       dense.at<float>(p.y, p.x) = static_cast<float>(depth);
     }
     return true;
+  };
+
+  // The map points the person hides must lie behind it.
+  const bool can_refute = options.refute_margin >= 0 && !input.occluded_depth.empty();
+  if (can_refute && (input.occluded_depth.type() != CV_32FC1 || input.occluded_depth.size() != input.person_mask.size()))
+    throw InputError("ground contact: occluded_depth must be CV_32F of the person mask's size");
+  auto refuted = [&](const Pixels& pixels, double z) {
+    if (!can_refute) return false;
+    std::vector<float> hidden;
+    for (const cv::Point& p : pixels.points)
+      if (const float d = input.occluded_depth.at<float>(p.y, p.x); d > 0) hidden.push_back(d);
+    if (static_cast<int>(hidden.size()) < options.refute_min_points) return false;
+    std::nth_element(hidden.begin(), hidden.begin() + hidden.size() / 2, hidden.end());
+    return hidden[hidden.size() / 2] < (1 + options.refute_margin) * z;
   };
 
   // People whose contact is visible first: those standing behind them are then
@@ -198,14 +242,48 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
       if (!feet_hidden && contact.contact_depth > 0) {
         anchor = ray * t;
         contact.depth_source = "contact";
-      } else if (feet_hidden) {
-        // Head: the widest rows from the top until the width drops at the neck.
-        int best = 0, best_row = pixels.min_y;
-        for (int i = 0; i < static_cast<int>(row_width.size()); ++i) {
-          if (row_width[i] > best) best = row_width[i], best_row = pixels.min_y + i;
-          if (i > 2 && row_width[i] < 0.8 * best) break;
-          if (i > 1.6 * std::max(best, 3)) break;
+      } else if (feet_hidden && learned_head != LearnedHead::kOff) {
+        // The segmenter's head widths, per pixel: they stay right where the mask
+        // merges this person with others or cuts the head.
+        std::vector<float> widths;
+        widths.reserve(pixels.points.size());
+        for (const cv::Point& p : pixels.points) {
+          const float w = input.person_head_width.at<float>(p.y, p.x);
+          if (w > 0) widths.push_back(w);
         }
+        if (widths.size() * 2 >= pixels.points.size()) {
+          std::nth_element(widths.begin(), widths.begin() + widths.size() / 2, widths.end());
+          const double median_width = widths[widths.size() / 2];
+          auto clamp_depth = [&](double z) {
+            z = std::max(z, occluder_depth);
+            if (contact.contact_depth > 0) z = std::min(z, contact.contact_depth);
+            return std::clamp(z, options.min_depth, options.max_depth);
+          };
+          const double z = clamp_depth(focal * options.head_width / median_width);
+          contact.head_width_px = median_width;
+          if (refuted(pixels, z)) {
+            contact.depth_source = "refuted";
+            out.people.push_back(contact);
+            continue;
+          }
+          contact.depth_source = "learned head";
+          contact.depth = z;
+          painted_depth[label] = z;
+          for (const cv::Point& p : pixels.points) {
+            double zp = z;
+            if (learned_head == LearnedHead::kPixel) {
+              const float w = input.person_head_width.at<float>(p.y, p.x);
+              if (w > 0) zp = clamp_depth(focal * options.head_width / w);
+            }
+            dense.at<float>(p.y, p.x) = static_cast<float>(zp);
+          }
+          out.people.push_back(contact);
+          continue;
+        }
+      }
+      if (contact.depth_source == "background" && feet_hidden) {
+        const PersonHead head = MeasureHead(row_width, pixels.min_y);
+        const int best = head.width_px, best_row = head.row;
         const bool head_visible = pixels.min_y > 0 && best >= options.min_head_pixels;
         if (head_visible) {
           contact.head_width_px = best;
@@ -223,7 +301,9 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
           contact.depth_source = "contact (upper bound)";
         }
       }
-      if (contact.depth_source != "background" && paint(pixels, anchor)) {
+      if (contact.depth_source != "background" && refuted(pixels, anchor.z())) {
+        contact.depth_source = "refuted";
+      } else if (contact.depth_source != "background" && paint(pixels, anchor)) {
         contact.depth = anchor.z();
         painted_depth[label] = anchor.z();
       } else {

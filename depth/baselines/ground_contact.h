@@ -27,6 +27,12 @@
 
 namespace dnd {
 
+// Where the depth of a person whose feet are hidden comes from when the input has
+// the segmenter's head widths (CompletionInput::person_head_width): kOff measures
+// the head in the mask; kInstance uses the median learned width over the
+// instance; kPixel paints every pixel at its own learned width's depth.
+enum class LearnedHead { kOff = 0, kInstance = 1, kPixel = 2 };
+
 struct GroundContactOptions {
   IpBasicOptions background;       // completion of the non-person pixels
   double contact_band = 0.03;      // fraction of an instance's height, counted from its lowest row,
@@ -37,6 +43,13 @@ struct GroundContactOptions {
                                    // hidden. The synthetic venue's people measure 0.223 m (median, 9 %
                                    // spread, dnd synth seeds 100-103); real adults about 0.16 m.
   int min_head_pixels = 6;         // narrower heads give no estimate
+  LearnedHead learned_head = LearnedHead::kInstance;
+  // A person hides the map behind it: an instance whose occluded map points
+  // (CompletionInput::occluded_depth; at least `refute_min_points` of them) lie at
+  // a median depth below (1 + refute_margin) x its own is no person (a segmenter's
+  // false positive on a poster or a desk) and is not painted. Negative = off.
+  double refute_margin = 0.05;
+  int refute_min_points = 30;
   FloorPlaneOptions floor;         // used when the input has no floor plane
   double min_depth = 0.1, max_depth = 20.0;  // metres; contacts outside are rejected
   bool Check(std::string* why) const;
@@ -51,7 +64,8 @@ struct PersonContact {
   bool occluded_below = false;  // another person's mask right below the lowest pixels
   double head_width_px = 0;     // measured head width (0 = none)
   double depth = 0;             // metres, z painted at the anchor (0 = left to the background)
-  std::string depth_source;     // "contact", "head", "contact (upper bound)" or "background"
+  std::string depth_source;     // "contact", "head", "learned head", "contact (upper bound)", "refuted"
+                                // (the map lies in front: not painted) or "background"
 };
 
 struct GroundContactReport {
@@ -66,6 +80,13 @@ struct GroundContactReport {
 // to the world, else z = 0. Returns a dense CV_32F map.
 cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactOptions& options = {},
                               GroundContactReport* report = nullptr);
+
+// Before completion: the instances of input->person_mask that
+// PaintPeopleAtGroundContact would refute (the map they hide lies in front of
+// them) leave the mask (which becomes CV_16U instances), and their occluded map
+// points (input->occluded_depth) return to input->sparse_depth, so that the
+// completion sees them. Returns how many instances left.
+int RestoreRefutedOccluders(CompletionInput* input, const GroundContactOptions& options);
 
 // The people part alone: paints each person instance of input.person_mask onto
 // `depth` (CV_32F, the prior's size; e.g. a network's prediction) as above;

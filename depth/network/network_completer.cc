@@ -42,13 +42,28 @@ class NetworkCompleter final : public DepthCompleter {
 
   std::string Name() const override { return "network"; }
 
-  cv::Mat Complete(const CompletionInput& input) override {
+  cv::Mat Complete(const CompletionInput& given) override {
+    const CompletionInput& input = given;
     if (input.image.empty() || input.image.type() != CV_8UC3)
       throw InputError("network completion needs an 8-bit BGR image");
     if (input.sparse_depth.empty() || input.sparse_depth.type() != CV_32F ||
         input.sparse_depth.size() != input.image.size())
       throw InputError(fmt::format("sparse depth must be CV_32F {}x{} like the image",
                                    input.image.cols, input.image.rows));
+    GroundContactOptions contact;
+    contact.min_depth = options_.min_depth;
+    contact.max_depth = options_.max_depth;
+    CompletionInput cleaned;
+    const bool paint_people = options_.people == PeopleDepth::kContact && !input.person_mask.empty();
+    if (paint_people && !input.occluded_depth.empty()) {
+      cleaned = given;
+      if (RestoreRefutedOccluders(&cleaned, contact) > 0) return CompleteChecked(cleaned, contact, paint_people);
+    }
+    return CompleteChecked(input, contact, paint_people);
+  }
+
+ private:
+  cv::Mat CompleteChecked(const CompletionInput& input, const GroundContactOptions& contact, bool paint_people) {
     const cv::Size net_size(config_.input_width, config_.input_height);
     cv::Mat prior = input.sparse_depth.clone();
     if (!input.person_mask.empty()) RemovePriorInsideMask(&prior, input.person_mask);
@@ -78,16 +93,10 @@ class NetworkCompleter final : public DepthCompleter {
       if (scale > kMaxScaleDeviation || scale < 1.0 / kMaxScaleDeviation) pred *= scale;
     }
     cv::min(cv::max(pred, options_.min_depth), options_.max_depth, pred);
-    if (options_.people == PeopleDepth::kContact && !input.person_mask.empty()) {
-      GroundContactOptions contact;
-      contact.min_depth = options_.min_depth;
-      contact.max_depth = options_.max_depth;
-      PaintPeopleAtGroundContact(input, contact, &pred);
-    }
+    if (paint_people && !input.person_mask.empty()) PaintPeopleAtGroundContact(input, contact, &pred);
     return pred;
   }
 
- private:
   CompletionOptions options_;
   fs::path path_;
   NetworkConfig config_;

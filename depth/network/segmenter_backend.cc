@@ -26,19 +26,22 @@ class NetworkPersonSegmenter final : public PersonSegmenter {
     if (bgr.empty() || bgr.type() != CV_8UC3) throw InputError("person segmenter needs an 8-bit BGR image");
     const SegmenterConfig& config = net_->config;
     const cv::Mat rgb = NetworkImage(bgr, cv::Size(config.input_width, config.input_height));
-    torch::Tensor probability;
+    torch::Tensor output;
     {
       // BatchNorm in eval mode reads its statistics only, but libtorch does not
       // promise re-entrant modules: one forward at a time.
       std::lock_guard<std::mutex> lock(mutex_);
       torch::NoGradGuard no_grad;
-      probability = torch::sigmoid(net_->forward(TensorFromMat(rgb)));
+      output = net_->forward(TensorFromMat(rgb));
     }
-    PersonProbabilities out{MatFromTensor(probability.select(1, 0)), MatFromTensor(probability.select(1, 1))};
-    for (cv::Mat* m : {&out.person, &out.boundary})
-      if (m->size() != bgr.size()) cv::resize(*m, *m, bgr.size(), 0, 0, cv::INTER_LINEAR);
+    const torch::Tensor probability = torch::sigmoid(output.narrow(1, 0, 2));
+    PersonProbabilities out{MatFromTensor(probability.select(1, 0)), MatFromTensor(probability.select(1, 1)), {}};
+    if (config.scale_output) out.head_width = MatFromTensor(torch::exp(output.select(1, 2)) * bgr.cols);
+    for (cv::Mat* m : {&out.person, &out.boundary, &out.head_width})
+      if (!m->empty() && m->size() != bgr.size()) cv::resize(*m, *m, bgr.size(), 0, 0, cv::INTER_LINEAR);
     return out;
   }
+  bool HasHeadWidth() const override { return net_->config.scale_output; }
 
  private:
   mutable PersonSegmenterNet net_;

@@ -1,5 +1,8 @@
 #include "depth/network/segmenter_net.h"
 
+#include <algorithm>
+#include <cmath>
+
 #include <fmt/format.h>
 
 #include "core/error.h"
@@ -38,7 +41,8 @@ bool SegmenterConfig::Check(std::string* why) const {
 
 nlohmann::json SegmenterConfig::ToJson() const {
   return {{"format", kSegmenterFormat}, {"version", kSegmenterFormatVersion}, {"width", width},
-          {"levels", levels},           {"input_width", input_width},       {"input_height", input_height}};
+          {"levels", levels},           {"input_width", input_width},       {"input_height", input_height},
+          {"scale_output", scale_output}};
 }
 
 SegmenterConfig SegmenterConfig::FromJson(const nlohmann::json& json, const std::string& file) {
@@ -53,6 +57,7 @@ SegmenterConfig SegmenterConfig::FromJson(const nlohmann::json& json, const std:
     config.levels = json.at("levels").get<int>();
     config.input_width = json.at("input_width").get<int>();
     config.input_height = json.at("input_height").get<int>();
+    config.scale_output = json.value("scale_output", false);  // absent in the first shipped model
   } catch (const nlohmann::json::exception& e) {
     throw InputError(file, 0, std::string("segmenter JSON: ") + e.what());
   }
@@ -74,7 +79,13 @@ PersonSegmenterNetImpl::PersonSegmenterNetImpl(const SegmenterConfig& c) : confi
     up.push_back(register_module(fmt::format("up{}", level),
                                  DoubleConv(ChannelsAt(config, level + 1) + channels, channels, 1)));
   }
-  head = register_module("head", nn::Conv2d(nn::Conv2dOptions(config.width, 2, 1)));
+  head = register_module("head", nn::Conv2d(nn::Conv2dOptions(config.width, config.Outputs(), 1)));
+  if (config.scale_output) {
+    // Start the scale output at a head of 6 % of the image width (a person at about
+    // 3.5 m with a 60-degree lens), not at the full width.
+    torch::NoGradGuard no_grad;
+    head->bias[2].fill_(std::log(0.06));
+  }
 }
 
 torch::Tensor PersonSegmenterNetImpl::forward(const torch::Tensor& rgb) {
@@ -111,6 +122,30 @@ PersonSegmenterNet LoadPersonSegmenter(const fs::path& model_path) {
   LoadModuleChecked(*net, model_path);
   net->eval();
   return net;
+}
+
+}  // namespace dnd
+
+namespace dnd {
+
+void CopySegmenterWeights(PersonSegmenterNet from, PersonSegmenterNet to) {
+  SegmenterConfig a = from->config, b = to->config;
+  a.scale_output = b.scale_output = false;
+  if (a.ToJson() != b.ToJson()) throw InputError("segmenter weights: the architectures differ beyond their outputs");
+  torch::NoGradGuard no_grad;
+  const auto source = from->named_parameters(true);
+  for (auto& item : to->named_parameters(true)) {
+    const torch::Tensor& src = source[item.key()];
+    torch::Tensor& dst = item.value();
+    if (src.sizes() == dst.sizes()) {
+      dst.copy_(src);
+    } else {
+      const int64_t shared = std::min(src.size(0), dst.size(0));  // the head's output channels
+      dst.narrow(0, 0, shared).copy_(src.narrow(0, 0, shared));
+    }
+  }
+  const auto source_buffers = from->named_buffers(true);
+  for (auto& item : to->named_buffers(true)) item.value().copy_(source_buffers[item.key()]);
 }
 
 }  // namespace dnd

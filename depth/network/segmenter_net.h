@@ -22,6 +22,11 @@ struct SegmenterConfig {
   int levels = 4;           // down-samplings (1/2 ... 1/16)
   int input_width = 320;    // pixels: frames are resized to this internally
   int input_height = 240;
+  // A third output: per person pixel, log(head width / image width) of the person
+  // it shows, learned from the masks' visible heads. It gives the depth of people
+  // whose feet are hidden, also where instances merge (ground_contact.h).
+  bool scale_output = false;
+  int Outputs() const { return scale_output ? 3 : 2; }
   bool Check(std::string* why) const;
   nlohmann::json ToJson() const;
   // Throws InputError naming `file` when a key is missing, has the wrong type or
@@ -34,10 +39,11 @@ inline constexpr int kSegmenterFormatVersion = 1;
 
 struct PersonSegmenterNetImpl : torch::nn::Module {
   explicit PersonSegmenterNetImpl(const SegmenterConfig& config);
-  // rgb: Bx3xHxW in [0,1] (H, W multiples of 2^levels). Returns Bx2xHxW logits:
-  // channel 0 = person, channel 1 = boundary between two people (pixels within
-  // 2 px of another person's pixels), which splits people who overlap in the image
-  // into instances (Chen et al., DCAN, CVPR 2016).
+  // rgb: Bx3xHxW in [0,1] (H, W multiples of 2^levels). Returns BxOutputs()xHxW:
+  // channel 0 = person logit, channel 1 = logit of the boundary between two people
+  // (pixels within 2 px of another person's pixels), which splits people who
+  // overlap in the image into instances (Chen et al., DCAN, CVPR 2016); channel 2
+  // (scale_output) = log(head width / image width), meaningful on person pixels.
   torch::Tensor forward(const torch::Tensor& rgb);
 
   SegmenterConfig config;
@@ -53,5 +59,10 @@ void SavePersonSegmenter(PersonSegmenterNet net, const fs::path& model_path,
 // Throws InputError naming the file when either is missing, malformed, of another
 // format, or the weights do not fit the architecture. Returns the net in eval mode.
 PersonSegmenterNet LoadPersonSegmenter(const fs::path& model_path);
+
+// Copies every parameter and buffer of `from` into `to` (architectures equal up to
+// the number of outputs; the head's shared output channels are copied). Throws
+// InputError when they differ otherwise.
+void CopySegmenterWeights(PersonSegmenterNet from, PersonSegmenterNet to);
 
 }  // namespace dnd

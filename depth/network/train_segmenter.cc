@@ -5,6 +5,7 @@
 #include <cmath>
 #include <deque>
 #include <fstream>
+#include <map>
 #include <random>
 
 #include <fmt/format.h>
@@ -16,6 +17,7 @@
 #include "core/error.h"
 #include "core/progress.h"
 #include "datasets/kapture.h"
+#include "depth/baselines/person_head.h"
 #include "depth/network/network_input.h"
 #include "depth/network/segmenter_net.h"
 #include "depth/network/tensor_convert.h"
@@ -25,7 +27,9 @@ namespace {
 
 struct Frame {
   cv::Mat rgb;     // CV_32FC3 in [0,1], the net's input size
-  cv::Mat target;  // CV_32FC2 0/1: person, boundary between two people
+  // CV_32FC4: person 0/1, boundary between two people 0/1, log(head width / image
+  // width) of the pixel's person, and whether that label is valid 0/1.
+  cv::Mat target;
 };
 
 // Person pixels within 2 px of another person's pixels (instance ids differ).
@@ -36,6 +40,56 @@ cv::Mat InstanceBoundaries(const cv::Mat& instances) {
   cv::dilate(instances, max_id, kernel);
   cv::erode(background_high, min_id, kernel);
   return (instances > 0) & ((max_id != instances) | (min_id != instances));
+}
+
+// The scale labels at the mask's resolution: every pixel of a person whose head is
+// whole in the image (below the top border, off the side borders, not touching
+// another person's pixels, at least 4 px wide) gets log(head width / image width);
+// the others are not valid. The label does not change under the crops and flips
+// of training, nor with the resolution.
+void HeadScaleLabels(const cv::Mat& instances, const cv::Mat& boundaries, cv::Mat* log_scale, cv::Mat* valid) {
+  const int w = instances.cols, h = instances.rows;
+  struct Rows {
+    int top = -1;
+    std::vector<int> width;  // longest run per row from `top`
+  };
+  std::map<int, Rows> rows;
+  for (int y = 0; y < h; ++y) {
+    const uint16_t* id = instances.ptr<uint16_t>(y);
+    for (int x = 0; x < w;) {
+      int end = x + 1;
+      while (end < w && id[end] == id[x]) ++end;
+      if (id[x] > 0) {
+        Rows& r = rows[id[x]];
+        if (r.top < 0) r.top = y;
+        r.width.resize(y - r.top + 1, 0);
+        r.width[y - r.top] = std::max(r.width[y - r.top], end - x);
+      }
+      x = end;
+    }
+  }
+  std::map<int, float> label;
+  for (const auto& [id, r] : rows) {
+    const PersonHead head = MeasureHead(r.width, r.top);
+    if (r.top == 0 || head.width_px < 4) continue;
+    bool whole = true;
+    for (int y = r.top; y <= head.last_row && whole; ++y) {
+      const uint16_t* row = instances.ptr<uint16_t>(y);
+      const uint8_t* edge = boundaries.ptr<uint8_t>(y);
+      if (row[0] == id || row[w - 1] == id) whole = false;
+      for (int x = 0; x < w && whole; ++x)
+        if (row[x] == id && edge[x]) whole = false;
+    }
+    if (whole) label[id] = static_cast<float>(std::log(static_cast<double>(head.width_px) / w));
+  }
+  *log_scale = cv::Mat::zeros(instances.size(), CV_32F);
+  *valid = cv::Mat::zeros(instances.size(), CV_32F);
+  for (int y = 0; y < h; ++y)
+    for (int x = 0; x < w; ++x)
+      if (auto it = label.find(instances.at<uint16_t>(y, x)); it != label.end()) {
+        log_scale->at<float>(y, x) = it->second;
+        valid->at<float>(y, x) = 1.f;
+      }
 }
 
 // Every camera record of a kapture with its mask, resized to the net's input as
@@ -50,12 +104,19 @@ std::vector<Frame> LoadFrames(const fs::path& images_root, const fs::path& masks
     if (!fs::exists(mask_path))
       throw InputError(mask_path.string(), 0, "person mask of " + record.path + " not found (training needs masks)");
     frames[i].rgb = NetworkImage(ReadImage(RecordPath(images_root, record).string()), size);
-    cv::Mat instances = ResizeInstanceMask(ReadMask16(mask_path.string()), size);
+    cv::Mat full = ReadMask16(mask_path.string());
+    if (full.type() != CV_16U) full.convertTo(full, CV_16U);
+    cv::Mat log_scale, valid;
+    HeadScaleLabels(full, InstanceBoundaries(full), &log_scale, &valid);
+    cv::Mat instances = ResizeInstanceMask(full, size);
     if (instances.type() != CV_16U) instances.convertTo(instances, CV_16U);
+    cv::resize(log_scale, log_scale, size, 0, 0, cv::INTER_NEAREST);
+    cv::resize(valid, valid, size, 0, 0, cv::INTER_NEAREST);
     cv::Mat person, boundary;
     cv::Mat(instances > 0).convertTo(person, CV_32F, 1.0 / 255.0);
     InstanceBoundaries(instances).convertTo(boundary, CV_32F, 1.0 / 255.0);
-    cv::merge(std::vector<cv::Mat>{person, boundary}, frames[i].target);
+    valid.setTo(0, instances == 0);
+    cv::merge(std::vector<cv::Mat>{person, boundary, log_scale, valid}, frames[i].target);
   });
   return frames;
 }
@@ -99,6 +160,7 @@ bool TrainSegmenterOptions::Check(std::string* why) const {
     return fail("crop size must be >= 32 and a multiple of 16");
   if (crop_width > input_width || crop_height > input_height) return fail("crop must fit in the input size");
   if (!(learning_rate > 0) || !(positive_weight > 0)) return fail("learning rate and positive weight must be > 0");
+  if (!(scale_weight >= 0)) return fail("scale weight must be >= 0");
   SegmenterConfig config;
   config.width = width;
   config.input_width = input_width;
@@ -112,18 +174,31 @@ std::string TrainSegmenterReport::Summary() const {
   if (val_frames > 0)
     s += fmt::format("; held-out ({} frames) IoU {:.3f}, precision {:.3f}, recall {:.3f}", val_frames, val.Iou(),
                      val.Precision(), val.Recall());
+  if (val_scale_error >= 0) s += fmt::format(", head-width error {:.1f} % (median)", 100 * (std::exp(val_scale_error) - 1));
   return s;
 }
 
 MaskOverlap ScoreSegmenter(const PersonSegmenter& segmenter, const fs::path& images_root, const fs::path& masks_root,
-                           int64_t* frames) {
+                           int64_t* frames, std::vector<float>* scale_errors) {
   const Kapture kapture = ReadKapture(images_root);
   MaskOverlap overlap;
   for (const KaptureRecord& record : kapture.records_camera) {
     const fs::path mask_path = MaskPath(masks_root, record.path);
     if (!fs::exists(mask_path)) throw InputError(mask_path.string(), 0, "person mask of " + record.path + " not found");
     const cv::Mat image = ReadImage(RecordPath(images_root, record).string());
-    overlap.Add(segmenter.Instances(image), ReadMask16(mask_path.string()));
+    cv::Mat truth = ReadMask16(mask_path.string());
+    const PersonProbabilities probabilities = segmenter.Predict(image);
+    overlap.Add(InstancesFromProbabilities(probabilities, segmenter.options()), truth);
+    if (scale_errors && !probabilities.head_width.empty() && truth.size() == image.size()) {
+      if (truth.type() != CV_16U) truth.convertTo(truth, CV_16U);
+      cv::Mat log_scale, valid;
+      HeadScaleLabels(truth, InstanceBoundaries(truth), &log_scale, &valid);
+      for (int y = 0; y < truth.rows; ++y)
+        for (int x = 0; x < truth.cols; ++x)
+          if (valid.at<float>(y, x) > 0)
+            scale_errors->push_back(std::abs(std::log(probabilities.head_width.at<float>(y, x) / image.cols) -
+                                             log_scale.at<float>(y, x)));
+    }
     if (frames) ++*frames;
   }
   return overlap;
@@ -142,6 +217,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
   config.width = options.width;
   config.input_width = options.input_width;
   config.input_height = options.input_height;
+  config.scale_output = options.scale;
   const cv::Size size(config.input_width, config.input_height), crop(options.crop_width, options.crop_height);
   std::vector<Frame> frames;
   for (const fs::path& input : options.inputs) {
@@ -151,9 +227,12 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
 
   PersonSegmenterNet net(config);
   if (!options.init.empty()) {
-    net = LoadPersonSegmenter(options.init);
-    if (net->config.ToJson() != config.ToJson())
+    PersonSegmenterNet init = LoadPersonSegmenter(options.init);
+    SegmenterConfig init_config = init->config;
+    init_config.scale_output = config.scale_output || init_config.scale_output;
+    if (init_config.ToJson() != config.ToJson())
       throw InputError(options.init.string(), 0, "--init model has another architecture than the options ask for");
+    CopySegmenterWeights(init, net);
   }
   net->train();
   torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(options.learning_rate));
@@ -161,7 +240,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
   if (log_path.has_parent_path()) fs::create_directories(log_path.parent_path());
   std::ofstream log(log_path);
   if (!log) throw InputError(log_path.string(), 0, "cannot write the loss log");
-  log << "step,loss,bce,dice,boundary_bce,iou,lr,seconds\n";
+  log << "step,loss,bce,dice,boundary_bce,scale_l1,iou,lr,seconds\n";
 
   TrainSegmenterReport report;
   report.frames = static_cast<int64_t>(frames.size());
@@ -186,7 +265,8 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
       targets.push_back(TensorFromMat(target));
     }
     const torch::Tensor rgb = torch::cat(rgbs, 0), both = torch::cat(targets, 0);
-    const torch::Tensor logits = net->forward(rgb);
+    const torch::Tensor output = net->forward(rgb);
+    const torch::Tensor logits = output.narrow(1, 0, 2);
     const torch::Tensor probability = torch::sigmoid(logits);
     // Channel 0 person, channel 1 boundary (a few % of the pixels: weighted more).
     const torch::Tensor target = both.select(1, 0), boundary = both.select(1, 1);
@@ -197,7 +277,13 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
     const torch::Tensor boundary_bce = F::binary_cross_entropy_with_logits(
         logits.select(1, 1), boundary, F::BinaryCrossEntropyWithLogitsFuncOptions().weight(1 + 4 * boundary));
     const torch::Tensor dice = DiceLoss(probability.select(1, 0), target);
-    const torch::Tensor loss = bce + dice + boundary_bce + 0.5 * DiceLoss(probability.select(1, 1), boundary);
+    torch::Tensor loss = bce + dice + boundary_bce + 0.5 * DiceLoss(probability.select(1, 1), boundary);
+    torch::Tensor scale_l1 = torch::zeros({});
+    if (config.scale_output) {
+      const torch::Tensor valid = both.select(1, 3);
+      scale_l1 = ((output.select(1, 2) - both.select(1, 2)).abs() * valid).sum() / valid.sum().clamp_min(1);
+      loss = loss + options.scale_weight * scale_l1;
+    }
     optimizer.zero_grad();
     loss.backward();
     optimizer.step();
@@ -213,8 +299,9 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
       losses.pop_front();
       ious.pop_front();
     }
-    log << fmt::format("{},{:.5f},{:.5f},{:.5f},{:.5f},{:.4f},{:.2e},{:.1f}\n", step + 1, loss_value,
-                       bce.item<double>(), dice.item<double>(), boundary_bce.item<double>(), iou, lr, elapsed());
+    log << fmt::format("{},{:.5f},{:.5f},{:.5f},{:.5f},{:.5f},{:.4f},{:.2e},{:.1f}\n", step + 1, loss_value,
+                       bce.item<double>(), dice.item<double>(), boundary_bce.item<double>(), scale_l1.item<double>(),
+                       iou, lr, elapsed());
     report.steps = step + 1;
     if (report.steps % 10 == 0) log.flush();  // the log is how a long run is followed
     progress.Tick();
@@ -238,7 +325,8 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
                             {"init", options.init.string()},
                             {"seconds", report.seconds},
                             {"last_loss", report.last_loss},
-                            {"train_iou", report.train_iou}}}};
+                            {"train_iou", report.train_iou},
+                            {"scale_weight", config.scale_output ? options.scale_weight : 0.0}}}};
   std::vector<std::string> inputs;
   for (const auto& p : options.inputs) inputs.push_back(p.string());
   extra["training"]["inputs"] = inputs;
@@ -247,11 +335,17 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
   PersonSegmenterOptions load;
   load.model_path = options.out.string();
   const auto segmenter = PersonSegmenter::Load(load);
+  std::vector<float> scale_errors;
   for (size_t i = 0; i < options.val_images.size(); ++i) {
-    const MaskOverlap o = ScoreSegmenter(*segmenter, options.val_images[i], options.val_masks[i], &report.val_frames);
+    const MaskOverlap o =
+        ScoreSegmenter(*segmenter, options.val_images[i], options.val_masks[i], &report.val_frames, &scale_errors);
     report.val.intersection += o.intersection;
     report.val.predicted += o.predicted;
     report.val.truth += o.truth;
+  }
+  if (!scale_errors.empty()) {
+    std::nth_element(scale_errors.begin(), scale_errors.begin() + scale_errors.size() / 2, scale_errors.end());
+    report.val_scale_error = scale_errors[scale_errors.size() / 2];
   }
   return report;
 }

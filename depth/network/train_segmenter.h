@@ -17,7 +17,8 @@ struct TrainSegmenterOptions {
   // their masks (DATA/query_gt); scored after training, never trained on.
   std::vector<fs::path> val_images, val_masks;
   fs::path out;                   // M.pt (+ M.json)
-  fs::path init;                  // optional: start from this model's weights (same architecture)
+  fs::path init;                  // optional: start from this model's weights (same architecture; a model
+                                  // without the scale output may start one with it)
   int width = 16;                 // U-Net channels at full resolution
   int input_width = 320, input_height = 240;  // frames are resized to this, as at inference
   int64_t steps = 1500;
@@ -25,6 +26,8 @@ struct TrainSegmenterOptions {
   int crop_width = 192, crop_height = 144;    // random crops (multiples of 16) of the resized frames
   double learning_rate = 2e-3;    // Adam; x0.3 after 60 % and again after 85 % of the steps
   double positive_weight = 2.0;   // BCE weight of person pixels (they are ~20 % of a crowded frame)
+  bool scale = false;             // also learn the head-width output (SegmenterConfig::scale_output)
+  double scale_weight = 1.0;      // weight of its L1 loss on log head width
   double time_limit_s = 0;        // stop early and save after this much wall time; 0 = none
   int threads = 0;                // libtorch intra-op threads (0 = default)
   uint64_t seed = 1;
@@ -39,6 +42,9 @@ struct TrainSegmenterReport {
   double train_iou = 0;                  // over the last min(50, steps) batches, threshold 0.5
   MaskOverlap val;                       // all held-out frames, through PersonSegmenter::Instances
   int64_t val_frames = 0;
+  // Scale output, held-out: median |log(predicted / labelled head width)| over the
+  // pixels of people whose heads are whole (-1 without a scale output).
+  double val_scale_error = -1;
   std::string Summary() const;
 };
 
@@ -48,7 +54,9 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options);
 
 // Scores a segmenter on frames whose masks are known: images from `images_root`,
 // masks from `masks_root`/masks/<image>.png. Throws InputError when a mask is missing.
+// `scale_errors` (optional) collects |log(predicted / labelled head width)| per
+// labelled person pixel when the segmenter has a scale output.
 MaskOverlap ScoreSegmenter(const PersonSegmenter& segmenter, const fs::path& images_root, const fs::path& masks_root,
-                           int64_t* frames = nullptr);
+                           int64_t* frames = nullptr, std::vector<float>* scale_errors = nullptr);
 
 }  // namespace dnd

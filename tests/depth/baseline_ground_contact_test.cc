@@ -9,6 +9,8 @@
 #include "depth/baselines/floor_plane.h"
 #include "depth/baselines/ground_contact.h"
 #include "depth/baselines/ip_basic.h"
+#include "depth/baselines/person_head.h"
+#include "core/error.h"
 
 namespace dnd {
 namespace {
@@ -201,6 +203,108 @@ TEST(BaselineGroundContact, PersonBehindAnotherIsNotPushedToTheFloorBeyond) {
   }
   EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.02);
   EXPECT_LT(MeanPersonRelError(pred, scene, 2), 0.12);  // a 10 px head, +-1 px
+}
+
+// Two people cut by the bottom border whose masks merge into one instance (as a
+// segmenter's do): measured in the mask, their joint width puts both far too near.
+// The segmenter's per-pixel head widths (here the true ones) recover each depth.
+TEST(BaselineGroundContact, LearnedHeadWidthsSeparateMergedPeopleWithHiddenFeet) {
+  const Scene scene = MakeScene(0, {PersonBox{1.2, -0.25, true}, PersonBox{1.6, 0.35, true}});
+  CompletionInput input = PriorFromScene(scene, 0.02, 7);
+  input.floor_plane_in_world = DefaultFloorPlane();
+  cv::Mat merged;  // a new buffer: input.person_mask shares the scene's
+  cv::Mat(scene.person > 0).convertTo(merged, CV_16U, 1.0 / 255);
+  input.person_mask = merged;
+  ASSERT_EQ(cv::countNonZero(input.person_mask == 1), cv::countNonZero(scene.person > 0));
+  ASSERT_GT(cv::countNonZero(scene.person == 2), 1000) << cv::countNonZero(scene.person == 1);
+  GroundContactOptions measured;
+  measured.learned_head = LearnedHead::kOff;
+  EXPECT_GT(MeanPersonRelError(GroundContactComplete(input, measured), scene, 2), 0.15);
+
+  input.person_head_width = cv::Mat(kH, kW, CV_32F, cv::Scalar(0));
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u)
+      if (const int id = scene.person.at<uint16_t>(v, u))
+        input.person_head_width.at<float>(v, u) = static_cast<float>(250 * 0.22 / (id == 1 ? 1.2 : 1.6));
+  GroundContactOptions per_pixel;
+  per_pixel.learned_head = LearnedHead::kPixel;
+  GroundContactReport report;
+  const cv::Mat pred = GroundContactComplete(input, per_pixel, &report);
+  ASSERT_EQ(report.people.size(), 1u);
+  EXPECT_EQ(report.people[0].depth_source, "learned head");
+  EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.03);
+  EXPECT_LT(MeanPersonRelError(pred, scene, 2), 0.03);
+  // One depth per instance: the median width, right for the larger person only.
+  GroundContactOptions per_instance;
+  per_instance.learned_head = LearnedHead::kInstance;
+  const cv::Mat one = GroundContactComplete(input, per_instance);
+  EXPECT_LT(MeanPersonRelError(one, scene, 1), 0.03);
+  EXPECT_GT(MeanPersonRelError(one, scene, 2), 0.2);
+}
+
+TEST(BaselineGroundContact, LearnedHeadWidthsOfAnotherSizeAreRefused) {
+  const Scene scene = MakeScene(0, 4.0);
+  CompletionInput input = PriorFromScene(scene, 0.02, 8);
+  input.person_head_width = cv::Mat(kH / 2, kW / 2, CV_32F, cv::Scalar(10));
+  EXPECT_THROW(GroundContactComplete(input), InputError);
+}
+
+// A segmenter's false positive on the back wall (10 m): its lowest row meets the
+// floor at 12.3 m, behind the wall points it hides, so it is no person. It leaves
+// the mask and its wall points return to the prior; the real person stays.
+TEST(BaselineGroundContact, AnOccluderBehindTheMapItHidesIsRefuted) {
+  const Scene scene = MakeScene(0, {PersonBox{4.0, -1.0}});
+  CompletionInput input = PriorFromScene(scene, 0.05, 9);
+  input.floor_plane_in_world = DefaultFloorPlane();
+  const cv::Rect fake(200, 110, 40, 41);  // rows 110-150, right of the person, on the wall
+  cv::Mat mask = scene.person.clone();
+  mask(fake).setTo(2);
+  input.person_mask = mask;
+  input.occluded_depth = cv::Mat(kH, kW, CV_32F, cv::Scalar(0));
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u)
+      if (mask.at<uint16_t>(v, u) && (v * kW + u) % 7 == 0)  // a sparse map behind both
+        input.occluded_depth.at<float>(v, u) = scene.depth.at<float>(v, u) + (mask.at<uint16_t>(v, u) == 1 ? 3.f : 0.f);
+  input.sparse_depth.setTo(0, mask == 2);
+  auto wall_error = [&](const cv::Mat& pred) {
+    double sum = 0;
+    for (int v = fake.y; v < fake.y + fake.height; ++v)
+      for (int u = fake.x; u < fake.x + fake.width; ++u) sum += std::abs(pred.at<float>(v, u) - 10.0) / 10.0;
+    return sum / fake.area();
+  };
+
+  GroundContactReport report;
+  const cv::Mat pred = GroundContactComplete(input, {}, &report);
+  ASSERT_EQ(report.people.size(), 1u);  // the refuted one left before painting
+  EXPECT_EQ(report.people[0].depth_source, "contact");
+  EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.02);
+  EXPECT_LT(wall_error(pred), 0.03);
+
+  CompletionInput restored = input;
+  EXPECT_EQ(RestoreRefutedOccluders(&restored, {}), 1);
+  EXPECT_EQ(cv::countNonZero(restored.person_mask == 2), 0);
+  EXPECT_EQ(cv::countNonZero(mask == 2), fake.area());  // the caller's mask is untouched
+  EXPECT_GT(cv::countNonZero(restored.sparse_depth(fake) > 0), 200);
+
+  GroundContactOptions trusting;
+  trusting.refute_margin = -1;
+  EXPECT_GT(wall_error(GroundContactComplete(input, trusting)), 0.15);
+}
+
+TEST(PersonHead, WidestRowsAboveTheNeck) {
+  // A 12 px wide head over 14 rows, a 4 px neck, then a 40 px body.
+  std::vector<int> rows;
+  for (int i = 0; i < 14; ++i) rows.push_back(i < 3 ? 6 + 2 * i : 12);
+  for (int i = 0; i < 3; ++i) rows.push_back(4);
+  for (int i = 0; i < 50; ++i) rows.push_back(40);
+  const PersonHead head = MeasureHead(rows, 30);
+  EXPECT_EQ(head.width_px, 12);
+  EXPECT_EQ(head.row, 33);
+  EXPECT_EQ(head.last_row, 44);  // the neck's first row
+  // No neck: a box gives its width but stops after about 1.6 widths of rows.
+  const PersonHead box = MeasureHead(std::vector<int>(100, 10), 0);
+  EXPECT_EQ(box.width_px, 10);
+  EXPECT_LE(box.last_row, 17);
 }
 
 TEST(BaselineFloorPlane, LowestHorizontalPeakIsTheFloor) {

@@ -95,6 +95,50 @@ TEST(PersonSegmenter, TrainingOnFramesWithMasksLearnsThem) {
   fs::remove_all(dir);
 }
 
+// The scale output learns each figure's head width from its mask (the figures'
+// sizes vary by 2x), and a model without it starts one with the same person output.
+TEST(PersonSegmenter, ScaleOutputLearnsHeadWidthsFromTheMasks) {
+  const fs::path dir = test::MakeTempDir("dnd_segmenter_scale");
+  WriteFigureFrames(dir / "train", 16, 1);
+  WriteFigureFrames(dir / "val", 4, 2);
+  TrainSegmenterOptions o = TinyOptions(dir);
+  o.steps = 40;
+  const TrainSegmenterReport plain = TrainSegmenter(o);
+  EXPECT_EQ(plain.val_scale_error, -1);
+
+  o.init = o.out;
+  o.out = dir / "scale.pt";
+  o.scale = true;
+  o.steps = 150;
+  const TrainSegmenterReport report = TrainSegmenter(o);
+  // Median error of the held-out head widths; the 6 % start is off by 1.4-3x
+  // (median about 2x), and 150 steps reach about 1.34x.
+  EXPECT_GE(report.val_scale_error, 0) << report.Summary();
+  EXPECT_LT(report.val_scale_error, std::log(1.45)) << report.Summary();
+  PersonSegmenterOptions options;
+  options.model_path = o.out.string();
+  const auto loaded = PersonSegmenter::Load(options);
+  EXPECT_TRUE(loaded->HasHeadWidth());
+  const cv::Mat image(64, 96, CV_8UC3, cv::Scalar(30, 120, 200));
+  const PersonProbabilities p = loaded->Predict(image);
+  ASSERT_EQ(p.head_width.size(), image.size());
+  EXPECT_GT(p.head_width.at<float>(5, 5), 0);
+
+  // The copy into a model with the extra output keeps the first two outputs.
+  PersonSegmenterNet from = LoadPersonSegmenter(dir / "seg.pt");
+  SegmenterConfig config = from->config;
+  config.scale_output = true;
+  PersonSegmenterNet to(config);
+  CopySegmenterWeights(from, to);
+  to->eval();
+  torch::NoGradGuard no_grad;
+  const torch::Tensor rgb = torch::rand({1, 3, 64, 96});
+  EXPECT_TRUE(torch::allclose(from->forward(rgb), to->forward(rgb).narrow(1, 0, 2)));
+  config.width = 12;
+  EXPECT_THROW(CopySegmenterWeights(from, PersonSegmenterNet(config)), InputError);
+  fs::remove_all(dir);
+}
+
 TEST(PersonSegmenter, ModelRoundTripsAndMismatchesAreRefused) {
   const fs::path dir = test::MakeTempDir("dnd_segmenter_io");
   SegmenterConfig config;
@@ -109,6 +153,8 @@ TEST(PersonSegmenter, ModelRoundTripsAndMismatchesAreRefused) {
   options.model_path = (dir / "m.pt").string();
   const auto loaded = PersonSegmenter::Load(options);
   const cv::Mat image(48, 64, CV_8UC3, cv::Scalar(30, 120, 200));
+  EXPECT_FALSE(loaded->HasHeadWidth());
+  EXPECT_TRUE(loaded->Predict(image).head_width.empty());
   const cv::Mat p = loaded->Predict(image).person;
   ASSERT_EQ(p.type(), CV_32F);
   ASSERT_EQ(p.size(), image.size());
