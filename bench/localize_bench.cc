@@ -12,7 +12,7 @@
 // map (see localize/colmap_baseline notes in docs/localize.md). Prints JSON.
 //
 //   localize_bench [--threads 2] [--queries 20] [--dataset DIR --map MAP] [--colmap]
-//                  [--only session1|default] [--checks C] [--mutual-checks M] [--exhaustive-max-pairs P] [--trees T] [--max-features N] [--top-k K]
+//                  [--only session1|default] [--checks C] [--mutual-checks M] [--exhaustive-max-pairs P] [--trees T] [--max-features N] [--first-octave O] [--double-below PX] [--top-k K]
 //                  [--fallback-top-k K] [--alternatives A] [--as-words W] [--as-max-distance M] [--as-rounds R] [--as-skip-inliers N]
 #include <algorithm>
 #include <cstdio>
@@ -113,6 +113,8 @@ nlohmann::json RunConfig(const std::shared_ptr<const dnd::MapBundle>& map, const
                     {"parallel_matching", options.parallel_matching},
                     {"exhaustive_max_pairs", options.exhaustive_max_pairs},
                     {"max_features", options.features.max_features},
+                    {"first_octave", options.features.first_octave},
+                    {"double_below_long_side", options.features.double_below_long_side},
                     {"active_search_rounds", options.active_search_rounds},
                     {"fallback_top_k", options.fallback_top_k},
                     {"ransac_alternatives", options.ransac_alternatives},
@@ -415,6 +417,8 @@ int main(int argc, char** argv) {
     else if (has_value && !std::strcmp(argv[i], "--exhaustive-max-pairs")) options.exhaustive_max_pairs = std::atoll(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--trees")) options.flann_trees = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--max-features")) options.features.max_features = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--first-octave")) options.features.first_octave = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--double-below")) options.features.double_below_long_side = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--top-k")) options.top_k = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--fallback-top-k")) options.fallback_top_k = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--alternatives")) options.ransac_alternatives = std::atoi(argv[++i]);
@@ -444,7 +448,8 @@ int main(int argc, char** argv) {
     const dnd::test::RoomScene scene = dnd::test::RoomScene::Make(5);
     const dnd::Camera camera = dnd::test::TumFr1Camera();
     dnd::Timer map_timer;
-    map = std::make_shared<dnd::MapBundle>(dnd::test::BuildRoomMap(scene, camera, dnd::test::RingPoses(24, 1.0, 1.5)));
+    map = std::make_shared<dnd::MapBundle>(
+        dnd::test::BuildRoomMap(scene, camera, dnd::test::RingPoses(24, 1.0, 1.5), options.features));
     out["map_build_s"] = map_timer.ElapsedMs() / 1000.0;
     out["scene"] = "rendered room, 24 database views, FULL_OPENCV 640x480";
     for (int i = 0; i < num_queries; ++i) {
@@ -473,6 +478,9 @@ int main(int argc, char** argv) {
       queries.push_back(std::move(q));
     }
     out["scene"] = dataset + " with map " + map_dir;
+    // Queries get the map's extractor (as the localiser does); --first-octave only
+    // applies to a map that does not record it.
+    dnd::AdoptRecordedOctaves(*map, &options.features);
   }
   out["queries"] = queries.size();
   out["database_images"] = map->images.size();

@@ -4,6 +4,8 @@
 // stored as uint8 (RootSIFT * 512, clamped) so that the map bundle stays compact.
 // The same function must run on map and query images.
 #include <opencv2/core.hpp>
+#include <algorithm>
+#include <string>
 #include <vector>
 
 namespace dnd {
@@ -13,6 +15,26 @@ struct FeatureOptions {
   double contrast_threshold = 0.02;  // OpenCV SIFT contrast threshold (lower = more)
   double edge_threshold = 10.0;
   int octave_layers = 3;
+  // The scale space's first octave, as in Lowe (IJCV 2004) and VLFeat / COLMAP:
+  // -1 doubles the image first (OpenCV's only mode; finer keypoints, ~4x the
+  // pyramid's pixels), 0 starts at the image's own resolution. OpenCV 4.6 always
+  // doubles its input, so 0 runs it on the image downsampled 2x (area filter: the
+  // doubled half image is the full one up to the content above half its Nyquist
+  // frequency, which the base blur of 1.6 px removes to < 5 % anyway) and scales the
+  // keypoints back. Map and queries must use the same value: a map bundle records it
+  // (info.options.features.first_octave; bundles without it were made with -1).
+  int first_octave = 0;
+  // Images whose longer side is below this many pixels start at octave -1 whatever
+  // first_octave says (0 = never): at 320x240 the keypoints of octaves >= 0 are too
+  // few for an accurate pose (synthetic tiny seeds 1 / 5 / 7 / 11, recall at 0.1 m,
+  // 1 deg: 0.80 / 0.47 / 0.67 / 0.67 against 1.0 / 0.93 / 0.93 / 0.93 doubled), at
+  // 640x480 they are not (TUM: 24/24, 1.4 cm / 0.55 deg). Recorded with it.
+  int double_below_long_side = 640;
+  // The first octave an image of this size gets.
+  int FirstOctaveFor(const cv::Size& size) const {
+    return std::max(size.width, size.height) < double_below_long_side ? -1 : first_octave;
+  }
+  bool Check(std::string* why) const;
 };
 
 struct Features {

@@ -49,8 +49,8 @@ bool LocalizerOptions::Check(std::string* why) const {
   if (!(min_alternative_inlier_fraction >= 0 && min_alternative_inlier_fraction <= 1)) {
     return fail("min_alternative_inlier_fraction must be in [0, 1]");
   }
-  if (features.max_features < 0) return fail("features.max_features must be >= 0");
   std::string sub;
+  if (!features.Check(&sub)) return fail(sub);
   if (!refinement.Check(&sub)) return fail(sub);
   return true;
 }
@@ -127,6 +127,8 @@ class LocalizerImpl : public Localizer {
  public:
   LocalizerImpl(std::shared_ptr<const MapBundle> map, const LocalizerOptions& options)
       : map_(std::move(map)), options_(options) {
+    // Queries get the extractor the map's features were made with.
+    AdoptRecordedOctaves(*map_, &options_.features);
     matching_.ratio_test = options_.ratio_test;
     matching_.mutual_check = options_.mutual_check;
     matching_.kdtree_count = options_.flann_trees;

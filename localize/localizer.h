@@ -26,7 +26,10 @@ struct LocalizerOptions {
   // A query not registered with the top_k images is tried once more with this many
   // (0 or <= top_k: no second attempt).
   int fallback_top_k = 20;
-  FeatureOptions features;           // must match what the map was built with
+  // Query features; first_octave and double_below_long_side are replaced by the
+  // map's when the map records them (AdoptRecordedOctaves), the other fields must
+  // match what the map was built with.
+  FeatureOptions features;
   double ratio_test = 0.8;           // Lowe ratio for 2D-2D matches
   double max_reprojection_px = 6.0;  // RANSAC inlier threshold, pixels
   int min_inliers = 20;              // below: not registered (a bad pose is worse than none)

@@ -433,7 +433,7 @@ bool MapBuildOptions::Check(std::string* why) const {
   };
   std::string sub;
   if (threads < 0) return fail("threads must be >= 0");
-  if (features.max_features < 0) return fail("features.max_features must be >= 0");
+  if (!features.Check(&sub)) return fail(sub);
   if (!pairs.Check(&sub)) return fail("pairs: " + sub);
   if (!depth.Check(&sub)) return fail("depth: " + sub);
   if (!colmap.Check(&sub)) return fail("colmap: " + sub);
@@ -704,7 +704,9 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
        {{"max_features", options.features.max_features},
         {"contrast_threshold", options.features.contrast_threshold},
         {"edge_threshold", options.features.edge_threshold},
-        {"octave_layers", options.features.octave_layers}}},
+        {"octave_layers", options.features.octave_layers},
+        {"first_octave", options.features.first_octave},
+        {"double_below_long_side", options.features.double_below_long_side}}},
       {"mvs", options.mvs},
       {"dense", options.dense},
       {"pairs",

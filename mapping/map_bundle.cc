@@ -390,4 +390,27 @@ MapBundle MapBundle::Load(const fs::path& dir) {
   return map;
 }
 
+bool AdoptRecordedOctaves(const MapBundle& map, FeatureOptions* features) {
+  if (!map.info.is_object() || !map.info.contains("options")) return false;
+  const nlohmann::json& options = map.info["options"];
+  if (!options.is_object() || !options.contains("features") || !options["features"].is_object()) return false;
+  const nlohmann::json& recorded = options["features"];
+  auto integer = [&](const char* key, int absent) {
+    if (!recorded.contains(key)) return absent;
+    const nlohmann::json& v = recorded[key];
+    if (!v.is_number_integer()) {
+      throw InputError("manifest.json", 0, std::string("map bundle: options.features.") + key + " " + v.dump() +
+                                               " is not an integer");
+    }
+    return v.get<int>();
+  };
+  FeatureOptions adopted = *features;
+  adopted.first_octave = integer("first_octave", -1);
+  adopted.double_below_long_side = integer("double_below_long_side", 0);
+  std::string why;
+  if (!adopted.Check(&why)) throw InputError("manifest.json", 0, "map bundle: options." + why + " (recorded)");
+  *features = adopted;
+  return true;
+}
+
 }  // namespace dnd

@@ -15,6 +15,7 @@
 // Written to a staging dir and renamed on success (core/fs.h).
 #include <cstdint>
 #include <map>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -23,6 +24,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/camera.h"
+#include "core/features.h"
 #include "core/fs.h"
 #include "core/rigid3.h"
 
@@ -73,5 +75,15 @@ struct MapBundle {
   // another format version.
   static MapBundle Load(const fs::path& dir);
 };
+
+// The SIFT octave choice the bundle's database features were extracted with, which
+// queries must share (FeatureOptions::first_octave and double_below_long_side):
+// from info.options.features; a bundle that records its feature options without
+// first_octave was made before the option existed, when OpenCV's doubled first
+// octave was the only one (-1); double_below_long_side, when not recorded, is 0.
+// Returns false, leaving `features` as it is, when the bundle records no feature
+// options (bundles assembled in code). Throws InputError for recorded values the
+// extractor does not support.
+bool AdoptRecordedOctaves(const MapBundle& map, FeatureOptions* features);
 
 }  // namespace dnd

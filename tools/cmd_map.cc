@@ -19,6 +19,7 @@ struct MapFlags {
   bool mvs = false, dense = false;
   int threads = 0;
   int max_features = FeatureOptions{}.max_features;
+  int first_octave = FeatureOptions{}.first_octave;
   int sequential_overlap = PairSelectionOptions{}.sequential_overlap;
   int pose_neighbors = PairSelectionOptions{}.pose_neighbors;
   int retrieval_pairs = PairSelectionOptions{}.retrieval_neighbors;
@@ -34,6 +35,7 @@ void RunMap(const MapFlags& flags) {
   options.dense = flags.dense;
   options.threads = flags.threads;
   options.features.max_features = flags.max_features;
+  options.features.first_octave = flags.first_octave;
   options.pairs.sequential_overlap = flags.sequential_overlap;
   options.pairs.pose_neighbors = flags.pose_neighbors;
   options.pairs.retrieval_neighbors = flags.retrieval_pairs;
@@ -90,6 +92,11 @@ void AddMapCommand(CLI::App& app) {
   sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
   sub->add_option("--max-features", flags->max_features, "RootSIFT keypoints per image (the localiser's default)")
       ->check(CLI::NonNegativeNumber);
+  sub->add_option("--first-octave", flags->first_octave,
+                  "SIFT first octave: 0 = the image's resolution, -1 = doubled first (slower, the old maps'); "
+                  "images under 640 px on their longer side are doubled anyway; recorded in the bundle, "
+                  "queries follow it")
+      ->check(CLI::IsMember({-1, 0}));
   sub->add_option("--sequential-overlap", flags->sequential_overlap, "pairs with the next N images in capture order")
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--pose-neighbors", flags->pose_neighbors, "pairs with the N nearest images by pose")

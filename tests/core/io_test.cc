@@ -115,5 +115,96 @@ TEST(Features, RootSiftOnTexturedImage) {
   EXPECT_NEAR(cv::norm(fl.row(0)), 1.0, 1e-5);
 }
 
+// A 640x480 texture with structure at several scales (blurred noise + blobs).
+cv::Mat MultiScaleTexture() {
+  cv::Mat noise(480, 640, CV_8UC1);
+  cv::RNG rng(11);
+  rng.fill(noise, cv::RNG::UNIFORM, 0, 255);
+  cv::Mat fine, coarse;
+  cv::GaussianBlur(noise, fine, cv::Size(0, 0), 1.5);
+  cv::GaussianBlur(noise, coarse, cv::Size(0, 0), 6.0);
+  cv::normalize(coarse, coarse, 0, 255, cv::NORM_MINMAX);
+  cv::Mat image;
+  cv::addWeighted(fine, 0.5, coarse, 0.5, 0, image);
+  for (int i = 0; i < 40; ++i)
+    cv::circle(image, cv::Point(rng.uniform(20, 620), rng.uniform(20, 460)), rng.uniform(3, 25),
+               cv::Scalar(rng.uniform(0, 255)), cv::FILLED, cv::LINE_AA);
+  return image;
+}
+
+// Median distance between matched keypoints of `b` and those of `a` moved by `shift`
+// (mutual nearest descriptors); `matched` is their number.
+double MedianMatchOffset(const Features& a, const Features& b, const cv::Point2f& shift, int* matched) {
+  const cv::Mat fa = a.DescriptorsFloat(), fb = b.DescriptorsFloat();
+  const cv::Mat dots = fa * fb.t();
+  std::vector<double> offsets;
+  for (int i = 0; i < dots.rows; ++i) {
+    cv::Point best;
+    cv::minMaxLoc(dots.row(i), nullptr, nullptr, nullptr, &best);
+    cv::Point back;
+    cv::minMaxLoc(dots.col(best.x), nullptr, nullptr, nullptr, &back);
+    if (back.y != i || dots.at<float>(i, best.x) < 0.9f) continue;
+    offsets.push_back(cv::norm(b.keypoints[best.x].pt - (a.keypoints[i].pt + shift)));
+  }
+  *matched = static_cast<int>(offsets.size());
+  if (offsets.empty()) return 1e9;
+  std::nth_element(offsets.begin(), offsets.begin() + offsets.size() / 2, offsets.end());
+  return offsets[offsets.size() / 2];
+}
+
+// first_octave 0 (SIFT on the halved image, keypoints scaled back) finds a database
+// image in its own shifted copy, at the shifted place: an odd shift (3, 5) moves
+// the halved images by half a pixel, so a wrong mapping back shows as an offset.
+TEST(Features, FirstOctaveZeroMatchesAShiftedCopyAtTheShiftedPlace) {
+  const cv::Mat image = MultiScaleTexture();
+  cv::Mat shifted;
+  const cv::Mat translate = (cv::Mat_<double>(2, 3) << 1, 0, 3, 0, 1, 5);
+  cv::warpAffine(image, shifted, translate, image.size(), cv::INTER_NEAREST, cv::BORDER_REFLECT);
+  FeatureOptions options;
+  options.first_octave = 0;
+  const Features a = ExtractRootSift(image, options), b = ExtractRootSift(shifted, options);
+  ASSERT_GT(a.keypoints.size(), 200u);
+  for (const cv::KeyPoint& kp : a.keypoints) {
+    ASSERT_GE(static_cast<int8_t>(kp.octave & 255), 0) << "no keypoint below the image's resolution";
+    ASSERT_TRUE(kp.pt.x >= 0 && kp.pt.y >= 0 && kp.pt.x < image.cols && kp.pt.y < image.rows);
+  }
+  int matched = 0;
+  const double offset = MedianMatchOffset(a, b, cv::Point2f(3, 5), &matched);
+  EXPECT_GT(matched, static_cast<int>(a.keypoints.size() / 2));
+  EXPECT_LT(offset, 0.3);
+  // An unmoved copy matches itself exactly.
+  const double self = MedianMatchOffset(a, ExtractRootSift(image, options), cv::Point2f(0, 0), &matched);
+  EXPECT_GE(matched, static_cast<int>(0.95 * a.keypoints.size()));
+  EXPECT_LT(self, 1e-4);
+}
+
+// The same keypoints as the doubled first octave's at octaves >= 0 (OpenCV places
+// those 0.25 px right and down of ours, see ExtractRootSift), fewer and cheaper, and
+// descriptors that match them.
+TEST(Features, FirstOctaveZeroAgreesWithTheDoubledFirstOctave) {
+  const cv::Mat image = MultiScaleTexture();
+  FeatureOptions zero, doubled;
+  zero.first_octave = 0;
+  doubled.first_octave = -1;
+  zero.max_features = doubled.max_features = 0;
+  const Features a = ExtractRootSift(image, zero), b = ExtractRootSift(image, doubled);
+  EXPECT_LT(a.keypoints.size(), b.keypoints.size());
+  int matched = 0;
+  const double offset = MedianMatchOffset(a, b, cv::Point2f(0.25f, 0.25f), &matched);
+  EXPECT_GT(matched, static_cast<int>(a.keypoints.size() / 2));
+  EXPECT_LT(offset, 0.3);
+  // Below double_below_long_side (640) the image is doubled whatever first_octave says.
+  cv::Mat small;
+  cv::resize(image, small, cv::Size(320, 240), 0, 0, cv::INTER_AREA);
+  const Features s0 = ExtractRootSift(small, zero), s1 = ExtractRootSift(small, doubled);
+  ASSERT_EQ(s0.keypoints.size(), s1.keypoints.size());
+  EXPECT_EQ(cv::norm(s0.descriptors, s1.descriptors, cv::NORM_L1), 0.0);
+  zero.double_below_long_side = 0;
+  EXPECT_LT(ExtractRootSift(small, zero).keypoints.size(), s1.keypoints.size());
+  FeatureOptions bad;
+  bad.first_octave = 1;
+  EXPECT_THROW(ExtractRootSift(image, bad), InputError);
+}
+
 }  // namespace
 }  // namespace dnd

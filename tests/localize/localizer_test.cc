@@ -61,6 +61,30 @@ TEST_F(LocalizerTest, LocalisesNovelViewsWithin5cm1deg) {
   }
 }
 
+// A bundle made before FeatureOptions::first_octave (features recorded without it:
+// OpenCV's doubled first octave) still localises: the localiser extracts the
+// queries as the map's images were, whatever options.features.first_octave says.
+TEST_F(LocalizerTest, OldBundleWithTheDoubledFirstOctaveKeepsItsExtractor) {
+  FeatureOptions doubled;
+  doubled.first_octave = -1;
+  std::vector<Rigid3d> poses = test::RingPoses(24, 1.0, 1.5);
+  poses.resize(8);  // the ring's first third, around query 0
+  auto map = std::make_shared<MapBundle>(test::BuildRoomMap(*scene_, *camera_, poses, doubled));
+  map->info["options"]["features"] = {{"max_features", doubled.max_features}};
+  LocalizerOptions options;
+  options.features.first_octave = 0;
+  auto localizer = Localizer::Create(map, options);
+  const Rigid3d gt = QueryPose(0);
+  cv::Mat image;
+  scene_->Render(*camera_, gt, &image);
+  const LocalizationResult r = localizer->Localize(image, *camera_);
+  ASSERT_TRUE(r.registered) << r.reason;
+  EXPECT_LT(CenterErrorM(r.cam_from_world, gt), 0.05) << r.Summary();
+  EXPECT_LT(RotationErrorDeg(r.cam_from_world, gt), 1.0) << r.Summary();
+  // The same query's features at the doubled octave: as many as the localiser used.
+  EXPECT_EQ(r.num_features, static_cast<int>(ExtractRootSift(image, doubled).keypoints.size()));
+}
+
 TEST_F(LocalizerTest, ConcurrentQueriesMatchSequentialOnes) {
   auto localizer = Localizer::Create(map_, LocalizerOptions{});
   std::vector<cv::Mat> images(3);
