@@ -35,8 +35,8 @@ struct PoseRefinementOptions {
   int max_iterations = 50;        // Levenberg-Marquardt iterations
   double gradient_tolerance = 1e-10;
   // Relative cost change at which LM stops: 1e-6 instead of 1e-8 took the TUM
-  // solves from 16.2 to 10.6 iterations on average with the same poses to 0.03 cm /
-  // 0.003 deg (median) and the same recall on tiny seeds 1, 5, 7, 11.
+  // solves from 16.2 to 10.6 iterations on average with the same median error
+  // (1.36 cm, 0.549 -> 0.546 deg) and the same recall on tiny seeds 1, 5, 7, 11.
   double function_tolerance = 1e-6;
   bool compute_covariance = true;
   bool Check(std::string* why) const;
