@@ -132,11 +132,18 @@ void Augment(const Frame& frame, const cv::Size& crop, std::mt19937_64& rng, cv:
     cv::flip(*rgb, *rgb, 1);
     cv::flip(*target, *target, 1);
   }
-  std::uniform_real_distribution<double> gain(0.8, 1.2), offset(-0.06, 0.06);
+  std::uniform_real_distribution<double> gain(0.8, 1.2), offset(-0.06, 0.06), unit(0, 1);
   const double o = offset(rng);
   const cv::Scalar g(gain(rng), gain(rng), gain(rng));
   cv::multiply(*rgb, g, *rgb);
   *rgb += cv::Scalar(o, o, o);
+  // Real cameras blur (motion, focus) and add noise; rendered frames are sharp and clean.
+  if (unit(rng) < 0.5) cv::GaussianBlur(*rgb, *rgb, {0, 0}, 0.3 + 1.2 * unit(rng));
+  if (unit(rng) < 0.5) {
+    cv::Mat noise(rgb->size(), rgb->type());
+    cv::randn(noise, cv::Scalar::all(0), cv::Scalar::all(0.01 + 0.02 * unit(rng)));
+    *rgb += noise;
+  }
   cv::min(cv::max(*rgb, 0.0), 1.0, *rgb);
 }
 
@@ -210,6 +217,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
   if (options.threads > 0) torch::set_num_threads(options.threads);
   torch::manual_seed(options.seed);
   std::mt19937_64 rng(options.seed);
+  cv::theRNG().state = options.seed;  // the noise augmentation draws from OpenCV's generator
   const auto start = std::chrono::steady_clock::now();
   auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
 

@@ -4,6 +4,7 @@
 // the shipped model finds the people of a rendered venue it was not trained on.
 #include <gtest/gtest.h>
 
+#include <algorithm>
 #include <random>
 
 #include <opencv2/imgcodecs.hpp>
@@ -238,6 +239,43 @@ TEST(PersonSegmenter, ShippedModelFindsThePeopleOfAnUnseenVenue) {
   const MaskOverlap overlap = ScoreSegmenter(*segmenter, world.dataset / "query", world.dataset / "query_gt", &frames);
   EXPECT_EQ(frames, 15);
   EXPECT_GT(overlap.Iou(), 0.6) << "precision " << overlap.Precision() << " recall " << overlap.Recall();
+}
+
+// Real frames, where the segmenter trained on synthetic venues generalises poorly
+// (docs/training.md): two walking people of TUM fr3 (Mask R-CNN mask; IoU 0.29),
+// and the people-free TUM fr1 office, where 29 % of the pixels come out as people
+// (false people remove map points and get painted at the floor; the ground-contact
+// refutation catches the largest). The bounds guard against regressions.
+TEST(PersonSegmenter, ShippedModelOnRealFrames) {
+  const fs::path data = test::SharedDataDir();
+  DND_REQUIRE_SHARED_DATA(data);
+  const fs::path model = DefaultSegmenterPath();
+  if (!fs::exists(model)) GTEST_SKIP() << "no shipped segmenter at " << model;
+  const auto segmenter = PersonSegmenter::Load({});
+  const fs::path walking = data / "tum_fr3_walking_frame";
+  if (fs::is_directory(walking)) {
+    auto first = [](const fs::path& dir) { return fs::directory_iterator(dir)->path(); };
+    const cv::Mat image = ReadImage(first(walking / "rgb").string());
+    const cv::Mat person = cv::imread(first(walking / "mask").string(), cv::IMREAD_GRAYSCALE) == 0;
+    MaskOverlap overlap;
+    overlap.Add(segmenter->Instances(image), person);
+    RecordProperty("walking_iou", std::to_string(overlap.Iou()));
+    EXPECT_GT(overlap.Iou(), 0.2) << "precision " << overlap.Precision() << " recall " << overlap.Recall();
+  }
+  const fs::path office = data / "tum_fr1_rpy_dev" / "rgb";
+  if (fs::is_directory(office)) {
+    std::vector<fs::path> frames;
+    for (const auto& entry : fs::directory_iterator(office)) frames.push_back(entry.path());
+    std::sort(frames.begin(), frames.end());
+    int64_t person = 0, total = 0;
+    for (size_t i = 0; i < frames.size(); i += 12) {
+      const cv::Mat image = ReadImage(frames[i].string());
+      person += cv::countNonZero(segmenter->Instances(image));
+      total += image.total();
+    }
+    RecordProperty("office_person_fraction", std::to_string(double(person) / total));
+    EXPECT_LT(double(person) / total, 0.35);
+  }
 }
 
 }  // namespace
