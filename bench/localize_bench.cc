@@ -10,9 +10,12 @@
 // refinement) on the same 2D-3D matches as our LO-RANSAC + Ceres, and, with
 // `--colmap`, COLMAP's own image_registrator on the same queries against the same
 // map (see localize/colmap_baseline notes in docs/localize.md). Prints JSON.
+// --first-octave is the queries' SIFT first octave (LocalizerOptions::features, default 0),
+// --map-first-octave the rendered room map's (default -1, as `dnd map`); a loaded map
+// keeps the octave it was built with (reported as map_features).
 //
 //   localize_bench [--threads 2] [--queries 20] [--dataset DIR --map MAP] [--colmap]
-//                  [--only session1|default] [--checks C] [--mutual-checks M] [--exhaustive-max-pairs P] [--trees T] [--max-features N] [--first-octave O] [--double-below PX] [--top-k K]
+//                  [--only session1|default] [--checks C] [--mutual-checks M] [--exhaustive-max-pairs P] [--trees T] [--max-features N] [--first-octave O] [--map-first-octave O] [--double-below PX] [--top-k K]
 //                  [--fallback-top-k K] [--alternatives A] [--as-words W] [--as-max-distance M] [--as-rounds R] [--as-skip-inliers N]
 #include <algorithm>
 #include <cstdio>
@@ -40,6 +43,7 @@
 #include "localize/matching.h"
 #include "localize/retrieval.h"
 #include "datasets/colmap_model.h"
+#include "mapping/build_map.h"
 #include "mapping/colmap_driver.h"
 #include "tests/localize/test_scene.h"
 
@@ -404,6 +408,7 @@ int main(int argc, char** argv) {
   std::string dataset, map_dir, only;
   bool with_colmap = false;
   dnd::LocalizerOptions options;
+  int map_first_octave = dnd::MapBuildOptions{}.features.first_octave;
   for (int i = 1; i < argc; ++i) {
     const bool has_value = i + 1 < argc;
     if (has_value && !std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[++i]);
@@ -418,6 +423,7 @@ int main(int argc, char** argv) {
     else if (has_value && !std::strcmp(argv[i], "--trees")) options.flann_trees = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--max-features")) options.features.max_features = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--first-octave")) options.features.first_octave = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--map-first-octave")) map_first_octave = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--double-below")) options.features.double_below_long_side = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--top-k")) options.top_k = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--fallback-top-k")) options.fallback_top_k = std::atoi(argv[++i]);
@@ -448,8 +454,12 @@ int main(int argc, char** argv) {
     const dnd::test::RoomScene scene = dnd::test::RoomScene::Make(5);
     const dnd::Camera camera = dnd::test::TumFr1Camera();
     dnd::Timer map_timer;
+    dnd::FeatureOptions map_features = options.features;
+    map_features.first_octave = map_first_octave;
     map = std::make_shared<dnd::MapBundle>(
-        dnd::test::BuildRoomMap(scene, camera, dnd::test::RingPoses(24, 1.0, 1.5), options.features));
+        dnd::test::BuildRoomMap(scene, camera, dnd::test::RingPoses(24, 1.0, 1.5), map_features));
+    out["map_features"] = {{"first_octave", map_features.first_octave},
+                           {"double_below_long_side", map_features.double_below_long_side}};
     out["map_build_s"] = map_timer.ElapsedMs() / 1000.0;
     out["scene"] = "rendered room, 24 database views, FULL_OPENCV 640x480";
     for (int i = 0; i < num_queries; ++i) {
@@ -478,9 +488,12 @@ int main(int argc, char** argv) {
       queries.push_back(std::move(q));
     }
     out["scene"] = dataset + " with map " + map_dir;
-    // Queries get the map's extractor (as the localiser does); --first-octave only
-    // applies to a map that does not record it.
-    dnd::AdoptRecordedOctaves(*map, &options.features);
+    // The map's extractor, as recorded (queries use --first-octave whatever it is).
+    dnd::FeatureOptions recorded;
+    if (dnd::RecordedOctaves(*map, &recorded)) {
+      out["map_features"] = {{"first_octave", recorded.first_octave},
+                             {"double_below_long_side", recorded.double_below_long_side}};
+    }
   }
   out["queries"] = queries.size();
   out["database_images"] = map->images.size();

@@ -21,7 +21,10 @@ struct FeatureOptions {
   // doubles its input, so 0 runs it on the image downsampled 2x (area filter: the
   // doubled half image is the full one up to the content above half its Nyquist
   // frequency, which the base blur of 1.6 px removes to < 5 % anyway) and scales the
-  // keypoints back. Map and queries must use the same value: a map bundle records it
+  // keypoints back. Map and queries need not share it (SIFT is scale invariant; the
+  // doubled octave only adds finer keypoints): maps are built with -1
+  // (MapBuildOptions::features, every point for the dense prior), queries with 0
+  // (LocalizerOptions::features, the default here). A map bundle records its value
   // (info.options.features.first_octave; bundles without it were made with -1).
   int first_octave = 0;
   // Images whose longer side is below this many pixels start at octave -1 whatever

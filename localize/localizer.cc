@@ -127,8 +127,6 @@ class LocalizerImpl : public Localizer {
  public:
   LocalizerImpl(std::shared_ptr<const MapBundle> map, const LocalizerOptions& options)
       : map_(std::move(map)), options_(options) {
-    // Queries get the extractor the map's features were made with.
-    AdoptRecordedOctaves(*map_, &options_.features);
     matching_.ratio_test = options_.ratio_test;
     matching_.mutual_check = options_.mutual_check;
     matching_.kdtree_count = options_.flann_trees;

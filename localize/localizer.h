@@ -26,9 +26,13 @@ struct LocalizerOptions {
   // A query not registered with the top_k images is tried once more with this many
   // (0 or <= top_k: no second attempt).
   int fallback_top_k = 20;
-  // Query features; first_octave and double_below_long_side are replaced by the
-  // map's when the map records them (AdoptRecordedOctaves), the other fields must
-  // match what the map was built with.
+  // Query features, used as given whatever octave the map was built with: first
+  // octave 0 for queries >= double_below_long_side (640) px on their longer side, the
+  // doubled octave below (`dnd localize --query-first-octave`). Maps are built with
+  // the doubled octave (MapBuildOptions::features); at 640x480 octave-0 queries
+  // against them are faster at the same accuracy (TUM: 24/24 either way, see
+  // docs/localize.md#sift-first-octave). max_features, the thresholds and
+  // octave_layers should match what the map was built with.
   FeatureOptions features;
   double ratio_test = 0.8;           // Lowe ratio for 2D-2D matches
   double max_reprojection_px = 6.0;  // RANSAC inlier threshold, pixels

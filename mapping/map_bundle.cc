@@ -390,7 +390,7 @@ MapBundle MapBundle::Load(const fs::path& dir) {
   return map;
 }
 
-bool AdoptRecordedOctaves(const MapBundle& map, FeatureOptions* features) {
+bool RecordedOctaves(const MapBundle& map, FeatureOptions* features) {
   if (!map.info.is_object() || !map.info.contains("options")) return false;
   const nlohmann::json& options = map.info["options"];
   if (!options.is_object() || !options.contains("features") || !options["features"].is_object()) return false;
@@ -404,12 +404,12 @@ bool AdoptRecordedOctaves(const MapBundle& map, FeatureOptions* features) {
     }
     return v.get<int>();
   };
-  FeatureOptions adopted = *features;
-  adopted.first_octave = integer("first_octave", -1);
-  adopted.double_below_long_side = integer("double_below_long_side", 0);
+  FeatureOptions recorded_options = *features;
+  recorded_options.first_octave = integer("first_octave", -1);
+  recorded_options.double_below_long_side = integer("double_below_long_side", 0);
   std::string why;
-  if (!adopted.Check(&why)) throw InputError("manifest.json", 0, "map bundle: options." + why + " (recorded)");
-  *features = adopted;
+  if (!recorded_options.Check(&why)) throw InputError("manifest.json", 0, "map bundle: options." + why + " (recorded)");
+  *features = recorded_options;
   return true;
 }
 

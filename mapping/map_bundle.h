@@ -76,14 +76,15 @@ struct MapBundle {
   static MapBundle Load(const fs::path& dir);
 };
 
-// The SIFT octave choice the bundle's database features were extracted with, which
-// queries must share (FeatureOptions::first_octave and double_below_long_side):
-// from info.options.features; a bundle that records its feature options without
-// first_octave was made before the option existed, when OpenCV's doubled first
-// octave was the only one (-1); double_below_long_side, when not recorded, is 0.
-// Returns false, leaving `features` as it is, when the bundle records no feature
-// options (bundles assembled in code). Throws InputError for recorded values the
-// extractor does not support.
-bool AdoptRecordedOctaves(const MapBundle& map, FeatureOptions* features);
+// The SIFT octave choice the bundle's database features were extracted with
+// (FeatureOptions::first_octave and double_below_long_side), from
+// info.options.features, for reports: queries need not share it (the localiser
+// extracts them with LocalizerOptions::features whatever the map's). A bundle that
+// records its feature options without first_octave was made before the option
+// existed, when OpenCV's doubled first octave was the only one (-1);
+// double_below_long_side, when not recorded, is 0. Returns false, leaving `features`
+// as it is, when the bundle records no feature options (bundles assembled in code).
+// Throws InputError for recorded values the extractor does not support.
+bool RecordedOctaves(const MapBundle& map, FeatureOptions* features);
 
 }  // namespace dnd

@@ -32,6 +32,7 @@ struct LocalizeArgs {
   int threads = 0;
   uint64_t seed = 0;
   int max_features = FeatureOptions{}.max_features;
+  int query_first_octave = LocalizerOptions{}.features.first_octave;
   int min_inliers = LocalizerOptions{}.min_inliers;
   double max_error_px = LocalizerOptions{}.max_reprojection_px;
 };
@@ -73,6 +74,7 @@ void RunLocalize(const LocalizeArgs& args) {
   options.top_k = args.top_k;
   options.seed = args.seed;
   options.features.max_features = args.max_features;
+  options.features.first_octave = args.query_first_octave;
   options.min_inliers = args.min_inliers;
   options.max_reprojection_px = args.max_error_px;
   auto localizer = Localizer::Create(map, options);
@@ -164,6 +166,12 @@ void AddLocalizeCommand(CLI::App& app) {
   sub->add_option("--seed", args->seed, "RANSAC / FLANN seed (same seed, same poses)")->capture_default_str();
   sub->add_option("--max-features", args->max_features, "SIFT keypoints per query (0 = all)")
       ->capture_default_str();
+  sub->add_option("--query-first-octave", args->query_first_octave,
+                  "SIFT first octave of the queries: 0 = the image's resolution (the default, whatever the "
+                  "map was built with), -1 = doubled first (slower); images under 640 px on their longer "
+                  "side are doubled anyway")
+      ->capture_default_str()
+      ->check(CLI::IsMember({-1, 0}));
   sub->add_option("--min-inliers", args->min_inliers, "Fewer inliers: not localised")->capture_default_str();
   sub->add_option("--max-error", args->max_error_px, "RANSAC inlier threshold, pixels")->capture_default_str();
   sub->callback([args] { RunLocalize(*args); });

@@ -19,7 +19,7 @@ struct MapFlags {
   bool mvs = false, dense = false;
   int threads = 0;
   int max_features = FeatureOptions{}.max_features;
-  int first_octave = FeatureOptions{}.first_octave;
+  int first_octave = MapBuildOptions{}.features.first_octave;
   int sequential_overlap = PairSelectionOptions{}.sequential_overlap;
   int pose_neighbors = PairSelectionOptions{}.pose_neighbors;
   int retrieval_pairs = PairSelectionOptions{}.retrieval_neighbors;
@@ -93,9 +93,10 @@ void AddMapCommand(CLI::App& app) {
   sub->add_option("--max-features", flags->max_features, "RootSIFT keypoints per image (the localiser's default)")
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--first-octave", flags->first_octave,
-                  "SIFT first octave: 0 = the image's resolution, -1 = doubled first (slower, the old maps'); "
-                  "images under 640 px on their longer side are doubled anyway; recorded in the bundle, "
-                  "queries follow it")
+                  "SIFT first octave of the database images: -1 = doubled first (the default: ~2.5x the "
+                  "keypoints at 640x480, map points for the dense prior), 0 = the image's resolution "
+                  "(images under 640 px on their longer side are doubled anyway); recorded in the bundle. "
+                  "Queries use octave 0 against either (dnd localize --query-first-octave)")
       ->check(CLI::IsMember({-1, 0}));
   sub->add_option("--sequential-overlap", flags->sequential_overlap, "pairs with the next N images in capture order")
       ->check(CLI::NonNegativeNumber);

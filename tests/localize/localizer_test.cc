@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "core/error.h"
+#include "mapping/build_map.h"
 #include "tests/localize/test_scene.h"
 
 namespace dnd {
@@ -61,28 +62,46 @@ TEST_F(LocalizerTest, LocalisesNovelViewsWithin5cm1deg) {
   }
 }
 
-// A bundle made before FeatureOptions::first_octave (features recorded without it:
-// OpenCV's doubled first octave) still localises: the localiser extracts the
-// queries as the map's images were, whatever options.features.first_octave says.
-TEST_F(LocalizerTest, OldBundleWithTheDoubledFirstOctaveKeepsItsExtractor) {
-  FeatureOptions doubled;
-  doubled.first_octave = -1;
+// Maps are built with the doubled first octave (MapBuildOptions' default) and
+// 640x480 queries are extracted at octave 0 against them, whatever the bundle
+// records: the manifest of `dnd map` (first_octave -1) and one from before the
+// option (no first_octave: also doubled). --query-first-octave -1 gives the doubled
+// extractor back.
+TEST_F(LocalizerTest, DoubledOctaveMapLocalisesOctaveZeroQueries) {
+  const FeatureOptions doubled = MapFeatureOptions();
+  ASSERT_EQ(doubled.first_octave, -1);
+  FeatureOptions zero;
+  ASSERT_EQ(LocalizerOptions{}.features.first_octave, 0);
   std::vector<Rigid3d> poses = test::RingPoses(24, 1.0, 1.5);
   poses.resize(8);  // the ring's first third, around query 0
   auto map = std::make_shared<MapBundle>(test::BuildRoomMap(*scene_, *camera_, poses, doubled));
-  map->info["options"]["features"] = {{"max_features", doubled.max_features}};
-  LocalizerOptions options;
-  options.features.first_octave = 0;
-  auto localizer = Localizer::Create(map, options);
   const Rigid3d gt = QueryPose(0);
   cv::Mat image;
   scene_->Render(*camera_, gt, &image);
-  const LocalizationResult r = localizer->Localize(image, *camera_);
+  const int zero_features = static_cast<int>(ExtractRootSift(image, zero).keypoints.size());
+  const int doubled_features = static_cast<int>(ExtractRootSift(image, doubled).keypoints.size());
+  ASSERT_NE(zero_features, doubled_features);
+  const nlohmann::json manifests[] = {
+      {{"max_features", doubled.max_features}, {"first_octave", -1}, {"double_below_long_side", 640}},
+      {{"max_features", doubled.max_features}}};  // before the option
+  for (const nlohmann::json& recorded : manifests) {
+    map->info["options"]["features"] = recorded;
+    FeatureOptions map_features;
+    ASSERT_TRUE(RecordedOctaves(*map, &map_features));
+    EXPECT_EQ(map_features.first_octave, -1);
+    const LocalizationResult r = Localizer::Create(map, LocalizerOptions{})->Localize(image, *camera_);
+    ASSERT_TRUE(r.registered) << r.reason << " " << recorded.dump();
+    EXPECT_LT(CenterErrorM(r.cam_from_world, gt), 0.05) << r.Summary();
+    EXPECT_LT(RotationErrorDeg(r.cam_from_world, gt), 1.0) << r.Summary();
+    EXPECT_GE(r.num_inliers, 50) << r.Summary();
+    EXPECT_EQ(r.num_features, zero_features) << recorded.dump();
+  }
+  LocalizerOptions query_doubled;
+  query_doubled.features.first_octave = -1;
+  const LocalizationResult r = Localizer::Create(map, query_doubled)->Localize(image, *camera_);
   ASSERT_TRUE(r.registered) << r.reason;
   EXPECT_LT(CenterErrorM(r.cam_from_world, gt), 0.05) << r.Summary();
-  EXPECT_LT(RotationErrorDeg(r.cam_from_world, gt), 1.0) << r.Summary();
-  // The same query's features at the doubled octave: as many as the localiser used.
-  EXPECT_EQ(r.num_features, static_cast<int>(ExtractRootSift(image, doubled).keypoints.size()));
+  EXPECT_EQ(r.num_features, doubled_features);
 }
 
 TEST_F(LocalizerTest, ConcurrentQueriesMatchSequentialOnes) {

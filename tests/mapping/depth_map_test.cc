@@ -94,6 +94,10 @@ TEST(DepthMap, LiftedMapReproducesGroundTruthDepth) {
   const MapBundle loaded = MapBundle::Load(out);
   EXPECT_EQ(loaded.points.size(), map.points.size());
   EXPECT_EQ(loaded.info["source"], "depth");
+  // Built with the doubled first octave (the default), and the bundle says so.
+  FeatureOptions recorded;
+  ASSERT_TRUE(RecordedOctaves(loaded, &recorded));
+  EXPECT_EQ(recorded.first_octave, -1);
 }
 
 TEST(DepthMap, DistortedCameraGoesThroughTheModel) {

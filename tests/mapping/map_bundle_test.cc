@@ -118,20 +118,21 @@ TEST(MapBundle, SaveLoadRoundTripIsExact) {
   EXPECT_EQ(ply.size() - (end + 11), 5u * 15u);
 }
 
-// Queries follow the extractor a bundle records; bundles from before the option
-// (features recorded without first_octave) were made with the doubled octave.
-TEST(MapBundle, AdoptRecordedOctaves) {
+// The extractor a bundle records (for reports; queries do not follow it): bundles
+// from before the option (features recorded without first_octave) were made with
+// the doubled octave.
+TEST(MapBundle, RecordedOctaves) {
   MapBundle map;
   FeatureOptions f;
   f.first_octave = 0;
   f.double_below_long_side = 123;
-  EXPECT_FALSE(AdoptRecordedOctaves(map, &f));
+  EXPECT_FALSE(RecordedOctaves(map, &f));
   map.info["options"] = {{"mvs", false}};
-  EXPECT_FALSE(AdoptRecordedOctaves(map, &f));
+  EXPECT_FALSE(RecordedOctaves(map, &f));
   EXPECT_EQ(f.first_octave, 0);
   EXPECT_EQ(f.double_below_long_side, 123);
   map.info["options"]["features"] = {{"max_features", 2000}};  // a bundle from before the option
-  EXPECT_TRUE(AdoptRecordedOctaves(map, &f));
+  EXPECT_TRUE(RecordedOctaves(map, &f));
   EXPECT_EQ(f.first_octave, -1);
   EXPECT_EQ(f.FirstOctaveFor(cv::Size(640, 480)), -1);
   map.info["options"]["features"]["first_octave"] = 0;
@@ -141,14 +142,14 @@ TEST(MapBundle, AdoptRecordedOctaves) {
   map.Save(dir);
   FeatureOptions g;
   g.first_octave = -1;
-  EXPECT_TRUE(AdoptRecordedOctaves(MapBundle::Load(dir), &g));
+  EXPECT_TRUE(RecordedOctaves(MapBundle::Load(dir), &g));
   EXPECT_EQ(g.first_octave, 0);
   EXPECT_EQ(g.FirstOctaveFor(cv::Size(640, 480)), 0);
   EXPECT_EQ(g.FirstOctaveFor(cv::Size(320, 240)), -1);
   map.info["options"]["features"]["first_octave"] = 2;
-  EXPECT_THROW(AdoptRecordedOctaves(map, &g), InputError);
+  EXPECT_THROW(RecordedOctaves(map, &g), InputError);
   map.info["options"]["features"]["first_octave"] = "0";
-  EXPECT_THROW(AdoptRecordedOctaves(map, &g), InputError);
+  EXPECT_THROW(RecordedOctaves(map, &g), InputError);
 }
 
 TEST(MapBundle, SaveReplacesAnExistingBundleAndLeavesNoStaging) {
