@@ -2,6 +2,8 @@
 // throughput with 2 server threads and 2 clients; the baseline, measured in the
 // same run, is the same pipeline called in-process (no HTTP, no PNG coding), so
 // the difference is the service's own cost. Target (DESIGN.md §8): median <= 100 ms.
+// Per-stage medians: stage_median_ms (in-process baseline) and
+// http_1_client_stage_median_ms (the server's timing_ms of the one-client requests).
 // Usage: query_bench [--dataset DIR --map MAP] [--dnd PATH] [--requests N] [--method M]
 // Without --dataset, renders the synthetic venue at 640x480 (seed 11) and maps it
 // with the dnd binary (default: ../dnd beside this executable).
@@ -130,12 +132,21 @@ int main(int argc, char** argv) {
     const int port = server.Bind();
     std::thread thread([&] { server.Run(); });
 
-    auto post = [&](httplib::Client& c, size_t k) {
+    // The server's own per-stage times of the one-client requests (response timing_ms).
+    std::map<std::string, std::vector<double>> http_stages;
+    auto post = [&](httplib::Client& c, size_t k, bool record_stages) {
       const std::string path = "/v1/query?depth=1&camera=" + bodies[k].first;
       Timer t;
       auto res = c.Post(path.c_str(), bodies[k].second, "image/png");
       const bool ok = res && res->status == 200;
-      return ok ? t.ElapsedMs() : -1.0;
+      const double ms = t.ElapsedMs();
+      if (ok && record_stages) {
+        const nlohmann::json body = nlohmann::json::parse(res->body, nullptr, false);
+        if (body.is_object() && body.contains("timing_ms") && body["timing_ms"].is_object())
+          for (const auto& [s, v] : body["timing_ms"].items())
+            if (v.is_number()) http_stages[s].push_back(v.get<double>());
+      }
+      return ok ? ms : -1.0;
     };
     // Latency: one client, one request at a time.
     std::vector<double> http;
@@ -143,11 +154,14 @@ int main(int argc, char** argv) {
       httplib::Client c("127.0.0.1", port);
       c.set_read_timeout(120, 0);
       for (int i = 0; i < requests; ++i) {
-        const double ms = post(c, i % bodies.size());
+        const double ms = post(c, i % bodies.size(), true);
         if (ms >= 0) http.push_back(ms);
       }
     }
     out["http_latency_1_client"] = Stats(http);
+    nlohmann::json http_per_stage;
+    for (auto& [s, v] : http_stages) http_per_stage[s] = Stats(v)["median_ms"];
+    out["http_1_client_stage_median_ms"] = http_per_stage;
     // Throughput: two clients back to back.
     std::atomic<int> next{0}, done{0};
     std::vector<double> concurrent;
@@ -159,7 +173,7 @@ int main(int argc, char** argv) {
         httplib::Client c("127.0.0.1", port);
         c.set_read_timeout(120, 0);
         for (int i; (i = next++) < requests;) {
-          const double ms = post(c, i % bodies.size());
+          const double ms = post(c, i % bodies.size(), false);
           if (ms < 0) continue;
           ++done;
           std::lock_guard<std::mutex> lock(m);
