@@ -64,7 +64,7 @@ struct MapBuildOptions {
   bool progress = true;  // progress bars on stderr (when it is a terminal)
 
   // Database features: the doubled first octave (-1) at every size. At 640x480 it
-  // finds ~2.5x the keypoints of octave 0 and the TUM depth map gets 21,435 points
+  // finds ~2.3x the keypoints of octave 0 and the TUM depth map gets 21,435 points
   // instead of 8,728, so the map prior covers twice the pixels (coverage 0.108 against
   // 0.052 at the query poses). Queries use octave 0 (LocalizerOptions::features)
   // against either; max_features, the thresholds and octave_layers must match them.

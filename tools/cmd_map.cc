@@ -93,7 +93,7 @@ void AddMapCommand(CLI::App& app) {
   sub->add_option("--max-features", flags->max_features, "RootSIFT keypoints per image (the localiser's default)")
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--first-octave", flags->first_octave,
-                  "SIFT first octave of the database images: -1 = doubled first (the default: ~2.5x the "
+                  "SIFT first octave of the database images: -1 = doubled first (the default: ~2.3x the "
                   "keypoints at 640x480, map points for the dense prior), 0 = the image's resolution "
                   "(images under 640 px on their longer side are doubled anyway); recorded in the bundle. "
                   "Queries use octave 0 against either (dnd localize --query-first-octave)")
