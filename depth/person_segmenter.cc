@@ -22,6 +22,10 @@ bool PersonSegmenterOptions::Check(std::string* why) const {
     if (why) *why = "segmenter min_blob_pixels must be >= 0";
     return false;
   }
+  if (grow_pixels < 0 || grow_pixels > 16) {
+    if (why) *why = "segmenter grow_pixels must be in [0, 16]";
+    return false;
+  }
   return true;
 }
 
@@ -69,6 +73,13 @@ cv::Mat InstancesFromProbabilities(const PersonProbabilities& probabilities, con
     if (area[i] >= std::max(1, options.min_blob_pixels)) id_of[i] = ++next;
   cv::Mat instances(person.size(), CV_16U);
   for (int i = 0; i < w * h; ++i) instances.at<uint16_t>(i) = id_of[labels.at<int32_t>(i)];
+  // Each instance grows into the background next to it, one pixel a step (where two
+  // compete, the higher id takes the pixel).
+  for (int g = 0; g < options.grow_pixels; ++g) {
+    cv::Mat grown;
+    cv::dilate(instances, grown, cv::getStructuringElement(cv::MORPH_RECT, {3, 3}));
+    grown.copyTo(instances, instances == 0);
+  }
   return instances;
 }
 

@@ -18,6 +18,11 @@ struct PersonSegmenterOptions {
   double threshold = 0.5;     // probability above which a pixel is a person
   double boundary_threshold = 0.3;  // above it, a person pixel lies between two people (0.5: F 0.55, 0.3: 0.50 on tiny seed 7)
   int min_blob_pixels = 12;   // smaller instances are dropped (speckle)
+  // Instances grow by this many pixels into the background around them: the
+  // thresholded masks lie about a pixel inside the silhouettes, and a missed person
+  // pixel gets the background's depth (1 px: F 0.355 -> 0.338 on tiny seed 7, 0.319
+  // -> 0.301 on seed 1, F+B unchanged; 2 px: no further gain, F+B 0.004 worse).
+  int grow_pixels = 1;
   bool Check(std::string* why) const;
 };
 
@@ -32,8 +37,8 @@ struct PersonProbabilities {
 // Person instances (CV_16U, 0 = background): the person pixels off the boundaries
 // split into 4-connected cores; every other person pixel joins the core it reaches
 // first within the person mask (a flood fill); person blobs without a core are one
-// instance each; instances under min_blob_pixels are dropped. Throws InputError on
-// mismatched inputs.
+// instance each; instances under min_blob_pixels are dropped; the rest grow by
+// grow_pixels. Throws InputError on mismatched inputs.
 cv::Mat InstancesFromProbabilities(const PersonProbabilities& probabilities, const PersonSegmenterOptions& options);
 
 class PersonSegmenter {

@@ -193,12 +193,20 @@ TEST(PersonSegmenter, InstancesDropSpeckleAndSplitAtBoundaries) {
   p.boundary(cv::Rect(39, 10, 2, 25)).setTo(0.8); // ... with a boundary between them
   p.person(cv::Rect(55, 2, 2, 2)).setTo(0.95);    // speckle: 4 px
   PersonSegmenterOptions options;
+  options.grow_pixels = 0;
   const cv::Mat instances = InstancesFromProbabilities(p, options);
   ASSERT_EQ(instances.type(), CV_16U);
   double max_id = 0;
   cv::minMaxLoc(instances, nullptr, &max_id);
   EXPECT_EQ(max_id, 3);
   EXPECT_EQ(cv::countNonZero(instances), 700);  // boundary pixels stay people
+  // Grown by a pixel all round: person 1 becomes 12 x 22, the pair 22 x 27; the speckle stays gone.
+  options.grow_pixels = 1;
+  const cv::Mat grown = InstancesFromProbabilities(p, options);
+  EXPECT_EQ(cv::countNonZero(grown), 12 * 22 + 22 * 27);
+  EXPECT_EQ(grown.at<uint16_t>(4, 4), instances.at<uint16_t>(5, 5));
+  EXPECT_EQ(grown.at<uint16_t>(3, 56), 0);
+  options.grow_pixels = 0;
   const uint16_t left = instances.at<uint16_t>(20, 32), right = instances.at<uint16_t>(20, 47);
   EXPECT_NE(left, right);
   EXPECT_EQ(instances.at<uint16_t>(20, 39), left);   // each boundary pixel joins its nearer side
