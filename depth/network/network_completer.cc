@@ -42,8 +42,7 @@ class NetworkCompleter final : public DepthCompleter {
 
   std::string Name() const override { return "network"; }
 
-  cv::Mat Complete(const CompletionInput& given) override {
-    const CompletionInput& input = given;
+  cv::Mat Complete(const CompletionInput& input) override {
     if (input.image.empty() || input.image.type() != CV_8UC3)
       throw InputError("network completion needs an 8-bit BGR image");
     if (input.sparse_depth.empty() || input.sparse_depth.type() != CV_32F ||
@@ -53,13 +52,11 @@ class NetworkCompleter final : public DepthCompleter {
     GroundContactOptions contact;
     contact.min_depth = options_.min_depth;
     contact.max_depth = options_.max_depth;
-    CompletionInput cleaned;
     const bool paint_people = options_.people == PeopleDepth::kContact && !input.person_mask.empty();
-    if (paint_people && !input.occluded_depth.empty()) {
-      cleaned = given;
-      if (RestoreRefutedOccluders(&cleaned, contact) > 0) return CompleteChecked(cleaned, contact, paint_people);
-    }
-    return CompleteChecked(input, contact, paint_people);
+    if (!paint_people) return CompleteChecked(input, contact, false);
+    CompletionInput cleaned = input;
+    RestoreRefutedOccluders(&cleaned, contact);
+    return CompleteChecked(cleaned, contact, true);
   }
 
  private:
@@ -93,7 +90,7 @@ class NetworkCompleter final : public DepthCompleter {
       if (scale > kMaxScaleDeviation || scale < 1.0 / kMaxScaleDeviation) pred *= scale;
     }
     cv::min(cv::max(pred, options_.min_depth), options_.max_depth, pred);
-    if (paint_people && !input.person_mask.empty()) PaintPeopleAtGroundContact(input, contact, &pred);
+    if (paint_people) PaintPeopleAtGroundContact(input, contact, &pred);
     return pred;
   }
 
