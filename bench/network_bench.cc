@@ -5,6 +5,7 @@
 // IP-Basic baseline on the same frame, measured in the same run.
 #include <algorithm>
 #include <chrono>
+#include <cstdlib>
 #include <iostream>
 #include <vector>
 
@@ -17,6 +18,7 @@
 #include "depth/network/completion_net.h"
 #include "depth/network/model_io.h"
 #include "depth/network/network_completer.h"
+#include "tools/openmp_wait_policy.h"
 
 namespace {
 
@@ -36,12 +38,14 @@ double MedianMs(F&& f, int warmup, int runs) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  dnd::RestartWithPassiveOpenMpWait(argv);
   using namespace dnd;
   const int threads = argc > 1 ? std::atoi(argv[1]) : 2;
   const int runs = argc > 2 ? std::atoi(argv[2]) : 10;
   torch::set_num_threads(threads);
   cv::setNumThreads(threads);
-  nlohmann::json out = {{"threads", threads}, {"runs", runs}};
+  nlohmann::json out = {{"threads", threads}, {"runs", runs},
+                        {"omp_wait_policy", std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "default"}};
 
   for (const std::string size : {"small", "base"}) {
     NetworkConfig config = NetworkConfig::ForSize(size);

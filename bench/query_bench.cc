@@ -29,6 +29,7 @@
 #include "datasets/kapture.h"
 #include "tools/commands.h"
 #include "tools/query_server.h"
+#include "tools/openmp_wait_policy.h"
 
 #include "tests/tools/server_test_util.h"  // last: see there
 
@@ -51,6 +52,7 @@ std::string Slurp(const fs::path& p) {
 }  // namespace
 
 int main(int argc, char** argv) {
+  dnd::RestartWithPassiveOpenMpWait(argv);
   fs::path dataset, map;
   std::error_code ec;
   fs::path dnd = fs::read_symlink("/proc/self/exe", ec).parent_path().parent_path() / "dnd";
@@ -90,13 +92,16 @@ int main(int argc, char** argv) {
     }
     if (bodies.empty()) throw InputError("no query images");
     const Camera camera = query.Sensor(query.records_camera[0].sensor_id).camera;
+    out["omp_wait_policy"] = std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "default";
     out["resolution"] = std::to_string(camera.width) + "x" + std::to_string(camera.height);
     out["frames"] = bodies.size();
 
     QueryPipelineOptions options;
     options.depth.completion.threads = 2;
     options.depth.completion.method = CompletionMethodFromString(method);
+    options.warm_up = true;  // as `dnd serve` loads it
     std::shared_ptr<const QueryPipeline> pipeline;
+    Timer load;
     try {
       pipeline = QueryPipeline::Load(map, options);
     } catch (const InputError& e) {
@@ -106,6 +111,7 @@ int main(int argc, char** argv) {
       options.depth.completion.method = CompletionMethod::kIpBasic;
       pipeline = QueryPipeline::Load(map, options);
     }
+    out["load_and_warm_up_ms"] = load.ElapsedMs();
     out["pipeline"] = pipeline->Describe();
 
     // Baseline: in-process, sequential.

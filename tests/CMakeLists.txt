@@ -19,7 +19,10 @@ function(dnd_add_tests stage lib)
     target_link_libraries(${name} PRIVATE ${TORCH_LIBRARIES})
     target_include_directories(${name} SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
   endif()
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900)
+  # PASSIVE: libtorch's OpenMP threads sleep instead of spinning between layers, so
+  # that tests running side by side (ctest -j) do not starve each other
+  # (tools/openmp_wait_policy.h).
+  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 ENVIRONMENT OMP_WAIT_POLICY=PASSIVE)
 endfunction()
 
 dnd_add_tests(core dnd_core)

@@ -127,7 +127,14 @@ class QueryPipelineImpl : public QueryPipeline {
     // The first one now, so that a model that cannot load fails here.
     auto first = std::make_unique<DepthPipeline>(*map_, options_.depth);
     floor_source_ = first->floor_source();
-    depth_->Put(std::move(first));
+    std::vector<std::unique_ptr<DepthPipeline>> made;
+    made.push_back(std::move(first));
+    if (options_.warm_up) {
+      while (static_cast<int>(made.size()) < options_.parallel_completions)
+        made.push_back(std::make_unique<DepthPipeline>(*map_, options_.depth));
+      WarmUp(made);
+    }
+    for (auto& pipeline : made) depth_->Put(std::move(pipeline));
   }
 
   QueryResult Query(const cv::Mat& image, const Camera& camera, bool want_depth) const override {
@@ -172,6 +179,16 @@ class QueryPipelineImpl : public QueryPipeline {
   }
 
  private:
+  void WarmUp(const std::vector<std::unique_ptr<DepthPipeline>>& pipelines) const {
+    if (map_->images.empty()) return;
+    const Rigid3d& cam_from_world = map_->images.front().cam_from_world;
+    for (const auto& [id, camera] : map_->cameras) {
+      const cv::Mat grey(camera.height, camera.width, CV_8UC3, cv::Scalar(128, 128, 128));
+      localizer_->Localize(grey, camera);  // no features: returns at once, after SIFT's first call
+      for (const auto& pipeline : pipelines) pipeline->Run(grey, camera, cam_from_world, cv::Mat());
+    }
+  }
+
   static void CheckImage(const cv::Mat& image, const Camera& camera) {
     if (image.empty()) throw InputError("query image is empty");
     if (image.cols != camera.width || image.rows != camera.height)

@@ -34,6 +34,12 @@ struct QueryPipelineOptions {
   // to DepthAtPose) and completion method/model: depth/depth_pipeline.h.
   DepthPipelineOptions depth;
   int parallel_completions = 2;  // depth pipelines kept for concurrent queries (>= 1)
+  // At load: build every depth pipeline of the pool and run one grey frame per map
+  // camera through the localiser and each of them, so that the first requests do
+  // not pay for loading models, the map's visibility index and the libraries'
+  // first-call allocations (`dnd serve` turns it on; a one-shot `dnd query` does not
+  // need it).
+  bool warm_up = false;
   bool Check(std::string* why) const;
 };
 

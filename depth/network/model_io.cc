@@ -100,4 +100,10 @@ CompletionNet LoadCompletionNet(const fs::path& model_path, NetworkConfig* confi
   return net;
 }
 
+void ToChannelsLast(torch::nn::Module& module) {
+  torch::NoGradGuard no_grad;
+  for (torch::Tensor& p : module.parameters())
+    if (p.dim() == 4) p.set_data(p.data().contiguous(torch::MemoryFormat::ChannelsLast));
+}
+
 }  // namespace dnd

@@ -37,6 +37,7 @@ class NetworkCompleter final : public DepthCompleter {
     if (!options.Check(&why)) throw InputError("completion options: " + why);
     path_ = options.model_path.empty() ? DefaultModelPath() : fs::path(options.model_path);
     net_ = LoadCompletionNet(path_, &config_);
+    ToChannelsLast(*net_);
     if (options.threads > 0) torch::set_num_threads(options.threads);
   }
 
@@ -65,8 +66,8 @@ class NetworkCompleter final : public DepthCompleter {
     cv::Mat prior = input.sparse_depth.clone();
     if (!input.person_mask.empty()) RemovePriorInsideMask(&prior, input.person_mask);
 
-    torch::Tensor rgb = TensorFromMat(NetworkImage(input.image, net_size));
-    torch::Tensor sparse = TensorFromMat(ResizeSparseDepth(prior, net_size));
+    torch::Tensor rgb = ChannelsLastInput(TensorFromMat(NetworkImage(input.image, net_size)));
+    torch::Tensor sparse = ChannelsLastInput(TensorFromMat(ResizeSparseDepth(prior, net_size)));
     cv::Mat pred_small;
     {
       torch::NoGradGuard no_grad;

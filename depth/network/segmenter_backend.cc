@@ -18,6 +18,7 @@ class NetworkPersonSegmenter final : public PersonSegmenter {
  public:
   NetworkPersonSegmenter(const PersonSegmenterOptions& options, const fs::path& path)
       : net_(LoadPersonSegmenter(path)) {
+    ToChannelsLast(*net_);
     options_ = options;
     model_path_ = path;
   }
@@ -32,7 +33,7 @@ class NetworkPersonSegmenter final : public PersonSegmenter {
       // promise re-entrant modules: one forward at a time.
       std::lock_guard<std::mutex> lock(mutex_);
       torch::NoGradGuard no_grad;
-      output = net_->forward(TensorFromMat(rgb));
+      output = net_->forward(ChannelsLastInput(TensorFromMat(rgb)));
     }
     const torch::Tensor probability = torch::sigmoid(output.narrow(1, 0, 2));
     PersonProbabilities out{MatFromTensor(probability.select(1, 0)), MatFromTensor(probability.select(1, 1)), {}};

@@ -114,6 +114,29 @@ TEST(QueryEndToEnd, RobustnessIsReproducibleAndNoiseHurts) {
   EXPECT_NE(md.find(" / "), std::string::npos);
 }
 
+// The warm-up runs every pooled depth pipeline once at load (what `dnd serve` does);
+// it must leave the answers as they are.
+TEST(QueryEndToEnd, WarmUpAtLoadChangesNoAnswer) {
+  DND_REQUIRE_TINY_WORLD();
+  QueryPipelineOptions cold;
+  if (!ShippedModelPresent()) cold.depth.completion.method = CompletionMethod::kIpBasic;
+  QueryPipelineOptions warm = cold;
+  warm.warm_up = true;
+  const auto a = QueryPipeline::Load(World().map, cold);
+  const auto b = QueryPipeline::Load(World().map, warm);
+  const Kapture query = ReadKapture(World().dataset / "query");
+  const auto& record = query.records_camera.at(2);
+  const cv::Mat image = ReadImage(RecordPath(World().dataset / "query", record).string());
+  const Camera& camera = query.Sensor(record.sensor_id).camera;
+  const QueryResult ra = a->Query(image, camera, true), rb = b->Query(image, camera, true);
+  ASSERT_TRUE(ra.registered()) << ra.localization.reason;
+  ASSERT_TRUE(rb.registered());
+  EXPECT_LT((ra.localization.cam_from_world.translation - rb.localization.cam_from_world.translation).norm(), 1e-12);
+  ASSERT_FALSE(ra.depth.empty());
+  ASSERT_EQ(ra.depth.size(), rb.depth.size());
+  EXPECT_EQ(cv::norm(ra.depth, rb.depth, cv::NORM_INF), 0.0);
+}
+
 TEST(QueryEndToEnd, ServerAnswersARealQueryWithPoseAndDepth) {
   DND_REQUIRE_TINY_WORLD();
   QueryPipelineOptions options;  // the shipped network, else a classical completion
