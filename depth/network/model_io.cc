@@ -106,4 +106,10 @@ void ToChannelsLast(torch::nn::Module& module) {
     if (p.dim() == 4) p.set_data(p.data().contiguous(torch::MemoryFormat::ChannelsLast));
 }
 
+void ToDefaultLayout(torch::nn::Module& module) {
+  torch::NoGradGuard no_grad;
+  for (torch::Tensor& p : module.parameters())
+    if (p.dim() == 4) p.set_data(p.data().contiguous());
+}
+
 }  // namespace dnd

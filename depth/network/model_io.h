@@ -37,6 +37,9 @@ void LoadModuleChecked(torch::nn::Module& module, const fs::path& model_path);
 // completion net 32-46 -> 26-38 ms, outputs equal to 1e-5 (2 shared cores). Feed it
 // channels-last inputs too (ChannelsLastInput).
 void ToChannelsLast(torch::nn::Module& module);
+// Back to the default (NCHW) layout, e.g. before saving, so that model files do not
+// depend on how they were trained.
+void ToDefaultLayout(torch::nn::Module& module);
 inline torch::Tensor ChannelsLastInput(const torch::Tensor& nchw) {
   return nchw.contiguous(torch::MemoryFormat::ChannelsLast);
 }

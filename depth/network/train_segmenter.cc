@@ -18,6 +18,7 @@
 #include "core/progress.h"
 #include "datasets/kapture.h"
 #include "depth/baselines/person_head.h"
+#include "depth/network/model_io.h"
 #include "depth/network/network_input.h"
 #include "depth/network/segmenter_net.h"
 #include "depth/network/tensor_convert.h"
@@ -32,6 +33,12 @@ struct Frame {
   cv::Mat target;
 };
 
+// A whole head (HeadScaleLabels): the widest row within this many widths of the
+// mask's top (0.5 for a disc; a head cut a fifth of its width at a side: 0.625),
+// and its disc this much covered by the person's pixels.
+constexpr double kMaxHeadRowOffset = 0.62;
+constexpr double kMinHeadDiscCover = 0.92;
+
 // Person pixels within 2 px of another person's pixels (instance ids differ).
 cv::Mat InstanceBoundaries(const cv::Mat& instances) {
   const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_RECT, {5, 5});
@@ -42,16 +49,26 @@ cv::Mat InstanceBoundaries(const cv::Mat& instances) {
   return (instances > 0) & ((max_id != instances) | (min_id != instances));
 }
 
+}  // namespace
+
 // The scale labels at the mask's resolution: every pixel of a person whose head is
-// whole in the image (below the top border, off the side borders, not touching
-// another person's pixels, at least 4 px wide) gets log(head width / image width);
-// the others are not valid. The label does not change under the crops and flips
-// of training, nor with the resolution.
-void HeadScaleLabels(const cv::Mat& instances, const cv::Mat& boundaries, cv::Mat* log_scale, cv::Mat* valid) {
+// whole in the image gets log(head width / image width); the others are not valid.
+// Whole: below the top border, off the side borders, at least 4 px wide, and shaped
+// like a whole head: the disc of the measured width that hangs from the mask's top
+// row, centred on the widest run, is covered by the person's own pixels, and the
+// widest row lies about half a width below the top (a head cut at a side is
+// narrower than it is deep there). Touching another person is no reason to refuse
+// a head: the near people, whose heads overlap those behind them, are the ones a
+// wrong width hurts most, and refusing them left the labels with almost no wide
+// heads (5 of 427 over 40 px in one training venue, 7 of 633 with this test).
+// The label does not change under the crops and flips of training, nor with the
+// resolution.
+void HeadScaleLabels(const cv::Mat& instances, cv::Mat* log_scale, cv::Mat* valid) {
   const int w = instances.cols, h = instances.rows;
   struct Rows {
     int top = -1;
     std::vector<int> width;  // longest run per row from `top`
+    std::vector<int> start;  // its first column
   };
   std::map<int, Rows> rows;
   for (int y = 0; y < h; ++y) {
@@ -63,7 +80,8 @@ void HeadScaleLabels(const cv::Mat& instances, const cv::Mat& boundaries, cv::Ma
         Rows& r = rows[id[x]];
         if (r.top < 0) r.top = y;
         r.width.resize(y - r.top + 1, 0);
-        r.width[y - r.top] = std::max(r.width[y - r.top], end - x);
+        r.start.resize(y - r.top + 1, 0);
+        if (end - x > r.width[y - r.top]) r.width[y - r.top] = end - x, r.start[y - r.top] = x;
       }
       x = end;
     }
@@ -75,10 +93,21 @@ void HeadScaleLabels(const cv::Mat& instances, const cv::Mat& boundaries, cv::Ma
     bool whole = true;
     for (int y = r.top; y <= head.last_row && whole; ++y) {
       const uint16_t* row = instances.ptr<uint16_t>(y);
-      const uint8_t* edge = boundaries.ptr<uint8_t>(y);
       if (row[0] == id || row[w - 1] == id) whole = false;
-      for (int x = 0; x < w && whole; ++x)
-        if (row[x] == id && edge[x]) whole = false;
+    }
+    const double radius = 0.5 * head.width_px;
+    if (whole && head.row - r.top + 0.5 > kMaxHeadRowOffset * head.width_px) whole = false;
+    if (whole) {
+      const double cx = r.start[head.row - r.top] + radius - 0.5, cy = r.top + radius - 0.5;
+      const double inner = std::max(radius - 0.5, 1.0);
+      int inside = 0, covered = 0;
+      for (int y = std::max(0, static_cast<int>(cy - inner)); y <= std::min(h - 1, static_cast<int>(cy + inner) + 1); ++y)
+        for (int x = std::max(0, static_cast<int>(cx - inner)); x <= std::min(w - 1, static_cast<int>(cx + inner) + 1); ++x) {
+          if ((x - cx) * (x - cx) + (y - cy) * (y - cy) > inner * inner) continue;
+          ++inside;
+          covered += instances.at<uint16_t>(y, x) == id;
+        }
+      whole = inside > 0 && covered >= kMinHeadDiscCover * inside;
     }
     if (whole) label[id] = static_cast<float>(std::log(static_cast<double>(head.width_px) / w));
   }
@@ -91,6 +120,8 @@ void HeadScaleLabels(const cv::Mat& instances, const cv::Mat& boundaries, cv::Ma
         valid->at<float>(y, x) = 1.f;
       }
 }
+
+namespace {
 
 // Every camera record of a kapture with its mask, resized to the net's input as
 // inference does.
@@ -107,7 +138,7 @@ std::vector<Frame> LoadFrames(const fs::path& images_root, const fs::path& masks
     cv::Mat full = ReadMask16(mask_path.string());
     if (full.type() != CV_16U) full.convertTo(full, CV_16U);
     cv::Mat log_scale, valid;
-    HeadScaleLabels(full, InstanceBoundaries(full), &log_scale, &valid);
+    HeadScaleLabels(full, &log_scale, &valid);
     cv::Mat instances = ResizeInstanceMask(full, size);
     if (instances.type() != CV_16U) instances.convertTo(instances, CV_16U);
     cv::resize(log_scale, log_scale, size, 0, 0, cv::INTER_NEAREST);
@@ -199,7 +230,7 @@ MaskOverlap ScoreSegmenter(const PersonSegmenter& segmenter, const fs::path& ima
     if (scale_errors && !probabilities.head_width.empty() && truth.size() == image.size()) {
       if (truth.type() != CV_16U) truth.convertTo(truth, CV_16U);
       cv::Mat log_scale, valid;
-      HeadScaleLabels(truth, InstanceBoundaries(truth), &log_scale, &valid);
+      HeadScaleLabels(truth, &log_scale, &valid);
       for (int y = 0; y < truth.rows; ++y)
         for (int x = 0; x < truth.cols; ++x)
           if (valid.at<float>(y, x) > 0)
@@ -243,6 +274,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
     CopySegmenterWeights(init, net);
   }
   net->train();
+  ToChannelsLast(*net);  // twice as fast a step (1.2 -> 0.65 s, batch 4 at 320x240, 1 thread)
   torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(options.learning_rate));
   const fs::path log_path = options.log.empty() ? fs::path(options.out.string() + ".loss.csv") : options.log;
   if (log_path.has_parent_path()) fs::create_directories(log_path.parent_path());
@@ -272,7 +304,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
       rgbs.push_back(TensorFromMat(rgb));
       targets.push_back(TensorFromMat(target));
     }
-    const torch::Tensor rgb = torch::cat(rgbs, 0), both = torch::cat(targets, 0);
+    const torch::Tensor rgb = ChannelsLastInput(torch::cat(rgbs, 0)), both = torch::cat(targets, 0);
     const torch::Tensor output = net->forward(rgb);
     const torch::Tensor logits = output.narrow(1, 0, 2);
     const torch::Tensor probability = torch::sigmoid(logits);
@@ -323,6 +355,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
   report.seconds = elapsed();
 
   net->eval();
+  ToDefaultLayout(*net);
   nlohmann::json extra = {{"training",
                            {{"steps", report.steps},
                             {"frames", report.frames},

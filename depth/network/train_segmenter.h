@@ -52,6 +52,12 @@ struct TrainSegmenterReport {
 // input (a folder without images, a frame without its mask, bad options).
 TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options);
 
+// The scale output's labels from an instance mask (CV_16U, 0 = background), at its
+// resolution: CV_32F log(head width / image width) and CV_32F 1/0 validity, valid on
+// every pixel of a person whose head is whole in the image (train_segmenter.cc says
+// what counts as whole). Exposed for its tests.
+void HeadScaleLabels(const cv::Mat& instances, cv::Mat* log_scale, cv::Mat* valid);
+
 // Scores a segmenter on frames whose masks are known: images from `images_root`,
 // masks from `masks_root`/masks/<image>.png. Throws InputError when a mask is missing.
 // `scale_errors` (optional) collects |log(predicted / labelled head width)| per

@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include <algorithm>
+#include <cmath>
 #include <random>
 
 #include <opencv2/imgcodecs.hpp>
@@ -98,6 +99,36 @@ TEST(PersonSegmenter, TrainingOnFramesWithMasksLearnsThem) {
 
 // The scale output learns each figure's head width from its mask (the figures'
 // sizes vary by 2x), and a model without it starts one with the same person output.
+// A person: head disc of radius r hanging at `top`, a neck, then a wider body.
+void DrawPerson(cv::Mat* instances, int id, int cx, int top, int r) {
+  cv::rectangle(*instances, cv::Rect(cx - r - 2, top + 2 * r + 3, 2 * r + 5, 40), cv::Scalar(id), cv::FILLED);
+  cv::rectangle(*instances, cv::Rect(cx - r / 3, top + 2 * r - 1, 2 * (r / 3) + 1, 5), cv::Scalar(id), cv::FILLED);
+  cv::circle(*instances, cv::Point(cx, top + r), r, cv::Scalar(id), cv::FILLED);
+}
+
+TEST(PersonSegmenter, HeadLabelsKeepNearHeadsThatTouchOthersAndRefuseCutOnes) {
+  cv::Mat instances = cv::Mat::zeros(120, 160, CV_16U);
+  DrawPerson(&instances, 2, 71, 24, 6);   // behind: the left half of its head is hidden by person 1
+  DrawPerson(&instances, 1, 62, 20, 8);   // in front, touching person 2
+  DrawPerson(&instances, 3, 130, 0, 7);   // head cut by the top border
+  DrawPerson(&instances, 4, 130, 60, 5);  // alone
+  cv::Mat log_scale, valid;
+  HeadScaleLabels(instances, &log_scale, &valid);
+  auto width_of = [&](int id) {
+    for (int y = 0; y < instances.rows; ++y)
+      for (int x = 0; x < instances.cols; ++x)
+        if (instances.at<uint16_t>(y, x) == id)
+          return valid.at<float>(y, x) > 0 ? std::exp(log_scale.at<float>(y, x)) * instances.cols : 0.0;
+    return -1.0;
+  };
+  EXPECT_NEAR(width_of(1), 17, 0.5);  // a disc of radius 8 is 17 px wide
+  EXPECT_NEAR(width_of(4), 11, 0.5);
+  EXPECT_EQ(width_of(2), 0);          // cut at a side: narrower than it is deep
+  EXPECT_EQ(width_of(3), 0);
+  // Every pixel of a labelled person carries its label, the others none.
+  EXPECT_EQ(cv::countNonZero(valid), cv::countNonZero(instances == 1) + cv::countNonZero(instances == 4));
+}
+
 TEST(PersonSegmenter, ScaleOutputLearnsHeadWidthsFromTheMasks) {
   const fs::path dir = test::MakeTempDir("dnd_segmenter_scale");
   WriteFigureFrames(dir / "train", 16, 1);
