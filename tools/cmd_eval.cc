@@ -9,6 +9,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "datasets/kapture.h"
+#include "mapping/camera_error.h"
 #include "mapping/map_bundle.h"
 #include "mapping/surface_distance.h"
 #include "tools/commands.h"
@@ -55,6 +56,29 @@ void RunEvalDepth(const DepthFlags& flags) {
   WriteTextFile(CsvBeside(flags.json, flags.csv), csv);
   std::cout << result.ToMarkdown() << "\nJSON: " << flags.json
             << "  per-frame CSV: " << CsvBeside(flags.json, flags.csv).string() << "\n";
+}
+
+struct CamerasFlags {
+  std::string map, gt, json;
+};
+
+void RunEvalCameras(const CamerasFlags& flags) {
+  RequireDir(flags.map, "map");
+  RequireDir(flags.gt, "reference kapture");
+  const MapBundle map = MapBundle::Load(flags.map);
+  const Kapture reference = ReadKapture(flags.gt);
+  int stride = 0;
+  const nlohmann::json& opt = map.info.contains("options") ? map.info["options"] : nlohmann::json::object();
+  if (opt.contains("prior_ba") && opt["prior_ba"].contains("prior_stride"))
+    stride = opt["prior_ba"]["prior_stride"].get<int>();
+  const MapCameraEvaluation ev = EvaluateMapCameras(map, reference, stride);
+  if (!flags.json.empty()) {
+    nlohmann::json j = ev.ToJson();
+    j["map"] = flags.map;
+    j["reference"] = flags.gt;
+    WriteTextFile(flags.json, j.dump(2) + "\n");
+  }
+  std::cout << "Map cameras against " << flags.gt << ": " << ev.Summary();
 }
 
 void RunEvalPose(const PoseFlags& flags) {
@@ -179,6 +203,21 @@ void AddEvalCommand(CLI::App& app) {
   map->add_option("--json", m->json, "Output JSON file (optional)");
   map->add_option("--threads", m->threads, "Threads (0 = all cores)")->capture_default_str();
   map->callback([m] { RunEvalMap(*m); });
+
+  auto c = std::make_shared<CamerasFlags>();
+  CLI::App* cams = eval->add_subcommand(
+      "cameras", "Map database cameras against a reference trajectory (e.g. a --poses unknown map vs GT)");
+  cams->footer(
+      "Per database image of the map that the reference kapture has a pose for: camera centre error\n"
+      "(metres, as stored: the map is metric) and rotation error (degrees). Prints the count, max and\n"
+      "rms; for a --poses unknown map built with --prior-stride K > 1 also separately for the cameras\n"
+      "with a position prior and those without (held out), and the rms after a further similarity.\n"
+      "--json adds the per-camera errors.\n"
+      "Example: dnd eval cameras --map MAP --gt DATA/mapping --json cameras.json");
+  cams->add_option("--map", c->map, "Map bundle folder (dnd map --out)")->required();
+  cams->add_option("--gt", c->gt, "reference kapture folder with trajectories (e.g. DATA/mapping)")->required();
+  cams->add_option("--json", c->json, "Output JSON file (optional)");
+  cams->callback([c] { RunEvalCameras(*c); });
 }
 
 }  // namespace dnd
