@@ -221,7 +221,10 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
                           {"Mapper.num_threads", colmap.NumThreadsArg()},
                           {"Mapper.ba_refine_focal_length", "0"},
                           {"Mapper.ba_refine_principal_point", "0"},
-                          {"Mapper.ba_refine_extra_params", "0"}});
+                          {"Mapper.ba_refine_extra_params", "0"},
+                          {"Mapper.abs_pose_min_num_inliers", std::to_string(options.mapper.abs_pose_min_num_inliers)},
+                          {"Mapper.abs_pose_min_inlier_ratio", fmt::format("{}", options.mapper.abs_pose_min_inlier_ratio)},
+                          {"Mapper.init_min_tri_angle", fmt::format("{}", options.mapper.init_min_tri_angle_deg)}});
     clock->Done("colmap_mapper");
     // COLMAP writes one numbered model per connected component: take the largest.
     size_t best_images = 0;
@@ -239,7 +242,7 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
                            (ws.path() / "logs" / "mapper.log").string());
   }
 
-  const ColmapModel model = ReadColmapModel(model_dir);
+  ColmapModel model = ReadColmapModel(model_dir);
   SfmOutput out;
   out.point_ids.resize(images.size());
   out.registered.assign(images.size(), 0);
@@ -249,8 +252,10 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
     out.cam_from_world[i] = images[i].cam_from_world;
   }
 
-  // --poses unknown: a similarity from COLMAP's frame to the known camera centres.
+  // --poses unknown: a similarity from COLMAP's frame to the known camera centres,
+  // then (position_prior_ba) a bundle adjustment with the known positions as priors.
   Sim3d metric_from_colmap;
+  std::vector<char> rejected(images.size(), 0);  // registered by COLMAP, but refused here
   if (!known) {
     std::vector<Rigid3d> src, dst;
     for (const auto& [id, ci] : model.images) {
@@ -267,19 +272,85 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
       throw InputError(kapture_dir.string(), 0,
                        "cannot align the unknown-pose reconstruction to the known camera positions (" +
                            align.reason + "); refusing to write an unscaled map");
-    const int needed = static_cast<int>(std::ceil(options.alignment_min_inlier_ratio * static_cast<double>(src.size())));
-    if (align.num_inliers < needed)
+    metric_from_colmap = align.sim3;
+    int num_inliers = align.num_inliers;
+    double rms = align.rms_error_m;
+    int checked = static_cast<int>(src.size());
+    if (options.position_prior_ba) {
+      // The model in the metric frame, then adjusted with the known centres as priors.
+      for (auto& [id, ci] : model.images) ci.cam_from_world = metric_from_colmap.TransformPose(ci.cam_from_world);
+      for (auto& [pid, p] : model.points3D) p.point_in_world = metric_from_colmap * p.point_in_world;
+      metric_from_colmap = Sim3d();
+      std::map<uint32_t, Eigen::Vector3d> known_centres;
+      for (const auto& [id, ci] : model.images) {
+        const size_t i = id - 1;
+        if (i < images.size() && images[i].has_pose && (id % options.prior_ba.prior_stride) == 0)
+          known_centres[id] = CameraCenterInWorld(images[i].cam_from_world);
+      }
+      PriorBundleAdjustmentOptions ba = options.prior_ba.adjustment;
+      ba.threads = std::max(1, options.threads);
+      const PriorBundleAdjustmentResult adjusted = AdjustWithPositionPriors(&model, known_centres, ba);
+      report->notes.push_back("position-prior bundle adjustment: " + adjusted.Summary());
+      // Centres alone leave the rotation about their line free (a straight walk): the
+      // adjustment may turn the model about it. The pose similarity fixes it again, as
+      // before the adjustment (a near-identity otherwise).
+      {
+        std::vector<Rigid3d> adj_src, adj_dst;
+        std::vector<uint32_t> ids;
+        for (const auto& [id, ci] : model.images) {
+          const size_t i = id - 1;
+          if (i >= images.size() || !images[i].has_pose) continue;
+          adj_src.push_back(ci.cam_from_world);
+          adj_dst.push_back(images[i].cam_from_world);
+        }
+        const Sim3RansacResult again =
+            EstimateSim3FromPosesRansac(adj_src, adj_dst, options.alignment, options.alignment_max_rotation_deg);
+        if (again.success) {
+          for (auto& [id, ci] : model.images) ci.cam_from_world = again.sim3.TransformPose(ci.cam_from_world);
+          for (auto& [pid, p] : model.points3D) p.point_in_world = again.sim3 * p.point_in_world;
+        }
+      }
+      clock->Done("prior_bundle_adjustment");
+      // Each camera is checked against its known pose; those that disagree are left out.
+      num_inliers = 0;
+      checked = 0;
+      double sum2 = 0;
+      const double max_rot = options.alignment_max_rotation_deg * M_PI / 180.0;
+      for (const auto& [id, ci] : model.images) {
+        const size_t i = id - 1;
+        if (i >= images.size() || !images[i].has_pose) continue;
+        ++checked;
+        const double e = (CameraCenterInWorld(ci.cam_from_world) - CameraCenterInWorld(images[i].cam_from_world)).norm();
+        const double r = ci.cam_from_world.rotation.angularDistance(images[i].cam_from_world.rotation);
+        if (e <= options.alignment.max_error_m && r <= max_rot) {
+          ++num_inliers;
+          sum2 += e * e;
+        } else {
+          rejected[i] = 1;
+        }
+      }
+      rms = num_inliers ? std::sqrt(sum2 / num_inliers) : 0.0;
+      int n_rejected = 0;
+      for (char r : rejected) n_rejected += r;
+      if (n_rejected > 0)
+        report->notes.push_back(fmt::format("{} registered cameras left out: farther than {} m or {} deg from their "
+                                            "known pose after the adjustment",
+                                            n_rejected, options.alignment.max_error_m,
+                                            options.alignment_max_rotation_deg));
+    }
+    const int needed = static_cast<int>(std::ceil(options.alignment_min_inlier_ratio * static_cast<double>(checked)));
+    if (num_inliers < needed)
       throw InputError(kapture_dir.string(), 0,
                        fmt::format("the unknown-pose reconstruction disagrees with the known camera positions: only "
-                                   "{} of {} registered cameras fit one similarity within {} m and {} deg (need {}); "
+                                   "{} of {} registered cameras fit{} within {} m and {} deg (need {}); "
                                    "COLMAP's model is probably wrong (a near-planar or low-parallax scene: try fewer "
                                    "wide-baseline pairs, e.g. --retrieval-pairs 0, or --poses known); refusing "
                                    "to write a map that is wrong away from those cameras",
-                                   align.num_inliers, src.size(), options.alignment.max_error_m,
-                                   options.alignment_max_rotation_deg, needed));
-    metric_from_colmap = align.sim3;
-    report->alignment_rms_m = align.rms_error_m;
-    report->alignment_inliers = align.num_inliers;
+                                   num_inliers, checked,
+                                   options.position_prior_ba ? " after the position-prior adjustment" : " one similarity",
+                                   options.alignment.max_error_m, options.alignment_max_rotation_deg, needed));
+    report->alignment_rms_m = rms;
+    report->alignment_inliers = num_inliers;
     clock->Done("metric_alignment");
   }
 
@@ -291,10 +362,10 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
     std::vector<std::pair<int, int>> obs;
     for (const ColmapTrackElement& t : p.track) {
       const size_t i = t.image_id - 1;
-      if (i < images.size() && t.point2D_idx < images[i].features.keypoints.size())
+      if (i < images.size() && !rejected[i] && t.point2D_idx < images[i].features.keypoints.size())
         obs.push_back({static_cast<int>(i), static_cast<int>(t.point2D_idx)});
     }
-    if (obs.empty()) continue;
+    if (obs.empty() || static_cast<int>(obs.size()) < options.min_track_length_sfm) continue;
     MapPoint mp;
     const Eigen::Vector3d xyz = known ? p.point_in_world : metric_from_colmap * p.point_in_world;
     mp.point_in_world = xyz.cast<float>();
@@ -312,6 +383,7 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
       throw InputError(model_dir.string(), 0,
                        fmt::format("COLMAP image {} has {} 2D points, dnd imported {}", ci.name, ci.point3D_ids.size(),
                                    images[i].features.keypoints.size()));
+    if (rejected[i]) continue;
     out.registered[i] = 1;
     if (!known) out.cam_from_world[i] = metric_from_colmap.TransformPose(ci.cam_from_world);
     for (size_t k = 0; k < ci.point3D_ids.size(); ++k) {
@@ -438,6 +510,12 @@ bool MapBuildOptions::Check(std::string* why) const {
   if (!depth.Check(&sub)) return fail("depth: " + sub);
   if (!colmap.Check(&sub)) return fail("colmap: " + sub);
   if (!alignment.Check(&sub)) return fail("alignment: " + sub);
+  if (position_prior_ba && !prior_ba.adjustment.Check(&sub)) return fail("prior_ba: " + sub);
+  if (mapper.abs_pose_min_num_inliers < 3) return fail("mapper.abs_pose_min_num_inliers must be >= 3");
+  if (!(mapper.abs_pose_min_inlier_ratio > 0 && mapper.abs_pose_min_inlier_ratio <= 1))
+    return fail("mapper.abs_pose_min_inlier_ratio must be in (0, 1]");
+  if (!(mapper.init_min_tri_angle_deg > 0)) return fail("mapper.init_min_tri_angle_deg must be > 0");
+  if (prior_ba.prior_stride < 1) return fail("prior_ba.prior_stride must be >= 1");
   if (!(alignment_min_inlier_ratio >= 0 && alignment_min_inlier_ratio <= 1))
     return fail("alignment_min_inlier_ratio must be in [0, 1]");
   if (!(max_reprojection_error_px > 0)) return fail("max_reprojection_error_px must be > 0");
@@ -591,6 +669,7 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   PairSelectionOptions pair_options = options.pairs;
   // Known poses find revisits by pose already; appearance pairs are for unknown poses.
   if (known) pair_options.retrieval_neighbors = 0;
+  if (known) pair_options.exhaustive_up_to = 0;
   if (pair_options.retrieval_neighbors > 0)
     for (const BuildImage& im : images) pair_descriptors.push_back(im.features.descriptors);
   const auto pairs = SelectImagePairs(static_cast<int>(images.size()), pair_poses, pair_descriptors, pair_options);
@@ -712,9 +791,14 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
       {"pairs",
        {{"sequential_overlap", options.pairs.sequential_overlap},
         {"pose_neighbors", options.pairs.pose_neighbors},
-        {"retrieval_neighbors", options.pairs.retrieval_neighbors}}},
+        {"retrieval_neighbors", options.pairs.retrieval_neighbors},
+        {"exhaustive_up_to", options.pairs.exhaustive_up_to}}},
       {"max_reprojection_error_px", options.max_reprojection_error_px},
   };
+  if (poses == MapPoses::kUnknown)
+    map.info["options"]["prior_ba"] = {{"enabled", options.position_prior_ba},
+                                       {"prior_stride", options.position_prior_ba ? options.prior_ba.prior_stride : 0},
+                                       {"position_sigma_m", options.prior_ba.adjustment.position_sigma_m}};
   map.info["build"] = report.ToJson();
   nlohmann::json timings = nlohmann::json::object();
   for (const auto& [name, sec] : report.stage_seconds) timings[name] = sec;

@@ -35,6 +35,7 @@
 #include "mapping/metric_alignment.h"
 #include "mapping/mvs.h"
 #include "mapping/pair_selection.h"
+#include "mapping/prior_bundle_adjustment.h"
 
 namespace dnd {
 
@@ -69,7 +70,13 @@ struct MapBuildOptions {
   // 0.052 at the query poses). Queries use octave 0 (LocalizerOptions::features)
   // against either; max_features, the thresholds and octave_layers must match them.
   FeatureOptions features = MapFeatureOptions();
-  PairSelectionOptions pairs;
+  // Pairs; with unknown poses all of them up to 60 images (exhaustive_up_to): on the
+  // synthetic venue's 40-frame loop the selected pairs left 10 frames unregistered.
+  PairSelectionOptions pairs = [] {
+    PairSelectionOptions o;
+    o.exhaustive_up_to = 60;
+    return o;
+  }();
   DepthLiftingOptions depth;
   ColmapDriverOptions colmap;
   double max_reprojection_error_px = 4.0;  // SfM points with a larger mean error are dropped
@@ -82,6 +89,28 @@ struct MapBuildOptions {
   // and the build fails instead of writing a map that is right only near a few cameras.
   double alignment_min_inlier_ratio = 0.8;
   int min_registered_images = 3;           // fewer: the build fails
+  // --poses unknown: after the similarity, a bundle adjustment of COLMAP's model with
+  // the known camera positions as priors (mapping/prior_bundle_adjustment.h); the
+  // similarity alone cannot undo the bends of an incremental model on a long loop.
+  // Then every registered camera is checked against its known pose (alignment.max_error_m,
+  // alignment_max_rotation_deg): those that disagree are left out of the bundle, and
+  // fewer than alignment_min_inlier_ratio agreeing fails the build.
+  // --poses unknown: COLMAP mapper options. COLMAP's defaults are 30, 0.25 and 16; with
+  // 30 / 0.25 the venue's seed 7 registered 35-39 of 40 frames from run to run (COLMAP's
+  // geometric verification is not repeatable), with 15 / 0.15 all 40 in four runs. A
+  // wrong registration that this admits is caught by the check after the adjustment.
+  struct Mapper {
+    int abs_pose_min_num_inliers = 15;      // Mapper.abs_pose_min_num_inliers
+    double abs_pose_min_inlier_ratio = 0.15;  // Mapper.abs_pose_min_inlier_ratio
+    double init_min_tri_angle_deg = 16.0;   // Mapper.init_min_tri_angle
+  } mapper;
+  bool position_prior_ba = true;
+  struct PriorBa {
+    PriorBundleAdjustmentOptions adjustment;
+    // Priors on images whose COLMAP id (capture order, from 1) is a multiple of this:
+    // 1 = all; 2 leaves every other camera free, to measure what the priors do not give.
+    int prior_stride = 1;
+  } prior_ba;
 
   // --dense: fusion of the sensor depth maps, then PCL filtering.
   DepthFusionOptions dense_fusion = [] {

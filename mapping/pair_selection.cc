@@ -82,6 +82,7 @@ bool PairSelectionOptions::Check(std::string* why) const {
     if (why) *why = m;
     return false;
   };
+  if (exhaustive_up_to < 0) return fail("exhaustive_up_to must be >= 0");
   if (sequential_overlap < 0 || pose_neighbors < 0 || retrieval_neighbors < 0)
     return fail("pair counts must be >= 0");
   if (sequential_overlap + pose_neighbors + retrieval_neighbors == 0)
@@ -102,6 +103,12 @@ std::vector<std::pair<int, int>> SelectImagePairs(int num_images, const std::vec
     if (i == j) return;
     pairs.insert({std::min(i, j), std::max(i, j)});
   };
+  if (num_images <= options.exhaustive_up_to) {
+    std::vector<std::pair<int, int>> all;
+    for (int i = 0; i < num_images; ++i)
+      for (int j = i + 1; j < num_images; ++j) all.push_back({i, j});
+    return all;
+  }
   for (int i = 0; i < num_images; ++i)
     for (int d = 1; d <= options.sequential_overlap && i + d < num_images; ++d) add(i, i + d);
 

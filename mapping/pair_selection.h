@@ -25,6 +25,11 @@ struct PairSelectionOptions {
                                     // BuildMap uses them only when poses are unknown)
   int vocabulary_size = 256;        // visual words for retrieval pairs
   uint64_t seed = 0;                // k-means seed for the vocabulary
+  // All pairs when there are at most this many images (0 = never): for a small
+  // recording, N(N-1)/2 pairs cost little and give the SfM every loop closure.
+  // MapBuildOptions sets 60; BuildMap uses it only when poses are unknown (known
+  // poses find revisits by pose).
+  int exhaustive_up_to = 0;
   bool Check(std::string* why) const;
 };
 

@@ -24,6 +24,13 @@ struct MapFlags {
   int pose_neighbors = PairSelectionOptions{}.pose_neighbors;
   int retrieval_pairs = PairSelectionOptions{}.retrieval_neighbors;
   std::string colmap = "colmap";
+  bool no_prior_ba = false;
+  double prior_sigma = PriorBundleAdjustmentOptions{}.position_sigma_m;
+  int prior_stride = 1;
+  int exhaustive_up_to = MapBuildOptions{}.pairs.exhaustive_up_to;
+  int abs_pose_min_inliers = MapBuildOptions{}.mapper.abs_pose_min_num_inliers;
+  double abs_pose_min_inlier_ratio = MapBuildOptions{}.mapper.abs_pose_min_inlier_ratio;
+  double init_min_tri_angle = MapBuildOptions{}.mapper.init_min_tri_angle_deg;
 };
 
 void RunMap(const MapFlags& flags) {
@@ -41,6 +48,13 @@ void RunMap(const MapFlags& flags) {
   options.pairs.retrieval_neighbors = flags.retrieval_pairs;
   options.colmap.binary = flags.colmap;
   options.workspace = flags.workspace;
+  options.position_prior_ba = !flags.no_prior_ba;
+  options.prior_ba.adjustment.position_sigma_m = flags.prior_sigma;
+  options.prior_ba.prior_stride = flags.prior_stride;
+  options.pairs.exhaustive_up_to = flags.exhaustive_up_to;
+  options.mapper.abs_pose_min_num_inliers = flags.abs_pose_min_inliers;
+  options.mapper.abs_pose_min_inlier_ratio = flags.abs_pose_min_inlier_ratio;
+  options.mapper.init_min_tri_angle_deg = flags.init_min_tri_angle;
   std::string why;
   if (!options.Check(&why)) throw InputError("dnd map: " + why);
   if (fs::absolute(flags.out).lexically_normal() == fs::absolute(flags.input).lexically_normal())
@@ -105,6 +119,29 @@ void AddMapCommand(CLI::App& app) {
   sub->add_option("--retrieval-pairs", flags->retrieval_pairs,
                   "pairs with the N most similar images by visual words (loop closures)")
       ->check(CLI::NonNegativeNumber);
+  sub->add_option("--exhaustive-up-to", flags->exhaustive_up_to,
+                  "--poses unknown: match all pairs when the recording has at most N images (0 = never;\n"
+                  "default 60); otherwise the sequential, pose and retrieval pairs")
+      ->check(CLI::NonNegativeNumber);
+  sub->add_option("--abs-pose-min-inliers", flags->abs_pose_min_inliers,
+                  "--poses unknown: COLMAP Mapper.abs_pose_min_num_inliers (2D-3D inliers to register an image)")
+      ->check(CLI::Range(3, 1000));
+  sub->add_option("--abs-pose-min-inlier-ratio", flags->abs_pose_min_inlier_ratio,
+                  "--poses unknown: COLMAP Mapper.abs_pose_min_inlier_ratio")
+      ->check(CLI::Range(0.01, 1.0));
+  sub->add_option("--init-min-tri-angle", flags->init_min_tri_angle,
+                  "--poses unknown: COLMAP Mapper.init_min_tri_angle (degrees, initial pair)")
+      ->check(CLI::PositiveNumber);
+  sub->add_flag("--no-prior-ba", flags->no_prior_ba,
+                "--poses unknown: keep COLMAP's model as the similarity leaves it, without the bundle\n"
+                "adjustment that uses the known camera positions as priors (mapping/prior_bundle_adjustment.h)");
+  sub->add_option("--prior-sigma", flags->prior_sigma,
+                  "--poses unknown: standard deviation of a known camera position in that adjustment (m)")
+      ->check(CLI::PositiveNumber);
+  sub->add_option("--prior-stride", flags->prior_stride,
+                  "--poses unknown: priors only on every K-th image in capture order (1 = all); the others are\n"
+                  "held out, so `dnd eval cameras` measures what the priors do not give")
+      ->check(CLI::PositiveNumber);
   sub->add_option("--colmap", flags->colmap, "COLMAP executable (default: colmap on PATH)");
   sub->add_option("--workspace", flags->workspace,
                   "keep COLMAP's workspace (database, models, logs) in this folder instead of a temporary one");

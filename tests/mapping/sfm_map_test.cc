@@ -101,6 +101,7 @@ TEST(SfmMap, UnknownPosesAreAlignedToTheKnownCentres) {
   // 3.5 deg per step instead of 7 (GT), depending on a handful of verified matches.
   // Neighbouring pairs give the right model (7.0 deg steps) every time.
   o.pairs.retrieval_neighbors = 0;
+  o.pairs.exhaustive_up_to = 0;  // not all 45 pairs either
   o.features.max_features = 1000;
   MapBuildReport report;
   const MapBundle map = BuildMap(root, o, &report);
@@ -131,6 +132,7 @@ TEST(SfmMap, UnknownPosesNeverReturnAWrongModel) {
   o.threads = 1;
   o.pairs.sequential_overlap = 3;
   o.pairs.retrieval_neighbors = 2;
+  o.pairs.exhaustive_up_to = 0;  // the selected pairs, not all 45
   o.features.max_features = 1000;
   try {
     const MapBundle map = BuildMap(root, o);
