@@ -10,6 +10,7 @@
 #include <sstream>
 
 #include <fmt/format.h>
+#include <Eigen/Eigenvalues>
 #include <opencv2/imgproc.hpp>
 #include <tbb/parallel_for.h>
 
@@ -292,19 +293,35 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
       const PriorBundleAdjustmentResult adjusted = AdjustWithPositionPriors(&model, known_centres, ba);
       report->notes.push_back("position-prior bundle adjustment: " + adjusted.Summary());
       // Centres alone leave the rotation about their line free (a straight walk): the
-      // adjustment may turn the model about it. The pose similarity fixes it again, as
-      // before the adjustment (a near-identity otherwise).
+      // adjustment may turn the model about it. Then the pose similarity fixes it again,
+      // as before the adjustment; otherwise a centres-only similarity (a near-identity:
+      // the orientations, through their chordal mean, would tilt the whole map by their
+      // few tenths of a degree of error, 1 cm at the far end of the venue's loop).
       {
         std::vector<Rigid3d> adj_src, adj_dst;
-        std::vector<uint32_t> ids;
+        std::vector<Eigen::Vector3d> c_src, c_dst;
         for (const auto& [id, ci] : model.images) {
           const size_t i = id - 1;
           if (i >= images.size() || !images[i].has_pose) continue;
           adj_src.push_back(ci.cam_from_world);
           adj_dst.push_back(images[i].cam_from_world);
+          c_src.push_back(CameraCenterInWorld(ci.cam_from_world));
+          c_dst.push_back(CameraCenterInWorld(images[i].cam_from_world));
+        }
+        bool collinear = true;
+        if (c_dst.size() >= 3) {
+          Eigen::Vector3d mean = Eigen::Vector3d::Zero();
+          for (const Eigen::Vector3d& c : c_dst) mean += c;
+          mean /= static_cast<double>(c_dst.size());
+          Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
+          for (const Eigen::Vector3d& c : c_dst) cov += (c - mean) * (c - mean).transpose();
+          const Eigen::Vector3d ev = Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d>(cov).eigenvalues();
+          collinear = !(ev(1) > 1e-2 * ev(2));  // second spread < 10 % of the first
         }
         const Sim3RansacResult again =
-            EstimateSim3FromPosesRansac(adj_src, adj_dst, options.alignment, options.alignment_max_rotation_deg);
+            collinear ? EstimateSim3FromPosesRansac(adj_src, adj_dst, options.alignment,
+                                                    options.alignment_max_rotation_deg)
+                      : EstimateSim3Ransac(c_src, c_dst, options.alignment);
         if (again.success) {
           for (auto& [id, ci] : model.images) ci.cam_from_world = again.sim3.TransformPose(ci.cam_from_world);
           for (auto& [pid, p] : model.points3D) p.point_in_world = again.sim3 * p.point_in_world;

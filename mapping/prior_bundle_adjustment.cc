@@ -172,6 +172,11 @@ PriorBundleAdjustmentResult AdjustWithPositionPriors(ColmapModel* model,
     solver.max_num_iterations = options.max_iterations;
     solver.num_threads = options.threads;
     solver.logging_type = ceres::SILENT;
+    // The bent model starts at tens of pixels, where the Cauchy loss is nearly flat:
+    // Ceres' default tolerances stop it half-way.
+    solver.function_tolerance = 1e-10;
+    solver.gradient_tolerance = 1e-12;
+    solver.parameter_tolerance = 1e-10;
     ceres::Solver::Summary summary;
     ceres::Solve(solver, &problem, &summary);
     result.iterations += static_cast<int>(summary.iterations.size());
