@@ -4,6 +4,7 @@
 
 #include <gtest/gtest.h>
 
+#include "core/error.h"
 #include "core/features.h"
 #include "tests/mapping/mini_scene.h"
 
@@ -22,6 +23,20 @@ TEST(PairSelection, SequentialOverlapOnly) {
   const auto pairs = SelectImagePairs(5, {}, {}, o);
   const std::vector<std::pair<int, int>> expected = {{0, 1}, {0, 2}, {1, 2}, {1, 3}, {2, 3}, {2, 4}, {3, 4}};
   EXPECT_EQ(pairs, expected);
+}
+
+TEST(PairSelection, ExhaustiveUpToGivesAllPairsOfSmallSetsOnly) {
+  PairSelectionOptions o;
+  o.sequential_overlap = 1;
+  o.pose_neighbors = 0;
+  o.retrieval_neighbors = 0;
+  o.exhaustive_up_to = 4;
+  const std::vector<std::pair<int, int>> all4 = {{0, 1}, {0, 2}, {0, 3}, {1, 2}, {1, 3}, {2, 3}};
+  EXPECT_EQ(SelectImagePairs(4, {}, {}, o), all4);
+  const std::vector<std::pair<int, int>> seq5 = {{0, 1}, {1, 2}, {2, 3}, {3, 4}};
+  EXPECT_EQ(SelectImagePairs(5, {}, {}, o), seq5);
+  o.exhaustive_up_to = -1;
+  EXPECT_THROW(SelectImagePairs(4, {}, {}, o), InputError);
 }
 
 TEST(PairSelection, PoseNeighboursCloseALoopAndSkipOppositeViews) {
