@@ -127,8 +127,10 @@ void AddEvalCommand(CLI::App& app) {
   CLI::App* eval = app.add_subcommand(
       "eval",
       "Evaluate predicted depth or estimated poses against the ground truth of a dataset\n"
-      "(DIR/query_gt from dnd synth or dnd import), or a map against a synthetic scene's surfaces.\n"
-      "See 'dnd eval depth --help', 'dnd eval pose --help', 'dnd eval map --help'.");
+      "(DIR/query_gt from dnd synth or dnd import), or a map against a synthetic scene's surfaces,\n"
+      "or a map's cameras against a reference trajectory (eval cameras).\n"
+      "See 'dnd eval depth --help', 'dnd eval pose --help', 'dnd eval map --help',\n"
+      "'dnd eval cameras --help'.");
   eval->require_subcommand(1);
 
   auto d = std::make_shared<DepthFlags>();
