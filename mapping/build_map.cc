@@ -8,6 +8,7 @@
 #include <memory>
 #include <numeric>
 #include <sstream>
+#include <thread>
 
 #include <fmt/format.h>
 #include <Eigen/Eigenvalues>
@@ -288,8 +289,14 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
         if (i < images.size() && images[i].has_pose && (id % options.prior_ba.prior_stride) == 0)
           known_centres[id] = CameraCenterInWorld(images[i].cam_from_world);
       }
+      if (known_centres.size() < 3)
+        throw InputError(kapture_dir.string(), 0,
+                         fmt::format("only {} registered cameras carry a known position for the position-prior "
+                                     "adjustment (need 3; --prior-stride {} too large?)",
+                                     known_centres.size(), options.prior_ba.prior_stride));
       PriorBundleAdjustmentOptions ba = options.prior_ba.adjustment;
-      ba.threads = std::max(1, options.threads);
+      ba.threads = options.threads > 0 ? options.threads
+                                       : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
       const PriorBundleAdjustmentResult adjusted = AdjustWithPositionPriors(&model, known_centres, ba);
       report->notes.push_back("position-prior bundle adjustment: " + adjusted.Summary());
       // Centres alone leave the rotation about their line free (a straight walk): the
