@@ -115,8 +115,10 @@ TEST(PriorBundleAdjustment, RecoversPerturbedLoopAndDropsAnOutlier) {
   EXPECT_LT(r.final_rms_reprojection_px, 0.5);
   for (const auto& [id, im] : s.model.images) {
     EXPECT_LT((CameraCenterInWorld(im.cam_from_world) - known[id]).norm(), 0.01) << id;
-    // The 4 deg bend is undone to a few tenths (0.25 deg measured: the priors pin the
-    // centres, not the orientations, and 0.3 px noise on 320x240 leaves that much).
+    // The 4 deg bend is undone to a few tenths: 0.25 deg measured, as much as the same
+    // adjustment started from the true poses ends off (it fits the 0.3 px noise, 0.42 ->
+    // 0.28 px rms; the priors pin the centres, not the orientations, and this scene's
+    // short tracks leave yaw weakly determined).
     EXPECT_LT(im.cam_from_world.rotation.angularDistance(s.true_poses[id].rotation) * 180 / M_PI, 0.5) << id;
   }
   std::vector<double> err;
