@@ -18,7 +18,7 @@
 #include "depth/network/completion_net.h"
 #include "depth/network/model_io.h"
 #include "depth/network/network_completer.h"
-#include "tools/openmp_wait_policy.h"
+#include "tools/runtime_tuning.h"
 
 namespace {
 
@@ -38,7 +38,7 @@ double MedianMs(F&& f, int warmup, int runs) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  dnd::RestartWithPassiveOpenMpWait(argv);
+  dnd::TuneRuntimeForInference(argv);
   using namespace dnd;
   const int threads = argc > 1 ? std::atoi(argv[1]) : 2;
   const int runs = argc > 2 ? std::atoi(argv[2]) : 10;

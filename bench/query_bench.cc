@@ -29,7 +29,7 @@
 #include "datasets/kapture.h"
 #include "tools/commands.h"
 #include "tools/query_server.h"
-#include "tools/openmp_wait_policy.h"
+#include "tools/runtime_tuning.h"
 
 #include "tests/tools/server_test_util.h"  // last: see there
 
@@ -52,7 +52,7 @@ std::string Slurp(const fs::path& p) {
 }  // namespace
 
 int main(int argc, char** argv) {
-  dnd::RestartWithPassiveOpenMpWait(argv);
+  dnd::TuneRuntimeForInference(argv);
   fs::path dataset, map;
   std::error_code ec;
   fs::path dnd = fs::read_symlink("/proc/self/exe", ec).parent_path().parent_path() / "dnd";

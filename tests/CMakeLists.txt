@@ -21,7 +21,7 @@ function(dnd_add_tests stage lib)
   endif()
   # PASSIVE: libtorch's OpenMP threads sleep instead of spinning between layers, so
   # that tests running side by side (ctest -j) do not starve each other
-  # (tools/openmp_wait_policy.h).
+  # (tools/runtime_tuning.h).
   gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 ENVIRONMENT OMP_WAIT_POLICY=PASSIVE)
 endfunction()
 

@@ -6,10 +6,10 @@
 
 #include "core/error.h"
 #include "tools/commands.h"
-#include "tools/openmp_wait_policy.h"
+#include "tools/runtime_tuning.h"
 
 int main(int argc, char** argv) {
-  dnd::RestartWithPassiveOpenMpWait(argv);
+  dnd::TuneRuntimeForInference(argv);
   CLI::App app{
       "dnd: metric 6-DoF pose and dense depth for cameras in a mapped indoor venue.\n"
       "Typical flow: synth|import -> map -> localize -> depth (or query) -> eval.\n"
