@@ -55,12 +55,17 @@ int main(int argc, char** argv) {
     int64_t params = 0;
     for (const auto& p : net->parameters()) params += p.numel();
     nlohmann::json entry = {{"parameters", params}};
-    for (auto [w, h] : {std::pair<int, int>{320, 240}, {640, 480}}) {
-      const auto rgb = torch::rand({1, 3, h, w});
-      const auto sparse = torch::rand({1, 1, h, w}) * (torch::rand({1, 1, h, w}) > 0.95) * 10;
-      torch::NoGradGuard no_grad;
-      entry[std::to_string(w) + "x" + std::to_string(h) + "_ms"] =
-          MedianMs([&] { net->forward(rgb, sparse); }, 2, runs);
+    // The default NCHW layout, then channels-last (what NetworkCompleter runs).
+    for (const bool channels_last : {false, true}) {
+      if (channels_last) ToChannelsLast(*net);
+      for (auto [w, h] : {std::pair<int, int>{320, 240}, {640, 480}}) {
+        auto rgb = torch::rand({1, 3, h, w});
+        auto sparse = torch::rand({1, 1, h, w}) * (torch::rand({1, 1, h, w}) > 0.95) * 10;
+        if (channels_last) rgb = ChannelsLastInput(rgb), sparse = ChannelsLastInput(sparse);
+        torch::NoGradGuard no_grad;
+        entry[std::to_string(w) + "x" + std::to_string(h) + (channels_last ? "_channels_last_ms" : "_ms")] =
+            MedianMs([&] { net->forward(rgb, sparse); }, 2, runs);
+      }
     }
     out["network_forward"][size] = entry;
   }
