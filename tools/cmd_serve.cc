@@ -78,7 +78,8 @@ void AddServeCommand(CLI::App& app) {
   auto flags = std::make_shared<ServeFlags>();
   CLI::App* cmd = app.add_subcommand(
       "serve",
-      "HTTP query service: the map and model load once, then per frame\n"
+      "HTTP query service: the map and models load once (and run once on a grey frame per\n"
+      "completion slot, so that the first requests are as fast as the rest), then per frame\n"
       "  GET  /v1/health\n"
       "  POST /v1/query?camera=<sensor id>[&depth=1]   body: the JPEG or PNG image\n"
       "answers {registered, pose (world->camera, qw first), inliers, timing_ms, depth_png\n"
