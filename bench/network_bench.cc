@@ -45,7 +45,7 @@ int main(int argc, char** argv) {
   torch::set_num_threads(threads);
   cv::setNumThreads(threads);
   nlohmann::json out = {{"threads", threads}, {"runs", runs},
-                        {"omp_wait_policy", std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "default"}};
+                        {"omp_wait_policy", OpenMpWaitPolicy()}};
 
   for (const std::string size : {"small", "base"}) {
     NetworkConfig config = NetworkConfig::ForSize(size);

@@ -92,7 +92,7 @@ int main(int argc, char** argv) {
     }
     if (bodies.empty()) throw InputError("no query images");
     const Camera camera = query.Sensor(query.records_camera[0].sensor_id).camera;
-    out["omp_wait_policy"] = std::getenv("OMP_WAIT_POLICY") ? std::getenv("OMP_WAIT_POLICY") : "default";
+    out["omp_wait_policy"] = OpenMpWaitPolicy();
     out["resolution"] = std::to_string(camera.width) + "x" + std::to_string(camera.height);
     out["frames"] = bodies.size();
 

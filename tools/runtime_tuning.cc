@@ -17,4 +17,9 @@ void TuneRuntimeForInference(char** argv) {
   mallopt(M_TRIM_THRESHOLD, 256 << 20);
 }
 
+const char* OpenMpWaitPolicy() {
+  const char* policy = std::getenv("OMP_WAIT_POLICY");
+  return policy ? policy : "default";
+}
+
 }  // namespace dnd

@@ -26,4 +26,7 @@ namespace dnd {
 // trim thresholds (32 MiB, 256 MiB).
 void TuneRuntimeForInference(char** argv);
 
+// The OMP_WAIT_POLICY the process runs with ("default" when unset), for reports.
+const char* OpenMpWaitPolicy();
+
 }  // namespace dnd
