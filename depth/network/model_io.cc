@@ -100,16 +100,18 @@ CompletionNet LoadCompletionNet(const fs::path& model_path, NetworkConfig* confi
   return net;
 }
 
-void ToChannelsLast(torch::nn::Module& module) {
+namespace {
+
+void SetWeightLayout(torch::nn::Module& module, torch::MemoryFormat format) {
   torch::NoGradGuard no_grad;
   for (torch::Tensor& p : module.parameters())
-    if (p.dim() == 4) p.set_data(p.data().contiguous(torch::MemoryFormat::ChannelsLast));
+    if (p.dim() == 4) p.set_data(p.data().contiguous(format));
 }
 
-void ToDefaultLayout(torch::nn::Module& module) {
-  torch::NoGradGuard no_grad;
-  for (torch::Tensor& p : module.parameters())
-    if (p.dim() == 4) p.set_data(p.data().contiguous());
-}
+}  // namespace
+
+void ToChannelsLast(torch::nn::Module& module) { SetWeightLayout(module, torch::MemoryFormat::ChannelsLast); }
+
+void ToDefaultLayout(torch::nn::Module& module) { SetWeightLayout(module, torch::MemoryFormat::Contiguous); }
 
 }  // namespace dnd
