@@ -24,6 +24,7 @@ bool LocalizerOptions::Check(std::string* why) const {
   if (!(ratio_test > 0 && ratio_test <= 1)) return fail("ratio_test must be in (0, 1]");
   if (!(max_reprojection_px > 0)) return fail("max_reprojection_px must be > 0");
   if (min_inliers < 4) return fail("min_inliers must be >= 4");
+  if (min_tentative_inliers < 4) return fail("min_tentative_inliers must be >= 4");
   if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1)) return fail("min_inlier_ratio must be in [0, 1]");
   if (ransac_max_iterations < 1) return fail("ransac_max_iterations must be >= 1");
   if (!(ransac_confidence > 0 && ransac_confidence < 1)) return fail("ransac_confidence must be in (0, 1)");
@@ -320,9 +321,13 @@ class LocalizerImpl : public Localizer {
     result.timing_ms["ransac"] = stage.ElapsedMs();
     stage.Restart();
     if (!ransac.success) return finish(ransac.reason);
-    if (ransac.num_inliers < options_.min_inliers) {
+    const int first_min_inliers = options_.active_search_rounds > 0
+                                      ? std::min(options_.min_inliers, options_.min_tentative_inliers)
+                                      : options_.min_inliers;
+    if (ransac.num_inliers < first_min_inliers) {
       return finish(fmt::format("too few inliers ({} < {})", ransac.num_inliers, options_.min_inliers));
     }
+    const bool tentative = ransac.num_inliers < options_.min_inliers;
 
     // 4. Ceres refinement over the inliers; inliers are re-collected once at the
     // refined pose (the refined pose usually explains a few more).
@@ -487,6 +492,10 @@ class LocalizerImpl : public Localizer {
     result.timing_ms["active_search"] = stage.ElapsedMs();
     if (unstable && result.active_search_rounds == 0) {
       return finish("refinement moved the RANSAC pose too far (unstable)");
+    }
+    if (tentative && result.active_search_rounds == 0) {
+      return finish(fmt::format("too few inliers ({} < {}; active search found no more)", ransac.num_inliers,
+                                options_.min_inliers));
     }
     // The covariance once, at the chosen pose over its inliers (the refinements
     // of the hypotheses skip it).

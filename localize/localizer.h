@@ -37,6 +37,11 @@ struct LocalizerOptions {
   double ratio_test = 0.8;           // Lowe ratio for 2D-2D matches
   double max_reprojection_px = 6.0;  // RANSAC inlier threshold, pixels
   int min_inliers = 20;              // below: not registered (a bad pose is worse than none)
+  // A first RANSAC model with fewer than min_inliers but at least this many inliers
+  // is kept as a tentative pose: active search re-matches around it, and the query
+  // registers only if the re-estimated pose then has min_inliers (a wrong pose finds
+  // few matches around it). Used only with active search; >= min_inliers = off.
+  int min_tentative_inliers = 12;
   double min_inlier_ratio = 0.10;    // below: not registered
   int ransac_max_iterations = 10000;
   double ransac_confidence = 0.9999;

@@ -34,6 +34,7 @@ struct LocalizeArgs {
   int max_features = FeatureOptions{}.max_features;
   int query_first_octave = LocalizerOptions{}.features.first_octave;
   int min_inliers = LocalizerOptions{}.min_inliers;
+  int min_tentative_inliers = LocalizerOptions{}.min_tentative_inliers;
   double max_error_px = LocalizerOptions{}.max_reprojection_px;
 };
 
@@ -76,6 +77,7 @@ void RunLocalize(const LocalizeArgs& args) {
   options.features.max_features = args.max_features;
   options.features.first_octave = args.query_first_octave;
   options.min_inliers = args.min_inliers;
+  options.min_tentative_inliers = args.min_tentative_inliers;
   options.max_reprojection_px = args.max_error_px;
   auto localizer = Localizer::Create(map, options);
   const double load_s = load_timer.ElapsedMs() / 1000.0;
@@ -173,6 +175,10 @@ void AddLocalizeCommand(CLI::App& app) {
       ->capture_default_str()
       ->check(CLI::IsMember({-1, 0}));
   sub->add_option("--min-inliers", args->min_inliers, "Fewer inliers: not localised")->capture_default_str();
+  sub->add_option("--min-tentative-inliers", args->min_tentative_inliers,
+                  "A first pose with this many inliers (but under --min-inliers) is kept only if active search "
+                  "around it reaches --min-inliers (>= --min-inliers: off)")
+      ->capture_default_str();
   sub->add_option("--max-error", args->max_error_px, "RANSAC inlier threshold, pixels")->capture_default_str();
   sub->callback([args] { RunLocalize(*args); });
 }

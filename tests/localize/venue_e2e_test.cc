@@ -22,10 +22,11 @@
 namespace dnd {
 namespace {
 
-// Seeds 1, 5, 7 and 11: seed 5 has queries that its top-5 retrieved images do not
+// Every seed docs/localize.md reports (1, 2, 3, 4, 5, 7, 11): seed 2 has a query
+// whose first RANSAC model has only 17 inliers (active search from that tentative
+// pose registers it), seed 5 queries that its top-5 retrieved images do not
 // register (the wider fallback shortlist does), seed 7 queries that see a small,
 // far patch of the map, seed 11 queries whose right pose is a RANSAC runner-up.
-// Seed 2 (recall 0.867, docs/localize.md) is not among them: the gap is open.
 class VenueEndToEnd : public ::testing::TestWithParam<int> {};
 
 TEST_P(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
@@ -86,13 +87,14 @@ TEST_P(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
   std::printf("tiny seed %d: %d / %zu registered, recall(0.1 m, 1 deg) %.3f, median %.4f m %.4f deg\n", GetParam(),
               registered, n, double(within) / n, median_t, median_r);
   // The product targets: >= 90 % registered, recall at (0.1 m, 1 deg) >= 0.9 (at the
-  // last measurement 15, 14, 14 and 14 of 15 within on seeds 1, 5, 7, 11).
+  // last measurement 15, 14, 15, 15, 14, 14 and 14 of 15 within on seeds 1, 2, 3, 4,
+  // 5, 7 and 11).
   EXPECT_GE(registered, 0.9 * n);
   EXPECT_GE(within, 0.9 * n);
   fs::remove_all(dir);
 }
 
-INSTANTIATE_TEST_SUITE_P(Seeds, VenueEndToEnd, ::testing::Values(1, 5, 7, 11));
+INSTANTIATE_TEST_SUITE_P(Seeds, VenueEndToEnd, ::testing::Values(1, 2, 3, 4, 5, 7, 11));
 
 // `dnd localize` is deterministic: the same map and queries give the same
 // trajectories file byte for byte, twice in a row, with queries and matching in
