@@ -1,6 +1,7 @@
 #include "depth/baselines/ground_contact.h"
 
 #include <algorithm>
+#include <cmath>
 #include <limits>
 #include <map>
 
@@ -23,6 +24,8 @@ bool GroundContactOptions::Check(std::string* why) const {
   if (!(head_width > 0)) return fail("head_width must be > 0 metres");
   if (min_head_pixels < 1) return fail("min_head_pixels must be >= 1");
   if (refute_min_points < 1) return fail("refute_min_points must be >= 1");
+  if (!(pixel_width_sigma >= 0)) return fail("pixel_width_sigma must be >= 0 pixels");
+  if (!(contact_scale_check >= 0 && contact_scale_check < 1)) return fail("contact_scale_check must be in [0, 1)");
   if (!(min_depth > 0 && max_depth > min_depth)) return fail("need 0 < min_depth < max_depth");
   return true;
 }
@@ -108,6 +111,45 @@ cv::Mat GroundContactComplete(const CompletionInput& given, const GroundContactO
   return dense;
 }
 
+namespace {
+
+// Per instance, the learned head widths smoothed over that instance's own pixels
+// with widths (normalised Gaussian convolution of log widths), so that a mask
+// merging two people keeps each one's scale while one person's noise averages out.
+cv::Mat SmoothWidthsWithinInstances(const cv::Mat& widths, const cv::Mat& labels, double sigma_px) {
+  cv::Mat out = widths.clone();
+  double max_label = 0;
+  cv::minMaxLoc(labels, nullptr, &max_label);
+  const int pad = static_cast<int>(std::ceil(3 * sigma_px));
+  for (int label = 1; label <= static_cast<int>(max_label); ++label) {
+    const cv::Mat in_label = labels == label;
+    const cv::Rect box = cv::boundingRect(in_label);
+    if (box.empty()) continue;
+    const cv::Rect padded = (box - cv::Point(pad, pad) + cv::Size(2 * pad, 2 * pad)) & cv::Rect(0, 0, labels.cols, labels.rows);
+    cv::Mat weight(padded.size(), CV_32F, cv::Scalar(0)), value(padded.size(), CV_32F, cv::Scalar(0));
+    for (int v = 0; v < padded.height; ++v)
+      for (int u = 0; u < padded.width; ++u) {
+        const int y = v + padded.y, x = u + padded.x;
+        const float w = widths.at<float>(y, x);
+        if (labels.at<int>(y, x) != label || !(w > 0)) continue;
+        weight.at<float>(v, u) = 1;
+        value.at<float>(v, u) = std::log(w);
+      }
+    cv::GaussianBlur(weight, weight, cv::Size(), sigma_px, sigma_px, cv::BORDER_CONSTANT);
+    cv::GaussianBlur(value, value, cv::Size(), sigma_px, sigma_px, cv::BORDER_CONSTANT);
+    for (int v = 0; v < padded.height; ++v)
+      for (int u = 0; u < padded.width; ++u) {
+        const int y = v + padded.y, x = u + padded.x;
+        if (labels.at<int>(y, x) != label || !(widths.at<float>(y, x) > 0)) continue;
+        const float wsum = weight.at<float>(v, u);
+        if (wsum > 1e-6f) out.at<float>(y, x) = std::exp(value.at<float>(v, u) / wsum);
+      }
+  }
+  return out;
+}
+
+}  // namespace
+
 void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContactOptions& options, cv::Mat* dense_out,
                                 GroundContactReport* report) {
   std::string why;
@@ -149,6 +191,18 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
       (input.person_head_width.type() != CV_32FC1 || input.person_head_width.size() != input.person_mask.size()))
     throw InputError("ground contact: person_head_width must be CV_32F of the person mask's size");
   const LearnedHead learned_head = input.person_head_width.empty() ? LearnedHead::kOff : options.learned_head;
+  auto learned_widths = [&](const Pixels& pixels) {
+    std::vector<float> widths;
+    widths.reserve(pixels.points.size());
+    for (const cv::Point& p : pixels.points)
+      if (const float w = input.person_head_width.at<float>(p.y, p.x); w > 0) widths.push_back(w);
+    return widths;
+  };
+  const bool may_paint_per_pixel =
+      learned_head == LearnedHead::kPixel || (learned_head == LearnedHead::kInstance && options.per_pixel_spread > 0);
+  const cv::Mat pixel_widths = may_paint_per_pixel && options.pixel_width_sigma > 0
+                                   ? SmoothWidthsWithinInstances(input.person_head_width, labels, options.pixel_width_sigma)
+                                   : input.person_head_width;
   const Eigen::Vector3d up_cam = n_cam.normalized();
   const double focal = 0.5 * (input.camera.FocalX() + input.camera.FocalY());
   // Paints the person as a vertical billboard through `anchor` (camera
@@ -230,13 +284,27 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
           }
         }
       }
-      const bool feet_hidden = contact.touches_border || contact.occluded_below;
-      if ((pass == 0) == feet_hidden) continue;  // hidden feet wait for the second pass
-
       const Eigen::Vector3d ray = input.camera.CamFromImg(contact.contact_pixel);
       const double denominator = n_cam.dot(ray);
       const double t = std::abs(denominator) > 1e-9 ? -d_cam / denominator : -1.0;
       if (t >= options.min_depth && t <= options.max_depth) contact.contact_depth = t;
+      bool feet_hidden = contact.touches_border || contact.occluded_below;
+      // Lowest pixels that are no feet: a very near person whose mask falls apart
+      // leaves a head fragment above the floor, whose "contact" lies metres behind
+      // it. The learned head widths then put it far nearer than that contact.
+      if (!feet_hidden && learned_head != LearnedHead::kOff && options.contact_scale_check > 0 &&
+          contact.contact_depth > 0) {
+        std::vector<float> widths = learned_widths(pixels);
+        if (widths.size() * 2 >= pixels.points.size()) {
+          std::nth_element(widths.begin(), widths.begin() + widths.size() / 2, widths.end());
+          const double head_depth = focal * options.head_width / widths[widths.size() / 2];
+          if (head_depth < options.contact_scale_check * contact.contact_depth) {
+            feet_hidden = true;
+            contact.contact_depth = 0;  // no upper bound either
+          }
+        }
+      }
+      if ((pass == 0) == feet_hidden) continue;  // hidden feet wait for the second pass
 
       Eigen::Vector3d anchor = Eigen::Vector3d::Zero();
       if (!feet_hidden && contact.contact_depth > 0) {
@@ -245,12 +313,7 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
       } else if (feet_hidden && learned_head != LearnedHead::kOff) {
         // The segmenter's head widths, per pixel: they stay right where the mask
         // merges this person with others or cuts the head.
-        std::vector<float> widths;
-        widths.reserve(pixels.points.size());
-        for (const cv::Point& p : pixels.points) {
-          const float w = input.person_head_width.at<float>(p.y, p.x);
-          if (w > 0) widths.push_back(w);
-        }
+        std::vector<float> widths = learned_widths(pixels);
         if (widths.size() * 2 >= pixels.points.size()) {
           std::nth_element(widths.begin(), widths.begin() + widths.size() / 2, widths.end());
           const double median_width = widths[widths.size() / 2];
@@ -269,10 +332,16 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
           contact.depth_source = "learned head";
           contact.depth = z;
           painted_depth[label] = z;
+          bool per_pixel = learned_head == LearnedHead::kPixel;
+          if (learned_head == LearnedHead::kInstance && options.per_pixel_spread > 0) {
+            std::sort(widths.begin(), widths.end());  // for the percentiles (median_width is read)
+            const double spread = std::log(widths[widths.size() * 9 / 10] / widths[widths.size() / 10]);
+            per_pixel = spread > options.per_pixel_spread;
+          }
           for (const cv::Point& p : pixels.points) {
             double zp = z;
-            if (learned_head == LearnedHead::kPixel) {
-              const float w = input.person_head_width.at<float>(p.y, p.x);
+            if (per_pixel) {
+              const float w = pixel_widths.at<float>(p.y, p.x);
               if (w > 0) zp = clamp_depth(focal * options.head_width / w);
             }
             dense.at<float>(p.y, p.x) = static_cast<float>(zp);

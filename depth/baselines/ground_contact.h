@@ -30,7 +30,9 @@ namespace dnd {
 // Where the depth of a person whose feet are hidden comes from when the input has
 // the segmenter's head widths (CompletionInput::person_head_width): kOff measures
 // the head in the mask; kInstance uses the median learned width over the
-// instance; kPixel paints every pixel at its own learned width's depth.
+// instance, except for instances whose widths disagree (see
+// GroundContactOptions::per_pixel_spread), which are painted as kPixel does;
+// kPixel paints every pixel at its own (smoothed) learned width's depth.
 enum class LearnedHead { kOff = 0, kInstance = 1, kPixel = 2 };
 
 struct GroundContactOptions {
@@ -44,6 +46,23 @@ struct GroundContactOptions {
                                    // spread, dnd synth seeds 100-103); real adults about 0.16 m.
   int min_head_pixels = 6;         // narrower heads give no estimate
   LearnedHead learned_head = LearnedHead::kInstance;
+  // kInstance: an instance whose learned log widths spread (10th to 90th
+  // percentile) more than this is painted per pixel: a mask that merges a near
+  // person with one behind has two scales in it, one person has one (ln 2.2 = 0.8;
+  // on tiny seeds 7 / 1 / 3 / 4 / 5 F 0.2119 / 0.2545 / 0.2080 / 0.4362 / 0.3719
+  // -> 0.1909 / 0.2536 / 0.2035 / 0.4291 / 0.3713, while painting every instance
+  // per pixel loses on seeds 1 and 3). <= 0: never.
+  double per_pixel_spread = 0.8;
+  // Per-pixel painting first smooths the learned widths over the instance's own
+  // pixels (a normalised Gaussian of this sigma, pixels, over log widths); 0 = raw.
+  double pixel_width_sigma = 8;
+  // A person whose lowest pixels are free (feet visible) but whose median learned
+  // head width puts it nearer than this fraction of its contact depth is painted as
+  // one with hidden feet: its lowest pixels are the edge of a mask fragment (a very
+  // near person whose mask falls apart), not feet on the floor. 0 = off. (Tiny
+  // seed 4, a person 0.57 m away painted at 3.6 m: F 0.642 -> 0.436; seeds 1 / 3
+  // 0.261 / 0.213 -> 0.255 / 0.208; 7 and 5 unchanged.)
+  double contact_scale_check = 0.5;
   // A person hides the map behind it: an instance whose occluded map points
   // (CompletionInput::occluded_depth; at least `refute_min_points` of them) lie at
   // a median depth below (1 + refute_margin) x its own is no person (a segmenter's

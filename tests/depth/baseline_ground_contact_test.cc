@@ -242,6 +242,92 @@ TEST(BaselineGroundContact, LearnedHeadWidthsSeparateMergedPeopleWithHiddenFeet)
   EXPECT_GT(MeanPersonRelError(one, scene, 2), 0.2);
 }
 
+// A near person (0.9 m) merged with one three times as far (2.7 m), both cut by
+// the bottom border, with noisy learned widths (8 % per pixel): their widths spread
+// by ln 3, so the instance is painted per pixel and each keeps its depth. One
+// person alone, with the same noise, is painted at one depth.
+TEST(BaselineGroundContact, WidelySpreadLearnedWidthsArePaintedPerPixelAndOnePersonsAreNot) {
+  const double near_y = 0.9, far_y = 2.7;
+  const Scene scene = MakeScene(0, {PersonBox{near_y, -0.35, true}, PersonBox{far_y, 0.45, true}});
+  CompletionInput input = PriorFromScene(scene, 0.02, 11);
+  input.floor_plane_in_world = DefaultFloorPlane();
+  cv::Mat merged;
+  cv::Mat(scene.person > 0).convertTo(merged, CV_16U, 1.0 / 255);
+  input.person_mask = merged;
+  ASSERT_GT(cv::countNonZero(scene.person == 1), 1000);
+  ASSERT_GT(cv::countNonZero(scene.person == 2), 300);
+  std::mt19937 rng(12);
+  std::normal_distribution<double> noise(0, 0.08);
+  input.person_head_width = cv::Mat(kH, kW, CV_32F, cv::Scalar(0));
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u)
+      if (const int id = scene.person.at<uint16_t>(v, u))
+        input.person_head_width.at<float>(v, u) =
+            static_cast<float>(250 * 0.22 / (id == 1 ? near_y : far_y) * std::exp(noise(rng)));
+  GroundContactOptions options;  // kInstance with the spread rule
+  const cv::Mat pred = GroundContactComplete(input, options);
+  EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.06);
+  EXPECT_LT(MeanPersonRelError(pred, scene, 2), 0.06);
+  GroundContactOptions one_depth = options;
+  one_depth.per_pixel_spread = 0;
+  const cv::Mat one = GroundContactComplete(input, one_depth);
+  EXPECT_GT(std::max(MeanPersonRelError(one, scene, 1), MeanPersonRelError(one, scene, 2)), 0.4);
+
+  // The near person alone: the noise spreads its widths by about 0.2, under 0.8.
+  CompletionInput alone = input;
+  alone.person_mask = cv::Mat(scene.person == 1) / 255;
+  alone.person_mask.convertTo(alone.person_mask, CV_16U);
+  const cv::Mat single = GroundContactComplete(alone, options);
+  double lo = 1e9, hi = 0;
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u)
+      if (scene.person.at<uint16_t>(v, u) == 1) {
+        lo = std::min<double>(lo, single.at<float>(v, u));
+        hi = std::max<double>(hi, single.at<float>(v, u));
+      }
+  EXPECT_EQ(lo, hi) << "one person, one depth";
+  EXPECT_NEAR(lo, near_y, 0.05 * near_y);
+}
+
+// A very near person (0.6 m) of whom the mask holds only a band of the body: the
+// band's lowest row meets the floor metres behind it, which the learned widths
+// (those of a person 0.6 m away) contradict, so it is painted from them.
+TEST(BaselineGroundContact, AContactTheLearnedScaleContradictsIsNoContact) {
+  const double near_y = 0.6;
+  const Scene scene = MakeScene(0, {PersonBox{near_y, 0.0, true}});
+  CompletionInput input = PriorFromScene(scene, 0.02, 13);
+  input.floor_plane_in_world = DefaultFloorPlane();
+  cv::Mat band(kH, kW, CV_16U, cv::Scalar(0));
+  for (int v = 125; v < 175; ++v)
+    for (int u = 0; u < kW; ++u)
+      if (scene.person.at<uint16_t>(v, u) == 1) band.at<uint16_t>(v, u) = 1;
+  ASSERT_GT(cv::countNonZero(band), 2000);
+  input.person_mask = band;
+  input.person_head_width = cv::Mat(kH, kW, CV_32F, cv::Scalar(0));
+  input.person_head_width.setTo(250 * 0.22 / near_y, band > 0);
+  auto band_error = [&](const cv::Mat& pred) {
+    double sum = 0;
+    int n = 0;
+    for (int v = 0; v < kH; ++v)
+      for (int u = 0; u < kW; ++u)
+        if (band.at<uint16_t>(v, u)) sum += std::abs(pred.at<float>(v, u) - scene.depth.at<float>(v, u)) /
+                                            scene.depth.at<float>(v, u), ++n;
+    return sum / n;
+  };
+  GroundContactOptions options;
+  GroundContactReport report;
+  const cv::Mat checked = GroundContactComplete(input, options, &report);
+  ASSERT_EQ(report.people.size(), 1u);
+  EXPECT_EQ(report.people[0].depth_source, "learned head");
+  EXPECT_LT(band_error(checked), 0.03);
+  GroundContactOptions unchecked = options;
+  unchecked.contact_scale_check = 0;
+  GroundContactReport unchecked_report;
+  const cv::Mat trusted = GroundContactComplete(input, unchecked, &unchecked_report);
+  EXPECT_EQ(unchecked_report.people[0].depth_source, "contact");
+  EXPECT_GT(band_error(trusted), 3.0);  // painted at the floor 5-9 m away
+}
+
 TEST(BaselineGroundContact, LearnedHeadWidthsOfAnotherSizeAreRefused) {
   const Scene scene = MakeScene(0, 4.0);
   CompletionInput input = PriorFromScene(scene, 0.02, 8);
