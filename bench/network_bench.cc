@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cstdlib>
 #include <iostream>
+#include <string>
 #include <vector>
 
 #include <nlohmann/json.hpp>
@@ -40,8 +41,16 @@ double MedianMs(F&& f, int warmup, int runs) {
 int main(int argc, char** argv) {
   dnd::TuneRuntimeForInference(argv);
   using namespace dnd;
+  if (argc > 1 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h")) {
+    std::cout << "usage: network_bench [THREADS=2] [RUNS=10]  (prints JSON)\n";
+    return 0;
+  }
   const int threads = argc > 1 ? std::atoi(argv[1]) : 2;
   const int runs = argc > 2 ? std::atoi(argv[2]) : 10;
+  if (threads < 1 || runs < 1 || argc > 3) {
+    std::cerr << "network_bench: THREADS and RUNS must be positive integers (usage: network_bench [THREADS] [RUNS])\n";
+    return 2;
+  }
   torch::set_num_threads(threads);
   cv::setNumThreads(threads);
   nlohmann::json out = {{"threads", threads}, {"runs", runs},

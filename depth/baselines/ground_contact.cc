@@ -113,39 +113,33 @@ cv::Mat GroundContactComplete(const CompletionInput& given, const GroundContactO
 
 namespace {
 
-// Per instance, the learned head widths smoothed over that instance's own pixels
-// with widths (normalised Gaussian convolution of log widths), so that a mask
-// merging two people keeps each one's scale while one person's noise averages out.
-cv::Mat SmoothWidthsWithinInstances(const cv::Mat& widths, const cv::Mat& labels, double sigma_px) {
-  cv::Mat out = widths.clone();
-  double max_label = 0;
-  cv::minMaxLoc(labels, nullptr, &max_label);
+// The learned head widths of one instance (`label`, within `box`) smoothed over
+// that instance's own pixels with widths (normalised Gaussian convolution of log
+// widths), written into `out` there: a mask that merges two people keeps each one's
+// scale while one person's noise averages out.
+void SmoothInstanceWidths(const cv::Mat& widths, const cv::Mat& labels, int label, const cv::Rect& box,
+                          double sigma_px, cv::Mat* out) {
   const int pad = static_cast<int>(std::ceil(3 * sigma_px));
-  for (int label = 1; label <= static_cast<int>(max_label); ++label) {
-    const cv::Mat in_label = labels == label;
-    const cv::Rect box = cv::boundingRect(in_label);
-    if (box.empty()) continue;
-    const cv::Rect padded = (box - cv::Point(pad, pad) + cv::Size(2 * pad, 2 * pad)) & cv::Rect(0, 0, labels.cols, labels.rows);
-    cv::Mat weight(padded.size(), CV_32F, cv::Scalar(0)), value(padded.size(), CV_32F, cv::Scalar(0));
-    for (int v = 0; v < padded.height; ++v)
-      for (int u = 0; u < padded.width; ++u) {
-        const int y = v + padded.y, x = u + padded.x;
-        const float w = widths.at<float>(y, x);
-        if (labels.at<int>(y, x) != label || !(w > 0)) continue;
-        weight.at<float>(v, u) = 1;
-        value.at<float>(v, u) = std::log(w);
-      }
-    cv::GaussianBlur(weight, weight, cv::Size(), sigma_px, sigma_px, cv::BORDER_CONSTANT);
-    cv::GaussianBlur(value, value, cv::Size(), sigma_px, sigma_px, cv::BORDER_CONSTANT);
-    for (int v = 0; v < padded.height; ++v)
-      for (int u = 0; u < padded.width; ++u) {
-        const int y = v + padded.y, x = u + padded.x;
-        if (labels.at<int>(y, x) != label || !(widths.at<float>(y, x) > 0)) continue;
-        const float wsum = weight.at<float>(v, u);
-        if (wsum > 1e-6f) out.at<float>(y, x) = std::exp(value.at<float>(v, u) / wsum);
-      }
-  }
-  return out;
+  const cv::Rect padded =
+      cv::Rect(box.x - pad, box.y - pad, box.width + 2 * pad, box.height + 2 * pad) & cv::Rect(0, 0, labels.cols, labels.rows);
+  cv::Mat weight(padded.size(), CV_32F, cv::Scalar(0)), value(padded.size(), CV_32F, cv::Scalar(0));
+  auto own = [&](int y, int x) { return labels.at<int>(y, x) == label && widths.at<float>(y, x) > 0; };
+  for (int v = 0; v < padded.height; ++v)
+    for (int u = 0; u < padded.width; ++u) {
+      const int y = v + padded.y, x = u + padded.x;
+      if (!own(y, x)) continue;
+      weight.at<float>(v, u) = 1;
+      value.at<float>(v, u) = std::log(widths.at<float>(y, x));
+    }
+  cv::GaussianBlur(weight, weight, cv::Size(), sigma_px, sigma_px, cv::BORDER_CONSTANT);
+  cv::GaussianBlur(value, value, cv::Size(), sigma_px, sigma_px, cv::BORDER_CONSTANT);
+  for (int v = 0; v < padded.height; ++v)
+    for (int u = 0; u < padded.width; ++u) {
+      const int y = v + padded.y, x = u + padded.x;
+      if (!own(y, x)) continue;
+      const float w = weight.at<float>(v, u);
+      if (w > 1e-6f) out->at<float>(y, x) = std::exp(value.at<float>(v, u) / w);
+    }
 }
 
 }  // namespace
@@ -198,11 +192,9 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
       if (const float w = input.person_head_width.at<float>(p.y, p.x); w > 0) widths.push_back(w);
     return widths;
   };
-  const bool may_paint_per_pixel =
-      learned_head == LearnedHead::kPixel || (learned_head == LearnedHead::kInstance && options.per_pixel_spread > 0);
-  const cv::Mat pixel_widths = may_paint_per_pixel && options.pixel_width_sigma > 0
-                                   ? SmoothWidthsWithinInstances(input.person_head_width, labels, options.pixel_width_sigma)
-                                   : input.person_head_width;
+  // Smoothed per instance when one is painted per pixel (a copy made on first use).
+  cv::Mat pixel_widths = input.person_head_width;
+  bool pixel_widths_copied = false;
   const Eigen::Vector3d up_cam = n_cam.normalized();
   const double focal = 0.5 * (input.camera.FocalX() + input.camera.FocalY());
   // Paints the person as a vertical billboard through `anchor` (camera
@@ -334,9 +326,20 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
           painted_depth[label] = z;
           bool per_pixel = learned_head == LearnedHead::kPixel;
           if (learned_head == LearnedHead::kInstance && options.per_pixel_spread > 0) {
-            std::sort(widths.begin(), widths.end());  // for the percentiles (median_width is read)
-            const double spread = std::log(widths[widths.size() * 9 / 10] / widths[widths.size() / 10]);
+            // The 10th and 90th percentiles (median_width is read already).
+            const auto p10 = widths.begin() + widths.size() / 10, p90 = widths.begin() + widths.size() * 9 / 10;
+            std::nth_element(widths.begin(), p10, widths.end());
+            const double low = *p10;
+            std::nth_element(p10, p90, widths.end());  // may move *p10
+            const double spread = std::log(*p90 / low);
             per_pixel = spread > options.per_pixel_spread;
+          }
+          if (per_pixel && options.pixel_width_sigma > 0) {
+            if (!pixel_widths_copied) pixel_widths = pixel_widths.clone(), pixel_widths_copied = true;
+            int min_x = labels.cols, max_x = -1;
+            for (const cv::Point& p : pixels.points) min_x = std::min(min_x, p.x), max_x = std::max(max_x, p.x);
+            const cv::Rect box(min_x, pixels.min_y, max_x - min_x + 1, pixels.max_y - pixels.min_y + 1);
+            SmoothInstanceWidths(input.person_head_width, labels, label, box, options.pixel_width_sigma, &pixel_widths);
           }
           for (const cv::Point& p : pixels.points) {
             double zp = z;
