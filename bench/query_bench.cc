@@ -4,6 +4,10 @@
 // the difference is the service's own cost. Target (DESIGN.md §8): median <= 100 ms.
 // Per-stage medians: stage_median_ms (in-process baseline) and
 // http_1_client_stage_median_ms (the server's timing_ms of the one-client requests).
+// in_process_stages_in_series: the same pipeline with overlap_occluders off (person
+// masks found after localisation instead of beside it), alternated request by
+// request with the baseline, so the two see the same machine.
+// in_process_other_thread: the baseline's requests again from a second thread.
 // Usage: query_bench [--dataset DIR --map MAP] [--dnd PATH] [--requests N] [--method M]
 // Without --dataset, renders the synthetic venue at 640x480 (seed 11) and maps it
 // with the dnd binary (default: ../dnd beside this executable).
@@ -114,8 +118,12 @@ int main(int argc, char** argv) {
     out["load_and_warm_up_ms"] = load.ElapsedMs();
     out["pipeline"] = pipeline->Describe();
 
-    // Baseline: in-process, sequential.
-    std::vector<double> direct;
+    QueryPipelineOptions series_options = options;
+    series_options.overlap_occluders = false;
+    const std::shared_ptr<const QueryPipeline> series = QueryPipeline::Load(map, series_options);
+
+    // Baseline: in-process, one request at a time.
+    std::vector<double> direct, in_series;
     std::map<std::string, std::vector<double>> stages;
     int registered = 0;
     for (int i = 0; i < requests; ++i) {
@@ -125,8 +133,31 @@ int main(int argc, char** argv) {
       direct.push_back(t.ElapsedMs());
       registered += r.registered();
       for (const auto& [s, ms] : r.timing_ms) stages[s].push_back(ms);
+      Timer ts;
+      series->Query(images[k], camera, true);
+      in_series.push_back(ts.ElapsedMs());
+    }
+    // The same requests from a thread other than main, as the server's workers call
+    // the pipeline: the gap between in-process and server stage times shows here.
+    {
+      std::vector<double> other;
+      std::map<std::string, std::vector<double>> other_stages;
+      std::thread worker([&] {
+        for (int i = 0; i < requests; ++i) {
+          Timer t;
+          const QueryResult r = pipeline->Query(images[i % images.size()], camera, true);
+          other.push_back(t.ElapsedMs());
+          for (const auto& [s, ms] : r.timing_ms) other_stages[s].push_back(ms);
+        }
+      });
+      worker.join();
+      out["in_process_other_thread"] = Stats(other);
+      nlohmann::json medians;
+      for (auto& [s, v] : other_stages) medians[s] = Stats(v)["median_ms"];
+      out["in_process_other_thread_stage_median_ms"] = medians;
     }
     out["baseline_in_process"] = Stats(direct);
+    out["in_process_stages_in_series"] = Stats(in_series);
     out["baseline_registered"] = registered;
     nlohmann::json per_stage;
     for (auto& [s, v] : stages) per_stage[s] = Stats(v)["median_ms"];

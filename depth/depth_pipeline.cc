@@ -66,6 +66,30 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
 
 DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
                               const cv::Mat& given_mask, const PriorBudget& budget) const {
+  return Run(image, camera, cam_from_world, FindOccluders(image, given_mask), budget);
+}
+
+OccluderMasks DepthPipeline::FindOccluders(const cv::Mat& image, const cv::Mat& given_mask) const {
+  if (image.type() != CV_8UC3) throw InputError("depth pipeline: image is not CV_8UC3");
+  Timer timer;
+  OccluderMasks masks;
+  if (options_.occluders.source == OccluderMaskSource::kGt) {
+    masks.mask = given_mask;
+  } else if (options_.occluders.source == OccluderMaskSource::kDetector) {
+    const std::vector<PersonBox> boxes = detector_->Detect(image);
+    masks.detections = static_cast<int>(boxes.size());
+    masks.mask = BoxesToInstanceMask(boxes, image.size());
+  } else if (options_.occluders.source == OccluderMaskSource::kLearned) {
+    const PersonProbabilities people = segmenter_->Predict(image);
+    masks.mask = InstancesFromProbabilities(people, segmenter_->options());
+    masks.head_width = people.head_width;
+  }
+  masks.ms = timer.ElapsedMs();
+  return masks;
+}
+
+DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
+                              const OccluderMasks& masks, const PriorBudget& budget) const {
   if (image.type() != CV_8UC3 || image.cols != camera.width || image.rows != camera.height)
     throw InputError("depth pipeline: image is not CV_8UC3 of the camera's size (" +
                      std::to_string(camera.width) + "x" + std::to_string(camera.height) + ")");
@@ -77,27 +101,16 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
   frame.reproject_ms = timer.ElapsedMs();
 
   timer.Restart();
-  cv::Mat mask, head_width;
-  if (options_.occluders.source == OccluderMaskSource::kGt) {
-    mask = given_mask;
-  } else if (options_.occluders.source == OccluderMaskSource::kDetector) {
-    const std::vector<PersonBox> boxes = detector_->Detect(image);
-    frame.detections = static_cast<int>(boxes.size());
-    mask = BoxesToInstanceMask(boxes, image.size());
-  } else if (options_.occluders.source == OccluderMaskSource::kLearned) {
-    const PersonProbabilities people = segmenter_->Predict(image);
-    mask = InstancesFromProbabilities(people, segmenter_->options());
-    head_width = people.head_width;
-  }
-  frame.filtered = FilterOccluders(frame.prior, image, mask, options_.occluders);
-  frame.filter_ms = timer.ElapsedMs();
+  frame.detections = masks.detections;
+  frame.filtered = FilterOccluders(frame.prior, image, masks.mask, options_.occluders);
+  frame.filter_ms = masks.ms + timer.ElapsedMs();
 
   timer.Restart();
   CompletionInput input;
   input.image = image;
   input.sparse_depth = frame.filtered.depth;
   input.person_mask = frame.filtered.person_mask;
-  input.person_head_width = head_width;
+  input.person_head_width = masks.head_width;
   if (!frame.filtered.person_mask.empty()) {
     input.occluded_depth = frame.prior.depth.clone();
     input.occluded_depth.setTo(0, frame.filtered.removed == 0);

@@ -45,6 +45,16 @@ struct DepthPipelineOptions {
   bool Check(std::string* why) const;
 };
 
+// Person masks for the occluder filter, from the configured source. They depend on
+// the image alone, not on the pose, so a caller may find them while the frame is
+// still being localised (QueryPipeline does).
+struct OccluderMasks {
+  cv::Mat mask;        // CV_16U instances or CV_8U (> 0 = person); empty = none
+  cv::Mat head_width;  // CV_32F pixels, learned source with a scale output only
+  int detections = 0;  // person boxes (detector source only)
+  double ms = 0;       // time taken to find them
+};
+
 struct DepthFrame {
   SparsePrior prior;               // the map as projected, within the point budget
                                    // (before occluder removal)
@@ -74,6 +84,12 @@ class DepthPipeline {
   // all), for studies that draw a subset per frame, each with its own seed.
   DepthFrame Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
                  const cv::Mat& given_mask, const PriorBudget& budget) const;
+  // The two halves of Run: the person masks (the image alone; `given_mask` as in
+  // Run), then everything that needs the pose. Run(a, b, c, m, budget) is
+  // Run(a, b, c, FindOccluders(a, m), budget); frame.filter_ms includes masks.ms.
+  OccluderMasks FindOccluders(const cv::Mat& image, const cv::Mat& given_mask = {}) const;
+  DepthFrame Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
+                 const OccluderMasks& masks, const PriorBudget& budget) const;
 
   const Eigen::Vector4d& floor_plane_in_world() const { return floor_plane_in_world_; }
   const std::string& floor_source() const { return floor_source_; }  // "map", "estimated", "default"

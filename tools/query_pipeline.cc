@@ -2,8 +2,12 @@
 
 #include <algorithm>
 #include <condition_variable>
+#include <deque>
 #include <functional>
+#include <future>
 #include <mutex>
+#include <optional>
+#include <thread>
 #include <utility>
 #include <vector>
 
@@ -64,6 +68,7 @@ class Pool {
     Lease(Pool* pool, std::unique_ptr<T> item) : pool_(pool), item_(std::move(item)) {}
     ~Lease() { pool_->Return(std::move(item_)); }
     T* operator->() { return item_.get(); }
+    T& operator*() { return *item_; }
    private:
     Pool* pool_;
     std::unique_ptr<T> item_;
@@ -73,6 +78,15 @@ class Pool {
     std::lock_guard<std::mutex> lock(mutex_);
     free_.push_back(std::move(item));
     ++created_;
+  }
+
+  // A lease on an idle object, or none when every made one is in use (never makes one).
+  std::optional<Lease> TryAcquire() {
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (free_.empty()) return std::nullopt;
+    auto item = std::move(free_.back());
+    free_.pop_back();
+    return std::optional<Lease>(std::in_place, this, std::move(item));
   }
 
   Lease Acquire() {
@@ -111,6 +125,55 @@ class Pool {
   std::vector<std::unique_ptr<T>> free_;
 };
 
+// Persistent threads that each run one queued task at a time. Persistent rather than
+// std::async: every new thread that enters libtorch builds its own OpenMP team, and
+// glibc gives it fresh malloc state, which costs more than the overlap saves.
+class SideThreads {
+ public:
+  explicit SideThreads(int count) {
+    for (int i = 0; i < count; ++i) threads_.emplace_back([this] { Loop(); });
+  }
+  ~SideThreads() {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      stopping_ = true;
+    }
+    wake_.notify_all();
+    for (auto& t : threads_) t.join();
+  }
+
+  std::future<OccluderMasks> Run(std::function<OccluderMasks()> work) {
+    std::packaged_task<OccluderMasks()> task(std::move(work));
+    std::future<OccluderMasks> done = task.get_future();
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      queue_.push_back(std::move(task));
+    }
+    wake_.notify_one();
+    return done;
+  }
+
+ private:
+  void Loop() {
+    for (;;) {
+      std::packaged_task<OccluderMasks()> task;
+      {
+        std::unique_lock<std::mutex> lock(mutex_);
+        wake_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
+        if (queue_.empty()) return;
+        task = std::move(queue_.front());
+        queue_.pop_front();
+      }
+      task();  // an exception lands in the future
+    }
+  }
+  std::mutex mutex_;
+  std::condition_variable wake_;
+  std::deque<std::packaged_task<OccluderMasks()>> queue_;
+  bool stopping_ = false;
+  std::vector<std::thread> threads_;
+};
+
 class QueryPipelineImpl : public QueryPipeline {
  public:
   QueryPipelineImpl(std::shared_ptr<const MapBundle> map, const QueryPipelineOptions& options)
@@ -135,18 +198,34 @@ class QueryPipelineImpl : public QueryPipeline {
       WarmUp(made);
     }
     for (auto& pipeline : made) depth_->Put(std::move(pipeline));
+    if (options_.overlap_occluders && options_.depth.occluders.source != OccluderMaskSource::kGt)
+      side_ = std::make_unique<SideThreads>(options_.parallel_completions);
   }
 
   QueryResult Query(const cv::Mat& image, const Camera& camera, bool want_depth) const override {
     CheckImage(image, camera);
     Timer total;
     QueryResult result;
-    Timer timer;
-    result.localization = localizer_->Localize(image, camera);
-    result.timing_ms["localize"] = timer.ElapsedMs();
-    for (const auto& [stage, ms] : result.localization.timing_ms) result.timing_ms["localize." + stage] = ms;
-    if (want_depth && result.localization.registered)
-      MakeDepth(image, camera, result.localization.cam_from_world, cv::Mat(), options_.depth.prior_budget, &result);
+    // None idle (more callers than pooled pipelines): one stage after the other.
+    std::optional<Pool<DepthPipeline>::Lease> depth =
+        want_depth && side_ ? depth_->TryAcquire() : std::optional<Pool<DepthPipeline>::Lease>();
+    if (depth) {
+      std::future<OccluderMasks> masks = side_->Run([&] { return (*depth)->FindOccluders(image); });
+      try {
+        Localize(image, camera, &result);
+      } catch (...) {
+        masks.wait();  // the task reads `image` and the leased pipeline
+        throw;
+      }
+      const OccluderMasks found = masks.get();
+      if (result.localization.registered)
+        MakeDepth(**depth, image, camera, result.localization.cam_from_world, found, options_.depth.prior_budget,
+                  &result);
+    } else {
+      Localize(image, camera, &result);
+      if (want_depth && result.localization.registered)
+        MakeDepth(image, camera, result.localization.cam_from_world, cv::Mat(), options_.depth.prior_budget, &result);
+    }
     result.timing_ms["total"] = total.ElapsedMs();
     return result;
   }
@@ -198,13 +277,24 @@ class QueryPipelineImpl : public QueryPipeline {
     if (image.type() != CV_8UC3) throw InputError("query image must be 8-bit BGR");
   }
 
+  void Localize(const cv::Mat& image, const Camera& camera, QueryResult* result) const {
+    Timer timer;
+    result->localization = localizer_->Localize(image, camera);
+    result->timing_ms["localize"] = timer.ElapsedMs();
+    for (const auto& [stage, ms] : result->localization.timing_ms) result->timing_ms["localize." + stage] = ms;
+  }
+
   void MakeDepth(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
                  const cv::Mat& person_mask, const PriorBudget& budget, QueryResult* result) const {
-    DepthFrame frame;
-    {
-      auto depth = depth_->Acquire();
-      frame = depth->Run(image, camera, cam_from_world, person_mask, budget);
-    }
+    auto depth = depth_->Acquire();
+    MakeDepth(*depth, image, camera, cam_from_world, depth->FindOccluders(image, person_mask), budget,
+              result);
+  }
+
+  static void MakeDepth(const DepthPipeline& depth, const cv::Mat& image, const Camera& camera,
+                        const Rigid3d& cam_from_world, const OccluderMasks& masks, const PriorBudget& budget,
+                        QueryResult* result) {
+    const DepthFrame frame = depth.Run(image, camera, cam_from_world, masks, budget);
     result->prior_points = frame.prior.num_points;
     result->removed_pixels = frame.filtered.removed_pixels;
     result->prior = frame.filtered.depth;
@@ -212,6 +302,7 @@ class QueryPipelineImpl : public QueryPipeline {
     result->depth = frame.depth;
     result->timing_ms["reproject"] = frame.reproject_ms;
     result->timing_ms["occluders"] = frame.filter_ms;
+    result->timing_ms["occluders.masks"] = masks.ms;
     result->timing_ms["complete"] = frame.complete_ms;
   }
 
@@ -220,6 +311,7 @@ class QueryPipelineImpl : public QueryPipeline {
   std::unique_ptr<Localizer> localizer_;
   std::unique_ptr<Pool<DepthPipeline>> depth_;
   std::string floor_source_;
+  std::unique_ptr<SideThreads> side_;  // for overlap_occluders; declared last, so joined first
 };
 
 }  // namespace

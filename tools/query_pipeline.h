@@ -40,6 +40,10 @@ struct QueryPipelineOptions {
   // first-call allocations (`dnd serve` turns it on; a one-shot `dnd query` does not
   // need it).
   bool warm_up = false;
+  // Query() with depth finds the person masks (they need the image alone) on a side
+  // thread while the caller localises, so the segmenter is off the critical path.
+  // The answer is the same either way; off runs the stages one after the other.
+  bool overlap_occluders = true;
   bool Check(std::string* why) const;
 };
 
@@ -52,7 +56,8 @@ struct QueryResult {
   cv::Mat occluder_mask;            // CV_16U occluder instances found (may be empty)
   cv::Mat depth;                    // CV_32F metres; empty unless depth was asked and registered
   // Milliseconds per stage: the localiser's own stages prefixed "localize.", then
-  // "localize", "reproject", "occluders", "complete", "total".
+  // "localize", "reproject", "occluders" (masks + filter; with overlap_occluders the
+  // masks were found during "localize"), "occluders.masks", "complete", "total".
   std::map<std::string, double> timing_ms;
 
   bool registered() const { return localization.registered; }

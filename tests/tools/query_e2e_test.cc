@@ -5,6 +5,8 @@
 #include <gtest/gtest.h>
 
 #include <iostream>
+#include <thread>
+#include <vector>
 
 #include <opencv2/imgcodecs.hpp>
 
@@ -135,6 +137,44 @@ TEST(QueryEndToEnd, WarmUpAtLoadChangesNoAnswer) {
   ASSERT_FALSE(ra.depth.empty());
   ASSERT_EQ(ra.depth.size(), rb.depth.size());
   EXPECT_EQ(cv::norm(ra.depth, rb.depth, cv::NORM_INF), 0.0);
+}
+
+// Finding the person masks on a side thread while the frame is localised must not
+// change the answer, also when more callers than pooled pipelines share one pipeline
+// (those fall back to one stage after the other).
+TEST(QueryEndToEnd, OverlappedOccludersChangeNoAnswer) {
+  DND_REQUIRE_TINY_WORLD();
+  QueryPipelineOptions serial;
+  if (!ShippedModelPresent()) serial.depth.completion.method = CompletionMethod::kIpBasic;
+  serial.overlap_occluders = false;
+  QueryPipelineOptions overlapped = serial;
+  overlapped.overlap_occluders = true;
+  const auto a = QueryPipeline::Load(World().map, serial);
+  const auto b = QueryPipeline::Load(World().map, overlapped);
+  const Kapture query = ReadKapture(World().dataset / "query");
+  const auto& record = query.records_camera.at(2);
+  const cv::Mat image = ReadImage(RecordPath(World().dataset / "query", record).string());
+  const Camera& camera = query.Sensor(record.sensor_id).camera;
+  const QueryResult expected = a->Query(image, camera, true);
+  ASSERT_TRUE(expected.registered()) << expected.localization.reason;
+  ASSERT_FALSE(expected.depth.empty());
+  ASSERT_FALSE(expected.occluder_mask.empty());
+  ASSERT_GT(cv::countNonZero(expected.occluder_mask), 0) << "the frame should show people";
+
+  std::vector<QueryResult> results(4);
+  std::vector<std::thread> callers;
+  for (auto& r : results) callers.emplace_back([&] { r = b->Query(image, camera, true); });
+  for (auto& t : callers) t.join();
+  for (const QueryResult& r : results) {
+    ASSERT_TRUE(r.registered());
+    EXPECT_LT((r.localization.cam_from_world.translation - expected.localization.cam_from_world.translation).norm(),
+              1e-12);
+    ASSERT_EQ(r.depth.size(), expected.depth.size());
+    EXPECT_EQ(cv::norm(r.depth, expected.depth, cv::NORM_INF), 0.0);
+    EXPECT_EQ(cv::norm(r.occluder_mask, expected.occluder_mask, cv::NORM_INF), 0.0);
+    EXPECT_EQ(r.removed_pixels, expected.removed_pixels);
+    EXPECT_GT(r.timing_ms.at("occluders.masks"), 0.0);
+  }
 }
 
 TEST(QueryEndToEnd, ServerAnswersARealQueryWithPoseAndDepth) {
