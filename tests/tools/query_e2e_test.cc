@@ -116,6 +116,42 @@ TEST(QueryEndToEnd, RobustnessIsReproducibleAndNoiseHurts) {
   EXPECT_NE(md.find(" / "), std::string::npos);
 }
 
+// The product's depth targets (issue: metric dense depth) on the demo's venue, the
+// built-in `tiny` seed 7 with the dense map `dnd demo` builds: `dnd query` with the
+// shipped models is dense, F+B AbsRel <= 0.12, F AbsRel <= 0.20, and its F at least
+// 20 % better than IP-Basic's at the same poses (at the last measurement 0.109,
+// 0.191 and 1.418).
+TEST(QueryEndToEnd, ShippedModelsMeetTheDepthTargetsOnTheDemoVenue) {
+  const test::DndWorld world =
+      test::CachedDndWorld("e2e_tiny7_dense", "--preset tiny --seed 7 --threads 2", "--dense --threads 2");
+  DND_REQUIRE_WORLD(world);
+  if (!ShippedModelPresent()) GTEST_SKIP() << "models/dnd_small.pt is not shipped";
+  const fs::path out = test::MakeTempDir("targets");
+  const std::string dnd = test::DndBinary().string();
+  const std::string map = world.map.string(), query = (world.dataset / "query").string();
+  const std::string gt = (world.dataset / "query_gt").string();
+  std::string log;
+  ASSERT_EQ(test::RunCommand(dnd + " query --threads 2 --map " + map + " --input " + query + " --out " +
+                                 (out / "net").string(), &log), 0) << test::Tail(log);
+  ASSERT_EQ(test::RunCommand(dnd + " depth --threads 2 --method ipbasic --map " + map + " --input " + query +
+                                 " --poses " + (out / "net" / "sensors" / "trajectories.txt").string() + " --out " +
+                                 (out / "ipbasic").string(), &log), 0) << test::Tail(log);
+  auto evaluate = [&](const std::string& name) {
+    std::string eval_log;
+    EXPECT_EQ(test::RunCommand(dnd + " eval depth --gt " + gt + " --pred " + (out / name).string() + " --json " +
+                                   (out / (name + ".json")).string(), &eval_log), 0) << test::Tail(eval_log);
+    return nlohmann::json::parse(ReadTextFile(out / (name + ".json")));
+  };
+  const nlohmann::json net = evaluate("net"), ipbasic = evaluate("ipbasic");
+  const double fb = net["F+B"]["abs_rel"], f = net["F"]["abs_rel"], f_ipbasic = ipbasic["F"]["abs_rel"];
+  std::printf("dnd query, tiny seed 7 (dense map): F+B %.4f, F %.4f; IP-Basic F %.4f\n", fb, f, f_ipbasic);
+  EXPECT_EQ(net["F+B"]["coverage"].get<double>(), 1.0);
+  EXPECT_LE(fb, 0.12);
+  EXPECT_LE(f, 0.20);
+  EXPECT_LE(f, 0.8 * f_ipbasic);
+  fs::remove_all(out);
+}
+
 // The warm-up runs every pooled depth pipeline once at load (what `dnd serve` does);
 // it must leave the answers as they are.
 TEST(QueryEndToEnd, WarmUpAtLoadChangesNoAnswer) {
