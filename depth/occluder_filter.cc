@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <array>
+#include <map>
 #include <vector>
 
 #include <opencv2/imgproc.hpp>
@@ -45,6 +46,10 @@ bool OccluderFilterOptions::Check(std::string* why) const {
   if (!appearance.Check(why)) return false;
   if (mask_dilation < 0) {
     if (why) *why = "mask_dilation must be >= 0";
+    return false;
+  }
+  if (!(learned_min_inconsistent >= 0 && learned_min_inconsistent <= 1) || verify_min_pixels < 1) {
+    if (why) *why = "learned_min_inconsistent must be in [0, 1] and verify_min_pixels >= 1";
     return false;
   }
   return true;
@@ -171,6 +176,30 @@ cv::Mat AppearanceInconsistency(const SparsePrior& prior, const cv::Mat& image, 
   return inconsistent;
 }
 
+namespace {
+
+// Zeroes the instances (CV_16U) whose prior pixels mostly pass the appearance test.
+void DropInstancesShowingTheMap(const SparsePrior& prior, const cv::Mat& image, const OccluderFilterOptions& options,
+                                cv::Mat* instances) {
+  const cv::Mat inconsistent = AppearanceInconsistency(prior, image, options.appearance);
+  std::map<int, std::pair<int, int>> counts;  // id -> (prior pixels, inconsistent ones)
+  for (int v = 0; v < instances->rows; ++v)
+    for (int u = 0; u < instances->cols; ++u) {
+      const int id = instances->at<uint16_t>(v, u);
+      if (id == 0 || !(prior.depth.at<float>(v, u) > 0)) continue;
+      auto& [pixels, bad] = counts[id];
+      ++pixels;
+      bad += inconsistent.at<uint8_t>(v, u) != 0;
+    }
+  for (const auto& [id, count] : counts) {
+    const auto [pixels, bad] = count;
+    if (pixels >= options.verify_min_pixels && bad < options.learned_min_inconsistent * pixels)
+      instances->setTo(0, *instances == id);
+  }
+}
+
+}  // namespace
+
 OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& image, const cv::Mat& given_mask,
                                      const OccluderFilterOptions& options) {
   std::string why;
@@ -190,9 +219,14 @@ OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& im
       removal |= result.person_mask > 0;
       break;
     case OccluderMaskSource::kGt:
-    case OccluderMaskSource::kLearned:
       removal = Dilate(ToBinary(given_mask, size), options.mask_dilation);
       result.person_mask = ToInstances(given_mask, size);
+      break;
+    case OccluderMaskSource::kLearned:
+      ToBinary(given_mask, size);  // checks size and type
+      result.person_mask = ToInstances(given_mask, size);
+      if (options.learned_min_inconsistent > 0) DropInstancesShowingTheMap(prior, image, options, &result.person_mask);
+      removal = Dilate(result.person_mask > 0, options.mask_dilation);
       break;
     case OccluderMaskSource::kDetector: {
       const cv::Mat box = Dilate(ToBinary(given_mask, size), options.mask_dilation);

@@ -48,6 +48,13 @@ struct OccluderFilterOptions {
   AppearanceTestOptions appearance;
   int mask_dilation = 2;            // pixels; given masks grow by this (splats straddle the edge)
   DetectorMaskMode detector_mode = DetectorMaskMode::kBox;
+  // kLearned: an instance is kept only if at least this share of the prior pixels
+  // inside it fail the appearance test (AppearanceInconsistency). A person hides
+  // the map behind it, so the map's colours disagree with the image there; a false
+  // positive on a desk or a poster shows the mapped surface itself. Instances with
+  // fewer than verify_min_pixels prior pixels are kept. 0 = keep every instance.
+  double learned_min_inconsistent = 0.0;
+  int verify_min_pixels = 30;
   bool Check(std::string* why) const;
 };
 

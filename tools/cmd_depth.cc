@@ -33,6 +33,7 @@ struct DepthFlags {
   double preview_max_depth = 10.0;
   int splat_radius = 1;
   double occlusion_footprint = 0.1;
+  double verify_masks = 0.0;
   int threads = 0;
 };
 
@@ -87,6 +88,7 @@ void RunDepth(const DepthFlags& flags) {
   options.reproject.splat_radius = flags.splat_radius;
   options.reproject.occlusion_footprint = flags.occlusion_footprint;
   options.occluders.source = OccluderMaskSourceFromString(flags.masks);
+  options.occluders.learned_min_inconsistent = flags.verify_masks;
   options.detector.model_dir = flags.detector;
   options.segmenter = flags.segmenter;
   if (options.occluders.source == OccluderMaskSource::kGt) RequireDirectory(flags.gt, "--gt (for --masks gt)");
@@ -225,6 +227,10 @@ void AddDepthCommand(CLI::App& app) {
                   "Person probability above which --masks learned marks a pixel")->capture_default_str();
   sub->add_option("--boundary-threshold", flags->segmenter.boundary_threshold,
                   "Between-people boundary probability above which --masks learned splits two people")
+      ->capture_default_str();
+  sub->add_option("--verify-masks", flags->verify_masks,
+                  "With learned masks, keep a person instance only if at least this share of the map points inside it disagree in colour with the image (a person hides the map; a false person on a desk shows it). 0 = keep all. Real venues where the segmenter marks objects: 0.35 (TUM fr1 dev F+B 0.116 -> 0.071); on the synthetic venue it drops real people (seed 7 F 0.19 -> 0.40)")
+      ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
   sub->add_option("--max-depth", flags->max_depth, "Largest output depth, metres")->capture_default_str();
   sub->add_option("--preview-max-depth", flags->preview_max_depth, "Depth at the end of the preview colour map, metres")

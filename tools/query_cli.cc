@@ -26,6 +26,10 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
                       "Person detector folder (<name>.cfg + <name>.weights) for --occluders detector");
   command->add_option("--segmenter", flags->segmenter,
                       "Person segmenter .pt for --occluders learned; default: the shipped models/person_segmenter.pt");
+  command->add_option("--verify-masks", flags->verify_masks,
+                      "With --occluders learned, keep a person instance only if at least this share of the map points inside it disagree in colour with the image (a person hides the map; a false person on a desk shows it). 0 = keep all. Real venues where the segmenter marks objects: 0.35 (TUM fr1 dev F+B 0.116 -> 0.071); on the synthetic venue it drops real people (seed 7 F 0.19 -> 0.40)")
+      ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
   if (with_localizer)
     command->add_option("--top-k", flags->top_k, "Database images retrieved per query")->capture_default_str();
   command->add_option("--max-depth", flags->max_depth, "Largest depth the completion outputs, metres")
@@ -42,6 +46,7 @@ QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags, int th
   options.depth.occluders.source = OccluderMaskSourceFromString(flags.occluders);
   options.depth.detector.model_dir = flags.detector;
   options.depth.segmenter.model_path = flags.segmenter;
+  options.depth.occluders.learned_min_inconsistent = flags.verify_masks;
   options.localizer.top_k = flags.top_k;
   std::string why;
   if (!options.Check(&why)) throw InputError("bad option: " + why);

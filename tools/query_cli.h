@@ -16,11 +16,13 @@ struct PipelineFlags {
   std::string detector;    // person detector folder (occluders = detector)
   std::string people = "contact";  // network: people's depth from their ground contact or the network
   std::string segmenter;   // person segmenter .pt (occluders = learned; empty = shipped)
+  double verify_masks = 0.0;  // OccluderFilterOptions::learned_min_inconsistent
   int top_k = 5;
   double max_depth = 20.0;
 };
 
-// Adds --method, --model, --occluders, --detector, --segmenter, --top-k, --max-depth to `command`.
+// Adds --method, --model, --occluders, --detector, --segmenter, --verify-masks, --top-k, --max-depth
+// to `command`.
 void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer = true);
 // Builds checked options; throws InputError with the flag's name on a bad value.
 QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags, int threads);

@@ -120,6 +120,35 @@ TEST(OccluderGt, RemovesPointsInsideTheMask) {
   EXPECT_LT(grown.removed_outside, 0.02);
 }
 
+// Learned instances verified by appearance: one on the person (the map's colours
+// disagree with the clothes) stays; a false one on the background (the map shows
+// itself) goes, and its points stay in the prior. Off by default.
+TEST(OccluderLearned, VerificationDropsInstancesThatShowTheMap) {
+  const Scene s = MakeScene(0.8, 16);
+  const cv::Rect fake(220, 40, 50, 80);
+  cv::Mat mask(kH, kW, CV_16U, cv::Scalar(0));
+  mask(kPerson).setTo(1);
+  mask(fake).setTo(2);
+  OccluderFilterOptions options;
+  options.source = OccluderMaskSource::kLearned;
+  options.mask_dilation = 0;
+  const OccluderFilterResult kept = FilterOccluders(s.prior, s.query, mask, options);
+  EXPECT_DOUBLE_EQ(Count(s.prior, kept, fake).removed_inside, 1.0);
+  EXPECT_GT(cv::countNonZero(kept.person_mask == 2), 0);
+
+  options.learned_min_inconsistent = 0.35;
+  const OccluderFilterResult verified = FilterOccluders(s.prior, s.query, mask, options);
+  EXPECT_DOUBLE_EQ(Count(s.prior, verified, kPerson).removed_inside, 1.0);
+  EXPECT_DOUBLE_EQ(Count(s.prior, verified, fake).removed_inside, 0.0);
+  EXPECT_EQ(cv::countNonZero(verified.person_mask == 2), 0);
+  EXPECT_EQ(cv::countNonZero(verified.person_mask == 1), kPerson.area());
+  // An instance with too few prior pixels to judge is kept.
+  options.verify_min_pixels = 100000;
+  EXPECT_GT(cv::countNonZero(FilterOccluders(s.prior, s.query, mask, options).person_mask == 2), 0);
+  options.learned_min_inconsistent = 1.5;
+  EXPECT_THROW(FilterOccluders(s.prior, s.query, mask, options), InputError);
+}
+
 TEST(OccluderNone, KeepsEverything) {
   const Scene s = MakeScene(0.8, 15);
   OccluderFilterOptions options;
