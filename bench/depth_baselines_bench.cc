@@ -7,6 +7,7 @@
 #include <algorithm>
 #include <cstdio>
 #include <cstring>
+#include <iostream>
 #include <string>
 #include <vector>
 
@@ -42,9 +43,23 @@ double MedianMs(int reps, F&& f) {
 int main(int argc, char** argv) {
   using namespace dnd;
   int threads = 2, reps = 15;
-  for (int i = 1; i + 1 < argc; ++i) {
-    if (!std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[++i]);
-    else if (!std::strcmp(argv[i], "--reps")) reps = std::atoi(argv[++i]);
+  for (int i = 1; i < argc; ++i) {
+    const bool has_value = i + 1 < argc;
+    if (has_value && !std::strcmp(argv[i], "--threads")) threads = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--reps")) reps = std::atoi(argv[++i]);
+    else {
+      const char* usage = "usage: depth_baselines_bench [--threads N] [--reps R]  (prints JSON)\n";
+      if (!std::strcmp(argv[i], "--help") || !std::strcmp(argv[i], "-h")) {
+        std::cout << usage;
+        return 0;
+      }
+      std::cerr << "depth_baselines_bench: bad argument " << argv[i] << "\n" << usage;
+      return 2;
+    }
+  }
+  if (threads < 1 || reps < 1) {
+    std::cerr << "depth_baselines_bench: --threads and --reps must be positive integers\n";
+    return 2;
   }
   tbb::global_control control(tbb::global_control::max_allowed_parallelism, threads);
   cv::setNumThreads(threads);

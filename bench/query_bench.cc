@@ -62,13 +62,30 @@ int main(int argc, char** argv) {
   fs::path dnd = fs::read_symlink("/proc/self/exe", ec).parent_path().parent_path() / "dnd";
   int requests = 40;
   std::string method = "network";
-  for (int i = 1; i + 1 < argc; i += 2) {
+  const char* usage = "usage: query_bench [--dataset DIR --map MAP] [--dnd PATH] [--requests N] [--method M]\n";
+  for (int i = 1; i < argc; i += 2) {
     const std::string a = argv[i];
+    if (a == "--help" || a == "-h") {
+      std::cout << usage;
+      return 0;
+    }
+    if (i + 1 >= argc) {
+      std::cerr << "query_bench: " << a << " needs a value\n" << usage;
+      return 2;
+    }
     if (a == "--dataset") dataset = argv[i + 1];
     else if (a == "--map") map = argv[i + 1];
     else if (a == "--dnd") dnd = argv[i + 1];
     else if (a == "--requests") requests = std::atoi(argv[i + 1]);
     else if (a == "--method") method = argv[i + 1];
+    else {
+      std::cerr << "query_bench: unknown option " << a << "\n" << usage;
+      return 2;
+    }
+  }
+  if (requests < 1) {
+    std::cerr << "query_bench: --requests must be a positive integer\n";
+    return 2;
   }
   ApplyThreads(2);
   nlohmann::json out;

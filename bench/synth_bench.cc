@@ -86,6 +86,11 @@ void WritePicture(const dnd::synth::SynthScene& scene, int index, const std::str
 }  // namespace
 
 int main(int argc, char** argv) {
+  if (argc > 1 && (std::string(argv[1]) == "--help" || std::string(argv[1]) == "-h")) {
+    std::cout << "usage: synth_bench [FRAMES=12] [--no-baseline]  (prints JSON)\n"
+                 "       synth_bench --picture PATH [INDEX]        (writes the README picture)\n";
+    return 0;
+  }
   // "synth_bench --picture PATH [INDEX]" writes the README picture instead of timing.
   if (argc > 2 && std::string(argv[1]) == "--picture") {
     dnd::SynthOptions options;
