@@ -45,6 +45,7 @@ bool CompletionOptions::Check(std::string* why) const {
   if (!(min_depth > 0)) return fail("min_depth must be > 0 m");
   if (!(max_depth > min_depth)) return fail("max_depth must be > min_depth");
   if (threads < 0) return fail("threads must be >= 0");
+  if (!(fuse_max_disagreement >= 0)) return fail("fuse_max_disagreement must be >= 0 (0 = no fusion)");
   return true;
 }
 

@@ -48,6 +48,13 @@ struct CompletionOptions {
   CompletionMethod method = CompletionMethod::kNetwork;
   std::string model_path;    // network: .pt file (+ .json beside it); empty = shipped default
   PeopleDepth people = PeopleDepth::kContact;  // network only
+  // Network only: before people are painted, the prediction is fused with the metric
+  // prior (fusion/prior_fusion.h, no scale step, 3 px spread): prior pixels that agree
+  // with it within this relative difference pull it onto the map; 0 = no fusion.
+  // (Tiny seeds 7 / 1 / 3 at GT poses, F+B 0.106 / 0.129 / 0.095 -> 0.100 / 0.124 /
+  // 0.091, F 0.191 / 0.254 / 0.204 -> 0.193 / 0.263 / 0.208; 0.3 gives F+B 0.097 /
+  // 0.121 / 0.090 but F 0.196 / 0.270 / 0.210.)
+  double fuse_max_disagreement = 0.15;
   double min_depth = 0.1;    // metres
   double max_depth = 20.0;   // metres
   int threads = 0;           // 0 = library default

@@ -14,6 +14,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "depth/baselines/ground_contact.h"
+#include "fusion/prior_fusion.h"
 #include "depth/network/model_io.h"
 #include "depth/network/network_input.h"
 #include "depth/network/tensor_convert.h"
@@ -91,6 +92,14 @@ class NetworkCompleter final : public DepthCompleter {
       if (scale > kMaxScaleDeviation || scale < 1.0 / kMaxScaleDeviation) pred *= scale;
     }
     cv::min(cv::max(pred, options_.min_depth), options_.max_depth, pred);
+    if (options_.fuse_max_disagreement > 0) {
+      PriorFusionOptions fusion;
+      fusion.align_scale = false;  // the scale check above did it
+      fusion.influence_radius_px = 3.0;
+      fusion.max_relative_disagreement = options_.fuse_max_disagreement;
+      const cv::Mat fused = FusePriorWithPrediction(prior, pred, cv::Mat(), fusion).depth;
+      fused.copyTo(pred, fused > 0);
+    }
     if (paint_people) PaintPeopleAtGroundContact(input, contact, &pred);
     return pred;
   }

@@ -119,6 +119,45 @@ TEST(NetworkCompleter, DenseMetricOutputAtCameraSizeWithScaleCheck) {
   EXPECT_NEAR(values[values.size() / 2], 6.0, 6.0 * 0.3);
 }
 
+// The prediction is fused with the metric prior: prior pixels that agree with it
+// (here 6.5 m against a prediction scaled to about 6 m) pull it onto the map, while
+// those that disagree (12 m: a stale map or a missed occluder) are left alone.
+TEST(NetworkCompleter, FusionPullsThePredictionOntoAgreeingPriorPixels) {
+  const fs::path dir = test::MakeTempDir("net_fusion");
+  NetworkConfig config = TinyConfig();
+  config.output = "log_depth";
+  const fs::path path = SaveRandomModel(dir, config);
+  CompletionInput input;
+  input.image = cv::Mat(150, 200, CV_8UC3);
+  cv::randu(input.image, 0, 255);
+  input.sparse_depth = cv::Mat(150, 200, CV_32F, cv::Scalar(0));
+  const cv::Rect agree(20, 20, 50, 50), disagree(120, 70, 50, 50);
+  for (int y = 0; y < 150; y += 3)
+    for (int x = 0; x < 200; x += 3)
+      input.sparse_depth.at<float>(y, x) = agree.contains({x, y}) ? 6.5f : disagree.contains({x, y}) ? 12.0f : 6.0f;
+  input.camera = Camera::Pinhole(200, 150, 150, 150, 99.5, 74.5);
+  auto error_at_prior = [&](const cv::Mat& depth, const cv::Rect& box) {
+    double sum = 0;
+    int n = 0;
+    for (int y = box.y; y < box.y + box.height; ++y)
+      for (int x = box.x; x < box.x + box.width; ++x)
+        if (const float p = input.sparse_depth.at<float>(y, x); p > 0) sum += std::abs(depth.at<float>(y, x) - p) / p, ++n;
+    return sum / n;
+  };
+  CompletionOptions options;
+  options.model_path = path.string();
+  const cv::Mat fused = CreateNetworkCompleter(options)->Complete(input);
+  options.fuse_max_disagreement = 0;
+  const cv::Mat raw = CreateNetworkCompleter(options)->Complete(input);
+  EXPECT_LT(error_at_prior(fused, agree), 0.02);
+  EXPECT_LT(error_at_prior(fused, agree), 0.5 * error_at_prior(raw, agree));
+  // The 12 m patch is no inlier: the fused output there stays the prediction's.
+  EXPECT_NEAR(error_at_prior(fused, disagree), error_at_prior(raw, disagree), 0.05);
+  EXPECT_GT(error_at_prior(fused, disagree), 0.3);
+  options.fuse_max_disagreement = -1;
+  EXPECT_THROW(CreateNetworkCompleter(options), InputError);
+}
+
 TEST(NetworkCompleter, BadInputAndMissingModelThrow) {
   const fs::path dir = test::MakeTempDir("net_completer_bad");
   CompletionOptions options;
