@@ -169,6 +169,7 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
   struct Pixels {
     std::vector<cv::Point> points;
     int min_y = std::numeric_limits<int>::max(), max_y = -1;
+    int min_x = std::numeric_limits<int>::max(), max_x = -1;
   };
   std::map<int, Pixels> instances;
   for (int v = 0; v < labels.rows; ++v)
@@ -179,22 +180,44 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
       p.points.emplace_back(u, v);
       p.min_y = std::min(p.min_y, v);
       p.max_y = std::max(p.max_y, v);
+      p.min_x = std::min(p.min_x, u);
+      p.max_x = std::max(p.max_x, u);
     }
 
   if (!input.person_head_width.empty() &&
       (input.person_head_width.type() != CV_32FC1 || input.person_head_width.size() != input.person_mask.size()))
     throw InputError("ground contact: person_head_width must be CV_32F of the person mask's size");
   const LearnedHead learned_head = input.person_head_width.empty() ? LearnedHead::kOff : options.learned_head;
-  auto learned_widths = [&](const Pixels& pixels) {
+  // The segmenter's scale of an instance, computed once on first use: the median of
+  // its learned head widths (0 when fewer than half its pixels have one) and, for
+  // the spread rule, the 10th-90th percentile spread of their logs.
+  struct LearnedScale {
+    double median_width = 0, log_spread = 0;
+  };
+  std::map<int, LearnedScale> learned_scales;
+  auto learned_scale = [&](int label, const Pixels& pixels) -> const LearnedScale& {
+    auto [it, inserted] = learned_scales.try_emplace(label);
+    LearnedScale& scale = it->second;
+    if (!inserted) return scale;
     std::vector<float> widths;
     widths.reserve(pixels.points.size());
     for (const cv::Point& p : pixels.points)
       if (const float w = input.person_head_width.at<float>(p.y, p.x); w > 0) widths.push_back(w);
-    return widths;
+    if (widths.size() * 2 < pixels.points.size()) return scale;
+    std::nth_element(widths.begin(), widths.begin() + widths.size() / 2, widths.end());
+    scale.median_width = widths[widths.size() / 2];
+    if (learned_head == LearnedHead::kInstance && options.per_pixel_spread > 0) {
+      const auto p10 = widths.begin() + widths.size() / 10, p90 = widths.begin() + widths.size() * 9 / 10;
+      std::nth_element(widths.begin(), p10, widths.end());
+      const double low = *p10;
+      std::nth_element(p10, p90, widths.end());  // may move *p10
+      scale.log_spread = std::log(*p90 / low);
+    }
+    return scale;
   };
-  // Smoothed per instance when one is painted per pixel (a copy made on first use).
-  cv::Mat pixel_widths = input.person_head_width;
-  bool pixel_widths_copied = false;
+  // The learned widths smoothed within each instance painted per pixel (made on the
+  // first one; empty while none is).
+  cv::Mat smoothed_widths;
   const Eigen::Vector3d up_cam = n_cam.normalized();
   const double focal = 0.5 * (input.camera.FocalX() + input.camera.FocalY());
   // Paints the person as a vertical billboard through `anchor` (camera
@@ -286,10 +309,9 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
       // it. The learned head widths then put it far nearer than that contact.
       if (!feet_hidden && learned_head != LearnedHead::kOff && options.contact_scale_check > 0 &&
           contact.contact_depth > 0) {
-        std::vector<float> widths = learned_widths(pixels);
-        if (widths.size() * 2 >= pixels.points.size()) {
-          std::nth_element(widths.begin(), widths.begin() + widths.size() / 2, widths.end());
-          const double head_depth = focal * options.head_width / widths[widths.size() / 2];
+        const LearnedScale& scale = learned_scale(label, pixels);
+        if (scale.median_width > 0) {
+          const double head_depth = focal * options.head_width / scale.median_width;
           if (head_depth < options.contact_scale_check * contact.contact_depth) {
             feet_hidden = true;
             contact.contact_depth = 0;  // no upper bound either
@@ -305,10 +327,9 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
       } else if (feet_hidden && learned_head != LearnedHead::kOff) {
         // The segmenter's head widths, per pixel: they stay right where the mask
         // merges this person with others or cuts the head.
-        std::vector<float> widths = learned_widths(pixels);
-        if (widths.size() * 2 >= pixels.points.size()) {
-          std::nth_element(widths.begin(), widths.begin() + widths.size() / 2, widths.end());
-          const double median_width = widths[widths.size() / 2];
+        const LearnedScale& scale = learned_scale(label, pixels);
+        if (scale.median_width > 0) {
+          const double median_width = scale.median_width;
           auto clamp_depth = [&](double z) {
             z = std::max(z, occluder_depth);
             if (contact.contact_depth > 0) z = std::min(z, contact.contact_depth);
@@ -324,23 +345,18 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
           contact.depth_source = "learned head";
           contact.depth = z;
           painted_depth[label] = z;
-          bool per_pixel = learned_head == LearnedHead::kPixel;
-          if (learned_head == LearnedHead::kInstance && options.per_pixel_spread > 0) {
-            // The 10th and 90th percentiles (median_width is read already).
-            const auto p10 = widths.begin() + widths.size() / 10, p90 = widths.begin() + widths.size() * 9 / 10;
-            std::nth_element(widths.begin(), p10, widths.end());
-            const double low = *p10;
-            std::nth_element(p10, p90, widths.end());  // may move *p10
-            const double spread = std::log(*p90 / low);
-            per_pixel = spread > options.per_pixel_spread;
-          }
+          const bool per_pixel =
+              learned_head == LearnedHead::kPixel ||
+              (learned_head == LearnedHead::kInstance && options.per_pixel_spread > 0 &&
+               scale.log_spread > options.per_pixel_spread);
           if (per_pixel && options.pixel_width_sigma > 0) {
-            if (!pixel_widths_copied) pixel_widths = pixel_widths.clone(), pixel_widths_copied = true;
-            int min_x = labels.cols, max_x = -1;
-            for (const cv::Point& p : pixels.points) min_x = std::min(min_x, p.x), max_x = std::max(max_x, p.x);
-            const cv::Rect box(min_x, pixels.min_y, max_x - min_x + 1, pixels.max_y - pixels.min_y + 1);
-            SmoothInstanceWidths(input.person_head_width, labels, label, box, options.pixel_width_sigma, &pixel_widths);
+            if (smoothed_widths.empty()) smoothed_widths = input.person_head_width.clone();
+            const cv::Rect box(pixels.min_x, pixels.min_y, pixels.max_x - pixels.min_x + 1,
+                               pixels.max_y - pixels.min_y + 1);
+            SmoothInstanceWidths(input.person_head_width, labels, label, box, options.pixel_width_sigma,
+                                 &smoothed_widths);
           }
+          const cv::Mat& pixel_widths = smoothed_widths.empty() ? input.person_head_width : smoothed_widths;
           for (const cv::Point& p : pixels.points) {
             double zp = z;
             if (per_pixel) {
