@@ -84,15 +84,20 @@ std::array<double, 3> ColourGain(const SparsePrior& prior, const cv::Mat& image)
   return gain;
 }
 
-cv::Mat ToBinary(const cv::Mat& mask, const cv::Size& size) {
-  if (mask.empty()) return cv::Mat(size, CV_8U, cv::Scalar(0));
+void CheckMask(const cv::Mat& mask, const cv::Size& size) {
   if (mask.size() != size || (mask.type() != CV_16UC1 && mask.type() != CV_8UC1))
     throw InputError("occluder filter: the mask must be CV_16U or CV_8U of the image's size");
+}
+
+cv::Mat ToBinary(const cv::Mat& mask, const cv::Size& size) {
+  if (mask.empty()) return cv::Mat(size, CV_8U, cv::Scalar(0));
+  CheckMask(mask, size);
   return mask > 0;
 }
 
 cv::Mat ToInstances(const cv::Mat& mask, const cv::Size& size) {
   if (mask.empty()) return cv::Mat(size, CV_16U, cv::Scalar(0));
+  CheckMask(mask, size);
   if (mask.type() == CV_16UC1) return mask.clone();
   cv::Mat labels, out;
   cv::connectedComponents(ToBinary(mask, size), labels, 8, CV_32S);
@@ -223,7 +228,6 @@ OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& im
       result.person_mask = ToInstances(given_mask, size);
       break;
     case OccluderMaskSource::kLearned:
-      ToBinary(given_mask, size);  // checks size and type
       result.person_mask = ToInstances(given_mask, size);
       if (options.learned_min_inconsistent > 0) DropInstancesShowingTheMap(prior, image, options, &result.person_mask);
       removal = Dilate(result.person_mask > 0, options.mask_dilation);
