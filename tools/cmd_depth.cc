@@ -15,6 +15,7 @@
 #include "depth/depth_pipeline.h"
 #include "mapping/map_bundle.h"
 #include "tools/commands.h"
+#include "tools/query_cli.h"
 #include "tools/query_output.h"
 
 namespace dnd {
@@ -228,10 +229,7 @@ void AddDepthCommand(CLI::App& app) {
   sub->add_option("--boundary-threshold", flags->segmenter.boundary_threshold,
                   "Between-people boundary probability above which --masks learned splits two people")
       ->capture_default_str();
-  sub->add_option("--verify-masks", flags->verify_masks,
-                  "With learned masks, keep a person instance only if at least this share of the map points inside it disagree in colour with the image (a person hides the map; a false person on a desk shows it). 0 = keep all. Real venues where the segmenter marks objects: 0.35 (TUM fr1 dev F+B 0.116 -> 0.071); on the synthetic venue it drops real people (seed 7 F 0.19 -> 0.40)")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
+  AddVerifyMasksFlag(sub, &flags->verify_masks, "--masks learned");
   sub->add_option("--max-depth", flags->max_depth, "Largest output depth, metres")->capture_default_str();
   sub->add_option("--preview-max-depth", flags->preview_max_depth, "Depth at the end of the preview colour map, metres")
       ->capture_default_str();

@@ -26,13 +26,23 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
                       "Person detector folder (<name>.cfg + <name>.weights) for --occluders detector");
   command->add_option("--segmenter", flags->segmenter,
                       "Person segmenter .pt for --occluders learned; default: the shipped models/person_segmenter.pt");
-  command->add_option("--verify-masks", flags->verify_masks,
-                      "With --occluders learned, keep a person instance only if at least this share of the map points inside it disagree in colour with the image (a person hides the map; a false person on a desk shows it). 0 = keep all. Real venues where the segmenter marks objects: 0.35 (TUM fr1 dev F+B 0.116 -> 0.071); on the synthetic venue it drops real people (seed 7 F 0.19 -> 0.40)")
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
+  AddVerifyMasksFlag(command, &flags->verify_masks, "--occluders learned");
   if (with_localizer)
     command->add_option("--top-k", flags->top_k, "Database images retrieved per query")->capture_default_str();
   command->add_option("--max-depth", flags->max_depth, "Largest depth the completion outputs, metres")
+      ->capture_default_str();
+}
+
+void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::string& masks_flag) {
+  command
+      ->add_option("--verify-masks", *verify_masks,
+                   "With " + masks_flag +
+                       ", keep a person instance only if at least this share of the map points inside it "
+                       "disagree in colour with the image (a person hides the map; a false person on a desk "
+                       "shows it). 0 = keep all. Real venues where the segmenter marks objects: 0.35 (TUM fr1 "
+                       "dev F+B 0.116 -> 0.071); on the synthetic venue it drops real people (seed 7 F 0.19 -> "
+                       "0.40)")
+      ->check(CLI::Range(0.0, 1.0))
       ->capture_default_str();
 }
 

@@ -24,6 +24,9 @@ struct PipelineFlags {
 // Adds --method, --model, --occluders, --detector, --segmenter, --verify-masks, --top-k, --max-depth
 // to `command`.
 void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer = true);
+// Adds --verify-masks (OccluderFilterOptions::learned_min_inconsistent) to `command`, whose
+// learned-masks choice is `masks_flag` (e.g. "--occluders learned"); `dnd depth` shares it.
+void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::string& masks_flag);
 // Builds checked options; throws InputError with the flag's name on a bad value.
 QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags, int threads);
 
