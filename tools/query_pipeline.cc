@@ -126,8 +126,8 @@ class Pool {
 };
 
 // Persistent threads that each run one queued task at a time. Persistent rather than
-// std::async: every new thread that enters libtorch builds its own OpenMP team, and
-// glibc gives it fresh malloc state, which costs more than the overlap saves.
+// std::async: every new thread that enters libtorch builds its own OpenMP team, so a
+// thread per query would pay for a team per query.
 class SideThreads {
  public:
   explicit SideThreads(int count) {
