@@ -50,6 +50,7 @@ struct SynthOptions {
   double exposure_time_s = 0.03;  // exposure for motion blur, seconds
   bool distortion = false;        // OPENCV model with radial/tangential distortion instead of PINHOLE
   bool lidar = false;             // sparse 16-line LiDAR-like depth in mapping/ (sensor cam0_lidar)
+  bool train_depth = false;       // GT depth of the train frames in train_gt/ (supervised upper bounds, metric labels)
   double png_compression = 1;     // PNG level 0-9 (speed vs. size; bytes stay deterministic)
 
   // A copy with every preset default filled in.

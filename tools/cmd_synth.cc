@@ -34,6 +34,9 @@ void AddSynthCommand(CLI::App& app) {
   sub->add_option("--seed", options->seed, "Random seed (layout, textures, people, trajectories, noise)")
       ->capture_default_str();
   sub->add_option("--out", *out, "Output dataset folder (replaced)")->required();
+  sub->add_flag("--train-depth", options->train_depth,
+                "Also write the train frames' GT depth in train_gt/ (kapture with depth records: for "
+                "dnd train --supervised and dnd train-segmenter --scale-depth)");
   sub->add_flag("--lidar", options->lidar, "Also write sparse 16-line LiDAR-like GT depth in mapping/ (cam0_lidar)");
   sub->add_option("--threads", *threads, "Worker threads (0 = all cores)")->capture_default_str();
   sub->add_option("--width", options->width, "Image width in pixels (default: preset's)");

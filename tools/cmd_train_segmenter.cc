@@ -12,7 +12,7 @@ namespace {
 
 struct TrainSegmenterFlags {
   TrainSegmenterOptions options;
-  std::vector<std::string> inputs, val_images, val_masks;
+  std::vector<std::string> inputs, val_images, val_masks, scale_depth;
   std::string out, log, init;
 };
 
@@ -22,6 +22,10 @@ void RunTrainSegmenter(TrainSegmenterFlags flags) {
   for (const auto& dir : flags.inputs) {
     if (!fs::is_directory(dir)) throw InputError(dir, 0, "training folder not found");
     o.inputs.emplace_back(dir);
+  }
+  for (const auto& dir : flags.scale_depth) {
+    if (!fs::is_directory(dir)) throw InputError(dir, 0, "scale-depth folder not found");
+    o.scale_depth.emplace_back(dir);
   }
   for (const auto& dir : flags.val_images) o.val_images.emplace_back(dir);
   for (const auto& dir : flags.val_masks) o.val_masks.emplace_back(dir);
@@ -65,6 +69,10 @@ void AddTrainSegmenterCommand(CLI::App& app) {
                 "it gives the depth of people whose feet are hidden, also where their masks merge");
   cmd->add_option("--scale-weight", o.scale_weight, "Weight of the head-width loss (L1 on its log)")
       ->capture_default_str();
+  cmd->add_option("--scale-depth", flags->scale_depth,
+                  "Kapture with GT depth of the --input's images (DATA/train_gt from dnd synth --train-depth), one\n"
+                  "per --input: the head widths are labelled from depth (f * 0.22 m / z) on every person pixel,\n"
+                  "so near people whose heads the border cuts are labelled too");
   cmd->add_option("--log", flags->log, "Loss log CSV (default M.pt.loss.csv)");
   cmd->add_option("--time-limit", o.time_limit_s, "Stop after this many seconds and save (0 = none)")
       ->capture_default_str();

@@ -295,7 +295,7 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
   StagingDir staging(out_dir);
   const fs::path root = staging.path();
   const fs::path mapping_root = root / "mapping", query_root = root / "query", gt_root = root / "query_gt",
-                 train_root = root / "train";
+                 train_root = root / "train", train_gt_root = root / "train_gt";
 
   std::vector<Job> jobs;
   auto add_run = [&jobs](Part part, const std::vector<CameraFrame>& run, uint32_t key_base) {
@@ -366,6 +366,7 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
         case Part::kTrain:
           WritePng(RecordsDataDir(train_root) / f.image_path, bgr, compression);
           WriteMask16(MaskPath(train_root, f.image_path).string(), view.mask);
+          if (options.train_depth) WriteKaptureDepth((RecordsDataDir(train_gt_root) / depth_path).string(), view.depth);
           break;
       }
 
@@ -404,7 +405,7 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
   lidar_sensor.id = "cam0_lidar";
   lidar_sensor.name = "synthetic 16-line lidar";
 
-  Kapture mapping, query, gt, train;
+  Kapture mapping, query, gt, train, train_gt;
   mapping.sensors[cam.id] = cam;
   mapping.sensors[depth_sensor.id] = depth_sensor;
   if (options.lidar) mapping.sensors[lidar_sensor.id] = lidar_sensor;
@@ -412,6 +413,8 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
   gt.sensors[cam.id] = cam;
   gt.sensors[depth_sensor.id] = depth_sensor;
   train.sensors[cam.id] = cam;
+  train_gt.sensors[cam.id] = cam;
+  train_gt.sensors[depth_sensor.id] = depth_sensor;
   for (const Job& job : jobs) {
     const CameraFrame& f = *job.frame;
     const KaptureRecord image{f.timestamp, "cam0", f.image_path};
@@ -437,6 +440,9 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
       case Part::kTrain:
         train.records_camera.push_back(image);
         train.trajectories[key] = f.cam_from_world;
+        train_gt.records_camera.push_back(image);
+        train_gt.records_depth.push_back(depth);
+        train_gt.trajectories[key] = f.cam_from_world;
         break;
     }
   }
@@ -444,6 +450,7 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
   WriteKapture(query_root, query);
   WriteKapture(gt_root, gt);
   if (!scene.train.empty()) WriteKapture(train_root, train);
+  if (!scene.train.empty() && options.train_depth) WriteKapture(train_gt_root, train_gt);
   WriteTextFile(root / "scene.json", SceneJson(scene, jobs, stats).dump(1));
 
   SynthSummary summary;

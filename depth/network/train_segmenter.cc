@@ -121,13 +121,38 @@ void HeadScaleLabels(const cv::Mat& instances, cv::Mat* log_scale, cv::Mat* vali
       }
 }
 
+void MetricScaleLabels(const cv::Mat& instances, const cv::Mat& depth, double fx, double head_width,
+                       cv::Mat* log_scale, cv::Mat* valid) {
+  if (instances.size() != depth.size() || depth.type() != CV_32F)
+    throw InputError(fmt::format("metric scale labels: depth must be CV_32F {}x{} like the mask", instances.cols,
+                                 instances.rows));
+  *log_scale = cv::Mat::zeros(instances.size(), CV_32F);
+  *valid = cv::Mat::zeros(instances.size(), CV_32F);
+  const double log_numerator = std::log(fx * head_width / instances.cols);
+  for (int y = 0; y < instances.rows; ++y)
+    for (int x = 0; x < instances.cols; ++x) {
+      const float z = depth.at<float>(y, x);
+      if (instances.at<uint16_t>(y, x) == 0 || !(z > 0) || !std::isfinite(z)) continue;
+      log_scale->at<float>(y, x) = static_cast<float>(log_numerator - std::log(z));
+      valid->at<float>(y, x) = 1.f;
+    }
+}
+
 namespace {
 
 // Every camera record of a kapture with its mask, resized to the net's input as
-// inference does.
-std::vector<Frame> LoadFrames(const fs::path& images_root, const fs::path& masks_root, const cv::Size& size) {
+// inference does. With `depth_root`, scale labels come from its GT depth.
+std::vector<Frame> LoadFrames(const fs::path& images_root, const fs::path& masks_root, const cv::Size& size,
+                              const fs::path& depth_root = {}, double head_width = 0.22) {
   const Kapture kapture = ReadKapture(images_root);
   if (kapture.records_camera.empty()) throw InputError(images_root.string(), 0, "no camera records to train on");
+  Kapture depth_kapture;
+  std::map<std::string, const KaptureRecord*> camera_by_path;
+  if (!depth_root.empty()) {
+    depth_kapture = ReadKapture(depth_root);
+    if (!depth_kapture.HasDepth()) throw InputError(depth_root.string(), 0, "no depth records for the scale labels");
+    for (const KaptureRecord& r : depth_kapture.records_camera) camera_by_path[r.path] = &r;
+  }
   std::vector<Frame> frames(kapture.records_camera.size());
   tbb::parallel_for(size_t(0), frames.size(), [&](size_t i) {
     const KaptureRecord& record = kapture.records_camera[i];
@@ -138,7 +163,17 @@ std::vector<Frame> LoadFrames(const fs::path& images_root, const fs::path& masks
     cv::Mat full = ReadMask16(mask_path.string());
     if (full.type() != CV_16U) full.convertTo(full, CV_16U);
     cv::Mat log_scale, valid;
-    HeadScaleLabels(full, &log_scale, &valid);
+    if (depth_root.empty()) {
+      HeadScaleLabels(full, &log_scale, &valid);
+    } else {
+      const auto it = camera_by_path.find(record.path);
+      const KaptureRecord* depth_record = it == camera_by_path.end() ? nullptr : depth_kapture.DepthRecordFor(*it->second);
+      if (!depth_record) throw InputError(depth_root.string(), 0, "no GT depth for image " + record.path);
+      const Camera& camera = kapture.Sensor(record.sensor_id).camera;
+      const cv::Mat depth =
+          ReadKaptureDepth(RecordPath(depth_root, *depth_record).string(), full.cols, full.rows);
+      MetricScaleLabels(full, depth, camera.FocalX() * full.cols / camera.width, head_width, &log_scale, &valid);
+    }
     cv::Mat instances = ResizeInstanceMask(full, size);
     if (instances.type() != CV_16U) instances.convertTo(instances, CV_16U);
     cv::resize(log_scale, log_scale, size, 0, 0, cv::INTER_NEAREST);
@@ -199,6 +234,10 @@ bool TrainSegmenterOptions::Check(std::string* why) const {
   if (crop_width > input_width || crop_height > input_height) return fail("crop must fit in the input size");
   if (!(learning_rate > 0) || !(positive_weight > 0)) return fail("learning rate and positive weight must be > 0");
   if (!(scale_weight >= 0)) return fail("scale weight must be >= 0");
+  if (!scale_depth.empty() && scale_depth.size() != inputs.size())
+    return fail("give one --scale-depth folder per --input");
+  if (!scale_depth.empty() && !scale) return fail("--scale-depth labels the scale output: add --scale");
+  if (!(label_head_width > 0)) return fail("label head width must be > 0");
   SegmenterConfig config;
   config.width = width;
   config.input_width = input_width;
@@ -259,8 +298,10 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
   config.scale_output = options.scale;
   const cv::Size size(config.input_width, config.input_height), crop(options.crop_width, options.crop_height);
   std::vector<Frame> frames;
-  for (const fs::path& input : options.inputs) {
-    std::vector<Frame> more = LoadFrames(input, input, size);
+  for (size_t i = 0; i < options.inputs.size(); ++i) {
+    const fs::path& input = options.inputs[i];
+    std::vector<Frame> more = LoadFrames(input, input, size, options.scale_depth.empty() ? fs::path() : options.scale_depth[i],
+                                         options.label_head_width);
     frames.insert(frames.end(), std::make_move_iterator(more.begin()), std::make_move_iterator(more.end()));
   }
 

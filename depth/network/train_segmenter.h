@@ -28,6 +28,12 @@ struct TrainSegmenterOptions {
   double positive_weight = 2.0;   // BCE weight of person pixels (they are ~20 % of a crowded frame)
   bool scale = false;             // also learn the head-width output (SegmenterConfig::scale_output)
   double scale_weight = 1.0;      // weight of its L1 loss on log head width
+  // Optional, one per input (or none): kapture folders with GT depth records for the
+  // inputs' images (DATA/train_gt from dnd synth --train-depth). Their frames take
+  // metric scale labels (MetricScaleLabels) instead of the heads measured in the
+  // masks: near people, whose heads the top border cuts, get labels too.
+  std::vector<fs::path> scale_depth;
+  double label_head_width = 0.22;  // metres; must equal GroundContactOptions::head_width
   double time_limit_s = 0;        // stop early and save after this much wall time; 0 = none
   int threads = 0;                // libtorch intra-op threads (0 = default)
   uint64_t seed = 1;
@@ -57,6 +63,12 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options);
 // every pixel of a person whose head is whole in the image (train_segmenter.cc says
 // what counts as whole). Exposed for its tests.
 void HeadScaleLabels(const cv::Mat& instances, cv::Mat* log_scale, cv::Mat* valid);
+
+// Metric scale labels: every person pixel with depth z > 0 gets log(fx * head_width /
+// z / image width), the head width in pixels a head at that depth would have. Same
+// layout as HeadScaleLabels; `depth` is CV_32F at the mask's size.
+void MetricScaleLabels(const cv::Mat& instances, const cv::Mat& depth, double fx, double head_width,
+                       cv::Mat* log_scale, cv::Mat* valid);
 
 // Scores a segmenter on frames whose masks are known: images from `images_root`,
 // masks from `masks_root`/masks/<image>.png. Throws InputError when a mask is missing.

@@ -44,6 +44,7 @@ class SynthTinyTest : public ::testing::Test {
     options_ = new SynthOptions();
     options_->preset = SynthPreset::kTiny;
     options_->seed = 7;
+    options_->train_depth = true;
     summary_ = new SynthSummary(GenerateSyntheticVenue(*options_, *dir_));
     std::ifstream in(*dir_ / "scene.json");
     scene_json_ = new nlohmann::json(nlohmann::json::parse(in));
@@ -151,6 +152,16 @@ TEST_F(SynthTinyTest, WritesTheDatasetLayout) {
   EXPECT_EQ(gt.records_depth.size(), 15u);
   EXPECT_EQ(train.records_camera.size(), 40u);
   EXPECT_FALSE(train.HasDepth());
+  // --train-depth: the train frames' GT depth, one record per image, in train_gt/.
+  const Kapture train_gt = Read("train_gt");
+  ASSERT_EQ(train_gt.records_camera.size(), 40u);
+  EXPECT_EQ(train_gt.records_depth.size(), 40u);
+  for (const auto& r : train_gt.records_camera) {
+    const KaptureRecord* d = train_gt.DepthRecordFor(r);
+    ASSERT_NE(d, nullptr) << r.path;
+    EXPECT_TRUE(fs::exists(RecordPath(*dir_ / "train_gt", *d))) << d->path;
+    EXPECT_TRUE(train_gt.CamFromWorld(r).has_value());
+  }
   EXPECT_EQ(mapping.Sensor("cam0").camera.width, 320);
   EXPECT_EQ(mapping.Sensor("cam0").camera.height, 240);
   EXPECT_EQ(CameraModelToString(query.Sensor("cam0").camera.model), "PINHOLE");
@@ -195,7 +206,8 @@ TEST_F(SynthTinyTest, CrowdIsPresentInQueries) {
 // GT depth equals the nearest analytic plane/box of scene.json on background
 // pixels, and a person pixel is nearer than the static scene behind it.
 TEST_F(SynthTinyTest, DepthMatchesSceneGeometry) {
-  for (const std::string part : {"mapping", "query_gt"}) {
+  for (const auto& [part, mask_part] : {std::pair<std::string, std::string>{"mapping", "mapping"},
+                                        {"query_gt", "query_gt"}, {"train_gt", "train"}}) {
     const Kapture k = Read(part);
     const Camera& cam = k.Sensor("cam0").camera;
     int64_t checked = 0, agree = 0, person = 0, person_in_front = 0;
@@ -204,7 +216,7 @@ TEST_F(SynthTinyTest, DepthMatchesSceneGeometry) {
       const Rigid3d pose = *k.CamFromWorld(r);
       const cv::Mat depth =
           ReadKaptureDepth(RecordPath(*dir_ / part, *k.DepthRecordFor(r)).string(), cam.width, cam.height);
-      const cv::Mat mask = ReadMask16(MaskPath(*dir_ / part, r.path).string());
+      const cv::Mat mask = ReadMask16(MaskPath(*dir_ / mask_part, r.path).string());
       const Vec3 o = CameraCenterInWorld(pose);
       const Eigen::Matrix3d world_R = pose.RotationMatrix().transpose();
       for (int y = 0; y < cam.height; y += 2)

@@ -129,6 +129,43 @@ TEST(PersonSegmenter, HeadLabelsKeepNearHeadsThatTouchOthersAndRefuseCutOnes) {
   EXPECT_EQ(cv::countNonZero(valid), cv::countNonZero(instances == 1) + cv::countNonZero(instances == 4));
 }
 
+// Labels from GT depth: the width a 0.22 m head would have at each person pixel's
+// depth, also for a person whose head the top border cuts (no mask-measured label).
+TEST(PersonSegmenter, MetricLabelsComeFromDepthOnEveryPersonPixel) {
+  cv::Mat instances = cv::Mat::zeros(30, 40, CV_16U);
+  cv::rectangle(instances, cv::Rect(5, 0, 10, 30), cv::Scalar(3), cv::FILLED);  // cut by the top border
+  cv::Mat depth(30, 40, CV_32F, cv::Scalar(5.f));
+  depth(cv::Rect(5, 0, 10, 30)).setTo(2.f);
+  depth.at<float>(10, 8) = 0.f;  // no depth there: no label
+  cv::Mat log_scale, valid;
+  MetricScaleLabels(instances, depth, 100.0, 0.22, &log_scale, &valid);
+  EXPECT_EQ(cv::countNonZero(valid), 10 * 30 - 1);
+  EXPECT_EQ(valid.at<float>(10, 8), 0.f);
+  EXPECT_EQ(valid.at<float>(5, 20), 0.f);  // background
+  EXPECT_NEAR(std::exp(log_scale.at<float>(20, 10)) * 40, 100.0 * 0.22 / 2.0, 1e-4);  // 11 px
+  cv::Mat head_log_scale, head_valid;
+  HeadScaleLabels(instances, &head_log_scale, &head_valid);
+  EXPECT_EQ(cv::countNonZero(head_valid), 0);
+  EXPECT_THROW(MetricScaleLabels(instances, cv::Mat(30, 41, CV_32F, cv::Scalar(1.f)), 100.0, 0.22, &log_scale, &valid),
+               InputError);
+}
+
+TEST(PersonSegmenter, MetricLabelsNeedTheScaleOutputAndOneFolderPerInput) {
+  TrainSegmenterOptions o;
+  o.inputs = {"a", "b"};
+  o.out = "m.pt";
+  o.scale = true;
+  o.scale_depth = {"a_gt"};
+  std::string why;
+  EXPECT_FALSE(o.Check(&why));
+  EXPECT_NE(why.find("one --scale-depth folder per --input"), std::string::npos) << why;
+  o.scale_depth = {"a_gt", "b_gt"};
+  EXPECT_TRUE(o.Check(&why)) << why;
+  o.scale = false;
+  EXPECT_FALSE(o.Check(&why));
+  EXPECT_NE(why.find("--scale"), std::string::npos) << why;
+}
+
 TEST(PersonSegmenter, ScaleOutputLearnsHeadWidthsFromTheMasks) {
   const fs::path dir = test::MakeTempDir("dnd_segmenter_scale");
   WriteFigureFrames(dir / "train", 16, 1);
