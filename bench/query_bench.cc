@@ -48,6 +48,14 @@ nlohmann::json Stats(std::vector<double> ms) {
   return {{"n", ms.size()}, {"median_ms", q(0.5)}, {"p95_ms", q(0.95)}, {"min_ms", ms.front()}};
 }
 
+using StageTimes = std::map<std::string, std::vector<double>>;
+
+nlohmann::json StageMedians(const StageTimes& stages) {
+  nlohmann::json medians = nlohmann::json::object();
+  for (const auto& [stage, ms] : stages) medians[stage] = Stats(ms)["median_ms"];
+  return medians;
+}
+
 std::string Slurp(const fs::path& p) {
   std::ifstream in(p, std::ios::binary);
   return std::string(std::istreambuf_iterator<char>(in), {});
@@ -141,7 +149,7 @@ int main(int argc, char** argv) {
 
     // Baseline: in-process, one request at a time.
     std::vector<double> direct, in_series;
-    std::map<std::string, std::vector<double>> stages;
+    StageTimes stages;
     int registered = 0;
     for (int i = 0; i < requests; ++i) {
       const size_t k = i % images.size();
@@ -158,7 +166,7 @@ int main(int argc, char** argv) {
     // the pipeline: the gap between in-process and server stage times shows here.
     {
       std::vector<double> other;
-      std::map<std::string, std::vector<double>> other_stages;
+      StageTimes other_stages;
       std::thread worker([&] {
         for (int i = 0; i < requests; ++i) {
           Timer t;
@@ -169,16 +177,12 @@ int main(int argc, char** argv) {
       });
       worker.join();
       out["in_process_other_thread"] = Stats(other);
-      nlohmann::json medians;
-      for (auto& [s, v] : other_stages) medians[s] = Stats(v)["median_ms"];
-      out["in_process_other_thread_stage_median_ms"] = medians;
+      out["in_process_other_thread_stage_median_ms"] = StageMedians(other_stages);
     }
     out["baseline_in_process"] = Stats(direct);
     out["in_process_stages_in_series"] = Stats(in_series);
     out["baseline_registered"] = registered;
-    nlohmann::json per_stage;
-    for (auto& [s, v] : stages) per_stage[s] = Stats(v)["median_ms"];
-    out["stage_median_ms"] = per_stage;
+    out["stage_median_ms"] = StageMedians(stages);
 
     QueryServerOptions server_options = test::LoopbackServerOptions(&query);
     server_options.threads = 2;
@@ -187,7 +191,7 @@ int main(int argc, char** argv) {
     std::thread thread([&] { server.Run(); });
 
     // The server's own per-stage times of the one-client requests (response timing_ms).
-    std::map<std::string, std::vector<double>> http_stages;
+    StageTimes http_stages;
     auto post = [&](httplib::Client& c, size_t k, bool record_stages) {
       const std::string path = "/v1/query?depth=1&camera=" + bodies[k].first;
       Timer t;
@@ -213,9 +217,7 @@ int main(int argc, char** argv) {
       }
     }
     out["http_latency_1_client"] = Stats(http);
-    nlohmann::json http_per_stage;
-    for (auto& [s, v] : http_stages) http_per_stage[s] = Stats(v)["median_ms"];
-    out["http_1_client_stage_median_ms"] = http_per_stage;
+    out["http_1_client_stage_median_ms"] = StageMedians(http_stages);
     // Throughput: two clients back to back.
     std::atomic<int> next{0}, done{0};
     std::vector<double> concurrent;
