@@ -26,16 +26,26 @@ namespace {
 // A kapture folder of `n` frames: a grey, blocky background with saturated
 // upright "figures" (a torso rectangle and a head disc), their instance masks in
 // masks/. Saturation is the cue a few training steps can learn.
-void WriteFigureFrames(const fs::path& root, int n, uint64_t seed, cv::Size size = {96, 64}) {
+// With `depth_root`, also a kapture of GT depth there: each figure at the depth
+// where a 0.22 m head is as wide as its drawn head (80 px focal), 5 m behind.
+void WriteFigureFrames(const fs::path& root, int n, uint64_t seed, cv::Size size = {96, 64},
+                       const fs::path& depth_root = {}) {
   std::mt19937_64 rng(seed);
   Kapture kapture;
   KaptureSensor sensor;
   sensor.id = "cam0";
   sensor.camera = Camera::Pinhole(size.width, size.height, 80, 80, size.width / 2.0, size.height / 2.0);
   kapture.sensors[sensor.id] = sensor;
+  Kapture depth_kapture;
+  depth_kapture.sensors[sensor.id] = sensor;
+  KaptureSensor depth_sensor = sensor;
+  depth_sensor.id = "cam0_depth";
+  depth_sensor.type = "depth";
+  depth_kapture.sensors[depth_sensor.id] = depth_sensor;
   fs::create_directories(RecordsDataDir(root));
   for (int i = 0; i < n; ++i) {
     cv::Mat image(size, CV_8UC3), mask(size, CV_16U, cv::Scalar(0));
+    cv::Mat depth(size, CV_32F, cv::Scalar(5.f));
     for (int y = 0; y < size.height; y += 8)
       for (int x = 0; x < size.width; x += 8) {
         const int g = 60 + static_cast<int>(rng() % 140);
@@ -54,14 +64,23 @@ void WriteFigureFrames(const fs::path& root, int n, uint64_t seed, cv::Size size
       cv::rectangle(mask, torso, cv::Scalar(f), cv::FILLED);
       cv::circle(image, {x + w / 2, y + w / 3}, w / 3, colour, cv::FILLED);
       cv::circle(mask, {x + w / 2, y + w / 3}, w / 3, cv::Scalar(f), cv::FILLED);
+      depth.setTo(80.0 * 0.22 / (2 * (w / 3) + 1), mask == f);
     }
     const std::string name = cv::format("frame%03d.png", i);
     cv::imwrite((RecordsDataDir(root) / name).string(), image);
     fs::create_directories(MaskPath(root, name).parent_path());
     cv::imwrite(MaskPath(root, name).string(), mask);
     kapture.records_camera.push_back({i, "cam0", name});
+    if (!depth_root.empty()) {
+      const std::string depth_name = DepthPathForImage(name);
+      fs::create_directories(RecordsDataDir(depth_root));
+      WriteKaptureDepth((RecordsDataDir(depth_root) / depth_name).string(), depth);
+      depth_kapture.records_camera.push_back({i, "cam0", name});
+      depth_kapture.records_depth.push_back({i, "cam0_depth", depth_name});
+    }
   }
   WriteKapture(root, kapture);
+  if (!depth_root.empty()) WriteKapture(depth_root, depth_kapture);
 }
 
 TrainSegmenterOptions TinyOptions(const fs::path& dir) {
@@ -148,6 +167,38 @@ TEST(PersonSegmenter, MetricLabelsComeFromDepthOnEveryPersonPixel) {
   EXPECT_EQ(cv::countNonZero(head_valid), 0);
   EXPECT_THROW(MetricScaleLabels(instances, cv::Mat(30, 41, CV_32F, cv::Scalar(1.f)), 100.0, 0.22, &log_scale, &valid),
                InputError);
+}
+
+// The same figures, their scale labelled from GT depth instead of the masks' heads:
+// the depth is that of a 0.22 m head as wide as the drawn one, so the held-out
+// error (against the mask-measured heads) falls as with the mask labels.
+TEST(PersonSegmenter, ScaleOutputLearnsFromMetricDepthLabels) {
+  const fs::path dir = test::MakeTempDir("dnd_segmenter_metric");
+  WriteFigureFrames(dir / "train", 16, 1, {96, 64}, dir / "train_gt");
+  WriteFigureFrames(dir / "val", 4, 2);
+  TrainSegmenterOptions o = TinyOptions(dir);
+  o.steps = 40;
+  TrainSegmenter(o);
+  o.init = o.out;
+  o.out = dir / "metric.pt";
+  o.scale = true;
+  o.scale_depth = {dir / "train_gt"};
+  o.steps = 150;
+  const TrainSegmenterReport report = TrainSegmenter(o);
+  EXPECT_GE(report.val_scale_error, 0) << report.Summary();
+  EXPECT_LT(report.val_scale_error, std::log(1.45)) << report.Summary();
+  // An image without its GT depth is named.
+  fs::remove(RecordsDataDir(dir / "train_gt") / DepthPathForImage("frame003.png"));
+  o.out = dir / "missing.pt";
+  o.steps = 1;
+  try {
+    TrainSegmenter(o);
+    ADD_FAILURE() << "a missing depth file was accepted";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("frame003"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(dir / "missing.pt"));
+  fs::remove_all(dir);
 }
 
 TEST(PersonSegmenter, MetricLabelsNeedTheScaleOutputAndOneFolderPerInput) {
