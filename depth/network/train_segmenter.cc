@@ -412,6 +412,11 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
   std::vector<std::string> inputs;
   for (const auto& p : options.inputs) inputs.push_back(p.string());
   extra["training"]["inputs"] = inputs;
+  if (!options.scale_depth.empty()) {
+    std::vector<std::string> scale_depth;
+    for (const auto& p : options.scale_depth) scale_depth.push_back(p.string());
+    extra["training"]["scale_depth"] = scale_depth;  // metric scale labels
+  }
   SavePersonSegmenter(net, options.out, extra);
 
   PersonSegmenterOptions load;
