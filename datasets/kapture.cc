@@ -198,6 +198,12 @@ std::optional<Rigid3d> Kapture::CamFromWorld(const KaptureRecord& record) const 
   return std::nullopt;
 }
 
+const KaptureRecord* Kapture::DepthRecordForImagePath(const std::string& image_path) const {
+  for (const KaptureRecord& r : records_camera)
+    if (r.path == image_path) return DepthRecordFor(r);
+  return nullptr;
+}
+
 const KaptureRecord* Kapture::DepthRecordFor(const KaptureRecord& image_record) const {
   std::string depth_id = image_record.sensor_id + "_depth";
   if (!sensors.count(depth_id)) {

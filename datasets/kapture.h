@@ -56,6 +56,9 @@ struct Kapture {
   // The depth record of an image: same timestamp, depth sensor registered to the
   // camera (id "<camera id>_depth" or the only depth sensor); nullptr if none.
   const KaptureRecord* DepthRecordFor(const KaptureRecord& image_record) const;
+  // The same for the camera record with this image path (another kapture's image,
+  // e.g. a GT kapture beside the training images); nullptr if none.
+  const KaptureRecord* DepthRecordForImagePath(const std::string& image_path) const;
   const KaptureSensor& Sensor(const std::string& id) const;  // throws InputError if unknown
 };
 

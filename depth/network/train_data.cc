@@ -109,9 +109,7 @@ std::shared_ptr<const TrainFrame> TrainDataset::Frame(size_t index) const {
   const Camera scaled = camera.Scaled(options_.width, options_.height);
   frame->K = scaled.CalibrationMatrix();
   if (!src.supervised_dir.empty()) {
-    const KaptureRecord* depth_record = nullptr;
-    for (const auto& r : src.supervised.records_camera)
-      if (r.path == record.path) depth_record = src.supervised.DepthRecordFor(r);
+    const KaptureRecord* depth_record = src.supervised.DepthRecordForImagePath(record.path);
     if (!depth_record)
       throw InputError(src.supervised_dir.string(), 0, "no GT depth for image " + record.path);
     cv::Mat gt = ReadKaptureDepth(RecordPath(src.supervised_dir, *depth_record).string(), camera.width,

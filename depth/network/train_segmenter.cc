@@ -143,15 +143,13 @@ namespace {
 // Every camera record of a kapture with its mask, resized to the net's input as
 // inference does. With `depth_root`, scale labels come from its GT depth.
 std::vector<Frame> LoadFrames(const fs::path& images_root, const fs::path& masks_root, const cv::Size& size,
-                              const fs::path& depth_root = {}, double head_width = 0.22) {
+                              const fs::path& depth_root, double head_width) {
   const Kapture kapture = ReadKapture(images_root);
   if (kapture.records_camera.empty()) throw InputError(images_root.string(), 0, "no camera records to train on");
   Kapture depth_kapture;
-  std::map<std::string, const KaptureRecord*> camera_by_path;
   if (!depth_root.empty()) {
     depth_kapture = ReadKapture(depth_root);
     if (!depth_kapture.HasDepth()) throw InputError(depth_root.string(), 0, "no depth records for the scale labels");
-    for (const KaptureRecord& r : depth_kapture.records_camera) camera_by_path[r.path] = &r;
   }
   std::vector<Frame> frames(kapture.records_camera.size());
   tbb::parallel_for(size_t(0), frames.size(), [&](size_t i) {
@@ -166,8 +164,7 @@ std::vector<Frame> LoadFrames(const fs::path& images_root, const fs::path& masks
     if (depth_root.empty()) {
       HeadScaleLabels(full, &log_scale, &valid);
     } else {
-      const auto it = camera_by_path.find(record.path);
-      const KaptureRecord* depth_record = it == camera_by_path.end() ? nullptr : depth_kapture.DepthRecordFor(*it->second);
+      const KaptureRecord* depth_record = depth_kapture.DepthRecordForImagePath(record.path);
       if (!depth_record) throw InputError(depth_root.string(), 0, "no GT depth for image " + record.path);
       const Camera& camera = kapture.Sensor(record.sensor_id).camera;
       const cv::Mat depth =

@@ -7,6 +7,7 @@
 #include <vector>
 
 #include "core/fs.h"
+#include "depth/baselines/ground_contact.h"
 #include "depth/person_segmenter.h"
 
 namespace dnd {
@@ -33,7 +34,8 @@ struct TrainSegmenterOptions {
   // metric scale labels (MetricScaleLabels) instead of the heads measured in the
   // masks: near people, whose heads the top border cuts, get labels too.
   std::vector<fs::path> scale_depth;
-  double label_head_width = 0.22;  // metres; must equal GroundContactOptions::head_width
+  // Metres: the width the ground-contact painting inverts the labels with.
+  double label_head_width = GroundContactOptions{}.head_width;
   double time_limit_s = 0;        // stop early and save after this much wall time; 0 = none
   int threads = 0;                // libtorch intra-op threads (0 = default)
   uint64_t seed = 1;

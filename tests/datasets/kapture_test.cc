@@ -77,6 +77,9 @@ TEST(Kapture, WriteReadRoundTripKeepsEverything) {
   ASSERT_NE(d, nullptr);
   EXPECT_EQ(d->sensor_id, "cam0_depth");
   EXPECT_EQ(r.DepthRecordFor(r.records_camera[1]), nullptr);  // ts 200 has no depth
+  EXPECT_EQ(r.DepthRecordForImagePath(r.records_camera[0].path), d);
+  EXPECT_EQ(r.DepthRecordForImagePath(r.records_camera[1].path), nullptr);
+  EXPECT_EQ(r.DepthRecordForImagePath("no/such.png"), nullptr);
 }
 
 TEST(Kapture, DepthRecordFilesRoundTrip) {
