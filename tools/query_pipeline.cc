@@ -2,16 +2,15 @@
 
 #include <algorithm>
 #include <condition_variable>
-#include <deque>
 #include <functional>
 #include <future>
 #include <mutex>
 #include <optional>
-#include <thread>
 #include <utility>
 #include <vector>
 
 #include "core/error.h"
+#include "core/task_threads.h"
 #include "core/timer.h"
 
 namespace dnd {
@@ -125,55 +124,6 @@ class Pool {
   std::vector<std::unique_ptr<T>> free_;
 };
 
-// Persistent threads that each run one queued task at a time. Persistent rather than
-// std::async: every new thread that enters libtorch builds its own OpenMP team, so a
-// thread per query would pay for a team per query.
-class SideThreads {
- public:
-  explicit SideThreads(int count) {
-    for (int i = 0; i < count; ++i) threads_.emplace_back([this] { Loop(); });
-  }
-  ~SideThreads() {
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      stopping_ = true;
-    }
-    wake_.notify_all();
-    for (auto& t : threads_) t.join();
-  }
-
-  std::future<OccluderMasks> Run(std::function<OccluderMasks()> work) {
-    std::packaged_task<OccluderMasks()> task(std::move(work));
-    std::future<OccluderMasks> done = task.get_future();
-    {
-      std::lock_guard<std::mutex> lock(mutex_);
-      queue_.push_back(std::move(task));
-    }
-    wake_.notify_one();
-    return done;
-  }
-
- private:
-  void Loop() {
-    for (;;) {
-      std::packaged_task<OccluderMasks()> task;
-      {
-        std::unique_lock<std::mutex> lock(mutex_);
-        wake_.wait(lock, [&] { return stopping_ || !queue_.empty(); });
-        if (queue_.empty()) return;
-        task = std::move(queue_.front());
-        queue_.pop_front();
-      }
-      task();  // an exception lands in the future
-    }
-  }
-  std::mutex mutex_;
-  std::condition_variable wake_;
-  std::deque<std::packaged_task<OccluderMasks()>> queue_;
-  bool stopping_ = false;
-  std::vector<std::thread> threads_;
-};
-
 class QueryPipelineImpl : public QueryPipeline {
  public:
   QueryPipelineImpl(std::shared_ptr<const MapBundle> map, const QueryPipelineOptions& options)
@@ -199,7 +149,7 @@ class QueryPipelineImpl : public QueryPipeline {
     }
     for (auto& pipeline : made) depth_->Put(std::move(pipeline));
     if (options_.overlap_occluders && options_.depth.occluders.source != OccluderMaskSource::kGt)
-      side_ = std::make_unique<SideThreads>(options_.parallel_completions);
+      side_ = std::make_unique<TaskThreads>(options_.parallel_completions);
   }
 
   QueryResult Query(const cv::Mat& image, const Camera& camera, bool want_depth) const override {
@@ -311,7 +261,7 @@ class QueryPipelineImpl : public QueryPipeline {
   std::unique_ptr<Localizer> localizer_;
   std::unique_ptr<Pool<DepthPipeline>> depth_;
   std::string floor_source_;
-  std::unique_ptr<SideThreads> side_;  // for overlap_occluders; declared last, so joined first
+  std::unique_ptr<TaskThreads> side_;  // for overlap_occluders; declared last, so joined first
 };
 
 }  // namespace

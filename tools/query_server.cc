@@ -5,7 +5,6 @@
 
 #include <algorithm>
 #include <cerrno>
-#include <condition_variable>
 #include <cstring>
 #include <mutex>
 #include <thread>
@@ -15,6 +14,7 @@
 
 #include "core/depth_io.h"
 #include "core/error.h"
+#include "core/task_threads.h"
 #include "core/timer.h"
 #include "tools/report/base64.h"
 
@@ -64,16 +64,17 @@ struct QueryServer::Impl {
   std::shared_ptr<const QueryPipeline> pipeline;
   QueryServerOptions options;
   std::map<std::string, Camera> cameras;
+  std::unique_ptr<TaskThreads> workers;
   HttpServer server;
   int port = -1;
   std::atomic<bool> stop_requested{false};
   std::atomic<bool> in_run{false};
 
-  // Admission: `admitted` counts queries running or waiting; at most `threads` run.
+  // Admission: `admitted` counts queries running or waiting; the `threads` query
+  // threads run them. Declared before `server`, so that the connection threads,
+  // which wait on them, are joined first.
   std::mutex mutex;
-  std::condition_variable slot_free;
   int admitted = 0;
-  int running = 0;
 
   std::atomic<long long> n_ok{0}, n_rejected{0}, n_bad{0}, n_failed{0};
 
@@ -138,27 +139,28 @@ struct QueryServer::Impl {
                                  "x" + std::to_string(cam->second.height));
 
     // Admission control: a full queue answers at once instead of piling up work.
-    timer.Restart();
     {
-      std::unique_lock<std::mutex> lock(mutex);
+      std::lock_guard<std::mutex> lock(mutex);
       if (admitted >= options.threads + options.queue)
         return Error(res, 503, "busy: " + std::to_string(admitted) + " queries in progress, retry later");
       ++admitted;
-      slot_free.wait(lock, [&] { return running < options.threads; });
-      ++running;
     }
     struct Release {
       Impl* impl;
       ~Release() {
         std::lock_guard<std::mutex> lock(impl->mutex);
-        --impl->running;
         --impl->admitted;
-        impl->slot_free.notify_one();
       }
     } release{this};
-    const double wait_ms = timer.ElapsedMs();
-
-    QueryResult result = pipeline->Query(image, cam->second, want_depth);
+    // On the query threads, not this connection thread: see core/task_threads.h.
+    timer.Restart();
+    double wait_ms = 0;
+    QueryResult result = workers
+                             ->Run([&] {
+                               wait_ms = timer.ElapsedMs();
+                               return pipeline->Query(image, cam->second, want_depth);
+                             })
+                             .get();
     nlohmann::json body = result.ToJson();
     body["camera"] = camera_id;
     body["timing_ms"]["decode"] = decode_ms;
@@ -183,6 +185,7 @@ QueryServer::QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const Qu
   impl_->pipeline = std::move(pipeline);
   impl_->options = options;
   impl_->cameras = impl_->pipeline->Cameras();
+  impl_->workers = std::make_unique<TaskThreads>(options.threads);
   for (const auto& [id, cam] : options.extra_cameras) impl_->cameras[id] = cam;
 
   Impl* impl = impl_.get();
