@@ -97,32 +97,43 @@ PriorFusionResult FusePriorWithPrediction(const cv::Mat& prior, const cv::Mat& p
   residual_blur *= peak;
   support_blur *= peak;
 
-  // Step 3: inverse-variance weighting in log-depth.
+  // Step 3: inverse-variance weighting in log-depth. exp(log d + log s + c w) is
+  // written d s exp(c w), so that a pixel with no prior near it (w = 0) costs a
+  // multiplication instead of a log and an exp (about 5 ms of a 640x480 frame).
   result.depth = cv::Mat(h, w, CV_32FC1, cv::Scalar(0));
   result.confidence = cv::Mat(h, w, CV_32FC1, cv::Scalar(0));
-  const double prior_precision = 1.0 / (options.prior_sigma_rel * options.prior_sigma_rel);
-  const double pred_precision = 1.0 / (options.prediction_sigma_rel * options.prediction_sigma_rel);
-  for (int y = 0; y < h; ++y)
+  const float scale = static_cast<float>(result.scale);
+  const float prior_precision = static_cast<float>(1.0 / (options.prior_sigma_rel * options.prior_sigma_rel));
+  const float pred_precision = static_cast<float>(1.0 / (options.prediction_sigma_rel * options.prediction_sigma_rel));
+  for (int y = 0; y < h; ++y) {
+    const float* pred_row = prediction.ptr<float>(y);
+    const float* conf_row = prediction_confidence.empty() ? nullptr : prediction_confidence.ptr<float>(y);
+    const float* own_row = support.ptr<float>(y);
+    const float* support_row = support_blur.ptr<float>(y);
+    const float* residual_row = residual_sum.ptr<float>(y);
+    const float* blur_row = residual_blur.ptr<float>(y);
+    float* depth_row = result.depth.ptr<float>(y);
+    float* confidence_row = result.confidence.ptr<float>(y);
     for (int x = 0; x < w; ++x) {
-      const float d = prediction.at<float>(y, x);
+      const float d = pred_row[x];
       if (!Valid(d)) continue;
-      const double log_pred = std::log(d) + log_scale;
-      double pp = 0.0, correction = 0.0;
-      const float s = support_blur.at<float>(y, x);
-      if (support.at<float>(y, x) > 0.f) {
+      float pp = 0.f, correction = 0.f;
+      const float s = support_row[x];
+      if (own_row[x] > 0.f) {
         // On a prior pixel its own measurement is what counts, not the blur.
         pp = prior_precision;
-        correction = residual_sum.at<float>(y, x);
+        correction = residual_row[x];
       } else if (s > 1e-6f) {
         pp = prior_precision * std::min(1.0f, s);
-        correction = residual_blur.at<float>(y, x) / s;
+        correction = blur_row[x] / s;
       }
-      double np = pred_precision;
-      if (!prediction_confidence.empty()) np *= std::max(1e-3f, prediction_confidence.at<float>(y, x));
-      const double fused = log_pred + correction * pp / (pp + np);
-      result.depth.at<float>(y, x) = static_cast<float>(std::exp(fused));
-      result.confidence.at<float>(y, x) = static_cast<float>(pp / (pp + np));
+      float np = pred_precision;
+      if (conf_row) np *= std::max(1e-3f, conf_row[x]);
+      const float weight = pp / (pp + np);
+      depth_row[x] = weight > 0.f ? d * scale * std::exp(correction * weight) : d * scale;
+      confidence_row[x] = weight;
     }
+  }
   return result;
 }
 

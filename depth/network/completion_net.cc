@@ -128,8 +128,8 @@ torch::Tensor DepthFromLogits(const torch::Tensor& logits, double min_depth, dou
   return torch::exp(lo + (hi - lo) * torch::sigmoid(logits));
 }
 
-std::vector<torch::Tensor> CompletionNetImpl::forward(const torch::Tensor& rgb,
-                                                      const torch::Tensor& sparse_depth) {
+std::vector<torch::Tensor> CompletionNetImpl::forward(const torch::Tensor& rgb, const torch::Tensor& sparse_depth,
+                                                      bool all_scales) {
   // Inputs normalised: image centred, depth / max_depth with its validity mask.
   const torch::Tensor valid = (sparse_depth > 0).to(sparse_depth.dtype());
   const torch::Tensor depth_in = torch::cat({sparse_depth / config.max_depth, valid}, 1);
@@ -171,8 +171,7 @@ std::vector<torch::Tensor> CompletionNetImpl::forward(const torch::Tensor& rgb,
     x = Upsample2x(x, target);
     if (l < 4) x = torch::cat({x, feats[3 - l]}, 1);
     x = fuse_convs[l]->forward(x);
-    if (l >= 1)
-      outputs.push_back(head_depth(heads[l - 1]->forward(x)));
+    if (l == 4 || (l >= 1 && all_scales)) outputs.push_back(head_depth(heads[l - 1]->forward(x)));
   }
   std::reverse(outputs.begin(), outputs.end());
   return outputs;

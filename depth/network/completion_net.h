@@ -29,7 +29,10 @@ struct CompletionNetImpl : torch::nn::Module {
   // multiples of 8. Returns depth in metres, Bx1xhxw, at scales 1, 1/2, 1/4, 1/8
   // (index 0 = full resolution), in [min_depth, max_depth]. With output
   // "prior_residual" each is PushPullFill(prior) * exp(range * tanh(logits)).
-  std::vector<torch::Tensor> forward(const torch::Tensor& rgb, const torch::Tensor& sparse_depth);
+  // Without all_scales only the full-resolution one (inference: the coarse heads
+  // serve the losses alone).
+  std::vector<torch::Tensor> forward(const torch::Tensor& rgb, const torch::Tensor& sparse_depth,
+                                     bool all_scales = true);
 
   NetworkConfig config;
   // RGB encoder.

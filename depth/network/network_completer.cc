@@ -72,7 +72,7 @@ class NetworkCompleter final : public DepthCompleter {
     cv::Mat pred_small;
     {
       torch::NoGradGuard no_grad;
-      pred_small = MatFromTensor(net_->forward(rgb, sparse)[0]);
+      pred_small = MatFromTensor(net_->forward(rgb, sparse, /*all_scales=*/false)[0]);
     }
     cv::Mat pred;
     cv::resize(pred_small, pred, input.image.size(), 0, 0, cv::INTER_LINEAR);

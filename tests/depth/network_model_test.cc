@@ -54,6 +54,13 @@ TEST(NetworkModel, OutputsAreMultiScaleAndInRange) {
     EXPECT_GE(outs[s].min().item<double>(), c.min_depth * 0.999);
     EXPECT_LE(outs[s].max().item<double>(), c.max_depth * 1.001);
   }
+  // Inference's finest-only output is the same full-resolution map.
+  torch::manual_seed(5);
+  const torch::Tensor rgb = torch::rand({1, 3, 96, 128}), sparse = torch::rand({1, 1, 96, 128}) * 5;
+  const auto all = net->forward(rgb, sparse);
+  const auto finest = net->forward(rgb, sparse, /*all_scales=*/false);
+  ASSERT_EQ(finest.size(), 1u);
+  EXPECT_LT((finest[0] - all[0]).abs().max().item<double>(), 1e-6);
 }
 
 TEST(NetworkModel, SaveLoadRoundTripGivesSameOutputs) {
