@@ -8,6 +8,7 @@
 #include <opencv2/flann.hpp>
 
 #include "core/error.h"
+#include "localize/internal/descriptor_dots.h"
 
 namespace dnd {
 
@@ -93,10 +94,8 @@ using RowMatrixXf = Eigen::Matrix<float, Eigen::Dynamic, Eigen::Dynamic, Eigen::
 std::vector<DescriptorMatch> MatchExhaustive(const cv::Mat& query, const cv::Mat& database,
                                              const MatchingOptions& options) {
   const int nq = query.rows, nd = database.rows;
-  const Eigen::Map<const RowMatrixXf> q(query.ptr<float>(), nq, 128);
-  const Eigen::Map<const RowMatrixXf> d(database.ptr<float>(), nd, 128);
   RowMatrixXf dots(nq, nd);
-  dots.noalias() = q * d.transpose();
+  DescriptorDots(query.ptr<float>(), nq, database.ptr<float>(), nd, dots.data());
   std::vector<float> column_best(nd, -std::numeric_limits<float>::infinity());
   std::vector<int> column_arg(nd, -1);
   std::vector<int> row_best(nq, -1);
