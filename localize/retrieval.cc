@@ -11,6 +11,7 @@
 #include <tbb/parallel_for.h>
 
 #include "core/error.h"
+#include "localize/internal/descriptor_dots.h"
 
 namespace dnd {
 
@@ -55,6 +56,15 @@ RowMatrixXf ToUnitFloat(const cv::Mat& descriptors) {
   return out;
 }
 
+// x.c - |c|^2/2 for every row of x (unit descriptors) and centre c: the larger, the
+// nearer. One product through DescriptorDots (AVX2 where the CPU has it).
+RowMatrixXf CentreScores(const float* x, int rows, const RowMatrixXf& centres, const Eigen::VectorXf& half_sq_norms) {
+  RowMatrixXf scores(rows, centres.rows());
+  DescriptorDots(x, rows, centres.data(), static_cast<int>(centres.rows()), scores.data());
+  scores.rowwise() -= half_sq_norms.transpose();
+  return scores;
+}
+
 // Index of the nearest centre per row: argmax_c (x.c - |c|^2/2), a GEMM.
 std::vector<int> Assign(const RowMatrixXf& x, const RowMatrixXf& centres,
                         const Eigen::VectorXf& half_sq_norms) {
@@ -64,8 +74,7 @@ std::vector<int> Assign(const RowMatrixXf& x, const RowMatrixXf& centres,
   tbb::parallel_for(0, num_chunks, [&](int ci) {
     const int begin = ci * chunk;
     const int end = std::min<int>(x.rows(), begin + chunk);
-    const RowMatrixXf scores =
-        (x.middleRows(begin, end - begin) * centres.transpose()).rowwise() - half_sq_norms.transpose();
+    const RowMatrixXf scores = CentreScores(x.row(begin).data(), end - begin, centres, half_sq_norms);
     for (int r = begin; r < end; ++r) {
       Eigen::Index best;
       scores.row(r - begin).maxCoeff(&best);
@@ -220,7 +229,7 @@ class VladIndex : public RetrievalIndex {
     const int keep = std::max(1, std::min(k, words));
     std::vector<int> out(static_cast<size_t>(x.rows()) * keep);
     if (x.rows() == 0) return out;
-    const RowMatrixXf scores = (x * centres_.transpose()).rowwise() - half_sq_norms_.transpose();
+    const RowMatrixXf scores = CentreScores(x.data(), static_cast<int>(x.rows()), centres_, half_sq_norms_);
     std::vector<int> order(words);
     for (int r = 0; r < x.rows(); ++r) {
       std::iota(order.begin(), order.end(), 0);
@@ -308,7 +317,7 @@ class VladIndex : public RetrievalIndex {
     const int k = static_cast<int>(centres_.rows());
     Eigen::VectorXf v = Eigen::VectorXf::Zero(k * kDescriptorDims);
     if (x.rows() == 0) return v;
-    const RowMatrixXf scores = (x * centres_.transpose()).rowwise() - half_sq_norms_.transpose();
+    const RowMatrixXf scores = CentreScores(x.data(), static_cast<int>(x.rows()), centres_, half_sq_norms_);
     for (int r = 0; r < x.rows(); ++r) {
       Eigen::Index c;
       scores.row(r).maxCoeff(&c);
