@@ -8,6 +8,8 @@
 // masks found after localisation instead of beside it), alternated request by
 // request with the baseline, so the two see the same machine.
 // in_process_other_thread: the baseline's requests again from a second thread.
+// http_latency_1_client_jpeg: the one-client requests with the frames sent as JPEG
+// (quality 95, as cameras stream them) instead of the dataset's PNG files.
 // Usage: query_bench [--dataset DIR --map MAP] [--dnd PATH] [--requests N] [--method M]
 // Without --dataset, renders the synthetic venue at 640x480 (seed 11) and maps it
 // with the dnd binary (default: ../dnd beside this executable).
@@ -26,6 +28,7 @@
 #include <vector>
 
 #include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
 
 #include "core/depth_io.h"
 #include "core/error.h"
@@ -113,11 +116,15 @@ int main(int argc, char** argv) {
       }
     }
     const Kapture query = ReadKapture(dataset / "query");
-    std::vector<std::pair<std::string, std::string>> bodies;  // camera id, encoded image
+    std::vector<std::pair<std::string, std::string>> bodies;  // camera id, encoded image (the dataset's PNG)
+    std::vector<std::string> jpeg_bodies;                     // the same frames as JPEG, quality 95
     std::vector<cv::Mat> images;
     for (const auto& r : query.records_camera) {
       bodies.push_back({r.sensor_id, Slurp(RecordPath(dataset / "query", r))});
       images.push_back(ReadImage(RecordPath(dataset / "query", r).string()));
+      std::vector<unsigned char> jpeg;
+      cv::imencode(".jpg", images.back(), jpeg, {cv::IMWRITE_JPEG_QUALITY, 95});
+      jpeg_bodies.emplace_back(jpeg.begin(), jpeg.end());
     }
     if (bodies.empty()) throw InputError("no query images");
     const Camera camera = query.Sensor(query.records_camera[0].sensor_id).camera;
@@ -126,7 +133,7 @@ int main(int argc, char** argv) {
     out["frames"] = bodies.size();
 
     QueryPipelineOptions options;
-    options.depth.completion.threads = 2;
+    options.depth.completion.threads = 1;  // as `dnd serve` runs it (tools/query_cli.cc)
     options.depth.completion.method = CompletionMethodFromString(method);
     options.warm_up = true;  // as `dnd serve` loads it
     std::shared_ptr<const QueryPipeline> pipeline;
@@ -192,14 +199,17 @@ int main(int argc, char** argv) {
 
     // The server's own per-stage times of the one-client requests (response timing_ms).
     StageTimes http_stages;
-    auto post = [&](httplib::Client& c, size_t k, bool record_stages) {
+    int registered_http = 0;  // of the requests whose stages were recorded
+    auto post = [&](httplib::Client& c, size_t k, bool record_stages, bool jpeg = false) {
       const std::string path = "/v1/query?depth=1&camera=" + bodies[k].first;
       Timer t;
-      auto res = c.Post(path.c_str(), bodies[k].second, "image/png");
+      auto res = jpeg ? c.Post(path.c_str(), jpeg_bodies[k], "image/jpeg")
+                      : c.Post(path.c_str(), bodies[k].second, "image/png");
       const bool ok = res && res->status == 200;
       const double ms = t.ElapsedMs();
       if (ok && record_stages) {
         const nlohmann::json body = nlohmann::json::parse(res->body, nullptr, false);
+        if (body.is_object() && body.value("registered", false)) ++registered_http;
         if (body.is_object() && body.contains("timing_ms") && body["timing_ms"].is_object())
           for (const auto& [s, v] : body["timing_ms"].items())
             if (v.is_number()) http_stages[s].push_back(v.get<double>());
@@ -218,6 +228,25 @@ int main(int argc, char** argv) {
     }
     out["http_latency_1_client"] = Stats(http);
     out["http_1_client_stage_median_ms"] = StageMedians(http_stages);
+    out["http_1_client_registered"] = registered_http;
+    // The same with JPEG bodies, as cameras stream them (the dataset stores PNG).
+    {
+      http_stages.clear();
+      registered_http = 0;
+      std::vector<double> jpeg_ms;
+      httplib::Client c("127.0.0.1", port);
+      c.set_read_timeout(120, 0);
+      for (int i = 0; i < requests; ++i) {
+        const double ms = post(c, i % bodies.size(), true, true);
+        if (ms >= 0) jpeg_ms.push_back(ms);
+      }
+      out["http_latency_1_client_jpeg"] = Stats(jpeg_ms);
+      out["http_1_client_jpeg_stage_median_ms"] = StageMedians(http_stages);
+      out["http_1_client_jpeg_registered"] = registered_http;
+      size_t bytes = 0;
+      for (const auto& b : jpeg_bodies) bytes += b.size();
+      out["jpeg_mean_body_bytes"] = bytes / jpeg_bodies.size();
+    }
     // Throughput: two clients back to back.
     std::atomic<int> next{0}, done{0};
     std::vector<double> concurrent;

@@ -37,7 +37,7 @@ void RunQuery(const QueryFlags& flags) {
   if (!fs::is_directory(flags.map)) throw InputError(flags.map, 0, "map bundle folder not found");
   const Kapture query = ReadKapture(flags.input);
   if (query.records_camera.empty()) throw InputError(flags.input, 0, "no camera records to query");
-  QueryPipelineOptions options = PipelineOptionsFromFlags(flags.pipeline, flags.threads);
+  QueryPipelineOptions options = PipelineOptionsFromFlags(flags.pipeline);
   // Given masks are what the occluder filter uses (whatever --occluders says).
   if (!flags.masks.empty()) options.depth.occluders.source = OccluderMaskSource::kGt;
   std::cerr << "dnd query: loading map " << flags.map << "\n";

@@ -36,7 +36,7 @@ void RunStudy(const RobustnessFlags& flags) {
   options.use_gt_masks = !flags.no_gt_masks;
   std::string why;
   if (!options.Check(&why)) throw InputError("robustness: " + why);
-  auto pipeline = QueryPipeline::Load(flags.map, PipelineOptionsFromFlags(flags.pipeline, flags.threads));
+  auto pipeline = QueryPipeline::Load(flags.map, PipelineOptionsFromFlags(flags.pipeline));
   const RobustnessResult result = RunRobustness(*pipeline, flags.input, flags.gt, options);
   if (!flags.json.empty()) WriteTextFile(flags.json, result.ToJson().dump(2) + "\n");
   std::cout << result.ToMarkdown();

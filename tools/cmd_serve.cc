@@ -45,7 +45,7 @@ void RunServe(const ServeFlags& flags) {
   std::string why;
   if (!options.Check(&why)) throw InputError("serve: " + why);
   std::cerr << "dnd serve: loading map " << flags.map << "\n";
-  QueryPipelineOptions pipeline_options = PipelineOptionsFromFlags(flags.pipeline, flags.threads);
+  QueryPipelineOptions pipeline_options = PipelineOptionsFromFlags(flags.pipeline);
   pipeline_options.warm_up = true;  // the first requests are answered as fast as the rest
   std::shared_ptr<const QueryPipeline> pipeline = QueryPipeline::Load(flags.map, pipeline_options);
   QueryServer server(pipeline, options);

@@ -46,13 +46,17 @@ void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::stri
       ->capture_default_str();
 }
 
-QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags, int threads) {
+QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   QueryPipelineOptions options;
   options.depth.completion.method = CompletionMethodFromString(flags.method);
   options.depth.completion.model_path = flags.model;
   options.depth.completion.max_depth = flags.max_depth;
   options.depth.completion.people = PeopleDepthFromString(flags.people);
-  options.depth.completion.threads = threads;
+  // One thread per network call: the shipped small models run no faster on two
+  // (network_bench, 320x240: 19.7 ms on one thread, 21.5 on two), and the pipeline
+  // runs the segmenter beside localisation, whose matching then keeps a core.
+  // Service at 640x480: POST median 111-113 -> 105-108 ms (query_bench, 3 runs each).
+  options.depth.completion.threads = 1;
   options.depth.occluders.source = OccluderMaskSourceFromString(flags.occluders);
   options.depth.detector.model_dir = flags.detector;
   options.depth.segmenter.model_path = flags.segmenter;

@@ -27,7 +27,8 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
 // Adds --verify-masks (OccluderFilterOptions::learned_min_inconsistent) to `command`, whose
 // learned-masks choice is `masks_flag` (e.g. "--occluders learned"); `dnd depth` shares it.
 void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::string& masks_flag);
-// Builds checked options; throws InputError with the flag's name on a bad value.
-QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags, int threads);
+// Builds checked options (the networks on one thread each); throws InputError with
+// the flag's name on a bad value.
+QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags);
 
 }  // namespace dnd
