@@ -3,7 +3,10 @@
 #include <memory>
 #include <vector>
 
+#include <fmt/format.h>
+
 #include "core/error.h"
+#include "depth/baselines/ground_contact.h"
 #include "depth/network/train_segmenter.h"
 #include "tools/commands.h"
 
@@ -70,9 +73,11 @@ void AddTrainSegmenterCommand(CLI::App& app) {
   cmd->add_option("--scale-weight", o.scale_weight, "Weight of the head-width loss (L1 on its log)")
       ->capture_default_str();
   cmd->add_option("--scale-depth", flags->scale_depth,
-                  "Kapture with GT depth of the --input's images (DATA/train_gt from dnd synth --train-depth), one\n"
-                  "per --input: the head widths are labelled from depth (f * 0.22 m / z) on every person pixel,\n"
-                  "so near people whose heads the border cuts are labelled too");
+                  fmt::format("Kapture with GT depth of the --input's images (DATA/train_gt from dnd synth --train-depth), one\n"
+                              "per --input: the head widths are labelled from depth (f * {} m / z, the width the\n"
+                              "ground-contact painting inverts) on every person pixel, so near people whose heads the\n"
+                              "border cuts are labelled too",
+                              GroundContactOptions().head_width));
   cmd->add_option("--log", flags->log, "Loss log CSV (default M.pt.loss.csv)");
   cmd->add_option("--time-limit", o.time_limit_s, "Stop after this many seconds and save (0 = none)")
       ->capture_default_str();
