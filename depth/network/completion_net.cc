@@ -1,6 +1,8 @@
 #include "depth/network/completion_net.h"
 
 #include <cmath>
+#include <functional>
+#include <future>
 #include <string>
 
 namespace dnd {
@@ -129,31 +131,70 @@ torch::Tensor DepthFromLogits(const torch::Tensor& logits, double min_depth, dou
 }
 
 std::vector<torch::Tensor> CompletionNetImpl::forward(const torch::Tensor& rgb, const torch::Tensor& sparse_depth,
-                                                      bool all_scales) {
-  // Inputs normalised: image centred, depth / max_depth with its validity mask.
-  const torch::Tensor valid = (sparse_depth > 0).to(sparse_depth.dtype());
-  const torch::Tensor depth_in = torch::cat({sparse_depth / config.max_depth, valid}, 1);
-
-  const torch::Tensor d1 = depth_conv1->forward(depth_in);  // 1/2
-  const torch::Tensor d2 = depth_conv2->forward(d1);         // 1/4
-  const torch::Tensor d3 = depth_res[0]->forward(d2);        // 1/8
-  const torch::Tensor d4 = depth_res[1]->forward(d3);        // 1/16
-  const torch::Tensor d5 = depth_res[2]->forward(d4);        // 1/32
+                                                      bool all_scales, TaskThreads* depth_thread) {
+  // The depth branch: its features at 1/2 .. 1/32 (d[0..4]) and the prior's fill.
+  // Inputs normalised: depth / max_depth with its validity mask.
+  const bool residual = config.output == "prior_residual";
+  auto depth_branch = [&](auto&& emit) {
+    const torch::Tensor valid = (sparse_depth > 0).to(sparse_depth.dtype());
+    const torch::Tensor depth_in = torch::cat({sparse_depth / config.max_depth, valid}, 1);
+    torch::Tensor d = depth_conv1->forward(depth_in);  // 1/2
+    emit(0, d);
+    d = depth_conv2->forward(d);  // 1/4
+    emit(1, d);
+    for (int r = 0; r < 3; ++r) {  // 1/8, 1/16, 1/32
+      d = depth_res[r]->forward(d);
+      emit(2 + r, d);
+    }
+    emit(5, residual ? PushPullFill(sparse_depth, config.min_depth, config.max_depth) : torch::Tensor());
+  };
+  std::function<torch::Tensor(int)> depth_feature;
+  std::vector<torch::Tensor> serial(6);
+  std::vector<std::promise<torch::Tensor>> promised(depth_thread ? 6 : 0);
+  std::vector<std::future<torch::Tensor>> arriving;
+  std::future<void> branch_done;
+  // The branch's task reads this frame's locals: it must end before they go.
+  struct WaitForBranch {
+    std::future<void>* done;
+    ~WaitForBranch() {
+      if (done->valid()) done->wait();
+    }
+  } wait_for_branch{&branch_done};
+  if (depth_thread) {
+    for (auto& p : promised) arriving.push_back(p.get_future());
+    const bool grad = torch::GradMode::is_enabled();
+    branch_done = depth_thread->Run([&, grad] {
+      torch::AutoGradMode mode(grad);  // grad mode is per thread
+      int next = 0;
+      try {
+        depth_branch([&](int k, const torch::Tensor& t) {
+          promised[k].set_value(t);
+          next = k + 1;
+        });
+      } catch (...) {
+        for (int k = next; k < 6; ++k) promised[k].set_exception(std::current_exception());
+      }
+    });
+    depth_feature = [&](int k) { return arriving[k].get(); };
+  } else {
+    depth_branch([&](int k, const torch::Tensor& t) { serial[k] = t; });
+    depth_feature = [&](int k) { return serial[k]; };
+  }
 
   std::vector<torch::Tensor> feats;  // encoder features at 1/2 .. 1/32
-  torch::Tensor x = torch::relu(stem_bn(stem(rgb - 0.45))) + d1;
+  torch::Tensor x = torch::relu(stem_bn(stem(rgb - 0.45)));
+  x = x + depth_feature(0);
   feats.push_back(x);
   x = torch::max_pool2d(x, 3, 2, 1);
-  x = stages[0]->forward(x) + d2;
+  x = stages[0]->forward(x) + depth_feature(1);
   feats.push_back(x);
-  x = stages[1]->forward(x) + d3;
+  x = stages[1]->forward(x) + depth_feature(2);
   feats.push_back(x);
-  x = stages[2]->forward(x) + d4;
+  x = stages[2]->forward(x) + depth_feature(3);
   feats.push_back(x);
-  x = stages[3]->forward(x) + d5;
+  x = stages[3]->forward(x) + depth_feature(4);
 
-  torch::Tensor fill;
-  if (config.output == "prior_residual") fill = PushPullFill(sparse_depth, config.min_depth, config.max_depth);
+  const torch::Tensor fill = depth_feature(5);
   auto head_depth = [&](const torch::Tensor& logits) {
     if (config.output == "log_depth") return DepthFromLogits(logits, config.min_depth, config.max_depth);
     const torch::Tensor f = logits.size(2) == fill.size(2)

@@ -9,6 +9,7 @@
 
 #include <torch/torch.h>
 
+#include "core/task_threads.h"
 #include "depth/network/network_config.h"
 
 namespace dnd {
@@ -30,9 +31,11 @@ struct CompletionNetImpl : torch::nn::Module {
   // (index 0 = full resolution), in [min_depth, max_depth]. With output
   // "prior_residual" each is PushPullFill(prior) * exp(range * tanh(logits)).
   // Without all_scales only the full-resolution one (inference: the coarse heads
-  // serve the losses alone).
+  // serve the losses alone). With `depth_thread`, the depth encoder and the prior's
+  // fill run there while this thread runs the RGB encoder (the same result; at
+  // inference, where one thread per network leaves the second core idle).
   std::vector<torch::Tensor> forward(const torch::Tensor& rgb, const torch::Tensor& sparse_depth,
-                                     bool all_scales = true);
+                                     bool all_scales = true, TaskThreads* depth_thread = nullptr);
 
   NetworkConfig config;
   // RGB encoder.

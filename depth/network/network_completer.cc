@@ -13,6 +13,7 @@
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/task_threads.h"
 #include "depth/baselines/ground_contact.h"
 #include "fusion/prior_fusion.h"
 #include "depth/network/model_io.h"
@@ -72,7 +73,7 @@ class NetworkCompleter final : public DepthCompleter {
     cv::Mat pred_small;
     {
       torch::NoGradGuard no_grad;
-      pred_small = MatFromTensor(net_->forward(rgb, sparse, /*all_scales=*/false)[0]);
+      pred_small = MatFromTensor(net_->forward(rgb, sparse, /*all_scales=*/false, &depth_thread_)[0]);
     }
     cv::Mat pred;
     cv::resize(pred_small, pred, input.image.size(), 0, 0, cv::INTER_LINEAR);
@@ -108,6 +109,9 @@ class NetworkCompleter final : public DepthCompleter {
   fs::path path_;
   NetworkConfig config_;
   CompletionNet net_;
+  // The depth encoder's thread (CompletionNetImpl::forward): persistent, so that its
+  // OpenMP team and malloc arena stay warm (core/task_threads.h).
+  TaskThreads depth_thread_{1};
 };
 
 }  // namespace

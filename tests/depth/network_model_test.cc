@@ -61,6 +61,34 @@ TEST(NetworkModel, OutputsAreMultiScaleAndInRange) {
   const auto finest = net->forward(rgb, sparse, /*all_scales=*/false);
   ASSERT_EQ(finest.size(), 1u);
   EXPECT_LT((finest[0] - all[0]).abs().max().item<double>(), 1e-6);
+  // The depth branch on its own thread gives the same outputs, every scale.
+  TaskThreads depth_thread(1);
+  const auto overlapped = net->forward(rgb, sparse, /*all_scales=*/true, &depth_thread);
+  ASSERT_EQ(overlapped.size(), all.size());
+  for (size_t s = 0; s < all.size(); ++s) EXPECT_LT((overlapped[s] - all[s]).abs().max().item<double>(), 1e-6);
+}
+
+TEST(NetworkModel, DepthBranchThreadGivesTheSameGradients) {
+  torch::manual_seed(4);
+  CompletionNet net(TinyConfig());
+  net->train();
+  {
+    // Untrained heads are zero, which would zero every gradient upstream.
+    torch::NoGradGuard no_grad;
+    for (auto& head : net->heads) head->weight.normal_(0.0, 0.1);
+  }
+  const torch::Tensor rgb = torch::rand({1, 3, 96, 128}), sparse = torch::rand({1, 1, 96, 128}) * 5;
+  auto depth_encoder_grad = [&](TaskThreads* thread) {
+    net->zero_grad();
+    net->forward(rgb, sparse, /*all_scales=*/true, thread)[0].mean().backward();
+    return net->depth_conv1->parameters()[0].grad().clone();
+  };
+  const torch::Tensor serial = depth_encoder_grad(nullptr);
+  TaskThreads depth_thread(1);
+  const torch::Tensor overlapped = depth_encoder_grad(&depth_thread);
+  // The depth encoder's weights get their gradients through tensors made on the other thread.
+  EXPECT_GT(serial.abs().sum().item<double>(), 0.0);
+  EXPECT_LT((overlapped - serial).abs().max().item<double>(), 1e-6 * (1 + serial.abs().max().item<double>()));
 }
 
 TEST(NetworkModel, SaveLoadRoundTripGivesSameOutputs) {
