@@ -25,6 +25,7 @@ find_package(fmt REQUIRED)
 find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
+find_package(ZLIB REQUIRED)
 find_package(Torch REQUIRED)
 find_package(SQLiteCpp REQUIRED)
 # Debian ships cpp-httplib as a compiled library (libcpp-httplib.so + httplib.h).
@@ -63,7 +64,7 @@ function(dnd_add_library name folder)
   target_compile_options(${name} PRIVATE -Wall -Wextra -Wno-unused-parameter -Wno-sign-compare)
 endfunction()
 
-dnd_add_library(dnd_core core DEPS Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json fmt::fmt Threads::Threads)
+dnd_add_library(dnd_core core DEPS Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json fmt::fmt Threads::Threads ZLIB::ZLIB)
 dnd_add_library(dnd_datasets datasets DEPS dnd_core TBB::tbb)
 dnd_add_library(dnd_fusion fusion DEPS dnd_core TBB::tbb)
 # Only the PCL modules fusion/ uses: PCL_LIBRARIES would drag VTK, Qt and HDF5 in.

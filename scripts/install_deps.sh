@@ -12,7 +12,7 @@ PACKAGES=(
   libtorch-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev libcpp-httplib-dev
-  libtbb-dev libsqlitecpp-dev libyaml-cpp-dev
+  libtbb-dev libsqlitecpp-dev libyaml-cpp-dev zlib1g-dev
   curl ccache
 )
 # Optional: headless browser used by the report test (skips when absent).

@@ -61,6 +61,30 @@ TEST(DepthIo, Png16RoundTripWithScale) {
   EXPECT_EQ(decoded.at<uint16_t>(5, 10), static_cast<uint16_t>(std::lround((0.5 + 0.1 + 0.015) * 1000)));
 }
 
+// The service's own PNG writer (two deflate parts on two threads above 64 rows):
+// every pixel decodes back, at a size that takes both parts, an odd one, and one
+// small enough for a single part.
+TEST(DepthIo, EncodedPngDecodesToEveryPixelAtAnySize) {
+  cv::RNG rng(5);
+  for (const cv::Size size : {cv::Size(640, 480), cv::Size(333, 131), cv::Size(7, 3), cv::Size(1, 1)}) {
+    cv::Mat depth(size, CV_32F);
+    for (int y = 0; y < size.height; ++y)
+      for (int x = 0; x < size.width; ++x)
+        depth.at<float>(y, x) = (x + y) % 17 == 0 ? 0.f : 0.5f + 0.01f * x + 0.02f * y + rng.uniform(0.f, 0.3f);
+    const std::vector<unsigned char> bytes = EncodeDepthPng16(depth, 1000.0);
+    const cv::Mat decoded = cv::imdecode(bytes, cv::IMREAD_UNCHANGED);
+    ASSERT_EQ(decoded.type(), CV_16UC1) << size;
+    ASSERT_EQ(decoded.size(), size);
+    for (int y = 0; y < size.height; ++y)
+      for (int x = 0; x < size.width; ++x) {
+        const float d = depth.at<float>(y, x);
+        ASSERT_EQ(decoded.at<uint16_t>(y, x), d > 0 ? static_cast<uint16_t>(std::lround(double(d) * 1000)) : 0)
+            << size << " at " << x << "," << y;
+      }
+  }
+  EXPECT_THROW(EncodeDepthPng16(cv::Mat(), 1000.0), InputError);
+}
+
 TEST(DepthIo, MaskRoundTrip) {
   const auto dir = test::MakeTempDir("mask");
   cv::Mat mask(8, 8, CV_16U, cv::Scalar(0));
