@@ -165,15 +165,27 @@ struct QueryServer::Impl {
     body["camera"] = camera_id;
     body["timing_ms"]["decode"] = decode_ms;
     body["timing_ms"]["queue_wait"] = wait_ms;
+    std::string depth_png;  // base64
     if (want_depth && result.registered() && !result.depth.empty()) {
       timer.Restart();
-      body["depth_png"] = Base64Encode(EncodeDepthPng16(result.depth, 1000.0));
+      depth_png = Base64Encode(EncodeDepthPng16(result.depth, 1000.0));
       body["depth_scale"] = 1000.0;  // PNG value / 1000 = metres (millimetres)
       body["timing_ms"]["encode"] = timer.ElapsedMs();
     }
     body["timing_ms"]["server_total"] = total.ElapsedMs();
     ++n_ok;
-    Json(res, 200, body);
+    std::string text = body.dump();
+    if (!depth_png.empty()) {
+      // Spliced in rather than dumped: base64 needs no escaping, and the dumper's
+      // check of each character took 2.3 ms on a 640x480 answer (340 kB).
+      text.pop_back();  // the object's closing brace
+      text.reserve(text.size() + depth_png.size() + 16);
+      text += ",\"depth_png\":\"";
+      text += depth_png;
+      text += "\"}";
+    }
+    res.status = 200;
+    res.set_content(text, "application/json");
   }
 };
 
