@@ -6,6 +6,7 @@
 #include <unordered_map>
 
 #include <fmt/format.h>
+#include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
 #include "core/error.h"
@@ -681,7 +682,13 @@ class LocalizerImpl : public Localizer {
     // always, and ~1 % of the pairs within the radius remain to compare.
     const int words_per_keypoint =
         features.keypoints.empty() ? 0 : static_cast<int>(query_words.size() / features.keypoints.size());
-    for (int q = 0; q < static_cast<int>(features.keypoints.size()); ++q) {
+    // Each keypoint's nearest and second-nearest projected point, found for all
+    // keypoints at once; merged into best_for_slot in keypoint order below, so the
+    // result is that of one thread.
+    const int num_keypoints = static_cast<int>(features.keypoints.size());
+    std::vector<int> nearest(num_keypoints, -1);
+    std::vector<float> nearest_d2(num_keypoints), second_nearest_d2(num_keypoints);
+    auto search_keypoint = [&](int q) {
       const cv::Point2f& pt = features.keypoints[q].pt;
       const int cx = static_cast<int>((pt.x + 0.5) / radius);
       const int cy = static_cast<int>((pt.y + 0.5) / radius);
@@ -713,6 +720,20 @@ class LocalizerImpl : public Localizer {
           }
         }
       }
+      nearest[q] = best;
+      nearest_d2[q] = best_d2;
+      second_nearest_d2[q] = second_d2;
+    };
+    if (options_.parallel_matching) {
+      tbb::parallel_for(tbb::blocked_range<int>(0, num_keypoints, 64), [&](const tbb::blocked_range<int>& range) {
+        for (int q = range.begin(); q < range.end(); ++q) search_keypoint(q);
+      });
+    } else {
+      for (int q = 0; q < num_keypoints; ++q) search_keypoint(q);
+    }
+    for (int q = 0; q < num_keypoints; ++q) {
+      const int best = nearest[q];
+      const float best_d2 = nearest_d2[q], second_d2 = second_nearest_d2[q];
       if (best < 0 || best_d2 > max_d2) continue;
       if (std::isfinite(second_d2) && best_d2 >= ratio2 * second_d2) continue;
       Best& b = best_for_slot[best];
