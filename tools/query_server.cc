@@ -64,15 +64,15 @@ struct QueryServer::Impl {
   std::shared_ptr<const QueryPipeline> pipeline;
   QueryServerOptions options;
   std::map<std::string, Camera> cameras;
+  // The `threads` query threads. Declared before `server`, so that the connection
+  // threads, which wait on them, are joined first.
   std::unique_ptr<TaskThreads> workers;
   HttpServer server;
   int port = -1;
   std::atomic<bool> stop_requested{false};
   std::atomic<bool> in_run{false};
 
-  // Admission: `admitted` counts queries running or waiting; the `threads` query
-  // threads run them. Declared before `server`, so that the connection threads,
-  // which wait on them, are joined first.
+  // Admission: `admitted` counts queries running or waiting on the query threads.
   std::mutex mutex;
   int admitted = 0;
 
