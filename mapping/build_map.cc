@@ -97,6 +97,23 @@ class Workspace {
   bool keep_ = false;
 };
 
+// The sensor depth of `im` for --dense fusion, with the readings inside its person
+// mask (grown) set to 0 when options.person_masks is on and the mask file exists.
+cv::Mat ReadMappingDepth(const BuildImage& im, const fs::path& kapture_dir, const MapBuildOptions& options) {
+  cv::Mat depth = ReadKaptureDepth(im.depth_path.string(), im.depth_width, im.depth_height);
+  if (!options.person_masks) return depth;
+  const fs::path mask_path = MaskPath(kapture_dir, im.record->path);
+  if (!fs::exists(mask_path)) return depth;
+  cv::Mat person = ReadMask16(mask_path.string()) > 0;
+  if (person.size() != depth.size()) cv::resize(person, person, depth.size(), 0, 0, cv::INTER_NEAREST);
+  if (options.person_mask_grow_px > 0) {
+    const int k = 2 * options.person_mask_grow_px + 1;
+    cv::dilate(person, person, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+  }
+  depth.setTo(0.f, person);
+  return depth;
+}
+
 void ExtractFeatures(std::vector<BuildImage>* images, const Kapture& kapture, bool lift,
                      const MapBuildOptions& options) {
   ProgressBar bar(lift ? "features + depth lifting" : "features", images->size());
@@ -428,7 +445,7 @@ std::vector<DensePoint> ToDense(const std::vector<FusedPoint>& fused) {
 // --dense: the sensor depth maps of the database images fused into one cloud.
 std::vector<DensePoint> FuseSensorDepth(const MapBundle& map, const std::vector<BuildImage>& images,
                                         const std::vector<int>& bundle_index, const Kapture& kapture,
-                                        const MapBuildOptions& options) {
+                                        const MapBuildOptions& options, const fs::path& kapture_dir) {
   std::vector<FusionView> views;
   for (size_t i = 0; i < images.size(); ++i) {
     if (bundle_index[i] < 0) continue;
@@ -436,7 +453,7 @@ std::vector<DensePoint> FuseSensorDepth(const MapBundle& map, const std::vector<
     FusionView v;
     v.camera = kapture.Sensor(im.camera_id).camera;
     v.cam_from_world = im.cam_from_world;
-    v.depth = ReadKaptureDepth(im.depth_path.string(), im.depth_width, im.depth_height);
+    v.depth = ReadMappingDepth(im, kapture_dir, options);
     if (v.depth.cols != v.camera.width || v.depth.rows != v.camera.height)
       v.camera = v.camera.Scaled(v.depth.cols, v.depth.rows);
     v.image = ReadImage(im.image_path.string());
@@ -529,6 +546,7 @@ bool MapBuildOptions::Check(std::string* why) const {
   };
   std::string sub;
   if (threads < 0) return fail("threads must be >= 0");
+  if (person_mask_grow_px < 0 || person_mask_grow_px > 32) return fail("person_mask_grow_px must be in [0, 32]");
   if (!features.Check(&sub)) return fail(sub);
   if (!pairs.Check(&sub)) return fail("pairs: " + sub);
   if (!depth.Check(&sub)) return fail("depth: " + sub);
@@ -775,7 +793,7 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   report.mean_reprojection_error_px = err_sum / map.points.size();
 
   if (options.dense) {
-    map.dense = FuseSensorDepth(map, images, bundle_index, kapture, options);
+    map.dense = FuseSensorDepth(map, images, bundle_index, kapture, options, kapture_dir);
     clock.Done("dense_fusion");
   }
   if (options.mvs) {

@@ -61,6 +61,16 @@ struct MapBuildOptions {
   MapPoses poses = MapPoses::kAuto;
   bool mvs = false;    // CPU PatchMatch MVS (mapping/mvs.h) into MapBundle::dense
   bool dense = false;  // fuse the sensor depth maps (fusion/) into MapBundle::dense
+  // --dense: sensor depth inside the recording's person masks
+  // (<kapture>/masks/<image>.png, grown by person_mask_grow_px) is left out of the
+  // fused cloud, so that people who walked through the mapping run leave no points
+  // in front of the background (free-space carving at query time misses some).
+  // Frames without a mask file are used whole. On the eight tiny eval venues F+B
+  // 0.110 -> 0.102 (seed 6: 0.124 -> 0.093), no venue worse. The keypoints keep
+  // their depth: lifting them only where no mask is cost localisation (seed 7,
+  // recall at 0.1 m / 1 deg 0.93 -> 0.67; seed 2 lost a frame).
+  bool person_masks = true;
+  int person_mask_grow_px = 2;
   int threads = 0;     // COLMAP threads (0 = all); dnd's TBB pool is set by the caller
   bool progress = true;  // progress bars on stderr (when it is a terminal)
 

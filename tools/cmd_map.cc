@@ -16,7 +16,7 @@ namespace {
 
 struct MapFlags {
   std::string input, out, source = "auto", poses = "auto", workspace, json;
-  bool mvs = false, dense = false;
+  bool mvs = false, dense = false, keep_people = false;
   int threads = 0;
   int max_features = FeatureOptions{}.max_features;
   int first_octave = MapBuildOptions{}.features.first_octave;
@@ -40,6 +40,7 @@ void RunMap(const MapFlags& flags) {
   options.poses = MapPosesFromString(flags.poses);
   options.mvs = flags.mvs;
   options.dense = flags.dense;
+  options.person_masks = !flags.keep_people;
   options.threads = flags.threads;
   options.features.max_features = flags.max_features;
   options.features.first_octave = flags.first_octave;
@@ -104,6 +105,10 @@ void AddMapCommand(CLI::App& app) {
       ->check(CLI::IsMember({"auto", "known", "unknown"}));
   sub->add_flag("--mvs", flags->mvs, "also run CPU multi-view stereo and store its fused cloud");
   sub->add_flag("--dense", flags->dense, "also fuse the sensor depth maps into a dense cloud (--source depth)");
+  sub->add_flag("--keep-people", flags->keep_people,
+                "--dense: keep the sensor depth inside the recording's person masks (DATA/masks/<image>.png).\n"
+                "By default it is left out (grown by 2 px), so that people who walked through the mapping run\n"
+                "leave no points in front of the background; frames without a mask are used whole");
   sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
   sub->add_option("--max-features", flags->max_features, "RootSIFT keypoints per image (the localiser's default)")
       ->check(CLI::NonNegativeNumber);

@@ -6,7 +6,9 @@
 
 #include <gtest/gtest.h>
 
+#include "core/depth_io.h"
 #include "core/error.h"
+#include "datasets/kapture.h"
 #include "mapping/build_map.h"
 #include "tests/mapping/mini_scene.h"
 #include "tests/test_util.h"
@@ -239,6 +241,40 @@ TEST(DepthMap, DenseFusionAndMvsAddDenseClouds) {
   }
   EXPECT_EQ(without_views, 0u);
   EXPECT_EQ(outside, 0u);
+}
+
+// People who walked through the mapping run: their pixels (the recording's masks)
+// stay out of the --dense cloud, the keypoints keep their depth (the sparse map
+// and so localisation are as without masks), and a frame without a mask is used
+// whole.
+TEST(DepthMap, PersonMasksKeepPeopleOutOfTheDenseCloudOnly) {
+  const fs::path root = test::MakeTempDir("depth_map_masks") / "mapping";
+  const Camera camera = test::MiniCamera(false);
+  test::WriteMiniKapture(root, camera, test::MiniMappingPoses(6), true);
+  MapBuildOptions o = QuietOptions();
+  o.dense = true;
+  const MapBundle unmasked = BuildMap(root, o);
+  ASSERT_FALSE(unmasked.dense.empty());
+
+  // Every pixel of every frame marked as a person.
+  const Kapture kapture = ReadKapture(root);
+  const cv::Mat everyone(camera.height, camera.width, CV_16U, cv::Scalar(1));
+  for (const KaptureRecord& r : kapture.records_camera) WriteMask16(MaskPath(root, r.path).string(), everyone);
+  const MapBundle masked = BuildMap(root, o);
+  EXPECT_TRUE(masked.dense.empty()) << masked.dense.size() << " dense points from masked pixels";
+  EXPECT_EQ(masked.points.size(), unmasked.points.size());
+
+  // Two frames without their mask files (fusion keeps what two views agree on):
+  // only their depth is fused.
+  fs::remove(MaskPath(root, kapture.records_camera[0].path));
+  fs::remove(MaskPath(root, kapture.records_camera[1].path));
+  const MapBundle two_frames = BuildMap(root, o);
+  EXPECT_GT(two_frames.dense.size(), 0u);
+  EXPECT_LT(two_frames.dense.size(), unmasked.dense.size());
+
+  // Switched off, the masks are ignored.
+  o.person_masks = false;
+  EXPECT_EQ(BuildMap(root, o).dense.size(), unmasked.dense.size());
 }
 
 }  // namespace
