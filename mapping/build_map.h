@@ -66,7 +66,7 @@ struct MapBuildOptions {
   // fused cloud, so that people who walked through the mapping run leave no points
   // in front of the background (free-space carving at query time misses some).
   // Frames without a mask file are used whole. On the eight tiny eval venues F+B
-  // 0.110 -> 0.102 (seed 6: 0.124 -> 0.093), no venue worse. The keypoints keep
+  // 0.110 -> 0.102 (seed 6: 0.124 -> 0.093), F+B no worse on any. The keypoints keep
   // their depth: lifting them only where no mask is cost localisation (seed 7,
   // recall at 0.1 m / 1 deg 0.93 -> 0.67; seed 2 lost a frame).
   bool person_masks = true;
