@@ -1,7 +1,6 @@
 #include "depth/network/completion_net.h"
 
 #include <cmath>
-#include <functional>
 #include <future>
 #include <string>
 
@@ -132,26 +131,32 @@ torch::Tensor DepthFromLogits(const torch::Tensor& logits, double min_depth, dou
 
 std::vector<torch::Tensor> CompletionNetImpl::forward(const torch::Tensor& rgb, const torch::Tensor& sparse_depth,
                                                       bool all_scales, TaskThreads* depth_thread) {
-  // The depth branch: its features at 1/2 .. 1/32 (d[0..4]) and the prior's fill.
-  // Inputs normalised: depth / max_depth with its validity mask.
-  const bool residual = config.output == "prior_residual";
-  auto depth_branch = [&](auto&& emit) {
-    const torch::Tensor valid = (sparse_depth > 0).to(sparse_depth.dtype());
-    const torch::Tensor depth_in = torch::cat({sparse_depth / config.max_depth, valid}, 1);
-    torch::Tensor d = depth_conv1->forward(depth_in);  // 1/2
-    emit(0, d);
-    d = depth_conv2->forward(d);  // 1/4
-    emit(1, d);
-    for (int r = 0; r < 3; ++r) {  // 1/8, 1/16, 1/32
-      d = depth_res[r]->forward(d);
-      emit(2 + r, d);
-    }
-    emit(5, residual ? PushPullFill(sparse_depth, config.min_depth, config.max_depth) : torch::Tensor());
-  };
-  std::function<torch::Tensor(int)> depth_feature;
-  std::vector<torch::Tensor> serial(6);
-  std::vector<std::promise<torch::Tensor>> promised(depth_thread ? 6 : 0);
+  // The depth branch: its features at 1/2 .. 1/32 (0..4) and the prior's fill (5),
+  // handed over one by one, so that the RGB encoder can start on each as it comes:
+  // here after each other, or with `depth_thread` beside the RGB encoder.
+  std::vector<std::promise<torch::Tensor>> promised(6);
   std::vector<std::future<torch::Tensor>> arriving;
+  for (auto& p : promised) arriving.push_back(p.get_future());
+  auto depth_branch = [&] {
+    int next = 0;
+    auto emit = [&](const torch::Tensor& t) { promised[next++].set_value(t); };
+    try {
+      // Inputs normalised: depth / max_depth with its validity mask.
+      const torch::Tensor valid = (sparse_depth > 0).to(sparse_depth.dtype());
+      torch::Tensor d = depth_conv1->forward(torch::cat({sparse_depth / config.max_depth, valid}, 1));  // 1/2
+      emit(d);
+      d = depth_conv2->forward(d);  // 1/4
+      emit(d);
+      for (int r = 0; r < 3; ++r) {  // 1/8, 1/16, 1/32
+        d = depth_res[r]->forward(d);
+        emit(d);
+      }
+      emit(config.output == "prior_residual" ? PushPullFill(sparse_depth, config.min_depth, config.max_depth)
+                                             : torch::Tensor());
+    } catch (...) {
+      for (; next < 6; ++next) promised[next].set_exception(std::current_exception());
+    }
+  };
   std::future<void> branch_done;
   // The branch's task reads this frame's locals: it must end before they go.
   struct WaitForBranch {
@@ -161,25 +166,15 @@ std::vector<torch::Tensor> CompletionNetImpl::forward(const torch::Tensor& rgb, 
     }
   } wait_for_branch{&branch_done};
   if (depth_thread) {
-    for (auto& p : promised) arriving.push_back(p.get_future());
     const bool grad = torch::GradMode::is_enabled();
     branch_done = depth_thread->Run([&, grad] {
       torch::AutoGradMode mode(grad);  // grad mode is per thread
-      int next = 0;
-      try {
-        depth_branch([&](int k, const torch::Tensor& t) {
-          promised[k].set_value(t);
-          next = k + 1;
-        });
-      } catch (...) {
-        for (int k = next; k < 6; ++k) promised[k].set_exception(std::current_exception());
-      }
+      depth_branch();
     });
-    depth_feature = [&](int k) { return arriving[k].get(); };
   } else {
-    depth_branch([&](int k, const torch::Tensor& t) { serial[k] = t; });
-    depth_feature = [&](int k) { return serial[k]; };
+    depth_branch();
   }
+  auto depth_feature = [&](int k) { return arriving[k].get(); };
 
   std::vector<torch::Tensor> feats;  // encoder features at 1/2 .. 1/32
   torch::Tensor x = torch::relu(stem_bn(stem(rgb - 0.45)));
