@@ -156,8 +156,8 @@ std::optional<std::vector<QueryGtFrame>> LoadQueryGt(const dnd::fs::path& root) 
     f.camera = query.Sensor(rec.sensor_id).camera;
     f.cam_from_world = *pose;
     f.gt = dnd::ReadKaptureDepth(dnd::RecordPath(gt_root, *d).string(), f.camera.width, f.camera.height);
-    const dnd::fs::path mask_path = dnd::MaskPath(gt_root, rec.path);
-    if (dnd::fs::exists(mask_path)) f.people = dnd::ReadMask16(mask_path.string()) > 0;
+    const cv::Mat mask = dnd::ReadMaskIfPresent(gt_root, rec.path);
+    if (!mask.empty()) f.people = mask > 0;
     frames.push_back(std::move(f));
   }
   return frames;

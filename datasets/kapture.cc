@@ -10,6 +10,7 @@
 
 #include <fmt/format.h>
 
+#include "core/depth_io.h"
 #include "core/error.h"
 #include "datasets/internal/text_parse.h"
 
@@ -295,6 +296,11 @@ fs::path RecordPath(const fs::path& root, const KaptureRecord& record) {
 
 fs::path MaskPath(const fs::path& root, const std::string& image_path) {
   return root / "masks" / (image_path + ".png");
+}
+
+cv::Mat ReadMaskIfPresent(const fs::path& root, const std::string& image_path) {
+  const fs::path path = MaskPath(root, image_path);
+  return fs::exists(path) ? ReadMask16(path.string()) : cv::Mat();
 }
 
 std::string DepthPathForImage(const std::string& image_path) {

@@ -15,6 +15,8 @@
 #include <utility>
 #include <vector>
 
+#include <opencv2/core.hpp>
+
 #include "core/camera.h"
 #include "core/rigid3.h"
 #include "core/fs.h"
@@ -73,6 +75,10 @@ void WriteKapture(const fs::path& root, const Kapture& kapture);
 fs::path RecordsDataDir(const fs::path& root);               // root/sensors/records_data
 fs::path RecordPath(const fs::path& root, const KaptureRecord& record);  // absolute file
 fs::path MaskPath(const fs::path& root, const std::string& image_path);  // root/masks/<image>.png
+// The person mask of `image_path` (MaskPath, CV_16U instances), or an empty Mat
+// when there is no such file: nobody in the frame. Throws InputError naming the
+// file when it exists but cannot be read.
+cv::Mat ReadMaskIfPresent(const fs::path& root, const std::string& image_path);
 // The depth file name dnd pairs with an image: same path, extension ".depth".
 std::string DepthPathForImage(const std::string& image_path);
 

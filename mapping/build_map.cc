@@ -102,9 +102,9 @@ class Workspace {
 cv::Mat ReadMappingDepth(const BuildImage& im, const fs::path& kapture_dir, const MapBuildOptions& options) {
   cv::Mat depth = ReadKaptureDepth(im.depth_path.string(), im.depth_width, im.depth_height);
   if (!options.person_masks) return depth;
-  const fs::path mask_path = MaskPath(kapture_dir, im.record->path);
-  if (!fs::exists(mask_path)) return depth;
-  cv::Mat person = ReadMask16(mask_path.string()) > 0;
+  const cv::Mat mask = ReadMaskIfPresent(kapture_dir, im.record->path);
+  if (mask.empty()) return depth;
+  cv::Mat person = mask > 0;
   if (person.size() != depth.size()) cv::resize(person, person, depth.size(), 0, 0, cv::INTER_NEAREST);
   if (options.person_mask_grow_px > 0) {
     const int k = 2 * options.person_mask_grow_px + 1;

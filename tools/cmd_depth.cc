@@ -125,9 +125,8 @@ void RunDepth(const DepthFlags& flags) {
       const Camera& camera = query.Sensor(frame.record.sensor_id).camera;
       cv::Mat mask;
       if (options.occluders.source == OccluderMaskSource::kGt) {
-        const fs::path mask_path = MaskPath(flags.gt, frame.record.path);
-        if (fs::exists(mask_path)) mask = ReadMask16(mask_path.string());
-        else ++missing_masks;  // no mask file: nobody in the frame
+        mask = ReadMaskIfPresent(flags.gt, frame.record.path);
+        if (mask.empty()) ++missing_masks;  // no mask file: nobody in the frame
       }
       const DepthFrame result = pipeline.Run(image, camera, frame.cam_from_world, mask);
       writer.Add(frame.record, result.depth, frame.cam_from_world, flags.preview_max_depth);

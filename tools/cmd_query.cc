@@ -59,8 +59,7 @@ void RunQuery(const QueryFlags& flags) {
       // Masks given: localise first, then complete at that pose with the mask.
       result = pipeline->Query(image, camera, false);
       if (result.registered()) {
-        const fs::path mask_path = MaskPath(flags.masks, record.path);
-        const cv::Mat mask = fs::exists(mask_path) ? ReadMask16(mask_path.string()) : cv::Mat();
+        const cv::Mat mask = ReadMaskIfPresent(flags.masks, record.path);
         QueryResult depth = pipeline->DepthAtPose(image, camera, result.localization.cam_from_world, mask);
         result.depth = depth.depth;
         result.prior_points = depth.prior_points;

@@ -232,8 +232,7 @@ DemoResult RunDemo(const DemoOptions& o) {
       if (depth_camera.width <= 0) depth_camera = camera;
       const cv::Mat gt_depth = ReadKaptureDepth(RecordPath(dataset / "query_gt", *depth_record).string(),
                                                 depth_camera.width, depth_camera.height);
-      const fs::path mask_path = MaskPath(dataset / "query_gt", record.path);
-      const cv::Mat mask = fs::exists(mask_path) ? ReadMask16(mask_path.string()) : cv::Mat();
+      const cv::Mat mask = ReadMaskIfPresent(dataset / "query_gt", record.path);
       const auto gt_pose = gt.CamFromWorld(record);
 
       const QueryResult q = pipeline->Query(image, camera, true);

@@ -77,8 +77,7 @@ RobustnessEntry RunLevel(const QueryPipeline& pipeline, const fs::path& query_ro
     const cv::Mat image = ReadImage(RecordPath(query_root, f.image).string());
     const cv::Mat gt = ReadKaptureDepth(RecordPath(gt_root, f.depth).string(), f.depth_camera.width,
                                         f.depth_camera.height);
-    const fs::path mask_path = MaskPath(gt_root, f.image.path);
-    const cv::Mat mask = fs::exists(mask_path) ? ReadMask16(mask_path.string()) : cv::Mat();
+    const cv::Mat mask = ReadMaskIfPresent(gt_root, f.image.path);
     const QueryResult r = pipeline.DepthAtPose(image, f.camera, pose, options.use_gt_masks ? mask : cv::Mat(),
                                                points, rng());
     prior_points += r.prior_points;

@@ -91,9 +91,8 @@ std::shared_ptr<const TrainFrame> TrainDataset::Frame(size_t index) const {
                                  camera.width, camera.height));
   frame->rgb = NetworkImage(image, size);
   frame->cam_from_world = *src.kapture.CamFromWorld(record);
-  const fs::path mask_path = MaskPath(src.input, record.path);
-  cv::Mat mask = fs::exists(mask_path) ? ReadMask16(mask_path.string())
-                                       : cv::Mat(camera.height, camera.width, CV_16U, cv::Scalar(0));
+  cv::Mat mask = ReadMaskIfPresent(src.input, record.path);
+  if (mask.empty()) mask = cv::Mat(camera.height, camera.width, CV_16U, cv::Scalar(0));
   SparsePrior prior = ReprojectMap(src.map, camera, frame->cam_from_world, options_.reproject);
   if (options_.prior_occluders.source == OccluderMaskSource::kGt) {
     RemovePriorInsideMask(&prior.depth, mask);

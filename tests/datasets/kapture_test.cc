@@ -110,6 +110,19 @@ TEST(Kapture, PathsFollowTheLayout) {
   EXPECT_EQ(RecordPath("/d", {0, "cam0", "rgb/a.jpg"}), fs::path("/d/sensors/records_data/rgb/a.jpg"));
 }
 
+TEST(Kapture, MaskIfPresentReadsTheMaskOrNothing) {
+  const auto dir = test::MakeTempDir("kapture_mask");
+  cv::Mat mask(4, 6, CV_16U, cv::Scalar(0));
+  mask.at<uint16_t>(1, 2) = 7;
+  WriteMask16(MaskPath(dir, "q00/000001.png").string(), mask);
+  const cv::Mat read = ReadMaskIfPresent(dir, "q00/000001.png");
+  ASSERT_EQ(read.type(), CV_16U);
+  EXPECT_EQ(cv::norm(read, mask, cv::NORM_INF), 0.0);
+  EXPECT_TRUE(ReadMaskIfPresent(dir, "q00/000002.png").empty());  // no file: nobody in the frame
+  std::ofstream(MaskPath(dir, "q00/000003.png")) << "not a png";
+  EXPECT_THROW(ReadMaskIfPresent(dir, "q00/000003.png"), InputError);
+}
+
 // Writes a kapture, breaks one line of one file, and expects InputError with that
 // file and line.
 void ExpectMalformed(const std::string& file, int line_number, const std::string& bad_line,
