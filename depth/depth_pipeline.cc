@@ -8,6 +8,7 @@
 #include "core/error.h"
 #include "core/timer.h"
 #include "depth/baselines/floor_plane.h"
+#include "depth/venue_bounds.h"
 
 namespace dnd {
 
@@ -27,6 +28,7 @@ nlohmann::json DepthFrame::Summary() const {
           {"prior_pixels", filtered.prior_pixels},
           {"removed_pixels", filtered.removed_pixels},
           {"detections", detections},
+          {"ceiling_lowered_pixels", ceiling_lowered_pixels},
           {"timing_ms", {{"reproject", reproject_ms}, {"filter", filter_ms}, {"complete", complete_ms}}}};
 }
 
@@ -39,6 +41,7 @@ DepthPipeline::DepthPipeline(const MapBundle& map, const DepthPipelineOptions& o
   if (options.occluders.source == OccluderMaskSource::kDetector)
     detector_ = std::make_unique<PersonDetector>(options.detector);
   if (options.occluders.source == OccluderMaskSource::kLearned) segmenter_ = PersonSegmenter::Load(options.segmenter);
+  ceiling_plane_in_world_ = CeilingPlaneFromJson(map.info);
   if (auto plane = FloorPlaneFromJson(map.info)) {
     floor_plane_in_world_ = *plane;
     floor_source_ = "map";
@@ -124,6 +127,8 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
   } else {
     frame.depth = completer_->Complete(input);
   }
+  if (options_.ceiling_bound && ceiling_plane_in_world_)
+    frame.ceiling_lowered_pixels = ClampDepthBelowCeiling(camera, cam_from_world, *ceiling_plane_in_world_, &frame.depth);
   frame.complete_ms = timer.ElapsedMs();
   return frame;
 }

@@ -42,6 +42,12 @@ struct DepthPipelineOptions {
   PersonDetectorOptions detector;
   PersonSegmenterOptions segmenter;     // for source kLearned (empty model_path = shipped)
   CompletionOptions completion;
+  // Lower the completed depth to the map's ceiling plane where a pixel's ray meets
+  // it first (depth/venue_bounds.h); maps without a ceiling are unaffected.
+  // (Tiny seeds 7 / 1 / 3 / 4 / 5 / 2 / 6 / 8, dnd query, F+B 0.094 / 0.122 / 0.071 /
+  // 0.086 / 0.147 / 0.093 / 0.093 / 0.112 -> 0.091 / 0.105 / 0.070 / 0.082 / 0.130 /
+  // 0.083 / 0.084 / 0.102; F within 0.001.)
+  bool ceiling_bound = true;
   bool Check(std::string* why) const;
 };
 
@@ -59,10 +65,12 @@ struct DepthFrame {
   SparsePrior prior;               // the map as projected, within the point budget
                                    // (before occluder removal)
   OccluderFilterResult filtered;   // prior without occluded points, occluder mask
-  cv::Mat depth;                   // CV_32F metres from the completion method
+  cv::Mat depth;                   // CV_32F metres from the completion method (within the ceiling bound)
   int detections = 0;              // person boxes (detector source only)
+  int ceiling_lowered_pixels = 0;  // pixels the ceiling bound lowered
   double reproject_ms = 0, filter_ms = 0, complete_ms = 0;
-  // {"prior_points", "prior_pixels", "removed_pixels", "detections", "timing_ms": {...}}
+  // {"prior_points", "prior_pixels", "removed_pixels", "detections", "ceiling_lowered_pixels",
+  //  "timing_ms": {...}}
   nlohmann::json Summary() const;
 };
 
@@ -71,7 +79,8 @@ class DepthPipeline {
   // Keeps a reference to `map`, which must outlive the pipeline. Creates the
   // completer (loading the model for kNetwork) and the detector; throws InputError
   // for invalid options or a model that cannot be loaded. The floor plane is taken
-  // from the map's info ("floor_plane"), else estimated from its points, else z = 0.
+  // from the map's info ("floor_plane"), else estimated from its points, else z = 0;
+  // the ceiling from the map's info ("ceiling_plane") only.
   DepthPipeline(const MapBundle& map, const DepthPipelineOptions& options);
   ~DepthPipeline();
 
@@ -93,6 +102,8 @@ class DepthPipeline {
 
   const Eigen::Vector4d& floor_plane_in_world() const { return floor_plane_in_world_; }
   const std::string& floor_source() const { return floor_source_; }  // "map", "estimated", "default"
+  // The map's ceiling (normal pointing down), if it has one.
+  const std::optional<Eigen::Vector4d>& ceiling_plane_in_world() const { return ceiling_plane_in_world_; }
   const DepthPipelineOptions& options() const { return options_; }
 
  private:
@@ -103,6 +114,7 @@ class DepthPipeline {
   std::unique_ptr<PersonSegmenter> segmenter_;
   Eigen::Vector4d floor_plane_in_world_;
   std::string floor_source_;
+  std::optional<Eigen::Vector4d> ceiling_plane_in_world_;
   bool serialize_completion_ = false;  // the network backend is not re-entrant
   mutable std::mutex completion_mutex_;
 };

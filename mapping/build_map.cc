@@ -582,6 +582,9 @@ std::string MapBuildReport::Summary() const {
   if (floor)
     s << fmt::format("  floor plane: n = ({:.3f}, {:.3f}, {:.3f}), d = {:.3f} m ({} points)\n", floor->normal.x(),
                      floor->normal.y(), floor->normal.z(), floor->offset, floor->num_inliers);
+  if (ceiling)
+    s << fmt::format("  ceiling plane: n = ({:.3f}, {:.3f}, {:.3f}), d = {:.3f} m ({} points)\n", ceiling->normal.x(),
+                     ceiling->normal.y(), ceiling->normal.z(), ceiling->offset, ceiling->num_inliers);
   double total = 0;
   std::string stages;
   for (const auto& [name, sec] : stage_seconds) {
@@ -803,7 +806,7 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   }
   report.dense_points = map.dense.size();
 
-  // The floor: from the dense cloud when there is one (more floor samples), else the sparse points.
+  // The floor and the ceiling: from the dense cloud when there is one (more samples), else the sparse points.
   {
     std::vector<Rigid3d> cams;
     for (const MapImage& mi : map.images) cams.push_back(mi.cam_from_world);
@@ -814,6 +817,11 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
     else
       for (const MapPoint& p : map.points) pts.push_back(p.point_in_world.cast<double>());
     if (up) report.floor = EstimateFloorPlane(pts, *up);
+    if (report.floor) {
+      std::vector<Eigen::Vector3d> centres;
+      for (const Rigid3d& cam : cams) centres.push_back(cam.Inverse().translation);
+      report.ceiling = EstimateCeilingPlane(pts, *up, *report.floor, centres);
+    }
     clock.Done("floor_plane");
   }
 
@@ -848,6 +856,9 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   if (report.floor)
     map.info["floor_plane"] = {report.floor->normal.x(), report.floor->normal.y(), report.floor->normal.z(),
                                report.floor->offset};
+  if (report.ceiling)
+    map.info["ceiling_plane"] = {report.ceiling->normal.x(), report.ceiling->normal.y(), report.ceiling->normal.z(),
+                                 report.ceiling->offset};
   map.info["input"] = fs::absolute(kapture_dir).lexically_normal().string();
   if (report_out) *report_out = report;
   return map;

@@ -153,6 +153,7 @@ struct MapBuildReport {
   std::optional<double> alignment_rms_m;
   int alignment_inliers = 0;
   std::optional<FloorPlane> floor;
+  std::optional<FloorPlane> ceiling;  // normal pointing down; only with a floor
   std::vector<std::pair<std::string, double>> stage_seconds;  // in run order
   std::vector<std::string> notes;  // non-fatal observations (skipped records, ...)
 

@@ -1,11 +1,21 @@
 #include "mapping/floor_plane.h"
 
+#include <algorithm>
 #include <cmath>
+#include <utility>
 #include <random>
 
 #include <Eigen/Eigenvalues>
 
 namespace dnd {
+
+namespace {
+// A ceiling bin holds at least this many times the median of the bins 2 to 6 below
+// it, the walls' share (tiny seeds 1 / 7 / 6 / 8: 1,717 / 1,188 / 882 / 575 points
+// against 247 / 190 / 290 / 260).
+constexpr double kMinCeilingSpike = 2.0;
+constexpr std::pair<int, int> kSpikeBelow{2, 6};
+}  // namespace
 
 std::optional<Eigen::Vector3d> CameraUpDirection(const std::vector<Rigid3d>& cam_from_world) {
   Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -72,6 +82,56 @@ std::optional<FloorPlane> EstimateFloorPlane(const std::vector<Eigen::Vector3d>&
     best->num_inliers = static_cast<int>(inliers.size());
   }
   return best;
+}
+
+std::optional<FloorPlane> EstimateCeilingPlane(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up,
+                                               const FloorPlane& floor,
+                                               const std::vector<Eigen::Vector3d>& camera_centres,
+                                               double min_height_m, const FloorPlaneOptions& o) {
+  // A ceiling holds a few per cent of the points at most (it is far and plain), so
+  // three random points rarely all lie on it: instead of RANSAC, the highest level
+  // band of the height histogram (above the floor) that has support.
+  const double bin = o.inlier_distance_m;
+  std::vector<double> heights;
+  heights.reserve(points.size());
+  for (const Eigen::Vector3d& p : points) {
+    const double h = floor.normal.dot(p) + floor.offset;
+    if (std::isfinite(h) && h >= min_height_m) heights.push_back(h);
+  }
+  if (static_cast<int>(heights.size()) < o.min_inliers) return std::nullopt;
+  const double top = *std::max_element(heights.begin(), heights.end());
+  const int bins = static_cast<int>((top - min_height_m) / bin) + 1;
+  std::vector<int> count(bins, 0);
+  for (double h : heights) ++count[std::min(bins - 1, static_cast<int>((h - min_height_m) / bin))];
+  const int support = std::max(o.min_inliers, static_cast<int>(5e-4 * points.size()));
+  // A level surface is a spike in the histogram; walls, which reach up to it, add
+  // a slowly changing count to every band, and where the ceiling is not mapped their
+  // top would otherwise pass for one. Nothing may lie above a ceiling but a few
+  // outliers: a mapped kiosk roof or signboard is a spike too, with the walls and
+  // the ceiling above it.
+  const int total = static_cast<int>(heights.size());
+  int band = -1, above = 0;
+  for (int b = bins - 1; b >= kSpikeBelow.second && band < 0; above += count[b--]) {
+    if (above > o.max_fraction_below * total) break;
+    std::vector<int> below(count.begin() + b - kSpikeBelow.second, count.begin() + b - kSpikeBelow.first + 1);
+    std::nth_element(below.begin(), below.begin() + below.size() / 2, below.end());
+    const int walls = below[below.size() / 2];
+    const int excess = count[b] + count[b - 1] - 2 * walls;
+    if (count[b] >= kMinCeilingSpike * walls && excess >= support) band = b;
+  }
+  if (band < 0) return std::nullopt;
+  // Its height: the median over the band and its neighbours, which walls reach
+  // too (a mean or a plane fit is pulled down by them); level with the floor.
+  const double low = min_height_m + (band - 1) * bin, high = min_height_m + (band + 2) * bin;
+  std::vector<double> near;
+  for (double h : heights)
+    if (h >= low && h < high) near.push_back(h);
+  std::nth_element(near.begin(), near.begin() + near.size() / 2, near.end());
+  const double height = near[near.size() / 2];
+  FloorPlane ceiling{-floor.normal, height - floor.offset, static_cast<int>(near.size())};
+  for (const Eigen::Vector3d& c : camera_centres)
+    if (ceiling.normal.dot(c) + ceiling.offset <= 0) return std::nullopt;
+  return ceiling;
 }
 
 }  // namespace dnd

@@ -3,6 +3,8 @@
 // Bolles 1981) over map points, restricted to planes whose normal is near the up
 // direction implied by the mapping cameras (the mean of their -y axes in the world:
 // image "up"), choosing the supported plane with (almost) no points below it.
+// The ceiling is the highest supported level plane. Nothing is seen through a
+// ceiling, so it bounds the depth of every pixel whose ray rises (depth/venue_bounds.h).
 #include <cstdint>
 #include <optional>
 #include <vector>
@@ -23,7 +25,7 @@ struct FloorPlaneOptions {
 };
 
 struct FloorPlane {
-  Eigen::Vector3d normal;  // unit, pointing up (into the venue)
+  Eigen::Vector3d normal;  // unit, pointing into the venue (up for a floor, down for a ceiling)
   double offset = 0.0;     // plane: normal . x + offset = 0, metres
   int num_inliers = 0;
 };
@@ -34,5 +36,20 @@ std::optional<Eigen::Vector3d> CameraUpDirection(const std::vector<Rigid3d>& cam
 // nullopt when no plane with enough support is found (e.g. the floor is not mapped).
 std::optional<FloorPlane> EstimateFloorPlane(const std::vector<Eigen::Vector3d>& points_in_world,
                                              const Eigen::Vector3d& up, const FloorPlaneOptions& options = {});
+
+// The ceiling: the highest level band of the points' heights above `floor` (bins of
+// options.inlier_distance_m) that stands out of the walls' share: twice the median
+// of the bins 0.06-0.18 m below it, and in it and the bin below at least
+// max(min_inliers, 0.05 % of the points) more than the walls give. At most
+// options.max_fraction_below of the points higher than min_height_m may lie above
+// it (a kiosk roof is no ceiling); it lies at least `min_height_m` above the floor
+// (desks, shelves and partition tops are lower, and a camera sees over them), is
+// parallel to the floor at the median height of the points in and beside the
+// band, and has every camera centre of `camera_centres` beneath it. nullopt when
+// the ceiling is not mapped.
+std::optional<FloorPlane> EstimateCeilingPlane(const std::vector<Eigen::Vector3d>& points_in_world,
+                                               const Eigen::Vector3d& up, const FloorPlane& floor,
+                                               const std::vector<Eigen::Vector3d>& camera_centres,
+                                               double min_height_m = 2.2, const FloorPlaneOptions& options = {});
 
 }  // namespace dnd

@@ -35,6 +35,7 @@ struct DepthFlags {
   int splat_radius = 1;
   double occlusion_footprint = 0.1;
   double verify_masks = 0.0;
+  bool no_ceiling_bound = false;
   int threads = 0;
 };
 
@@ -90,6 +91,7 @@ void RunDepth(const DepthFlags& flags) {
   options.reproject.occlusion_footprint = flags.occlusion_footprint;
   options.occluders.source = OccluderMaskSourceFromString(flags.masks);
   options.occluders.learned_min_inconsistent = flags.verify_masks;
+  options.ceiling_bound = !flags.no_ceiling_bound;
   options.detector.model_dir = flags.detector;
   options.segmenter = flags.segmenter;
   if (options.occluders.source == OccluderMaskSource::kGt) RequireDirectory(flags.gt, "--gt (for --masks gt)");
@@ -229,6 +231,7 @@ void AddDepthCommand(CLI::App& app) {
                   "Between-people boundary probability above which --masks learned splits two people")
       ->capture_default_str();
   AddVerifyMasksFlag(sub, &flags->verify_masks, "--masks learned");
+  AddNoCeilingBoundFlag(sub, &flags->no_ceiling_bound);
   sub->add_option("--max-depth", flags->max_depth, "Largest output depth, metres")->capture_default_str();
   sub->add_option("--preview-max-depth", flags->preview_max_depth, "Depth at the end of the preview colour map, metres")
       ->capture_default_str();

@@ -27,6 +27,7 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
   command->add_option("--segmenter", flags->segmenter,
                       "Person segmenter .pt for --occluders learned; default: the shipped models/person_segmenter.pt");
   AddVerifyMasksFlag(command, &flags->verify_masks, "--occluders learned");
+  AddNoCeilingBoundFlag(command, &flags->no_ceiling_bound);
   if (with_localizer)
     command->add_option("--top-k", flags->top_k, "Database images retrieved per query")->capture_default_str();
   command->add_option("--max-depth", flags->max_depth, "Largest depth the completion outputs, metres")
@@ -46,6 +47,14 @@ void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::stri
       ->capture_default_str();
 }
 
+void AddNoCeilingBoundFlag(CLI::App* command, bool* no_ceiling_bound) {
+  command->add_flag("--no-ceiling-bound", *no_ceiling_bound,
+                    "Keep the completed depth where a pixel's ray meets the map's ceiling plane first (by default "
+                    "it is lowered to the ceiling: nothing is seen through one; maps from dnd map record the plane "
+                    "when the ceiling is mapped). An ablation: tiny seeds 1-8 mean F+B 0.093 with the bound, "
+                    "0.102 without");
+}
+
 QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   QueryPipelineOptions options;
   options.depth.completion.method = CompletionMethodFromString(flags.method);
@@ -61,6 +70,7 @@ QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   options.depth.detector.model_dir = flags.detector;
   options.depth.segmenter.model_path = flags.segmenter;
   options.depth.occluders.learned_min_inconsistent = flags.verify_masks;
+  options.depth.ceiling_bound = !flags.no_ceiling_bound;
   options.localizer.top_k = flags.top_k;
   std::string why;
   if (!options.Check(&why)) throw InputError("bad option: " + why);

@@ -34,8 +34,10 @@ std::optional<Eigen::Vector4d> EstimateFloorPlane(const std::vector<Eigen::Vecto
 // The z = 0 plane with up = +z (the synthetic venue's convention).
 Eigen::Vector4d DefaultFloorPlane();
 
-// Reads {"floor_plane": [a, b, c, d]} from a map manifest / info object; nullopt
-// when absent; throws InputError when present but malformed.
+// Reads {key: [a, b, c, d]} from a map manifest / info object, normalised so that
+// |(a, b, c)| = 1; nullopt when absent; throws InputError when present but malformed.
+std::optional<Eigen::Vector4d> PlaneFromJson(const nlohmann::json& info, const std::string& key);
+// PlaneFromJson(info, "floor_plane").
 std::optional<Eigen::Vector4d> FloorPlaneFromJson(const nlohmann::json& info);
 
 }  // namespace dnd

@@ -52,6 +52,40 @@ TEST(PriorPipeline, GtMasksRemovePointsBehindThePersonAndGroundContactFillsIt) {
   EXPECT_EQ(frame.Summary()["prior_points"], frame.prior.num_points);
 }
 
+TEST(PriorPipeline, TheMapsCeilingBoundsTheCompletedDepth) {
+  // A ceiling at z = 2 m, beneath the top of the room's wall (z = 3): the rays
+  // that rise through it before they reach the wall stop there.
+  Room room = MakeRoom();
+  room.map.info["ceiling_plane"] = {0.0, 0.0, -1.0, 2.0};
+  DepthPipelineOptions options;
+  options.completion.method = CompletionMethod::kIpBasic;
+  options.occluders.source = OccluderMaskSource::kGt;
+  const DepthPipeline bounded(room.map, options);
+  ASSERT_TRUE(bounded.ceiling_plane_in_world());
+  const DepthFrame frame = bounded.Run(room.image, room.camera, room.cam_from_world, room.person);
+  options.ceiling_bound = false;
+  const DepthFrame free = DepthPipeline(room.map, options).Run(room.image, room.camera, room.cam_from_world, room.person);
+  EXPECT_EQ(free.ceiling_lowered_pixels, 0);
+  const Rigid3d world_from_cam = room.cam_from_world.Inverse();
+  int above = 0, lowered = 0;
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u) {
+      const Eigen::Vector3d ray = room.camera.CamFromImg(Eigen::Vector2d(u, v));
+      const double z_free = free.depth.at<float>(v, u), z = frame.depth.at<float>(v, u);
+      const double height_free = (world_from_cam * (ray * z_free)).z();
+      if (height_free > 2.0 + 1e-3) {
+        ++above;
+        EXPECT_NEAR((world_from_cam * (ray * z)).z(), 2.0, 1e-3) << v << "," << u;
+      } else {
+        EXPECT_EQ(z, z_free) << v << "," << u;
+      }
+      lowered += z < z_free;
+    }
+  EXPECT_GT(above, kW * 10);  // the wall above 2 m fills more than 10 rows
+  EXPECT_EQ(frame.ceiling_lowered_pixels, lowered);
+  EXPECT_EQ(frame.Summary()["ceiling_lowered_pixels"], lowered);
+}
+
 TEST(PriorPipeline, AppearanceMasksFindThePersonWithoutGroundTruth) {
   const Room room = MakeRoom();
   DepthPipelineOptions options;
