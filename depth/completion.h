@@ -6,6 +6,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
@@ -61,15 +62,36 @@ struct CompletionOptions {
   bool Check(std::string* why) const;
 };
 
+// The depth one person of CompletionInput::person_mask was given, and why: what a
+// user needs to see to trust (or doubt) the people in a depth map.
+struct PersonDepth {
+  int instance = 0;      // its value in the person mask (connected-component index for 8-bit masks)
+  int pixels = 0;
+  double depth_m = 0;    // z at the person's anchor (its ground contact or head); 0 = none painted
+  // "contact" (feet on the floor), "learned head" / "head" (the head's width), "contact (upper
+  // bound)", "background" (too small or no cue: left to the completion) or "refuted" (the map it
+  // would hide lies in front of it: no person).
+  std::string source;
+};
+
 class DepthCompleter {
  public:
   virtual ~DepthCompleter() = default;
   // Returns CV_32F metres, same size as input.image; dense methods fill every pixel
-  // (kPrior returns the prior as it is). Throws InputError on inconsistent input.
-  virtual cv::Mat Complete(const CompletionInput& input) = 0;
+  // (kPrior returns the prior as it is). With `people`, it is set to how each person
+  // of input.person_mask got its depth (empty for methods that paint no people).
+  // Throws InputError on inconsistent input.
+  cv::Mat Complete(const CompletionInput& input, std::vector<PersonDepth>* people = nullptr) {
+    if (people) people->clear();
+    return Run(input, people);
+  }
   virtual std::string Name() const = 0;
   // Throws InputError when the model cannot be loaded.
   static std::unique_ptr<DepthCompleter> Create(const CompletionOptions& options);
+
+ protected:
+  // `people` (may be null) arrives empty.
+  virtual cv::Mat Run(const CompletionInput& input, std::vector<PersonDepth>* people) = 0;
 };
 
 }  // namespace dnd

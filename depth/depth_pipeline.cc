@@ -23,12 +23,20 @@ bool DepthPipelineOptions::Check(std::string* why) const {
   return true;
 }
 
+nlohmann::json PersonDepthJson(const PersonDepth& person) {
+  return {{"instance", person.instance}, {"pixels", person.pixels}, {"depth_m", person.depth_m},
+          {"source", person.source}};
+}
+
 nlohmann::json DepthFrame::Summary() const {
+  nlohmann::json people_json = nlohmann::json::array();
+  for (const PersonDepth& person : people) people_json.push_back(PersonDepthJson(person));
   return {{"prior_points", prior.num_points},
           {"prior_pixels", filtered.prior_pixels},
           {"removed_pixels", filtered.removed_pixels},
           {"detections", detections},
           {"ceiling_lowered_pixels", ceiling_lowered_pixels},
+          {"people", people_json},
           {"timing_ms", {{"reproject", reproject_ms}, {"filter", filter_ms}, {"complete", complete_ms}}}};
 }
 
@@ -123,9 +131,9 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
   input.floor_plane_in_world = floor_plane_in_world_;
   if (serialize_completion_) {
     std::lock_guard<std::mutex> lock(completion_mutex_);
-    frame.depth = completer_->Complete(input);
+    frame.depth = completer_->Complete(input, &frame.people);
   } else {
-    frame.depth = completer_->Complete(input);
+    frame.depth = completer_->Complete(input, &frame.people);
   }
   if (options_.ceiling_bound && ceiling_plane_in_world_)
     frame.ceiling_lowered_pixels = ClampDepthBelowCeiling(camera, cam_from_world, *ceiling_plane_in_world_, &frame.depth);

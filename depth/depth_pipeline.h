@@ -10,6 +10,7 @@
 #include <mutex>
 #include <optional>
 #include <string>
+#include <vector>
 
 #include <Eigen/Core>
 #include <nlohmann/json.hpp>
@@ -68,11 +69,15 @@ struct DepthFrame {
   cv::Mat depth;                   // CV_32F metres from the completion method (within the ceiling bound)
   int detections = 0;              // person boxes (detector source only)
   int ceiling_lowered_pixels = 0;  // pixels the ceiling bound lowered
+  std::vector<PersonDepth> people;  // how each occluder instance got its depth (painting methods)
   double reproject_ms = 0, filter_ms = 0, complete_ms = 0;
   // {"prior_points", "prior_pixels", "removed_pixels", "detections", "ceiling_lowered_pixels",
-  //  "timing_ms": {...}}
+  //  "people": [PersonDepthJson...], "timing_ms": {...}}
   nlohmann::json Summary() const;
 };
+
+// {"instance", "pixels", "depth_m", "source"}.
+nlohmann::json PersonDepthJson(const PersonDepth& person);
 
 class DepthPipeline {
  public:

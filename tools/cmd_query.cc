@@ -63,6 +63,9 @@ void RunQuery(const QueryFlags& flags) {
         QueryResult depth = pipeline->DepthAtPose(image, camera, result.localization.cam_from_world, mask);
         result.depth = depth.depth;
         result.prior_points = depth.prior_points;
+        result.removed_pixels = depth.removed_pixels;
+        result.people = depth.people;
+        result.ceiling_lowered_pixels = depth.ceiling_lowered_pixels;
         for (const auto& [k, v] : depth.timing_ms) result.timing_ms[k == "total" ? "depth_total" : k] = v;
       }
     }

@@ -50,6 +50,9 @@ nlohmann::json QueryResult::ToJson() const {
   j["reprojection_error_px"] = localization.reprojection_error_px;
   j["prior_points"] = prior_points;
   j["removed_pixels"] = removed_pixels;
+  j["ceiling_lowered_pixels"] = ceiling_lowered_pixels;
+  j["people"] = nlohmann::json::array();
+  for (const PersonDepth& person : people) j["people"].push_back(PersonDepthJson(person));
   j["timing_ms"] = timing_ms;
   return j;
 }
@@ -250,6 +253,8 @@ class QueryPipelineImpl : public QueryPipeline {
     result->prior = frame.filtered.depth;
     result->occluder_mask = frame.filtered.person_mask;
     result->depth = frame.depth;
+    result->people = frame.people;
+    result->ceiling_lowered_pixels = frame.ceiling_lowered_pixels;
     result->timing_ms["reproject"] = frame.reproject_ms;
     result->timing_ms["occluders"] = frame.filter_ms;
     result->timing_ms["occluders.masks"] = masks.ms;

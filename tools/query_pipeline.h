@@ -55,6 +55,8 @@ struct QueryResult {
                                     // empty when no depth was made
   cv::Mat occluder_mask;            // CV_16U occluder instances found (may be empty)
   cv::Mat depth;                    // CV_32F metres; empty unless depth was asked and registered
+  std::vector<PersonDepth> people;  // how each person found got its depth (with depth only)
+  int ceiling_lowered_pixels = 0;   // pixels the map's ceiling bound lowered
   // Milliseconds per stage: the localiser's own stages prefixed "localize.", then
   // "localize", "reproject", "occluders" (masks + filter; with overlap_occluders the
   // masks were found during "localize"), "occluders.masks", "complete", "total".
@@ -63,8 +65,8 @@ struct QueryResult {
   bool registered() const { return localization.registered; }
   // {"registered", "reason", "pose": {"qw","qx","qy","qz","tx","ty","tz"} | null,
   //  "inliers", "matches", "inlier_ratio", "reprojection_error_px", "prior_points",
-  //  "removed_pixels",
-  //  "timing_ms": {...}} (no depth; the service adds it).
+  //  "removed_pixels", "ceiling_lowered_pixels", "people": [{"instance", "pixels", "depth_m",
+  //  "source"}...], "timing_ms": {...}} (no depth; the service adds it).
   nlohmann::json ToJson() const;
 };
 

@@ -18,7 +18,7 @@ void CheckInput(const CompletionInput& input, bool needs_image) {
 
 class PriorCompleter : public DepthCompleter {
  public:
-  cv::Mat Complete(const CompletionInput& input) override {
+  cv::Mat Run(const CompletionInput& input, std::vector<PersonDepth>* people) override {
     CheckInput(input, false);
     return input.sparse_depth.clone();
   }
@@ -27,7 +27,7 @@ class PriorCompleter : public DepthCompleter {
 
 class NearestCompleter : public DepthCompleter {
  public:
-  cv::Mat Complete(const CompletionInput& input) override {
+  cv::Mat Run(const CompletionInput& input, std::vector<PersonDepth>* people) override {
     CheckInput(input, false);
     return NearestFill(input.sparse_depth);
   }
@@ -37,7 +37,7 @@ class NearestCompleter : public DepthCompleter {
 class IpBasicCompleter : public DepthCompleter {
  public:
   explicit IpBasicCompleter(const IpBasicOptions& options) : options_(options) {}
-  cv::Mat Complete(const CompletionInput& input) override {
+  cv::Mat Run(const CompletionInput& input, std::vector<PersonDepth>* people) override {
     CheckInput(input, false);
     return IpBasicComplete(input.sparse_depth, options_);
   }
@@ -49,7 +49,7 @@ class IpBasicCompleter : public DepthCompleter {
 
 class BilateralCompleter : public DepthCompleter {
  public:
-  cv::Mat Complete(const CompletionInput& input) override {
+  cv::Mat Run(const CompletionInput& input, std::vector<PersonDepth>* people) override {
     CheckInput(input, true);
     return JointBilateralFill(input.sparse_depth, input.image, options_);
   }
@@ -62,9 +62,12 @@ class BilateralCompleter : public DepthCompleter {
 class GroundContactCompleter : public DepthCompleter {
  public:
   explicit GroundContactCompleter(const GroundContactOptions& options) : options_(options) {}
-  cv::Mat Complete(const CompletionInput& input) override {
+  cv::Mat Run(const CompletionInput& input, std::vector<PersonDepth>* people) override {
     CheckInput(input, false);
-    return GroundContactComplete(input, options_);
+    GroundContactReport report;
+    cv::Mat dense = GroundContactComplete(input, options_, &report);
+    if (people) *people = PersonDepths(report);
+    return dense;
   }
   std::string Name() const override { return "ground-contact"; }
 

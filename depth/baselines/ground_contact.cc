@@ -74,7 +74,8 @@ void CheckPersonMaskSize(const CompletionInput& input) {
 
 }  // namespace
 
-int RestoreRefutedOccluders(CompletionInput* input, const GroundContactOptions& options) {
+int RestoreRefutedOccluders(CompletionInput* input, const GroundContactOptions& options,
+                            std::vector<PersonContact>* refuted) {
   if (input->person_mask.empty() || input->occluded_depth.empty() || options.refute_margin < 0) return 0;
   CheckPersonMaskSize(*input);
   // New buffers: the input's mats usually share theirs with the caller's.
@@ -91,6 +92,7 @@ int RestoreRefutedOccluders(CompletionInput* input, const GroundContactOptions& 
     const cv::Mat pixels = input->person_mask == person.instance;
     input->occluded_depth.copyTo(input->sparse_depth, pixels & (input->occluded_depth > 0));
     input->person_mask.setTo(0, pixels);
+    if (refuted) refuted->push_back(person);
     ++restored;
   }
   return restored;
@@ -103,11 +105,13 @@ cv::Mat GroundContactComplete(const CompletionInput& given, const GroundContactO
   if (given.sparse_depth.type() != CV_32FC1) throw InputError("GroundContactComplete: depth must be CV_32FC1");
   CheckPersonMaskSize(given);
   CompletionInput input = given;
-  RestoreRefutedOccluders(&input, options);
+  std::vector<PersonContact> refuted;
+  RestoreRefutedOccluders(&input, options, &refuted);
   cv::Mat background_prior = input.sparse_depth.clone();
   if (!input.person_mask.empty()) background_prior.setTo(0, input.person_mask > 0);
   cv::Mat dense = IpBasicComplete(background_prior, options.background);
   PaintPeopleAtGroundContact(input, options, &dense, report);
+  if (report) report->people.insert(report->people.end(), refuted.begin(), refuted.end());
   return dense;
 }
 
@@ -400,6 +404,15 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
       out.people.push_back(contact);
     }
   }
+}
+
+std::vector<PersonDepth> PersonDepths(const GroundContactReport& report) {
+  std::vector<PersonDepth> people;
+  people.reserve(report.people.size());
+  for (const PersonContact& p : report.people) people.push_back({p.instance, p.pixels, p.depth, p.depth_source});
+  std::sort(people.begin(), people.end(),
+            [](const PersonDepth& a, const PersonDepth& b) { return a.instance < b.instance; });
+  return people;
 }
 
 }  // namespace dnd

@@ -96,7 +96,8 @@ struct GroundContactReport {
 // Needs input.person_mask (CV_16U instances or CV_8U non-zero = person, split into
 // connected components); without one the result is the background completion.
 // Floor: input.floor_plane_in_world, else estimated from the prior back-projected
-// to the world, else z = 0. Returns a dense CV_32F map.
+// to the world, else z = 0. Returns a dense CV_32F map; the report lists every
+// instance, those refuted before completion (RestoreRefutedOccluders) last.
 cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactOptions& options = {},
                               GroundContactReport* report = nullptr);
 
@@ -104,13 +105,18 @@ cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactO
 // PaintPeopleAtGroundContact would refute (the map they hide lies in front of
 // them) leave the mask (which becomes CV_16U instances), and their occluded map
 // points (input->occluded_depth) return to input->sparse_depth, so that the
-// completion sees them. Returns how many instances left.
-int RestoreRefutedOccluders(CompletionInput* input, const GroundContactOptions& options);
+// completion sees them. Returns how many instances left; `refuted` (optional) gets
+// their reports.
+int RestoreRefutedOccluders(CompletionInput* input, const GroundContactOptions& options,
+                            std::vector<PersonContact>* refuted = nullptr);
 
 // The people part alone: paints each person instance of input.person_mask onto
 // `depth` (CV_32F, the prior's size; e.g. a network's prediction) as above;
 // pixels of people without a usable contact or head keep their value.
 void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContactOptions& options, cv::Mat* depth,
                                 GroundContactReport* report = nullptr);
+
+// The report's people as DepthCompleter callers see them (completion.h), by instance.
+std::vector<PersonDepth> PersonDepths(const GroundContactReport& report);
 
 }  // namespace dnd

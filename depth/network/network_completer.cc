@@ -45,7 +45,7 @@ class NetworkCompleter final : public DepthCompleter {
 
   std::string Name() const override { return "network"; }
 
-  cv::Mat Complete(const CompletionInput& input) override {
+  cv::Mat Run(const CompletionInput& input, std::vector<PersonDepth>* people) override {
     if (input.image.empty() || input.image.type() != CV_8UC3)
       throw InputError("network completion needs an 8-bit BGR image");
     if (input.sparse_depth.empty() || input.sparse_depth.type() != CV_32F ||
@@ -56,14 +56,20 @@ class NetworkCompleter final : public DepthCompleter {
     contact.min_depth = options_.min_depth;
     contact.max_depth = options_.max_depth;
     const bool paint_people = options_.people == PeopleDepth::kContact && !input.person_mask.empty();
-    if (!paint_people) return CompleteChecked(input, contact, false);
+    if (!paint_people) return CompleteChecked(input, contact, false, nullptr);
     CompletionInput cleaned = input;
-    RestoreRefutedOccluders(&cleaned, contact);
-    return CompleteChecked(cleaned, contact, true);
+    std::vector<PersonContact> refuted;
+    RestoreRefutedOccluders(&cleaned, contact, &refuted);
+    GroundContactReport report;
+    cv::Mat depth = CompleteChecked(cleaned, contact, true, &report);
+    report.people.insert(report.people.end(), refuted.begin(), refuted.end());
+    if (people) *people = PersonDepths(report);
+    return depth;
   }
 
  private:
-  cv::Mat CompleteChecked(const CompletionInput& input, const GroundContactOptions& contact, bool paint_people) {
+  cv::Mat CompleteChecked(const CompletionInput& input, const GroundContactOptions& contact, bool paint_people,
+                          GroundContactReport* report) {
     const cv::Size net_size(config_.input_width, config_.input_height);
     cv::Mat prior = input.sparse_depth.clone();
     if (!input.person_mask.empty()) RemovePriorInsideMask(&prior, input.person_mask);
@@ -101,7 +107,7 @@ class NetworkCompleter final : public DepthCompleter {
       const cv::Mat fused = FusePriorWithPrediction(prior, pred, cv::Mat(), fusion).depth;
       fused.copyTo(pred, fused > 0);
     }
-    if (paint_people) PaintPeopleAtGroundContact(input, contact, &pred);
+    if (paint_people) PaintPeopleAtGroundContact(input, contact, &pred, report);
     return pred;
   }
 

@@ -361,8 +361,17 @@ TEST(BaselineGroundContact, AnOccluderBehindTheMapItHidesIsRefuted) {
 
   GroundContactReport report;
   const cv::Mat pred = GroundContactComplete(input, {}, &report);
-  ASSERT_EQ(report.people.size(), 1u);  // the refuted one left before painting
+  // The refuted one left before painting and is reported last, with nothing painted.
+  ASSERT_EQ(report.people.size(), 2u);
   EXPECT_EQ(report.people[0].depth_source, "contact");
+  EXPECT_EQ(report.people[1].instance, 2);
+  EXPECT_EQ(report.people[1].depth_source, "refuted");
+  EXPECT_EQ(report.people[1].depth, 0.0);
+  // Callers of the completer see the same, by instance.
+  const std::vector<PersonDepth> people = PersonDepths(report);
+  ASSERT_EQ(people.size(), 2u);
+  EXPECT_EQ(people[1].source, "refuted");
+  EXPECT_EQ(people[1].pixels, fake.area());
   EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.02);
   EXPECT_LT(wall_error(pred), 0.03);
 

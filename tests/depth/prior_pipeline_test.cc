@@ -50,6 +50,15 @@ TEST(PriorPipeline, GtMasksRemovePointsBehindThePersonAndGroundContactFillsIt) {
   EXPECT_EQ(cv::countNonZero(frame.depth > 0), kW * kH);
   EXPECT_LT(PersonAbsRel(frame.depth, room), 0.03);
   EXPECT_EQ(frame.Summary()["prior_points"], frame.prior.num_points);
+  // The person is reported: painted at its contact, (0, 4, 0) in the world, whose
+  // z-depth in the camera (1.5 m up, pitched down 10 degrees) is 4 cos 10 + 1.5 sin 10.
+  ASSERT_EQ(frame.people.size(), 1u);
+  EXPECT_EQ(frame.people[0].instance, 1);
+  EXPECT_EQ(frame.people[0].pixels, cv::countNonZero(room.person));
+  EXPECT_EQ(frame.people[0].source, "contact");
+  const double contact_z = 4 * std::cos(10 * M_PI / 180) + 1.5 * std::sin(10 * M_PI / 180);
+  EXPECT_NEAR(frame.people[0].depth_m, contact_z, 0.02 * contact_z);
+  EXPECT_EQ(frame.Summary()["people"][0]["source"], "contact");
 }
 
 TEST(PriorPipeline, TheMapsCeilingBoundsTheCompletedDepth) {

@@ -196,6 +196,16 @@ TEST(QueryEndToEnd, OverlappedOccludersChangeNoAnswer) {
   ASSERT_FALSE(expected.depth.empty());
   ASSERT_FALSE(expected.occluder_mask.empty());
   ASSERT_GT(cv::countNonZero(expected.occluder_mask), 0) << "the frame should show people";
+  // Each person found is reported with the depth it was given and why.
+  ASSERT_FALSE(expected.people.empty());
+  int painted = 0;
+  for (const PersonDepth& person : expected.people) {
+    EXPECT_GT(person.pixels, 0);
+    EXPECT_FALSE(person.source.empty());
+    if (person.depth_m > 0) ++painted;
+  }
+  EXPECT_GT(painted, 0);
+  EXPECT_EQ(expected.ToJson()["people"].size(), expected.people.size());
 
   std::vector<QueryResult> results(4);
   std::vector<std::thread> callers;
@@ -209,6 +219,12 @@ TEST(QueryEndToEnd, OverlappedOccludersChangeNoAnswer) {
     EXPECT_EQ(cv::norm(r.depth, expected.depth, cv::NORM_INF), 0.0);
     EXPECT_EQ(cv::norm(r.occluder_mask, expected.occluder_mask, cv::NORM_INF), 0.0);
     EXPECT_EQ(r.removed_pixels, expected.removed_pixels);
+    ASSERT_EQ(r.people.size(), expected.people.size());
+    for (size_t k = 0; k < r.people.size(); ++k) {
+      EXPECT_EQ(r.people[k].instance, expected.people[k].instance);
+      EXPECT_EQ(r.people[k].depth_m, expected.people[k].depth_m);
+      EXPECT_EQ(r.people[k].source, expected.people[k].source);
+    }
     EXPECT_GT(r.timing_ms.at("occluders.masks"), 0.0);
   }
 }
