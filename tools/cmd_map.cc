@@ -91,7 +91,9 @@ void AddMapCommand(CLI::App& app) {
       "those positions as priors (cameras still off their known pose are left out). Either way the bundle has\n"
       "database images (poses, keypoints, descriptors, keypoint->point ids), the points, a\n"
       "retrieval index, and optionally a dense cloud (--dense: fused sensor depth; --mvs: CPU\n"
-      "PatchMatch). Written atomically: a failed run leaves no bundle.\n"
+      "PatchMatch), and the floor and ceiling planes where the points show them (people are painted\n"
+      "standing on the floor; no depth reaches past the ceiling). Written atomically: a failed run\n"
+      "leaves no bundle.\n"
       "Example: dnd map --input DATASET/mapping --out MAP --source depth");
   sub->add_option("--input", flags->input, "mapping kapture folder (DATASET/mapping, contains sensors/)")
       ->required();
