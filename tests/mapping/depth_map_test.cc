@@ -90,6 +90,11 @@ TEST(DepthMap, LiftedMapReproducesGroundTruthDepth) {
   const auto fp = map.info["floor_plane"].get<std::vector<double>>();
   EXPECT_GT(fp[2], 0.99);
   EXPECT_NEAR(fp[3], 0.0, 0.02);
+  // So is the ceiling z = 3, facing down: -z + 3 = 0.
+  ASSERT_TRUE(map.info.contains("ceiling_plane")) << report.Summary();
+  const auto cp = map.info["ceiling_plane"].get<std::vector<double>>();
+  EXPECT_LT(cp[2], -0.99);
+  EXPECT_NEAR(cp[3], 3.0, 0.02);
   // It survives the bundle round trip.
   const fs::path out = root.parent_path() / "map";
   map.Save(out);
