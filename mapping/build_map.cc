@@ -820,7 +820,7 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
     if (report.floor) {
       std::vector<Eigen::Vector3d> centres;
       for (const Rigid3d& cam : cams) centres.push_back(cam.Inverse().translation);
-      report.ceiling = EstimateCeilingPlane(pts, *up, *report.floor, centres);
+      report.ceiling = EstimateCeilingPlane(pts, *report.floor, centres);
     }
     clock.Done("floor_plane");
   }

@@ -2,8 +2,8 @@
 
 #include <algorithm>
 #include <cmath>
-#include <utility>
 #include <random>
+#include <utility>
 
 #include <Eigen/Eigenvalues>
 
@@ -84,8 +84,7 @@ std::optional<FloorPlane> EstimateFloorPlane(const std::vector<Eigen::Vector3d>&
   return best;
 }
 
-std::optional<FloorPlane> EstimateCeilingPlane(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up,
-                                               const FloorPlane& floor,
+std::optional<FloorPlane> EstimateCeilingPlane(const std::vector<Eigen::Vector3d>& points, const FloorPlane& floor,
                                                const std::vector<Eigen::Vector3d>& camera_centres,
                                                double min_height_m, const FloorPlaneOptions& o) {
   // A ceiling holds a few per cent of the points at most (it is far and plain), so

@@ -48,7 +48,7 @@ std::optional<FloorPlane> EstimateFloorPlane(const std::vector<Eigen::Vector3d>&
 // band, and has every camera centre of `camera_centres` beneath it. nullopt when
 // the ceiling is not mapped.
 std::optional<FloorPlane> EstimateCeilingPlane(const std::vector<Eigen::Vector3d>& points_in_world,
-                                               const Eigen::Vector3d& up, const FloorPlane& floor,
+                                               const FloorPlane& floor,
                                                const std::vector<Eigen::Vector3d>& camera_centres,
                                                double min_height_m = 2.2, const FloorPlaneOptions& options = {});
 

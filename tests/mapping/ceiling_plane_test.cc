@@ -36,12 +36,11 @@ std::vector<Eigen::Vector3d> Hall(bool with_ceiling) {
 }
 
 const FloorPlane kFloor{Eigen::Vector3d::UnitZ(), 0.0, 1000};
-const Eigen::Vector3d kUp = Eigen::Vector3d::UnitZ();
 const std::vector<Eigen::Vector3d> kCameras = {{2, 2, 1.5}, {5, 5, 1.6}, {8, 3, 1.4}};
 
 TEST(CeilingPlane, FoundAtItsHeightOverTheWallsThatReachIt) {
   const std::vector<Eigen::Vector3d> points = Hall(true);
-  const std::optional<FloorPlane> ceiling = EstimateCeilingPlane(points, kUp, kFloor, kCameras);
+  const std::optional<FloorPlane> ceiling = EstimateCeilingPlane(points, kFloor, kCameras);
   ASSERT_TRUE(ceiling);
   EXPECT_NEAR(ceiling->normal.z(), -1.0, 1e-9);  // pointing down, into the hall
   EXPECT_NEAR(ceiling->offset, kCeiling, 0.01);  // -z + 3 = 0
@@ -51,14 +50,14 @@ TEST(CeilingPlane, FoundAtItsHeightOverTheWallsThatReachIt) {
 }
 
 TEST(CeilingPlane, WallsAloneMakeNoCeiling) {
-  EXPECT_FALSE(EstimateCeilingPlane(Hall(false), kUp, kFloor, kCameras));
+  EXPECT_FALSE(EstimateCeilingPlane(Hall(false), kFloor, kCameras));
 }
 
 TEST(CeilingPlane, AKioskRoofBeneathMappedWallsIsNoCeiling) {
   std::vector<Eigen::Vector3d> points = Hall(false);
   for (double x = 4; x <= 6; x += 0.02)
     for (double y = 4; y <= 6; y += 0.02) points.emplace_back(x, y, 2.4);
-  EXPECT_FALSE(EstimateCeilingPlane(points, kUp, kFloor, kCameras));
+  EXPECT_FALSE(EstimateCeilingPlane(points, kFloor, kCameras));
   // Without walls above it, the same roof would pass for one; the height limit then
   // refuses a desk, which cameras look over.
   std::vector<Eigen::Vector3d> desk;
@@ -66,13 +65,13 @@ TEST(CeilingPlane, AKioskRoofBeneathMappedWallsIsNoCeiling) {
     for (double y = 0; y <= 10; y += 0.05) desk.emplace_back(x, y, 0);
   for (double x = 4; x <= 6; x += 0.02)
     for (double y = 4; y <= 6; y += 0.02) desk.emplace_back(x, y, 0.8);
-  EXPECT_FALSE(EstimateCeilingPlane(desk, kUp, kFloor, kCameras));
+  EXPECT_FALSE(EstimateCeilingPlane(desk, kFloor, kCameras));
 }
 
 TEST(CeilingPlane, ACameraAboveItRefusesIt) {
   std::vector<Eigen::Vector3d> cameras = kCameras;
   cameras.emplace_back(5, 5, kCeiling + 0.5);
-  EXPECT_FALSE(EstimateCeilingPlane(Hall(true), kUp, kFloor, cameras));
+  EXPECT_FALSE(EstimateCeilingPlane(Hall(true), kFloor, cameras));
 }
 
 }  // namespace
