@@ -210,6 +210,8 @@ std::map<uint32_t, ColmapImage> ReadImagesBinary(const fs::path& path) {
     image.cam_from_world = CamFromWorldFromKapture(q[0], q[1], q[2], q[3], t[0], t[1], t[2]);
     image.camera_id = r.Read<uint32_t>();
     image.name = r.ReadString();
+    // The name is joined to the image folder (and to --out by dnd import colmap).
+    internal::CheckPathInsideRoot(image.name, fmt::format("image {} name", image.image_id), r.file(), 0);
     const uint64_t n2d = r.Read<uint64_t>();
     r.NeedCount(n2d, 24);
     image.points2D.resize(n2d);
@@ -265,6 +267,8 @@ std::map<uint32_t, ColmapImage> ReadImagesText(const fs::path& path) {
     for (int k = 0; k < 7; ++k) v[k] = ParseDouble(f[1 + k], "pose value", file, number);
     image.cam_from_world = CamFromWorldFromKapture(v[0], v[1], v[2], v[3], v[4], v[5], v[6]);
     image.name = f[9];
+    // The name is joined to the image folder (and to --out by dnd import colmap).
+    internal::CheckPathInsideRoot(image.name, "image name", file, number);
     // Points line (may be empty or missing at the end of the file).
     if (i + 1 < raw.size()) {
       ++i;
@@ -654,6 +658,8 @@ Kapture KaptureFromColmapModel(const ColmapModel& model) {
     if (!kapture.sensors.count(sensor_id)) {
       throw InputError(fmt::format("COLMAP image {} names unknown camera {}", id, im.camera_id));
     }
+    // Models built in code bypass the readers' check; the name becomes a record path.
+    internal::CheckPathInsideRoot(im.name, fmt::format("COLMAP image {} name", id), "", 0);
     kapture.trajectories[{static_cast<int64_t>(id), sensor_id}] = im.cam_from_world;
     kapture.records_camera.push_back({static_cast<int64_t>(id), sensor_id, im.name});
   }

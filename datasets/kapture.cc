@@ -158,14 +158,8 @@ void ReadRecords(const fs::path& path, const std::string& expected_type, Kapture
                        fmt::format("sensor '{}' is of type '{}', expected '{}'", record.sensor_id,
                                    it->second.type, expected_type));
     }
-    if (record.path.empty()) throw InputError(file, line.number, "empty record path");
-    const fs::path rel(record.path);
-    if (rel.is_absolute() || std::any_of(rel.begin(), rel.end(),
-                                         [](const fs::path& part) { return part == ".."; })) {
-      throw InputError(file, line.number,
-                       fmt::format("record path must be relative and inside records_data: '{}'",
-                                   record.path));
-    }
+    internal::CheckPathInsideRoot(record.path, "record path (relative to records_data)", file,
+                                  line.number);
     records->push_back(record);
   }
 }

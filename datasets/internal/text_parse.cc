@@ -3,6 +3,7 @@
 #include <cerrno>
 #include <cmath>
 #include <cstdlib>
+#include <filesystem>
 
 #include <fmt/format.h>
 
@@ -84,6 +85,24 @@ int64_t ParseInt64(const std::string& field, const std::string& what, const std:
     throw InputError(file, line, fmt::format("{} is not an integer: '{}'", what, field));
   }
   return static_cast<int64_t>(value);
+}
+
+void CheckPathInsideRoot(const std::string& path, const std::string& what, const std::string& file,
+                         int line) {
+  // Quoted with at most 200 characters: the name may be hostile, and long.
+  auto fail = [&](const char* why) {
+    throw InputError(file, line,
+                     fmt::format("{} '{}' {}", what, path.substr(0, 200), why));
+  };
+  if (path.empty()) throw InputError(file, line, fmt::format("empty {}", what));
+  if (path.find('\0') != std::string::npos) fail("contains a NUL byte");
+  const std::filesystem::path rel(path);
+  if (rel.is_absolute() || rel.has_root_directory()) fail("must be a relative path");
+  for (const std::filesystem::path& part : rel) {
+    if (part == "..") fail("must stay inside its folder (no '..')");
+  }
+  const std::string name = rel.filename().string();
+  if (name.empty() || name == ".") fail("must end in a file name");
 }
 
 std::string FormatDouble(double value) { return fmt::format("{}", value); }

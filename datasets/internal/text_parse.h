@@ -29,6 +29,15 @@ double ParseDouble(const std::string& field, const std::string& what, const std:
 int64_t ParseInt64(const std::string& field, const std::string& what, const std::string& file,
                    int line);
 
+// A path read from `file` (a kapture record path, a COLMAP image name) that dnd joins
+// to a root folder, to read from or to write to (dnd import colmap copies images to
+// <out>/.../<name>): it must name a file inside that root, whatever the file says.
+// Throws InputError(file, line) unless it is non-empty, relative, free of NUL bytes
+// and of ".." components, and ends in a file name (not "", "." or a trailing '/').
+// Symbolic links inside the root are not followed here: the root is the user's.
+void CheckPathInsideRoot(const std::string& path, const std::string& what, const std::string& file,
+                         int line);
+
 // Shortest decimal form that reads back to the same double.
 std::string FormatDouble(double value);
 
