@@ -7,6 +7,7 @@
 //                 u64 track_length, track_length x {u32 image_id, u32 point2D_idx}}
 #include "datasets/colmap_model.h"
 
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <set>
@@ -97,6 +98,18 @@ class BinaryWriter {
   std::string data_;
 };
 
+// Binary files have no lines: a failed check names the record instead. `check`
+// throws InputError without a file (the shared checks of internal/text_parse.h
+// called with file ""); the file is added here.
+template <typename F>
+void CheckRecord(const std::string& file, const std::string& record, F check) {
+  try {
+    check();
+  } catch (const InputError& e) {
+    throw InputError(file, 0, record + ": " + e.what());
+  }
+}
+
 void ExpectEnd(const BinaryReader& reader) {
   if (!reader.AtEnd()) throw InputError(reader.file(), 0, "trailing bytes after the last record");
 }
@@ -121,6 +134,8 @@ std::map<uint32_t, ColmapCamera> ReadCamerasBinary(const fs::path& path) {
     }
     cam.camera = CameraFromColmapParams(model, static_cast<int>(width), static_cast<int>(height),
                                         params);
+    // Non-finite or non-positive focal parameters divide every later projection.
+    CheckRecord(r.file(), fmt::format("camera {}", cam.camera_id), [&] { cam.camera.Validate("camera"); });
     if (!cameras.emplace(cam.camera_id, cam).second) {
       throw InputError(r.file(), 0, fmt::format("duplicate camera id {}", cam.camera_id));
     }
@@ -161,6 +176,11 @@ std::map<uint32_t, ColmapCamera> ReadCamerasText(const fs::path& path) {
     }
     cam.camera = CameraFromColmapParams(model, static_cast<int>(width), static_cast<int>(height),
                                         params);
+    try {
+      cam.camera.Validate(fmt::format("camera {}", cam.camera_id));
+    } catch (const InputError& e) {
+      throw InputError(file, line.number, e.what());
+    }
     if (!cameras.emplace(cam.camera_id, cam).second) {
       throw InputError(file, line.number, fmt::format("duplicate camera id {}", cam.camera_id));
     }
@@ -207,6 +227,8 @@ std::map<uint32_t, ColmapImage> ReadImagesBinary(const fs::path& path) {
     double q[4], t[3];
     for (double& v : q) v = r.Read<double>();
     for (double& v : t) v = r.Read<double>();
+    const double qt[7] = {q[0], q[1], q[2], q[3], t[0], t[1], t[2]};
+    CheckRecord(r.file(), fmt::format("image {}", image.image_id), [&] { internal::CheckPose(qt, "", 0); });
     image.cam_from_world = CamFromWorldFromKapture(q[0], q[1], q[2], q[3], t[0], t[1], t[2]);
     image.camera_id = r.Read<uint32_t>();
     image.name = r.ReadString();
@@ -219,6 +241,10 @@ std::map<uint32_t, ColmapImage> ReadImagesBinary(const fs::path& path) {
     for (uint64_t k = 0; k < n2d; ++k) {
       const double x = r.Read<double>();
       const double y = r.Read<double>();
+      CheckRecord(r.file(), fmt::format("image {} point2D {}", image.image_id, k), [&] {
+        internal::CheckCoordinate(x, "x", "", 0);
+        internal::CheckCoordinate(y, "y", "", 0);
+      });
       image.points2D[k] = DndPixelFromColmap({x, y});
       image.point3D_ids[k] = r.Read<uint64_t>();
     }
@@ -264,7 +290,9 @@ std::map<uint32_t, ColmapImage> ReadImagesText(const fs::path& path) {
     image.image_id = static_cast<uint32_t>(id);
     image.camera_id = static_cast<uint32_t>(cam_id);
     double v[7];
-    for (int k = 0; k < 7; ++k) v[k] = ParseDouble(f[1 + k], "pose value", file, number);
+    static const char* names[7] = {"qw", "qx", "qy", "qz", "tx", "ty", "tz"};
+    for (int k = 0; k < 7; ++k) v[k] = ParseDouble(f[1 + k], names[k], file, number);
+    internal::CheckPose(v, file, number);
     image.cam_from_world = CamFromWorldFromKapture(v[0], v[1], v[2], v[3], v[4], v[5], v[6]);
     image.name = f[9];
     // The name is joined to the image folder (and to --out by dnd import colmap).
@@ -280,6 +308,8 @@ std::map<uint32_t, ColmapImage> ReadImagesText(const fs::path& path) {
       for (size_t k = 0; k < p.size(); k += 3) {
         const double x = ParseDouble(p[k], "x", file, pnumber);
         const double y = ParseDouble(p[k + 1], "y", file, pnumber);
+        internal::CheckCoordinate(x, "x", file, pnumber);
+        internal::CheckCoordinate(y, "y", file, pnumber);
         const int64_t pid = ParseInt64(p[k + 2], "point3D id", file, pnumber);
         if (pid < -1) throw InputError(file, pnumber, "point3D id < -1");
         image.points2D.push_back(DndPixelFromColmap({x, y}));
@@ -366,6 +396,10 @@ std::map<uint64_t, ColmapPoint3D> ReadPointsBinary(const fs::path& path) {
     for (int k = 0; k < 3; ++k) p.point_in_world[k] = r.Read<double>();
     for (int k = 0; k < 3; ++k) p.color[k] = r.Read<uint8_t>();
     p.error = r.Read<double>();
+    CheckRecord(r.file(), fmt::format("point3D {}", p.point3D_id), [&] {
+      for (int k = 0; k < 3; ++k) internal::CheckCoordinate(p.point_in_world[k], "coordinate", "", 0);
+      if (!std::isfinite(p.error)) throw InputError("error is not finite");
+    });
     const uint64_t len = r.Read<uint64_t>();
     r.NeedCount(len, 8);
     p.track.resize(len);
@@ -394,7 +428,10 @@ std::map<uint64_t, ColmapPoint3D> ReadPointsText(const fs::path& path) {
     const int64_t id = ParseInt64(f[0], "point3D id", file, line.number);
     if (id < 0) throw InputError(file, line.number, "negative point3D id");
     p.point3D_id = static_cast<uint64_t>(id);
-    for (int k = 0; k < 3; ++k) p.point_in_world[k] = ParseDouble(f[1 + k], "coordinate", file, line.number);
+    for (int k = 0; k < 3; ++k) {
+      p.point_in_world[k] = ParseDouble(f[1 + k], "coordinate", file, line.number);
+      internal::CheckCoordinate(p.point_in_world[k], "coordinate", file, line.number);
+    }
     for (int k = 0; k < 3; ++k) {
       const int64_t c = ParseInt64(f[4 + k], "colour", file, line.number);
       if (c < 0 || c > 255) throw InputError(file, line.number, "colour outside 0..255");

@@ -41,8 +41,7 @@ Rigid3d ParsePose(const std::vector<std::string>& f, size_t first, const std::st
   double v[7];
   static const char* names[7] = {"qw", "qx", "qy", "qz", "tx", "ty", "tz"};
   for (int i = 0; i < 7; ++i) v[i] = ParseDouble(f[first + i], names[i], file, line);
-  const double qnorm = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3]);
-  if (qnorm < 1e-12) throw InputError(file, line, "quaternion has zero norm");
+  internal::CheckPose(v, file, line);
   return CamFromWorldFromKapture(v[0], v[1], v[2], v[3], v[4], v[5], v[6]);
 }
 

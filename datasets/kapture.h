@@ -7,7 +7,9 @@
 //   sensors/records_depth.txt    timestamp, device_id, depth_map_path
 //   sensors/records_data/<path>  the images and .depth files (float32 LE, metres)
 // Person masks (dnd's extension, DESIGN.md §4) live in <root>/masks/<image path>.png.
-// Lines starting with '#' are comments. Malformed lines throw InputError(file, line).
+// Lines starting with '#' are comments. Malformed lines throw InputError(file, line):
+// among them non-finite numbers, zero-norm quaternions, translations beyond 10^8 m and
+// record paths that leave records_data (absolute, "..").
 #include <cstdint>
 #include <map>
 #include <optional>

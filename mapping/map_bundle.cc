@@ -1,5 +1,6 @@
 #include "mapping/map_bundle.h"
 
+#include <cmath>
 #include <cstring>
 #include <fstream>
 #include <set>
@@ -22,6 +23,19 @@ constexpr char kMagicRetrieval[8] = {'D', 'N', 'D', 'R', 'E', 'T', '0', '1'};
 // Keys the manifest owns; everything else in it round-trips through MapBundle::info.
 const std::set<std::string> kManifestKeys = {"format", "version", "points", "images",
                                              "cameras", "dense_points", "retrieval"};
+
+// The manifest dnd writes nests 4 deep; 64 leaves room for any options a caller adds.
+// Deeper documents are refused while parsing: nlohmann parses iteratively but copies
+// recursively, and 10^6 nested arrays overflowed the stack (issue 23).
+constexpr int kMaxManifestDepth = 64;
+
+// Stored coordinates are float: inf and NaN get through memcpy, and crash the
+// visibility and FLANN searches later, so each is checked where it is read.
+bool AllFinite(const float* v, int n) {
+  for (int i = 0; i < n; ++i)
+    if (!std::isfinite(v[i])) return false;
+  return true;
+}
 
 uint64_t Fnv1a(const std::string& bytes) {
   uint64_t hash = 1469598103934665603ull;
@@ -158,11 +172,14 @@ std::vector<MapPoint> DecodePoints(const std::string& payload, const std::string
   const uint64_t n = r.Get<uint64_t>();
   if (n > payload.size() / 23) r.Fail("point count larger than the file");
   std::vector<MapPoint> points(n);
-  for (MapPoint& p : points) {
+  for (size_t i = 0; i < points.size(); ++i) {
+    MapPoint& p = points[i];
     r.GetBytes(p.point_in_world.data(), 3 * sizeof(float));
     r.GetBytes(p.color.data(), 3);
     p.error = r.Get<float>();
     p.track_length = r.Get<uint32_t>();
+    if (!AllFinite(p.point_in_world.data(), 3) || !std::isfinite(p.error))
+      r.Fail(fmt::format("point {} has a non-finite coordinate or error", i));
   }
   if (!r.AtEnd()) r.Fail("trailing bytes");
   return points;
@@ -210,6 +227,10 @@ std::vector<MapImage> DecodeImages(const std::string& payload, const std::string
     im.camera_id = r.GetString();
     double v[7];
     for (double& x : v) x = r.Get<double>();
+    const double qnorm = std::sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3]);
+    if (!std::isfinite(qnorm) || qnorm < 1e-12 || !std::isfinite(v[4]) || !std::isfinite(v[5]) ||
+        !std::isfinite(v[6]))
+      r.Fail(fmt::format("image {} has a non-finite pose or a zero quaternion", im.name.substr(0, 200)));
     im.cam_from_world = Rigid3d(Eigen::Quaterniond(v[0], v[1], v[2], v[3]), Eigen::Vector3d(v[4], v[5], v[6]));
     const uint64_t n = r.Get<uint64_t>();
     if (n > payload.size() / (24 + 128 + 4)) r.Fail("keypoint count larger than the file");
@@ -259,6 +280,8 @@ std::vector<DensePoint> DecodeDense(const std::string& payload, const std::strin
     r.GetBytes(p.point_in_world.data(), 3 * sizeof(float));
     r.GetBytes(p.normal.data(), 3 * sizeof(float));
     r.GetBytes(p.color.data(), 3);
+    if (!AllFinite(p.point_in_world.data(), 3) || !AllFinite(p.normal.data(), 3))
+      r.Fail(fmt::format("dense point {} has a non-finite coordinate or normal", &p - dense.data()));
     const uint32_t num_views = r.Get<uint32_t>();
     if (num_views > num_images) r.Fail(fmt::format("dense point observed by {} of {} images", num_views, num_images));
     p.views.resize(num_views);
@@ -335,7 +358,15 @@ MapBundle MapBundle::Load(const fs::path& dir) {
     throw InputError(mfile, 0, "not a map bundle (manifest.json is missing)");
   nlohmann::json manifest;
   try {
-    manifest = nlohmann::json::parse(ReadTextFile(manifest_path));
+    const nlohmann::json::parser_callback_t cap_depth = [&](int depth, nlohmann::json::parse_event_t event,
+                                                            nlohmann::json&) {
+      if ((event == nlohmann::json::parse_event_t::object_start ||
+           event == nlohmann::json::parse_event_t::array_start) &&
+          depth >= kMaxManifestDepth)
+        throw InputError(mfile, 0, fmt::format("damaged manifest: nested deeper than {} levels", kMaxManifestDepth));
+      return true;
+    };
+    manifest = nlohmann::json::parse(ReadTextFile(manifest_path), cap_depth);
   } catch (const nlohmann::json::exception& e) {
     throw InputError(mfile, 0, std::string("damaged manifest (invalid JSON): ") + e.what());
   }

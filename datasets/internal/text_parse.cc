@@ -87,6 +87,25 @@ int64_t ParseInt64(const std::string& field, const std::string& what, const std:
   return static_cast<int64_t>(value);
 }
 
+void CheckCoordinate(double value, const std::string& what, const std::string& file, int line) {
+  if (!std::isfinite(value)) throw InputError(file, line, fmt::format("{} is not finite: {}", what, value));
+  if (std::abs(value) > kMaxCoordinateM) {
+    throw InputError(file, line,
+                     fmt::format("{} = {} m is beyond the {:g} m dnd accepts", what, value, kMaxCoordinateM));
+  }
+}
+
+void CheckPose(const double (&qt)[7], const std::string& file, int line) {
+  static const char* names[7] = {"qw", "qx", "qy", "qz", "tx", "ty", "tz"};
+  for (int i = 0; i < 7; ++i) {
+    if (!std::isfinite(qt[i])) throw InputError(file, line, fmt::format("{} is not finite: {}", names[i], qt[i]));
+  }
+  const double qnorm = std::sqrt(qt[0] * qt[0] + qt[1] * qt[1] + qt[2] * qt[2] + qt[3] * qt[3]);
+  if (!std::isfinite(qnorm)) throw InputError(file, line, "quaternion norm overflows");
+  if (qnorm < 1e-12) throw InputError(file, line, "quaternion has zero norm");
+  for (int i = 4; i < 7; ++i) CheckCoordinate(qt[i], names[i], file, line);
+}
+
 void CheckPathInsideRoot(const std::string& path, const std::string& what, const std::string& file,
                          int line) {
   // Quoted with at most 200 characters: the name may be hostile, and long.

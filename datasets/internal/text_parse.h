@@ -38,6 +38,20 @@ int64_t ParseInt64(const std::string& field, const std::string& what, const std:
 void CheckPathInsideRoot(const std::string& path, const std::string& what, const std::string& file,
                          int line);
 
+// Largest |coordinate| in metres that a pose translation or a 3D point may have: 10^8 m
+// (past the Moon). Values beyond it are finite but meaningless for a venue, and they
+// become inf/NaN once squared, multiplied by an intrinsic or stored as float, which
+// later crashes nearest-neighbour searches (issue 23).
+inline constexpr double kMaxCoordinateM = 1e8;
+
+// Checks a coordinate already parsed (binary files carry raw doubles): finite and
+// within kMaxCoordinateM. Throws InputError(file, line) naming `what` and the value.
+void CheckCoordinate(double value, const std::string& what, const std::string& file, int line);
+// Checks a pose as stored (qw, qx, qy, qz, tx, ty, tz, the order of kapture and
+// COLMAP): every value finite, the quaternion's norm finite and at least 1e-12 (it is
+// normalised when used), translations within kMaxCoordinateM.
+void CheckPose(const double (&qt)[7], const std::string& file, int line);
+
 // Shortest decimal form that reads back to the same double.
 std::string FormatDouble(double value);
 
