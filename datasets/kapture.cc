@@ -121,21 +121,26 @@ bool IsDevice(const Kapture& kapture, const std::string& id) {
                      [&](const KaptureRigSensor& r) { return r.rig_id == id; });
 }
 
-void ReadTrajectories(const fs::path& path, Kapture* kapture) {
+// Devices are checked against `kapture` when it is given (a kapture folder's own
+// trajectories.txt), not for a stand-alone file (dnd depth --poses).
+KaptureTrajectories ReadTrajectories(const fs::path& path, const Kapture* kapture) {
   const std::string file = path.string();
+  KaptureTrajectories trajectories;
   for (const auto& line : DataLines(ReadTextFile(path))) {
     const auto f = SplitComma(line.text);
     ExpectFields(f, 9, "timestamp, device_id, qw, qx, qy, qz, tx, ty, tz", file, line.number);
     const int64_t timestamp = ParseInt64(f[0], "timestamp", file, line.number);
-    if (!IsDevice(*kapture, f[1])) {
+    if (f[1].empty()) throw InputError(file, line.number, "empty device id");
+    if (kapture && !IsDevice(*kapture, f[1])) {
       throw InputError(file, line.number, fmt::format("unknown device '{}'", f[1]));
     }
     const Rigid3d pose = ParsePose(f, 2, file, line.number);
-    if (!kapture->trajectories.emplace(std::make_pair(timestamp, f[1]), pose).second) {
+    if (!trajectories.emplace(std::make_pair(timestamp, f[1]), pose).second) {
       throw InputError(file, line.number,
                        fmt::format("duplicate pose for ({}, {})", timestamp, f[1]));
     }
   }
+  return trajectories;
 }
 
 void ReadRecords(const fs::path& path, const std::string& expected_type, Kapture* kapture,
@@ -238,7 +243,7 @@ Kapture ReadKapture(const fs::path& root) {
   const fs::path rigs_txt = SensorsDir(root) / "rigs.txt";
   if (fs::exists(rigs_txt)) ReadRigs(rigs_txt, &kapture);
   const fs::path trajectories_txt = SensorsDir(root) / "trajectories.txt";
-  if (fs::exists(trajectories_txt)) ReadTrajectories(trajectories_txt, &kapture);
+  if (fs::exists(trajectories_txt)) kapture.trajectories = ReadTrajectories(trajectories_txt, &kapture);
   const fs::path camera_txt = SensorsDir(root) / "records_camera.txt";
   if (fs::exists(camera_txt)) ReadRecords(camera_txt, "camera", &kapture, &kapture.records_camera);
   const fs::path depth_txt = SensorsDir(root) / "records_depth.txt";
@@ -279,6 +284,11 @@ void WriteKapture(const fs::path& root, const Kapture& kapture) {
                 FormatRecords(kapture.records_camera), !kapture.records_camera.empty());
   WriteOrRemove(dir / "records_depth.txt", "# timestamp, device_id, depth_map_path\n",
                 FormatRecords(kapture.records_depth), !kapture.records_depth.empty());
+}
+
+KaptureTrajectories ReadKaptureTrajectories(const fs::path& path) {
+  if (!fs::is_regular_file(path)) throw InputError(path.string(), 0, "trajectories file not found");
+  return ReadTrajectories(path, nullptr);
 }
 
 fs::path RecordsDataDir(const fs::path& root) { return root / "sensors" / "records_data"; }

@@ -44,11 +44,13 @@ struct KaptureRigSensor {
   Rigid3d sensor_from_rig;
 };
 
+// (timestamp, device id) -> device_from_world. Device = a sensor or a rig.
+using KaptureTrajectories = std::map<std::pair<int64_t, std::string>, Rigid3d>;
+
 struct Kapture {
   std::map<std::string, KaptureSensor> sensors;
   std::vector<KaptureRigSensor> rigs;
-  // (timestamp, device id) -> device_from_world. Device = a sensor or a rig.
-  std::map<std::pair<int64_t, std::string>, Rigid3d> trajectories;
+  KaptureTrajectories trajectories;
   std::vector<KaptureRecord> records_camera;
   std::vector<KaptureRecord> records_depth;
 
@@ -70,6 +72,12 @@ struct Kapture {
 // required; other files are optional. Throws InputError on missing folder or
 // malformed lines.
 Kapture ReadKapture(const fs::path& root);
+// Reads a stand-alone trajectories file in the format of sensors/trajectories.txt
+// (e.g. the output of dnd localize), with the same checks except that device ids are
+// not matched against any sensors.txt. Throws InputError(file, line) on a malformed
+// line, a non-finite value, a zero-norm quaternion, a translation beyond 10^8 m or a
+// duplicate (timestamp, device).
+KaptureTrajectories ReadKaptureTrajectories(const fs::path& path);
 // Writes the text files under root/sensors/ (not the images / depth files, which
 // the caller writes to RecordsDataDir(root)). Overwrites existing text files.
 void WriteKapture(const fs::path& root, const Kapture& kapture);

@@ -1,8 +1,6 @@
 // `dnd depth`: dense metric depth for query images at given poses (DESIGN.md §5).
 #include <algorithm>
-#include <fstream>
 #include <mutex>
-#include <sstream>
 
 #include <fmt/format.h>
 #include <tbb/parallel_for.h>
@@ -39,36 +37,6 @@ struct DepthFlags {
   int threads = 0;
 };
 
-// A stand-alone kapture trajectories file: "timestamp, device_id, qw, qx, qy, qz,
-// tx, ty, tz" (device_from_world), '#' comments.
-std::map<std::pair<int64_t, std::string>, Rigid3d> ReadPoses(const fs::path& path) {
-  std::istringstream in(ReadTextFile(path));
-  std::map<std::pair<int64_t, std::string>, Rigid3d> poses;
-  std::string line;
-  int number = 0;
-  while (std::getline(in, line)) {
-    ++number;
-    const auto first = line.find_first_not_of(" \t\r");
-    if (first == std::string::npos || line[first] == '#') continue;
-    std::vector<std::string> fields;
-    std::stringstream row(line);
-    std::string field;
-    while (std::getline(row, field, ',')) {
-      const auto b = field.find_first_not_of(" \t\r"), e = field.find_last_not_of(" \t\r");
-      fields.push_back(b == std::string::npos ? "" : field.substr(b, e - b + 1));
-    }
-    if (fields.size() != 9) throw InputError(path.string(), number, "expected 9 comma-separated fields");
-    try {
-      double v[7];
-      for (int i = 0; i < 7; ++i) v[i] = std::stod(fields[2 + i]);
-      poses[{std::stoll(fields[0]), fields[1]}] = CamFromWorldFromKapture(v[0], v[1], v[2], v[3], v[4], v[5], v[6]);
-    } catch (const std::logic_error&) {
-      throw InputError(path.string(), number, "malformed number");
-    }
-  }
-  return poses;
-}
-
 void RequireDirectory(const std::string& path, const std::string& flag) {
   if (path.empty()) throw InputError(flag + " is required");
   if (!fs::is_directory(path)) throw InputError(path, 0, flag + ": no such folder");
@@ -100,7 +68,9 @@ void RunDepth(const DepthFlags& flags) {
   if (!options.Check(&why)) throw InputError("bad option: " + why);
 
   Kapture query = ReadKapture(flags.input);
-  query.trajectories = ReadPoses(flags.poses);
+  // The kapture reader's checks (finite values, non-zero quaternions, bounded
+  // translations, file:line on failure): a NaN pose used to give all-zero depth, exit 0.
+  query.trajectories = ReadKaptureTrajectories(flags.poses);
   struct Frame {
     KaptureRecord record;
     Rigid3d cam_from_world;

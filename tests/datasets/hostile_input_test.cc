@@ -95,9 +95,20 @@ TEST(HostileKapture, NonFiniteHugeOrZeroPosesAreRefusedAtTheirLine) {
     SCOPED_TRACE(line);
     const fs::path dir = KaptureWithTrajectories(good + line);
     ExpectInputError([&] { ReadKapture(dir); }, "trajectories.txt:3", what);
+    // The stand-alone reader (dnd depth --poses) applies the same checks.
+    ExpectInputError([&] { ReadKaptureTrajectories(dir / "sensors" / "trajectories.txt"); },
+                     "trajectories.txt:3", what);
   }
   const fs::path dir = KaptureWithTrajectories(good);
+  EXPECT_EQ(ReadKaptureTrajectories(dir / "sensors" / "trajectories.txt").size(), 1u);
   EXPECT_EQ(ReadKapture(dir).trajectories.size(), 1u);
+}
+
+TEST(HostileKapture, StandAloneTrajectoriesNeedNoSensorsButAWellFormedFile) {
+  const auto dir = test::MakeTempDir("trajectories_file");
+  std::ofstream(dir / "est.txt") << "# est\n5, cam9, 1, 0, 0, 0, 1, 2, 3\n5, cam9, 1, 0, 0, 0, 1, 2, 3\n";
+  ExpectInputError([&] { ReadKaptureTrajectories(dir / "est.txt"); }, "est.txt:3", "duplicate");
+  ExpectInputError([&] { ReadKaptureTrajectories(dir / "absent.txt"); }, "absent.txt", "not found");
 }
 
 TEST(HostileColmap, NonFiniteOrHugeTextValuesAreRefusedAtTheirLine) {
