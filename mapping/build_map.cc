@@ -37,6 +37,8 @@ struct BuildImage {
   LiftedKeypoints lifted;   // --source depth
   fs::path depth_path;      // --source depth
   int depth_width = 0, depth_height = 0;
+  TransientView transient_view;  // --source depth, the transient test's copy of the depth
+  cv::Mat mover_mask;            // CV_8UC1 at the depth's size, 255 = transient; may be empty
 };
 
 class StageClock {
@@ -101,6 +103,11 @@ class Workspace {
 // mask (grown) set to 0 when options.person_masks is on and the mask file exists.
 cv::Mat ReadMappingDepth(const BuildImage& im, const fs::path& kapture_dir, const MapBuildOptions& options) {
   cv::Mat depth = ReadKaptureDepth(im.depth_path.string(), im.depth_width, im.depth_height);
+  if (!im.mover_mask.empty()) {
+    cv::Mat mover = im.mover_mask;
+    if (mover.size() != depth.size()) cv::resize(mover, mover, depth.size(), 0, 0, cv::INTER_NEAREST);
+    depth.setTo(0.f, mover);
+  }
   if (!options.person_masks) return depth;
   const cv::Mat mask = ReadMaskIfPresent(kapture_dir, im.record->path);
   if (mask.empty()) return depth;
@@ -142,6 +149,11 @@ void ExtractFeatures(std::vector<BuildImage>* images, const Kapture& kapture, bo
     if (lift) {
       const cv::Mat depth = ReadKaptureDepth(im.depth_path.string(), im.depth_width, im.depth_height);
       im.lifted = LiftKeypoints(im.features.keypoints, image, depth, camera, im.cam_from_world, options.depth);
+      if (options.remove_transients) {
+        const Camera depth_camera =
+            depth.cols == camera.width && depth.rows == camera.height ? camera : camera.Scaled(depth.cols, depth.rows);
+        im.transient_view = MakeTransientView(depth_camera, im.cam_from_world, depth, options.transients);
+      }
     }
     bar.Tick();
   });
@@ -505,6 +517,97 @@ std::vector<DensePoint> RunMvs(const MapBundle& map, const std::vector<BuildImag
   return dense;
 }
 
+// The transient test's per-pixel part (fusion/transient_removal.h): each image's
+// mover mask, and its lifted keypoints on the mask unlifted (they would put the
+// people of the recording into the map). The test's views move to `views`, for the
+// point test that follows.
+void FindMovers(std::vector<BuildImage>* images, const Kapture& kapture, const MapBuildOptions& options,
+                std::vector<TransientView>* views, MapBuildReport::Transients* report) {
+  views->clear();
+  for (BuildImage& im : *images) views->push_back(std::move(im.transient_view));
+  const TransientPixelsResult result = FindTransientPixels(*views, options.transients);
+  report->ran = true;
+  report->cells_tested = result.tested_cells;
+  report->cells_transient = result.transient_cells;
+  for (size_t i = 0; i < images->size(); ++i) {
+    BuildImage& im = (*images)[i];
+    const Camera& depth_camera = (*views)[i].camera;
+    cv::Mat mask = FullResolutionMask(result.cell_masks[i], depth_camera.width, depth_camera.height,
+                                      options.transients);
+    const int pixels = cv::countNonZero(mask);
+    if (pixels == 0) continue;
+    report->mask_pixels += pixels;
+    ++report->masked_images;
+    const Camera& camera = kapture.Sensor(im.camera_id).camera;
+    const double sx = static_cast<double>(mask.cols) / camera.width, sy = static_cast<double>(mask.rows) / camera.height;
+    for (size_t k = 0; k < im.features.keypoints.size() && k < im.lifted.valid.size(); ++k) {
+      if (!im.lifted.valid[k]) continue;
+      const cv::Point2f& p = im.features.keypoints[k].pt;
+      const int x = std::clamp(static_cast<int>(std::lround(p.x * sx)), 0, mask.cols - 1);
+      const int y = std::clamp(static_cast<int>(std::lround(p.y * sy)), 0, mask.rows - 1);
+      if (mask.at<uint8_t>(y, x) == 0) continue;
+      im.lifted.valid[k] = 0;
+      ++report->keypoints_unlifted;
+    }
+    im.mover_mask = std::move(mask);
+  }
+}
+
+// The transient test's point part: which of `positions` the recording saw through.
+std::vector<char> TransientPoints(const std::vector<TransientView>& views,
+                                  const std::vector<Eigen::Vector3f>& positions, const TransientTestOptions& options) {
+  const std::vector<TransientPointVotes> votes = VoteOnPoints(views, positions, options);
+  std::vector<char> transient(positions.size(), 0);
+  for (size_t k = 0; k < votes.size(); ++k) transient[k] = IsTransient(votes[k], options);
+  return transient;
+}
+
+// Removes the sparse points the recording saw through, renumbering the keypoints'
+// point ids. Returns how many were removed.
+int64_t RemoveTransientPoints(const std::vector<TransientView>& views, const TransientTestOptions& options,
+                              std::vector<MapPoint>* points, std::vector<std::vector<int32_t>>* point_ids) {
+  std::vector<Eigen::Vector3f> positions;
+  positions.reserve(points->size());
+  for (const MapPoint& p : *points) positions.push_back(p.point_in_world);
+  const std::vector<char> transient = TransientPoints(views, positions, options);
+  std::vector<int32_t> new_id(points->size(), -1);
+  std::vector<MapPoint> kept;
+  for (size_t k = 0; k < points->size(); ++k) {
+    if (transient[k]) continue;
+    new_id[k] = static_cast<int32_t>(kept.size());
+    kept.push_back((*points)[k]);
+  }
+  const int64_t removed = static_cast<int64_t>(points->size() - kept.size());
+  *points = std::move(kept);
+  for (std::vector<int32_t>& ids : *point_ids)
+    for (int32_t& id : ids)
+      if (id >= 0) id = new_id[id];
+  return removed;
+}
+
+int64_t RemoveTransientDense(const std::vector<TransientView>& views, const TransientTestOptions& options,
+                             std::vector<DensePoint>* dense) {
+  std::vector<Eigen::Vector3f> positions;
+  positions.reserve(dense->size());
+  for (const DensePoint& p : *dense) positions.push_back(p.point_in_world);
+  const std::vector<char> transient = TransientPoints(views, positions, options);
+  size_t out = 0;
+  for (size_t k = 0; k < dense->size(); ++k)
+    if (!transient[k]) (*dense)[out++] = std::move((*dense)[k]);
+  const int64_t removed = static_cast<int64_t>(dense->size() - out);
+  dense->resize(out);
+  return removed;
+}
+
+// A mover mask as the bundle stores it: 16-bit instances, one per connected region.
+cv::Mat MoverInstances(const cv::Mat& mask) {
+  cv::Mat labels;
+  cv::connectedComponents(mask, labels, 8, CV_32S);
+  cv::Mat instances;
+  labels.convertTo(instances, CV_16U);
+  return instances;
+}
+
 }  // namespace
 
 std::string MapSourceToString(MapSource source) {
@@ -566,6 +669,7 @@ bool MapBuildOptions::Check(std::string* why) const {
   if (dense && !dense_fusion.Check(&sub)) return fail("dense_fusion: " + sub);
   if (dense && !dense_filter.Check(&sub)) return fail("dense_filter: " + sub);
   if (mvs && !mvs_options.Check(&sub)) return fail("mvs: " + sub);
+  if (remove_transients && !transients.Check(&sub)) return fail("transients: " + sub);
   return true;
 }
 
@@ -577,6 +681,13 @@ std::string MapBuildReport::Summary() const {
                    points, observations, mean_track_length, mean_reprojection_error_px);
   if (dense_points > 0) s << fmt::format("  dense points: {}\n", dense_points);
   s << fmt::format("  image pairs matched: {}\n", pairs);
+  if (transients.ran)
+    s << fmt::format(
+        "  transients: {:.1f} % of the tested pixels ({} images with movers), {} keypoints not lifted, {} sparse and "
+        "{} dense points seen through and removed ({:.1f} s)\n",
+        transients.cells_tested > 0 ? 100.0 * transients.cells_transient / transients.cells_tested : 0.0,
+        transients.masked_images, transients.keypoints_unlifted, transients.sparse_removed, transients.dense_removed,
+        transients.seconds);
   if (alignment_rms_m)
     s << fmt::format("  metric alignment: {} camera centres, rms {:.4f} m\n", alignment_inliers, *alignment_rms_m);
   if (floor)
@@ -609,6 +720,15 @@ nlohmann::json MapBuildReport::ToJson() const {
   j["mean_reprojection_error_px"] = mean_reprojection_error_px;
   j["pairs"] = pairs;
   if (alignment_rms_m) j["alignment"] = {{"rms_m", *alignment_rms_m}, {"inliers", alignment_inliers}};
+  if (transients.ran)
+    j["transients"] = {{"cells_tested", transients.cells_tested},
+                       {"cells_transient", transients.cells_transient},
+                       {"masked_images", transients.masked_images},
+                       {"mask_pixels", transients.mask_pixels},
+                       {"keypoints_unlifted", transients.keypoints_unlifted},
+                       {"sparse_points_removed", transients.sparse_removed},
+                       {"dense_points_removed", transients.dense_removed},
+                       {"seconds", transients.seconds}};
   nlohmann::json stages = nlohmann::json::object();
   for (const auto& [name, sec] : stage_seconds) stages[name] = sec;
   j["timings_s"] = stages;
@@ -706,6 +826,16 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
 
   ExtractFeatures(&images, kapture, source == MapSource::kDepth, options);
   clock.Done(source == MapSource::kDepth ? "features_and_lifting" : "features");
+  std::vector<TransientView> transient_views;
+  const bool transient_test = source == MapSource::kDepth && options.remove_transients;
+  if (transient_test) {
+    Timer transient_timer;
+    FindMovers(&images, kapture, options, &transient_views, &report.transients);
+    report.transients.seconds += transient_timer.ElapsedMs() / 1000.0;
+    clock.Done("transient_pixels");
+  } else if (options.remove_transients) {
+    report.notes.push_back("transient test not run: it needs the recording's depth (--source depth)");
+  }
 
   std::vector<Rigid3d> pair_poses;
   if (known)
@@ -736,6 +866,12 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
     DepthTracksResult tracks = MergeDepthTracks(views, pairs, options.depth);
     points = std::move(tracks.points);
     point_ids = std::move(tracks.point_ids);
+    if (transient_test) {
+      Timer transient_timer;
+      report.transients.sparse_removed =
+          RemoveTransientPoints(transient_views, options.transients, &points, &point_ids);
+      report.transients.seconds += transient_timer.ElapsedMs() / 1000.0;
+    }
     int64_t no_depth = 0, edge = 0, total = 0;
     for (const BuildImage& im : images) {
       no_depth += im.lifted.num_no_depth;
@@ -774,6 +910,9 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
     map.images.push_back(std::move(mi));
   }
   map.points = std::move(points);
+  for (size_t i = 0; i < images.size(); ++i)
+    if (in_bundle[i] && !images[i].mover_mask.empty())
+      map.mover_masks.emplace_back(images[i].record->path, MoverInstances(images[i].mover_mask));
 
   for (const MapImage& mi : map.images) {
     int n = 0;
@@ -798,6 +937,12 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   if (options.dense) {
     map.dense = FuseSensorDepth(map, images, bundle_index, kapture, options, kapture_dir);
     clock.Done("dense_fusion");
+    if (transient_test) {
+      Timer transient_timer;
+      report.transients.dense_removed = RemoveTransientDense(transient_views, options.transients, &map.dense);
+      report.transients.seconds += transient_timer.ElapsedMs() / 1000.0;
+      clock.Done("transient_points_dense");
+    }
   }
   if (options.mvs) {
     std::vector<DensePoint> mvs = RunMvs(map, images, bundle_index, options);
@@ -838,6 +983,7 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
         {"double_below_long_side", options.features.double_below_long_side}}},
       {"mvs", options.mvs},
       {"dense", options.dense},
+      {"remove_transients", options.remove_transients && source == MapSource::kDepth},
       {"pairs",
        {{"sequential_overlap", options.pairs.sequential_overlap},
         {"pose_neighbors", options.pairs.pose_neighbors},

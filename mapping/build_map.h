@@ -28,6 +28,7 @@
 #include "core/fs.h"
 #include "fusion/depth_fusion.h"
 #include "fusion/point_cloud_filter.h"
+#include "fusion/transient_removal.h"
 #include "mapping/colmap_driver.h"
 #include "mapping/depth_lifting.h"
 #include "mapping/floor_plane.h"
@@ -71,6 +72,15 @@ struct MapBuildOptions {
   // recall at 0.1 m / 1 deg 0.93 -> 0.67; seed 2 lost a frame).
   bool person_masks = true;
   int person_mask_grow_px = 2;
+  // Transient removal without masks (fusion/transient_removal.h), --source depth: the
+  // recording's own depth maps vote out what moved. Pixels found transient are left
+  // out of the lifted keypoints and of the --dense fusion (as a person mask is), and
+  // every map point (sparse and dense) that the recording saw through is removed.
+  // The pixels become the bundle's mover masks (MapBundle::mover_masks). Real venue
+  // recordings come without person masks; this is what keeps their people out of
+  // the map (issue: on the Bonn crowd 76 % of the prior's static pixels were ghosts).
+  bool remove_transients = true;
+  TransientTestOptions transients;
   int threads = 0;     // COLMAP threads (0 = all); dnd's TBB pool is set by the caller
   bool progress = true;  // progress bars on stderr (when it is a terminal)
 
@@ -149,6 +159,16 @@ struct MapBuildReport {
   double mean_track_length = 0.0;
   double mean_reprojection_error_px = 0.0;
   int pairs = 0;              // image pairs matched
+  // The transient test (--source depth), what each part removed.
+  struct Transients {
+    bool ran = false;
+    int64_t cells_tested = 0, cells_transient = 0;  // the per-pixel test
+    int64_t keypoints_unlifted = 0;                 // keypoints on transient pixels
+    int64_t sparse_removed = 0, dense_removed = 0;  // the point test
+    int64_t mask_pixels = 0;                        // mover-mask pixels over all images
+    int masked_images = 0;                          // images with a non-empty mover mask
+    double seconds = 0.0;
+  } transients;
   // --poses unknown: similarity alignment to the known camera positions.
   std::optional<double> alignment_rms_m;
   int alignment_inliers = 0;

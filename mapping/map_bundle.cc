@@ -7,6 +7,7 @@
 
 #include <fmt/format.h>
 
+#include "core/depth_io.h"
 #include "core/error.h"
 
 namespace dnd {
@@ -345,6 +346,15 @@ void MapBundle::Save(const fs::path& dir) const {
   if (!retrieval_blob.empty())
     WriteStore(root / "retrieval.bin", kMagicRetrieval,
                std::string(retrieval_blob.begin(), retrieval_blob.end()));
+  for (const auto& [name, mask] : mover_masks) {
+    // Image names come from the mapping kapture: keep them inside the bundle.
+    const fs::path relative = fs::path(name).lexically_normal();
+    if (relative.empty() || relative.is_absolute() || *relative.begin() == "..")
+      throw InputError("map bundle: image name '" + name + "' leaves the bundle folder");
+    const fs::path path = root / "masks" / (relative.string() + ".png");
+    fs::create_directories(path.parent_path());
+    WriteMask16(path.string(), mask);
+  }
   // The manifest goes last: a staging dir without one is recognisably incomplete.
   WriteTextFile(root / "manifest.json", manifest.dump(2) + "\n");
   staging.Commit();

@@ -12,11 +12,14 @@
 //   dense.bin       optional dense cloud (xyz, normal, rgb, observing image indices)
 //                   from MVS / depth fusion
 //   retrieval.bin   optional retrieval index written by localize/ (opaque here)
+//   masks/<image>.png  optional: the recording's movers found by the transient test
+//                   (16-bit instances, the kapture mask layout)
 // Written to a staging dir and renamed on success (core/fs.h).
 #include <cstdint>
 #include <map>
 #include <optional>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -68,6 +71,11 @@ struct MapBundle {
   std::vector<DensePoint> dense;        // may be empty
   std::vector<uint8_t> retrieval_blob;  // serialized retrieval index (localize/), may be empty
   nlohmann::json info;                  // source, options, timings (goes into manifest)
+  // The recording's movers as the map build found them (transient test), per image
+  // name: CV_16UC1 instances (0 = static, k = region k). Saved as
+  // masks/<image name>.png in the bundle, the kapture mask layout, so that
+  // ReadMaskIfPresent(bundle_dir, name) reads them; Load leaves this empty.
+  std::vector<std::pair<std::string, cv::Mat>> mover_masks;
 
   // Writes atomically to `dir` (staging + rename).
   void Save(const fs::path& dir) const;

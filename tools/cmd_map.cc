@@ -16,7 +16,7 @@ namespace {
 
 struct MapFlags {
   std::string input, out, source = "auto", poses = "auto", workspace, json;
-  bool mvs = false, dense = false, keep_people = false;
+  bool mvs = false, dense = false, keep_people = false, keep_transients = false;
   int threads = 0;
   int max_features = FeatureOptions{}.max_features;
   int first_octave = MapBuildOptions{}.features.first_octave;
@@ -41,6 +41,7 @@ void RunMap(const MapFlags& flags) {
   options.mvs = flags.mvs;
   options.dense = flags.dense;
   options.person_masks = !flags.keep_people;
+  options.remove_transients = !flags.keep_transients;
   options.threads = flags.threads;
   options.features.max_features = flags.max_features;
   options.features.first_octave = flags.first_octave;
@@ -111,6 +112,11 @@ void AddMapCommand(CLI::App& app) {
                 "--dense: keep the sensor depth inside the recording's person masks (DATA/masks/<image>.png).\n"
                 "By default it is left out (grown by 2 px), so that people who walked through the mapping run\n"
                 "leave no points in front of the background; frames without a mask are used whole");
+  sub->add_flag("--keep-transients", flags->keep_transients,
+                "--source depth: skip the transient test. By default the recording's own depth maps vote out\n"
+                "what moved (a view that looks through a point and sees a farther surface saw that space\n"
+                "empty): those pixels are not lifted or fused, and map points seen through are removed. The\n"
+                "pixels found become the bundle's mover masks (MAP/masks/<image>.png); no masks are needed");
   sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
   sub->add_option("--max-features", flags->max_features, "RootSIFT keypoints per image (the localiser's default)")
       ->check(CLI::NonNegativeNumber);

@@ -1,0 +1,252 @@
+#include "fusion/transient_removal.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+
+#include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
+#include <tbb/blocked_range.h>
+#include <tbb/parallel_for.h>
+
+#include "core/error.h"
+
+namespace dnd {
+
+namespace {
+
+int CellsAlong(int pixels, int cell_px) { return (pixels + cell_px - 1) / cell_px; }
+
+// The world point of a cell's centre reading (z-depth `depth` along the pixel's ray).
+Eigen::Vector3d CellPointInWorld(const TransientView& view, const Rigid3d& world_from_cam, int cx, int cy,
+                                 float depth) {
+  const int u = std::min(cx * view.cell_px + view.cell_px / 2, view.camera.width - 1);
+  const int v = std::min(cy * view.cell_px + view.cell_px / 2, view.camera.height - 1);
+  const Eigen::Vector3d ray = view.camera.CamFromImg(Eigen::Vector2d(u, v));
+  return world_from_cam * (ray * static_cast<double>(depth));
+}
+
+// The cell of `view` where `point_in_world` projects, with its depth there; false
+// when it falls behind the camera or outside the image.
+bool ProjectToCell(const TransientView& view, const Eigen::Vector3d& point_in_world, int* cx, int* cy, double* z) {
+  const Eigen::Vector3d point_in_cam = view.cam_from_world * point_in_world;
+  *z = point_in_cam.z();
+  if (!(point_in_cam.z() > 1e-3)) return false;
+  // A cheap pinhole bound first: most views of a long recording do not see the point.
+  const double fx = view.camera.FocalX(), fy = view.camera.FocalY();
+  const double xn = point_in_cam.x() / point_in_cam.z(), yn = point_in_cam.y() / point_in_cam.z();
+  const double margin = 0.25;  // distortion moves pixels by less than a quarter image
+  const double w = view.camera.width, h = view.camera.height;
+  const double u0 = fx * xn + view.camera.PrincipalX(), v0 = fy * yn + view.camera.PrincipalY();
+  if (u0 < -margin * w || u0 > (1 + margin) * w || v0 < -margin * h || v0 > (1 + margin) * h) return false;
+  const Eigen::Vector2d pixel = view.camera.ImgFromCam(point_in_cam);
+  if (!std::isfinite(pixel.x()) || !std::isfinite(pixel.y())) return false;
+  if (pixel.x() < -0.5 || pixel.y() < -0.5 || pixel.x() >= w - 0.5 || pixel.y() >= h - 0.5) return false;
+  *cx = std::min(static_cast<int>((pixel.x() + 0.5) / view.cell_px), view.near.cols - 1);
+  *cy = std::min(static_cast<int>((pixel.y() + 0.5) / view.cell_px), view.near.rows - 1);
+  return true;
+}
+
+// One witness's vote on a sample at `point_in_world`.
+void Vote(const TransientView& witness, const Eigen::Vector3d& point_in_world, const TransientTestOptions& options,
+          TransientPointVotes* votes) {
+  int cx, cy;
+  double z;
+  if (!ProjectToCell(witness, point_in_world, &cx, &cy, &z)) return;
+  const float near = witness.near.at<float>(cy, cx);
+  if (near <= 0.f) return;  // no reading: the witness says nothing
+  if (near > z * (1.0 + options.seen_through_margin) + options.seen_through_margin_m) {
+    ++votes->seen_through;
+    return;
+  }
+  const float far = witness.far.at<float>(cy, cx);
+  if (z >= near * (1.0 - options.support_tolerance) && z <= far * (1.0 + options.support_tolerance))
+    ++votes->support;
+}
+
+// Up to options.max_witnesses views overlapping view i, spread over the recording.
+std::vector<int> ChooseWitnesses(const std::vector<TransientView>& views, int i,
+                                 const TransientTestOptions& options) {
+  const TransientView& view = views[i];
+  const Rigid3d world_from_cam = view.cam_from_world.Inverse();
+  std::vector<Eigen::Vector3d> samples;
+  const int step = 8;
+  for (int cy = step / 2; cy < view.centre.rows; cy += step)
+    for (int cx = step / 2; cx < view.centre.cols; cx += step) {
+      const float d = view.centre.at<float>(cy, cx);
+      if (d > 0.f) samples.push_back(CellPointInWorld(view, world_from_cam, cx, cy, d));
+    }
+  std::vector<int> candidates;
+  if (samples.empty()) return candidates;
+  for (int j = 0; j < static_cast<int>(views.size()); ++j) {
+    if (j == i) continue;
+    int inside = 0;
+    for (const Eigen::Vector3d& x : samples) {
+      int cx, cy;
+      double z;
+      inside += ProjectToCell(views[j], x, &cx, &cy, &z);
+    }
+    if (inside >= options.min_overlap * samples.size()) candidates.push_back(j);
+  }
+  const int n = static_cast<int>(candidates.size());
+  if (n <= options.max_witnesses) return candidates;
+  std::vector<int> chosen;
+  const int k = options.max_witnesses;
+  for (int t = 0; t < k; ++t) chosen.push_back(candidates[static_cast<int>(std::lround(t * (n - 1.0) / (k - 1.0)))]);
+  chosen.erase(std::unique(chosen.begin(), chosen.end()), chosen.end());
+  return chosen;
+}
+
+}  // namespace
+
+bool TransientTestOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& m) {
+    if (why) *why = m;
+    return false;
+  };
+  if (cell_px < 0 || cell_px > 32) return fail("cell_px must be in [0, 32] (0 = from the image width)");
+  if (max_witnesses < 2) return fail("max_witnesses must be at least 2");
+  if (!(min_overlap >= 0 && min_overlap <= 1)) return fail("min_overlap must be in [0, 1]");
+  if (!(seen_through_margin >= 0) || !(seen_through_margin_m >= 0)) return fail("seen-through margins must be >= 0");
+  if (!(support_tolerance >= 0 && support_tolerance < 1)) return fail("support_tolerance must be in [0, 1)");
+  if (min_seen_through < 1) return fail("min_seen_through must be at least 1");
+  if (!(min_seen_through_share > 0 && min_seen_through_share <= 1))
+    return fail("min_seen_through_share must be in (0, 1]");
+  if (!(min_depth_m > 0 && max_depth_m > min_depth_m)) return fail("need 0 < min_depth_m < max_depth_m");
+  if (min_region_px < 1) return fail("min_region_px must be at least 1");
+  if (grow_px < -1 || grow_px > 64) return fail("grow_px must be in [-1, 64] (-1 = the cell size)");
+  return true;
+}
+
+int TransientCellPx(const TransientTestOptions& options, int width) {
+  return options.cell_px > 0 ? options.cell_px : std::max(2, static_cast<int>(std::lround(width / 160.0)));
+}
+
+TransientView MakeTransientView(const Camera& camera, const Rigid3d& cam_from_world, const cv::Mat& depth,
+                                const TransientTestOptions& options) {
+  if (depth.type() != CV_32FC1 || depth.cols != camera.width || depth.rows != camera.height)
+    throw InputError(fmt::format("transient test: depth must be CV_32FC1 of the camera's size {}x{} (got {}x{})",
+                                 camera.width, camera.height, depth.cols, depth.rows));
+  TransientView view;
+  view.camera = camera;
+  view.cam_from_world = cam_from_world;
+  view.cell_px = TransientCellPx(options, camera.width);
+  const int c = view.cell_px;
+  const int cells_x = CellsAlong(camera.width, c), cells_y = CellsAlong(camera.height, c);
+  view.near = cv::Mat::zeros(cells_y, cells_x, CV_32FC1);
+  view.far = cv::Mat::zeros(cells_y, cells_x, CV_32FC1);
+  view.centre = cv::Mat::zeros(cells_y, cells_x, CV_32FC1);
+  auto valid = [&](float d) { return d >= options.min_depth_m && d <= options.max_depth_m; };
+  for (int cy = 0; cy < cells_y; ++cy)
+    for (int cx = 0; cx < cells_x; ++cx) {
+      float near = 0.f, far = 0.f;
+      for (int v = cy * c; v < std::min((cy + 1) * c, camera.height); ++v) {
+        const float* row = depth.ptr<float>(v);
+        for (int u = cx * c; u < std::min((cx + 1) * c, camera.width); ++u) {
+          const float d = row[u];
+          if (!valid(d)) continue;
+          near = near == 0.f ? d : std::min(near, d);
+          far = std::max(far, d);
+        }
+      }
+      view.near.at<float>(cy, cx) = near;
+      view.far.at<float>(cy, cx) = far;
+      const float d = depth.at<float>(std::min(cy * c + c / 2, camera.height - 1),
+                                      std::min(cx * c + c / 2, camera.width - 1));
+      view.centre.at<float>(cy, cx) = valid(d) ? d : 0.f;
+    }
+  return view;
+}
+
+bool IsTransient(const TransientPointVotes& votes, const TransientTestOptions& options) {
+  const int said = votes.seen_through + votes.support;
+  return votes.seen_through >= options.min_seen_through &&
+         votes.seen_through >= options.min_seen_through_share * said;
+}
+
+TransientPixelsResult FindTransientPixels(const std::vector<TransientView>& views,
+                                          const TransientTestOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("transient test options: " + why);
+  const auto start = std::chrono::steady_clock::now();
+  TransientPixelsResult result;
+  const int n = static_cast<int>(views.size());
+  result.cell_masks.resize(n);
+  result.witnesses.resize(n);
+  std::vector<int64_t> tested(n, 0), transient(n, 0);
+  tbb::parallel_for(0, n, [&](int i) {
+    const TransientView& view = views[i];
+    result.witnesses[i] = ChooseWitnesses(views, i, options);
+    const Rigid3d world_from_cam = view.cam_from_world.Inverse();
+    cv::Mat mask = cv::Mat::zeros(view.centre.size(), CV_8UC1);
+    for (int cy = 0; cy < view.centre.rows; ++cy)
+      for (int cx = 0; cx < view.centre.cols; ++cx) {
+        const float d = view.centre.at<float>(cy, cx);
+        if (d <= 0.f) continue;
+        ++tested[i];
+        const Eigen::Vector3d x = CellPointInWorld(view, world_from_cam, cx, cy, d);
+        TransientPointVotes votes;
+        for (int j : result.witnesses[i]) Vote(views[j], x, options, &votes);
+        if (IsTransient(votes, options)) mask.at<uint8_t>(cy, cx) = 255;
+      }
+    // Isolated transient cells are depth noise or a silhouette pixel, not a mover.
+    cv::Mat labels, stats, centroids;
+    const int num = cv::connectedComponentsWithStats(mask, labels, stats, centroids, 8, CV_32S);
+    const int min_cells = (options.min_region_px + view.cell_px * view.cell_px - 1) / (view.cell_px * view.cell_px);
+    for (int cy = 0; cy < mask.rows; ++cy)
+      for (int cx = 0; cx < mask.cols; ++cx) {
+        const int label = labels.at<int>(cy, cx);
+        if (label > 0 && label < num && stats.at<int>(label, cv::CC_STAT_AREA) < min_cells)
+          mask.at<uint8_t>(cy, cx) = 0;
+      }
+    transient[i] = cv::countNonZero(mask);
+    result.cell_masks[i] = mask;
+  });
+  for (int i = 0; i < n; ++i) {
+    result.tested_cells += tested[i];
+    result.transient_cells += transient[i];
+  }
+  result.seconds = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
+  return result;
+}
+
+cv::Mat FullResolutionMask(const cv::Mat& cell_mask, int width, int height, const TransientTestOptions& options) {
+  if (cell_mask.empty()) return cv::Mat::zeros(height, width, CV_8UC1);
+  const int c = TransientCellPx(options, width);
+  cv::Mat up;
+  cv::resize(cell_mask, up, cv::Size(cell_mask.cols * c, cell_mask.rows * c), 0, 0, cv::INTER_NEAREST);
+  cv::Mat mask = up(cv::Rect(0, 0, std::min(width, up.cols), std::min(height, up.rows))).clone();
+  if (mask.cols != width || mask.rows != height) {
+    cv::Mat padded = cv::Mat::zeros(height, width, CV_8UC1);
+    mask.copyTo(padded(cv::Rect(0, 0, mask.cols, mask.rows)));
+    mask = padded;
+  }
+  const int grow = options.grow_px >= 0 ? options.grow_px : c;
+  if (grow > 0) {
+    const int k = 2 * grow + 1;
+    cv::dilate(mask, mask, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(k, k)));
+  }
+  return mask;
+}
+
+std::vector<TransientPointVotes> VoteOnPoints(const std::vector<TransientView>& views,
+                                              const std::vector<Eigen::Vector3f>& points_in_world,
+                                              const TransientTestOptions& options) {
+  std::vector<TransientPointVotes> votes(points_in_world.size());
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, points_in_world.size(), 256),
+                    [&](const tbb::blocked_range<size_t>& r) {
+                      for (size_t k = r.begin(); k < r.end(); ++k) {
+                        const Eigen::Vector3d x = points_in_world[k].cast<double>();
+                        for (const TransientView& view : views) Vote(view, x, options, &votes[k]);
+                      }
+                    });
+  return votes;
+}
+
+std::string TransientPixelsResult::Summary() const {
+  const double share = tested_cells > 0 ? 100.0 * transient_cells / tested_cells : 0.0;
+  return fmt::format("transient test: {} of {} cells transient ({:.1f} %) in {} views, {:.1f} s", transient_cells,
+                     tested_cells, share, cell_masks.size(), seconds);
+}
+
+}  // namespace dnd
