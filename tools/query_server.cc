@@ -78,9 +78,14 @@ struct QueryServer::Impl {
 
   std::atomic<long long> n_ok{0}, n_rejected{0}, n_bad{0}, n_failed{0};
 
+  // Messages quote what the client sent (a camera id, percent-decoded to any bytes):
+  // invalid UTF-8 is replaced, not thrown on, so that a 400 stays a 400 (issue 23).
+  static std::string Dump(const nlohmann::json& body) {
+    return body.dump(-1, ' ', false, nlohmann::json::error_handler_t::replace);
+  }
   static void Json(httplib::Response& res, int status, const nlohmann::json& body) {
     res.status = status;
-    res.set_content(body.dump(), "application/json");
+    res.set_content(Dump(body), "application/json");
   }
   void Error(httplib::Response& res, int status, const std::string& message) {
     if (status == 400) ++n_bad;
@@ -174,7 +179,7 @@ struct QueryServer::Impl {
     }
     body["timing_ms"]["server_total"] = total.ElapsedMs();
     ++n_ok;
-    std::string text = body.dump();
+    std::string text = Dump(body);
     if (!depth_png.empty()) {
       // Spliced in rather than dumped: base64 needs no escaping, and the dumper's
       // check of each character took 2.3 ms on a 640x480 answer (340 kB).
@@ -244,7 +249,7 @@ QueryServer::QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const Qu
     if (res.status == 413)
       message = "body too large, or sent as a form: send the image with "
                 "'Content-Type: image/jpeg' (or image/png, application/octet-stream)";
-    res.set_content(nlohmann::json{{"error", message}}.dump(), "application/json");
+    res.set_content(Impl::Dump(nlohmann::json{{"error", message}}), "application/json");
   });
 }
 

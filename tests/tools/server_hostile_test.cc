@@ -1,0 +1,99 @@
+// The query service against a hostile client (issue 23): each test replays one
+// defect found by hand and checks the answer the contract asks for, with a fake
+// pipeline (server_http_test.cc covers the ordinary contract).
+#include <gtest/gtest.h>
+
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstring>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include <nlohmann/json.hpp>
+#include <opencv2/imgcodecs.hpp>
+#include <zlib.h>
+
+#include "core/error.h"
+#include "tools/query_server.h"
+
+#include "tests/tools/server_test_util.h"  // last: see there
+
+namespace dnd {
+namespace {
+
+class FakePipeline : public QueryPipeline {
+ public:
+  QueryResult Query(const cv::Mat& image, const Camera& camera, bool) const override {
+    if (image.cols != camera.width || image.rows != camera.height) throw InputError("size");
+    ++calls;
+    QueryResult r;
+    r.localization.registered = true;
+    return r;
+  }
+  QueryResult DepthAtPose(const cv::Mat& image, const Camera& camera, const Rigid3d&, const cv::Mat&, int,
+                          uint64_t) const override {
+    return Query(image, camera, false);
+  }
+  std::map<std::string, Camera> Cameras() const override {
+    return {{"cam0", Camera::Pinhole(64, 48, 50, 50, 31.5, 23.5)}};
+  }
+  nlohmann::json Describe() const override { return {{"method", "fake"}}; }
+  mutable std::atomic<int> calls{0};
+};
+
+struct RunningServer {
+  explicit RunningServer(QueryServerOptions options = test::LoopbackServerOptions()) {
+    pipeline = std::make_shared<FakePipeline>();
+    server = std::make_unique<QueryServer>(pipeline, options);
+    port = server->Bind();
+    thread = std::thread([this] { server->Run(); });
+  }
+  ~RunningServer() {
+    server->Stop();
+    thread.join();
+  }
+  httplib::Client Client() const {
+    httplib::Client c("127.0.0.1", port);
+    c.set_read_timeout(10, 0);
+    return c;
+  }
+  std::shared_ptr<FakePipeline> pipeline;
+  std::unique_ptr<QueryServer> server;
+  int port = 0;
+  std::thread thread;
+};
+
+std::string Encode(const std::string& ext, int w, int h) {
+  cv::Mat image(h, w, CV_8UC3);
+  cv::randu(image, 0, 255);
+  std::vector<unsigned char> bytes;
+  if (!cv::imencode(ext, image, bytes)) return "";
+  return std::string(bytes.begin(), bytes.end());
+}
+
+// Expects `status` and a JSON {"error"} holding `what`.
+void ExpectError(const httplib::Result& res, int status, const std::string& what) {
+  ASSERT_TRUE(res) << "no answer";
+  EXPECT_EQ(res->status, status) << res->body;
+  const nlohmann::json body = nlohmann::json::parse(res->body, nullptr, false);
+  ASSERT_TRUE(body.is_object() && body.contains("error")) << res->body;
+  EXPECT_NE(body["error"].get<std::string>().find(what), std::string::npos) << res->body;
+}
+
+TEST(ServerHostile, InvalidUtf8CameraIdIs400Not500) {
+  RunningServer s;
+  auto c = s.Client();
+  ExpectError(c.Post("/v1/query?camera=%ff%fe", Encode(".png", 64, 48), "image/png"), 400, "unknown camera");
+  ExpectError(c.Post("/v1/query?camera=%c3%28&depth=1", Encode(".png", 64, 48), "image/png"), 400, "unknown camera");
+  EXPECT_EQ(s.server->stats().failed, 0);
+  EXPECT_EQ(s.server->stats().bad, 2);
+}
+
+}  // namespace
+}  // namespace dnd
