@@ -215,6 +215,14 @@ QueryServer::QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const Qu
   server.set_read_timeout(options.read_timeout_s, 0);
   server.set_write_timeout(options.read_timeout_s, 0);
   server.set_keep_alive_timeout(2);
+  // httplib's default socket options set SO_REUSEPORT, with which a second `dnd serve`
+  // on the same port binds too and the kernel splits the queries between the two
+  // (issue 23). SO_REUSEADDR alone still allows a restart while old connections sit
+  // in TIME_WAIT, but not two listeners.
+  server.set_socket_options([](socket_t sock) {
+    int yes = 1;
+    ::setsockopt(sock, SOL_SOCKET, SO_REUSEADDR, &yes, sizeof(yes));
+  });
 
   server.Get("/v1/health", [impl](const httplib::Request&, httplib::Response& res) {
     try {

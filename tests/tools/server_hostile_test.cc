@@ -95,5 +95,24 @@ TEST(ServerHostile, InvalidUtf8CameraIdIs400Not500) {
   EXPECT_EQ(s.server->stats().bad, 2);
 }
 
+TEST(ServerHostile, SecondServerOnTheSamePortFailsWithInUse) {
+  RunningServer first;
+  QueryServerOptions options = test::LoopbackServerOptions();
+  options.port = first.port;
+  QueryServer second(first.pipeline, options);
+  try {
+    second.Bind();
+    ADD_FAILURE() << "a second server bound port " << first.port;
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("in use"), std::string::npos) << e.what();
+  }
+  // The first still answers every query (none went to the second).
+  for (int i = 0; i < 5; ++i) {
+    auto res = first.Client().Get("/v1/health");
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 200);
+  }
+}
+
 }  // namespace
 }  // namespace dnd
