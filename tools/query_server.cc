@@ -14,6 +14,7 @@
 
 #include "core/depth_io.h"
 #include "core/error.h"
+#include "core/image_decode.h"
 #include "core/task_threads.h"
 #include "core/timer.h"
 #include "tools/report/base64.h"
@@ -55,6 +56,7 @@ bool QueryServerOptions::Check(std::string* why) const {
   if (threads < 1 || threads > 256) return fail("threads must be in [1, 256]");
   if (queue < 0 || queue > 4096) return fail("queue must be in [0, 4096]");
   if (max_body_bytes < 1024) return fail("max_body_bytes must be at least 1024");
+  if (max_image_pixels < 1) return fail("max_image_pixels must be positive");
   if (read_timeout_s < 1) return fail("read_timeout_s must be >= 1");
   if (listen_backlog < 1 || listen_backlog > 65535) return fail("listen_backlog must be in [1, 65535]");
   return true;
@@ -128,20 +130,17 @@ struct QueryServer::Impl {
     if (req.body.empty()) return Error(res, 400, "empty body: send the encoded image (JPEG or PNG)");
 
     Timer timer;
-    cv::Mat image;
-    try {
-      const cv::Mat bytes(1, static_cast<int>(req.body.size()), CV_8U,
-                          const_cast<char*>(req.body.data()));
-      image = cv::imdecode(bytes, cv::IMREAD_COLOR);
-    } catch (const cv::Exception&) {
-      image.release();
-    }
-    if (image.empty()) return Error(res, 400, "body is not a decodable JPEG or PNG image");
+    // The header's format and size are checked before decoding (core/image_decode.h):
+    // this runs on a connection thread, outside the admission limit, so a small body
+    // declaring a huge image must cost nothing.
+    ImageDecodeOptions decode;
+    decode.expected_width = cam->second.width;
+    decode.expected_height = cam->second.height;
+    decode.max_pixels = options.max_image_pixels;
+    const cv::Mat image =
+        DecodeImage(reinterpret_cast<const unsigned char*>(req.body.data()), req.body.size(), decode,
+                    "body (camera '" + camera_id.substr(0, 64) + "')");
     const double decode_ms = timer.ElapsedMs();
-    if (image.cols != cam->second.width || image.rows != cam->second.height)
-      return Error(res, 400, "image is " + std::to_string(image.cols) + "x" + std::to_string(image.rows) +
-                                 " but camera '" + camera_id + "' is " + std::to_string(cam->second.width) +
-                                 "x" + std::to_string(cam->second.height));
 
     // Admission control: a full queue answers at once instead of piling up work.
     {

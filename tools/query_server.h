@@ -5,13 +5,16 @@
 //   POST /v1/query?camera=<id>[&depth=1]     body: the encoded image (JPEG or PNG)
 //        -> 200 {"registered", "pose", "inliers", "timing_ms", ["depth_png", "depth_scale"]}
 //        -> 400 {"error": "..."} for an empty or undecodable body, a missing or unknown
-//           camera, an image whose size differs from the camera, a bad parameter
+//           camera, an image whose size differs from the camera (read from the PNG/JPEG
+//           header, before decoding), another format than JPEG/PNG (named), a
+//           truncated image, a bad parameter
 //        -> 503 {"error": "..."} when `threads` queries run and `queue` more wait
 // The map and model load once (the QueryPipeline); queries run concurrently, at most
 // `threads` at a time. Nothing a client sends may crash the server: every handler
 // catches, and malformed HTTP is answered (or dropped) by the HTTP layer.
 #include <atomic>
 #include <cstddef>
+#include <cstdint>
 #include <map>
 #include <memory>
 #include <string>
@@ -29,6 +32,10 @@ struct QueryServerOptions {
   int threads = 2;               // queries computed at once
   int queue = 32;                // queries allowed to wait for a thread; beyond: 503
   std::size_t max_body_bytes = 32u << 20;  // larger bodies are refused (413 by the HTTP layer)
+  // Images whose header declares more pixels are refused before decoding (400), as
+  // are those whose size differs from the camera's, other formats than JPEG/PNG and
+  // truncated data.
+  int64_t max_image_pixels = int64_t{1} << 26;
   int read_timeout_s = 5;        // a client that stops sending is dropped after this
   int listen_backlog = 1024;     // connections the kernel queues before they are accepted
                                  // (capped by net.core.somaxconn); beyond, connects fail

@@ -114,5 +114,37 @@ TEST(ServerHostile, SecondServerOnTheSamePortFailsWithInUse) {
   }
 }
 
+TEST(ServerHostile, HugeDeclaredPngIsRefusedBeforeDecoding) {
+  // A 64x48 PNG whose IHDR now says 32768x32767 (CRC fixed): the header is all the
+  // server may look at.
+  std::string png = Encode(".png", 64, 48);
+  const unsigned char huge[8] = {0, 0, 0x80, 0, 0, 0, 0x7f, 0xff};
+  std::memcpy(&png[16], huge, 8);
+  const uint32_t crc = crc32(0, reinterpret_cast<const unsigned char*>(&png[12]), 17);
+  for (int i = 0; i < 4; ++i) png[29 + i] = static_cast<char>(crc >> (24 - 8 * i));
+  RunningServer s;
+  const auto start = std::chrono::steady_clock::now();
+  ExpectError(s.Client().Post("/v1/query?camera=cam0", png, "image/png"), 400, "32768x32767");
+  EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 2.0);
+  EXPECT_EQ(s.pipeline->calls, 0);
+}
+
+TEST(ServerHostile, OtherFormatsAndTruncatedJpegsAre400NamingWhy) {
+  RunningServer s;
+  auto c = s.Client();
+  for (const auto& [ext, name] : {std::pair{".bmp", "BMP"}, std::pair{".tiff", "TIFF"}, std::pair{".ppm", "PNM"}}) {
+    const std::string bytes = Encode(ext, 64, 48);
+    if (bytes.empty()) continue;  // codec not built into this OpenCV
+    ExpectError(c.Post("/v1/query?camera=cam0", bytes, "application/octet-stream"), 400, name);
+  }
+  const std::string jpg = Encode(".jpg", 64, 48);
+  ExpectError(c.Post("/v1/query?camera=cam0", jpg.substr(0, jpg.size() * 2 / 3), "image/jpeg"), 400, "truncated");
+  auto ok = c.Post("/v1/query?camera=cam0", jpg, "image/jpeg");
+  ASSERT_TRUE(ok);
+  EXPECT_EQ(ok->status, 200) << ok->body;
+  EXPECT_EQ(s.pipeline->calls, 1);
+  EXPECT_EQ(s.server->stats().failed, 0);
+}
+
 }  // namespace
 }  // namespace dnd
