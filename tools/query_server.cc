@@ -243,6 +243,23 @@ QueryServer::QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const Qu
       impl->Error(res, 500, "internal error");
     }
   });
+  // Before the body is read (httplib routes after the headers): max_body_bytes only
+  // bounds a Content-Length, while httplib inflates gzip/deflate/br bodies and reads
+  // chunked ones without a limit (509 KB of gzip expanded to 512 MB). Images are
+  // compressed already, so neither is needed.
+  server.set_pre_routing_handler([impl](const httplib::Request& req, httplib::Response& res) {
+    if (req.has_header("Content-Encoding") && req.get_header_value("Content-Encoding") != "identity") {
+      impl->Error(res, 415,
+                  "Content-Encoding " + req.get_header_value("Content-Encoding").substr(0, 32) +
+                      " is not accepted: send the JPEG or PNG bytes as they are");
+      return httplib::Server::HandlerResponse::Handled;
+    }
+    if (req.has_header("Transfer-Encoding")) {
+      impl->Error(res, 411, "chunked bodies are not accepted: send the image with a Content-Length");
+      return httplib::Server::HandlerResponse::Handled;
+    }
+    return httplib::Server::HandlerResponse::Unhandled;
+  });
   server.set_exception_handler([impl](const httplib::Request&, httplib::Response& res, std::exception_ptr) {
     impl->Error(res, 500, "internal error");
   });

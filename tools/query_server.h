@@ -8,6 +8,8 @@
 //           camera, an image whose size differs from the camera (read from the PNG/JPEG
 //           header, before decoding), another format than JPEG/PNG (named), a
 //           truncated image, a bad parameter
+//        -> 411 / 415 {"error": "..."} for a chunked or Content-Encoding (gzip, ...) body,
+//           refused before it is read: the body limit holds for Content-Length only
 //        -> 503 {"error": "..."} when `threads` queries run and `queue` more wait
 // The map and model load once (the QueryPipeline); queries run concurrently, at most
 // `threads` at a time. Nothing a client sends may crash the server: every handler

@@ -146,5 +146,56 @@ TEST(ServerHostile, OtherFormatsAndTruncatedJpegsAre400NamingWhy) {
   EXPECT_EQ(s.server->stats().failed, 0);
 }
 
+// Sends `request` on a fresh connection and returns what comes back within
+// `timeout_s` (the connection stays open from our side: no body follows).
+std::string Exchange(int port, const std::string& request, double timeout_s) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  timeval tv{static_cast<time_t>(timeout_s), static_cast<suseconds_t>((timeout_s - int(timeout_s)) * 1e6)};
+  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(port);
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  std::string answer;
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0) {
+    ::send(fd, request.data(), request.size(), MSG_NOSIGNAL);
+    char buffer[4096];
+    ssize_t got;
+    // Until the answer's body (JSON) has come, the peer closes, or the timeout.
+    while (answer.find("\r\n\r\n{") == std::string::npos || answer.back() != '}') {
+      if ((got = ::recv(fd, buffer, sizeof(buffer), 0)) <= 0) break;
+      answer.append(buffer, static_cast<size_t>(got));
+    }
+  }
+  ::close(fd);
+  return answer;
+}
+
+TEST(ServerHostile, CompressedAndChunkedBodiesAreRefusedBeforeTheyAreRead) {
+  QueryServerOptions options = test::LoopbackServerOptions();
+  options.read_timeout_s = 5;
+  RunningServer s(options);
+  // Only the headers are sent: an answer within a second means the body was not awaited.
+  for (const auto& [header, status] : {std::pair{"Content-Encoding: gzip\r\nContent-Length: 10000000", "415"},
+                                       std::pair{"Content-Encoding: br\r\nContent-Length: 999", "415"},
+                                       std::pair{"Transfer-Encoding: chunked", "411"}}) {
+    SCOPED_TRACE(header);
+    const auto start = std::chrono::steady_clock::now();
+    const std::string answer = Exchange(
+        s.port, std::string("POST /v1/query?camera=cam0 HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\n") +
+                    header + "\r\n\r\n",
+        3.0);
+    EXPECT_LT(std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(), 1.0);
+    EXPECT_EQ(answer.substr(0, 12), std::string("HTTP/1.1 ") + status) << answer;
+    EXPECT_NE(answer.find("\"error\""), std::string::npos) << answer;
+  }
+  // Identity is the same as no encoding.
+  httplib::Headers identity = {{"Content-Encoding", "identity"}};
+  auto ok = s.Client().Post("/v1/query?camera=cam0", identity, Encode(".png", 64, 48), "image/png");
+  ASSERT_TRUE(ok);
+  EXPECT_EQ(ok->status, 200) << ok->body;
+  EXPECT_EQ(s.pipeline->calls, 1);
+}
+
 }  // namespace
 }  // namespace dnd
