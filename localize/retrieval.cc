@@ -161,10 +161,11 @@ class BlobReader {
     pos_ += n * sizeof(float);
   }
   bool AtEnd() const { return pos_ == bytes_.size(); }
+  size_t Remaining() const { return bytes_.size() - pos_; }
 
  private:
   void Need(size_t n) const {
-    if (pos_ + n > bytes_.size()) throw InputError(what_, 0, "retrieval index is truncated");
+    if (n > bytes_.size() - pos_) throw InputError(what_, 0, "retrieval index is truncated");
   }
   const std::vector<uint8_t>& bytes_;
   std::string what_;
@@ -297,6 +298,17 @@ class VladIndex : public RetrievalIndex {
       throw InputError(what, 0, "retrieval index header is inconsistent");
     }
     const int raw_dims = static_cast<int>(k) * kDescriptorDims;
+    // The header's sizes must add up to the bytes that follow before anything is
+    // allocated: a damaged header asked for terabytes (std::bad_alloc naming nothing).
+    const uint64_t cols = d > 0 ? d : static_cast<uint64_t>(raw_dims);
+    const uint64_t floats = uint64_t{k} * kDescriptorDims + (d > 0 ? uint64_t(raw_dims) : 0) +
+                            uint64_t{d} * (d > 0 ? uint64_t(raw_dims) : 0) + uint64_t{n} * cols;
+    if (floats * sizeof(float) != r.Remaining()) {
+      throw InputError(what, 0,
+                       "retrieval index header (k " + std::to_string(k) + ", d " + std::to_string(d) + ", n " +
+                           std::to_string(n) + ") needs " + std::to_string(floats * sizeof(float)) +
+                           " bytes, the file has " + std::to_string(r.Remaining()));
+    }
     centres_.resize(k, kDescriptorDims);
     r.GetFloats(centres_.data(), centres_.size());
     mean_.resize(d > 0 ? raw_dims : 0);

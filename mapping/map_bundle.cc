@@ -29,6 +29,10 @@ const std::set<std::string> kManifestKeys = {"format", "version", "points", "ima
 // Deeper documents are refused while parsing: nlohmann parses iteratively but copies
 // recursively, and 10^6 nested arrays overflowed the stack (issue 23).
 constexpr int kMaxManifestDepth = 64;
+// Largest camera (pixels) a manifest may declare: the depth stage allocates images of
+// this size, and 2147483647^2 threw std::bad_alloc naming nothing. 2^27 = 134 Mpx is
+// beyond today's largest sensors.
+constexpr int64_t kMaxCameraPixels = int64_t{1} << 27;
 
 // Stored coordinates are float: inf and NaN get through memcpy, and crash the
 // visibility and FLANN searches later, so each is checked where it is read.
@@ -309,12 +313,18 @@ std::map<std::string, Camera> CamerasFromJson(const nlohmann::json& j, const std
   if (!j.is_object()) throw InputError(file, 0, "damaged manifest: \"cameras\" is not an object");
   for (const auto& [id, c] : j.items()) {
     try {
-      Camera cam = Camera::FromModel(c.at("model").get<std::string>(), c.at("width").get<int>(),
-                                     c.at("height").get<int>(), c.at("params").get<std::vector<double>>());
-      cam.Validate(file + " camera " + id);
+      const int width = c.at("width").get<int>(), height = c.at("height").get<int>();
+      if (width > 0 && height > 0 && int64_t{width} * height > kMaxCameraPixels)
+        throw InputError(fmt::format("{}x{} pixels is larger than the {} dnd accepts", width, height,
+                                     kMaxCameraPixels));
+      Camera cam = Camera::FromModel(c.at("model").get<std::string>(), width, height,
+                                     c.at("params").get<std::vector<double>>());
       cameras[id] = cam;
     } catch (const nlohmann::json::exception& e) {
-      throw InputError(file, 0, "damaged manifest: camera " + id + ": " + e.what());
+      throw InputError(file, 0, "damaged manifest: camera " + id.substr(0, 200) + ": " + e.what());
+    } catch (const InputError& e) {
+      // Camera's own checks name the camera, not the file.
+      throw InputError(file, 0, "damaged manifest: camera " + id.substr(0, 200) + ": " + e.what());
     }
   }
   return cameras;

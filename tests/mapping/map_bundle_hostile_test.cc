@@ -1,5 +1,5 @@
 // Hostile map bundles (issue 23): stores that pass their checksum but hold inf/NaN,
-// manifests nested a million deep. Load must refuse
+// manifests nested a million deep or declaring absurd cameras. Load must refuse
 // each with an InputError naming the file, not crash later or throw bad_alloc.
 #include <gtest/gtest.h>
 
@@ -85,6 +85,21 @@ TEST(MapBundleHostile, DeeplyNestedManifestIsRefusedNotOverflowingTheStack) {
          std::string(20, ']') + "}\n";
   std::ofstream(manifest) << text;
   EXPECT_NO_THROW(MapBundle::Load(dir / "map"));
+}
+
+TEST(MapBundleHostile, AbsurdManifestCamerasNameTheManifest) {
+  const auto dir = test::MakeTempDir("bundle_camera");
+  SmallBundle().Save(dir / "map");
+  const fs::path manifest = dir / "map" / "manifest.json";
+  const nlohmann::json good = nlohmann::json::parse(ReadTextFile(manifest));
+  for (const auto& [width, height] : {std::pair{2147483647, 2147483647}, std::pair{0, 24}, std::pair{32, -5}}) {
+    SCOPED_TRACE(std::to_string(width) + "x" + std::to_string(height));
+    nlohmann::json bad = good;
+    bad["cameras"]["cam0"]["width"] = width;
+    bad["cameras"]["cam0"]["height"] = height;
+    std::ofstream(manifest) << bad.dump();
+    ExpectLoadFails(dir / "map", "manifest.json", "camera cam0");
+  }
 }
 
 }  // namespace
