@@ -51,6 +51,9 @@ struct SynthOptions {
   bool distortion = false;        // OPENCV model with radial/tangential distortion instead of PINHOLE
   bool lidar = false;             // sparse 16-line LiDAR-like depth in mapping/ (sensor cam0_lidar)
   bool train_depth = false;       // GT depth of the train frames in train_gt/ (supervised upper bounds, metric labels)
+  // Person masks of the mapping run (mapping/masks/). Off: the mapping run comes as a
+  // real venue recording does, without them, and the map must find its people itself.
+  bool mapping_masks = true;
   double png_compression = 1;     // PNG level 0-9 (speed vs. size; bytes stay deterministic)
 
   // A copy with every preset default filled in.

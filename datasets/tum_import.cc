@@ -1,6 +1,7 @@
 #include "datasets/tum_import.h"
 
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <optional>
 #include <set>
@@ -165,9 +166,9 @@ bool TumImportOptions::Check(std::string* why) const {
     if (why) *why = m;
     return false;
   };
-  if (query_every < 0 || query_every == 1) {
-    return fail("--query-every must be 0 (no queries) or >= 2");
-  }
+  if (query_every < 0) return fail("--query-every must be 0 (no queries), 1 (every frame) or >= 2");
+  if (!masks_dir.empty() && !fs::is_directory(masks_dir))
+    return fail("--masks " + masks_dir.string() + " is not a folder");
   if (!(max_association_s > 0)) return fail("max association difference must be > 0 s");
   if (!(max_groundtruth_gap_s > 0)) return fail("max groundtruth gap must be > 0 s");
   if (!(depth_scale > 0)) return fail("depth scale must be > 0");
@@ -175,8 +176,10 @@ bool TumImportOptions::Check(std::string* why) const {
 }
 
 std::string TumImportReport::Summary() const {
-  return fmt::format("{} frames ({} mapping, {} query); {} dropped without groundtruth, {} RGB frames without depth",
-                     frames, mapping_frames, query_frames, dropped_no_groundtruth, unpaired_rgb);
+  return fmt::format(
+      "{} frames ({} mapping, {} query); {} dropped without groundtruth, {} RGB frames without depth{}", frames,
+      mapping_frames, query_frames, dropped_no_groundtruth, unpaired_rgb,
+      masks > 0 ? fmt::format("; {} person masks", masks) : std::string());
 }
 
 TumImportReport ImportTum(const fs::path& in, const fs::path& out, const TumImportOptions& options) {
@@ -244,8 +247,8 @@ TumImportReport ImportTum(const fs::path& in, const fs::path& out, const TumImpo
   for (size_t i = 0; i < frames.size(); ++i) {
     const Frame& frame = frames[i];
     const int64_t ts = Microseconds(frame.t_rgb);
-    const bool q = options.query_every > 0 &&
-                   static_cast<int>(i % options.query_every) == options.query_every / 2;
+    const bool q = options.query_every == 1 ||
+                   (options.query_every > 0 && static_cast<int>(i % options.query_every) == options.query_every / 2);
     is_query[i] = q;
     const KaptureRecord image{ts, kCameraId, frame.rgb};
     const KaptureRecord depth{ts, kDepthId, DepthPathForImage(frame.rgb)};
@@ -264,6 +267,7 @@ TumImportReport ImportTum(const fs::path& in, const fs::path& out, const TumImpo
   }
   report.frames = report.mapping_frames + report.query_frames;
 
+  std::atomic<int> masks_copied{0};
   ProgressBar progress("import tum", frames.size());
   tbb::parallel_for(size_t(0), frames.size(), [&](size_t i) {
     const Frame& frame = frames[i];
@@ -284,10 +288,27 @@ TumImportReport ImportTum(const fs::path& in, const fs::path& out, const TumImpo
       CopyFile(image_src, RecordsDataDir(mapping_root) / frame.rgb);
       WriteKaptureDepth((RecordsDataDir(mapping_root) / depth_path).string(), depth);
     }
+    if (!options.masks_dir.empty()) {
+      // <masks>/<rgb path>.png, e.g. masks/rgb/<t>.png for rgb/<t>.jpg; frames without one show nobody.
+      const fs::path mask_src = options.masks_dir / fs::path(frame.rgb).replace_extension(".png");
+      if (fs::is_regular_file(mask_src)) {
+        const cv::Mat mask = ReadMask16(mask_src.string());
+        if (mask.cols != camera.width || mask.rows != camera.height)
+          throw InputError(mask_src.string(), 0,
+                           fmt::format("mask is {}x{} but the camera says {}x{}", mask.cols, mask.rows, camera.width,
+                                       camera.height));
+        const fs::path root = is_query[i] ? query_gt_root : mapping_root;
+        const fs::path mask_out = MaskPath(root, frame.rgb);
+        fs::create_directories(mask_out.parent_path());
+        WriteMask16(mask_out.string(), mask);
+        ++masks_copied;
+      }
+    }
     progress.Tick();
   });
   progress.Finish();
 
+  report.masks = masks_copied.load();
   WriteKapture(mapping_root, mapping);
   WriteKapture(query_root, query);
   WriteKapture(query_gt_root, query_gt);

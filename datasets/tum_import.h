@@ -14,7 +14,9 @@
 // TUM's relative paths ("rgb/<t>.jpg"); depth paths are DepthPathForImage of them.
 // Frame i (0-based, in RGB time order, after dropping frames without ground
 // truth) is a query when query_every > 0 and i % query_every == query_every / 2,
-// so that every query has mapping frames on both sides (N = 5: frames 2, 7, 12, ...).
+// so that every query has mapping frames on both sides (N = 5: frames 2, 7, 12, ...);
+// query_every = 1 sends every frame to the query side (a query-only recording
+// whose map comes from another one).
 #include <string>
 
 #include "core/fs.h"
@@ -23,7 +25,10 @@ namespace dnd {
 
 struct TumImportOptions {
   fs::path camera_file;            // empty = <in>/camera.txt
-  int query_every = 0;             // 0 = no queries; otherwise >= 2
+  int query_every = 0;             // 0 = no queries, 1 = every frame a query, else >= 2
+  // Optional person masks, <masks_dir>/<rgb path with .png>, 16-bit instances: copied
+  // to the side's masks/ (query_gt/masks/ for queries, mapping/masks/ otherwise).
+  fs::path masks_dir;
   double max_association_s = 0.02; // seconds; RGB-depth pairing without associations.txt
   double max_groundtruth_gap_s = 0.1;  // seconds; frames whose bracketing GT samples are
                                         // further apart (or outside GT) are dropped
@@ -37,6 +42,7 @@ struct TumImportReport {
   int query_frames = 0;
   int dropped_no_groundtruth = 0;  // RGB-D pairs outside / in gaps of groundtruth.txt
   int unpaired_rgb = 0;            // RGB frames without a depth partner (no associations file)
+  int masks = 0;                   // person masks copied
   std::string Summary() const;     // one line
 };
 

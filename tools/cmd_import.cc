@@ -17,7 +17,7 @@ namespace dnd {
 namespace {
 
 struct TumFlags {
-  std::string in, out, camera;
+  std::string in, out, camera, masks;
   int query_every = 0;
   double max_association_s = 0.02;
   int threads = 0;
@@ -33,6 +33,7 @@ void RunImportTum(const TumFlags& flags) {
   TumImportOptions options;
   options.camera_file = flags.camera;
   options.query_every = flags.query_every;
+  options.masks_dir = flags.masks;
   options.max_association_s = flags.max_association_s;
   std::string why;
   if (!options.Check(&why)) throw InputError(why);
@@ -94,13 +95,20 @@ void AddImportCommand(CLI::App& app) {
       "the RGB timestamps in microseconds; sensors cam0 (colour) and cam0_depth (registered depth).\n"
       "With --query-every N, frame i is a query when i % N == N / 2 (N = 5: frames 2, 7, 12, ...),\n"
       "so every query has mapping frames on both sides; queries' poses and depth go to\n"
-      "OUT/query_gt only. OUT is written atomically (replaced if it exists).\n"
-      "Example: dnd import tum --in ../shared/data/tum_fr1_rpy_dev --out DATA --query-every 5");
+      "OUT/query_gt only; --query-every 1 makes every frame a query (a query recording whose map\n"
+      "comes from another import). --masks DIR brings person masks (DIR/<rgb path as .png>,\n"
+      "16-bit instances) into OUT/query_gt/masks/ (queries: the F metrics) or OUT/mapping/masks/.\n"
+      "OUT is written atomically (replaced if it exists).\n"
+      "Example: dnd import tum --in ../shared/data/tum_fr1_rpy_dev --out DATA --query-every 5\n"
+      "         dnd import tum --in ../shared/data/bonn_crowd_dev/map --out BONN_MAP\n"
+      "         dnd import tum --in ../shared/data/bonn_crowd_dev/query --out BONN_QUERY --query-every 1 \\\n"
+      "             --masks ../shared/data/bonn_crowd_dev/query/masks");
   tum->add_option("--in", t->in, "TUM sequence folder")->required();
   tum->add_option("--out", t->out, "Output dataset folder")->required();
   tum->add_option("--camera", t->camera, "Camera file (one COLMAP model line); default IN/camera.txt");
-  tum->add_option("--query-every", t->query_every, "Send every Nth frame to the query side (0 = none, else >= 2)")
+  tum->add_option("--query-every", t->query_every, "Send every Nth frame to the query side (0 = none, 1 = all)")
       ->capture_default_str();
+  tum->add_option("--masks", t->masks, "Folder of per-frame person masks (<rgb path>.png, 16-bit instances)");
   tum->add_option("--max-difference", t->max_association_s,
                   "Largest RGB-depth time difference when pairing without associations.txt, seconds")
       ->capture_default_str();

@@ -37,6 +37,9 @@ void AddSynthCommand(CLI::App& app) {
   sub->add_flag("--train-depth", options->train_depth,
                 "Also write the train frames' GT depth in train_gt/ (kapture with depth records: for "
                 "dnd train --supervised and dnd train-segmenter --scale-depth)");
+  sub->add_flag("--no-mapping-masks", [options](std::int64_t) { options->mapping_masks = false; },
+                "Write no person masks for the mapping run, as real venue recordings come (the map's\n"
+                "transient test then finds the mapping run's people itself)");
   sub->add_flag("--lidar", options->lidar, "Also write sparse 16-line LiDAR-like GT depth in mapping/ (cam0_lidar)");
   sub->add_option("--threads", *threads, "Worker threads (0 = all cores)")->capture_default_str();
   sub->add_option("--width", options->width, "Image width in pixels (default: preset's)");

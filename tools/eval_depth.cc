@@ -123,7 +123,8 @@ nlohmann::json DepthMetrics::ToJson() const {
   const bool p = pixels > 0;
   return {{"abs_rel", OrNull(abs_rel, p)}, {"sq_rel", OrNull(sq_rel, p)}, {"rmse", OrNull(rmse, p)},
           {"rmse_log", OrNull(rmse_log, p)}, {"d1", OrNull(d1, p)},         {"d2", OrNull(d2, p)},
-          {"d3", OrNull(d3, p)},           {"pixels", pixels},             {"coverage", coverage}};
+          {"d3", OrNull(d3, p)},           {"near_25", OrNull(near_25, p)}, {"pixels", pixels},
+          {"coverage", coverage}};
 }
 
 void DepthMetricsAccumulator::Add(double gt, double pred) {
@@ -138,6 +139,7 @@ void DepthMetricsAccumulator::Add(double gt, double pred) {
   n_d1_ += a < kLog125;
   n_d2_ += a < 2 * kLog125;
   n_d3_ += a < 3 * kLog125;
+  n_near_ += pred < 0.75 * gt;
   ++n_;
 }
 
@@ -150,6 +152,7 @@ void DepthMetricsAccumulator::Merge(const DepthMetricsAccumulator& o) {
   n_d1_ += o.n_d1_;
   n_d2_ += o.n_d2_;
   n_d3_ += o.n_d3_;
+  n_near_ += o.n_near_;
   valid_gt_ += o.valid_gt_;
 }
 
@@ -167,6 +170,7 @@ DepthMetrics DepthMetricsAccumulator::Metrics() const {
   m.d1 = n_d1_ / n;
   m.d2 = n_d2_ / n;
   m.d3 = n_d3_ / n;
+  m.near_25 = n_near_ / n;
   return m;
 }
 
@@ -216,7 +220,7 @@ void DepthEvaluator::AddFrame(const std::string& image, const cv::Mat& gt, const
     if (mp > 0) row.scale = MedianOf(g) / mp;
   }
 
-  DepthMetricsAccumulator fb, f;
+  DepthMetricsAccumulator fb, f, b;
   for (int y = 0; y < gt.rows; ++y) {
     const float* gr = gt.ptr<float>(y);
     const float* pr = pred.empty() ? nullptr : pred.ptr<float>(y);
@@ -225,17 +229,18 @@ void DepthEvaluator::AddFrame(const std::string& image, const cv::Mat& gt, const
       if (!gt_valid(gr[x])) continue;
       const bool person = mr && mr[x] > 0;
       fb.AddValidGt();
-      if (person) f.AddValidGt();
+      (person ? f : b).AddValidGt();
       if (!pr || !pred_valid(pr[x])) continue;
       const double p = row.scale * pr[x];
       fb.Add(gr[x], p);
-      if (person) f.Add(gr[x], p);
+      (person ? f : b).Add(gr[x], p);
     }
   }
   row.fb = fb.Metrics();
   row.f = f.Metrics();
   fb_.Merge(fb);
   f_.Merge(f);
+  b_.Merge(b);
   if (pred.empty()) ++missing_;
   rows_.push_back(std::move(row));
 }
@@ -247,6 +252,7 @@ DepthEvalResult DepthEvaluator::Result() const {
   r.frames_missing = missing_;
   r.fb = fb_.Metrics();
   r.f = f_.Metrics();
+  r.b = b_.Metrics();
   r.rows = rows_;
   return r;
 }
@@ -255,6 +261,7 @@ nlohmann::json DepthEvalResult::ToJson() const {
   return {{"frames", frames},
           {"F+B", fb.ToJson()},
           {"F", f.ToJson()},
+          {"B", b.ToJson()},
           {"frames_missing", frames_missing},
           {"median_scale", options.median_scale},
           {"min_depth", options.min_depth},

@@ -38,10 +38,13 @@ struct DepthEvalOptions {
 struct DepthMetrics {
   double abs_rel = 0, sq_rel = 0, rmse = 0, rmse_log = 0;  // metres where applicable
   double d1 = 0, d2 = 0, d3 = 0;  // fraction with max(gt/pred, pred/gt) < 1.25^i
+  // Fraction more than 25 % nearer than GT (pred < 0.75 gt): on the background (B)
+  // of a sparse prior this is the ghost rate, map points of things no longer there.
+  double near_25 = 0;
   int64_t pixels = 0;             // evaluated pixels
   int64_t valid_gt_pixels = 0;    // denominator of coverage
   double coverage = 0;            // pixels / valid_gt_pixels (0 when no valid GT)
-  // {"abs_rel","sq_rel","rmse","rmse_log","d1","d2","d3","pixels","coverage"}
+  // {"abs_rel","sq_rel","rmse","rmse_log","d1","d2","d3","near_25","pixels","coverage"}
   nlohmann::json ToJson() const;
 };
 
@@ -55,7 +58,7 @@ class DepthMetricsAccumulator {
 
  private:
   double sum_abs_rel_ = 0, sum_sq_rel_ = 0, sum_sq_ = 0, sum_sq_log_ = 0;
-  int64_t n_ = 0, n_d1_ = 0, n_d2_ = 0, n_d3_ = 0, valid_gt_ = 0;
+  int64_t n_ = 0, n_d1_ = 0, n_d2_ = 0, n_d3_ = 0, n_near_ = 0, valid_gt_ = 0;
 };
 
 struct DepthFrameRow {
@@ -71,9 +74,10 @@ struct DepthEvalResult {
   int frames = 0;              // GT frames evaluated (with or without a prediction)
   int frames_missing = 0;      // GT frames for which no prediction was found
   DepthMetrics fb, f;          // pooled over all frames
+  DepthMetrics b;              // pooled, outside the person masks (the static background)
   std::vector<DepthFrameRow> rows;
 
-  // {"frames": N, "F+B": {...}, "F": {...}, "frames_missing": n,
+  // {"frames": N, "F+B": {...}, "F": {...}, "B": {...}, "frames_missing": n,
   //  "median_scale": bool, "min_depth": m, "max_depth": m}
   nlohmann::json ToJson() const;
   std::string ToMarkdown() const;  // table for stdout / reports
@@ -93,7 +97,7 @@ class DepthEvaluator {
 
  private:
   DepthEvalOptions options_;
-  DepthMetricsAccumulator fb_, f_;
+  DepthMetricsAccumulator fb_, f_, b_;  // b_: outside the person masks
   std::vector<DepthFrameRow> rows_;
   int missing_ = 0;
 };

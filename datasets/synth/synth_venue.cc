@@ -351,7 +351,7 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
         case Part::kMapping:
           WritePng(RecordsDataDir(mapping_root) / f.image_path, bgr, compression);
           WriteKaptureDepth((RecordsDataDir(mapping_root) / depth_path).string(), view.depth);
-          WriteMask16(MaskPath(mapping_root, f.image_path).string(), view.mask);
+          if (options.mapping_masks) WriteMask16(MaskPath(mapping_root, f.image_path).string(), view.mask);
           if (options.lidar) {
             std::string lidar_path = depth_path;
             lidar_path.insert(lidar_path.size() - 6, ".lidar");

@@ -113,8 +113,46 @@ TEST(TumImport, BadInputThrowsAndWritesNothing) {
   // Unknown camera model.
   std::ofstream(in2 / "camera.txt") << "FISHEYE 16 12 10 10 7.5 5.5\n";
   EXPECT_THROW(ImportTum(in2, out, options), InputError);
-  options.query_every = 1;
+  options.query_every = -1;
   EXPECT_THROW(ImportTum(in, out, options), InputError);
+  options.query_every = 2;
+  options.masks_dir = in / "no_such_masks";
+  EXPECT_THROW(ImportTum(in, out, options), InputError);
+}
+
+TEST(TumImport, EveryFrameAQueryWithItsMasks) {
+  const auto in = MakeTinyTum(true);
+  // Masks for frames 1 and 3 only, in the <masks>/<rgb path as .png> layout.
+  fs::create_directories(in / "masks" / "rgb");
+  cv::Mat mask = cv::Mat::zeros(12, 16, CV_16UC1);
+  mask(cv::Rect(2, 3, 4, 5)).setTo(2);
+  cv::imwrite((in / "masks" / "rgb" / "100.100000.png").string(), mask);
+  cv::imwrite((in / "masks" / "rgb" / "100.300000.png").string(), mask);
+  const auto out = test::MakeTempDir("tum_all_queries") / "ds";
+  TumImportOptions options;
+  options.query_every = 1;
+  options.masks_dir = in / "masks";
+  const TumImportReport report = ImportTum(in, out, options);
+  EXPECT_EQ(report.query_frames, 6);
+  EXPECT_EQ(report.mapping_frames, 0);
+  EXPECT_EQ(report.masks, 2);
+  const Kapture query_gt = ReadKapture(out / "query_gt");
+  EXPECT_EQ(query_gt.records_camera.size(), 6u);
+  EXPECT_EQ(query_gt.trajectories.size(), 6u);
+  const cv::Mat read = ReadMaskIfPresent(out / "query_gt", "rgb/100.100000.png");
+  ASSERT_FALSE(read.empty());
+  EXPECT_EQ(cv::countNonZero(read != mask), 0);
+  EXPECT_TRUE(ReadMaskIfPresent(out / "query_gt", "rgb/100.200000.png").empty());
+  // A mask of the wrong size names its file, and nothing is written.
+  cv::imwrite((in / "masks" / "rgb" / "100.300000.png").string(), cv::Mat::zeros(6, 8, CV_16UC1));
+  const auto out2 = test::MakeTempDir("tum_bad_mask") / "ds";
+  try {
+    ImportTum(in, out2, options);
+    FAIL();
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("100.300000.png"), std::string::npos) << e.what();
+  }
+  EXPECT_FALSE(fs::exists(out2));
 }
 
 class TumRealData : public ::testing::Test {

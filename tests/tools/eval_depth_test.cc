@@ -104,6 +104,13 @@ TEST(EvalDepth, ScaledPredictionGivesKnownAbsRelAndRmseLog) {
   EXPECT_NEAR(r.f.abs_rel, 0.1, 1e-6);
   EXPECT_NEAR(r.f.rmse_log, std::log(1.1), 1e-6);
   EXPECT_DOUBLE_EQ(r.f.coverage, 1.0);
+  // B: everything outside the masks; 10 % too far is never 25 % too near.
+  EXPECT_EQ(r.b.pixels + r.f.pixels, r.fb.pixels);
+  EXPECT_NEAR(r.b.abs_rel, 0.1, 1e-6);
+  EXPECT_EQ(r.fb.near_25, 0.0);
+  const DepthEvalResult near = EvaluateDepth(gt, WritePred(2, 0.7, false), {});
+  EXPECT_EQ(near.b.near_25, 1.0);  // 30 % nearer everywhere: every pixel a ghost
+  EXPECT_EQ(near.ToJson()["B"]["near_25"], 1.0);
   // sq_rel = mean(0.01 gt), rmse = 0.1 * sqrt(mean(gt^2)) over the valid pixels.
   double sum = 0, sum_sq = 0;
   int64_t n = 0;
