@@ -1,5 +1,6 @@
 #include "tools/query_server.h"
 
+#include <sys/resource.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -19,32 +20,27 @@
 #include "core/timer.h"
 #include "tools/report/base64.h"
 
-// Last: OpenSSL's headers (pulled in by httplib) define macros that break Eigen's.
-// Debian's libcpp-httplib.so is built with these features; the header's class
-// layouts depend on them, so they must match the library.
-#define CPPHTTPLIB_OPENSSL_SUPPORT
-#define CPPHTTPLIB_ZLIB_SUPPORT
-#define CPPHTTPLIB_BROTLI_SUPPORT
-#include <httplib.h>
+#include "tools/http_server.h"  // last: OpenSSL's headers (pulled in by httplib) break Eigen's
 
 namespace dnd {
 namespace {
 
-// Debian's libcpp-httplib.so (0.11) listens with its compiled-in backlog of 5, so a
-// burst of connects overflows the accept queue and the kernel drops the rest
-// (clients see refused or reset connections). CPPHTTPLIB_LISTEN_BACKLOG here cannot
-// change the library's code and the Server API has no setting, but Linux lets a
-// listening socket be listened on again to change its backlog.
-class HttpServer : public httplib::Server {
- public:
-  ~HttpServer() override {
-    // Bound but never run: httplib's stop() only closes a running server's socket.
-    const socket_t sock = svr_sock_.exchange(INVALID_SOCKET);
-    if (sock != INVALID_SOCKET) ::close(sock);
+// Each connection is a file descriptor: raises the soft limit towards the hard one when
+// `wanted` (plus some for the map's files and the listener) does not fit, and returns
+// how many connections fit.
+int ConnectionsAllowedByFdLimit(int wanted) {
+  constexpr rlim_t kReserve = 64;
+  rlimit lim{};
+  if (::getrlimit(RLIMIT_NOFILE, &lim) != 0) return wanted;
+  const rlim_t need = static_cast<rlim_t>(wanted) + kReserve;
+  if (lim.rlim_cur != RLIM_INFINITY && lim.rlim_cur < need) {
+    rlimit raised = lim;
+    raised.rlim_cur = lim.rlim_max == RLIM_INFINITY ? need : std::min(need, lim.rlim_max);
+    if (::setrlimit(RLIMIT_NOFILE, &raised) == 0) lim = raised;
   }
-  bool SetListenBacklog(int backlog) { return svr_sock_ != INVALID_SOCKET && ::listen(svr_sock_, backlog) == 0; }
-};
-
+  if (lim.rlim_cur == RLIM_INFINITY || lim.rlim_cur >= need) return wanted;
+  return static_cast<int>(std::max<rlim_t>(1, lim.rlim_cur > kReserve ? lim.rlim_cur - kReserve : 1));
+}
 }  // namespace
 
 bool QueryServerOptions::Check(std::string* why) const {
@@ -59,6 +55,11 @@ bool QueryServerOptions::Check(std::string* why) const {
   if (max_image_pixels < 1) return fail("max_image_pixels must be positive");
   if (read_timeout_s < 1) return fail("read_timeout_s must be >= 1");
   if (listen_backlog < 1 || listen_backlog > 65535) return fail("listen_backlog must be in [1, 65535]");
+  if (max_header_bytes < 1024) return fail("max_header_bytes must be at least 1024");
+  if (max_headers < 1) return fail("max_headers must be positive");
+  if (!(header_timeout_s > 0)) return fail("header_timeout_s must be positive");
+  if (!(body_timeout_s > 0)) return fail("body_timeout_s must be positive");
+  if (max_connections < 1 || max_connections > 1000000) return fail("max_connections must be in [1, 1000000]");
   return true;
 }
 
@@ -107,7 +108,8 @@ struct QueryServer::Impl {
     }
     Json(res, 200, {{"status", "ok"}, {"map", pipeline->Describe()}, {"cameras", cams},
                     {"threads", options.threads}, {"queue", options.queue}, {"in_flight", in_flight},
-                    {"served", n_ok.load()}, {"rejected", n_rejected.load()}});
+                    {"served", n_ok.load()}, {"rejected", n_rejected.load()},
+                    {"connections", server.counters().open}});
   }
 
   void Query(const httplib::Request& req, httplib::Response& res) {
@@ -206,14 +208,20 @@ QueryServer::QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const Qu
 
   Impl* impl = impl_.get();
   auto& server = impl->server;
-  // Connection threads: enough for every admitted query plus some to answer health
-  // checks and 503s while all query slots are busy.
-  const int connection_threads = std::min(512, options.threads + options.queue + 4);
-  server.new_task_queue = [connection_threads] { return new httplib::ThreadPool(connection_threads); };
-  server.set_payload_max_length(options.max_body_bytes);
-  server.set_read_timeout(options.read_timeout_s, 0);
-  server.set_write_timeout(options.read_timeout_s, 0);
-  server.set_keep_alive_timeout(2);
+  // Worker threads (complete requests only: heads and bodies are received by the
+  // front's reader, see tools/http_server.h): enough for every admitted query plus
+  // some to answer health checks and 503s while all query slots are busy.
+  HttpLimits limits;
+  limits.workers = std::min(512, options.threads + options.queue + 4);
+  limits.max_head_bytes = options.max_header_bytes;
+  limits.max_headers = options.max_headers;
+  limits.head_timeout_s = options.header_timeout_s;
+  limits.body_timeout_s = options.body_timeout_s;
+  limits.read_timeout_s = options.read_timeout_s;
+  limits.keep_alive_timeout_s = 5;
+  limits.max_connections = ConnectionsAllowedByFdLimit(options.max_connections);
+  limits.max_body_bytes = options.max_body_bytes;
+  server.SetLimits(limits);
   // httplib's default socket options set SO_REUSEPORT, with which a second `dnd serve`
   // on the same port binds too and the kernel splits the queries between the two
   // (issue 23). SO_REUSEADDR alone still allows a restart while old connections sit

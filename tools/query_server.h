@@ -11,6 +11,9 @@
 //        -> 411 / 415 {"error": "..."} for a chunked or Content-Encoding (gzip, ...) body,
 //           refused before it is read: the body limit holds for Content-Length only
 //        -> 503 {"error": "..."} when `threads` queries run and `queue` more wait
+//   Any request: 431 for a head over max_header_bytes or max_headers lines, 408 for one
+//   not complete within header_timeout_s (body: body_timeout_s), 503 past
+//   max_connections; slow clients hold no thread (tools/http_server.h).
 // The map and model load once (the QueryPipeline); queries run concurrently, at most
 // `threads` at a time. Nothing a client sends may crash the server: every handler
 // catches, and malformed HTTP is answered (or dropped) by the HTTP layer.
@@ -38,7 +41,16 @@ struct QueryServerOptions {
   // are those whose size differs from the camera's, other formats than JPEG/PNG and
   // truncated data.
   int64_t max_image_pixels = int64_t{1} << 26;
-  int read_timeout_s = 5;        // a client that stops sending is dropped after this
+  int read_timeout_s = 5;        // a worker's wait for one read or write of a client
+  // Request heads (request line + headers) larger than this, or with more header
+  // lines, are refused (431) as they arrive, before httplib parses them.
+  std::size_t max_header_bytes = 64u << 10;
+  int max_headers = 100;
+  double header_timeout_s = 10;  // a request head not complete by then: 408 and close
+  double body_timeout_s = 30;    // a declared body not received by then: 408; also the
+                                 // most an answer's write may take
+  int max_connections = 1024;    // open at once; beyond, 503 and close (capped by the
+                                 // file descriptor limit, see Bind)
   int listen_backlog = 1024;     // connections the kernel queues before they are accepted
                                  // (capped by net.core.somaxconn); beyond, connects fail
   // Cameras beyond the map's (e.g. the query rig's sensors.txt), by sensor id.

@@ -9,6 +9,9 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cerrno>
+#include <cstdio>
+#include <fstream>
 #include <chrono>
 #include <cstring>
 #include <string>
@@ -195,6 +198,226 @@ TEST(ServerHostile, CompressedAndChunkedBodiesAreRefusedBeforeTheyAreRead) {
   ASSERT_TRUE(ok);
   EXPECT_EQ(ok->status, 200) << ok->body;
   EXPECT_EQ(s.pipeline->calls, 1);
+}
+
+// Connects to the server on loopback (-1 when that fails).
+int Connect(int port) {
+  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(port);
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
+    ::close(fd);
+    return -1;
+  }
+  return fd;
+}
+
+// Everything the peer sends until it closes or `timeout_s` passes.
+std::string ReadUntilClosed(int fd, double timeout_s) {
+  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
+  std::string answer;
+  char buffer[4096];
+  while (std::chrono::steady_clock::now() < end) {
+    timeval tv{0, 100000};
+    ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
+    const ssize_t got = ::recv(fd, buffer, sizeof(buffer), 0);
+    if (got == 0) break;
+    if (got < 0) {
+      if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) continue;
+      break;  // reset
+    }
+    answer.append(buffer, static_cast<size_t>(got));
+  }
+  return answer;
+}
+
+long RssKb() {
+  std::ifstream status("/proc/self/status");
+  std::string line;
+  while (std::getline(status, line))
+    if (line.rfind("VmRSS:", 0) == 0) return std::stol(line.substr(6));
+  return -1;
+}
+
+int Count(const std::string& text, const std::string& what) {
+  int n = 0;
+  for (size_t at = text.find(what); at != std::string::npos; at = text.find(what, at + 1)) ++n;
+  return n;
+}
+
+TEST(ServerHostile, HeaderFloodIsRefusedWithoutGrowingMemory) {
+  RunningServer s;
+  const long rss_before = RssKb();
+  if (rss_before < 0) GTEST_SKIP() << "no /proc/self/status";
+  // One header of 64 MB, sent as fast as the server takes it.
+  const int fd = Connect(s.port);
+  ASSERT_GE(fd, 0);
+  timeval tv{5, 0};
+  ::setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof(tv));
+  std::string head = "GET /v1/health HTTP/1.1\r\nHost: x\r\nX-Flood: ";
+  ::send(fd, head.data(), head.size(), MSG_NOSIGNAL);
+  const std::string chunk(1 << 20, 'a');
+  size_t sent = 0;
+  for (int i = 0; i < 64; ++i) {
+    const ssize_t n = ::send(fd, chunk.data(), chunk.size(), MSG_NOSIGNAL);
+    if (n <= 0) break;  // refused and closed by the server
+    sent += static_cast<size_t>(n);
+  }
+  const std::string answer = ReadUntilClosed(fd, 3.0);
+  ::close(fd);
+  const long rss_after = RssKb();
+  std::printf("header flood: %zu bytes taken before the server closed; RSS %ld -> %ld kB\n", sent, rss_before,
+              rss_after);
+  EXPECT_LT(sent, size_t{16} << 20) << "the server kept reading the flood";
+  if (!answer.empty()) EXPECT_EQ(answer.substr(0, 12), "HTTP/1.1 431") << answer.substr(0, 200);
+  EXPECT_LT(rss_after - rss_before, 8 * 1024) << "kB";
+  EXPECT_EQ(s.server->stats().failed, 0);
+  // Still serving.
+  auto res = s.Client().Get("/v1/health");
+  ASSERT_TRUE(res);
+  EXPECT_EQ(res->status, 200);
+}
+
+TEST(ServerHostile, TooManyOrTooLargeHeadersAre431) {
+  RunningServer s;
+  std::string many = "GET /v1/health HTTP/1.1\r\nHost: x\r\n";
+  for (int i = 0; i < 150; ++i) many += "X-H" + std::to_string(i) + ": 1\r\n";
+  std::string answer = Exchange(s.port, many + "\r\n", 3.0);
+  EXPECT_EQ(answer.substr(0, 12), "HTTP/1.1 431") << answer.substr(0, 200);
+  EXPECT_NE(answer.find("header lines"), std::string::npos) << answer;
+  answer = Exchange(s.port, "GET /v1/health HTTP/1.1\r\nX-Big: " + std::string(70000, 'b') + "\r\n\r\n", 3.0);
+  EXPECT_EQ(answer.substr(0, 12), "HTTP/1.1 431") << answer.substr(0, 200);
+  // 100 header lines and 60 KB are still fine (httplib's own limit of 8 KB per line
+  // stays: a longer line is 400).
+  std::string fine = "GET /v1/health HTTP/1.1\r\nHost: x\r\n";
+  for (int i = 0; i < 8; ++i) fine += "X-Big" + std::to_string(i) + ": " + std::string(7500, 'b') + "\r\n";
+  for (int i = 0; i < 91; ++i) fine += "X-H" + std::to_string(i) + ": 1\r\n";
+  ASSERT_GT(fine.size(), 60000u);
+  answer = Exchange(s.port, fine + "\r\n", 3.0);
+  EXPECT_EQ(answer.substr(0, 12), "HTTP/1.1 200") << answer.substr(0, 200);
+}
+
+TEST(ServerHostile, HealthAnswersWithinASecondWhileAHundredSlowClientsAreOpen) {
+  QueryServerOptions options = test::LoopbackServerOptions();
+  options.header_timeout_s = 4;  // the default is 10: shorter, to see the 408s soon
+  RunningServer s(options);     // 2 threads + 32 queue + 4 = 38 workers: fewer than the slow clients
+  std::vector<int> slow;
+  for (int i = 0; i < 100; ++i) {
+    const int fd = Connect(s.port);
+    ASSERT_GE(fd, 0);
+    slow.push_back(fd);
+  }
+  const std::string head = "GET /v1/health HTTP/1.1\r\nHost: x\r\n";
+  std::atomic<bool> done{false};
+  // One byte every 2 s on each, from one thread.
+  std::thread sender([&] {
+    for (size_t k = 0; k < head.size() && !done; ++k) {
+      for (int fd : slow) ::send(fd, &head[k], 1, MSG_NOSIGNAL);
+      for (int t = 0; t < 20 && !done; ++t) std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    }
+  });
+  double worst_s = 0;
+  int answered = 0;
+  const auto start = std::chrono::steady_clock::now();
+  while (std::chrono::steady_clock::now() - start < std::chrono::milliseconds(3000)) {
+    const auto t0 = std::chrono::steady_clock::now();
+    auto res = s.Client().Get("/v1/health");
+    const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    worst_s = std::max(worst_s, took);
+    if (res && res->status == 200) {
+      ++answered;
+      const auto body = nlohmann::json::parse(res->body, nullptr, false);
+      if (body.is_object() && body.contains("connections")) EXPECT_GE(body["connections"].get<int>(), 100);
+    }
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  std::printf("health with 100 slow clients open: %d answers, slowest %.1f ms\n", answered, worst_s * 1e3);
+  EXPECT_GE(answered, 10);
+  EXPECT_LT(worst_s, 1.0);
+  // Past the head deadline each slow client gets 408 and is closed.
+  int timed_out = 0;
+  for (int fd : slow) {
+    const std::string answer = ReadUntilClosed(fd, 3.0);
+    if (answer.rfind("HTTP/1.1 408", 0) == 0) ++timed_out;
+  }
+  done = true;
+  sender.join();
+  for (int fd : slow) ::close(fd);
+  EXPECT_EQ(timed_out, 100);
+}
+
+TEST(ServerHostile, KeepAlivePipeliningAndBodiesInPiecesStillWork) {
+  QueryServerOptions options = test::LoopbackServerOptions();
+  options.body_timeout_s = 1;
+  RunningServer s(options);
+  // Two pipelined requests in one write: two answers, then the close asked for.
+  int fd = Connect(s.port);
+  ASSERT_GE(fd, 0);
+  const std::string two = "GET /v1/health HTTP/1.1\r\nHost: x\r\n\r\nGET /v1/health HTTP/1.1\r\nHost: x\r\n"
+                          "Connection: close\r\n\r\n";
+  ::send(fd, two.data(), two.size(), MSG_NOSIGNAL);
+  std::string answer = ReadUntilClosed(fd, 3.0);
+  ::close(fd);
+  EXPECT_EQ(Count(answer, "HTTP/1.1 200"), 2) << answer;
+  // A body in three pieces, 200 ms apart.
+  const std::string png = Encode(".png", 64, 48);
+  fd = Connect(s.port);
+  ASSERT_GE(fd, 0);
+  const std::string head = "POST /v1/query?camera=cam0 HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\n"
+                           "Content-Length: " + std::to_string(png.size()) + "\r\nConnection: close\r\n\r\n";
+  const std::string whole = head + png;
+  for (size_t part = 0; part < 3; ++part) {
+    const size_t from = whole.size() * part / 3, to = whole.size() * (part + 1) / 3;
+    ::send(fd, whole.data() + from, to - from, MSG_NOSIGNAL);
+    std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  }
+  answer = ReadUntilClosed(fd, 3.0);
+  ::close(fd);
+  EXPECT_EQ(answer.substr(0, 12), "HTTP/1.1 200") << answer.substr(0, 300);
+  // A declared body that never comes: 408 after body_timeout_s.
+  fd = Connect(s.port);
+  ASSERT_GE(fd, 0);
+  const std::string partial = "POST /v1/query?camera=cam0 HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\n"
+                              "Content-Length: 100000\r\n\r\n" + png.substr(0, 100);
+  ::send(fd, partial.data(), partial.size(), MSG_NOSIGNAL);
+  const auto t0 = std::chrono::steady_clock::now();
+  answer = ReadUntilClosed(fd, 4.0);
+  const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+  ::close(fd);
+  EXPECT_EQ(answer.substr(0, 12), "HTTP/1.1 408") << answer.substr(0, 300);
+  EXPECT_LT(took, 2.5);
+  // A keep-alive client does several queries on one connection.
+  auto c = s.Client();
+  c.set_keep_alive(true);
+  for (int i = 0; i < 5; ++i) {
+    auto res = c.Post("/v1/query?camera=cam0", png, "image/png");
+    ASSERT_TRUE(res);
+    EXPECT_EQ(res->status, 200) << res->body;
+  }
+  EXPECT_EQ(s.pipeline->calls, 6);
+  EXPECT_EQ(s.server->stats().failed, 0);
+}
+
+TEST(ServerHostile, ConnectionsPastTheLimitAre503) {
+  QueryServerOptions options = test::LoopbackServerOptions();
+  options.max_connections = 5;
+  RunningServer s(options);
+  std::vector<int> held;
+  for (int i = 0; i < 5; ++i) held.push_back(Connect(s.port));
+  std::this_thread::sleep_for(std::chrono::milliseconds(200));
+  const std::string answer = Exchange(s.port, "GET /v1/health HTTP/1.1\r\nHost: x\r\n\r\n", 3.0);
+  EXPECT_EQ(answer.substr(0, 12), "HTTP/1.1 503") << answer;
+  for (int fd : held) ::close(fd);
+  // Closed ones free their places.
+  bool ok = false;
+  for (int i = 0; i < 20 && !ok; ++i) {
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+    auto res = s.Client().Get("/v1/health");
+    ok = res && res->status == 200;
+  }
+  EXPECT_TRUE(ok);
 }
 
 }  // namespace
