@@ -13,11 +13,18 @@ std::string ReadTextFile(const fs::path& path);
 void WriteTextFile(const fs::path& path, const std::string& content);
 
 // Publishes a directory atomically: the caller builds `staging` (from
-// MakeStagingDir(final_dir)), then CommitStagingDir renames it onto `final_dir`
-// (replacing an existing one). On failure, the caller removes `staging`, so a
-// crash or error never leaves a half-written output at `final_dir`.
+// MakeStagingDir(final_dir): "<parent>/.<name>.staging.<pid>"), then CommitStagingDir
+// renames it onto `final_dir`. An existing `final_dir` is swapped with it in one step
+// (renameat2 RENAME_EXCHANGE; where the file system lacks it, moved aside to
+// "<final_dir>.old.<pid>" first), so that a kill at any moment leaves either the old
+// or the new complete output. On failure, the caller removes `staging`, so a crash or
+// error never leaves a half-written output at `final_dir`.
 fs::path MakeStagingDir(const fs::path& final_dir);
 void CommitStagingDir(const fs::path& staging, const fs::path& final_dir);
+// What killed writers left next to `final_dir` (MakeStagingDir calls it): with no
+// `final_dir`, a "<final_dir>.old.<pid>" is moved back to it; the other ".old" folders
+// and ".<name>.staging.<pid>" folders of processes that no longer run are removed.
+void RecoverStagingLeftovers(const fs::path& final_dir);
 
 // RAII guard that removes a staging directory unless Commit() was called.
 class StagingDir {
