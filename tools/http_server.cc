@@ -42,13 +42,16 @@ void CloseSocket(int fd) {
   ::close(fd);
 }
 
+std::string RefusalText(int status, const char* reason, const std::string& message) {
+  const std::string body = nlohmann::json{{"error", message}}.dump();
+  return "HTTP/1.1 " + std::to_string(status) + " " + reason + "\r\nContent-Type: application/json\r\nContent-Length: " +
+         std::to_string(body.size()) + "\r\nConnection: close\r\n\r\n" + body;
+}
+
 // A short answer sent without blocking (best effort: the peer may not be reading),
 // then the connection is closed.
 void RefuseAndClose(int fd, int status, const char* reason, const std::string& message) {
-  const std::string body = nlohmann::json{{"error", message}}.dump();
-  const std::string answer = "HTTP/1.1 " + std::to_string(status) + " " + reason +
-                             "\r\nContent-Type: application/json\r\nContent-Length: " +
-                             std::to_string(body.size()) + "\r\nConnection: close\r\n\r\n" + body;
+  const std::string answer = RefusalText(status, reason, message);
   (void)::send(fd, answer.data(), answer.size(), MSG_NOSIGNAL | MSG_DONTWAIT);
   // Unread request bytes make close() send a reset, which can discard the answer on
   // the client's side before it reads it: read off what is there first (bounded).
@@ -380,7 +383,10 @@ class HttpServer::Front {
   class ConnStream : public httplib::Stream {
    public:
     ConnStream(Conn& c, const HttpLimits& limits)
-        : c_(c), read_timeout_s_(limits.read_timeout_s), deadline_(After(limits.body_timeout_s)) {}
+        : c_(c),
+          read_timeout_s_(limits.read_timeout_s),
+          write_timeout_s_(limits.body_timeout_s),
+          deadline_(After(limits.body_timeout_s)) {}
     bool is_readable() const override { return off_ < c_.buf.size() || Wait(POLLIN); }
     bool is_writable() const override { return Wait(POLLOUT); }
     ssize_t read(char* ptr, size_t size) override {
@@ -397,6 +403,10 @@ class HttpServer::Front {
       return n;
     }
     ssize_t write(const char* ptr, size_t size) override {
+      if (!writing_) {  // the answer's own deadline starts with its first byte
+        writing_ = true;
+        deadline_ = After(write_timeout_s_);
+      }
       if (!Wait(POLLOUT)) return -1;
       ssize_t n;
       do n = ::send(c_.fd, ptr, size, MSG_NOSIGNAL);
@@ -446,6 +456,8 @@ class HttpServer::Front {
     Conn& c_;
     std::size_t off_ = 0;
     double read_timeout_s_;
+    double write_timeout_s_;
+    bool writing_ = false;
     Clock::time_point deadline_;
   };
 
@@ -567,6 +579,55 @@ bool HttpServer::SetListenBacklog(int backlog) {
 }
 
 HttpServer::Counters HttpServer::counters() const { return front_ ? front_->counters() : Counters{}; }
+
+namespace {
+
+class MemoryStream : public httplib::Stream {
+ public:
+  explicit MemoryStream(const std::string& in) : in_(in) {}
+  bool is_readable() const override { return off_ < in_.size(); }
+  bool is_writable() const override { return true; }
+  ssize_t read(char* ptr, size_t size) override {
+    const std::size_t k = std::min(size, in_.size() - off_);
+    std::memcpy(ptr, in_.data() + off_, k);
+    off_ += k;
+    return static_cast<ssize_t>(k);
+  }
+  ssize_t write(const char* ptr, size_t size) override {
+    out.append(ptr, size);
+    return static_cast<ssize_t>(size);
+  }
+  void get_remote_ip_and_port(std::string& ip, int& port) const override {
+    ip = "127.0.0.1";
+    port = 1;
+  }
+  void get_local_ip_and_port(std::string& ip, int& port) const override {
+    ip = "127.0.0.1";
+    port = 2;
+  }
+  socket_t socket() const override { return INVALID_SOCKET; }
+  std::string out;
+
+ private:
+  const std::string& in_;
+  std::size_t off_ = 0;
+};
+
+}  // namespace
+
+std::string HttpServer::AnswerInMemory(const std::string& request) {
+  const std::size_t pos = request.substr(0, limits_.max_head_bytes).find("\r\n\r\n");
+  if (pos == std::string::npos || pos + 4 > limits_.max_head_bytes) {
+    if (request.size() < limits_.max_head_bytes) return "";
+    return RefusalText(431, "Request Header Fields Too Large", "request headers too large");
+  }
+  if (ParseHead(request, pos + 4).header_lines > limits_.max_headers)
+    return RefusalText(431, "Request Header Fields Too Large", "too many header lines");
+  MemoryStream stream(request);
+  bool connection_closed = false;
+  process_request(stream, true, connection_closed, nullptr);
+  return stream.out;
+}
 
 bool HttpServer::process_and_close_socket(socket_t sock) {
   front_->Accept(sock);

@@ -19,6 +19,7 @@
 #include <atomic>
 #include <cstddef>
 #include <memory>
+#include <string>
 
 // Debian's libcpp-httplib.so is built with these features; the header's class
 // layouts depend on them, so they must match the library.
@@ -61,6 +62,11 @@ class HttpServer : public httplib::Server {
     long long full = 0;          // 503 at the connection level
   };
   Counters counters() const;
+
+  // For fuzzing and tests, without a socket: the bytes the server answers to `request`
+  // (as a client sends them) on one connection: the head limits above, then httplib's
+  // request processing and the handlers. "" where the server would wait for more.
+  std::string AnswerInMemory(const std::string& request);
 
  private:
   class Front;

@@ -328,6 +328,8 @@ void QueryServer::Stop() {
 
 int QueryServer::port() const { return impl_->port; }
 
+std::string QueryServer::AnswerInMemory(const std::string& request) { return impl_->server.AnswerInMemory(request); }
+
 QueryServer::Stats QueryServer::stats() const {
   return {impl_->n_ok.load(), impl_->n_rejected.load(), impl_->n_bad.load(), impl_->n_failed.load()};
 }

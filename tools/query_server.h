@@ -74,6 +74,10 @@ class QueryServer {
   // Stops accepting, lets running handlers finish, and makes Run() return.
   void Stop();
   int port() const;
+  // For fuzzing and tests: the HTTP answer to `request` (the bytes a client sends on a
+  // connection) without a socket, through the same limits, parsing and handlers.
+  // Works without Bind().
+  std::string AnswerInMemory(const std::string& request);
 
   // Counters for health answers and tests.
   struct Stats {
