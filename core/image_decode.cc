@@ -91,6 +91,10 @@ EncodedImageInfo ProbeJpeg(const unsigned char* d, std::size_t n) {
     if (length > n - pos) break;  // truncated inside a segment
     if (StartOfFrame(marker)) {
       if (length < 8) throw InputError("damaged JPEG: short frame header");
+      // libjpeg sizes the image from the first frame header, before it reaches (and
+      // rejects) a second one: a later one must not pass a different size through
+      // the checks (found by fuzz/, issue 23: 2.2 GB allocated for a 59-byte body).
+      if (have_frame) throw InputError("damaged JPEG: more than one frame header");
       info.height = BigEndian16(d + pos + 3);
       info.width = BigEndian16(d + pos + 5);
       // A height of 0 defers it to a DNL marker, which OpenCV's decoder rejects anyway.
