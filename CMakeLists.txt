@@ -15,6 +15,17 @@ endif()
 
 option(DND_BUILD_TESTS "Build the GoogleTest suite" ON)
 option(DND_BUILD_BENCH "Build benchmarks" ON)
+# Fuzz targets (fuzz/CMakeLists.txt): clang only; builds everything with ASan, UBSan
+# and libFuzzer's coverage instrumentation, so use a build folder of its own.
+option(DND_FUZZ "Build the libFuzzer targets (clang, ASan + UBSan)" OFF)
+if(DND_FUZZ)
+  if(NOT CMAKE_CXX_COMPILER_ID MATCHES "Clang")
+    message(FATAL_ERROR "DND_FUZZ needs clang: cmake -DCMAKE_CXX_COMPILER=clang++ -DCMAKE_C_COMPILER=clang -DDND_FUZZ=ON")
+  endif()
+  add_compile_options(-fsanitize=fuzzer-no-link,address,undefined -fno-sanitize-recover=undefined
+                      -fno-omit-frame-pointer -g)
+  add_link_options(-fsanitize=address,undefined)
+endif()
 
 find_package(Eigen3 3.3 REQUIRED NO_MODULE)
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc imgcodecs features2d calib3d video dnn)
@@ -98,6 +109,8 @@ dnd_add_library(dnd_tools_lib tools DEPS dnd_depth spdlog::spdlog CLI11::CLI11 $
 add_executable(dnd tools/main.cc)
 target_link_libraries(dnd PRIVATE dnd_tools_lib)
 set_target_properties(dnd PROPERTIES RUNTIME_OUTPUT_DIRECTORY ${CMAKE_BINARY_DIR})
+
+add_subdirectory(fuzz)
 
 if(DND_BUILD_TESTS)
   enable_testing()

@@ -17,6 +17,8 @@ PACKAGES=(
 )
 # Optional: headless browser used by the report test (skips when absent).
 if [[ "${DND_WITH_BROWSER:-1}" == "1" ]]; then PACKAGES+=(chromium); fi
+# Optional: clang with libFuzzer for bench/fuzz.sh (the normal build does not need it).
+if [[ "${DND_WITH_FUZZ:-0}" == "1" ]]; then PACKAGES+=(clang); fi
 
 missing=()
 for p in "${PACKAGES[@]}"; do

@@ -32,3 +32,5 @@ dnd_add_tests(mapping dnd_mapping)
 dnd_add_tests(localize dnd_localize)
 dnd_add_tests(depth dnd_depth)
 dnd_add_tests(tools dnd_tools_lib)
+# The fuzz corpus replay (tests/tools/fuzz_replay_test.cc) runs fuzz/'s entry functions.
+target_link_libraries(dnd_tools_tests PRIVATE dnd_fuzz_entries)

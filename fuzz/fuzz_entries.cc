@@ -1,0 +1,135 @@
+#include "fuzz/fuzz_entries.h"
+
+#include <unistd.h>
+
+#include <fstream>
+#include <memory>
+
+#include "core/error.h"
+#include "core/fs.h"
+#include "core/image_decode.h"
+#include "datasets/colmap_model.h"
+#include "datasets/kapture.h"
+#include "mapping/map_bundle.h"
+#include "tools/query_server.h"
+
+namespace dnd::fuzz {
+namespace {
+
+bool SafePath(const std::string& p) {
+  if (p.empty() || p.size() > 200 || p[0] == '/' || p.find("..") != std::string::npos) return false;
+  for (char c : p)
+    if (!(std::isalnum(static_cast<unsigned char>(c)) || c == '_' || c == '.' || c == '/' || c == '-')) return false;
+  return p.back() != '/';
+}
+
+// A fresh folder per process holding the archive's files.
+fs::path Materialize(const uint8_t* data, std::size_t size) {
+  static const fs::path root = fs::temp_directory_path() / ("dnd_fuzz_" + std::to_string(::getpid()));
+  std::error_code ec;
+  fs::remove_all(root, ec);
+  fs::create_directories(root);
+  int n = 0;
+  for (const auto& [path, bytes] : Unpack(data, size)) {
+    if (++n > 32) break;
+    const fs::path file = root / path;
+    fs::create_directories(file.parent_path(), ec);
+    if (ec) continue;  // e.g. a file where a folder is wanted
+    std::ofstream out(file, std::ios::binary);
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
+  }
+  return root;
+}
+
+class FakePipeline : public QueryPipeline {
+ public:
+  QueryResult Query(const cv::Mat& image, const Camera& camera, bool) const override {
+    if (image.cols != camera.width || image.rows != camera.height) throw InputError("size");
+    QueryResult r;
+    r.localization.registered = true;
+    return r;
+  }
+  QueryResult DepthAtPose(const cv::Mat& image, const Camera& camera, const Rigid3d&, const cv::Mat&, int,
+                          uint64_t) const override {
+    return Query(image, camera, false);
+  }
+  std::map<std::string, Camera> Cameras() const override {
+    return {{"cam0", Camera::Pinhole(64, 48, 50, 50, 31.5, 23.5)}};
+  }
+  nlohmann::json Describe() const override { return {{"method", "fake"}}; }
+};
+
+}  // namespace
+
+std::map<std::string, std::string> Unpack(const uint8_t* data, std::size_t size) {
+  const std::string in(reinterpret_cast<const char*>(data), size);
+  std::map<std::string, std::string> files;
+  std::size_t at = in.rfind("--- ", 0) == 0 ? 0 : in.find("\n--- ");
+  if (at != 0 && at != std::string::npos) ++at;
+  while (at != std::string::npos && at < in.size()) {
+    const std::size_t name_end = in.find('\n', at);
+    if (name_end == std::string::npos) break;
+    const std::string name = in.substr(at + 4, name_end - at - 4);
+    std::size_t next = in.find("\n--- ", name_end);
+    std::string bytes = in.substr(name_end + 1, next == std::string::npos ? std::string::npos : next - name_end - 1);
+    if (next == std::string::npos && !bytes.empty() && bytes.back() == '\n') bytes.pop_back();  // Pack's last newline
+    if (SafePath(name)) files[name] = bytes;
+    at = next == std::string::npos ? next : next + 1;
+  }
+  return files;
+}
+
+std::string Pack(const std::map<std::string, std::string>& files) {
+  std::string out;
+  for (const auto& [path, bytes] : files) out += "--- " + path + "\n" + bytes + "\n";
+  return out;
+}
+
+void KaptureReaders(const uint8_t* data, std::size_t size) {
+  const fs::path root = Materialize(data, size);
+  (void)ReadKapture(root);
+}
+
+void ColmapModel(const uint8_t* data, std::size_t size) {
+  const fs::path root = Materialize(data, size);
+  (void)ReadColmapModel(root);
+}
+
+void MapBundleLoad(const uint8_t* data, std::size_t size) {
+  const fs::path root = Materialize(data, size);
+  (void)MapBundle::Load(root);
+}
+
+void ImageHeader(const uint8_t* data, std::size_t size) {
+  (void)ProbeEncodedImage(data, size);
+  ImageDecodeOptions options;
+  options.max_pixels = int64_t{1} << 22;  // 4 Mpx: decoding stays fast under the fuzzer
+  options.allow_truncated = size % 2 == 0;
+  const cv::Mat image = DecodeImage(data, size, options, "fuzz input");
+  if (image.empty()) throw InternalError("DecodeImage returned an empty image");
+}
+
+void QueryRequest(const uint8_t* data, std::size_t size) {
+  static QueryServer* server = [] {
+    QueryServerOptions options;
+    options.host = "127.0.0.1";
+    options.port = 0;
+    options.threads = 1;
+    options.queue = 2;
+    return new QueryServer(std::make_shared<FakePipeline>(), options);  // lives for the process
+  }();
+  const std::string answer = server->AnswerInMemory(std::string(reinterpret_cast<const char*>(data), size));
+  if (answer.rfind("HTTP/1.1 5", 0) == 0 && answer.rfind("HTTP/1.1 503", 0) != 0)
+    throw InternalError("server answered " + answer.substr(0, 200));
+}
+
+const std::map<std::string, Entry>& Targets() {
+  static const std::map<std::string, Entry> targets = {{"kapture", &KaptureReaders},
+                                                       {"colmap", &ColmapModel},
+                                                       {"map_bundle", &MapBundleLoad},
+                                                       {"image", &ImageHeader},
+                                                       {"http_request", &QueryRequest}};
+  return targets;
+}
+
+}  // namespace dnd::fuzz
