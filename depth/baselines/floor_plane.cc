@@ -10,7 +10,7 @@
 
 namespace dnd {
 
-bool FloorPlaneOptions::Check(std::string* why) const {
+bool FloorHistogramOptions::Check(std::string* why) const {
   auto fail = [&](const std::string& message) {
     if (why) *why = message;
     return false;
@@ -58,9 +58,9 @@ struct CellHash {
 }  // namespace
 
 std::optional<Eigen::Vector4d> EstimateFloorPlane(const std::vector<Eigen::Vector3d>& points_in_world,
-                                                  const FloorPlaneOptions& options) {
+                                                  const FloorHistogramOptions& options) {
   std::string why;
-  if (!options.Check(&why)) throw InputError("FloorPlaneOptions: " + why);
+  if (!options.Check(&why)) throw InputError("FloorHistogramOptions: " + why);
   // Local normals by PCA over cubic cells, at three scales so that sparse clouds
   // (an SfM map's floor) still give cells with enough points; a point is horizontal
   // when any of its cells is planar and level.

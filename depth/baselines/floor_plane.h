@@ -11,7 +11,7 @@
 
 namespace dnd {
 
-struct FloorPlaneOptions {
+struct FloorHistogramOptions {
   Eigen::Vector3d up = Eigen::Vector3d::UnitZ();  // world up (the synthetic venue's convention)
   double cell_size = 0.25;         // metres; points are grouped in cubes for local normals
   int min_points_per_cell = 6;     // fewer: no normal for that cell
@@ -29,7 +29,7 @@ struct FloorPlaneOptions {
 // points near it, keeping the tilt only when it stays within 5 degrees of up.
 // Returns nullopt when too few horizontal points exist.
 std::optional<Eigen::Vector4d> EstimateFloorPlane(const std::vector<Eigen::Vector3d>& points_in_world,
-                                                  const FloorPlaneOptions& options = {});
+                                                  const FloorHistogramOptions& options = {});
 
 // The z = 0 plane with up = +z (the synthetic venue's convention).
 Eigen::Vector4d DefaultFloorPlane();

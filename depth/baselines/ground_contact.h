@@ -69,7 +69,7 @@ struct GroundContactOptions {
   // false positive on a poster or a desk) and is not painted. Negative = off.
   double refute_margin = 0.05;
   int refute_min_points = 30;
-  FloorPlaneOptions floor;         // used when the input has no floor plane
+  FloorHistogramOptions floor;         // used when the input has no floor plane
   double min_depth = 0.1, max_depth = 20.0;  // metres; contacts outside are rejected
   bool Check(std::string* why) const;
 };
