@@ -97,6 +97,36 @@ std::vector<int> ChooseWitnesses(const std::vector<TransientView>& views, int i,
   return chosen;
 }
 
+// Depth sensors read nothing in a band along some image borders (a Kinect's bottom
+// rows): a mover that reaches into such a band is cut at its edge, and a
+// segmenter trained on the masks would learn that people end there (and stand
+// there). Each transient cell that borders cells without readings that run to the
+// image border extends through them to the border.
+void ExtendThroughUnreadBorders(const cv::Mat& near, cv::Mat* mask) {
+  const int rows = mask->rows, cols = mask->cols;
+  auto unread = [&](int r, int c) { return near.at<float>(r, c) <= 0.f; };
+  auto extend = [&](int r, int c, int dr, int dc) {
+    // From a transient cell (r, c), walk outwards while the cells are unread.
+    int rr = r + dr, cc = c + dc;
+    while (rr >= 0 && cc >= 0 && rr < rows && cc < cols && unread(rr, cc)) rr += dr, cc += dc;
+    if (rr >= 0 && cc >= 0 && rr < rows && cc < cols) return;  // a reading before the border
+    for (int k = 1;; ++k) {
+      const int r2 = r + k * dr, c2 = c + k * dc;
+      if (r2 < 0 || c2 < 0 || r2 >= rows || c2 >= cols) break;
+      mask->at<uint8_t>(r2, c2) = 255;
+    }
+  };
+  const cv::Mat seed = mask->clone();
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < cols; ++c) {
+      if (!seed.at<uint8_t>(r, c)) continue;
+      extend(r, c, 1, 0);
+      extend(r, c, -1, 0);
+      extend(r, c, 0, 1);
+      extend(r, c, 0, -1);
+    }
+}
+
 }  // namespace
 
 bool TransientTestOptions::Check(std::string* why) const {
@@ -199,6 +229,7 @@ TransientPixelsResult FindTransientPixels(const std::vector<TransientView>& view
         if (label > 0 && label < num && stats.at<int>(label, cv::CC_STAT_AREA) < min_cells)
           mask.at<uint8_t>(cy, cx) = 0;
       }
+    ExtendThroughUnreadBorders(view.near, &mask);
     transient[i] = cv::countNonZero(mask);
     result.cell_masks[i] = mask;
   });
