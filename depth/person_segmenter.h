@@ -66,6 +66,12 @@ class PersonSegmenter {
 // The shipped segmenter: $DND_SEGMENTER, else models/person_segmenter.pt in the
 // source tree or next to (or above) the executable.
 fs::path DefaultSegmenterPath();
+// A map bundle's own segmenter, fine-tuned on its recording's people by dnd map:
+// <map>/person_segmenter.pt (+ .json). Query paths use it for that map when no
+// segmenter is given.
+inline constexpr const char* kVenueSegmenterFile = "person_segmenter.pt";
+// <map_dir>/kVenueSegmenterFile when it exists, else empty.
+std::string VenueSegmenterPath(const fs::path& map_dir);
 
 // Intersection over union of two binary masks (non-zero = person), and the
 // precision / recall of `predicted` against `truth`, summed over frames by the caller.

@@ -11,6 +11,7 @@
 #include "core/progress.h"
 #include "datasets/kapture.h"
 #include "depth/depth_pipeline.h"
+#include "depth/person_segmenter.h"
 #include "mapping/map_bundle.h"
 #include "tools/commands.h"
 #include "tools/query_cli.h"
@@ -62,6 +63,7 @@ void RunDepth(const DepthFlags& flags) {
   options.ceiling_bound = !flags.no_ceiling_bound;
   options.detector.model_dir = flags.detector;
   options.segmenter = flags.segmenter;
+  if (options.segmenter.model_path.empty()) options.segmenter.model_path = VenueSegmenterPath(flags.map);
   if (options.occluders.source == OccluderMaskSource::kGt) RequireDirectory(flags.gt, "--gt (for --masks gt)");
   if (options.occluders.source == OccluderMaskSource::kDetector) RequireDirectory(flags.detector, "--detector");
   std::string why;
@@ -194,7 +196,8 @@ void AddDepthCommand(CLI::App& app) {
   sub->add_option("--gt", flags->gt, "DATASET/query_gt, whose masks/ --masks gt uses");
   sub->add_option("--detector", flags->detector, "Person detector folder for --masks detector");
   sub->add_option("--segmenter", flags->segmenter.model_path,
-                  "Person segmenter .pt for --masks learned (default: the shipped models/person_segmenter.pt)");
+                  "Person segmenter .pt for --masks learned (default: MAP/person_segmenter.pt, the venue's own from dnd map, "
+                  "else the shipped models/person_segmenter.pt)");
   sub->add_option("--segmenter-threshold", flags->segmenter.threshold,
                   "Person probability above which --masks learned marks a pixel")->capture_default_str();
   sub->add_option("--boundary-threshold", flags->segmenter.boundary_threshold,

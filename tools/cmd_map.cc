@@ -7,6 +7,8 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/timer.h"
+#include "depth/network/train_segmenter.h"
+#include "depth/person_segmenter.h"
 #include "localize/retrieval.h"
 #include "mapping/build_map.h"
 #include "tools/commands.h"
@@ -16,7 +18,8 @@ namespace {
 
 struct MapFlags {
   std::string input, out, source = "auto", poses = "auto", workspace, json;
-  bool mvs = false, dense = false, keep_people = false, keep_transients = false;
+  bool mvs = false, dense = false, keep_people = false, keep_transients = false, no_venue_segmenter = false;
+  int venue_segmenter_steps = 300;
   int threads = 0;
   int max_features = FeatureOptions{}.max_features;
   int first_octave = MapBuildOptions{}.features.first_octave;
@@ -73,6 +76,31 @@ void RunMap(const MapFlags& flags) {
   timer.Restart();
   map.Save(flags.out);  // staged and renamed: a failure leaves no bundle
   report.stage_seconds.push_back({"save", timer.ElapsedMs() / 1000.0});
+  // The venue's own people teach the segmenter (issue: the synthetic-only one finds
+  // people in real rooms where there are none): fine-tuned from the shipped model
+  // on the recording's frames with the transient test's mover masks as labels and
+  // the sensor depth as head-width labels. Recordings with masks of their own use
+  // those with dnd train-segmenter instead.
+  const bool own_masks = fs::is_directory(fs::path(flags.input) / "masks");
+  if (report.transients.ran && !own_masks && !flags.no_venue_segmenter) {
+    Timer segmenter_timer;
+    TrainSegmenterOptions seg;
+    seg.maps = {flags.out};
+    seg.init = DefaultSegmenterPath();
+    seg.architecture_from_init = true;
+    seg.scale = true;
+    seg.scale_weight = 2.0;
+    seg.steps = flags.venue_segmenter_steps;
+    seg.batch = 4;
+    seg.crop_width = 320;
+    seg.crop_height = 240;
+    seg.learning_rate = 3e-4;
+    seg.out = fs::path(flags.out) / kVenueSegmenterFile;
+    seg.threads = flags.threads;
+    const TrainSegmenterReport seg_report = TrainSegmenter(seg);
+    report.stage_seconds.push_back({"venue_segmenter", segmenter_timer.ElapsedMs() / 1000.0});
+    report.notes.push_back("venue " + seg_report.Summary() + " -> " + seg.out.string());
+  }
   if (!flags.json.empty()) WriteTextFile(flags.json, report.ToJson().dump(2) + "\n");
   std::cout << "dnd map: " << report.Summary() << "wrote " << flags.out << "\n";
 }
@@ -117,6 +145,15 @@ void AddMapCommand(CLI::App& app) {
                 "what moved (a view that looks through a point and sees a farther surface saw that space\n"
                 "empty): those pixels are not lifted or fused, and map points seen through are removed. The\n"
                 "pixels found become the bundle's mover masks (MAP/masks/<image>.png); no masks are needed");
+  sub->add_flag("--no-venue-segmenter", flags->no_venue_segmenter,
+                "--source depth without person masks: skip fine-tuning the person segmenter on the recording's\n"
+                "movers. By default the shipped segmenter learns the venue's people from the mover masks (labels)\n"
+                "and the sensor depth (head widths), and MAP/person_segmenter.pt is what dnd query, depth and serve\n"
+                "use with this map (about a minute on 2 cores)");
+  sub->add_option("--venue-segmenter-steps", flags->venue_segmenter_steps,
+                  "optimisation steps of that fine-tuning (batch 4, whole 320x240 frames)")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
   sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
   sub->add_option("--max-features", flags->max_features, "RootSIFT keypoints per image (the localiser's default)")
       ->check(CLI::NonNegativeNumber);

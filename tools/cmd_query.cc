@@ -87,8 +87,10 @@ void RunQuery(const QueryFlags& flags) {
   WriteTextFile(staging.path() / "query_log.json", log.dump(2) + "\n");
   staging.Commit();
 
-  std::cout << fmt::format("registered {} / {} queries; depth written to {} ({})\n", registered,
-                           query.records_camera.size(), flags.out, pipeline->Describe().value("method", ""));
+  const nlohmann::json described = pipeline->Describe();
+  std::cout << fmt::format("registered {} / {} queries; depth written to {} ({}, segmenter {})\n", registered,
+                           query.records_camera.size(), flags.out, described.value("method", ""),
+                           described.value("segmenter", ""));
   std::cout << "median ms per stage:";
   for (const auto& [k, v] : times)
     if (k.rfind("localize.", 0) != 0) std::cout << fmt::format(" {} {:.1f}", k, Median(v));

@@ -15,7 +15,7 @@ namespace {
 
 struct TrainSegmenterFlags {
   TrainSegmenterOptions options;
-  std::vector<std::string> inputs, val_images, val_masks, scale_depth;
+  std::vector<std::string> inputs, maps, val_images, val_masks, scale_depth;
   std::string out, log, init;
 };
 
@@ -26,6 +26,11 @@ void RunTrainSegmenter(TrainSegmenterFlags flags) {
     if (!fs::is_directory(dir)) throw InputError(dir, 0, "training folder not found");
     o.inputs.emplace_back(dir);
   }
+  for (const auto& dir : flags.maps) {
+    if (!fs::is_directory(dir)) throw InputError(dir, 0, "map bundle folder not found (--input-map)");
+    o.maps.emplace_back(dir);
+  }
+  if (o.inputs.empty() && o.maps.empty()) throw InputError("dnd train-segmenter: give --input or --input-map");
   for (const auto& dir : flags.scale_depth) {
     if (!fs::is_directory(dir)) throw InputError(dir, 0, "scale-depth folder not found");
     o.scale_depth.emplace_back(dir);
@@ -53,8 +58,16 @@ void AddTrainSegmenterCommand(CLI::App& app) {
       "images and masks/<image>.png (e.g. DATA/train from dnd synth). Held-out frames given by\n"
       "--val-images DATA/query --val-masks DATA/query_gt are scored (IoU) after training.\n"
       "Writes M.pt (weights) + M.json (architecture, provenance) and a loss log CSV.\n"
-      "Example: dnd train-segmenter --input s100/train --input s101/train --out models/person_segmenter.pt");
-  cmd->add_option("--input", flags->inputs, "Kapture folder with images and masks/ (repeat to mix venues)")->required();
+      "A map bundle teaches the venue's own people without hand-made masks: --input-map MAP trains on\n"
+      "its mapping recording's frames with the movers its transient test found (MAP/masks/), and with\n"
+      "--scale and a recording with depth, head widths labelled from that depth; start from the shipped\n"
+      "model with --init and pass the result to dnd query/depth with --segmenter.\n"
+      "Example: dnd train-segmenter --input s100/train --input s101/train --out models/person_segmenter.pt\n"
+      "         dnd train-segmenter --input-map MAP --init models/person_segmenter.pt --scale --steps 400 \\\n"
+      "             --out venue_segmenter.pt");
+  cmd->add_option("--input", flags->inputs, "Kapture folder with images and masks/ (repeat to mix venues)");
+  cmd->add_option("--input-map", flags->maps,
+                  "Map bundle whose mover masks label its mapping recording's frames (repeat for several maps)");
   cmd->add_option("--val-images", flags->val_images, "Held-out kapture with images (pairs with --val-masks)");
   cmd->add_option("--val-masks", flags->val_masks, "Held-out kapture with masks/ for the --val-images");
   cmd->add_option("--out", flags->out, "Model file to write (.pt; the .json goes beside it)")->required();

@@ -25,7 +25,8 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
   command->add_option("--detector", flags->detector,
                       "Person detector folder (<name>.cfg + <name>.weights) for --occluders detector");
   command->add_option("--segmenter", flags->segmenter,
-                      "Person segmenter .pt for --occluders learned; default: the shipped models/person_segmenter.pt");
+                      "Person segmenter .pt for --occluders learned; default: MAP/person_segmenter.pt (the venue's own, "
+                      "trained by dnd map on its recording's people), else the shipped models/person_segmenter.pt");
   AddVerifyMasksFlag(command, &flags->verify_masks, "--occluders learned");
   AddNoCeilingBoundFlag(command, &flags->no_ceiling_bound);
   if (with_localizer)

@@ -12,6 +12,7 @@
 #include "core/error.h"
 #include "core/task_threads.h"
 #include "core/timer.h"
+#include "depth/person_segmenter.h"
 
 namespace dnd {
 
@@ -207,6 +208,8 @@ class QueryPipelineImpl : public QueryPipeline {
             {"method", CompletionMethodToString(c.method)},
             {"model", c.model_path.empty() ? "default" : c.model_path},
             {"occluders", OccluderMaskSourceToString(options_.depth.occluders.source)},
+            {"segmenter", options_.depth.segmenter.model_path.empty() ? "default"
+                                                                       : options_.depth.segmenter.model_path},
             {"floor", floor_source_}};
   }
 
@@ -279,7 +282,11 @@ std::unique_ptr<QueryPipeline> QueryPipeline::Create(std::shared_ptr<const MapBu
 std::unique_ptr<QueryPipeline> QueryPipeline::Load(const fs::path& map_dir,
                                                    const QueryPipelineOptions& options) {
   auto map = std::make_shared<const MapBundle>(MapBundle::Load(map_dir));
-  return Create(std::move(map), options);
+  QueryPipelineOptions with_venue = options;
+  // The map's own segmenter (trained on its venue's people by dnd map) unless one is given.
+  if (with_venue.depth.segmenter.model_path.empty())
+    with_venue.depth.segmenter.model_path = VenueSegmenterPath(map_dir);
+  return Create(std::move(map), with_venue);
 }
 
 }  // namespace dnd

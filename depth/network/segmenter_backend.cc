@@ -53,6 +53,11 @@ class NetworkPersonSegmenter final : public PersonSegmenter {
 
 fs::path DefaultSegmenterPath() { return ShippedModelPath("person_segmenter.pt", "DND_SEGMENTER"); }
 
+std::string VenueSegmenterPath(const fs::path& map_dir) {
+  const fs::path path = map_dir / kVenueSegmenterFile;
+  return fs::is_regular_file(path) ? path.string() : std::string();
+}
+
 std::unique_ptr<PersonSegmenter> PersonSegmenter::Load(const PersonSegmenterOptions& options) {
   std::string why;
   if (!options.Check(&why)) throw InputError("person segmenter options: " + why);

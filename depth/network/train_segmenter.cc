@@ -9,12 +9,14 @@
 #include <random>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 #include <opencv2/imgproc.hpp>
 #include <tbb/parallel_for.h>
 #include <torch/torch.h>
 
 #include "core/depth_io.h"
 #include "core/error.h"
+#include "core/fs.h"
 #include "core/progress.h"
 #include "datasets/kapture.h"
 #include "depth/baselines/person_head.h"
@@ -142,8 +144,10 @@ namespace {
 
 // Every camera record of a kapture with its mask, resized to the net's input as
 // inference does. With `depth_root`, scale labels come from its GT depth.
+// With `missing_mask_is_empty` a frame without a mask file shows nobody (a map's
+// mover masks exist only where the transient test found something).
 std::vector<Frame> LoadFrames(const fs::path& images_root, const fs::path& masks_root, const cv::Size& size,
-                              const fs::path& depth_root, double head_width) {
+                              const fs::path& depth_root, double head_width, bool missing_mask_is_empty = false) {
   const Kapture kapture = ReadKapture(images_root);
   if (kapture.records_camera.empty()) throw InputError(images_root.string(), 0, "no camera records to train on");
   Kapture depth_kapture;
@@ -155,10 +159,12 @@ std::vector<Frame> LoadFrames(const fs::path& images_root, const fs::path& masks
   tbb::parallel_for(size_t(0), frames.size(), [&](size_t i) {
     const KaptureRecord& record = kapture.records_camera[i];
     const fs::path mask_path = MaskPath(masks_root, record.path);
-    if (!fs::exists(mask_path))
+    const bool has_mask = fs::exists(mask_path);
+    if (!has_mask && !missing_mask_is_empty)
       throw InputError(mask_path.string(), 0, "person mask of " + record.path + " not found (training needs masks)");
-    frames[i].rgb = NetworkImage(ReadImage(RecordPath(images_root, record).string()), size);
-    cv::Mat full = ReadMask16(mask_path.string());
+    const cv::Mat image = ReadImage(RecordPath(images_root, record).string());
+    frames[i].rgb = NetworkImage(image, size);
+    cv::Mat full = has_mask ? ReadMask16(mask_path.string()) : cv::Mat::zeros(image.rows, image.cols, CV_16UC1);
     if (full.type() != CV_16U) full.convertTo(full, CV_16U);
     cv::Mat log_scale, valid;
     if (depth_root.empty()) {
@@ -222,7 +228,7 @@ bool TrainSegmenterOptions::Check(std::string* why) const {
     if (why) *why = msg;
     return false;
   };
-  if (inputs.empty()) return fail("at least one --input is needed");
+  if (inputs.empty() && maps.empty()) return fail("at least one --input or --input-map is needed");
   if (val_images.size() != val_masks.size()) return fail("--val-images and --val-masks must pair up");
   if (out.empty()) return fail("--out is needed");
   if (steps < 1 || batch < 1) return fail("steps and batch must be >= 1");
@@ -235,6 +241,8 @@ bool TrainSegmenterOptions::Check(std::string* why) const {
     return fail("give one --scale-depth folder per --input");
   if (!scale_depth.empty() && !scale) return fail("--scale-depth labels the scale output: add --scale");
   if (!(label_head_width > 0)) return fail("label head width must be > 0");
+  if (architecture_from_init && init.empty()) return fail("architecture_from_init needs an --init model");
+  if (architecture_from_init) return true;
   SegmenterConfig config;
   config.width = width;
   config.input_width = input_width;
@@ -293,7 +301,15 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
   config.input_width = options.input_width;
   config.input_height = options.input_height;
   config.scale_output = options.scale;
+  if (options.architecture_from_init && !options.init.empty()) {
+    config = LoadPersonSegmenter(options.init)->config;
+    config.scale_output = config.scale_output || options.scale;
+  }
   const cv::Size size(config.input_width, config.input_height), crop(options.crop_width, options.crop_height);
+  if (crop.width > size.width || crop.height > size.height)
+    throw InputError(options.init.string(), 0,
+                     fmt::format("the crop {}x{} does not fit the model's input {}x{}", crop.width, crop.height,
+                                 size.width, size.height));
   std::vector<Frame> frames;
   for (size_t i = 0; i < options.inputs.size(); ++i) {
     const fs::path& input = options.inputs[i];
@@ -301,6 +317,30 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
                                          options.label_head_width);
     frames.insert(frames.end(), std::make_move_iterator(more.begin()), std::make_move_iterator(more.end()));
   }
+  for (const fs::path& map : options.maps) {
+    // The map's mover masks label the mapping recording's frames; its sensor depth,
+    // when it has some, labels the head widths metrically.
+    const fs::path manifest = map / "manifest.json";
+    if (!fs::is_regular_file(manifest)) throw InputError(manifest.string(), 0, "not a map bundle (--input-map)");
+    nlohmann::json info;
+    try {
+      info = nlohmann::json::parse(ReadTextFile(manifest));
+    } catch (const nlohmann::json::exception& e) {
+      throw InputError(manifest.string(), 0, std::string("invalid JSON: ") + e.what());
+    }
+    if (!info.contains("input") || !info["input"].is_string())
+      throw InputError(manifest.string(), 0, "the map does not name its mapping recording (\"input\")");
+    const fs::path recording = info["input"].get<std::string>();
+    if (!fs::is_directory(recording))
+      throw InputError(manifest.string(), 0, "the map's mapping recording " + recording.string() + " is not there");
+    if (!fs::is_directory(map / "masks"))
+      throw InputError(map.string(), 0, "the map has no mover masks (built with --keep-transients, or without depth)");
+    const bool has_depth = ReadKapture(recording).HasDepth();
+    std::vector<Frame> more = LoadFrames(recording, map, size, options.scale && has_depth ? recording : fs::path(),
+                                         options.label_head_width, /*missing_mask_is_empty=*/true);
+    frames.insert(frames.end(), std::make_move_iterator(more.begin()), std::make_move_iterator(more.end()));
+  }
+  if (frames.empty()) throw InputError("train-segmenter: no frames (give --input or --input-map)");
 
   PersonSegmenterNet net(config);
   if (!options.init.empty()) {
@@ -403,12 +443,18 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
                             {"seed", options.seed},
                             {"init", options.init.string()},
                             {"seconds", report.seconds},
+                            {"first_loss", report.first_loss},
                             {"last_loss", report.last_loss},
                             {"train_iou", report.train_iou},
                             {"scale_weight", config.scale_output ? options.scale_weight : 0.0}}}};
   std::vector<std::string> inputs;
   for (const auto& p : options.inputs) inputs.push_back(p.string());
   extra["training"]["inputs"] = inputs;
+  if (!options.maps.empty()) {
+    std::vector<std::string> maps;  // labelled by their mover masks
+    for (const auto& p : options.maps) maps.push_back(p.string());
+    extra["training"]["maps"] = maps;
+  }
   if (!options.scale_depth.empty()) {
     std::vector<std::string> scale_depth;
     for (const auto& p : options.scale_depth) scale_depth.push_back(p.string());

@@ -14,12 +14,20 @@ namespace dnd {
 
 struct TrainSegmenterOptions {
   std::vector<fs::path> inputs;   // kapture folders with images and masks/<image>.png (e.g. DATA/train)
+  // Map bundles whose mover masks (the transient test's, MAP/masks/) label their
+  // mapping recordings' frames: the venue teaches the segmenter its own people,
+  // without hand-made masks. With `scale` and a recording with depth, the head widths
+  // are labelled from that depth.
+  std::vector<fs::path> maps;
   // Held-out frames, pairwise: a kapture with the images (DATA/query) and one with
   // their masks (DATA/query_gt); scored after training, never trained on.
   std::vector<fs::path> val_images, val_masks;
   fs::path out;                   // M.pt (+ M.json)
   fs::path init;                  // optional: start from this model's weights (same architecture; a model
                                   // without the scale output may start one with it)
+  // Take width and input size from `init` instead of the fields below (fine-tuning a
+  // shipped model whose architecture the caller does not know).
+  bool architecture_from_init = false;
   int width = 16;                 // U-Net channels at full resolution
   int input_width = 320, input_height = 240;  // frames are resized to this, as at inference
   int64_t steps = 1500;
