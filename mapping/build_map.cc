@@ -518,10 +518,10 @@ std::vector<DensePoint> RunMvs(const MapBundle& map, const std::vector<BuildImag
 }
 
 // The transient test's per-pixel part (fusion/transient_removal.h): each image's
-// mover mask, and its lifted keypoints on the mask unlifted (they would put the
-// people of the recording into the map). The test's views move to `views`, for the
+// mover mask; then each lifted keypoint the recording saw through is unlifted (it
+// would put the recording's people into the map). The test's views move to `views`, for the
 // point test that follows.
-void FindMovers(std::vector<BuildImage>* images, const Kapture& kapture, const MapBuildOptions& options,
+void FindMovers(std::vector<BuildImage>* images, const MapBuildOptions& options,
                 std::vector<TransientView>* views, MapBuildReport::Transients* report) {
   views->clear();
   for (BuildImage& im : *images) views->push_back(std::move(im.transient_view));
@@ -538,18 +538,25 @@ void FindMovers(std::vector<BuildImage>* images, const Kapture& kapture, const M
     if (pixels == 0) continue;
     report->mask_pixels += pixels;
     ++report->masked_images;
-    const Camera& camera = kapture.Sensor(im.camera_id).camera;
-    const double sx = static_cast<double>(mask.cols) / camera.width, sy = static_cast<double>(mask.rows) / camera.height;
-    for (size_t k = 0; k < im.features.keypoints.size() && k < im.lifted.valid.size(); ++k) {
-      if (!im.lifted.valid[k]) continue;
-      const cv::Point2f& p = im.features.keypoints[k].pt;
-      const int x = std::clamp(static_cast<int>(std::lround(p.x * sx)), 0, mask.cols - 1);
-      const int y = std::clamp(static_cast<int>(std::lround(p.y * sy)), 0, mask.rows - 1);
-      if (mask.at<uint8_t>(y, x) == 0) continue;
-      im.lifted.valid[k] = 0;
-      ++report->keypoints_unlifted;
-    }
     im.mover_mask = std::move(mask);
+  }
+  // Keypoints: each lifted one is put to the test at its own depth (not through the
+  // grown mask, whose band around a person holds background keypoints the localiser
+  // needs: on tiny seed 7 unlifting by the mask lost 2 of 15 queries at 0.1 m / 1 deg).
+  for (BuildImage& im : *images) {
+    std::vector<Eigen::Vector3f> positions;
+    std::vector<size_t> index;
+    for (size_t k = 0; k < im.lifted.valid.size(); ++k)
+      if (im.lifted.valid[k]) {
+        positions.push_back(im.lifted.points_in_world[k].cast<float>());
+        index.push_back(k);
+      }
+    const std::vector<TransientPointVotes> votes = VoteOnPoints(*views, positions, options.transients);
+    for (size_t n = 0; n < votes.size(); ++n)
+      if (IsTransient(votes[n], options.transients)) {
+        im.lifted.valid[index[n]] = 0;
+        ++report->keypoints_unlifted;
+      }
   }
 }
 
@@ -830,7 +837,7 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   const bool transient_test = source == MapSource::kDepth && options.remove_transients;
   if (transient_test) {
     Timer transient_timer;
-    FindMovers(&images, kapture, options, &transient_views, &report.transients);
+    FindMovers(&images, options, &transient_views, &report.transients);
     report.transients.seconds += transient_timer.ElapsedMs() / 1000.0;
     clock.Done("transient_pixels");
   } else if (options.remove_transients) {
