@@ -55,17 +55,7 @@ Ghosts CountPointsOnPeople(const MapBundle& map, const Kapture& mapping, const f
   };
   Ghosts ghosts;
   for (const MapPoint& p : map.points) ghosts.sparse += on_person(p.point_in_world);
-  std::vector<Eigen::Vector3f> ghost_points;
-  for (const DensePoint& p : map.dense) if (on_person(p.point_in_world)) { ++ghosts.dense; ghost_points.push_back(p.point_in_world); }
-  if (getenv("DND_DEBUG_GHOSTS")) {
-    TransientTestOptions o;
-    std::vector<TransientView> tv;
-    for (const View& v : views) tv.push_back(MakeTransientView(v.camera, v.cam_from_world, v.depth, o));
-    const auto votes = VoteOnPoints(tv, ghost_points, o);
-    std::map<std::pair<int,int>, int> hist;
-    for (const auto& vt : votes) hist[{std::min(vt.seen_through, 9), std::min(vt.support, 9)}]++;
-    for (const auto& [k, n] : hist) std::printf("seen %d support %d: %d\n", k.first, k.second, n);
-  }
+  for (const DensePoint& p : map.dense) ghosts.dense += on_person(p.point_in_world);
   return ghosts;
 }
 
