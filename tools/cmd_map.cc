@@ -1,5 +1,7 @@
 // dnd map: a metric venue map bundle from a mapping recording (mapping/build_map.h),
 // plus the retrieval index the localiser needs (localize/retrieval.h).
+#include <unistd.h>
+
 #include <iostream>
 
 #include <fmt/format.h>
@@ -7,6 +9,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/timer.h"
+#include "datasets/synth_venue.h"
 #include "depth/network/train_segmenter.h"
 #include "depth/person_segmenter.h"
 #include "localize/retrieval.h"
@@ -79,12 +82,34 @@ void RunMap(const MapFlags& flags) {
   // The venue's own people teach the segmenter (issue: the synthetic-only one finds
   // people in real rooms where there are none): fine-tuned from the shipped model
   // on the recording's frames with the transient test's mover masks as labels and
-  // the sensor depth as head-width labels. Recordings with masks of their own use
-  // those with dnd train-segmenter instead.
+  // the sensor depth as head-width labels. Crowded synthetic frames are rehearsed
+  // beside them, so that a recording with few people does not teach it that people
+  // are rare (tiny seed 1, 2 people in its mapping run: F 0.234 -> 0.395 without).
+  // Recordings with masks of their own use those with dnd train-segmenter instead.
   const bool own_masks = fs::is_directory(fs::path(flags.input) / "masks");
   if (report.transients.ran && !own_masks && !flags.no_venue_segmenter) {
     Timer segmenter_timer;
     TrainSegmenterOptions seg;
+    // Removed however training ends.
+    struct TempDir {
+      fs::path path = fs::temp_directory_path() / fmt::format("dnd_map_rehearsal_{}", static_cast<long>(::getpid()));
+      TempDir() { fs::create_directories(path); }
+      ~TempDir() {
+        std::error_code ec;
+        fs::remove_all(path, ec);
+      }
+    } rehearsal_dir;
+    const fs::path& rehearsal = rehearsal_dir.path;
+    for (uint64_t seed : {100, 101}) {  // the shipped segmenter's own training seeds
+      SynthOptions synth;
+      synth.preset = SynthPreset::kTiny;
+      synth.seed = seed;
+      synth.train_depth = true;
+      const fs::path dir = rehearsal / ("s" + std::to_string(seed));
+      GenerateSyntheticVenue(synth, dir);
+      seg.inputs.push_back(dir / "train");
+      seg.scale_depth.push_back(dir / "train_gt");
+    }
     seg.maps = {flags.out};
     seg.init = DefaultSegmenterPath();
     seg.architecture_from_init = true;

@@ -15,8 +15,8 @@ namespace {
 
 const test::DndWorld& NoMasksWorld() {
   static const test::DndWorld world = test::CachedDndWorld(
-      "venue_segmenter_tiny3_s60", "--preset tiny --seed 3 --mapping-people 10 --no-mapping-masks --threads 2",
-      "--dense --venue-segmenter-steps 60 --threads 2");
+      "venue_segmenter_tiny3_s100r", "--preset tiny --seed 3 --mapping-people 10 --no-mapping-masks --threads 2",
+      "--dense --venue-segmenter-steps 100 --threads 2");
   return world;
 }
 
@@ -35,17 +35,17 @@ TEST(VenueSegmenter, MapWithoutMasksLearnsItsPeople) {
   ASSERT_TRUE(fs::is_regular_file(world.map / "person_segmenter.pt"));
   const nlohmann::json model = nlohmann::json::parse(ReadTextFile(world.map / "person_segmenter.json"));
   ASSERT_TRUE(model.contains("training")) << model.dump();
-  EXPECT_EQ(model["training"]["steps"].get<int>(), 60);
+  EXPECT_EQ(model["training"]["steps"].get<int>(), 100);
   // Its loss fell: the last third of the steps against the first (the loss log's second column).
   std::vector<double> losses;
   std::istringstream csv(ReadTextFile(world.map / "person_segmenter.pt.loss.csv"));
   std::string line;
   std::getline(csv, line);  // header
   while (std::getline(csv, line)) losses.push_back(std::stod(line.substr(line.find(',') + 1)));
-  ASSERT_EQ(losses.size(), 60u);
-  const double first = std::accumulate(losses.begin(), losses.begin() + 20, 0.0) / 20;
-  const double last = std::accumulate(losses.end() - 20, losses.end(), 0.0) / 20;
-  std::printf("venue segmenter loss: first 20 steps %.3f, last 20 %.3f\n", first, last);
+  ASSERT_EQ(losses.size(), 100u);
+  const double first = std::accumulate(losses.begin(), losses.begin() + 30, 0.0) / 30;
+  const double last = std::accumulate(losses.end() - 30, losses.end(), 0.0) / 30;
+  std::printf("venue segmenter loss: first 30 steps %.3f, last 30 %.3f\n", first, last);
   EXPECT_LT(last, first);
 
   // dnd query picks it up for this map, and the log says so.
