@@ -17,7 +17,7 @@ namespace {
 struct TrainFlags {
   TrainNetworkOptions options;
   std::vector<std::string> maps, inputs, supervised;
-  std::string out, resume, log, up = "0,0,1";
+  std::string out, resume, init, log, up = "0,0,1";
 };
 
 Eigen::Vector3d ParseUp(const std::string& text) {
@@ -37,6 +37,7 @@ void RunTrain(TrainFlags flags) {
   o.out = flags.out;
   o.supervised.assign(flags.supervised.begin(), flags.supervised.end());
   o.resume = flags.resume;
+  o.init = flags.init;
   o.log = flags.log;
   o.up_in_world = ParseUp(flags.up);
   for (const auto& m : o.maps)
@@ -92,6 +93,8 @@ void AddTrainCommand(CLI::App& app) {
                   "UPPER BOUND, not self-supervised: kapture folder with GT depth records for the "
                   "training images (one per --input); trains with L1 to GT instead of the self-supervised losses");
   cmd->add_option("--resume", flags->resume, "Checkpoint to continue from (M.ckpt.pt)");
+  cmd->add_option("--init", flags->init,
+                  "Start from this model's weights (same --size), e.g. models/dnd_small.pt to fine-tune it on a venue");
   cmd->add_option("--checkpoint-every", o.checkpoint_every, "Steps between checkpoints")->capture_default_str();
   cmd->add_option("--log", flags->log, "Loss log CSV (default M.pt.loss.csv)");
   cmd->add_option("--scales", o.num_scales, "Output scales used in the losses (1-4)")->capture_default_str();

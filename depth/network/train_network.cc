@@ -161,6 +161,18 @@ TrainNetworkReport TrainNetwork(const TrainNetworkOptions& options) {
   const int64_t per_epoch = (int64_t(dataset.size()) + options.batch - 1) / options.batch;
   topt.total_steps = options.steps > 0 ? options.steps : per_epoch * options.epochs;
   Trainer trainer(config, topt, options.seed);
+  if (!options.init.empty() && options.resume.empty()) {
+    // Fine-tuning (e.g. the shipped model on a venue's own recording).
+    NetworkConfig init_config;
+    const CompletionNet init = LoadCompletionNet(options.init, &init_config);
+    if (!(init_config == config))
+      throw InputError(options.init.string(), 0, "--init model has another architecture than --size asks for");
+    torch::NoGradGuard no_grad;
+    auto params = trainer.net()->named_parameters(true);
+    for (const auto& p : init->named_parameters(true)) params[p.key()].copy_(p.value());
+    auto buffers = trainer.net()->named_buffers(true);
+    for (const auto& b : init->named_buffers(true)) buffers[b.key()].copy_(b.value());
+  }
   if (!options.resume.empty()) trainer.LoadCheckpoint(options.resume);
 
   const fs::path log_path = options.log.empty() ? fs::path(options.out.string() + ".loss.csv") : options.log;

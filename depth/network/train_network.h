@@ -30,6 +30,7 @@ struct TrainNetworkOptions {
   // Per input a kapture with GT depth: supervised L1 instead (an upper bound, not self-supervised).
   std::vector<fs::path> supervised;
   fs::path resume;       // checkpoint to continue from (<out>.ckpt.pt)
+  fs::path init;         // start from this model's weights (same architecture), e.g. the shipped one
   int threads = 0;       // libtorch intra-op threads (0 = default)
   int loader_threads = 1;
   int checkpoint_every = 200;  // steps

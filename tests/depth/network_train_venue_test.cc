@@ -109,5 +109,29 @@ TEST_F(TrainVenue, FewStepsOnOneRecordingLowerTheLoss) {
   EXPECT_LT(last, 0.9 * first) << "first " << first << ", last " << last;
 }
 
+TEST_F(TrainVenue, InitStartsFromAModelsWeights) {
+  // Fine-tuning: from a model that has learned this recording, the first loss is
+  // already that model's last, well below a fresh start's.
+  const fs::path base = *dir_ / "init" / "base.pt", tuned = *dir_ / "init" / "tuned.pt";
+  const std::string train = test::DndBinary().string() + " train --map " + (*dir_ / "map").string() + " --input " +
+                            (*dir_ / "ds/train").string() +
+                            " --batch 2 --w-depth 0.1 --w-nsc 0.1 --scales 2 --threads 1 --checkpoint-every 100";
+  std::string log;
+  ASSERT_EQ(test::RunCommand(train + " --steps 8 --lr 1e-3 --out " + base.string(), &log), 0) << log;
+  ASSERT_EQ(test::RunCommand(train + " --steps 1 --lr 1e-6 --init " + base.string() + " --out " + tuned.string(), &log),
+            0)
+      << log;
+  const std::vector<double> fresh = TotalLosses(base.string() + ".loss.csv");
+  const std::vector<double> from_init = TotalLosses(tuned.string() + ".loss.csv");
+  ASSERT_EQ(from_init.size(), 1u);
+  EXPECT_LT(from_init[0], 0.9 * fresh[0]) << "fresh " << fresh[0] << ", from --init " << from_init[0];
+  // Another architecture is refused, naming the model.
+  EXPECT_NE(test::RunCommand(train + " --steps 1 --size base --init " + base.string() + " --out " +
+                                 (*dir_ / "init" / "bad.pt").string(),
+                             &log),
+            0);
+  EXPECT_NE(log.find("another architecture"), std::string::npos) << log;
+}
+
 }  // namespace
 }  // namespace dnd
