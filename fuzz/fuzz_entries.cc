@@ -11,6 +11,7 @@
 #include "datasets/colmap_model.h"
 #include "datasets/kapture.h"
 #include "mapping/map_bundle.h"
+#include "tests/tools/fake_query_pipeline.h"
 #include "tools/query_server.h"
 
 namespace dnd::fuzz {
@@ -41,23 +42,7 @@ fs::path Materialize(const uint8_t* data, std::size_t size) {
   return root;
 }
 
-class FakePipeline : public QueryPipeline {
- public:
-  QueryResult Query(const cv::Mat& image, const Camera& camera, bool) const override {
-    if (image.cols != camera.width || image.rows != camera.height) throw InputError("size");
-    QueryResult r;
-    r.localization.registered = true;
-    return r;
-  }
-  QueryResult DepthAtPose(const cv::Mat& image, const Camera& camera, const Rigid3d&, const cv::Mat&, int,
-                          uint64_t) const override {
-    return Query(image, camera, false);
-  }
-  std::map<std::string, Camera> Cameras() const override {
-    return {{"cam0", Camera::Pinhole(64, 48, 50, 50, 31.5, 23.5)}};
-  }
-  nlohmann::json Describe() const override { return {{"method", "fake"}}; }
-};
+using FakePipeline = test::RegisteringFakePipeline;
 
 }  // namespace
 

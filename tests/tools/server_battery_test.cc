@@ -31,6 +31,7 @@
 #include "datasets/kapture.h"
 #include "tests/test_util.h"
 #include "tools/query_server.h"
+#include "tests/tools/fake_query_pipeline.h"
 
 #include "tests/tools/server_test_util.h"  // last: see there
 
@@ -39,23 +40,7 @@ namespace {
 
 using Clock = std::chrono::steady_clock;
 
-class FakePipeline : public QueryPipeline {
- public:
-  QueryResult Query(const cv::Mat& image, const Camera& camera, bool) const override {
-    if (image.cols != camera.width || image.rows != camera.height) throw InputError("size");
-    QueryResult r;
-    r.localization.registered = true;
-    return r;
-  }
-  QueryResult DepthAtPose(const cv::Mat& image, const Camera& camera, const Rigid3d&, const cv::Mat&, int,
-                          uint64_t) const override {
-    return Query(image, camera, false);
-  }
-  std::map<std::string, Camera> Cameras() const override {
-    return {{"cam0", Camera::Pinhole(64, 48, 50, 50, 31.5, 23.5)}};
-  }
-  nlohmann::json Describe() const override { return {{"method", "fake"}}; }
-};
+using FakePipeline = test::RegisteringFakePipeline;
 
 long RssKb() {
   std::ifstream status("/proc/self/status");

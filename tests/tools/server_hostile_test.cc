@@ -24,31 +24,14 @@
 
 #include "core/error.h"
 #include "tools/query_server.h"
+#include "tests/tools/fake_query_pipeline.h"
 
 #include "tests/tools/server_test_util.h"  // last: see there
 
 namespace dnd {
 namespace {
 
-class FakePipeline : public QueryPipeline {
- public:
-  QueryResult Query(const cv::Mat& image, const Camera& camera, bool) const override {
-    if (image.cols != camera.width || image.rows != camera.height) throw InputError("size");
-    ++calls;
-    QueryResult r;
-    r.localization.registered = true;
-    return r;
-  }
-  QueryResult DepthAtPose(const cv::Mat& image, const Camera& camera, const Rigid3d&, const cv::Mat&, int,
-                          uint64_t) const override {
-    return Query(image, camera, false);
-  }
-  std::map<std::string, Camera> Cameras() const override {
-    return {{"cam0", Camera::Pinhole(64, 48, 50, 50, 31.5, 23.5)}};
-  }
-  nlohmann::json Describe() const override { return {{"method", "fake"}}; }
-  mutable std::atomic<int> calls{0};
-};
+using FakePipeline = test::RegisteringFakePipeline;
 
 struct RunningServer {
   explicit RunningServer(QueryServerOptions options = test::LoopbackServerOptions()) {
