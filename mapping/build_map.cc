@@ -517,6 +517,15 @@ std::vector<DensePoint> RunMvs(const MapBundle& map, const std::vector<BuildImag
   return dense;
 }
 
+// The transient test's point part: which of `positions` the recording saw through.
+std::vector<char> TransientPoints(const std::vector<TransientView>& views,
+                                  const std::vector<Eigen::Vector3f>& positions, const TransientTestOptions& options) {
+  const std::vector<TransientPointVotes> votes = VoteOnPoints(views, positions, options);
+  std::vector<char> transient(positions.size(), 0);
+  for (size_t k = 0; k < votes.size(); ++k) transient[k] = IsTransient(votes[k], options);
+  return transient;
+}
+
 // The transient test's per-pixel part (fusion/transient_removal.h): each image's
 // mover mask; then each lifted keypoint the recording saw through is unlifted (it
 // would put the recording's people into the map). The test's views move to `views`, for the
@@ -551,22 +560,13 @@ void FindMovers(std::vector<BuildImage>* images, const MapBuildOptions& options,
         positions.push_back(im.lifted.points_in_world[k].cast<float>());
         index.push_back(k);
       }
-    const std::vector<TransientPointVotes> votes = VoteOnPoints(*views, positions, options.transients);
-    for (size_t n = 0; n < votes.size(); ++n)
-      if (IsTransient(votes[n], options.transients)) {
+    const std::vector<char> transient = TransientPoints(*views, positions, options.transients);
+    for (size_t n = 0; n < transient.size(); ++n)
+      if (transient[n]) {
         im.lifted.valid[index[n]] = 0;
         ++report->keypoints_unlifted;
       }
   }
-}
-
-// The transient test's point part: which of `positions` the recording saw through.
-std::vector<char> TransientPoints(const std::vector<TransientView>& views,
-                                  const std::vector<Eigen::Vector3f>& positions, const TransientTestOptions& options) {
-  const std::vector<TransientPointVotes> votes = VoteOnPoints(views, positions, options);
-  std::vector<char> transient(positions.size(), 0);
-  for (size_t k = 0; k < votes.size(); ++k) transient[k] = IsTransient(votes[k], options);
-  return transient;
 }
 
 // Removes the sparse points the recording saw through, renumbering the keypoints'
