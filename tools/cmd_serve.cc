@@ -11,13 +11,15 @@
 #include "tools/commands.h"
 #include "tools/query_cli.h"
 #include "tools/query_server.h"
+#include "tools/serve_cli.h"
 
 namespace dnd {
 namespace {
 
 struct ServeFlags {
   std::string map, cameras, host = "0.0.0.0";
-  int port = 8080, threads = 2, queue = 32;
+  int port = 8080, threads = 2;
+  QueryServerOptions limits;  // --queue and the --max-* / --*-timeout flags (tools/serve_cli.h)
   PipelineFlags pipeline;
 };
 
@@ -30,20 +32,18 @@ void RunServe(const ServeFlags& flags) {
   sigaddset(&signals, SIGINT);
   pthread_sigmask(SIG_BLOCK, &signals, nullptr);
 
-  ApplyThreads(flags.threads);
-  if (!fs::is_directory(flags.map)) throw InputError(flags.map, 0, "map bundle folder not found");
-  QueryServerOptions options;
+  QueryServerOptions options = flags.limits;
   options.host = flags.host;
   options.port = flags.port;
   options.threads = flags.threads;
-  options.queue = flags.queue;
+  CheckServerOptionsAsFlags(options);  // before the map loads: a bad flag fails at once
+  ApplyThreads(flags.threads);
+  if (!fs::is_directory(flags.map)) throw InputError(flags.map, 0, "map bundle folder not found");
   if (!flags.cameras.empty()) {
     const Kapture k = ReadKapture(flags.cameras);
     for (const auto& [id, sensor] : k.sensors)
       if (sensor.type == "camera") options.extra_cameras[id] = sensor.camera;
   }
-  std::string why;
-  if (!options.Check(&why)) throw InputError("serve: " + why);
   std::cerr << "dnd serve: loading map " << flags.map << "\n";
   QueryPipelineOptions pipeline_options = PipelineOptionsFromFlags(flags.pipeline);
   pipeline_options.warm_up = true;  // the first requests are answered as fast as the rest
@@ -92,8 +92,7 @@ void AddServeCommand(CLI::App& app) {
   cmd->add_option("--port", flags->port, "TCP port (0 = any free port, printed)")->capture_default_str();
   cmd->add_option("--host", flags->host, "Interface to listen on")->capture_default_str();
   cmd->add_option("--threads", flags->threads, "Queries computed at once")->capture_default_str();
-  cmd->add_option("--queue", flags->queue, "Queries that may wait for a thread; more get 503")
-      ->capture_default_str();
+  AddServerLimitFlags(cmd, &flags->limits);
   cmd->add_option("--cameras", flags->cameras,
                   "Kapture folder whose sensors.txt adds query cameras (ids usable as ?camera=) "
                   "beyond the map's own");

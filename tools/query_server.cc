@@ -25,6 +25,8 @@
 namespace dnd {
 namespace {
 
+constexpr std::size_t kMaxBufferedBodyBytes = HttpLimits{}.max_buffered_bytes;
+
 // Each connection is a file descriptor: raises the soft limit towards the hard one when
 // `wanted` (plus some for the map's files and the listener) does not fit, and returns
 // how many connections fit.
@@ -51,14 +53,18 @@ bool QueryServerOptions::Check(std::string* why) const {
   if (port < 0 || port > 65535) return fail("port must be in [0, 65535]");
   if (threads < 1 || threads > 256) return fail("threads must be in [1, 256]");
   if (queue < 0 || queue > 4096) return fail("queue must be in [0, 4096]");
-  if (max_body_bytes < 1024) return fail("max_body_bytes must be at least 1024");
-  if (max_image_pixels < 1) return fail("max_image_pixels must be positive");
+  // Upper bounds: a body is held whole while it is received (HttpLimits::max_buffered_bytes,
+  // 256 MB for all connections); OpenCV's own decode limit is 2^30 pixels.
+  if (max_body_bytes < 1024 || max_body_bytes > kMaxBufferedBodyBytes)
+    return fail("max_body_bytes must be in [1024, " + std::to_string(kMaxBufferedBodyBytes) + "]");
+  if (max_image_pixels < 1 || max_image_pixels > (int64_t{1} << 30)) return fail("max_image_pixels must be in [1, 2^30]");
   if (read_timeout_s < 1) return fail("read_timeout_s must be >= 1");
   if (listen_backlog < 1 || listen_backlog > 65535) return fail("listen_backlog must be in [1, 65535]");
-  if (max_header_bytes < 1024) return fail("max_header_bytes must be at least 1024");
-  if (max_headers < 1) return fail("max_headers must be positive");
-  if (!(header_timeout_s > 0)) return fail("header_timeout_s must be positive");
-  if (!(body_timeout_s > 0)) return fail("body_timeout_s must be positive");
+  if (max_header_bytes < 1024 || max_header_bytes > (std::size_t{16} << 20))
+    return fail("max_header_bytes must be in [1024, 16777216]");
+  if (max_headers < 1 || max_headers > 100000) return fail("max_headers must be in [1, 100000]");
+  if (!(header_timeout_s > 0 && header_timeout_s <= 3600)) return fail("header_timeout_s must be in (0, 3600] seconds");
+  if (!(body_timeout_s > 0 && body_timeout_s <= 3600)) return fail("body_timeout_s must be in (0, 3600] seconds");
   if (max_connections < 1 || max_connections > 1000000) return fail("max_connections must be in [1, 1000000]");
   return true;
 }
@@ -112,6 +118,27 @@ struct QueryServer::Impl {
                     {"connections", server.counters().open}});
   }
 
+  // The encoded image of a query: the body as it is, or, for a multipart form (what
+  // `curl -F image=@frame.jpg` sends), its part named "image", else its only file part
+  // (httplib has parsed the parts, under the same body limit). Throws InputError.
+  static const std::string& ImageBody(const httplib::Request& req) {
+    if (!req.is_multipart_form_data()) return req.body;
+    const auto image = req.files.find("image");
+    if (image != req.files.end()) return image->second.content;
+    const httplib::MultipartFormData* only = nullptr;
+    int with_name = 0;
+    for (const auto& [name, part] : req.files)
+      if (!part.filename.empty()) {
+        ++with_name;
+        only = &part;
+      }
+    if (with_name == 1) return only->content;
+    if (req.files.size() == 1) return req.files.begin()->second.content;
+    throw InputError("multipart form with " + std::to_string(req.files.size()) +
+                     " parts and none named 'image': send the image as -F image=@frame.jpg, or as the "
+                     "raw body (--data-binary @frame.jpg -H 'Content-Type: image/jpeg')");
+  }
+
   void Query(const httplib::Request& req, httplib::Response& res) {
     Timer total;
     if (!req.has_param("camera")) return Error(res, 400, "missing parameter: camera=<sensor id>");
@@ -129,7 +156,8 @@ struct QueryServer::Impl {
       else if (d == "0" || d == "false") want_depth = false;
       else return Error(res, 400, "depth must be 0 or 1");
     }
-    if (req.body.empty()) return Error(res, 400, "empty body: send the encoded image (JPEG or PNG)");
+    const std::string& encoded = ImageBody(req);
+    if (encoded.empty()) return Error(res, 400, "empty body: send the encoded image (JPEG or PNG)");
 
     Timer timer;
     // The header's format and size are checked before decoding (core/image_decode.h):
@@ -140,7 +168,7 @@ struct QueryServer::Impl {
     decode.expected_height = cam->second.height;
     decode.max_pixels = options.max_image_pixels;
     const cv::Mat image =
-        DecodeImage(reinterpret_cast<const unsigned char*>(req.body.data()), req.body.size(), decode,
+        DecodeImage(reinterpret_cast<const unsigned char*>(encoded.data()), encoded.size(), decode,
                     "body (camera '" + camera_id.substr(0, 64) + "')");
     const double decode_ms = timer.ElapsedMs();
 
@@ -256,6 +284,15 @@ QueryServer::QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const Qu
   // chunked ones without a limit (509 KB of gzip expanded to 512 MB). Images are
   // compressed already, so neither is needed.
   server.set_pre_routing_handler([impl](const httplib::Request& req, httplib::Response& res) {
+    // `curl --data-binary @frame.jpg` declares a form-encoded body, which httplib would
+    // parse into parameters and cap at 8 KB (413). No endpoint takes form fields: the
+    // body is taken raw, whatever its declared type. (The request is httplib's own
+    // non-const object, routed after this handler; only its header changes.)
+    if (req.get_header_value("Content-Type").rfind("application/x-www-form-urlencoded", 0) == 0) {
+      auto& headers = const_cast<httplib::Request&>(req).headers;
+      headers.erase("Content-Type");
+      headers.emplace("Content-Type", "application/octet-stream");
+    }
     if (req.has_header("Content-Encoding") && req.get_header_value("Content-Encoding") != "identity") {
       impl->Error(res, 415,
                   "Content-Encoding " + req.get_header_value("Content-Encoding").substr(0, 32) +
@@ -272,15 +309,13 @@ QueryServer::QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const Qu
     impl->Error(res, 500, "internal error");
   });
   // Unknown paths and HTTP-level errors get a JSON body too (when none was set).
-  server.set_error_handler([](const httplib::Request& req, httplib::Response& res) {
+  server.set_error_handler([impl](const httplib::Request& req, httplib::Response& res) {
     if (!res.body.empty()) return;
     std::string message = "HTTP " + std::to_string(res.status);
     if (res.status == 404) message = "no such endpoint: use GET /v1/health or POST /v1/query?camera=<id>";
-    // httplib caps form-encoded bodies at 8 KB: curl's --data-binary sends that type
-    // unless told otherwise.
     if (res.status == 413)
-      message = "body too large, or sent as a form: send the image with "
-                "'Content-Type: image/jpeg' (or image/png, application/octet-stream)";
+      message = "body larger than " + std::to_string(impl->options.max_body_bytes) +
+                " bytes (the server's limit: dnd serve --max-body-bytes)";
     res.set_content(Impl::Dump(nlohmann::json{{"error", message}}), "application/json");
   });
 }

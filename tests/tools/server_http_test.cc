@@ -149,11 +149,13 @@ TEST(QueryServer, BadInputGets400WithJsonError) {
   const std::string png = Png(64, 48);
   ExpectJsonError(c.Post("/v1/query?camera=cam0", png.substr(0, png.size() / 2), "image/png"), 400, "decodable");
   ExpectJsonError(c.Get("/v1/nothing"), 404, "no such endpoint");
-  // curl --data-binary without -H sends a form type, which the HTTP layer caps at 8 KB.
+  // curl --data-binary without -H declares a form type: the body is still taken raw
+  // (not parsed as form fields, not capped at httplib's 8 KB for forms), so this one
+  // reaches the decoder.
   ExpectJsonError(c.Post("/v1/query?camera=cam0", std::string(20000, 'x'), "application/x-www-form-urlencoded"),
-                  413, "Content-Type");
+                  400, "decodable");
   EXPECT_EQ(pipeline->calls, 0);  // nothing bad reached the pipeline
-  EXPECT_EQ(s.server->stats().bad, 7);
+  EXPECT_EQ(s.server->stats().bad, 8);
 }
 
 TEST(QueryServer, TwentyFourConcurrentQueriesAllAnswered) {
