@@ -10,9 +10,6 @@
 #include "core/image_decode.h"
 #include "datasets/colmap_model.h"
 #include "datasets/kapture.h"
-#include "mapping/map_bundle.h"
-#include "tests/tools/fake_query_pipeline.h"
-#include "tools/query_server.h"
 
 namespace dnd::fuzz {
 namespace {
@@ -24,7 +21,8 @@ bool SafePath(const std::string& p) {
   return p.back() != '/';
 }
 
-// A fresh folder per process holding the archive's files.
+}  // namespace
+
 fs::path Materialize(const uint8_t* data, std::size_t size) {
   static const fs::path root = fs::temp_directory_path() / ("dnd_fuzz_" + std::to_string(::getpid()));
   std::error_code ec;
@@ -41,10 +39,6 @@ fs::path Materialize(const uint8_t* data, std::size_t size) {
   }
   return root;
 }
-
-using FakePipeline = test::RegisteringFakePipeline;
-
-}  // namespace
 
 std::map<std::string, std::string> Unpack(const uint8_t* data, std::size_t size) {
   const std::string in(reinterpret_cast<const char*>(data), size);
@@ -80,11 +74,6 @@ void ColmapModel(const uint8_t* data, std::size_t size) {
   (void)ReadColmapModel(root);
 }
 
-void MapBundleLoad(const uint8_t* data, std::size_t size) {
-  const fs::path root = Materialize(data, size);
-  (void)MapBundle::Load(root);
-}
-
 void ImageHeader(const uint8_t* data, std::size_t size) {
   (void)ProbeEncodedImage(data, size);
   ImageDecodeOptions options;
@@ -92,29 +81,6 @@ void ImageHeader(const uint8_t* data, std::size_t size) {
   options.allow_truncated = size % 2 == 0;
   const cv::Mat image = DecodeImage(data, size, options, "fuzz input");
   if (image.empty()) throw InternalError("DecodeImage returned an empty image");
-}
-
-void QueryRequest(const uint8_t* data, std::size_t size) {
-  static QueryServer* server = [] {
-    QueryServerOptions options;
-    options.host = "127.0.0.1";
-    options.port = 0;
-    options.threads = 1;
-    options.queue = 2;
-    return new QueryServer(std::make_shared<FakePipeline>(), options);  // lives for the process
-  }();
-  const std::string answer = server->AnswerInMemory(std::string(reinterpret_cast<const char*>(data), size));
-  if (answer.rfind("HTTP/1.1 5", 0) == 0 && answer.rfind("HTTP/1.1 503", 0) != 0)
-    throw InternalError("server answered " + answer.substr(0, 200));
-}
-
-const std::map<std::string, Entry>& Targets() {
-  static const std::map<std::string, Entry> targets = {{"kapture", &KaptureReaders},
-                                                       {"colmap", &ColmapModel},
-                                                       {"map_bundle", &MapBundleLoad},
-                                                       {"image", &ImageHeader},
-                                                       {"http_request", &QueryRequest}};
-  return targets;
 }
 
 }  // namespace dnd::fuzz

@@ -13,6 +13,8 @@
 #include <map>
 #include <string>
 
+#include "core/fs.h"
+
 namespace dnd::fuzz {
 
 using Entry = void (*)(const uint8_t* data, std::size_t size);
@@ -29,5 +31,8 @@ const std::map<std::string, Entry>& Targets();
 // The archive format: files by relative path.
 std::map<std::string, std::string> Unpack(const uint8_t* data, std::size_t size);
 std::string Pack(const std::map<std::string, std::string>& files);
+// Writes the archive's files (at most 32) into a folder of this process's own, emptied
+// first, and returns it.
+fs::path Materialize(const uint8_t* data, std::size_t size);
 
 }  // namespace dnd::fuzz

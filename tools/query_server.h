@@ -2,7 +2,9 @@
 // The per-frame query service (DESIGN.md §5) over HTTP (cpp-httplib; no HTTP type
 // leaks through this header):
 //   GET  /v1/health                          -> 200 {"status":"ok", "map": {...}, "cameras": [...], ...}
-//   POST /v1/query?camera=<id>[&depth=1]     body: the encoded image (JPEG or PNG)
+//   POST /v1/query?camera=<id>[&depth=1]     body: the encoded image (JPEG or PNG), whatever
+//        its declared type (a form-encoded one is not parsed as fields), or a multipart form
+//        (`curl -F image=@frame.jpg`) whose part named "image", else only file part, holds it
 //        -> 200 {"registered", "pose", "inliers", "timing_ms", ["depth_png", "depth_scale"]}
 //        -> 400 {"error": "..."} for an empty or undecodable body, a missing or unknown
 //           camera, an image whose size differs from the camera (read from the PNG/JPEG
@@ -36,11 +38,12 @@ struct QueryServerOptions {
   int port = 8080;               // 0 = any free port (see QueryServer::port())
   int threads = 2;               // queries computed at once
   int queue = 32;                // queries allowed to wait for a thread; beyond: 503
-  std::size_t max_body_bytes = 32u << 20;  // larger bodies are refused (413 by the HTTP layer)
+  std::size_t max_body_bytes = 32u << 20;  // larger bodies are refused (413 by the HTTP layer);
+                                           // at most 256 MB (all bodies being received)
   // Images whose header declares more pixels are refused before decoding (400), as
   // are those whose size differs from the camera's, other formats than JPEG/PNG and
   // truncated data.
-  int64_t max_image_pixels = int64_t{1} << 26;
+  int64_t max_image_pixels = int64_t{1} << 26;  // at most 2^30 (OpenCV's own limit)
   int read_timeout_s = 5;        // a worker's wait for one read or write of a client
   // Request heads (request line + headers) larger than this, or with more header
   // lines, are refused (431) as they arrive, before httplib parses them.

@@ -1,0 +1,14 @@
+#include "fuzz/fuzz_entries.h"
+
+namespace dnd::fuzz {
+
+const std::map<std::string, Entry>& Targets() {
+  static const std::map<std::string, Entry> targets = {{"kapture", &KaptureReaders},
+                                                       {"colmap", &ColmapModel},
+                                                       {"map_bundle", &MapBundleLoad},
+                                                       {"image", &ImageHeader},
+                                                       {"http_request", &QueryRequest}};
+  return targets;
+}
+
+}  // namespace dnd::fuzz
