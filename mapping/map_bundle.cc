@@ -21,6 +21,30 @@ constexpr char kMagicImages[8] = {'D', 'N', 'D', 'I', 'M', 'G', '0', '1'};
 constexpr char kMagicDense[8] = {'D', 'N', 'D', 'D', 'N', 'S', '0', '1'};
 constexpr char kMagicRetrieval[8] = {'D', 'N', 'D', 'R', 'E', 'T', '0', '1'};
 
+// An integer of the manifest, `j[key]`, within [lo, hi]; `file` names it in the error
+// ("": the caller adds the context). A float (a count of 1e39, or
+// 2.2e39 written out in digits) is refused, not converted: out of range that
+// conversion is undefined behaviour (found by fuzz/ map_bundle, issue 23).
+int64_t ManifestInteger(const nlohmann::json& j, const char* key, int64_t lo, int64_t hi, const std::string& file) {
+  const nlohmann::json& v = j.at(key);
+  bool ok = v.is_number_integer();
+  int64_t value = 0;
+  if (ok && v.is_number_unsigned()) {
+    const uint64_t u = v.get<uint64_t>();
+    ok = u <= static_cast<uint64_t>(hi);
+    if (ok) value = static_cast<int64_t>(u);
+  } else if (ok) {
+    value = v.get<int64_t>();
+  }
+  if (!ok || value < lo || value > hi) {
+    const std::string why =
+        fmt::format("\"{}\" is {}, not an integer in [{}, {}]", key, v.dump().substr(0, 64), lo, hi);
+    if (file.empty()) throw InputError(why);  // the caller names the file
+    throw InputError(file, 0, "damaged manifest: " + why);
+  }
+  return value;
+}
+
 // Keys the manifest owns; everything else in it round-trips through MapBundle::info.
 const std::set<std::string> kManifestKeys = {"format", "version", "points", "images",
                                              "cameras", "dense_points", "retrieval"};
@@ -313,7 +337,8 @@ std::map<std::string, Camera> CamerasFromJson(const nlohmann::json& j, const std
   if (!j.is_object()) throw InputError(file, 0, "damaged manifest: \"cameras\" is not an object");
   for (const auto& [id, c] : j.items()) {
     try {
-      const int width = c.at("width").get<int>(), height = c.at("height").get<int>();
+      const int width = static_cast<int>(ManifestInteger(c, "width", INT32_MIN, INT32_MAX, ""));
+      const int height = static_cast<int>(ManifestInteger(c, "height", INT32_MIN, INT32_MAX, ""));
       if (width > 0 && height > 0 && int64_t{width} * height > kMaxCameraPixels)
         throw InputError(fmt::format("{}x{} pixels is larger than the {} dnd accepts", width, height,
                                      kMaxCameraPixels));
@@ -396,15 +421,15 @@ MapBundle MapBundle::Load(const fs::path& dir) {
   try {
     if (!manifest.is_object() || manifest.value("format", "") != "dnd-map")
       throw InputError(mfile, 0, "not a dnd map bundle (\"format\" is not \"dnd-map\")");
-    const int version = manifest.at("version").get<int>();
+    const int version = static_cast<int>(ManifestInteger(manifest, "version", INT32_MIN, INT32_MAX, mfile));
     if (version != kMapBundleVersion)
       throw InputError(mfile, 0,
                        fmt::format("map bundle format version {} is not supported (this build reads "
                                    "version {}); rebuild the map with dnd map",
                                    version, kMapBundleVersion));
-    num_points = manifest.at("points").get<size_t>();
-    num_images = manifest.at("images").get<size_t>();
-    num_dense = manifest.value("dense_points", size_t{0});
+    num_points = ManifestInteger(manifest, "points", 0, INT64_MAX, mfile);
+    num_images = ManifestInteger(manifest, "images", 0, INT64_MAX, mfile);
+    num_dense = manifest.contains("dense_points") ? ManifestInteger(manifest, "dense_points", 0, INT64_MAX, mfile) : 0;
     has_retrieval = manifest.value("retrieval", false);
     map.cameras = CamerasFromJson(manifest.at("cameras"), mfile);
   } catch (const nlohmann::json::exception& e) {

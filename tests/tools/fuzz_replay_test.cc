@@ -69,6 +69,32 @@ TEST(FuzzReplay, EveryCorpusFileReturnsOrThrowsInputError) {
   EXPECT_GT(files, 0);
 }
 
+// Findings of the fuzz targets whose fault a build without sanitizers does not show
+// (undefined behaviour that happened to end in some InputError anyway): each must now
+// be refused for its own reason.
+TEST(FuzzReplay, FindingsAreRefusedForTheirOwnReason) {
+  struct Finding {
+    const char* target;
+    const char* file;
+    const char* why;  // in the InputError's message
+  };
+  const fs::path corpus = test::SourceDir() / "fuzz" / "corpus";
+  if (!fs::is_directory(corpus)) GTEST_SKIP() << corpus << " is absent";
+  const Finding findings[] = {
+      // "points": 2.2e39 was converted to size_t (UBSan: float-cast-overflow).
+      {"map_bundle", "regress_float_point_count", "\"points\" is 2.2"},
+  };
+  for (const Finding& f : findings) {
+    const std::string bytes = ReadTextFile(corpus / f.target / f.file);
+    try {
+      fuzz::Targets().at(f.target)(reinterpret_cast<const uint8_t*>(bytes.data()), bytes.size());
+      ADD_FAILURE() << f.file << " was accepted";
+    } catch (const InputError& e) {
+      EXPECT_NE(std::string(e.what()).find(f.why), std::string::npos) << f.file << ": " << e.what();
+    }
+  }
+}
+
 TEST(FuzzReplay, ArchivesRoundTripAndRefuseEscapingPaths) {
   const std::map<std::string, std::string> files = {{"a.txt", "x\ny"}, {"sensors/b.txt", ""}};
   const std::string packed = fuzz::Pack(files);
