@@ -42,7 +42,8 @@ run_one() {
   rc=$?
   set -e
   local execs
-  execs=$(grep -ho 'stat::number_of_executed_units: *[0-9]*' "$log" | awk '{s+=$2} END {print s+0}')
+  # The last report (a crash prints the final stats twice).
+  execs=$(grep -ho 'stat::number_of_executed_units: *[0-9]*' "$log" | awk '{n=$2} END {print n+0}')
   echo "{\"target\": \"$t\", \"minutes\": $minutes, \"executions\": $execs, \"crashes\": $(count "$findings" 'crash-*'),"\
        "\"hangs\": $(count "$findings" 'timeout-*'), \"leaks\": $(count "$findings" 'leak-*'),"\
        "\"ooms\": $(count "$findings" 'oom-*'), \"corpus\": $(count "$work" '*'), \"exit\": $rc}" >"$log.json"
