@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <cstdint>
+#include <limits>
 
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
@@ -36,22 +37,20 @@ bool FeatureOptions::Check(std::string* why) const {
   if (octave_layers < 1) return fail("features.octave_layers must be >= 1");
   if (first_octave != -1 && first_octave != 0) return fail("features.first_octave must be -1 or 0");
   if (double_below_long_side < 0) return fail("features.double_below_long_side must be >= 0");
+  if (target_features < 0) return fail("features.target_features must be >= 0 (0 = off)");
+  if (!(min_contrast_threshold > 0)) return fail("features.min_contrast_threshold must be > 0");
   return true;
 }
 
-Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options, const cv::Mat& mask) {
-  if (image.empty()) throw InputError("ExtractRootSift: empty image");
-  std::string why;
-  if (!options.Check(&why)) throw InputError("ExtractRootSift: " + why);
-  cv::Mat gray;
-  if (image.channels() == 3) cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
-  else if (image.channels() == 4) cv::cvtColor(image, gray, cv::COLOR_BGRA2GRAY);
-  else gray = image;
-  auto sift = cv::SIFT::create(options.max_features, options.octave_layers, options.contrast_threshold,
-                               options.edge_threshold);
-  Features features;
-  cv::Mat raw;
-  if (options.FirstOctaveFor(gray.size()) == 0 && gray.cols >= 2 && gray.rows >= 2) {
+namespace {
+
+// One SIFT detection + description of `gray` from first octave `octave` (-1 or 0)
+// at `contrast_threshold`, keeping the strongest `max_features` (0 = all).
+void DetectSift(const cv::Mat& gray, const cv::Mat& mask, int octave, double contrast_threshold, int max_features,
+                const FeatureOptions& options, std::vector<cv::KeyPoint>* keypoints, cv::Mat* raw) {
+  auto sift = cv::SIFT::create(max_features, options.octave_layers, contrast_threshold, options.edge_threshold);
+  keypoints->clear();
+  if (octave == 0 && gray.cols >= 2 && gray.rows >= 2) {
     // OpenCV's SIFT doubles its input: give it the image halved (an even crop,
     // exactly 2x, so half-image pixel i covers full pixels 2i and 2i + 1), then map
     // the keypoints back. OpenCV reports a keypoint of the doubled image's pixel x at
@@ -63,23 +62,76 @@ Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options, co
     cv::Mat half, half_mask;
     cv::resize(gray(even), half, cv::Size(even.width / 2, even.height / 2), 0, 0, cv::INTER_AREA);
     if (!mask.empty()) {
-      if (mask.size() != gray.size() || mask.type() != CV_8U) throw InputError("ExtractRootSift: mask must be CV_8U at the image size");
       // A half-image pixel is allowed when most of its four full pixels are.
       cv::Mat binary = (mask(even) != 0);
       cv::resize(binary, half_mask, half.size(), 0, 0, cv::INTER_AREA);
       half_mask = half_mask > 127;
     }
-    sift->detectAndCompute(half, half_mask, features.keypoints, raw);
-    for (cv::KeyPoint& kp : features.keypoints) {
+    sift->detectAndCompute(half, half_mask, *keypoints, *raw);
+    for (cv::KeyPoint& kp : *keypoints) {
       kp.pt *= 2.f;
       kp.size *= 2.f;
       // OpenCV packs octave (low byte, signed), layer and sub-layer offset.
-      const int octave = static_cast<int8_t>(kp.octave & 255) + 1;
-      kp.octave = (kp.octave & ~255) | (octave & 255);
+      const int kp_octave = static_cast<int8_t>(kp.octave & 255) + 1;
+      kp.octave = (kp.octave & ~255) | (kp_octave & 255);
     }
   } else {
-    sift->detectAndCompute(gray, mask, features.keypoints, raw);
+    sift->detectAndCompute(gray, mask, *keypoints, *raw);
   }
+}
+
+}  // namespace
+
+Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options, const cv::Mat& mask,
+                         FeatureReport* report) {
+  if (image.empty()) throw InputError("ExtractRootSift: empty image");
+  std::string why;
+  if (!options.Check(&why)) throw InputError("ExtractRootSift: " + why);
+  cv::Mat gray;
+  if (image.channels() == 3) cv::cvtColor(image, gray, cv::COLOR_BGR2GRAY);
+  else if (image.channels() == 4) cv::cvtColor(image, gray, cv::COLOR_BGRA2GRAY);
+  else gray = image;
+  if (!mask.empty() && (mask.size() != gray.size() || mask.type() != CV_8U)) {
+    throw InputError("ExtractRootSift: mask must be CV_8U at the image size");
+  }
+  FeatureReport done;
+  done.first_octave = options.FirstOctaveFor(gray.size());
+  done.contrast_threshold = options.contrast_threshold;
+  Features features;
+  cv::Mat raw;
+  DetectSift(gray, mask, done.first_octave, options.contrast_threshold, options.max_features, options,
+             &features.keypoints, &raw);
+  done.nominal_count = static_cast<int>(features.keypoints.size());
+  // max_features bounds the target too.
+  const int target = options.max_features > 0 ? std::min(options.target_features, options.max_features)
+                                              : options.target_features;
+  if (target > 0 && done.nominal_count < target && options.min_contrast_threshold < options.contrast_threshold) {
+    // The threshold lowered until the count reaches the target. OpenCV keeps the
+    // strongest `target` keypoints by response (|DoG| at the extremum, what the
+    // threshold bounds), i.e. those a threshold lowered just far enough keeps. The
+    // first try is at the threshold the first count predicts (on TUM frames, soft
+    // or not, the count grows about as 1 / threshold below the default), aimed at
+    // 1.5x the target; the floor only when that falls short (a third pass).
+    const double predicted = options.contrast_threshold * std::max(1, done.nominal_count) / (1.5 * target);
+    double threshold = std::max(options.min_contrast_threshold, predicted);
+    for (;;) {
+      std::vector<cv::KeyPoint> kps;
+      cv::Mat desc;
+      DetectSift(gray, mask, done.first_octave, threshold, target, options, &kps, &desc);
+      ++done.passes;
+      if (kps.size() > features.keypoints.size()) {
+        float weakest = std::numeric_limits<float>::infinity();
+        for (const cv::KeyPoint& kp : kps) weakest = std::min(weakest, kp.response);
+        features.keypoints = std::move(kps);
+        raw = desc;
+        // OpenCV's test is |contrast| * octave_layers >= threshold.
+        done.contrast_threshold = std::max(threshold, static_cast<double>(weakest) * options.octave_layers);
+      }
+      if (static_cast<int>(features.keypoints.size()) >= target || threshold <= options.min_contrast_threshold) break;
+      threshold = options.min_contrast_threshold;
+    }
+  }
+  if (report) *report = done;
   features.descriptors.create(raw.rows, 128, CV_8U);
   for (int i = 0; i < raw.rows; ++i) {
     const float* src = raw.ptr<float>(i);

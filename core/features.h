@@ -37,7 +37,35 @@ struct FeatureOptions {
   int FirstOctaveFor(const cv::Size& size) const {
     return std::max(size.width, size.height) < double_below_long_side ? -1 : first_octave;
   }
+
+  // Adaptive detection (off when target_features is 0). An image that gives fewer
+  // than target_features keypoints at contrast_threshold (a soft, low-contrast or
+  // plain one: a blurred real keyframe gives 15-90 at 640x480) is detected again with
+  // the threshold lowered as far as it takes to reach target_features, but not below
+  // min_contrast_threshold: the strongest target_features extrema at a threshold the
+  // first count predicts (at the floor when that falls short). Images that reach the
+  // target at contrast_threshold cost nothing more. The first octave stays as
+  // FirstOctaveFor says: the doubled octave on soft 640x480 queries gave no
+  // accuracy at 7x the time (docs/localize.md#adaptive-features). A map and its
+  // queries share these values (the map bundle records them, RecordedFeatureOptions
+  // reads them back for the localiser). A max_features below it bounds it.
+  // 500 at any size: soft TUM keyframes 39 -> 500 keypoints per query, 8/10 -> 10/10
+  // registered; 1000 gave the same poses at 1.5-2x the extraction time.
+  int target_features = 500;
+  // The floor of the lowered threshold (OpenCV units: the DoG contrast in [0, 1]
+  // grey, times octave_layers). 0.001 is 1/20 of the default threshold: a keyframe
+  // whose contrast is scaled by 0.15 and blurred by 2.5 px still gives its scene's
+  // structure there, while JPEG noise is below it.
+  double min_contrast_threshold = 0.001;
   bool Check(std::string* why) const;
+};
+
+// What the extractor did for one image (adaptive detection), for logs and tests.
+struct FeatureReport {
+  int first_octave = 0;             // octave of the keypoints returned
+  double contrast_threshold = 0.0;  // threshold that gave them (the lowest kept response when lowered)
+  int passes = 1;                   // SIFT detections run (1 = none lowered, at most 3)
+  int nominal_count = 0;            // keypoints at contrast_threshold and the size's octave
 };
 
 struct Features {
@@ -49,7 +77,10 @@ struct Features {
 
 // Extracts RootSIFT from an 8-bit BGR or grey image. `mask` (optional, CV_8U,
 // non-zero = allowed) restricts detection.
+// Adaptive detection (FeatureOptions::target_features) runs SIFT up to three times
+// on an image short of the target; `report` (optional) says what was done.
+// Throws InputError for an empty image, invalid options or a mask of another size.
 Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options = {},
-                         const cv::Mat& mask = cv::Mat());
+                         const cv::Mat& mask = cv::Mat(), FeatureReport* report = nullptr);
 
 }  // namespace dnd

@@ -981,13 +981,7 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   map.info["source"] = report.source;
   map.info["poses"] = report.poses;
   map.info["options"] = {
-      {"features",
-       {{"max_features", options.features.max_features},
-        {"contrast_threshold", options.features.contrast_threshold},
-        {"edge_threshold", options.features.edge_threshold},
-        {"octave_layers", options.features.octave_layers},
-        {"first_octave", options.features.first_octave},
-        {"double_below_long_side", options.features.double_below_long_side}}},
+      {"features", FeatureOptionsToJson(options.features)},
       {"mvs", options.mvs},
       {"dense", options.dense},
       {"remove_transients", options.remove_transients && source == MapSource::kDepth},

@@ -489,4 +489,42 @@ bool RecordedOctaves(const MapBundle& map, FeatureOptions* features) {
   return true;
 }
 
+nlohmann::json FeatureOptionsToJson(const FeatureOptions& features) {
+  return {{"max_features", features.max_features},
+          {"contrast_threshold", features.contrast_threshold},
+          {"edge_threshold", features.edge_threshold},
+          {"octave_layers", features.octave_layers},
+          {"first_octave", features.first_octave},
+          {"double_below_long_side", features.double_below_long_side},
+          {"target_features", features.target_features},
+          {"min_contrast_threshold", features.min_contrast_threshold}};
+}
+
+bool RecordedFeatureOptions(const MapBundle& map, FeatureOptions* features) {
+  if (!map.info.is_object() || !map.info.contains("options")) return false;
+  const nlohmann::json& options = map.info["options"];
+  if (!options.is_object() || !options.contains("features") || !options["features"].is_object()) return false;
+  const nlohmann::json& recorded = options["features"];
+  auto number = [&](const char* key, double absent, bool integer) {
+    if (!recorded.contains(key)) return absent;
+    const nlohmann::json& v = recorded[key];
+    if (integer ? !v.is_number_integer() : !v.is_number()) {
+      throw InputError("manifest.json", 0, std::string("map bundle: options.features.") + key + " " + v.dump() +
+                                               (integer ? " is not an integer" : " is not a number"));
+    }
+    return v.get<double>();
+  };
+  FeatureOptions recorded_options = *features;
+  recorded_options.contrast_threshold = number("contrast_threshold", features->contrast_threshold, false);
+  recorded_options.edge_threshold = number("edge_threshold", features->edge_threshold, false);
+  recorded_options.octave_layers = static_cast<int>(number("octave_layers", features->octave_layers, true));
+  recorded_options.target_features = static_cast<int>(number("target_features", 0, true));
+  recorded_options.min_contrast_threshold =
+      number("min_contrast_threshold", features->min_contrast_threshold, false);
+  std::string why;
+  if (!recorded_options.Check(&why)) throw InputError("manifest.json", 0, "map bundle: options." + why + " (recorded)");
+  *features = recorded_options;
+  return true;
+}
+
 }  // namespace dnd

@@ -152,6 +152,40 @@ TEST(MapBundle, RecordedOctaves) {
   EXPECT_THROW(RecordedOctaves(map, &g), InputError);
 }
 
+// The detection settings a map and its queries share (adaptive detection) travel
+// in the manifest and come back for the localiser; the query keeps its own octave
+// and cap. A bundle from before adaptive detection gets none.
+TEST(MapBundle, RecordedFeatureOptions) {
+  MapBundle map;
+  FeatureOptions query;
+  EXPECT_FALSE(RecordedFeatureOptions(map, &query));
+  FeatureOptions built;
+  built.first_octave = -1;
+  built.target_features = 777;
+  built.min_contrast_threshold = 0.0025;
+  built.contrast_threshold = 0.03;
+  map.info["options"] = {{"features", FeatureOptionsToJson(built)}};
+  const fs::path dir = test::MakeTempDir("map_bundle_features") / "map";
+  map.cameras["cam"] = Camera::FromModel("PINHOLE", 64, 48, {50, 50, 32, 24});
+  map.Save(dir);
+  query.first_octave = 0;
+  query.max_features = 1500;
+  query.target_features = 5;
+  ASSERT_TRUE(RecordedFeatureOptions(MapBundle::Load(dir), &query));
+  EXPECT_EQ(query.target_features, 777);
+  EXPECT_DOUBLE_EQ(query.min_contrast_threshold, 0.0025);
+  EXPECT_DOUBLE_EQ(query.contrast_threshold, 0.03);
+  EXPECT_EQ(query.first_octave, 0);
+  EXPECT_EQ(query.max_features, 1500);
+  map.info["options"]["features"].erase("target_features");  // a bundle from before
+  ASSERT_TRUE(RecordedFeatureOptions(map, &query));
+  EXPECT_EQ(query.target_features, 0);
+  map.info["options"]["features"]["target_features"] = "500";
+  EXPECT_THROW(RecordedFeatureOptions(map, &query), InputError);
+  map.info["options"]["features"]["target_features"] = -3;
+  EXPECT_THROW(RecordedFeatureOptions(map, &query), InputError);
+}
+
 TEST(MapBundle, SaveReplacesAnExistingBundleAndLeavesNoStaging) {
   const fs::path parent = test::MakeTempDir("map_bundle");
   const fs::path dir = parent / "map";
