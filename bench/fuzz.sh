@@ -36,11 +36,14 @@ run_one() {
   local t=$1 work=build-fuzz/fuzz/work/$1 findings=build-fuzz/fuzz/findings/$1 log=build-fuzz/fuzz/$1.log rc
   rm -rf "$findings"  # this run's findings only
   mkdir -p "$work" "$findings"
+  local tmp
+  tmp=$(mktemp -d "${TMPDIR:-/tmp}/dnd_fuzz.XXXXXX")  # the readers' files, removed after
   set +e
-  nice -n "$nice_level" build-fuzz/fuzz/fuzz_"$t" "$work" "fuzz/corpus/$t" -max_total_time=$((minutes * 60)) \
+  TMPDIR="$tmp" nice -n "$nice_level" build-fuzz/fuzz/fuzz_"$t" "$work" "fuzz/corpus/$t" -max_total_time=$((minutes * 60)) \
       -timeout=10 -rss_limit_mb=2048 -max_len=65536 -artifact_prefix="$findings/" -print_final_stats=1 >"$log" 2>&1
   rc=$?
   set -e
+  rm -rf "$tmp"
   local execs
   # The last report (a crash prints the final stats twice).
   execs=$(grep -ho 'stat::number_of_executed_units: *[0-9]*' "$log" | awk '{n=$2} END {print n+0}')
