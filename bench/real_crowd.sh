@@ -4,7 +4,7 @@
 #   map/ without masks, as a venue recording comes, then every frame of query/ as a
 #   query. Measures, in the same run:
 #   - map build time with the transient test and without it (--keep-transients, the
-#     baseline), and the venue segmenter's training time;
+#     baseline), and the venue segmenter's and venue network's training times;
 #   - the ghost rate of the sparse prior at the GT poses (B near_25: prior pixels
 #     outside the person masks more than 25 % nearer than GT), both maps;
 #   - default `dnd query` (F+B, F, B, poses), and at its localised poses every
@@ -27,7 +27,7 @@ seconds() { local s e; s=$(date +%s.%N); "$@" > /dev/null 2>&1; e=$(date +%s.%N)
 log "mapping (transient test, the default) ..."
 t_map=$(seconds "$dnd" map --input map_ds/mapping --out map --dense --threads 2 --json map.json)
 log "mapping (--keep-transients, the baseline) ..."
-t_keep=$(seconds "$dnd" map --input map_ds/mapping --out map_keep --dense --keep-transients --threads 2 --json map_keep.json)
+t_keep=$(seconds "$dnd" map --input map_ds/mapping --out map_keep --dense --keep-transients --no-venue-network --threads 2 --json map_keep.json)
 
 eval_json() { "$dnd" eval depth --gt q_ds/query_gt --pred "$1" --json "$1.json" > /dev/null; }
 gt_poses=q_ds/query_gt/sensors/trajectories.txt
@@ -47,6 +47,9 @@ done
 "$dnd" depth --map map --input q_ds/query --poses $est --segmenter "$root/models/person_segmenter.pt" \
   --out d_shipped_segmenter > /dev/null 2>&1
 eval_json d_shipped_segmenter
+"$dnd" depth --map map --input q_ds/query --poses $est --model "$root/models/dnd_small.pt" \
+  --out d_shipped_network > /dev/null 2>&1
+eval_json d_shipped_network
 
 python3 - "$t_map" "$t_keep" <<'EOF'
 import json, sys
@@ -57,10 +60,11 @@ def rows(name):
 build = json.load(open("map.json"))
 stages = build["timings_s"]
 segmenter_s = stages.get("venue_segmenter", 0.0)
+network_s = stages.get("venue_network", 0.0)
 out = {
     "map_seconds": {"transient_test": t_map, "keep_transients_baseline": t_keep,
-                    "venue_segmenter": segmenter_s,
-                    "transient_overhead": (t_map - segmenter_s) / t_keep - 1.0},
+                    "venue_segmenter": segmenter_s, "venue_network": network_s,
+                    "transient_overhead": (t_map - segmenter_s - network_s) / t_keep - 1.0},
     "transients": build.get("transients", {}),
     "ghost_rate_prior_gt_poses": {"map": rows("prior_map")["B"]["near_25"],
                                   "keep_transients": rows("prior_map_keep")["B"]["near_25"]},
@@ -68,6 +72,7 @@ out = {
     "query_default": rows("query"),
     "methods_at_query_poses": {m: rows("d_" + m) for m in ("network", "ground-contact", "bilateral", "ipbasic", "nearest")},
     "shipped_segmenter": rows("d_shipped_segmenter"),
+    "shipped_network": rows("d_shipped_network"),
 }
 print(json.dumps(out, indent=2))
 EOF

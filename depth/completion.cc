@@ -49,6 +49,11 @@ bool CompletionOptions::Check(std::string* why) const {
   return true;
 }
 
+std::string VenueModelPath(const fs::path& map_dir) {
+  const fs::path path = map_dir / kVenueModelFile;
+  return fs::is_regular_file(path) ? path.string() : std::string();
+}
+
 std::unique_ptr<DepthCompleter> DepthCompleter::Create(const CompletionOptions& options) {
   std::string why;
   if (!options.Check(&why)) throw InputError("completion options: " + why);

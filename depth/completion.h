@@ -12,6 +12,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/camera.h"
+#include "core/fs.h"
 #include "core/rigid3.h"
 
 namespace dnd {
@@ -61,6 +62,16 @@ struct CompletionOptions {
   int threads = 0;           // 0 = library default
   bool Check(std::string* why) const;
 };
+
+// The shipped completion model: $DND_MODEL, else models/dnd_small.pt in the source
+// tree or next to (or above) the executable.
+fs::path DefaultModelPath();
+// A map bundle's own completion model, fine-tuned by dnd map on its recording (the
+// recording's sensor depth supervising the shipped model): <map>/completion_net.pt
+// (+ .json). Query paths use it for that map when no model is given.
+inline constexpr const char* kVenueModelFile = "completion_net.pt";
+// <map_dir>/kVenueModelFile when it exists, else empty.
+std::string VenueModelPath(const fs::path& map_dir);
 
 // The depth one person of CompletionInput::person_mask was given, and why: what a
 // user needs to see to trust (or doubt) the people in a depth map.

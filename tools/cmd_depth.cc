@@ -64,6 +64,7 @@ void RunDepth(const DepthFlags& flags) {
   options.detector.model_dir = flags.detector;
   options.segmenter = flags.segmenter;
   if (options.segmenter.model_path.empty()) options.segmenter.model_path = VenueSegmenterPath(flags.map);
+  if (options.completion.model_path.empty()) options.completion.model_path = VenueModelPath(flags.map);
   if (options.occluders.source == OccluderMaskSource::kGt) RequireDirectory(flags.gt, "--gt (for --masks gt)");
   if (options.occluders.source == OccluderMaskSource::kDetector) RequireDirectory(flags.detector, "--detector");
   std::string why;
@@ -186,7 +187,8 @@ void AddDepthCommand(CLI::App& app) {
                   "network (learned), prior (the sparse prior as it is), nearest, ipbasic "
                   "(Ku et al. 2018), bilateral (RGB-guided), ground-contact (people at floor contact depth)")
       ->capture_default_str();
-  sub->add_option("--model", flags->model, "Network model .pt (default: the shipped model)");
+  sub->add_option("--model", flags->model, "Network model .pt (default: the map's own MAP/completion_net.pt when dnd map trained one, else the "
+                  "shipped model)");
   sub->add_option("--people", flags->people,
                   "With --method network, people's depth: contact (each person of the masks painted at its "
                   "ground contact over the prediction) or network (the network's own)")

@@ -5,11 +5,14 @@
 #include <iostream>
 
 #include <fmt/format.h>
+#include <nlohmann/json.hpp>
 
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/timer.h"
 #include "datasets/synth_venue.h"
+#include "depth/completion.h"
+#include "depth/network/train_network.h"
 #include "depth/network/train_segmenter.h"
 #include "depth/person_segmenter.h"
 #include "localize/retrieval.h"
@@ -22,7 +25,9 @@ namespace {
 struct MapFlags {
   std::string input, out, source = "auto", poses = "auto", workspace, json;
   bool mvs = false, dense = false, keep_people = false, keep_transients = false, no_venue_segmenter = false;
+  bool no_venue_network = false;
   int venue_segmenter_steps = 300;
+  int venue_network_steps = 200;
   int threads = 0;
   int max_features = FeatureOptions{}.max_features;
   int first_octave = MapBuildOptions{}.features.first_octave;
@@ -38,6 +43,91 @@ struct MapFlags {
   double abs_pose_min_inlier_ratio = MapBuildOptions{}.mapper.abs_pose_min_inlier_ratio;
   double init_min_tri_angle = MapBuildOptions{}.mapper.init_min_tri_angle_deg;
 };
+
+void TrainVenueSegmenter(const MapFlags& flags, const fs::path& bundle, MapBuildReport* report) {
+  // The venue's own people teach the segmenter (issue: the synthetic-only one finds
+  // people in real rooms where there are none): fine-tuned from the shipped model
+  // on the recording's frames with the transient test's mover masks as labels and
+  // the sensor depth as head-width labels. Crowded synthetic frames are rehearsed
+  // beside them, so that a recording with few people does not teach it that people
+  // are rare (tiny seed 1, 2 people in its mapping run: F 0.234 -> 0.395 without).
+  // Recordings with masks of their own use those with dnd train-segmenter instead.
+  const bool own_masks = fs::is_directory(fs::path(flags.input) / "masks");
+  if (!report->transients.ran || own_masks || flags.no_venue_segmenter) return;
+  Timer segmenter_timer;
+  TrainSegmenterOptions seg;
+  // Removed however training ends.
+  struct TempDir {
+    fs::path path = fs::temp_directory_path() / fmt::format("dnd_map_rehearsal_{}", static_cast<long>(::getpid()));
+    TempDir() { fs::create_directories(path); }
+    ~TempDir() {
+      std::error_code ec;
+      fs::remove_all(path, ec);
+    }
+  } rehearsal_dir;
+  const fs::path& rehearsal = rehearsal_dir.path;
+  for (uint64_t seed : {100, 101}) {  // the shipped segmenter's own training seeds
+    SynthOptions synth;
+    synth.preset = SynthPreset::kTiny;
+    synth.seed = seed;
+    synth.train_depth = true;
+    const fs::path dir = rehearsal / ("s" + std::to_string(seed));
+    GenerateSyntheticVenue(synth, dir);
+    seg.inputs.push_back(dir / "train");
+    seg.scale_depth.push_back(dir / "train_gt");
+  }
+  seg.maps = {bundle};
+  seg.init = DefaultSegmenterPath();
+  seg.architecture_from_init = true;
+  seg.scale = true;
+  seg.scale_weight = 2.0;
+  seg.steps = flags.venue_segmenter_steps;
+  seg.batch = 4;
+  seg.crop_width = 320;
+  seg.crop_height = 240;
+  seg.learning_rate = 3e-4;
+  seg.out = bundle / kVenueSegmenterFile;
+  seg.threads = flags.threads;
+  const TrainSegmenterReport seg_report = TrainSegmenter(seg);
+  report->stage_seconds.push_back({"venue_segmenter", segmenter_timer.ElapsedMs() / 1000.0});
+  report->notes.push_back("venue " + seg_report.Summary() + " -> " + (fs::path(flags.out) / kVenueSegmenterFile).string());
+}
+
+void TrainVenueNetwork(const MapFlags& flags, const fs::path& bundle, MapBuildReport* report) {
+  // The completion network learns the venue too. A recording with depth supervises
+  // it directly: the shipped model fine-tuned with L1 to the recording's own sensor
+  // depth, people included, from priors reprojected from this map with the movers
+  // (the recording's masks, else the transient test's) taken out, as at query time.
+  // Self-supervision (photometric + FSC + NSC) on the same frames was worse than the
+  // shipped model on the Bonn crowd (the camera turns on the spot, so neighbouring
+  // frames hardly constrain depth); the sensor depth is what such a recording has.
+  if (report->source != "depth" || flags.no_venue_network) return;
+  Timer network_timer;
+  TrainNetworkOptions net;
+  net.maps = {bundle};
+  net.inputs = {flags.input};
+  net.supervised = {flags.input};
+  net.init = DefaultModelPath();
+  net.architecture_from_init = true;
+  net.steps = flags.venue_network_steps;
+  net.batch = 4;
+  net.num_scales = 2;
+  net.learning_rate = 1e-4;
+  net.prior_masks = "gt";
+  net.threads = flags.threads;
+  net.checkpoint_every = flags.venue_network_steps + 1;  // no checkpoint inside the bundle
+  net.out = bundle / kVenueModelFile;
+  net.log = bundle / "completion_net.loss.csv";
+  try {
+    const TrainNetworkReport net_report = TrainNetwork(net);
+    report->notes.push_back("venue network: " + net_report.Summary() + " -> " + (fs::path(flags.out) / kVenueModelFile).string());
+  } catch (const InputError& e) {
+    // The bundle is complete without it (queries use the shipped model); say why.
+    std::cerr << "WARNING: dnd map: no venue network (" << e.what() << "); queries use the shipped model\n";
+    report->notes.push_back(std::string("venue network skipped: ") + e.what());
+  }
+  report->stage_seconds.push_back({"venue_network", network_timer.ElapsedMs() / 1000.0});
+}
 
 void RunMap(const MapFlags& flags) {
   ApplyThreads(flags.threads);
@@ -76,56 +166,20 @@ void RunMap(const MapFlags& flags) {
   report.stage_seconds.push_back({"retrieval_index", retrieval_s});
   map.info["timings_s"]["retrieval_index"] = retrieval_s;
   map.info["build"] = report.ToJson();
+  // The bundle is finished in a staging folder: the venue's models train on the saved
+  // bundle, and a failure or a kill at any point leaves no (or the old) bundle at --out.
+  StagingDir staging(flags.out);
+  const fs::path bundle = staging.path();
   timer.Restart();
-  map.Save(flags.out);  // staged and renamed: a failure leaves no bundle
+  map.Save(bundle);
   report.stage_seconds.push_back({"save", timer.ElapsedMs() / 1000.0});
-  // The venue's own people teach the segmenter (issue: the synthetic-only one finds
-  // people in real rooms where there are none): fine-tuned from the shipped model
-  // on the recording's frames with the transient test's mover masks as labels and
-  // the sensor depth as head-width labels. Crowded synthetic frames are rehearsed
-  // beside them, so that a recording with few people does not teach it that people
-  // are rare (tiny seed 1, 2 people in its mapping run: F 0.234 -> 0.395 without).
-  // Recordings with masks of their own use those with dnd train-segmenter instead.
-  const bool own_masks = fs::is_directory(fs::path(flags.input) / "masks");
-  if (report.transients.ran && !own_masks && !flags.no_venue_segmenter) {
-    Timer segmenter_timer;
-    TrainSegmenterOptions seg;
-    // Removed however training ends.
-    struct TempDir {
-      fs::path path = fs::temp_directory_path() / fmt::format("dnd_map_rehearsal_{}", static_cast<long>(::getpid()));
-      TempDir() { fs::create_directories(path); }
-      ~TempDir() {
-        std::error_code ec;
-        fs::remove_all(path, ec);
-      }
-    } rehearsal_dir;
-    const fs::path& rehearsal = rehearsal_dir.path;
-    for (uint64_t seed : {100, 101}) {  // the shipped segmenter's own training seeds
-      SynthOptions synth;
-      synth.preset = SynthPreset::kTiny;
-      synth.seed = seed;
-      synth.train_depth = true;
-      const fs::path dir = rehearsal / ("s" + std::to_string(seed));
-      GenerateSyntheticVenue(synth, dir);
-      seg.inputs.push_back(dir / "train");
-      seg.scale_depth.push_back(dir / "train_gt");
-    }
-    seg.maps = {flags.out};
-    seg.init = DefaultSegmenterPath();
-    seg.architecture_from_init = true;
-    seg.scale = true;
-    seg.scale_weight = 2.0;
-    seg.steps = flags.venue_segmenter_steps;
-    seg.batch = 4;
-    seg.crop_width = 320;
-    seg.crop_height = 240;
-    seg.learning_rate = 3e-4;
-    seg.out = fs::path(flags.out) / kVenueSegmenterFile;
-    seg.threads = flags.threads;
-    const TrainSegmenterReport seg_report = TrainSegmenter(seg);
-    report.stage_seconds.push_back({"venue_segmenter", segmenter_timer.ElapsedMs() / 1000.0});
-    report.notes.push_back("venue " + seg_report.Summary() + " -> " + seg.out.string());
-  }
+  TrainVenueSegmenter(flags, bundle, &report);
+  TrainVenueNetwork(flags, bundle, &report);
+  // The manifest records what the venue training did too.
+  nlohmann::json manifest = nlohmann::json::parse(ReadTextFile(bundle / "manifest.json"));
+  manifest["build"] = report.ToJson();
+  WriteTextFile(bundle / "manifest.json", manifest.dump(2) + "\n");
+  staging.Commit();
   if (!flags.json.empty()) WriteTextFile(flags.json, report.ToJson().dump(2) + "\n");
   std::cout << "dnd map: " << report.Summary() << "wrote " << flags.out << "\n";
 }
@@ -175,6 +229,15 @@ void AddMapCommand(CLI::App& app) {
                 "movers. By default the shipped segmenter learns the venue's people from the mover masks (labels)\n"
                 "and the sensor depth (head widths), and MAP/person_segmenter.pt is what dnd query, depth and serve\n"
                 "use with this map (about a minute on 2 cores)");
+  sub->add_flag("--no-venue-network", flags->no_venue_network,
+                "--source depth: skip fine-tuning the completion network on the recording. By default the shipped\n"
+                "model learns the venue from the recording's own sensor depth (L1, people included) with priors\n"
+                "reprojected from the new map, and MAP/completion_net.pt is what dnd query, depth and serve use\n"
+                "with this map (about a minute on 2 cores)");
+  sub->add_option("--venue-network-steps", flags->venue_network_steps,
+                  "optimisation steps of that fine-tuning (batch 4 frames at the network's resolution)")
+      ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
   sub->add_option("--venue-segmenter-steps", flags->venue_segmenter_steps,
                   "optimisation steps of that fine-tuning (batch 4, whole 320x240 frames)")
       ->check(CLI::Range(1, 100000))

@@ -88,8 +88,10 @@ void RunQuery(const QueryFlags& flags) {
   staging.Commit();
 
   const nlohmann::json described = pipeline->Describe();
-  std::cout << fmt::format("registered {} / {} queries; depth written to {} ({}, segmenter {})\n", registered,
-                           query.records_camera.size(), flags.out, described.value("method", ""),
+  const std::string method = described.value("method", "");
+  std::cout << fmt::format("registered {} / {} queries; depth written to {} ({}{}, segmenter {})\n", registered,
+                           query.records_camera.size(), flags.out, method,
+                           method == "network" ? " " + described.value("model", "") : std::string(),
                            described.value("segmenter", ""));
   std::cout << "median ms per stage:";
   for (const auto& [k, v] : times)

@@ -16,6 +16,7 @@
 #include "core/timer.h"
 #include "datasets/kapture.h"
 #include "depth/depth_pipeline.h"
+#include "depth/person_segmenter.h"
 #include "tools/eval_depth.h"
 #include "tools/eval_pose.h"
 #include "tools/query_output.h"
@@ -155,7 +156,9 @@ DemoResult RunDemo(const DemoOptions& o) {
       problem(std::string("the query frames could not be read: ") + e.what());
     }
     QueryPipelineOptions options;
-    options.depth.completion.model_path = o.model;
+    // The map's own models (dnd map trains them on the venue), as dnd query takes them.
+    options.depth.completion.model_path = o.model.empty() ? VenueModelPath(map_dir) : o.model;
+    options.depth.segmenter.model_path = VenueSegmenterPath(map_dir);
     options.depth.completion.threads = o.threads;
     try {
       pipeline = QueryPipeline::Create(map, options);

@@ -10,7 +10,8 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
                       "prior as it is), nearest, ipbasic, bilateral, ground-contact")
       ->capture_default_str();
   command->add_option("--model", flags->model,
-                      "Network model (.pt with its .json beside it); default: the shipped models/dnd_small.pt");
+                      "Network model (.pt with its .json beside it); default: the map's own MAP/completion_net.pt "
+                      "when dnd map trained one, else the shipped models/dnd_small.pt");
   command->add_option("--people", flags->people,
                       "With --method network, people's depth: contact (each person found by the occluder "
                       "masks painted at its ground contact over the prediction) or network (the network's own)")

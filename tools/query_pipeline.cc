@@ -45,6 +45,9 @@ nlohmann::json QueryResult::ToJson() const {
   } else {
     j["pose"] = nullptr;
   }
+  // The pose verification's confidence in [0, 1] (a refused pose's too; its reason
+  // then says which check failed).
+  j["confidence"] = localization.confidence;
   j["inliers"] = localization.num_inliers;
   j["matches"] = localization.num_matches;
   j["inlier_ratio"] = localization.inlier_ratio;
@@ -283,9 +286,12 @@ std::unique_ptr<QueryPipeline> QueryPipeline::Load(const fs::path& map_dir,
                                                    const QueryPipelineOptions& options) {
   auto map = std::make_shared<const MapBundle>(MapBundle::Load(map_dir));
   QueryPipelineOptions with_venue = options;
-  // The map's own segmenter (trained on its venue's people by dnd map) unless one is given.
+  // The map's own segmenter and completion model (trained on its venue by dnd map)
+  // unless one is given.
   if (with_venue.depth.segmenter.model_path.empty())
     with_venue.depth.segmenter.model_path = VenueSegmenterPath(map_dir);
+  if (with_venue.depth.completion.model_path.empty())
+    with_venue.depth.completion.model_path = VenueModelPath(map_dir);
   return Create(std::move(map), with_venue);
 }
 

@@ -21,10 +21,10 @@
 #include "depth/network/tensor_convert.h"
 
 namespace dnd {
-namespace {
 
-// The shipped default: $DND_MODEL, else models/dnd_small.pt (see ShippedModelPath).
 fs::path DefaultModelPath() { return ShippedModelPath("dnd_small.pt", "DND_MODEL"); }
+
+namespace {
 
 // A prediction whose median ratio to the prior is outside this band is rescaled:
 // the prior is metric by construction, and a network trained on another venue can

@@ -45,6 +45,7 @@ TrainDataset::TrainDataset(const TrainDataOptions& options) : options_(options) 
         throw InputError(src.supervised_dir.string(), 0, "--supervised needs a kapture with depth records");
     }
     src.map = MapBundle::Load(options.maps[si]);
+    src.masks_root = fs::is_directory(src.input / "masks") ? src.input : options.maps[si];
     src.floor_in_world = FloorPlaneFromJson(src.map.info);
     std::vector<KaptureRecord> records = src.kapture.records_camera;
     std::stable_sort(records.begin(), records.end(), [](const KaptureRecord& a, const KaptureRecord& b) {
@@ -91,7 +92,9 @@ std::shared_ptr<const TrainFrame> TrainDataset::Frame(size_t index) const {
                                  camera.width, camera.height));
   frame->rgb = NetworkImage(image, size);
   frame->cam_from_world = *src.kapture.CamFromWorld(record);
-  cv::Mat mask = ReadMaskIfPresent(src.input, record.path);
+  // A recording without masks of its own takes its map's mover masks (dnd map's
+  // transient test), stored in the same layout.
+  cv::Mat mask = ReadMaskIfPresent(src.masks_root, record.path);
   if (mask.empty()) mask = cv::Mat(camera.height, camera.width, CV_16U, cv::Scalar(0));
   SparsePrior prior = ReprojectMap(src.map, camera, frame->cam_from_world, options_.reproject);
   if (options_.prior_occluders.source == OccluderMaskSource::kGt) {

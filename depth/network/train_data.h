@@ -1,7 +1,7 @@
 #pragma once
 // Training data for the completion network from venue recordings (DESIGN.md §4:
 // DATASET/train is kapture video sequences with poses and optional person masks,
-// no depth). Each sample is a target frame with its t-1 and t+1 neighbours of the
+// no depth; without masks of its own, a recording takes its map's mover masks). Each sample is a target frame with its t-1 and t+1 neighbours of the
 // same sequence (sequence = first component of the image path), at the network's
 // internal resolution: image, the map's sparse prior made on the fly with
 // ReprojectMap (person pixels removed), person instance ids, pinhole intrinsics,
@@ -88,6 +88,7 @@ class TrainDataset {
 
   struct Source {
     fs::path input, supervised_dir;
+    fs::path masks_root;  // where masks/<image>.png are read: the input, or its map when the input has none
     Kapture kapture, supervised;
     MapBundle map;
     std::optional<Eigen::Vector4d> floor_in_world;

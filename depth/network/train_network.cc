@@ -130,6 +130,7 @@ TrainNetworkReport TrainNetwork(const TrainNetworkOptions& options) {
   const auto start = std::chrono::steady_clock::now();
 
   NetworkConfig config = NetworkConfig::ForSize(options.size);
+  if (options.architecture_from_init && !options.init.empty()) LoadCompletionNet(options.init, &config);
   TrainerOptions topt;
   topt.learning_rate = options.learning_rate;
   topt.num_scales = options.num_scales;
@@ -222,7 +223,7 @@ TrainNetworkReport TrainNetwork(const TrainNetworkOptions& options) {
       {"weights", {{"depth", lo.depth_weight}, {"photometric", lo.photometric_weight},
                    {"smoothness", lo.smoothness_weight}, {"fsc", lo.fsc_weight}, {"nsc", lo.nsc_weight}}},
       {"final_loss", report.total}, {"inputs", PathStrings(options.inputs)}, {"maps", PathStrings(options.maps)},
-      {"seed", options.seed}};
+      {"seed", options.seed}, {"init", options.init.string()}};
   SaveCompletionNet(trainer.net(), options.out, nlohmann::json{{"training", training}});
   // The written pair must load through the same path `dnd depth` uses.
   CompletionOptions copt;

@@ -31,6 +31,7 @@ struct TrainNetworkOptions {
   std::vector<fs::path> supervised;
   fs::path resume;       // checkpoint to continue from (<out>.ckpt.pt)
   fs::path init;         // start from this model's weights (same architecture), e.g. the shipped one
+  bool architecture_from_init = false;  // with init: its architecture, whatever `size` says
   int threads = 0;       // libtorch intra-op threads (0 = default)
   int loader_threads = 1;
   int checkpoint_every = 200;  // steps

@@ -127,7 +127,7 @@ INSTANTIATE_TEST_SUITE_P(Seeds, VenueEndToEnd, ::testing::Values(1, 2, 3, 4, 5, 
 // parallel (2 threads). Seed 11, dense map as the demo builds it.
 TEST(VenueCommandEndToEnd, LocalizeCommandIsDeterministic) {
   const test::DndWorld world =
-      test::CachedDndWorld("loc_tiny11_dense", "--preset tiny --seed 11 --threads 2", "--dense --threads 2");
+      test::CachedDndWorld("loc_tiny11_dense", "--preset tiny --seed 11 --threads 2", "--dense --no-venue-network --threads 2");
   DND_REQUIRE_WORLD(world);
   const fs::path dir = test::MakeTempDir("dnd_loc_det");
   std::string runs[2];

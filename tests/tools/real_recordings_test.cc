@@ -56,9 +56,20 @@ TEST(RealRecordings, BonnCrowdMapWithoutMasksHasNoGhosts) {
   const nlohmann::json query = EvalDepth(gt, dir / "query");
   const double fb = query["F+B"]["abs_rel"].get<double>(), f = query["F"]["abs_rel"].get<double>();
   std::printf("Bonn dnd query: F+B %.4f, F %.4f\n", fb, f);
-  // 0.101 / 0.208 at this change (the target is 0.10 / 0.20; 0.48 / 0.28 before).
-  EXPECT_LE(fb, 0.12);
-  EXPECT_LE(f, 0.25);
+  // The network (the map's own, trained by dnd map on the recording) against painting
+  // people at their ground contact, with the same masks at the same poses.
+  RunDnd("depth --map " + (dir / "map").string() + " --input " + (dir / "q_ds" / "query").string() + " --poses " +
+      (dir / "query" / "sensors" / "trajectories.txt").string() + " --method ground-contact --out " +
+      (dir / "contact").string());
+  const nlohmann::json contact = EvalDepth(gt, dir / "contact");
+  const double fb_contact = contact["F+B"]["abs_rel"].get<double>(), f_contact = contact["F"]["abs_rel"].get<double>();
+  std::printf("Bonn ground contact: F+B %.4f, F %.4f\n", fb_contact, f_contact);
+  // At this change 0.096 / 0.196, ground contact 0.104 / 0.207 (the targets are
+  // 0.10 / 0.20; 0.48 / 0.28 before the transient test, 0.101 / 0.208 with the shipped network).
+  EXPECT_LE(fb, 0.10);
+  EXPECT_LE(f, 0.20);
+  EXPECT_LT(fb, fb_contact);
+  EXPECT_LT(f, f_contact);
   fs::remove_all(dir);
 }
 
@@ -78,8 +89,8 @@ TEST(RealRecordings, TumStaticRoomNoWorseWithLearnedMasks) {
   const double learned = EvalDepth(gt, dir / "learned")["F+B"]["abs_rel"].get<double>();
   const double none = EvalDepth(gt, dir / "none")["F+B"]["abs_rel"].get<double>();
   std::printf("TUM dev F+B: learned masks %.4f, none %.4f\n", learned, none);
-  EXPECT_LE(learned, 0.06);         // 0.055 at this change (0.118 with the shipped segmenter)
-  EXPECT_LE(learned, none + 0.01);  // 0.052 without masks
+  EXPECT_LE(learned, 0.06);          // 0.051 at this change (0.118 with the shipped segmenter)
+  EXPECT_LE(learned, none + 0.005);  // 0.049 without masks
   fs::remove_all(dir);
 }
 

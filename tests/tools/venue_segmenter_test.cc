@@ -16,7 +16,7 @@ namespace {
 const test::DndWorld& NoMasksWorld() {
   static const test::DndWorld world = test::CachedDndWorld(
       "venue_segmenter_tiny3_s100r", "--preset tiny --seed 3 --mapping-people 10 --no-mapping-masks --threads 2",
-      "--dense --venue-segmenter-steps 100 --threads 2");
+      "--dense --venue-segmenter-steps 100 --no-venue-network --threads 2");
   return world;
 }
 
