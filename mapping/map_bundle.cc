@@ -514,11 +514,21 @@ bool RecordedFeatureOptions(const MapBundle& map, FeatureOptions* features) {
     }
     return v.get<double>();
   };
+  // Integer options are range-checked before they become ints: a double such as 1e18
+  // cast to int is undefined behaviour.
+  auto count = [&](const char* key, int absent) {
+    const double v = number(key, absent, true);
+    if (!(v >= 0 && v <= 1e7))
+      throw InputError("manifest.json", 0,
+                       std::string("map bundle: options.features.") + key + " " + recorded[key].dump() +
+                           " is outside [0, 10000000]");
+    return static_cast<int>(v);
+  };
   FeatureOptions recorded_options = *features;
   recorded_options.contrast_threshold = number("contrast_threshold", features->contrast_threshold, false);
   recorded_options.edge_threshold = number("edge_threshold", features->edge_threshold, false);
-  recorded_options.octave_layers = static_cast<int>(number("octave_layers", features->octave_layers, true));
-  recorded_options.target_features = static_cast<int>(number("target_features", 0, true));
+  recorded_options.octave_layers = count("octave_layers", features->octave_layers);
+  recorded_options.target_features = count("target_features", 0);
   recorded_options.min_contrast_threshold =
       number("min_contrast_threshold", features->min_contrast_threshold, false);
   std::string why;

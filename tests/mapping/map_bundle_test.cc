@@ -184,6 +184,18 @@ TEST(MapBundle, RecordedFeatureOptions) {
   EXPECT_THROW(RecordedFeatureOptions(map, &query), InputError);
   map.info["options"]["features"]["target_features"] = -3;
   EXPECT_THROW(RecordedFeatureOptions(map, &query), InputError);
+  // An integer too large for an int is refused by name, not cast (undefined behaviour).
+  map.info["options"]["features"]["target_features"] = 500;
+  map.info["options"]["features"]["octave_layers"] = int64_t{1000000000000000000};
+  try {
+    RecordedFeatureOptions(map, &query);
+    ADD_FAILURE() << "octave_layers 1e18 was accepted";
+  } catch (const InputError& e) {
+    // Its own reason: a plain build without the range check also ended in an error (the
+    // cast happened to give a negative count), for the wrong reason.
+    EXPECT_NE(std::string(e.what()).find("octave_layers 1000000000000000000 is outside"), std::string::npos)
+        << e.what();
+  }
 }
 
 TEST(MapBundle, SaveReplacesAnExistingBundleAndLeavesNoStaging) {
