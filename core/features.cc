@@ -102,9 +102,9 @@ Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options, co
   DetectSift(gray, mask, done.first_octave, options.contrast_threshold, options.max_features, options,
              &features.keypoints, &raw);
   done.nominal_count = static_cast<int>(features.keypoints.size());
-  // max_features bounds the target too.
-  const int target = options.max_features > 0 ? std::min(options.target_features, options.max_features)
-                                              : options.target_features;
+  // The target is for 640x480, scaled by the image's pixel count; max_features bounds it.
+  int target = static_cast<int>(std::lround(options.target_features * (static_cast<double>(gray.total()) / (640.0 * 480.0))));
+  if (options.max_features > 0) target = std::min(target, options.max_features);
   if (target > 0 && done.nominal_count < target && options.min_contrast_threshold < options.contrast_threshold) {
     // The threshold lowered until the count reaches the target. OpenCV keeps the
     // strongest `target` keypoints by response (|DoG| at the extremum, what the

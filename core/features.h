@@ -49,7 +49,9 @@ struct FeatureOptions {
   // accuracy at 7x the time (docs/localize.md#adaptive-features). A map and its
   // queries share these values (the map bundle records them, RecordedFeatureOptions
   // reads them back for the localiser). A max_features below it bounds it.
-  // 500 at any size: soft TUM keyframes 39 -> 500 keypoints per query, 8/10 -> 10/10
+  // Keypoints for a 640x480 image; other sizes get it scaled by their pixel count
+  // (125 at 320x240, where the synthetic venue's queries have 280-800 and stay as
+  // they were). 500: soft TUM keyframes 39 -> 500 keypoints per query, 8/10 -> 10/10
   // registered; 1000 gave the same poses at 1.5-2x the extraction time.
   int target_features = 500;
   // The floor of the lowered threshold (OpenCV units: the DoG contrast in [0, 1]
