@@ -6,6 +6,7 @@
 #include <unordered_map>
 
 #include <fmt/format.h>
+#include <opencv2/imgproc.hpp>
 #include <tbb/blocked_range.h>
 #include <tbb/parallel_for.h>
 
@@ -17,6 +18,68 @@
 #include "localize/retrieval.h"
 
 namespace dnd {
+
+bool PoseVerificationOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& m) { if (why) *why = "verification." + m; return false; };
+  if (!(min_confidence >= 0 && min_confidence <= 1)) return fail("min_confidence must be in [0, 1]");
+  if (good_inliers < 1) return fail("good_inliers must be >= 1");
+  if (grid_cols < 1 || grid_rows < 1) return fail("grid_cols and grid_rows must be >= 1");
+  if (!(good_spread > 0 && good_spread <= 1)) return fail("good_spread must be in (0, 1]");
+  if (!(competitor_min_distance_m > 0)) return fail("competitor_min_distance_m must be > 0");
+  if (!(competitor_min_rotation_deg > 0)) return fail("competitor_min_rotation_deg must be > 0");
+  if (competitor_min_inliers < 4) return fail("competitor_min_inliers must be >= 4");
+  if (!(full_score_competitor_ratio >= 0 && full_score_competitor_ratio < 1)) {
+    return fail("full_score_competitor_ratio must be in [0, 1)");
+  }
+  if (!(render_max_distance_m > 0)) return fail("render_max_distance_m must be > 0");
+  if (!(render_max_angle_deg > 0 && render_max_angle_deg <= 180)) return fail("render_max_angle_deg must be in (0, 180]");
+  if (render_images < 1) return fail("render_images must be >= 1");
+  if (render_min_points < 1) return fail("render_min_points must be >= 1");
+  if (!(render_tolerance_sd > 0)) return fail("render_tolerance_sd must be > 0");
+  if (!(render_chance >= 0 && render_good > render_chance && render_good <= 1)) {
+    return fail("render_chance and render_good must satisfy 0 <= chance < good <= 1");
+  }
+  if (!(good_sigma_m > 0 && bad_sigma_m > good_sigma_m)) return fail("need 0 < good_sigma_m < bad_sigma_m");
+  return true;
+}
+
+std::string PoseVerification::Describe() const {
+  if (!checked) return "not checked";
+  if (weakest == "inliers") return fmt::format("inlier score {:.2f}", inlier_score);
+  if (weakest == "spread") return fmt::format("inliers cover {:.0f}% of the keypoint cells", 100.0 * spread);
+  if (weakest == "competitor") {
+    return fmt::format("ambiguous: a pose {:.2f} m / {:.1f} deg away explains {} of the same matches against {}",
+                       competitor_distance_m, competitor_rotation_deg, competitor_inliers, pose_inliers_first);
+  }
+  if (weakest == "render") {
+    return fmt::format("the map rendered at the pose disagrees with the image ({:.0f}% of {} points agree)",
+                       100.0 * render_agreement, render_points);
+  }
+  if (weakest == "covariance") return fmt::format("covariance score {:.2f}", covariance_score);
+  return weakest;
+}
+
+nlohmann::json PoseVerification::ToJson() const {
+  nlohmann::json j = {{"checked", checked},
+                      {"confidence", confidence},
+                      {"weakest", weakest},
+                      {"scores",
+                       {{"inliers", inlier_score},
+                        {"spread", spread_score},
+                        {"competitor", competitor_score},
+                        {"render", render_score},
+                        {"covariance", covariance_score}}},
+                      {"spread", spread},
+                      {"competitor_inliers", competitor_inliers},
+                      {"pose_inliers_first", pose_inliers_first},
+                      {"render_points", render_points},
+                      {"render_agreement", render_agreement}};
+  if (competitor_inliers > 0) {
+    j["competitor_distance_m"] = competitor_distance_m;
+    j["competitor_rotation_deg"] = competitor_rotation_deg;
+  }
+  return j;
+}
 
 bool LocalizerOptions::Check(std::string* why) const {
   auto fail = [&](const std::string& m) { if (why) *why = m; return false; };
@@ -54,6 +117,7 @@ bool LocalizerOptions::Check(std::string* why) const {
   std::string sub;
   if (!features.Check(&sub)) return fail(sub);
   if (!refinement.Check(&sub)) return fail(sub);
+  if (!verification.Check(&sub)) return fail(sub);
   return true;
 }
 
@@ -64,9 +128,9 @@ std::string LocalizationResult::Summary() const {
     return fmt::format("not registered: {} ({} matches, {} inliers, {:.1f} ms)", reason, num_matches,
                        num_inliers, ms);
   }
-  return fmt::format("registered: {} / {} inliers ({:.0f}%), {:.2f} px, active search {} matches ({} rounds kept), "
+  return fmt::format("registered: confidence {:.2f}, {} / {} inliers ({:.0f}%), {:.2f} px, active search {} matches ({} rounds kept), "
                      "1-sigma {:.2f} deg {:.3f} m, {:.1f} ms",
-                     num_inliers, num_matches, 100.0 * inlier_ratio, reprojection_error_px, active_search_matches,
+                     confidence, num_inliers, num_matches, 100.0 * inlier_ratio, reprojection_error_px, active_search_matches,
                      active_search_rounds,
                      std::sqrt(std::max(0.0, covariance.topLeftCorner<3, 3>().trace())) * 180.0 / M_PI,
                      std::sqrt(std::max(0.0, covariance.bottomRightCorner<3, 3>().trace())), ms);
@@ -98,6 +162,14 @@ nlohmann::json LocalizationResult::ToJson() const {
     retrieved_json.push_back(r);
   }
   j["retrieved"] = retrieved_json;
+  j["confidence"] = confidence;
+  if (verification.checked) j["verification"] = verification.ToJson();
+  if (refused_pose_valid) {
+    j["refused_pose"] = {{"qw", refused_pose.rotation.w()}, {"qx", refused_pose.rotation.x()},
+                         {"qy", refused_pose.rotation.y()}, {"qz", refused_pose.rotation.z()},
+                         {"tx", refused_pose.translation.x()}, {"ty", refused_pose.translation.y()},
+                         {"tz", refused_pose.translation.z()}};
+  }
   if (!fallback_reason.empty()) j["fallback_reason"] = fallback_reason;
   j["features"] = num_features;
   j["matches"] = num_matches;
@@ -124,6 +196,23 @@ struct DatabaseEntry {
   std::vector<int> words;          // nearest visual word per indexed row (active search)
   std::unique_ptr<DescriptorIndex> index;
 };
+
+// The grey query image for the render check, smoothed over 3x3 pixels (a map
+// point's colour is its keypoint's pixel in a database image; the projection
+// lands within a pixel or two of it).
+struct RenderImage {
+  cv::Mat grey;  // CV_8U; empty = no render check
+};
+RenderImage MakeRenderImage(const cv::Mat* image) {
+  RenderImage render;
+  if (!image || image->empty()) return render;
+  cv::Mat grey;
+  if (image->channels() == 3) cv::cvtColor(*image, grey, cv::COLOR_BGR2GRAY);
+  else if (image->channels() == 4) cv::cvtColor(*image, grey, cv::COLOR_BGRA2GRAY);
+  else grey = *image;
+  cv::blur(grey, render.grey, cv::Size(3, 3));
+  return render;
+}
 
 class LocalizerImpl : public Localizer {
  public:
@@ -181,13 +270,19 @@ class LocalizerImpl : public Localizer {
     Timer timer;
     const Features features = ExtractRootSift(image, options_.features);
     const double features_ms = timer.ElapsedMs();
-    LocalizationResult result = LocalizeFeatures(features, camera);
+    LocalizationResult result = LocalizeWith(features, camera, &image);
     result.timing_ms["features"] = features_ms;
     result.timing_ms["total"] += features_ms;
     return result;
   }
 
   LocalizationResult LocalizeFeatures(const Features& features, const Camera& camera) const override {
+    return LocalizeWith(features, camera, nullptr);
+  }
+
+ private:
+  // `image` (may be null) is the query image, for the render check.
+  LocalizationResult LocalizeWith(const Features& features, const Camera& camera, const cv::Mat* image) const {
     camera.Validate("query camera");
     Timer total;
     if (features.keypoints.size() < 4) {
@@ -213,15 +308,20 @@ class LocalizerImpl : public Localizer {
     auto top = [&](int k) {
       return std::vector<RetrievalMatch>(ranked.begin(), ranked.begin() + std::min<size_t>(k, ranked.size()));
     };
-    LocalizationResult result = Attempt(features, query_float, query_words, *query_index, camera, top(options_.top_k));
+    const RenderImage render = MakeRenderImage(image);
+    LocalizationResult result =
+        Attempt(features, query_float, query_words, *query_index, camera, top(options_.top_k), render);
     // A query whose top-k images give too few consistent matches (a view the nearest
     // database images barely share: low retrieval scores among similar-looking
     // shop fronts) gets one more attempt over a wider shortlist; its stage times add
     // to the first attempt's.
-    if (!result.registered && options_.fallback_top_k > options_.top_k &&
+    // Not after a refusal by the verification: a wider shortlist then brings more
+    // places to choose from, not more evidence for this one (tiny seed 8: a correct
+    // pose refused, then a wrong one registered from the top 20).
+    if (!result.registered && !result.refused_pose_valid && options_.fallback_top_k > options_.top_k &&
         static_cast<int>(ranked.size()) > options_.top_k) {
       LocalizationResult wider =
-          Attempt(features, query_float, query_words, *query_index, camera, top(options_.fallback_top_k));
+          Attempt(features, query_float, query_words, *query_index, camera, top(options_.fallback_top_k), render);
       for (const auto& [name, ms] : result.timing_ms) wider.timing_ms[name] += ms;
       wider.fallback_reason = result.reason;
       result = std::move(wider);
@@ -233,7 +333,6 @@ class LocalizerImpl : public Localizer {
     return result;
   }
 
- private:
   LocalizationResult EmptyResult(const Features& features) const {
     LocalizationResult result;
     result.timing_ms = {{"features", 0.0}, {"retrieval", 0.0}, {"matching", 0.0},
@@ -245,7 +344,7 @@ class LocalizerImpl : public Localizer {
   // Matching, pose and active search against the given retrieved images.
   LocalizationResult Attempt(const Features& features, const cv::Mat& query_float, const std::vector<int>& query_words,
                              const DescriptorIndex& query_index, const Camera& camera,
-                             const std::vector<RetrievalMatch>& retrieved) const {
+                             const std::vector<RetrievalMatch>& retrieved, const RenderImage& render) const {
     LocalizationResult result = EmptyResult(features);
     auto finish = [&](const std::string& reason) {
       result.registered = reason.empty();
@@ -536,7 +635,171 @@ class LocalizerImpl : public Localizer {
       return finish(fmt::format("inlier ratio {:.3f} below {:.3f}", result.inlier_ratio,
                                 options_.min_inlier_ratio));
     }
+    // 6. Verification: is this the place, and is the pose determined?
+    stage.Restart();
+    std::vector<char> final_inliers(pixels.size());
+    for (size_t i = 0; i < pixels.size(); ++i) {
+      final_inliers[i] = SquaredReprojectionError(camera, pose, pixels[i], points[i]) <=
+                         options_.max_reprojection_px * options_.max_reprojection_px;
+    }
+    result.verification = Verify(features, camera, pose, pixels, final_inliers, pixels_first, points_first,
+                                 pose_options, result, render);
+    result.confidence = result.verification.confidence;
+    result.timing_ms["verification"] = stage.ElapsedMs();
+    if (result.confidence < options_.verification.min_confidence) {
+      result.refused_pose_valid = true;
+      result.refused_pose = pose;
+      return finish(fmt::format("low confidence {:.2f} (< {:.2f}): {}", result.confidence,
+                                options_.verification.min_confidence, result.verification.Describe()));
+    }
     return finish("");
+  }
+
+  // Robust standardisation: (v - median) / (1.4826 MAD), MAD floored at 1 grey level.
+  static void Standardise(std::vector<double>* v) {
+    std::vector<double> sorted = *v;
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double median = sorted[sorted.size() / 2];
+    for (double& x : sorted) x = std::abs(x - median);
+    std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+    const double scale = 1.4826 * std::max(1.0, sorted[sorted.size() / 2]);
+    for (double& x : *v) x = (x - median) / scale;
+  }
+
+  // The checks of PoseVerificationOptions on a pose that passed the inlier tests.
+  // `pixels` / `inliers`: the pose's final correspondences; `pixels_first` /
+  // `points_first`: the merged image-to-image correspondences (every retrieved
+  // place's), on which the pose and its competitor are compared.
+  PoseVerification Verify(const Features& features, const Camera& camera, const Rigid3d& pose,
+                          const std::vector<Eigen::Vector2d>& pixels, const std::vector<char>& inliers,
+                          const std::vector<Eigen::Vector2d>& pixels_first,
+                          const std::vector<Eigen::Vector3d>& points_first, const AbsolutePoseOptions& pose_options,
+                          const LocalizationResult& result, const RenderImage& render) const {
+    const PoseVerificationOptions& o = options_.verification;
+    PoseVerification v;
+    v.checked = true;
+    auto clamp01 = [](double x) { return std::clamp(x, 0.0, 1.0); };
+    v.inlier_score = clamp01(static_cast<double>(result.num_inliers) / o.good_inliers);
+    // Spread over the cells that hold query keypoints (a plain wall gives none:
+    // inliers cannot be where the image has no features).
+    {
+      const int cells = o.grid_cols * o.grid_rows;
+      std::vector<char> has_keypoint(cells, 0), has_inlier(cells, 0);
+      auto cell = [&](double x, double y) {
+        const int cx = std::clamp(static_cast<int>((x + 0.5) * o.grid_cols / camera.width), 0, o.grid_cols - 1);
+        const int cy = std::clamp(static_cast<int>((y + 0.5) * o.grid_rows / camera.height), 0, o.grid_rows - 1);
+        return cy * o.grid_cols + cx;
+      };
+      for (const cv::KeyPoint& kp : features.keypoints) has_keypoint[cell(kp.pt.x, kp.pt.y)] = 1;
+      for (size_t i = 0; i < pixels.size(); ++i) {
+        if (inliers[i]) has_inlier[cell(pixels[i].x(), pixels[i].y())] = 1;
+      }
+      const int with_keypoints = static_cast<int>(std::count(has_keypoint.begin(), has_keypoint.end(), 1));
+      const int with_inliers = static_cast<int>(std::count(has_inlier.begin(), has_inlier.end(), 1));
+      v.spread = with_keypoints > 0 ? static_cast<double>(with_inliers) / with_keypoints : 0.0;
+      v.spread_score = clamp01(v.spread / o.good_spread);
+    }
+    // Competitor: RANSAC on the merged correspondences this pose does not explain.
+    {
+      const double t2 = options_.max_reprojection_px * options_.max_reprojection_px;
+      std::vector<Eigen::Vector2d> rest_pixels;
+      std::vector<Eigen::Vector3d> rest_points;
+      for (size_t i = 0; i < pixels_first.size(); ++i) {
+        if (SquaredReprojectionError(camera, pose, pixels_first[i], points_first[i]) <= t2) {
+          ++v.pose_inliers_first;
+        } else {
+          rest_pixels.push_back(pixels_first[i]);
+          rest_points.push_back(points_first[i]);
+        }
+      }
+      v.competitor_score = 1.0;
+      if (static_cast<int>(rest_pixels.size()) >= o.competitor_min_inliers) {
+        AbsolutePoseOptions rest_options = pose_options;
+        rest_options.ransac.seed = options_.seed + 15485863ull;
+        rest_options.ransac.max_alternatives = 0;
+        const double weakest = std::min(1.0, static_cast<double>(o.competitor_min_inliers) / rest_pixels.size());
+        rest_options.ransac.max_iterations =
+            internal::RequiredIterations(weakest, 3, options_.ransac_confidence, options_.ransac_max_iterations);
+        rest_options.ransac.min_iterations = std::min(50, rest_options.ransac.max_iterations);
+        const AbsolutePoseReport rest = EstimateAbsolutePose(camera, rest_pixels, rest_points, rest_options);
+        if (rest.success && rest.num_inliers >= o.competitor_min_inliers) {
+          const double distance = CenterErrorM(rest.cam_from_world, pose);
+          const double rotation = RotationErrorDeg(rest.cam_from_world, pose);
+          if (distance > o.competitor_min_distance_m || rotation > o.competitor_min_rotation_deg) {
+            v.competitor_inliers = rest.num_inliers;
+            v.competitor_distance_m = distance;
+            v.competitor_rotation_deg = rotation;
+            const double ratio = static_cast<double>(rest.num_inliers) / std::max(1, v.pose_inliers_first);
+            v.competitor_score = clamp01((1.0 - ratio) / (1.0 - o.full_score_competitor_ratio));
+          }
+        }
+      }
+    }
+    // Render check: the map's grey levels at the pose against the image's.
+    if (!render.grey.empty()) {
+      const Eigen::Vector3d center = CameraCenterInWorld(pose);
+      const Eigen::Vector3d axis = pose.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+      const double min_cos = std::cos(o.render_max_angle_deg * M_PI / 180.0);
+      std::vector<std::pair<double, size_t>> near;
+      for (size_t i = 0; i < map_->images.size(); ++i) {
+        const double d = (image_centers_[i] - center).norm();
+        if (d > o.render_max_distance_m) continue;
+        const Eigen::Vector3d other_axis = map_->images[i].cam_from_world.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+        if (axis.dot(other_axis) < min_cos) continue;
+        near.emplace_back(d, i);
+      }
+      std::sort(near.begin(), near.end());
+      if (static_cast<int>(near.size()) > o.render_images) near.resize(o.render_images);
+      std::vector<char> seen(map_->points.size(), 0);
+      std::vector<double> map_grey, image_grey;
+      for (const auto& [d, i] : near) {
+        for (const int32_t id : database_[i].point_ids) {
+          if (seen[id]) continue;
+          seen[id] = 1;
+          const MapPoint& p = map_->points[id];
+          const Eigen::Vector3d point_in_cam = pose * p.point_in_world.cast<double>();
+          if (point_in_cam.z() < 0.05) continue;
+          const Eigen::Vector2d uv = camera.ImgFromCam(point_in_cam);
+          const int x = static_cast<int>(std::lround(uv.x())), y = static_cast<int>(std::lround(uv.y()));
+          if (x < 0 || y < 0 || x >= render.grey.cols || y >= render.grey.rows) continue;
+          map_grey.push_back(0.299 * p.color[0] + 0.587 * p.color[1] + 0.114 * p.color[2]);
+          image_grey.push_back(render.grey.at<uint8_t>(y, x));
+        }
+      }
+      v.render_points = static_cast<int>(map_grey.size());
+      // A map without colours (all one grey: bundles assembled in code) cannot be
+      // compared.
+      const bool coloured = std::any_of(map_grey.begin(), map_grey.end(),
+                                        [&](double g) { return std::abs(g - map_grey.front()) > 1.0; });
+      if (v.render_points >= o.render_min_points && coloured) {
+        Standardise(&map_grey);
+        Standardise(&image_grey);
+        int agree = 0;
+        for (size_t k = 0; k < map_grey.size(); ++k) agree += std::abs(map_grey[k] - image_grey[k]) <= o.render_tolerance_sd;
+        v.render_agreement = static_cast<double>(agree) / v.render_points;
+        v.render_score = clamp01((v.render_agreement - o.render_chance) / (o.render_good - o.render_chance));
+      }
+    }
+    // Covariance: the camera centre's 1-sigma.
+    {
+      const double sigma_m = std::sqrt(std::max(0.0, result.covariance.bottomRightCorner<3, 3>().trace()));
+      v.covariance_score = options_.refinement.compute_covariance
+                               ? clamp01((o.bad_sigma_m - sigma_m) / (o.bad_sigma_m - o.good_sigma_m))
+                               : -1.0;
+    }
+    v.confidence = 1.0;
+    v.weakest = "none";
+    for (const auto& [name, score] : {std::pair<const char*, double>{"inliers", v.inlier_score},
+                                      {"spread", v.spread_score},
+                                      {"competitor", v.competitor_score},
+                                      {"render", o.render_in_confidence ? v.render_score : -1.0},
+                                      {"covariance", v.covariance_score}}) {
+      if (score >= 0 && score < v.confidence) {
+        v.confidence = score;
+        v.weakest = name;
+      }
+    }
+    return v;
   }
 
   // RANSAC needs no more samples than it takes to draw, with the target confidence,
@@ -763,7 +1026,9 @@ std::unique_ptr<Localizer> Localizer::Create(std::shared_ptr<const MapBundle> ma
   if (!options.Check(&why)) throw InputError("localizer options: " + why);
   if (!map) throw InputError("localizer: no map bundle given");
   if (map->images.empty()) throw InputError("images.bin", 0, "map bundle has no database images");
-  return std::make_unique<LocalizerImpl>(std::move(map), options);
+  LocalizerOptions used = options;
+  if (options.features_from_map) RecordedFeatureOptions(*map, &used.features);
+  return std::make_unique<LocalizerImpl>(std::move(map), used);
 }
 
 }  // namespace dnd

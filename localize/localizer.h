@@ -21,6 +21,54 @@
 
 namespace dnd {
 
+// Checks a registered pose must pass (localize/localizer.cc, Verify): each gives a
+// score in [0, 1] (1 = no doubt) and the pose's confidence is the lowest of them; a
+// pose below min_confidence is refused, the reason naming that check. Measured in
+// docs/localize.md#pose-verification.
+struct PoseVerificationOptions {
+  // Refused below this confidence (0 = never refuse; the scores are still reported).
+  double min_confidence = 0.5;
+  // Inlier count: score inliers / good_inliers.
+  int good_inliers = 40;
+  // Spread: the image cut into grid_cols x grid_rows cells; the share of the cells
+  // holding a query keypoint that also hold an inlier; score spread / good_spread.
+  int grid_cols = 8;
+  int grid_rows = 6;
+  double good_spread = 0.25;
+  // Competitor: a pose from the correspondences the pose does not explain (another
+  // retrieved place: a repeated shop front, a twin corridor) that differs by more
+  // than these; ratio = its inliers / the pose's, on the same correspondences;
+  // score (1 - ratio) / (1 - max_competitor_ratio_for_full_score), clamped.
+  double competitor_min_distance_m = 0.5;
+  double competitor_min_rotation_deg = 5.0;
+  int competitor_min_inliers = 8;            // a competitor with fewer is no competitor
+  double full_score_competitor_ratio = 0.0;  // ratio at or below: score 1 (0: score 1 - ratio)
+  // Render check: the points of the database images near the pose (centre within
+  // render_max_distance_m, optical axis within render_max_angle_deg, the nearest
+  // render_images of them) projected into the query; their grey levels and the
+  // query's at the projections, each standardised (median, MAD), agree within
+  // render_tolerance_sd; score (share - render_chance) / (render_good - render_chance).
+  // Needs the image (Localize); LocalizeFeatures skips it. Skipped, too, when fewer
+  // than render_min_points project.
+  double render_max_distance_m = 3.0;
+  double render_max_angle_deg = 45.0;
+  int render_images = 3;
+  int render_min_points = 30;
+  double render_tolerance_sd = 0.5;
+  double render_chance = 0.25;
+  double render_good = 0.5;
+  // Whether the render score takes part in the confidence. Off: on the crowded
+  // synthetic queries correct poses agree at chance level (0.25-0.33: people cover
+  // the map), so it is reported (PoseVerification::render_*) but refuses nothing.
+  bool render_in_confidence = false;
+  // Covariance: score from the 1-sigma camera-centre uncertainty, 1 at or below
+  // good_sigma_m, 0 at bad_sigma_m (0.5 m refused a correct pose of tiny seed 8 at
+  // a 1-sigma of 0.42 m).
+  double good_sigma_m = 0.1;
+  double bad_sigma_m = 1.0;
+  bool Check(std::string* why) const;
+};
+
 struct LocalizerOptions {
   int top_k = 5;                     // database images retrieved (the paper's k)
   // A query not registered with the top_k images is tried once more with this many
@@ -34,6 +82,11 @@ struct LocalizerOptions {
   // docs/localize.md#sift-first-octave). max_features, the thresholds and
   // octave_layers should match what the map was built with.
   FeatureOptions features;
+  // Take the detection settings a map and its queries must share (contrast
+  // threshold, edge threshold, octave layers, the adaptive detection's target and
+  // floor) from the map's manifest (RecordedFeatureOptions) when it records them,
+  // over those in `features`; the octave choice stays the localiser's.
+  bool features_from_map = true;
   double ratio_test = 0.8;           // Lowe ratio for 2D-2D matches
   double max_reprojection_px = 6.0;  // RANSAC inlier threshold, pixels
   int min_inliers = 20;              // below: not registered (a bad pose is worse than none)
@@ -95,7 +148,25 @@ struct LocalizerOptions {
   // accuracy as it is; 0 = always search.
   int active_search_skip_inliers = 150;
   double min_alternative_inlier_fraction = 0.5;
+  PoseVerificationOptions verification;
   bool Check(std::string* why) const;
+};
+
+// What PoseVerificationOptions' checks found for the pose of a query (also for a
+// pose they refused). Scores are in [0, 1]; -1 = not checked.
+struct PoseVerification {
+  bool checked = false;
+  double confidence = 0.0;          // the lowest score
+  std::string weakest;              // the check that gave it: inliers|spread|competitor|render|covariance
+  double inlier_score = -1, spread_score = -1, competitor_score = -1, render_score = -1, covariance_score = -1;
+  double spread = 0.0;              // share of keypoint cells with an inlier
+  int competitor_inliers = 0;       // best pose elsewhere (0 = none found)
+  int pose_inliers_first = 0;       // the pose's inliers on the same correspondences
+  double competitor_distance_m = 0.0, competitor_rotation_deg = 0.0;
+  int render_points = 0;            // projected points compared
+  double render_agreement = -1;     // share agreeing
+  std::string Describe() const;     // the weakest check in words
+  nlohmann::json ToJson() const;
 };
 
 struct LocalizationResult {
@@ -119,6 +190,14 @@ struct LocalizationResult {
   int ransac_trials = 0;
   int active_search_matches = 0;      // correspondences found by pose-guided re-matching (last round)
   int active_search_rounds = 0;       // rounds whose pose was kept
+  // Confidence of the pose (PoseVerification::confidence): 0 when not registered
+  // for any other reason than the checks.
+  double confidence = 0.0;
+  PoseVerification verification;
+  // A pose refused by the verification (reason starts with "low confidence"):
+  // kept for diagnosis, never to be used.
+  bool refused_pose_valid = false;
+  Rigid3d refused_pose;
   std::map<std::string, double> timing_ms;  // features, retrieval, matching, ransac, refinement, total
   std::string Summary() const;  // one line
   nlohmann::json ToJson() const;

@@ -36,6 +36,7 @@ struct LocalizeArgs {
   int min_inliers = LocalizerOptions{}.min_inliers;
   int min_tentative_inliers = LocalizerOptions{}.min_tentative_inliers;
   double max_error_px = LocalizerOptions{}.max_reprojection_px;
+  double min_confidence = LocalizerOptions{}.verification.min_confidence;
 };
 
 // The camera of a query record: its sensor in the query kapture, else the map's
@@ -79,6 +80,7 @@ void RunLocalize(const LocalizeArgs& args) {
   options.min_inliers = args.min_inliers;
   options.min_tentative_inliers = args.min_tentative_inliers;
   options.max_reprojection_px = args.max_error_px;
+  options.verification.min_confidence = args.min_confidence;
   auto localizer = Localizer::Create(map, options);
   const double load_s = load_timer.ElapsedMs() / 1000.0;
 
@@ -161,7 +163,7 @@ void AddLocalizeCommand(CLI::App& app) {
   sub->add_option("--input", args->input, "Query kapture folder (sensors/ with records_camera.txt)")->required();
   sub->add_option("--out", args->out, "Output kapture trajectories.txt (world->camera poses)")->required();
   sub->add_option("--log", args->log, "Per-query JSON lines: retrieved images, matches, inliers, "
-                                      "reprojection error, covariance, ms per stage");
+                                      "reprojection error, covariance, confidence and its checks, ms per stage");
   sub->add_option("--top-k", args->top_k, "Database images retrieved per query")->capture_default_str()
       ->check(CLI::PositiveNumber);
   sub->add_option("--threads", args->threads, "Worker threads (0 = all cores)")->capture_default_str();
@@ -180,6 +182,11 @@ void AddLocalizeCommand(CLI::App& app) {
                   "around it reaches --min-inliers (>= --min-inliers: off)")
       ->capture_default_str();
   sub->add_option("--max-error", args->max_error_px, "RANSAC inlier threshold, pixels")->capture_default_str();
+  sub->add_option("--min-confidence", args->min_confidence,
+                  "Poses whose verification confidence (inliers, their spread, the gap to a pose elsewhere, the "
+                  "map rendered at the pose, the covariance) is below this are refused with the reason (0 = none)")
+      ->capture_default_str()
+      ->check(CLI::Range(0.0, 1.0));
   sub->callback([args] { RunLocalize(*args); });
 }
 

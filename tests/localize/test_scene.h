@@ -169,7 +169,8 @@ inline Camera TumFr1Camera() {
 }
 
 // Database images rendered at `poses`, RootSIFT extracted, every keypoint lifted to
-// its own 3D point by ray casting, and the retrieval index built.
+// its own 3D point by ray casting (with its pixel's colour), and the retrieval
+// index built.
 inline MapBundle BuildRoomMap(const RoomScene& scene, const Camera& camera, const std::vector<Rigid3d>& poses,
                               const FeatureOptions& features = {}, const RetrievalOptions& retrieval = {}) {
   MapBundle map;
@@ -193,6 +194,10 @@ inline MapBundle BuildRoomMap(const RoomScene& scene, const Camera& camera, cons
       MapPoint mp;
       mp.point_in_world = p->cast<float>();
       mp.track_length = 1;
+      // The keypoint's pixel, as a depth-lifted map point's colour (the render check).
+      const cv::Vec3b bgr = image.at<cv::Vec3b>(std::clamp(static_cast<int>(std::lround(kp.pt.y)), 0, image.rows - 1),
+                                                std::clamp(static_cast<int>(std::lround(kp.pt.x)), 0, image.cols - 1));
+      mp.color << bgr[2], bgr[1], bgr[0];
       db.point_ids.push_back(static_cast<int32_t>(map.points.size()));
       map.points.push_back(mp);
     }
