@@ -3,8 +3,6 @@
 // cannot tell which it is: the localiser must refuse it (or resolve it through the
 // context it sees), never register the other front's pose. Queries that also see
 // the surroundings must still register.
-#include <cstdlib>
-
 #include <gtest/gtest.h>
 
 #include "localize/localizer.h"
@@ -74,7 +72,6 @@ class RepeatedStructureTest : public ::testing::Test {
       scene_->Render(*camera_, gt, &image);
       const LocalizationResult r = localizer->Localize(image, *camera_);
       out.log += r.Summary() + "\n";
-      if (std::getenv("DEBUG_RS")) out.log += r.ToJson().dump() + "\n";
       if (!r.registered) {
         out.refused_ambiguous += r.reason.find("low confidence") != std::string::npos;
         continue;
