@@ -52,8 +52,11 @@ struct FeatureOptions {
   // Keypoints for a 640x480 image; other sizes get it scaled by their pixel count
   // (125 at 320x240, where the synthetic venue's queries have 280-800 and stay as
   // they were). 500: soft TUM keyframes 39 -> 500 keypoints per query, 8/10 -> 10/10
-  // registered; 1000 gave the same poses at 1.5-2x the extraction time.
-  int target_features = 500;
+  // registered; 1000 gave the same poses at 1.5-2x the extraction time. Off by
+  // default (dnd map --target-features 500 turns it on for a map and its queries):
+  // on tiny seed 7 it moved four queries of the weakest run 0.15-0.36 m off (recall
+  // 0.933 -> 0.733), and TUM fr1 dev lost one query's rotation; not understood yet.
+  int target_features = 0;
   // The floor of the lowered threshold (OpenCV units: the DoG contrast in [0, 1]
   // grey, times octave_layers). 0.001 is 1/20 of the default threshold: a keyframe
   // whose contrast is scaled by 0.15 and blurred by 2.5 px still gives its scene's

@@ -31,6 +31,7 @@ struct MapFlags {
   int threads = 0;
   int max_features = FeatureOptions{}.max_features;
   int first_octave = MapBuildOptions{}.features.first_octave;
+  int target_features = MapBuildOptions{}.features.target_features;
   int sequential_overlap = PairSelectionOptions{}.sequential_overlap;
   int pose_neighbors = PairSelectionOptions{}.pose_neighbors;
   int retrieval_pairs = PairSelectionOptions{}.retrieval_neighbors;
@@ -141,6 +142,7 @@ void RunMap(const MapFlags& flags) {
   options.threads = flags.threads;
   options.features.max_features = flags.max_features;
   options.features.first_octave = flags.first_octave;
+  options.features.target_features = flags.target_features;
   options.pairs.sequential_overlap = flags.sequential_overlap;
   options.pairs.pose_neighbors = flags.pose_neighbors;
   options.pairs.retrieval_neighbors = flags.retrieval_pairs;
@@ -251,6 +253,12 @@ void AddMapCommand(CLI::App& app) {
                   "(images under 640 px on their longer side are doubled anyway); recorded in the bundle. "
                   "Queries use octave 0 against either (dnd localize --query-first-octave)")
       ->check(CLI::IsMember({-1, 0}));
+  sub->add_option("--target-features", flags->target_features,
+                  "adaptive detection: an image with fewer keypoints at 640x480 (scaled by pixel count) is detected\n"
+                  "again with a lowered contrast threshold until it has them (soft or low-contrast recordings:\n"
+                  "e.g. 500); 0 = off. Recorded in the bundle: the map's queries use the same")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
   sub->add_option("--sequential-overlap", flags->sequential_overlap, "pairs with the next N images in capture order")
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--pose-neighbors", flags->pose_neighbors, "pairs with the N nearest images by pose")

@@ -76,8 +76,10 @@ TEST(AdaptiveFeatures, TexturedImageIsUnchanged) {
   FeatureOptions fixed;
   fixed.target_features = 0;
   FeatureReport report;
-  const Features a = ExtractRootSift(sharp, fixed), b = ExtractRootSift(sharp, FeatureOptions{}, cv::Mat(), &report);
-  ASSERT_GE(a.keypoints.size(), static_cast<size_t>(FeatureOptions{}.target_features));
+  FeatureOptions adaptive;
+  adaptive.target_features = 500;
+  const Features a = ExtractRootSift(sharp, fixed), b = ExtractRootSift(sharp, adaptive, cv::Mat(), &report);
+  ASSERT_GE(a.keypoints.size(), static_cast<size_t>(adaptive.target_features));
   EXPECT_EQ(report.passes, 1);
   ASSERT_EQ(a.keypoints.size(), b.keypoints.size());
   EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_L1), 0.0);
@@ -87,10 +89,12 @@ TEST(AdaptiveFeatures, FloorBoundsTheTargetAndOptionsAreChecked) {
   // A flat image has no structure to find at any threshold.
   const cv::Mat flat(480, 640, CV_8U, cv::Scalar(128));
   FeatureReport report;
-  EXPECT_TRUE(ExtractRootSift(flat, FeatureOptions{}, cv::Mat(), &report).keypoints.empty());
+  FeatureOptions adaptive;
+  adaptive.target_features = 500;
+  EXPECT_TRUE(ExtractRootSift(flat, adaptive, cv::Mat(), &report).keypoints.empty());
   EXPECT_LE(report.passes, 3);
   // max_features bounds the target.
-  FeatureOptions capped;
+  FeatureOptions capped = adaptive;
   capped.max_features = 300;
   EXPECT_LE(ExtractRootSift(Soften(TexturedImage(4)), capped).keypoints.size(), 300u);
   FeatureOptions bad;
