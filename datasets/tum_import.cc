@@ -38,6 +38,8 @@ struct Frame {
   std::string rgb;
   std::string depth;
   Rigid3d cam_from_world;
+  // The camera at the depth frame's own instant, when the ground truth covers it.
+  std::optional<Rigid3d> depth_cam_from_world;
 };
 
 int64_t Microseconds(double seconds) { return std::llround(seconds * 1e6); }
@@ -153,6 +155,71 @@ Camera ReadCameraFile(const fs::path& path) {
   return ParseCameraLine(lines[0].text, path.string(), lines[0].number);
 }
 
+// Normalised rays (x, y, 1) of every pixel, row-major: undistorting is iterative,
+// so it is done once for all frames.
+std::vector<Eigen::Vector3d> PixelRays(const Camera& camera) {
+  std::vector<Eigen::Vector3d> rays(static_cast<size_t>(camera.width) * camera.height);
+  for (int y = 0; y < camera.height; ++y)
+    for (int x = 0; x < camera.width; ++x)
+      rays[static_cast<size_t>(y) * camera.width + x] = camera.CamFromImg(Eigen::Vector2d(x, y));
+  return rays;
+}
+
+// The depth map `depth` (CV_32F metres) taken by `camera` at another instant, as the
+// same camera sees it after `rgb_from_depth`: every reading is moved to where it
+// projects (nearest pixel, the nearer surface kept). A pixel no reading lands on
+// (rounding leaves some: the motion is not a whole-pixel shift) takes the reading
+// that lands within 1 px of it and within 5 % of its neighbours' depth, if there is
+// one; else it stays 0 (invalid), as at newly disoccluded surfaces.
+cv::Mat AlignDepth(const cv::Mat& depth, const Camera& camera, const std::vector<Eigen::Vector3d>& rays,
+                   const Rigid3d& rgb_from_depth) {
+  const int w = depth.cols, h = depth.rows;
+  cv::Mat out(h, w, CV_32FC1, cv::Scalar(0));
+  auto project = [&](int x, int y, float z, Eigen::Vector2d* uv) {
+    const Eigen::Vector3d p = rgb_from_depth * (rays[static_cast<size_t>(y) * w + x] * static_cast<double>(z));
+    if (p.z() <= 1e-6) return 0.0;
+    *uv = camera.ImgFromCam(p);
+    return p.z();
+  };
+  for (int y = 0; y < h; ++y) {
+    const float* row = depth.ptr<float>(y);
+    for (int x = 0; x < w; ++x) {
+      if (!(row[x] > 0)) continue;
+      Eigen::Vector2d uv;
+      const double z = project(x, y, row[x], &uv);
+      if (z <= 0) continue;
+      const int u = static_cast<int>(std::lround(uv.x())), v = static_cast<int>(std::lround(uv.y()));
+      if (u < 0 || v < 0 || u >= w || v >= h) continue;
+      float& target = out.at<float>(v, u);
+      if (target == 0 || z < target) target = static_cast<float>(z);
+    }
+  }
+  const Rigid3d depth_from_rgb = rgb_from_depth.Inverse();
+  cv::Mat filled = out.clone();
+  for (int v = 1; v + 1 < h; ++v) {
+    for (int u = 1; u + 1 < w; ++u) {
+      if (out.at<float>(v, u) > 0) continue;
+      float guess = 0;
+      for (int dv = -1; dv <= 1; ++dv)
+        for (int du = -1; du <= 1; ++du) {
+          const float n = out.at<float>(v + dv, u + du);
+          if (n > 0 && (guess == 0 || n < guess)) guess = n;
+        }
+      if (guess == 0) continue;
+      const Eigen::Vector3d p = depth_from_rgb * (rays[static_cast<size_t>(v) * w + u] * static_cast<double>(guess));
+      if (p.z() <= 1e-6) continue;
+      const Eigen::Vector2d s = camera.ImgFromCam(p);
+      const int x = static_cast<int>(std::lround(s.x())), y = static_cast<int>(std::lround(s.y()));
+      if (x < 0 || y < 0 || x >= w || y >= h || !(depth.at<float>(y, x) > 0)) continue;
+      Eigen::Vector2d uv;
+      const double z = project(x, y, depth.at<float>(y, x), &uv);
+      if (z <= 0 || (uv - Eigen::Vector2d(u, v)).norm() > 1.0 || std::abs(z - guess) > 0.05 * guess) continue;
+      filled.at<float>(v, u) = static_cast<float>(z);
+    }
+  }
+  return filled;
+}
+
 void CopyFile(const fs::path& from, const fs::path& to) {
   if (!fs::is_regular_file(from)) throw InputError(from.string(), 0, "missing");
   fs::create_directories(to.parent_path());
@@ -172,13 +239,16 @@ bool TumImportOptions::Check(std::string* why) const {
   if (!(max_association_s > 0)) return fail("max association difference must be > 0 s");
   if (!(max_groundtruth_gap_s > 0)) return fail("max groundtruth gap must be > 0 s");
   if (!(depth_scale > 0)) return fail("depth scale must be > 0");
+  if (!std::isfinite(image_delay_s) || std::abs(image_delay_s) > 1.0)
+    return fail("--image-delay must be a finite number of seconds within [-1, 1]");
   return true;
 }
 
 std::string TumImportReport::Summary() const {
   return fmt::format(
-      "{} frames ({} mapping, {} query); {} dropped without groundtruth, {} RGB frames without depth{}", frames,
-      mapping_frames, query_frames, dropped_no_groundtruth, unpaired_rgb,
+      "{} frames ({} mapping, {} query); {} dropped without groundtruth, {} RGB frames without depth; {} depth "
+      "frames aligned to their RGB instant{}",
+      frames, mapping_frames, query_frames, dropped_no_groundtruth, unpaired_rgb, depth_aligned,
       masks > 0 ? fmt::format("; {} person masks", masks) : std::string());
 }
 
@@ -205,7 +275,7 @@ TumImportReport ImportTum(const fs::path& in, const fs::path& out, const TumImpo
   std::vector<Frame> frames;
   std::set<int64_t> stamps;
   for (const auto& [rgb, depth] : pairs) {
-    const auto pose = gt.At(rgb.t, options.max_groundtruth_gap_s);
+    const auto pose = gt.At(rgb.t - options.image_delay_s, options.max_groundtruth_gap_s);
     if (!pose) {
       ++report.dropped_no_groundtruth;
       continue;
@@ -214,7 +284,8 @@ TumImportReport ImportTum(const fs::path& in, const fs::path& out, const TumImpo
       throw InputError((in / "rgb.txt").string(), 0,
                        fmt::format("two RGB frames share the timestamp {:.6f}", rgb.t));
     }
-    frames.push_back({rgb.t, rgb.path, depth.path, *pose});
+    frames.push_back({rgb.t, rgb.path, depth.path, *pose,
+                      gt.At(depth.t - options.image_delay_s, options.max_groundtruth_gap_s)});
   }
   if (frames.empty()) {
     throw InputError(in.string(), 0, "no RGB-D frame with groundtruth to import");
@@ -267,17 +338,22 @@ TumImportReport ImportTum(const fs::path& in, const fs::path& out, const TumImpo
   }
   report.frames = report.mapping_frames + report.query_frames;
 
-  std::atomic<int> masks_copied{0};
+  std::atomic<int> masks_copied{0}, depth_aligned{0};
+  const std::vector<Eigen::Vector3d> rays = options.align_depth ? PixelRays(camera) : std::vector<Eigen::Vector3d>();
   ProgressBar progress("import tum", frames.size());
   tbb::parallel_for(size_t(0), frames.size(), [&](size_t i) {
     const Frame& frame = frames[i];
     const fs::path depth_png = in / frame.depth;
     if (!fs::is_regular_file(depth_png)) throw InputError(depth_png.string(), 0, "missing");
-    const cv::Mat depth = ReadDepthPng16(depth_png.string(), options.depth_scale);
+    cv::Mat depth = ReadDepthPng16(depth_png.string(), options.depth_scale);
     if (depth.cols != camera.width || depth.rows != camera.height) {
       throw InputError(depth_png.string(), 0,
                        fmt::format("depth is {}x{} but the camera says {}x{}", depth.cols,
                                    depth.rows, camera.width, camera.height));
+    }
+    if (options.align_depth && frame.depth_cam_from_world) {
+      depth = AlignDepth(depth, camera, rays, frame.cam_from_world * frame.depth_cam_from_world->Inverse());
+      ++depth_aligned;
     }
     const std::string depth_path = DepthPathForImage(frame.rgb);
     const fs::path image_src = in / frame.rgb;
@@ -309,6 +385,7 @@ TumImportReport ImportTum(const fs::path& in, const fs::path& out, const TumImpo
   progress.Finish();
 
   report.masks = masks_copied.load();
+  report.depth_aligned = depth_aligned.load();
   WriteKapture(mapping_root, mapping);
   WriteKapture(query_root, query);
   WriteKapture(query_gt_root, query_gt);

@@ -10,7 +10,12 @@
 //   query/     kapture: sensors (cam0), records_camera, images; no poses, no depth
 //   query_gt/  kapture: the queries' sensors, trajectories, records_camera,
 //              records_depth, .depth
-// Kapture timestamps are TUM's RGB timestamps in microseconds. Image paths keep
+// Kapture timestamps are TUM's RGB timestamps in microseconds; a frame's pose is
+// groundtruth.txt interpolated (SLERP on the rotation, linear on the centre) at its
+// RGB timestamp minus TumImportOptions::image_delay_s. TUM's depth and colour
+// frames are not simultaneous (fr1/rpy: 0-16 ms apart, 0.45 deg of rotation at the
+// median); align_depth warps each depth frame to its RGB frame's instant.
+// Image paths keep
 // TUM's relative paths ("rgb/<t>.jpg"); depth paths are DepthPathForImage of them.
 // Frame i (0-based, in RGB time order, after dropping frames without ground
 // truth) is a query when query_every > 0 and i % query_every == query_every / 2,
@@ -33,6 +38,23 @@ struct TumImportOptions {
   double max_groundtruth_gap_s = 0.1;  // seconds; frames whose bracketing GT samples are
                                         // further apart (or outside GT) are dropped
   double depth_scale = 5000.0;     // TUM: metres = png value / 5000
+  // Seconds by which a frame's timestamp trails the instant its image shows: the
+  // pose of a frame stamped t is the ground truth at t - image_delay_s (depth frames
+  // likewise). TUM stamps a Kinect frame when it reaches the computer, after the
+  // exposure, and at fr1/rpy's 54 deg/s (median) every 10 ms is 0.5 deg of
+  // rotation. 0 keeps the timestamps as recorded. On fr1/rpy dev 0.020 is where the
+  // localiser's rotation errors stop following the ground truth's angular velocity
+  // (docs/localize.md, "Timing of the TUM frames"); measured on that sequence only,
+  // so not the default for other recordings in the format (Bonn).
+  double image_delay_s = 0.0;
+  // Warp each depth frame to the instant of its RGB frame with the two interpolated
+  // ground-truth poses (forward projection through the camera model, nearest depth
+  // kept), so that depth pixel (u, v) is what RGB pixel (u, v) sees. Off by default:
+  // on fr1/rpy dev (delay 0.02) it makes neighbouring frames' depth agree better
+  // (pixels > 3 % apart 4.3 -> 3.7 % on average) but localisation against the map
+  // lifted from it lost 3-4 queries at (0.1 m, 1 deg), which is not understood; so the
+  // depth frame is kept as recorded, labelled with the RGB timestamp.
+  bool align_depth = false;
   bool Check(std::string* why) const;
 };
 
@@ -43,6 +65,7 @@ struct TumImportReport {
   int dropped_no_groundtruth = 0;  // RGB-D pairs outside / in gaps of groundtruth.txt
   int unpaired_rgb = 0;            // RGB frames without a depth partner (no associations file)
   int masks = 0;                   // person masks copied
+  int depth_aligned = 0;           // depth frames warped to their RGB instant
   std::string Summary() const;     // one line
 };
 

@@ -20,6 +20,8 @@ struct TumFlags {
   std::string in, out, camera, masks;
   int query_every = 0;
   double max_association_s = 0.02;
+  double image_delay_s = 0.0;
+  bool align_depth = false;
   int threads = 0;
 };
 
@@ -35,6 +37,8 @@ void RunImportTum(const TumFlags& flags) {
   options.query_every = flags.query_every;
   options.masks_dir = flags.masks;
   options.max_association_s = flags.max_association_s;
+  options.image_delay_s = flags.image_delay_s;
+  options.align_depth = flags.align_depth;
   std::string why;
   if (!options.Check(&why)) throw InputError(why);
   const TumImportReport report = ImportTum(flags.in, flags.out, options);
@@ -112,6 +116,12 @@ void AddImportCommand(CLI::App& app) {
   tum->add_option("--max-difference", t->max_association_s,
                   "Largest RGB-depth time difference when pairing without associations.txt, seconds")
       ->capture_default_str();
+  tum->add_option("--image-delay", t->image_delay_s,
+                  "Seconds a frame's timestamp trails its image: poses are the groundtruth at t - DELAY\n"
+                  "(TUM fr1/rpy: 0.02; see docs/localize.md)")
+      ->capture_default_str();
+  tum->add_flag("--align-depth", t->align_depth,
+                "Warp each depth frame to its RGB frame's instant with the groundtruth poses");
   tum->add_option("--threads", t->threads, "Threads (0 = all cores)")->capture_default_str();
   tum->callback([t] { RunImportTum(*t); });
 

@@ -2,6 +2,7 @@
 
 #include <gtest/gtest.h>
 
+#include <cmath>
 #include <fstream>
 
 #include <opencv2/imgcodecs.hpp>
@@ -153,6 +154,92 @@ TEST(TumImport, EveryFrameAQueryWithItsMasks) {
     EXPECT_NE(std::string(e.what()).find("100.300000.png"), std::string::npos) << e.what();
   }
   EXPECT_FALSE(fs::exists(out2));
+}
+
+// A TUM folder of two frames (RGB at 100.1 and 100.3 s; depth 50 ms after each)
+// whose camera turns about its optical axis at 90 deg/s and moves along x at
+// 1 m/s (groundtruth every 50 ms from 99.99 s); 32x24 pinhole images, f = 40 px;
+// depth 1 m left of column 16, 2 m from it on.
+fs::path MakeMovingTum(bool rotate) {
+  const auto dir = test::MakeTempDir("tum_moving");
+  fs::create_directories(dir / "rgb");
+  fs::create_directories(dir / "depth");
+  std::ofstream assoc(dir / "associations.txt"), gt(dir / "groundtruth.txt");
+  for (const auto& [t, td] : {std::pair<std::string, std::string>{"100.100000", "100.150000"},
+                              {"100.300000", "100.350000"}}) {
+    cv::imwrite((dir / "rgb" / (t + ".png")).string(), cv::Mat(24, 32, CV_8UC3, cv::Scalar(9, 9, 9)));
+    cv::Mat depth(24, 32, CV_16UC1, cv::Scalar(5000));
+    depth.colRange(16, 32).setTo(10000);
+    cv::imwrite((dir / "depth" / (td + ".png")).string(), depth);
+    assoc << t << " rgb/" << t << ".png " << td << " depth/" << td << ".png\n";
+  }
+  gt << "# timestamp tx ty tz qx qy qz qw\n";
+  gt.precision(12);
+  for (int k = 0; k <= 12; ++k) {
+    const double t = 99.99 + 0.05 * k;
+    const double half_angle = rotate ? 0.5 * (90.0 * M_PI / 180.0) * (t - 99.99) : 0.0;
+    gt << t << " " << (t - 99.99) << " 0 0 0 0 " << std::sin(half_angle) << " " << std::cos(half_angle) << "\n";
+  }
+  std::ofstream(dir / "camera.txt") << "PINHOLE 32 24 40 40 15.5 11.5\n";
+  return dir;
+}
+
+// The pose of a frame stamped t is the groundtruth SLERPed at t - image_delay_s:
+// at 90 deg/s and 1 m/s, the frame stamped 100.1 s with a 20 ms delay turned
+// 90 * (100.08 - 99.99) = 8.1 deg (9.9 deg at its stamp) and sits at x = 0.09 m.
+TEST(TumImport, ImageDelayTakesThePoseBeforeTheTimestamp) {
+  const auto in = MakeMovingTum(true);
+  for (const double delay : {0.0, 0.02}) {
+    const auto out = test::MakeTempDir("tum_delay") / "ds";
+    TumImportOptions options;
+    options.image_delay_s = delay;
+    ImportTum(in, out, options);
+    const Kapture mapping = ReadKapture(out / "mapping");
+    ASSERT_EQ(mapping.records_camera.size(), 2u);
+    const auto cam_from_world = mapping.CamFromWorld(mapping.records_camera[0]);
+    ASSERT_TRUE(cam_from_world.has_value());
+    const double expected_deg = 90.0 * (100.1 - delay - 99.99);
+    EXPECT_NEAR(RotationErrorDeg(*cam_from_world, Rigid3d()), expected_deg, 1e-6) << "delay " << delay;
+    const Eigen::Vector3d about = cam_from_world->rotation.vec().normalized();
+    EXPECT_NEAR(std::abs(about.z()), 1.0, 1e-9);
+    EXPECT_NEAR(CameraCenterInWorld(*cam_from_world).x(), 100.1 - delay - 99.99, 1e-9);
+  }
+  TumImportOptions bad;
+  bad.image_delay_s = std::nan("");
+  std::string why;
+  EXPECT_FALSE(bad.Check(&why));
+  EXPECT_NE(why.find("--image-delay"), std::string::npos) << why;
+}
+
+// The depth frame 50 ms after its RGB frame was taken 5 cm further along x: with
+// align_depth its readings move to where the RGB camera sees them (f * 0.05 / z:
+// 2 px at 1 m, 1 px at 2 m), the near side covering the far one at column 17;
+// without, the depth edge stays at column 16.
+TEST(TumImport, AlignDepthWarpsTheDepthFrameToTheRgbInstant) {
+  const auto in = MakeMovingTum(false);
+  for (const bool align : {false, true}) {
+    const auto out = test::MakeTempDir("tum_align") / "ds";
+    TumImportOptions options;
+    options.align_depth = align;
+    const TumImportReport report = ImportTum(in, out, options);
+    EXPECT_EQ(report.depth_aligned, align ? 2 : 0);
+    const Kapture mapping = ReadKapture(out / "mapping");
+    const KaptureRecord* d = mapping.DepthRecordFor(mapping.records_camera[0]);
+    ASSERT_NE(d, nullptr);
+    const cv::Mat depth = ReadKaptureDepth(RecordPath(out / "mapping", *d).string(), 32, 24);
+    const int row = 12;
+    if (!align) {
+      EXPECT_FLOAT_EQ(depth.at<float>(row, 15), 1.f);
+      EXPECT_FLOAT_EQ(depth.at<float>(row, 16), 2.f);
+      continue;
+    }
+    EXPECT_EQ(depth.at<float>(row, 0), 0.f);  // nothing was seen there at the depth instant
+    EXPECT_EQ(depth.at<float>(row, 1), 0.f);
+    EXPECT_FLOAT_EQ(depth.at<float>(row, 2), 1.f);
+    EXPECT_FLOAT_EQ(depth.at<float>(row, 17), 1.f);
+    EXPECT_FLOAT_EQ(depth.at<float>(row, 18), 2.f);
+    EXPECT_FLOAT_EQ(depth.at<float>(row, 31), 2.f);
+  }
 }
 
 class TumRealData : public ::testing::Test {
