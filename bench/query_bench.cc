@@ -10,6 +10,12 @@
 // in_process_other_thread: the baseline's requests again from a second thread.
 // http_latency_1_client_jpeg: the one-client requests with the frames sent as JPEG
 // (quality 95, as cameras stream them) instead of the dataset's PNG files.
+// reprojection: ReprojectMap alone at the baseline's registered poses, with the
+// pipeline's options (dense blocks culled by view, drawn at their level of detail)
+// and, alternated frame by frame, with culling and levels of detail off (every dense
+// point projected: the baseline), its stages (ReprojectStats) and how far the two
+// priors differ (abs_rel of the culled prior against the baseline's over the pixels
+// both have, and the ratio of their pixel counts).
 // Usage: query_bench [--dataset DIR --map MAP] [--dnd PATH] [--requests N] [--method M]
 // Without --dataset, renders the synthetic venue at 640x480 (seed 11) and maps it
 // with the dnd binary (default: ../dnd beside this executable).
@@ -34,6 +40,8 @@
 #include "core/error.h"
 #include "core/timer.h"
 #include "datasets/kapture.h"
+#include "depth/reproject_map.h"
+#include "mapping/map_bundle.h"
 #include "tools/commands.h"
 #include "tools/query_server.h"
 #include "tools/runtime_tuning.h"
@@ -57,6 +65,60 @@ nlohmann::json StageMedians(const StageTimes& stages) {
   nlohmann::json medians = nlohmann::json::object();
   for (const auto& [stage, ms] : stages) medians[stage] = Stats(ms)["median_ms"];
   return medians;
+}
+
+// ReprojectMap at `poses` with `options` and with culling and levels of detail off,
+// alternated pose by pose so that both see the same machine.
+nlohmann::json ReprojectionBench(const MapBundle& map, const Camera& camera, const std::vector<Rigid3d>& poses,
+                                 const ReprojectOptions& options) {
+  ReprojectOptions all_points = options;
+  all_points.cull_blocks = false;
+  all_points.lod_points_per_px = 0;
+  std::vector<double> culled_ms, all_ms, abs_rel, pixel_ratio;
+  StageTimes stages;
+  for (const Rigid3d& pose : poses) {
+    Timer t;
+    const SparsePrior culled = ReprojectMap(map, camera, pose, options);
+    culled_ms.push_back(t.ElapsedMs());
+    t.Restart();
+    const SparsePrior all = ReprojectMap(map, camera, pose, all_points);
+    all_ms.push_back(t.ElapsedMs());
+    const ReprojectStats& s = culled.stats;
+    stages["project"].push_back(s.project_ms);
+    stages["discs"].push_back(s.discs_ms);
+    stages["zbuffer"].push_back(s.zbuffer_ms);
+    stages["footprint"].push_back(s.footprint_ms);
+    stages["output"].push_back(s.output_ms);
+    stages["baseline.project"].push_back(all.stats.project_ms);
+    stages["baseline.discs"].push_back(all.stats.discs_ms);
+    stages["baseline.zbuffer"].push_back(all.stats.zbuffer_ms);
+    stages["baseline.footprint"].push_back(all.stats.footprint_ms);
+    stages["baseline.output"].push_back(all.stats.output_ms);
+    stages["blocks_in_view_fraction"].push_back(s.blocks > 0 ? double(s.blocks_in_view) / s.blocks : 0.0);
+    stages["dense_drawn_fraction"].push_back(s.dense_points > 0 ? double(s.dense_drawn) / s.dense_points : 0.0);
+    double sum = 0;
+    int both = 0;
+    for (int i = 0; i < culled.depth.rows * culled.depth.cols; ++i) {
+      const float a = culled.depth.at<float>(i), b = all.depth.at<float>(i);
+      if (a > 0 && b > 0) sum += std::abs(a - b) / b, ++both;
+    }
+    abs_rel.push_back(both > 0 ? sum / both : 0.0);
+    const int all_pixels = cv::countNonZero(all.depth);
+    pixel_ratio.push_back(all_pixels > 0 ? double(cv::countNonZero(culled.depth)) / all_pixels : 1.0);
+  }
+  nlohmann::json out;
+  out["poses"] = poses.size();
+  out["culled"] = Stats(culled_ms);
+  out["all_points_baseline"] = Stats(all_ms);
+  out["stage_median_ms"] = StageMedians(stages);
+  auto median_and_extreme = [](std::vector<double> v, bool low) -> nlohmann::json {
+    if (v.empty()) return nullptr;
+    std::sort(v.begin(), v.end());
+    return {{"median", v[v.size() / 2]}, {low ? "min" : "max", low ? v.front() : v.back()}};
+  };
+  out["abs_rel_vs_baseline"] = median_and_extreme(abs_rel, false);
+  out["pixels_vs_baseline"] = median_and_extreme(pixel_ratio, true);
+  return out;
 }
 
 std::string Slurp(const fs::path& p) {
@@ -138,32 +200,35 @@ int main(int argc, char** argv) {
     options.warm_up = true;  // as `dnd serve` loads it
     std::shared_ptr<const QueryPipeline> pipeline;
     Timer load;
+    const auto bundle = std::make_shared<const MapBundle>(MapBundle::Load(map));
     try {
-      pipeline = QueryPipeline::Load(map, options);
+      pipeline = QueryPipeline::Create(bundle, options);
     } catch (const InputError& e) {
       if (options.depth.completion.method != CompletionMethod::kNetwork) throw;
       // No shipped model yet: measure the service with a classical completion, and say so.
       out["note"] = std::string("network unavailable (") + e.what() + "); measured with ipbasic";
       options.depth.completion.method = CompletionMethod::kIpBasic;
-      pipeline = QueryPipeline::Load(map, options);
+      pipeline = QueryPipeline::Create(bundle, options);
     }
     out["load_and_warm_up_ms"] = load.ElapsedMs();
     out["pipeline"] = pipeline->Describe();
 
     QueryPipelineOptions series_options = options;
     series_options.overlap_occluders = false;
-    const std::shared_ptr<const QueryPipeline> series = QueryPipeline::Load(map, series_options);
+    const std::shared_ptr<const QueryPipeline> series = QueryPipeline::Create(bundle, series_options);
 
     // Baseline: in-process, one request at a time.
     std::vector<double> direct, in_series;
     StageTimes stages;
     int registered = 0;
+    std::vector<Rigid3d> registered_poses;
     for (int i = 0; i < requests; ++i) {
       const size_t k = i % images.size();
       Timer t;
       const QueryResult r = pipeline->Query(images[k], camera, true);
       direct.push_back(t.ElapsedMs());
       registered += r.registered();
+      if (r.registered()) registered_poses.push_back(r.localization.cam_from_world);
       for (const auto& [s, ms] : r.timing_ms) stages[s].push_back(ms);
       Timer ts;
       series->Query(images[k], camera, true);
@@ -190,6 +255,7 @@ int main(int argc, char** argv) {
     out["in_process_stages_in_series"] = Stats(in_series);
     out["baseline_registered"] = registered;
     out["stage_median_ms"] = StageMedians(stages);
+    out["reprojection"] = ReprojectionBench(*bundle, camera, registered_poses, options.depth.reproject);
 
     QueryServerOptions server_options = test::LoopbackServerOptions(&query);
     server_options.threads = 2;

@@ -15,6 +15,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
+#include "core/timer.h"
 
 namespace dnd {
 
@@ -35,6 +36,7 @@ bool ReprojectOptions::Check(std::string* why) const {
   if (!(max_distance_ratio >= 1)) return fail("max_distance_ratio must be >= 1");
   if (!(disc_spacing_factor >= 0)) return fail("disc_spacing_factor must be >= 0");
   if (max_disc_px < 1 || max_disc_px > 256) return fail("max_disc_px must be in [1, 256]");
+  if (!(lod_points_per_px >= 0)) return fail("lod_points_per_px must be >= 0");
   if (!(min_depth > 0) || !(max_depth > min_depth))
     return fail("depth range must satisfy 0 < min_depth < max_depth");
   return true;
@@ -349,7 +351,21 @@ class ContentHash {
   uint64_t hash_ = 0x84222325CBF29CE4ull;
 };
 
-uint64_t VisibilityKey(const MapBundle& map) {
+// The map's dense block index when it fits map.dense: the same point count, and a
+// sample of its copied positions equal to the cloud's (a cloud changed after its
+// index was built is caught here without hashing it every query).
+bool IndexFits(const DenseBlockIndex& index, const std::vector<DensePoint>& dense) {
+  if (index.num_points() != static_cast<int>(dense.size())) return false;
+  constexpr int kSamples = 64;
+  const int64_t n = index.num_points();
+  for (int s = 0; s < kSamples && n > 0; ++s) {
+    const uint32_t k = static_cast<uint32_t>((n - 1) * s / std::max(1, kSamples - 1));
+    if (index.position(k) != dense[index.dense_index(k)].point_in_world) return false;
+  }
+  return true;
+}
+
+uint64_t VisibilityKey(const MapBundle& map, const DenseBlockIndex& blocks) {
   ContentHash hash;
   hash.Add(static_cast<uint64_t>(map.points.size()));
   for (const MapPoint& point : map.points) {
@@ -361,17 +377,9 @@ uint64_t VisibilityKey(const MapBundle& map) {
     hash.Add(xy);
     hash.Add(z);
   }
+  // The dense cloud's positions and observers, hashed when its index was built.
   hash.Add(static_cast<uint64_t>(map.dense.size()));
-  for (const DensePoint& point : map.dense) {
-    uint64_t xy;
-    uint32_t z;
-    std::memcpy(&xy, point.point_in_world.data(), sizeof xy);
-    std::memcpy(&z, point.point_in_world.data() + 2, sizeof z);
-    hash.Add(xy);
-    hash.Add(static_cast<uint64_t>(z));
-    hash.Add(static_cast<uint64_t>(point.views.size()));
-    for (uint32_t view : point.views) hash.Add(static_cast<uint64_t>(view));
-  }
+  hash.Add(blocks.content_key());
   for (const auto& [id, camera] : map.cameras) {
     hash.Add(id);
     hash.Add(static_cast<uint64_t>(camera.model));
@@ -395,22 +403,407 @@ uint64_t VisibilityKey(const MapBundle& map) {
   return hash.value();
 }
 
-// The MapVisibility of maps reprojected without one, by content, most recent first.
-std::shared_ptr<const MapVisibility> SharedVisibility(const MapBundle& map) {
-  constexpr size_t kKept = 4;
-  static std::mutex mutex;
-  static std::vector<std::pair<uint64_t, std::shared_ptr<const MapVisibility>>> kept;
-  const uint64_t key = VisibilityKey(map);
-  std::lock_guard<std::mutex> lock(mutex);
-  for (size_t i = 0; i < kept.size(); ++i) {
-    if (kept[i].first != key) continue;
-    std::rotate(kept.begin(), kept.begin() + i, kept.begin() + i + 1);
-    return kept.front().second;
+// A small most-recent-first cache of data derived from a map, by content key.
+template <typename T>
+class ContentCache {
+ public:
+  template <typename Make>
+  std::shared_ptr<const T> Get(uint64_t key, Make make) {
+    constexpr size_t kKept = 4;
+    std::lock_guard<std::mutex> lock(mutex_);
+    for (size_t i = 0; i < kept_.size(); ++i) {
+      if (kept_[i].first != key) continue;
+      std::rotate(kept_.begin(), kept_.begin() + i, kept_.begin() + i + 1);
+      return kept_.front().second;
+    }
+    auto value = std::make_shared<const T>(make());
+    kept_.insert(kept_.begin(), {key, value});
+    if (kept_.size() > kKept) kept_.pop_back();
+    return value;
   }
-  auto visibility = std::make_shared<const MapVisibility>(map);
-  kept.insert(kept.begin(), {key, visibility});
-  if (kept.size() > kKept) kept.pop_back();
-  return visibility;
+
+ private:
+  std::mutex mutex_;
+  std::vector<std::pair<uint64_t, std::shared_ptr<const T>>> kept_;
+};
+
+// The block index ReprojectMap projects map.dense by: the map's own, else one built
+// and kept by the cloud's content (maps assembled in code).
+std::shared_ptr<const DenseBlockIndex> BlocksOf(const MapBundle& map) {
+  if (map.dense_blocks && IndexFits(*map.dense_blocks, map.dense)) return map.dense_blocks;
+  static ContentCache<DenseBlockIndex> cache;
+  return cache.Get(DenseBlockIndex::ContentKey(map.dense), [&] { return DenseBlockIndex::Build(map.dense); });
+}
+
+std::shared_ptr<const MapVisibility> SharedVisibility(const MapBundle& map, const DenseBlockIndex& blocks) {
+  static ContentCache<MapVisibility> cache;
+  return cache.Get(VisibilityKey(map, blocks), [&] { return MapVisibility(map); });
+}
+
+// Where in the field of view the camera's distortion does not fold, so that points
+// there need no per-point fold test (an iterative unprojection, most of the cost
+// of projecting a point through a distorted camera). The field of view is cut into
+// kCellsX x kCellsY cells of the normalised image plane; a cell is fold-free when
+// each of its (kSamples + 1)^2 sample points, corners and edges included,
+// unprojects to its own ray. The distortion polynomials are smooth, so a fold
+// cannot pass between samples a few thousandths of the field of view apart and
+// leave them all intact, except within about that distance of a fold line, where a
+// neighbouring cell's samples fail.
+class FoldFreeCells {
+ public:
+  FoldFreeCells(const Camera& camera, const FieldOfView& fov) : fov_(fov) {
+    if (!std::isfinite(fov.x_min) || !camera.HasDistortion()) return;
+    const double step_x = (fov.x_max - fov.x_min) / (kCellsX * kSamples);
+    const double step_y = (fov.y_max - fov.y_min) / (kCellsY * kSamples);
+    const int nx = kCellsX * kSamples + 1, ny = kCellsY * kSamples + 1;
+    std::vector<uint8_t> sample_ok(static_cast<size_t>(nx) * ny);
+    for (int j = 0; j < ny; ++j)
+      for (int i = 0; i < nx; ++i) {
+        const Eigen::Vector3d point(fov.x_min + i * step_x, fov.y_min + j * step_y, 1.0);
+        const Eigen::Vector3d ray = camera.CamFromImg(camera.ImgFromCam(point));
+        sample_ok[j * nx + i] =
+            ray.allFinite() && std::abs(ray.x() - point.x()) + std::abs(ray.y() - point.y()) <= 1e-6;
+      }
+    free_.assign(kCellsX * kCellsY, 1);
+    for (int cy = 0; cy < kCellsY; ++cy)
+      for (int cx = 0; cx < kCellsX; ++cx)
+        for (int j = 0; j <= kSamples; ++j)
+          for (int i = 0; i <= kSamples; ++i)
+            if (!sample_ok[(cy * kSamples + j) * nx + cx * kSamples + i]) free_[cy * kCellsX + cx] = 0;
+    scale_x_ = kCellsX / (fov.x_max - fov.x_min);
+    scale_y_ = kCellsY / (fov.y_max - fov.y_min);
+  }
+  // Whether normalised coordinates (x, y), inside the field of view, are in a
+  // fold-free cell. False for every point of an undistorted camera (it needs no test).
+  bool Contains(double x, double y) const {
+    if (free_.empty()) return false;
+    const int cx = std::clamp(static_cast<int>((x - fov_.x_min) * scale_x_), 0, kCellsX - 1);
+    const int cy = std::clamp(static_cast<int>((y - fov_.y_min) * scale_y_), 0, kCellsY - 1);
+    return free_[cy * kCellsX + cx] != 0;
+  }
+
+ private:
+  static constexpr int kCellsX = 32, kCellsY = 24, kSamples = 4;
+  FieldOfView fov_;
+  std::vector<uint8_t> free_;  // per cell; empty: none known
+  double scale_x_ = 0, scale_y_ = 0;
+};
+
+uint64_t CameraKey(const Camera& camera) {
+  ContentHash hash;
+  hash.Add(static_cast<uint64_t>(camera.model));
+  hash.Add(static_cast<uint64_t>(camera.width) << 32 | static_cast<uint32_t>(camera.height));
+  for (double param : camera.params) hash.Add(param);
+  return hash.value();
+}
+
+// What one ReprojectMap call projects with.
+struct QueryView {
+  const Camera* camera = nullptr;
+  const ReprojectOptions* options = nullptr;
+  Eigen::Matrix3d R;
+  Eigen::Vector3d t;
+  FieldOfView fov;
+  bool distorted = false;
+  const FoldFreeCells* fold_free = nullptr;  // with `distorted`
+  double focal = 0;
+  Eigen::Vector3d center;  // the query camera's centre, world frame
+};
+
+// Projects a point: false when it is outside the depth range or the field of view,
+// folded by the distortion, or off the image by more than the splat radius.
+bool Project(const QueryView& view, const Eigen::Vector3d& point_in_world, Projected* out) {
+  const ReprojectOptions& options = *view.options;
+  const Eigen::Vector3d point_in_cam = view.R * point_in_world + view.t;
+  const double z = point_in_cam.z();
+  if (!(z >= options.min_depth && z <= options.max_depth)) return false;
+  const double x = point_in_cam.x() / z, y = point_in_cam.y() / z;
+  if (x < view.fov.x_min || x > view.fov.x_max || y < view.fov.y_min || y > view.fov.y_max) return false;
+  const Eigen::Vector2d pixel = view.camera->ImgFromCam(point_in_cam);
+  if (view.distorted && !view.fold_free->Contains(x, y)) {
+    // Inside the field of view the distortion may still fold (its polynomial turns
+    // back); a folded point does not unproject to its own ray.
+    const Eigen::Vector3d ray = view.camera->CamFromImg(pixel);
+    if (!ray.allFinite() || std::abs(ray.x() - x) + std::abs(ray.y() - y) > 1e-3) return false;
+  }
+  const int u = static_cast<int>(std::lround(pixel.x()));
+  const int v = static_cast<int>(std::lround(pixel.y()));
+  const int r = options.splat_radius;
+  if (u < -r || v < -r || u >= view.camera->width + r || v >= view.camera->height + r) return false;
+  out->u = u;
+  out->v = v;
+  out->depth = static_cast<float>(z);
+  return true;
+}
+
+// Whether any point inside the block's bounds can pass Project's depth and
+// field-of-view tests; those are linear inequalities in the camera frame (x <=
+// x_max z, ...), so a box whose 8 corners all fail one of them holds no such point.
+// `screen_area`: the area of the pixel rectangle the box projects into (pinhole
+// approximation, px^2), or infinity when part of it is nearer than min_depth.
+bool BlockInView(const QueryView& view, const DenseBlock& block, double* screen_area) {
+  const ReprojectOptions& options = *view.options;
+  double z_min = std::numeric_limits<double>::infinity(), z_max = -z_min;
+  double x_min = z_min, x_max = -z_min, y_min = z_min, y_max = -z_min;  // x/z, y/z
+  // Per plane, whether every corner so far lies outside it.
+  bool left = true, right = true, top = true, bottom = true;
+  for (int c = 0; c < 8; ++c) {
+    const Eigen::Vector3d corner((c & 1 ? block.max_corner : block.min_corner).x(),
+                                 (c & 2 ? block.max_corner : block.min_corner).y(),
+                                 (c & 4 ? block.max_corner : block.min_corner).z());
+    const Eigen::Vector3d p = view.R * corner + view.t;
+    z_min = std::min(z_min, p.z());
+    z_max = std::max(z_max, p.z());
+    left = left && p.x() < view.fov.x_min * p.z();
+    right = right && p.x() > view.fov.x_max * p.z();
+    top = top && p.y() < view.fov.y_min * p.z();
+    bottom = bottom && p.y() > view.fov.y_max * p.z();
+    x_min = std::min(x_min, p.x() / p.z()), x_max = std::max(x_max, p.x() / p.z());
+    y_min = std::min(y_min, p.y() / p.z()), y_max = std::max(y_max, p.y() / p.z());
+  }
+  if (z_max < options.min_depth || z_min > options.max_depth) return false;
+  if (left || right || top || bottom) return false;
+  *screen_area = z_min < options.min_depth
+                     ? std::numeric_limits<double>::infinity()
+                     : (view.focal * (x_max - x_min) + 1) * (view.camera->FocalY() * (y_max - y_min) + 1);
+  return true;
+}
+
+// The end of the block's points to draw: its coarsest level with at least
+// lod_points_per_px points per pixel of `screen_area`, else all of them.
+uint32_t LevelOfDetailEnd(const DenseBlockIndex& index, const DenseBlock& block, const QueryView& view,
+                          double screen_area) {
+  const double density = view.options->lod_points_per_px;
+  if (!(density > 0) || !std::isfinite(screen_area)) return block.end;
+  for (int l = 0; l < index.options().levels; ++l)
+    if (block.level_end[l] - block.begin >= density * screen_area) return block.level_end[l];
+  return block.end;
+}
+
+// Projection is independent per point. keep: 0 = out of view, 1 = drawn, 2 =
+// hidden (fails a visibility test: not drawn, still occludes what is behind it).
+enum : uint8_t { kOut = 0, kDrawn = 1, kHidden = 2 };
+
+struct Candidates {
+  std::vector<Projected> projected;  // Projected::index: MapVisibility's index
+  std::vector<uint8_t> keep;
+};
+
+// The map's sparse points, then the dense points of the blocks in view, projected
+// and put to the visibility test. Each block writes its own slots, so the result
+// does not depend on how the work is split between threads.
+Candidates ProjectCandidates(const MapBundle& map, const DenseBlockIndex* blocks, const QueryView& view,
+                             const MapVisibility* visibility, ReprojectStats* stats) {
+  const ReprojectOptions& options = *view.options;
+  const int num_sparse = static_cast<int>(map.points.size());
+  std::vector<uint32_t> range_begin, range_end;  // in block order, the dense points to draw
+  if (blocks != nullptr) {
+    stats->blocks = static_cast<int>(blocks->blocks().size());
+    stats->dense_points = blocks->num_points();
+    for (const DenseBlock& block : blocks->blocks()) {
+      double screen_area = std::numeric_limits<double>::infinity();
+      if (options.cull_blocks && !BlockInView(view, block, &screen_area)) continue;
+      range_begin.push_back(block.begin);
+      range_end.push_back(LevelOfDetailEnd(*blocks, block, view, screen_area));
+    }
+  }
+  const int num_ranges = static_cast<int>(range_begin.size());
+  std::vector<int64_t> slot(num_ranges + 1, num_sparse);  // first candidate of each range
+  for (int b = 0; b < num_ranges; ++b) slot[b + 1] = slot[b] + (range_end[b] - range_begin[b]);
+  stats->blocks_in_view = num_ranges;
+  stats->dense_drawn = slot[num_ranges] - num_sparse;
+
+  Candidates out;
+  out.projected.resize(slot[num_ranges]);
+  out.keep.assign(out.projected.size(), kOut);
+  auto test = [&](int64_t c, int index, const Eigen::Vector3f& position) {
+    const Eigen::Vector3d point_in_world = position.cast<double>();
+    Projected& p = out.projected[c];
+    if (!Project(view, point_in_world, &p)) return;
+    if (visibility != nullptr && visibility->seen_through(index)) return;
+    p.index = index;
+    const bool visible = visibility == nullptr || visibility->Visible(index, point_in_world, view.center, options);
+    out.keep[c] = visible ? kDrawn : kHidden;
+  };
+  cv::parallel_for_(cv::Range(0, num_sparse), [&](const cv::Range& range) {
+    for (int i = range.start; i < range.end; ++i) test(i, i, map.points[i].point_in_world);
+  });
+  cv::parallel_for_(cv::Range(0, num_ranges), [&](const cv::Range& range) {
+    for (int b = range.start; b < range.end; ++b)
+      for (uint32_t k = range_begin[b]; k < range_end[b]; ++k)
+        test(slot[b] + (k - range_begin[b]), num_sparse + static_cast<int>(blocks->dense_index(k)),
+             blocks->position(k));
+  });
+  stats->points_in_view = out.projected.size() - std::count(out.keep.begin(), out.keep.end(), kOut);
+  return out;
+}
+
+// Disc occlusion (see ReprojectOptions::disc_spacing_factor): discs are binned into
+// image tiles by their projected extent; each drawn point is tested against the
+// discs of its tile, exactly, in 3D. Marks the points a disc hides kHidden.
+void HideBehindDiscs(const MapBundle& map, const QueryView& view, const MapVisibility& visibility,
+                     Candidates* candidates) {
+  const ReprojectOptions& options = *view.options;
+  const int width = view.camera->width, height = view.camera->height;
+  const MapPoints points(map);
+  const std::vector<Projected>& projected = candidates->projected;
+  std::vector<uint8_t>& keep = candidates->keep;
+  const int num_candidates = static_cast<int>(projected.size());
+  constexpr int kTile = 16;
+  const int tiles_x = (width + kTile - 1) / kTile, tiles_y = (height + kTile - 1) / kTile;
+  std::vector<Disc> discs;
+  std::vector<std::vector<int>> tile_discs(static_cast<size_t>(tiles_x) * tiles_y);
+  for (int c = 0; c < num_candidates; ++c) {
+    if (keep[c] == kOut) continue;
+    const Projected& p = projected[c];
+    if (visibility.normal(p.index).squaredNorm() <= 0.5f) continue;  // not on a flat patch
+    Disc disc;
+    disc.center = view.R * points.position(p.index).cast<double>() + view.t;
+    disc.normal = view.R * visibility.normal(p.index).cast<double>();
+    disc.radius = std::max(options.occlusion_footprint, options.disc_spacing_factor * visibility.spacing(p.index));
+    // The disc's near edge may be up to `radius` closer than its centre.
+    const double near = std::max(options.min_depth, disc.center.z() - disc.radius);
+    const int reach =
+        static_cast<int>(std::min<double>(options.max_disc_px, std::ceil(view.focal * disc.radius / near)));
+    const int tx0 = std::max(0, (p.u - reach) / kTile), tx1 = std::min(tiles_x - 1, (p.u + reach) / kTile);
+    const int ty0 = std::max(0, (p.v - reach) / kTile), ty1 = std::min(tiles_y - 1, (p.v + reach) / kTile);
+    if (p.u + reach < 0 || p.v + reach < 0) continue;
+    const int id = static_cast<int>(discs.size());
+    discs.push_back(disc);
+    for (int ty = ty0; ty <= ty1; ++ty)
+      for (int tx = tx0; tx <= tx1; ++tx) tile_discs[ty * tiles_x + tx].push_back(id);
+  }
+  // Nearest first, so that a point stops at the first disc that cannot reach in
+  // front of it.
+  std::vector<double> near_depth(discs.size());
+  for (size_t d = 0; d < discs.size(); ++d) near_depth[d] = discs[d].center.z() - discs[d].radius;
+  cv::parallel_for_(cv::Range(0, static_cast<int>(tile_discs.size())), [&](const cv::Range& range) {
+    for (int tile = range.start; tile < range.end; ++tile)
+      std::sort(tile_discs[tile].begin(), tile_discs[tile].end(),
+                [&](int a, int b) { return near_depth[a] < near_depth[b]; });
+  });
+  std::vector<uint8_t> hidden(num_candidates, 0);
+  cv::parallel_for_(cv::Range(0, num_candidates), [&](const cv::Range& range) {
+    for (int c = range.start; c < range.end; ++c) {
+      // Dense points without observing images keep to the z-buffer tests, as
+      // before they could have observers: tested against the sparse points'
+      // discs too, a --dense map's prior lost coverage (tiny seed 7: 0.62 -> 0.58).
+      const Projected& p = projected[c];
+      if (keep[c] != kDrawn || !points.modeled(p.index)) continue;
+      const int tx = std::clamp(p.u, 0, width - 1) / kTile, ty = std::clamp(p.v, 0, height - 1) / kTile;
+      const Eigen::Vector3d point = view.R * points.position(p.index).cast<double>() + view.t;
+      const double reach_depth = point.z() / (1 + options.see_through_ratio);
+      for (int id : tile_discs[ty * tiles_x + tx]) {
+        if (near_depth[id] >= reach_depth) break;
+        if (DiscHides(discs[id], point, options.see_through_ratio)) {
+          hidden[c] = 1;
+          break;
+        }
+      }
+    }
+  });
+  for (int c = 0; c < num_candidates; ++c)
+    if (hidden[c]) keep[c] = kHidden;
+}
+
+// The z-buffer of the drawn points (nearest wins; `winner` holds the candidate) and,
+// over every point in view (hidden ones too, as occluders), the nearest depth in
+// each pixel's see-through window.
+void SplatAndWindow(const QueryView& view, const Candidates& candidates, cv::Mat* zbuffer, cv::Mat* winner,
+                    cv::Mat* local_min) {
+  const int width = view.camera->width, height = view.camera->height;
+  *zbuffer = cv::Mat(height, width, CV_32F, cv::Scalar(0));
+  *winner = cv::Mat(height, width, CV_32S, cv::Scalar(-1));
+  cv::Mat for_min(height, width, CV_32F, cv::Scalar(std::numeric_limits<float>::max()));
+  const int r = view.options->splat_radius;
+  for (size_t c = 0; c < candidates.projected.size(); ++c) {
+    if (candidates.keep[c] == kOut) continue;
+    const Projected& p = candidates.projected[c];
+    const bool drawn = candidates.keep[c] == kDrawn;
+    for (int v = std::max(0, p.v - r); v <= std::min(height - 1, p.v + r); ++v) {
+      float* z_row = zbuffer->ptr<float>(v);
+      int* id_row = winner->ptr<int>(v);
+      float* min_row = for_min.ptr<float>(v);
+      for (int u = std::max(0, p.u - r); u <= std::min(width - 1, p.u + r); ++u) {
+        min_row[u] = std::min(min_row[u], p.depth);
+        if (drawn && (z_row[u] == 0.f || p.depth < z_row[u])) {
+          z_row[u] = p.depth;
+          id_row[u] = static_cast<int>(c);
+        }
+      }
+    }
+  }
+  // See-through test: with a sparse cloud the front surface does not cover its
+  // pixels, so points of the surfaces behind it show through the gaps. A point much
+  // farther than the nearest depth in its neighbourhood is such a point.
+  const int window = view.options->see_through_window | 1;  // odd
+  cv::erode(for_min, *local_min, cv::getStructuringElement(cv::MORPH_RECT, {window, window}));
+}
+
+// Footprint occlusion (see ReprojectOptions) for the points that are not discs:
+// points are binned by footprint size into power-of-two levels; per level a min
+// filter of that size spreads each point's depth over its footprint, so the cost
+// does not grow with the number of points. (A square footprint on a surface seen at
+// a grazing angle hides that surface's own farther points: flat patches are discs
+// instead.) Lowers `local_min` to those footprints.
+void SpreadFootprints(const QueryView& view, const Candidates& candidates, const MapVisibility* discs_of,
+                      cv::Mat* local_min) {
+  const ReprojectOptions& options = *view.options;
+  const int width = view.camera->width, height = view.camera->height;
+  std::vector<cv::Mat> levels;
+  std::vector<int> level_radius;
+  for (int radius = 1; radius <= options.max_footprint_px; radius *= 2) {
+    levels.emplace_back(height, width, CV_32F, cv::Scalar(std::numeric_limits<float>::max()));
+    level_radius.push_back(radius);
+  }
+  for (size_t c = 0; c < candidates.projected.size(); ++c) {
+    if (candidates.keep[c] == kOut) continue;
+    const Projected& p = candidates.projected[c];
+    if (discs_of != nullptr && discs_of->normal(p.index).squaredNorm() > 0.5f) continue;
+    if (p.u < 0 || p.v < 0 || p.u >= width || p.v >= height) continue;
+    const double footprint = view.focal * options.occlusion_footprint / p.depth;
+    int level = 0;
+    while (level + 1 < static_cast<int>(levels.size()) && level_radius[level + 1] <= footprint) ++level;
+    float& z = levels[level].at<float>(p.v, p.u);
+    z = std::min(z, p.depth);
+  }
+  for (size_t l = 0; l < levels.size(); ++l) {
+    const int size = 2 * level_radius[l] + 1;
+    cv::Mat spread;
+    cv::erode(levels[l], spread, cv::getStructuringElement(cv::MORPH_RECT, {size, size}));
+    *local_min = cv::min(*local_min, spread);
+  }
+}
+
+// The prior's images: the z-buffer's winners that pass the see-through test.
+void WritePrior(const MapBundle& map, const Candidates& candidates, const cv::Mat& zbuffer, const cv::Mat& winner,
+                const cv::Mat& local_min, double see_through_ratio, SparsePrior* prior) {
+  const int width = zbuffer.cols, height = zbuffer.rows;
+  const int num_sparse = static_cast<int>(map.points.size());
+  prior->depth = cv::Mat(height, width, CV_32F, cv::Scalar(0));
+  prior->mask = cv::Mat(height, width, CV_8U, cv::Scalar(0));
+  prior->color = cv::Mat(height, width, CV_8UC3, cv::Scalar(0, 0, 0));
+  prior->point_id = cv::Mat(height, width, CV_32S, cv::Scalar(-1));
+  std::vector<uint8_t> survived(candidates.projected.size(), 0);
+  const float ratio = static_cast<float>(1.0 + see_through_ratio);
+  for (int v = 0; v < height; ++v) {
+    const float* z_row = zbuffer.ptr<float>(v);
+    const float* min_row = local_min.ptr<float>(v);
+    const int* id_row = winner.ptr<int>(v);
+    for (int u = 0; u < width; ++u) {
+      const float z = z_row[u];
+      if (z == 0.f || z > ratio * min_row[u]) continue;
+      const int candidate = id_row[u];
+      const int index = candidates.projected[candidate].index;
+      prior->depth.at<float>(v, u) = z;
+      prior->mask.at<uint8_t>(v, u) = 255;
+      const auto& rgb = index < num_sparse ? map.points[index].color : map.dense[index - num_sparse].color;
+      prior->color.at<cv::Vec3b>(v, u) = cv::Vec3b(rgb[2], rgb[1], rgb[0]);
+      prior->point_id.at<int>(v, u) = index < num_sparse ? index : -2;
+      survived[candidate] = 1;
+    }
+  }
+  prior->num_points = static_cast<int>(std::count(survived.begin(), survived.end(), 1));
 }
 
 }  // namespace
@@ -421,211 +814,59 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
   std::string why;
   if (!options.Check(&why)) throw InputError("ReprojectOptions: " + why);
   camera.Validate("ReprojectMap camera");
-
-  const int width = camera.width, height = camera.height;
+  Timer timer;
   const int num_sparse = static_cast<int>(map.points.size());
-  const int num_dense = options.use_dense ? static_cast<int>(map.dense.size()) : 0;
-  const Eigen::Matrix3d R = cam_from_world.RotationMatrix();
-  const Eigen::Vector3d t = cam_from_world.translation;
-  const FieldOfView fov = ComputeFieldOfView(camera);
-  const bool distorted = camera.HasDistortion();
-  const double focal = camera.FocalX();
-  const Eigen::Vector3d query_center = CameraCenterInWorld(cam_from_world);
-  const bool any_dense_views = std::any_of(map.dense.begin(), map.dense.end(),
-                                           [](const DensePoint& p) { return !p.views.empty(); });
+  // Built for every map with a dense cloud, used also when use_dense is off: the
+  // visibility cache keys on it.
+  const std::shared_ptr<const DenseBlockIndex> blocks =
+      map.dense.empty() ? std::make_shared<const DenseBlockIndex>() : BlocksOf(map);
   const bool test_visibility =
-      options.test_visibility && (num_sparse > 0 || any_dense_views) && !map.images.empty();
+      options.test_visibility && (num_sparse > 0 || blocks->any_views()) && !map.images.empty();
   std::shared_ptr<const MapVisibility> shared_visibility;
   if (test_visibility && visibility == nullptr) {
-    shared_visibility = SharedVisibility(map);
+    shared_visibility = SharedVisibility(map, *blocks);
     visibility = shared_visibility.get();
   }
   if (test_visibility && visibility->num_points() != num_sparse + static_cast<int>(map.dense.size()))
     throw InputError("ReprojectMap: the MapVisibility was built for another map");
-  const bool use_discs = test_visibility && options.disc_spacing_factor > 0;
-  auto is_disc = [&](int index) { return use_discs && visibility->normal(index).squaredNorm() > 0.5f; };
-  const MapPoints points(map);
-  auto position = [&](int index) -> const Eigen::Vector3f& { return points.position(index); };
+  if (!test_visibility) visibility = nullptr;
+  const bool use_discs = visibility != nullptr && options.disc_spacing_factor > 0;
 
-  // Projection is independent per point; the z-buffer below is serial. keep: 0 =
-  // out of view, 1 = drawn, 2 = hidden (fails a visibility test: not drawn, still
-  // occludes what is behind it).
-  enum : uint8_t { kOut = 0, kDrawn = 1, kHidden = 2 };
-  std::vector<Projected> projected(num_sparse + num_dense);
-  std::vector<uint8_t> keep(projected.size(), kOut);
-  cv::parallel_for_(cv::Range(0, num_sparse + num_dense), [&](const cv::Range& range) {
-    for (int i = range.start; i < range.end; ++i) {
-      const Eigen::Vector3d point_in_world = position(i).cast<double>();
-      const Eigen::Vector3d point_in_cam = R * point_in_world + t;
-      const double z = point_in_cam.z();
-      if (!(z >= options.min_depth && z <= options.max_depth)) continue;
-      const double x = point_in_cam.x() / z, y = point_in_cam.y() / z;
-      if (x < fov.x_min || x > fov.x_max || y < fov.y_min || y > fov.y_max) continue;
-      const Eigen::Vector2d pixel = camera.ImgFromCam(point_in_cam);
-      if (distorted) {
-        // Inside the field of view the distortion may still fold (its polynomial
-        // turns back); a folded point does not unproject to its own ray.
-        const Eigen::Vector3d ray = camera.CamFromImg(pixel);
-        if (!ray.allFinite() || std::abs(ray.x() - x) + std::abs(ray.y() - y) > 1e-3) continue;
-      }
-      const int u = static_cast<int>(std::lround(pixel.x()));
-      const int v = static_cast<int>(std::lround(pixel.y()));
-      if (u < -options.splat_radius || v < -options.splat_radius ||
-          u >= width + options.splat_radius || v >= height + options.splat_radius)
-        continue;
-      if (test_visibility && visibility->seen_through(i)) continue;
-      projected[i] = {u, v, static_cast<float>(z), i};
-      const bool visible = !test_visibility || visibility->Visible(i, point_in_world, query_center, options);
-      keep[i] = visible ? kDrawn : kHidden;
-    }
-  });
-
-  // Disc occlusion (see ReprojectOptions::disc_spacing_factor): discs are binned
-  // into image tiles by their projected extent; each drawn point is tested against
-  // the discs of its tile, exactly, in 3D.
-  if (use_discs) {
-    constexpr int kTile = 16;
-    const int tiles_x = (width + kTile - 1) / kTile, tiles_y = (height + kTile - 1) / kTile;
-    std::vector<Disc> discs;
-    std::vector<std::vector<int>> tile_discs(static_cast<size_t>(tiles_x) * tiles_y);
-    for (int i = 0; i < num_sparse + num_dense; ++i) {
-      if (keep[i] == kOut || !is_disc(i)) continue;
-      const Projected& p = projected[i];
-      Disc disc;
-      disc.center = R * position(i).cast<double>() + t;
-      disc.normal = R * visibility->normal(i).cast<double>();
-      disc.radius = std::max(options.occlusion_footprint,
-                             options.disc_spacing_factor * visibility->spacing(i));
-      // The disc's near edge may be up to `radius` closer than its centre.
-      const double near = std::max(options.min_depth, disc.center.z() - disc.radius);
-      const int reach = static_cast<int>(std::min<double>(options.max_disc_px,
-                                                          std::ceil(focal * disc.radius / near)));
-      const int tx0 = std::max(0, (p.u - reach) / kTile), tx1 = std::min(tiles_x - 1, (p.u + reach) / kTile);
-      const int ty0 = std::max(0, (p.v - reach) / kTile), ty1 = std::min(tiles_y - 1, (p.v + reach) / kTile);
-      if (p.u + reach < 0 || p.v + reach < 0) continue;
-      const int id = static_cast<int>(discs.size());
-      discs.push_back(disc);
-      for (int ty = ty0; ty <= ty1; ++ty)
-        for (int tx = tx0; tx <= tx1; ++tx) tile_discs[ty * tiles_x + tx].push_back(id);
-    }
-    // Nearest first, so that a point stops at the first disc that cannot reach in
-    // front of it.
-    std::vector<double> near_depth(discs.size());
-    for (size_t d = 0; d < discs.size(); ++d) near_depth[d] = discs[d].center.z() - discs[d].radius;
-    cv::parallel_for_(cv::Range(0, static_cast<int>(tile_discs.size())), [&](const cv::Range& range) {
-      for (int tile = range.start; tile < range.end; ++tile)
-        std::sort(tile_discs[tile].begin(), tile_discs[tile].end(),
-                  [&](int a, int b) { return near_depth[a] < near_depth[b]; });
-    });
-    std::vector<uint8_t> hidden(num_sparse + num_dense, 0);
-    cv::parallel_for_(cv::Range(0, num_sparse + num_dense), [&](const cv::Range& range) {
-      for (int i = range.start; i < range.end; ++i) {
-        // Dense points without observing images keep to the z-buffer tests, as
-        // before they could have observers: tested against the sparse points'
-        // discs too, a --dense map's prior lost coverage (tiny seed 7: 0.62 -> 0.58).
-        if (keep[i] != kDrawn || !points.modeled(i)) continue;
-        const Projected& p = projected[i];
-        const int tx = std::clamp(p.u, 0, width - 1) / kTile, ty = std::clamp(p.v, 0, height - 1) / kTile;
-        const Eigen::Vector3d point = R * position(i).cast<double>() + t;
-        const double reach_depth = point.z() / (1 + options.see_through_ratio);
-        for (int id : tile_discs[ty * tiles_x + tx]) {
-          if (near_depth[id] >= reach_depth) break;
-          if (DiscHides(discs[id], point, options.see_through_ratio)) {
-            hidden[i] = 1;
-            break;
-          }
-        }
-      }
-    });
-    for (int i = 0; i < num_sparse + num_dense; ++i)
-      if (hidden[i]) keep[i] = kHidden;
+  QueryView view;
+  view.camera = &camera;
+  view.options = &options;
+  view.R = cam_from_world.RotationMatrix();
+  view.t = cam_from_world.translation;
+  view.fov = ComputeFieldOfView(camera);
+  view.distorted = camera.HasDistortion();
+  std::shared_ptr<const FoldFreeCells> fold_free;
+  if (view.distorted) {
+    static ContentCache<FoldFreeCells> cache;  // by camera: ~13k unprojections each
+    fold_free = cache.Get(CameraKey(camera), [&] { return FoldFreeCells(camera, view.fov); });
+    view.fold_free = fold_free.get();
   }
-
-  // zbuffer/winner: the drawn points; for_min: every point in view, hidden ones
-  // included, as occluders (max = none).
-  cv::Mat zbuffer(height, width, CV_32F, cv::Scalar(0));
-  cv::Mat winner(height, width, CV_32S, cv::Scalar(-1));
-  cv::Mat for_min(height, width, CV_32F, cv::Scalar(std::numeric_limits<float>::max()));
-  const int r = options.splat_radius;
-  for (size_t i = 0; i < projected.size(); ++i) {
-    if (keep[i] == kOut) continue;
-    const Projected& p = projected[i];
-    for (int v = std::max(0, p.v - r); v <= std::min(height - 1, p.v + r); ++v) {
-      float* z_row = zbuffer.ptr<float>(v);
-      int* id_row = winner.ptr<int>(v);
-      float* min_row = for_min.ptr<float>(v);
-      for (int u = std::max(0, p.u - r); u <= std::min(width - 1, p.u + r); ++u) {
-        min_row[u] = std::min(min_row[u], p.depth);
-        if (keep[i] == kDrawn && (z_row[u] == 0.f || p.depth < z_row[u])) {
-          z_row[u] = p.depth;
-          id_row[u] = p.index;
-        }
-      }
-    }
-  }
-
-  // See-through test: with a sparse cloud the front surface does not cover its
-  // pixels, so points of the surfaces behind it show through the gaps. A point much
-  // farther than the nearest depth in its neighbourhood is such a point.
-  cv::Mat local_min;
-  const int window = options.see_through_window | 1;  // odd
-  cv::erode(for_min, local_min, cv::getStructuringElement(cv::MORPH_RECT, {window, window}));
-
-  // Footprint occlusion (see ReprojectOptions) for the points that are not discs:
-  // points are binned by footprint size into power-of-two levels; per level a min
-  // filter of that size spreads each point's depth over its footprint, so the cost
-  // does not grow with the number of points. (A square footprint on a surface seen
-  // at a grazing angle hides that surface's own farther points: flat patches are
-  // discs instead.)
-  if (options.occlusion_footprint > 0) {
-    std::vector<cv::Mat> levels;
-    std::vector<int> level_radius;
-    for (int radius = 1; radius <= options.max_footprint_px; radius *= 2) {
-      levels.emplace_back(height, width, CV_32F, cv::Scalar(std::numeric_limits<float>::max()));
-      level_radius.push_back(radius);
-    }
-    for (size_t i = 0; i < projected.size(); ++i) {
-      if (keep[i] == kOut || is_disc(static_cast<int>(i))) continue;
-      const Projected& p = projected[i];
-      if (p.u < 0 || p.v < 0 || p.u >= width || p.v >= height) continue;
-      const double footprint = focal * options.occlusion_footprint / p.depth;
-      int level = 0;
-      while (level + 1 < static_cast<int>(levels.size()) && level_radius[level + 1] <= footprint) ++level;
-      float& z = levels[level].at<float>(p.v, p.u);
-      z = std::min(z, p.depth);
-    }
-    for (size_t l = 0; l < levels.size(); ++l) {
-      const int size = 2 * level_radius[l] + 1;
-      cv::Mat spread;
-      cv::erode(levels[l], spread, cv::getStructuringElement(cv::MORPH_RECT, {size, size}));
-      local_min = cv::min(local_min, spread);
-    }
-  }
+  view.focal = camera.FocalX();
+  view.center = CameraCenterInWorld(cam_from_world);
 
   SparsePrior prior;
-  prior.depth = cv::Mat(height, width, CV_32F, cv::Scalar(0));
-  prior.mask = cv::Mat(height, width, CV_8U, cv::Scalar(0));
-  prior.color = cv::Mat(height, width, CV_8UC3, cv::Scalar(0, 0, 0));
-  prior.point_id = cv::Mat(height, width, CV_32S, cv::Scalar(-1));
-  std::vector<uint8_t> survived(projected.size(), 0);
-  const float ratio = static_cast<float>(1.0 + options.see_through_ratio);
-  for (int v = 0; v < height; ++v) {
-    const float* z_row = zbuffer.ptr<float>(v);
-    const float* min_row = local_min.ptr<float>(v);
-    const int* id_row = winner.ptr<int>(v);
-    for (int u = 0; u < width; ++u) {
-      const float z = z_row[u];
-      if (z == 0.f || z > ratio * min_row[u]) continue;
-      const int index = id_row[u];
-      prior.depth.at<float>(v, u) = z;
-      prior.mask.at<uint8_t>(v, u) = 255;
-      const auto& rgb = index < num_sparse ? map.points[index].color : map.dense[index - num_sparse].color;
-      prior.color.at<cv::Vec3b>(v, u) = cv::Vec3b(rgb[2], rgb[1], rgb[0]);
-      prior.point_id.at<int>(v, u) = index < num_sparse ? index : -2;
-      survived[index] = 1;
-    }
-  }
-  prior.num_points = static_cast<int>(std::count(survived.begin(), survived.end(), 1));
+  ReprojectStats& stats = prior.stats;
+  Candidates candidates =
+      ProjectCandidates(map, options.use_dense && !map.dense.empty() ? blocks.get() : nullptr, view, visibility,
+                        &stats);
+  stats.project_ms = timer.ElapsedMs();
+  timer.Restart();
+  if (use_discs) HideBehindDiscs(map, view, *visibility, &candidates);
+  stats.discs_ms = timer.ElapsedMs();
+  timer.Restart();
+  cv::Mat zbuffer, winner, local_min;
+  SplatAndWindow(view, candidates, &zbuffer, &winner, &local_min);
+  stats.zbuffer_ms = timer.ElapsedMs();
+  timer.Restart();
+  if (options.occlusion_footprint > 0) SpreadFootprints(view, candidates, use_discs ? visibility : nullptr, &local_min);
+  stats.footprint_ms = timer.ElapsedMs();
+  timer.Restart();
+  WritePrior(map, candidates, zbuffer, winner, local_min, options.see_through_ratio, &prior);
+  stats.output_ms = timer.ElapsedMs();
   return prior;
 }
 

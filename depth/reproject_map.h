@@ -56,7 +56,34 @@ struct ReprojectOptions {
   double min_depth = 0.1;         // metres
   double max_depth = 50.0;        // metres
   bool use_dense = true;          // also project map.dense when present
+  // The dense cloud is projected block by block (MapBundle::dense_blocks):
+  // - cull_blocks: blocks whose bounds lie wholly outside the field of view or the
+  //   depth range are skipped (exact: none of their points would pass those tests);
+  // - a block is drawn from its coarsest level of detail that has at least
+  //   lod_points_per_px points per pixel of the rectangle its bounds project into
+  //   (all of it when the bounds reach nearer than min_depth; 0: every point). The
+  //   z-buffer splats (2 splat_radius + 1)^2 pixels per point, so a point every pixel
+  //   or two leaves no gaps; more points add ties, and the layers of a fused sensor
+  //   cloud (its depth noise) fill the same pixels many times over.
+  // Both off is the cost of projecting every point (the baseline in bench/).
+  bool cull_blocks = true;
+  double lod_points_per_px = 1.0;  // >= 0
   bool Check(std::string* why) const;
+};
+
+// Where the time of one ReprojectMap call went, and how much of the dense cloud it
+// touched.
+struct ReprojectStats {
+  int blocks = 0;            // dense blocks in the map
+  int blocks_in_view = 0;    // not culled
+  int64_t dense_points = 0;  // in the map
+  int64_t dense_drawn = 0;   // projected (in-view blocks, at their level of detail)
+  int64_t points_in_view = 0;  // candidates that passed the per-point tests, sparse included
+  double project_ms = 0;     // culling, projection, per-point visibility
+  double discs_ms = 0;       // disc occlusion
+  double zbuffer_ms = 0;     // splats, see-through window
+  double footprint_ms = 0;   // footprint occlusion
+  double output_ms = 0;      // the prior's images
 };
 
 struct SparsePrior {
@@ -65,6 +92,7 @@ struct SparsePrior {
   cv::Mat color;   // CV_8UC3 BGR colour of the map point that won the pixel
   cv::Mat point_id;  // CV_32S index into map.points (-1 none; dense points: -2)
   int num_points = 0;  // distinct map points that survived
+  ReprojectStats stats;
 };
 
 // What the map knows about where each point can be seen from. Points are indexed
@@ -108,8 +136,11 @@ class MapVisibility {
 
 // `visibility` must be built from `map`. When it is null and the visibility test is
 // on, ReprojectMap uses one it keeps for maps of the same content (a hash of the
-// points, images and cameras, ~1 ms per 10^5 keypoints; the last 4 maps are kept),
-// so callers need not hold one; holding one skips the hash.
+// points, images and cameras, ~1 ms per 10^5 keypoints; the dense cloud's part is
+// its block index's content_key; the last 4 maps are kept), so callers need not
+// hold one; holding one skips the hash. A map without a usable dense block index
+// (none, or one that does not fit map.dense) gets one built and kept the same way.
+// Deterministic: the same map, pose and options give the same bytes.
 SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
                          const Rigid3d& cam_from_world, const ReprojectOptions& options = {},
                          const MapVisibility* visibility = nullptr);

@@ -976,6 +976,12 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
     }
     clock.Done("floor_plane");
   }
+  // After the floor fit, whose samples keep the fusion's order: the bundle stores
+  // the cloud in block order with its index, for the depth prior's culling.
+  if (!map.dense.empty()) {
+    map.dense_blocks = std::make_shared<const DenseBlockIndex>(SortDenseIntoBlocks(&map.dense));
+    clock.Done("dense_blocks");
+  }
 
   map.info = nlohmann::json::object();
   map.info["source"] = report.source;

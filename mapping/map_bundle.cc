@@ -19,6 +19,7 @@ namespace {
 constexpr char kMagicPoints[8] = {'D', 'N', 'D', 'P', 'T', 'S', '0', '1'};
 constexpr char kMagicImages[8] = {'D', 'N', 'D', 'I', 'M', 'G', '0', '1'};
 constexpr char kMagicDense[8] = {'D', 'N', 'D', 'D', 'N', 'S', '0', '1'};
+constexpr char kMagicDenseBlocks[8] = {'D', 'N', 'D', 'B', 'L', 'K', '0', '1'};
 constexpr char kMagicRetrieval[8] = {'D', 'N', 'D', 'R', 'E', 'T', '0', '1'};
 
 // An integer of the manifest, `j[key]`, within [lo, hi]; `file` names it in the error
@@ -47,7 +48,7 @@ int64_t ManifestInteger(const nlohmann::json& j, const char* key, int64_t lo, in
 
 // Keys the manifest owns; everything else in it round-trips through MapBundle::info.
 const std::set<std::string> kManifestKeys = {"format", "version", "points", "images",
-                                             "cameras", "dense_points", "retrieval"};
+                                             "cameras", "dense_points", "dense_blocks", "retrieval"};
 
 // The manifest dnd writes nests 4 deep; 64 leaves room for any options a caller adds.
 // Deeper documents are refused while parsing: nlohmann parses iteratively but copies
@@ -378,6 +379,16 @@ void MapBundle::Save(const fs::path& dir) const {
   WriteStore(root / "points.bin", kMagicPoints, EncodePoints(points));
   WriteStore(root / "images.bin", kMagicImages, EncodeImages(images));
   if (!dense.empty()) WriteStore(root / "dense.bin", kMagicDense, EncodeDense(dense, images.size()));
+  // An index that no longer fits the cloud (changed after it was built) is left
+  // out: Load builds a fresh one.
+  if (!dense.empty() && dense_blocks && dense_blocks->in_cloud_order() &&
+      dense_blocks->num_points() == static_cast<int>(dense.size()) &&
+      dense_blocks->content_key() == DenseBlockIndex::ContentKey(dense)) {
+    WriteStore(root / "dense_blocks.bin", kMagicDenseBlocks, dense_blocks->Encode());
+    manifest["dense_blocks"] = {{"blocks", dense_blocks->blocks().size()},
+                                {"block_size_m", dense_blocks->options().block_size},
+                                {"levels", dense_blocks->options().levels}};
+  }
   if (!retrieval_blob.empty())
     WriteStore(root / "retrieval.bin", kMagicRetrieval,
                std::string(retrieval_blob.begin(), retrieval_blob.end()));
@@ -417,7 +428,7 @@ MapBundle MapBundle::Load(const fs::path& dir) {
   }
   MapBundle map;
   size_t num_points = 0, num_images = 0, num_dense = 0;
-  bool has_retrieval = false;
+  bool has_retrieval = false, has_dense_blocks = false;
   try {
     if (!manifest.is_object() || manifest.value("format", "") != "dnd-map")
       throw InputError(mfile, 0, "not a dnd map bundle (\"format\" is not \"dnd-map\")");
@@ -431,6 +442,7 @@ MapBundle MapBundle::Load(const fs::path& dir) {
     num_images = ManifestInteger(manifest, "images", 0, INT64_MAX, mfile);
     num_dense = manifest.contains("dense_points") ? ManifestInteger(manifest, "dense_points", 0, INT64_MAX, mfile) : 0;
     has_retrieval = manifest.value("retrieval", false);
+    has_dense_blocks = manifest.contains("dense_blocks");
     map.cameras = CamerasFromJson(manifest.at("cameras"), mfile);
   } catch (const nlohmann::json::exception& e) {
     throw InputError(mfile, 0, std::string("damaged manifest: ") + e.what());
@@ -455,6 +467,12 @@ MapBundle MapBundle::Load(const fs::path& dir) {
     map.dense = DecodeDense(ReadStore(dense_path, kMagicDense), dense_path.string(), map.images.size());
     if (map.dense.size() != num_dense)
       throw InputError(dense_path.string(), 0, "damaged map bundle: dense point count differs from the manifest");
+    const fs::path blocks_path = dir / "dense_blocks.bin";
+    if (has_dense_blocks)
+      map.dense_blocks = std::make_shared<const DenseBlockIndex>(DenseBlockIndex::Decode(
+          ReadStore(blocks_path, kMagicDenseBlocks), map.dense, blocks_path.string()));
+    else  // a bundle from before the index (its points in their fusion order)
+      map.dense_blocks = std::make_shared<const DenseBlockIndex>(DenseBlockIndex::Build(map.dense));
   }
   if (has_retrieval) {
     const std::string blob = ReadStore(dir / "retrieval.bin", kMagicRetrieval);

@@ -10,13 +10,16 @@
 //   images.bin      database images: name, camera id, cam_from_world, keypoints,
 //                   RootSIFT descriptors (uint8), keypoint -> point id (-1 = none)
 //   dense.bin       optional dense cloud (xyz, normal, rgb, observing image indices)
-//                   from MVS / depth fusion
+//                   from MVS / depth fusion, in block order when dense_blocks.bin exists
+//   dense_blocks.bin  optional spatial index of dense.bin (mapping/dense_blocks.h);
+//                   bundles without it get one built at load
 //   retrieval.bin   optional retrieval index written by localize/ (opaque here)
 //   masks/<image>.png  optional: the recording's movers found by the transient test
 //                   (16-bit instances, the kapture mask layout)
 // Written to a staging dir and renamed on success (core/fs.h).
 #include <cstdint>
 #include <map>
+#include <memory>
 #include <optional>
 #include <string>
 #include <utility>
@@ -30,6 +33,7 @@
 #include "core/features.h"
 #include "core/fs.h"
 #include "core/rigid3.h"
+#include "mapping/dense_blocks.h"
 
 namespace dnd {
 
@@ -69,6 +73,14 @@ struct MapBundle {
   std::vector<MapPoint> points;
   std::vector<MapImage> images;
   std::vector<DensePoint> dense;        // may be empty
+  // The spatial index of `dense` (mapping/dense_blocks.h), which the depth prior
+  // culls and subsamples by. BuildMap sorts `dense` into block order and sets it;
+  // Load reads dense_blocks.bin, or builds one when the bundle has none (older
+  // bundles; the points keep their stored order). Save writes it when `dense` is in
+  // its block order. Null: none (ReprojectMap builds and keeps one). Code that
+  // changes `dense` must rebuild or reset it; an index of another point count is
+  // ignored.
+  std::shared_ptr<const DenseBlockIndex> dense_blocks;
   std::vector<uint8_t> retrieval_blob;  // serialized retrieval index (localize/), may be empty
   nlohmann::json info;                  // source, options, timings (goes into manifest)
   // The recording's movers as the map build found them (transient test), per image
