@@ -87,12 +87,10 @@ nlohmann::json ReprojectionBench(const MapBundle& map, const Camera& camera, con
     stages["project"].push_back(s.project_ms);
     stages["discs"].push_back(s.discs_ms);
     stages["zbuffer"].push_back(s.zbuffer_ms);
-    stages["footprint"].push_back(s.footprint_ms);
     stages["output"].push_back(s.output_ms);
     stages["baseline.project"].push_back(all.stats.project_ms);
     stages["baseline.discs"].push_back(all.stats.discs_ms);
     stages["baseline.zbuffer"].push_back(all.stats.zbuffer_ms);
-    stages["baseline.footprint"].push_back(all.stats.footprint_ms);
     stages["baseline.output"].push_back(all.stats.output_ms);
     stages["blocks_in_view_fraction"].push_back(s.blocks > 0 ? double(s.blocks_in_view) / s.blocks : 0.0);
     stages["dense_drawn_fraction"].push_back(s.dense_points > 0 ? double(s.dense_drawn) / s.dense_points : 0.0);

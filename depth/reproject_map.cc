@@ -642,13 +642,15 @@ Candidates ProjectCandidates(const MapBundle& map, const DenseBlockIndex* blocks
 // image tiles by their projected extent; each drawn point is tested against the
 // discs of its tile, exactly, in 3D. Marks the points a disc hides kHidden.
 void HideBehindDiscs(const MapBundle& map, const QueryView& view, const MapVisibility& visibility,
-                     Candidates* candidates) {
+                     size_t modeled_end, Candidates* candidates) {
   const ReprojectOptions& options = *view.options;
   const int width = view.camera->width, height = view.camera->height;
   const MapPoints points(map);
   const std::vector<Projected>& projected = candidates->projected;
   std::vector<uint8_t>& keep = candidates->keep;
-  const int num_candidates = static_cast<int>(projected.size());
+  // Candidates past modeled_end are points MapVisibility does not model (no disc,
+  // not tested against discs).
+  const int num_candidates = static_cast<int>(std::min(modeled_end, projected.size()));
   constexpr int kTile = 16;
   const int tiles_x = (width + kTile - 1) / kTile, tiles_y = (height + kTile - 1) / kTile;
   std::vector<Disc> discs;
@@ -706,67 +708,94 @@ void HideBehindDiscs(const MapBundle& map, const QueryView& view, const MapVisib
     if (hidden[c]) keep[c] = kHidden;
 }
 
-// The z-buffer of the drawn points (nearest wins; `winner` holds the candidate) and,
-// over every point in view (hidden ones too, as occluders), the nearest depth in
-// each pixel's see-through window.
-void SplatAndWindow(const QueryView& view, const Candidates& candidates, cv::Mat* zbuffer, cv::Mat* winner,
-                    cv::Mat* local_min) {
-  const int width = view.camera->width, height = view.camera->height;
-  *zbuffer = cv::Mat(height, width, CV_32F, cv::Scalar(0));
-  *winner = cv::Mat(height, width, CV_32S, cv::Scalar(-1));
-  cv::Mat for_min(height, width, CV_32F, cv::Scalar(std::numeric_limits<float>::max()));
-  const int r = view.options->splat_radius;
-  for (size_t c = 0; c < candidates.projected.size(); ++c) {
-    if (candidates.keep[c] == kOut) continue;
-    const Projected& p = candidates.projected[c];
-    const bool drawn = candidates.keep[c] == kDrawn;
-    for (int v = std::max(0, p.v - r); v <= std::min(height - 1, p.v + r); ++v) {
-      float* z_row = zbuffer->ptr<float>(v);
-      int* id_row = winner->ptr<int>(v);
-      float* min_row = for_min.ptr<float>(v);
-      for (int u = std::max(0, p.u - r); u <= std::min(width - 1, p.u + r); ++u) {
-        min_row[u] = std::min(min_row[u], p.depth);
-        if (drawn && (z_row[u] == 0.f || p.depth < z_row[u])) {
-          z_row[u] = p.depth;
-          id_row[u] = static_cast<int>(c);
-        }
-      }
-    }
+// The nearest of (depth, candidate) pairs, ties to the earlier candidate: what a
+// z-buffer that draws candidates in order and keeps strictly nearer ones ends with.
+struct Nearest {
+  float depth;
+  int candidate;
+  bool operator<(const Nearest& other) const {
+    return depth < other.depth || (depth == other.depth && candidate < other.candidate);
   }
-  // See-through test: with a sparse cloud the front surface does not cover its
-  // pixels, so points of the surfaces behind it show through the gaps. A point much
-  // farther than the nearest depth in its neighbourhood is such a point.
-  const int window = view.options->see_through_window | 1;  // odd
-  cv::erode(for_min, *local_min, cv::getStructuringElement(cv::MORPH_RECT, {window, window}));
-}
+};
 
-// Footprint occlusion (see ReprojectOptions) for the points that are not discs:
-// points are binned by footprint size into power-of-two levels; per level a min
-// filter of that size spreads each point's depth over its footprint, so the cost
-// does not grow with the number of points. (A square footprint on a surface seen at
-// a grazing angle hides that surface's own farther points: flat patches are discs
-// instead.) Lowers `local_min` to those footprints.
-void SpreadFootprints(const QueryView& view, const Candidates& candidates, const MapVisibility* discs_of,
-                      cv::Mat* local_min) {
+// The z-buffer of the drawn points (nearest wins; `winner` holds the candidate); over
+// every point in view (hidden ones too, as occluders) the nearest depth in each
+// pixel's see-through window; and the footprint occlusion (see ReprojectOptions)
+// of the points that are not discs: points are binned by footprint size into
+// power-of-two levels, and per level a min filter of that size spreads each point's
+// depth over its footprint, so the cost does not grow with the number of points.
+// (A square footprint on a surface seen at a grazing angle hides that surface's own
+// farther points: flat patches are discs instead.) `is_disc(candidate)`.
+// A splat is the minimum over a square, so each candidate writes its own pixel only
+// (in an image padded by the splat radius) and the squares are min filters over
+// those pixels: the same values as drawing every splat, at a fraction of the writes.
+template <typename IsDisc>
+void SplatAndOcclude(const QueryView& view, const Candidates& candidates, IsDisc is_disc, cv::Mat* zbuffer,
+                     cv::Mat* winner, cv::Mat* local_min) {
   const ReprojectOptions& options = *view.options;
   const int width = view.camera->width, height = view.camera->height;
+  const int r = options.splat_radius;
+  const float kNone = std::numeric_limits<float>::max();
+  const Nearest kNoPoint{kNone, -1};
+  std::vector<Nearest> drawn((height + 2 * r) * static_cast<size_t>(width + 2 * r), kNoPoint);
+  cv::Mat all_min(height + 2 * r, width + 2 * r, CV_32F, cv::Scalar(kNone));  // drawn and hidden
   std::vector<cv::Mat> levels;
   std::vector<int> level_radius;
-  for (int radius = 1; radius <= options.max_footprint_px; radius *= 2) {
-    levels.emplace_back(height, width, CV_32F, cv::Scalar(std::numeric_limits<float>::max()));
-    level_radius.push_back(radius);
-  }
+  if (options.occlusion_footprint > 0)
+    for (int radius = 1; radius <= options.max_footprint_px; radius *= 2) {
+      levels.emplace_back(height, width, CV_32F, cv::Scalar(kNone));
+      level_radius.push_back(radius);
+    }
+  const int padded_width = width + 2 * r;
   for (size_t c = 0; c < candidates.projected.size(); ++c) {
     if (candidates.keep[c] == kOut) continue;
-    const Projected& p = candidates.projected[c];
-    if (discs_of != nullptr && discs_of->normal(p.index).squaredNorm() > 0.5f) continue;
-    if (p.u < 0 || p.v < 0 || p.u >= width || p.v >= height) continue;
+    const Projected& p = candidates.projected[c];  // Project keeps u in [-r, width + r), v likewise
+    float& nearest = all_min.at<float>(p.v + r, p.u + r);
+    nearest = std::min(nearest, p.depth);
+    Nearest& pixel = drawn[(p.v + r) * static_cast<size_t>(padded_width) + p.u + r];
+    if (candidates.keep[c] == kDrawn && p.depth < pixel.depth) pixel = {p.depth, static_cast<int>(c)};
+    if (levels.empty() || p.u < 0 || p.v < 0 || p.u >= width || p.v >= height || is_disc(static_cast<int>(c)))
+      continue;
     const double footprint = view.focal * options.occlusion_footprint / p.depth;
     int level = 0;
     while (level + 1 < static_cast<int>(levels.size()) && level_radius[level + 1] <= footprint) ++level;
     float& z = levels[level].at<float>(p.v, p.u);
     z = std::min(z, p.depth);
   }
+  // The splat squares: rows, then columns (the minimum is separable).
+  std::vector<Nearest> rows((height + 2 * r) * static_cast<size_t>(width), kNoPoint);
+  cv::parallel_for_(cv::Range(0, height + 2 * r), [&](const cv::Range& range) {
+    for (int y = range.start; y < range.end; ++y)
+      for (int u = 0; u < width; ++u) {
+        Nearest best = kNoPoint;
+        for (int k = 0; k <= 2 * r; ++k) best = std::min(best, drawn[y * static_cast<size_t>(padded_width) + u + k]);
+        rows[y * static_cast<size_t>(width) + u] = best;
+      }
+  });
+  *zbuffer = cv::Mat(height, width, CV_32F, cv::Scalar(0));
+  *winner = cv::Mat(height, width, CV_32S, cv::Scalar(-1));
+  cv::parallel_for_(cv::Range(0, height), [&](const cv::Range& range) {
+    for (int v = range.start; v < range.end; ++v) {
+      float* z_row = zbuffer->ptr<float>(v);
+      int* id_row = winner->ptr<int>(v);
+      for (int u = 0; u < width; ++u) {
+        Nearest best = kNoPoint;
+        for (int k = 0; k <= 2 * r; ++k) best = std::min(best, rows[(v + k) * static_cast<size_t>(width) + u]);
+        if (best.candidate < 0) continue;
+        z_row[u] = best.depth;
+        id_row[u] = best.candidate;
+      }
+    }
+  });
+  // See-through test: with a sparse cloud the front surface does not cover its
+  // pixels, so points of the surfaces behind it show through the gaps. A point much
+  // farther than the nearest depth in its neighbourhood (the splats' nearest depths
+  // over the window) is such a point.
+  cv::Mat splats;
+  cv::erode(all_min, splats, cv::getStructuringElement(cv::MORPH_RECT, {2 * r + 1, 2 * r + 1}));
+  const int window = options.see_through_window | 1;  // odd
+  cv::erode(splats(cv::Rect(r, r, width, height)), *local_min,
+            cv::getStructuringElement(cv::MORPH_RECT, {window, window}));
   for (size_t l = 0; l < levels.size(); ++l) {
     const int size = 2 * level_radius[l] + 1;
     cv::Mat spread;
@@ -790,16 +819,20 @@ void WritePrior(const MapBundle& map, const Candidates& candidates, const cv::Ma
     const float* z_row = zbuffer.ptr<float>(v);
     const float* min_row = local_min.ptr<float>(v);
     const int* id_row = winner.ptr<int>(v);
+    float* depth_row = prior->depth.ptr<float>(v);
+    uint8_t* mask_row = prior->mask.ptr<uint8_t>(v);
+    cv::Vec3b* color_row = prior->color.ptr<cv::Vec3b>(v);
+    int* point_row = prior->point_id.ptr<int>(v);
     for (int u = 0; u < width; ++u) {
       const float z = z_row[u];
       if (z == 0.f || z > ratio * min_row[u]) continue;
       const int candidate = id_row[u];
       const int index = candidates.projected[candidate].index;
-      prior->depth.at<float>(v, u) = z;
-      prior->mask.at<uint8_t>(v, u) = 255;
+      depth_row[u] = z;
+      mask_row[u] = 255;
       const auto& rgb = index < num_sparse ? map.points[index].color : map.dense[index - num_sparse].color;
-      prior->color.at<cv::Vec3b>(v, u) = cv::Vec3b(rgb[2], rgb[1], rgb[0]);
-      prior->point_id.at<int>(v, u) = index < num_sparse ? index : -2;
+      color_row[u] = cv::Vec3b(rgb[2], rgb[1], rgb[0]);
+      point_row[u] = index < num_sparse ? index : -2;
       survived[candidate] = 1;
     }
   }
@@ -855,15 +888,20 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
                         &stats);
   stats.project_ms = timer.ElapsedMs();
   timer.Restart();
-  if (use_discs) HideBehindDiscs(map, view, *visibility, &candidates);
+  if (use_discs)
+    HideBehindDiscs(map, view, *visibility, blocks->any_views() ? candidates.projected.size() : num_sparse,
+                    &candidates);
   stats.discs_ms = timer.ElapsedMs();
   timer.Restart();
   cv::Mat zbuffer, winner, local_min;
-  SplatAndWindow(view, candidates, &zbuffer, &winner, &local_min);
+  // Only points MapVisibility models can be discs: dense points without observers
+  // (sensor depth fusion) are never looked up.
+  const int64_t modeled_end = blocks->any_views() ? static_cast<int64_t>(candidates.projected.size()) : num_sparse;
+  auto is_disc = [&](int c) {
+    return use_discs && c < modeled_end && visibility->normal(candidates.projected[c].index).squaredNorm() > 0.5f;
+  };
+  SplatAndOcclude(view, candidates, is_disc, &zbuffer, &winner, &local_min);
   stats.zbuffer_ms = timer.ElapsedMs();
-  timer.Restart();
-  if (options.occlusion_footprint > 0) SpreadFootprints(view, candidates, use_discs ? visibility : nullptr, &local_min);
-  stats.footprint_ms = timer.ElapsedMs();
   timer.Restart();
   WritePrior(map, candidates, zbuffer, winner, local_min, options.see_through_ratio, &prior);
   stats.output_ms = timer.ElapsedMs();

@@ -81,8 +81,7 @@ struct ReprojectStats {
   int64_t points_in_view = 0;  // candidates that passed the per-point tests, sparse included
   double project_ms = 0;     // culling, projection, per-point visibility
   double discs_ms = 0;       // disc occlusion
-  double zbuffer_ms = 0;     // splats, see-through window
-  double footprint_ms = 0;   // footprint occlusion
+  double zbuffer_ms = 0;     // splats, see-through window, footprint occlusion
   double output_ms = 0;      // the prior's images
 };
 
