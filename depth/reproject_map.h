@@ -4,7 +4,10 @@
 // through surfaces dropped: by a z-buffer over each point's footprint, and for
 // points with observers (sparse points; dense points with DensePoint::views) by
 // what the map's own observations say about where they can be seen from
-// (MapVisibility).
+// (MapVisibility). The dense cloud is projected block by block
+// (MapBundle::dense_blocks, mapping/dense_blocks.h): blocks out of view are skipped
+// and far blocks drawn from a level of detail (ReprojectOptions::cull_blocks,
+// lod_points_per_px), so the cost follows what the query sees.
 #include <cstdint>
 #include <vector>
 
