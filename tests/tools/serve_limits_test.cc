@@ -22,6 +22,7 @@
 #include "core/fs.h"
 #include "tests/test_util.h"
 #include "tests/tools/fake_query_pipeline.h"
+#include "tests/tools/raw_http.h"
 #include "tools/query_server.h"
 #include "tools/serve_cli.h"
 
@@ -31,6 +32,11 @@ namespace dnd {
 namespace {
 
 using Clock = std::chrono::steady_clock;
+
+// A raw POST of `body` as cam0's image.
+std::string QueryPost(const std::string& body, const std::string& headers = "") {
+  return test::RawPngPost("/v1/query?camera=cam0", body, headers);
+}
 
 // The options `flags` (a command line of dnd serve's limit flags) give.
 QueryServerOptions Parse(const std::string& flags) {
@@ -49,46 +55,6 @@ int Status(const QueryServerOptions& options, const std::string& request) {
   return std::atoi(answer.substr(9, 3).c_str());
 }
 
-std::string Png(int w, int h) {
-  cv::Mat image(h, w, CV_8UC3);
-  cv::randu(image, 0, 255);
-  std::vector<unsigned char> bytes;
-  cv::imencode(".png", image, bytes);
-  return std::string(bytes.begin(), bytes.end());
-}
-
-std::string Post(const std::string& body, const std::string& headers = "") {
-  return "POST /v1/query?camera=cam0 HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\n" + headers +
-         "Content-Length: " + std::to_string(body.size()) + "\r\n\r\n" + body;
-}
-
-int Connect(int port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(port);
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  return fd;
-}
-
-// The first bytes answered on `fd` within `timeout_s` ("" if none).
-std::string ReadSome(int fd, double timeout_s) {
-  timeval tv{0, 100000};
-  ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
-  std::string got;
-  char buf[4096];
-  const auto end = Clock::now() + std::chrono::duration<double>(timeout_s);
-  while (Clock::now() < end && got.size() < 12) {
-    const ssize_t n = ::recv(fd, buf, sizeof(buf), 0);
-    if (n > 0) got.append(buf, static_cast<size_t>(n));
-    if (n == 0) break;
-  }
-  return got;
-}
 
 struct RunningServer {
   explicit RunningServer(const QueryServerOptions& options)
@@ -124,52 +90,52 @@ TEST(ServeLimits, DefaultsAreTheOptionsDefaults) {
 
 TEST(ServeLimits, EachFlagChangesTheEnforcedLimit) {
   const QueryServerOptions defaults = Parse("");
-  const std::string png = Png(64, 48);  // 3,072 pixels, the fake camera's size
+  const std::string png = test::NoiseImage(64, 48);  // 3,072 pixels, the fake camera's size
 
-  const std::string long_head = Post(png, "X-Pad: " + std::string(3000, 'p') + "\r\n");
+  const std::string long_head = QueryPost(png, "X-Pad: " + std::string(3000, 'p') + "\r\n");
   EXPECT_EQ(Status(defaults, long_head), 200);
   EXPECT_EQ(Status(Parse("--max-header-bytes 2048"), long_head), 431);
 
   std::string many;
   for (int i = 0; i < 5; ++i) many += "X-H" + std::to_string(i) + ": 1\r\n";
-  EXPECT_EQ(Status(defaults, Post(png, many)), 200);
-  EXPECT_EQ(Status(Parse("--max-headers 4"), Post(png, many)), 431);
+  EXPECT_EQ(Status(defaults, QueryPost(png, many)), 200);
+  EXPECT_EQ(Status(Parse("--max-headers 4"), QueryPost(png, many)), 431);
 
   const std::string padded = png + std::string(4096, '\0');  // PNG readers stop at IEND
-  EXPECT_EQ(Status(defaults, Post(padded)), 200);
-  EXPECT_EQ(Status(Parse("--max-body-bytes 4096"), Post(padded)), 413);
+  EXPECT_EQ(Status(defaults, QueryPost(padded)), 200);
+  EXPECT_EQ(Status(Parse("--max-body-bytes 4096"), QueryPost(padded)), 413);
 
-  EXPECT_EQ(Status(defaults, Post(png)), 200);
-  EXPECT_EQ(Status(Parse("--max-image-pixels 3000"), Post(png)), 400);
+  EXPECT_EQ(Status(defaults, QueryPost(png)), 200);
+  EXPECT_EQ(Status(Parse("--max-image-pixels 3000"), QueryPost(png)), 400);
 
   // Through a socket: the head deadline and the connection count.
   {
     RunningServer s(Parse("--header-timeout 0.5 --max-connections 2"));
-    const int slow = Connect(s.port);
+    const int slow = test::ConnectLoopback(s.port);
     ASSERT_GE(slow, 0);
     ::send(slow, "GET /v1/he", 10, MSG_NOSIGNAL);
     const auto t0 = Clock::now();
-    const std::string answer = ReadSome(slow, 5.0);
+    const std::string answer = test::ReadAnswer(slow, 5.0, 12);
     const double took = std::chrono::duration<double>(Clock::now() - t0).count();
     EXPECT_EQ(answer.substr(0, 12), "HTTP/1.1 408") << answer;
     EXPECT_LT(took, 2.0) << "the default head deadline is 10 s";
     ::close(slow);
 
     std::this_thread::sleep_for(std::chrono::milliseconds(100));  // the 408'd connection is closed
-    const int a = Connect(s.port), b = Connect(s.port);
+    const int a = test::ConnectLoopback(s.port), b = test::ConnectLoopback(s.port);
     std::this_thread::sleep_for(std::chrono::milliseconds(200));  // both accepted
-    const int c = Connect(s.port);
+    const int c = test::ConnectLoopback(s.port);
     ASSERT_GE(c, 0);
-    EXPECT_EQ(ReadSome(c, 3.0).substr(0, 12), "HTTP/1.1 503");
+    EXPECT_EQ(test::ReadAnswer(c, 3.0, 12).substr(0, 12), "HTTP/1.1 503");
     ::close(a);
     ::close(b);
     ::close(c);
   }
   {  // the default keeps an incomplete head open past 0.5 s
     RunningServer s(defaults);
-    const int slow = Connect(s.port);
+    const int slow = test::ConnectLoopback(s.port);
     ::send(slow, "GET /v1/he", 10, MSG_NOSIGNAL);
-    EXPECT_EQ(ReadSome(slow, 1.0), "");
+    EXPECT_EQ(test::ReadAnswer(slow, 1.0, 12), "");
     ::close(slow);
   }
 }
@@ -226,7 +192,7 @@ TEST(ServeForms, MultipartUploadIsAnsweredLikeTheRawImage) {
   RunningServer s(test::LoopbackServerOptions());
   httplib::Client client("127.0.0.1", s.port);
   client.set_read_timeout(10, 0);
-  const std::string png = Png(64, 48);
+  const std::string png = test::NoiseImage(64, 48);
   auto [status, body] = Answer(client.Post("/v1/query?camera=cam0", httplib::MultipartFormDataItems{
                                                                        {"image", png, "frame.png", "image/png"}}));
   EXPECT_EQ(status, 200) << body.dump();
@@ -253,7 +219,7 @@ TEST(ServeForms, CurlsDefaultUploadsAreAccepted) {
   if (std::system("command -v curl >/dev/null 2>&1") != 0) GTEST_SKIP() << "curl is not installed";
   RunningServer s(test::LoopbackServerOptions());
   const fs::path dir = test::MakeTempDir("serve_forms");
-  const std::string png = Png(64, 48) + std::string(20000, '\0');  // past httplib's 8 KB form cap
+  const std::string png = test::NoiseImage(64, 48) + std::string(20000, '\0');  // past httplib's 8 KB form cap
   WriteTextFile(dir / "frame.png", png);
   const std::string url = "'http://127.0.0.1:" + std::to_string(s.port) + "/v1/query?camera=cam0'";
   for (const std::string how : {"-F image=@" + (dir / "frame.png").string(),

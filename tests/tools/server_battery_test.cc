@@ -32,6 +32,7 @@
 #include "tests/test_util.h"
 #include "tools/query_server.h"
 #include "tests/tools/fake_query_pipeline.h"
+#include "tests/tools/raw_http.h"
 
 #include "tests/tools/server_test_util.h"  // last: see there
 
@@ -50,25 +51,12 @@ long RssKb() {
   return -1;
 }
 
-int Connect(int port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(port);
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  return fd;
-}
-
 // Sends `request`, half-closes (so that an incomplete request ends at once instead of
 // at the head deadline) and returns the status of the answer: 0 when the server
 // closed without one (it may: a request it cannot parse), -1 when it did not answer
 // within `timeout_s`.
 int Send(int port, const std::string& request, double timeout_s = 5.0) {
-  const int fd = Connect(port);
+  const int fd = test::ConnectLoopback(port);
   if (fd < 0) return -2;
   timeval tv{0, 200000};
   ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
@@ -101,16 +89,6 @@ int Send(int port, const std::string& request, double timeout_s = 5.0) {
   return closed ? 0 : -1;
 }
 
-std::string Post(const std::string& target, const std::string& body, const std::string& extra_headers = "") {
-  return "POST " + target + " HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Type: image/png\r\n" + extra_headers +
-         "Content-Length: " + std::to_string(body.size()) + "\r\n\r\n" + body;
-}
-
-std::string Encode(const cv::Mat& image, const std::string& ext) {
-  std::vector<unsigned char> bytes;
-  if (!cv::imencode(ext, image, bytes)) return "";
-  return std::string(bytes.begin(), bytes.end());
-}
 
 struct Battery {
   std::vector<std::string> requests;
@@ -173,7 +151,7 @@ Battery MakeBattery(const std::string& camera, const std::string& valid, const s
       "/v1/query?camera=" + camera + "%00", "/v1/query?camera=../../etc/passwd", "/v1/query?camera=%c3%28",
       "/v1/query?camera=" + camera + "&camera=other", "/v1/query?=" + camera, "/v1/query?camera=\xe2\x82",
       "/v1/query#camera=" + camera};
-  for (int i = 0; i < 400; ++i) b.Add("query string", Post(pick(targets), valid));
+  for (int i = 0; i < 400; ++i) b.Add("query string", test::RawPngPost(pick(targets), valid));
   // Bodies.
   for (int i = 0; i < 500; ++i) {
     std::string body;
@@ -198,7 +176,7 @@ Battery MakeBattery(const std::string& camera, const std::string& valid, const s
       }
       default: body = std::string(1000, '\0'); break;
     }
-    b.Add("body", Post(q, body));
+    b.Add("body", test::RawPngPost(q, body));
   }
   // Declared bodies larger than the limit, or longer than what is sent.
   for (int i = 0; i < 100; ++i) {
@@ -249,10 +227,10 @@ TEST(ServerBattery, TwoThousandMalformedRequestsAndAHundredSlowClients) {
     camera = "cam0";
     cv::Mat image(height, width, CV_8UC3);
     cv::randu(image, 0, 255);
-    valid = Encode(image, ".png");
+    valid = test::EncodeImage(image, ".png");
   }
   cv::Mat wrong(height + 1, width, CV_8UC3, cv::Scalar(90, 120, 200));
-  const std::string wrong_size = Encode(wrong, ".png");
+  const std::string wrong_size = test::EncodeImage(wrong, ".png");
 
   QueryServer server(pipeline, options);
   const int port = server.Bind();
@@ -306,7 +284,7 @@ TEST(ServerBattery, TwoThousandMalformedRequestsAndAHundredSlowClients) {
   // 100 slow connections (a header byte every 2 s), health meanwhile.
   std::vector<int> slow;
   for (int i = 0; i < 100; ++i) {
-    const int fd = Connect(port);
+    const int fd = test::ConnectLoopback(port);
     ASSERT_GE(fd, 0);
     slow.push_back(fd);
   }

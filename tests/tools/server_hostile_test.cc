@@ -25,6 +25,7 @@
 #include "core/error.h"
 #include "tools/query_server.h"
 #include "tests/tools/fake_query_pipeline.h"
+#include "tests/tools/raw_http.h"
 
 #include "tests/tools/server_test_util.h"  // last: see there
 
@@ -55,14 +56,6 @@ struct RunningServer {
   std::thread thread;
 };
 
-std::string Encode(const std::string& ext, int w, int h) {
-  cv::Mat image(h, w, CV_8UC3);
-  cv::randu(image, 0, 255);
-  std::vector<unsigned char> bytes;
-  if (!cv::imencode(ext, image, bytes)) return "";
-  return std::string(bytes.begin(), bytes.end());
-}
-
 // Expects `status` and a JSON {"error"} holding `what`.
 void ExpectError(const httplib::Result& res, int status, const std::string& what) {
   ASSERT_TRUE(res) << "no answer";
@@ -75,8 +68,8 @@ void ExpectError(const httplib::Result& res, int status, const std::string& what
 TEST(ServerHostile, InvalidUtf8CameraIdIs400Not500) {
   RunningServer s;
   auto c = s.Client();
-  ExpectError(c.Post("/v1/query?camera=%ff%fe", Encode(".png", 64, 48), "image/png"), 400, "unknown camera");
-  ExpectError(c.Post("/v1/query?camera=%c3%28&depth=1", Encode(".png", 64, 48), "image/png"), 400, "unknown camera");
+  ExpectError(c.Post("/v1/query?camera=%ff%fe", test::NoiseImage(64, 48, ".png"), "image/png"), 400, "unknown camera");
+  ExpectError(c.Post("/v1/query?camera=%c3%28&depth=1", test::NoiseImage(64, 48, ".png"), "image/png"), 400, "unknown camera");
   EXPECT_EQ(s.server->stats().failed, 0);
   EXPECT_EQ(s.server->stats().bad, 2);
 }
@@ -103,7 +96,7 @@ TEST(ServerHostile, SecondServerOnTheSamePortFailsWithInUse) {
 TEST(ServerHostile, HugeDeclaredPngIsRefusedBeforeDecoding) {
   // A 64x48 PNG whose IHDR now says 32768x32767 (CRC fixed): the header is all the
   // server may look at.
-  std::string png = Encode(".png", 64, 48);
+  std::string png = test::NoiseImage(64, 48, ".png");
   const unsigned char huge[8] = {0, 0, 0x80, 0, 0, 0, 0x7f, 0xff};
   std::memcpy(&png[16], huge, 8);
   const uint32_t crc = crc32(0, reinterpret_cast<const unsigned char*>(&png[12]), 17);
@@ -119,11 +112,11 @@ TEST(ServerHostile, OtherFormatsAndTruncatedJpegsAre400NamingWhy) {
   RunningServer s;
   auto c = s.Client();
   for (const auto& [ext, name] : {std::pair{".bmp", "BMP"}, std::pair{".tiff", "TIFF"}, std::pair{".ppm", "PNM"}}) {
-    const std::string bytes = Encode(ext, 64, 48);
+    const std::string bytes = test::NoiseImage(64, 48, ext);
     if (bytes.empty()) continue;  // codec not built into this OpenCV
     ExpectError(c.Post("/v1/query?camera=cam0", bytes, "application/octet-stream"), 400, name);
   }
-  const std::string jpg = Encode(".jpg", 64, 48);
+  const std::string jpg = test::NoiseImage(64, 48, ".jpg");
   ExpectError(c.Post("/v1/query?camera=cam0", jpg.substr(0, jpg.size() * 2 / 3), "image/jpeg"), 400, "truncated");
   auto ok = c.Post("/v1/query?camera=cam0", jpg, "image/jpeg");
   ASSERT_TRUE(ok);
@@ -177,43 +170,10 @@ TEST(ServerHostile, CompressedAndChunkedBodiesAreRefusedBeforeTheyAreRead) {
   }
   // Identity is the same as no encoding.
   httplib::Headers identity = {{"Content-Encoding", "identity"}};
-  auto ok = s.Client().Post("/v1/query?camera=cam0", identity, Encode(".png", 64, 48), "image/png");
+  auto ok = s.Client().Post("/v1/query?camera=cam0", identity, test::NoiseImage(64, 48, ".png"), "image/png");
   ASSERT_TRUE(ok);
   EXPECT_EQ(ok->status, 200) << ok->body;
   EXPECT_EQ(s.pipeline->calls, 1);
-}
-
-// Connects to the server on loopback (-1 when that fails).
-int Connect(int port) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(port);
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) != 0) {
-    ::close(fd);
-    return -1;
-  }
-  return fd;
-}
-
-// Everything the peer sends until it closes or `timeout_s` passes.
-std::string ReadUntilClosed(int fd, double timeout_s) {
-  const auto end = std::chrono::steady_clock::now() + std::chrono::duration<double>(timeout_s);
-  std::string answer;
-  char buffer[4096];
-  while (std::chrono::steady_clock::now() < end) {
-    timeval tv{0, 100000};
-    ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
-    const ssize_t got = ::recv(fd, buffer, sizeof(buffer), 0);
-    if (got == 0) break;
-    if (got < 0) {
-      if (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR) continue;
-      break;  // reset
-    }
-    answer.append(buffer, static_cast<size_t>(got));
-  }
-  return answer;
 }
 
 long RssKb() {
@@ -235,7 +195,7 @@ TEST(ServerHostile, HeaderFloodIsRefusedWithoutGrowingMemory) {
   const long rss_before = RssKb();
   if (rss_before < 0) GTEST_SKIP() << "no /proc/self/status";
   // One header of 64 MB, sent as fast as the server takes it.
-  const int fd = Connect(s.port);
+  const int fd = test::ConnectLoopback(s.port);
   ASSERT_GE(fd, 0);
   timeval tv{5, 0};
   ::setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof(tv));
@@ -248,7 +208,7 @@ TEST(ServerHostile, HeaderFloodIsRefusedWithoutGrowingMemory) {
     if (n <= 0) break;  // refused and closed by the server
     sent += static_cast<size_t>(n);
   }
-  const std::string answer = ReadUntilClosed(fd, 3.0);
+  const std::string answer = test::ReadAnswer(fd, 3.0);
   ::close(fd);
   const long rss_after = RssKb();
   std::printf("header flood: %zu bytes taken before the server closed; RSS %ld -> %ld kB\n", sent, rss_before,
@@ -288,7 +248,7 @@ TEST(ServerHostile, HealthAnswersWithinASecondWhileAHundredSlowClientsAreOpen) {
   RunningServer s(options);     // 2 threads + 32 queue + 4 = 38 workers: fewer than the slow clients
   std::vector<int> slow;
   for (int i = 0; i < 100; ++i) {
-    const int fd = Connect(s.port);
+    const int fd = test::ConnectLoopback(s.port);
     ASSERT_GE(fd, 0);
     slow.push_back(fd);
   }
@@ -322,7 +282,7 @@ TEST(ServerHostile, HealthAnswersWithinASecondWhileAHundredSlowClientsAreOpen) {
   // Past the head deadline each slow client gets 408 and is closed.
   int timed_out = 0;
   for (int fd : slow) {
-    const std::string answer = ReadUntilClosed(fd, 3.0);
+    const std::string answer = test::ReadAnswer(fd, 3.0);
     if (answer.rfind("HTTP/1.1 408", 0) == 0) ++timed_out;
   }
   done = true;
@@ -336,17 +296,17 @@ TEST(ServerHostile, KeepAlivePipeliningAndBodiesInPiecesStillWork) {
   options.body_timeout_s = 1;
   RunningServer s(options);
   // Two pipelined requests in one write: two answers, then the close asked for.
-  int fd = Connect(s.port);
+  int fd = test::ConnectLoopback(s.port);
   ASSERT_GE(fd, 0);
   const std::string two = "GET /v1/health HTTP/1.1\r\nHost: x\r\n\r\nGET /v1/health HTTP/1.1\r\nHost: x\r\n"
                           "Connection: close\r\n\r\n";
   ::send(fd, two.data(), two.size(), MSG_NOSIGNAL);
-  std::string answer = ReadUntilClosed(fd, 3.0);
+  std::string answer = test::ReadAnswer(fd, 3.0);
   ::close(fd);
   EXPECT_EQ(Count(answer, "HTTP/1.1 200"), 2) << answer;
   // A body in three pieces, 200 ms apart.
-  const std::string png = Encode(".png", 64, 48);
-  fd = Connect(s.port);
+  const std::string png = test::NoiseImage(64, 48, ".png");
+  fd = test::ConnectLoopback(s.port);
   ASSERT_GE(fd, 0);
   const std::string head = "POST /v1/query?camera=cam0 HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\n"
                            "Content-Length: " + std::to_string(png.size()) + "\r\nConnection: close\r\n\r\n";
@@ -356,17 +316,17 @@ TEST(ServerHostile, KeepAlivePipeliningAndBodiesInPiecesStillWork) {
     ::send(fd, whole.data() + from, to - from, MSG_NOSIGNAL);
     std::this_thread::sleep_for(std::chrono::milliseconds(200));
   }
-  answer = ReadUntilClosed(fd, 3.0);
+  answer = test::ReadAnswer(fd, 3.0);
   ::close(fd);
   EXPECT_EQ(answer.substr(0, 12), "HTTP/1.1 200") << answer.substr(0, 300);
   // A declared body that never comes: 408 after body_timeout_s.
-  fd = Connect(s.port);
+  fd = test::ConnectLoopback(s.port);
   ASSERT_GE(fd, 0);
   const std::string partial = "POST /v1/query?camera=cam0 HTTP/1.1\r\nHost: x\r\nContent-Type: image/png\r\n"
                               "Content-Length: 100000\r\n\r\n" + png.substr(0, 100);
   ::send(fd, partial.data(), partial.size(), MSG_NOSIGNAL);
   const auto t0 = std::chrono::steady_clock::now();
-  answer = ReadUntilClosed(fd, 4.0);
+  answer = test::ReadAnswer(fd, 4.0);
   const double took = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
   ::close(fd);
   EXPECT_EQ(answer.substr(0, 12), "HTTP/1.1 408") << answer.substr(0, 300);
@@ -388,7 +348,7 @@ TEST(ServerHostile, ConnectionsPastTheLimitAre503) {
   options.max_connections = 5;
   RunningServer s(options);
   std::vector<int> held;
-  for (int i = 0; i < 5; ++i) held.push_back(Connect(s.port));
+  for (int i = 0; i < 5; ++i) held.push_back(test::ConnectLoopback(s.port));
   std::this_thread::sleep_for(std::chrono::milliseconds(200));
   const std::string answer = Exchange(s.port, "GET /v1/health HTTP/1.1\r\nHost: x\r\n\r\n", 3.0);
   EXPECT_EQ(answer.substr(0, 12), "HTTP/1.1 503") << answer;

@@ -24,6 +24,7 @@
 #include "tools/query_server.h"
 #include "tools/report/base64.h"
 
+#include "tests/tools/raw_http.h"
 #include "tests/tools/server_test_util.h"  // last: see there
 
 namespace dnd {
@@ -83,14 +84,6 @@ struct RunningServer {
   std::thread thread;
 };
 
-std::string Png(int w, int h) {
-  cv::Mat image(h, w, CV_8UC3);
-  cv::randu(image, 0, 255);
-  std::vector<unsigned char> bytes;
-  cv::imencode(".png", image, bytes);
-  return std::string(bytes.begin(), bytes.end());
-}
-
 TEST(QueryServer, HealthAnswersOk) {
   RunningServer s(std::make_shared<FakePipeline>());
   auto res = s.Client().Get("/v1/health");
@@ -104,7 +97,7 @@ TEST(QueryServer, HealthAnswersOk) {
 
 TEST(QueryServer, QueryReturnsPoseAndDepthPngInMillimetres) {
   RunningServer s(std::make_shared<FakePipeline>());
-  auto res = s.Client().Post("/v1/query?camera=cam0&depth=1", Png(64, 48), "image/png");
+  auto res = s.Client().Post("/v1/query?camera=cam0&depth=1", test::NoiseImage(64, 48), "image/png");
   ASSERT_TRUE(res);
   ASSERT_EQ(res->status, 200) << res->body;
   const auto j = nlohmann::json::parse(res->body);
@@ -121,7 +114,7 @@ TEST(QueryServer, QueryReturnsPoseAndDepthPngInMillimetres) {
   EXPECT_EQ(depth.cols, 64);
   EXPECT_EQ(depth.at<uint16_t>(10, 10), 2000);  // 2 m in millimetres
 
-  auto no_depth = s.Client().Post("/v1/query?camera=cam0", Png(64, 48), "image/png");
+  auto no_depth = s.Client().Post("/v1/query?camera=cam0", test::NoiseImage(64, 48), "image/png");
   ASSERT_TRUE(no_depth);
   EXPECT_EQ(no_depth->status, 200);
   EXPECT_FALSE(nlohmann::json::parse(no_depth->body).contains("depth_png"));
@@ -142,11 +135,11 @@ TEST(QueryServer, BadInputGets400WithJsonError) {
   auto c = s.Client();
   ExpectJsonError(c.Post("/v1/query?camera=cam0", "this is not an image", "image/png"), 400, "decodable");
   ExpectJsonError(c.Post("/v1/query?camera=cam0", "", "image/png"), 400, "empty");
-  ExpectJsonError(c.Post("/v1/query?camera=nope", Png(64, 48), "image/png"), 400, "unknown camera");
-  ExpectJsonError(c.Post("/v1/query", Png(64, 48), "image/png"), 400, "camera");
-  ExpectJsonError(c.Post("/v1/query?camera=cam0", Png(32, 48), "image/png"), 400, "32x48");
-  ExpectJsonError(c.Post("/v1/query?camera=cam0&depth=maybe", Png(64, 48), "image/png"), 400, "depth");
-  const std::string png = Png(64, 48);
+  ExpectJsonError(c.Post("/v1/query?camera=nope", test::NoiseImage(64, 48), "image/png"), 400, "unknown camera");
+  ExpectJsonError(c.Post("/v1/query", test::NoiseImage(64, 48), "image/png"), 400, "camera");
+  ExpectJsonError(c.Post("/v1/query?camera=cam0", test::NoiseImage(32, 48), "image/png"), 400, "32x48");
+  ExpectJsonError(c.Post("/v1/query?camera=cam0&depth=maybe", test::NoiseImage(64, 48), "image/png"), 400, "depth");
+  const std::string png = test::NoiseImage(64, 48);
   ExpectJsonError(c.Post("/v1/query?camera=cam0", png.substr(0, png.size() / 2), "image/png"), 400, "decodable");
   ExpectJsonError(c.Get("/v1/nothing"), 404, "no such endpoint");
   // curl --data-binary without -H declares a form type: the body is still taken raw
@@ -161,7 +154,7 @@ TEST(QueryServer, BadInputGets400WithJsonError) {
 TEST(QueryServer, TwentyFourConcurrentQueriesAllAnswered) {
   auto pipeline = std::make_shared<FakePipeline>(20);
   RunningServer s(pipeline, 2, 32);
-  const std::string png = Png(64, 48);
+  const std::string png = test::NoiseImage(64, 48);
   std::atomic<int> ok{0};
   std::vector<std::thread> clients;
   for (int i = 0; i < 24; ++i) {
@@ -224,7 +217,7 @@ TEST(QueryServer, ListenBacklogQueuesABurstOfConnectsBeforeAnyIsAccepted) {
 TEST(QueryServer, FullQueueAnswers503AndRecovers) {
   auto pipeline = std::make_shared<FakePipeline>(300);
   RunningServer s(pipeline, 1, 0);  // one running, none waiting
-  const std::string png = Png(64, 48);
+  const std::string png = test::NoiseImage(64, 48);
   std::atomic<int> ok{0}, busy{0};
   std::vector<std::thread> clients;
   for (int i = 0; i < 4; ++i) {
@@ -245,21 +238,15 @@ TEST(QueryServer, FullQueueAnswers503AndRecovers) {
 
 // Sends raw bytes on a fresh TCP connection and reads whatever comes back.
 void SendRaw(int port, const std::string& bytes) {
-  const int fd = ::socket(AF_INET, SOCK_STREAM, 0);
+  const int fd = test::ConnectLoopback(port);
   if (fd < 0) return;
   timeval tv{0, 200000};
   ::setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof(tv));
   ::setsockopt(fd, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof(tv));
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(port);
-  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
-  if (::connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)) == 0) {
-    ::send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL);
-    ::shutdown(fd, SHUT_WR);
-    char buffer[4096];
-    while (::recv(fd, buffer, sizeof(buffer), 0) > 0) {
-    }
+  ::send(fd, bytes.data(), bytes.size(), MSG_NOSIGNAL);
+  ::shutdown(fd, SHUT_WR);
+  char buffer[4096];
+  while (::recv(fd, buffer, sizeof(buffer), 0) > 0) {  // until closed or 200 ms of silence
   }
   ::close(fd);
 }
@@ -268,7 +255,7 @@ TEST(QueryServer, ThousandMalformedRequestsLeaveItAlive) {
   auto pipeline = std::make_shared<FakePipeline>();
   RunningServer s(pipeline, 2, 8);
   std::mt19937 rng(1234);
-  const std::string png = Png(64, 48);
+  const std::string png = test::NoiseImage(64, 48);
   auto random_bytes = [&](size_t n) {
     std::string b(n, '\0');
     for (auto& c : b) c = static_cast<char>(rng() & 255);
