@@ -44,8 +44,11 @@ struct TumImportOptions {
   // exposure, and at fr1/rpy's 54 deg/s (median) every 10 ms is 0.5 deg of
   // rotation. 0 keeps the timestamps as recorded. On fr1/rpy dev 0.020 is where the
   // localiser's rotation errors stop following the ground truth's angular velocity
-  // (docs/localize.md, "Timing of the TUM frames"); measured on that sequence only,
-  // so not the default for other recordings in the format (Bonn).
+  // (docs/localize.md, "Timing of the TUM frames"). 0 stays the default: on Bonn crowd
+  // positive delays only cost (recall 1.000 at 0, 0.964 at 0.02), and the images'
+  // own reprojection between neighbouring frames puts the delay at ~5 ms on TUM and
+  // ~0 on Bonn; TUM's 15-20 ms absorbs an inconsistency between distant moments of
+  // its ground truth (docs/localize.md, "The default, from both recordings").
   double image_delay_s = 0.0;
   // Warp each depth frame to the instant of its RGB frame with the two interpolated
   // ground-truth poses (forward projection through the camera model, nearest depth
