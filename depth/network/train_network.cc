@@ -2,6 +2,7 @@
 
 #include <array>
 #include <chrono>
+#include <optional>
 #include <cmath>
 #include <stdexcept>
 #include <cstdio>
@@ -130,7 +131,16 @@ TrainNetworkReport TrainNetwork(const TrainNetworkOptions& options) {
   const auto start = std::chrono::steady_clock::now();
 
   NetworkConfig config = NetworkConfig::ForSize(options.size);
-  if (options.architecture_from_init && !options.init.empty()) LoadCompletionNet(options.init, &config);
+  // The model to fine-tune from, loaded once: its architecture may be the run's.
+  std::optional<CompletionNet> init;
+  NetworkConfig init_config;
+  if (!options.init.empty() && options.resume.empty()) init = LoadCompletionNet(options.init, &init_config);
+  if (options.architecture_from_init && !options.init.empty()) {
+    if (init)
+      config = init_config;
+    else
+      LoadCompletionNet(options.init, &config);  // resuming: the checkpoint holds the weights
+  }
   TrainerOptions topt;
   topt.learning_rate = options.learning_rate;
   topt.num_scales = options.num_scales;
@@ -162,17 +172,15 @@ TrainNetworkReport TrainNetwork(const TrainNetworkOptions& options) {
   const int64_t per_epoch = (int64_t(dataset.size()) + options.batch - 1) / options.batch;
   topt.total_steps = options.steps > 0 ? options.steps : per_epoch * options.epochs;
   Trainer trainer(config, topt, options.seed);
-  if (!options.init.empty() && options.resume.empty()) {
+  if (init) {
     // Fine-tuning (e.g. the shipped model on a venue's own recording).
-    NetworkConfig init_config;
-    const CompletionNet init = LoadCompletionNet(options.init, &init_config);
     if (!(init_config == config))
       throw InputError(options.init.string(), 0, "--init model has another architecture than --size asks for");
     torch::NoGradGuard no_grad;
     auto params = trainer.net()->named_parameters(true);
-    for (const auto& p : init->named_parameters(true)) params[p.key()].copy_(p.value());
+    for (const auto& p : (*init)->named_parameters(true)) params[p.key()].copy_(p.value());
     auto buffers = trainer.net()->named_buffers(true);
-    for (const auto& b : init->named_buffers(true)) buffers[b.key()].copy_(b.value());
+    for (const auto& b : (*init)->named_buffers(true)) buffers[b.key()].copy_(b.value());
   }
   if (!options.resume.empty()) trainer.LoadCheckpoint(options.resume);
 
