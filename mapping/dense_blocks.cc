@@ -106,7 +106,8 @@ DenseBlockIndex DenseBlockIndex::Build(const std::vector<DensePoint>& dense, con
   for (size_t i = 0; i < n; ++i) {
     for (int c = 0; c < 3; ++c) {
       const double coordinate = std::floor(dense[i].point_in_world[c] / options.block_size);
-      if (!(std::abs(coordinate) < 1e15)) throw InputError(fmt::format("dense point {} is not finite", i));
+      if (!(std::abs(coordinate) < 1e15))
+        throw InputError(fmt::format("dense point {} has a coordinate that is not finite or beyond 1e14 m", i));
       block_of[i][c] = static_cast<int64_t>(coordinate);
     }
     lowest = lowest.cwiseMin(block_of[i]);

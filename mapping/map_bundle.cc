@@ -472,7 +472,11 @@ MapBundle MapBundle::Load(const fs::path& dir) {
       map.dense_blocks = std::make_shared<const DenseBlockIndex>(DenseBlockIndex::Decode(
           ReadStore(blocks_path, kMagicDenseBlocks), map.dense, blocks_path.string()));
     else  // a bundle from before the index (its points in their fusion order)
-      map.dense_blocks = std::make_shared<const DenseBlockIndex>(DenseBlockIndex::Build(map.dense));
+      try {
+        map.dense_blocks = std::make_shared<const DenseBlockIndex>(DenseBlockIndex::Build(map.dense));
+      } catch (const InputError& e) {
+        throw InputError(dense_path.string(), 0, std::string("damaged map bundle: ") + e.what());
+      }
   }
   if (has_retrieval) {
     const std::string blob = ReadStore(dir / "retrieval.bin", kMagicRetrieval);

@@ -157,6 +157,12 @@ TEST(DenseBlocks, DamagedIndexIsRefusedNamingTheFile) {
   EXPECT_THROW(DenseBlockIndex::Decode(payload, fewer, "dense_blocks.bin"), InputError);
   EXPECT_THROW(DenseBlockIndex::Decode(payload.substr(0, payload.size() - 3), dense, "dense_blocks.bin"), InputError);
   EXPECT_THROW(DenseBlockIndex::Decode(payload + "x", dense, "dense_blocks.bin"), InputError);
+  // A cloud no grid of blocks can hold (a coordinate of 1e20 m, or 400 km apart).
+  std::vector<DensePoint> far = dense;
+  far[0].point_in_world.x() = 1e20f;
+  EXPECT_THROW(DenseBlockIndex::Build(far), InputError);
+  far[0].point_in_world.x() = 4e5f;
+  EXPECT_THROW(DenseBlockIndex::Build(far), InputError);
 }
 
 }  // namespace
