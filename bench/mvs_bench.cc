@@ -170,6 +170,7 @@ nlohmann::json EvaluateReprojectedPrior(const std::optional<std::vector<QueryGtF
                                         const std::vector<dnd::FusedPoint>& dense, const std::string& write_to = "") {
   if (!frames) return {};
   map.dense.clear();
+  map.dense_blocks.reset();  // the loaded index is of the cloud replaced here
   for (const auto& p : dense) map.dense.push_back({p.point_in_world, p.normal, p.color, {}});
   std::vector<cv::Mat> prior, qgt;
   for (const QueryGtFrame& f : *frames) {
@@ -256,6 +257,7 @@ std::vector<dnd::FusedPoint> Fuse(const MvsResult& result, const std::vector<Mvs
 dnd::MapBundle AsObservedPoints(dnd::MapBundle map, const std::vector<dnd::FusedPoint>& points,
                                 const MvsResult& result, const std::vector<int>& image_of_view) {
   map.dense.clear();
+  map.dense_blocks.reset();
   std::vector<std::vector<cv::KeyPoint>> extra_keypoints(map.images.size());
   std::vector<std::vector<int32_t>> extra_ids(map.images.size());
   for (const auto& p : points) {
