@@ -9,6 +9,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/error.h"
+#include "mapping/internal/bundle_bytes.h"
 #include "mapping/map_bundle.h"
 
 namespace dnd {
@@ -190,67 +191,55 @@ namespace {
 // One block on disk: bounds (6 float), begin, end, then `levels` level ends (uint32).
 size_t BlockBytes(int levels) { return 6 * sizeof(float) + (2 + levels) * sizeof(uint32_t); }
 
-template <typename T>
-void Append(std::string* out, const T& value) {
-  out->append(reinterpret_cast<const char*>(&value), sizeof value);
-}
-
 }  // namespace
 
 std::string DenseBlockIndex::Encode() const {
   if (!in_cloud_order()) throw InternalError("DenseBlockIndex::Encode: the cloud is not in block order");
-  std::string out;
-  Append(&out, static_cast<uint32_t>(options_.levels));
-  Append(&out, options_.block_size);
-  Append(&out, static_cast<uint64_t>(positions_.size()));
-  Append(&out, static_cast<uint64_t>(blocks_.size()));
+  internal::BundleWriter out;
+  out.Put(static_cast<uint32_t>(options_.levels));
+  out.Put(options_.block_size);
+  out.Put(static_cast<uint64_t>(positions_.size()));
+  out.Put(static_cast<uint64_t>(blocks_.size()));
   for (const DenseBlock& block : blocks_) {
-    out.append(reinterpret_cast<const char*>(block.min_corner.data()), 3 * sizeof(float));
-    out.append(reinterpret_cast<const char*>(block.max_corner.data()), 3 * sizeof(float));
-    Append(&out, block.begin);
-    Append(&out, block.end);
-    for (int l = 0; l < options_.levels; ++l) Append(&out, block.level_end[l]);
+    out.PutBytes(block.min_corner.data(), 3 * sizeof(float));
+    out.PutBytes(block.max_corner.data(), 3 * sizeof(float));
+    out.Put(block.begin);
+    out.Put(block.end);
+    for (int l = 0; l < options_.levels; ++l) out.Put(block.level_end[l]);
   }
-  return out;
+  return out.bytes();
 }
 
 DenseBlockIndex DenseBlockIndex::Decode(const std::string& payload, const std::vector<DensePoint>& dense,
                                         const std::string& file) {
-  size_t pos = 0;
-  auto fail = [&](const std::string& why) { throw InputError(file, 0, "damaged map bundle: " + why); };
-  auto get = [&](void* out, size_t size) {
-    if (payload.size() - pos < size) fail("truncated dense block index");
-    std::memcpy(out, payload.data() + pos, size);
-    pos += size;
-  };
+  internal::BundleReader reader(payload, file);
+  auto fail = [&](const std::string& why) { reader.Fail(why); };
   DenseBlockIndex index;
-  uint32_t levels = 0;
-  uint64_t num_points = 0, num_blocks = 0;
-  get(&levels, sizeof levels);
-  get(&index.options_.block_size, sizeof index.options_.block_size);
+  const uint32_t levels = reader.Get<uint32_t>();
+  index.options_.block_size = reader.Get<double>();
   index.options_.levels = static_cast<int>(std::min<uint32_t>(levels, 1000));
   std::string why;
   if (!index.options_.Check(&why)) fail("dense block index: " + why);
-  get(&num_points, sizeof num_points);
-  get(&num_blocks, sizeof num_blocks);
+  const uint64_t num_points = reader.Get<uint64_t>();
+  const uint64_t num_blocks = reader.Get<uint64_t>();
   if (num_points != dense.size())
     fail(fmt::format("dense block index covers {} points, dense.bin holds {}", num_points, dense.size()));
-  if (num_blocks > (payload.size() - pos) / BlockBytes(index.options_.levels) || num_blocks > num_points)
+  if (num_blocks > reader.remaining() / BlockBytes(index.options_.levels) || num_blocks > num_points)
     fail("dense block count larger than the file");
   index.blocks_.resize(num_blocks);
   uint32_t expected_begin = 0;
   for (DenseBlock& block : index.blocks_) {
-    get(block.min_corner.data(), 3 * sizeof(float));
-    get(block.max_corner.data(), 3 * sizeof(float));
-    get(&block.begin, sizeof block.begin);
-    get(&block.end, sizeof block.end);
+    reader.GetBytes(block.min_corner.data(), 3 * sizeof(float));
+    reader.GetBytes(block.max_corner.data(), 3 * sizeof(float));
+    block.begin = reader.Get<uint32_t>();
+    block.end = reader.Get<uint32_t>();
     const size_t b = &block - index.blocks_.data();
     if (block.begin != expected_begin || block.end <= block.begin || block.end > num_points)
       fail(fmt::format("dense block {} does not continue the blocks before it", b));
     expected_begin = block.end;
     uint32_t previous = block.begin;
     for (int l = 0; l < kMaxDenseLevels; ++l) {
-      if (l < index.options_.levels) get(&block.level_end[l], sizeof(uint32_t));
+      if (l < index.options_.levels) block.level_end[l] = reader.Get<uint32_t>();
       else block.level_end[l] = block.end;
       if (block.level_end[l] < previous || block.level_end[l] > block.end)
         fail(fmt::format("dense block {} has levels out of order", b));
@@ -266,7 +255,7 @@ DenseBlockIndex DenseBlockIndex::Decode(const std::string& payload, const std::v
     if (!bounds_finite) fail(fmt::format("dense block {} has non-finite bounds", b));
   }
   if (expected_begin != num_points) fail("dense blocks do not cover the dense cloud");
-  if (pos != payload.size()) fail("trailing bytes in the dense block index");
+  if (!reader.AtEnd()) fail("trailing bytes in the dense block index");
   index.FinishFrom(dense);
   return index;
 }

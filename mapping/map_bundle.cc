@@ -9,6 +9,7 @@
 
 #include "core/depth_io.h"
 #include "core/error.h"
+#include "mapping/internal/bundle_bytes.h"
 
 namespace dnd {
 namespace {
@@ -76,63 +77,11 @@ uint64_t Fnv1a(const std::string& bytes) {
   return hash;
 }
 
-class Writer {
- public:
-  template <typename T>
-  void Put(const T& value) {
-    static_assert(std::is_trivially_copyable<T>::value, "POD only");
-    buffer_.append(reinterpret_cast<const char*>(&value), sizeof(T));
-  }
-  void PutBytes(const void* data, size_t size) { buffer_.append(static_cast<const char*>(data), size); }
-  void PutString(const std::string& s) {
-    Put<uint32_t>(static_cast<uint32_t>(s.size()));
-    buffer_.append(s);
-  }
-  const std::string& bytes() const { return buffer_; }
-
- private:
-  std::string buffer_;
-};
-
-class Reader {
- public:
-  Reader(const std::string& bytes, std::string file) : bytes_(bytes), file_(std::move(file)) {}
-  template <typename T>
-  T Get() {
-    T value;
-    Need(sizeof(T));
-    std::memcpy(&value, bytes_.data() + pos_, sizeof(T));
-    pos_ += sizeof(T);
-    return value;
-  }
-  void GetBytes(void* out, size_t size) {
-    Need(size);
-    std::memcpy(out, bytes_.data() + pos_, size);
-    pos_ += size;
-  }
-  std::string GetString() {
-    const uint32_t size = Get<uint32_t>();
-    Need(size);
-    std::string s = bytes_.substr(pos_, size);
-    pos_ += size;
-    return s;
-  }
-  bool AtEnd() const { return pos_ == bytes_.size(); }
-  [[noreturn]] void Fail(const std::string& why) const {
-    throw InputError(file_, 0, "damaged map bundle file: " + why);
-  }
-
- private:
-  void Need(size_t size) const {
-    if (size > bytes_.size() - pos_) Fail("truncated");
-  }
-  const std::string& bytes_;
-  std::string file_;
-  size_t pos_ = 0;
-};
+using internal::BundleReader;
+using internal::BundleWriter;
 
 void WriteStore(const fs::path& path, const char (&magic)[8], const std::string& payload) {
-  Writer header;
+  BundleWriter header;
   header.PutBytes(magic, 8);
   header.Put<uint32_t>(static_cast<uint32_t>(kMapBundleVersion));
   header.Put<uint64_t>(payload.size());
@@ -186,7 +135,7 @@ void WritePly(const fs::path& path, const std::vector<MapPoint>& points) {
 }
 
 std::string EncodePoints(const std::vector<MapPoint>& points) {
-  Writer w;
+  BundleWriter w;
   w.Put<uint64_t>(points.size());
   for (const MapPoint& p : points) {
     w.PutBytes(p.point_in_world.data(), 3 * sizeof(float));
@@ -198,7 +147,7 @@ std::string EncodePoints(const std::vector<MapPoint>& points) {
 }
 
 std::vector<MapPoint> DecodePoints(const std::string& payload, const std::string& file) {
-  Reader r(payload, file);
+  BundleReader r(payload, file);
   const uint64_t n = r.Get<uint64_t>();
   if (n > payload.size() / 23) r.Fail("point count larger than the file");
   std::vector<MapPoint> points(n);
@@ -216,7 +165,7 @@ std::vector<MapPoint> DecodePoints(const std::string& payload, const std::string
 }
 
 std::string EncodeImages(const std::vector<MapImage>& images) {
-  Writer w;
+  BundleWriter w;
   w.Put<uint64_t>(images.size());
   for (const MapImage& im : images) {
     w.PutString(im.name);
@@ -248,7 +197,7 @@ std::string EncodeImages(const std::vector<MapImage>& images) {
 
 std::vector<MapImage> DecodeImages(const std::string& payload, const std::string& file,
                                    size_t num_points) {
-  Reader r(payload, file);
+  BundleReader r(payload, file);
   const uint64_t count = r.Get<uint64_t>();
   if (count > payload.size() / 64) r.Fail("image count larger than the file");
   std::vector<MapImage> images(count);
@@ -286,7 +235,7 @@ std::vector<MapImage> DecodeImages(const std::string& payload, const std::string
 }
 
 std::string EncodeDense(const std::vector<DensePoint>& dense, size_t num_images) {
-  Writer w;
+  BundleWriter w;
   w.Put<uint64_t>(dense.size());
   for (const DensePoint& p : dense) {
     w.PutBytes(p.point_in_world.data(), 3 * sizeof(float));
@@ -302,7 +251,7 @@ std::string EncodeDense(const std::vector<DensePoint>& dense, size_t num_images)
 }
 
 std::vector<DensePoint> DecodeDense(const std::string& payload, const std::string& file, size_t num_images) {
-  Reader r(payload, file);
+  BundleReader r(payload, file);
   const uint64_t n = r.Get<uint64_t>();
   if (n > payload.size() / 31) r.Fail("dense point count larger than the file");
   std::vector<DensePoint> dense(n);
