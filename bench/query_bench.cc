@@ -198,7 +198,10 @@ int main(int argc, char** argv) {
     options.warm_up = true;  // as `dnd serve` loads it
     std::shared_ptr<const QueryPipeline> pipeline;
     Timer load;
+    // One bundle for the pipelines and the reprojection bench, with the map's own
+    // models as `dnd serve` uses them (QueryPipeline::Load).
     const auto bundle = std::make_shared<const MapBundle>(MapBundle::Load(map));
+    options = WithVenueModels(options, map);
     try {
       pipeline = QueryPipeline::Create(bundle, options);
     } catch (const InputError& e) {

@@ -285,14 +285,13 @@ std::unique_ptr<QueryPipeline> QueryPipeline::Create(std::shared_ptr<const MapBu
 std::unique_ptr<QueryPipeline> QueryPipeline::Load(const fs::path& map_dir,
                                                    const QueryPipelineOptions& options) {
   auto map = std::make_shared<const MapBundle>(MapBundle::Load(map_dir));
-  QueryPipelineOptions with_venue = options;
-  // The map's own segmenter and completion model (trained on its venue by dnd map)
-  // unless one is given.
-  if (with_venue.depth.segmenter.model_path.empty())
-    with_venue.depth.segmenter.model_path = VenueSegmenterPath(map_dir);
-  if (with_venue.depth.completion.model_path.empty())
-    with_venue.depth.completion.model_path = VenueModelPath(map_dir);
-  return Create(std::move(map), with_venue);
+  return Create(std::move(map), WithVenueModels(options, map_dir));
+}
+
+QueryPipelineOptions WithVenueModels(QueryPipelineOptions options, const fs::path& map_dir) {
+  if (options.depth.segmenter.model_path.empty()) options.depth.segmenter.model_path = VenueSegmenterPath(map_dir);
+  if (options.depth.completion.model_path.empty()) options.depth.completion.model_path = VenueModelPath(map_dir);
+  return options;
 }
 
 }  // namespace dnd

@@ -100,9 +100,14 @@ class QueryPipeline {
   // index, or a model that cannot be loaded.
   static std::unique_ptr<QueryPipeline> Create(std::shared_ptr<const MapBundle> map,
                                                const QueryPipelineOptions& options);
-  // Loads the bundle at `map_dir` (MapBundle::Load) and calls Create.
+  // Loads the bundle at `map_dir` (MapBundle::Load) and calls Create with
+  // WithVenueModels(options, map_dir).
   static std::unique_ptr<QueryPipeline> Load(const fs::path& map_dir,
                                              const QueryPipelineOptions& options);
 };
+
+// `options` with the map's own segmenter and completion model (trained on its venue
+// by dnd map, MAP/person_segmenter.pt and MAP/completion_net.pt) where none is given.
+QueryPipelineOptions WithVenueModels(QueryPipelineOptions options, const fs::path& map_dir);
 
 }  // namespace dnd
