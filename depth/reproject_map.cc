@@ -365,6 +365,15 @@ bool IndexFits(const DenseBlockIndex& index, const std::vector<DensePoint>& dens
   return true;
 }
 
+// The camera model, size and parameters.
+uint64_t CameraKey(const Camera& camera) {
+  ContentHash hash;
+  hash.Add(static_cast<uint64_t>(camera.model));
+  hash.Add(static_cast<uint64_t>(camera.width) << 32 | static_cast<uint32_t>(camera.height));
+  for (double param : camera.params) hash.Add(param);
+  return hash.value();
+}
+
 uint64_t VisibilityKey(const MapBundle& map, const DenseBlockIndex& blocks) {
   ContentHash hash;
   hash.Add(static_cast<uint64_t>(map.points.size()));
@@ -382,9 +391,7 @@ uint64_t VisibilityKey(const MapBundle& map, const DenseBlockIndex& blocks) {
   hash.Add(blocks.content_key());
   for (const auto& [id, camera] : map.cameras) {
     hash.Add(id);
-    hash.Add(static_cast<uint64_t>(camera.model));
-    hash.Add(static_cast<uint64_t>(camera.width) << 32 | static_cast<uint32_t>(camera.height));
-    for (double param : camera.params) hash.Add(param);
+    hash.Add(CameraKey(camera));
   }
   hash.Add(static_cast<uint64_t>(map.images.size()));
   for (const MapImage& image : map.images) {
@@ -488,14 +495,6 @@ class FoldFreeCells {
   std::vector<uint8_t> free_;  // per cell; empty: none known
   double scale_x_ = 0, scale_y_ = 0;
 };
-
-uint64_t CameraKey(const Camera& camera) {
-  ContentHash hash;
-  hash.Add(static_cast<uint64_t>(camera.model));
-  hash.Add(static_cast<uint64_t>(camera.width) << 32 | static_cast<uint32_t>(camera.height));
-  for (double param : camera.params) hash.Add(param);
-  return hash.value();
-}
 
 // What one ReprojectMap call projects with.
 struct QueryView {
@@ -888,15 +887,13 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
                         &stats);
   stats.project_ms = timer.ElapsedMs();
   timer.Restart();
-  if (use_discs)
-    HideBehindDiscs(map, view, *visibility, blocks->any_views() ? candidates.projected.size() : num_sparse,
-                    &candidates);
+  // Only points MapVisibility models can be discs or be hidden by them: dense points
+  // without observers (sensor depth fusion) are never looked up.
+  const int64_t modeled_end = blocks->any_views() ? static_cast<int64_t>(candidates.projected.size()) : num_sparse;
+  if (use_discs) HideBehindDiscs(map, view, *visibility, static_cast<size_t>(modeled_end), &candidates);
   stats.discs_ms = timer.ElapsedMs();
   timer.Restart();
   cv::Mat zbuffer, winner, local_min;
-  // Only points MapVisibility models can be discs: dense points without observers
-  // (sensor depth fusion) are never looked up.
-  const int64_t modeled_end = blocks->any_views() ? static_cast<int64_t>(candidates.projected.size()) : num_sparse;
   auto is_disc = [&](int c) {
     return use_discs && c < modeled_end && visibility->normal(candidates.projected[c].index).squaredNorm() > 0.5f;
   };
