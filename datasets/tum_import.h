@@ -14,9 +14,9 @@
 // groundtruth.txt interpolated (SLERP on the rotation, linear on the centre) at its
 // RGB timestamp minus TumImportOptions::image_delay_s. TUM's depth and colour
 // frames are not simultaneous (fr1/rpy: 0-16 ms apart, 0.45 deg of rotation at the
-// median); align_depth warps each depth frame to its RGB frame's instant.
-// Image paths keep
-// TUM's relative paths ("rgb/<t>.jpg"); depth paths are DepthPathForImage of them.
+// median); align_depth warps each depth frame to its RGB frame's instant. Image
+// paths keep TUM's relative paths ("rgb/<t>.jpg"); depth paths are DepthPathForImage
+// of them.
 // Frame i (0-based, in RGB time order, after dropping frames without ground
 // truth) is a query when query_every > 0 and i % query_every == query_every / 2,
 // so that every query has mapping frames on both sides (N = 5: frames 2, 7, 12, ...);
