@@ -41,6 +41,9 @@ find_package(Torch REQUIRED)
 find_package(SQLiteCpp REQUIRED)
 # Debian ships cpp-httplib as a compiled library (libcpp-httplib.so + httplib.h).
 find_library(DND_HTTPLIB cpp-httplib REQUIRED)
+# dnd serve --metrics (tools/serve_metrics.h): Debian's prometheus-cpp-dev; only its core
+# (registry, text serializer): /metrics is served by the query server itself.
+find_package(prometheus-cpp CONFIG REQUIRED)
 # Debian's VTK (pulled in by PCLConfig) links VTK::mpi against MPI::MPI_C.
 find_package(MPI QUIET COMPONENTS C)
 find_package(PCL 1.10 REQUIRED COMPONENTS common filters features kdtree search)
@@ -105,6 +108,7 @@ dnd_add_library(dnd_depth depth DEPS dnd_localize dnd_fusion)
 target_link_libraries(dnd_depth PRIVATE ${TORCH_LIBRARIES})
 target_include_directories(dnd_depth SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
 dnd_add_library(dnd_tools_lib tools DEPS dnd_depth spdlog::spdlog CLI11::CLI11 ${DND_HTTPLIB})
+target_link_libraries(dnd_tools_lib PRIVATE prometheus-cpp::core)
 
 add_executable(dnd tools/main.cc)
 target_link_libraries(dnd PRIVATE dnd_tools_lib)

@@ -12,8 +12,10 @@ PACKAGES=(
   libtorch-dev
   libgtest-dev libgmock-dev libbenchmark-dev
   libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev libcpp-httplib-dev
+  prometheus-cpp-dev
   libtbb-dev libsqlitecpp-dev libyaml-cpp-dev zlib1g-dev
   curl ccache
+  haproxy  # in front of dnd serve replicas (deploy/haproxy/, scripts/serve_replicas.sh, the ServeReplicas test)
 )
 # Optional: headless browser used by the report test (skips when absent).
 if [[ "${DND_WITH_BROWSER:-1}" == "1" ]]; then PACKAGES+=(chromium); fi

@@ -19,6 +19,7 @@ namespace {
 struct ServeFlags {
   std::string map, cameras, host = "0.0.0.0";
   int port = 8080, threads = 2;
+  bool metrics = false;
   QueryServerOptions limits;  // --queue and the --max-* / --*-timeout flags (tools/serve_cli.h)
   PipelineFlags pipeline;
 };
@@ -36,6 +37,7 @@ void RunServe(const ServeFlags& flags) {
   options.host = flags.host;
   options.port = flags.port;
   options.threads = flags.threads;
+  options.metrics = flags.metrics;
   CheckServerOptionsAsFlags(options);  // before the map loads: a bad flag fails at once
   ApplyThreads(flags.threads);
   if (!fs::is_directory(flags.map)) throw InputError(flags.map, 0, "map bundle folder not found");
@@ -61,8 +63,8 @@ void RunServe(const ServeFlags& flags) {
   for (const auto& [id, c] : options.extra_cameras) all[id] = c;
   std::string cams;
   for (const auto& [id, c] : all) cams += " " + id;
-  std::cout << "dnd serve: listening on http://" << flags.host << ":" << port << " (map "
-            << pipeline->Describe().dump() << "; cameras:" << cams << ")" << std::endl;
+  std::cout << "dnd serve: listening on http://" << flags.host << ":" << port << " (map " << pipeline->Describe().dump()
+            << "; cameras:" << cams << ")" << (options.metrics ? "; Prometheus metrics at /metrics" : "") << std::endl;
   server.Run();
   // Run returned (signal or error): wake the waiter if no signal arrived.
   pthread_kill(waiter.native_handle(), SIGTERM);
@@ -76,22 +78,26 @@ void RunServe(const ServeFlags& flags) {
 
 void AddServeCommand(CLI::App& app) {
   auto flags = std::make_shared<ServeFlags>();
-  CLI::App* cmd = app.add_subcommand(
-      "serve",
-      "HTTP query service: the map and models load once (and run once on a grey frame per\n"
-      "completion slot, so that the first requests are as fast as the rest), then per frame\n"
-      "  GET  /v1/health\n"
-      "  POST /v1/query?camera=<sensor id>[&depth=1]   body: the JPEG or PNG image\n"
-      "answers {registered, pose (world->camera, qw first), inliers, timing_ms, depth_png\n"
-      "(base64 16-bit PNG, millimetres; with depth=1)}; bad input -> 400 {\"error\"};\n"
-      "a full queue -> 503. SIGTERM or Ctrl-C stops it gracefully.\n"
-      "Example: dnd serve --map MAP --cameras DATA/query --port 8080 &\n"
-      "  curl -s -H 'Content-Type: image/png' --data-binary @frame.png \\\n"
-      "       'http://localhost:8080/v1/query?camera=cam0&depth=1'");
+  CLI::App* cmd =
+      app.add_subcommand("serve",
+                         "HTTP query service: the map and models load once (and run once on a grey frame per\n"
+                         "completion slot, so that the first requests are as fast as the rest), then per frame\n"
+                         "  GET  /v1/health\n"
+                         "  POST /v1/query?camera=<sensor id>[&depth=1]   body: the JPEG or PNG image\n"
+                         "answers {registered, pose (world->camera, qw first), inliers, timing_ms, depth_png\n"
+                         "(base64 16-bit PNG, millimetres; with depth=1)}; bad input -> 400 {\"error\"};\n"
+                         "a full queue -> 503. With --metrics, GET /metrics (Prometheus text). SIGTERM or\n"
+                         "Ctrl-C stops it gracefully (running and waiting queries are answered first).\n"
+                         "Example: dnd serve --map MAP --cameras DATA/query --port 8080 &\n"
+                         "  curl -s -H 'Content-Type: image/png' --data-binary @frame.png \\\n"
+                         "       'http://localhost:8080/v1/query?camera=cam0&depth=1'");
   cmd->add_option("--map", flags->map, "Map bundle folder (from dnd map)")->required();
   cmd->add_option("--port", flags->port, "TCP port (0 = any free port, printed)")->capture_default_str();
   cmd->add_option("--host", flags->host, "Interface to listen on")->capture_default_str();
   cmd->add_option("--threads", flags->threads, "Queries computed at once")->capture_default_str();
+  cmd->add_flag("--metrics", flags->metrics,
+                "Serve GET /metrics on the same port: Prometheus text with latency histograms per stage, "
+                "queries by outcome (the registered rate), queue depth");
   AddServerLimitFlags(cmd, &flags->limits);
   cmd->add_option("--cameras", flags->cameras,
                   "Kapture folder whose sensors.txt adds query cameras (ids usable as ?camera=) "

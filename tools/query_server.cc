@@ -19,6 +19,7 @@
 #include "core/task_threads.h"
 #include "core/timer.h"
 #include "tools/report/base64.h"
+#include "tools/serve_metrics.h"
 
 #include "tools/http_server.h"  // last: OpenSSL's headers (pulled in by httplib) break Eigen's
 
@@ -86,6 +87,8 @@ struct QueryServer::Impl {
   int admitted = 0;
 
   std::atomic<long long> n_ok{0}, n_rejected{0}, n_bad{0}, n_failed{0};
+  std::atomic<int> running{0};            // admitted queries on a query thread now
+  std::unique_ptr<ServeMetrics> metrics;  // with options.metrics
 
   // Messages quote what the client sent (a camera id, percent-decoded to any bytes):
   // invalid UTF-8 is replaced, not thrown on, so that a 400 stays a 400 (issue 23).
@@ -100,7 +103,25 @@ struct QueryServer::Impl {
     if (status == 400) ++n_bad;
     if (status == 503) ++n_rejected;
     if (status >= 500 && status != 503) ++n_failed;
+    if (metrics)
+      metrics->Count(status == 503   ? QueryOutcome::kRejected
+                     : status >= 500 ? QueryOutcome::kFailed
+                                     : QueryOutcome::kBadRequest);
     Json(res, status, {{"error", message}});
+  }
+
+  void Metrics(httplib::Response& res) {
+    ServeMetrics::Load load;
+    {
+      std::lock_guard<std::mutex> lock(mutex);
+      load.in_flight = admitted;
+    }
+    load.running = running.load();
+    load.threads = options.threads;
+    load.queue = options.queue;
+    load.connections = server.counters().open;
+    res.status = 200;
+    res.set_content(metrics->Scrape(load), "text/plain; version=0.0.4; charset=utf-8");
   }
 
   void Health(httplib::Response& res) {
@@ -192,6 +213,11 @@ struct QueryServer::Impl {
     QueryResult result = workers
                              ->Run([&] {
                                wait_ms = timer.ElapsedMs();
+                               ++running;
+                               struct Done {
+                                 std::atomic<int>& running;
+                                 ~Done() { --running; }
+                               } done{running};
                                return pipeline->Query(image, cam->second, want_depth);
                              })
                              .get();
@@ -208,6 +234,10 @@ struct QueryServer::Impl {
     }
     body["timing_ms"]["server_total"] = total.ElapsedMs();
     ++n_ok;
+    if (metrics) {
+      metrics->Count(result.registered() ? QueryOutcome::kRegistered : QueryOutcome::kNotRegistered);
+      metrics->ObserveStages(body["timing_ms"].get<std::map<std::string, double>>());
+    }
     std::string text = Dump(body);
     if (!depth_png.empty()) {
       // Spliced in rather than dumped: base64 needs no escaping, and the dumper's
@@ -266,6 +296,16 @@ QueryServer::QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const Qu
       impl->Error(res, 500, std::string("internal error: ") + e.what());
     }
   });
+  if (options.metrics) {
+    impl->metrics = std::make_unique<ServeMetrics>();
+    server.Get("/metrics", [impl](const httplib::Request&, httplib::Response& res) {
+      try {
+        impl->Metrics(res);
+      } catch (const std::exception& e) {
+        Impl::Json(res, 500, {{"error", std::string("internal error: ") + e.what()}});  // not a query's outcome
+      }
+    });
+  }
   server.Post("/v1/query", [impl](const httplib::Request& req, httplib::Response& res) {
     try {
       impl->Query(req, res);
@@ -313,6 +353,7 @@ QueryServer::QueryServer(std::shared_ptr<const QueryPipeline> pipeline, const Qu
     if (!res.body.empty()) return;
     std::string message = "HTTP " + std::to_string(res.status);
     if (res.status == 404) message = "no such endpoint: use GET /v1/health or POST /v1/query?camera=<id>";
+    if (res.status == 404 && req.path == "/metrics") message = "no metrics: start dnd serve with --metrics";
     if (res.status == 413)
       message = "body larger than " + std::to_string(impl->options.max_body_bytes) +
                 " bytes (the server's limit: dnd serve --max-body-bytes)";

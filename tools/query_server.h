@@ -13,6 +13,8 @@
 //        -> 411 / 415 {"error": "..."} for a chunked or Content-Encoding (gzip, ...) body,
 //           refused before it is read: the body limit holds for Content-Length only
 //        -> 503 {"error": "..."} when `threads` queries run and `queue` more wait
+//   GET  /metrics (with `metrics`; else 404)  -> 200 Prometheus text: stage latency
+//        histograms, queries by outcome, queue depth (tools/serve_metrics.h)
 //   Any request: 431 for a head over max_header_bytes or max_headers lines, 408 for one
 //   not complete within header_timeout_s (body: body_timeout_s), 503 past
 //   max_connections; slow clients hold no thread (tools/http_server.h).
@@ -56,6 +58,11 @@ struct QueryServerOptions {
                                  // file descriptor limit, see Bind)
   int listen_backlog = 1024;     // connections the kernel queues before they are accepted
                                  // (capped by net.core.somaxconn); beyond, connects fail
+  // Serves GET /metrics on the query port (tools/serve_metrics.h). The same port, not
+  // a second listener: a scrape passes the same connection limits as any client, is
+  // answered by the workers kept for health checks while every query slot is busy,
+  // and one port per replica is all a balancer and a scraper need to know.
+  bool metrics = false;
   // Cameras beyond the map's (e.g. the query rig's sensors.txt), by sensor id.
   std::map<std::string, Camera> extra_cameras;
   bool Check(std::string* why) const;
