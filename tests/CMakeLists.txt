@@ -3,7 +3,11 @@ include(GoogleTest)
 
 # One test binary per stage folder (tests/<stage>/*_test.cc), registered with CTest.
 # Tests find the project root and ../shared through DND_SOURCE_DIR; the dnd binary
-# through DND_BINARY.
+# through DND_BINARY. After `lib`, pairs of a gtest filter and a CTest label: the
+# tests a filter selects get that label (`ctest -L REGEX` runs those whose label
+# matches), e.g. dnd_add_tests(tools dnd_tools_lib "ServeReplicas.*" "serve-replicas").
+# One label per group: gtest_discover_tests flattens a list-valued property. The
+# filters must not overlap: each test is registered once.
 function(dnd_add_tests stage lib)
   file(GLOB srcs CONFIGURE_DEPENDS ${CMAKE_CURRENT_SOURCE_DIR}/${stage}/*_test.cc)
   if(NOT srcs)
@@ -22,7 +26,20 @@ function(dnd_add_tests stage lib)
   # PASSIVE: libtorch's OpenMP threads sleep instead of spinning between layers, so
   # that tests running side by side (ctest -j) do not starve each other
   # (tools/runtime_tuning.h).
-  gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 ENVIRONMENT OMP_WAIT_POLICY=PASSIVE)
+  set(groups ${ARGN})
+  set(labelled "")
+  while(groups)
+    list(POP_FRONT groups filter label)
+    gtest_discover_tests(${name} TEST_FILTER "${filter}" DISCOVERY_TIMEOUT 60
+                         PROPERTIES TIMEOUT 900 ENVIRONMENT OMP_WAIT_POLICY=PASSIVE LABELS "${label}")
+    string(APPEND labelled "${filter}:")
+  endwhile()
+  if(labelled)
+    gtest_discover_tests(${name} TEST_FILTER "-${labelled}" DISCOVERY_TIMEOUT 60
+                         PROPERTIES TIMEOUT 900 ENVIRONMENT OMP_WAIT_POLICY=PASSIVE)
+  else()
+    gtest_discover_tests(${name} DISCOVERY_TIMEOUT 60 PROPERTIES TIMEOUT 900 ENVIRONMENT OMP_WAIT_POLICY=PASSIVE)
+  endif()
 endfunction()
 
 dnd_add_tests(core dnd_core)
@@ -31,6 +48,11 @@ dnd_add_tests(fusion dnd_fusion)
 dnd_add_tests(mapping dnd_mapping)
 dnd_add_tests(localize dnd_localize)
 dnd_add_tests(depth dnd_depth)
-dnd_add_tests(tools dnd_tools_lib)
+# serve: the query service's tests (fake pipelines, seconds; ServerBattery ~15 s);
+# serve-replicas: two real dnd serve processes behind HAProxy (the tiny map, ~1 min).
+# `ctest -L serve` runs both groups, `ctest -L replicas` the second.
+dnd_add_tests(tools dnd_tools_lib
+  "QueryServer.*:ServeLimits.*:ServeForms.*:ServeMetrics.*:ServerHostile.*:ServerBattery.*" "serve"
+  "ServeReplicas.*" "serve-replicas")
 # The fuzz corpus replay (tests/tools/fuzz_replay_test.cc) runs fuzz/'s entry functions.
 target_link_libraries(dnd_tools_tests PRIVATE dnd_fuzz_entries)
