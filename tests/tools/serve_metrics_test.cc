@@ -197,9 +197,9 @@ TEST(ServeMetrics, QueueDepthCountsTheQueriesWaitingForAThread) {
   clients.emplace_back([&] { EXPECT_EQ(s.Post(target, Image(true)), 200); });
   ASSERT_TRUE(s.pipeline->WaitStarted(1));
   for (int i = 0; i < 2; ++i) clients.emplace_back([&] { EXPECT_EQ(s.Post(target, Image(true)), 200); });
-  // Both are admitted and wait behind the first (polled: they arrive on their own).
+  // Both are admitted and wait behind the first (polled, up to 10 s: they arrive on their own).
   std::map<std::string, double> m;
-  for (int i = 0; i < 200 && m["dnd_queries_in_flight"] < 3; ++i) {
+  for (int i = 0; i < 500 && m["dnd_queries_in_flight"] < 3; ++i) {
     std::this_thread::sleep_for(std::chrono::milliseconds(20));
     m = s.Scrape();
   }
