@@ -35,6 +35,10 @@ struct SynthOptions {
   double hall_length = 0.0;         // metres along x: 16 tiny, 24 small, 40 venue
   double hall_width = 0.0;          // metres along y: 10 tiny, 14 small, 24 venue
   int mapping_frames = -1;          // 40 tiny, 120 small, 320 venue
+  // Mapping frames per second of the scene clock (the people walk on; the robot's
+  // loop is the same whatever the rate): 1. A higher rate moves the people less
+  // between frames, as a video recording does, so that SfM triangulates them.
+  double mapping_fps = 0.0;
   int query_frames = -1;            // 15 tiny, 40 small, 120 venue
   int query_frames_per_run = -1;    // consecutive query frames per handheld walk: 5
   int train_sequences = -1;         // 2 tiny, 3 small, 6 venue

@@ -45,6 +45,9 @@ void AddSynthCommand(CLI::App& app) {
   sub->add_option("--width", options->width, "Image width in pixels (default: preset's)");
   sub->add_option("--height", options->height, "Image height in pixels (default: preset's)");
   sub->add_option("--mapping-frames", options->mapping_frames, "Mapping frames (default: preset's)");
+  sub->add_option("--mapping-fps", options->mapping_fps,
+                  "Mapping frames per second of the scene clock, 0.1..60 (default 1; the robot's loop does not change, "
+                  "the people move less between frames)");
   sub->add_option("--query-frames", options->query_frames, "Query frames (default: preset's)");
   sub->add_option("--train-sequences", options->train_sequences, "Train video sequences (default: preset's)");
   sub->add_option("--train-frames", options->train_frames, "Frames per train sequence (default: preset's)");

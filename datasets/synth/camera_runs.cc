@@ -95,7 +95,7 @@ Rigid3d LookPose(const Eigen::Vector3d& center, double yaw, double pitch, double
   return Rigid3d(Eigen::Quaterniond(cam_from_world), -cam_from_world * center);
 }
 
-std::vector<CameraFrame> MappingRun(const Venue& venue, int frames, uint64_t seed) {
+std::vector<CameraFrame> MappingRun(const Venue& venue, int frames, double fps, uint64_t seed) {
   Rng rng(seed ^ 0x3A9B1C0FFEEULL);
   const double rc = 1.0;
   const double perimeter = LoopPerimeter(venue.mapping_loop, rc);
@@ -113,8 +113,8 @@ std::vector<CameraFrame> MappingRun(const Venue& venue, int frames, uint64_t see
     const double roll = 0.01 * std::sin(2.0 * kPi * i / 7.0);
     CameraFrame f;
     f.image_path = fmt::format("map/{:06d}.png", i);
-    f.time_s = 1.0 * i;
-    f.timestamp = static_cast<int64_t>(i) * 1000000;
+    f.time_s = i / fps;
+    f.timestamp = static_cast<int64_t>(std::llround(f.time_s * 1e6));
     f.cam_from_world = LookPose(Eigen::Vector3d(p.x(), p.y(), 1.1 + 0.01 * std::sin(0.7 * i)), yaw, pitch, roll);
     out.push_back(f);
   }

@@ -27,7 +27,8 @@ struct CameraFrame {
 // pitch (positive looks up) and roll (positive turns the image clockwise).
 Rigid3d LookPose(const Eigen::Vector3d& center, double yaw, double pitch, double roll);
 
-std::vector<CameraFrame> MappingRun(const Venue& venue, int frames, uint64_t seed);
+// `fps` frames per second of the scene clock (the robot's path does not depend on it).
+std::vector<CameraFrame> MappingRun(const Venue& venue, int frames, double fps, uint64_t seed);
 std::vector<CameraFrame> QueryRuns(const Venue& venue, int frames, int frames_per_run, uint64_t seed);
 // `sequence` names the first path component (seqNN) and offsets the clock.
 std::vector<CameraFrame> TrainSequence(const Venue& venue, int sequence, int frames, double fps, uint64_t seed);

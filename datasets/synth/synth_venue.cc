@@ -65,6 +65,7 @@ SynthOptions SynthOptions::Resolved() const {
   if (o.train_sequences < 0) o.train_sequences = d.train_seq;
   if (o.train_frames < 0) o.train_frames = d.train_frames;
   if (o.train_fps <= 0) o.train_fps = 15.0;
+  if (o.mapping_fps <= 0) o.mapping_fps = 1.0;
   if (o.people < 0) o.people = d.people;
   if (o.mapping_people < 0) o.mapping_people = std::min(d.mapping_people, o.people);
   return o;
@@ -83,6 +84,7 @@ bool SynthOptions::Check(std::string* why) const {
   if (query_frames < 0 || train_sequences < 0 || train_frames < 0) return fail("frame counts must be >= 0");
   if (train_sequences > 99) return fail("at most 99 train sequences");
   if (train_fps < 1 || train_fps > 60) return fail("train_fps must be in [1, 60]");
+  if (mapping_fps < 0.1 || mapping_fps > 60) return fail("mapping_fps must be in [0.1, 60]");
   if (people < 0 || people > 60000) return fail("people must be in [0, 60000] (16-bit masks)");
   if (mapping_people < 0 || mapping_people > people) return fail("mapping_people must be in [0, people]");
   if (noise_sigma < 0 || noise_sigma > 50) return fail("noise_sigma must be in [0, 50] levels");
@@ -138,7 +140,7 @@ SynthScene BuildSynthScene(const SynthOptions& options) {
   } else {
     scene.camera = Camera::Pinhole(options.width, options.height, f, f, cx, cy);
   }
-  scene.mapping = MappingRun(scene.venue, options.mapping_frames, options.seed);
+  scene.mapping = MappingRun(scene.venue, options.mapping_frames, options.mapping_fps, options.seed);
   scene.query = QueryRuns(scene.venue, options.query_frames, options.query_frames_per_run, options.seed);
   for (int s = 0; s < options.train_sequences; ++s)
     scene.train.push_back(TrainSequence(scene.venue, s, options.train_frames, options.train_fps, options.seed));

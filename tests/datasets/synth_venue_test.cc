@@ -458,3 +458,32 @@ TEST_F(SynthTinyTest, SiftFindsEnoughFeatures) {
 
 }  // namespace
 }  // namespace dnd
+
+namespace dnd {
+namespace {
+
+// --mapping-fps sets the mapping run's clock only: the robot's loop is the same,
+// the people move less between frames, the timestamps follow the rate.
+TEST(SynthMappingFps, SetsTheClockNotThePath) {
+  SynthOptions options;
+  options.preset = SynthPreset::kTiny;
+  options.seed = 3;
+  const synth::SynthScene one = synth::BuildSynthScene(options.Resolved());
+  options.mapping_fps = 4.0;
+  const synth::SynthScene four = synth::BuildSynthScene(options.Resolved());
+  ASSERT_EQ(one.mapping.size(), four.mapping.size());
+  for (size_t i = 0; i < one.mapping.size(); ++i) {
+    EXPECT_EQ(one.mapping[i].timestamp, static_cast<int64_t>(i) * 1000000);
+    EXPECT_EQ(four.mapping[i].timestamp, static_cast<int64_t>(i) * 250000);
+    EXPECT_DOUBLE_EQ(four.mapping[i].time_s, 0.25 * i);
+    EXPECT_LT(CenterErrorM(one.mapping[i].cam_from_world, four.mapping[i].cam_from_world), 1e-12);
+  }
+  EXPECT_DOUBLE_EQ(SynthOptions{}.Resolved().mapping_fps, 1.0);
+  options.mapping_fps = 100.0;
+  std::string why;
+  EXPECT_FALSE(options.Resolved().Check(&why));
+  EXPECT_NE(why.find("mapping_fps"), std::string::npos);
+}
+
+}  // namespace
+}  // namespace dnd
