@@ -483,9 +483,37 @@ std::vector<DensePoint> FuseSensorDepth(const MapBundle& map, const std::vector<
   return ToDense(FilterPointCloud(fused.points, options.dense_filter));
 }
 
-// --mvs: CPU PatchMatch over the database images, seeded with the sparse points.
-std::vector<DensePoint> RunMvs(const MapBundle& map, const std::vector<BuildImage>& images,
-                               const std::vector<int>& bundle_index, const MapBuildOptions& options) {
+// The MVS depth maps vote on the sparse and the dense points as sensor depth maps
+// do (fusion/transient_removal.h): dense evidence where the track test has only
+// the sparse points. Removes the transient ones; returns how many of each.
+std::pair<int64_t, int64_t> RemoveMvsTransients(const MvsResult& mvs, const TransientTestOptions& options,
+                                                MapBundle* map, std::vector<DensePoint>* dense) {
+  std::vector<TransientView> views;
+  for (const MvsViewResult& v : mvs.views)
+    if (!v.depth.empty()) views.push_back(MakeTransientView(v.camera, v.cam_from_world, v.depth, options));
+  std::vector<Eigen::Vector3f> positions;
+  for (const MapPoint& p : map->points) positions.push_back(p.point_in_world);
+  std::vector<char> transient(positions.size(), 0);
+  const std::vector<TransientPointVotes> sparse_votes = VoteOnPoints(views, positions, options);
+  for (size_t k = 0; k < sparse_votes.size(); ++k) transient[k] = IsTransient(sparse_votes[k], options);
+  const int64_t sparse_removed = RemoveMapPoints(transient, map);
+  positions.clear();
+  for (const DensePoint& p : *dense) positions.push_back(p.point_in_world);
+  const std::vector<TransientPointVotes> dense_votes = VoteOnPoints(views, positions, options);
+  size_t out = 0;
+  for (size_t k = 0; k < dense->size(); ++k)
+    if (!IsTransient(dense_votes[k], options)) (*dense)[out++] = std::move((*dense)[k]);
+  const int64_t dense_removed = static_cast<int64_t>(dense->size() - out);
+  dense->resize(out);
+  return {sparse_removed, dense_removed};
+}
+
+// --mvs: CPU PatchMatch over the database images, seeded with the sparse points;
+// with `transients`, its depth maps then vote on the points (RemoveMvsTransients).
+std::vector<DensePoint> RunMvs(MapBundle* map_ptr, const std::vector<BuildImage>& images,
+                               const std::vector<int>& bundle_index, const MapBuildOptions& options,
+                               MapBuildReport::Transients* transients) {
+  const MapBundle& map = *map_ptr;
   std::vector<MvsView> views;
   std::vector<uint32_t> image_of_view;  // MVS view -> index into map.images
   for (size_t i = 0; i < images.size(); ++i) {
@@ -513,6 +541,14 @@ std::vector<DensePoint> RunMvs(const MapBundle& map, const std::vector<BuildImag
       dense[p].views.push_back(image_of_view[view]);
     }
     std::sort(dense[p].views.begin(), dense[p].views.end());
+  }
+  if (transients) {
+    Timer timer;
+    const auto [sparse_removed, dense_removed] = RemoveMvsTransients(result, options.transients, map_ptr, &dense);
+    transients->sparse_removed += sparse_removed;
+    transients->dense_removed += dense_removed;
+    transients->mvs_sparse_removed = sparse_removed;
+    transients->seconds += timer.ElapsedMs() / 1000.0;
   }
   return dense;
 }
@@ -606,6 +642,26 @@ int64_t RemoveTransientDense(const std::vector<TransientView>& views, const Tran
   return removed;
 }
 
+// The report's point and observation counts of `map`.
+void CountPoints(const MapBundle& map, MapBuildReport* report) {
+  report->observations = 0;
+  report->images_registered = 0;
+  for (const MapImage& mi : map.images) {
+    int n = 0;
+    for (int32_t id : mi.point_ids) n += id >= 0;
+    report->observations += n;
+    if (n > 0) ++report->images_registered;
+  }
+  double err_sum = 0, track_sum = 0;
+  for (const MapPoint& p : map.points) {
+    err_sum += p.error;
+    track_sum += p.track_length;
+  }
+  report->points = map.points.size();
+  report->mean_track_length = map.points.empty() ? 0.0 : track_sum / map.points.size();
+  report->mean_reprojection_error_px = map.points.empty() ? 0.0 : err_sum / map.points.size();
+}
+
 // A mover mask as the bundle stores it: 16-bit instances, one per connected region.
 cv::Mat MoverInstances(const cv::Mat& mask) {
   cv::Mat labels;
@@ -677,6 +733,7 @@ bool MapBuildOptions::Check(std::string* why) const {
   if (dense && !dense_filter.Check(&sub)) return fail("dense_filter: " + sub);
   if (mvs && !mvs_options.Check(&sub)) return fail("mvs: " + sub);
   if (remove_transients && !transients.Check(&sub)) return fail("transients: " + sub);
+  if (remove_transients && !track_transients.Check(&sub)) return fail("track_transients: " + sub);
   return true;
 }
 
@@ -688,6 +745,12 @@ std::string MapBuildReport::Summary() const {
                    points, observations, mean_track_length, mean_reprojection_error_px);
   if (dense_points > 0) s << fmt::format("  dense points: {}\n", dense_points);
   s << fmt::format("  image pairs matched: {}\n", pairs);
+  if (transients.tracks_ran)
+    s << fmt::format(
+        "  transients: {} of {} points inconsistent with the other views and removed ({} by the track test, {} seen "
+        "through by the MVS depth maps), {} dense points ({:.2f} s)\n",
+        transients.sparse_removed, transients.points_tested, transients.sparse_removed - transients.mvs_sparse_removed,
+        transients.mvs_sparse_removed, transients.dense_removed, transients.seconds);
   if (transients.ran)
     s << fmt::format(
         "  transients: {:.1f} % of the tested pixels ({} images with movers), {} keypoints not lifted, {} sparse and "
@@ -734,6 +797,13 @@ nlohmann::json MapBuildReport::ToJson() const {
                        {"mask_pixels", transients.mask_pixels},
                        {"keypoints_unlifted", transients.keypoints_unlifted},
                        {"sparse_points_removed", transients.sparse_removed},
+                       {"dense_points_removed", transients.dense_removed},
+                       {"seconds", transients.seconds}};
+  if (transients.tracks_ran)
+    j["transients"] = {{"test", "tracks"},
+                       {"points_tested", transients.points_tested},
+                       {"sparse_points_removed", transients.sparse_removed},
+                       {"mvs_sparse_points_removed", transients.mvs_sparse_removed},
                        {"dense_points_removed", transients.dense_removed},
                        {"seconds", transients.seconds}};
   nlohmann::json stages = nlohmann::json::object();
@@ -840,8 +910,6 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
     FindMovers(&images, options, &transient_views, &report.transients);
     report.transients.seconds += transient_timer.ElapsedMs() / 1000.0;
     clock.Done("transient_pixels");
-  } else if (options.remove_transients) {
-    report.notes.push_back("transient test not run: it needs the recording's depth (--source depth)");
   }
 
   std::vector<Rigid3d> pair_poses;
@@ -917,29 +985,24 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
     map.images.push_back(std::move(mi));
   }
   map.points = std::move(points);
+  if (source == MapSource::kSfm && options.remove_transients) {
+    const TrackTransientResult tracks = FindTransientTracks(map, options.track_transients);
+    report.transients.tracks_ran = true;
+    report.transients.points_tested = static_cast<int64_t>(map.points.size());
+    report.transients.sparse_removed = RemoveMapPoints(tracks.transient, &map);
+    report.transients.seconds = tracks.seconds;
+    clock.Done("transient_tracks");
+  }
   for (size_t i = 0; i < images.size(); ++i)
     if (in_bundle[i] && !images[i].mover_mask.empty())
       map.mover_masks.emplace_back(images[i].record->path, MoverInstances(images[i].mover_mask));
 
-  for (const MapImage& mi : map.images) {
-    int n = 0;
-    for (int32_t id : mi.point_ids) n += id >= 0;
-    report.observations += n;
-    if (n > 0) ++report.images_registered;
-  }
+  CountPoints(map, &report);
   if (report.images_registered < options.min_registered_images)
     throw InputError(kapture_dir.string(), 0,
                      fmt::format("only {} images observe map points (need at least {}); the images may not overlap",
                                  report.images_registered, options.min_registered_images));
   if (map.points.empty()) throw InputError(kapture_dir.string(), 0, "the map has no points");
-  double err_sum = 0, track_sum = 0;
-  for (const MapPoint& p : map.points) {
-    err_sum += p.error;
-    track_sum += p.track_length;
-  }
-  report.points = map.points.size();
-  report.mean_track_length = track_sum / map.points.size();
-  report.mean_reprojection_error_px = err_sum / map.points.size();
 
   if (options.dense) {
     map.dense = FuseSensorDepth(map, images, bundle_index, kapture, options, kapture_dir);
@@ -952,8 +1015,10 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
     }
   }
   if (options.mvs) {
-    std::vector<DensePoint> mvs = RunMvs(map, images, bundle_index, options);
+    const bool mvs_votes = source == MapSource::kSfm && options.remove_transients;
+    std::vector<DensePoint> mvs = RunMvs(&map, images, bundle_index, options, mvs_votes ? &report.transients : nullptr);
     map.dense.insert(map.dense.end(), mvs.begin(), mvs.end());
+    if (mvs_votes) CountPoints(map, &report);  // its depth maps removed sparse points
     clock.Done("mvs");
   }
   report.dense_points = map.dense.size();
@@ -990,7 +1055,7 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
       {"features", FeatureOptionsToJson(options.features)},
       {"mvs", options.mvs},
       {"dense", options.dense},
-      {"remove_transients", options.remove_transients && source == MapSource::kDepth},
+      {"remove_transients", options.remove_transients},
       {"pairs",
        {{"sequential_overlap", options.pairs.sequential_overlap},
         {"pose_neighbors", options.pairs.pose_neighbors},

@@ -37,6 +37,7 @@
 #include "mapping/mvs.h"
 #include "mapping/pair_selection.h"
 #include "mapping/prior_bundle_adjustment.h"
+#include "mapping/track_transients.h"
 
 namespace dnd {
 
@@ -79,8 +80,13 @@ struct MapBuildOptions {
   // The pixels become the bundle's mover masks (MapBundle::mover_masks). Real venue
   // recordings come without person masks; this is what keeps their people out of
   // the map (issue: on the Bonn crowd 76 % of the prior's static pixels were ghosts).
+  // --source sfm (no depth maps): the test of mapping/track_transients.h instead,
+  // on the triangulated points, before --mvs (which they seed): points that the
+  // other views saw through, or that float in front of (or lie behind) everything
+  // their own observers saw around them, are removed.
   bool remove_transients = true;
   TransientTestOptions transients;
+  TrackTransientOptions track_transients;
   int threads = 0;     // COLMAP threads (0 = all); dnd's TBB pool is set by the caller
   bool progress = true;  // progress bars on stderr (when it is a terminal)
 
@@ -159,9 +165,14 @@ struct MapBuildReport {
   double mean_track_length = 0.0;
   double mean_reprojection_error_px = 0.0;
   int pairs = 0;              // image pairs matched
-  // The transient test (--source depth), what each part removed.
+  // The transient test, what each part removed: --source depth (pixels, keypoints,
+  // points); --source sfm (tracks_ran: the track test, then with --mvs the MVS depth
+  // maps' votes; sparse_removed counts both, dense_removed the MVS points).
   struct Transients {
-    bool ran = false;
+    bool ran = false;                               // the depth test (its mover masks train the venue segmenter)
+    bool tracks_ran = false;                        // the SfM track test
+    int64_t points_tested = 0;                      // the track test
+    int64_t mvs_sparse_removed = 0;                 // --source sfm --mvs: sparse points the MVS depth maps saw through
     int64_t cells_tested = 0, cells_transient = 0;  // the per-pixel test
     int64_t keypoints_unlifted = 0;                 // keypoints on transient pixels
     int64_t sparse_removed = 0, dense_removed = 0;  // the point test

@@ -222,10 +222,12 @@ void AddMapCommand(CLI::App& app) {
                 "By default it is left out (grown by 2 px), so that people who walked through the mapping run\n"
                 "leave no points in front of the background; frames without a mask are used whole");
   sub->add_flag("--keep-transients", flags->keep_transients,
-                "--source depth: skip the transient test. By default the recording's own depth maps vote out\n"
-                "what moved (a view that looks through a point and sees a farther surface saw that space\n"
-                "empty): those pixels are not lifted or fused, and map points seen through are removed. The\n"
-                "pixels found become the bundle's mover masks (MAP/masks/<image>.png); no masks are needed");
+                "skip the transient test. By default the recording votes on itself, no masks needed: with\n"
+                "--source depth its depth maps vote out what moved (a view that looks through a point and sees\n"
+                "a farther surface saw that space empty): those pixels are not lifted or fused, map points seen\n"
+                "through are removed, and the pixels become the bundle's mover masks (MAP/masks/<image>.png);\n"
+                "with --source sfm the points each image observed do (mapping/track_transients.h): points seen\n"
+                "through, or floating in front of (lying behind) all their observers saw around them, are removed");
   sub->add_flag("--no-venue-segmenter", flags->no_venue_segmenter,
                 "--source depth without person masks: skip fine-tuning the person segmenter on the recording's\n"
                 "movers. By default the shipped segmenter learns the venue's people from the mover masks (labels)\n"
