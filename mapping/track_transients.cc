@@ -89,7 +89,7 @@ TestView MakeTestView(const MapBundle& map, const MapImage& image, const TrackTr
   view.cam_from_world = image.cam_from_world;
   view.centre_in_world = CameraCenterInWorld(image.cam_from_world);
   view.radius_px = ScaledPx(options.radius_px, *view.camera, 1.0 / 80);
-  view.surround_px = std::max(view.radius_px, ScaledPx(options.surround_px, *view.camera, 1.0 / 16));
+  view.surround_px = std::max(view.radius_px, ScaledPx(options.surround_px, *view.camera, 1.0 / 12));
 
   std::vector<ObservedPoint> observed;
   for (size_t k = 0; k < image.keypoints.size(); ++k) {

@@ -37,7 +37,7 @@ struct TrackTransientOptions {
   // Pixel radii at the image's resolution; 0 = scaled with the image width (the
   // values in brackets are those at 320 px).
   double radius_px = 0;                 // [4] observed points that speak for V at P's projection (width / 80)
-  double surround_px = 0;               // [20] observed points around P's projection (width / 16)
+  double surround_px = 0;               // [27] observed points around P's projection (width / 12)
   int min_quadrants = 3;                // of 4: how far round P "all around" must reach
   double seen_through_margin = 0.10;    // relative: clearly farther than z (1 + margin) + margin_m
   double seen_through_margin_m = 0.05;  // metres

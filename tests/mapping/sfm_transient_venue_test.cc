@@ -98,8 +98,8 @@ TEST(SfmTransientVenue, PointsFloatingInFreeSpaceAreRemovedWithoutMasks) {
       static_cast<long long>(with_test.floating), map.points.size(), static_cast<long long>(without_test.floating),
       kept.points.size(), static_cast<long long>(with_test.on_surface), static_cast<long long>(without_test.on_surface),
       static_cast<long long>(with_test.on_people), static_cast<long long>(without_test.on_people));
-  // Measured (COLMAP's matching varies a little from run to run): 13 of 1,859
-  // without the test, 0 of 1,840 with it; 1,257 points on surfaces either way.
+  // Measured (COLMAP's matching varies a little from run to run): 12-13 of
+  // 1,859-1,862 without the test, 0 with it; 1,250-1,271 points on surfaces either way.
   ASSERT_GE(without_test.floating, 6);
   EXPECT_LE(with_test.floating, without_test.floating / 4);
   EXPECT_LE(with_test.on_people, without_test.on_people);
