@@ -167,13 +167,19 @@ TransientView MakeTransientView(const Camera& camera, const Rigid3d& cam_from_wo
   view.far = cv::Mat::zeros(cells_y, cells_x, CV_32FC1);
   view.centre = cv::Mat::zeros(cells_y, cells_x, CV_32FC1);
   auto valid = [&](float d) { return d >= options.min_depth_m && d <= options.max_depth_m; };
+  // A reading beyond max_depth_m is no sample to test, but it still says that the
+  // witness saw free space up to there: a person seen against a far hall (a third of
+  // some synthetic frames read > 10 m) is seen through by the views after they left.
+  // It counts as a reading at max_depth_m. (Sensors that read 0 out of range say nothing.)
+  const float beyond = static_cast<float>(options.max_depth_m);
   for (int cy = 0; cy < cells_y; ++cy)
     for (int cx = 0; cx < cells_x; ++cx) {
       float near = 0.f, far = 0.f;
       for (int v = cy * c; v < std::min((cy + 1) * c, camera.height); ++v) {
         const float* row = depth.ptr<float>(v);
         for (int u = cx * c; u < std::min((cx + 1) * c, camera.width); ++u) {
-          const float d = row[u];
+          float d = row[u];
+          if (d > options.max_depth_m && std::isfinite(d)) d = beyond;
           if (!valid(d)) continue;
           near = near == 0.f ? d : std::min(near, d);
           far = std::max(far, d);

@@ -82,6 +82,32 @@ TEST(TransientTest, KeepsWhatEveryViewSaw) {
   EXPECT_EQ(result.transient_cells, 0) << result.Summary();
 }
 
+// A person seen against a far hall: the other views read the wall beyond
+// max_depth_m. Such a reading is still free space up to max_depth_m, so they see
+// through the mover (tiny seed 2's mapping run: a third of some frames read > 10 m,
+// and the test missed the torsos in front of them). A sensor's 0 (no reading)
+// says nothing.
+TEST(TransientTest, ReadingsBeyondTheRangeSeeThrough) {
+  TransientTestOptions options;
+  options.max_depth_m = 3.5;  // the wall is at z = 4: every wall pixel reads beyond it
+  const int mover_view = 4;
+  cv::Mat mover;
+  std::vector<test::SynthView> rendered = Render(mover_view, &mover);
+  const TransientPixelsResult result = FindTransientPixels(MakeViews(rendered, options), options);
+  const cv::Mat mask = FullResolutionMask(result.cell_masks[mover_view], kWidth, kHeight, options);
+  const double found = static_cast<double>(cv::countNonZero(mask & mover)) / cv::countNonZero(mover);
+  std::printf("wall beyond the range: %.3f of the mover found\n", found);
+  EXPECT_GT(found, 0.95);
+  for (int i = 0; i < kViews; ++i)
+    if (i != mover_view) EXPECT_EQ(cv::countNonZero(result.cell_masks[i]), 0) << "view " << i;
+
+  // The other views reading nothing at all (0) say nothing about it.
+  for (int i = 0; i < kViews; ++i)
+    if (i != mover_view) rendered[i].depth.setTo(0.f);
+  const TransientPixelsResult silent = FindTransientPixels(MakeViews(rendered, options), options);
+  EXPECT_EQ(cv::countNonZero(silent.cell_masks[mover_view]), 0);
+}
+
 TEST(TransientTest, PointVotes) {
   const TransientTestOptions options;
   const std::vector<TransientView> views = MakeViews(Render(4, nullptr), options);
