@@ -10,8 +10,12 @@
 namespace dnd {
 
 bool PersonSegmenterOptions::Check(std::string* why) const {
-  if (!(threshold > 0 && threshold < 1)) {
-    if (why) *why = "segmenter threshold must be in (0, 1)";
+  if (!(threshold == 0 || (threshold > 0 && threshold < 1))) {
+    if (why) *why = "segmenter threshold must be in (0, 1), or 0 for the model's own";
+    return false;
+  }
+  if (!(seed_threshold > 0 && seed_threshold < 1)) {
+    if (why) *why = "segmenter seed_threshold must be in (0, 1)";
     return false;
   }
   if (!(boundary_threshold > 0 && boundary_threshold < 1)) {
@@ -29,13 +33,33 @@ bool PersonSegmenterOptions::Check(std::string* why) const {
   return true;
 }
 
+namespace {
+
+// The 8-connected regions of `mask` that hold at least one pixel of `seeds`
+// (hysteresis, as Canny's edges: a weak response counts where it continues a strong one).
+cv::Mat KeepSeededRegions(const cv::Mat& mask, const cv::Mat& seeds) {
+  cv::Mat labels;
+  const int n = cv::connectedComponents(mask, labels, 8, CV_32S);
+  std::vector<uint8_t> seeded(n, 0);
+  for (int i = 0; i < mask.rows * mask.cols; ++i)
+    if (seeds.at<uint8_t>(i)) seeded[labels.at<int32_t>(i)] = 1;
+  cv::Mat kept = cv::Mat::zeros(mask.size(), CV_8UC1);
+  for (int i = 0; i < mask.rows * mask.cols; ++i)
+    if (labels.at<int32_t>(i) > 0 && seeded[labels.at<int32_t>(i)]) kept.at<uint8_t>(i) = 255;
+  return kept;
+}
+
+}  // namespace
+
 cv::Mat InstancesFromProbabilities(const PersonProbabilities& probabilities, const PersonSegmenterOptions& options) {
   const cv::Mat& person_p = probabilities.person;
   if (person_p.empty() || person_p.type() != CV_32F) throw InputError("person probabilities must be CV_32F");
   const bool has_boundary = !probabilities.boundary.empty();
   if (has_boundary && (probabilities.boundary.type() != CV_32F || probabilities.boundary.size() != person_p.size()))
     throw InputError("boundary probabilities must be CV_32F of the person probabilities' size");
-  const cv::Mat person = person_p > options.threshold;
+  const double threshold = options.threshold > 0 ? options.threshold : kDefaultPersonThreshold;
+  cv::Mat person = person_p > threshold;
+  if (options.seed_threshold > threshold) person = KeepSeededRegions(person, person_p > options.seed_threshold);
   cv::Mat core = person.clone();
   if (has_boundary) core.setTo(0, probabilities.boundary > options.boundary_threshold);
   cv::Mat labels;

@@ -13,9 +13,18 @@
 
 namespace dnd {
 
+inline constexpr double kDefaultPersonThreshold = 0.5;
+
 struct PersonSegmenterOptions {
   std::string model_path;     // .pt (+ .json beside it); empty = the shipped default
-  double threshold = 0.5;     // probability above which a pixel is a person
+  // Probability above which a pixel is a person; 0 = the model's own (its JSON's
+  // "person_threshold", else kDefaultPersonThreshold). Venue segmenters are written
+  // with a lower one than the shipped model (docs/training.md, "Venue segmenter").
+  double threshold = 0;
+  // A person needs at least one pixel above this; below it and above `threshold`,
+  // pixels count only where they connect to such a pixel. Equal to or under
+  // `threshold`: plain thresholding.
+  double seed_threshold = kDefaultPersonThreshold;
   double boundary_threshold = 0.3;  // above it, a person pixel lies between two people (0.5: F 0.55, 0.3: 0.50 on tiny seed 7)
   int min_blob_pixels = 12;   // smaller instances are dropped (speckle)
   // Instances grow by this many pixels into the background around them: the

@@ -201,7 +201,11 @@ void AddDepthCommand(CLI::App& app) {
                   "Person segmenter .pt for --masks learned (default: MAP/person_segmenter.pt, the venue's own from dnd map, "
                   "else the shipped models/person_segmenter.pt)");
   sub->add_option("--segmenter-threshold", flags->segmenter.threshold,
-                  "Person probability above which --masks learned marks a pixel")->capture_default_str();
+                  "Person probability above which --masks learned marks a pixel (0 = the model's own: 0.5 for the "
+                  "shipped segmenter, lower for a venue's, see docs/training.md)")->capture_default_str();
+  sub->add_option("--segmenter-seed-threshold", flags->segmenter.seed_threshold,
+                  "A marked person needs a pixel above this probability; weaker pixels join only where they touch one")
+      ->capture_default_str();
   sub->add_option("--boundary-threshold", flags->segmenter.boundary_threshold,
                   "Between-people boundary probability above which --masks learned splits two people")
       ->capture_default_str();

@@ -27,6 +27,7 @@ struct MapFlags {
   bool mvs = false, dense = false, keep_people = false, keep_transients = false, no_venue_segmenter = false;
   bool no_venue_network = false;
   int venue_segmenter_steps = 300;
+  double venue_segmenter_threshold = 0.3;
   int venue_network_steps = 200;
   int threads = 0;
   int max_features = FeatureOptions{}.max_features;
@@ -87,6 +88,11 @@ void TrainVenueSegmenter(const MapFlags& flags, const fs::path& bundle, MapBuild
   seg.crop_width = 320;
   seg.crop_height = 240;
   seg.learning_rate = 3e-4;
+  // A person pixel the segmenter misses takes the background's depth (AbsRel ~1 on
+  // it); a false one is painted near the surface it shows. The venue model, taught
+  // by one recording's cameras, is less sure of people seen otherwise at query time,
+  // so it decides at a lower probability (docs/training.md, "Venue segmenter").
+  seg.person_threshold = flags.venue_segmenter_threshold;
   seg.out = bundle / kVenueSegmenterFile;
   seg.threads = flags.threads;
   const TrainSegmenterReport seg_report = TrainSegmenter(seg);
@@ -243,6 +249,10 @@ void AddMapCommand(CLI::App& app) {
   sub->add_option("--venue-segmenter-steps", flags->venue_segmenter_steps,
                   "optimisation steps of that fine-tuning (batch 4, whole 320x240 frames)")
       ->check(CLI::Range(1, 100000))
+      ->capture_default_str();
+  sub->add_option("--venue-segmenter-threshold", flags->venue_segmenter_threshold,
+                  "person probability above which the venue segmenter marks a pixel (written into the model)")
+      ->check(CLI::Range(0.01, 0.99))
       ->capture_default_str();
   sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
   sub->add_option("--max-features", flags->max_features, "RootSIFT keypoints per image (the localiser's default)")

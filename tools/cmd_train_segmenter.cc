@@ -80,6 +80,17 @@ void AddTrainSegmenterCommand(CLI::App& app) {
   cmd->add_option("--lr", o.learning_rate, "Adam learning rate (x0.3 at 60 % and 85 % of the steps)")
       ->capture_default_str();
   cmd->add_option("--positive-weight", o.positive_weight, "BCE weight of person pixels")->capture_default_str();
+  cmd->add_option("--max-zoom", o.max_zoom,
+                  "Zoom augmentation: magnify crops by up to this factor (1 = off; nearer cameras than the recording's)")
+      ->capture_default_str();
+  cmd->add_option("--person-threshold", o.person_threshold,
+                  "Decision threshold written into the model (used where --segmenter-threshold is 0, the default)")
+      ->capture_default_str();
+  cmd->add_option("--keep-init", o.keep_init_share,
+                  "After training, mix the weights back towards --init's by this share (0 = off; 0.5 halfway)")
+      ->capture_default_str();
+  cmd->add_option("--zoom-share", o.zoom_share, "Share of the crops that are magnified (with --max-zoom > 1)")
+      ->capture_default_str();
   cmd->add_flag("--scale", o.scale,
                 "Also learn each person's head width in pixels (a third output), from the masks' whole heads:\n"
                 "it gives the depth of people whose feet are hidden, also where their masks merge");

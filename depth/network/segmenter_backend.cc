@@ -20,6 +20,13 @@ class NetworkPersonSegmenter final : public PersonSegmenter {
       : net_(LoadPersonSegmenter(path)) {
     ToChannelsLast(*net_);
     options_ = options;
+    if (options_.threshold == 0) {
+      const nlohmann::json json = ReadModelJson(path);
+      const auto it = json.find("person_threshold");
+      options_.threshold = it != json.end() && it->is_number() ? it->get<double>() : kDefaultPersonThreshold;
+      if (!(options_.threshold > 0 && options_.threshold < 1))
+        throw InputError(ModelJsonPath(path).string(), 0, "person_threshold must be in (0, 1)");
+    }
     model_path_ = path;
   }
 

@@ -190,13 +190,41 @@ std::vector<Frame> LoadFrames(const fs::path& images_root, const fs::path& masks
   return frames;
 }
 
+// The frame magnified by `zoom` about a random point (a nearer camera: people
+// larger and cut by the borders), at the frame's size. The head-width label is
+// relative to the image width, so it grows by the zoom too.
+void Zoom(const Frame& frame, double zoom, std::mt19937_64& rng, cv::Mat* rgb, cv::Mat* target) {
+  const cv::Size size = frame.rgb.size();
+  const cv::Size big(static_cast<int>(std::lround(size.width * zoom)), static_cast<int>(std::lround(size.height * zoom)));
+  std::uniform_int_distribution<int> x0(0, big.width - size.width), y0(0, big.height - size.height);
+  const cv::Rect roi(x0(rng), y0(rng), size.width, size.height);
+  cv::Mat big_rgb, big_target;
+  cv::resize(frame.rgb, big_rgb, big, 0, 0, cv::INTER_LINEAR);
+  // Nearest: the labels are 0/1 and per-person values, never blended across people.
+  cv::resize(frame.target, big_target, big, 0, 0, cv::INTER_NEAREST);
+  *rgb = big_rgb(roi).clone();
+  *target = big_target(roi).clone();
+  std::vector<cv::Mat> channels;
+  cv::split(*target, channels);
+  channels[2] += std::log(zoom);
+  cv::merge(channels, *target);
+}
+
 // A random crop, flipped half the time, with a per-channel gain and an offset (the
-// venue's lighting and the cameras' exposure vary).
-void Augment(const Frame& frame, const cv::Size& crop, std::mt19937_64& rng, cv::Mat* rgb, cv::Mat* target) {
-  std::uniform_int_distribution<int> x0(0, frame.rgb.cols - crop.width), y0(0, frame.rgb.rows - crop.height);
+// venue's lighting and the cameras' exposure vary); magnified first with
+// probability `zoom_share`, by a log-uniform factor in [1, max_zoom].
+void Augment(const Frame& frame, const cv::Size& crop, double max_zoom, double zoom_share, std::mt19937_64& rng,
+             cv::Mat* rgb, cv::Mat* target) {
+  std::uniform_real_distribution<double> unit01(0, 1);
+  cv::Mat source_rgb = frame.rgb, source_target = frame.target;
+  if (max_zoom > 1 && unit01(rng) < zoom_share) {
+    const double zoom = std::exp(unit01(rng) * std::log(max_zoom));
+    Zoom(frame, zoom, rng, &source_rgb, &source_target);
+  }
+  std::uniform_int_distribution<int> x0(0, source_rgb.cols - crop.width), y0(0, source_rgb.rows - crop.height);
   const cv::Rect roi(x0(rng), y0(rng), crop.width, crop.height);
-  *rgb = frame.rgb(roi).clone();
-  *target = frame.target(roi).clone();
+  *rgb = source_rgb(roi).clone();
+  *target = source_target(roi).clone();
   if (rng() & 1) {
     cv::flip(*rgb, *rgb, 1);
     cv::flip(*target, *target, 1);
@@ -214,6 +242,27 @@ void Augment(const Frame& frame, const cv::Size& crop, std::mt19937_64& rng, cv:
     *rgb += noise;
   }
   cv::min(cv::max(*rgb, 0.0), 1.0, *rgb);
+}
+
+// Weight-space ensembling (WiSE-FT, Wortsman et al., CVPR 2022): the fine-tuned
+// weights mixed back towards the model they started from. A venue's recording
+// teaches its own look and people, but only from its own cameras; the mix keeps
+// what the starting model knew of other cameras (nearer people, other heights).
+void BlendTowardsInit(const fs::path& init_path, double init_share, PersonSegmenterNet net) {
+  PersonSegmenterNet init = LoadPersonSegmenter(init_path);
+  PersonSegmenterNet init_like(net->config);
+  CopySegmenterWeights(init, init_like);  // the init's weights in net's architecture (its outputs)
+  torch::NoGradGuard no_grad;
+  auto blend = [&](torch::OrderedDict<std::string, torch::Tensor> into,
+                   torch::OrderedDict<std::string, torch::Tensor> from) {
+    for (auto& item : into) {
+      torch::Tensor& value = item.value();
+      if (!value.is_floating_point()) continue;  // counters (BatchNorm's batches tracked)
+      value.mul_(1 - init_share).add_(from[item.key()].to(value.device()), init_share);
+    }
+  };
+  blend(net->named_parameters(true), init_like->named_parameters(true));
+  blend(net->named_buffers(true), init_like->named_buffers(true));
 }
 
 torch::Tensor DiceLoss(const torch::Tensor& probability, const torch::Tensor& target) {
@@ -236,6 +285,11 @@ bool TrainSegmenterOptions::Check(std::string* why) const {
     return fail("crop size must be >= 32 and a multiple of 16");
   if (crop_width > input_width || crop_height > input_height) return fail("crop must fit in the input size");
   if (!(learning_rate > 0) || !(positive_weight > 0)) return fail("learning rate and positive weight must be > 0");
+  if (!(max_zoom >= 1 && max_zoom <= 4)) return fail("max zoom must be in [1, 4]");
+  if (!(zoom_share >= 0 && zoom_share <= 1)) return fail("zoom share must be in [0, 1]");
+  if (!(person_threshold > 0 && person_threshold < 1)) return fail("the person threshold must be in (0, 1)");
+  if (!(keep_init_share >= 0 && keep_init_share <= 1)) return fail("the init share kept must be in [0, 1]");
+  if (keep_init_share > 0 && init.empty()) return fail("keeping a share of the init weights needs --init");
   if (!(scale_weight >= 0)) return fail("scale weight must be >= 0");
   if (!scale_depth.empty() && scale_depth.size() != inputs.size())
     return fail("give one --scale-depth folder per --input");
@@ -378,7 +432,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
     std::uniform_int_distribution<size_t> pick(0, frames.size() - 1);
     for (int b = 0; b < options.batch; ++b) {
       cv::Mat rgb, target;
-      Augment(frames[pick(rng)], crop, rng, &rgb, &target);
+      Augment(frames[pick(rng)], crop, options.max_zoom, options.zoom_share, rng, &rgb, &target);
       rgbs.push_back(TensorFromMat(rgb));
       targets.push_back(TensorFromMat(target));
     }
@@ -434,6 +488,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
 
   net->eval();
   ToDefaultLayout(*net);
+  if (!options.init.empty() && options.keep_init_share > 0) BlendTowardsInit(options.init, options.keep_init_share, net);
   nlohmann::json extra = {{"training",
                            {{"steps", report.steps},
                             {"frames", report.frames},
@@ -447,6 +502,7 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
                             {"last_loss", report.last_loss},
                             {"train_iou", report.train_iou},
                             {"scale_weight", config.scale_output ? options.scale_weight : 0.0}}}};
+  extra["person_threshold"] = options.person_threshold;
   std::vector<std::string> inputs;
   for (const auto& p : options.inputs) inputs.push_back(p.string());
   extra["training"]["inputs"] = inputs;

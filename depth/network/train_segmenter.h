@@ -34,6 +34,17 @@ struct TrainSegmenterOptions {
   int batch = 8;
   int crop_width = 192, crop_height = 144;    // random crops (multiples of 16) of the resized frames
   double learning_rate = 2e-3;    // Adam; x0.3 after 60 % and again after 85 % of the steps
+  // Zoom augmentation: this share of the crops is magnified first, by a log-uniform
+  // factor in [1, max_zoom] (1 = off). Query cameras come nearer to people than a
+  // mapping run does (docs/training.md, "Venue segmenter").
+  double max_zoom = 1.0;
+  double zoom_share = 0.5;
+  // The decision threshold the model is to be used at, written into its JSON
+  // ("person_threshold"; PersonSegmenterOptions::threshold 0 reads it).
+  double person_threshold = kDefaultPersonThreshold;
+  // After training, the weights are mixed back towards `init`'s by this share
+  // (0 = the fine-tuned weights as they are; docs/training.md, "Venue segmenter").
+  double keep_init_share = 0.0;
   double positive_weight = 2.0;   // BCE weight of person pixels (they are ~20 % of a crowded frame)
   bool scale = false;             // also learn the head-width output (SegmenterConfig::scale_output)
   double scale_weight = 1.0;      // weight of its L1 loss on log head width

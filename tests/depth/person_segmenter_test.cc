@@ -338,6 +338,109 @@ TEST(PersonSegmenter, InstancesDropSpeckleAndSplitAtBoundaries) {
   EXPECT_EQ(max_id, 2);
 }
 
+// Hysteresis: pixels between `threshold` and `seed_threshold` are people only where
+// they touch a pixel above the seed threshold (a venue model's weaker torso pixels
+// next to its sure head; not a weak blob on its own).
+TEST(PersonSegmenter, WeakPixelsCountWhereTheyTouchAStrongOne) {
+  PersonProbabilities p;
+  p.person = cv::Mat(40, 60, CV_32F, cv::Scalar(0.1));
+  p.person(cv::Rect(5, 5, 10, 10)).setTo(0.9);    // a sure core: 100 px
+  p.person(cv::Rect(5, 15, 10, 15)).setTo(0.35);  // its weak continuation: 150 px
+  p.person(cv::Rect(40, 5, 10, 20)).setTo(0.4);   // a weak blob alone: 200 px
+  PersonSegmenterOptions options;
+  options.grow_pixels = 0;
+  EXPECT_EQ(cv::countNonZero(InstancesFromProbabilities(p, options)), 100);  // 0 = 0.5 without a model
+  options.threshold = 0.3;
+  const cv::Mat weak = InstancesFromProbabilities(p, options);
+  EXPECT_EQ(cv::countNonZero(weak), 250);
+  EXPECT_EQ(weak.at<uint16_t>(25, 8), weak.at<uint16_t>(8, 8));  // one person
+  EXPECT_EQ(weak.at<uint16_t>(10, 45), 0);
+  options.seed_threshold = 0.3;  // plain thresholding
+  EXPECT_EQ(cv::countNonZero(InstancesFromProbabilities(p, options)), 450);
+  options.seed_threshold = 1.0;
+  std::string why;
+  EXPECT_FALSE(options.Check(&why));
+}
+
+// A model carries the threshold it is to be used at: threshold 0 reads it, an
+// explicit one overrides it, a bad one is refused naming the file.
+TEST(PersonSegmenter, ModelCarriesItsThreshold) {
+  const fs::path dir = test::MakeTempDir("dnd_segmenter_threshold");
+  SegmenterConfig config;
+  config.width = 8;
+  config.input_width = 64;
+  config.input_height = 48;
+  PersonSegmenterNet net(config);
+  net->eval();
+  SavePersonSegmenter(net, dir / "plain.pt");
+  SavePersonSegmenter(net, dir / "venue.pt", {{"person_threshold", 0.3}});
+  SavePersonSegmenter(net, dir / "bad.pt", {{"person_threshold", 1.5}});
+  PersonSegmenterOptions options;
+  options.model_path = (dir / "plain.pt").string();
+  EXPECT_DOUBLE_EQ(PersonSegmenter::Load(options)->options().threshold, kDefaultPersonThreshold);
+  options.model_path = (dir / "venue.pt").string();
+  EXPECT_DOUBLE_EQ(PersonSegmenter::Load(options)->options().threshold, 0.3);
+  options.threshold = 0.6;
+  EXPECT_DOUBLE_EQ(PersonSegmenter::Load(options)->options().threshold, 0.6);
+  options.threshold = 0;
+  options.model_path = (dir / "bad.pt").string();
+  try {
+    PersonSegmenter::Load(options);
+    FAIL() << "a threshold outside (0, 1) must be refused";
+  } catch (const InputError& e) {
+    EXPECT_NE(std::string(e.what()).find("bad.json"), std::string::npos) << e.what();
+  }
+  fs::remove_all(dir);
+}
+
+// Training writes the threshold; the zoom augmentation still learns the figures;
+// keeping the whole init share gives back the init model's predictions.
+TEST(PersonSegmenter, TrainingWritesItsThresholdZoomsAndKeepsItsInit) {
+  const fs::path dir = test::MakeTempDir("dnd_segmenter_zoom");
+  WriteFigureFrames(dir / "train", 16, 1);
+  WriteFigureFrames(dir / "val", 4, 2);
+  TrainSegmenterOptions o = TinyOptions(dir);
+  o.max_zoom = 2.0;
+  o.person_threshold = 0.4;
+  const TrainSegmenterReport zoomed = TrainSegmenter(o);
+  EXPECT_GT(zoomed.val.Iou(), 0.35) << zoomed.Summary();  // 0.44: the magnified 96x64 crops are harder to fit in 120 steps
+  const nlohmann::json json = nlohmann::json::parse(ReadTextFile(dir / "seg.json"));
+  EXPECT_DOUBLE_EQ(json.at("person_threshold").get<double>(), 0.4);
+
+  fs::copy_file(dir / "seg.pt", dir / "init.pt");
+  fs::copy_file(dir / "seg.json", dir / "init.json");
+  TrainSegmenterOptions again = TinyOptions(dir);
+  again.init = dir / "init.pt";
+  again.steps = 10;
+  again.learning_rate = 1e-2;  // moves the weights far in 10 steps
+  again.keep_init_share = 1.0;
+  again.val_images.clear();
+  again.val_masks.clear();
+  TrainSegmenter(again);
+  PersonSegmenterOptions load;
+  load.model_path = (dir / "init.pt").string();
+  const auto init = PersonSegmenter::Load(load);
+  load.model_path = (dir / "seg.pt").string();
+  const auto kept = PersonSegmenter::Load(load);
+  const cv::Mat image = cv::imread((RecordsDataDir(dir / "val") / "frame000.png").string());
+  cv::Mat diff;
+  cv::absdiff(init->Predict(image).person, kept->Predict(image).person, diff);
+  double worst = 0;
+  cv::minMaxLoc(diff, nullptr, &worst);
+  EXPECT_LT(worst, 1e-4);
+  again.keep_init_share = 0.0;
+  TrainSegmenter(again);
+  const auto moved = PersonSegmenter::Load(load);
+  cv::absdiff(init->Predict(image).person, moved->Predict(image).person, diff);
+  cv::minMaxLoc(diff, nullptr, &worst);
+  EXPECT_GT(worst, 1e-2);  // so the first comparison could fail
+  again.keep_init_share = 0.5;
+  again.init.clear();
+  std::string why;
+  EXPECT_FALSE(again.Check(&why));
+  fs::remove_all(dir);
+}
+
 TEST(PersonSegmenter, LearnedMaskSourceNeedsItsModel) {
   EXPECT_EQ(OccluderMaskSourceFromString("learned"), OccluderMaskSource::kLearned);
   MapBundle map;
