@@ -64,8 +64,9 @@ TEST(RealRecordings, BonnCrowdMapWithoutMasksHasNoGhosts) {
   const nlohmann::json contact = EvalDepth(gt, dir / "contact");
   const double fb_contact = contact["F+B"]["abs_rel"].get<double>(), f_contact = contact["F"]["abs_rel"].get<double>();
   std::printf("Bonn ground contact: F+B %.4f, F %.4f\n", fb_contact, f_contact);
-  // At this change 0.096 / 0.196, ground contact 0.104 / 0.207 (the targets are
-  // 0.10 / 0.20; 0.48 / 0.28 before the transient test, 0.101 / 0.208 with the shipped network).
+  // 0.0918 / 0.1744, ground contact 0.0977 / 0.1842 since the venue segmenter decides at 0.3
+  // with hysteresis (0.0957 / 0.1934 at 0.5; the targets are 0.10 / 0.20; 0.48 / 0.28
+  // before the transient test, 0.101 / 0.208 with the shipped network).
   EXPECT_LE(fb, 0.10);
   EXPECT_LE(f, 0.20);
   EXPECT_LT(fb, fb_contact);
@@ -89,8 +90,8 @@ TEST(RealRecordings, TumStaticRoomNoWorseWithLearnedMasks) {
   const double learned = EvalDepth(gt, dir / "learned")["F+B"]["abs_rel"].get<double>();
   const double none = EvalDepth(gt, dir / "none")["F+B"]["abs_rel"].get<double>();
   std::printf("TUM dev F+B: learned masks %.4f, none %.4f\n", learned, none);
-  EXPECT_LE(learned, 0.06);          // 0.051 at this change (0.118 with the shipped segmenter)
-  EXPECT_LE(learned, none + 0.005);  // 0.049 without masks
+  EXPECT_LE(learned, 0.06);          // 0.0527 (0.0512 at the old 0.5 decision, 0.118 with the shipped segmenter)
+  EXPECT_LE(learned, none + 0.005);  // 0.0485 without masks: 0.0008 of margin
   fs::remove_all(dir);
 }
 
