@@ -250,6 +250,9 @@ void Augment(const Frame& frame, const cv::Size& crop, double max_zoom, double z
 // what the starting model knew of other cameras (nearer people, other heights).
 void BlendTowardsInit(const fs::path& init_path, double init_share, PersonSegmenterNet net) {
   PersonSegmenterNet init = LoadPersonSegmenter(init_path);
+  // A head the init lacks (a scale output added by this training) has nothing to mix with.
+  if (init->config.ToJson() != net->config.ToJson())
+    throw InputError(init_path.string(), 0, "--keep-init needs an init model with the same outputs as the trained one");
   PersonSegmenterNet init_like(net->config);
   CopySegmenterWeights(init, init_like);  // the init's weights in net's architecture (its outputs)
   torch::NoGradGuard no_grad;
@@ -403,6 +406,8 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
     init_config.scale_output = config.scale_output || init_config.scale_output;
     if (init_config.ToJson() != config.ToJson())
       throw InputError(options.init.string(), 0, "--init model has another architecture than the options ask for");
+    if (options.keep_init_share > 0 && init->config.ToJson() != config.ToJson())  // before hours of training
+      throw InputError(options.init.string(), 0, "--keep-init needs an init model with the same outputs as the trained one");
     CopySegmenterWeights(init, net);
   }
   net->train();
