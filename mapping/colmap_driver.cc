@@ -160,6 +160,40 @@ void ColmapDriver::CreateDatabase(const fs::path& database, const std::vector<Co
   }
 }
 
+std::map<std::string, uint32_t> ReadColmapImageIds(const fs::path& database) {
+  std::map<std::string, uint32_t> ids;
+  try {
+    SQLite::Database db(database.string(), SQLite::OPEN_READONLY);
+    SQLite::Statement query(db, "SELECT image_id, name FROM images");
+    while (query.executeStep())
+      ids[query.getColumn(1).getString()] = static_cast<uint32_t>(query.getColumn(0).getInt64());
+  } catch (const SQLite::Exception& e) {
+    throw InputError(database.string(), 0, std::string("cannot read the COLMAP database's images: ") + e.what());
+  }
+  return ids;
+}
+
+std::pair<uint32_t, uint32_t> ColmapImageIdsFromPairId(uint64_t pair_id) {
+  constexpr uint64_t kMaxNumImages = 2147483647;  // COLMAP's Database::kMaxNumImages
+  const uint64_t second = pair_id % kMaxNumImages;
+  return {static_cast<uint32_t>((pair_id - second) / kMaxNumImages), static_cast<uint32_t>(second)};
+}
+
+std::vector<ColmapVerifiedPair> ReadColmapVerifiedPairs(const fs::path& database) {
+  std::vector<ColmapVerifiedPair> pairs;
+  try {
+    SQLite::Database db(database.string(), SQLite::OPEN_READONLY);
+    SQLite::Statement query(db, "SELECT pair_id, rows FROM two_view_geometries WHERE rows > 0");
+    while (query.executeStep()) {
+      const auto [a, b] = ColmapImageIdsFromPairId(static_cast<uint64_t>(query.getColumn(0).getInt64()));
+      pairs.push_back({a, b, query.getColumn(1).getInt()});
+    }
+  } catch (const SQLite::Exception& e) {
+    throw InputError(database.string(), 0, std::string("cannot read the COLMAP database's pairs: ") + e.what());
+  }
+  return pairs;
+}
+
 void WriteColmapPairs(const fs::path& path, const std::vector<std::string>& names,
                       const std::vector<std::pair<int, int>>& pairs) {
   std::ostringstream out;

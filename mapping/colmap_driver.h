@@ -5,6 +5,7 @@
 // dnd's own RootSIFT features are imported into COLMAP's database, so the map's
 // keypoints are exactly the ones COLMAP triangulates.
 #include <cstdint>
+#include <map>
 #include <optional>
 #include <string>
 #include <utility>
@@ -61,6 +62,26 @@ class ColmapDriver {
   ColmapDriverOptions options_;
   fs::path workspace_;
 };
+
+// Image ids by name in a COLMAP database, e.g. after feature_extractor gave the
+// images theirs (an input model for point_triangulator or image_registrator must
+// use the database's ids). Throws InputError naming the database when it cannot be
+// read.
+std::map<std::string, uint32_t> ReadColmapImageIds(const fs::path& database);
+
+// The image pairs of a COLMAP database whose two-view geometry was verified, with
+// their inlier match counts (the pairs a matcher chose and kept: for
+// vocab_tree_matcher, the shortlist its retrieval gave). Throws InputError naming
+// the database when it cannot be read.
+struct ColmapVerifiedPair {
+  uint32_t image_id1 = 0, image_id2 = 0;  // image_id1 < image_id2
+  int inliers = 0;
+};
+std::vector<ColmapVerifiedPair> ReadColmapVerifiedPairs(const fs::path& database);
+
+// COLMAP's pair id (Database::ImagePairToPairId: 2147483647 * smaller id + larger
+// id) back to the two image ids, smaller first.
+std::pair<uint32_t, uint32_t> ColmapImageIdsFromPairId(uint64_t pair_id);
 
 // Writes a COLMAP match list ("name_a name_b" per line) for matches_importer.
 void WriteColmapPairs(const fs::path& path, const std::vector<std::string>& names,
