@@ -179,11 +179,11 @@ std::pair<uint32_t, uint32_t> ColmapImageIdsFromPairId(uint64_t pair_id) {
   return {static_cast<uint32_t>((pair_id - second) / kMaxNumImages), static_cast<uint32_t>(second)};
 }
 
-std::vector<ColmapVerifiedPair> ReadColmapVerifiedPairs(const fs::path& database) {
-  std::vector<ColmapVerifiedPair> pairs;
+std::vector<ColmapPair> ReadColmapPairs(const fs::path& database) {
+  std::vector<ColmapPair> pairs;
   try {
     SQLite::Database db(database.string(), SQLite::OPEN_READONLY);
-    SQLite::Statement query(db, "SELECT pair_id, rows FROM two_view_geometries WHERE rows > 0");
+    SQLite::Statement query(db, "SELECT pair_id, rows FROM two_view_geometries");
     while (query.executeStep()) {
       const auto [a, b] = ColmapImageIdsFromPairId(static_cast<uint64_t>(query.getColumn(0).getInt64()));
       pairs.push_back({a, b, query.getColumn(1).getInt()});

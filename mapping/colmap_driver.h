@@ -69,15 +69,15 @@ class ColmapDriver {
 // read.
 std::map<std::string, uint32_t> ReadColmapImageIds(const fs::path& database);
 
-// The image pairs of a COLMAP database whose two-view geometry was verified, with
-// their inlier match counts (the pairs a matcher chose and kept: for
-// vocab_tree_matcher, the shortlist its retrieval gave). Throws InputError naming
-// the database when it cannot be read.
-struct ColmapVerifiedPair {
+// The image pairs a matcher tried in a COLMAP database (its two_view_geometries
+// table: for vocab_tree_matcher, the shortlist its retrieval gave), with the
+// inlier matches their geometric verification kept (0 = not verified). Throws
+// InputError naming the database when it cannot be read.
+struct ColmapPair {
   uint32_t image_id1 = 0, image_id2 = 0;  // image_id1 < image_id2
   int inliers = 0;
 };
-std::vector<ColmapVerifiedPair> ReadColmapVerifiedPairs(const fs::path& database);
+std::vector<ColmapPair> ReadColmapPairs(const fs::path& database);
 
 // COLMAP's pair id (Database::ImagePairToPairId: 2147483647 * smaller id + larger
 // id) back to the two image ids, smaller first.

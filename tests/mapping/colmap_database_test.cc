@@ -1,5 +1,4 @@
-// Reading back what COLMAP's database holds: image ids by name and the verified
-// pairs' ids.
+// Reading back what COLMAP's database holds: image ids by name and the pairs' ids.
 #include "mapping/colmap_driver.h"
 
 #include <gtest/gtest.h>
@@ -34,7 +33,7 @@ TEST(ColmapDatabase, ReadsImageIdsByName) {
   colmap.CreateDatabase(dir / "database.db", {{1, camera}}, images);
   const auto ids = ReadColmapImageIds(dir / "database.db");
   EXPECT_EQ(ids, (std::map<std::string, uint32_t>{{"db/a.png", 4}, {"query/b.png", 9}}));
-  EXPECT_TRUE(ReadColmapVerifiedPairs(dir / "database.db").empty());
+  EXPECT_TRUE(ReadColmapPairs(dir / "database.db").empty());
   EXPECT_THROW(ReadColmapImageIds(dir / "missing.db"), InputError);
   fs::remove_all(dir);
 }
