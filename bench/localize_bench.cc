@@ -9,7 +9,8 @@
 // TUM sequence). Baselines in the same run: OpenCV's solvePnPRansac (+ its LM
 // refinement) on the same 2D-3D matches as our LO-RANSAC + Ceres, and, with
 // `--colmap`, COLMAP's own image_registrator on the same queries against the same
-// map (see localize/colmap_baseline notes in docs/localize.md). Prints JSON.
+// map and dnd's shortlist (bench/common/colmap_baselines.h; docs/localize.md#colmap-baseline).
+// Prints JSON. bench/localize_compare_bench compares with COLMAP's own pipeline.
 // --first-octave is the queries' SIFT first octave (LocalizerOptions::features, default 0),
 // --map-first-octave the rendered room map's (default -1, as `dnd map`); a loaded map
 // keeps the octave it was built with (reported as map_features).
@@ -36,38 +37,18 @@
 #include <tbb/global_control.h>
 #include <tbb/parallel_for.h>
 
+#include "bench/common/bench_queries.h"
+#include "bench/common/colmap_baselines.h"
 #include "core/fs.h"
 #include "core/timer.h"
 #include "datasets/kapture.h"
 #include "localize/localizer.h"
 #include "localize/matching.h"
 #include "localize/retrieval.h"
-#include "datasets/colmap_model.h"
 #include "mapping/build_map.h"
-#include "mapping/colmap_driver.h"
 #include "tests/localize/test_scene.h"
 
 namespace {
-
-double Median(std::vector<double> v) {
-  if (v.empty()) return 0.0;
-  std::sort(v.begin(), v.end());
-  return v.size() % 2 ? v[v.size() / 2] : 0.5 * (v[v.size() / 2 - 1] + v[v.size() / 2]);
-}
-double Mean(const std::vector<double>& v) {
-  return v.empty() ? 0.0 : std::accumulate(v.begin(), v.end(), 0.0) / v.size();
-}
-// Process CPU time (all threads), ms: less sensitive than wall time to other
-// processes on a loaded machine.
-double CpuMs() {
-  timespec ts;
-  clock_gettime(CLOCK_PROCESS_CPUTIME_ID, &ts);
-  return ts.tv_sec * 1e3 + ts.tv_nsec / 1e6;
-}
-double LoadAverage() {
-  double load[1] = {0};
-  return getloadavg(load, 1) == 1 ? load[0] : -1.0;
-}
 
 dnd::Rigid3d QueryPose(int i, int n) {
   const double yaw = 2.0 * M_PI * (i + 0.37) / n;
@@ -76,32 +57,14 @@ dnd::Rigid3d QueryPose(int i, int n) {
                                 yaw + 0.08 * ((i % 3) - 1), 0.05 + 0.05 * (i % 3));
 }
 
-struct Query {
-  std::string name;
-  cv::Mat image;
-  dnd::Camera camera;
-  dnd::Rigid3d gt;
-};
+using Query = dnd::bench::BenchQuery;
+using dnd::bench::CpuMs;
+using dnd::bench::LoadAverage;
+using dnd::bench::Mean;
+using dnd::bench::Median;
 
-// Errors of registered queries, recall over all queries at the three thresholds of
-// `dnd eval pose`.
 nlohmann::json Accuracy(const std::vector<std::optional<dnd::Rigid3d>>& est, const std::vector<Query>& queries) {
-  std::vector<double> t_err, r_err;
-  int within[3] = {0, 0, 0};
-  const double t_max[3] = {0.1, 0.25, 1.0}, r_max[3] = {1.0, 2.0, 5.0};
-  for (size_t i = 0; i < queries.size(); ++i) {
-    if (!est[i]) continue;
-    const double t = dnd::CenterErrorM(*est[i], queries[i].gt);
-    const double r = dnd::RotationErrorDeg(*est[i], queries[i].gt);
-    t_err.push_back(t);
-    r_err.push_back(r);
-    for (int k = 0; k < 3; ++k) within[k] += (t <= t_max[k] && r <= r_max[k]);
-  }
-  const double n = std::max<size_t>(1, queries.size());
-  return {{"registered", t_err.size()},
-          {"median_t_m", Median(t_err)},
-          {"median_r_deg", Median(r_err)},
-          {"recall", {{"0.1m_1deg", within[0] / n}, {"0.25m_2deg", within[1] / n}, {"1m_5deg", within[2] / n}}}};
+  return dnd::bench::PoseAccuracy(est, queries);
 }
 
 // One localiser configuration: load time, per-stage latency with one query at a
@@ -272,135 +235,6 @@ nlohmann::json PnpOnSameMatches(const dnd::MapBundle& map, const dnd::LocalizerO
   return {{"dnd_lo_ransac_p3p_ceres", ours_json}, {"opencv_solvePnPRansac_ap3p_lm", theirs_json}};
 }
 
-// COLMAP 3.8's image_registrator (CPU, headless) on the same queries against the
-// same map: a database with the map's images (their keypoints and descriptors) and
-// the queries' RootSIFT (the extractor dnd uses), pairs query x its top-k images
-// of our retrieval (the same shortlist as ours), matched and verified by
-// matches_importer; the map as a COLMAP model (poses, every keypoint as a point2D,
-// the map's points and tracks). Consecutive database images are matched as well,
-// only so that every model image is in COLMAP's correspondence graph (it looks up
-// every triangulated observation there); that step is not timed. Intrinsics stay
-// fixed (its absolute-pose refinement follows Mapper.ba_refine_*), and calibrated
-// distortion is not taken for bogus (TUM's k3 = 1.16 is above max_extra_param's
-// default 1, which failed every registration). Timed per query: matches_importer on the query pairs and
-// image_registrator (each a process run over all queries, so their start-up and
-// database loading are shared).
-nlohmann::json ColmapRegistrator(const dnd::MapBundle& map, const dnd::LocalizerOptions& options,
-                                 const std::vector<Query>& queries, int threads, const dnd::fs::path& workspace) {
-  dnd::fs::remove_all(workspace);
-  dnd::fs::create_directories(workspace);
-  dnd::ColmapDriverOptions driver_options;
-  driver_options.threads = threads;
-  dnd::ColmapDriver colmap(driver_options, workspace);
-  auto retrieval = dnd::LoadRetrievalIndex(map);
-
-  std::vector<dnd::ColmapDatabaseCamera> cameras;
-  std::map<std::string, uint32_t> camera_of_map;
-  for (const auto& [id, camera] : map.cameras) {
-    camera_of_map[id] = static_cast<uint32_t>(cameras.size() + 1);
-    cameras.push_back({static_cast<uint32_t>(cameras.size() + 1), camera});
-  }
-  std::vector<dnd::ColmapDatabaseImage> images;
-  std::vector<std::string> names;
-  dnd::ColmapModel model;
-  for (const dnd::ColmapDatabaseCamera& c : cameras) model.cameras[c.camera_id] = dnd::ColmapCamera{c.camera_id, c.camera};
-  for (size_t i = 0; i < map.images.size(); ++i) {
-    const dnd::MapImage& db = map.images[i];
-    dnd::ColmapDatabaseImage d;
-    d.image_id = static_cast<uint32_t>(i + 1);
-    d.camera_id = camera_of_map.at(db.camera_id);
-    d.name = "db/" + db.name;
-    d.keypoints = db.keypoints;
-    d.descriptors = db.descriptors;
-    names.push_back(d.name);
-    dnd::ColmapImage ci;
-    ci.image_id = d.image_id;
-    ci.camera_id = d.camera_id;
-    ci.name = d.name;
-    ci.cam_from_world = db.cam_from_world;
-    for (size_t k = 0; k < db.keypoints.size(); ++k) {
-      ci.points2D.emplace_back(db.keypoints[k].pt.x, db.keypoints[k].pt.y);
-      const int32_t p = db.point_ids[k];
-      ci.point3D_ids.push_back(p >= 0 ? static_cast<uint64_t>(p) + 1 : dnd::kColmapInvalidPoint3DId);
-      if (p < 0) continue;
-      dnd::ColmapPoint3D& point = model.points3D[static_cast<uint64_t>(p) + 1];
-      point.point3D_id = static_cast<uint64_t>(p) + 1;
-      point.point_in_world = map.points[p].point_in_world.cast<double>();
-      point.error = -1.0;
-      point.track.push_back({d.image_id, static_cast<uint32_t>(k)});
-    }
-    model.images[ci.image_id] = std::move(ci);
-    images.push_back(std::move(d));
-  }
-  std::vector<std::pair<int, int>> db_pairs, query_pairs;
-  for (int i = 0; i + 1 < static_cast<int>(map.images.size()); ++i) {
-    db_pairs.emplace_back(i, i + 1);
-    if (i + 2 < static_cast<int>(map.images.size())) db_pairs.emplace_back(i, i + 2);
-  }
-  for (size_t q = 0; q < queries.size(); ++q) {
-    const dnd::Features features = dnd::ExtractRootSift(queries[q].image, options.features);
-    dnd::ColmapDatabaseImage d;
-    d.image_id = static_cast<uint32_t>(images.size() + 1);
-    d.camera_id = static_cast<uint32_t>(cameras.size() + 1);
-    cameras.push_back({d.camera_id, queries[q].camera});
-    d.name = "query/" + std::to_string(q) + ".png";
-    d.keypoints = features.keypoints;
-    d.descriptors = features.descriptors;
-    const int index = static_cast<int>(names.size());
-    names.push_back(d.name);
-    images.push_back(std::move(d));
-    for (const auto& m : retrieval->Query(features.descriptors, options.top_k)) query_pairs.emplace_back(index, m.image_index);
-  }
-  const dnd::fs::path database = workspace / "database.db";
-  colmap.CreateDatabase(database, cameras, images);
-  const dnd::fs::path model_dir = workspace / "map_model", out_dir = workspace / "registered";
-  dnd::WriteColmapModel(model_dir, model, dnd::ColmapFormat::kBinary);
-  dnd::fs::create_directories(out_dir);
-  auto match = [&](const std::vector<std::pair<int, int>>& pairs, const std::string& file) {
-    dnd::WriteColmapPairs(workspace / file, names, pairs);
-    colmap.Run("matches_importer", {{"database_path", database.string()},
-                                    {"match_list_path", (workspace / file).string()},
-                                    {"match_type", "pairs"},
-                                    {"SiftMatching.use_gpu", "0"},
-                                    {"SiftMatching.num_threads", colmap.NumThreadsArg()}});
-  };
-  match(db_pairs, "db_pairs.txt");
-  dnd::Timer match_timer;
-  match(query_pairs, "query_pairs.txt");
-  const double match_ms = match_timer.ElapsedMs();
-  dnd::Timer register_timer;
-  colmap.Run("image_registrator", {{"database_path", database.string()},
-                                   {"input_path", model_dir.string()},
-                                   {"output_path", out_dir.string()},
-                                   {"Mapper.num_threads", colmap.NumThreadsArg()},
-                                   {"Mapper.ba_refine_focal_length", "0"},
-                                   {"Mapper.ba_refine_extra_params", "0"},
-                                   {"Mapper.max_extra_param", "1e9"}});
-  const double register_ms = register_timer.ElapsedMs();
-  const dnd::ColmapModel registered = dnd::ReadColmapModel(out_dir);
-  std::vector<std::optional<dnd::Rigid3d>> est(queries.size());
-  for (size_t q = 0; q < queries.size(); ++q) {
-    const dnd::ColmapImage* image = registered.FindImageByName("query/" + std::to_string(q) + ".png");
-    if (image) est[q] = image->cam_from_world;
-  }
-  nlohmann::json out = Accuracy(est, queries);
-  nlohmann::json per_query = nlohmann::json::array();
-  for (size_t q = 0; q < queries.size(); ++q) {
-    nlohmann::json j = {{"query", queries[q].name}, {"registered", est[q].has_value()}};
-    if (est[q]) {
-      j["t_err_m"] = dnd::CenterErrorM(*est[q], queries[q].gt);
-      j["r_err_deg"] = dnd::RotationErrorDeg(*est[q], queries[q].gt);
-    }
-    per_query.push_back(j);
-  }
-  out["per_query"] = per_query;
-  const double n = static_cast<double>(queries.size());
-  out["ms_per_query"] = {{"matches_importer", match_ms / n}, {"image_registrator", register_ms / n},
-                         {"total_without_features", (match_ms + register_ms) / n}};
-  out["pairs_per_query"] = options.top_k;
-  return out;
-}
-
 }  // namespace
 
 int main(int argc, char** argv) {
@@ -472,21 +306,7 @@ int main(int argc, char** argv) {
     }
   } else {
     map = std::make_shared<const dnd::MapBundle>(dnd::MapBundle::Load(map_dir));
-    const dnd::fs::path query_dir = dnd::fs::path(dataset) / "query", gt_dir = dnd::fs::path(dataset) / "query_gt";
-    const dnd::Kapture query = dnd::ReadKapture(query_dir), gt = dnd::ReadKapture(gt_dir);
-    for (const dnd::KaptureRecord& record : query.records_camera) {
-      auto g = std::find_if(gt.records_camera.begin(), gt.records_camera.end(), [&](const dnd::KaptureRecord& r) {
-        return r.timestamp == record.timestamp && r.sensor_id == record.sensor_id;
-      });
-      if (g == gt.records_camera.end() || !gt.CamFromWorld(*g)) continue;
-      Query q;
-      q.name = record.path;
-      q.camera = query.Sensor(record.sensor_id).camera;
-      q.gt = *gt.CamFromWorld(*g);
-      q.image = cv::imread(dnd::RecordPath(query_dir, record).string(), cv::IMREAD_COLOR);
-      if (q.image.empty()) continue;
-      queries.push_back(std::move(q));
-    }
+    queries = dnd::bench::LoadDatasetQueries(dataset, false);
     out["scene"] = dataset + " with map " + map_dir;
     // The map's extractor, as recorded (queries use --first-octave whatever it is).
     dnd::FeatureOptions recorded;
@@ -516,7 +336,9 @@ int main(int argc, char** argv) {
   out["pnp_on_same_matches"] = PnpOnSameMatches(*map, options, queries);
   if (with_colmap) {
     out["colmap_image_registrator"] =
-        ColmapRegistrator(*map, options, queries, threads, dnd::fs::temp_directory_path() / "dnd_localize_bench_colmap");
+        dnd::bench::ColmapOnDndMap(*map, options.features, options.top_k, queries, threads,
+                                   dnd::fs::temp_directory_path() / "dnd_localize_bench_colmap")
+            .json;
   }
   out["load_average"] = {{"start", load_start}, {"end", LoadAverage()}};
   std::printf("%s\n", out.dump(2).c_str());
