@@ -31,10 +31,15 @@ struct RetrievalRelevanceOptions {
   // depth (0) confirm nothing.
   double depth_tolerance_m = 0.05;
   double depth_tolerance_rel = 0.05;
-  // Largest angle at the point between the rays to the two camera centres, degrees.
-  double max_view_angle_deg = 45.0;
-  // Largest ratio of the two cameras' distances to the point (either way round).
-  double max_distance_ratio = 3.0;
+  // Largest angle at the point between the rays to the two camera centres, degrees,
+  // and largest ratio of the two cameras' distances to the point (either way round):
+  // about where SIFT stops matching, at 50-60 deg of viewpoint change and 2-4x of
+  // scale in Mikolajczyk & Schmid's evaluation (PAMI 2005, graffiti and boat
+  // sequences). On the venue preset 45 deg / 3x left 28 of 120 queries without a
+  // relevant image, 16 of them localised with ~100 inliers; 60 deg / 4x left 7
+  // (docs/localize.md#retrieval-recall-by-preset has the sensitivity).
+  double max_view_angle_deg = 60.0;
+  double max_distance_ratio = 4.0;
   bool Check(std::string* why) const;
 };
 

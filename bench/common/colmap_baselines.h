@@ -41,8 +41,13 @@ ColmapBaselineResult ColmapOnDndMap(const MapBundle& map, const FeatureOptions& 
 
 struct ColmapOwnOptions {
   int threads = 2;
-  int vocab_tree_words = 4096;  // vocab_tree_builder --num_visual_words (COLMAP's default 65536 is for 10^5+ images)
-  int vocab_tree_images = 20;   // VocabTreeMatching.num_images: images matched per query (dnd: top 5, fallback 20)
+  int vocab_tree_words = 4096;
+  // vocab_tree_builder --max_num_images: database images whose descriptors train the
+  // tree (-1 = all; more than the map has = all). Its k-means took 508 s for 120 images of 640x480 on the loaded
+  // 2-core machine; the tree is map-side, untimed.
+  int vocab_tree_train_images =
+      -1;                      // vocab_tree_builder --num_visual_words (COLMAP's default 65536 is for 10^5+ images)
+  int vocab_tree_images = 20;  // VocabTreeMatching.num_images: images matched per query (dnd: top 5, fallback 20)
   // SiftExtraction.max_num_features: dnd's budget (FeatureOptions::max_features); COLMAP's
   // default 8192 makes its CPU matching ~16x slower at 640x480.
   int max_num_features = 2000;
