@@ -252,7 +252,10 @@ class OwnPipeline {
                                        {"image_path", images_root_.string()},
                                        {"input_path", (workspace_ / "known_poses").string()},
                                        {"output_path", map_dir().string()},
-                                       {"Mapper.num_threads", colmap_.NumThreadsArg()}});
+                                       {"Mapper.num_threads", colmap_.NumThreadsArg()},
+                                       // Its triangulator skips the images of a camera with
+                                       // "bogus" parameters: TUM's k3 = 1.16 > 1 left no point.
+                                       {"Mapper.max_extra_param", "1e9"}});
     seconds["triangulation"] = timer.ElapsedMs() / 1000.0;
     return seconds;
   }
