@@ -17,7 +17,8 @@
 //
 //   localize_compare_bench --run NAME:DIR:MAP [--run ...] [--threads 2] [--markdown FILE] [--workspace DIR]
 //       [--colmap] [--colmap-dnd-map] [--colmap-images 20] [--colmap-words 4096] [--colmap-features 2000]
-//       [--colmap-tree-images -1] [--min-shared 20] [--max-view-angle 60] [--max-distance-ratio 4]
+//       [--colmap-tree-images -1] [--colmap-min-inliers 30] [--colmap-min-inlier-ratio 0.25] [--min-shared 20]
+//       [--max-view-angle 60] [--max-distance-ratio 4]
 //       [--top-k K] [--fallback-top-k K] [--retrieval-only]
 //       [--retrieval-words N] [--retrieval-pca-min-images N] [--retrieval-pca-dims N] (rebuild the maps' index)
 #include <algorithm>
@@ -234,8 +235,9 @@ nlohmann::json RunDataset(const Run& run, const Settings& s, std::string* markdo
   if (s.colmap_dnd_map && !s.retrieval_only) {
     FeatureOptions features = s.localizer.features;
     if (s.localizer.features_from_map) RecordedFeatureOptions(*map, &features);
-    const ColmapBaselineResult colmap = ColmapOnDndMap(*map, features, s.localizer.top_k, queries, s.threads,
-                                                       s.workspace / (run.name + "_colmap_dnd_map"));
+    const ColmapBaselineResult colmap =
+        ColmapOnDndMap(*map, features, s.localizer.top_k, queries, s.threads,
+                       s.workspace / (run.name + "_colmap_dnd_map"), s.colmap_options.registration);
     out["colmap_on_dnd_map"] = colmap.json;
     *markdown += Row(run.name, "COLMAP on dnd's map", queries.size(), colmap.json,
                      colmap.json["ms_per_query"]["total_without_features"].get<double>(), -1, "(dnd's)");
@@ -273,6 +275,10 @@ int Main(int argc, char** argv) {
       s.colmap_options.vocab_tree_words = int_value();
     } else if (is("--colmap-tree-images")) {
       s.colmap_options.vocab_tree_train_images = int_value();
+    } else if (is("--colmap-min-inliers")) {
+      s.colmap_options.registration.min_num_inliers = int_value();
+    } else if (is("--colmap-min-inlier-ratio")) {
+      s.colmap_options.registration.min_inlier_ratio = double_value();
     } else if (is("--colmap-features")) {
       s.colmap_options.max_num_features = int_value();
     } else if (is("--min-shared")) {

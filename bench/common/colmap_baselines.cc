@@ -44,15 +44,18 @@ std::vector<std::optional<Rigid3d>> RegisteredPoses(const fs::path& model_dir, c
 // Mapper.ba_refine_*, and calibrated distortion must not be taken for bogus (TUM's
 // k3 = 1.16 is above max_extra_param's default 1, which failed every registration).
 void RunImageRegistrator(const ColmapDriver& colmap, const fs::path& database, const fs::path& input,
-                         const fs::path& output) {
+                         const fs::path& output, const ColmapRegistrationOptions& registration) {
   fs::create_directories(output);
-  colmap.Run("image_registrator", {{"database_path", database.string()},
-                                   {"input_path", input.string()},
-                                   {"output_path", output.string()},
-                                   {"Mapper.num_threads", colmap.NumThreadsArg()},
-                                   {"Mapper.ba_refine_focal_length", "0"},
-                                   {"Mapper.ba_refine_extra_params", "0"},
-                                   {"Mapper.max_extra_param", "1e9"}});
+  colmap.Run("image_registrator",
+             {{"database_path", database.string()},
+              {"input_path", input.string()},
+              {"output_path", output.string()},
+              {"Mapper.num_threads", colmap.NumThreadsArg()},
+              {"Mapper.ba_refine_focal_length", "0"},
+              {"Mapper.ba_refine_extra_params", "0"},
+              {"Mapper.max_extra_param", "1e9"},
+              {"Mapper.abs_pose_min_num_inliers", std::to_string(registration.min_num_inliers)},
+              {"Mapper.abs_pose_min_inlier_ratio", std::to_string(registration.min_inlier_ratio)}});
 }
 
 }  // namespace
@@ -61,7 +64,8 @@ void RunImageRegistrator(const ColmapDriver& colmap, const fs::path& database, c
 // is in COLMAP's correspondence graph (it looks up every triangulated observation
 // there); that step is not timed.
 ColmapBaselineResult ColmapOnDndMap(const MapBundle& map, const FeatureOptions& features, int top_k,
-                                    const std::vector<BenchQuery>& queries, int threads, const fs::path& workspace) {
+                                    const std::vector<BenchQuery>& queries, int threads, const fs::path& workspace,
+                                    const ColmapRegistrationOptions& registration) {
   fs::remove_all(workspace);
   fs::create_directories(workspace);
   ColmapDriverOptions driver_options;
@@ -145,7 +149,7 @@ ColmapBaselineResult ColmapOnDndMap(const MapBundle& map, const FeatureOptions& 
   match(query_pairs, "query_pairs.txt");
   const double match_ms = match_timer.ElapsedMs();
   Timer register_timer;
-  RunImageRegistrator(colmap, database, model_dir, out_dir);
+  RunImageRegistrator(colmap, database, model_dir, out_dir, registration);
   const double register_ms = register_timer.ElapsedMs();
 
   ColmapBaselineResult result;
@@ -157,6 +161,8 @@ ColmapBaselineResult ColmapOnDndMap(const MapBundle& map, const FeatureOptions& 
                                  {"image_registrator", register_ms / n},
                                  {"total_without_features", (match_ms + register_ms) / n}};
   result.json["pairs_per_query"] = top_k;
+  result.json["min_num_inliers"] = registration.min_num_inliers;
+  result.json["min_inlier_ratio"] = registration.min_inlier_ratio;
   return result;
 }
 
@@ -280,7 +286,7 @@ class OwnPipeline {
                                        {"SiftMatching.num_threads", colmap_.NumThreadsArg()}});
     const double matching_ms = timer.ElapsedMs();
     timer.Restart();
-    RunImageRegistrator(colmap_, database_, map_dir(), workspace_ / "registered");
+    RunImageRegistrator(colmap_, database_, map_dir(), workspace_ / "registered", options_.registration);
     const double register_ms = timer.ElapsedMs();
     const double cpu_ms = ChildrenCpuMs() - cpu_start;
     const double n = static_cast<double>(queries_.size());
@@ -393,7 +399,9 @@ ColmapBaselineResult ColmapOwnPipeline(const MapBundle& map, const fs::path& map
   result.json["settings"] = {{"vocab_tree_words", options.vocab_tree_words},
                              {"vocab_tree_train_images", options.vocab_tree_train_images},
                              {"vocab_tree_images", options.vocab_tree_images},
-                             {"max_num_features", options.max_num_features}};
+                             {"max_num_features", options.max_num_features},
+                             {"min_num_inliers", options.registration.min_num_inliers},
+                             {"min_inlier_ratio", options.registration.min_inlier_ratio}};
   return result;
 }
 

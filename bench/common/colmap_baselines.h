@@ -34,10 +34,19 @@ struct ColmapBaselineResult {
   nlohmann::json json;  // accuracy, per query, ms per query and per command, settings
 };
 
+// image_registrator's acceptance of a pose: COLMAP's defaults (30 inliers, 25 %);
+// dnd's localiser accepts 20 and 10 % (LocalizerOptions::min_inliers,
+// min_inlier_ratio).
+struct ColmapRegistrationOptions {
+  int min_num_inliers = 30;        // Mapper.abs_pose_min_num_inliers
+  double min_inlier_ratio = 0.25;  // Mapper.abs_pose_min_inlier_ratio
+};
+
 // `features` extract the queries (dnd's extractor, as the localiser runs it);
 // `top_k` pairs per query from dnd's retrieval. The workspace is replaced.
 ColmapBaselineResult ColmapOnDndMap(const MapBundle& map, const FeatureOptions& features, int top_k,
-                                    const std::vector<BenchQuery>& queries, int threads, const fs::path& workspace);
+                                    const std::vector<BenchQuery>& queries, int threads, const fs::path& workspace,
+                                    const ColmapRegistrationOptions& registration = {});
 
 struct ColmapOwnOptions {
   int threads = 2;
@@ -51,6 +60,7 @@ struct ColmapOwnOptions {
   // SiftExtraction.max_num_features: dnd's budget (FeatureOptions::max_features); COLMAP's
   // default 8192 makes its CPU matching ~16x slower at 640x480.
   int max_num_features = 2000;
+  ColmapRegistrationOptions registration;
 };
 
 // `mapping_dir` is the kapture the map was built from (DIR/mapping): its images are
