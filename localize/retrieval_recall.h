@@ -11,7 +11,8 @@
 // opposite end of the hall does not help the query). This is co-visibility at the
 // ground-truth pose (issue 19 item 3), not a distance between camera centres: two
 // cameras 1 m apart looking opposite ways see nothing in common, two cameras 8 m
-// apart looking down the same corridor do. Measured in docs/localize.md.
+// apart looking down the same corridor do. Measured in docs/localize.md
+// (#larger-maps-retrieval-recall-and-colmap-by-preset).
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -37,7 +38,8 @@ struct RetrievalRelevanceOptions {
   // scale in Mikolajczyk & Schmid's evaluation (PAMI 2005, graffiti and boat
   // sequences). On the venue preset 45 deg / 3x left 28 of 120 queries without a
   // relevant image, 16 of them localised with ~100 inliers; 60 deg / 4x left 7
-  // (docs/localize.md#retrieval-recall-by-preset has the sensitivity).
+  // (docs/localize.md#larger-maps-retrieval-recall-and-colmap-by-preset has the
+  // sensitivity).
   double max_view_angle_deg = 60.0;
   double max_distance_ratio = 4.0;
   bool Check(std::string* why) const;
