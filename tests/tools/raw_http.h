@@ -1,7 +1,8 @@
 #pragma once
 // Raw HTTP over loopback TCP for the service tests that must send what a client
 // library would not (half requests, slow bodies, bad framing): one connect, one
-// request builder, one reader, one encoder, shared by those tests.
+// request builder, one reader, one encoder, and the Prometheus text parser of the
+// metrics tests, shared by those tests.
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
@@ -9,6 +10,8 @@
 
 #include <cerrno>
 #include <chrono>
+#include <map>
+#include <sstream>
 #include <string>
 #include <vector>
 
@@ -72,6 +75,19 @@ inline std::string ReadAnswer(int fd, double timeout_s, size_t enough_bytes = 0)
     if (errno != EAGAIN && errno != EWOULDBLOCK && errno != EINTR) break;  // reset
   }
   return answer;
+}
+
+// Every sample of a Prometheus text page (format 0.0.4): "name{labels}" -> value;
+// comment and empty lines skipped.
+inline std::map<std::string, double> ParsePrometheusText(const std::string& body) {
+  std::map<std::string, double> samples;
+  std::istringstream lines(body);
+  for (std::string line; std::getline(lines, line);) {
+    if (line.empty() || line[0] == '#') continue;
+    const size_t space = line.rfind(' ');
+    samples[line.substr(0, space)] = std::stod(line.substr(space + 1));
+  }
+  return samples;
 }
 
 }  // namespace dnd::test

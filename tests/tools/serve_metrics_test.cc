@@ -101,17 +101,10 @@ struct MetricsServer {
   std::map<std::string, double> Scrape() const {
     httplib::Client client("127.0.0.1", port);
     const auto res = client.Get("/metrics");
-    std::map<std::string, double> samples;
     EXPECT_TRUE(res && res->status == 200);
-    if (!res) return samples;
+    if (!res) return {};
     EXPECT_EQ(res->get_header_value("Content-Type").rfind("text/plain; version=0.0.4", 0), 0u);
-    std::istringstream lines(res->body);
-    for (std::string line; std::getline(lines, line);) {
-      if (line.empty() || line[0] == '#') continue;
-      const size_t space = line.rfind(' ');
-      samples[line.substr(0, space)] = std::stod(line.substr(space + 1));
-    }
-    return samples;
+    return test::ParsePrometheusText(res->body);
   }
   std::shared_ptr<GatedPipeline> pipeline;
   std::unique_ptr<QueryServer> server;

@@ -37,6 +37,7 @@
 #include "datasets/kapture.h"
 #include "tests/test_util.h"
 #include "tests/tools/child_process.h"
+#include "tests/tools/raw_http.h"
 
 #include "tests/tools/server_test_util.h"  // last: see there
 
@@ -121,16 +122,9 @@ std::string HaproxyConfig(int front_port, const std::vector<int>& replica_ports)
 std::map<std::string, double> Scrape(int port, const std::string& path) {
   httplib::Client client("127.0.0.1", port);
   client.set_read_timeout(10, 0);
-  std::map<std::string, double> samples;
   const auto res = client.Get(path.c_str());
-  if (!res || res->status != 200) return samples;
-  std::istringstream lines(res->body);
-  for (std::string line; std::getline(lines, line);) {
-    if (line.empty() || line[0] == '#') continue;
-    const size_t space = line.rfind(' ');
-    samples[line.substr(0, space)] = std::stod(line.substr(space + 1));
-  }
-  return samples;
+  if (!res || res->status != 200) return {};
+  return test::ParsePrometheusText(res->body);
 }
 
 // What must be equal between servers: the answer without its timings, the depth PNG
