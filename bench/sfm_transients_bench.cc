@@ -31,9 +31,9 @@
 
 #include <nlohmann/json.hpp>
 
-#include "core/depth_io.h"
 #include "core/fs.h"
 #include "datasets/kapture.h"
+#include "datasets/synth/person_points.h"
 #include "mapping/map_bundle.h"
 #include "mapping/surface_distance.h"
 #include "mapping/track_transients.h"
@@ -111,38 +111,13 @@ nlohmann::json Census(const std::vector<PointLabel>& labels, const std::vector<c
 // Dense points on people: seen by a mapping view inside its GT mask at the GT depth.
 nlohmann::json DenseCensus(const MapBundle& map, const fs::path& dataset, const fs::path& gt_masks,
                            const std::set<int>& standing) {
-  const Kapture mapping = ReadKapture(dataset / "mapping");
-  struct GtView {
-    Camera camera;
-    Rigid3d cam_from_world;
-    cv::Mat depth, mask;
-  };
-  std::vector<GtView> views;
-  for (const KaptureRecord& r : mapping.records_camera) {
-    const KaptureRecord* d = mapping.DepthRecordFor(r);
-    const cv::Mat mask = ReadMaskIfPresent(gt_masks, r.path);
-    if (!d || mask.empty()) continue;
-    const Camera& camera = mapping.Sensor(r.sensor_id).camera;
-    views.push_back({camera, *mapping.CamFromWorld(r),
-                     ReadKaptureDepth(RecordPath(dataset / "mapping", *d).string(), camera.width, camera.height),
-                     mask});
-  }
+  const GtPersonPoints people(dataset / "mapping", gt_masks);
   int64_t person = 0, walking = 0;
   for (const DensePoint& dp : map.dense) {
-    const Eigen::Vector3d x = dp.point_in_world.cast<double>();
-    for (const GtView& v : views) {
-      const Eigen::Vector3d pc = v.cam_from_world * x;
-      if (pc.z() <= 0.1) continue;
-      const Eigen::Vector2d px = v.camera.ImgFromCam(pc);
-      const int u = static_cast<int>(std::lround(px.x())), w = static_cast<int>(std::lround(px.y()));
-      if (u < 0 || w < 0 || u >= v.camera.width || w >= v.camera.height) continue;
-      const int id = v.mask.at<uint16_t>(w, u);
-      const float d = v.depth.at<float>(w, u);
-      if (id == 0 || !(d > 0) || std::abs(pc.z() - d) >= 0.03 * d) continue;
-      ++person;
-      walking += !standing.count(id);
-      break;
-    }
+    const int id = people.PersonAt(dp.point_in_world.cast<double>());
+    if (id == 0) continue;
+    ++person;
+    walking += !standing.count(id);
   }
   return {{"points", map.dense.size()}, {"on_people", person}, {"on_walking_people", walking}};
 }

@@ -6,8 +6,8 @@
 
 #include <gtest/gtest.h>
 
-#include "core/depth_io.h"
 #include "datasets/kapture.h"
+#include "datasets/synth/person_points.h"
 #include "datasets/synth_venue.h"
 #include "mapping/build_map.h"
 #include "tests/test_util.h"
@@ -20,38 +20,13 @@ struct Ghosts {
 };
 
 // A map point is on a person when some mapping view sees it inside that view's GT
-// person mask at the GT depth there.
-Ghosts CountPointsOnPeople(const MapBundle& map, const Kapture& mapping, const fs::path& mapping_dir,
-                           const fs::path& masks_root) {
-  struct View {
-    Camera camera;
-    Rigid3d cam_from_world;
-    cv::Mat depth, mask;
-  };
-  std::vector<View> views;
-  for (const KaptureRecord& r : mapping.records_camera) {
-    const KaptureRecord* d = mapping.DepthRecordFor(r);
-    const cv::Mat mask = ReadMaskIfPresent(masks_root, r.path);
-    if (!d || mask.empty()) continue;
-    const Camera& camera = mapping.Sensor(r.sensor_id).camera;
-    views.push_back({camera, *mapping.CamFromWorld(r),
-                     ReadKaptureDepth(RecordPath(mapping_dir, *d).string(), camera.width, camera.height), mask});
-  }
+// person mask at the GT depth there (GtPersonPoints).
+Ghosts CountPointsOnPeople(const MapBundle& map, const fs::path& mapping_dir, const fs::path& masks_root) {
+  const GtPersonPoints people(mapping_dir, masks_root);
   auto on_person = [&](const Eigen::Vector3f& point) {
     // The floor under a person's feet has the feet's depth: not a person point
     // (the venue's floor is z = 0, z up).
-    if (point.z() < 0.1f) return false;
-    for (const View& v : views) {
-      const Eigen::Vector3d pc = v.cam_from_world * point.cast<double>();
-      if (pc.z() <= 0.1) continue;
-      const Eigen::Vector2d px = v.camera.ImgFromCam(pc);
-      const int x = static_cast<int>(std::lround(px.x())), y = static_cast<int>(std::lround(px.y()));
-      if (x < 0 || y < 0 || x >= v.camera.width || y >= v.camera.height) continue;
-      if (v.mask.at<uint16_t>(y, x) == 0) continue;
-      const float d = v.depth.at<float>(y, x);
-      if (d > 0 && std::abs(pc.z() - d) < 0.03 * d) return true;
-    }
-    return false;
+    return point.z() >= 0.1f && people.PersonAt(point.cast<double>()) != 0;
   };
   Ghosts ghosts;
   for (const MapPoint& p : map.points) ghosts.sparse += on_person(p.point_in_world);
@@ -86,8 +61,8 @@ TEST(TransientVenue, MappingRunPeopleWithoutMasksLeaveNoPoints) {
   MapBuildReport kept_report;
   const MapBundle kept = BuildMap(mapping_dir, options, &kept_report);
 
-  const Ghosts with_test = CountPointsOnPeople(map, mapping, mapping_dir, gt_masks);
-  const Ghosts without_test = CountPointsOnPeople(kept, mapping, mapping_dir, gt_masks);
+  const Ghosts with_test = CountPointsOnPeople(map, mapping_dir, gt_masks);
+  const Ghosts without_test = CountPointsOnPeople(kept, mapping_dir, gt_masks);
   std::printf("points on people: with the test %lld sparse of %zu, %lld dense of %zu; without %lld of %zu, %lld of %zu\n",
               static_cast<long long>(with_test.sparse), map.points.size(), static_cast<long long>(with_test.dense),
               map.dense.size(), static_cast<long long>(without_test.sparse), kept.points.size(),
