@@ -10,6 +10,7 @@
 #include <Eigen/Dense>
 #include <tbb/parallel_for.h>
 
+#include "core/byte_stream.h"
 #include "core/error.h"
 #include "localize/internal/descriptor_dots.h"
 
@@ -131,47 +132,6 @@ RowMatrixXf KMeans(const RowMatrixXf& x, int k, int iterations, uint64_t seed) {
   return centres;
 }
 
-// Little-endian raw writer/reader for the blob.
-class BlobWriter {
- public:
-  template <typename T> void Put(const T& v) {
-    const auto* p = reinterpret_cast<const uint8_t*>(&v);
-    bytes.insert(bytes.end(), p, p + sizeof(T));
-  }
-  void PutFloats(const float* data, size_t n) {
-    const auto* p = reinterpret_cast<const uint8_t*>(data);
-    bytes.insert(bytes.end(), p, p + n * sizeof(float));
-  }
-  std::vector<uint8_t> bytes;
-};
-
-class BlobReader {
- public:
-  BlobReader(const std::vector<uint8_t>& bytes, const std::string& what) : bytes_(bytes), what_(what) {}
-  template <typename T> T Get() {
-    T v;
-    Need(sizeof(T));
-    std::memcpy(&v, bytes_.data() + pos_, sizeof(T));
-    pos_ += sizeof(T);
-    return v;
-  }
-  void GetFloats(float* out, size_t n) {
-    Need(n * sizeof(float));
-    std::memcpy(out, bytes_.data() + pos_, n * sizeof(float));
-    pos_ += n * sizeof(float);
-  }
-  bool AtEnd() const { return pos_ == bytes_.size(); }
-  size_t Remaining() const { return bytes_.size() - pos_; }
-
- private:
-  void Need(size_t n) const {
-    if (n > bytes_.size() - pos_) throw InputError(what_, 0, "retrieval index is truncated");
-  }
-  const std::vector<uint8_t>& bytes_;
-  std::string what_;
-  size_t pos_ = 0;
-};
-
 class VladIndex : public RetrievalIndex {
  public:
   explicit VladIndex(const RetrievalOptions& options) : options_(options) {}
@@ -267,22 +227,22 @@ class VladIndex : public RetrievalIndex {
   }
 
   std::vector<uint8_t> Serialize() const override {
-    BlobWriter w;
+    ByteWriter w;
     for (char c : kMagic) w.Put(c);
     w.Put(kBlobVersion);
     w.Put(static_cast<uint32_t>(centres_.rows()));
     w.Put(static_cast<uint32_t>(projection_.rows()));
     w.Put(static_cast<uint32_t>(database_.rows()));
-    w.PutFloats(centres_.data(), centres_.size());
-    w.PutFloats(mean_.data(), mean_.size());
-    w.PutFloats(projection_.data(), projection_.size());
-    w.PutFloats(database_.data(), database_.size());
-    return std::move(w.bytes);
+    w.PutBytes(centres_.data(), centres_.size() * sizeof(float));
+    w.PutBytes(mean_.data(), mean_.size() * sizeof(float));
+    w.PutBytes(projection_.data(), projection_.size() * sizeof(float));
+    w.PutBytes(database_.data(), database_.size() * sizeof(float));
+    return std::vector<uint8_t>(w.bytes().begin(), w.bytes().end());
   }
 
   void Deserialize(const std::vector<uint8_t>& blob, const std::string& what) {
     if (blob.empty()) throw InputError(what, 0, "retrieval index is empty");
-    BlobReader r(blob, what);
+    ByteReader r(blob.data(), blob.size(), what, "retrieval index is ");
     for (char c : kMagic) {
       if (r.Get<char>() != c) throw InputError(what, 0, "not a dnd VLAD retrieval index");
     }
@@ -303,20 +263,20 @@ class VladIndex : public RetrievalIndex {
     const uint64_t cols = d > 0 ? d : static_cast<uint64_t>(raw_dims);
     const uint64_t floats = uint64_t{k} * kDescriptorDims + (d > 0 ? uint64_t(raw_dims) : 0) +
                             uint64_t{d} * (d > 0 ? uint64_t(raw_dims) : 0) + uint64_t{n} * cols;
-    if (floats * sizeof(float) != r.Remaining()) {
+    if (floats * sizeof(float) != r.remaining()) {
       throw InputError(what, 0,
                        "retrieval index header (k " + std::to_string(k) + ", d " + std::to_string(d) + ", n " +
                            std::to_string(n) + ") needs " + std::to_string(floats * sizeof(float)) +
-                           " bytes, the file has " + std::to_string(r.Remaining()));
+                           " bytes, the file has " + std::to_string(r.remaining()));
     }
     centres_.resize(k, kDescriptorDims);
-    r.GetFloats(centres_.data(), centres_.size());
+    r.GetBytes(centres_.data(), centres_.size() * sizeof(float));
     mean_.resize(d > 0 ? raw_dims : 0);
-    r.GetFloats(mean_.data(), mean_.size());
+    r.GetBytes(mean_.data(), mean_.size() * sizeof(float));
     projection_.resize(d, d > 0 ? raw_dims : 0);
-    r.GetFloats(projection_.data(), projection_.size());
+    r.GetBytes(projection_.data(), projection_.size() * sizeof(float));
     database_.resize(n, d > 0 ? static_cast<int>(d) : raw_dims);
-    r.GetFloats(database_.data(), database_.size());
+    r.GetBytes(database_.data(), database_.size() * sizeof(float));
     if (!r.AtEnd()) throw InputError(what, 0, "retrieval index has trailing bytes");
     half_sq_norms_ = 0.5f * centres_.rowwise().squaredNorm();
     options_.vocabulary_size = static_cast<int>(k);
