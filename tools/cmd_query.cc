@@ -38,7 +38,7 @@ void RunQuery(const QueryFlags& flags) {
   const Kapture query = ReadKapture(flags.input);
   if (query.records_camera.empty()) throw InputError(flags.input, 0, "no camera records to query");
   QueryPipelineOptions options = PipelineOptionsFromFlags(flags.pipeline);
-  // Given masks are what the occluder filter uses (whatever --occluders says).
+  // Given GT masks are what the query uses (whatever --masks says).
   if (!flags.masks.empty()) options.depth.occluders.source = OccluderMaskSource::kGt;
   std::cerr << "dnd query: loading map " << flags.map << "\n";
   auto pipeline = QueryPipeline::Load(flags.map, options);
@@ -115,9 +115,9 @@ void AddQueryCommand(CLI::App& app) {
   cmd->add_option("--map", flags->map, "Map bundle folder (from dnd map)")->required();
   cmd->add_option("--input", flags->input, "Query kapture folder (images + sensors), e.g. DATA/query")->required();
   cmd->add_option("--out", flags->out, "Output folder (written atomically)")->required();
-  cmd->add_option("--masks", flags->masks,
-                  "Kapture folder with masks/<image>.png person masks (e.g. DATA/query_gt) for the "
-                  "occluder filter (implies --occluders gt): an ablation with GT masks");
+  cmd->add_option("--gt", flags->masks,
+                  "DATASET/query_gt, whose masks/<image>.png person masks the query uses (implies --masks gt): "
+                  "an ablation with GT masks");
   cmd->add_option("--threads", flags->threads, "Threads (0 = all cores)")->capture_default_str();
   AddPipelineFlags(cmd, &flags->pipeline);
   cmd->callback([flags] { RunQuery(*flags); });

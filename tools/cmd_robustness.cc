@@ -66,7 +66,7 @@ void AddRobustnessCommand(CLI::App& app) {
   cmd->add_option("--eval-max-depth", flags->eval_max_depth, "Evaluation depth cap, metres")->capture_default_str();
   cmd->add_flag("--no-gt-masks", flags->no_gt_masks,
                 "Do not pass the GT person masks to the occluder filter (with the default "
-                "--occluders gt, prior points inside them are removed, as the paper removed "
+                "--masks gt, prior points inside them are removed, as the paper removed "
                 "points inside its detector's masks)");
   cmd->add_option("--threads", flags->threads, "Threads (0 = all cores)")->capture_default_str();
   AddPipelineFlags(cmd, &flags->pipeline, false);

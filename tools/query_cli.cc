@@ -17,18 +17,20 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
                       "masks painted at its ground contact over the prediction) or network (the network's own)")
       ->check(CLI::IsMember({"contact", "network"}))
       ->capture_default_str();
-  command->add_option("--occluders", flags->occluders,
-                      "Removal of prior points that land on people: learned (the person segmenter "
-                      "on the image), appearance (map colour vs "
-                      "query pixel), gt (inside GT person masks, where the command has them), "
-                      "detector (person boxes from --detector), none")
+  // --occluders: the former name, still accepted from old scripts.
+  command->add_option("--masks,--occluders", flags->occluders,
+                      "Person masks, whose pixels' prior points are removed and whose people are painted: "
+                      "learned (the person segmenter on the image), appearance (map colour vs query pixel), "
+                      "gt (GT person masks, where the command has them), detector (person boxes from "
+                      "--detector), none")
+      ->check(CLI::IsMember({"learned", "appearance", "gt", "detector", "none"}))
       ->capture_default_str();
   command->add_option("--detector", flags->detector,
-                      "Person detector folder (<name>.cfg + <name>.weights) for --occluders detector");
+                      "Person detector folder (<name>.cfg + <name>.weights) for --masks detector");
   command->add_option("--segmenter", flags->segmenter,
-                      "Person segmenter .pt for --occluders learned; default: MAP/person_segmenter.pt (the venue's own, "
+                      "Person segmenter .pt for --masks learned; default: MAP/person_segmenter.pt (the venue's own, "
                       "trained by dnd map on its recording's people), else the shipped models/person_segmenter.pt");
-  AddVerifyMasksFlag(command, &flags->verify_masks, "--occluders learned");
+  AddVerifyMasksFlag(command, &flags->verify_masks, "--masks learned");
   AddNoCeilingBoundFlag(command, &flags->no_ceiling_bound);
   if (with_localizer)
     command->add_option("--top-k", flags->top_k, "Database images retrieved per query")->capture_default_str();

@@ -22,11 +22,11 @@ struct PipelineFlags {
   double max_depth = 20.0;
 };
 
-// Adds --method, --model, --occluders, --detector, --segmenter, --verify-masks,
+// Adds --method, --model, --masks, --detector, --segmenter, --verify-masks,
 // --no-ceiling-bound, --top-k, --max-depth to `command`.
 void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer = true);
 // Adds --verify-masks (OccluderFilterOptions::learned_min_inconsistent) to `command`, whose
-// learned-masks choice is `masks_flag` (e.g. "--occluders learned"); `dnd depth` shares it.
+// learned-masks choice is `masks_flag` (e.g. "--masks learned"); `dnd depth` shares it.
 void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::string& masks_flag);
 // Adds --no-ceiling-bound (DepthPipelineOptions::ceiling_bound off); `dnd depth` shares it.
 void AddNoCeilingBoundFlag(CLI::App* command, bool* no_ceiling_bound);

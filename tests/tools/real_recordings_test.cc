@@ -85,7 +85,7 @@ TEST(RealRecordings, TumStaticRoomNoWorseWithLearnedMasks) {
   const fs::path gt = dir / "ds" / "query_gt";
   RunDnd("query --threads 2 --map " + (dir / "map").string() + " --input " + (dir / "ds" / "query").string() +
       " --out " + (dir / "learned").string());
-  RunDnd("query --threads 2 --occluders none --map " + (dir / "map").string() + " --input " +
+  RunDnd("query --threads 2 --masks none --map " + (dir / "map").string() + " --input " +
       (dir / "ds" / "query").string() + " --out " + (dir / "none").string());
   const double learned = EvalDepth(gt, dir / "learned")["F+B"]["abs_rel"].get<double>();
   const double none = EvalDepth(gt, dir / "none")["F+B"]["abs_rel"].get<double>();
