@@ -16,6 +16,7 @@
 
 #include "core/error.h"
 #include "core/timer.h"
+#include "depth/internal/pixel_projection.h"
 
 namespace dnd {
 
@@ -505,6 +506,7 @@ struct QueryView {
   FieldOfView fov;
   bool distorted = false;
   const FoldFreeCells* fold_free = nullptr;  // with `distorted`
+  const internal::PixelProjection* pixel = nullptr;  // camera->ImgFromCam, inlined
   double focal = 0;
   Eigen::Vector3d center;  // the query camera's centre, world frame
 };
@@ -518,15 +520,17 @@ bool Project(const QueryView& view, const Eigen::Vector3d& point_in_world, Proje
   if (!(z >= options.min_depth && z <= options.max_depth)) return false;
   const double x = point_in_cam.x() / z, y = point_in_cam.y() / z;
   if (x < view.fov.x_min || x > view.fov.x_max || y < view.fov.y_min || y > view.fov.y_max) return false;
-  const Eigen::Vector2d pixel = view.camera->ImgFromCam(point_in_cam);
+  const Eigen::Vector2d pixel = (*view.pixel)(point_in_cam);
   if (view.distorted && !view.fold_free->Contains(x, y)) {
     // Inside the field of view the distortion may still fold (its polynomial turns
     // back); a folded point does not unproject to its own ray.
     const Eigen::Vector3d ray = view.camera->CamFromImg(pixel);
     if (!ray.allFinite() || std::abs(ray.x() - x) + std::abs(ray.y() - y) > 1e-3) return false;
   }
-  const int u = static_cast<int>(std::lround(pixel.x()));
-  const int v = static_cast<int>(std::lround(pixel.y()));
+  constexpr double kFar = 1e9;  // pixels; also rejects NaN
+  if (!(std::abs(pixel.x()) < kFar && std::abs(pixel.y()) < kFar)) return false;
+  const int u = internal::RoundToPixel(pixel.x());
+  const int v = internal::RoundToPixel(pixel.y());
   const int r = options.splat_radius;
   if (u < -r || v < -r || u >= view.camera->width + r || v >= view.camera->height + r) return false;
   out->u = u;
@@ -709,13 +713,21 @@ void HideBehindDiscs(const MapBundle& map, const QueryView& view, const MapVisib
 
 // The nearest of (depth, candidate) pairs, ties to the earlier candidate: what a
 // z-buffer that draws candidates in order and keeps strictly nearer ones ends with.
-struct Nearest {
+// Packed into one integer whose order is that one (a positive float's bits order
+// as the float does), so that the minimum is one comparison without branches.
+using Nearest = uint64_t;
+constexpr Nearest kNoPoint = ~Nearest{0};
+inline Nearest PackNearest(float depth, int candidate) {
+  uint32_t bits;
+  std::memcpy(&bits, &depth, sizeof bits);
+  return (static_cast<Nearest>(bits) << 32) | static_cast<uint32_t>(candidate);
+}
+inline float NearestDepth(Nearest nearest) {
+  const uint32_t bits = static_cast<uint32_t>(nearest >> 32);
   float depth;
-  int candidate;
-  bool operator<(const Nearest& other) const {
-    return depth < other.depth || (depth == other.depth && candidate < other.candidate);
-  }
-};
+  std::memcpy(&depth, &bits, sizeof depth);
+  return depth;
+}
 
 // The z-buffer of the drawn points (nearest wins; `winner` holds the candidate); over
 // every point in view (hidden ones too, as occluders) the nearest depth in each
@@ -735,7 +747,6 @@ void SplatAndOcclude(const QueryView& view, const Candidates& candidates, IsDisc
   const int width = view.camera->width, height = view.camera->height;
   const int r = options.splat_radius;
   const float kNone = std::numeric_limits<float>::max();
-  const Nearest kNoPoint{kNone, -1};
   std::vector<Nearest> drawn((height + 2 * r) * static_cast<size_t>(width + 2 * r), kNoPoint);
   cv::Mat all_min(height + 2 * r, width + 2 * r, CV_32F, cv::Scalar(kNone));  // drawn and hidden
   std::vector<cv::Mat> levels;
@@ -745,22 +756,31 @@ void SplatAndOcclude(const QueryView& view, const Candidates& candidates, IsDisc
       levels.emplace_back(height, width, CV_32F, cv::Scalar(kNone));
       level_radius.push_back(radius);
     }
-  const int padded_width = width + 2 * r;
-  for (size_t c = 0; c < candidates.projected.size(); ++c) {
-    if (candidates.keep[c] == kOut) continue;
-    const Projected& p = candidates.projected[c];  // Project keeps u in [-r, width + r), v likewise
-    float& nearest = all_min.at<float>(p.v + r, p.u + r);
-    nearest = std::min(nearest, p.depth);
-    Nearest& pixel = drawn[(p.v + r) * static_cast<size_t>(padded_width) + p.u + r];
-    if (candidates.keep[c] == kDrawn && p.depth < pixel.depth) pixel = {p.depth, static_cast<int>(c)};
-    if (levels.empty() || p.u < 0 || p.v < 0 || p.u >= width || p.v >= height || is_disc(static_cast<int>(c)))
-      continue;
-    const double footprint = view.focal * options.occlusion_footprint / p.depth;
-    int level = 0;
-    while (level + 1 < static_cast<int>(levels.size()) && level_radius[level + 1] <= footprint) ++level;
-    float& z = levels[level].at<float>(p.v, p.u);
-    z = std::min(z, p.depth);
-  }
+  const int padded_width = width + 2 * r, padded_height = height + 2 * r;
+  // Each band of (padded) rows is written by one task that reads every candidate in
+  // order: the same minima and ties as one pass over them.
+  const int bands = std::clamp(cv::getNumThreads(), 1, 8);
+  cv::parallel_for_(cv::Range(0, bands), [&](const cv::Range& range) {
+    for (int band = range.start; band < range.end; ++band) {
+      const int row_begin = padded_height * band / bands, row_end = padded_height * (band + 1) / bands;
+      for (size_t c = 0; c < candidates.projected.size(); ++c) {
+        if (candidates.keep[c] == kOut) continue;
+        const Projected& p = candidates.projected[c];  // Project keeps u in [-r, width + r), v likewise
+        if (p.v + r < row_begin || p.v + r >= row_end) continue;
+        float& nearest = all_min.at<float>(p.v + r, p.u + r);
+        nearest = std::min(nearest, p.depth);
+        Nearest& pixel = drawn[(p.v + r) * static_cast<size_t>(padded_width) + p.u + r];
+        if (candidates.keep[c] == kDrawn) pixel = std::min(pixel, PackNearest(p.depth, static_cast<int>(c)));
+        if (levels.empty() || p.u < 0 || p.v < 0 || p.u >= width || p.v >= height || is_disc(static_cast<int>(c)))
+          continue;
+        const double footprint = view.focal * options.occlusion_footprint / p.depth;
+        int level = 0;
+        while (level + 1 < static_cast<int>(levels.size()) && level_radius[level + 1] <= footprint) ++level;
+        float& z = levels[level].at<float>(p.v, p.u);
+        z = std::min(z, p.depth);
+      }
+    }
+  });
   // The splat squares: rows, then columns (the minimum is separable).
   std::vector<Nearest> rows((height + 2 * r) * static_cast<size_t>(width), kNoPoint);
   cv::parallel_for_(cv::Range(0, height + 2 * r), [&](const cv::Range& range) {
@@ -780,9 +800,9 @@ void SplatAndOcclude(const QueryView& view, const Candidates& candidates, IsDisc
       for (int u = 0; u < width; ++u) {
         Nearest best = kNoPoint;
         for (int k = 0; k <= 2 * r; ++k) best = std::min(best, rows[(v + k) * static_cast<size_t>(width) + u]);
-        if (best.candidate < 0) continue;
-        z_row[u] = best.depth;
-        id_row[u] = best.candidate;
+        if (best == kNoPoint) continue;
+        z_row[u] = NearestDepth(best);
+        id_row[u] = static_cast<int>(static_cast<uint32_t>(best));
       }
     }
   });
@@ -795,11 +815,21 @@ void SplatAndOcclude(const QueryView& view, const Candidates& candidates, IsDisc
   const int window = options.see_through_window | 1;  // odd
   cv::erode(splats(cv::Rect(r, r, width, height)), *local_min,
             cv::getStructuringElement(cv::MORPH_RECT, {window, window}));
-  for (size_t l = 0; l < levels.size(); ++l) {
-    const int size = 2 * level_radius[l] + 1;
-    cv::Mat spread;
-    cv::erode(levels[l], spread, cv::getStructuringElement(cv::MORPH_RECT, {size, size}));
-    *local_min = cv::min(*local_min, spread);
+  // Each level spread by its radius, as a cascade from the largest: square min
+  // filters compose (radii add, also at the image's border), so level l gets its
+  // radius from the steps below it, and the filters cost the largest radius once
+  // instead of the sum of them all. Minima are exact: the same values.
+  auto erode = [](const cv::Mat& in, int radius, cv::Mat* out) {
+    cv::erode(in, *out, cv::getStructuringElement(cv::MORPH_RECT, {2 * radius + 1, 2 * radius + 1}));
+  };
+  if (!levels.empty()) {
+    cv::Mat cascade = levels.back(), spread;
+    for (int l = static_cast<int>(levels.size()) - 2; l >= 0; --l) {
+      erode(cascade, level_radius[l + 1] - level_radius[l], &spread);
+      cv::min(levels[l], spread, cascade);
+    }
+    erode(cascade, level_radius[0], &spread);
+    cv::min(*local_min, spread, *local_min);
   }
 }
 
@@ -812,28 +842,43 @@ void WritePrior(const MapBundle& map, const Candidates& candidates, const cv::Ma
   prior->mask = cv::Mat(height, width, CV_8U, cv::Scalar(0));
   prior->color = cv::Mat(height, width, CV_8UC3, cv::Scalar(0, 0, 0));
   prior->point_id = cv::Mat(height, width, CV_32S, cv::Scalar(-1));
-  std::vector<uint8_t> survived(candidates.projected.size(), 0);
   const float ratio = static_cast<float>(1.0 + see_through_ratio);
-  for (int v = 0; v < height; ++v) {
-    const float* z_row = zbuffer.ptr<float>(v);
-    const float* min_row = local_min.ptr<float>(v);
-    const int* id_row = winner.ptr<int>(v);
-    float* depth_row = prior->depth.ptr<float>(v);
-    uint8_t* mask_row = prior->mask.ptr<uint8_t>(v);
-    cv::Vec3b* color_row = prior->color.ptr<cv::Vec3b>(v);
-    int* point_row = prior->point_id.ptr<int>(v);
-    for (int u = 0; u < width; ++u) {
-      const float z = z_row[u];
-      if (z == 0.f || z > ratio * min_row[u]) continue;
-      const int candidate = id_row[u];
-      const int index = candidates.projected[candidate].index;
-      depth_row[u] = z;
-      mask_row[u] = 255;
-      const auto& rgb = index < num_sparse ? map.points[index].color : map.dense[index - num_sparse].color;
-      color_row[u] = cv::Vec3b(rgb[2], rgb[1], rgb[0]);
-      point_row[u] = index < num_sparse ? index : -2;
-      survived[candidate] = 1;
+  cv::parallel_for_(cv::Range(0, height), [&](const cv::Range& range) {
+    for (int v = range.start; v < range.end; ++v) {
+      const float* z_row = zbuffer.ptr<float>(v);
+      const float* min_row = local_min.ptr<float>(v);
+      const int* id_row = winner.ptr<int>(v);
+      float* depth_row = prior->depth.ptr<float>(v);
+      uint8_t* mask_row = prior->mask.ptr<uint8_t>(v);
+      cv::Vec3b* color_row = prior->color.ptr<cv::Vec3b>(v);
+      int* point_row = prior->point_id.ptr<int>(v);
+      // A point wins a few neighbouring pixels of a row: its colour and id are looked
+      // up once (the lookups are the cost: random reads in the map).
+      int last_candidate = -1, point = -1;
+      cv::Vec3b color;
+      for (int u = 0; u < width; ++u) {
+        const float z = z_row[u];
+        if (z == 0.f || z > ratio * min_row[u]) continue;
+        if (id_row[u] != last_candidate) {
+          last_candidate = id_row[u];
+          const int index = candidates.projected[last_candidate].index;
+          const auto& rgb = index < num_sparse ? map.points[index].color : map.dense[index - num_sparse].color;
+          color = cv::Vec3b(rgb[2], rgb[1], rgb[0]);
+          point = index < num_sparse ? index : -2;
+        }
+        depth_row[u] = z;
+        mask_row[u] = 255;
+        color_row[u] = color;
+        point_row[u] = point;
+      }
     }
+  });
+  std::vector<uint8_t> survived(candidates.projected.size(), 0);
+  for (int v = 0; v < height; ++v) {
+    const uint8_t* mask_row = prior->mask.ptr<uint8_t>(v);
+    const int* id_row = winner.ptr<int>(v);
+    for (int u = 0; u < width; ++u)
+      if (mask_row[u]) survived[id_row[u]] = 1;
   }
   prior->num_points = static_cast<int>(std::count(survived.begin(), survived.end(), 1));
 }
@@ -879,7 +924,8 @@ SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
   }
   view.focal = camera.FocalX();
   view.center = CameraCenterInWorld(cam_from_world);
-
+  const internal::PixelProjection pixel(camera);
+  view.pixel = &pixel;
   SparsePrior prior;
   ReprojectStats& stats = prior.stats;
   Candidates candidates =
