@@ -12,6 +12,8 @@
 #include <time.h>
 
 #include <algorithm>
+#include <cstdlib>
+#include <fstream>
 #include <iostream>
 #include <map>
 #include <string>
@@ -143,6 +145,11 @@ int main(int argc, char** argv) {
           variants[v].cpu_ms.push_back(ProcessCpuMs() - cpu);
         }
         const SparsePrior& base = priors.front();
+        if (const char* save = std::getenv("RB_SAVE"); save != nullptr && round == 0) {
+          std::ofstream file(std::string(save) + "/" + std::to_string(f) + ".bin", std::ios::binary);
+          for (const cv::Mat* m : {&priors[0].depth, &priors[0].color, &priors[0].point_id})
+            file.write(reinterpret_cast<const char*>(m->data), m->total() * m->elemSize());
+        }
         for (size_t v = 0; v < variants.size(); ++v) {
           Variant& variant = variants[v];
           const SparsePrior& prior = priors[v];

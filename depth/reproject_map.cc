@@ -852,24 +852,33 @@ void WritePrior(const MapBundle& map, const Candidates& candidates, const cv::Ma
       uint8_t* mask_row = prior->mask.ptr<uint8_t>(v);
       cv::Vec3b* color_row = prior->color.ptr<cv::Vec3b>(v);
       int* point_row = prior->point_id.ptr<int>(v);
-      // A point wins a few neighbouring pixels of a row: its colour and id are looked
-      // up once (the lookups are the cost: random reads in the map).
-      int last_candidate = -1, point = -1;
-      cv::Vec3b color;
+      // The cost is the random reads in the candidates and the map (cache misses):
+      // a row's winners are looked up in passes that first prefetch them all, once per
+      // run of pixels the same point won.
+      std::vector<int> runs;  // the first pixel of each run of one winner
       for (int u = 0; u < width; ++u) {
         const float z = z_row[u];
         if (z == 0.f || z > ratio * min_row[u]) continue;
-        if (id_row[u] != last_candidate) {
-          last_candidate = id_row[u];
-          const int index = candidates.projected[last_candidate].index;
-          const auto& rgb = index < num_sparse ? map.points[index].color : map.dense[index - num_sparse].color;
-          color = cv::Vec3b(rgb[2], rgb[1], rgb[0]);
-          point = index < num_sparse ? index : -2;
+        if (runs.empty() || id_row[u] != id_row[runs.back()]) {
+          runs.push_back(u);
+          __builtin_prefetch(&candidates.projected[id_row[u]]);
         }
         depth_row[u] = z;
         mask_row[u] = 255;
-        color_row[u] = color;
-        point_row[u] = point;
+      }
+      std::vector<int> index(runs.size());
+      for (size_t k = 0; k < runs.size(); ++k) {
+        index[k] = candidates.projected[id_row[runs[k]]].index;
+        if (index[k] >= num_sparse) __builtin_prefetch(&map.dense[index[k] - num_sparse].color);
+      }
+      for (size_t k = 0; k < runs.size(); ++k) {
+        const auto& rgb = index[k] < num_sparse ? map.points[index[k]].color : map.dense[index[k] - num_sparse].color;
+        const cv::Vec3b color(rgb[2], rgb[1], rgb[0]);
+        const int point = index[k] < num_sparse ? index[k] : -2;
+        // Up to the next run, every pixel of the prior is this point's.
+        const int end = k + 1 < runs.size() ? runs[k + 1] : width;
+        for (int u = runs[k]; u < end; ++u)
+          if (mask_row[u]) color_row[u] = color, point_row[u] = point;
       }
     }
   });
