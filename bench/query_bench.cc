@@ -13,9 +13,10 @@
 // reprojection: ReprojectMap alone at the baseline's registered poses, with the
 // pipeline's options (dense blocks culled by view, drawn at their level of detail)
 // and, alternated frame by frame, with culling and levels of detail off (every dense
-// point projected: the baseline), its stages (ReprojectStats) and how far the two
-// priors differ (abs_rel of the culled prior against the baseline's over the pixels
-// both have, and the ratio of their pixel counts).
+// point projected: the baseline) and with the levels of detail of before issue 22
+// item 0 (`lod_1_point_per_px`: lod_points_per_px 1, the default until then), their
+// stages (ReprojectStats) and how far the priors differ from the baseline's (abs_rel
+// over the pixels both have, and the ratio of their pixel counts).
 // Usage: query_bench [--dataset DIR --map MAP] [--dnd PATH] [--requests N] [--method M]
 // Without --dataset, renders the synthetic venue at 640x480 (seed 11) and maps it
 // with the dnd binary (default: ../dnd beside this executable).
@@ -74,8 +75,24 @@ nlohmann::json ReprojectionBench(const MapBundle& map, const Camera& camera, con
   ReprojectOptions all_points = options;
   all_points.cull_blocks = false;
   all_points.lod_points_per_px = 0;
-  std::vector<double> culled_ms, all_ms, abs_rel, pixel_ratio;
+  ReprojectOptions one_per_px = options;
+  one_per_px.lod_points_per_px = 1;
+  std::vector<double> culled_ms, all_ms, one_ms, abs_rel, pixel_ratio, one_abs_rel, one_pixel_ratio;
   StageTimes stages;
+  // AbsRel of `prior` against `reference` over the pixels both have, and the ratio
+  // of their pixel counts.
+  auto compare = [](const SparsePrior& prior, const SparsePrior& reference, std::vector<double>* rel,
+                    std::vector<double>* ratio) {
+    double sum = 0;
+    int both = 0;
+    for (int i = 0; i < prior.depth.rows * prior.depth.cols; ++i) {
+      const float a = prior.depth.at<float>(i), b = reference.depth.at<float>(i);
+      if (a > 0 && b > 0) sum += std::abs(a - b) / b, ++both;
+    }
+    rel->push_back(both > 0 ? sum / both : 0.0);
+    const int reference_pixels = cv::countNonZero(reference.depth);
+    ratio->push_back(reference_pixels > 0 ? double(cv::countNonZero(prior.depth)) / reference_pixels : 1.0);
+  };
   for (const Rigid3d& pose : poses) {
     Timer t;
     const SparsePrior culled = ReprojectMap(map, camera, pose, options);
@@ -83,31 +100,30 @@ nlohmann::json ReprojectionBench(const MapBundle& map, const Camera& camera, con
     t.Restart();
     const SparsePrior all = ReprojectMap(map, camera, pose, all_points);
     all_ms.push_back(t.ElapsedMs());
+    t.Restart();
+    const SparsePrior one = ReprojectMap(map, camera, pose, one_per_px);
+    one_ms.push_back(t.ElapsedMs());
     const ReprojectStats& s = culled.stats;
-    stages["project"].push_back(s.project_ms);
-    stages["discs"].push_back(s.discs_ms);
-    stages["zbuffer"].push_back(s.zbuffer_ms);
-    stages["output"].push_back(s.output_ms);
-    stages["baseline.project"].push_back(all.stats.project_ms);
-    stages["baseline.discs"].push_back(all.stats.discs_ms);
-    stages["baseline.zbuffer"].push_back(all.stats.zbuffer_ms);
-    stages["baseline.output"].push_back(all.stats.output_ms);
+    for (const auto& [prefix, prior] : {std::pair<std::string, const SparsePrior*>{"", &culled},
+                                        {"baseline.", &all},
+                                        {"lod_1_point_per_px.", &one}}) {
+      stages[prefix + "project"].push_back(prior->stats.project_ms);
+      stages[prefix + "discs"].push_back(prior->stats.discs_ms);
+      stages[prefix + "zbuffer"].push_back(prior->stats.zbuffer_ms);
+      stages[prefix + "output"].push_back(prior->stats.output_ms);
+    }
     stages["blocks_in_view_fraction"].push_back(s.blocks > 0 ? double(s.blocks_in_view) / s.blocks : 0.0);
     stages["dense_drawn_fraction"].push_back(s.dense_points > 0 ? double(s.dense_drawn) / s.dense_points : 0.0);
-    double sum = 0;
-    int both = 0;
-    for (int i = 0; i < culled.depth.rows * culled.depth.cols; ++i) {
-      const float a = culled.depth.at<float>(i), b = all.depth.at<float>(i);
-      if (a > 0 && b > 0) sum += std::abs(a - b) / b, ++both;
-    }
-    abs_rel.push_back(both > 0 ? sum / both : 0.0);
-    const int all_pixels = cv::countNonZero(all.depth);
-    pixel_ratio.push_back(all_pixels > 0 ? double(cv::countNonZero(culled.depth)) / all_pixels : 1.0);
+    stages["lod_1_point_per_px.dense_drawn_fraction"].push_back(
+        one.stats.dense_points > 0 ? double(one.stats.dense_drawn) / one.stats.dense_points : 0.0);
+    compare(culled, all, &abs_rel, &pixel_ratio);
+    compare(one, all, &one_abs_rel, &one_pixel_ratio);
   }
   nlohmann::json out;
   out["poses"] = poses.size();
   out["culled"] = Stats(culled_ms);
   out["all_points_baseline"] = Stats(all_ms);
+  out["lod_1_point_per_px"] = Stats(one_ms);
   out["stage_median_ms"] = StageMedians(stages);
   auto median_and_extreme = [](std::vector<double> v, bool low) -> nlohmann::json {
     if (v.empty()) return nullptr;
@@ -116,6 +132,8 @@ nlohmann::json ReprojectionBench(const MapBundle& map, const Camera& camera, con
   };
   out["abs_rel_vs_baseline"] = median_and_extreme(abs_rel, false);
   out["pixels_vs_baseline"] = median_and_extreme(pixel_ratio, true);
+  out["lod_1_point_per_px_abs_rel_vs_baseline"] = median_and_extreme(one_abs_rel, false);
+  out["lod_1_point_per_px_pixels_vs_baseline"] = median_and_extreme(one_pixel_ratio, true);
   return out;
 }
 

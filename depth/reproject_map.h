@@ -65,12 +65,16 @@ struct ReprojectOptions {
   // - a block is drawn from its coarsest level of detail that has at least
   //   lod_points_per_px points per pixel of the rectangle its bounds project into
   //   (all of it when the bounds reach nearer than min_depth; 0: every point). The
-  //   z-buffer splats (2 splat_radius + 1)^2 pixels per point, so a point every pixel
-  //   or two leaves no gaps; more points add ties, and the layers of a fused sensor
-  //   cloud (its depth noise) fill the same pixels many times over.
+  //   z-buffer splats (2 splat_radius + 1)^2 pixels per point, so a point every four
+  //   pixels still leaves no gaps; more points add ties, and the layers of a fused
+  //   sensor cloud (its depth noise, several centimetres thick: 97 % of the Bonn
+  //   cloud's points in view land within 10 % behind the pixel's winner) fill the same
+  //   pixels many times over. 0.25 (1 until issue 22 item 0) draws 54 % of the Bonn
+  //   map's points in view, at AbsRel 0.0003 more against the GT and 0.3 % less
+  //   coverage (docs/mapping.md, "Query latency on the Bonn dense map").
   // Both off is the cost of projecting every point (the baseline in bench/).
   bool cull_blocks = true;
-  double lod_points_per_px = 1.0;  // >= 0
+  double lod_points_per_px = 0.25;  // >= 0
   bool Check(std::string* why) const;
 };
 

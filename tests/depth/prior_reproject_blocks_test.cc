@@ -110,15 +110,25 @@ MapBundle FineWallAndFloor() {
 TEST(PriorReprojectBlocks, LevelsOfDetailKeepThePriorWithinABound) {
   const MapBundle map = FineWallAndFloor();
   const SparsePrior all = ReprojectMap(map, TestCamera(), LookingAlongY(10), EveryPoint());
-  const SparsePrior prior = ReprojectMap(map, TestCamera(), LookingAlongY(10));
-  EXPECT_LT(prior.stats.dense_drawn * 4, all.stats.dense_drawn)
-      << prior.stats.dense_drawn << " of " << all.stats.dense_drawn;
-  EXPECT_LT(AbsRelBetween(prior, all), 0.002);
-  EXPECT_GT(cv::countNonZero(prior.depth), 0.998 * cv::countNonZero(all.depth));
-  // Deterministic: the same call, the same bytes.
-  const SparsePrior again = ReprojectMap(map, TestCamera(), LookingAlongY(10));
-  EXPECT_EQ(cv::countNonZero(again.depth != prior.depth), 0);
-  EXPECT_EQ(cv::countNonZero(again.color.reshape(1) != prior.color.reshape(1)), 0);
+  // The default (0.25 points per pixel) and the default before it (1): fewer points,
+  // a looser bound.
+  struct Case {
+    double points_per_px, max_abs_rel, min_pixels;
+    int at_least_fewer;  // times fewer points drawn than every point
+  };
+  for (const Case& c : {Case{ReprojectOptions().lod_points_per_px, 0.003, 0.99, 10}, Case{1.0, 0.002, 0.998, 4}}) {
+    ReprojectOptions options;
+    options.lod_points_per_px = c.points_per_px;
+    const SparsePrior prior = ReprojectMap(map, TestCamera(), LookingAlongY(10), options);
+    EXPECT_LT(prior.stats.dense_drawn * c.at_least_fewer, all.stats.dense_drawn)
+        << prior.stats.dense_drawn << " of " << all.stats.dense_drawn << " at " << c.points_per_px;
+    EXPECT_LT(AbsRelBetween(prior, all), c.max_abs_rel) << c.points_per_px;
+    EXPECT_GT(cv::countNonZero(prior.depth), c.min_pixels * cv::countNonZero(all.depth)) << c.points_per_px;
+    // Deterministic: the same call, the same bytes.
+    const SparsePrior again = ReprojectMap(map, TestCamera(), LookingAlongY(10), options);
+    EXPECT_EQ(cv::countNonZero(again.depth != prior.depth), 0);
+    EXPECT_EQ(cv::countNonZero(again.color.reshape(1) != prior.color.reshape(1)), 0);
+  }
 }
 
 TEST(PriorReprojectBlocks, BlocksOutsideTheViewAreSkipped) {
