@@ -1,14 +1,18 @@
 // ReprojectMap alone at a dataset's ground-truth query poses, with the default
-// options and, alternated pose by pose so that all see the same machine, with
-// occlusion culling off (dense blocks culled by view and drawn at their level of
-// detail only: the baseline) and with every dense point projected (no culling, no
-// levels of detail). Per variant: time per call and its stages (ReprojectStats),
-// the share of the dense cloud drawn, and how its prior differs from the baseline's
-// (frames whose depth, colour and point ids are bitwise equal; abs_rel over the
-// pixels both have; the ratio of their pixel counts).
-// Times: wall (median_ms) and the process's CPU time (median_cpu_ms, all threads).
-// Usage: reproject_bench --dataset DIR --map MAP [--frames N] [--rounds R]
+// options (the baseline) and, alternated pose by pose so that all see the same
+// machine, with every dense point projected (no culling by view, no levels of
+// detail) and at each --lod points per pixel. Per variant: time per call and its
+// stages (ReprojectStats), the share of the dense cloud drawn, how its prior differs
+// from the baseline's (frames whose depth, colour and point ids are the same bytes;
+// abs_rel over the pixels both have; the ratio of their pixel counts) and from the
+// ground truth where the dataset has depth (abs_rel and coverage over GT pixels in
+// [0.1, 10] m, mean over frames; people included, no masks).
+// Times: wall (median_ms) and the process's CPU time (median_cpu_ms, all threads:
+// the work done, whatever share of a shared machine it got).
+// Usage: reproject_bench --dataset DIR --map MAP [--frames N] [--rounds R] [--lod P]...
 //   DIR/query_gt/sensors/trajectories.txt gives the poses, DIR/query the camera.
+//   RB_SAVE=DIR writes DIR/<frame>.bin, the default prior's depth, colour and point
+//   ids, to compare builds byte for byte.
 #include <time.h>
 
 #include <algorithm>
@@ -71,7 +75,7 @@ int main(int argc, char** argv) {
   for (int i = 1; i < argc; ++i) {
     const std::string a = argv[i];
     if (a == "--help" || a == "-h") {
-      std::cout << "usage: reproject_bench --dataset DIR --map MAP [--frames N] [--rounds R]\n";
+      std::cout << "usage: reproject_bench --dataset DIR --map MAP [--frames N] [--rounds R] [--lod P]...\n";
       return 0;
     }
     if (i + 1 >= argc) {
