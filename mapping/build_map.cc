@@ -7,6 +7,7 @@
 #include <cmath>
 #include <memory>
 #include <numeric>
+#include <set>
 #include <sstream>
 #include <thread>
 
@@ -855,11 +856,18 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   std::stable_sort(records.begin(), records.end(), [](const KaptureRecord* a, const KaptureRecord* b) {
     return std::tie(a->timestamp, a->sensor_id) < std::tie(b->timestamp, b->sensor_id);
   });
+  const std::set<std::string> only(options.only_images.begin(), options.only_images.end());
+  std::set<std::string> recorded;
+  for (const KaptureRecord* r : records) recorded.insert(r->path);
+  for (const std::string& name : only)
+    if (!recorded.count(name))
+      throw InputError(records_file, 0, "the partition's image " + name + " is not in the recording");
   std::vector<BuildImage> images;
   int skipped_unposed = 0, skipped_no_depth = 0;
   for (const KaptureRecord* r : records) {
     const KaptureSensor& sensor = kapture.Sensor(r->sensor_id);
     if (sensor.type != "camera") continue;
+    if (!only.empty() && !only.count(r->path)) continue;
     ++report.images_total;
     BuildImage im;
     im.record = r;
@@ -1027,18 +1035,14 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   {
     std::vector<Rigid3d> cams;
     for (const MapImage& mi : map.images) cams.push_back(mi.cam_from_world);
-    const std::optional<Eigen::Vector3d> up = CameraUpDirection(cams);
     std::vector<Eigen::Vector3d> pts;
     if (!map.dense.empty())
       for (const DensePoint& p : map.dense) pts.push_back(p.point_in_world.cast<double>());
     else
       for (const MapPoint& p : map.points) pts.push_back(p.point_in_world.cast<double>());
-    if (up) report.floor = EstimateFloorPlane(pts, *up);
-    if (report.floor) {
-      std::vector<Eigen::Vector3d> centres;
-      for (const Rigid3d& cam : cams) centres.push_back(cam.Inverse().translation);
-      report.ceiling = EstimateCeilingPlane(pts, *report.floor, centres);
-    }
+    const VenuePlanes planes = FitVenuePlanes(pts, cams);
+    report.floor = planes.floor;
+    report.ceiling = planes.ceiling;
     clock.Done("floor_plane");
   }
   // After the floor fit, whose samples keep the fusion's order: the bundle stores

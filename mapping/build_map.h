@@ -151,6 +151,11 @@ struct MapBuildOptions {
 
   // COLMAP workspace; empty = a temporary folder removed after the run.
   fs::path workspace;
+  // Only these mapping images (kapture image paths), when not empty: one partition of
+  // a partitioned build (mapping/partition_recording.h). Everything else (pairs,
+  // tracks, the transient test's views, the dense fusion) sees only them. A name the
+  // recording does not have fails the build.
+  std::vector<std::string> only_images;
   bool Check(std::string* why) const;
 };
 

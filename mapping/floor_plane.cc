@@ -133,4 +133,17 @@ std::optional<FloorPlane> EstimateCeilingPlane(const std::vector<Eigen::Vector3d
   return ceiling;
 }
 
+VenuePlanes FitVenuePlanes(const std::vector<Eigen::Vector3d>& points_in_world,
+                           const std::vector<Rigid3d>& cam_from_world) {
+  VenuePlanes planes;
+  const std::optional<Eigen::Vector3d> up = CameraUpDirection(cam_from_world);
+  if (up) planes.floor = EstimateFloorPlane(points_in_world, *up);
+  if (planes.floor) {
+    std::vector<Eigen::Vector3d> centres;
+    for (const Rigid3d& cam : cam_from_world) centres.push_back(cam.Inverse().translation);
+    planes.ceiling = EstimateCeilingPlane(points_in_world, *planes.floor, centres);
+  }
+  return planes;
+}
+
 }  // namespace dnd

@@ -52,4 +52,13 @@ std::optional<FloorPlane> EstimateCeilingPlane(const std::vector<Eigen::Vector3d
                                                const std::vector<Eigen::Vector3d>& camera_centres,
                                                double min_height_m = 2.2, const FloorPlaneOptions& options = {});
 
+// The floor (EstimateFloorPlane, up from CameraUpDirection) and, with a floor, the
+// ceiling (EstimateCeilingPlane under the camera centres) of a map: what a map build
+// and a merge of partition maps record. Either is nullopt when not found.
+struct VenuePlanes {
+  std::optional<FloorPlane> floor, ceiling;
+};
+VenuePlanes FitVenuePlanes(const std::vector<Eigen::Vector3d>& points_in_world,
+                           const std::vector<Rigid3d>& cam_from_world);
+
 }  // namespace dnd

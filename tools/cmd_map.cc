@@ -1,7 +1,8 @@
 // dnd map: a metric venue map bundle from a mapping recording (mapping/build_map.h),
-// plus the retrieval index the localiser needs (localize/retrieval.h).
-#include <unistd.h>
-
+// plus the retrieval index the localiser needs (localize/retrieval.h); with
+// --partitions, built in overlapping parts and merged (tools/partition_plan.h), in
+// process or on Slurm (tools/slurm_scheduler.h).
+#include <algorithm>
 #include <iostream>
 
 #include <fmt/format.h>
@@ -10,14 +11,12 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/timer.h"
-#include "datasets/synth_venue.h"
-#include "depth/completion.h"
-#include "depth/network/train_network.h"
-#include "depth/network/train_segmenter.h"
-#include "depth/person_segmenter.h"
 #include "localize/retrieval.h"
 #include "mapping/build_map.h"
 #include "tools/commands.h"
+#include "tools/partition_plan.h"
+#include "tools/slurm_scheduler.h"
+#include "tools/venue_training.h"
 
 namespace dnd {
 namespace {
@@ -45,99 +44,28 @@ struct MapFlags {
   double abs_pose_min_inlier_ratio = MapBuildOptions{}.mapper.abs_pose_min_inlier_ratio;
   double init_min_tri_angle = MapBuildOptions{}.mapper.init_min_tri_angle_deg;
 };
+// What a partition plan stores for its jobs: every part is built with the same flags.
+NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MapFlags, input, out, source, poses, workspace, json, mvs, dense,
+                                                keep_people, keep_transients, no_venue_segmenter, no_venue_network,
+                                                venue_segmenter_steps, venue_segmenter_threshold,
+                                                venue_network_steps, threads, max_features, first_octave,
+                                                target_features, sequential_overlap, pose_neighbors,
+                                                retrieval_pairs, colmap, no_prior_ba, prior_sigma, prior_stride,
+                                                exhaustive_up_to, abs_pose_min_inliers, abs_pose_min_inlier_ratio,
+                                                init_min_tri_angle)
 
-void TrainVenueSegmenter(const MapFlags& flags, const fs::path& bundle, MapBuildReport* report) {
-  // The venue's own people teach the segmenter (issue: the synthetic-only one finds
-  // people in real rooms where there are none): fine-tuned from the shipped model
-  // on the recording's frames with the transient test's mover masks as labels and
-  // the sensor depth as head-width labels. Crowded synthetic frames are rehearsed
-  // beside them, so that a recording with few people does not teach it that people
-  // are rare (tiny seed 1, 2 people in its mapping run: F 0.234 -> 0.395 without).
-  // Recordings with masks of their own use those with dnd train-segmenter instead.
-  const bool own_masks = fs::is_directory(fs::path(flags.input) / "masks");
-  if (!report->transients.ran || own_masks || flags.no_venue_segmenter) return;
-  Timer segmenter_timer;
-  TrainSegmenterOptions seg;
-  // Removed however training ends.
-  struct TempDir {
-    fs::path path = fs::temp_directory_path() / fmt::format("dnd_map_rehearsal_{}", static_cast<long>(::getpid()));
-    TempDir() { fs::create_directories(path); }
-    ~TempDir() {
-      std::error_code ec;
-      fs::remove_all(path, ec);
-    }
-  } rehearsal_dir;
-  const fs::path& rehearsal = rehearsal_dir.path;
-  for (uint64_t seed : {100, 101}) {  // the shipped segmenter's own training seeds
-    SynthOptions synth;
-    synth.preset = SynthPreset::kTiny;
-    synth.seed = seed;
-    synth.train_depth = true;
-    const fs::path dir = rehearsal / ("s" + std::to_string(seed));
-    GenerateSyntheticVenue(synth, dir);
-    seg.inputs.push_back(dir / "train");
-    seg.scale_depth.push_back(dir / "train_gt");
-  }
-  seg.maps = {bundle};
-  seg.init = DefaultSegmenterPath();
-  seg.architecture_from_init = true;
-  seg.scale = true;
-  seg.scale_weight = 2.0;
-  seg.steps = flags.venue_segmenter_steps;
-  seg.batch = 4;
-  seg.crop_width = 320;
-  seg.crop_height = 240;
-  seg.learning_rate = 3e-4;
-  // A person pixel the segmenter misses takes the background's depth (AbsRel ~1 on
-  // it); a false one is painted near the surface it shows. The venue model, taught
-  // by one recording's cameras, is less sure of people seen otherwise at query time,
-  // so it decides at a lower probability (docs/training.md, "Venue segmenter").
-  seg.person_threshold = flags.venue_segmenter_threshold;
-  seg.out = bundle / kVenueSegmenterFile;
-  seg.threads = flags.threads;
-  const TrainSegmenterReport seg_report = TrainSegmenter(seg);
-  report->stage_seconds.push_back({"venue_segmenter", segmenter_timer.ElapsedMs() / 1000.0});
-  report->notes.push_back("venue " + seg_report.Summary() + " -> " + (fs::path(flags.out) / kVenueSegmenterFile).string());
-}
+// A partitioned build (tools/partition_plan.h); not part of the plan's map flags.
+struct PartitionFlags {
+  int partitions = 0, images_per_partition = 0;
+  double overlap_m = PartitionOptions{}.overlap_m;
+  std::string scheduler = "inprocess";
+  bool no_wait = false;
+  SlurmOptions slurm;
+  std::string plan;   // a job of the partitioned build: the plan ...
+  int index = -1;     // ... and the part it builds
+};
 
-void TrainVenueNetwork(const MapFlags& flags, const fs::path& bundle, MapBuildReport* report) {
-  // The completion network learns the venue too. A recording with depth supervises
-  // it directly: the shipped model fine-tuned with L1 to the recording's own sensor
-  // depth, people included, from priors reprojected from this map with the movers
-  // (the recording's masks, else the transient test's) taken out, as at query time.
-  // Self-supervision (photometric + FSC + NSC) on the same frames was worse than the
-  // shipped model on the Bonn crowd (the camera turns on the spot, so neighbouring
-  // frames hardly constrain depth); the sensor depth is what such a recording has.
-  if (report->source != "depth" || flags.no_venue_network) return;
-  Timer network_timer;
-  TrainNetworkOptions net;
-  net.maps = {bundle};
-  net.inputs = {flags.input};
-  net.supervised = {flags.input};
-  net.init = DefaultModelPath();
-  net.architecture_from_init = true;
-  net.steps = flags.venue_network_steps;
-  net.batch = 4;
-  net.num_scales = 2;
-  net.learning_rate = 1e-4;
-  net.prior_masks = "gt";
-  net.threads = flags.threads;
-  net.checkpoint_every = flags.venue_network_steps + 1;  // no checkpoint inside the bundle
-  net.out = bundle / kVenueModelFile;
-  net.log = bundle / "completion_net.loss.csv";
-  try {
-    const TrainNetworkReport net_report = TrainNetwork(net);
-    report->notes.push_back("venue network: " + net_report.Summary() + " -> " + (fs::path(flags.out) / kVenueModelFile).string());
-  } catch (const InputError& e) {
-    // The bundle is complete without it (queries use the shipped model); say why.
-    std::cerr << "WARNING: dnd map: no venue network (" << e.what() << "); queries use the shipped model\n";
-    report->notes.push_back(std::string("venue network skipped: ") + e.what());
-  }
-  report->stage_seconds.push_back({"venue_network", network_timer.ElapsedMs() / 1000.0});
-}
-
-void RunMap(const MapFlags& flags) {
-  ApplyThreads(flags.threads);
+MapBuildOptions BuildOptions(const MapFlags& flags) {
   MapBuildOptions options;
   options.source = MapSourceFromString(flags.source);
   options.poses = MapPosesFromString(flags.poses);
@@ -163,9 +91,32 @@ void RunMap(const MapFlags& flags) {
   options.mapper.init_min_tri_angle_deg = flags.init_min_tri_angle;
   std::string why;
   if (!options.Check(&why)) throw InputError("dnd map: " + why);
+  return options;
+}
+
+VenueTrainingOptions VenueOptions(const MapFlags& flags) {
+  VenueTrainingOptions venue;
+  venue.input = flags.input;
+  venue.out = flags.out;
+  venue.no_venue_segmenter = flags.no_venue_segmenter;
+  venue.venue_segmenter_steps = flags.venue_segmenter_steps;
+  venue.venue_segmenter_threshold = flags.venue_segmenter_threshold;
+  venue.no_venue_network = flags.no_venue_network;
+  venue.venue_network_steps = flags.venue_network_steps;
+  venue.threads = flags.threads;
+  return venue;
+}
+
+void CheckPaths(const MapFlags& flags) {
+  if (flags.input.empty() || flags.out.empty()) throw InputError("dnd map: --input and --out are required");
   if (fs::absolute(flags.out).lexically_normal() == fs::absolute(flags.input).lexically_normal())
     throw InputError(flags.out, 0, "--out must differ from --input");
+}
 
+// Builds a bundle (with its retrieval index) and saves it to `out`; the venue's
+// models are trained on it when `venue` is given.
+MapBuildReport BuildAndSave(const MapFlags& flags, const MapBuildOptions& options, const fs::path& out,
+                            const VenueTrainingOptions* venue, const nlohmann::json& partition) {
   MapBuildReport report;
   MapBundle map = BuildMap(flags.input, options, &report);
   Timer timer;
@@ -174,28 +125,169 @@ void RunMap(const MapFlags& flags) {
   report.stage_seconds.push_back({"retrieval_index", retrieval_s});
   map.info["timings_s"]["retrieval_index"] = retrieval_s;
   map.info["build"] = report.ToJson();
+  if (!partition.is_null()) map.info["partition"] = partition;
   // The bundle is finished in a staging folder: the venue's models train on the saved
   // bundle, and a failure or a kill at any point leaves no (or the old) bundle at --out.
-  StagingDir staging(flags.out);
+  StagingDir staging(out);
   const fs::path bundle = staging.path();
   timer.Restart();
   map.Save(bundle);
   report.stage_seconds.push_back({"save", timer.ElapsedMs() / 1000.0});
-  TrainVenueSegmenter(flags, bundle, &report);
-  TrainVenueNetwork(flags, bundle, &report);
+  if (venue) {
+    TrainVenueSegmenter(*venue, bundle, &report);
+    TrainVenueNetwork(*venue, bundle, &report);
+  }
   // The manifest records what the venue training did too.
   nlohmann::json manifest = nlohmann::json::parse(ReadTextFile(bundle / "manifest.json"));
   manifest["build"] = report.ToJson();
   WriteTextFile(bundle / "manifest.json", manifest.dump(2) + "\n");
   staging.Commit();
+  return report;
+}
+
+// One job of a partitioned build: part `index` of the plan, into its folder. The
+// venue's models are left to the merge job, which trains them on the whole map.
+void RunPartitionJob(const PartitionPlan& plan, int index, int threads) {
+  if (index < 0 || index >= static_cast<int>(plan.parts.size()))
+    throw InputError(plan.File().string(), 0,
+                     fmt::format("--partition-index {} is not a part of this plan (0..{})", index, plan.parts.size() - 1));
+  MapFlags flags = plan.map_flags.get<MapFlags>();
+  flags.threads = threads;
+  ApplyThreads(flags.threads);
+  MapBuildOptions options = BuildOptions(flags);
+  options.only_images = plan.parts[index].images;
+  if (!flags.workspace.empty()) options.workspace = fs::path(flags.workspace) / ("part_" + std::to_string(index));
+  const MapBuildReport report = BuildAndSave(flags, options, plan.PartDir(index), nullptr, PartitionRecord(plan, index));
+  std::cout << fmt::format("dnd map: part {} of {}: ", index, plan.parts.size()) << report.Summary() << "wrote "
+            << plan.PartDir(index).string() << "\n";
+}
+
+void RunPartitionedMap(const MapFlags& flags, const PartitionFlags& part_flags) {
+  const MapBuildOptions options = BuildOptions(flags);
+  // The split needs the camera positions; an unposed recording would be clustered on
+  // its retrieval graph, which is not built.
+  if (options.poses == MapPoses::kUnknown)
+    throw InputError("dnd map: --partitions splits the recording by its known poses; --poses unknown is not "
+                     "supported (clustering the retrieval graph of an unposed recording is not built)");
+  if (options.source == MapSource::kSfm)
+    throw InputError("dnd map: --partitions builds --source depth maps only (a partitioned SfM build is not "
+                     "supported yet)");
+  if (options.mvs) throw InputError("dnd map: --partitions does not support --mvs yet");
+  PartitionOptions split;
+  split.partitions = part_flags.partitions;
+  split.images_per_partition = part_flags.images_per_partition;
+  split.overlap_m = part_flags.overlap_m;
+  split.min_images = std::max(2, MapBuildOptions{}.min_registered_images);
+  Timer timer;
+  const PartitionPlan plan = MakePartitionPlan(flags.input, flags.out, split, nlohmann::json(flags), VenueOptions(flags));
+  fs::create_directories(plan.parts_dir);
+  WritePartitionPlan(plan);
+  std::cout << fmt::format("dnd map: {} partitions (overlap {:.2f} m):", plan.parts.size(), split.overlap_m);
+  for (const PartitionPlan::Part& p : plan.parts)
+    std::cout << fmt::format(" {}: {} images ({} own)", p.index, p.images.size(), p.core_images.size());
+  std::cout << "; plan " << plan.File().string() << "\n";
+  if (part_flags.scheduler == "slurm") {
+    SlurmOptions slurm = part_flags.slurm;
+    const SlurmSubmission sub = SubmitPartitionedMap(plan, fs::read_symlink("/proc/self/exe"), slurm);
+    std::cout << fmt::format("dnd map: submitted to Slurm: parts job array {} ({} tasks), merge job {} (afterok); "
+                             "logs in {}\n",
+                             sub.array_job_id, plan.parts.size(), sub.merge_job_id, sub.log_dir.string());
+    if (part_flags.no_wait) {
+      std::cout << sub.array_job_id << " " << sub.merge_job_id << "\n";
+      return;
+    }
+    WaitForSlurmJobs(sub, slurm);
+  } else {
+    for (const PartitionPlan::Part& p : plan.parts) RunPartitionJob(plan, p.index, flags.threads);
+    MergeJobOptions merge;
+    merge.venue = plan.venue;
+    merge.json = flags.json;
+    std::vector<fs::path> dirs;
+    for (const PartitionPlan::Part& p : plan.parts) dirs.push_back(plan.PartDir(p.index));
+    const MapMergeReport report = MergeIntoBundle(dirs, plan.out, merge);
+    std::cout << "dnd map: " << report.Summary() << "\n";
+  }
+  std::cout << fmt::format("dnd map: partitioned build in {:.1f} s; wrote {} (parts in {})\n",
+                           timer.ElapsedMs() / 1000.0, flags.out, plan.parts_dir.string());
+}
+
+void RunMap(const MapFlags& flags, const PartitionFlags& part_flags) {
+  if (!part_flags.plan.empty()) {
+    if (part_flags.index < 0) throw InputError("dnd map: --partition-plan needs --partition-index");
+    RunPartitionJob(ReadPartitionPlan(part_flags.plan), part_flags.index, flags.threads);
+    return;
+  }
+  if (part_flags.index >= 0) throw InputError("dnd map: --partition-index needs --partition-plan");
+  ApplyThreads(flags.threads);
+  CheckPaths(flags);
+  if (part_flags.partitions > 0 || part_flags.images_per_partition > 0) {
+    RunPartitionedMap(flags, part_flags);
+    return;
+  }
+  if (part_flags.scheduler != "inprocess" || part_flags.no_wait)
+    throw InputError("dnd map: --scheduler and --no-wait are for partitioned builds (--partitions K)");
+  const MapBuildOptions options = BuildOptions(flags);
+  const VenueTrainingOptions venue = VenueOptions(flags);
+  const MapBuildReport report = BuildAndSave(flags, options, flags.out, &venue, nlohmann::json());
   if (!flags.json.empty()) WriteTextFile(flags.json, report.ToJson().dump(2) + "\n");
   std::cout << "dnd map: " << report.Summary() << "wrote " << flags.out << "\n";
+}
+
+void AddPartitionOptions(CLI::App* sub, PartitionFlags* f) {
+  const char* group = "Partitioned build";
+  sub->add_option("--partitions", f->partitions,
+                  "build the map in K overlapping spatial parts (known poses: recursive cuts of the camera\n"
+                  "centres into K cells of equal image counts), each an independent job into MAP.parts/<i>/ (a\n"
+                  "complete bundle), then merge them into MAP (dnd map-merge: each image once, points in the\n"
+                  "overlaps fused, one retrieval index, one manifest). --source depth, with or without --dense")
+      ->check(CLI::Range(1, 100000))
+      ->group(group);
+  sub->add_option("--partition-images", f->images_per_partition,
+                  "instead of --partitions: a target number of images per part (K = ceil(images / N))")
+      ->check(CLI::Range(1, 10000000))
+      ->group(group);
+  sub->add_option("--partition-overlap", f->overlap_m,
+                  "metres: cameras this close to a part's cell are built in that part too (the overlap the merge\n"
+                  "joins tracks and surfaces through)")
+      ->check(CLI::Range(0.0, 1e6))
+      ->capture_default_str()
+      ->group(group);
+  sub->add_option("--scheduler", f->scheduler,
+                  "inprocess: the parts one after another, then the merge, in this process; slurm: the parts as\n"
+                  "a Slurm job array and the merge as a job depending on it (afterok); dnd map waits for them")
+      ->check(CLI::IsMember({"inprocess", "slurm"}))
+      ->capture_default_str()
+      ->group(group);
+  sub->add_flag("--no-wait", f->no_wait,
+                "--scheduler slurm: return after submitting, printing the job ids (array, merge) on the last line")
+      ->group(group);
+  sub->add_option("--slurm-partition", f->slurm.partition, "sbatch --partition (default: the cluster's)")
+      ->group(group);
+  sub->add_option("--slurm-cpus", f->slurm.cpus_per_task, "sbatch --cpus-per-task, and each job's --threads")
+      ->check(CLI::Range(1, 1024))
+      ->capture_default_str()
+      ->group(group);
+  sub->add_option("--slurm-mem", f->slurm.memory, "sbatch --mem per job (e.g. 16G; default: the cluster's)")
+      ->group(group);
+  sub->add_option("--slurm-time", f->slurm.time_limit, "sbatch --time per job (e.g. 4:00:00)")->group(group);
+  sub->add_option("--slurm-timeout", f->slurm.timeout_seconds,
+                  "seconds to wait for the jobs before giving up (they keep running); 0 = no limit")
+      ->check(CLI::Range(0.0, 1e9))
+      ->group(group);
+  sub->add_option("--partition-plan", f->plan,
+                  "one job of a partitioned build (what the Slurm array runs): the plan, MAP.parts/plan.json;\n"
+                  "builds its part --partition-index into MAP.parts/<i>/ with the plan's flags")
+      ->group(group);
+  sub->add_option("--partition-index", f->index, "with --partition-plan: the part to build")
+      ->check(CLI::NonNegativeNumber)
+      ->group(group);
 }
 
 }  // namespace
 
 void AddMapCommand(CLI::App& app) {
   auto flags = std::make_shared<MapFlags>();
+  auto part_flags = std::make_shared<PartitionFlags>();
   CLI::App* sub = app.add_subcommand(
       "map",
       "Build a metric venue map bundle from a mapping recording.\n"
@@ -211,9 +303,8 @@ void AddMapCommand(CLI::App& app) {
       "standing on the floor; no depth reaches past the ceiling). Written atomically: a failed run\n"
       "leaves no bundle.\n"
       "Example: dnd map --input DATASET/mapping --out MAP --source depth");
-  sub->add_option("--input", flags->input, "mapping kapture folder (DATASET/mapping, contains sensors/)")
-      ->required();
-  sub->add_option("--out", flags->out, "map bundle folder to write (replaced if it exists)")->required();
+  sub->add_option("--input", flags->input, "mapping kapture folder (DATASET/mapping, contains sensors/); required");
+  sub->add_option("--out", flags->out, "map bundle folder to write (replaced if it exists); required");
   sub->add_option("--source", flags->source,
                   "sfm | depth | auto (default: depth when the recording has depth records, else sfm)")
       ->check(CLI::IsMember({"auto", "sfm", "depth"}));
@@ -305,7 +396,8 @@ void AddMapCommand(CLI::App& app) {
   sub->add_option("--workspace", flags->workspace,
                   "keep COLMAP's workspace (database, models, logs) in this folder instead of a temporary one");
   sub->add_option("--json", flags->json, "also write the build report as JSON to this file");
-  sub->callback([flags] { RunMap(*flags); });
+  AddPartitionOptions(sub, part_flags.get());
+  sub->callback([flags, part_flags] { RunMap(*flags, *part_flags); });
 }
 
 }  // namespace dnd

@@ -10,6 +10,7 @@ namespace dnd {
 void AddSynthCommand(CLI::App& app);
 void AddImportCommand(CLI::App& app);
 void AddMapCommand(CLI::App& app);
+void AddMapMergeCommand(CLI::App& app);
 void AddLocalizeCommand(CLI::App& app);
 void AddDepthCommand(CLI::App& app);
 void AddQueryCommand(CLI::App& app);

@@ -19,6 +19,7 @@ int main(int argc, char** argv) {
   dnd::AddSynthCommand(app);
   dnd::AddImportCommand(app);
   dnd::AddMapCommand(app);
+  dnd::AddMapMergeCommand(app);
   dnd::AddLocalizeCommand(app);
   dnd::AddDepthCommand(app);
   dnd::AddQueryCommand(app);
