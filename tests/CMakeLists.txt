@@ -50,9 +50,12 @@ dnd_add_tests(localize dnd_localize)
 dnd_add_tests(depth dnd_depth)
 # serve: the query service's tests (fake pipelines, seconds; ServerBattery ~15 s);
 # serve-replicas: two real dnd serve processes behind HAProxy (the tiny map, ~1 min).
+# slurm: a partitioned dnd map through a one-node Slurm cluster started by the test
+# (scripts/slurm_local_cluster.sh; root and slurm-wlm + munge, else skipped; ~40 s).
 # `ctest -L serve` runs both groups, `ctest -L replicas` the second.
 dnd_add_tests(tools dnd_tools_lib
   "QueryServer.*:ServeLimits.*:ServeForms.*:ServeMetrics.*:ServerHostile.*:ServerBattery.*" "serve"
-  "ServeReplicas.*" "serve-replicas")
+  "ServeReplicas.*" "serve-replicas"
+  "PartitionedMapSlurm.*" "slurm")
 # The fuzz corpus replay (tests/tools/fuzz_replay_test.cc) runs fuzz/'s entry functions.
 target_link_libraries(dnd_tools_tests PRIVATE dnd_fuzz_entries)

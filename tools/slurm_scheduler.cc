@@ -48,8 +48,10 @@ std::string Trim(std::string s) {
   return s.substr(i);
 }
 
-std::string Header(const std::string& name, const SlurmOptions& options, const fs::path& log) {
-  std::string h = "#!/bin/bash\n";
+// sbatch reads #SBATCH lines only up to the first command: `extra` directives go here too.
+std::string Header(const std::string& name, const SlurmOptions& options, const fs::path& log,
+                   const std::string& extra = "") {
+  std::string h = "#!/bin/bash\n" + extra;
   h += fmt::format("#SBATCH --job-name={}\n", name);
   h += fmt::format("#SBATCH --cpus-per-task={}\n", options.cpus_per_task);
   h += fmt::format("#SBATCH --output={}\n", log.string());
@@ -122,14 +124,15 @@ SlurmSubmission SubmitPartitionedMap(const PartitionPlan& plan, const fs::path& 
   SlurmSubmission sub;
   const fs::path dir = plan.parts_dir / "slurm";
   sub.log_dir = dir / "logs";
+  fs::remove_all(sub.log_dir);  // an earlier submission's logs would be mistaken for these
   fs::create_directories(sub.log_dir);
   sub.array_script = dir / "parts.sbatch";
   sub.merge_script = dir / "merge.sbatch";
   const std::string dnd = Quote(fs::absolute(dnd_binary).string());
   const std::string threads = std::to_string(options.cpus_per_task);
   WriteTextFile(sub.array_script,
-                Header("dnd-map-parts", options, sub.log_dir / "part_%a.log") +
-                    fmt::format("#SBATCH --array=0-{}\n", plan.parts.size() - 1) +
+                Header("dnd-map-parts", options, sub.log_dir / "part_%a.log",
+                       fmt::format("#SBATCH --array=0-{}\n", plan.parts.size() - 1)) +
                     fmt::format("exec {} map --partition-plan {} --partition-index \"$SLURM_ARRAY_TASK_ID\" --threads {}\n",
                                 dnd, Quote(plan.File().string()), threads));
   WriteTextFile(sub.merge_script, Header("dnd-map-merge", options, sub.log_dir / "merge.log") +
