@@ -124,8 +124,8 @@ std::vector<KeptImage> ChooseImages(const std::vector<Part>& parts, std::map<std
       const auto [it, fresh] = owner.emplace(name, static_cast<int>(p));
       if (!fresh && it->second != static_cast<int>(p))
         throw InputError(parts[p].dir.string(), 0,
-                         fmt::format("image {} is a core image of both {} and {}", name,
-                                     parts[it->second].dir.string(), parts[p].dir.string()));
+                         fmt::format("image {} is a core image of both {} and {}", name, parts[it->second].dir.string(),
+                                     parts[p].dir.string()));
     }
   std::vector<std::set<std::string>> names(parts.size());
   for (size_t p = 0; p < parts.size(); ++p)
@@ -146,7 +146,8 @@ std::vector<KeptImage> ChooseImages(const std::vector<Part>& parts, std::map<std
           order != parts[p].order.end() ? order->second : (int64_t{1} << 40) + static_cast<int64_t>(kept.size());
       kept.push_back({static_cast<int>(p), static_cast<int>(i), capture});
     }
-  std::stable_sort(kept.begin(), kept.end(), [](const KeptImage& a, const KeptImage& b) { return a.capture < b.capture; });
+  std::stable_sort(kept.begin(), kept.end(),
+                   [](const KeptImage& a, const KeptImage& b) { return a.capture < b.capture; });
   *owner_of = taken;
   return kept;
 }
@@ -304,8 +305,8 @@ std::string MapMergeReport::Summary() const {
   return fmt::format(
       "merged {} parts: {} images ({} duplicate copies dropped), {} points ({} of {} joined across parts, {} "
       "unobserved dropped), {} dense points ({} in overlapping cells dropped) in {:.1f} s",
-      parts, images, duplicate_images, points, points_joined, points_in, points_unobserved, dense,
-      dense_duplicates, seconds);
+      parts, images, duplicate_images, points, points_joined, points_in, points_unobserved, dense, dense_duplicates,
+      seconds);
 }
 
 nlohmann::json MapMergeReport::ToJson() const {
@@ -366,7 +367,8 @@ MapBundle MergeMapBundles(const std::vector<fs::path>& part_dirs, const MapMerge
   else
     for (const MapPoint& p : merged.points) samples.push_back(p.point_in_world.cast<double>());
   const VenuePlanes planes = FitVenuePlanes(samples, cams);
-  if (!merged.dense.empty()) merged.dense_blocks = std::make_shared<const DenseBlockIndex>(SortDenseIntoBlocks(&merged.dense));
+  if (!merged.dense.empty())
+    merged.dense_blocks = std::make_shared<const DenseBlockIndex>(SortDenseIntoBlocks(&merged.dense));
 
   merged.info = parts[0].map.info.is_object() ? parts[0].map.info : nlohmann::json::object();
   for (const char* key : {"partition", "build", "timings_s", "floor_plane", "ceiling_plane"}) merged.info.erase(key);

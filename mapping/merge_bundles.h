@@ -38,12 +38,12 @@ struct MapMergeOptions {
 
 struct MapMergeReport {
   int parts = 0;
-  int images_in = 0;          // database images over all parts
-  int images = 0;             // in the merged bundle
-  int duplicate_images = 0;   // copies of an image dropped (images_in - images)
-  int64_t points_in = 0;      // sparse points over all parts
-  int64_t points = 0;         // in the merged bundle
-  int64_t points_joined = 0;  // copies folded into another part's copy of the same point
+  int images_in = 0;              // database images over all parts
+  int images = 0;                 // in the merged bundle
+  int duplicate_images = 0;       // copies of an image dropped (images_in - images)
+  int64_t points_in = 0;          // sparse points over all parts
+  int64_t points = 0;             // in the merged bundle
+  int64_t points_joined = 0;      // copies folded into another part's copy of the same point
   int64_t points_unobserved = 0;  // dropped: no kept image observes them
   int64_t dense_in = 0, dense = 0, dense_duplicates = 0;
   int keypoint_mismatches = 0;  // shared images whose copies' keypoints differ (not joined through)

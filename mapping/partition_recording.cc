@@ -32,8 +32,7 @@ void Bisect(const std::vector<Eigen::Vector3d>& centres, Cell cell, int k, std::
   int axis = 0;
   (hi - lo).maxCoeff(&axis);
   std::vector<int> sorted = cell.images;
-  std::stable_sort(sorted.begin(), sorted.end(),
-                   [&](int a, int b) { return centres[a][axis] < centres[b][axis]; });
+  std::stable_sort(sorted.begin(), sorted.end(), [&](int a, int b) { return centres[a][axis] < centres[b][axis]; });
   const int k_low = k / 2;
   const int n = static_cast<int>(sorted.size());
   const int n_low = static_cast<int>(std::lround(static_cast<double>(n) * k_low / k));

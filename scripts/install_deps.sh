@@ -16,6 +16,7 @@ PACKAGES=(
   libtbb-dev libsqlitecpp-dev libyaml-cpp-dev zlib1g-dev
   curl ccache
   haproxy  # in front of dnd serve replicas (deploy/haproxy/, scripts/serve_replicas.sh, the ServeReplicas test)
+  slurm-wlm munge  # dnd map --scheduler slurm; scripts/slurm_local_cluster.sh and the PartitionedMapSlurm test
 )
 # Optional: headless browser used by the report test (skips when absent).
 if [[ "${DND_WITH_BROWSER:-1}" == "1" ]]; then PACKAGES+=(chromium); fi

@@ -47,12 +47,11 @@ struct MapFlags {
 // What a partition plan stores for its jobs: every part is built with the same flags.
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MapFlags, input, out, source, poses, workspace, json, mvs, dense,
                                                 keep_people, keep_transients, no_venue_segmenter, no_venue_network,
-                                                venue_segmenter_steps, venue_segmenter_threshold,
-                                                venue_network_steps, threads, max_features, first_octave,
-                                                target_features, sequential_overlap, pose_neighbors,
-                                                retrieval_pairs, colmap, no_prior_ba, prior_sigma, prior_stride,
-                                                exhaustive_up_to, abs_pose_min_inliers, abs_pose_min_inlier_ratio,
-                                                init_min_tri_angle)
+                                                venue_segmenter_steps, venue_segmenter_threshold, venue_network_steps,
+                                                threads, max_features, first_octave, target_features,
+                                                sequential_overlap, pose_neighbors, retrieval_pairs, colmap,
+                                                no_prior_ba, prior_sigma, prior_stride, exhaustive_up_to,
+                                                abs_pose_min_inliers, abs_pose_min_inlier_ratio, init_min_tri_angle)
 
 // A partitioned build (tools/partition_plan.h); not part of the plan's map flags.
 struct PartitionFlags {
@@ -61,8 +60,8 @@ struct PartitionFlags {
   std::string scheduler = "inprocess";
   bool no_wait = false;
   SlurmOptions slurm;
-  std::string plan;   // a job of the partitioned build: the plan ...
-  int index = -1;     // ... and the part it builds
+  std::string plan;  // a job of the partitioned build: the plan ...
+  int index = -1;    // ... and the part it builds
 };
 
 MapBuildOptions BuildOptions(const MapFlags& flags) {
@@ -149,15 +148,17 @@ MapBuildReport BuildAndSave(const MapFlags& flags, const MapBuildOptions& option
 // venue's models are left to the merge job, which trains them on the whole map.
 void RunPartitionJob(const PartitionPlan& plan, int index, int threads) {
   if (index < 0 || index >= static_cast<int>(plan.parts.size()))
-    throw InputError(plan.File().string(), 0,
-                     fmt::format("--partition-index {} is not a part of this plan (0..{})", index, plan.parts.size() - 1));
+    throw InputError(
+        plan.File().string(), 0,
+        fmt::format("--partition-index {} is not a part of this plan (0..{})", index, plan.parts.size() - 1));
   MapFlags flags = plan.map_flags.get<MapFlags>();
   flags.threads = threads;
   ApplyThreads(flags.threads);
   MapBuildOptions options = BuildOptions(flags);
   options.only_images = plan.parts[index].images;
   if (!flags.workspace.empty()) options.workspace = fs::path(flags.workspace) / ("part_" + std::to_string(index));
-  const MapBuildReport report = BuildAndSave(flags, options, plan.PartDir(index), nullptr, PartitionRecord(plan, index));
+  const MapBuildReport report =
+      BuildAndSave(flags, options, plan.PartDir(index), nullptr, PartitionRecord(plan, index));
   std::cout << fmt::format("dnd map: part {} of {}: ", index, plan.parts.size()) << report.Summary() << "wrote "
             << plan.PartDir(index).string() << "\n";
 }
@@ -167,11 +168,13 @@ void RunPartitionedMap(const MapFlags& flags, const PartitionFlags& part_flags) 
   // The split needs the camera positions; an unposed recording would be clustered on
   // its retrieval graph, which is not built.
   if (options.poses == MapPoses::kUnknown)
-    throw InputError("dnd map: --partitions splits the recording by its known poses; --poses unknown is not "
-                     "supported (clustering the retrieval graph of an unposed recording is not built)");
+    throw InputError(
+        "dnd map: --partitions splits the recording by its known poses; --poses unknown is not "
+        "supported (clustering the retrieval graph of an unposed recording is not built)");
   if (options.source == MapSource::kSfm)
-    throw InputError("dnd map: --partitions builds --source depth maps only (a partitioned SfM build is not "
-                     "supported yet)");
+    throw InputError(
+        "dnd map: --partitions builds --source depth maps only (a partitioned SfM build is not "
+        "supported yet)");
   if (options.mvs) throw InputError("dnd map: --partitions does not support --mvs yet");
   PartitionOptions split;
   split.partitions = part_flags.partitions;
@@ -179,7 +182,8 @@ void RunPartitionedMap(const MapFlags& flags, const PartitionFlags& part_flags) 
   split.overlap_m = part_flags.overlap_m;
   split.min_images = std::max(2, MapBuildOptions{}.min_registered_images);
   Timer timer;
-  const PartitionPlan plan = MakePartitionPlan(flags.input, flags.out, split, nlohmann::json(flags), VenueOptions(flags));
+  const PartitionPlan plan =
+      MakePartitionPlan(flags.input, flags.out, split, nlohmann::json(flags), VenueOptions(flags));
   fs::create_directories(plan.parts_dir);
   WritePartitionPlan(plan);
   std::cout << fmt::format("dnd map: {} partitions (overlap {:.2f} m):", plan.parts.size(), split.overlap_m);
@@ -189,9 +193,10 @@ void RunPartitionedMap(const MapFlags& flags, const PartitionFlags& part_flags) 
   if (part_flags.scheduler == "slurm") {
     SlurmOptions slurm = part_flags.slurm;
     const SlurmSubmission sub = SubmitPartitionedMap(plan, fs::read_symlink("/proc/self/exe"), slurm);
-    std::cout << fmt::format("dnd map: submitted to Slurm: parts job array {} ({} tasks), merge job {} (afterok); "
-                             "logs in {}\n",
-                             sub.array_job_id, plan.parts.size(), sub.merge_job_id, sub.log_dir.string());
+    std::cout << fmt::format(
+        "dnd map: submitted to Slurm: parts job array {} ({} tasks), merge job {} (afterok); "
+        "logs in {}\n",
+        sub.array_job_id, plan.parts.size(), sub.merge_job_id, sub.log_dir.string());
     if (part_flags.no_wait) {
       std::cout << sub.array_job_id << " " << sub.merge_job_id << "\n";
       return;
@@ -261,8 +266,7 @@ void AddPartitionOptions(CLI::App* sub, PartitionFlags* f) {
   sub->add_flag("--no-wait", f->no_wait,
                 "--scheduler slurm: return after submitting, printing the job ids (array, merge) on the last line")
       ->group(group);
-  sub->add_option("--slurm-partition", f->slurm.partition, "sbatch --partition (default: the cluster's)")
-      ->group(group);
+  sub->add_option("--slurm-partition", f->slurm.partition, "sbatch --partition (default: the cluster's)")->group(group);
   sub->add_option("--slurm-cpus", f->slurm.cpus_per_task, "sbatch --cpus-per-task, and each job's --threads")
       ->check(CLI::Range(1, 1024))
       ->capture_default_str()

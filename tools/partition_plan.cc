@@ -65,10 +65,8 @@ PartitionPlan MakePartitionPlan(const fs::path& input, const fs::path& out, cons
 void WritePartitionPlan(const PartitionPlan& plan) {
   nlohmann::json parts = nlohmann::json::array();
   for (const PartitionPlan::Part& p : plan.parts)
-    parts.push_back({{"index", p.index},
-                     {"images", p.images},
-                     {"core_images", p.core_images},
-                     {"capture_index", p.capture_index}});
+    parts.push_back(
+        {{"index", p.index}, {"images", p.images}, {"core_images", p.core_images}, {"capture_index", p.capture_index}});
   const nlohmann::json j = {{"format", kPlanFormat},
                             {"version", kPlanVersion},
                             {"input", plan.input.string()},
@@ -90,8 +88,9 @@ PartitionPlan ReadPartitionPlan(const fs::path& file) {
   try {
     const nlohmann::json j = nlohmann::json::parse(text);
     if (j.value("format", "") != kPlanFormat || j.value("version", 0) != kPlanVersion)
-      throw InputError(file.string(), 0,
-                       fmt::format("not a partition plan of version {} (written by dnd map --partitions)", kPlanVersion));
+      throw InputError(
+          file.string(), 0,
+          fmt::format("not a partition plan of version {} (written by dnd map --partitions)", kPlanVersion));
     plan.input = j.at("input").get<std::string>();
     plan.out = j.at("out").get<std::string>();
     plan.parts_dir = j.at("parts_dir").get<std::string>();
@@ -140,7 +139,8 @@ MapMergeReport MergeIntoBundle(const std::vector<fs::path>& part_dirs, const fs:
   report.points = map.points.size();
   report.dense_points = map.dense.size();
   for (const MapImage& image : map.images) {
-    const int64_t observed = std::count_if(image.point_ids.begin(), image.point_ids.end(), [](int32_t id) { return id >= 0; });
+    const int64_t observed =
+        std::count_if(image.point_ids.begin(), image.point_ids.end(), [](int32_t id) { return id >= 0; });
     report.observations += observed;
     report.images_registered += observed > 0;
   }

@@ -25,7 +25,7 @@ struct PartitionPlan {
   fs::path out;        // the merged bundle (absolute)
   fs::path parts_dir;  // "<out>.parts": plan.json, <i>/ per part, slurm/ scripts and logs
   PartitionOptions options;
-  nlohmann::json map_flags;  // the `dnd map` flags every part is built with (tools/cmd_map.cc)
+  nlohmann::json map_flags;    // the `dnd map` flags every part is built with (tools/cmd_map.cc)
   VenueTrainingOptions venue;  // what the merge job trains on the merged bundle
   struct Part {
     int index = 0;

@@ -85,8 +85,8 @@ std::vector<std::pair<std::string, std::string>> JobStates(const SlurmOptions& o
     std::smatch m, t, s;
     if (!std::regex_search(line, s, state)) continue;
     std::string name = std::regex_search(line, t, array_task) ? t[1].str() + "_" + t[2].str()
-                       : std::regex_search(line, m, job)       ? m[1].str()
-                                                               : id;
+                       : std::regex_search(line, m, job)      ? m[1].str()
+                                                              : id;
     states.push_back({name, s[1].str()});
   }
   return states;
@@ -130,17 +130,18 @@ SlurmSubmission SubmitPartitionedMap(const PartitionPlan& plan, const fs::path& 
   sub.merge_script = dir / "merge.sbatch";
   const std::string dnd = Quote(fs::absolute(dnd_binary).string());
   const std::string threads = std::to_string(options.cpus_per_task);
-  WriteTextFile(sub.array_script,
-                Header("dnd-map-parts", options, sub.log_dir / "part_%a.log",
-                       fmt::format("#SBATCH --array=0-{}\n", plan.parts.size() - 1)) +
-                    fmt::format("exec {} map --partition-plan {} --partition-index \"$SLURM_ARRAY_TASK_ID\" --threads {}\n",
-                                dnd, Quote(plan.File().string()), threads));
+  WriteTextFile(
+      sub.array_script,
+      Header("dnd-map-parts", options, sub.log_dir / "part_%a.log",
+             fmt::format("#SBATCH --array=0-{}\n", plan.parts.size() - 1)) +
+          fmt::format("exec {} map --partition-plan {} --partition-index \"$SLURM_ARRAY_TASK_ID\" --threads {}\n", dnd,
+                      Quote(plan.File().string()), threads));
   WriteTextFile(sub.merge_script, Header("dnd-map-merge", options, sub.log_dir / "merge.log") +
                                       fmt::format("exec {} map-merge --plan {} --threads {}\n", dnd,
                                                   Quote(plan.File().string()), threads));
   sub.array_job_id = Submit(options, "", sub.array_script);
-  sub.merge_job_id = Submit(options, "--kill-on-invalid-dep=yes --dependency=afterok:" + sub.array_job_id,
-                            sub.merge_script);
+  sub.merge_job_id =
+      Submit(options, "--kill-on-invalid-dep=yes --dependency=afterok:" + sub.array_job_id, sub.merge_script);
   return sub;
 }
 
@@ -154,8 +155,9 @@ void WaitForSlurmJobs(const SlurmSubmission& sub, const SlurmOptions& options) {
     if (rc != 0 || Trim(out).empty()) break;
     const double waited = std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count();
     if (options.timeout_seconds > 0 && waited > options.timeout_seconds)
-      throw InputError(fmt::format("Slurm jobs {} still queued or running after {:.0f} s (left running; scancel {} to stop them)",
-                                   ids, waited, ids));
+      throw InputError(
+          fmt::format("Slurm jobs {} still queued or running after {:.0f} s (left running; scancel {} to stop them)",
+                      ids, waited, ids));
     std::this_thread::sleep_for(std::chrono::duration<double>(options.poll_seconds));
   }
   const auto merge = JobStates(options, sub.merge_job_id);
@@ -168,7 +170,8 @@ void WaitForSlurmJobs(const SlurmSubmission& sub, const SlurmOptions& options) {
       report += "\n" + LogTail(sub.log_dir / ("part_" + task + ".log"));
     }
   }
-  report += fmt::format("\n  merge job {}: {}", sub.merge_job_id, merge.empty() ? "unknown to scontrol" : merge[0].second);
+  report +=
+      fmt::format("\n  merge job {}: {}", sub.merge_job_id, merge.empty() ? "unknown to scontrol" : merge[0].second);
   if (!merge.empty() && merge[0].second != "CANCELLED") report += "\n" + LogTail(sub.log_dir / "merge.log");
   throw InputError("the partitioned map's Slurm jobs did not complete:" + report);
 }

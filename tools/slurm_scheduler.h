@@ -17,13 +17,13 @@
 namespace dnd {
 
 struct SlurmOptions {
-  std::string partition;        // sbatch --partition; empty = the cluster's default
-  int cpus_per_task = 2;        // sbatch --cpus-per-task, and each job's --threads
-  std::string memory;           // sbatch --mem (e.g. "8G"); empty = the cluster's default
-  std::string time_limit;       // sbatch --time (e.g. "2:00:00"); empty = the cluster's default
-  double poll_seconds = 2.0;    // squeue polling interval while waiting
-  double timeout_seconds = 0;   // give up waiting (the jobs keep running); 0 = wait for ever
-  std::string bin_dir;          // where sbatch, squeue, scontrol are; empty = PATH
+  std::string partition;       // sbatch --partition; empty = the cluster's default
+  int cpus_per_task = 2;       // sbatch --cpus-per-task, and each job's --threads
+  std::string memory;          // sbatch --mem (e.g. "8G"); empty = the cluster's default
+  std::string time_limit;      // sbatch --time (e.g. "2:00:00"); empty = the cluster's default
+  double poll_seconds = 2.0;   // squeue polling interval while waiting
+  double timeout_seconds = 0;  // give up waiting (the jobs keep running); 0 = wait for ever
+  std::string bin_dir;         // where sbatch, squeue, scontrol are; empty = PATH
   bool Check(std::string* why) const;
 };
 

@@ -67,7 +67,8 @@ void TrainVenueSegmenter(const VenueTrainingOptions& options, const fs::path& bu
   seg.threads = options.threads;
   const TrainSegmenterReport seg_report = TrainSegmenter(seg);
   report->stage_seconds.push_back({"venue_segmenter", segmenter_timer.ElapsedMs() / 1000.0});
-  report->notes.push_back("venue " + seg_report.Summary() + " -> " + (fs::path(options.out) / kVenueSegmenterFile).string());
+  report->notes.push_back("venue " + seg_report.Summary() + " -> " +
+                          (fs::path(options.out) / kVenueSegmenterFile).string());
 }
 
 void TrainVenueNetwork(const VenueTrainingOptions& options, const fs::path& bundle, MapBuildReport* report) {
@@ -97,7 +98,8 @@ void TrainVenueNetwork(const VenueTrainingOptions& options, const fs::path& bund
   net.log = bundle / "completion_net.loss.csv";
   try {
     const TrainNetworkReport net_report = TrainNetwork(net);
-    report->notes.push_back("venue network: " + net_report.Summary() + " -> " + (fs::path(options.out) / kVenueModelFile).string());
+    report->notes.push_back("venue network: " + net_report.Summary() + " -> " +
+                            (fs::path(options.out) / kVenueModelFile).string());
   } catch (const InputError& e) {
     // The bundle is complete without it (queries use the shipped model); say why.
     std::cerr << "WARNING: dnd map: no venue network (" << e.what() << "); queries use the shipped model\n";

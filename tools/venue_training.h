@@ -19,7 +19,7 @@ struct VenueTrainingOptions {
   int venue_segmenter_steps = 300;         // batch 4, whole 320x240 frames
   double venue_segmenter_threshold = 0.3;  // person probability, written into the model
   bool no_venue_network = false;
-  int venue_network_steps = 200;           // batch 4 at the network's resolution
+  int venue_network_steps = 200;  // batch 4 at the network's resolution
   int threads = 0;
 };
 // The options as a partition plan stores them for the merge job (tools/partition_plan.h).

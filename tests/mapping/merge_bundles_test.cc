@@ -74,7 +74,8 @@ class MergeBundles : public ::testing::Test {
   static std::vector<Eigen::Vector3d> Centres() {
     const Kapture kapture = ReadKapture(Mapping());
     std::vector<Eigen::Vector3d> centres;
-    for (const KaptureRecord& r : kapture.records_camera) centres.push_back(kapture.CamFromWorld(r)->Inverse().translation);
+    for (const KaptureRecord& r : kapture.records_camera)
+      centres.push_back(kapture.CamFromWorld(r)->Inverse().translation);
     return centres;
   }
 

@@ -50,11 +50,11 @@ std::string ReadFile(const fs::path& path) { return fs::exists(path) ? ReadTextF
 double Recall(const fs::path& map, const fs::path& dir) {
   std::string out;
   const std::string est = (dir / "est.txt").string(), json = (dir / "pose.json").string();
-  const int rc = test::RunCommand(Dnd() + " localize --map " + map.string() + " --input " +
-                                      (World().dataset / "query").string() + " --out " + est + " --threads 2 && " +
-                                      Dnd() + " eval pose --gt " + (World().dataset / "query_gt").string() +
-                                      " --est " + est + " --json " + json,
-                                  &out);
+  const int rc =
+      test::RunCommand(Dnd() + " localize --map " + map.string() + " --input " + (World().dataset / "query").string() +
+                           " --out " + est + " --threads 2 && " + Dnd() + " eval pose --gt " +
+                           (World().dataset / "query_gt").string() + " --est " + est + " --json " + json,
+                       &out);
   EXPECT_EQ(rc, 0) << test::Tail(out);
   if (rc != 0) return -1;
   return nlohmann::json::parse(ReadTextFile(json))["recall"]["0.25m_2deg"].get<double>();
@@ -107,10 +107,10 @@ TEST(PartitionedMap, InProcessMergeLocalisesAsTheSingleBuildAndServes) {
   EXPECT_GE(merged_recall, single_recall - 0.07);
 
   // dnd serve loads it unchanged and answers a query.
-  test::ChildProcess serve({Dnd(), "serve", "--map", merged_dir.string(), "--cameras",
-                            (World().dataset / "query").string(), "--host", "127.0.0.1", "--port", "0", "--threads",
-                            "2"},
-                           dir / "serve.out", dir / "serve.err");
+  test::ChildProcess serve(
+      {Dnd(), "serve", "--map", merged_dir.string(), "--cameras", (World().dataset / "query").string(), "--host",
+       "127.0.0.1", "--port", "0", "--threads", "2"},
+      dir / "serve.out", dir / "serve.err");
   int port = -1;
   const std::regex listening("listening on http://127\\.0\\.0\\.1:([0-9]+)");
   for (const auto end = Clock::now() + std::chrono::seconds(120); Clock::now() < end && port < 0;) {
@@ -154,9 +154,8 @@ TEST(PartitionedMap, RefusesWhatItCannotSplit) {
   }
   EXPECT_FALSE(fs::exists(dir / "map"));
   std::string out;
-  EXPECT_EQ(test::RunCommand(Dnd() + " map-merge --in " + (dir / "none").string() + " --out " +
-                                 (dir / "merged").string(),
-                             &out),
+  EXPECT_EQ(test::RunCommand(
+                Dnd() + " map-merge --in " + (dir / "none").string() + " --out " + (dir / "merged").string(), &out),
             2)
       << test::Tail(out);
   fs::remove_all(dir);
