@@ -37,6 +37,10 @@ bool AbsolutePoseOptions::Check(std::string* why) const {
     if (why) *why = "alternative thresholds must be >= 0";
     return false;
   }
+  if (!(exclusion_center_distance_m >= 0) || !(exclusion_rotation_deg >= 0)) {
+    if (why) *why = "exclusion thresholds must be >= 0";
+    return false;
+  }
   return true;
 }
 
@@ -59,7 +63,7 @@ class AbsolutePoseEstimator {
                         const std::vector<Eigen::Vector3d>& points_in_world, const AbsolutePoseOptions& options)
       : camera_(camera), pixels_(pixels), points_(points_in_world),
         min_rotation_deg_(options.alternative_min_rotation_deg),
-        min_center_distance_m_(options.alternative_min_center_distance_m) {
+        min_center_distance_m_(options.alternative_min_center_distance_m), options_(options) {
     bearings_.reserve(pixels.size());
     for (const auto& p : pixels) bearings_.push_back(camera.CamFromImg(p).normalized());
   }
@@ -72,6 +76,16 @@ class AbsolutePoseEstimator {
     const std::array<Eigen::Vector3d, 3> X = {points_[sample[0]], points_[sample[1]],
                                               points_[sample[2]]};
     SolveP3P(x, X, models);
+    if (options_.excluded_pose) {
+      models->erase(std::remove_if(models->begin(), models->end(), [&](const Model& m) { return Excluded(m); }),
+                    models->end());
+    }
+  }
+
+  // Inside the exclusion region around options.excluded_pose (none: never).
+  bool Excluded(const Model& m) const {
+    return options_.excluded_pose && CenterErrorM(m, *options_.excluded_pose) <= options_.exclusion_center_distance_m &&
+           RotationErrorDeg(m, *options_.excluded_pose) <= options_.exclusion_rotation_deg;
   }
 
   // Gauss-Newton on the pixel residuals of the given correspondences.
@@ -108,7 +122,11 @@ class AbsolutePoseEstimator {
       t += step.tail<3>();
       if (step.norm() < 1e-12) break;
     }
-    *model = Rigid3d(Eigen::Quaterniond(R), t);
+    // Local optimisation may slide a model into the excluded region: it then stays
+    // where it was (LoRansac keeps the last model outside).
+    const Rigid3d optimised(Eigen::Quaterniond(R), t);
+    if (Excluded(optimised)) return false;
+    *model = optimised;
     return true;
   }
 
@@ -133,6 +151,7 @@ class AbsolutePoseEstimator {
   const std::vector<Eigen::Vector3d>& points_;
   std::vector<Eigen::Vector3d> bearings_;
   double min_rotation_deg_, min_center_distance_m_;
+  const AbsolutePoseOptions& options_;
 };
 
 }  // namespace

@@ -4,6 +4,7 @@
 // model so that distorted cameras are handled exactly; then a separate Ceres
 // refinement of the 6-DoF pose over the inliers with a robust loss. Estimation and
 // refinement are apart (STYLE.md §7): the inlier set is what passes between them.
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -21,6 +22,13 @@ struct AbsolutePoseOptions {
   // at least this rotation or camera-centre distance.
   double alternative_min_rotation_deg = 2.0;
   double alternative_min_center_distance_m = 0.25;
+  // A search for a pose other than a given one (the verification's competitor):
+  // when set, models within both exclusion_center_distance_m and
+  // exclusion_rotation_deg of excluded_pose are discarded, as minimal solutions and
+  // after local optimisation, so the best model found is the best one elsewhere.
+  std::optional<Rigid3d> excluded_pose;
+  double exclusion_center_distance_m = 0.5;
+  double exclusion_rotation_deg = 5.0;
   bool Check(std::string* why) const;
 };
 

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <optional>
 #include <unordered_map>
 
 #include <fmt/format.h>
@@ -28,6 +29,7 @@ bool PoseVerificationOptions::Check(std::string* why) const {
   if (!(competitor_min_distance_m > 0)) return fail("competitor_min_distance_m must be > 0");
   if (!(competitor_min_rotation_deg > 0)) return fail("competitor_min_rotation_deg must be > 0");
   if (competitor_min_inliers < 4) return fail("competitor_min_inliers must be >= 4");
+  if (!(rival_good_margin_sigma > 0)) return fail("rival_good_margin_sigma must be > 0");
   if (!(full_score_competitor_ratio >= 0 && full_score_competitor_ratio < 1)) {
     return fail("full_score_competitor_ratio must be in [0, 1)");
   }
@@ -47,9 +49,14 @@ std::string PoseVerification::Describe() const {
   if (!checked) return "not checked";
   if (weakest == "inliers") return fmt::format("inlier score {:.2f}", inlier_score);
   if (weakest == "spread") return fmt::format("inliers cover {:.0f}% of the keypoint cells", 100.0 * spread);
+  if (weakest == "competitor" && competitor_kind == "rival") {
+    return fmt::format("ambiguous: another pose {:.2f} m / {:.1f} deg away, from the same matches, re-matches {} points "
+                       "against this pose's {}",
+                       competitor_distance_m, competitor_rotation_deg, competitor_inliers, competitor_pose_inliers);
+  }
   if (weakest == "competitor") {
     return fmt::format("ambiguous: a pose {:.2f} m / {:.1f} deg away explains {} of the same matches against {}",
-                       competitor_distance_m, competitor_rotation_deg, competitor_inliers, pose_inliers_first);
+                       competitor_distance_m, competitor_rotation_deg, competitor_inliers, competitor_pose_inliers);
   }
   if (weakest == "render") {
     return fmt::format("the map rendered at the pose disagrees with the image ({:.0f}% of {} points agree)",
@@ -72,6 +79,8 @@ nlohmann::json PoseVerification::ToJson() const {
                       {"spread", spread},
                       {"competitor_inliers", competitor_inliers},
                       {"pose_inliers_first", pose_inliers_first},
+                      {"competitor_pose_inliers", competitor_pose_inliers},
+                      {"competitor_kind", competitor_kind},
                       {"render_points", render_points},
                       {"render_agreement", render_agreement}};
   if (competitor_inliers > 0) {
@@ -581,6 +590,36 @@ class LocalizerImpl : public Localizer {
         }
       }
     }
+    // The best distinct minimum elsewhere on the first correspondences, searched
+    // like the pose: its re-matched points against the pose's decide the
+    // verification's competitor (b). It never replaces the pose: a rival that
+    // re-matches more is no better evidence for itself than for the pose (on
+    // `small`, taking it registered two poses 1.4 m off that were otherwise refused).
+    Rival rival;
+    if (options_.active_search_rounds > 0 && options_.verification.find_rival) {
+      std::optional<Rigid3d> other = FindRival(camera, pixels_first, points_first, primary.pose, pose_options);
+      if (other) {
+        const double t2 = options_.max_reprojection_px * options_.max_reprojection_px;
+        auto first_inliers = [&](const Rigid3d& p) {
+          std::vector<char> mask(pixels_first.size());
+          for (size_t i = 0; i < pixels_first.size(); ++i) {
+            mask[i] = SquaredReprojectionError(camera, p, pixels_first[i], points_first[i]) <= t2;
+          }
+          return mask;
+        };
+        // A pose whose search was skipped (many first inliers) is searched here, on
+        // a copy, so that both counts are of re-matched points.
+        Hypothesis own = primary;
+        if (!search) run_active_search(&own);
+        Hypothesis challenger{*other, pixels_first, points_first, first_inliers(*other), {}};
+        run_active_search(&challenger);
+        const PoseVerificationOptions& vo = options_.verification;
+        if (CenterErrorM(challenger.pose, own.pose) > vo.competitor_min_distance_m ||
+            RotationErrorDeg(challenger.pose, own.pose) > vo.competitor_min_rotation_deg) {
+          rival = Rival{true, challenger.pose, challenger.kept_inliers, own.kept_inliers};
+        }
+      }
+    }
     pose = primary.pose;
     pixels = std::move(primary.pixels);
     points = std::move(primary.points);
@@ -643,7 +682,7 @@ class LocalizerImpl : public Localizer {
                          options_.max_reprojection_px * options_.max_reprojection_px;
     }
     result.verification = Verify(features, camera, pose, pixels, final_inliers, pixels_first, points_first,
-                                 pose_options, result, render);
+                                 pose_options, rival, result, render);
     result.confidence = result.verification.confidence;
     result.timing_ms["verification"] = stage.ElapsedMs();
     if (result.confidence < options_.verification.min_confidence) {
@@ -666,6 +705,54 @@ class LocalizerImpl : public Localizer {
     for (double& x : *v) x = (x - median) / scale;
   }
 
+  // A pose that competes with the chosen one (PoseVerification's competitor (b)).
+  struct Rival {
+    bool found = false;
+    Rigid3d pose;
+    int inliers = 0;       // its inliers on its own correspondences after active search
+    int pose_inliers = 0;  // the chosen pose's, counted the same way
+  };
+
+  // The best pose beyond the verification's competitor distance or rotation from
+  // `pose` on these correspondences (RANSAC with `pose`'s surroundings excluded),
+  // kept only when it explains at least half as many of them as `pose` (less could
+  // not refuse it at the default scoring) and its refinement stays out there: one
+  // that slides back is `pose` seen from the slope of its own minimum. Another
+  // minimum that explains the same correspondences is what a far wall with few
+  // near points gives, where a rotation trades for a translation.
+  std::optional<Rigid3d> FindRival(const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
+                                   const std::vector<Eigen::Vector3d>& points, const Rigid3d& pose,
+                                   const AbsolutePoseOptions& pose_options) const {
+    const PoseVerificationOptions& o = options_.verification;
+    const double t2 = options_.max_reprojection_px * options_.max_reprojection_px;
+    int own = 0;
+    for (size_t i = 0; i < pixels.size(); ++i) own += SquaredReprojectionError(camera, pose, pixels[i], points[i]) <= t2;
+    const int weakest = std::max(o.competitor_min_inliers, own / 2);
+    if (static_cast<int>(pixels.size()) < weakest) return std::nullopt;
+    AbsolutePoseOptions elsewhere = pose_options;
+    elsewhere.ransac.seed = options_.seed + 32452843ull;
+    elsewhere.ransac.max_alternatives = 0;
+    const double share = std::min(1.0, static_cast<double>(weakest) / pixels.size());
+    elsewhere.ransac.max_iterations =
+        internal::RequiredIterations(share, 3, options_.ransac_confidence, options_.ransac_max_iterations);
+    elsewhere.ransac.min_iterations = std::min(50, elsewhere.ransac.max_iterations);
+    elsewhere.excluded_pose = pose;
+    elsewhere.exclusion_center_distance_m = o.competitor_min_distance_m;
+    elsewhere.exclusion_rotation_deg = o.competitor_min_rotation_deg;
+    const AbsolutePoseReport other = EstimateAbsolutePose(camera, pixels, points, elsewhere);
+    if (!other.success || other.num_inliers < weakest) return std::nullopt;
+    Rigid3d rival = other.cam_from_world;
+    std::vector<char> inliers = other.inlier_mask;
+    PoseRefinementReport refined;
+    std::string why;
+    if (!Refine(camera, pixels, points, options_.max_reprojection_px, &rival, &inliers, &refined, &why)) return std::nullopt;
+    if (CenterErrorM(rival, pose) <= o.competitor_min_distance_m && RotationErrorDeg(rival, pose) <= o.competitor_min_rotation_deg) {
+      return std::nullopt;
+    }
+    if (std::count(inliers.begin(), inliers.end(), 1) < weakest) return std::nullopt;
+    return rival;
+  }
+
   // The checks of PoseVerificationOptions on a pose that passed the inlier tests.
   // `pixels` / `inliers`: the pose's final correspondences; `pixels_first` /
   // `points_first`: the merged image-to-image correspondences (every retrieved
@@ -674,7 +761,7 @@ class LocalizerImpl : public Localizer {
                           const std::vector<Eigen::Vector2d>& pixels, const std::vector<char>& inliers,
                           const std::vector<Eigen::Vector2d>& pixels_first,
                           const std::vector<Eigen::Vector3d>& points_first, const AbsolutePoseOptions& pose_options,
-                          const LocalizationResult& result, const RenderImage& render) const {
+                          const Rival& rival, const LocalizationResult& result, const RenderImage& render) const {
     const PoseVerificationOptions& o = options_.verification;
     PoseVerification v;
     v.checked = true;
@@ -699,7 +786,11 @@ class LocalizerImpl : public Localizer {
       v.spread = with_keypoints > 0 ? static_cast<double>(with_inliers) / with_keypoints : 0.0;
       v.spread_score = clamp01(v.spread / o.good_spread);
     }
-    // Competitor: RANSAC on the merged correspondences this pose does not explain.
+    // Competitor: the best pose elsewhere (beyond competitor_min_distance_m or
+    // competitor_min_rotation_deg), from two searches on the merged correspondences:
+    // (a) RANSAC on those this pose does not explain: a repeated place (another
+    // shop front's points); (b) `rival` (FindRival, verified by active search like
+    // the pose: its re-matched inliers against the pose's).
     {
       const double t2 = options_.max_reprojection_px * options_.max_reprojection_px;
       std::vector<Eigen::Vector2d> rest_pixels;
@@ -713,6 +804,20 @@ class LocalizerImpl : public Localizer {
         }
       }
       v.competitor_score = 1.0;
+      // `own`: the pose's inliers on the correspondences the rival was found on.
+      auto consider = [&](const Rigid3d& rival, int rival_inliers, int own, double score, const char* kind) {
+        const double distance = CenterErrorM(rival, pose);
+        const double rotation = RotationErrorDeg(rival, pose);
+        if (rival_inliers < o.competitor_min_inliers) return;
+        if (distance <= o.competitor_min_distance_m && rotation <= o.competitor_min_rotation_deg) return;
+        if (score >= v.competitor_score && v.competitor_inliers > 0) return;
+        v.competitor_inliers = rival_inliers;
+        v.competitor_pose_inliers = own;
+        v.competitor_distance_m = distance;
+        v.competitor_rotation_deg = rotation;
+        v.competitor_score = score;
+        v.competitor_kind = kind;
+      };
       if (static_cast<int>(rest_pixels.size()) >= o.competitor_min_inliers) {
         AbsolutePoseOptions rest_options = pose_options;
         rest_options.ransac.seed = options_.seed + 15485863ull;
@@ -722,17 +827,17 @@ class LocalizerImpl : public Localizer {
             internal::RequiredIterations(weakest, 3, options_.ransac_confidence, options_.ransac_max_iterations);
         rest_options.ransac.min_iterations = std::min(50, rest_options.ransac.max_iterations);
         const AbsolutePoseReport rest = EstimateAbsolutePose(camera, rest_pixels, rest_points, rest_options);
-        if (rest.success && rest.num_inliers >= o.competitor_min_inliers) {
-          const double distance = CenterErrorM(rest.cam_from_world, pose);
-          const double rotation = RotationErrorDeg(rest.cam_from_world, pose);
-          if (distance > o.competitor_min_distance_m || rotation > o.competitor_min_rotation_deg) {
-            v.competitor_inliers = rest.num_inliers;
-            v.competitor_distance_m = distance;
-            v.competitor_rotation_deg = rotation;
-            const double ratio = static_cast<double>(rest.num_inliers) / std::max(1, v.pose_inliers_first);
-            v.competitor_score = clamp01((1.0 - ratio) / (1.0 - o.full_score_competitor_ratio));
-          }
+        if (rest.success) {
+          const double ratio = static_cast<double>(rest.num_inliers) / std::max(1, v.pose_inliers_first);
+          consider(rest.cam_from_world, rest.num_inliers, v.pose_inliers_first,
+                   clamp01((1.0 - ratio) / (1.0 - o.full_score_competitor_ratio)), "elsewhere");
         }
+      }
+      if (rival.found) {
+        // Both counts are of re-matched points, each around its own pose: their
+        // difference in Poisson standard deviations.
+        const double margin = (rival.pose_inliers - rival.inliers) / std::sqrt(std::max(1, rival.pose_inliers + rival.inliers));
+        consider(rival.pose, rival.inliers, rival.pose_inliers, clamp01(margin / o.rival_good_margin_sigma), "rival");
       }
     }
     // Render check: the map's grey levels at the pose against the image's.

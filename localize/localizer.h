@@ -43,6 +43,14 @@ struct PoseVerificationOptions {
   double competitor_min_rotation_deg = 5.0;
   int competitor_min_inliers = 8;            // a competitor with fewer is no competitor
   double full_score_competitor_ratio = 0.0;  // ratio at or below: score 1 (0: score 1 - ratio)
+  // Rival: the best other minimum of the reprojection cost on the same merged
+  // correspondences (beyond the distances above; a far wall with few near points
+  // lets a rotation trade for a translation), searched by active search like the
+  // pose; the one re-matching more points is the pose. With n and m the two
+  // counts, the margin z = (n - m) / sqrt(n + m) is in Poisson standard deviations;
+  // score z / rival_good_margin_sigma (0.5, the default refusal, at 2 sigma).
+  double rival_good_margin_sigma = 4.0;
+  bool find_rival = true;  // off: the competitor from the unexplained correspondences only
   // Render check: the points of the database images near the pose (centre within
   // render_max_distance_m, optical axis within render_max_angle_deg, the nearest
   // render_images of them) projected into the query; their grey levels and the
@@ -161,7 +169,12 @@ struct PoseVerification {
   double inlier_score = -1, spread_score = -1, competitor_score = -1, render_score = -1, covariance_score = -1;
   double spread = 0.0;              // share of keypoint cells with an inlier
   int competitor_inliers = 0;       // best pose elsewhere (0 = none found)
-  int pose_inliers_first = 0;       // the pose's inliers on the same correspondences
+  int pose_inliers_first = 0;       // the pose's inliers on the merged image-to-image correspondences
+  int competitor_pose_inliers = 0;  // the pose's inliers, counted as the competitor's are
+  // "elsewhere": from the correspondences the pose does not explain (inliers on the
+  // merged ones); "rival": another minimum on the same ones (re-matched points,
+  // PoseVerificationOptions::rival_good_margin_sigma); empty: none.
+  std::string competitor_kind;
   double competitor_distance_m = 0.0, competitor_rotation_deg = 0.0;
   int render_points = 0;            // projected points compared
   double render_agreement = -1;     // share agreeing

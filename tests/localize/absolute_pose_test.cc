@@ -94,6 +94,48 @@ TEST(AbsolutePose, RansacReportsADistinctRunnerUp) {
   EXPECT_LT(RotationErrorDeg(report.cam_from_world, plain.cam_from_world), 1e-6);
 }
 
+// The verification's search for a pose elsewhere: with the best pose excluded, the
+// same correspondences give the other pose that explains a part of them, with its
+// inliers; with the only pose excluded, nothing inside its surroundings comes back
+// (a model slid there by local optimisation included).
+TEST(AbsolutePose, ExcludedPoseGivesTheBestPoseElsewhere) {
+  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  std::mt19937_64 rng(23);
+  const Rigid3d first = test::RandomPose(rng), second = test::RandomPose(rng);
+  auto c = test::MakeCorrespondences(camera, first, 150, 0.0, 0.5, rng);
+  const auto other = test::MakeCorrespondences(camera, second, 100, 0.0, 0.5, rng);
+  c.pixels.insert(c.pixels.end(), other.pixels.begin(), other.pixels.end());
+  c.points_in_world.insert(c.points_in_world.end(), other.points_in_world.begin(), other.points_in_world.end());
+  AbsolutePoseOptions options;
+  options.ransac.max_error = 3.0;
+  options.ransac.min_iterations = 500;
+  const AbsolutePoseReport best = EstimateAbsolutePose(camera, c.pixels, c.points_in_world, options);
+  ASSERT_TRUE(best.success);
+  EXPECT_LT(CenterErrorM(best.cam_from_world, first), 0.02);
+  options.excluded_pose = best.cam_from_world;
+  const AbsolutePoseReport elsewhere = EstimateAbsolutePose(camera, c.pixels, c.points_in_world, options);
+  ASSERT_TRUE(elsewhere.success) << elsewhere.reason;
+  EXPECT_LT(RotationErrorDeg(elsewhere.cam_from_world, second), 0.1);
+  EXPECT_LT(CenterErrorM(elsewhere.cam_from_world, second), 0.02);
+  EXPECT_GE(elsewhere.num_inliers, 95);
+  EXPECT_LE(elsewhere.num_inliers, 105);
+
+  // One pose only: whatever comes back lies outside 0.5 m / 5 deg of it.
+  const auto single = test::MakeCorrespondences(camera, first, 200, 0.2, 0.5, rng);
+  AbsolutePoseOptions only;
+  only.ransac.max_error = 3.0;
+  only.excluded_pose = first;
+  const AbsolutePoseReport rest = EstimateAbsolutePose(camera, single.pixels, single.points_in_world, only);
+  if (rest.success) {
+    EXPECT_TRUE(CenterErrorM(rest.cam_from_world, first) > 0.5 || RotationErrorDeg(rest.cam_from_world, first) > 5.0);
+    EXPECT_LT(rest.num_inliers, 100);  // far fewer than the 160 inliers of the pose itself
+  }
+  only.exclusion_rotation_deg = -1.0;
+  std::string why;
+  EXPECT_FALSE(only.Check(&why));
+  EXPECT_NE(why.find("exclusion"), std::string::npos) << why;
+}
+
 TEST(AbsolutePose, FailsWithReasonOnTooFewOrRandomData) {
   const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
   std::mt19937_64 rng(5);
