@@ -48,8 +48,9 @@ struct PoseVerificationOptions {
   // lets a rotation trade for a translation), searched by active search like the
   // pose; the one re-matching more points is the pose. With n and m the two
   // counts, the margin z = (n - m) / sqrt(n + m) is in Poisson standard deviations;
-  // score z / rival_good_margin_sigma (0.5, the default refusal, at 2 sigma).
-  double rival_good_margin_sigma = 4.0;
+  // score z / rival_good_margin_sigma: 0.5, the default refusal, at z = 1.645, a
+  // one-sided test at the 5 % level that the pose re-matches more than its rival.
+  double rival_good_margin_sigma = 3.29;
   bool find_rival = true;  // off: the competitor from the unexplained correspondences only
   // Render check: the points of the database images near the pose (centre within
   // render_max_distance_m, optical axis within render_max_angle_deg, the nearest
