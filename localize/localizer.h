@@ -51,7 +51,10 @@ struct PoseVerificationOptions {
   // score z / rival_good_margin_sigma: 0.5, the default refusal, at z = 1.645, a
   // one-sided test at the 5 % level that the pose re-matches more than its rival.
   double rival_good_margin_sigma = 3.29;
-  bool find_rival = true;  // off: the competitor from the unexplained correspondences only
+  // Off by default: on tiny seed 5's depth map it refuses a correct pose the
+  // product target needs (VenueEndToEnd), so it is opt-in (`dnd localize --rival`)
+  // until it spares such poses; off, the competitor is (a) alone.
+  bool find_rival = false;
   // Render check: the points of the database images near the pose (centre within
   // render_max_distance_m, optical axis within render_max_angle_deg, the nearest
   // render_images of them) projected into the query; their grey levels and the

@@ -37,6 +37,7 @@ struct LocalizeArgs {
   int min_tentative_inliers = LocalizerOptions{}.min_tentative_inliers;
   double max_error_px = LocalizerOptions{}.max_reprojection_px;
   double min_confidence = LocalizerOptions{}.verification.min_confidence;
+  bool rival = LocalizerOptions{}.verification.find_rival;
 };
 
 // The camera of a query record: its sensor in the query kapture, else the map's
@@ -81,6 +82,7 @@ void RunLocalize(const LocalizeArgs& args) {
   options.min_tentative_inliers = args.min_tentative_inliers;
   options.max_reprojection_px = args.max_error_px;
   options.verification.min_confidence = args.min_confidence;
+  options.verification.find_rival = args.rival;
   auto localizer = Localizer::Create(map, options);
   const double load_s = load_timer.ElapsedMs() / 1000.0;
 
@@ -187,6 +189,10 @@ void AddLocalizeCommand(CLI::App& app) {
                   "map rendered at the pose, the covariance) is below this are refused with the reason (0 = none)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  sub->add_flag("--rival", args->rival,
+                "Also refuse a pose when another minimum of the reprojection cost on the same matches, searched "
+                "like it, re-matches about as many points (one-sided 5 %): on sparse maps (--source sfm) it "
+                "refuses most wrong poses, at the cost of a few right ones (docs/localize.md, 'The rival')");
   sub->callback([args] { RunLocalize(*args); });
 }
 
