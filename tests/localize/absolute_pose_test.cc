@@ -53,17 +53,27 @@ TEST(AbsolutePose, SameSeedSameResult) {
   EXPECT_EQ(a.cam_from_world.translation, b.cam_from_world.translation);
 }
 
+// 150 correspondences that `first` explains, then 100 that `second` does (both
+// random poses drawn from `rng`), no outliers, 0.5 px pixel noise.
+test::Correspondences TwoPoseCorrespondences(const Camera& camera, std::mt19937_64& rng, Rigid3d* first,
+                                             Rigid3d* second) {
+  *first = test::RandomPose(rng);
+  *second = test::RandomPose(rng);
+  test::Correspondences c = test::MakeCorrespondences(camera, *first, 150, 0.0, 0.5, rng);
+  const test::Correspondences other = test::MakeCorrespondences(camera, *second, 100, 0.0, 0.5, rng);
+  c.pixels.insert(c.pixels.end(), other.pixels.begin(), other.pixels.end());
+  c.points_in_world.insert(c.points_in_world.end(), other.points_in_world.begin(), other.points_in_world.end());
+  return c;
+}
+
 // Correspondences that two poses explain (150 from one, 100 from another): the
 // best model is the first, and with max_alternatives the second comes back as a
 // runner-up, locally optimised, with its own inlier count.
 TEST(AbsolutePose, RansacReportsADistinctRunnerUp) {
   const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
   std::mt19937_64 rng(17);
-  const Rigid3d first = test::RandomPose(rng), second = test::RandomPose(rng);
-  auto c = test::MakeCorrespondences(camera, first, 150, 0.0, 0.5, rng);
-  const auto other = test::MakeCorrespondences(camera, second, 100, 0.0, 0.5, rng);
-  c.pixels.insert(c.pixels.end(), other.pixels.begin(), other.pixels.end());
-  c.points_in_world.insert(c.points_in_world.end(), other.points_in_world.begin(), other.points_in_world.end());
+  Rigid3d first, second;
+  const test::Correspondences c = TwoPoseCorrespondences(camera, rng, &first, &second);
   AbsolutePoseOptions options;
   options.ransac.max_error = 3.0;
   options.ransac.min_iterations = 500;  // enough samples to meet the second pose
@@ -101,11 +111,8 @@ TEST(AbsolutePose, RansacReportsADistinctRunnerUp) {
 TEST(AbsolutePose, ExcludedPoseGivesTheBestPoseElsewhere) {
   const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
   std::mt19937_64 rng(23);
-  const Rigid3d first = test::RandomPose(rng), second = test::RandomPose(rng);
-  auto c = test::MakeCorrespondences(camera, first, 150, 0.0, 0.5, rng);
-  const auto other = test::MakeCorrespondences(camera, second, 100, 0.0, 0.5, rng);
-  c.pixels.insert(c.pixels.end(), other.pixels.begin(), other.pixels.end());
-  c.points_in_world.insert(c.points_in_world.end(), other.points_in_world.begin(), other.points_in_world.end());
+  Rigid3d first, second;
+  const test::Correspondences c = TwoPoseCorrespondences(camera, rng, &first, &second);
   AbsolutePoseOptions options;
   options.ransac.max_error = 3.0;
   options.ransac.min_iterations = 500;

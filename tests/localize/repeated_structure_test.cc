@@ -16,14 +16,7 @@ namespace {
 test::RoomScene TwinFrontCorridor() {
   test::RoomScene s;
   auto add = [&](Eigen::Vector3d o, Eigen::Vector3d u, Eigen::Vector3d v, double ue, double ve, uint32_t seed) {
-    test::TexturedPlane p;
-    p.origin = o;
-    p.u_axis = u.normalized();
-    p.v_axis = v.normalized();
-    p.u_extent = ue;
-    p.v_extent = ve;
-    p.texture = test::MakeTexture(static_cast<int>(ue * p.texels_per_m), static_cast<int>(ve * p.texels_per_m), seed);
-    s.planes.push_back(p);
+    s.AddPlane(o, u, v, ue, ve, seed);
   };
   const Eigen::Vector3d X = Eigen::Vector3d::UnitX(), Y = Eigen::Vector3d::UnitY(), Z = Eigen::Vector3d::UnitZ();
   add({-8, -3, 0}, X, Y, 16, 6, 11);   // floor

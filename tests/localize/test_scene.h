@@ -55,19 +55,26 @@ inline cv::Mat MakeTexture(int width, int height, uint32_t seed) {
 struct RoomScene {
   std::vector<TexturedPlane> planes;
 
+  // A plane from `origin` along `u` by u_extent and `v` by v_extent (metres), its
+  // texture MakeTexture(..., texture_seed).
+  void AddPlane(const Eigen::Vector3d& origin, const Eigen::Vector3d& u, const Eigen::Vector3d& v, double u_extent,
+                double v_extent, uint32_t texture_seed) {
+    TexturedPlane p;
+    p.origin = origin;
+    p.u_axis = u.normalized();
+    p.v_axis = v.normalized();
+    p.u_extent = u_extent;
+    p.v_extent = v_extent;
+    p.texture = MakeTexture(static_cast<int>(u_extent * p.texels_per_m), static_cast<int>(v_extent * p.texels_per_m),
+                            texture_seed);
+    planes.push_back(p);
+  }
+
   // A 8 x 6 x 3 m room (z up), walls facing in, two 0.8 m square pillars.
   static RoomScene Make(uint32_t seed = 1) {
     RoomScene s;
     auto add = [&](Eigen::Vector3d o, Eigen::Vector3d u, Eigen::Vector3d v, double ue, double ve) {
-      TexturedPlane p;
-      p.origin = o;
-      p.u_axis = u.normalized();
-      p.v_axis = v.normalized();
-      p.u_extent = ue;
-      p.v_extent = ve;
-      p.texture = MakeTexture(static_cast<int>(ue * p.texels_per_m), static_cast<int>(ve * p.texels_per_m),
-                              seed * 7919u + static_cast<uint32_t>(s.planes.size()));
-      s.planes.push_back(p);
+      s.AddPlane(o, u, v, ue, ve, seed * 7919u + static_cast<uint32_t>(s.planes.size()));
     };
     const Eigen::Vector3d X = Eigen::Vector3d::UnitX(), Y = Eigen::Vector3d::UnitY(), Z = Eigen::Vector3d::UnitZ();
     add({-4, -3, 0}, X, Y, 8, 6);     // floor
