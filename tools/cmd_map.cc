@@ -25,9 +25,9 @@ struct MapFlags {
   std::string input, out, source = "auto", poses = "auto", workspace, json;
   bool mvs = false, dense = false, keep_people = false, keep_transients = false, no_venue_segmenter = false;
   bool no_venue_network = false;
-  int venue_segmenter_steps = 300;
-  double venue_segmenter_threshold = 0.3;
-  int venue_network_steps = 200;
+  int venue_segmenter_steps = VenueTrainingOptions{}.venue_segmenter_steps;
+  double venue_segmenter_threshold = VenueTrainingOptions{}.venue_segmenter_threshold;
+  int venue_network_steps = VenueTrainingOptions{}.venue_network_steps;
   int threads = 0;
   int max_features = FeatureOptions{}.max_features;
   int first_octave = MapBuildOptions{}.features.first_octave;
