@@ -13,6 +13,7 @@
 
 #include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
+#include <opencv2/imgproc.hpp>
 #include <tbb/global_control.h>
 
 #include "core/timer.h"
@@ -76,6 +77,19 @@ int main(int argc, char** argv) {
     OccluderFilterOptions gt;
     gt.source = OccluderMaskSource::kGt;
     row["occluders_gt"] = MedianMs(reps, [&] { FilterOccluders(prior, s.image, s.person, gt); });
+    // A learned mask that found part of the person, grown through the map
+    // (OccluderFilterOptions::grow_pixels) against the same mask without growth.
+    OccluderFilterOptions learned;
+    learned.source = OccluderMaskSource::kLearned;
+    cv::Mat probability;
+    cv::Mat(s.person > 0).convertTo(probability, CV_32F, 0.5 / 255);
+    cv::Mat partial = s.person.clone();
+    const cv::Rect box = cv::boundingRect(s.person > 0);
+    partial(cv::Rect(box.x, box.y + box.height / 2, box.width, box.height - box.height / 2)).setTo(0);
+    row["occluders_learned_grown"] =
+        MedianMs(reps, [&] { FilterOccluders(prior, s.image, partial, learned, probability); });
+    learned.grow_pixels = 0;
+    row["occluders_learned"] = MedianMs(reps, [&] { FilterOccluders(prior, s.image, partial, learned, probability); });
     row["prior_points"] = prior.num_points;
     row["prior_pixel_fraction"] = static_cast<double>(cv::countNonZero(prior.depth)) / (w * h);
     CompletionInput input;

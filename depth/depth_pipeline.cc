@@ -94,6 +94,7 @@ OccluderMasks DepthPipeline::FindOccluders(const cv::Mat& image, const cv::Mat& 
     const PersonProbabilities people = segmenter_->Predict(image);
     masks.mask = InstancesFromProbabilities(people, segmenter_->options());
     masks.head_width = people.head_width;
+    masks.probability = people.person;
   }
   masks.ms = timer.ElapsedMs();
   return masks;
@@ -113,7 +114,7 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
 
   timer.Restart();
   frame.detections = masks.detections;
-  frame.filtered = FilterOccluders(frame.prior, image, masks.mask, options_.occluders);
+  frame.filtered = FilterOccluders(frame.prior, image, masks.mask, options_.occluders, masks.probability);
   frame.filter_ms = masks.ms + timer.ElapsedMs();
 
   timer.Restart();

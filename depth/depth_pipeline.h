@@ -58,6 +58,7 @@ struct DepthPipelineOptions {
 struct OccluderMasks {
   cv::Mat mask;        // CV_16U instances or CV_8U (> 0 = person); empty = none
   cv::Mat head_width;  // CV_32F pixels, learned source with a scale output only
+  cv::Mat probability; // CV_32F person probability, learned source only (mask growth)
   int detections = 0;  // person boxes (detector source only)
   double ms = 0;       // time taken to find them
 };

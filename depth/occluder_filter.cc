@@ -48,6 +48,10 @@ bool OccluderFilterOptions::Check(std::string* why) const {
     if (why) *why = "mask_dilation must be >= 0";
     return false;
   }
+  if (grow_pixels < 0 || grow_bridge_pixels < 0 || !(grow_label_probability >= 0 && grow_label_probability <= 1)) {
+    if (why) *why = "grow_pixels and grow_bridge_pixels must be >= 0, grow_label_probability in [0, 1]";
+    return false;
+  }
   if (!(learned_min_inconsistent >= 0 && learned_min_inconsistent <= 1) || verify_min_pixels < 1) {
     if (why) *why = "learned_min_inconsistent must be in [0, 1] and verify_min_pixels >= 1";
     return false;
@@ -68,6 +72,8 @@ void CheckSizes(const SparsePrior& prior, const cv::Mat& image) {
 // there are too few.
 std::array<double, 3> ColourGain(const SparsePrior& prior, const cv::Mat& image) {
   std::array<std::vector<float>, 3> ratios;
+  const int n = cv::countNonZero(prior.depth > 0);
+  for (auto& r : ratios) r.reserve(n);
   for (int v = 0; v < image.rows; ++v)
     for (int u = 0; u < image.cols; ++u) {
       if (!(prior.depth.at<float>(v, u) > 0)) continue;
@@ -112,21 +118,56 @@ cv::Mat Dilate(const cv::Mat& binary, int radius) {
   return out;
 }
 
-// The appearance test followed by the neighbourhood vote: CV_8U 255 = remove.
-cv::Mat AppearanceRemoval(const SparsePrior& prior, const cv::Mat& image, const AppearanceTestOptions& options) {
-  const cv::Mat inconsistent = AppearanceInconsistency(prior, image, options);
+// The per-pixel test on the pixels of `roi`; the colour gain is the whole prior's.
+cv::Mat InconsistencyWithin(const SparsePrior& prior, const cv::Mat& image, const AppearanceTestOptions& options,
+                            const cv::Rect& roi) {
+  const std::array<double, 3> gain =
+      options.compensate_gain ? ColourGain(prior, image) : std::array<double, 3>{1, 1, 1};
+  const double threshold = 3 * options.colour_threshold;  // summed over channels
+  const int r = options.patch_radius;
+  cv::Mat inconsistent(image.size(), CV_8U, cv::Scalar(0));
+  cv::parallel_for_(cv::Range(roi.y, roi.y + roi.height), [&](const cv::Range& rows) {
+    for (int v = rows.start; v < rows.end; ++v)
+      for (int u = roi.x; u < roi.x + roi.width; ++u) {
+        if (!(prior.depth.at<float>(v, u) > 0)) continue;
+        const cv::Vec3b m = prior.color.at<cv::Vec3b>(v, u);
+        const double expected[3] = {m[0] * gain[0], m[1] * gain[1], m[2] * gain[2]};
+        double best = 1e9;
+        for (int y = std::max(0, v - r); y <= std::min(image.rows - 1, v + r); ++y)
+          for (int x = std::max(0, u - r); x <= std::min(image.cols - 1, u + r); ++x) {
+            const cv::Vec3b q = image.at<cv::Vec3b>(y, x);
+            const double diff = std::abs(q[0] - expected[0]) + std::abs(q[1] - expected[1]) + std::abs(q[2] - expected[2]);
+            best = std::min(best, diff);
+          }
+        if (best > threshold) inconsistent.at<uint8_t>(v, u) = 255;
+      }
+  });
+  return inconsistent;
+}
+
+// The appearance test followed by the neighbourhood vote, on the pixels of `roi`
+// (the whole image by default): CV_8U 255 = remove, 0 outside the roi.
+cv::Mat AppearanceRemoval(const SparsePrior& prior, const cv::Mat& image, const AppearanceTestOptions& options,
+                          cv::Rect roi = {}) {
+  const cv::Rect whole(0, 0, image.cols, image.rows);
+  roi = roi.area() > 0 ? roi & whole : whole;
+  const int half = options.vote_window / 2;
+  // The vote reads a window around each pixel: the test runs on a margin around the roi.
+  const cv::Rect outer = cv::Rect(roi.x - half, roi.y - half, roi.width + 2 * half, roi.height + 2 * half) & whole;
+  const cv::Mat inconsistent = InconsistencyWithin(prior, image, options, outer);
   cv::Mat valid_f, bad_f, valid_count, bad_count;
-  cv::Mat(prior.depth > 0).convertTo(valid_f, CV_32F, 1.0 / 255);
-  inconsistent.convertTo(bad_f, CV_32F, 1.0 / 255);
+  cv::Mat(prior.depth(outer) > 0).convertTo(valid_f, CV_32F, 1.0 / 255);
+  inconsistent(outer).convertTo(bad_f, CV_32F, 1.0 / 255);
   const cv::Size window(options.vote_window, options.vote_window);
   cv::boxFilter(valid_f, valid_count, CV_32F, window, {-1, -1}, false);
   cv::boxFilter(bad_f, bad_count, CV_32F, window, {-1, -1}, false);
-  cv::Mat removal = inconsistent.clone();
-  for (int v = 0; v < image.rows; ++v)
-    for (int u = 0; u < image.cols; ++u) {
+  cv::Mat removal(image.size(), CV_8U, cv::Scalar(0));
+  inconsistent(roi).copyTo(removal(roi));
+  for (int v = roi.y; v < roi.y + roi.height; ++v)
+    for (int u = roi.x; u < roi.x + roi.width; ++u) {
       if (!(prior.depth.at<float>(v, u) > 0)) continue;
-      const float n = valid_count.at<float>(v, u);
-      if (n >= options.vote_min_pixels && bad_count.at<float>(v, u) >= options.vote_fraction * n)
+      const float n = valid_count.at<float>(v - outer.y, u - outer.x);
+      if (n >= options.vote_min_pixels && bad_count.at<float>(v - outer.y, u - outer.x) >= options.vote_fraction * n)
         removal.at<uint8_t>(v, u) = 255;
     }
   return removal;
@@ -157,28 +198,7 @@ cv::Mat AppearanceInconsistency(const SparsePrior& prior, const cv::Mat& image, 
   std::string why;
   if (!options.Check(&why)) throw InputError("AppearanceTestOptions: " + why);
   CheckSizes(prior, image);
-  const std::array<double, 3> gain =
-      options.compensate_gain ? ColourGain(prior, image) : std::array<double, 3>{1, 1, 1};
-  const double threshold = 3 * options.colour_threshold;  // summed over channels
-  const int r = options.patch_radius;
-  cv::Mat inconsistent(image.size(), CV_8U, cv::Scalar(0));
-  cv::parallel_for_(cv::Range(0, image.rows), [&](const cv::Range& rows) {
-    for (int v = rows.start; v < rows.end; ++v)
-      for (int u = 0; u < image.cols; ++u) {
-        if (!(prior.depth.at<float>(v, u) > 0)) continue;
-        const cv::Vec3b m = prior.color.at<cv::Vec3b>(v, u);
-        const double expected[3] = {m[0] * gain[0], m[1] * gain[1], m[2] * gain[2]};
-        double best = 1e9;
-        for (int y = std::max(0, v - r); y <= std::min(image.rows - 1, v + r); ++y)
-          for (int x = std::max(0, u - r); x <= std::min(image.cols - 1, u + r); ++x) {
-            const cv::Vec3b q = image.at<cv::Vec3b>(y, x);
-            const double diff = std::abs(q[0] - expected[0]) + std::abs(q[1] - expected[1]) + std::abs(q[2] - expected[2]);
-            best = std::min(best, diff);
-          }
-        if (best > threshold) inconsistent.at<uint8_t>(v, u) = 255;
-      }
-  });
-  return inconsistent;
+  return InconsistencyWithin(prior, image, options, cv::Rect(0, 0, image.cols, image.rows));
 }
 
 namespace {
@@ -203,10 +223,48 @@ void DropInstancesShowingTheMap(const SparsePrior& prior, const cv::Mat& image, 
   }
 }
 
+// Grows the instances (CV_16U) step by step into `region` (CV_8U), at most `steps`
+// pixels; where two reach one pixel the larger id takes it.
+cv::Mat GrowInstancesInto(const cv::Mat& instances, const cv::Mat& region, int steps) {
+  const cv::Mat kernel = cv::getStructuringElement(cv::MORPH_RECT, {3, 3});
+  cv::Mat grown = instances.clone();
+  for (int i = 0; i < steps; ++i) {
+    cv::Mat dilated;
+    cv::dilate(grown, dilated, kernel);
+    const cv::Mat reached = (grown == 0) & region & (dilated > 0);
+    if (cv::countNonZero(reached) == 0) break;
+    dilated.copyTo(grown, reached);
+  }
+  return grown;
+}
+
+// The learned instances grown through the map's disagreement with the image
+// (OccluderFilterOptions::grow_pixels): returns the pixels reached, and labels the
+// confident ones into `instances`.
+cv::Mat GrowThroughInconsistentMap(const SparsePrior& prior, const cv::Mat& image, const cv::Mat& probability,
+                                   const OccluderFilterOptions& options, cv::Mat* instances) {
+  if (probability.type() != CV_32FC1 || probability.size() != image.size())
+    throw InputError("occluder filter: the person probabilities must be CV_32F of the image's size");
+  // Only the pixels within reach of an instance matter: the test runs there alone.
+  const cv::Rect box = cv::boundingRect(*instances > 0);
+  const int reach = options.grow_pixels + 1, margin = reach + options.grow_bridge_pixels;
+  const cv::Rect whole(0, 0, image.cols, image.rows);
+  const cv::Rect grow_roi = cv::Rect(box.x - reach, box.y - reach, box.width + 2 * reach, box.height + 2 * reach) & whole;
+  const cv::Rect test_roi =
+      cv::Rect(box.x - margin, box.y - margin, box.width + 2 * margin, box.height + 2 * margin) & whole;
+  const cv::Mat region =
+      Dilate(AppearanceRemoval(prior, image, options.appearance, test_roi), options.grow_bridge_pixels)(grow_roi);
+  cv::Mat reached(image.size(), CV_8U, cv::Scalar(0));
+  cv::Mat(GrowInstancesInto((*instances)(grow_roi), region, options.grow_pixels) > 0).copyTo(reached(grow_roi));
+  const cv::Mat confident = region & (probability(grow_roi) > options.grow_label_probability);
+  GrowInstancesInto((*instances)(grow_roi), confident, options.grow_pixels).copyTo((*instances)(grow_roi));
+  return reached;
+}
+
 }  // namespace
 
 OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& image, const cv::Mat& given_mask,
-                                     const OccluderFilterOptions& options) {
+                                     const OccluderFilterOptions& options, const cv::Mat& person_probability) {
   std::string why;
   if (!options.Check(&why)) throw InputError("OccluderFilterOptions: " + why);
   CheckSizes(prior, image);
@@ -230,7 +288,13 @@ OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& im
     case OccluderMaskSource::kLearned:
       result.person_mask = ToInstances(given_mask, size);
       if (options.learned_min_inconsistent > 0) DropInstancesShowingTheMap(prior, image, options, &result.person_mask);
-      removal = Dilate(result.person_mask > 0, options.mask_dilation);
+      if (options.grow_pixels > 0 && !person_probability.empty() && cv::countNonZero(result.person_mask) > 0) {
+        const cv::Mat reached =
+            GrowThroughInconsistentMap(prior, image, person_probability, options, &result.person_mask);
+        removal = Dilate(result.person_mask > 0, options.mask_dilation) | reached;
+      } else {
+        removal = Dilate(result.person_mask > 0, options.mask_dilation);
+      }
       break;
     case OccluderMaskSource::kDetector: {
       const cv::Mat box = Dilate(ToBinary(given_mask, size), options.mask_dilation);

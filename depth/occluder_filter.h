@@ -55,6 +55,19 @@ struct OccluderFilterOptions {
   // fewer than verify_min_pixels prior pixels are kept. 0 = keep every instance.
   double learned_min_inconsistent = 0.0;
   int verify_min_pixels = 30;
+  // kLearned with the segmenter's probabilities: a segmenter trained on one kind of
+  // camera misses the parts of people it has not seen (the near, border-cut torsos
+  // of a handheld query when the venue was mapped at robot height), but the map's
+  // colours disagree with the image over the whole person. So the instances grow,
+  // up to grow_pixels, through the prior pixels that fail the appearance test (and
+  // their neighbourhood vote), bridged by grow_bridge_pixels. Prior points reached
+  // are removed; reached pixels also join the person where the probability is above
+  // grow_label_probability: a removed point costs little, painting the background
+  // at a person's depth costs much (docs/mapping.md, "Masks grown through the map").
+  // 0 = off.
+  int grow_pixels = 15;
+  int grow_bridge_pixels = 2;
+  double grow_label_probability = 0.1;
   bool Check(std::string* why) const;
 };
 
@@ -73,9 +86,11 @@ cv::Mat AppearanceInconsistency(const SparsePrior& prior, const cv::Mat& image,
 
 // `image`: CV_8UC3 BGR of the prior's size. `given_mask`: for kGt, kLearned and kDetector, a
 // CV_16U instance mask or CV_8U (non-zero = occluder) of the same size; ignored
-// otherwise (an empty one removes nothing). Throws InputError on size or type
-// mismatch.
+// otherwise (an empty one removes nothing). `person_probability`: kLearned only, the
+// segmenter's CV_32F probabilities of the same size, for mask growth (empty = no
+// growth). Throws InputError on size or type mismatch.
 OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& image,
-                                     const cv::Mat& given_mask, const OccluderFilterOptions& options = {});
+                                     const cv::Mat& given_mask, const OccluderFilterOptions& options = {},
+                                     const cv::Mat& person_probability = {});
 
 }  // namespace dnd

@@ -34,6 +34,7 @@ struct DepthFlags {
   int splat_radius = 1;
   double occlusion_footprint = 0.1;
   double verify_masks = 0.0;
+  int mask_growth = OccluderFilterOptions().grow_pixels;
   bool no_ceiling_bound = false;
   int threads = 0;
 };
@@ -60,6 +61,7 @@ void RunDepth(const DepthFlags& flags) {
   options.reproject.occlusion_footprint = flags.occlusion_footprint;
   options.occluders.source = OccluderMaskSourceFromString(flags.masks);
   options.occluders.learned_min_inconsistent = flags.verify_masks;
+  options.occluders.grow_pixels = flags.mask_growth;
   options.ceiling_bound = !flags.no_ceiling_bound;
   options.detector.model_dir = flags.detector;
   options.segmenter = flags.segmenter;
@@ -210,6 +212,7 @@ void AddDepthCommand(CLI::App& app) {
                   "Between-people boundary probability above which --masks learned splits two people")
       ->capture_default_str();
   AddVerifyMasksFlag(sub, &flags->verify_masks, "--masks learned");
+  AddMaskGrowthFlag(sub, &flags->mask_growth);
   AddNoCeilingBoundFlag(sub, &flags->no_ceiling_bound);
   sub->add_option("--max-depth", flags->max_depth, "Largest output depth, metres")->capture_default_str();
   sub->add_option("--preview-max-depth", flags->preview_max_depth, "Depth at the end of the preview colour map, metres")

@@ -31,6 +31,7 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
                       "Person segmenter .pt for --masks learned; default: MAP/person_segmenter.pt (the venue's own, "
                       "trained by dnd map on its recording's people), else the shipped models/person_segmenter.pt");
   AddVerifyMasksFlag(command, &flags->verify_masks, "--masks learned");
+  AddMaskGrowthFlag(command, &flags->mask_growth);
   AddNoCeilingBoundFlag(command, &flags->no_ceiling_bound);
   if (with_localizer)
     command->add_option("--top-k", flags->top_k, "Database images retrieved per query")->capture_default_str();
@@ -48,6 +49,17 @@ void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::stri
                        "dev F+B 0.116 -> 0.071); on the synthetic venue it drops real people (seed 7 F 0.19 -> "
                        "0.40)")
       ->check(CLI::Range(0.0, 1.0))
+      ->capture_default_str();
+}
+
+void AddMaskGrowthFlag(CLI::App* command, int* grow_pixels) {
+  command
+      ->add_option("--mask-growth", *grow_pixels,
+                   "With --masks learned, pixels a person mask may grow through the map points that disagree in "
+                   "colour with the image (the segmenter misses parts of people unlike its training frames; the "
+                   "map does not). Points reached are dropped; pixels join the person where the segmenter gives "
+                   "them > 0.1. 0 = off (Bonn crowd F 0.174 -> 0.169 with 15; docs/mapping.md)")
+      ->check(CLI::Range(0, 200))
       ->capture_default_str();
 }
 
@@ -74,6 +86,7 @@ QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   options.depth.detector.model_dir = flags.detector;
   options.depth.segmenter.model_path = flags.segmenter;
   options.depth.occluders.learned_min_inconsistent = flags.verify_masks;
+  options.depth.occluders.grow_pixels = flags.mask_growth;
   options.depth.ceiling_bound = !flags.no_ceiling_bound;
   options.localizer.top_k = flags.top_k;
   std::string why;

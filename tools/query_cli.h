@@ -17,17 +17,20 @@ struct PipelineFlags {
   std::string people = "contact";  // network: people's depth from their ground contact or the network
   std::string segmenter;   // person segmenter .pt (occluders = learned; empty = shipped)
   double verify_masks = 0.0;  // OccluderFilterOptions::learned_min_inconsistent
+  int mask_growth = OccluderFilterOptions().grow_pixels;
   bool no_ceiling_bound = false;  // DepthPipelineOptions::ceiling_bound off
   int top_k = 5;
   double max_depth = 20.0;
 };
 
-// Adds --method, --model, --masks, --detector, --segmenter, --verify-masks,
+// Adds --method, --model, --masks, --detector, --segmenter, --verify-masks, --mask-growth,
 // --no-ceiling-bound, --top-k, --max-depth to `command`.
 void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer = true);
 // Adds --verify-masks (OccluderFilterOptions::learned_min_inconsistent) to `command`, whose
 // learned-masks choice is `masks_flag` (e.g. "--masks learned"); `dnd depth` shares it.
 void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::string& masks_flag);
+// Adds --mask-growth (OccluderFilterOptions::grow_pixels); `dnd depth` shares it.
+void AddMaskGrowthFlag(CLI::App* command, int* grow_pixels);
 // Adds --no-ceiling-bound (DepthPipelineOptions::ceiling_bound off); `dnd depth` shares it.
 void AddNoCeilingBoundFlag(CLI::App* command, bool* no_ceiling_bound);
 // Builds checked options (the networks on one thread each); throws InputError with

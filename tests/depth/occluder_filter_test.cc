@@ -149,6 +149,56 @@ TEST(OccluderLearned, VerificationDropsInstancesThatShowTheMap) {
   EXPECT_THROW(FilterOccluders(s.prior, s.query, mask, options), InputError);
 }
 
+// A segmenter that found only the person's top third (a near person cut by the
+// image border, of a kind its training frames did not show): the instance grows
+// through the prior points whose map colour disagrees with the image, and stops at
+// the person's outline, where the map shows itself again. Reached pixels join the
+// person only where the segmenter gave them some probability.
+TEST(OccluderLearned, MasksGrowThroughTheMapsDisagreement) {
+  const Scene s = MakeScene(0.8, 17);
+  const int third = kPerson.height / 3;
+  const cv::Rect top(kPerson.x, kPerson.y, kPerson.width, third);
+  const cv::Rect middle(kPerson.x, kPerson.y + third, kPerson.width, third);
+  const cv::Rect bottom(kPerson.x, kPerson.y + 2 * third, kPerson.width, kPerson.height - 2 * third);
+  cv::Mat mask(kH, kW, CV_16U, cv::Scalar(0));
+  mask(top).setTo(4);
+  cv::Mat probability(kH, kW, CV_32F, cv::Scalar(0));
+  probability(top).setTo(0.9);
+  probability(middle).setTo(0.3);
+  probability(bottom).setTo(0.02);
+  OccluderFilterOptions options;
+  options.source = OccluderMaskSource::kLearned;
+  options.mask_dilation = 0;
+  options.grow_pixels = 0;
+  const OccluderFilterResult plain = FilterOccluders(s.prior, s.query, mask, options, probability);
+  EXPECT_DOUBLE_EQ(Count(s.prior, plain, top).removed_inside, 1.0);
+  EXPECT_DOUBLE_EQ(Count(s.prior, plain, bottom).removed_inside, 0.0);
+
+  options.grow_pixels = 200;
+  const OccluderFilterResult grown = FilterOccluders(s.prior, s.query, mask, options, probability);
+  const Counts person = Count(s.prior, grown, kPerson);
+  EXPECT_GT(person.removed_inside, 0.85);  // clothing blocks that match the background by chance stop it: 0.88
+  EXPECT_LT(person.removed_outside, 0.02);
+  EXPECT_GT(Count(s.prior, grown, bottom).removed_inside, 0.85);
+  EXPECT_GT(cv::countNonZero(grown.person_mask(middle) == 4), 0.75 * middle.area());
+  EXPECT_LT(cv::countNonZero(grown.person_mask(bottom) > 0), 0.02 * bottom.area());
+  EXPECT_LT(cv::countNonZero(grown.person_mask > 0), kPerson.area() * 1.05);
+
+  // The default reach: 15 pixels below the instance, not the whole person.
+  options.grow_pixels = OccluderFilterOptions().grow_pixels;
+  const OccluderFilterResult near = FilterOccluders(s.prior, s.query, mask, options, probability);
+  const cv::Rect beyond(kPerson.x, kPerson.y + third + options.grow_pixels + options.grow_bridge_pixels + 1,
+                        kPerson.width, 20);
+  EXPECT_DOUBLE_EQ(Count(s.prior, near, beyond).removed_inside, 0.0);
+  EXPECT_GT(Count(s.prior, near, middle).removed_inside, 0.1);
+
+  // Without probabilities (a caller with given masks) nothing grows.
+  EXPECT_EQ(FilterOccluders(s.prior, s.query, mask, options).removed_pixels, plain.removed_pixels);
+  EXPECT_THROW(FilterOccluders(s.prior, s.query, mask, options, cv::Mat(kH, kW, CV_8U, cv::Scalar(1))), InputError);
+  options.grow_label_probability = 2;
+  EXPECT_THROW(FilterOccluders(s.prior, s.query, mask, options, probability), InputError);
+}
+
 TEST(OccluderNone, KeepsEverything) {
   const Scene s = MakeScene(0.8, 15);
   OccluderFilterOptions options;
