@@ -1,4 +1,4 @@
-// Milliseconds per frame for the sparse prior (ReprojectMap), the occluder filter
+// Milliseconds per frame for the sparse prior (MapReprojector::Reproject), the occluder filter
 // and each classical completion baseline at 320x240 and 640x480, on the depth
 // tests' synthetic room (floor, wall, a standing person: tests/depth/room_scene.h)
 // with a map of 20k points. The nearest-valid fill is the reference every other
@@ -70,7 +70,8 @@ int main(int argc, char** argv) {
     const test::Room s = test::MakeRoom(Camera::Pinhole(w, h, f, f, (w - 1) / 2.0, (h - 1) / 2.0), 20000);
     nlohmann::json row;
     SparsePrior prior;
-    row["reproject"] = MedianMs(reps, [&] { prior = ReprojectMap(s.map, s.camera, s.cam_from_world); });
+    const MapReprojector reprojector(s.map);
+    row["reproject"] = MedianMs(reps, [&] { prior = reprojector.Reproject(s.camera, s.cam_from_world); });
     OccluderFilterResult filtered;
     row["occluders_appearance"] = MedianMs(reps, [&] { filtered = FilterOccluders(prior, s.image, cv::Mat(), {}); });
     OccluderFilterOptions gt;

@@ -2,7 +2,7 @@
 // source, known poses; optionally the sfm source too) next to COLMAP's own CPU
 // pipeline (feature_extractor + sequential_matcher + mapper) on the same mapping
 // images in the same run, and the accuracy of each map the same way: the sparse
-// prior (ReprojectMap, default options) at the GT poses of the held-out query frames
+// prior (MapReprojector::Reproject, default options) at the GT poses of the held-out query frames
 // against their Kinect depth, AbsRel and coverage pooled over pixels as `dnd eval
 // depth` does (GT in [0.1, 10] m), with and without the visibility tests. COLMAP's
 // model has its own frame and scale: it is aligned to the GT mapping poses first
@@ -52,7 +52,7 @@ std::string LoadAverage() {
 nlohmann::json PriorAccuracy(const dnd::MapBundle& map, const dnd::fs::path& query_gt_dir,
                              const dnd::ReprojectOptions& options = {}) {
   const dnd::Kapture gt = dnd::ReadKapture(query_gt_dir);
-  const dnd::MapVisibility visibility(map);
+  const dnd::MapReprojector reprojector(map);
   double abs_rel_sum = 0;
   long pixels = 0, valid = 0;
   int frames = 0;
@@ -64,7 +64,7 @@ nlohmann::json PriorAccuracy(const dnd::MapBundle& map, const dnd::fs::path& que
     const dnd::Camera& depth_camera = gt.Sensor(depth_record->sensor_id).camera;
     const cv::Mat gt_depth = dnd::ReadKaptureDepth(dnd::RecordPath(query_gt_dir, *depth_record).string(),
                                                    depth_camera.width, depth_camera.height);
-    const dnd::SparsePrior prior = dnd::ReprojectMap(map, camera, *cam_from_world, options, &visibility);
+    const dnd::SparsePrior prior = reprojector.Reproject(camera, *cam_from_world, options);
     ++frames;
     for (int v = 0; v < gt_depth.rows; ++v)
       for (int u = 0; u < gt_depth.cols; ++u) {
@@ -83,7 +83,7 @@ nlohmann::json PriorAccuracy(const dnd::MapBundle& map, const dnd::fs::path& que
           {"coverage", valid > 0 ? static_cast<double>(pixels) / valid : 0.0}};
 }
 
-// Both with the default options and without the visibility tests of MapVisibility.
+// Both with the default options and without the visibility tests (ReprojectOptions::test_visibility).
 nlohmann::json PriorAccuracies(const dnd::MapBundle& map, const dnd::fs::path& query_gt_dir) {
   dnd::ReprojectOptions without;
   without.test_visibility = false;

@@ -17,7 +17,7 @@
 //                  [--fusion-variants k:rel,k:rel,...] [--max-seen-through N] [--seen-through-margin R]
 // --save-stereo keeps the per-view maps; --load-stereo fuses saved maps instead of
 // running stereo (PINHOLE datasets within --max-image-size), so fusion variants can
-// be compared quickly. Every run also reports the cloud reprojected by ReprojectMap
+// be compared quickly. Every run also reports the cloud reprojected by MapReprojector::Reproject
 // (what `dnd depth --method prior` projects) with and without the --map points;
 // MVS_BENCH_PRIOR_OUT=DIR writes the --observed-points priors there (and to DIR_bare
 // without the --map points) in the layout of `dnd depth --out`.
@@ -163,7 +163,7 @@ std::optional<std::vector<QueryGtFrame>> LoadQueryGt(const dnd::fs::path& root) 
   return frames;
 }
 
-// The cloud as `dnd depth --method prior` sees it: ReprojectMap (its defaults) of
+// The cloud as `dnd depth --method prior` sees it: MapReprojector::Reproject (its defaults) of
 // `map` (the sparse points of --map, possibly none) with `dense` as its dense cloud,
 // at the query GT poses, against the GT depth without person pixels (as --masks gt).
 nlohmann::json EvaluateReprojectedPrior(const std::optional<std::vector<QueryGtFrame>>& frames, dnd::MapBundle map,
@@ -173,9 +173,10 @@ nlohmann::json EvaluateReprojectedPrior(const std::optional<std::vector<QueryGtF
   map.dense_blocks.reset();  // the loaded index is of the cloud replaced here
   for (const auto& p : dense) map.dense.push_back({p.point_in_world, p.normal, p.color, {}});
   std::vector<cv::Mat> prior, qgt;
+  const dnd::MapReprojector reprojector(map);
   for (const QueryGtFrame& f : *frames) {
     cv::Mat g = f.gt.clone();
-    cv::Mat depth = dnd::ReprojectMap(map, f.camera, f.cam_from_world).depth.clone();
+    cv::Mat depth = reprojector.Reproject(f.camera, f.cam_from_world).depth.clone();
     if (!f.people.empty()) {
       g.setTo(0, f.people);
       depth.setTo(0, f.people);
@@ -251,7 +252,7 @@ std::vector<dnd::FusedPoint> Fuse(const MvsResult& result, const std::vector<Mvs
 
 // Experiment: the fused cloud as sparse map points observed by the views that see
 // them (FusedPoint::views, fusion/observing_views.h), with stand-in keypoints, so
-// that ReprojectMap's visibility tests (observer directions, tangent planes,
+// that MapReprojector's visibility tests (observer directions, tangent planes,
 // discs), which skip dense points, apply to them too. `image_of_view` maps view
 // index -> map.images index.
 dnd::MapBundle AsObservedPoints(dnd::MapBundle map, const std::vector<dnd::FusedPoint>& points,

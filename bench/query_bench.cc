@@ -10,7 +10,7 @@
 // in_process_other_thread: the baseline's requests again from a second thread.
 // http_latency_1_client_jpeg: the one-client requests with the frames sent as JPEG
 // (quality 95, as cameras stream them) instead of the dataset's PNG files.
-// reprojection: ReprojectMap alone at the baseline's registered poses, with the
+// reprojection: MapReprojector::Reproject alone at the baseline's registered poses, with the
 // pipeline's options (dense blocks culled by view, drawn at their level of detail)
 // and, alternated frame by frame, with culling and levels of detail off (every dense
 // point projected: the baseline) and with the levels of detail of before issue 22
@@ -68,7 +68,7 @@ nlohmann::json StageMedians(const StageTimes& stages) {
   return medians;
 }
 
-// ReprojectMap at `poses` with `options` and with culling and levels of detail off,
+// The map's MapReprojector at `poses` with `options` and with culling and levels of detail off,
 // alternated pose by pose so that both see the same machine.
 nlohmann::json ReprojectionBench(const MapBundle& map, const Camera& camera, const std::vector<Rigid3d>& poses,
                                  const ReprojectOptions& options) {
@@ -93,15 +93,16 @@ nlohmann::json ReprojectionBench(const MapBundle& map, const Camera& camera, con
     const int reference_pixels = cv::countNonZero(reference.depth);
     ratio->push_back(reference_pixels > 0 ? double(cv::countNonZero(prior.depth)) / reference_pixels : 1.0);
   };
+  const MapReprojector reprojector(map);
   for (const Rigid3d& pose : poses) {
     Timer t;
-    const SparsePrior culled = ReprojectMap(map, camera, pose, options);
+    const SparsePrior culled = reprojector.Reproject(camera, pose, options);
     culled_ms.push_back(t.ElapsedMs());
     t.Restart();
-    const SparsePrior all = ReprojectMap(map, camera, pose, all_points);
+    const SparsePrior all = reprojector.Reproject(camera, pose, all_points);
     all_ms.push_back(t.ElapsedMs());
     t.Restart();
-    const SparsePrior one = ReprojectMap(map, camera, pose, one_per_px);
+    const SparsePrior one = reprojector.Reproject(camera, pose, one_per_px);
     one_ms.push_back(t.ElapsedMs());
     const ReprojectStats& s = culled.stats;
     for (const auto& [prefix, prior] : {std::pair<std::string, const SparsePrior*>{"", &culled},

@@ -1,4 +1,4 @@
-// ReprojectMap alone at a dataset's ground-truth query poses, with the default
+// MapReprojector::Reproject alone at a dataset's ground-truth query poses, with the default
 // options (the baseline) and, alternated pose by pose so that all see the same
 // machine, with every dense point projected (no culling by view, no levels of
 // detail) and at each --lod points per pixel. Per variant: time per call and its
@@ -133,8 +133,13 @@ int main(int argc, char** argv) {
       variants.push_back(v);
     }
     const Variant& baseline = variants.front();
-    // The first call builds the MapVisibility: not timed.
-    ReprojectMap(map, views.front().first, views.front().second);
+    // What the map's projection needs beyond the map (block index, visibility
+    // model): built once, timed apart. The first call, which builds the camera's
+    // fold-free cells when it has distortion, is not timed.
+    Timer prepare_timer;
+    const MapReprojector reprojector(map);
+    out["prepare_ms"] = prepare_timer.ElapsedMs();
+    reprojector.Reproject(views.front().first, views.front().second);
     for (int round = 0; round < rounds; ++round)
       for (size_t f = 0; f < views.size(); ++f) {
         const auto& [camera, cam_from_world] = views[f];
@@ -144,7 +149,7 @@ int main(int argc, char** argv) {
           const size_t v = (j + f + round) % variants.size();
           Timer timer;
           const double cpu = ProcessCpuMs();
-          priors[v] = ReprojectMap(map, camera, cam_from_world, variants[v].options);
+          priors[v] = reprojector.Reproject(camera, cam_from_world, variants[v].options);
           variants[v].ms.push_back(timer.ElapsedMs());
           variants[v].cpu_ms.push_back(ProcessCpuMs() - cpu);
         }

@@ -24,7 +24,7 @@ CompletionMethod CompletionMethodFromString(const std::string& name);  // throws
 // Everything a method may use for one frame.
 struct CompletionInput {
   cv::Mat image;          // CV_8UC3 BGR, camera resolution
-  cv::Mat sparse_depth;   // CV_32F metres, 0 = no prior point (from ReprojectMap)
+  cv::Mat sparse_depth;   // CV_32F metres, 0 = no prior point (from MapReprojector::Reproject)
   cv::Mat person_mask;    // optional CV_16U instance mask or CV_8U (non-zero = person); may be empty
   // Optional CV_32F of the image's size: per person pixel, the head width in pixels
   // of the person it shows, from the person segmenter's scale output (empty = none).

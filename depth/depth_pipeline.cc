@@ -40,10 +40,19 @@ nlohmann::json DepthFrame::Summary() const {
           {"timing_ms", {{"reproject", reproject_ms}, {"filter", filter_ms}, {"complete", complete_ms}}}};
 }
 
-DepthPipeline::DepthPipeline(const MapBundle& map, const DepthPipelineOptions& options)
-    : map_(map), options_(options) {
+namespace {
+
+// Checked before the map is prepared for reprojection, which takes a while.
+const DepthPipelineOptions& Checked(const DepthPipelineOptions& options) {
   std::string why;
   if (!options.Check(&why)) throw InputError("depth options: " + why);
+  return options;
+}
+
+}  // namespace
+
+DepthPipeline::DepthPipeline(const MapBundle& map, const DepthPipelineOptions& options)
+    : options_(Checked(options)), reprojector_(map) {
   completer_ = DepthCompleter::Create(options.completion);
   serialize_completion_ = options.completion.method == CompletionMethod::kNetwork;
   if (options.occluders.source == OccluderMaskSource::kDetector)
@@ -106,7 +115,7 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
                      std::to_string(camera.width) + "x" + std::to_string(camera.height) + ")");
   DepthFrame frame;
   Timer timer;
-  frame.prior = ReprojectMap(map_, camera, cam_from_world, options_.reproject);
+  frame.prior = reprojector_.Reproject(camera, cam_from_world, options_.reproject);
   // Thinned before the occluder filter, so that the filter sees the budgeted prior.
   SubsamplePrior(&frame.prior, budget.max_points, budget.seed);
   frame.reproject_ms = timer.ElapsedMs();

@@ -81,7 +81,9 @@ nlohmann::json PersonDepthJson(const PersonDepth& person);
 
 class DepthPipeline {
  public:
-  // Keeps a reference to `map`, which must outlive the pipeline. Creates the
+  // Keeps a reference to `map`, which must outlive the pipeline and not change
+  // while it is used, and prepares it for reprojection (a MapReprojector: its dense
+  // block index and visibility model, built here). Creates the
   // completer (loading the model for kNetwork) and the detector; throws InputError
   // for invalid options or a model that cannot be loaded. The floor plane is taken
   // from the map's info ("floor_plane"), else estimated from its points, else z = 0;
@@ -112,8 +114,8 @@ class DepthPipeline {
   const DepthPipelineOptions& options() const { return options_; }
 
  private:
-  const MapBundle& map_;
   DepthPipelineOptions options_;
+  MapReprojector reprojector_;  // holds the map
   std::unique_ptr<DepthCompleter> completer_;
   std::unique_ptr<PersonDetector> detector_;
   std::unique_ptr<PersonSegmenter> segmenter_;

@@ -3,12 +3,16 @@
 // through the camera model, z-buffered with a small splat radius, points seen
 // through surfaces dropped: by a z-buffer over each point's footprint, and for
 // points with observers (sparse points; dense points with DensePoint::views) by
-// what the map's own observations say about where they can be seen from
-// (MapVisibility). The dense cloud is projected block by block
-// (MapBundle::dense_blocks, mapping/dense_blocks.h): blocks out of view are skipped
-// and far blocks drawn from a level of detail (ReprojectOptions::cull_blocks,
-// lod_points_per_px), so the cost follows what the query sees.
+// what the map's own observations say about where they can be seen from (its
+// visibility model, depth/internal/map_visibility.h). The dense cloud is projected
+// block by block (MapBundle::dense_blocks, mapping/dense_blocks.h): blocks out of
+// view are skipped and far blocks drawn from a level of detail
+// (ReprojectOptions::cull_blocks, lod_points_per_px), so the cost follows what the
+// query sees. What the map's projection needs beyond the map itself is built once,
+// by a MapReprojector, and owned by it; nothing is kept between reprojectors.
 #include <cstdint>
+#include <memory>
+#include <string>
 #include <vector>
 
 #include <opencv2/core.hpp>
@@ -30,7 +34,7 @@ struct ReprojectOptions {
   // footprint covering them are dropped. 0 disables this test.
   double occlusion_footprint = 0.1;  // metres, about the map's point spacing on a surface
   int max_footprint_px = 16;         // pixels
-  // Visibility from the map's own observations (MapVisibility; sparse points and
+  // Visibility from the map's own observations (the map's visibility model; sparse points and
   // dense points with observing images; dense points without them are left to the
   // tests above):
   // - points that database images saw other points through are dropped, and do not
@@ -49,7 +53,7 @@ struct ReprojectOptions {
   double max_view_angle_deg = 60.0;  // degrees, (0, 180]
   double max_distance_ratio = 3.0;   // >= 1
   // Points on flat patches occlude as discs in their tangent plane, of radius
-  // disc_spacing_factor x the map's local spacing there (MapVisibility::spacing, at
+  // disc_spacing_factor x the map's local spacing there (the 4th nearest neighbour, at
   // least occlusion_footprint), instead of a square footprint: a wall sampled every
   // 20 cm still hides what is behind it, and a floor seen at a grazing angle does
   // not hide its own farther points. 0: square footprints for every point. Needs
@@ -78,7 +82,7 @@ struct ReprojectOptions {
   bool Check(std::string* why) const;
 };
 
-// Where the time of one ReprojectMap call went, and how much of the dense cloud it
+// Where the time of one MapReprojector::Reproject call went, and how much of the dense cloud it
 // touched.
 struct ReprojectStats {
   int blocks = 0;            // dense blocks in the map
@@ -101,54 +105,53 @@ struct SparsePrior {
   ReprojectStats stats;
 };
 
-// What the map knows about where each point can be seen from. Points are indexed
-// map.points first, then map.dense (index points.size() + j is map.dense[j]).
-// The centres of the database cameras that observed it (MapImage::point_ids for a
-// sparse point, DensePoint::views for a dense one; a dense point without views is
-// left out: no observers, no tangent plane, never seen through); where its
-// neighbours in the map are locally flat, its tangent plane (normal facing those
-// cameras) and the map's spacing there; and whether database images saw through it
-// (free-space carving against their keypoints' points). Built once per map (0.15 s
-// for the 21k points and 95 images of the TUM dev map, 2 loaded cores); the map
-// must not change while this is used with it.
-class MapVisibility {
+namespace internal {
+class MapVisibility;
+}
+
+// A map prepared for depth priors: holds a reference to the map and owns what is
+// derived from it for projection, built once here:
+// - the dense cloud's block index: the map's own (MapBundle::dense_blocks) when it
+//   fits map.dense (the same point count, a sample of positions equal), else one
+//   built from map.dense (maps assembled or changed in code);
+// - the visibility model, when the map has observed points (sparse points, or dense
+//   points with views) and database images: observers, tangent planes, spacing,
+//   free-space carving (0.15 s for the 21k points and 95 images of the TUM dev map,
+//   2 loaded cores);
+// - per query camera with distortion, where its distortion does not fold (the few
+//   cameras seen last, built at their first query).
+// Whoever holds the map for queries holds one (DepthPipeline, TrainDataset); two
+// maps give two reprojectors that share nothing.
+class MapReprojector {
  public:
-  explicit MapVisibility(const MapBundle& map);
-  // Whether the visibility test of ReprojectOptions passes for point `point` (index
-  // as above), at `point_in_world`, seen from `query_center`. True for a point
-  // nobody observed.
-  bool Visible(int point, const Eigen::Vector3d& point_in_world, const Eigen::Vector3d& query_center,
-               const ReprojectOptions& options) const;
-  // Unit normal facing the observers, or zero where the neighbourhood is not flat
-  // (or the point has no observers).
-  const Eigen::Vector3f& normal(int point) const { return normals_[point]; }
-  int num_points() const { return static_cast<int>(normals_.size()); }
-  // Distance to the 4th nearest other map point, metres (0 when unknown): the map's
-  // sampling spacing around the point.
-  float spacing(int point) const { return spacing_[point]; }
-  // Whether database images saw other points through this one, i.e. it is not
-  // solid (someone who walked by while the venue was recorded, a lifting error):
-  // such a point is neither drawn nor an occluder.
-  bool seen_through(int point) const { return seen_through_[point] != 0; }
+  // `map` must outlive the reprojector and must not change while it is used (a
+  // changed point count is refused by Reproject). Throws InputError when the dense
+  // block index cannot be built.
+  explicit MapReprojector(const MapBundle& map);
+  ~MapReprojector();
+  MapReprojector(const MapReprojector&) = delete;
+  MapReprojector& operator=(const MapReprojector&) = delete;
+
+  // The sparse prior of the map at `cam_from_world` through `camera`. Throws
+  // InputError for options that fail Check(), an invalid camera, or a map whose
+  // point count changed since the reprojector was built. Deterministic: the same
+  // map, pose and options give the same bytes. Safe to call from several threads.
+  SparsePrior Reproject(const Camera& camera, const Rigid3d& cam_from_world,
+                        const ReprojectOptions& options = {}) const;
+
+  const MapBundle& map() const { return map_; }
+  // Whether the map has a visibility model (observed points and database images);
+  // without one, ReprojectOptions::test_visibility has no effect.
+  bool has_visibility() const { return visibility_ != nullptr; }
 
  private:
-  std::vector<Eigen::Vector3d> centers_;  // per database image, world frame
-  std::vector<int> begin_;                // per point, into image_of_; size points + 1
-  std::vector<int> image_of_;             // observing image indices, grouped by point
-  std::vector<Eigen::Vector3f> normals_;
-  std::vector<float> spacing_;
-  std::vector<uint8_t> seen_through_;
-};
+  class FoldFreeByCamera;
 
-// `visibility` must be built from `map`. When it is null and the visibility test is
-// on, ReprojectMap uses one it keeps for maps of the same content (a hash of the
-// points, images and cameras, ~1 ms per 10^5 keypoints; the dense cloud's part is
-// its block index's content_key; the last 4 maps are kept), so callers need not
-// hold one; holding one skips the hash. A map without a usable dense block index
-// (none, or one that does not fit map.dense) gets one built and kept the same way.
-// Deterministic: the same map, pose and options give the same bytes.
-SparsePrior ReprojectMap(const MapBundle& map, const Camera& camera,
-                         const Rigid3d& cam_from_world, const ReprojectOptions& options = {},
-                         const MapVisibility* visibility = nullptr);
+  const MapBundle& map_;
+  size_t num_points_ = 0, num_dense_ = 0;  // map's counts when built
+  std::shared_ptr<const DenseBlockIndex> blocks_;  // never null; empty without map.dense
+  std::unique_ptr<const internal::MapVisibility> visibility_;  // null: none
+  std::unique_ptr<FoldFreeByCamera> fold_free_;
+};
 
 }  // namespace dnd

@@ -61,7 +61,7 @@ class DenseBlockIndex {
   // Whether any point of the cloud has observing images (DensePoint::views).
   bool any_views() const { return any_views_; }
   // 64-bit hash of the cloud's positions and observing images (not its colours or
-  // normals), computed at build: what a cache of data derived from the cloud keys on.
+  // normals), computed at build: whether the index still fits its cloud at Save.
   uint64_t content_key() const { return content_key_; }
   // The same hash of `dense` as it is now (O(n)): whether an index still fits its cloud.
   static uint64_t ContentKey(const std::vector<DensePoint>& dense);

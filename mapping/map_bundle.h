@@ -77,7 +77,7 @@ struct MapBundle {
   // culls and subsamples by. BuildMap sorts `dense` into block order and sets it;
   // Load reads dense_blocks.bin, or builds one when the bundle has none (older
   // bundles; the points keep their stored order). Save writes it when `dense` is in
-  // its block order. Null: none (ReprojectMap builds and keeps one). Code that
+  // its block order. Null: none (a MapReprojector builds its own). Code that
   // changes `dense` must rebuild or reset it; an index of another point count is
   // ignored.
   std::shared_ptr<const DenseBlockIndex> dense_blocks;

@@ -2,7 +2,7 @@
 // The per-frame product path (DESIGN.md §1.2): one object holds a loaded map bundle,
 // the localiser and the depth completer, and answers "where is this camera and how
 // far is every pixel" for one image:
-//   localise -> ReprojectMap (sparse prior) -> occluder filter -> complete.
+//   localise -> MapReprojector (sparse prior) -> occluder filter -> complete.
 // `dnd query`, `dnd serve`, `dnd demo` and the robustness study all drive it, so the
 // numbers they report come from one code path.
 //

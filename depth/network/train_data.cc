@@ -72,6 +72,7 @@ TrainDataset::TrainDataset(const TrainDataOptions& options) : options_(options) 
     sources_.push_back(std::move(src));
   }
   if (targets_.empty()) throw InputError("no training sequence has three consecutive frames");
+  for (Source& src : sources_) src.reprojector = std::make_unique<MapReprojector>(src.map);
 }
 
 std::shared_ptr<const TrainFrame> TrainDataset::Frame(size_t index) const {
@@ -96,7 +97,7 @@ std::shared_ptr<const TrainFrame> TrainDataset::Frame(size_t index) const {
   // transient test), stored in the same layout.
   cv::Mat mask = ReadMaskIfPresent(src.masks_root, record.path);
   if (mask.empty()) mask = cv::Mat(camera.height, camera.width, CV_16U, cv::Scalar(0));
-  SparsePrior prior = ReprojectMap(src.map, camera, frame->cam_from_world, options_.reproject);
+  SparsePrior prior = src.reprojector->Reproject(camera, frame->cam_from_world, options_.reproject);
   if (options_.prior_occluders.source == OccluderMaskSource::kGt) {
     RemovePriorInsideMask(&prior.depth, mask);
   } else {

@@ -4,7 +4,7 @@
 // no depth; without masks of its own, a recording takes its map's mover masks). Each sample is a target frame with its t-1 and t+1 neighbours of the
 // same sequence (sequence = first component of the image path), at the network's
 // internal resolution: image, the map's sparse prior made on the fly with
-// ReprojectMap (person pixels removed), person instance ids, pinhole intrinsics,
+// its MapReprojector (person pixels removed), person instance ids, pinhole intrinsics,
 // relative poses and DIS optical flow (Kroeger et al. ECCV 2016) target -> neighbour.
 // OpenCV / kapture / map side of training; no libtorch here.
 #include <array>
@@ -91,6 +91,7 @@ class TrainDataset {
     fs::path masks_root;  // where masks/<image>.png are read: the input, or its map when the input has none
     Kapture kapture, supervised;
     MapBundle map;
+    std::unique_ptr<MapReprojector> reprojector;  // of `map`, made once sources_ no longer moves
     std::optional<Eigen::Vector4d> floor_in_world;
   };
   struct Record {

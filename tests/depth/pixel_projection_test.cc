@@ -85,7 +85,7 @@ TEST(PixelProjection, ZBufferTiesGoToTheEarlierPoint) {
     const uint8_t second = first == 10 ? 200 : 10;
     MapBundle map;
     map.points = {point({0, 0, 2}, first), point({0, 0, 2}, second), point({0.04f, 0, 1.9f}, 77)};
-    const SparsePrior prior = ReprojectMap(map, camera, Rigid3d(), options);
+    const SparsePrior prior = MapReprojector(map).Reproject(camera, Rigid3d(), options);
     // (0, 0, 2) lands on pixel (31.5, 23.5) -> (32, 24); (0.04, 0, 1.9) on column 32.55 -> 33.
     EXPECT_FLOAT_EQ(prior.depth.at<float>(24, 31), 2.0f);
     EXPECT_EQ(prior.color.at<cv::Vec3b>(24, 31)[2], first);  // BGR

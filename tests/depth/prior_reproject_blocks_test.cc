@@ -1,4 +1,4 @@
-// ReprojectMap over the dense cloud's blocks (ReprojectOptions::cull_blocks,
+// MapReprojector over the dense cloud's blocks (ReprojectOptions::cull_blocks,
 // lod_points_per_px): culling by view is exact, levels of detail keep the prior within a
 // bound, blocks outside the view are skipped, and a cloud changed after its index
 // was built is still projected right.
@@ -74,9 +74,10 @@ TEST(PriorReprojectBlocks, CullingByViewGivesThePriorOfEveryPoint) {
   const MapBundle map = BoxRoom(0.05, 1);
   ReprojectOptions culled;
   culled.lod_points_per_px = 0;  // culling alone: exact
+  const MapReprojector reprojector(map);
   for (double yaw : {0.0, 35.0, 120.0, -70.0}) {
-    const SparsePrior all = ReprojectMap(map, TestCamera(), LookingAlongY(yaw), EveryPoint());
-    const SparsePrior prior = ReprojectMap(map, TestCamera(), LookingAlongY(yaw), culled);
+    const SparsePrior all = reprojector.Reproject(TestCamera(), LookingAlongY(yaw), EveryPoint());
+    const SparsePrior prior = reprojector.Reproject(TestCamera(), LookingAlongY(yaw), culled);
     EXPECT_EQ(cv::countNonZero(all.depth != prior.depth), 0) << "yaw " << yaw;
     EXPECT_EQ(cv::countNonZero(all.mask != prior.mask), 0) << "yaw " << yaw;
     EXPECT_GT(cv::countNonZero(prior.depth), 0.95 * 160 * 120);
@@ -109,7 +110,8 @@ MapBundle FineWallAndFloor() {
 
 TEST(PriorReprojectBlocks, LevelsOfDetailKeepThePriorWithinABound) {
   const MapBundle map = FineWallAndFloor();
-  const SparsePrior all = ReprojectMap(map, TestCamera(), LookingAlongY(10), EveryPoint());
+  const MapReprojector reprojector(map);
+  const SparsePrior all = reprojector.Reproject(TestCamera(), LookingAlongY(10), EveryPoint());
   // The default (0.25 points per pixel) and the default before it (1): fewer points,
   // a looser bound.
   struct Case {
@@ -119,13 +121,13 @@ TEST(PriorReprojectBlocks, LevelsOfDetailKeepThePriorWithinABound) {
   for (const Case& c : {Case{ReprojectOptions().lod_points_per_px, 0.003, 0.99, 10}, Case{1.0, 0.002, 0.998, 4}}) {
     ReprojectOptions options;
     options.lod_points_per_px = c.points_per_px;
-    const SparsePrior prior = ReprojectMap(map, TestCamera(), LookingAlongY(10), options);
+    const SparsePrior prior = reprojector.Reproject(TestCamera(), LookingAlongY(10), options);
     EXPECT_LT(prior.stats.dense_drawn * c.at_least_fewer, all.stats.dense_drawn)
         << prior.stats.dense_drawn << " of " << all.stats.dense_drawn << " at " << c.points_per_px;
     EXPECT_LT(AbsRelBetween(prior, all), c.max_abs_rel) << c.points_per_px;
     EXPECT_GT(cv::countNonZero(prior.depth), c.min_pixels * cv::countNonZero(all.depth)) << c.points_per_px;
     // Deterministic: the same call, the same bytes.
-    const SparsePrior again = ReprojectMap(map, TestCamera(), LookingAlongY(10), options);
+    const SparsePrior again = reprojector.Reproject(TestCamera(), LookingAlongY(10), options);
     EXPECT_EQ(cv::countNonZero(again.depth != prior.depth), 0);
     EXPECT_EQ(cv::countNonZero(again.color.reshape(1) != prior.color.reshape(1)), 0);
   }
@@ -149,13 +151,14 @@ TEST(PriorReprojectBlocks, BlocksOutsideTheViewAreSkipped) {
   patch({0.0, 0.0, -3.0});   // behind
   patch({10.0, 0.0, 3.0});   // beside (x/z = 3.3, the field of view reaches 0.8)
   patch({0.0, 0.0, 60.0});   // beyond max_depth 50
-  const SparsePrior prior = ReprojectMap(map, TestCamera(), Rigid3d());
+  const MapReprojector reprojector(map);
+  const SparsePrior prior = reprojector.Reproject(TestCamera(), Rigid3d());
   EXPECT_EQ(prior.stats.blocks, 4);
   EXPECT_EQ(prior.stats.blocks_in_view, 1);
   EXPECT_EQ(prior.stats.dense_points, 400);
   EXPECT_LE(prior.stats.dense_drawn, 100);
   EXPECT_GT(cv::countNonZero(prior.depth), 0);
-  const SparsePrior all = ReprojectMap(map, TestCamera(), Rigid3d(), EveryPoint());
+  const SparsePrior all = reprojector.Reproject(TestCamera(), Rigid3d(), EveryPoint());
   EXPECT_EQ(all.stats.dense_drawn, 400);
   EXPECT_EQ(cv::countNonZero(all.depth != prior.depth), 0);
 }
@@ -168,8 +171,8 @@ TEST(PriorReprojectBlocks, CloudChangedAfterItsIndexIsProjectedAsItIsNow) {
   for (DensePoint& point : map.dense) point.point_in_world.y() -= 1.0f;
   MapBundle fresh = map;
   fresh.dense_blocks.reset();
-  const SparsePrior stale = ReprojectMap(map, TestCamera(), LookingAlongY(0));
-  const SparsePrior rebuilt = ReprojectMap(fresh, TestCamera(), LookingAlongY(0));
+  const SparsePrior stale = MapReprojector(map).Reproject(TestCamera(), LookingAlongY(0));
+  const SparsePrior rebuilt = MapReprojector(fresh).Reproject(TestCamera(), LookingAlongY(0));
   EXPECT_EQ(cv::countNonZero(stale.depth != rebuilt.depth), 0);
   EXPECT_NEAR(stale.depth.at<float>(60, 80), 3.5f, 0.05f);  // the far wall, 4.5 m -> 3.5 m from the camera
 }

@@ -1,4 +1,4 @@
-// ReprojectMap against analytic answers: points on known planes at known poses,
+// MapReprojector against analytic answers: points on known planes at known poses,
 // and its visibility tests on small scenes whose visible points are known.
 #include <gtest/gtest.h>
 
@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "core/error.h"
+#include "depth/internal/map_visibility.h"
 #include "depth/reproject_map.h"
 
 namespace dnd {
@@ -46,7 +47,7 @@ TEST(PriorReproject, TiltedPlaneGivesAnalyticDepth) {
   const Camera camera = Camera::Pinhole(320, 240, 250, 250, 159.5, 119.5);
   const Rigid3d pose = SomePose();
   const MapBundle map = PlaneMap(pose, 3.0, 0.4, 0.004);
-  const SparsePrior prior = ReprojectMap(map, camera, pose);
+  const SparsePrior prior = MapReprojector(map).Reproject(camera, pose);
   int valid = 0;
   double max_error = 0;
   for (int v = 0; v < camera.height; ++v)
@@ -75,7 +76,7 @@ TEST(PriorReproject, ZBufferKeepsNearest) {
   }
   ReprojectOptions options;
   options.splat_radius = 0;
-  const SparsePrior prior = ReprojectMap(map, camera, Rigid3d(), options);
+  const SparsePrior prior = MapReprojector(map).Reproject(camera, Rigid3d(), options);
   // (0,0,z) projects onto the principal point (31.5, 23.5), rounded to (32, 24).
   EXPECT_FLOAT_EQ(prior.depth.at<float>(24, 32), 2.0f);
   EXPECT_EQ(prior.point_id.at<int>(24, 32), 1);
@@ -91,7 +92,7 @@ TEST(PriorReproject, SplatRadiusCoversSquare) {
   map.points.push_back(p);
   ReprojectOptions options;
   options.splat_radius = 2;
-  const SparsePrior prior = ReprojectMap(map, camera, Rigid3d(), options);
+  const SparsePrior prior = MapReprojector(map).Reproject(camera, Rigid3d(), options);
   EXPECT_EQ(cv::countNonZero(prior.depth), 25);
   EXPECT_FLOAT_EQ(prior.depth.at<float>(22, 30), 3.0f);
 }
@@ -113,7 +114,7 @@ TEST(PriorReproject, PointsSeenThroughSurfacesAreDropped) {
     }
   ReprojectOptions options;
   options.splat_radius = 0;
-  SparsePrior prior = ReprojectMap(map, camera, Rigid3d(), options);
+  SparsePrior prior = MapReprojector(map).Reproject(camera, Rigid3d(), options);
   double max_depth = 0;
   cv::minMaxLoc(prior.depth, nullptr, &max_depth);
   EXPECT_LT(max_depth, 2.01);
@@ -121,7 +122,7 @@ TEST(PriorReproject, PointsSeenThroughSurfacesAreDropped) {
 
   // Control: without the test the background shows through.
   options.see_through_ratio = 100;
-  prior = ReprojectMap(map, camera, Rigid3d(), options);
+  prior = MapReprojector(map).Reproject(camera, Rigid3d(), options);
   cv::minMaxLoc(prior.depth, nullptr, &max_depth);
   EXPECT_GT(max_depth, 4.9);
 }
@@ -134,7 +135,7 @@ TEST(PriorReproject, DistortedCameraProjectsThroughTheModel) {
   const MapBundle map = PlaneMap(pose, 2.5, -0.3, 0.003);
   ReprojectOptions options;
   options.splat_radius = 0;
-  const SparsePrior prior = ReprojectMap(map, camera, pose, options);
+  const SparsePrior prior = MapReprojector(map).Reproject(camera, pose, options);
   int valid = 0;
   double max_pixel_error = 0, max_depth_error = 0;
   for (int v = 0; v < camera.height; ++v)
@@ -163,7 +164,7 @@ TEST(PriorReproject, PointsOutsideTheFieldOfViewDoNotFoldIn) {
   map.points.push_back(outside);
   const Eigen::Vector2d folded = camera.ImgFromCam(outside.point_in_world.cast<double>());
   ASSERT_TRUE(folded.x() >= 0 && folded.x() < 320);  // the fold is real
-  const SparsePrior prior = ReprojectMap(map, camera, Rigid3d());
+  const SparsePrior prior = MapReprojector(map).Reproject(camera, Rigid3d());
   EXPECT_EQ(cv::countNonZero(prior.depth), 0);
 }
 
@@ -175,7 +176,7 @@ TEST(PriorReproject, DepthRangeAndBehindCamera) {
     p.point_in_world = Eigen::Vector3f(0, 0, z);
     map.points.push_back(p);
   }
-  EXPECT_EQ(cv::countNonZero(ReprojectMap(map, camera, Rigid3d()).depth), 0);
+  EXPECT_EQ(cv::countNonZero(MapReprojector(map).Reproject(camera, Rigid3d()).depth), 0);
 }
 
 TEST(PriorReproject, DensePointsMarkedAndOptional) {
@@ -186,11 +187,12 @@ TEST(PriorReproject, DensePointsMarkedAndOptional) {
   d.normal = Eigen::Vector3f(0, 0, -1);
   d.color << 1, 2, 3;
   map.dense.push_back(d);
-  SparsePrior prior = ReprojectMap(map, camera, Rigid3d());
+  const MapReprojector reprojector(map);
+  SparsePrior prior = reprojector.Reproject(camera, Rigid3d());
   EXPECT_EQ(prior.point_id.at<int>(24, 32), -2);
   ReprojectOptions options;
   options.use_dense = false;
-  prior = ReprojectMap(map, camera, Rigid3d(), options);
+  prior = reprojector.Reproject(camera, Rigid3d(), options);
   EXPECT_EQ(cv::countNonZero(prior.depth), 0);
 }
 
@@ -201,10 +203,10 @@ TEST(PriorReproject, InvalidOptionsThrow) {
   std::string why;
   EXPECT_FALSE(options.Check(&why));
   EXPECT_FALSE(why.empty());
-  EXPECT_THROW(ReprojectMap(MapBundle(), Camera::Pinhole(8, 8, 5, 5, 4, 4), Rigid3d(), options), std::exception);
+  EXPECT_THROW(MapReprojector(MapBundle()).Reproject(Camera::Pinhole(8, 8, 5, 5, 4, 4), Rigid3d(), options), std::exception);
 }
 
-// ---- Visibility from the map's observations (MapVisibility) ----
+// ---- Visibility from the map's observations (internal::MapVisibility) ----
 
 // A camera at `center` (query camera frame = world, y down) looking along `direction`.
 Rigid3d LookFrom(const Eigen::Vector3d& center, const Eigen::Vector3d& direction) {
@@ -275,7 +277,7 @@ TEST(PriorVisibility, TangentPlanesFaceTheObservers) {
   map.points.push_back(lone);
   AddObserver(&map, LookFrom({0, 0, 0}, {0, 0, 1}), wall);
   AddObserver(&map, LookFrom({5, 0, 0}, {0, 0, 1}), {static_cast<int>(map.points.size()) - 1});
-  const MapVisibility visibility(map);
+  const internal::MapVisibility visibility(map);
   ASSERT_EQ(visibility.num_points(), static_cast<int>(map.points.size()));
   const int centre = wall[wall.size() / 2];
   EXPECT_NEAR(visibility.normal(centre).z(), -1.0, 1e-4);  // towards the observer at z = 0
@@ -290,19 +292,20 @@ TEST(PriorVisibility, BackOfAWallObservedFromTheOtherSideIsDropped) {
   MapBundle map;
   const std::vector<int> wall = AddGridZ(&map, 4.0, -1, 1, -0.6, 0.6, 0.1);
   AddObserver(&map, LookFrom({0, 0, 8}, {0, 0, -1}), wall);
-  const SparsePrior prior = ReprojectMap(map, TestCamera(), Rigid3d());
+  const MapReprojector reprojector(map);
+  const SparsePrior prior = reprojector.Reproject(TestCamera(), Rigid3d());
   EXPECT_EQ(DrawnAmong(prior, wall), 0);
   EXPECT_EQ(cv::countNonZero(prior.depth), 0);
 
   ReprojectOptions no_visibility;
   no_visibility.test_visibility = false;
-  EXPECT_GT(DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d(), no_visibility), wall), 200);
+  EXPECT_GT(DrawnAmong(reprojector.Reproject(TestCamera(), Rigid3d(), no_visibility), wall), 200);
 
   // Observed from the query's side (0.5 m beside it): every point is kept.
   MapBundle seen_from_front = map;
   seen_from_front.images.clear();
   AddObserver(&seen_from_front, LookFrom({0.5, 0, 0}, {0, 0, 1}), wall);
-  EXPECT_EQ(DrawnAmong(ReprojectMap(seen_from_front, TestCamera(), Rigid3d()), wall),
+  EXPECT_EQ(DrawnAmong(MapReprojector(seen_from_front).Reproject(TestCamera(), Rigid3d()), wall),
             static_cast<int>(wall.size()));
 }
 
@@ -315,7 +318,7 @@ TEST(PriorVisibility, PointWithoutTangentPlaneNeedsAnObserverNearTheQueryDirecti
     p.point_in_world = Eigen::Vector3f(0, 0, 4);
     map.points.push_back(p);
     AddObserver(&map, LookFrom(observer, Eigen::Vector3d(0, 0, 4) - observer), {0});
-    return DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d()), {0});
+    return DrawnAmong(MapReprojector(map).Reproject(TestCamera(), Rigid3d()), {0});
   };
   EXPECT_EQ(drawn_when_observed_from({1.5, 0, 0}), 1);   // 20.6 degrees
   EXPECT_EQ(drawn_when_observed_from({4.0, 0, 1.0}), 1);  // 53.1 degrees
@@ -331,7 +334,7 @@ TEST(PriorVisibility, QueryFarBeyondItsObserversIsDropped) {
     p.point_in_world = Eigen::Vector3f(0, 0, 10);
     map.points.push_back(p);
     AddObserver(&map, LookFrom({0, 0, observer_z}, {0, 0, 1}), {0});
-    return DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d()), {0});
+    return DrawnAmong(MapReprojector(map).Reproject(TestCamera(), Rigid3d()), {0});
   };
   EXPECT_EQ(drawn_when_observer_at(5.0), 1);  // observer 5 m away: 10 <= 3 x 5
   EXPECT_EQ(drawn_when_observer_at(7.0), 0);  // 3 m away: 10 > 3 x 3
@@ -346,7 +349,7 @@ TEST(PriorVisibility, HiddenBackFacesStillOcclude) {
   const std::vector<int> wall = AddGridZ(&map, 6.0, -3.5, 3.5, -2.0, 2.0, 0.1);
   AddObserver(&map, LookFrom({0, 0, 7}, {0, 0, -1}), back);
   AddObserver(&map, LookFrom({0, 0, 0}, {0, 0, 1}), wall);
-  const SparsePrior prior = ReprojectMap(map, TestCamera(), Rigid3d());
+  const SparsePrior prior = MapReprojector(map).Reproject(TestCamera(), Rigid3d());
   EXPECT_EQ(DrawnAmong(prior, back), 0);
   int behind = 0, beside = 0;
   for (int v = 0; v < prior.depth.rows; ++v)
@@ -384,9 +387,10 @@ TEST(PriorVisibility, SparselySampledWallHidesTheBackgroundInItsGaps) {
   ReprojectOptions options;
   options.occlusion_footprint = 0.03;  // square footprints alone leave the gaps open
   options.disc_spacing_factor = 0;
-  EXPECT_GT(background_inside_wall(ReprojectMap(map, TestCamera(), Rigid3d(), options)), 500);
+  const MapReprojector reprojector(map);
+  EXPECT_GT(background_inside_wall(reprojector.Reproject(TestCamera(), Rigid3d(), options)), 500);
   options.disc_spacing_factor = 2.5;  // discs of 2.5 x 0.2 m close them
-  const SparsePrior prior = ReprojectMap(map, TestCamera(), Rigid3d(), options);
+  const SparsePrior prior = reprojector.Reproject(TestCamera(), Rigid3d(), options);
   EXPECT_EQ(background_inside_wall(prior), 0);
   EXPECT_EQ(DrawnAmong(prior, wall), static_cast<int>(wall.size()));
   EXPECT_GT(DrawnAmong(prior, background), 3000);  // around the wall
@@ -417,9 +421,10 @@ TEST(PriorVisibility, FloorAtAGrazingAngleKeepsItsFartherPoints) {
   ReprojectOptions options;
   options.splat_radius = 0;
   options.occlusion_footprint = 0.3;
-  const int with_discs = DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d(), options), floor);
+  const MapReprojector reprojector(map);
+  const int with_discs = DrawnAmong(reprojector.Reproject(TestCamera(), Rigid3d(), options), floor);
   options.disc_spacing_factor = 0;
-  const int with_squares = DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d(), options), floor);
+  const int with_squares = DrawnAmong(reprojector.Reproject(TestCamera(), Rigid3d(), options), floor);
   EXPECT_EQ(with_discs, in_view);
   EXPECT_LT(with_squares, 0.8 * in_view);
 }
@@ -436,13 +441,13 @@ TEST(PriorVisibility, PointsDatabaseImagesSawThroughAreNotSolid) {
   AddObserver(&map, LookFrom({0.1, 0, 0}, {0, 0, 1}), first);
   AddObserver(&map, LookFrom({-0.1, 0, 0}, {0, 0, 1}), wall);
   AddObserver(&map, LookFrom({0, 0.1, 0}, {0, 0, 1}), wall);
-  const MapVisibility visibility(map);
+  const internal::MapVisibility visibility(map);
   for (int id : ghost) EXPECT_TRUE(visibility.seen_through(id)) << id;
   int wall_seen_through = 0;
   for (int id : wall) wall_seen_through += visibility.seen_through(id);
   EXPECT_EQ(wall_seen_through, 0);
 
-  const SparsePrior prior = ReprojectMap(map, TestCamera(), Rigid3d(), {}, &visibility);
+  const SparsePrior prior = MapReprojector(map).Reproject(TestCamera(), Rigid3d());
   EXPECT_EQ(DrawnAmong(prior, ghost), 0);
   // The wall behind the patch (|x|, |y| <= 0.5 at z = 5) is drawn.
   int behind = 0;
@@ -453,21 +458,63 @@ TEST(PriorVisibility, PointsDatabaseImagesSawThroughAreNotSolid) {
   EXPECT_GT(behind, 400);
 }
 
-TEST(PriorVisibility, SharedVisibilityFollowsTheMapsContent) {
-  // Without a MapVisibility, ReprojectMap keeps one per map content: changing where
-  // the wall was observed from changes the answer.
+// A wall 4 m ahead of the origin with one database image at `observer_center`
+// looking along `observer_direction` that observed all of it.
+MapBundle WallObservedFrom(const Eigen::Vector3d& observer_center, const Eigen::Vector3d& observer_direction,
+                           std::vector<int>* wall) {
   MapBundle map;
-  const std::vector<int> wall = AddGridZ(&map, 4.0, -1, 1, -0.6, 0.6, 0.1);
-  AddObserver(&map, LookFrom({0, 0, 8}, {0, 0, -1}), wall);
-  EXPECT_EQ(DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d()), wall), 0);
-  map.images[0].cam_from_world = LookFrom({0, 0, 0}, {0, 0, 1});
-  for (size_t k = 0; k < map.images[0].point_ids.size(); ++k) {  // keypoints follow the pose
-    const Eigen::Vector3d point_in_cam =
-        map.images[0].cam_from_world * map.points[map.images[0].point_ids[k]].point_in_world.cast<double>();
-    const Eigen::Vector2d pixel = TestCamera().ImgFromCam(point_in_cam);
-    map.images[0].keypoints[k].pt = cv::Point2f(pixel.x(), pixel.y());
+  *wall = AddGridZ(&map, 4.0, -1, 1, -0.6, 0.6, 0.1);
+  AddObserver(&map, LookFrom(observer_center, observer_direction), *wall);
+  return map;
+}
+
+TEST(MapReprojector, EachMapOwnsItsDerivedData) {
+  // The same wall points in two maps, observed from behind in one and from the
+  // query's side in the other: held at once and queried in turn, each reprojector
+  // answers with its own map's visibility (nothing is shared through the process).
+  std::vector<int> wall;
+  const MapBundle behind = WallObservedFrom({0, 0, 8}, {0, 0, -1}, &wall);
+  const MapBundle in_front = WallObservedFrom({0, 0, 0}, {0, 0, 1}, &wall);
+  ASSERT_EQ(behind.points.size(), in_front.points.size());
+  const MapReprojector from_behind(behind), from_front(in_front);
+  EXPECT_TRUE(from_behind.has_visibility());
+  EXPECT_EQ(&from_behind.map(), &behind);
+  const int all = static_cast<int>(wall.size());
+  for (int round = 0; round < 2; ++round) {
+    EXPECT_EQ(DrawnAmong(from_behind.Reproject(TestCamera(), Rigid3d()), wall), 0) << round;
+    EXPECT_EQ(DrawnAmong(from_front.Reproject(TestCamera(), Rigid3d()), wall), all) << round;
   }
-  EXPECT_EQ(DrawnAmong(ReprojectMap(map, TestCamera(), Rigid3d()), wall), static_cast<int>(wall.size()));
+  // A map changed in place (its observer moved to the query's side, keypoints
+  // following) and prepared again gives the new answer; the old reprojector of the
+  // other map is unaffected.
+  MapBundle moved = behind;
+  const MapReprojector before_move(moved);
+  EXPECT_EQ(DrawnAmong(before_move.Reproject(TestCamera(), Rigid3d()), wall), 0);
+  moved.images[0] = in_front.images[0];
+  EXPECT_EQ(DrawnAmong(MapReprojector(moved).Reproject(TestCamera(), Rigid3d()), wall), all);
+  EXPECT_EQ(DrawnAmong(from_behind.Reproject(TestCamera(), Rigid3d()), wall), 0);
+
+  // Two reprojectors of one map give the same bytes.
+  const SparsePrior once = from_front.Reproject(TestCamera(), LookFrom({0.2, 0.1, 0.5}, {0.1, 0, 1}));
+  const SparsePrior twice = MapReprojector(in_front).Reproject(TestCamera(), LookFrom({0.2, 0.1, 0.5}, {0.1, 0, 1}));
+  EXPECT_GT(cv::countNonZero(once.depth), 1000);
+  EXPECT_EQ(cv::countNonZero(once.depth != twice.depth), 0);
+  EXPECT_EQ(cv::countNonZero(once.point_id != twice.point_id), 0);
+}
+
+TEST(MapReprojector, MapWithoutDatabaseImagesHasNoVisibilityModel) {
+  // Nothing observed the wall, so nothing says where it can be seen from: drawn
+  // from behind too, with or without the visibility test.
+  std::vector<int> wall;
+  MapBundle map = WallObservedFrom({0, 0, 8}, {0, 0, -1}, &wall);
+  map.images.clear();
+  const MapReprojector reprojector(map);
+  EXPECT_FALSE(reprojector.has_visibility());
+  ReprojectOptions no_visibility;
+  no_visibility.test_visibility = false;
+  EXPECT_EQ(DrawnAmong(reprojector.Reproject(TestCamera(), Rigid3d()), wall),
+            DrawnAmong(reprojector.Reproject(TestCamera(), Rigid3d(), no_visibility), wall));
+  EXPECT_GT(DrawnAmong(reprojector.Reproject(TestCamera(), Rigid3d()), wall), 200);
 }
 
 // Appends a grid of dense points on the plane z = depth (world), observed by the
@@ -494,19 +541,19 @@ TEST(PriorVisibility, DenseBackOfAWallObservedFromTheOtherSideIsDropped) {
   MapBundle map;
   AddObserver(&map, LookFrom({0, 0, 8}, {0, 0, -1}), {});
   AddDenseGridZ(&map, 4.0, -1, 1, -0.6, 0.6, 0.02, {0});
-  const MapVisibility visibility(map);
+  const internal::MapVisibility visibility(map);
   ASSERT_EQ(visibility.num_points(), static_cast<int>(map.dense.size()));
   EXPECT_NEAR(visibility.normal(static_cast<int>(map.dense.size()) / 2).z(), 1.0, 1e-4);  // towards z = 8
-  EXPECT_EQ(cv::countNonZero(ReprojectMap(map, TestCamera(), Rigid3d()).depth), 0);
+  EXPECT_EQ(cv::countNonZero(MapReprojector(map).Reproject(TestCamera(), Rigid3d()).depth), 0);
 
   // Dense points without observing images (sensor depth fusion) are drawn as before.
   MapBundle unobserved = map;
   for (DensePoint& p : unobserved.dense) p.views.clear();
-  EXPECT_GT(cv::countNonZero(ReprojectMap(unobserved, TestCamera(), Rigid3d()).depth), 8000);  // ~125 x 75 px
+  EXPECT_GT(cv::countNonZero(MapReprojector(unobserved).Reproject(TestCamera(), Rigid3d()).depth), 8000);  // ~125 x 75 px
 
   // Seen from behind the observers, the same wall is drawn.
   const Rigid3d behind = LookFrom({0, 0, 9}, {0, 0, -1});
-  EXPECT_GT(cv::countNonZero(ReprojectMap(map, TestCamera(), behind).depth), 4000);  // ~100 x 60 px
+  EXPECT_GT(cv::countNonZero(MapReprojector(map).Reproject(TestCamera(), behind).depth), 4000);  // ~100 x 60 px
 }
 
 TEST(PriorVisibility, DensePointTheViewsLookedThroughIsDropped) {
@@ -524,32 +571,41 @@ TEST(PriorVisibility, DensePointTheViewsLookedThroughIsDropped) {
   floating.views = {2};
   map.dense.push_back(floating);
   const int floating_id = static_cast<int>(map.dense.size()) - 1;
-  const MapVisibility visibility(map);
+  const internal::MapVisibility visibility(map);
   ASSERT_EQ(visibility.num_points(), static_cast<int>(map.dense.size()));
   EXPECT_TRUE(visibility.seen_through(floating_id));
   EXPECT_FALSE(visibility.seen_through(0));
   ReprojectOptions options;
   options.splat_radius = 0;
-  EXPECT_NEAR(ReprojectMap(map, TestCamera(), Rigid3d(), options).depth.at<float>(120, 160), 4.0, 1e-3);
+  EXPECT_NEAR(MapReprojector(map).Reproject(TestCamera(), Rigid3d(), options).depth.at<float>(120, 160), 4.0, 1e-3);
 
   // Without its observers nothing says it is not solid: it wins its pixel.
   map.dense[floating_id].views.clear();
-  EXPECT_NEAR(ReprojectMap(map, TestCamera(), Rigid3d(), options).depth.at<float>(120, 160), 2.0, 1e-3);
+  EXPECT_NEAR(MapReprojector(map).Reproject(TestCamera(), Rigid3d(), options).depth.at<float>(120, 160), 2.0, 1e-3);
 }
 
-TEST(PriorVisibility, VisibilityOfAnotherMapIsRefused) {
-  MapBundle map;
-  const std::vector<int> wall = AddGridZ(&map, 4.0, -1, 1, -0.6, 0.6, 0.1);
-  AddObserver(&map, LookFrom({0, 0, 0}, {0, 0, 1}), wall);
-  MapBundle other = map;
-  other.points.pop_back();
-  const MapVisibility visibility(other);
-  EXPECT_THROW(ReprojectMap(map, TestCamera(), Rigid3d(), {}, &visibility), InputError);
+TEST(MapReprojector, MapChangedSinceItWasPreparedIsRefused) {
+  std::vector<int> wall;
+  MapBundle map = WallObservedFrom({0, 0, 0}, {0, 0, 1}, &wall);
+  const MapReprojector reprojector(map);
+  EXPECT_GT(DrawnAmong(reprojector.Reproject(TestCamera(), Rigid3d()), wall), 200);
+  map.points.pop_back();
+  EXPECT_THROW(reprojector.Reproject(TestCamera(), Rigid3d()), InputError);
+  MapBundle with_dense = map;
+  const MapReprojector dense_reprojector(with_dense);
+  with_dense.dense.emplace_back();
+  EXPECT_THROW(dense_reprojector.Reproject(TestCamera(), Rigid3d()), InputError);
+}
+
+TEST(PriorVisibility, DistanceRatioBelowOneIsRefused) {
   ReprojectOptions options;
   options.max_distance_ratio = 0.5;
   std::string why;
   EXPECT_FALSE(options.Check(&why));
   EXPECT_FALSE(why.empty());
+  std::vector<int> wall;
+  const MapBundle map = WallObservedFrom({0, 0, 0}, {0, 0, 1}, &wall);
+  EXPECT_THROW(MapReprojector(map).Reproject(TestCamera(), Rigid3d(), options), InputError);
 }
 
 }  // namespace
