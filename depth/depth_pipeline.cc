@@ -42,17 +42,27 @@ nlohmann::json DepthFrame::Summary() const {
 
 namespace {
 
-// Checked before the map is prepared for reprojection, which takes a while.
 const DepthPipelineOptions& Checked(const DepthPipelineOptions& options) {
   std::string why;
   if (!options.Check(&why)) throw InputError("depth options: " + why);
   return options;
 }
 
+// The options are checked before the map is prepared, which takes a while.
+std::shared_ptr<const MapReprojector> PrepareMap(const MapBundle& map, const DepthPipelineOptions& options) {
+  Checked(options);
+  return std::make_shared<const MapReprojector>(map);
+}
+
 }  // namespace
 
 DepthPipeline::DepthPipeline(const MapBundle& map, const DepthPipelineOptions& options)
-    : options_(Checked(options)), reprojector_(map) {
+    : DepthPipeline(PrepareMap(map, options), options) {}
+
+DepthPipeline::DepthPipeline(std::shared_ptr<const MapReprojector> reprojector, const DepthPipelineOptions& options)
+    : options_(Checked(options)), reprojector_(std::move(reprojector)) {
+  if (!reprojector_) throw InputError("depth pipeline: no map (null MapReprojector)");
+  const MapBundle& map = reprojector_->map();
   completer_ = DepthCompleter::Create(options.completion);
   serialize_completion_ = options.completion.method == CompletionMethod::kNetwork;
   if (options.occluders.source == OccluderMaskSource::kDetector)
@@ -115,7 +125,7 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
                      std::to_string(camera.width) + "x" + std::to_string(camera.height) + ")");
   DepthFrame frame;
   Timer timer;
-  frame.prior = reprojector_.Reproject(camera, cam_from_world, options_.reproject);
+  frame.prior = reprojector_->Reproject(camera, cam_from_world, options_.reproject);
   // Thinned before the occluder filter, so that the filter sees the budgeted prior.
   SubsamplePrior(&frame.prior, budget.max_points, budget.seed);
   frame.reproject_ms = timer.ElapsedMs();

@@ -89,6 +89,10 @@ class DepthPipeline {
   // from the map's info ("floor_plane"), else estimated from its points, else z = 0;
   // the ceiling from the map's info ("ceiling_plane") only.
   DepthPipeline(const MapBundle& map, const DepthPipelineOptions& options);
+  // The same over a map already prepared (reprojector->map()), shared with the other
+  // pipelines of that map (a pool of them serving one map builds its derived data
+  // once). Throws InputError when `reprojector` is null.
+  DepthPipeline(std::shared_ptr<const MapReprojector> reprojector, const DepthPipelineOptions& options);
   ~DepthPipeline();
 
   // `image`: CV_8UC3 BGR of the camera's size. `given_mask`: the GT person mask
@@ -115,7 +119,7 @@ class DepthPipeline {
 
  private:
   DepthPipelineOptions options_;
-  MapReprojector reprojector_;  // holds the map
+  std::shared_ptr<const MapReprojector> reprojector_;  // holds the map; never null
   std::unique_ptr<DepthCompleter> completer_;
   std::unique_ptr<PersonDetector> detector_;
   std::unique_ptr<PersonSegmenter> segmenter_;

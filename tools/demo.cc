@@ -193,12 +193,13 @@ DemoResult RunDemo(const DemoOptions& o) {
     } else {
       not_run.push_back({"network", nullptr, "the model could not be loaded"});
     }
+    const auto reprojector = std::make_shared<const MapReprojector>(*map);  // shared by the baselines
     for (const auto& name : o.baselines) {
       DepthPipelineOptions d;
       try {
         d.completion.method = CompletionMethodFromString(name);
         d.completion.threads = o.threads;
-        auto depth = std::make_unique<DepthPipeline>(*map, d);
+        auto depth = std::make_unique<DepthPipeline>(reprojector, d);
         add_method(name, "")->depth = std::move(depth);
       } catch (const std::exception& e) {
         problem("baseline " + name + " could not start: " + e.what());

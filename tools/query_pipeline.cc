@@ -139,19 +139,20 @@ class QueryPipelineImpl : public QueryPipeline {
     if (!options_.Check(&why)) throw InputError("query options: " + why);
     if (!map_) throw InputError("query pipeline: no map");
     localizer_ = Localizer::Create(map_, options_.localizer);
-    const MapBundle* map_ptr = map_.get();
+    // One prepared map (block index, visibility model) for every pooled pipeline.
+    auto reprojector = std::make_shared<const MapReprojector>(*map_);
     const DepthPipelineOptions depth_options = options_.depth;
     depth_ = std::make_unique<Pool<DepthPipeline>>(
-        [map_ptr, depth_options] { return std::make_unique<DepthPipeline>(*map_ptr, depth_options); },
+        [reprojector, depth_options] { return std::make_unique<DepthPipeline>(reprojector, depth_options); },
         options_.parallel_completions);
     // The first one now, so that a model that cannot load fails here.
-    auto first = std::make_unique<DepthPipeline>(*map_, options_.depth);
+    auto first = std::make_unique<DepthPipeline>(reprojector, options_.depth);
     floor_source_ = first->floor_source();
     std::vector<std::unique_ptr<DepthPipeline>> made;
     made.push_back(std::move(first));
     if (options_.warm_up) {
       while (static_cast<int>(made.size()) < options_.parallel_completions)
-        made.push_back(std::make_unique<DepthPipeline>(*map_, options_.depth));
+        made.push_back(std::make_unique<DepthPipeline>(reprojector, options_.depth));
       WarmUp(made);
     }
     for (auto& pipeline : made) depth_->Put(std::move(pipeline));

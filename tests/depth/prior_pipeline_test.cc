@@ -158,6 +158,25 @@ TEST(PriorPipeline, WrongImageSizeIsAnInputError) {
   EXPECT_THROW(pipeline.Run(cv::Mat(10, 10, CV_8UC3), room.camera, room.cam_from_world), InputError);
 }
 
+TEST(PriorPipeline, PipelinesOverOneSharedReprojectorGiveTheSameDepth) {
+  // A pool of pipelines serving one map shares its prepared map: each gives what a
+  // pipeline that prepared the map itself gives, byte for byte.
+  const Room room = MakeRoom();
+  DepthPipelineOptions options;
+  options.completion.method = CompletionMethod::kNearest;
+  options.occluders.source = OccluderMaskSource::kGt;
+  const auto reprojector = std::make_shared<const MapReprojector>(room.map);
+  const DepthPipeline own(room.map, options), first(reprojector, options), second(reprojector, options);
+  const DepthFrame expected = own.Run(room.image, room.camera, room.cam_from_world, room.person);
+  ASSERT_GT(cv::countNonZero(expected.prior.depth), 1000);
+  for (const DepthPipeline* pipeline : {&first, &second}) {
+    const DepthFrame frame = pipeline->Run(room.image, room.camera, room.cam_from_world, room.person);
+    EXPECT_EQ(cv::countNonZero(frame.prior.depth != expected.prior.depth), 0);
+    EXPECT_EQ(cv::countNonZero(frame.depth != expected.depth), 0);
+  }
+  EXPECT_THROW(DepthPipeline(std::shared_ptr<const MapReprojector>(), options), InputError);
+}
+
 // Writes the room as map bundle + query kapture + GT masks + poses file.
 struct Files {
   fs::path root, map, query, gt, poses;
