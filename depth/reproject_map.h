@@ -148,8 +148,8 @@ class MapReprojector {
   class FoldFreeByCamera;
 
   const MapBundle& map_;
-  size_t num_points_ = 0, num_dense_ = 0;  // map's counts when built
-  std::shared_ptr<const DenseBlockIndex> blocks_;  // never null; empty without map.dense
+  size_t num_points_ = 0, num_dense_ = 0;                      // map's counts when built
+  std::shared_ptr<const DenseBlockIndex> blocks_;              // never null; empty without map.dense
   std::unique_ptr<const internal::MapVisibility> visibility_;  // null: none
   std::unique_ptr<FoldFreeByCamera> fold_free_;
 };

@@ -1,11 +1,10 @@
 #pragma once
 // Training data for the completion network from venue recordings (DESIGN.md §4:
 // DATASET/train is kapture video sequences with poses and optional person masks,
-// no depth; without masks of its own, a recording takes its map's mover masks). Each sample is a target frame with its t-1 and t+1 neighbours of the
-// same sequence (sequence = first component of the image path), at the network's
-// internal resolution: image, the map's sparse prior made on the fly with
-// its MapReprojector (person pixels removed), person instance ids, pinhole intrinsics,
-// relative poses and DIS optical flow (Kroeger et al. ECCV 2016) target -> neighbour.
+// no depth; without masks of its own, a recording takes its map's mover masks). Each sample is a target frame with its
+// t-1 and t+1 neighbours of the same sequence (sequence = first component of the image path), at the network's internal
+// resolution: image, the map's sparse prior made on the fly with its MapReprojector (person pixels removed), person
+// instance ids, pinhole intrinsics, relative poses and DIS optical flow (Kroeger et al. ECCV 2016) target -> neighbour.
 // OpenCV / kapture / map side of training; no libtorch here.
 #include <array>
 #include <condition_variable>

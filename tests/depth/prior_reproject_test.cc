@@ -203,7 +203,8 @@ TEST(PriorReproject, InvalidOptionsThrow) {
   std::string why;
   EXPECT_FALSE(options.Check(&why));
   EXPECT_FALSE(why.empty());
-  EXPECT_THROW(MapReprojector(MapBundle()).Reproject(Camera::Pinhole(8, 8, 5, 5, 4, 4), Rigid3d(), options), std::exception);
+  EXPECT_THROW(MapReprojector(MapBundle()).Reproject(Camera::Pinhole(8, 8, 5, 5, 4, 4), Rigid3d(), options),
+               std::exception);
 }
 
 // ---- Visibility from the map's observations (internal::MapVisibility) ----
@@ -549,7 +550,8 @@ TEST(PriorVisibility, DenseBackOfAWallObservedFromTheOtherSideIsDropped) {
   // Dense points without observing images (sensor depth fusion) are drawn as before.
   MapBundle unobserved = map;
   for (DensePoint& p : unobserved.dense) p.views.clear();
-  EXPECT_GT(cv::countNonZero(MapReprojector(unobserved).Reproject(TestCamera(), Rigid3d()).depth), 8000);  // ~125 x 75 px
+  EXPECT_GT(cv::countNonZero(MapReprojector(unobserved).Reproject(TestCamera(), Rigid3d()).depth),
+            8000);  // ~125 x 75 px
 
   // Seen from behind the observers, the same wall is drawn.
   const Rigid3d behind = LookFrom({0, 0, 9}, {0, 0, -1});
