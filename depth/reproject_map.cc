@@ -43,7 +43,7 @@ namespace {
 
 // The map's dense block index when it fits map.dense: the same point count, and a
 // sample of its copied positions equal to the cloud's (a cloud changed after its
-// index was built is caught here without hashing it every query).
+// index was built is caught here without hashing the whole cloud).
 bool IndexFits(const DenseBlockIndex& index, const std::vector<DensePoint>& dense) {
   if (index.num_points() != static_cast<int>(dense.size())) return false;
   constexpr int kSamples = 64;

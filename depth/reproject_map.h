@@ -120,8 +120,9 @@ class MapVisibility;
 //   2 loaded cores);
 // - per query camera with distortion, where its distortion does not fold (the few
 //   cameras seen last, built at their first query).
-// Whoever holds the map for queries holds one (DepthPipeline, TrainDataset); two
-// maps give two reprojectors that share nothing.
+// Whoever holds the map for queries holds one (TrainDataset per source; DepthPipeline,
+// or the pipelines of one map sharing one); two maps give two reprojectors that
+// share nothing, and nothing is kept outside them.
 class MapReprojector {
  public:
   // `map` must outlive the reprojector and must not change while it is used (a
