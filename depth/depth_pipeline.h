@@ -82,12 +82,18 @@ nlohmann::json PersonDepthJson(const PersonDepth& person);
 
 class DepthPipeline {
  public:
-  // Keeps a reference to `map`, which must outlive the pipeline. Creates the
+  // Keeps a reference to `map`, which must outlive the pipeline and not change
+  // while it is used, and prepares it for reprojection (a MapReprojector: its dense
+  // block index and visibility model, built here). Creates the
   // completer (loading the model for kNetwork) and the detector; throws InputError
   // for invalid options or a model that cannot be loaded. The floor plane is taken
   // from the map's info ("floor_plane"), else estimated from its points, else z = 0;
   // the ceiling from the map's info ("ceiling_plane") only.
   DepthPipeline(const MapBundle& map, const DepthPipelineOptions& options);
+  // The same over a map already prepared (reprojector->map()), shared with the other
+  // pipelines of that map (a pool of them serving one map builds its derived data
+  // once). Throws InputError when `reprojector` is null.
+  DepthPipeline(std::shared_ptr<const MapReprojector> reprojector, const DepthPipelineOptions& options);
   ~DepthPipeline();
 
   // `image`: CV_8UC3 BGR of the camera's size. `given_mask`: the GT person mask
@@ -113,8 +119,8 @@ class DepthPipeline {
   const DepthPipelineOptions& options() const { return options_; }
 
  private:
-  const MapBundle& map_;
   DepthPipelineOptions options_;
+  std::shared_ptr<const MapReprojector> reprojector_;  // holds the map; never null
   std::unique_ptr<DepthCompleter> completer_;
   std::unique_ptr<PersonDetector> detector_;
   std::unique_ptr<PersonSegmenter> segmenter_;
