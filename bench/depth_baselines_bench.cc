@@ -84,7 +84,7 @@ int main(int argc, char** argv) {
     input.person_mask = s.person;
     input.camera = s.camera;
     input.cam_from_world = s.cam_from_world;
-    input.floor_plane_in_world = Eigen::Vector4d(0, 0, 1, 0);
+    input.floor_plane_in_world = Plane3d(Eigen::Vector3d::UnitZ(), 0.0);  // the room's floor z = 0
     double nearest_ms = 0;
     for (const std::string name : {"nearest", "ipbasic", "bilateral", "ground-contact"}) {
       CompletionOptions options;

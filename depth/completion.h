@@ -13,6 +13,7 @@
 
 #include "core/camera.h"
 #include "core/fs.h"
+#include "core/plane3d.h"
 #include "core/rigid3.h"
 
 namespace dnd {
@@ -34,9 +35,9 @@ struct CompletionInput {
   cv::Mat occluded_depth;
   Camera camera;
   Rigid3d cam_from_world;
-  // Venue up axis in world coordinates and floor height (for ground-contact models);
-  // from the map (mapping estimates it) — optional.
-  std::optional<Eigen::Vector4d> floor_plane_in_world;  // n.x + d = 0, n = up
+  // The venue's floor, normal up (for ground-contact models); from the map
+  // (mapping/floor_plane.h estimates it) — optional.
+  std::optional<Plane3d> floor_plane_in_world;
 };
 
 // Where the network method takes people's depth from: kContact paints each person

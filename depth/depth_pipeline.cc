@@ -9,6 +9,7 @@
 #include "core/timer.h"
 #include "depth/baselines/floor_plane.h"
 #include "depth/venue_bounds.h"
+#include "mapping/floor_plane.h"
 
 namespace dnd {
 
@@ -49,8 +50,8 @@ DepthPipeline::DepthPipeline(const MapBundle& map, const DepthPipelineOptions& o
   if (options.occluders.source == OccluderMaskSource::kDetector)
     detector_ = std::make_unique<PersonDetector>(options.detector);
   if (options.occluders.source == OccluderMaskSource::kLearned) segmenter_ = PersonSegmenter::Load(options.segmenter);
-  ceiling_plane_in_world_ = CeilingPlaneFromJson(map.info);
-  if (auto plane = FloorPlaneFromJson(map.info)) {
+  ceiling_plane_in_world_ = PlaneFromJson(map.info, kCeilingPlaneKey);
+  if (auto plane = PlaneFromJson(map.info, kFloorPlaneKey)) {
     floor_plane_in_world_ = *plane;
     floor_source_ = "map";
   } else {
@@ -59,7 +60,7 @@ DepthPipeline::DepthPipeline(const MapBundle& map, const DepthPipelineOptions& o
     for (const auto& p : map.points) points.push_back(p.point_in_world.cast<double>());
     for (const auto& p : map.dense) points.push_back(p.point_in_world.cast<double>());
     if (auto estimated = EstimateFloorPlane(points)) {
-      floor_plane_in_world_ = *estimated;
+      floor_plane_in_world_ = Plane3d::FromCoefficients(*estimated);
       floor_source_ = "estimated";
     } else {
       floor_plane_in_world_ = DefaultFloorPlane();

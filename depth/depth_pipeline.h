@@ -105,10 +105,10 @@ class DepthPipeline {
   DepthFrame Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
                  const OccluderMasks& masks, const PriorBudget& budget) const;
 
-  const Eigen::Vector4d& floor_plane_in_world() const { return floor_plane_in_world_; }
+  const Plane3d& floor_plane_in_world() const { return floor_plane_in_world_; }
   const std::string& floor_source() const { return floor_source_; }  // "map", "estimated", "default"
   // The map's ceiling (normal pointing down), if it has one.
-  const std::optional<Eigen::Vector4d>& ceiling_plane_in_world() const { return ceiling_plane_in_world_; }
+  const std::optional<Plane3d>& ceiling_plane_in_world() const { return ceiling_plane_in_world_; }
   const DepthPipelineOptions& options() const { return options_; }
 
  private:
@@ -117,9 +117,9 @@ class DepthPipeline {
   std::unique_ptr<DepthCompleter> completer_;
   std::unique_ptr<PersonDetector> detector_;
   std::unique_ptr<PersonSegmenter> segmenter_;
-  Eigen::Vector4d floor_plane_in_world_;
+  Plane3d floor_plane_in_world_;
   std::string floor_source_;
-  std::optional<Eigen::Vector4d> ceiling_plane_in_world_;
+  std::optional<Plane3d> ceiling_plane_in_world_;
   bool serialize_completion_ = false;  // the network backend is not re-entrant
   mutable std::mutex completion_mutex_;
 };

@@ -10,11 +10,11 @@
 #include <string>
 #include <utility>
 
-#include <Eigen/Eigenvalues>
 #include <flann/flann.hpp>
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
+#include "core/plane3d.h"
 #include "core/timer.h"
 #include "depth/internal/pixel_projection.h"
 
@@ -245,27 +245,21 @@ MapVisibility::MapVisibility(const MapBundle& map)
   index.knnSearch(data, index_matrix, distance_matrix, k, flann::SearchParams(flann::FLANN_CHECKS_UNLIMITED));
 
   cv::parallel_for_(cv::Range(0, num_solid), [&](const cv::Range& range) {
+    std::vector<Eigen::Vector3d> neighbours;
+    neighbours.reserve(k);
     for (int s = range.start; s < range.end; ++s) {
       const int i = solid[s];
       if (k > kSpacingNeighbour) spacing_[i] = std::sqrt(distances[s * k + kSpacingNeighbour]);
       if (begin_[i] == begin_[i + 1]) continue;
-      Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-      Eigen::Matrix3d scatter = Eigen::Matrix3d::Zero();
-      int n = 0;
+      neighbours.clear();
       for (int j = 0; j < k; ++j) {
         if (distances[s * k + j] > kNormalRadius * kNormalRadius) continue;
-        const Eigen::Vector3d p = points.position(solid[indices[s * k + j]]).cast<double>();
-        mean += p;
-        scatter += p * p.transpose();
-        ++n;
+        neighbours.push_back(points.position(solid[indices[s * k + j]]).cast<double>());
       }
-      if (n < kMinNormalNeighbours) continue;
-      mean /= n;
-      const Eigen::Matrix3d covariance = scatter / n - mean * mean.transpose();
-      const Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(covariance);
-      const Eigen::Vector3d eigenvalues = solver.eigenvalues();  // ascending
-      if (!(eigenvalues(0) <= kMaxFlatness * eigenvalues(1))) continue;
-      Eigen::Vector3d normal = solver.eigenvectors().col(0);
+      if (static_cast<int>(neighbours.size()) < kMinNormalNeighbours) continue;
+      const std::optional<PlaneFit> fit = FitPlane(neighbours);
+      if (!fit || !fit->IsFlat(kMaxFlatness)) continue;
+      Eigen::Vector3d normal = fit->plane.normal();
       // Face the observers; observers on both sides mean the patch is not one
       // opaque surface (thin structures, merged tracks across an edge): no normal.
       const Eigen::Vector3d point = points.position(i).cast<double>();

@@ -6,28 +6,20 @@
 // whatever lies below, often metres too far. The ceiling plane comes from the map
 // (mapping/floor_plane.h: the supported level plane with no points above it,
 // manifest "ceiling_plane"); maps without one are left as they are.
-#include <optional>
-
-#include <Eigen/Core>
-#include <nlohmann/json.hpp>
 #include <opencv2/core.hpp>
 
 #include "core/camera.h"
+#include "core/plane3d.h"
 #include "core/rigid3.h"
 
 namespace dnd {
-
-// {"ceiling_plane": [a, b, c, d]} of a map's info: n . x + d = 0 with n the unit
-// normal pointing down into the venue. nullopt when absent; throws InputError when
-// malformed.
-std::optional<Eigen::Vector4d> CeilingPlaneFromJson(const nlohmann::json& info);
 
 // Lowers every pixel of `depth` (CV_32F z-depth metres of `camera`) whose ray meets
 // the ceiling plane nearer than its depth to the depth where it meets it. Pixels
 // of 0 stay 0. A camera that is not beneath the ceiling (a wrong pose or plane)
 // leaves the depth unchanged. Returns the number of pixels lowered. Throws
 // InputError when the depth does not have the camera's size.
-int ClampDepthBelowCeiling(const Camera& camera, const Rigid3d& cam_from_world,
-                           const Eigen::Vector4d& ceiling_in_world, cv::Mat* depth);
+int ClampDepthBelowCeiling(const Camera& camera, const Rigid3d& cam_from_world, const Plane3d& ceiling_in_world,
+                           cv::Mat* depth);
 
 }  // namespace dnd

@@ -762,11 +762,13 @@ std::string MapBuildReport::Summary() const {
   if (alignment_rms_m)
     s << fmt::format("  metric alignment: {} camera centres, rms {:.4f} m\n", alignment_inliers, *alignment_rms_m);
   if (floor)
-    s << fmt::format("  floor plane: n = ({:.3f}, {:.3f}, {:.3f}), d = {:.3f} m ({} points)\n", floor->normal.x(),
-                     floor->normal.y(), floor->normal.z(), floor->offset, floor->num_inliers);
+    s << fmt::format("  floor plane: n = ({:.3f}, {:.3f}, {:.3f}), d = {:.3f} m ({} points)\n",
+                     floor->plane.normal().x(), floor->plane.normal().y(), floor->plane.normal().z(),
+                     floor->plane.offset(), floor->num_inliers);
   if (ceiling)
-    s << fmt::format("  ceiling plane: n = ({:.3f}, {:.3f}, {:.3f}), d = {:.3f} m ({} points)\n", ceiling->normal.x(),
-                     ceiling->normal.y(), ceiling->normal.z(), ceiling->offset, ceiling->num_inliers);
+    s << fmt::format("  ceiling plane: n = ({:.3f}, {:.3f}, {:.3f}), d = {:.3f} m ({} points)\n",
+                     ceiling->plane.normal().x(), ceiling->plane.normal().y(), ceiling->plane.normal().z(),
+                     ceiling->plane.offset(), ceiling->num_inliers);
   double total = 0;
   std::string stages;
   for (const auto& [name, sec] : stage_seconds) {
@@ -1075,12 +1077,7 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   nlohmann::json timings = nlohmann::json::object();
   for (const auto& [name, sec] : report.stage_seconds) timings[name] = sec;
   map.info["timings_s"] = timings;
-  if (report.floor)
-    map.info["floor_plane"] = {report.floor->normal.x(), report.floor->normal.y(), report.floor->normal.z(),
-                               report.floor->offset};
-  if (report.ceiling)
-    map.info["ceiling_plane"] = {report.ceiling->normal.x(), report.ceiling->normal.y(), report.ceiling->normal.z(),
-                                 report.ceiling->offset};
+  WriteVenuePlanes({report.floor, report.ceiling}, &map.info);
   map.info["input"] = fs::absolute(kapture_dir).lexically_normal().string();
   if (report_out) *report_out = report;
   return map;

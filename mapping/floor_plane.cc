@@ -5,8 +5,6 @@
 #include <random>
 #include <utility>
 
-#include <Eigen/Eigenvalues>
-
 namespace dnd {
 
 namespace {
@@ -59,26 +57,17 @@ std::optional<FloorPlane> EstimateFloorPlane(const std::vector<Eigen::Vector3d>&
     if (support < min_support || below > o.max_fraction_below * ns) continue;
     if (support > best_support) {
       best_support = support;
-      best = FloorPlane{normal, offset, support};
+      best = FloorPlane{Plane3d(normal, offset), support};
     }
   }
   if (!best) return std::nullopt;
-  // Least-squares refit on all inliers (PCA: the smallest-eigenvalue direction).
+  // Least-squares refit on all inliers.
   for (int round = 0; round < 2; ++round) {
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    std::vector<int> inliers;
-    for (int i = 0; i < n; ++i)
-      if (std::abs(best->normal.dot(points[i]) + best->offset) <= o.inlier_distance_m) inliers.push_back(i);
+    std::vector<Eigen::Vector3d> inliers;
+    for (const Eigen::Vector3d& p : points)
+      if (std::abs(best->plane.SignedDistance(p)) <= o.inlier_distance_m) inliers.push_back(p);
     if (static_cast<int>(inliers.size()) < o.min_inliers) return std::nullopt;
-    for (int i : inliers) mean += points[i];
-    mean /= static_cast<double>(inliers.size());
-    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-    for (int i : inliers) cov += (points[i] - mean) * (points[i] - mean).transpose();
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-    Eigen::Vector3d normal = eig.eigenvectors().col(0).normalized();
-    if (normal.dot(up) < 0) normal = -normal;
-    best->normal = normal;
-    best->offset = -normal.dot(mean);
+    best->plane = FitPlane(inliers)->plane.OrientedTowards(up);
     best->num_inliers = static_cast<int>(inliers.size());
   }
   return best;
@@ -94,7 +83,7 @@ std::optional<FloorPlane> EstimateCeilingPlane(const std::vector<Eigen::Vector3d
   std::vector<double> heights;
   heights.reserve(points.size());
   for (const Eigen::Vector3d& p : points) {
-    const double h = floor.normal.dot(p) + floor.offset;
+    const double h = floor.plane.SignedDistance(p);
     if (std::isfinite(h) && h >= min_height_m) heights.push_back(h);
   }
   if (static_cast<int>(heights.size()) < o.min_inliers) return std::nullopt;
@@ -127,9 +116,10 @@ std::optional<FloorPlane> EstimateCeilingPlane(const std::vector<Eigen::Vector3d
     if (h >= low && h < high) near.push_back(h);
   std::nth_element(near.begin(), near.begin() + near.size() / 2, near.end());
   const double height = near[near.size() / 2];
-  FloorPlane ceiling{-floor.normal, height - floor.offset, static_cast<int>(near.size())};
+  const FloorPlane ceiling{Plane3d(-floor.plane.normal(), height - floor.plane.offset()),
+                           static_cast<int>(near.size())};
   for (const Eigen::Vector3d& c : camera_centres)
-    if (ceiling.normal.dot(c) + ceiling.offset <= 0) return std::nullopt;
+    if (ceiling.plane.SignedDistance(c) <= 0) return std::nullopt;
   return ceiling;
 }
 
@@ -144,6 +134,16 @@ VenuePlanes FitVenuePlanes(const std::vector<Eigen::Vector3d>& points_in_world,
     planes.ceiling = EstimateCeilingPlane(points_in_world, *planes.floor, centres);
   }
   return planes;
+}
+
+void WriteVenuePlanes(const VenuePlanes& planes, nlohmann::json* info) {
+  for (const auto& [key, plane] :
+       {std::pair{kFloorPlaneKey, &planes.floor}, std::pair{kCeilingPlaneKey, &planes.ceiling}}) {
+    if (*plane)
+      (*info)[key] = PlaneToJson((*plane)->plane);
+    else
+      info->erase(key);
+  }
 }
 
 }  // namespace dnd

@@ -10,7 +10,9 @@
 #include <vector>
 
 #include <Eigen/Core>
+#include <nlohmann/json.hpp>
 
+#include "core/plane3d.h"
 #include "core/rigid3.h"
 
 namespace dnd {
@@ -25,8 +27,7 @@ struct FloorPlaneOptions {
 };
 
 struct FloorPlane {
-  Eigen::Vector3d normal;  // unit, pointing into the venue (up for a floor, down for a ceiling)
-  double offset = 0.0;     // plane: normal . x + offset = 0, metres
+  Plane3d plane;  // normal pointing into the venue (up for a floor, down for a ceiling)
   int num_inliers = 0;
 };
 
@@ -60,5 +61,14 @@ struct VenuePlanes {
 };
 VenuePlanes FitVenuePlanes(const std::vector<Eigen::Vector3d>& points_in_world,
                            const std::vector<Rigid3d>& cam_from_world);
+
+// The map manifest's keys of the venue's planes, [nx, ny, nz, d] (core/plane3d.h:
+// PlaneToJson, PlaneFromJson), normal into the venue.
+inline constexpr const char* kFloorPlaneKey = "floor_plane";
+inline constexpr const char* kCeilingPlaneKey = "ceiling_plane";
+
+// Records the planes found in a manifest's info object; a plane not found is erased
+// from it, so that a refit (a merge of partition maps) never keeps a stale one.
+void WriteVenuePlanes(const VenuePlanes& planes, nlohmann::json* info);
 
 }  // namespace dnd

@@ -371,12 +371,8 @@ MapBundle MergeMapBundles(const std::vector<fs::path>& part_dirs, const MapMerge
     merged.dense_blocks = std::make_shared<const DenseBlockIndex>(SortDenseIntoBlocks(&merged.dense));
 
   merged.info = parts[0].map.info.is_object() ? parts[0].map.info : nlohmann::json::object();
-  for (const char* key : {"partition", "build", "timings_s", "floor_plane", "ceiling_plane"}) merged.info.erase(key);
-  auto plane_json = [](const FloorPlane& f) {
-    return nlohmann::json::array({f.normal.x(), f.normal.y(), f.normal.z(), f.offset});
-  };
-  if (planes.floor) merged.info["floor_plane"] = plane_json(*planes.floor);
-  if (planes.ceiling) merged.info["ceiling_plane"] = plane_json(*planes.ceiling);
+  for (const char* key : {"partition", "build", "timings_s"}) merged.info.erase(key);
+  WriteVenuePlanes(planes, &merged.info);
   merged.info["partitions"] = {{"count", parts.size()}, {"parts", PartsRecord(parts)}};
   report.seconds = timer.ElapsedMs() / 1000.0;
   merged.info["merge"] = report.ToJson();

@@ -8,6 +8,7 @@
 #include "core/depth_io.h"
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/plane3d.h"
 #include "core/progress.h"
 #include "datasets/kapture.h"
 #include "depth/depth_pipeline.h"
@@ -135,8 +136,7 @@ void RunDepth(const DepthFlags& flags) {
       {"method", flags.method},
       {"masks", flags.masks},
       {"people", flags.people},
-      {"floor_plane", {pipeline.floor_plane_in_world()[0], pipeline.floor_plane_in_world()[1],
-                       pipeline.floor_plane_in_world()[2], pipeline.floor_plane_in_world()[3]}},
+      {"floor_plane", PlaneToJson(pipeline.floor_plane_in_world())},
       {"floor_source", pipeline.floor_source()},
       {"frames_without_mask", missing_masks.load()},
       {"mean_prior_points", prior_points / n},

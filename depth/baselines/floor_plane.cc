@@ -22,26 +22,7 @@ bool FloorHistogramOptions::Check(std::string* why) const {
   return true;
 }
 
-Eigen::Vector4d DefaultFloorPlane() { return Eigen::Vector4d(0, 0, 1, 0); }
-
-std::optional<Eigen::Vector4d> PlaneFromJson(const nlohmann::json& info, const std::string& key) {
-  if (!info.is_object() || !info.contains(key)) return std::nullopt;
-  const auto& value = info.at(key);
-  if (!value.is_array() || value.size() != 4)
-    throw InputError("manifest: \"" + key + "\" must be an array [a, b, c, d]");
-  Eigen::Vector4d plane;
-  for (int i = 0; i < 4; ++i) {
-    if (!value[i].is_number()) throw InputError("manifest: \"" + key + "\" must hold numbers");
-    plane[i] = value[i].get<double>();
-  }
-  const double n = plane.head<3>().norm();
-  if (!(n > 1e-9)) throw InputError("manifest: \"" + key + "\" normal is zero");
-  return plane / n;
-}
-
-std::optional<Eigen::Vector4d> FloorPlaneFromJson(const nlohmann::json& info) {
-  return PlaneFromJson(info, "floor_plane");
-}
+Plane3d DefaultFloorPlane() { return Plane3d(Eigen::Vector3d::UnitZ(), 0.0); }
 
 namespace {
 

@@ -7,7 +7,8 @@
 #include <vector>
 
 #include <Eigen/Core>
-#include <nlohmann/json.hpp>
+
+#include "core/plane3d.h"
 
 namespace dnd {
 
@@ -32,12 +33,6 @@ std::optional<Eigen::Vector4d> EstimateFloorPlane(const std::vector<Eigen::Vecto
                                                   const FloorHistogramOptions& options = {});
 
 // The z = 0 plane with up = +z (the synthetic venue's convention).
-Eigen::Vector4d DefaultFloorPlane();
-
-// Reads {key: [a, b, c, d]} from a map manifest / info object, normalised so that
-// |(a, b, c)| = 1; nullopt when absent; throws InputError when present but malformed.
-std::optional<Eigen::Vector4d> PlaneFromJson(const nlohmann::json& info, const std::string& key);
-// PlaneFromJson(info, "floor_plane").
-std::optional<Eigen::Vector4d> FloorPlaneFromJson(const nlohmann::json& info);
+Plane3d DefaultFloorPlane();
 
 }  // namespace dnd

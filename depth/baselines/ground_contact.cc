@@ -46,8 +46,7 @@ cv::Mat InstanceLabels(const cv::Mat& mask) {
   return labels;
 }
 
-Eigen::Vector4d ChooseFloor(const CompletionInput& input, const GroundContactOptions& options,
-                            std::string* source) {
+Plane3d ChooseFloor(const CompletionInput& input, const GroundContactOptions& options, std::string* source) {
   if (input.floor_plane_in_world) {
     *source = "input";
     return *input.floor_plane_in_world;
@@ -61,7 +60,7 @@ Eigen::Vector4d ChooseFloor(const CompletionInput& input, const GroundContactOpt
     }
   if (auto plane = EstimateFloorPlane(points_in_world, options.floor)) {
     *source = "estimated";
-    return *plane;
+    return Plane3d::FromCoefficients(*plane);
   }
   *source = "default";
   return DefaultFloorPlane();
@@ -162,12 +161,9 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
   out.people.clear();
   if (!has_mask) return;
 
-  const Eigen::Vector4d plane_in_world = ChooseFloor(input, options, &out.floor_source);
+  const Plane3d plane_in_world = ChooseFloor(input, options, &out.floor_source);
   out.floor_plane_in_world = plane_in_world;
-  // Plane in camera coordinates: n_c = R n_w, d_c = d_w - n_c . t.
-  const Eigen::Matrix3d R = input.cam_from_world.RotationMatrix();
-  const Eigen::Vector3d n_cam = R * plane_in_world.head<3>();
-  const double d_cam = plane_in_world[3] - n_cam.dot(input.cam_from_world.translation);
+  const Plane3d plane_in_cam = input.cam_from_world * plane_in_world;
 
   const cv::Mat labels = InstanceLabels(input.person_mask);
   struct Pixels {
@@ -222,7 +218,7 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
   // The learned widths smoothed within each instance painted per pixel (made on the
   // first one; empty while none is).
   cv::Mat smoothed_widths;
-  const Eigen::Vector3d up_cam = n_cam.normalized();
+  const Eigen::Vector3d up_cam = plane_in_cam.normal().normalized();
   const double focal = 0.5 * (input.camera.FocalX() + input.camera.FocalY());
   // Paints the person as a vertical billboard through `anchor` (camera
   // coordinates) facing the camera; returns false when the anchor is unusable.
@@ -304,8 +300,7 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
         }
       }
       const Eigen::Vector3d ray = input.camera.CamFromImg(contact.contact_pixel);
-      const double denominator = n_cam.dot(ray);
-      const double t = std::abs(denominator) > 1e-9 ? -d_cam / denominator : -1.0;
+      const double t = plane_in_cam.IntersectRay(Eigen::Vector3d::Zero(), ray).value_or(-1.0);
       if (t >= options.min_depth && t <= options.max_depth) contact.contact_depth = t;
       bool feet_hidden = contact.touches_border || contact.occluded_below;
       // Lowest pixels that are no feet: a very near person whose mask falls apart

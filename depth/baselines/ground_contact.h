@@ -88,7 +88,7 @@ struct PersonContact {
 };
 
 struct GroundContactReport {
-  Eigen::Vector4d floor_plane_in_world = Eigen::Vector4d::Zero();
+  Plane3d floor_plane_in_world;
   std::string floor_source;  // "input", "estimated" or "default"
   std::vector<PersonContact> people;
 };

@@ -10,8 +10,8 @@
 
 #include "core/depth_io.h"
 #include "core/error.h"
-#include "depth/baselines/floor_plane.h"
 #include "depth/network/network_input.h"
+#include "mapping/floor_plane.h"
 
 namespace dnd {
 namespace {
@@ -46,7 +46,7 @@ TrainDataset::TrainDataset(const TrainDataOptions& options) : options_(options) 
     }
     src.map = MapBundle::Load(options.maps[si]);
     src.masks_root = fs::is_directory(src.input / "masks") ? src.input : options.maps[si];
-    src.floor_in_world = FloorPlaneFromJson(src.map.info);
+    src.floor_in_world = PlaneFromJson(src.map.info, kFloorPlaneKey);
     std::vector<KaptureRecord> records = src.kapture.records_camera;
     std::stable_sort(records.begin(), records.end(), [](const KaptureRecord& a, const KaptureRecord& b) {
       const std::string sa = SequenceOf(a.path), sb = SequenceOf(b.path);
@@ -159,13 +159,8 @@ TrainSample TrainDataset::Sample(size_t index) const {
     if (options_.flow) sample.flow[s] = Flow(t[1], t[s == 0 ? 0 : 2]);
   }
   sample.up_in_cam = sample.target->cam_from_world.RotationMatrix() * options_.up_in_world.normalized();
-  if (const auto& floor = sources_[records_[t[1]].source].floor_in_world) {
-    // n_c = R n_w, d_c = d_w - n_c . t (the plane of camera points X_c = R X_w + t).
-    const Rigid3d& cam_from_world = sample.target->cam_from_world;
-    const Eigen::Vector3d n_cam = cam_from_world.RotationMatrix() * floor->head<3>().normalized();
-    const double d_cam = (*floor)[3] / floor->head<3>().norm() - n_cam.dot(cam_from_world.translation);
-    sample.floor_in_cam = Eigen::Vector4d(n_cam.x(), n_cam.y(), n_cam.z(), d_cam);
-  }
+  if (const auto& floor = sources_[records_[t[1]].source].floor_in_world)
+    sample.floor_in_cam = (sample.target->cam_from_world * *floor).Coefficients();
   return sample;
 }
 

@@ -24,6 +24,7 @@
 
 #include "core/camera.h"
 #include "core/fs.h"
+#include "core/plane3d.h"
 #include "core/rigid3.h"
 #include "datasets/kapture.h"
 #include "depth/occluder_filter.h"
@@ -91,7 +92,7 @@ class TrainDataset {
     fs::path masks_root;  // where masks/<image>.png are read: the input, or its map when the input has none
     Kapture kapture, supervised;
     MapBundle map;
-    std::optional<Eigen::Vector4d> floor_in_world;
+    std::optional<Plane3d> floor_in_world;
   };
   struct Record {
     size_t source;

@@ -139,8 +139,8 @@ TEST(BaselineGroundContact, FloorEstimatedFromThePrior) {
   GroundContactReport report;
   const cv::Mat pred = GroundContactComplete(input, {}, &report);
   EXPECT_EQ(report.floor_source, "estimated");
-  EXPECT_NEAR(report.floor_plane_in_world[2], 1.0, 1e-3);
-  EXPECT_NEAR(report.floor_plane_in_world[3], 0.0, 0.02);
+  EXPECT_NEAR(report.floor_plane_in_world.normal().z(), 1.0, 1e-3);
+  EXPECT_NEAR(report.floor_plane_in_world.offset(), 0.0, 0.02);
   EXPECT_LT(MaxPersonRelError(pred, scene), 0.03);
 }
 
@@ -416,15 +416,6 @@ TEST(BaselineFloorPlane, LowestHorizontalPeakIsTheFloor) {
   // A wall alone gives no floor.
   std::vector<Eigen::Vector3d> wall(points.begin() + 7000, points.end());
   EXPECT_FALSE(EstimateFloorPlane(wall).has_value());
-}
-
-TEST(BaselineFloorPlane, ManifestJson) {
-  EXPECT_FALSE(FloorPlaneFromJson(nlohmann::json::object()).has_value());
-  const auto plane = FloorPlaneFromJson({{"floor_plane", {0, 0, 2, -1}}});
-  ASSERT_TRUE(plane.has_value());
-  EXPECT_NEAR((*plane)[2], 1.0, 1e-12);
-  EXPECT_NEAR((*plane)[3], -0.5, 1e-12);
-  EXPECT_THROW(FloorPlaneFromJson({{"floor_plane", {0, 1}}}), std::exception);
 }
 
 }  // namespace

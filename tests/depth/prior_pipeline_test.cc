@@ -41,7 +41,7 @@ TEST(PriorPipeline, GtMasksRemovePointsBehindThePersonAndGroundContactFillsIt) {
   options.occluders.source = OccluderMaskSource::kGt;
   const DepthPipeline pipeline(room.map, options);
   EXPECT_EQ(pipeline.floor_source(), "estimated");
-  EXPECT_NEAR(pipeline.floor_plane_in_world()[3], 0.0, 0.01);
+  EXPECT_NEAR(pipeline.floor_plane_in_world().offset(), 0.0, 0.01);
   const DepthFrame frame = pipeline.Run(room.image, room.camera, room.cam_from_world, room.person);
   EXPECT_GT(frame.prior.num_points, 1000);
   // Background points project into the person; the filter removes all of them.

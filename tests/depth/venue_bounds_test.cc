@@ -10,6 +10,7 @@
 
 #include "core/error.h"
 #include "depth/venue_bounds.h"
+#include "mapping/floor_plane.h"
 
 namespace dnd {
 namespace {
@@ -23,7 +24,7 @@ Rigid3d LevelCamera(double height) {
   return Rigid3d::FromMatrix(R, -R * Eigen::Vector3d(0, 0, height));
 }
 
-const Eigen::Vector4d kCeilingPlane(0, 0, -1, kCeiling);  // -z + 3 = 0, normal down
+const Plane3d kCeilingPlane(Eigen::Vector3d(0, 0, -1), kCeiling);  // -z + 3 = 0, normal down
 
 TEST(CeilingBound, RisingRaysStopAtTheCeilingAndTheOthersKeepTheirDepth) {
   const Camera camera = Camera::Pinhole(64, 48, 50, 50, 31.5, 23.5);
@@ -79,12 +80,12 @@ TEST(CeilingBound, ACameraAboveTheCeilingAndNearerDepthsAreLeftAlone) {
 }
 
 TEST(CeilingBound, ThePlaneIsReadFromTheMapInfo) {
-  EXPECT_FALSE(CeilingPlaneFromJson(nlohmann::json::object()));
-  const auto plane = CeilingPlaneFromJson({{"ceiling_plane", {0.0, 0.0, -2.0, 6.0}}});
+  EXPECT_FALSE(PlaneFromJson(nlohmann::json::object(), kCeilingPlaneKey));
+  const auto plane = PlaneFromJson({{"ceiling_plane", {0.0, 0.0, -2.0, 6.0}}}, kCeilingPlaneKey);
   ASSERT_TRUE(plane);
-  EXPECT_TRUE(plane->isApprox(Eigen::Vector4d(0, 0, -1, 3)));
-  EXPECT_THROW(CeilingPlaneFromJson({{"ceiling_plane", {0.0, 0.0, -1.0}}}), InputError);
-  EXPECT_THROW(CeilingPlaneFromJson({{"ceiling_plane", "high"}}), InputError);
+  EXPECT_TRUE(plane->Coefficients().isApprox(Eigen::Vector4d(0, 0, -1, 3)));
+  EXPECT_THROW(PlaneFromJson({{"ceiling_plane", {0.0, 0.0, -1.0}}}, kCeilingPlaneKey), InputError);
+  EXPECT_THROW(PlaneFromJson({{"ceiling_plane", "high"}}, kCeilingPlaneKey), InputError);
 }
 
 }  // namespace

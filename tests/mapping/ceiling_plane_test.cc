@@ -35,18 +35,18 @@ std::vector<Eigen::Vector3d> Hall(bool with_ceiling) {
   return points;
 }
 
-const FloorPlane kFloor{Eigen::Vector3d::UnitZ(), 0.0, 1000};
+const FloorPlane kFloor{Plane3d(Eigen::Vector3d::UnitZ(), 0.0), 1000};
 const std::vector<Eigen::Vector3d> kCameras = {{2, 2, 1.5}, {5, 5, 1.6}, {8, 3, 1.4}};
 
 TEST(CeilingPlane, FoundAtItsHeightOverTheWallsThatReachIt) {
   const std::vector<Eigen::Vector3d> points = Hall(true);
   const std::optional<FloorPlane> ceiling = EstimateCeilingPlane(points, kFloor, kCameras);
   ASSERT_TRUE(ceiling);
-  EXPECT_NEAR(ceiling->normal.z(), -1.0, 1e-9);  // pointing down, into the hall
-  EXPECT_NEAR(ceiling->offset, kCeiling, 0.01);  // -z + 3 = 0
+  EXPECT_NEAR(ceiling->plane.normal().z(), -1.0, 1e-9);  // pointing down, into the hall
+  EXPECT_NEAR(ceiling->plane.offset(), kCeiling, 0.01);  // -z + 3 = 0
   EXPECT_GT(ceiling->num_inliers, 41 * 41);
   // Every camera is beneath it.
-  for (const Eigen::Vector3d& c : kCameras) EXPECT_GT(ceiling->normal.dot(c) + ceiling->offset, 1.0);
+  for (const Eigen::Vector3d& c : kCameras) EXPECT_GT(ceiling->plane.SignedDistance(c), 1.0);
 }
 
 TEST(CeilingPlane, WallsAloneMakeNoCeiling) {

@@ -9,6 +9,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/colorize.h"
+#include "core/plane3d.h"
+#include "mapping/floor_plane.h"
 
 namespace dnd {
 namespace {
@@ -28,23 +30,14 @@ struct ColoredPoint {
 }  // namespace
 
 Eigen::Vector3d EstimateUpAxis(const MapBundle& map) {
-  Eigen::Vector3d sum = Eigen::Vector3d::Zero();
-  for (const auto& image : map.images) {
-    // Image "up" is -y in the camera frame (OpenCV convention, y down).
-    sum += image.cam_from_world.rotation.inverse() * Eigen::Vector3d(0, -1, 0);
-  }
-  if (sum.norm() > 1e-6 * std::max<size_t>(1, map.images.size())) return sum.normalized();
-  if (map.points.size() < 3) return Eigen::Vector3d::UnitZ();
-  Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-  for (const auto& p : map.points) mean += p.point_in_world.cast<double>();
-  mean /= map.points.size();
-  Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-  for (const auto& p : map.points) {
-    const Eigen::Vector3d d = p.point_in_world.cast<double>() - mean;
-    cov += d * d.transpose();
-  }
-  Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> solver(cov);
-  return solver.eigenvectors().col(0);
+  std::vector<Rigid3d> cam_from_world;
+  for (const auto& image : map.images) cam_from_world.push_back(image.cam_from_world);
+  if (const std::optional<Eigen::Vector3d> up = CameraUpDirection(cam_from_world)) return *up;
+  // No cameras: a venue is wider than it is high, so its points spread least along up.
+  std::vector<Eigen::Vector3d> points;
+  for (const auto& p : map.points) points.push_back(p.point_in_world.cast<double>());
+  const std::optional<PlaneFit> fit = FitPlane(points);
+  return fit ? fit->plane.normal() : Eigen::Vector3d::UnitZ();
 }
 
 cv::Mat RenderMapPicture(const MapBundle& map, const MapPictureOptions& options) {
