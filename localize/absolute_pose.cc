@@ -8,24 +8,11 @@
 #include <Eigen/Dense>
 
 #include "core/error.h"
-#include "localize/internal/loransac.h"
+#include "core/ransac.h"
 #include "localize/internal/pose_math.h"
 #include "localize/p3p.h"
 
 namespace dnd {
-
-bool RansacOptions::Check(std::string* why) const {
-  auto fail = [&](const std::string& m) { if (why) *why = m; return false; };
-  if (!(max_error > 0)) return fail("ransac max_error must be > 0 pixels");
-  if (!(confidence > 0 && confidence < 1)) return fail("ransac confidence must be in (0, 1)");
-  if (min_iterations < 0) return fail("ransac min_iterations must be >= 0");
-  if (max_iterations < 1 || max_iterations < min_iterations)
-    return fail("ransac max_iterations must be >= max(1, min_iterations)");
-  if (local_optimization_steps < 0) return fail("ransac local_optimization_steps must be >= 0");
-  if (!(local_optimization_threshold_factor >= 1))
-    return fail("ransac local_optimization_threshold_factor must be >= 1");
-  return true;
-}
 
 bool AbsolutePoseOptions::Check(std::string* why) const {
   if (!ransac.Check(why)) return false;
@@ -172,7 +159,7 @@ AbsolutePoseReport EstimateAbsolutePose(const Camera& camera,
     return report;
   }
   AbsolutePoseEstimator estimator(camera, pixels, points_in_world, options);
-  internal::LoRansac<AbsolutePoseEstimator> ransac(estimator, options.ransac);
+  LoRansac<AbsolutePoseEstimator> ransac(estimator, options.ransac);
   const RansacReport<Rigid3d> r = ransac.Estimate();
   report.num_trials = r.num_trials;
   report.num_local_optimizations = r.num_local_optimizations;

@@ -1,6 +1,6 @@
 #pragma once
 // Absolute camera pose from 2D-3D correspondences: Lambda Twist P3P (localize/p3p.h)
-// inside LO-RANSAC (localize/ransac.h), residuals in pixels through the camera
+// inside LO-RANSAC (core/ransac.h), residuals in pixels through the camera
 // model so that distorted cameras are handled exactly; then a separate Ceres
 // refinement of the 6-DoF pose over the inliers with a robust loss. Estimation and
 // refinement are apart (STYLE.md §7): the inlier set is what passes between them.
@@ -11,8 +11,8 @@
 #include <Eigen/Core>
 
 #include "core/camera.h"
+#include "core/ransac.h"
 #include "core/rigid3.h"
-#include "localize/ransac.h"
 
 namespace dnd {
 

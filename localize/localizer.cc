@@ -12,9 +12,9 @@
 #include <tbb/parallel_for.h>
 
 #include "core/error.h"
+#include "core/ransac.h"
 #include "core/timer.h"
 #include "localize/absolute_pose.h"
-#include "localize/internal/loransac.h"
 #include "localize/matching.h"
 #include "localize/retrieval.h"
 
@@ -734,7 +734,7 @@ class LocalizerImpl : public Localizer {
     elsewhere.ransac.max_alternatives = 0;
     const double share = std::min(1.0, static_cast<double>(weakest) / pixels.size());
     elsewhere.ransac.max_iterations =
-        internal::RequiredIterations(share, 3, options_.ransac_confidence, options_.ransac_max_iterations);
+        RequiredIterations(share, 3, options_.ransac_confidence, options_.ransac_max_iterations);
     elsewhere.ransac.min_iterations = std::min(50, elsewhere.ransac.max_iterations);
     elsewhere.excluded_pose = pose;
     elsewhere.exclusion_center_distance_m = o.competitor_min_distance_m;
@@ -824,7 +824,7 @@ class LocalizerImpl : public Localizer {
         rest_options.ransac.max_alternatives = 0;
         const double weakest = std::min(1.0, static_cast<double>(o.competitor_min_inliers) / rest_pixels.size());
         rest_options.ransac.max_iterations =
-            internal::RequiredIterations(weakest, 3, options_.ransac_confidence, options_.ransac_max_iterations);
+            RequiredIterations(weakest, 3, options_.ransac_confidence, options_.ransac_max_iterations);
         rest_options.ransac.min_iterations = std::min(50, rest_options.ransac.max_iterations);
         const AbsolutePoseReport rest = EstimateAbsolutePose(camera, rest_pixels, rest_points, rest_options);
         if (rest.success) {
@@ -914,8 +914,8 @@ class LocalizerImpl : public Localizer {
   // dozen points) ran all ransac_max_iterations samples, ~40 % of a query's time.
   AbsolutePoseOptions WithIterationCap(AbsolutePoseOptions pose_options, size_t n) const {
     const double weakest = std::min(1.0, static_cast<double>(options_.min_inliers) / std::max<size_t>(1, n));
-    pose_options.ransac.max_iterations = internal::RequiredIterations(
-        weakest, 3, options_.ransac_confidence, options_.ransac_max_iterations);
+    pose_options.ransac.max_iterations =
+        RequiredIterations(weakest, 3, options_.ransac_confidence, options_.ransac_max_iterations);
     pose_options.ransac.min_iterations = std::min(50, pose_options.ransac.max_iterations);
     return pose_options;
   }

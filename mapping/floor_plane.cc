@@ -2,8 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <random>
 #include <utility>
+
+#include "core/ransac.h"
 
 namespace dnd {
 
@@ -22,45 +23,72 @@ std::optional<Eigen::Vector3d> CameraUpDirection(const std::vector<Rigid3d>& cam
   return sum.normalized();
 }
 
+namespace {
+
+// Floor hypotheses for core/ransac.h: planes through 3 points whose normal lies
+// within the cone about `up` and that leave at most `max_below` of the points more
+// than 3 inlier distances below them (a floor has nothing beneath it).
+class FloorEstimator {
+ public:
+  using Model = Plane3d;
+  static constexpr int kMinSampleSize = 3;
+  FloorEstimator(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up, const FloorPlaneOptions& o)
+      : points_(points),
+        up_(up),
+        cos_max_(std::cos(o.max_normal_angle_deg * M_PI / 180.0)),
+        below_m_(3 * o.inlier_distance_m),
+        max_below_(o.max_fraction_below * static_cast<double>(points.size())) {}
+  int NumData() const { return static_cast<int>(points_.size()); }
+  void EstimateMinimal(const int* sample, std::vector<Plane3d>* models) const {
+    const Eigen::Vector3d &a = points_[sample[0]], &b = points_[sample[1]], &c = points_[sample[2]];
+    Eigen::Vector3d normal = (b - a).cross(c - a);
+    if (normal.norm() < 1e-9) return;
+    normal.normalize();
+    if (normal.dot(up_) < 0) normal = -normal;
+    if (normal.dot(up_) < cos_max_) return;
+    const Plane3d plane = Plane3d::ThroughPoint(normal, a);
+    int below = 0;
+    for (const Eigen::Vector3d& p : points_) below += plane.SignedDistance(p) < -below_m_;
+    if (below <= max_below_) models->push_back(plane);
+  }
+  bool EstimateNonMinimal(const std::vector<int>&, Plane3d*) const { return false; }  // refit after the search
+  void SquaredResiduals(const Plane3d& plane, std::vector<double>* squared) const {
+    squared->resize(points_.size());
+    for (size_t i = 0; i < points_.size(); ++i) {
+      const double d = plane.SignedDistance(points_[i]);
+      (*squared)[i] = d * d;
+    }
+  }
+  bool Distinct(const Plane3d&, const Plane3d&) const { return true; }  // no alternatives are asked for
+
+ private:
+  const std::vector<Eigen::Vector3d>& points_;
+  Eigen::Vector3d up_;
+  double cos_max_, below_m_, max_below_;
+};
+
+}  // namespace
+
 std::optional<FloorPlane> EstimateFloorPlane(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up,
                                              const FloorPlaneOptions& o) {
   const int n = static_cast<int>(points.size());
   if (n < std::max(3, o.min_inliers)) return std::nullopt;
-  const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
-  std::mt19937_64 rng(o.seed);
-  std::uniform_int_distribution<int> pick(0, n - 1);
   // A subsample keeps scoring cheap on large maps; the final fit uses all points.
-  std::vector<int> sample;
+  std::vector<Eigen::Vector3d> sample;
   const int stride = std::max(1, n / 20000);
-  for (int i = 0; i < n; i += stride) sample.push_back(i);
-  const int ns = static_cast<int>(sample.size());
+  for (int i = 0; i < n; i += stride) sample.push_back(points[i]);
   const int min_support = std::max(3, o.min_inliers / stride);
-
-  std::optional<FloorPlane> best;
-  int best_support = 0;
-  for (int it = 0; it < o.iterations; ++it) {
-    const Eigen::Vector3d& a = points[pick(rng)];
-    const Eigen::Vector3d& b = points[pick(rng)];
-    const Eigen::Vector3d& c = points[pick(rng)];
-    Eigen::Vector3d normal = (b - a).cross(c - a);
-    if (normal.norm() < 1e-9) continue;
-    normal.normalize();
-    if (normal.dot(up) < 0) normal = -normal;
-    if (normal.dot(up) < cos_max) continue;
-    const double offset = -normal.dot(a);
-    int support = 0, below = 0;
-    for (int i : sample) {
-      const double d = normal.dot(points[i]) + offset;
-      if (std::abs(d) <= o.inlier_distance_m) ++support;
-      else if (d < -3 * o.inlier_distance_m) ++below;
-    }
-    if (support < min_support || below > o.max_fraction_below * ns) continue;
-    if (support > best_support) {
-      best_support = support;
-      best = FloorPlane{Plane3d(normal, offset), support};
-    }
-  }
-  if (!best) return std::nullopt;
+  // Plain RANSAC, all o.iterations samples drawn: the most supported plane that
+  // meets the constraints.
+  RansacOptions ransac;
+  ransac.max_error = o.inlier_distance_m;
+  ransac.min_iterations = ransac.max_iterations = o.iterations;
+  ransac.local_optimization_steps = 0;
+  ransac.seed = o.seed;
+  const RansacReport<Plane3d> found =
+      LoRansac<FloorEstimator, InlierCountSupport>(FloorEstimator(sample, up, o), ransac).Estimate();
+  if (!found.success || found.num_inliers < min_support) return std::nullopt;
+  std::optional<FloorPlane> best = FloorPlane{found.model, found.num_inliers};
   // Least-squares refit on all inliers.
   for (int round = 0; round < 2; ++round) {
     std::vector<Eigen::Vector3d> inliers;

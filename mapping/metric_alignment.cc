@@ -2,13 +2,14 @@
 
 #include <algorithm>
 #include <cmath>
-#include <random>
+#include <limits>
 
 #include <Eigen/Eigenvalues>
 #include <Eigen/SVD>
 #include <fmt/format.h>
 
 #include "core/error.h"
+#include "core/ransac.h"
 
 namespace dnd {
 
@@ -71,91 +72,40 @@ bool Sim3RansacOptions::Check(std::string* why) const {
 
 namespace {
 
-// RANSAC over minimal samples of `sample_size` distinct indices of [0, n), with
-// adaptive stopping and a local optimisation (refit on the inliers until the set
-// stops growing), shared by the point and the pose estimators:
-//   fit_sample(const int* sample, Sim3d*) -> bool   a hypothesis from one sample
-//   fit_inliers(inliers, current, Sim3d*) -> bool   the refit on an inlier set
-//   is_inlier(const Sim3d&, int i) -> bool
-// Fills `result` (success with the model, inliers and errors, or only the
-// iterations); returns the best hypothesis' inlier count (-1 when none was fit),
-// for the caller's failure reason.
-template <typename FitSample, typename FitInliers, typename IsInlier>
-int RunSim3Ransac(int n, int sample_size, const Sim3RansacOptions& options, const std::vector<Eigen::Vector3d>& src,
-                  const std::vector<Eigen::Vector3d>& dst, FitSample fit_sample, FitInliers fit_inliers,
-                  IsInlier is_inlier, Sim3RansacResult* result) {
-  auto score = [&](const Sim3d& s, std::vector<char>* inl) {
-    int count = 0;
-    inl->assign(n, 0);
-    for (int i = 0; i < n; ++i)
-      if (is_inlier(s, i)) {
-        (*inl)[i] = 1;
-        ++count;
-      }
-    return count;
-  };
-  std::mt19937_64 rng(options.seed);
-  std::uniform_int_distribution<int> pick(0, n - 1);
-  int best = -1;
-  Sim3d best_sim3;
-  std::vector<char> best_inliers, inl;
-  int needed = options.max_iterations;
-  int it = 0;
-  int sample[3];
-  for (; it < std::min(needed, options.max_iterations); ++it) {
-    for (int k = 0; k < sample_size; ++k) sample[k] = pick(rng);
-    bool distinct = true;
-    for (int a = 0; a < sample_size; ++a)
-      for (int b = a + 1; b < sample_size; ++b) distinct = distinct && sample[a] != sample[b];
-    if (!distinct) continue;
+// The similarity estimators of core/ransac.h's concept. Plain RANSAC (the most
+// inliers win, no local optimisation inside the search): the refinement is
+// RefineOnInliers, after it.
+// Umeyama on 3 point pairs.
+class Sim3PointEstimator {
+ public:
+  using Model = Sim3d;
+  static constexpr int kMinSampleSize = 3;
+  Sim3PointEstimator(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst)
+      : src_(src), dst_(dst) {}
+  int NumData() const { return static_cast<int>(src_.size()); }
+  void EstimateMinimal(const int* i, std::vector<Sim3d>* models) const {
     Sim3d s;
-    if (!fit_sample(sample, &s)) continue;
-    const int c = score(s, &inl);
-    if (c > best) {
-      best = c;
-      best_sim3 = s;
-      best_inliers = inl;
-      // Adaptive stopping (only once a model explains a full sample, else log(1) = 0).
-      const double w = static_cast<double>(c) / n;
-      double w_sample = 1.0;
-      for (int k = 0; k < sample_size; ++k) w_sample *= w;
-      const double p_fail = 1.0 - w_sample;
-      if (c >= sample_size)
-        needed = p_fail <= 1e-12 ? it + 1
-                                 : static_cast<int>(std::min<double>(
-                                       options.max_iterations,
-                                       std::ceil(std::log(1 - options.confidence) / std::log(p_fail))));
-    }
+    if (EstimateSim3Umeyama({src_[i[0]], src_[i[1]], src_[i[2]]}, {dst_[i[0]], dst_[i[1]], dst_[i[2]]}, &s))
+      models->push_back(s);
   }
-  result->iterations = it;
-  if (best < options.min_inliers) return best;
-  // The refit never lowers `best`, so the result stays above min_inliers.
-  for (int round = 0; round < 5; ++round) {
-    Sim3d refined;
-    if (!fit_inliers(best_inliers, best_sim3, &refined)) break;
-    const int c = score(refined, &inl);
-    if (c < best) break;
-    const bool same = inl == best_inliers;
-    best = c;
-    best_sim3 = refined;
-    best_inliers = inl;
-    if (same) break;
-  }
-  double sum2 = 0, max_e = 0;
-  for (int i = 0; i < n; ++i)
-    if (best_inliers[i]) {
-      const double e = (best_sim3 * src[i] - dst[i]).norm();
-      sum2 += e * e;
-      max_e = std::max(max_e, e);
+  bool EstimateNonMinimal(const std::vector<int>& indices, Sim3d* model) const {
+    std::vector<Eigen::Vector3d> a, b;
+    for (int i : indices) {
+      a.push_back(src_[i]);
+      b.push_back(dst_[i]);
     }
-  result->success = true;
-  result->sim3 = best_sim3;
-  result->inliers = best_inliers;
-  result->num_inliers = best;
-  result->rms_error_m = std::sqrt(sum2 / best);
-  result->max_error_m = max_e;
-  return best;
-}
+    return EstimateSim3Umeyama(a, b, model);
+  }
+  void SquaredResiduals(const Sim3d& s, std::vector<double>* squared) const {
+    squared->resize(src_.size());
+    for (size_t i = 0; i < src_.size(); ++i) (*squared)[i] = (s * src_[i] - dst_[i]).squaredNorm();
+  }
+  bool Distinct(const Sim3d&, const Sim3d&) const { return true; }  // no alternatives are asked for
+
+ private:
+  const std::vector<Eigen::Vector3d>& src_;
+  const std::vector<Eigen::Vector3d>& dst_;
+};
 
 // Scale and translation of dst = s R src + t for a fixed R, least squares.
 bool SolveScaleTranslation(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
@@ -181,6 +131,111 @@ bool SolveScaleTranslation(const std::vector<Eigen::Vector3d>& src, const std::v
   return true;
 }
 
+// The rotation of one camera and the scale and translation of two centres; a camera
+// whose rotation disagrees by more than `max_rotation_rad` is an outlier whatever its centre.
+class Sim3PoseEstimator {
+ public:
+  using Model = Sim3d;
+  static constexpr int kMinSampleSize = 2;
+  Sim3PoseEstimator(const std::vector<Eigen::Vector3d>& src, const std::vector<Eigen::Vector3d>& dst,
+                    const std::vector<Eigen::Quaterniond>& dst_from_src_rotation, double max_rotation_rad)
+      : src_(src), dst_(dst), rotation_(dst_from_src_rotation), max_rotation_rad_(max_rotation_rad) {}
+  int NumData() const { return static_cast<int>(src_.size()); }
+  void EstimateMinimal(const int* i, std::vector<Sim3d>* models) const {
+    Sim3d s;
+    if (SolveScaleTranslation(src_, dst_, {i[0], i[1]}, rotation_[i[0]], &s)) models->push_back(s);
+  }
+  // The inliers' rotations averaged (chordal L2 mean: the dominant eigenvector of
+  // sum q q^T, each q on the current model's side), then scale and translation.
+  bool EstimateNonMinimal(const std::vector<int>& indices, Sim3d* model) const {
+    Eigen::Matrix4d acc = Eigen::Matrix4d::Zero();
+    for (int i : indices) {
+      Eigen::Vector4d q = rotation_[i].coeffs();
+      if (q.dot(model->rotation.coeffs()) < 0) q = -q;
+      acc += q * q.transpose();
+    }
+    Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eig(acc);
+    const Eigen::Vector4d q = eig.eigenvectors().col(3);
+    return SolveScaleTranslation(src_, dst_, indices, Eigen::Quaterniond(q(3), q(0), q(1), q(2)).normalized(), model);
+  }
+  void SquaredResiduals(const Sim3d& s, std::vector<double>* squared) const {
+    squared->resize(src_.size());
+    for (size_t i = 0; i < src_.size(); ++i)
+      (*squared)[i] = s.rotation.angularDistance(rotation_[i]) <= max_rotation_rad_
+                          ? (s * src_[i] - dst_[i]).squaredNorm()
+                          : std::numeric_limits<double>::infinity();
+  }
+  bool Distinct(const Sim3d&, const Sim3d&) const { return true; }  // no alternatives are asked for
+
+ private:
+  const std::vector<Eigen::Vector3d>& src_;
+  const std::vector<Eigen::Vector3d>& dst_;
+  const std::vector<Eigen::Quaterniond>& rotation_;
+  double max_rotation_rad_;
+};
+
+// RANSAC over `estimator`, then the refit on the inliers until the set stops
+// changing (at most 5 rounds; a refit that loses inliers is not taken). Fills
+// `result` (success with the model, inliers and errors, or only the iterations);
+// returns the best hypothesis' inlier count (0 when none explained a minimal
+// sample), for the caller's failure reason.
+template <typename Estimator>
+int RunSim3Ransac(const Estimator& estimator, const Sim3RansacOptions& options, const std::vector<Eigen::Vector3d>& src,
+                  const std::vector<Eigen::Vector3d>& dst, Sim3RansacResult* result) {
+  RansacOptions ransac;
+  ransac.max_error = options.max_error_m;
+  ransac.confidence = options.confidence;
+  ransac.min_iterations = 0;
+  ransac.max_iterations = options.max_iterations;
+  ransac.local_optimization_steps = 0;
+  ransac.seed = options.seed;
+  const RansacReport<Sim3d> found = LoRansac<Estimator, InlierCountSupport>(estimator, ransac).Estimate();
+  result->iterations = found.num_trials;
+  if (!found.success || found.num_inliers < options.min_inliers) return found.num_inliers;
+  const double t2 = options.max_error_m * options.max_error_m;
+  std::vector<double> squared;
+  auto inliers_of = [&](const Sim3d& s, std::vector<char>* mask, std::vector<int>* indices) {
+    estimator.SquaredResiduals(s, &squared);
+    mask->assign(squared.size(), 0);
+    indices->clear();
+    for (size_t i = 0; i < squared.size(); ++i)
+      if (squared[i] <= t2) {
+        (*mask)[i] = 1;
+        indices->push_back(static_cast<int>(i));
+      }
+  };
+  Sim3d best_sim3 = found.model;
+  std::vector<char> best_inliers, inl;
+  std::vector<int> best_indices, indices;
+  inliers_of(best_sim3, &best_inliers, &best_indices);
+  // The refit never lowers the count, so the result stays above min_inliers.
+  for (int round = 0; round < 5; ++round) {
+    Sim3d refined = best_sim3;
+    if (!estimator.EstimateNonMinimal(best_indices, &refined)) break;
+    inliers_of(refined, &inl, &indices);
+    if (indices.size() < best_indices.size()) break;
+    const bool same = inl == best_inliers;
+    best_sim3 = refined;
+    best_inliers = inl;
+    best_indices = indices;
+    if (same) break;
+  }
+  double sum2 = 0, max_e = 0;
+  for (int i : best_indices) {
+    const double e = (best_sim3 * src[i] - dst[i]).norm();
+    sum2 += e * e;
+    max_e = std::max(max_e, e);
+  }
+  const int best = static_cast<int>(best_indices.size());
+  result->success = true;
+  result->sim3 = best_sim3;
+  result->inliers = best_inliers;
+  result->num_inliers = best;
+  result->rms_error_m = std::sqrt(sum2 / best);
+  result->max_error_m = max_e;
+  return best;
+}
+
 }  // namespace
 
 Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
@@ -196,24 +251,9 @@ Sim3RansacResult EstimateSim3Ransac(const std::vector<Eigen::Vector3d>& src,
     result.reason = fmt::format("{} correspondences, need at least {}", n, options.min_inliers);
     return result;
   }
-  const double thr2 = options.max_error_m * options.max_error_m;
-  auto fit_sample = [&](const int* i, Sim3d* s) {
-    return EstimateSim3Umeyama({src[i[0]], src[i[1]], src[i[2]]}, {dst[i[0]], dst[i[1]], dst[i[2]]}, s);
-  };
-  auto fit_inliers = [&](const std::vector<char>& inliers, const Sim3d&, Sim3d* s) {
-    std::vector<Eigen::Vector3d> a, b;
-    for (int i = 0; i < n; ++i)
-      if (inliers[i]) {
-        a.push_back(src[i]);
-        b.push_back(dst[i]);
-      }
-    return EstimateSim3Umeyama(a, b, s);
-  };
-  auto is_inlier = [&](const Sim3d& s, int i) { return (s * src[i] - dst[i]).squaredNorm() <= thr2; };
-  const int best = RunSim3Ransac(n, 3, options, src, dst, fit_sample, fit_inliers, is_inlier, &result);
+  const int best = RunSim3Ransac(Sim3PointEstimator(src, dst), options, src, dst, &result);
   if (!result.success)
-    result.reason = fmt::format("only {} of {} correspondences agree within {} m", std::max(best, 0), n,
-                                options.max_error_m);
+    result.reason = fmt::format("only {} of {} correspondences agree within {} m", best, n, options.max_error_m);
   return result;
 }
 
@@ -238,33 +278,11 @@ Sim3RansacResult EstimateSim3FromPosesRansac(const std::vector<Rigid3d>& cam_fro
     dst[i] = CameraCenterInWorld(cam_from_dst[i]);
     rot[i] = (cam_from_dst[i].rotation.conjugate() * cam_from_src[i].rotation).normalized();
   }
-  const double thr2 = options.max_error_m * options.max_error_m;
-  const double max_rot = max_rotation_deg * M_PI / 180.0;
-  auto fit_sample = [&](const int* i, Sim3d* s) {
-    return SolveScaleTranslation(src, dst, {i[0], i[1]}, rot[i[0]], s);
-  };
-  auto fit_inliers = [&](const std::vector<char>& inliers, const Sim3d& current, Sim3d* s) {
-    std::vector<int> use;
-    Eigen::Matrix4d acc = Eigen::Matrix4d::Zero();
-    for (int i = 0; i < n; ++i)
-      if (inliers[i]) {
-        use.push_back(i);
-        Eigen::Vector4d q = rot[i].coeffs();
-        if (q.dot(current.rotation.coeffs()) < 0) q = -q;
-        acc += q * q.transpose();
-      }
-    // Chordal L2 mean of quaternions: the dominant eigenvector of sum q q^T.
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix4d> eig(acc);
-    const Eigen::Vector4d q = eig.eigenvectors().col(3);
-    return SolveScaleTranslation(src, dst, use, Eigen::Quaterniond(q(3), q(0), q(1), q(2)).normalized(), s);
-  };
-  auto is_inlier = [&](const Sim3d& s, int i) {
-    return (s * src[i] - dst[i]).squaredNorm() <= thr2 && s.rotation.angularDistance(rot[i]) <= max_rot;
-  };
-  const int best = RunSim3Ransac(n, 2, options, src, dst, fit_sample, fit_inliers, is_inlier, &result);
+  const Sim3PoseEstimator estimator(src, dst, rot, max_rotation_deg * M_PI / 180.0);
+  const int best = RunSim3Ransac(estimator, options, src, dst, &result);
   if (!result.success)
-    result.reason = fmt::format("only {} of {} cameras agree within {} m and {} deg", std::max(best, 0), n,
-                                options.max_error_m, max_rotation_deg);
+    result.reason = fmt::format("only {} of {} cameras agree within {} m and {} deg", best, n, options.max_error_m,
+                                max_rotation_deg);
   return result;
 }
 

@@ -1,21 +1,29 @@
 #pragma once
-// LO-RANSAC over an estimator concept (STYLE.md §5). An Estimator provides
+// RANSAC (Fischler & Bolles 1981) and LO-RANSAC (Chum, Matas, Kittler, "Locally
+// Optimized RANSAC", DAGM 2003; Lebeda, Matas, Chum, "Fixing the Locally Optimized
+// RANSAC", BMVC 2012) over an estimator concept (STYLE.md §5), shared by every
+// robust estimator: PnP (localize/absolute_pose.cc), the similarity to a metric
+// frame (mapping/metric_alignment.cc), the floor (mapping/floor_plane.cc).
+// An Estimator provides
 //   using Model = ...;
 //   static constexpr int kMinSampleSize;
 //   int NumData() const;
-//   // Zero or more models from a minimal sample (indices into the data).
+//   // Zero or more models from a minimal sample (indices into the data); a sample
+//   // whose model breaks a constraint of the estimator gives none.
 //   void EstimateMinimal(const int* sample, std::vector<Model>* models) const;
-//   // Refines `model` on a (non-minimal) set of data; returns false on failure.
+//   // Refines `model` (in: the current one) on a non-minimal set of data; false on failure.
 //   bool EstimateNonMinimal(const std::vector<int>& indices, Model* model) const;
 //   // Squared residual of every datum under `model`.
 //   void SquaredResiduals(const Model& model, std::vector<double>* squared) const;
 //   // Whether two models are different hypotheses (only used for alternatives).
 //   bool Distinct(const Model& a, const Model& b) const;
-// Support is the MSAC cost (Torr & Zisserman 2000): sum of min(r^2, T^2), which
-// ranks models better than an inlier count. Local optimisation (Lebeda et al. 2012,
-// "LO+"): on a new best model, re-estimate from its inliers gathered at a looser
-// threshold, tightening towards max_error, and keep the result when it scores
-// better. Stopping is adaptive on the best inlier ratio.
+// The support measure ranks models by a cost summed over the data, lower is better:
+// MsacSupport (Torr & Zisserman 2000: sum of min(r^2, T^2), which ranks models
+// better than an inlier count) or InlierCountSupport (the outliers, plain RANSAC).
+// Local optimisation (Lebeda et al.'s "LO+"): on a new best model, re-estimate from
+// its inliers gathered at a looser threshold, tightening towards max_error, and keep
+// the result when it scores better; local_optimization_steps = 0 is plain RANSAC.
+// Stopping is adaptive on the best inlier ratio, after at least min_iterations.
 //
 // With options.max_alternatives > 0 the runner-up models are kept too: the
 // cheapest models distinct from the best (and from each other), locally optimised
@@ -23,25 +31,58 @@
 // of points seen through a narrow field of view admits a second, flipped pose) then
 // keeps both for a later, independent check; MSAC alone prefers whichever got the
 // local optimisation first.
+//
+// Samples come from RansacSampler: a seeded std::mt19937_64 (whose output the C++
+// standard fixes) reduced by our own arithmetic, never std::uniform_int_distribution
+// or std::shuffle, whose draws differ between standard libraries: the same seed
+// gives the same samples, hence the same bytes, with any of them.
 #include <algorithm>
 #include <cmath>
+#include <cstdint>
 #include <limits>
 #include <random>
+#include <string>
+#include <utility>
 #include <vector>
 
-#include "localize/ransac.h"
+namespace dnd {
 
-namespace dnd::internal {
+struct RansacOptions {
+  double max_error = 6.0;            // inlier threshold on the residual (pixels for PnP, metres for 3-D fits)
+  double confidence = 0.9999;        // adaptive stopping: P(an all-inlier sample was drawn)
+  int min_iterations = 20;           // samples drawn at least
+  int max_iterations = 10000;        // samples drawn at most
+  int local_optimization_steps = 5;  // inner LO iterations when a best model is found (0 = plain RANSAC)
+  double local_optimization_threshold_factor = 2.0;  // LO gathers inliers at factor*max_error, then tightens
+  int max_alternatives = 0;                          // runner-up models (distinct hypotheses) reported besides the best
+  uint64_t seed = 0;                                 // sampler seed (same seed -> same result)
+  bool Check(std::string* why) const;
+};
 
-// Uniform sampling without replacement, seeded; deterministic across platforms
-// (std::uniform_int_distribution is not, so the reduction is done by hand).
-class RandomSampler {
+// What the estimator returns: the model plus the inlier set that defines it.
+template <typename Model>
+struct RansacReport {
+  bool success = false;  // a model explained at least a minimal sample
+  Model model{};
+  std::vector<char> inlier_mask;  // per datum, 1 = inlier (residual <= max_error)
+  int num_inliers = 0;
+  int num_trials = 0;  // samples drawn
+  int num_local_optimizations = 0;
+  double score = 0.0;               // the support measure's cost of the model (lower is better)
+  std::vector<Model> alternatives;  // runner-up hypotheses, cheapest first (max_alternatives)
+};
+
+// Uniform sampling without replacement, seeded; the same draws on every platform.
+class RansacSampler {
  public:
-  explicit RandomSampler(uint64_t seed) : rng_(seed) {}
+  explicit RansacSampler(uint64_t seed) : rng_(seed) {}
+  // One of [0, num_data), num_data > 0. The modulo's bias is below num_data / 2^64.
+  int Draw(int num_data) { return static_cast<int>(rng_() % static_cast<uint64_t>(num_data)); }
+  // `sample_size` distinct indices of [0, num_data) into `out` (sample_size <= num_data).
   void Sample(int num_data, int sample_size, int* out) {
     for (int i = 0; i < sample_size; ++i) {
       while (true) {
-        const int k = static_cast<int>(rng_() % static_cast<uint64_t>(num_data));
+        const int k = Draw(num_data);
         bool dup = false;
         for (int j = 0; j < i; ++j) dup |= (out[j] == k);
         if (!dup) {
@@ -57,8 +98,7 @@ class RandomSampler {
 };
 
 // Samples needed so that an all-inlier sample was drawn with `confidence`.
-inline int RequiredIterations(double inlier_ratio, int sample_size, double confidence,
-                              int max_iterations) {
+inline int RequiredIterations(double inlier_ratio, int sample_size, double confidence, int max_iterations) {
   if (inlier_ratio <= 0) return max_iterations;
   if (inlier_ratio >= 1) return 1;
   const double all_inliers = std::pow(inlier_ratio, sample_size);
@@ -68,13 +108,24 @@ inline int RequiredIterations(double inlier_ratio, int sample_size, double confi
   return std::max(1, static_cast<int>(std::ceil(n)));
 }
 
-template <typename Estimator>
+// MSAC: an inlier costs its squared residual, an outlier the squared threshold.
+struct MsacSupport {
+  static double Cost(double squared, double squared_threshold) {
+    return squared <= squared_threshold ? squared : squared_threshold;
+  }
+};
+
+// Plain RANSAC: the number of outliers, so that the most inliers win (ties: the first).
+struct InlierCountSupport {
+  static double Cost(double squared, double squared_threshold) { return squared <= squared_threshold ? 0.0 : 1.0; }
+};
+
+template <typename Estimator, typename Support = MsacSupport>
 class LoRansac {
  public:
   using Model = typename Estimator::Model;
 
-  LoRansac(const Estimator& estimator, const RansacOptions& options)
-      : estimator_(estimator), options_(options) {}
+  LoRansac(const Estimator& estimator, const RansacOptions& options) : estimator_(estimator), options_(options) {}
 
   RansacReport<Model> Estimate() const {
     RansacReport<Model> report;
@@ -83,7 +134,7 @@ class LoRansac {
     if (n < kS) return report;
 
     const double t2 = options_.max_error * options_.max_error;
-    RandomSampler sampler(options_.seed);
+    RansacSampler sampler(options_.seed);
     std::vector<Model> models;
     std::vector<double> squared;
     int sample[kS];
@@ -144,8 +195,7 @@ class LoRansac {
         Model lo_model = model;
         double lo_cost = cost;
         int lo_inliers = inliers;
-        if (LocalOptimize(&lo_model, &lo_cost, &lo_inliers, &report.num_local_optimizations) &&
-            lo_cost < best_cost) {
+        if (LocalOptimize(&lo_model, &lo_cost, &lo_inliers, &report.num_local_optimizations) && lo_cost < best_cost) {
           best_cost = lo_cost;
           best_model = lo_model;
           best_inliers = lo_inliers;
@@ -155,8 +205,8 @@ class LoRansac {
                              runners_up.end());
           }
         }
-        needed = RequiredIterations(static_cast<double>(best_inliers) / n, kS,
-                                    options_.confidence, options_.max_iterations);
+        needed =
+            RequiredIterations(static_cast<double>(best_inliers) / n, kS, options_.confidence, options_.max_iterations);
       }
     }
     report.num_trials = trial;
@@ -194,12 +244,8 @@ class LoRansac {
     double cost = 0.0;
     int count = 0;
     for (double r2 : *squared) {
-      if (r2 <= t2) {
-        cost += r2;
-        ++count;
-      } else {
-        cost += t2;
-      }
+      cost += Support::Cost(r2, t2);
+      if (r2 <= t2) ++count;
     }
     *inliers = count;
     return cost;
@@ -246,4 +292,4 @@ class LoRansac {
   RansacOptions options_;
 };
 
-}  // namespace dnd::internal
+}  // namespace dnd
