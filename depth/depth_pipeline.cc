@@ -7,7 +7,6 @@
 
 #include "core/error.h"
 #include "core/timer.h"
-#include "depth/baselines/floor_plane.h"
 #include "depth/venue_bounds.h"
 #include "mapping/floor_plane.h"
 
@@ -51,21 +50,21 @@ DepthPipeline::DepthPipeline(const MapBundle& map, const DepthPipelineOptions& o
     detector_ = std::make_unique<PersonDetector>(options.detector);
   if (options.occluders.source == OccluderMaskSource::kLearned) segmenter_ = PersonSegmenter::Load(options.segmenter);
   ceiling_plane_in_world_ = PlaneFromJson(map.info, kCeilingPlaneKey);
-  if (auto plane = PlaneFromJson(map.info, kFloorPlaneKey)) {
-    floor_plane_in_world_ = *plane;
-    floor_source_ = "map";
-  } else {
+  floor_plane_in_world_ = PlaneFromJson(map.info, kFloorPlaneKey);
+  floor_source_ = "map";
+  if (!floor_plane_in_world_) {
+    // A map made before the manifest recorded its floor: the same estimate as dnd
+    // map's, up from the map's cameras.
     std::vector<Eigen::Vector3d> points;
     points.reserve(map.points.size() + map.dense.size());
     for (const auto& p : map.points) points.push_back(p.point_in_world.cast<double>());
     for (const auto& p : map.dense) points.push_back(p.point_in_world.cast<double>());
-    if (auto estimated = EstimateFloorPlane(points)) {
-      floor_plane_in_world_ = Plane3d::FromCoefficients(*estimated);
-      floor_source_ = "estimated";
-    } else {
-      floor_plane_in_world_ = DefaultFloorPlane();
-      floor_source_ = "default";
-    }
+    std::vector<Rigid3d> cam_from_world;
+    for (const MapImage& image : map.images) cam_from_world.push_back(image.cam_from_world);
+    const std::optional<Eigen::Vector3d> up = CameraUpDirection(cam_from_world);
+    const std::optional<FloorPlane> estimated = up ? EstimateFloorPlane(points, *up) : std::nullopt;
+    if (estimated) floor_plane_in_world_ = estimated->plane;
+    floor_source_ = estimated ? "estimated" : "none";
   }
 }
 

@@ -84,8 +84,10 @@ class DepthPipeline {
   // Keeps a reference to `map`, which must outlive the pipeline. Creates the
   // completer (loading the model for kNetwork) and the detector; throws InputError
   // for invalid options or a model that cannot be loaded. The floor plane is taken
-  // from the map's info ("floor_plane"), else estimated from its points, else z = 0;
-  // the ceiling from the map's info ("ceiling_plane") only.
+  // from the map's info ("floor_plane"), else estimated from its points with the up
+  // of its cameras (mapping/floor_plane.h), else none (the ground-contact model then
+  // estimates one per frame from the prior); the ceiling from the map's info
+  // ("ceiling_plane") only.
   DepthPipeline(const MapBundle& map, const DepthPipelineOptions& options);
   ~DepthPipeline();
 
@@ -105,8 +107,8 @@ class DepthPipeline {
   DepthFrame Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
                  const OccluderMasks& masks, const PriorBudget& budget) const;
 
-  const Plane3d& floor_plane_in_world() const { return floor_plane_in_world_; }
-  const std::string& floor_source() const { return floor_source_; }  // "map", "estimated", "default"
+  const std::optional<Plane3d>& floor_plane_in_world() const { return floor_plane_in_world_; }
+  const std::string& floor_source() const { return floor_source_; }  // "map", "estimated", "none"
   // The map's ceiling (normal pointing down), if it has one.
   const std::optional<Plane3d>& ceiling_plane_in_world() const { return ceiling_plane_in_world_; }
   const DepthPipelineOptions& options() const { return options_; }
@@ -117,7 +119,7 @@ class DepthPipeline {
   std::unique_ptr<DepthCompleter> completer_;
   std::unique_ptr<PersonDetector> detector_;
   std::unique_ptr<PersonSegmenter> segmenter_;
-  Plane3d floor_plane_in_world_;
+  std::optional<Plane3d> floor_plane_in_world_;
   std::string floor_source_;
   std::optional<Plane3d> ceiling_plane_in_world_;
   bool serialize_completion_ = false;  // the network backend is not re-entrant

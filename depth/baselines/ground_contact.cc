@@ -18,7 +18,6 @@ bool GroundContactOptions::Check(std::string* why) const {
     return false;
   };
   if (!background.Check(why)) return false;
-  if (!floor.Check(why)) return false;
   if (!(contact_band >= 0 && contact_band < 1)) return fail("contact_band must be in [0, 1)");
   if (min_instance_pixels < 1) return fail("min_instance_pixels must be >= 1");
   if (!(head_width > 0)) return fail("head_width must be > 0 metres");
@@ -46,7 +45,8 @@ cv::Mat InstanceLabels(const cv::Mat& mask) {
   return labels;
 }
 
-Plane3d ChooseFloor(const CompletionInput& input, const GroundContactOptions& options, std::string* source) {
+std::optional<Plane3d> ChooseFloor(const CompletionInput& input, const GroundContactOptions& options,
+                                   std::string* source) {
   if (input.floor_plane_in_world) {
     *source = "input";
     return *input.floor_plane_in_world;
@@ -58,12 +58,13 @@ Plane3d ChooseFloor(const CompletionInput& input, const GroundContactOptions& op
       const float d = input.sparse_depth.at<float>(v, u);
       if (d > 0) points_in_world.push_back(world_from_cam * (input.camera.CamFromImg({u, v}) * d));
     }
-  if (auto plane = EstimateFloorPlane(points_in_world, options.floor)) {
-    *source = "estimated";
-    return Plane3d::FromCoefficients(*plane);
-  }
-  *source = "default";
-  return DefaultFloorPlane();
+  if (const std::optional<Eigen::Vector3d> up = CameraUpDirection({input.cam_from_world}))
+    if (const std::optional<FloorPlane> floor = EstimateFloorPlane(points_in_world, *up, options.floor)) {
+      *source = "estimated";
+      return floor->plane;
+    }
+  *source = "none";
+  return std::nullopt;
 }
 
 void CheckPersonMaskSize(const CompletionInput& input) {
@@ -161,9 +162,9 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
   out.people.clear();
   if (!has_mask) return;
 
-  const Plane3d plane_in_world = ChooseFloor(input, options, &out.floor_source);
-  out.floor_plane_in_world = plane_in_world;
-  const Plane3d plane_in_cam = input.cam_from_world * plane_in_world;
+  out.floor_plane_in_world = ChooseFloor(input, options, &out.floor_source);
+  if (!out.floor_plane_in_world) return;
+  const Plane3d plane_in_cam = input.cam_from_world * *out.floor_plane_in_world;
 
   const cv::Mat labels = InstanceLabels(input.person_mask);
   struct Pixels {

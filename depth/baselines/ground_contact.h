@@ -21,9 +21,9 @@
 #include <Eigen/Core>
 #include <opencv2/core.hpp>
 
-#include "depth/baselines/floor_plane.h"
 #include "depth/baselines/ip_basic.h"
 #include "depth/completion.h"
+#include "mapping/floor_plane.h"
 
 namespace dnd {
 
@@ -69,7 +69,14 @@ struct GroundContactOptions {
   // false positive on a poster or a desk) and is not painted. Negative = off.
   double refute_margin = 0.05;
   int refute_min_points = 30;
-  FloorHistogramOptions floor;         // used when the input has no floor plane
+  // The floor estimate from the prior when the input has no floor plane. One
+  // camera's image up is the floor's normal only as far as the camera is level: the
+  // cone admits a camera pitched by up to 30 degrees.
+  FloorPlaneOptions floor = [] {
+    FloorPlaneOptions o;
+    o.max_normal_angle_deg = 30;
+    return o;
+  }();
   double min_depth = 0.1, max_depth = 20.0;  // metres; contacts outside are rejected
   bool Check(std::string* why) const;
 };
@@ -88,15 +95,16 @@ struct PersonContact {
 };
 
 struct GroundContactReport {
-  Plane3d floor_plane_in_world;
-  std::string floor_source;  // "input", "estimated" or "default"
+  std::optional<Plane3d> floor_plane_in_world;
+  std::string floor_source;  // "input", "estimated" or "none" (people left to the background)
   std::vector<PersonContact> people;
 };
 
 // Needs input.person_mask (CV_16U instances or CV_8U non-zero = person, split into
 // connected components); without one the result is the background completion.
 // Floor: input.floor_plane_in_world, else estimated from the prior back-projected
-// to the world, else z = 0. Returns a dense CV_32F map; the report lists every
+// to the world (mapping/floor_plane.h, up from the camera's image up), else none:
+// the people are left to the background completion. Returns a dense CV_32F map; the report lists every
 // instance, those refuted before completion (RestoreRefutedOccluders) last.
 cv::Mat GroundContactComplete(const CompletionInput& input, const GroundContactOptions& options = {},
                               GroundContactReport* report = nullptr);

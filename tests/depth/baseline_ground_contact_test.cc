@@ -6,7 +6,6 @@
 #include <random>
 #include <vector>
 
-#include "depth/baselines/floor_plane.h"
 #include "depth/baselines/ground_contact.h"
 #include "depth/baselines/ip_basic.h"
 #include "depth/baselines/person_head.h"
@@ -16,6 +15,7 @@ namespace dnd {
 namespace {
 
 constexpr int kW = 320, kH = 240;
+const Plane3d kFloor(Eigen::Vector3d::UnitZ(), 0.0);  // the scene's floor z = 0
 
 // World: z up, floor z = 0, back wall y = 10, a box person with its front face at
 // y = person_y, x in [-0.3, 0.3], z in [0, 1.7]. The camera stands at height 1.5 m
@@ -105,7 +105,7 @@ double MaxPersonRelError(const cv::Mat& pred, const Scene& scene) {
 TEST(BaselineGroundContact, LevelCameraGivesContactDepth) {
   const Scene scene = MakeScene(0, 4.0);
   CompletionInput input = PriorFromScene(scene, 0.02, 1);
-  input.floor_plane_in_world = DefaultFloorPlane();
+  input.floor_plane_in_world = kFloor;
   GroundContactReport report;
   const cv::Mat pred = GroundContactComplete(input, {}, &report);
   ASSERT_EQ(report.people.size(), 1u);
@@ -124,7 +124,7 @@ TEST(BaselineGroundContact, LevelCameraGivesContactDepth) {
 TEST(BaselineGroundContact, PitchedCameraUsesAVerticalBillboard) {
   const Scene scene = MakeScene(20, 3.0);
   CompletionInput input = PriorFromScene(scene, 0.02, 2);
-  input.floor_plane_in_world = DefaultFloorPlane();
+  input.floor_plane_in_world = kFloor;
   const cv::Mat pred = GroundContactComplete(input);
   EXPECT_LT(MaxPersonRelError(pred, scene), 0.02);
   // A constant-depth person would be wrong by more at its head.
@@ -139,8 +139,8 @@ TEST(BaselineGroundContact, FloorEstimatedFromThePrior) {
   GroundContactReport report;
   const cv::Mat pred = GroundContactComplete(input, {}, &report);
   EXPECT_EQ(report.floor_source, "estimated");
-  EXPECT_NEAR(report.floor_plane_in_world.normal().z(), 1.0, 1e-3);
-  EXPECT_NEAR(report.floor_plane_in_world.offset(), 0.0, 0.02);
+  EXPECT_NEAR(report.floor_plane_in_world->normal().z(), 1.0, 1e-3);
+  EXPECT_NEAR(report.floor_plane_in_world->offset(), 0.0, 0.02);
   EXPECT_LT(MaxPersonRelError(pred, scene), 0.03);
 }
 
@@ -169,7 +169,7 @@ TEST(BaselineGroundContact, PersonCutByTheBottomBorderGetsItsDepthFromTheHead) {
   // 1.2 m in front of a level camera at 1.5 m: the feet are below the image.
   const Scene scene = MakeScene(0, {PersonBox{1.2, 0.0, true}});
   CompletionInput input = PriorFromScene(scene, 0.02, 5);
-  input.floor_plane_in_world = DefaultFloorPlane();
+  input.floor_plane_in_world = kFloor;
   GroundContactReport report;
   const cv::Mat pred = GroundContactComplete(input, {}, &report);
   ASSERT_EQ(report.people.size(), 1u);
@@ -188,7 +188,7 @@ TEST(BaselineGroundContact, PersonBehindAnotherIsNotPushedToTheFloorBeyond) {
   // (and the ray through them rises above the horizon: no floor contact at all).
   const Scene scene = MakeScene(0, {PersonBox{3.3, 0.0, true, 0.4}, PersonBox{5.5, 0.33, true}});
   CompletionInput input = PriorFromScene(scene, 0.02, 6);
-  input.floor_plane_in_world = DefaultFloorPlane();
+  input.floor_plane_in_world = kFloor;
   GroundContactReport report;
   const cv::Mat pred = GroundContactComplete(input, {}, &report);
   ASSERT_EQ(report.people.size(), 2u);
@@ -211,7 +211,7 @@ TEST(BaselineGroundContact, PersonBehindAnotherIsNotPushedToTheFloorBeyond) {
 TEST(BaselineGroundContact, LearnedHeadWidthsSeparateMergedPeopleWithHiddenFeet) {
   const Scene scene = MakeScene(0, {PersonBox{1.2, -0.25, true}, PersonBox{1.6, 0.35, true}});
   CompletionInput input = PriorFromScene(scene, 0.02, 7);
-  input.floor_plane_in_world = DefaultFloorPlane();
+  input.floor_plane_in_world = kFloor;
   cv::Mat merged;  // a new buffer: input.person_mask shares the scene's
   cv::Mat(scene.person > 0).convertTo(merged, CV_16U, 1.0 / 255);
   input.person_mask = merged;
@@ -250,7 +250,7 @@ TEST(BaselineGroundContact, WidelySpreadLearnedWidthsArePaintedPerPixelAndOnePer
   const double near_y = 0.9, far_y = 2.7;
   const Scene scene = MakeScene(0, {PersonBox{near_y, -0.35, true}, PersonBox{far_y, 0.45, true}});
   CompletionInput input = PriorFromScene(scene, 0.02, 11);
-  input.floor_plane_in_world = DefaultFloorPlane();
+  input.floor_plane_in_world = kFloor;
   cv::Mat merged;
   cv::Mat(scene.person > 0).convertTo(merged, CV_16U, 1.0 / 255);
   input.person_mask = merged;
@@ -296,7 +296,7 @@ TEST(BaselineGroundContact, AContactTheLearnedScaleContradictsIsNoContact) {
   const double near_y = 0.6;
   const Scene scene = MakeScene(0, {PersonBox{near_y, 0.0, true}});
   CompletionInput input = PriorFromScene(scene, 0.02, 13);
-  input.floor_plane_in_world = DefaultFloorPlane();
+  input.floor_plane_in_world = kFloor;
   cv::Mat band(kH, kW, CV_16U, cv::Scalar(0));
   for (int v = 125; v < 175; ++v)
     for (int u = 0; u < kW; ++u)
@@ -341,7 +341,7 @@ TEST(BaselineGroundContact, LearnedHeadWidthsOfAnotherSizeAreRefused) {
 TEST(BaselineGroundContact, AnOccluderBehindTheMapItHidesIsRefuted) {
   const Scene scene = MakeScene(0, {PersonBox{4.0, -1.0}});
   CompletionInput input = PriorFromScene(scene, 0.05, 9);
-  input.floor_plane_in_world = DefaultFloorPlane();
+  input.floor_plane_in_world = kFloor;
   const cv::Rect fake(200, 110, 40, 41);  // rows 110-150, right of the person, on the wall
   cv::Mat mask = scene.person.clone();
   mask(fake).setTo(2);
@@ -400,22 +400,6 @@ TEST(PersonHead, WidestRowsAboveTheNeck) {
   const PersonHead box = MeasureHead(std::vector<int>(100, 10), 0);
   EXPECT_EQ(box.width_px, 10);
   EXPECT_LE(box.last_row, 17);
-}
-
-TEST(BaselineFloorPlane, LowestHorizontalPeakIsTheFloor) {
-  std::mt19937 rng(7);
-  std::uniform_real_distribution<double> xy(-5, 5), z(0, 3);
-  std::vector<Eigen::Vector3d> points;
-  for (int i = 0; i < 3000; ++i) points.emplace_back(xy(rng), xy(rng), 0.1);   // floor at z = 0.1
-  for (int i = 0; i < 4000; ++i) points.emplace_back(xy(rng), xy(rng), 3.0);   // a denser ceiling
-  for (int i = 0; i < 2000; ++i) points.emplace_back(5.0, xy(rng), z(rng));    // a wall
-  const auto plane = EstimateFloorPlane(points);
-  ASSERT_TRUE(plane.has_value());
-  EXPECT_NEAR((*plane)[2], 1.0, 1e-3);
-  EXPECT_NEAR((*plane)[3], -0.1, 0.01);
-  // A wall alone gives no floor.
-  std::vector<Eigen::Vector3d> wall(points.begin() + 7000, points.end());
-  EXPECT_FALSE(EstimateFloorPlane(wall).has_value());
 }
 
 }  // namespace

@@ -35,13 +35,18 @@ double PersonAbsRel(const cv::Mat& pred, const Room& room) {
 }
 
 TEST(PriorPipeline, GtMasksRemovePointsBehindThePersonAndGroundContactFillsIt) {
-  const Room room = MakeRoom();
+  Room room = MakeRoom();
+  // The map's camera gives the floor estimate its up (the map records no floor).
+  MapImage image;
+  image.name = "room.png";
+  image.cam_from_world = room.cam_from_world;
+  room.map.images.push_back(image);
   DepthPipelineOptions options;
   options.completion.method = CompletionMethod::kGroundContact;
   options.occluders.source = OccluderMaskSource::kGt;
   const DepthPipeline pipeline(room.map, options);
   EXPECT_EQ(pipeline.floor_source(), "estimated");
-  EXPECT_NEAR(pipeline.floor_plane_in_world().offset(), 0.0, 0.01);
+  EXPECT_NEAR(pipeline.floor_plane_in_world()->offset(), 0.0, 0.01);
   const DepthFrame frame = pipeline.Run(room.image, room.camera, room.cam_from_world, room.person);
   EXPECT_GT(frame.prior.num_points, 1000);
   // Background points project into the person; the filter removes all of them.
