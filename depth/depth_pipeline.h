@@ -87,8 +87,10 @@ class DepthPipeline {
   // block index and visibility model, built here). Creates the
   // completer (loading the model for kNetwork) and the detector; throws InputError
   // for invalid options or a model that cannot be loaded. The floor plane is taken
-  // from the map's info ("floor_plane"), else estimated from its points, else z = 0;
-  // the ceiling from the map's info ("ceiling_plane") only.
+  // from the map's info ("floor_plane"), else estimated from its points with the up
+  // of its cameras (mapping/floor_plane.h), else none (the ground-contact model then
+  // estimates one per frame from the prior); the ceiling from the map's info
+  // ("ceiling_plane") only.
   DepthPipeline(const MapBundle& map, const DepthPipelineOptions& options);
   // The same over a map already prepared (reprojector->map()), shared with the other
   // pipelines of that map (a pool of them serving one map builds its derived data
@@ -112,10 +114,10 @@ class DepthPipeline {
   DepthFrame Run(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
                  const OccluderMasks& masks, const PriorBudget& budget) const;
 
-  const Eigen::Vector4d& floor_plane_in_world() const { return floor_plane_in_world_; }
-  const std::string& floor_source() const { return floor_source_; }  // "map", "estimated", "default"
+  const std::optional<Plane3d>& floor_plane_in_world() const { return floor_plane_in_world_; }
+  const std::string& floor_source() const { return floor_source_; }  // "map", "estimated", "none"
   // The map's ceiling (normal pointing down), if it has one.
-  const std::optional<Eigen::Vector4d>& ceiling_plane_in_world() const { return ceiling_plane_in_world_; }
+  const std::optional<Plane3d>& ceiling_plane_in_world() const { return ceiling_plane_in_world_; }
   const DepthPipelineOptions& options() const { return options_; }
 
  private:
@@ -124,9 +126,9 @@ class DepthPipeline {
   std::unique_ptr<DepthCompleter> completer_;
   std::unique_ptr<PersonDetector> detector_;
   std::unique_ptr<PersonSegmenter> segmenter_;
-  Eigen::Vector4d floor_plane_in_world_;
+  std::optional<Plane3d> floor_plane_in_world_;
   std::string floor_source_;
-  std::optional<Eigen::Vector4d> ceiling_plane_in_world_;
+  std::optional<Plane3d> ceiling_plane_in_world_;
   bool serialize_completion_ = false;  // the network backend is not re-entrant
   mutable std::mutex completion_mutex_;
 };

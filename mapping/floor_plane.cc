@@ -2,10 +2,9 @@
 
 #include <algorithm>
 #include <cmath>
-#include <random>
 #include <utility>
 
-#include <Eigen/Eigenvalues>
+#include "core/ransac.h"
 
 namespace dnd {
 
@@ -24,61 +23,79 @@ std::optional<Eigen::Vector3d> CameraUpDirection(const std::vector<Rigid3d>& cam
   return sum.normalized();
 }
 
+namespace {
+
+// Floor hypotheses for core/ransac.h: planes through 3 points whose normal lies
+// within the cone about `up` and that leave at most `max_below` of the points more
+// than 3 inlier distances below them (a floor has nothing beneath it).
+class FloorEstimator {
+ public:
+  using Model = Plane3d;
+  static constexpr int kMinSampleSize = 3;
+  FloorEstimator(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up, const FloorPlaneOptions& o)
+      : points_(points),
+        up_(up),
+        cos_max_(std::cos(o.max_normal_angle_deg * M_PI / 180.0)),
+        below_m_(3 * o.inlier_distance_m),
+        max_below_(o.max_fraction_below * static_cast<double>(points.size())) {}
+  int NumData() const { return static_cast<int>(points_.size()); }
+  void EstimateMinimal(const int* sample, std::vector<Plane3d>* models) const {
+    const Eigen::Vector3d &a = points_[sample[0]], &b = points_[sample[1]], &c = points_[sample[2]];
+    Eigen::Vector3d normal = (b - a).cross(c - a);
+    if (normal.norm() < 1e-9) return;
+    normal.normalize();
+    if (normal.dot(up_) < 0) normal = -normal;
+    if (normal.dot(up_) < cos_max_) return;
+    const Plane3d plane = Plane3d::ThroughPoint(normal, a);
+    int below = 0;
+    for (const Eigen::Vector3d& p : points_) below += plane.SignedDistance(p) < -below_m_;
+    if (below <= max_below_) models->push_back(plane);
+  }
+  bool EstimateNonMinimal(const std::vector<int>&, Plane3d*) const { return false; }  // refit after the search
+  void SquaredResiduals(const Plane3d& plane, std::vector<double>* squared) const {
+    squared->resize(points_.size());
+    for (size_t i = 0; i < points_.size(); ++i) {
+      const double d = plane.SignedDistance(points_[i]);
+      (*squared)[i] = d * d;
+    }
+  }
+  bool Distinct(const Plane3d&, const Plane3d&) const { return true; }  // no alternatives are asked for
+
+ private:
+  const std::vector<Eigen::Vector3d>& points_;
+  Eigen::Vector3d up_;
+  double cos_max_, below_m_, max_below_;
+};
+
+}  // namespace
+
 std::optional<FloorPlane> EstimateFloorPlane(const std::vector<Eigen::Vector3d>& points, const Eigen::Vector3d& up,
                                              const FloorPlaneOptions& o) {
   const int n = static_cast<int>(points.size());
   if (n < std::max(3, o.min_inliers)) return std::nullopt;
-  const double cos_max = std::cos(o.max_normal_angle_deg * M_PI / 180.0);
-  std::mt19937_64 rng(o.seed);
-  std::uniform_int_distribution<int> pick(0, n - 1);
   // A subsample keeps scoring cheap on large maps; the final fit uses all points.
-  std::vector<int> sample;
+  std::vector<Eigen::Vector3d> sample;
   const int stride = std::max(1, n / 20000);
-  for (int i = 0; i < n; i += stride) sample.push_back(i);
-  const int ns = static_cast<int>(sample.size());
+  for (int i = 0; i < n; i += stride) sample.push_back(points[i]);
   const int min_support = std::max(3, o.min_inliers / stride);
-
-  std::optional<FloorPlane> best;
-  int best_support = 0;
-  for (int it = 0; it < o.iterations; ++it) {
-    const Eigen::Vector3d& a = points[pick(rng)];
-    const Eigen::Vector3d& b = points[pick(rng)];
-    const Eigen::Vector3d& c = points[pick(rng)];
-    Eigen::Vector3d normal = (b - a).cross(c - a);
-    if (normal.norm() < 1e-9) continue;
-    normal.normalize();
-    if (normal.dot(up) < 0) normal = -normal;
-    if (normal.dot(up) < cos_max) continue;
-    const double offset = -normal.dot(a);
-    int support = 0, below = 0;
-    for (int i : sample) {
-      const double d = normal.dot(points[i]) + offset;
-      if (std::abs(d) <= o.inlier_distance_m) ++support;
-      else if (d < -3 * o.inlier_distance_m) ++below;
-    }
-    if (support < min_support || below > o.max_fraction_below * ns) continue;
-    if (support > best_support) {
-      best_support = support;
-      best = FloorPlane{normal, offset, support};
-    }
-  }
-  if (!best) return std::nullopt;
-  // Least-squares refit on all inliers (PCA: the smallest-eigenvalue direction).
+  // Plain RANSAC, all o.iterations samples drawn: the most supported plane that
+  // meets the constraints.
+  RansacOptions ransac;
+  ransac.max_error = o.inlier_distance_m;
+  ransac.min_iterations = ransac.max_iterations = o.iterations;
+  ransac.local_optimization_steps = 0;
+  ransac.seed = o.seed;
+  const RansacReport<Plane3d> found =
+      LoRansac<FloorEstimator, InlierCountSupport>(FloorEstimator(sample, up, o), ransac).Estimate();
+  if (!found.success || found.num_inliers < min_support) return std::nullopt;
+  std::optional<FloorPlane> best = FloorPlane{found.model, found.num_inliers};
+  // Least-squares refit on all inliers.
   for (int round = 0; round < 2; ++round) {
-    Eigen::Vector3d mean = Eigen::Vector3d::Zero();
-    std::vector<int> inliers;
-    for (int i = 0; i < n; ++i)
-      if (std::abs(best->normal.dot(points[i]) + best->offset) <= o.inlier_distance_m) inliers.push_back(i);
+    std::vector<Eigen::Vector3d> inliers;
+    for (const Eigen::Vector3d& p : points)
+      if (std::abs(best->plane.SignedDistance(p)) <= o.inlier_distance_m) inliers.push_back(p);
     if (static_cast<int>(inliers.size()) < o.min_inliers) return std::nullopt;
-    for (int i : inliers) mean += points[i];
-    mean /= static_cast<double>(inliers.size());
-    Eigen::Matrix3d cov = Eigen::Matrix3d::Zero();
-    for (int i : inliers) cov += (points[i] - mean) * (points[i] - mean).transpose();
-    Eigen::SelfAdjointEigenSolver<Eigen::Matrix3d> eig(cov);
-    Eigen::Vector3d normal = eig.eigenvectors().col(0).normalized();
-    if (normal.dot(up) < 0) normal = -normal;
-    best->normal = normal;
-    best->offset = -normal.dot(mean);
+    best->plane = FitPlane(inliers)->plane.OrientedTowards(up);
     best->num_inliers = static_cast<int>(inliers.size());
   }
   return best;
@@ -94,7 +111,7 @@ std::optional<FloorPlane> EstimateCeilingPlane(const std::vector<Eigen::Vector3d
   std::vector<double> heights;
   heights.reserve(points.size());
   for (const Eigen::Vector3d& p : points) {
-    const double h = floor.normal.dot(p) + floor.offset;
+    const double h = floor.plane.SignedDistance(p);
     if (std::isfinite(h) && h >= min_height_m) heights.push_back(h);
   }
   if (static_cast<int>(heights.size()) < o.min_inliers) return std::nullopt;
@@ -127,9 +144,10 @@ std::optional<FloorPlane> EstimateCeilingPlane(const std::vector<Eigen::Vector3d
     if (h >= low && h < high) near.push_back(h);
   std::nth_element(near.begin(), near.begin() + near.size() / 2, near.end());
   const double height = near[near.size() / 2];
-  FloorPlane ceiling{-floor.normal, height - floor.offset, static_cast<int>(near.size())};
+  const FloorPlane ceiling{Plane3d(-floor.plane.normal(), height - floor.plane.offset()),
+                           static_cast<int>(near.size())};
   for (const Eigen::Vector3d& c : camera_centres)
-    if (ceiling.normal.dot(c) + ceiling.offset <= 0) return std::nullopt;
+    if (ceiling.plane.SignedDistance(c) <= 0) return std::nullopt;
   return ceiling;
 }
 
@@ -144,6 +162,16 @@ VenuePlanes FitVenuePlanes(const std::vector<Eigen::Vector3d>& points_in_world,
     planes.ceiling = EstimateCeilingPlane(points_in_world, *planes.floor, centres);
   }
   return planes;
+}
+
+void WriteVenuePlanes(const VenuePlanes& planes, nlohmann::json* info) {
+  for (const auto& [key, plane] :
+       {std::pair{kFloorPlaneKey, &planes.floor}, std::pair{kCeilingPlaneKey, &planes.ceiling}}) {
+    if (*plane)
+      (*info)[key] = PlaneToJson((*plane)->plane);
+    else
+      info->erase(key);
+  }
 }
 
 }  // namespace dnd

@@ -18,7 +18,6 @@ bool GroundContactOptions::Check(std::string* why) const {
     return false;
   };
   if (!background.Check(why)) return false;
-  if (!floor.Check(why)) return false;
   if (!(contact_band >= 0 && contact_band < 1)) return fail("contact_band must be in [0, 1)");
   if (min_instance_pixels < 1) return fail("min_instance_pixels must be >= 1");
   if (!(head_width > 0)) return fail("head_width must be > 0 metres");
@@ -46,8 +45,8 @@ cv::Mat InstanceLabels(const cv::Mat& mask) {
   return labels;
 }
 
-Eigen::Vector4d ChooseFloor(const CompletionInput& input, const GroundContactOptions& options,
-                            std::string* source) {
+std::optional<Plane3d> ChooseFloor(const CompletionInput& input, const GroundContactOptions& options,
+                                   std::string* source) {
   if (input.floor_plane_in_world) {
     *source = "input";
     return *input.floor_plane_in_world;
@@ -59,12 +58,13 @@ Eigen::Vector4d ChooseFloor(const CompletionInput& input, const GroundContactOpt
       const float d = input.sparse_depth.at<float>(v, u);
       if (d > 0) points_in_world.push_back(world_from_cam * (input.camera.CamFromImg({u, v}) * d));
     }
-  if (auto plane = EstimateFloorPlane(points_in_world, options.floor)) {
-    *source = "estimated";
-    return *plane;
-  }
-  *source = "default";
-  return DefaultFloorPlane();
+  if (const std::optional<Eigen::Vector3d> up = CameraUpDirection({input.cam_from_world}))
+    if (const std::optional<FloorPlane> floor = EstimateFloorPlane(points_in_world, *up, options.floor)) {
+      *source = "estimated";
+      return floor->plane;
+    }
+  *source = "none";
+  return std::nullopt;
 }
 
 void CheckPersonMaskSize(const CompletionInput& input) {
@@ -162,12 +162,9 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
   out.people.clear();
   if (!has_mask) return;
 
-  const Eigen::Vector4d plane_in_world = ChooseFloor(input, options, &out.floor_source);
-  out.floor_plane_in_world = plane_in_world;
-  // Plane in camera coordinates: n_c = R n_w, d_c = d_w - n_c . t.
-  const Eigen::Matrix3d R = input.cam_from_world.RotationMatrix();
-  const Eigen::Vector3d n_cam = R * plane_in_world.head<3>();
-  const double d_cam = plane_in_world[3] - n_cam.dot(input.cam_from_world.translation);
+  out.floor_plane_in_world = ChooseFloor(input, options, &out.floor_source);
+  if (!out.floor_plane_in_world) return;
+  const Plane3d plane_in_cam = input.cam_from_world * *out.floor_plane_in_world;
 
   const cv::Mat labels = InstanceLabels(input.person_mask);
   struct Pixels {
@@ -222,7 +219,7 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
   // The learned widths smoothed within each instance painted per pixel (made on the
   // first one; empty while none is).
   cv::Mat smoothed_widths;
-  const Eigen::Vector3d up_cam = n_cam.normalized();
+  const Eigen::Vector3d up_cam = plane_in_cam.normal().normalized();
   const double focal = 0.5 * (input.camera.FocalX() + input.camera.FocalY());
   // Paints the person as a vertical billboard through `anchor` (camera
   // coordinates) facing the camera; returns false when the anchor is unusable.
@@ -304,8 +301,7 @@ void PaintPeopleAtGroundContact(const CompletionInput& input, const GroundContac
         }
       }
       const Eigen::Vector3d ray = input.camera.CamFromImg(contact.contact_pixel);
-      const double denominator = n_cam.dot(ray);
-      const double t = std::abs(denominator) > 1e-9 ? -d_cam / denominator : -1.0;
+      const double t = plane_in_cam.IntersectRay(Eigen::Vector3d::Zero(), ray).value_or(-1.0);
       if (t >= options.min_depth && t <= options.max_depth) contact.contact_depth = t;
       bool feet_hidden = contact.touches_border || contact.occluded_below;
       // Lowest pixels that are no feet: a very near person whose mask falls apart
