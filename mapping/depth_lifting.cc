@@ -3,13 +3,13 @@
 #include <algorithm>
 #include <cmath>
 #include <iterator>
-#include <numeric>
 #include <tuple>
 
 #include <fmt/format.h>
 #include <tbb/parallel_for.h>
 
 #include "core/error.h"
+#include "mapping/internal/union_find.h"
 
 namespace dnd {
 namespace {
@@ -90,20 +90,6 @@ std::vector<int> GuidedBest(const DepthTrackView& a, const DepthTrackView& b, co
   }
   return best;
 }
-
-struct UnionFind {
-  std::vector<int> parent;
-  explicit UnionFind(size_t n) : parent(n) { std::iota(parent.begin(), parent.end(), 0); }
-  int Find(int x) {
-    while (parent[x] != x) x = parent[x] = parent[parent[x]];
-    return x;
-  }
-  void Join(int a, int b) {
-    a = Find(a);
-    b = Find(b);
-    if (a != b) parent[std::max(a, b)] = std::min(a, b);  // smallest id as root: deterministic
-  }
-};
 
 }  // namespace
 
@@ -241,7 +227,7 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
     return static_cast<double>(views[view_of[node]].lifted->depths[node - offset[view_of[node]]]);
   };
   DepthTracksResult result;
-  UnionFind uf(offset[nv]);
+  internal::UnionFind uf(offset[nv]);
   std::vector<Eigen::Vector3d> sum(offset[nv]);
   std::vector<int> count(offset[nv], 1);
   std::vector<std::vector<int>> track_views(offset[nv]);
@@ -250,7 +236,7 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
     track_views[n] = {view_of[n]};
   }
   for (const Match& m : matches) {
-    int ra = uf.Find(m.node_a), rb = uf.Find(m.node_b);
+    int ra = static_cast<int>(uf.Find(m.node_a)), rb = static_cast<int>(uf.Find(m.node_b));
     if (ra == rb) continue;
     const std::vector<int>& va = track_views[ra];
     const std::vector<int>& vb = track_views[rb];
@@ -269,7 +255,7 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
       continue;
     }
     uf.Join(ra, rb);
-    const int root = uf.Find(ra), other = root == ra ? rb : ra;
+    const int root = static_cast<int>(uf.Find(ra)), other = root == ra ? rb : ra;
     sum[root] += sum[other];
     count[root] += count[other];
     std::vector<int> merged;
@@ -286,7 +272,7 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
     for (int i = 0; i < offset[v + 1] - offset[v]; ++i) {
       if (!views[v].lifted->valid[i]) continue;
       ++result.lifted_keypoints;
-      const int root = uf.Find(offset[v] + i);
+      const int root = static_cast<int>(uf.Find(offset[v] + i));
       if (track_of_root[root] < 0) {
         track_of_root[root] = static_cast<int>(clean.size());
         clean.emplace_back();

@@ -4,7 +4,6 @@
 #include <array>
 #include <cmath>
 #include <map>
-#include <numeric>
 #include <set>
 #include <unordered_map>
 
@@ -14,6 +13,7 @@
 #include "core/timer.h"
 #include "datasets/kapture.h"
 #include "mapping/floor_plane.h"
+#include "mapping/internal/union_find.h"
 
 namespace dnd {
 namespace {
@@ -29,26 +29,6 @@ struct Part {
 struct KeptImage {
   int part = 0, image = 0;
   int64_t capture = 0;
-};
-
-class UnionFind {
- public:
-  explicit UnionFind(size_t n) : parent_(n) { std::iota(parent_.begin(), parent_.end(), size_t{0}); }
-  size_t Find(size_t x) {
-    while (parent_[x] != x) x = parent_[x] = parent_[parent_[x]];
-    return x;
-  }
-  // The lower root stays the root, so that results do not depend on link order.
-  void Join(size_t a, size_t b) {
-    a = Find(a);
-    b = Find(b);
-    if (a == b) return;
-    if (b < a) std::swap(a, b);
-    parent_[b] = a;
-  }
-
- private:
-  std::vector<size_t> parent_;
 };
 
 bool SameCamera(const Camera& a, const Camera& b) {
@@ -158,7 +138,7 @@ void MergePoints(const std::vector<Part>& parts, const std::vector<KeptImage>& k
                  MapMergeReport* report) {
   std::vector<size_t> offset(parts.size() + 1, 0);
   for (size_t p = 0; p < parts.size(); ++p) offset[p + 1] = offset[p] + parts[p].map.points.size();
-  UnionFind groups(offset.back());
+  internal::UnionFind groups(offset.back());
   std::unordered_map<std::string, std::vector<std::pair<int, int>>> copies;  // image name -> (part, image)
   for (size_t p = 0; p < parts.size(); ++p)
     for (size_t i = 0; i < parts[p].map.images.size(); ++i)
