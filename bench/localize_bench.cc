@@ -73,21 +73,21 @@ nlohmann::json Accuracy(const std::vector<std::optional<dnd::Rigid3d>>& est, con
 nlohmann::json RunConfig(const std::shared_ptr<const dnd::MapBundle>& map, const dnd::LocalizerOptions& options,
                          const std::vector<Query>& queries, std::vector<dnd::LocalizationResult>* results_out) {
   nlohmann::json out;
-  out["options"] = {{"top_k", options.top_k},
-                    {"flann_checks", options.flann_checks},
-                    {"flann_mutual_checks", options.flann_mutual_checks},
-                    {"flann_trees", options.flann_trees},
+  out["options"] = {{"top_k", options.retrieval.top_k},
+                    {"flann_checks", options.matching.checks},
+                    {"flann_mutual_checks", options.matching.mutual_checks},
+                    {"flann_trees", options.matching.kdtree_count},
                     {"parallel_matching", options.parallel_matching},
-                    {"exhaustive_max_pairs", options.exhaustive_max_pairs},
+                    {"exhaustive_max_pairs", options.matching.exhaustive_max_pairs},
                     {"max_features", options.features.max_features},
                     {"first_octave", options.features.first_octave},
                     {"double_below_long_side", options.features.double_below_long_side},
-                    {"active_search_rounds", options.active_search_rounds},
-                    {"fallback_top_k", options.fallback_top_k},
-                    {"ransac_alternatives", options.ransac_alternatives},
-                    {"active_search_words", options.active_search_words},
-                    {"active_search_max_distance_m", options.active_search_max_distance_m},
-                    {"active_search_skip_inliers", options.active_search_skip_inliers}};
+                    {"active_search_rounds", options.active_search.rounds},
+                    {"fallback_top_k", options.retrieval.fallback_top_k},
+                    {"ransac_alternatives", options.pose.ransac.max_alternatives},
+                    {"active_search_words", options.active_search.words},
+                    {"active_search_max_distance_m", options.active_search.max_distance_m},
+                    {"active_search_skip_inliers", options.active_search.skip_inliers}};
   dnd::Timer load_timer;
   auto localizer = dnd::Localizer::Create(map, options);
   out["localizer_load_ms"] = load_timer.ElapsedMs();
@@ -148,7 +148,7 @@ nlohmann::json PnpOnSameMatches(const dnd::MapBundle& map, const dnd::LocalizerO
   for (size_t i = 0; i < queries.size(); ++i) {
     const dnd::Camera& camera = queries[i].camera;
     const dnd::Features features = dnd::ExtractRootSift(queries[i].image, options.features);
-    const auto top = retrieval->Query(features.descriptors, options.top_k);
+    const auto top = retrieval->Query(features.descriptors, options.retrieval.top_k);
     const auto query_index = dnd::DescriptorIndex::ForQuery(features.DescriptorsFloat(), mopts);
     std::vector<Eigen::Vector2d> pixels;
     std::vector<Eigen::Vector3d> points;
@@ -175,7 +175,7 @@ nlohmann::json PnpOnSameMatches(const dnd::MapBundle& map, const dnd::LocalizerO
     if (pixels.size() < 10) continue;
     dnd::Timer t1;
     dnd::AbsolutePoseOptions apo;
-    apo.ransac.max_error = options.max_reprojection_px;
+    apo.ransac.max_error = options.pose.ransac.max_error;
     const auto est = dnd::EstimateAbsolutePose(camera, pixels, points, apo);
     if (est.success) {
       std::vector<Eigen::Vector2d> ip;
@@ -212,7 +212,7 @@ nlohmann::json PnpOnSameMatches(const dnd::MapBundle& map, const dnd::LocalizerO
     dnd::Timer t2;
     cv::Mat rvec, tvec;
     std::vector<int> inliers;
-    const bool ok = cv::solvePnPRansac(iw, ip, K, dist, rvec, tvec, false, 10000, options.max_reprojection_px,
+    const bool ok = cv::solvePnPRansac(iw, ip, K, dist, rvec, tvec, false, 10000, options.pose.ransac.max_error,
                                        0.9999, inliers, cv::SOLVEPNP_AP3P);
     if (ok && inliers.size() >= 4) {
       std::vector<cv::Point2f> ip2;
@@ -252,21 +252,21 @@ int main(int argc, char** argv) {
     else if (has_value && !std::strcmp(argv[i], "--only")) only = argv[++i];
     else if (!std::strcmp(argv[i], "--colmap")) with_colmap = true;
     else if (!std::strcmp(argv[i], "--rival")) options.verification.find_rival = true;
-    else if (has_value && !std::strcmp(argv[i], "--checks")) options.flann_checks = std::atoi(argv[++i]);
-    else if (has_value && !std::strcmp(argv[i], "--mutual-checks")) options.flann_mutual_checks = std::atoi(argv[++i]);
-    else if (has_value && !std::strcmp(argv[i], "--exhaustive-max-pairs")) options.exhaustive_max_pairs = std::atoll(argv[++i]);
-    else if (has_value && !std::strcmp(argv[i], "--trees")) options.flann_trees = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--checks")) options.matching.checks = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--mutual-checks")) options.matching.mutual_checks = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--exhaustive-max-pairs")) options.matching.exhaustive_max_pairs = std::atoll(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--trees")) options.matching.kdtree_count = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--max-features")) options.features.max_features = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--first-octave")) options.features.first_octave = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--map-first-octave")) map_first_octave = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--double-below")) options.features.double_below_long_side = std::atoi(argv[++i]);
-    else if (has_value && !std::strcmp(argv[i], "--top-k")) options.top_k = std::atoi(argv[++i]);
-    else if (has_value && !std::strcmp(argv[i], "--fallback-top-k")) options.fallback_top_k = std::atoi(argv[++i]);
-    else if (has_value && !std::strcmp(argv[i], "--alternatives")) options.ransac_alternatives = std::atoi(argv[++i]);
-    else if (has_value && !std::strcmp(argv[i], "--as-words")) options.active_search_words = std::atoi(argv[++i]);
-    else if (has_value && !std::strcmp(argv[i], "--as-max-distance")) options.active_search_max_distance_m = std::atof(argv[++i]);
-    else if (has_value && !std::strcmp(argv[i], "--as-rounds")) options.active_search_rounds = std::atoi(argv[++i]);
-    else if (has_value && !std::strcmp(argv[i], "--as-skip-inliers")) options.active_search_skip_inliers = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--top-k")) options.retrieval.top_k = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--fallback-top-k")) options.retrieval.fallback_top_k = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--alternatives")) options.pose.ransac.max_alternatives = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--as-words")) options.active_search.words = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--as-max-distance")) options.active_search.max_distance_m = std::atof(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--as-rounds")) options.active_search.rounds = std::atoi(argv[++i]);
+    else if (has_value && !std::strcmp(argv[i], "--as-skip-inliers")) options.active_search.skip_inliers = std::atoi(argv[++i]);
     else {
       std::fprintf(stderr, "unknown or incomplete argument '%s'\n", argv[i]);
       return 2;
@@ -325,10 +325,10 @@ int main(int argc, char** argv) {
 
   // The first version's matching parameters, on the same code.
   dnd::LocalizerOptions session1 = options;
-  session1.flann_checks = 128;
-  session1.flann_mutual_checks = 0;
+  session1.matching.checks = 128;
+  session1.matching.mutual_checks = 0;
   session1.parallel_matching = false;
-  session1.exhaustive_max_pairs = 0;
+  session1.matching.exhaustive_max_pairs = 0;
   nlohmann::json configs;
   if (only.empty() || only == "session1") configs["session1"] = RunConfig(map, session1, queries, nullptr);
   if (only.empty() || only == "default") configs["default"] = RunConfig(map, options, queries, nullptr);
@@ -337,7 +337,7 @@ int main(int argc, char** argv) {
   out["pnp_on_same_matches"] = PnpOnSameMatches(*map, options, queries);
   if (with_colmap) {
     out["colmap_image_registrator"] =
-        dnd::bench::ColmapOnDndMap(*map, options.features, options.top_k, queries, threads,
+        dnd::bench::ColmapOnDndMap(*map, options.features, options.retrieval.top_k, queries, threads,
                                    dnd::fs::temp_directory_path() / "dnd_localize_bench_colmap")
             .json;
   }

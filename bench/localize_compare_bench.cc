@@ -236,7 +236,7 @@ nlohmann::json RunDataset(const Run& run, const Settings& s, std::string* markdo
     FeatureOptions features = s.localizer.features;
     if (s.localizer.features_from_map) RecordedFeatureOptions(*map, &features);
     const ColmapBaselineResult colmap =
-        ColmapOnDndMap(*map, features, s.localizer.top_k, queries, s.threads,
+        ColmapOnDndMap(*map, features, s.localizer.retrieval.top_k, queries, s.threads,
                        s.workspace / (run.name + "_colmap_dnd_map"), s.colmap_options.registration);
     out["colmap_on_dnd_map"] = colmap.json;
     *markdown += Row(run.name, "COLMAP on dnd's map", queries.size(), colmap.json,
@@ -288,9 +288,9 @@ int Main(int argc, char** argv) {
     } else if (is("--max-distance-ratio")) {
       s.relevance.max_distance_ratio = double_value();
     } else if (is("--top-k")) {
-      s.localizer.top_k = int_value();
+      s.localizer.retrieval.top_k = int_value();
     } else if (is("--fallback-top-k")) {
-      s.localizer.fallback_top_k = int_value();
+      s.localizer.retrieval.fallback_top_k = int_value();
     } else if (is("--retrieval-words")) {
       s.retrieval.vocabulary_size = int_value();
       s.rebuild_retrieval = true;
@@ -326,7 +326,7 @@ int Main(int argc, char** argv) {
                       {"max_distance_ratio", s.relevance.max_distance_ratio},
                       {"depth_tolerance_m", s.relevance.depth_tolerance_m},
                       {"depth_tolerance_rel", s.relevance.depth_tolerance_rel}};
-  out["localizer"] = {{"top_k", s.localizer.top_k}, {"fallback_top_k", s.localizer.fallback_top_k}};
+  out["localizer"] = {{"top_k", s.localizer.retrieval.top_k}, {"fallback_top_k", s.localizer.retrieval.fallback_top_k}};
   for (const Run& run : runs) {
     std::fprintf(stderr, "%s ...\n", run.name.c_str());
     out["datasets"].push_back(RunDataset(run, s, &markdown));

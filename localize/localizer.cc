@@ -90,42 +90,27 @@ nlohmann::json PoseVerification::ToJson() const {
   return j;
 }
 
-bool LocalizerOptions::Check(std::string* why) const {
-  auto fail = [&](const std::string& m) { if (why) *why = m; return false; };
+bool ShortlistOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& m) { if (why) *why = "retrieval." + m; return false; };
   if (top_k < 1) return fail("top_k must be >= 1");
   if (fallback_top_k < 0) return fail("fallback_top_k must be >= 0");
-  if (!(ratio_test > 0 && ratio_test <= 1)) return fail("ratio_test must be in (0, 1]");
-  if (!(max_reprojection_px > 0)) return fail("max_reprojection_px must be > 0");
+  return true;
+}
+
+bool LocalizerOptions::Check(std::string* why) const {
+  auto fail = [&](const std::string& m) { if (why) *why = m; return false; };
+  std::string sub;
+  if (!features.Check(&sub)) return fail(sub);
+  if (!retrieval.Check(&sub)) return fail(sub);
+  if (!matching.Check(&sub)) return fail("matching." + sub);
+  if (!pose.Check(&sub)) return fail("pose." + sub);
+  if (!(pose.ransac.max_error > 0)) return fail("pose.ransac.max_error must be > 0");
   if (min_inliers < 4) return fail("min_inliers must be >= 4");
   if (min_tentative_inliers < 4) return fail("min_tentative_inliers must be >= 4");
   if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1)) return fail("min_inlier_ratio must be in [0, 1]");
-  if (ransac_max_iterations < 1) return fail("ransac_max_iterations must be >= 1");
-  if (!(ransac_confidence > 0 && ransac_confidence < 1)) return fail("ransac_confidence must be in (0, 1)");
-  if (flann_trees < 1) return fail("flann_trees must be >= 1");
-  if (flann_checks < 1) return fail("flann_checks must be >= 1");
-  if (flann_mutual_checks < 0) return fail("flann_mutual_checks must be >= 0 (0 = exact)");
-  if (exhaustive_max_pairs < 0) return fail("exhaustive_max_pairs must be >= 0");
-  if (!(max_refinement_shift_m > 0)) return fail("max_refinement_shift_m must be > 0");
-  if (active_search_rounds < 0) return fail("active_search_rounds must be >= 0");
-  if (!(active_search_radius_deg > 0 && active_search_radius_deg < 45)) {
-    return fail("active_search_radius_deg must be in (0, 45)");
-  }
-  if (!(active_search_initial_radius_deg > 0 && active_search_initial_radius_deg < 45)) {
-    return fail("active_search_initial_radius_deg must be in (0, 45)");
-  }
-  if (!(active_search_ratio > 0 && active_search_ratio <= 1)) return fail("active_search_ratio must be in (0, 1]");
-  if (!(active_search_max_descriptor_distance > 0)) return fail("active_search_max_descriptor_distance must be > 0");
-  if (!(active_search_max_distance_m > 0)) return fail("active_search_max_distance_m must be > 0");
-  if (!(active_search_ransac_px > 0)) return fail("active_search_ransac_px must be > 0");
-  if (ransac_alternatives < 0) return fail("ransac_alternatives must be >= 0");
-  if (active_search_skip_inliers < 0) return fail("active_search_skip_inliers must be >= 0");
-  if (active_search_words < 0) return fail("active_search_words must be >= 0");
-  if (!(min_alternative_inlier_fraction >= 0 && min_alternative_inlier_fraction <= 1)) {
-    return fail("min_alternative_inlier_fraction must be in [0, 1]");
-  }
-  std::string sub;
-  if (!features.Check(&sub)) return fail(sub);
   if (!refinement.Check(&sub)) return fail(sub);
+  if (!(max_refinement_shift_m > 0)) return fail("max_refinement_shift_m must be > 0");
+  if (!active_search.Check(&sub)) return fail(sub);
   if (!verification.Check(&sub)) return fail(sub);
   return true;
 }
@@ -227,13 +212,6 @@ class LocalizerImpl : public Localizer {
  public:
   LocalizerImpl(std::shared_ptr<const MapBundle> map, const LocalizerOptions& options)
       : map_(std::move(map)), options_(options) {
-    matching_.ratio_test = options_.ratio_test;
-    matching_.mutual_check = options_.mutual_check;
-    matching_.kdtree_count = options_.flann_trees;
-    matching_.checks = options_.flann_checks;
-    matching_.mutual_checks = options_.flann_mutual_checks;
-    matching_.exhaustive_max_pairs = options_.exhaustive_max_pairs;
-    matching_.seed = options_.seed;
     retrieval_ = LoadRetrievalIndex(*map_);
     const int num_points = static_cast<int>(map_->points.size());
     database_.resize(map_->images.size());
@@ -260,9 +238,9 @@ class LocalizerImpl : public Localizer {
         image.descriptors.row(rows[k]).copyTo(subset.descriptors.row(static_cast<int>(k)));
         entry.point_ids.push_back(image.point_ids[rows[k]]);
       }
-      MatchingOptions per_image = matching_;
-      per_image.seed = options_.seed + 1000003ull * (i + 1);
-      if (options_.active_search_words > 0) entry.words = retrieval_->NearestWords(subset.descriptors, 1);
+      MatchingOptions per_image = options_.matching;
+      per_image.seed = options_.matching.seed + 1000003ull * (i + 1);
+      if (options_.active_search.words > 0) entry.words = retrieval_->NearestWords(subset.descriptors, 1);
       entry.index = DescriptorIndex::ForDatabase(
           subset.descriptors.empty() ? cv::Mat(0, 128, CV_32F) : subset.DescriptorsFloat(), per_image);
     });
@@ -303,15 +281,15 @@ class LocalizerImpl : public Localizer {
     // 1. Retrieval, ranked as far as the fallback may need.
     Timer stage;
     const std::vector<RetrievalMatch> ranked =
-        retrieval_->Query(features.descriptors, std::max(options_.top_k, options_.fallback_top_k));
+        retrieval_->Query(features.descriptors, std::max(options_.retrieval.top_k, options_.retrieval.fallback_top_k));
     const double retrieval_ms = stage.ElapsedMs();
     stage.Restart();
     const cv::Mat query_float = features.DescriptorsFloat();
-    const std::unique_ptr<DescriptorIndex> query_index = DescriptorIndex::ForQuery(query_float, matching_);
+    const std::unique_ptr<DescriptorIndex> query_index = DescriptorIndex::ForQuery(query_float, options_.matching);
     const double query_index_ms = stage.ElapsedMs();
     stage.Restart();
-    const std::vector<int> query_words = options_.active_search_rounds > 0 && options_.active_search_words > 0
-                                             ? retrieval_->NearestWords(features.descriptors, options_.active_search_words)
+    const std::vector<int> query_words = options_.active_search.rounds > 0 && options_.active_search.words > 0
+                                             ? retrieval_->NearestWords(features.descriptors, options_.active_search.words)
                                              : std::vector<int>();
     const double query_words_ms = stage.ElapsedMs();
     auto top = [&](int k) {
@@ -319,7 +297,7 @@ class LocalizerImpl : public Localizer {
     };
     const RenderImage render = MakeRenderImage(image);
     LocalizationResult result =
-        Attempt(features, query_float, query_words, *query_index, camera, top(options_.top_k), render);
+        Attempt(features, query_float, query_words, *query_index, camera, top(options_.retrieval.top_k), render);
     // A query whose top-k images give too few consistent matches (a view the nearest
     // database images barely share: low retrieval scores among similar-looking
     // shop fronts) gets one more attempt over a wider shortlist; its stage times add
@@ -327,10 +305,10 @@ class LocalizerImpl : public Localizer {
     // Not after a refusal by the verification: a wider shortlist then brings more
     // places to choose from, not more evidence for this one (tiny seed 8: a correct
     // pose refused, then a wrong one registered from the top 20).
-    if (!result.registered && !result.refused_pose_valid && options_.fallback_top_k > options_.top_k &&
-        static_cast<int>(ranked.size()) > options_.top_k) {
+    if (!result.registered && !result.refused_pose_valid && options_.retrieval.fallback_top_k > options_.retrieval.top_k &&
+        static_cast<int>(ranked.size()) > options_.retrieval.top_k) {
       LocalizationResult wider =
-          Attempt(features, query_float, query_words, *query_index, camera, top(options_.fallback_top_k), render);
+          Attempt(features, query_float, query_words, *query_index, camera, top(options_.retrieval.fallback_top_k), render);
       for (const auto& [name, ms] : result.timing_ms) wider.timing_ms[name] += ms;
       wider.fallback_reason = result.reason;
       result = std::move(wider);
@@ -372,7 +350,7 @@ class LocalizerImpl : public Localizer {
     // so the correspondences do not depend on which thread finished first.
     std::vector<std::vector<DescriptorMatch>> per_image(retrieved.size());
     auto match_image = [&](size_t r) {
-      per_image[r] = MatchDescriptors(query_index, *database_[retrieved[r].image_index].index, matching_);
+      per_image[r] = MatchDescriptors(query_index, *database_[retrieved[r].image_index].index, options_.matching);
     };
     if (options_.parallel_matching) {
       tbb::parallel_for(size_t(0), retrieved.size(), match_image, tbb::simple_partitioner());
@@ -417,11 +395,8 @@ class LocalizerImpl : public Localizer {
     }
 
     // 3. P3P LO-RANSAC.
-    AbsolutePoseOptions pose_options;
-    pose_options.ransac.max_error = options_.max_reprojection_px;
-    pose_options.ransac.confidence = options_.ransac_confidence;
-    pose_options.ransac.seed = options_.seed;
-    pose_options.ransac.max_alternatives = options_.active_search_rounds > 0 ? options_.ransac_alternatives : 0;
+    AbsolutePoseOptions pose_options = options_.pose;
+    if (options_.active_search.rounds == 0) pose_options.ransac.max_alternatives = 0;
     const AbsolutePoseReport ransac =
         EstimateAbsolutePose(camera, pixels, points, WithIterationCap(pose_options, pixels.size()));
     result.ransac_trials = ransac.num_trials;
@@ -430,7 +405,7 @@ class LocalizerImpl : public Localizer {
     result.timing_ms["ransac"] = stage.ElapsedMs();
     stage.Restart();
     if (!ransac.success) return finish(ransac.reason);
-    const int first_min_inliers = options_.active_search_rounds > 0
+    const int first_min_inliers = options_.active_search.rounds > 0
                                       ? std::min(options_.min_inliers, options_.min_tentative_inliers)
                                       : options_.min_inliers;
     if (ransac.num_inliers < first_min_inliers) {
@@ -444,7 +419,7 @@ class LocalizerImpl : public Localizer {
     std::vector<char> inliers = ransac.inlier_mask;
     PoseRefinementReport refined;
     std::string refine_failure;
-    if (!Refine(camera, pixels, points, options_.max_reprojection_px, &pose, &inliers, &refined, &refine_failure)) {
+    if (!Refine(camera, pixels, points, options_.pose.ransac.max_error, &pose, &inliers, &refined, &refine_failure)) {
       return finish(refine_failure);
     }
     result.timing_ms["refinement"] = stage.ElapsedMs();
@@ -452,7 +427,7 @@ class LocalizerImpl : public Localizer {
     // active search from the RANSAC pose must then succeed for the query to register.
     const bool unstable = CenterErrorM(pose, ransac.cam_from_world) > options_.max_refinement_shift_m;
     if (unstable) {
-      if (options_.active_search_rounds == 0) return finish("refinement moved the RANSAC pose too far (unstable)");
+      if (options_.active_search.rounds == 0) return finish("refinement moved the RANSAC pose too far (unstable)");
       pose = ransac.cam_from_world;
       inliers = ransac.inlier_mask;
     }
@@ -464,7 +439,7 @@ class LocalizerImpl : public Localizer {
     // Compared at the active-search threshold so that rounds compete fairly.
     auto count_within = [&](const Rigid3d& p, const std::vector<Eigen::Vector2d>& px,
                             const std::vector<Eigen::Vector3d>& pts) {
-      const double t2 = options_.active_search_ransac_px * options_.active_search_ransac_px;
+      const double t2 = options_.active_search.ransac_px * options_.active_search.ransac_px;
       int n = 0;
       for (size_t i = 0; i < px.size(); ++i) n += SquaredReprojectionError(camera, p, px[i], pts[i]) <= t2;
       return n;
@@ -480,11 +455,11 @@ class LocalizerImpl : public Localizer {
       int matches = 0;
     };
     const double focal_px = 0.5 * (camera.FocalX() + camera.FocalY());
-    const double initial_radius_px = focal_px * std::tan(options_.active_search_initial_radius_deg * M_PI / 180.0);
-    const double final_radius_px = focal_px * std::tan(options_.active_search_radius_deg * M_PI / 180.0);
+    const double initial_radius_px = focal_px * std::tan(options_.active_search.initial_radius_deg * M_PI / 180.0);
+    const double final_radius_px = focal_px * std::tan(options_.active_search.radius_deg * M_PI / 180.0);
     auto run_active_search = [&](Hypothesis* h) {
       h->kept_inliers = count_within(h->pose, h->pixels, h->points);
-      for (int round = 0; round < options_.active_search_rounds; ++round) {
+      for (int round = 0; round < options_.active_search.rounds; ++round) {
         std::vector<Eigen::Vector2d> as_pixels;
         std::vector<Eigen::Vector3d> as_points;
         const double radius = std::max(final_radius_px, initial_radius_px / std::pow(2.0, round));
@@ -492,8 +467,8 @@ class LocalizerImpl : public Localizer {
         h->matches = static_cast<int>(as_pixels.size());
         if (static_cast<int>(as_pixels.size()) < options_.min_inliers) break;
         AbsolutePoseOptions as_options = pose_options;
-        as_options.ransac.max_error = options_.active_search_ransac_px;
-        as_options.ransac.seed = options_.seed + 7919ull * (round + 1);
+        as_options.ransac.max_error = options_.active_search.ransac_px;
+        as_options.ransac.seed = options_.pose.ransac.seed + 7919ull * (round + 1);
         const AbsolutePoseReport as_ransac =
             EstimateAbsolutePose(camera, as_pixels, as_points, WithIterationCap(as_options, as_pixels.size()));
         if (!as_ransac.success) break;
@@ -501,7 +476,7 @@ class LocalizerImpl : public Localizer {
         std::vector<char> as_inliers = as_ransac.inlier_mask;
         PoseRefinementReport as_refined;
         std::string why;
-        if (!Refine(camera, as_pixels, as_points, options_.active_search_ransac_px, &as_pose, &as_inliers,
+        if (!Refine(camera, as_pixels, as_points, options_.active_search.ransac_px, &as_pose, &as_inliers,
                     &as_refined, &why)) {
           break;
         }
@@ -534,8 +509,8 @@ class LocalizerImpl : public Localizer {
       searched.push_back(h->pose);
       return true;
     };
-    const bool search = options_.active_search_rounds > 0 &&
-                        (options_.active_search_skip_inliers == 0 || ransac.num_inliers < options_.active_search_skip_inliers ||
+    const bool search = options_.active_search.rounds > 0 &&
+                        (options_.active_search.skip_inliers == 0 || ransac.num_inliers < options_.active_search.skip_inliers ||
                          unstable);
     if (search) {
       search_if_new(&primary);
@@ -551,13 +526,13 @@ class LocalizerImpl : public Localizer {
       }
       if (static_cast<int>(rest_pixels.size()) >= options_.min_inliers) {
         AbsolutePoseOptions rest_options = pose_options;
-        rest_options.ransac.seed = options_.seed + 104729ull;
+        rest_options.ransac.seed = options_.pose.ransac.seed + 104729ull;
         const AbsolutePoseReport rest =
             EstimateAbsolutePose(camera, rest_pixels, rest_points, WithIterationCap(rest_options, rest_pixels.size()));
         if (rest.success && rest.num_inliers >= options_.min_inliers) {
           Hypothesis second{rest.cam_from_world, rest_pixels, rest_points, rest.inlier_mask, {}};
           std::string why;
-          if (Refine(camera, second.pixels, second.points, options_.max_reprojection_px, &second.pose,
+          if (Refine(camera, second.pixels, second.points, options_.pose.ransac.max_error, &second.pose,
                      &second.inliers, &second.refined, &why) &&
               CenterErrorM(second.pose, rest.cam_from_world) <= options_.max_refinement_shift_m) {
             if (search_if_new(&second) && second.rounds > 0 && second.kept_inliers > primary.kept_inliers) {
@@ -569,18 +544,18 @@ class LocalizerImpl : public Localizer {
       // The first RANSAC's runner-up poses (distinct hypotheses that explain a good
       // share of the same matches), each verified the same way.
       const int min_alternative_inliers = std::max(
-          options_.min_inliers, static_cast<int>(std::ceil(options_.min_alternative_inlier_fraction * ransac.num_inliers)));
+          options_.min_inliers, static_cast<int>(std::ceil(options_.active_search.min_alternative_inlier_fraction * ransac.num_inliers)));
       for (size_t a = 0; a < ransac.alternatives.size(); ++a) {
         if (ransac.alternative_inliers[a] < min_alternative_inliers) continue;
         Hypothesis alternative{ransac.alternatives[a], pixels_first, points_first, {}, {}};
         alternative.inliers.resize(pixels_first.size());
-        const double t2 = options_.max_reprojection_px * options_.max_reprojection_px;
+        const double t2 = options_.pose.ransac.max_error * options_.pose.ransac.max_error;
         for (size_t i = 0; i < pixels_first.size(); ++i) {
           alternative.inliers[i] =
               SquaredReprojectionError(camera, alternative.pose, pixels_first[i], points_first[i]) <= t2;
         }
         std::string why;
-        if (!Refine(camera, alternative.pixels, alternative.points, options_.max_reprojection_px, &alternative.pose,
+        if (!Refine(camera, alternative.pixels, alternative.points, options_.pose.ransac.max_error, &alternative.pose,
                     &alternative.inliers, &alternative.refined, &why) ||
             CenterErrorM(alternative.pose, ransac.alternatives[a]) > options_.max_refinement_shift_m) {
           continue;
@@ -596,10 +571,10 @@ class LocalizerImpl : public Localizer {
     // re-matches more is no better evidence for itself than for the pose (on
     // `small`, taking it registered two poses 1.4 m off that were otherwise refused).
     Rival rival;
-    if (options_.active_search_rounds > 0 && options_.verification.find_rival) {
+    if (options_.active_search.rounds > 0 && options_.verification.find_rival) {
       std::optional<Rigid3d> other = FindRival(camera, pixels_first, points_first, primary.pose, pose_options);
       if (other) {
-        const double t2 = options_.max_reprojection_px * options_.max_reprojection_px;
+        const double t2 = options_.pose.ransac.max_error * options_.pose.ransac.max_error;
         auto first_inliers = [&](const Rigid3d& p) {
           std::vector<char> mask(pixels_first.size());
           for (size_t i = 0; i < pixels_first.size(); ++i) {
@@ -679,7 +654,7 @@ class LocalizerImpl : public Localizer {
     std::vector<char> final_inliers(pixels.size());
     for (size_t i = 0; i < pixels.size(); ++i) {
       final_inliers[i] = SquaredReprojectionError(camera, pose, pixels[i], points[i]) <=
-                         options_.max_reprojection_px * options_.max_reprojection_px;
+                         options_.pose.ransac.max_error * options_.pose.ransac.max_error;
     }
     result.verification = Verify(features, camera, pose, pixels, final_inliers, pixels_first, points_first,
                                  pose_options, rival, result, render);
@@ -724,17 +699,17 @@ class LocalizerImpl : public Localizer {
                                    const std::vector<Eigen::Vector3d>& points, const Rigid3d& pose,
                                    const AbsolutePoseOptions& pose_options) const {
     const PoseVerificationOptions& o = options_.verification;
-    const double t2 = options_.max_reprojection_px * options_.max_reprojection_px;
+    const double t2 = options_.pose.ransac.max_error * options_.pose.ransac.max_error;
     int own = 0;
     for (size_t i = 0; i < pixels.size(); ++i) own += SquaredReprojectionError(camera, pose, pixels[i], points[i]) <= t2;
     const int weakest = std::max(o.competitor_min_inliers, own / 2);
     if (static_cast<int>(pixels.size()) < weakest) return std::nullopt;
     AbsolutePoseOptions elsewhere = pose_options;
-    elsewhere.ransac.seed = options_.seed + 32452843ull;
+    elsewhere.ransac.seed = options_.pose.ransac.seed + 32452843ull;
     elsewhere.ransac.max_alternatives = 0;
     const double share = std::min(1.0, static_cast<double>(weakest) / pixels.size());
     elsewhere.ransac.max_iterations =
-        RequiredIterations(share, 3, options_.ransac_confidence, options_.ransac_max_iterations);
+        RequiredIterations(share, 3, options_.pose.ransac.confidence, options_.pose.ransac.max_iterations);
     elsewhere.ransac.min_iterations = std::min(50, elsewhere.ransac.max_iterations);
     elsewhere.excluded_pose = pose;
     elsewhere.exclusion_center_distance_m = o.competitor_min_distance_m;
@@ -745,7 +720,7 @@ class LocalizerImpl : public Localizer {
     std::vector<char> inliers = other.inlier_mask;
     PoseRefinementReport refined;
     std::string why;
-    if (!Refine(camera, pixels, points, options_.max_reprojection_px, &rival, &inliers, &refined, &why)) return std::nullopt;
+    if (!Refine(camera, pixels, points, options_.pose.ransac.max_error, &rival, &inliers, &refined, &why)) return std::nullopt;
     if (CenterErrorM(rival, pose) <= o.competitor_min_distance_m && RotationErrorDeg(rival, pose) <= o.competitor_min_rotation_deg) {
       return std::nullopt;
     }
@@ -792,7 +767,7 @@ class LocalizerImpl : public Localizer {
     // shop front's points); (b) `rival` (FindRival, verified by active search like
     // the pose: its re-matched inliers against the pose's).
     {
-      const double t2 = options_.max_reprojection_px * options_.max_reprojection_px;
+      const double t2 = options_.pose.ransac.max_error * options_.pose.ransac.max_error;
       std::vector<Eigen::Vector2d> rest_pixels;
       std::vector<Eigen::Vector3d> rest_points;
       for (size_t i = 0; i < pixels_first.size(); ++i) {
@@ -820,11 +795,11 @@ class LocalizerImpl : public Localizer {
       };
       if (static_cast<int>(rest_pixels.size()) >= o.competitor_min_inliers) {
         AbsolutePoseOptions rest_options = pose_options;
-        rest_options.ransac.seed = options_.seed + 15485863ull;
+        rest_options.ransac.seed = options_.pose.ransac.seed + 15485863ull;
         rest_options.ransac.max_alternatives = 0;
         const double weakest = std::min(1.0, static_cast<double>(o.competitor_min_inliers) / rest_pixels.size());
         rest_options.ransac.max_iterations =
-            RequiredIterations(weakest, 3, options_.ransac_confidence, options_.ransac_max_iterations);
+            RequiredIterations(weakest, 3, options_.pose.ransac.confidence, options_.pose.ransac.max_iterations);
         rest_options.ransac.min_iterations = std::min(50, rest_options.ransac.max_iterations);
         const AbsolutePoseReport rest = EstimateAbsolutePose(camera, rest_pixels, rest_points, rest_options);
         if (rest.success) {
@@ -915,7 +890,7 @@ class LocalizerImpl : public Localizer {
   AbsolutePoseOptions WithIterationCap(AbsolutePoseOptions pose_options, size_t n) const {
     const double weakest = std::min(1.0, static_cast<double>(options_.min_inliers) / std::max<size_t>(1, n));
     pose_options.ransac.max_iterations =
-        RequiredIterations(weakest, 3, options_.ransac_confidence, options_.ransac_max_iterations);
+        RequiredIterations(weakest, 3, options_.pose.ransac.confidence, options_.pose.ransac.max_iterations);
     pose_options.ransac.min_iterations = std::min(50, pose_options.ransac.max_iterations);
     return pose_options;
   }
@@ -970,7 +945,7 @@ class LocalizerImpl : public Localizer {
     std::vector<char> selected(map_->images.size(), 0);
     for (const RetrievalMatch& m : retrieved) selected[m.image_index] = 1;
     for (size_t i = 0; i < map_->images.size(); ++i) {
-      if ((image_centers_[i] - center).norm() <= options_.active_search_max_distance_m) selected[i] = 1;
+      if ((image_centers_[i] - center).norm() <= options_.active_search.max_distance_m) selected[i] = 1;
     }
     // Normalised-coordinate box of the image (its border unprojected, with a margin
     // for distortion): points outside it skip the (distorted) projection.
@@ -1037,9 +1012,9 @@ class LocalizerImpl : public Localizer {
       grid[static_cast<size_t>(cy) * cols + cx].push_back(static_cast<int>(s));
     }
     const double r2 = radius * radius;
-    const float ratio2 = static_cast<float>(options_.active_search_ratio * options_.active_search_ratio);
-    const float max_d2 = static_cast<float>(options_.active_search_max_descriptor_distance *
-                                            options_.active_search_max_descriptor_distance);
+    const float ratio2 = static_cast<float>(options_.active_search.ratio * options_.active_search.ratio);
+    const float max_d2 = static_cast<float>(options_.active_search.max_descriptor_distance *
+                                            options_.active_search.max_descriptor_distance);
     struct Best {
       int keypoint = -1;
       float d2 = 0.f;
@@ -1117,7 +1092,6 @@ class LocalizerImpl : public Localizer {
 
   std::shared_ptr<const MapBundle> map_;
   LocalizerOptions options_;
-  MatchingOptions matching_;
   std::unique_ptr<RetrievalIndex> retrieval_;
   std::vector<DatabaseEntry> database_;
   std::vector<Eigen::Vector3d> image_centers_;     // database camera centres (world)

@@ -35,7 +35,7 @@ struct LocalizeArgs {
   int query_first_octave = LocalizerOptions{}.features.first_octave;
   int min_inliers = LocalizerOptions{}.min_inliers;
   int min_tentative_inliers = LocalizerOptions{}.min_tentative_inliers;
-  double max_error_px = LocalizerOptions{}.max_reprojection_px;
+  double max_error_px = LocalizerOptions{}.pose.ransac.max_error;
   double min_confidence = LocalizerOptions{}.verification.min_confidence;
   bool rival = LocalizerOptions{}.verification.find_rival;
 };
@@ -74,13 +74,14 @@ void RunLocalize(const LocalizeArgs& args) {
   Timer load_timer;
   auto map = std::make_shared<const MapBundle>(MapBundle::Load(map_dir));
   LocalizerOptions options;
-  options.top_k = args.top_k;
-  options.seed = args.seed;
+  options.retrieval.top_k = args.top_k;
+  options.matching.seed = args.seed;
+  options.pose.ransac.seed = args.seed;
   options.features.max_features = args.max_features;
   options.features.first_octave = args.query_first_octave;
   options.min_inliers = args.min_inliers;
   options.min_tentative_inliers = args.min_tentative_inliers;
-  options.max_reprojection_px = args.max_error_px;
+  options.pose.ransac.max_error = args.max_error_px;
   options.verification.min_confidence = args.min_confidence;
   options.verification.find_rival = args.rival;
   auto localizer = Localizer::Create(map, options);

@@ -88,7 +88,7 @@ QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   options.depth.occluders.learned_min_inconsistent = flags.verify_masks;
   options.depth.occluders.grow_pixels = flags.mask_growth;
   options.depth.ceiling_bound = !flags.no_ceiling_bound;
-  options.localizer.top_k = flags.top_k;
+  options.localizer.retrieval.top_k = flags.top_k;
   std::string why;
   if (!options.Check(&why)) throw InputError("bad option: " + why);
   return options;

@@ -124,7 +124,7 @@ TEST_F(LocalizerTest, ConcurrentQueriesMatchSequentialOnes) {
 // `dnd localize` differed) and the per-image matches merge in retrieval order.
 TEST_F(LocalizerTest, TwoLocalizersOnOneMapAgreeBitForBit) {
   LocalizerOptions options;
-  options.exhaustive_max_pairs = 0;  // FLANN for every image, the randomised path
+  options.matching.exhaustive_max_pairs = 0;  // FLANN for every image, the randomised path
   auto first = Localizer::Create(map_, options);
   auto second = Localizer::Create(map_, options);
   constexpr int kQueries = 4;
@@ -169,19 +169,19 @@ TEST_F(LocalizerTest, BadInputThrows) {
   EXPECT_THROW(Localizer::Create(no_index, LocalizerOptions{}), InputError);
   EXPECT_THROW(Localizer::Create(std::make_shared<MapBundle>(), LocalizerOptions{}), InputError);
   LocalizerOptions bad;
-  bad.top_k = 0;
+  bad.retrieval.top_k = 0;
   EXPECT_THROW(Localizer::Create(map_, bad), InputError);
   LocalizerOptions bad_matching;
-  bad_matching.flann_mutual_checks = -1;
+  bad_matching.matching.mutual_checks = -1;
   EXPECT_THROW(Localizer::Create(map_, bad_matching), InputError);
   // The runner-up and active-search options are checked too.
   const std::vector<std::function<void(LocalizerOptions*)>> bad_options = {
-      [](LocalizerOptions* o) { o->ransac_alternatives = -1; },
-      [](LocalizerOptions* o) { o->min_alternative_inlier_fraction = 1.5; },
-      [](LocalizerOptions* o) { o->active_search_words = -1; },
-      [](LocalizerOptions* o) { o->active_search_skip_inliers = -1; },
-      [](LocalizerOptions* o) { o->active_search_radius_deg = 50; },
-      [](LocalizerOptions* o) { o->active_search_initial_radius_deg = 0; },
+      [](LocalizerOptions* o) { o->pose.ransac.max_alternatives = -1; },
+      [](LocalizerOptions* o) { o->active_search.min_alternative_inlier_fraction = 1.5; },
+      [](LocalizerOptions* o) { o->active_search.words = -1; },
+      [](LocalizerOptions* o) { o->active_search.skip_inliers = -1; },
+      [](LocalizerOptions* o) { o->active_search.radius_deg = 50; },
+      [](LocalizerOptions* o) { o->active_search.initial_radius_deg = 0; },
   };
   for (size_t i = 0; i < bad_options.size(); ++i) {
     LocalizerOptions o;
