@@ -1,0 +1,173 @@
+#include "localize/internal/verify_pose.h"
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+#include "localize/internal/pose_steps.h"
+
+namespace dnd::internal {
+namespace {
+
+double Clamp01(double x) { return std::clamp(x, 0.0, 1.0); }
+
+}  // namespace
+
+double InlierSpread(const std::vector<cv::KeyPoint>& keypoints, const std::vector<Eigen::Vector2d>& pixels,
+                    const std::vector<char>& inliers, const Camera& camera, int grid_cols, int grid_rows) {
+  const int cells = grid_cols * grid_rows;
+  std::vector<char> has_keypoint(cells, 0), has_inlier(cells, 0);
+  auto cell = [&](double x, double y) {
+    const int cx = std::clamp(static_cast<int>((x + 0.5) * grid_cols / camera.width), 0, grid_cols - 1);
+    const int cy = std::clamp(static_cast<int>((y + 0.5) * grid_rows / camera.height), 0, grid_rows - 1);
+    return cy * grid_cols + cx;
+  };
+  for (const cv::KeyPoint& kp : keypoints) has_keypoint[cell(kp.pt.x, kp.pt.y)] = 1;
+  for (size_t i = 0; i < pixels.size(); ++i) {
+    if (inliers[i]) has_inlier[cell(pixels[i].x(), pixels[i].y())] = 1;
+  }
+  const int with_keypoints = static_cast<int>(std::count(has_keypoint.begin(), has_keypoint.end(), 1));
+  const int with_inliers = static_cast<int>(std::count(has_inlier.begin(), has_inlier.end(), 1));
+  return with_keypoints > 0 ? static_cast<double>(with_inliers) / with_keypoints : 0.0;
+}
+
+void Standardise(std::vector<double>* v) {
+  std::vector<double> sorted = *v;
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double median = sorted[sorted.size() / 2];
+  for (double& x : sorted) x = std::abs(x - median);
+  std::nth_element(sorted.begin(), sorted.begin() + sorted.size() / 2, sorted.end());
+  const double scale = 1.4826 * std::max(1.0, sorted[sorted.size() / 2]);
+  for (double& x : *v) x = (x - median) / scale;
+}
+
+void CheckCompetitor(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
+                     const PoseToVerify& p, PoseVerification* v) {
+  const PoseVerificationOptions& o = options.verification;
+  const std::vector<char> first_inliers =
+      InlierMask(camera, p.pose, *p.pixels_first, *p.points_first, options.pose.ransac.max_error);
+  std::vector<Eigen::Vector2d> rest_pixels;
+  std::vector<Eigen::Vector3d> rest_points;
+  for (size_t i = 0; i < first_inliers.size(); ++i) {
+    if (first_inliers[i]) {
+      ++v->pose_inliers_first;
+    } else {
+      rest_pixels.push_back((*p.pixels_first)[i]);
+      rest_points.push_back((*p.points_first)[i]);
+    }
+  }
+  v->competitor_score = 1.0;
+  // `own`: the pose's inliers on the correspondences the competitor was found on.
+  auto consider = [&](const Rigid3d& competitor, int competitor_inliers, int own, double score, const char* kind) {
+    const double distance = CenterErrorM(competitor, p.pose);
+    const double rotation = RotationErrorDeg(competitor, p.pose);
+    if (competitor_inliers < o.competitor_min_inliers) return;
+    if (distance <= o.competitor_min_distance_m && rotation <= o.competitor_min_rotation_deg) return;
+    if (score >= v->competitor_score && v->competitor_inliers > 0) return;
+    v->competitor_inliers = competitor_inliers;
+    v->competitor_pose_inliers = own;
+    v->competitor_distance_m = distance;
+    v->competitor_rotation_deg = rotation;
+    v->competitor_score = score;
+    v->competitor_kind = kind;
+  };
+  if (static_cast<int>(rest_pixels.size()) >= o.competitor_min_inliers) {
+    AbsolutePoseOptions rest_options = pose_options;
+    rest_options.ransac.seed = pose_options.ransac.seed + 15485863ull;
+    rest_options.ransac.max_alternatives = 0;
+    rest_options = WithIterationCap(rest_options, o.competitor_min_inliers, rest_pixels.size());
+    const AbsolutePoseReport rest = EstimateAbsolutePose(camera, rest_pixels, rest_points, rest_options);
+    if (rest.success) {
+      const double ratio = static_cast<double>(rest.num_inliers) / std::max(1, v->pose_inliers_first);
+      consider(rest.cam_from_world, rest.num_inliers, v->pose_inliers_first,
+               Clamp01((1.0 - ratio) / (1.0 - o.full_score_competitor_ratio)), "elsewhere");
+    }
+  }
+  if (p.rival.found) {
+    // Both counts are of re-matched points, each around its own pose: their
+    // difference in Poisson standard deviations.
+    const double margin = (p.rival.pose_inliers - p.rival.inliers) /
+                          std::sqrt(std::max(1, p.rival.pose_inliers + p.rival.inliers));
+    consider(p.rival.pose, p.rival.inliers, p.rival.pose_inliers, Clamp01(margin / o.rival_good_margin_sigma), "rival");
+  }
+}
+
+void CheckRender(const PoseVerificationOptions& o, const RenderMap& render_map, const Camera& camera,
+                 const Rigid3d& pose, const cv::Mat& grey, PoseVerification* v) {
+  if (grey.empty()) return;
+  const MapBundle& map = *render_map.map;
+  const Eigen::Vector3d center = CameraCenterInWorld(pose);
+  const Eigen::Vector3d axis = pose.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+  const double min_cos = std::cos(o.render_max_angle_deg * M_PI / 180.0);
+  std::vector<std::pair<double, size_t>> near;
+  for (size_t i = 0; i < map.images.size(); ++i) {
+    const double d = ((*render_map.image_centers)[i] - center).norm();
+    if (d > o.render_max_distance_m) continue;
+    const Eigen::Vector3d other_axis = map.images[i].cam_from_world.rotation.conjugate() * Eigen::Vector3d::UnitZ();
+    if (axis.dot(other_axis) < min_cos) continue;
+    near.emplace_back(d, i);
+  }
+  std::sort(near.begin(), near.end());
+  if (static_cast<int>(near.size()) > o.render_images) near.resize(o.render_images);
+  std::vector<char> seen(map.points.size(), 0);
+  std::vector<double> map_grey, image_grey;
+  for (const auto& [d, i] : near) {
+    for (const int32_t id : (*render_map.database)[i].point_ids) {
+      if (seen[id]) continue;
+      seen[id] = 1;
+      const MapPoint& point = map.points[id];
+      const Eigen::Vector3d point_in_cam = pose * point.point_in_world.cast<double>();
+      if (point_in_cam.z() < 0.05) continue;
+      const Eigen::Vector2d uv = camera.ImgFromCam(point_in_cam);
+      const int x = static_cast<int>(std::lround(uv.x())), y = static_cast<int>(std::lround(uv.y()));
+      if (x < 0 || y < 0 || x >= grey.cols || y >= grey.rows) continue;
+      map_grey.push_back(0.299 * point.color[0] + 0.587 * point.color[1] + 0.114 * point.color[2]);
+      image_grey.push_back(grey.at<uint8_t>(y, x));
+    }
+  }
+  v->render_points = static_cast<int>(map_grey.size());
+  // A map without colours (all one grey: bundles assembled in code) cannot be
+  // compared.
+  const bool coloured = std::any_of(map_grey.begin(), map_grey.end(),
+                                    [&](double g) { return std::abs(g - map_grey.front()) > 1.0; });
+  if (v->render_points < o.render_min_points || !coloured) return;
+  Standardise(&map_grey);
+  Standardise(&image_grey);
+  int agree = 0;
+  for (size_t k = 0; k < map_grey.size(); ++k) agree += std::abs(map_grey[k] - image_grey[k]) <= o.render_tolerance_sd;
+  v->render_agreement = static_cast<double>(agree) / v->render_points;
+  v->render_score = Clamp01((v->render_agreement - o.render_chance) / (o.render_good - o.render_chance));
+}
+
+PoseVerification VerifyPose(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options,
+                            const std::vector<cv::KeyPoint>& keypoints, const Camera& camera, const PoseToVerify& p,
+                            const RenderMap& map, const cv::Mat& grey) {
+  const PoseVerificationOptions& o = options.verification;
+  PoseVerification v;
+  v.checked = true;
+  v.inlier_score = Clamp01(static_cast<double>(p.num_inliers) / o.good_inliers);
+  v.spread = InlierSpread(keypoints, *p.pixels, *p.inliers, camera, o.grid_cols, o.grid_rows);
+  v.spread_score = Clamp01(v.spread / o.good_spread);
+  CheckCompetitor(options, pose_options, camera, p, &v);
+  CheckRender(o, map, camera, p.pose, grey, &v);
+  // Covariance: the camera centre's 1-sigma.
+  const double sigma_m = std::sqrt(std::max(0.0, p.covariance.bottomRightCorner<3, 3>().trace()));
+  v.covariance_score = options.refinement.compute_covariance
+                           ? Clamp01((o.bad_sigma_m - sigma_m) / (o.bad_sigma_m - o.good_sigma_m))
+                           : -1.0;
+  v.confidence = 1.0;
+  v.weakest = "none";
+  for (const auto& [name, score] : {std::pair<const char*, double>{"inliers", v.inlier_score},
+                                    {"spread", v.spread_score},
+                                    {"competitor", v.competitor_score},
+                                    {"render", o.render_in_confidence ? v.render_score : -1.0},
+                                    {"covariance", v.covariance_score}}) {
+    if (score >= 0 && score < v.confidence) {
+      v.confidence = score;
+      v.weakest = name;
+    }
+  }
+  return v;
+}
+
+}  // namespace dnd::internal

@@ -1,0 +1,93 @@
+// localize/internal/verify_pose.h: the verification's scores on hand-made poses
+// and correspondences with known answers.
+#include "localize/internal/verify_pose.h"
+
+#include <random>
+
+#include <gtest/gtest.h>
+
+#include "localize/internal/pose_steps.h"
+#include "tests/localize/pose_test_util.h"
+
+namespace dnd {
+namespace {
+
+TEST(LocaliserVerify, SpreadIsTheShareOfKeypointCellsWithAnInlier) {
+  const Camera camera = Camera::Pinhole(80, 60, 50, 50, 40, 30);  // 8 x 6 cells of 10 px
+  const std::vector<cv::KeyPoint> keypoints = {cv::KeyPoint(cv::Point2f(5, 5), 1), cv::KeyPoint(cv::Point2f(15, 5), 1),
+                                               cv::KeyPoint(cv::Point2f(75, 55), 1),
+                                               cv::KeyPoint(cv::Point2f(45, 25), 1)};
+  // Inliers in two keypoint cells, an outlier in a third, and an inlier in a cell
+  // without keypoints, which counts too (in the localiser every inlier is a keypoint).
+  const std::vector<Eigen::Vector2d> pixels = {{4, 6}, {76, 54}, {16, 4}, {25, 45}};
+  const std::vector<char> inliers = {1, 1, 0, 1};
+  EXPECT_DOUBLE_EQ(internal::InlierSpread(keypoints, pixels, inliers, camera, 8, 6), 3.0 / 4.0);
+  EXPECT_DOUBLE_EQ(internal::InlierSpread(keypoints, pixels, {0, 0, 0, 0}, camera, 8, 6), 0.0);
+  EXPECT_DOUBLE_EQ(internal::InlierSpread({}, pixels, inliers, camera, 8, 6), 0.0);
+}
+
+TEST(LocaliserVerify, StandardiseByMedianAndMad) {
+  std::vector<double> v = {1, 2, 3, 4, 100};
+  internal::Standardise(&v);  // median 3, MAD 1
+  const std::vector<double> expected = {-2 / 1.4826, -1 / 1.4826, 0, 1 / 1.4826, 97 / 1.4826};
+  for (size_t i = 0; i < v.size(); ++i) EXPECT_NEAR(v[i], expected[i], 1e-12) << i;
+  std::vector<double> flat = {5, 5, 5};  // MAD 0, floored at 1 grey level
+  internal::Standardise(&flat);
+  EXPECT_EQ(flat, (std::vector<double>{0, 0, 0}));
+}
+
+TEST(LocaliserVerify, ARepeatedPlaceIsTheCompetitorAndSetsTheConfidence) {
+  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  std::mt19937_64 rng(4);
+  const Rigid3d pose = test::RandomPose(rng);
+  Rigid3d elsewhere = pose;
+  elsewhere.translation += Eigen::Vector3d(0, 3.0, 0);
+  const test::Correspondences own = test::MakeCorrespondences(camera, pose, 60, 0.0, 0.2, rng);
+  const test::Correspondences other = test::MakeCorrespondences(camera, elsewhere, 30, 0.0, 0.2, rng);
+  std::vector<Eigen::Vector2d> pixels = own.pixels;
+  std::vector<Eigen::Vector3d> points = own.points_in_world;
+  pixels.insert(pixels.end(), other.pixels.begin(), other.pixels.end());
+  points.insert(points.end(), other.points_in_world.begin(), other.points_in_world.end());
+  const LocalizerOptions options;
+  const std::vector<char> inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
+  internal::PoseToVerify p{pose, 60, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers, &pixels, &points, {}};
+  std::vector<cv::KeyPoint> keypoints;
+  for (const Eigen::Vector2d& px : pixels) keypoints.emplace_back(cv::Point2f(px.x(), px.y()), 1.f);
+  const PoseVerification v =
+      internal::VerifyPose(options, options.pose, keypoints, camera, p, internal::RenderMap{}, cv::Mat());
+  EXPECT_TRUE(v.checked);
+  EXPECT_EQ(v.pose_inliers_first, 60);
+  EXPECT_EQ(v.competitor_kind, "elsewhere");
+  EXPECT_EQ(v.competitor_inliers, 30);
+  EXPECT_NEAR(v.competitor_distance_m, 3.0, 0.01);
+  EXPECT_NEAR(v.competitor_score, 0.5, 1e-9);  // 1 - 30 / 60
+  EXPECT_DOUBLE_EQ(v.inlier_score, 1.0);       // 60 >= good_inliers (40)
+  EXPECT_DOUBLE_EQ(v.covariance_score, 1.0);   // zero covariance
+  EXPECT_EQ(v.render_score, -1);               // no image: not checked
+  // The confidence is the lowest score, named.
+  const double lowest = std::min({v.inlier_score, v.spread_score, v.competitor_score, v.covariance_score});
+  EXPECT_DOUBLE_EQ(v.confidence, lowest);
+  EXPECT_EQ(v.weakest, v.competitor_score <= v.spread_score ? "competitor" : "spread");
+}
+
+TEST(LocaliserVerify, ARivalScoresByItsPoissonMargin) {
+  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  std::mt19937_64 rng(8);
+  const Rigid3d pose = test::RandomPose(rng);
+  const test::Correspondences own = test::MakeCorrespondences(camera, pose, 80, 0.0, 0.2, rng);
+  const std::vector<char> inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
+  Rigid3d rival_pose = pose;
+  rival_pose.translation += Eigen::Vector3d(1.0, 0, 0);
+  internal::PoseToVerify p{pose, 80, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers, &own.pixels,
+                           &own.points_in_world, internal::Rival{true, rival_pose, 64, 100}};
+  PoseVerification v;
+  const LocalizerOptions options;
+  internal::CheckCompetitor(options, options.pose, camera, p, &v);
+  EXPECT_EQ(v.competitor_kind, "rival");
+  // (100 - 64) / sqrt(164) = 2.81 sigma, over 3.29 for a full score.
+  EXPECT_NEAR(v.competitor_score, (100 - 64) / std::sqrt(164.0) / 3.29, 1e-9);
+  EXPECT_EQ(v.competitor_pose_inliers, 100);
+}
+
+}  // namespace
+}  // namespace dnd
