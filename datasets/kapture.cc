@@ -274,16 +274,30 @@ void WriteKapture(const fs::path& root, const Kapture& kapture) {
   WriteOrRemove(dir / "rigs.txt", "# rig_id, sensor_id, qw, qx, qy, qz, tx, ty, tz\n", rigs,
                 !kapture.rigs.empty());
 
-  std::string trajectories;
-  for (const auto& [key, pose] : kapture.trajectories) {
-    trajectories += fmt::format("{}, {}, {}\n", key.first, key.second, FormatPose(pose));
+  if (kapture.trajectories.empty()) {
+    WriteOrRemove(dir / "trajectories.txt", "", "", false);
+  } else {
+    WriteKaptureTrajectories(dir / "trajectories.txt", kapture.trajectories);
   }
-  WriteOrRemove(dir / "trajectories.txt", "# timestamp, device_id, qw, qx, qy, qz, tx, ty, tz\n",
-                trajectories, !kapture.trajectories.empty());
   WriteOrRemove(dir / "records_camera.txt", "# timestamp, device_id, image_path\n",
                 FormatRecords(kapture.records_camera), !kapture.records_camera.empty());
   WriteOrRemove(dir / "records_depth.txt", "# timestamp, device_id, depth_map_path\n",
                 FormatRecords(kapture.records_depth), !kapture.records_depth.empty());
+}
+
+void WriteKaptureTrajectories(const fs::path& path, const KaptureTrajectories& trajectories, PoseDigits digits) {
+  std::string text = std::string(kHeader) + "# timestamp, device_id, qw, qx, qy, qz, tx, ty, tz\n";
+  for (const auto& [key, pose] : trajectories) {
+    const Eigen::Quaterniond& q = pose.rotation;
+    const Eigen::Vector3d& t = pose.translation;
+    if (digits == PoseDigits::kShortest) {
+      text += fmt::format("{}, {}, {}\n", key.first, key.second, FormatPose(pose));
+    } else {
+      text += fmt::format("{}, {}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}\n", key.first,
+                          key.second, q.w(), q.x(), q.y(), q.z(), t.x(), t.y(), t.z());
+    }
+  }
+  WriteTextFile(path, text);
 }
 
 KaptureTrajectories ReadKaptureTrajectories(const fs::path& path) {

@@ -82,6 +82,17 @@ KaptureTrajectories ReadKaptureTrajectories(const fs::path& path);
 // the caller writes to RecordsDataDir(root)). Overwrites existing text files.
 void WriteKapture(const fs::path& root, const Kapture& kapture);
 
+// How a trajectories file prints its numbers; both read back to the same doubles.
+enum class PoseDigits {
+  kShortest,       // the shortest text that reads back exactly (WriteKapture's)
+  kSignificant17,  // %.17g: dnd localize's EST files, kept so that their bytes stay comparable
+};
+// Writes a stand-alone trajectories file (the format ReadKaptureTrajectories reads,
+// lines in (timestamp, device) order), the header even when there are no poses;
+// WriteKapture writes sensors/trajectories.txt the same way.
+void WriteKaptureTrajectories(const fs::path& path, const KaptureTrajectories& trajectories,
+                              PoseDigits digits = PoseDigits::kShortest);
+
 fs::path RecordsDataDir(const fs::path& root);               // root/sensors/records_data
 fs::path RecordPath(const fs::path& root, const KaptureRecord& record);  // absolute file
 fs::path MaskPath(const fs::path& root, const std::string& image_path);  // root/masks/<image>.png

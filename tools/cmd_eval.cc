@@ -92,7 +92,7 @@ void RunEvalPose(const PoseFlags& flags) {
   // A prediction folder is accepted too: its sensors/trajectories.txt is the estimate.
   fs::path est = flags.est;
   if (fs::is_directory(est)) est = est / "sensors" / "trajectories.txt";
-  const Trajectories estimate = ReadTrajectoriesFile(est);
+  const Trajectories estimate = ReadKaptureTrajectories(est);
   const PoseEvalResult result = EvaluatePoses(gt, estimate);
   if (result.queries == 0) {
     throw InputError(flags.gt, 0, "no camera record of the GT has a pose: nothing to evaluate");

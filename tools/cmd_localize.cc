@@ -114,7 +114,7 @@ void RunLocalize(const LocalizeArgs& args) {
   }, tbb::simple_partitioner());
   progress.Finish();
 
-  std::string trajectories = "# kapture format: 1.1\n# timestamp, device_id, qw, qx, qy, qz, tx, ty, tz\n";
+  KaptureTrajectories trajectories;
   std::string log;
   std::map<std::string, std::vector<double>> stage_ms;
   int registered = 0;
@@ -132,13 +132,9 @@ void RunLocalize(const LocalizeArgs& args) {
       continue;
     }
     ++registered;
-    const Eigen::Quaterniond& q = r.cam_from_world.rotation;
-    const Eigen::Vector3d& t = r.cam_from_world.translation;
-    trajectories += fmt::format("{}, {}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}\n",
-                                record.timestamp, record.sensor_id, q.w(), q.x(), q.y(), q.z(), t.x(),
-                                t.y(), t.z());
+    trajectories.emplace(std::make_pair(record.timestamp, record.sensor_id), r.cam_from_world);
   }
-  WriteTextFile(args.out, trajectories);
+  WriteKaptureTrajectories(args.out, trajectories, PoseDigits::kSignificant17);
   if (!args.log.empty()) WriteTextFile(args.log, log);
 
   std::string stages;

@@ -6,7 +6,6 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
-#include "datasets/internal/text_parse.h"
 
 namespace dnd {
 namespace {
@@ -28,33 +27,6 @@ struct Threshold {
 constexpr Threshold kThresholds[3] = {{0.1, 1.0}, {0.25, 2.0}, {1.0, 5.0}};
 
 }  // namespace
-
-Trajectories ReadTrajectoriesFile(const fs::path& path) {
-  if (!fs::is_regular_file(path)) throw InputError(path.string(), 0, "trajectories file not found");
-  const std::string file = path.string();
-  Trajectories trajectories;
-  for (const auto& line : internal::DataLines(ReadTextFile(path))) {
-    const auto f = internal::SplitComma(line.text);
-    if (f.size() != 9) {
-      throw InputError(file, line.number,
-                       fmt::format("expected 9 fields 'timestamp, device_id, qw, qx, qy, qz, tx, ty, tz', found {}",
-                                   f.size()));
-    }
-    const int64_t timestamp = internal::ParseInt64(f[0], "timestamp", file, line.number);
-    if (f[1].empty()) throw InputError(file, line.number, "empty device id");
-    double v[7];
-    static const char* names[7] = {"qw", "qx", "qy", "qz", "tx", "ty", "tz"};
-    for (int i = 0; i < 7; ++i) v[i] = internal::ParseDouble(f[2 + i], names[i], file, line.number);
-    if (v[0] * v[0] + v[1] * v[1] + v[2] * v[2] + v[3] * v[3] < 1e-24) {
-      throw InputError(file, line.number, "quaternion has zero norm");
-    }
-    const Rigid3d pose = CamFromWorldFromKapture(v[0], v[1], v[2], v[3], v[4], v[5], v[6]);
-    if (!trajectories.emplace(std::make_pair(timestamp, f[1]), pose).second) {
-      throw InputError(file, line.number, fmt::format("duplicate pose for ({}, {})", timestamp, f[1]));
-    }
-  }
-  return trajectories;
-}
 
 PoseEvalResult EvaluatePoses(const Kapture& gt, const Trajectories& estimate) {
   PoseEvalResult result;

@@ -18,13 +18,9 @@
 
 namespace dnd {
 
-// (timestamp, sensor id) -> cam_from_world, as in a kapture trajectories.txt.
-using Trajectories = std::map<std::pair<int64_t, std::string>, Rigid3d>;
-
-// Reads a stand-alone kapture trajectories file
-// ("timestamp, device_id, qw, qx, qy, qz, tx, ty, tz"; '#' comments). Throws
-// InputError(file, line) on a malformed line or a missing file.
-Trajectories ReadTrajectoriesFile(const fs::path& path);
+// (timestamp, sensor id) -> cam_from_world, as in a kapture trajectories.txt (read
+// with ReadKaptureTrajectories).
+using Trajectories = KaptureTrajectories;
 
 struct PoseQueryError {
   int64_t timestamp = 0;

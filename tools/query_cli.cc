@@ -17,14 +17,17 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
                       "masks painted at its ground contact over the prediction) or network (the network's own)")
       ->check(CLI::IsMember({"contact", "network"}))
       ->capture_default_str();
-  // --occluders: the former name, still accepted from old scripts.
-  command->add_option("--masks,--occluders", flags->occluders,
+  const auto mask_sources = CLI::IsMember({"learned", "appearance", "gt", "detector", "none"});
+  command->add_option("--masks", flags->occluders,
                       "Person masks, whose pixels' prior points are removed and whose people are painted: "
                       "learned (the person segmenter on the image), appearance (map colour vs query pixel), "
                       "gt (GT person masks, where the command has them), detector (person boxes from "
-                      "--detector), none")
-      ->check(CLI::IsMember({"learned", "appearance", "gt", "detector", "none"}))
+                      "--detector), none. --occluders, its former name (dnd depth and the other commands "
+                      "say --masks), is still accepted but deprecated")
+      ->check(mask_sources)
       ->capture_default_str();
+  // Hidden (empty group): old scripts keep working, new ones see one name.
+  command->add_option("--occluders", flags->occluders, "Deprecated: --masks")->check(mask_sources)->group("");
   command->add_option("--detector", flags->detector,
                       "Person detector folder (<name>.cfg + <name>.weights) for --masks detector");
   command->add_option("--segmenter", flags->segmenter,

@@ -82,6 +82,42 @@ TEST(Kapture, WriteReadRoundTripKeepsEverything) {
   EXPECT_EQ(r.DepthRecordForImagePath("no/such.png"), nullptr);
 }
 
+TEST(Kapture, TrajectoriesFileRoundTripBothDigitsAndMalformedLine) {
+  const auto dir = test::MakeTempDir("kapture_trajectories");
+  KaptureTrajectories poses;
+  poses[{300, "cam1"}] = Pose(2.9, {-0.3, 1, 0.1}, {1e-7, -123.456789012345, 0.1 + 0.2});
+  poses[{100, "cam0"}] = Pose(0.3, {1, 2, 3}, {0.5, -1.0 / 3.0, 2e5});
+  poses[{100, "rig"}] = Pose(M_PI, {0, 0, 1}, {0, 0, 0});
+  for (const PoseDigits digits : {PoseDigits::kShortest, PoseDigits::kSignificant17}) {
+    const fs::path path = dir / "est.txt";
+    WriteKaptureTrajectories(path, poses, digits);
+    const KaptureTrajectories back = ReadKaptureTrajectories(path);
+    ASSERT_EQ(back.size(), poses.size());
+    for (const auto& [key, pose] : poses) {
+      // Both formats read back to the very same doubles.
+      const Rigid3d& read = back.at(key);
+      EXPECT_EQ(read.rotation.coeffs(), pose.rotation.coeffs()) << key.first << " " << key.second;
+      EXPECT_EQ(read.translation, pose.translation) << key.first << " " << key.second;
+    }
+    const std::string text = ReadTextFile(path);
+    EXPECT_EQ(text.rfind("# kapture format: 1.1\n# timestamp, device_id, qw, qx, qy, qz, tx, ty, tz\n100, cam0, ", 0),
+              0u);
+  }
+  // No poses: the header alone, which reads back as no poses.
+  WriteKaptureTrajectories(dir / "none.txt", {});
+  EXPECT_TRUE(ReadKaptureTrajectories(dir / "none.txt").empty());
+  // A line with 8 fields: the error names the file and the line.
+  std::ofstream(dir / "bad.txt") << "# kapture format: 1.1\n100, cam0, 1, 0, 0, 0, 1, 2, 3\n101, cam0, 1, 0, 0, 0, 1, 2\n";
+  try {
+    ReadKaptureTrajectories(dir / "bad.txt");
+    FAIL() << "a malformed line was accepted";
+  } catch (const InputError& e) {
+    EXPECT_EQ(e.line(), 3);
+    EXPECT_NE(std::string(e.what()).find("bad.txt:3"), std::string::npos) << e.what();
+  }
+  EXPECT_THROW(ReadKaptureTrajectories(dir / "absent.txt"), InputError);
+}
+
 TEST(Kapture, DepthRecordFilesRoundTrip) {
   const auto dir = test::MakeTempDir("kapture_depth");
   Kapture k = MakeKapture();

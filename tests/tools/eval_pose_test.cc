@@ -75,23 +75,5 @@ TEST(EvalPose, ExactEstimateHasZeroErrorAndNoEstimateNullMedians) {
   EXPECT_EQ(none.recall_1m_5deg, 0.0);
 }
 
-TEST(EvalPose, TrajectoriesFileRoundTripAndMalformedLine) {
-  const auto dir = test::MakeTempDir("eval_pose");
-  const Kapture gt = GtWithQueries(2);
-  WriteKapture(dir, gt);
-  const Trajectories t = ReadTrajectoriesFile(dir / "sensors" / "trajectories.txt");
-  ASSERT_EQ(t.size(), 2u);
-  EXPECT_NEAR(CenterErrorM(t.at({101, "cam0"}), gt.trajectories.at({101, "cam0"})), 0, 1e-12);
-  std::ofstream(dir / "bad.txt") << "# kapture format: 1.1\n100, cam0, 1, 0, 0, 0, 1, 2\n";
-  try {
-    ReadTrajectoriesFile(dir / "bad.txt");
-    FAIL();
-  } catch (const InputError& e) {
-    EXPECT_EQ(e.line(), 2);
-    EXPECT_NE(std::string(e.what()).find("bad.txt:2"), std::string::npos);
-  }
-  EXPECT_THROW(ReadTrajectoriesFile(dir / "absent.txt"), InputError);
-}
-
 }  // namespace
 }  // namespace dnd
