@@ -23,7 +23,7 @@
 
 namespace dnd {
 
-// Checks a registered pose must pass (localize/localizer.cc, Verify): each gives a
+// Checks a registered pose must pass (localize/internal/verify_pose.h): each gives a
 // score in [0, 1] (1 = no doubt) and the pose's confidence is the lowest of them; a
 // pose below min_confidence is refused, the reason naming that check. Measured in
 // docs/localize.md#pose-verification.
