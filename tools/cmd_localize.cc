@@ -35,7 +35,7 @@ struct LocalizeArgs {
   int query_first_octave = LocalizerOptions{}.features.first_octave;
   int min_inliers = LocalizerOptions{}.min_inliers;
   int min_tentative_inliers = LocalizerOptions{}.min_tentative_inliers;
-  double max_error_px = LocalizerOptions{}.max_reprojection_px;
+  double max_error_px = LocalizerOptions{}.pose.ransac.max_error;
   double min_confidence = LocalizerOptions{}.verification.min_confidence;
   bool rival = LocalizerOptions{}.verification.find_rival;
 };
@@ -74,13 +74,14 @@ void RunLocalize(const LocalizeArgs& args) {
   Timer load_timer;
   auto map = std::make_shared<const MapBundle>(MapBundle::Load(map_dir));
   LocalizerOptions options;
-  options.top_k = args.top_k;
-  options.seed = args.seed;
+  options.retrieval.top_k = args.top_k;
+  options.matching.seed = args.seed;
+  options.pose.ransac.seed = args.seed;
   options.features.max_features = args.max_features;
   options.features.first_octave = args.query_first_octave;
   options.min_inliers = args.min_inliers;
   options.min_tentative_inliers = args.min_tentative_inliers;
-  options.max_reprojection_px = args.max_error_px;
+  options.pose.ransac.max_error = args.max_error_px;
   options.verification.min_confidence = args.min_confidence;
   options.verification.find_rival = args.rival;
   auto localizer = Localizer::Create(map, options);
@@ -113,7 +114,7 @@ void RunLocalize(const LocalizeArgs& args) {
   }, tbb::simple_partitioner());
   progress.Finish();
 
-  std::string trajectories = "# kapture format: 1.1\n# timestamp, device_id, qw, qx, qy, qz, tx, ty, tz\n";
+  KaptureTrajectories trajectories;
   std::string log;
   std::map<std::string, std::vector<double>> stage_ms;
   int registered = 0;
@@ -131,13 +132,9 @@ void RunLocalize(const LocalizeArgs& args) {
       continue;
     }
     ++registered;
-    const Eigen::Quaterniond& q = r.cam_from_world.rotation;
-    const Eigen::Vector3d& t = r.cam_from_world.translation;
-    trajectories += fmt::format("{}, {}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}, {:.17g}\n",
-                                record.timestamp, record.sensor_id, q.w(), q.x(), q.y(), q.z(), t.x(),
-                                t.y(), t.z());
+    trajectories.emplace(std::make_pair(record.timestamp, record.sensor_id), r.cam_from_world);
   }
-  WriteTextFile(args.out, trajectories);
+  WriteKaptureTrajectories(args.out, trajectories, PoseDigits::kSignificant17);
   if (!args.log.empty()) WriteTextFile(args.log, log);
 
   std::string stages;
