@@ -7,6 +7,8 @@
 // in_process_stages_in_series: the same pipeline with overlap_occluders off (person
 // masks found after localisation instead of beside it), alternated request by
 // request with the baseline, so the two see the same machine.
+// in_process_without_second_opinion: the same with --second-opinion none (one
+// segmenter), alternated request by request with the baseline.
 // in_process_other_thread: the baseline's requests again from a second thread.
 // http_latency_1_client_jpeg: the one-client requests with the frames sent as JPEG
 // (quality 95, as cameras stream them) instead of the dataset's PNG files.
@@ -236,9 +238,12 @@ int main(int argc, char** argv) {
     QueryPipelineOptions series_options = options;
     series_options.overlap_occluders = false;
     const std::shared_ptr<const QueryPipeline> series = QueryPipeline::Create(bundle, series_options);
+    QueryPipelineOptions single_options = options;
+    single_options.depth.second_opinion.model_path = "none";
+    const std::shared_ptr<const QueryPipeline> single = QueryPipeline::Create(bundle, single_options);
 
     // Baseline: in-process, one request at a time.
-    std::vector<double> direct, in_series;
+    std::vector<double> direct, in_series, one_segmenter;
     StageTimes stages;
     int registered = 0;
     std::vector<Rigid3d> registered_poses;
@@ -253,6 +258,9 @@ int main(int argc, char** argv) {
       Timer ts;
       series->Query(images[k], camera, true);
       in_series.push_back(ts.ElapsedMs());
+      Timer t1;
+      single->Query(images[k], camera, true);
+      one_segmenter.push_back(t1.ElapsedMs());
     }
     // The same requests from a thread other than main, as the server's workers call
     // the pipeline: the gap between in-process and server stage times shows here.
@@ -273,6 +281,7 @@ int main(int argc, char** argv) {
     }
     out["baseline_in_process"] = Stats(direct);
     out["in_process_stages_in_series"] = Stats(in_series);
+    out["in_process_without_second_opinion"] = Stats(one_segmenter);
     out["baseline_registered"] = registered;
     out["stage_median_ms"] = StageMedians(stages);
     out["reprojection"] = ReprojectionBench(*bundle, camera, registered_poses, options.depth.reproject);

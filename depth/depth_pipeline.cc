@@ -20,6 +20,7 @@ bool DepthPipelineOptions::Check(std::string* why) const {
   }
   if (occluders.source == OccluderMaskSource::kDetector && !detector.Check(why)) return false;
   if (occluders.source == OccluderMaskSource::kLearned && !segmenter.Check(why)) return false;
+  if (!second_opinion.Check(why)) return false;
   return true;
 }
 
@@ -37,6 +38,12 @@ nlohmann::json DepthFrame::Summary() const {
           {"detections", detections},
           {"ceiling_lowered_pixels", ceiling_lowered_pixels},
           {"people", people_json},
+          {"second_opinion",
+           {{"asked", second_opinion.asked},
+            {"outside_share", second_opinion.outside_rate},
+            {"proposals", second_opinion.proposals},
+            {"confirmed", second_opinion.confirmed},
+            {"added_pixels", second_opinion.added_pixels}}},
           {"timing_ms", {{"reproject", reproject_ms}, {"filter", filter_ms}, {"complete", complete_ms}}}};
 }
 
@@ -67,7 +74,21 @@ DepthPipeline::DepthPipeline(std::shared_ptr<const MapReprojector> reprojector, 
   serialize_completion_ = options.completion.method == CompletionMethod::kNetwork;
   if (options.occluders.source == OccluderMaskSource::kDetector)
     detector_ = std::make_unique<PersonDetector>(options.detector);
-  if (options.occluders.source == OccluderMaskSource::kLearned) segmenter_ = PersonSegmenter::Load(options.segmenter);
+  if (options.occluders.source == OccluderMaskSource::kLearned) {
+    segmenter_ = PersonSegmenter::Load(options.segmenter);
+    std::string second_path = options.second_opinion.model_path;
+    if (second_path == "auto") {
+      const fs::path shipped = DefaultSegmenterPath();
+      std::error_code ec;
+      const bool first_is_shipped = fs::equivalent(segmenter_->model_path(), shipped, ec);
+      second_path = first_is_shipped || ec ? "" : shipped.string();
+    }
+    if (!second_path.empty() && second_path != "none") {
+      PersonSegmenterOptions second;
+      second.model_path = second_path;
+      second_segmenter_ = PersonSegmenter::Load(second);
+    }
+  }
   ceiling_plane_in_world_ = PlaneFromJson(map.info, kCeilingPlaneKey);
   floor_plane_in_world_ = PlaneFromJson(map.info, kFloorPlaneKey);
   floor_source_ = "map";
@@ -114,6 +135,10 @@ OccluderMasks DepthPipeline::FindOccluders(const cv::Mat& image, const cv::Mat& 
     masks.mask = InstancesFromProbabilities(people, segmenter_->options());
     masks.head_width = people.head_width;
     masks.probability = people.person;
+    if (second_segmenter_ && !options_.second_opinion.only_when_decidable) {
+      masks.second = second_segmenter_->Predict(image);
+      masks.second_instances = InstancesFromProbabilities(masks.second, second_segmenter_->options());
+    }
   }
   masks.ms = timer.ElapsedMs();
   return masks;
@@ -133,7 +158,9 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
 
   timer.Restart();
   frame.detections = masks.detections;
-  frame.filtered = FilterOccluders(frame.prior, image, masks.mask, options_.occluders, masks.probability);
+  const OccluderMasks people =
+      second_segmenter_ ? WithSecondOpinion(frame.prior, image, masks, &frame.second_opinion) : masks;
+  frame.filtered = FilterOccluders(frame.prior, image, people.mask, options_.occluders, people.probability);
   frame.filter_ms = masks.ms + timer.ElapsedMs();
 
   timer.Restart();
@@ -141,7 +168,7 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
   input.image = image;
   input.sparse_depth = frame.filtered.depth;
   input.person_mask = frame.filtered.person_mask;
-  input.person_head_width = masks.head_width;
+  input.person_head_width = people.head_width;
   if (!frame.filtered.person_mask.empty()) {
     input.occluded_depth = frame.prior.depth.clone();
     input.occluded_depth.setTo(0, frame.filtered.removed == 0);
@@ -159,6 +186,26 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
     frame.ceiling_lowered_pixels = ClampDepthBelowCeiling(camera, cam_from_world, *ceiling_plane_in_world_, &frame.depth);
   frame.complete_ms = timer.ElapsedMs();
   return frame;
+}
+
+OccluderMasks DepthPipeline::WithSecondOpinion(const SparsePrior& prior, const cv::Mat& image,
+                                               const OccluderMasks& masks, SecondOpinionStats* stats) const {
+  OccluderMasks out = masks;
+  const cv::Mat inconsistent = AppearanceInconsistency(prior, image, options_.occluders.appearance);
+  if (out.second_instances.empty()) {
+    stats->outside_rate = InconsistentShareOutside(prior, inconsistent, masks.mask);
+    if (!SecondOpinionCanConfirm(stats->outside_rate, options_.second_opinion)) return masks;
+    out.second = second_segmenter_->Predict(image);
+    out.second_instances = InstancesFromProbabilities(out.second, second_segmenter_->options());
+  }
+  stats->asked = true;
+  out.mask = masks.mask.empty() ? cv::Mat(image.size(), CV_16U, cv::Scalar(0)) : masks.mask.clone();
+  if (out.mask.type() != CV_16UC1) throw InputError("depth pipeline: learned masks must be CV_16U instances");
+  out.probability = masks.probability.empty() ? cv::Mat(image.size(), CV_32F, cv::Scalar(0)) : masks.probability.clone();
+  out.head_width = masks.head_width.clone();
+  AddConfirmedPeople(prior, inconsistent, out.second, out.second_instances, options_.second_opinion, &out.mask,
+                     &out.probability, &out.head_width, stats);
+  return out;
 }
 
 int SubsamplePrior(SparsePrior* prior, int max_points, uint64_t seed) {

@@ -23,6 +23,7 @@
 #include "depth/person_detector.h"
 #include "depth/person_segmenter.h"
 #include "depth/reproject_map.h"
+#include "depth/second_opinion.h"
 #include "mapping/map_bundle.h"
 
 namespace dnd {
@@ -42,6 +43,9 @@ struct DepthPipelineOptions {
   OccluderFilterOptions occluders{OccluderMaskSource::kLearned};
   PersonDetectorOptions detector;
   PersonSegmenterOptions segmenter;     // for source kLearned (empty model_path = shipped)
+  // For source kLearned: a second segmenter whose people join the first's where the
+  // map confirms them (depth/second_opinion.h); empty model_path = none.
+  SecondOpinionOptions second_opinion;
   CompletionOptions completion;
   // Lower the completed depth to the map's ceiling plane where a pixel's ray meets
   // it first (depth/venue_bounds.h); maps without a ceiling are unaffected.
@@ -59,6 +63,10 @@ struct OccluderMasks {
   cv::Mat mask;        // CV_16U instances or CV_8U (> 0 = person); empty = none
   cv::Mat head_width;  // CV_32F pixels, learned source with a scale output only
   cv::Mat probability; // CV_32F person probability, learned source only (mask growth)
+  // The second opinion's people (DepthPipelineOptions::second_opinion), learned
+  // source only; empty without one. Run admits those the map confirms.
+  PersonProbabilities second;
+  cv::Mat second_instances;  // CV_16U
   int detections = 0;  // person boxes (detector source only)
   double ms = 0;       // time taken to find them
 };
@@ -71,9 +79,11 @@ struct DepthFrame {
   int detections = 0;              // person boxes (detector source only)
   int ceiling_lowered_pixels = 0;  // pixels the ceiling bound lowered
   std::vector<PersonDepth> people;  // how each occluder instance got its depth (painting methods)
+  SecondOpinionStats second_opinion;  // what the second segmenter proposed and the map confirmed
   double reproject_ms = 0, filter_ms = 0, complete_ms = 0;
   // {"prior_points", "prior_pixels", "removed_pixels", "detections", "ceiling_lowered_pixels",
-  //  "people": [PersonDepthJson...], "timing_ms": {...}}
+  //  "people": [PersonDepthJson...], "second_opinion": {"asked", "outside_share", "proposals",
+  //  "confirmed", "added_pixels"}, "timing_ms": {...}}
   nlohmann::json Summary() const;
 };
 
@@ -121,11 +131,17 @@ class DepthPipeline {
   const DepthPipelineOptions& options() const { return options_; }
 
  private:
+  // `masks` with masks.second's people that the map confirms at this prior (deep
+  // copies; `masks` itself is left as it is).
+  OccluderMasks WithSecondOpinion(const SparsePrior& prior, const cv::Mat& image, const OccluderMasks& masks,
+                                  SecondOpinionStats* stats) const;
+
   DepthPipelineOptions options_;
   std::shared_ptr<const MapReprojector> reprojector_;  // holds the map; never null
   std::unique_ptr<DepthCompleter> completer_;
   std::unique_ptr<PersonDetector> detector_;
   std::unique_ptr<PersonSegmenter> segmenter_;
+  std::unique_ptr<PersonSegmenter> second_segmenter_;
   std::optional<Plane3d> floor_plane_in_world_;
   std::string floor_source_;
   std::optional<Plane3d> ceiling_plane_in_world_;

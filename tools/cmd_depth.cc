@@ -36,6 +36,7 @@ struct DepthFlags {
   double occlusion_footprint = 0.1;
   double verify_masks = 0.0;
   int mask_growth = OccluderFilterOptions().grow_pixels;
+  std::string second_opinion = SecondOpinionOptions().model_path;
   bool no_ceiling_bound = false;
   int threads = 0;
 };
@@ -63,6 +64,7 @@ void RunDepth(const DepthFlags& flags) {
   options.occluders.source = OccluderMaskSourceFromString(flags.masks);
   options.occluders.learned_min_inconsistent = flags.verify_masks;
   options.occluders.grow_pixels = flags.mask_growth;
+  options.second_opinion.model_path = flags.second_opinion;
   options.ceiling_bound = !flags.no_ceiling_bound;
   options.detector.model_dir = flags.detector;
   options.segmenter = flags.segmenter;
@@ -214,6 +216,7 @@ void AddDepthCommand(CLI::App& app) {
       ->capture_default_str();
   AddVerifyMasksFlag(sub, &flags->verify_masks, "--masks learned");
   AddMaskGrowthFlag(sub, &flags->mask_growth);
+  AddSecondOpinionFlag(sub, &flags->second_opinion);
   AddNoCeilingBoundFlag(sub, &flags->no_ceiling_bound);
   sub->add_option("--max-depth", flags->max_depth, "Largest output depth, metres")->capture_default_str();
   sub->add_option("--preview-max-depth", flags->preview_max_depth, "Depth at the end of the preview colour map, metres")

@@ -32,6 +32,7 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
                       "trained by dnd map on its recording's people), else the shipped models/person_segmenter.pt");
   AddVerifyMasksFlag(command, &flags->verify_masks, "--masks learned");
   AddMaskGrowthFlag(command, &flags->mask_growth);
+  AddSecondOpinionFlag(command, &flags->second_opinion);
   AddNoCeilingBoundFlag(command, &flags->no_ceiling_bound);
   if (with_localizer)
     command->add_option("--top-k", flags->top_k, "Database images retrieved per query")->capture_default_str();
@@ -63,6 +64,17 @@ void AddMaskGrowthFlag(CLI::App* command, int* grow_pixels) {
       ->capture_default_str();
 }
 
+void AddSecondOpinionFlag(CLI::App* command, std::string* model_path) {
+  command
+      ->add_option("--second-opinion", *model_path,
+                   "With --masks learned, a second person segmenter whose people are added where the map confirms "
+                   "them (the map points there disagree in colour with the image at least 5x as often as "
+                   "elsewhere in the frame): auto = the shipped models/person_segmenter.pt when the first "
+                   "segmenter is another (the venue's own), none, or a .pt. A venue's segmenter misses people "
+                   "seen unlike its mapping frames; the shipped one marks furniture; docs/mapping.md")
+      ->capture_default_str();
+}
+
 void AddNoCeilingBoundFlag(CLI::App* command, bool* no_ceiling_bound) {
   command->add_flag("--no-ceiling-bound", *no_ceiling_bound,
                     "Keep the completed depth where a pixel's ray meets the map's ceiling plane first (by default "
@@ -87,6 +99,7 @@ QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   options.depth.segmenter.model_path = flags.segmenter;
   options.depth.occluders.learned_min_inconsistent = flags.verify_masks;
   options.depth.occluders.grow_pixels = flags.mask_growth;
+  options.depth.second_opinion.model_path = flags.second_opinion;
   options.depth.ceiling_bound = !flags.no_ceiling_bound;
   options.localizer.top_k = flags.top_k;
   std::string why;

@@ -18,12 +18,13 @@ struct PipelineFlags {
   std::string segmenter;   // person segmenter .pt (occluders = learned; empty = shipped)
   double verify_masks = 0.0;  // OccluderFilterOptions::learned_min_inconsistent
   int mask_growth = OccluderFilterOptions().grow_pixels;
+  std::string second_opinion = SecondOpinionOptions().model_path;
   bool no_ceiling_bound = false;  // DepthPipelineOptions::ceiling_bound off
   int top_k = 5;
   double max_depth = 20.0;
 };
 
-// Adds --method, --model, --masks, --detector, --segmenter, --verify-masks, --mask-growth,
+// Adds --method, --model, --masks, --detector, --segmenter, --verify-masks, --mask-growth, --second-opinion,
 // --no-ceiling-bound, --top-k, --max-depth to `command`.
 void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer = true);
 // Adds --verify-masks (OccluderFilterOptions::learned_min_inconsistent) to `command`, whose
@@ -31,6 +32,8 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
 void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::string& masks_flag);
 // Adds --mask-growth (OccluderFilterOptions::grow_pixels); `dnd depth` shares it.
 void AddMaskGrowthFlag(CLI::App* command, int* grow_pixels);
+// Adds --second-opinion (SecondOpinionOptions::model_path); `dnd depth` shares it.
+void AddSecondOpinionFlag(CLI::App* command, std::string* model_path);
 // Adds --no-ceiling-bound (DepthPipelineOptions::ceiling_bound off); `dnd depth` shares it.
 void AddNoCeilingBoundFlag(CLI::App* command, bool* no_ceiling_bound);
 // Builds checked options (the networks on one thread each); throws InputError with
