@@ -10,42 +10,16 @@
 #include <tbb/parallel_for.h>
 
 #include "core/error.h"
+#include "fusion/internal/transient_witnesses.h"
 
 namespace dnd {
 
 namespace {
 
+using internal::CellPointInWorld;
+using internal::ProjectToCell;
+
 int CellsAlong(int pixels, int cell_px) { return (pixels + cell_px - 1) / cell_px; }
-
-// The world point of a cell's centre reading (z-depth `depth` along the pixel's ray).
-Eigen::Vector3d CellPointInWorld(const TransientView& view, const Rigid3d& world_from_cam, int cx, int cy,
-                                 float depth) {
-  const int u = std::min(cx * view.cell_px + view.cell_px / 2, view.camera.width - 1);
-  const int v = std::min(cy * view.cell_px + view.cell_px / 2, view.camera.height - 1);
-  const Eigen::Vector3d ray = view.camera.CamFromImg(Eigen::Vector2d(u, v));
-  return world_from_cam * (ray * static_cast<double>(depth));
-}
-
-// The cell of `view` where `point_in_world` projects, with its depth there; false
-// when it falls behind the camera or outside the image.
-bool ProjectToCell(const TransientView& view, const Eigen::Vector3d& point_in_world, int* cx, int* cy, double* z) {
-  const Eigen::Vector3d point_in_cam = view.cam_from_world * point_in_world;
-  *z = point_in_cam.z();
-  if (!(point_in_cam.z() > 1e-3)) return false;
-  // A cheap pinhole bound first: most views of a long recording do not see the point.
-  const double fx = view.camera.FocalX(), fy = view.camera.FocalY();
-  const double xn = point_in_cam.x() / point_in_cam.z(), yn = point_in_cam.y() / point_in_cam.z();
-  const double margin = 0.25;  // distortion moves pixels by less than a quarter image
-  const double w = view.camera.width, h = view.camera.height;
-  const double u0 = fx * xn + view.camera.PrincipalX(), v0 = fy * yn + view.camera.PrincipalY();
-  if (u0 < -margin * w || u0 > (1 + margin) * w || v0 < -margin * h || v0 > (1 + margin) * h) return false;
-  const Eigen::Vector2d pixel = view.camera.ImgFromCam(point_in_cam);
-  if (!std::isfinite(pixel.x()) || !std::isfinite(pixel.y())) return false;
-  if (pixel.x() < -0.5 || pixel.y() < -0.5 || pixel.x() >= w - 0.5 || pixel.y() >= h - 0.5) return false;
-  *cx = std::min(static_cast<int>((pixel.x() + 0.5) / view.cell_px), view.near.cols - 1);
-  *cy = std::min(static_cast<int>((pixel.y() + 0.5) / view.cell_px), view.near.rows - 1);
-  return true;
-}
 
 // One witness's vote on a sample at `point_in_world`.
 void Vote(const TransientView& witness, const Eigen::Vector3d& point_in_world, const TransientTestOptions& options,
@@ -62,39 +36,6 @@ void Vote(const TransientView& witness, const Eigen::Vector3d& point_in_world, c
   const float far = witness.far.at<float>(cy, cx);
   if (z >= near * (1.0 - options.support_tolerance) && z <= far * (1.0 + options.support_tolerance))
     ++votes->support;
-}
-
-// Up to options.max_witnesses views overlapping view i, spread over the recording.
-std::vector<int> ChooseWitnesses(const std::vector<TransientView>& views, int i,
-                                 const TransientTestOptions& options) {
-  const TransientView& view = views[i];
-  const Rigid3d world_from_cam = view.cam_from_world.Inverse();
-  std::vector<Eigen::Vector3d> samples;
-  const int step = 8;
-  for (int cy = step / 2; cy < view.centre.rows; cy += step)
-    for (int cx = step / 2; cx < view.centre.cols; cx += step) {
-      const float d = view.centre.at<float>(cy, cx);
-      if (d > 0.f) samples.push_back(CellPointInWorld(view, world_from_cam, cx, cy, d));
-    }
-  std::vector<int> candidates;
-  if (samples.empty()) return candidates;
-  for (int j = 0; j < static_cast<int>(views.size()); ++j) {
-    if (j == i) continue;
-    int inside = 0;
-    for (const Eigen::Vector3d& x : samples) {
-      int cx, cy;
-      double z;
-      inside += ProjectToCell(views[j], x, &cx, &cy, &z);
-    }
-    if (inside >= options.min_overlap * samples.size()) candidates.push_back(j);
-  }
-  const int n = static_cast<int>(candidates.size());
-  if (n <= options.max_witnesses) return candidates;
-  std::vector<int> chosen;
-  const int k = options.max_witnesses;
-  for (int t = 0; t < k; ++t) chosen.push_back(candidates[static_cast<int>(std::lround(t * (n - 1.0) / (k - 1.0)))]);
-  chosen.erase(std::unique(chosen.begin(), chosen.end()), chosen.end());
-  return chosen;
 }
 
 // Depth sensors read nothing in a band along some image borders (a Kinect's bottom
@@ -145,6 +86,8 @@ bool TransientTestOptions::Check(std::string* why) const {
   if (!(min_depth_m > 0 && max_depth_m > min_depth_m)) return fail("need 0 < min_depth_m < max_depth_m");
   if (min_region_px < 1) return fail("min_region_px must be at least 1");
   if (grow_px < -1 || grow_px > 64) return fail("grow_px must be in [-1, 64] (-1 = the cell size)");
+  if (!(index_cell_m > 0)) return fail("index_cell_m must be > 0");
+  if (max_cell_views < 1) return fail("max_cell_views must be at least 1");
   return true;
 }
 
@@ -210,9 +153,18 @@ TransientPixelsResult FindTransientPixels(const std::vector<TransientView>& view
   result.cell_masks.resize(n);
   result.witnesses.resize(n);
   std::vector<int64_t> tested(n, 0), transient(n, 0);
+  std::vector<double> voting_depths(n);
+  std::vector<Eigen::AlignedBox3d> sample_boxes(n);
+  tbb::parallel_for(0, n, [&](int i) {
+    voting_depths[i] = internal::VotingDepth(views[i], options);
+    for (const Eigen::Vector3d& x : internal::OverlapSamples(views[i])) sample_boxes[i].extend(x);
+  });
+  Eigen::AlignedBox3d bounds;
+  for (const Eigen::AlignedBox3d& box : sample_boxes) bounds.extend(box);
+  const internal::ViewGrid grid = internal::MakeVotingGrid(views, bounds, options);
   tbb::parallel_for(0, n, [&](int i) {
     const TransientView& view = views[i];
-    result.witnesses[i] = ChooseWitnesses(views, i, options);
+    result.witnesses[i] = internal::ChooseWitnesses(views, i, options, voting_depths, &grid);
     const Rigid3d world_from_cam = view.cam_from_world.Inverse();
     cv::Mat mask = cv::Mat::zeros(view.centre.size(), CV_8UC1);
     for (int cy = 0; cy < view.centre.rows; ++cy)
@@ -269,12 +221,17 @@ cv::Mat FullResolutionMask(const cv::Mat& cell_mask, int width, int height, cons
 std::vector<TransientPointVotes> VoteOnPoints(const std::vector<TransientView>& views,
                                               const std::vector<Eigen::Vector3f>& points_in_world,
                                               const TransientTestOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("transient test options: " + why);
   std::vector<TransientPointVotes> votes(points_in_world.size());
+  Eigen::AlignedBox3d bounds;
+  for (const Eigen::Vector3f& p : points_in_world) bounds.extend(p.cast<double>());
+  const internal::ViewGrid grid = internal::MakeVotingGrid(views, bounds, options);
   tbb::parallel_for(tbb::blocked_range<size_t>(0, points_in_world.size(), 256),
                     [&](const tbb::blocked_range<size_t>& r) {
                       for (size_t k = r.begin(); k < r.end(); ++k) {
                         const Eigen::Vector3d x = points_in_world[k].cast<double>();
-                        for (const TransientView& view : views) Vote(view, x, options, &votes[k]);
+                        for (int j : grid.Views(grid.CellOf(x))) Vote(views[j], x, options, &votes[k]);
                       }
                     });
   return votes;

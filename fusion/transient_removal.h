@@ -42,7 +42,9 @@ struct TransientTestOptions {
   // person left are among them, not only the neighbouring frames where they still
   // stand).
   int max_witnesses = 24;
-  double min_overlap = 0.1;  // share of a view's sampled points a witness must see
+  // Share of a view's sampled points a witness must see, each no deeper than the
+  // witness's farthest reading (a witness cannot vote deeper than it measured).
+  double min_overlap = 0.1;
   // A witness sees through X at depth z when its cell's nearest reading is farther
   // than z * (1 + seen_through_margin) + seen_through_margin_m.
   double seen_through_margin = 0.08;
@@ -60,6 +62,14 @@ struct TransientTestOptions {
   // pixels (silhouette pixels mix the person and the background); -1 = the cell size.
   int min_region_px = 64;
   int grow_px = -1;
+  // The views a sample is put to are looked up in a grid of cubes of index_cell_m
+  // over the samples (fusion/internal/view_grid.h), not asked one by one: a long run's
+  // test would grow with the square of its length. A cube seen by more than
+  // max_cell_views views keeps an evenly spread subset of them (every 2nd, 4th, ...
+  // view of the run), so that a dense run of one venue costs per sample no more
+  // than max_cell_views votes. Below the cap the votes are those of every view.
+  double index_cell_m = 1.0;
+  int max_cell_views = 256;
   bool Check(std::string* why) const;
 };
 
@@ -106,8 +116,9 @@ struct TransientPointVotes {
   int support = 0;
 };
 
-// The point test: votes of every view for each point. Views where the point is
-// outside the image or behind the camera do not vote.
+// The point test: votes of every view for each point (of an evenly spread subset of
+// them where more than options.max_cell_views views see the point's cube). Views
+// where the point is outside the image or behind the camera do not vote.
 std::vector<TransientPointVotes> VoteOnPoints(const std::vector<TransientView>& views,
                                               const std::vector<Eigen::Vector3f>& points_in_world,
                                               const TransientTestOptions& options);

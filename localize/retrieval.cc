@@ -24,6 +24,7 @@ bool RetrievalOptions::Check(std::string* why) const {
   if (kmeans_iterations < 1) return fail("kmeans_iterations must be >= 1");
   if (pca_dims < 0) return fail("pca_dims must be >= 0 (0 = no PCA)");
   if (pca_min_images < 0) return fail("pca_min_images must be >= 0");
+  if (max_pca_images < 2) return fail("max_pca_images must be >= 2");
   if (!(whitening_regularization >= 0)) return fail("whitening_regularization must be >= 0");
   return true;
 }
@@ -176,7 +177,27 @@ class VladIndex : public RetrievalIndex {
     tbb::parallel_for(0, n, [&](int i) { raw.row(i) = RawVlad(per_image[i]).transpose(); });
     LearnProjection(raw);
     database_ = RowMatrixXf(n, Dimensions());
-    for (int i = 0; i < n; ++i) database_.row(i) = Project(raw.row(i).transpose()).transpose();
+    if (projection_.rows() == 0) {
+      tbb::parallel_for(0, n, [&](int i) { database_.row(i) = Project(raw.row(i).transpose()).transpose(); });
+      return;
+    }
+    // Blocks of rows through one product each: a matrix-vector product per image read
+    // the whole projection (d x raw dims) once per image.
+    const int block = 256;
+    const int blocks = (n + block - 1) / block;
+    tbb::parallel_for(0, blocks, [&](int b) {
+      const int begin = b * block, rows = std::min(n, begin + block) - begin;
+      RowMatrixXf y = (raw.middleRows(begin, rows).rowwise() - mean_.transpose()) * projection_.transpose();
+      for (int r = 0; r < rows; ++r) {
+        const float norm = y.row(r).norm();
+        if (raw.row(begin + r).isZero()) {
+          y.row(r).setZero();
+        } else if (norm > 0) {
+          y.row(r) /= norm;
+        }
+      }
+      database_.middleRows(begin, rows) = y;
+    });
   }
 
   std::vector<float> Describe(const cv::Mat& descriptors) const override {
@@ -314,39 +335,53 @@ class VladIndex : public RetrievalIndex {
     return y;
   }
 
-  // PCA through the N x N Gram matrix (N database images << raw dimensions).
+  // PCA through the M x M Gram matrix of M <= max_pca_images database images
+  // (M << raw dimensions), evenly spread over the database.
   void LearnProjection(const RowMatrixXf& raw) {
     const int n = static_cast<int>(raw.rows());
-    const int dims = std::min<int>({options_.pca_dims, n - 1, static_cast<int>(raw.cols())});
+    const int m = std::min(n, options_.max_pca_images);
+    const int dims = std::min<int>({options_.pca_dims, m - 1, static_cast<int>(raw.cols())});
     if (options_.pca_dims == 0 || dims < 1 || n < options_.pca_min_images) {
       mean_.resize(0);
       projection_.resize(0, 0);
       return;
     }
-    mean_ = raw.colwise().mean().transpose();
-    const Eigen::MatrixXd centred = (raw.rowwise() - mean_.transpose()).cast<double>();
+    RowMatrixXf sample(m, raw.cols());
+    for (int s = 0; s < m; ++s)
+      sample.row(s) = raw.row(m == n ? s : static_cast<int>(static_cast<int64_t>(s) * (n - 1) / (m - 1)));
+    mean_ = sample.colwise().mean().transpose();
+    const Eigen::MatrixXd centred = (sample.rowwise() - mean_.transpose()).cast<double>();
     const Eigen::MatrixXd gram = centred * centred.transpose();
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(gram);
     const Eigen::VectorXd values = eig.eigenvalues();  // ascending
-    const double largest = std::max(values[n - 1], 1e-30);
-    projection_.resize(0, raw.cols());
-    std::vector<Eigen::VectorXf> rows;
-    for (int i = n - 1; i >= 0 && static_cast<int>(rows.size()) < dims; --i) {
-      const double lambda = values[i];
-      if (lambda <= 1e-9 * largest) break;
-      // Principal direction in raw space: centred^T v / sqrt(lambda) (unit norm).
-      Eigen::VectorXd dir = centred.transpose() * eig.eigenvectors().col(i) / std::sqrt(lambda);
-      double scale = 1.0;
-      if (options_.whiten) {
-        const double variance = lambda / n;
-        const double reg = options_.whitening_regularization * largest / n;
-        scale = 1.0 / std::sqrt(variance + reg);
-      }
-      rows.push_back((dir * scale).cast<float>());
+    const double largest = std::max(values[m - 1], 1e-30);
+    std::vector<int> kept;
+    for (int i = m - 1; i >= 0 && static_cast<int>(kept.size()) < dims; --i) {
+      if (values[i] <= 1e-9 * largest) break;
+      kept.push_back(i);
     }
-    projection_.resize(static_cast<int>(rows.size()), raw.cols());
-    for (size_t i = 0; i < rows.size(); ++i) projection_.row(i) = rows[i].transpose();
-    if (rows.empty()) mean_.resize(0);
+    if (kept.empty()) {
+      mean_.resize(0);
+      projection_.resize(0, 0);
+      return;
+    }
+    // Principal directions in raw space, centred^T v / sqrt(lambda) (unit norm), in
+    // one product; each then scaled by its whitening factor.
+    Eigen::MatrixXd vectors(m, static_cast<int>(kept.size()));
+    Eigen::VectorXd scale(static_cast<int>(kept.size()));
+    for (size_t c = 0; c < kept.size(); ++c) {
+      const double lambda = values[kept[c]];
+      vectors.col(c) = eig.eigenvectors().col(kept[c]);
+      double whitening = 1.0;
+      if (options_.whiten) {
+        const double variance = lambda / m;
+        const double reg = options_.whitening_regularization * largest / m;
+        whitening = 1.0 / std::sqrt(variance + reg);
+      }
+      scale[c] = whitening / std::sqrt(lambda);
+    }
+    const Eigen::MatrixXd directions = centred.transpose() * vectors;  // raw dims x kept
+    projection_ = (directions * scale.asDiagonal()).transpose().cast<float>();
   }
 
   RetrievalOptions options_;

@@ -35,6 +35,10 @@ struct RetrievalOptions {
   // VLAD size (vocabulary_size * 128). 0 = keep the raw intra-normalised VLAD (no PCA).
   int pca_dims = 256;
   int pca_min_images = 1000;      // fewer database images: no PCA / whitening (see above)
+  // The PCA is learned on at most this many database images, evenly spread over the
+  // database's order (all of them up to this size): its N x N Gram matrix and its
+  // eigendecomposition made the index build O(N^3) in a long run (issue 22 item 1).
+  int max_pca_images = 2000;
   bool whiten = true;             // divide by sqrt(eigenvalue) after projecting
   // Regulariser added to every eigenvalue before whitening, as a fraction of the
   // largest one, so that near-zero components are not amplified into noise.

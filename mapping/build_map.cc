@@ -589,21 +589,23 @@ void FindMovers(std::vector<BuildImage>* images, const MapBuildOptions& options,
   // Keypoints: each lifted one is put to the test at its own depth (not through the
   // grown mask, whose band around a person holds background keypoints the localiser
   // needs: on tiny seed 7 unlifting by the mask lost 2 of 15 queries at 0.1 m / 1 deg).
-  for (BuildImage& im : *images) {
-    std::vector<Eigen::Vector3f> positions;
-    std::vector<size_t> index;
-    for (size_t k = 0; k < im.lifted.valid.size(); ++k)
-      if (im.lifted.valid[k]) {
-        positions.push_back(im.lifted.points_in_world[k].cast<float>());
-        index.push_back(k);
-      }
-    const std::vector<char> transient = TransientPoints(*views, positions, options.transients);
-    for (size_t n = 0; n < transient.size(); ++n)
-      if (transient[n]) {
-        im.lifted.valid[index[n]] = 0;
-        ++report->keypoints_unlifted;
+  // All images' keypoints in one test: the test indexes the views once per call.
+  std::vector<Eigen::Vector3f> positions;
+  std::vector<std::pair<size_t, size_t>> index;  // (image, keypoint)
+  for (size_t i = 0; i < images->size(); ++i) {
+    const LiftedKeypoints& lifted = (*images)[i].lifted;
+    for (size_t k = 0; k < lifted.valid.size(); ++k)
+      if (lifted.valid[k]) {
+        positions.push_back(lifted.points_in_world[k].cast<float>());
+        index.emplace_back(i, k);
       }
   }
+  const std::vector<char> transient = TransientPoints(*views, positions, options.transients);
+  for (size_t n = 0; n < transient.size(); ++n)
+    if (transient[n]) {
+      (*images)[index[n].first].lifted.valid[index[n].second] = 0;
+      ++report->keypoints_unlifted;
+    }
 }
 
 // Removes the sparse points the recording saw through, renumbering the keypoints'
