@@ -346,11 +346,15 @@ class VladIndex : public RetrievalIndex {
       projection_.resize(0, 0);
       return;
     }
-    RowMatrixXf sample(m, raw.cols());
-    for (int s = 0; s < m; ++s)
-      sample.row(s) = raw.row(m == n ? s : static_cast<int>(static_cast<int64_t>(s) * (n - 1) / (m - 1)));
-    mean_ = sample.colwise().mean().transpose();
-    const Eigen::MatrixXd centred = (sample.rowwise() - mean_.transpose()).cast<double>();
+    // A copy only when sampling: the raw rows of a whole database are N x 32768 floats.
+    RowMatrixXf sample;
+    if (m < n) {
+      sample.resize(m, raw.cols());
+      for (int s = 0; s < m; ++s) sample.row(s) = raw.row(static_cast<int>(static_cast<int64_t>(s) * (n - 1) / (m - 1)));
+    }
+    const RowMatrixXf& rows = m < n ? sample : raw;
+    mean_ = rows.colwise().mean().transpose();
+    const Eigen::MatrixXd centred = (rows.rowwise() - mean_.transpose()).cast<double>();
     const Eigen::MatrixXd gram = centred * centred.transpose();
     Eigen::SelfAdjointEigenSolver<Eigen::MatrixXd> eig(gram);
     const Eigen::VectorXd values = eig.eigenvalues();  // ascending

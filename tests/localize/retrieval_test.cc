@@ -57,6 +57,30 @@ TEST_F(RetrievalTest, DatabaseImageRetrievesItselfFirst) {
   }
 }
 
+// The PCA learned on a bounded sample of the database (max_pca_images, evenly spread):
+// its dimensions are those of the sample (M - 1), every database image, sampled or
+// not, still retrieves itself first, and a cap of at least N changes nothing.
+TEST_F(RetrievalTest, PcaOnASampleOfTheDatabase) {
+  RetrievalOptions options;
+  options.vocabulary_size = 64;
+  options.pca_min_images = 0;
+  options.whiten = false;
+  RetrievalOptions sampled = options;
+  sampled.max_pca_images = 8;  // of 12
+  auto index = RetrievalIndex::Create(sampled);
+  index->Build(*descriptors_);
+  EXPECT_EQ(index->Dimensions(), 7);
+  for (int i = 0; i < 12; ++i) EXPECT_EQ(index->Query((*descriptors_)[i], 1)[0].image_index, i) << i;
+  RetrievalOptions capped_at_n = options;
+  capped_at_n.max_pca_images = 12;
+  auto all = RetrievalIndex::Create(options), at_n = RetrievalIndex::Create(capped_at_n);
+  all->Build(*descriptors_);
+  at_n->Build(*descriptors_);
+  EXPECT_EQ(all->Serialize(), at_n->Serialize());
+  options.max_pca_images = 1;
+  EXPECT_THROW(RetrievalIndex::Create(options), InputError);
+}
+
 TEST_F(RetrievalTest, NovelViewRetrievesANeighbour) {
   // Raw VLAD, PCA and PCA + whitening must all put an adjacent database view in the
   // top 2 for a view half-way between two.
