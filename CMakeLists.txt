@@ -107,7 +107,10 @@ dnd_add_library(dnd_depth depth DEPS dnd_localize dnd_fusion)
 # libtorch stays private to depth/: no torch type appears in its public headers.
 target_link_libraries(dnd_depth PRIVATE ${TORCH_LIBRARIES})
 target_include_directories(dnd_depth SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
-dnd_add_library(dnd_tools_lib tools DEPS dnd_depth spdlog::spdlog CLI11::CLI11 ${DND_HTTPLIB})
+# The query stage (DESIGN.md §2): the per-frame pipeline over localize and depth, its
+# prediction writer, and the eval and robustness controllers the commands drive.
+dnd_add_library(dnd_query query DEPS dnd_depth dnd_localize)
+dnd_add_library(dnd_tools_lib tools DEPS dnd_query spdlog::spdlog CLI11::CLI11 ${DND_HTTPLIB})
 target_link_libraries(dnd_tools_lib PRIVATE prometheus-cpp::core)
 
 add_executable(dnd tools/main.cc)

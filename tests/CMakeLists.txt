@@ -48,6 +48,7 @@ dnd_add_tests(fusion dnd_fusion)
 dnd_add_tests(mapping dnd_mapping)
 dnd_add_tests(localize dnd_localize)
 dnd_add_tests(depth dnd_depth)
+dnd_add_tests(query dnd_query)
 # serve: the query service's tests (fake pipelines, seconds; ServerBattery ~15 s);
 # serve-replicas: two real dnd serve processes behind HAProxy (the tiny map, ~1 min).
 # slurm: a partitioned dnd map through a one-node Slurm cluster started by the test

@@ -14,9 +14,9 @@
 #include "depth/depth_pipeline.h"
 #include "depth/person_segmenter.h"
 #include "mapping/map_bundle.h"
+#include "query/query_output.h"
 #include "tools/commands.h"
 #include "tools/query_cli.h"
-#include "tools/query_output.h"
 
 namespace dnd {
 namespace {

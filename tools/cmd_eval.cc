@@ -12,9 +12,9 @@
 #include "mapping/camera_error.h"
 #include "mapping/map_bundle.h"
 #include "mapping/surface_distance.h"
+#include "query/eval_depth.h"
+#include "query/eval_pose.h"
 #include "tools/commands.h"
-#include "tools/eval_depth.h"
-#include "tools/eval_pose.h"
 
 namespace dnd {
 namespace {

@@ -12,10 +12,10 @@
 #include "core/progress.h"
 #include "core/timer.h"
 #include "datasets/kapture.h"
+#include "query/query_output.h"
+#include "query/query_pipeline.h"
 #include "tools/commands.h"
 #include "tools/query_cli.h"
-#include "tools/query_output.h"
-#include "tools/query_pipeline.h"
 
 namespace dnd {
 namespace {

@@ -3,9 +3,9 @@
 #include <sstream>
 
 #include "core/error.h"
+#include "query/robustness.h"
 #include "tools/commands.h"
 #include "tools/query_cli.h"
-#include "tools/robustness.h"
 
 namespace dnd {
 namespace {

@@ -5,7 +5,7 @@
 
 #include <CLI/CLI.hpp>
 
-#include "tools/query_pipeline.h"
+#include "query/query_pipeline.h"
 
 namespace dnd {
 

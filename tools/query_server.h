@@ -31,7 +31,7 @@
 #include <nlohmann/json.hpp>
 
 #include "core/camera.h"
-#include "tools/query_pipeline.h"
+#include "query/query_pipeline.h"
 
 namespace dnd {
 

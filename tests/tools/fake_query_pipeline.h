@@ -8,7 +8,7 @@
 #include <string>
 
 #include "core/error.h"
-#include "tools/query_pipeline.h"
+#include "query/query_pipeline.h"
 
 namespace dnd::test {
 

@@ -13,10 +13,10 @@
 #include "core/depth_io.h"
 #include "core/fs.h"
 #include "datasets/kapture.h"
+#include "query/robustness.h"
 #include "tests/test_util.h"
 #include "tools/query_server.h"
 #include "tools/report/base64.h"
-#include "tools/robustness.h"
 
 #include "tests/tools/server_test_util.h"  // last: see there
 

@@ -1,4 +1,4 @@
-#include "tools/eval_depth.h"
+#include "query/eval_depth.h"
 
 #include <algorithm>
 #include <cmath>

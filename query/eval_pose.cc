@@ -1,4 +1,4 @@
-#include "tools/eval_pose.h"
+#include "query/eval_pose.h"
 
 #include <algorithm>
 #include <set>

@@ -1,4 +1,4 @@
-#include "tools/robustness.h"
+#include "query/robustness.h"
 
 #include <cmath>
 

@@ -16,8 +16,8 @@
 
 #include "core/fs.h"
 #include "core/rigid3.h"
-#include "tools/eval_depth.h"
-#include "tools/query_pipeline.h"
+#include "query/eval_depth.h"
+#include "query/query_pipeline.h"
 
 namespace dnd {
 

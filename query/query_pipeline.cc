@@ -1,4 +1,4 @@
-#include "tools/query_pipeline.h"
+#include "query/query_pipeline.h"
 
 #include <algorithm>
 #include <condition_variable>

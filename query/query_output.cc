@@ -1,4 +1,4 @@
-#include "tools/query_output.h"
+#include "query/query_output.h"
 
 #include <algorithm>
 #include <tuple>

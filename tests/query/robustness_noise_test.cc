@@ -4,7 +4,7 @@
 #include <set>
 
 #include "depth/depth_pipeline.h"
-#include "tools/robustness.h"
+#include "query/robustness.h"
 
 namespace dnd {
 namespace {
