@@ -40,7 +40,7 @@ nlohmann::json DepthFrame::Summary() const {
           {"people", people_json},
           {"second_opinion",
            {{"asked", second_opinion.asked},
-            {"outside_share", second_opinion.outside_rate},
+            {"outside_share", second_opinion.outside_share},
             {"proposals", second_opinion.proposals},
             {"confirmed", second_opinion.confirmed},
             {"added_pixels", second_opinion.added_pixels}}},
@@ -193,8 +193,8 @@ OccluderMasks DepthPipeline::WithSecondOpinion(const SparsePrior& prior, const c
   OccluderMasks out = masks;
   const cv::Mat inconsistent = AppearanceInconsistency(prior, image, options_.occluders.appearance);
   if (out.second_instances.empty()) {
-    stats->outside_rate = InconsistentShareOutside(prior, inconsistent, masks.mask);
-    if (!SecondOpinionCanConfirm(stats->outside_rate, options_.second_opinion)) return masks;
+    stats->outside_share = InconsistentShareOutside(prior, inconsistent, masks.mask);
+    if (!SecondOpinionCanConfirm(stats->outside_share, options_.second_opinion)) return masks;
     out.second = second_segmenter_->Predict(image);
     out.second_instances = InstancesFromProbabilities(out.second, second_segmenter_->options());
   }

@@ -76,8 +76,8 @@ int AddConfirmedPeople(const SparsePrior& prior, const cv::Mat& inconsistent, co
       p.prior_pixels += has_prior;
       p.inconsistent += has_prior && bad;
     }
-  const double outside_rate = InconsistentShareOutside(prior, inconsistent, *instances);
-  if (stats) stats->outside_rate = outside_rate;
+  const double outside_share = InconsistentShareOutside(prior, inconsistent, *instances);
+  if (stats) stats->outside_share = outside_share;
 
   double max_id = 0;
   cv::minMaxLoc(*instances, nullptr, &max_id);
@@ -88,7 +88,7 @@ int AddConfirmedPeople(const SparsePrior& prior, const cv::Mat& inconsistent, co
     if (stats) ++stats->proposals;
     if (p.prior_pixels < options.min_prior_pixels) continue;
     const double rate = static_cast<double>(p.inconsistent) / p.prior_pixels;
-    if (rate < options.min_inconsistent || rate < options.min_lift * outside_rate) continue;
+    if (rate < options.min_inconsistent || rate < options.min_lift * outside_share) continue;
     if (next_id > 65535) break;
     int id = 0, best = 0;
     for (const auto& [f, n] : p.overlap)

@@ -46,7 +46,7 @@ struct SecondOpinionStats {
   int proposals = 0;   // second-opinion instances that add pixels to the first mask
   int confirmed = 0;   // of those, admitted by the map
   int added_pixels = 0;
-  double outside_rate = 0;  // InconsistentShareOutside
+  double outside_share = 0;  // InconsistentShareOutside
 };
 
 // The share of the prior pixels farther than 2 px from the first mask (CV_16U, may be

@@ -18,6 +18,7 @@
 #include "depth/network/segmenter_net.h"
 #include "depth/network/train_segmenter.h"
 #include "depth/person_segmenter.h"
+#include "tests/depth/room_scene.h"
 #include "tests/test_util.h"
 
 namespace dnd {
@@ -454,6 +455,38 @@ TEST(PersonSegmenter, LearnedMaskSourceNeedsItsModel) {
   } catch (const InputError& e) {
     EXPECT_NE(std::string(e.what()).find("/nonexistent/seg.pt"), std::string::npos) << e.what();
   }
+}
+
+// --second-opinion auto: beside a segmenter other than the shipped one (a venue's
+// own; here a copy of the shipped model under another name) the shipped segmenter
+// is asked on a frame whose map agrees with the image; beside the shipped one
+// itself, or with "none", it is not.
+TEST(PersonSegmenter, SecondOpinionAutoAsksTheShippedSegmenterBesideAVenueOne) {
+  const fs::path shipped = DefaultSegmenterPath();
+  if (!fs::exists(shipped)) GTEST_SKIP() << "no shipped segmenter at " << shipped;
+  const fs::path dir = test::MakeTempDir("dnd_second_opinion");
+  fs::copy_file(shipped, dir / "venue.pt");
+  fs::path json = shipped;
+  json.replace_extension(".json");
+  fs::copy_file(json, dir / "venue.json");
+  const test::Room room = test::MakeRoom(Camera::Pinhole(320, 240, 260, 260, 159.5, 119.5), 6000);
+  DepthPipelineOptions options;
+  options.occluders.source = OccluderMaskSource::kLearned;
+  options.completion.method = CompletionMethod::kNearest;
+  auto asked = [&](const std::string& first, const std::string& second) {
+    options.segmenter.model_path = first;
+    options.second_opinion.model_path = second;
+    const DepthFrame frame = DepthPipeline(room.map, options).Run(room.image, room.camera, room.cam_from_world);
+    EXPECT_LT(frame.second_opinion.outside_share, 0.1);
+    return frame.Summary()["second_opinion"]["asked"].get<bool>();
+  };
+  EXPECT_TRUE(asked((dir / "venue.pt").string(), "auto"));
+  EXPECT_FALSE(asked((dir / "venue.pt").string(), "none"));
+  EXPECT_FALSE(asked("", "auto"));
+  EXPECT_TRUE(asked("", (dir / "venue.pt").string()));
+  options.second_opinion.model_path = "/nonexistent/second.pt";
+  EXPECT_THROW(DepthPipeline(room.map, options), InputError);
+  fs::remove_all(dir);
 }
 
 // The shipped model on a rendered venue (seed 7: the demo's; the model was trained
