@@ -44,7 +44,8 @@ struct DepthPipelineOptions {
   PersonDetectorOptions detector;
   PersonSegmenterOptions segmenter;     // for source kLearned (empty model_path = shipped)
   // For source kLearned: a second segmenter whose people join the first's where the
-  // map confirms them (depth/second_opinion.h); empty model_path = none.
+  // map confirms them (depth/second_opinion.h): "auto" (the shipped one beside any
+  // other first segmenter), "none", or a .pt.
   SecondOpinionOptions second_opinion;
   CompletionOptions completion;
   // Lower the completed depth to the map's ceiling plane where a pixel's ray meets
