@@ -1,27 +1,13 @@
 #include "mapping/internal/build_dense.h"
 
-#include <unistd.h>
-
 #include <algorithm>
-#include <atomic>
-#include <cmath>
-#include <map>
-#include <memory>
-#include <numeric>
-#include <set>
-#include <sstream>
-#include <thread>
 
 #include <fmt/format.h>
-#include <Eigen/Eigenvalues>
 #include <opencv2/imgproc.hpp>
-#include <tbb/parallel_for.h>
 
 #include "core/depth_io.h"
 #include "core/error.h"
-#include "core/progress.h"
 #include "core/timer.h"
-#include "datasets/colmap_model.h"
 #include "datasets/kapture.h"
 
 #include "mapping/internal/build_features.h"

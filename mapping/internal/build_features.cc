@@ -1,27 +1,15 @@
 #include "mapping/internal/build_features.h"
 
-#include <unistd.h>
-
 #include <algorithm>
-#include <atomic>
 #include <cmath>
-#include <map>
-#include <memory>
-#include <numeric>
-#include <set>
-#include <sstream>
-#include <thread>
 
 #include <fmt/format.h>
-#include <Eigen/Eigenvalues>
 #include <opencv2/imgproc.hpp>
 #include <tbb/parallel_for.h>
 
 #include "core/depth_io.h"
 #include "core/error.h"
 #include "core/progress.h"
-#include "core/timer.h"
-#include "datasets/colmap_model.h"
 #include "datasets/kapture.h"
 
 namespace dnd::internal {
@@ -41,7 +29,6 @@ cv::KeyPoint UndistortKeypoint(const cv::KeyPoint& kp, const Camera& camera, con
   out.pt = cv::Point2f(static_cast<float>(uv.x()), static_cast<float>(uv.y()));
   return out;
 }
-
 
 // The sensor depth of `im` for --dense fusion, with the readings inside its person
 // mask (grown) set to 0 when options.person_masks is on and the mask file exists.

@@ -6,21 +6,12 @@
 #include <atomic>
 #include <cmath>
 #include <map>
-#include <memory>
-#include <numeric>
-#include <set>
-#include <sstream>
 #include <thread>
 
 #include <fmt/format.h>
 #include <Eigen/Eigenvalues>
-#include <opencv2/imgproc.hpp>
-#include <tbb/parallel_for.h>
 
-#include "core/depth_io.h"
 #include "core/error.h"
-#include "core/progress.h"
-#include "core/timer.h"
 #include "datasets/colmap_model.h"
 #include "datasets/kapture.h"
 
