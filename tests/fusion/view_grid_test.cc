@@ -84,17 +84,32 @@ TEST(ViewGrid, ListsTheViewsThatSeeAPointAndNotFarOnes) {
   EXPECT_EQ(grid.Views(-1).size(), 0);
 }
 
-TEST(ViewGrid, WitnessesThroughTheGridEqualTheExhaustiveChoice) {
-  TransientTestOptions options;
-  options.max_witnesses = 6;
-  const std::vector<TransientView> views = Lattice(options);
+// The lattice's views, their voting depths, and the grid over their overlap samples.
+struct GridCase {
+  std::vector<TransientView> views;
+  std::vector<double> depths;
+  internal::ViewGrid grid;
+};
+
+GridCase MakeGridCase(const TransientTestOptions& options) {
+  std::vector<TransientView> views = Lattice(options);
   std::vector<double> depths;
   Eigen::AlignedBox3d bounds;
   for (const TransientView& v : views) {
     depths.push_back(internal::VotingDepth(v, options));
     for (const Eigen::Vector3d& x : internal::OverlapSamples(v)) bounds.extend(x);
   }
-  const internal::ViewGrid grid = internal::MakeVotingGrid(views, bounds, options);
+  internal::ViewGrid grid = internal::MakeVotingGrid(views, bounds, options);
+  return GridCase{std::move(views), std::move(depths), std::move(grid)};
+}
+
+TEST(ViewGrid, WitnessesThroughTheGridEqualTheExhaustiveChoice) {
+  TransientTestOptions options;
+  options.max_witnesses = 6;
+  const GridCase c = MakeGridCase(options);
+  const std::vector<TransientView>& views = c.views;
+  const std::vector<double>& depths = c.depths;
+  const internal::ViewGrid& grid = c.grid;
   int with_witnesses = 0;
   for (int i = 0; i < static_cast<int>(views.size()); ++i) {
     const std::vector<int> exhaustive = internal::ChooseWitnesses(views, i, options, depths, nullptr);
@@ -112,14 +127,10 @@ TEST(ViewGrid, CappedCubesKeepANestedEvenSubset) {
   TransientTestOptions options;
   options.max_cell_views = 4;
   options.max_witnesses = 64;  // every overlapping view
-  const std::vector<TransientView> views = Lattice(options);
-  std::vector<double> depths;
-  Eigen::AlignedBox3d bounds;
-  for (const TransientView& v : views) {
-    depths.push_back(internal::VotingDepth(v, options));
-    for (const Eigen::Vector3d& x : internal::OverlapSamples(v)) bounds.extend(x);
-  }
-  const internal::ViewGrid grid = internal::MakeVotingGrid(views, bounds, options);
+  const GridCase c = MakeGridCase(options);
+  const std::vector<TransientView>& views = c.views;
+  const std::vector<double>& depths = c.depths;
+  const internal::ViewGrid& grid = c.grid;
   int strided = 0;
   for (int i = 0; i < static_cast<int>(views.size()); ++i) {
     for (const Eigen::Vector3d& x : internal::OverlapSamples(views[i])) {
