@@ -201,6 +201,10 @@ nlohmann::json MapBuildReport::ToJson() const {
                        {"mvs_sparse_points_removed", transients.mvs_sparse_removed},
                        {"dense_points_removed", transients.dense_removed},
                        {"seconds", transients.seconds}};
+  if (venue_segmenter.trained)
+    j["venue_segmenter"] = {{"trained", *venue_segmenter.trained},
+                            {"shipped_iou", venue_segmenter.shipped_iou},
+                            {"frames_scored", venue_segmenter.frames_scored}};
   nlohmann::json stages = nlohmann::json::object();
   for (const auto& [name, sec] : stage_seconds) stages[name] = sec;
   j["timings_s"] = stages;

@@ -190,6 +190,13 @@ struct MapBuildReport {
   int alignment_inliers = 0;
   std::optional<FloorPlane> floor;
   std::optional<FloorPlane> ceiling;  // normal pointing down; only with a floor
+  // The venue's own segmenter (tools/venue_training.h): how well the shipped one
+  // agreed with the mover masks, and whether a venue model was trained for that.
+  struct VenueSegmenter {
+    std::optional<bool> trained;  // unset: not decided (no mover masks, or turned off)
+    double shipped_iou = 0;
+    int frames_scored = 0;
+  } venue_segmenter;
   std::vector<std::pair<std::string, double>> stage_seconds;  // in run order
   std::vector<std::string> notes;  // non-fatal observations (skipped records, ...)
 

@@ -27,6 +27,7 @@ struct MapFlags {
   bool no_venue_network = false;
   int venue_segmenter_steps = VenueTrainingOptions{}.venue_segmenter_steps;
   double venue_segmenter_threshold = VenueTrainingOptions{}.venue_segmenter_threshold;
+  double keep_shipped_segmenter_iou = VenueTrainingOptions{}.keep_shipped_segmenter_iou;
   int venue_network_steps = VenueTrainingOptions{}.venue_network_steps;
   int threads = 0;
   int max_features = FeatureOptions{}.max_features;
@@ -47,7 +48,8 @@ struct MapFlags {
 // What a partition plan stores for its jobs: every part is built with the same flags.
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MapFlags, input, out, source, poses, workspace, json, mvs, dense,
                                                 keep_people, keep_transients, no_venue_segmenter, no_venue_network,
-                                                venue_segmenter_steps, venue_segmenter_threshold, venue_network_steps,
+                                                venue_segmenter_steps, venue_segmenter_threshold, keep_shipped_segmenter_iou,
+                                                venue_network_steps,
                                                 threads, max_features, first_octave, target_features,
                                                 sequential_overlap, pose_neighbors, retrieval_pairs, colmap,
                                                 no_prior_ba, prior_sigma, prior_stride, exhaustive_up_to,
@@ -100,6 +102,7 @@ VenueTrainingOptions VenueOptions(const MapFlags& flags) {
   venue.no_venue_segmenter = flags.no_venue_segmenter;
   venue.venue_segmenter_steps = flags.venue_segmenter_steps;
   venue.venue_segmenter_threshold = flags.venue_segmenter_threshold;
+  venue.keep_shipped_segmenter_iou = flags.keep_shipped_segmenter_iou;
   venue.no_venue_network = flags.no_venue_network;
   venue.venue_network_steps = flags.venue_network_steps;
   venue.threads = flags.threads;
@@ -350,6 +353,11 @@ void AddMapCommand(CLI::App& app) {
   sub->add_option("--venue-segmenter-threshold", flags->venue_segmenter_threshold,
                   "person probability above which the venue segmenter marks a pixel (written into the model)")
       ->check(CLI::Range(0.01, 0.99))
+      ->capture_default_str();
+  sub->add_option("--keep-shipped-segmenter-iou", flags->keep_shipped_segmenter_iou,
+                  "no venue segmenter is trained when the shipped one's people already agree with the mover masks "
+                  "at this IoU (on up to 100 mapping frames; the manifest's build.venue_segmenter); > 1: always train")
+      ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
   sub->add_option("--max-features", flags->max_features, "RootSIFT keypoints per image (the localiser's default)")

@@ -13,6 +13,7 @@
 #include "depth/network/train_network.h"
 #include "depth/network/train_segmenter.h"
 #include "depth/person_segmenter.h"
+#include "depth/segmenter_agreement.h"
 
 namespace dnd {
 
@@ -27,6 +28,32 @@ void TrainVenueSegmenter(const VenueTrainingOptions& options, const fs::path& bu
   const bool own_masks = fs::is_directory(fs::path(options.input) / "masks");
   if (!report->transients.ran || own_masks || options.no_venue_segmenter) return;
   Timer segmenter_timer;
+  // Fine-tuning on one recording's derived masks costs what the shipped model knew
+  // about people seen otherwise (other heights, nearer: the query cameras'). Where
+  // the shipped segmenter already finds the venue's movers (IoU with the mover masks
+  // at the detection convention's 0.5), the venue keeps it: on the synthetic venue
+  // it agrees at 0.52-0.88 and a fine-tuned model was worse on every seed's queries
+  // (F 0.166 against 0.144); on the real Bonn crowd it agrees at 0.32 and on the
+  // static TUM room at 0.06 (false people), where the venue model is needed
+  // (docs/training.md, "Venue segmenter: trained only where the shipped one fails").
+  if (options.keep_shipped_segmenter_iou <= 1) {
+    PersonSegmenterOptions shipped_options;
+    shipped_options.model_path = DefaultSegmenterPath().string();
+    const auto shipped = PersonSegmenter::Load(shipped_options);
+    const SegmenterAgreement agreement =
+        MeasureSegmenterAgreement(*shipped, options.input, bundle, options.agreement_frames);
+    report->venue_segmenter.shipped_iou = agreement.overlap.Iou();
+    report->venue_segmenter.frames_scored = agreement.frames;
+    if (agreement.overlap.Iou() >= options.keep_shipped_segmenter_iou) {
+      report->venue_segmenter.trained = false;
+      report->stage_seconds.push_back({"venue_segmenter", segmenter_timer.ElapsedMs() / 1000.0});
+      report->notes.push_back(fmt::format(
+          "venue segmenter: not trained: the shipped segmenter agrees with the recording's mover masks at IoU "
+          "{:.3f} >= {} over {} frames",
+          agreement.overlap.Iou(), options.keep_shipped_segmenter_iou, agreement.frames));
+      return;
+    }
+  }
   TrainSegmenterOptions seg;
   // Removed however training ends.
   struct TempDir {
@@ -66,6 +93,7 @@ void TrainVenueSegmenter(const VenueTrainingOptions& options, const fs::path& bu
   seg.out = bundle / kVenueSegmenterFile;
   seg.threads = options.threads;
   const TrainSegmenterReport seg_report = TrainSegmenter(seg);
+  report->venue_segmenter.trained = true;
   report->stage_seconds.push_back({"venue_segmenter", segmenter_timer.ElapsedMs() / 1000.0});
   report->notes.push_back("venue " + seg_report.Summary() + " -> " +
                           (fs::path(options.out) / kVenueSegmenterFile).string());

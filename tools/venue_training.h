@@ -18,13 +18,18 @@ struct VenueTrainingOptions {
   bool no_venue_segmenter = false;
   int venue_segmenter_steps = 300;         // batch 4, whole 320x240 frames
   double venue_segmenter_threshold = 0.3;  // person probability, written into the model
+  // The shipped segmenter stays the venue's when its people agree with the mover
+  // masks at this IoU or more (no venue segmenter is trained); > 1: always train.
+  double keep_shipped_segmenter_iou = 0.5;
+  int agreement_frames = 100;  // mapping frames scored for that, evenly spaced
   bool no_venue_network = false;
   int venue_network_steps = 200;  // batch 4 at the network's resolution
   int threads = 0;
 };
 // The options as a partition plan stores them for the merge job (tools/partition_plan.h).
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(VenueTrainingOptions, input, out, no_venue_segmenter,
-                                                venue_segmenter_steps, venue_segmenter_threshold, no_venue_network,
+                                                venue_segmenter_steps, venue_segmenter_threshold,
+                                                keep_shipped_segmenter_iou, agreement_frames, no_venue_network,
                                                 venue_network_steps, threads)
 
 // Writes bundle/person_segmenter.pt when the transient test ran (report->transients.ran)

@@ -15,8 +15,8 @@ namespace {
 
 const test::DndWorld& NoMasksWorld() {
   static const test::DndWorld world = test::CachedDndWorld(
-      "venue_segmenter_tiny3_s100r", "--preset tiny --seed 3 --mapping-people 10 --no-mapping-masks --threads 2",
-      "--dense --venue-segmenter-steps 100 --no-venue-network --threads 2");
+      "venue_segmenter_tiny3_always", "--preset tiny --seed 3 --mapping-people 10 --no-mapping-masks --threads 2",
+      "--dense --venue-segmenter-steps 100 --keep-shipped-segmenter-iou 2 --no-venue-network --threads 2");
   return world;
 }
 
@@ -31,7 +31,11 @@ TEST(VenueSegmenter, MapWithoutMasksLearnsItsPeople) {
   EXPECT_GT(masks, 10);
   const nlohmann::json manifest = nlohmann::json::parse(ReadTextFile(world.map / "manifest.json"));
   EXPECT_GT(manifest["build"]["transients"]["keypoints_unlifted"].get<int64_t>(), 0);
-  // The venue's segmenter, trained from the shipped one: its loss fell.
+  // The venue's segmenter, trained from the shipped one (always, with the agreement
+  // test turned off: > 1): its loss fell.
+  ASSERT_TRUE(manifest["build"].contains("venue_segmenter")) << manifest["build"].dump();
+  EXPECT_TRUE(manifest["build"]["venue_segmenter"]["trained"].get<bool>());
+  EXPECT_EQ(manifest["build"]["venue_segmenter"]["frames_scored"].get<int>(), 0);
   ASSERT_TRUE(fs::is_regular_file(world.map / "person_segmenter.pt"));
   const nlohmann::json model = nlohmann::json::parse(ReadTextFile(world.map / "person_segmenter.json"));
   ASSERT_TRUE(model.contains("training")) << model.dump();
