@@ -10,6 +10,7 @@
 #include "core/fs.h"
 #include "depth/completion.h"
 #include "depth/network/train_data.h"
+#include "depth/person_segmenter.h"
 #include "tests/test_util.h"
 
 namespace dnd {
@@ -99,6 +100,26 @@ TEST(VenueNetwork, TrainingTakesTheMapsMoverMasksWhenTheRecordingHasNone) {
   int64_t bare_pixels = 0;
   for (size_t i = 0; i < unmasked.size(); i += 4) bare_pixels += cv::countNonZero(unmasked.Sample(i).target->ids);
   EXPECT_EQ(bare_pixels, 0);
+}
+
+// The same no-mask world, for the segmenter: dnd map scored the shipped one on
+// every mapping frame against the mover masks and trained a venue model exactly
+// when their IoU is under 0.5 (--keep-shipped-segmenter-iou's default).
+TEST(VenueNetwork, TheVenueSegmenterIsTrainedOnlyWhereTheShippedOneDisagrees) {
+  const test::DndWorld& world = VenueWorld();
+  DND_REQUIRE_WORLD(world);
+  const nlohmann::json manifest = nlohmann::json::parse(ReadTextFile(world.map / "manifest.json"));
+  ASSERT_TRUE(manifest["build"].contains("venue_segmenter")) << manifest["build"].dump();
+  const nlohmann::json& decision = manifest["build"]["venue_segmenter"];
+  EXPECT_EQ(decision["frames_scored"].get<int>(), 40);
+  const double iou = decision["shipped_iou"].get<double>();
+  std::printf("shipped segmenter against the mover masks: IoU %.3f\n", iou);
+  EXPECT_GT(iou, 0.0);
+  EXPECT_LT(iou, 1.0);
+  const bool trained = decision["trained"].get<bool>();
+  EXPECT_EQ(trained, iou < 0.5);
+  EXPECT_EQ(fs::is_regular_file(world.map / "person_segmenter.pt"), trained);
+  EXPECT_EQ(VenueSegmenterPath(world.map).empty(), !trained);
 }
 
 TEST(VenueNetwork, NoVenueNetworkLeavesTheShippedModel) {
