@@ -34,6 +34,7 @@
 #include "localize/retrieval.h"
 #include "mapping/build_map.h"
 #include "mapping/metric_alignment.h"
+#include "query/map_bundle_build.h"
 
 namespace {
 
@@ -98,11 +99,8 @@ nlohmann::json Dnd(const dnd::fs::path& mapping, const dnd::fs::path& query_gt, 
   o.progress = false;
   dnd::MapBuildReport report;
   const auto t0 = Clock::now();
-  dnd::MapBundle map = dnd::BuildMap(mapping, o, &report);
-  // `dnd map` also builds the localiser's retrieval index (tools/cmd_map.cc).
-  const auto t1 = Clock::now();
-  dnd::BuildRetrievalIndex(&map);
-  report.stage_seconds.push_back({"retrieval_index", Seconds(t1)});
+  // As `dnd map` builds it: with the localiser's retrieval index.
+  dnd::MapBundle map = dnd::BuildMapBundle(mapping, o, &report);
   nlohmann::json j = report.ToJson();
   j["total_s"] = Seconds(t0);
   j["prior_at_gt_query_poses"] = PriorAccuracies(map, query_gt);

@@ -19,7 +19,7 @@
 #include "depth/network/completion_net.h"
 #include "depth/network/model_io.h"
 #include "depth/network/network_completer.h"
-#include "tools/runtime_tuning.h"
+#include "core/runtime_tuning.h"
 
 namespace {
 

@@ -47,7 +47,7 @@
 #include "mapping/map_bundle.h"
 #include "tools/commands.h"
 #include "tools/query_server.h"
-#include "tools/runtime_tuning.h"
+#include "core/runtime_tuning.h"
 
 #include "tests/tools/server_test_util.h"  // last: see there
 

@@ -31,7 +31,7 @@
 #include "datasets/kapture.h"
 #include "depth/reproject_map.h"
 #include "mapping/map_bundle.h"
-#include "tools/runtime_tuning.h"
+#include "core/runtime_tuning.h"
 
 using namespace dnd;
 

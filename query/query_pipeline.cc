@@ -133,14 +133,17 @@ class Pool {
 
 class QueryPipelineImpl : public QueryPipeline {
  public:
-  QueryPipelineImpl(std::shared_ptr<const MapBundle> map, const QueryPipelineOptions& options)
+  QueryPipelineImpl(std::shared_ptr<const MapBundle> map, std::shared_ptr<const MapReprojector> reprojector,
+                    const QueryPipelineOptions& options)
       : map_(std::move(map)), options_(options) {
     std::string why;
     if (!options_.Check(&why)) throw InputError("query options: " + why);
     if (!map_) throw InputError("query pipeline: no map");
+    if (reprojector && &reprojector->map() != map_.get())
+      throw InputError("query pipeline: the reprojector given was built over another map");
     localizer_ = Localizer::Create(map_, options_.localizer);
     // One prepared map (block index, visibility model) for every pooled pipeline.
-    auto reprojector = std::make_shared<const MapReprojector>(*map_);
+    if (!reprojector) reprojector = std::make_shared<const MapReprojector>(*map_);
     const DepthPipelineOptions depth_options = options_.depth;
     depth_ = std::make_unique<Pool<DepthPipeline>>(
         [reprojector, depth_options] { return std::make_unique<DepthPipeline>(reprojector, depth_options); },
@@ -280,7 +283,14 @@ class QueryPipelineImpl : public QueryPipeline {
 
 std::unique_ptr<QueryPipeline> QueryPipeline::Create(std::shared_ptr<const MapBundle> map,
                                                      const QueryPipelineOptions& options) {
-  return std::make_unique<QueryPipelineImpl>(std::move(map), options);
+  return std::make_unique<QueryPipelineImpl>(std::move(map), nullptr, options);
+}
+
+std::unique_ptr<QueryPipeline> QueryPipeline::Create(std::shared_ptr<const MapBundle> map,
+                                                     std::shared_ptr<const MapReprojector> reprojector,
+                                                     const QueryPipelineOptions& options) {
+  if (!reprojector) throw InputError("query pipeline: no reprojector");
+  return std::make_unique<QueryPipelineImpl>(std::move(map), std::move(reprojector), options);
 }
 
 std::unique_ptr<QueryPipeline> QueryPipeline::Load(const fs::path& map_dir,

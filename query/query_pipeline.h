@@ -100,6 +100,13 @@ class QueryPipeline {
   // index, or a model that cannot be loaded.
   static std::unique_ptr<QueryPipeline> Create(std::shared_ptr<const MapBundle> map,
                                                const QueryPipelineOptions& options);
+  // The same over a map already prepared for reprojection, shared with other users of
+  // it (the demo's baselines), so that the map's derived data is built once.
+  // `reprojector` must have been built over `*map`; throws InputError when it is null
+  // or over another map.
+  static std::unique_ptr<QueryPipeline> Create(std::shared_ptr<const MapBundle> map,
+                                               std::shared_ptr<const MapReprojector> reprojector,
+                                               const QueryPipelineOptions& options);
   // Loads the bundle at `map_dir` (MapBundle::Load) and calls Create with
   // WithVenueModels(options, map_dir).
   static std::unique_ptr<QueryPipeline> Load(const fs::path& map_dir,

@@ -25,7 +25,7 @@ function(dnd_add_tests stage lib)
   endif()
   # PASSIVE: libtorch's OpenMP threads sleep instead of spinning between layers, so
   # that tests running side by side (ctest -j) do not starve each other
-  # (tools/runtime_tuning.h).
+  # (core/runtime_tuning.h).
   set(groups ${ARGN})
   set(labelled "")
   while(groups)

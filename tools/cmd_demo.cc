@@ -1,6 +1,4 @@
 // dnd demo: the main job end to end, with an HTML report (tools/demo.h).
-#include <unistd.h>
-
 #include <iostream>
 
 #include "core/error.h"
@@ -8,15 +6,6 @@
 #include "tools/demo.h"
 
 namespace dnd {
-namespace {
-
-fs::path SelfExecutable() {
-  std::error_code ec;
-  const fs::path self = fs::read_symlink("/proc/self/exe", ec);
-  return ec ? fs::path("dnd") : self;
-}
-
-}  // namespace
 
 void AddDemoCommand(CLI::App& app) {
   auto options = std::make_shared<DemoOptions>();
@@ -39,9 +28,7 @@ void AddDemoCommand(CLI::App& app) {
   cmd->add_option("--threads", options->threads, "Threads (0 = all cores)")->capture_default_str();
   cmd->callback([options] {
     ApplyThreads(options->threads);
-    DemoOptions o = *options;
-    o.dnd_binary = SelfExecutable();
-    const DemoResult result = RunDemo(o);
+    const DemoResult result = RunDemo(*options);
     std::cout << "report: " << fs::absolute(result.report).string() << std::endl;
     if (!result.problems.empty()) {
       std::cerr << "dnd demo: " << result.problems.size() << " part(s) did not run or failed:\n";

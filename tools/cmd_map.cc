@@ -1,5 +1,5 @@
-// dnd map: a metric venue map bundle from a mapping recording (mapping/build_map.h),
-// plus the retrieval index the localiser needs (localize/retrieval.h); with
+// dnd map: a metric venue map bundle from a mapping recording with the retrieval
+// index the localiser needs (query/map_bundle_build.h); with
 // --partitions, built in overlapping parts and merged (tools/partition_plan.h), in
 // process or on Slurm (tools/slurm_scheduler.h).
 #include <algorithm>
@@ -11,47 +11,15 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/timer.h"
-#include "localize/retrieval.h"
 #include "mapping/build_map.h"
 #include "tools/commands.h"
+#include "tools/map_cli.h"
 #include "tools/partition_plan.h"
 #include "tools/slurm_scheduler.h"
 #include "tools/venue_training.h"
 
 namespace dnd {
 namespace {
-
-struct MapFlags {
-  std::string input, out, source = "auto", poses = "auto", workspace, json;
-  bool mvs = false, dense = false, keep_people = false, keep_transients = false, no_venue_segmenter = false;
-  bool no_venue_network = false;
-  int venue_segmenter_steps = VenueTrainingOptions{}.venue_segmenter_steps;
-  double venue_segmenter_threshold = VenueTrainingOptions{}.venue_segmenter_threshold;
-  int venue_network_steps = VenueTrainingOptions{}.venue_network_steps;
-  int threads = 0;
-  int max_features = FeatureOptions{}.max_features;
-  int first_octave = MapBuildOptions{}.features.first_octave;
-  int target_features = MapBuildOptions{}.features.target_features;
-  int sequential_overlap = PairSelectionOptions{}.sequential_overlap;
-  int pose_neighbors = PairSelectionOptions{}.pose_neighbors;
-  int retrieval_pairs = PairSelectionOptions{}.retrieval_neighbors;
-  std::string colmap = "colmap";
-  bool no_prior_ba = false;
-  double prior_sigma = PriorBundleAdjustmentOptions{}.position_sigma_m;
-  int prior_stride = 1;
-  int exhaustive_up_to = MapBuildOptions{}.pairs.exhaustive_up_to;
-  int abs_pose_min_inliers = MapBuildOptions{}.mapper.abs_pose_min_num_inliers;
-  double abs_pose_min_inlier_ratio = MapBuildOptions{}.mapper.abs_pose_min_inlier_ratio;
-  double init_min_tri_angle = MapBuildOptions{}.mapper.init_min_tri_angle_deg;
-};
-// What a partition plan stores for its jobs: every part is built with the same flags.
-NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MapFlags, input, out, source, poses, workspace, json, mvs, dense,
-                                                keep_people, keep_transients, no_venue_segmenter, no_venue_network,
-                                                venue_segmenter_steps, venue_segmenter_threshold, venue_network_steps,
-                                                threads, max_features, first_octave, target_features,
-                                                sequential_overlap, pose_neighbors, retrieval_pairs, colmap,
-                                                no_prior_ba, prior_sigma, prior_stride, exhaustive_up_to,
-                                                abs_pose_min_inliers, abs_pose_min_inlier_ratio, init_min_tri_angle)
 
 // A partitioned build (tools/partition_plan.h); not part of the plan's map flags.
 struct PartitionFlags {
@@ -64,84 +32,10 @@ struct PartitionFlags {
   int index = -1;    // ... and the part it builds
 };
 
-MapBuildOptions BuildOptions(const MapFlags& flags) {
-  MapBuildOptions options;
-  options.source = MapSourceFromString(flags.source);
-  options.poses = MapPosesFromString(flags.poses);
-  options.mvs = flags.mvs;
-  options.dense = flags.dense;
-  options.person_masks = !flags.keep_people;
-  options.remove_transients = !flags.keep_transients;
-  options.threads = flags.threads;
-  options.features.max_features = flags.max_features;
-  options.features.first_octave = flags.first_octave;
-  options.features.target_features = flags.target_features;
-  options.pairs.sequential_overlap = flags.sequential_overlap;
-  options.pairs.pose_neighbors = flags.pose_neighbors;
-  options.pairs.retrieval_neighbors = flags.retrieval_pairs;
-  options.colmap.binary = flags.colmap;
-  options.workspace = flags.workspace;
-  options.position_prior_ba = !flags.no_prior_ba;
-  options.prior_ba.adjustment.position_sigma_m = flags.prior_sigma;
-  options.prior_ba.prior_stride = flags.prior_stride;
-  options.pairs.exhaustive_up_to = flags.exhaustive_up_to;
-  options.mapper.abs_pose_min_num_inliers = flags.abs_pose_min_inliers;
-  options.mapper.abs_pose_min_inlier_ratio = flags.abs_pose_min_inlier_ratio;
-  options.mapper.init_min_tri_angle_deg = flags.init_min_tri_angle;
-  std::string why;
-  if (!options.Check(&why)) throw InputError("dnd map: " + why);
-  return options;
-}
-
-VenueTrainingOptions VenueOptions(const MapFlags& flags) {
-  VenueTrainingOptions venue;
-  venue.input = flags.input;
-  venue.out = flags.out;
-  venue.no_venue_segmenter = flags.no_venue_segmenter;
-  venue.venue_segmenter_steps = flags.venue_segmenter_steps;
-  venue.venue_segmenter_threshold = flags.venue_segmenter_threshold;
-  venue.no_venue_network = flags.no_venue_network;
-  venue.venue_network_steps = flags.venue_network_steps;
-  venue.threads = flags.threads;
-  return venue;
-}
-
 void CheckPaths(const MapFlags& flags) {
   if (flags.input.empty() || flags.out.empty()) throw InputError("dnd map: --input and --out are required");
   if (fs::absolute(flags.out).lexically_normal() == fs::absolute(flags.input).lexically_normal())
     throw InputError(flags.out, 0, "--out must differ from --input");
-}
-
-// Builds a bundle (with its retrieval index) and saves it to `out`; the venue's
-// models are trained on it when `venue` is given.
-MapBuildReport BuildAndSave(const MapFlags& flags, const MapBuildOptions& options, const fs::path& out,
-                            const VenueTrainingOptions* venue, const nlohmann::json& partition) {
-  MapBuildReport report;
-  MapBundle map = BuildMap(flags.input, options, &report);
-  Timer timer;
-  BuildRetrievalIndex(&map);
-  const double retrieval_s = timer.ElapsedMs() / 1000.0;
-  report.stage_seconds.push_back({"retrieval_index", retrieval_s});
-  map.info["timings_s"]["retrieval_index"] = retrieval_s;
-  map.info["build"] = report.ToJson();
-  if (!partition.is_null()) map.info["partition"] = partition;
-  // The bundle is finished in a staging folder: the venue's models train on the saved
-  // bundle, and a failure or a kill at any point leaves no (or the old) bundle at --out.
-  StagingDir staging(out);
-  const fs::path bundle = staging.path();
-  timer.Restart();
-  map.Save(bundle);
-  report.stage_seconds.push_back({"save", timer.ElapsedMs() / 1000.0});
-  if (venue) {
-    TrainVenueSegmenter(*venue, bundle, &report);
-    TrainVenueNetwork(*venue, bundle, &report);
-  }
-  // The manifest records what the venue training did too.
-  nlohmann::json manifest = nlohmann::json::parse(ReadTextFile(bundle / "manifest.json"));
-  manifest["build"] = report.ToJson();
-  WriteTextFile(bundle / "manifest.json", manifest.dump(2) + "\n");
-  staging.Commit();
-  return report;
 }
 
 // One job of a partitioned build: part `index` of the plan, into its folder. The
@@ -154,17 +48,17 @@ void RunPartitionJob(const PartitionPlan& plan, int index, int threads) {
   MapFlags flags = plan.map_flags.get<MapFlags>();
   flags.threads = threads;
   ApplyThreads(flags.threads);
-  MapBuildOptions options = BuildOptions(flags);
+  MapBuildOptions options = MapBuildOptionsFrom(flags);
   options.only_images = plan.parts[index].images;
   if (!flags.workspace.empty()) options.workspace = fs::path(flags.workspace) / ("part_" + std::to_string(index));
   const MapBuildReport report =
-      BuildAndSave(flags, options, plan.PartDir(index), nullptr, PartitionRecord(plan, index));
+      BuildAndSaveMap(flags, options, plan.PartDir(index), nullptr, PartitionRecord(plan, index));
   std::cout << fmt::format("dnd map: part {} of {}: ", index, plan.parts.size()) << report.Summary() << "wrote "
             << plan.PartDir(index).string() << "\n";
 }
 
 void RunPartitionedMap(const MapFlags& flags, const PartitionFlags& part_flags) {
-  const MapBuildOptions options = BuildOptions(flags);
+  const MapBuildOptions options = MapBuildOptionsFrom(flags);
   // The split needs the camera positions; an unposed recording would be clustered on
   // its retrieval graph, which is not built.
   if (options.poses == MapPoses::kUnknown)
@@ -183,7 +77,7 @@ void RunPartitionedMap(const MapFlags& flags, const PartitionFlags& part_flags) 
   split.min_images = std::max(2, MapBuildOptions{}.min_registered_images);
   Timer timer;
   const PartitionPlan plan =
-      MakePartitionPlan(flags.input, flags.out, split, nlohmann::json(flags), VenueOptions(flags));
+      MakePartitionPlan(flags.input, flags.out, split, nlohmann::json(flags), VenueTrainingOptionsFrom(flags));
   fs::create_directories(plan.parts_dir);
   WritePartitionPlan(plan);
   std::cout << fmt::format("dnd map: {} partitions (overlap {:.2f} m):", plan.parts.size(), split.overlap_m);
@@ -231,9 +125,9 @@ void RunMap(const MapFlags& flags, const PartitionFlags& part_flags) {
   }
   if (part_flags.scheduler != "inprocess" || part_flags.no_wait)
     throw InputError("dnd map: --scheduler and --no-wait are for partitioned builds (--partitions K)");
-  const MapBuildOptions options = BuildOptions(flags);
-  const VenueTrainingOptions venue = VenueOptions(flags);
-  const MapBuildReport report = BuildAndSave(flags, options, flags.out, &venue, nlohmann::json());
+  const MapBuildOptions options = MapBuildOptionsFrom(flags);
+  const VenueTrainingOptions venue = VenueTrainingOptionsFrom(flags);
+  const MapBuildReport report = BuildAndSaveMap(flags, options, flags.out, &venue, nlohmann::json());
   if (!flags.json.empty()) WriteTextFile(flags.json, report.ToJson().dump(2) + "\n");
   std::cout << "dnd map: " << report.Summary() << "wrote " << flags.out << "\n";
 }

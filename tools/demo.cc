@@ -1,9 +1,7 @@
 #include "tools/demo.h"
 
-#include <sys/wait.h>
-
 #include <algorithm>
-#include <cstdlib>
+#include <functional>
 #include <iostream>
 #include <map>
 #include <memory>
@@ -15,12 +13,14 @@
 #include "core/progress.h"
 #include "core/timer.h"
 #include "datasets/kapture.h"
+#include "datasets/synth_venue.h"
 #include "depth/depth_pipeline.h"
 #include "depth/person_segmenter.h"
 #include "query/eval_depth.h"
 #include "query/eval_pose.h"
 #include "query/query_output.h"
 #include "query/query_pipeline.h"
+#include "tools/map_cli.h"
 #include "tools/report/figures.h"
 #include "tools/report/html_report.h"
 #include "tools/report/map_picture.h"
@@ -29,23 +29,14 @@
 namespace dnd {
 namespace {
 
-std::string Quote(const std::string& s) {
-  std::string out = "'";
-  for (char c : s) out += c == '\'' ? std::string("'\\''") : std::string(1, c);
-  return out + "'";
-}
-
-// Runs a dnd subcommand with the terminal inherited (its progress bars show).
-int RunStage(const std::string& command) {
-  std::cout << "+ " << command << std::endl;
-  const int status = std::system(command.c_str());
-  if (status == -1) return -1;
-  return WIFEXITED(status) ? WEXITSTATUS(status) : 128;
-}
-
-std::string StageFailure(const std::string& stage, int code) {
-  if (code == 3) return stage + " is not implemented in this build (exit 3)";
-  return fmt::format("{} failed (exit {}); its error is printed above", stage, code);
+// Runs a batch stage in process; a failure is the demo's problem, not its end.
+std::string RunStage(const std::string& stage, const std::function<void()>& run) {
+  try {
+    run();
+    return "";
+  } catch (const std::exception& e) {
+    return stage + " failed: " + e.what();
+  }
 }
 
 double Percentile(const cv::Mat& depth, double q) {
@@ -81,8 +72,6 @@ DemoResult RunDemo(const DemoOptions& o) {
     result.problems.push_back(p);
   };
   fs::create_directories(o.out);
-  const std::string dnd = Quote(o.dnd_binary.string());
-  const std::string threads = std::to_string(o.threads);
   const fs::path dataset = o.input.empty() ? o.out / "dataset" : o.input;
   const fs::path map_dir = o.map.empty() ? o.out / "map" : o.map;
   std::string& reproduce = report.reproduce;
@@ -93,14 +82,19 @@ DemoResult RunDemo(const DemoOptions& o) {
   // 1. Dataset.
   bool have_dataset = true;
   if (o.input.empty()) {
-    const std::string cmd = fmt::format("{} synth --preset {} --seed {} --out {} --threads {}", dnd, o.preset,
-                                        o.seed, Quote(dataset.string()), threads);
     reproduce += fmt::format("dnd synth --preset {} --seed {} --out {}\n", o.preset, o.seed, dataset.string());
     Timer t;
-    const int code = RunStage(cmd);
+    const std::string failure = RunStage("the synthetic venue (dnd synth)", [&] {
+      SynthOptions synth;
+      synth.preset = SynthPresetFromString(o.preset);
+      synth.seed = o.seed;
+      std::string why;
+      if (!synth.Resolved().Check(&why)) throw InputError("--preset " + o.preset + ": " + why);
+      std::cout << GenerateSyntheticVenue(synth, dataset).OneLine() << std::endl;
+    });
     report.stage_times.push_back({"synthetic venue (dnd synth)", t.ElapsedMs() / 1000, 0, o.preset});
-    if (code != 0) {
-      problem(StageFailure("the synthetic venue (dnd synth)", code));
+    if (!failure.empty()) {
+      problem(failure);
       have_dataset = false;
     }
   } else {
@@ -109,20 +103,25 @@ DemoResult RunDemo(const DemoOptions& o) {
   }
   report.facts.push_back({"dataset", dataset.string() + (o.input.empty() ? fmt::format(" (synthetic, preset {}, seed {})", o.preset, o.seed) : "")});
 
-  // 2. Map.
+  // 2. Map, as `dnd map` builds it with its default flags.
   if (o.map.empty() && have_dataset) {
     // With depth records (the synthetic venue, RGB-D imports) the fused dense cloud
     // covers untextured surfaces too, so far points no longer show through them in
     // the prior (tiny seed 7, GT poses and masks: prior AbsRel 0.42 sparse, 0.021 dense).
-    const bool has_depth = fs::exists(dataset / "mapping" / "sensors" / "records_depth.txt");
-    const std::string dense = has_depth ? " --dense" : "";
-    const std::string cmd = fmt::format("{} map --input {} --out {} --threads {}{}", dnd,
-                                        Quote((dataset / "mapping").string()), Quote(map_dir.string()), threads, dense);
-    reproduce += fmt::format("dnd map --input {} --out {}{}\n", (dataset / "mapping").string(), map_dir.string(), dense);
+    MapFlags flags;
+    flags.input = (dataset / "mapping").string();
+    flags.out = map_dir.string();
+    flags.threads = o.threads;
+    flags.dense = fs::exists(dataset / "mapping" / "sensors" / "records_depth.txt");
+    reproduce += fmt::format("dnd map --input {} --out {}{}\n", flags.input, flags.out, flags.dense ? " --dense" : "");
     Timer t;
-    const int code = RunStage(cmd);
+    const std::string failure = RunStage("mapping (dnd map)", [&] {
+      const VenueTrainingOptions venue = VenueTrainingOptionsFrom(flags);
+      const MapBuildReport built = BuildAndSaveMap(flags, MapBuildOptionsFrom(flags), map_dir, &venue, nlohmann::json());
+      std::cout << "dnd map: " << built.Summary() << "wrote " << flags.out << std::endl;
+    });
     report.stage_times.push_back({"map (dnd map)", t.ElapsedMs() / 1000, 0, ""});
-    if (code != 0) problem(StageFailure("mapping (dnd map)", code));
+    if (!failure.empty()) problem(failure);
   }
   std::shared_ptr<const MapBundle> map;
   if (have_dataset) {
@@ -146,6 +145,8 @@ DemoResult RunDemo(const DemoOptions& o) {
   }
 
   // 3. Per-frame: localise, complete with every method, evaluate.
+  // The map prepared for reprojection once, for the pipeline and the baselines.
+  std::shared_ptr<const MapReprojector> reprojector;
   std::unique_ptr<QueryPipeline> pipeline;
   Kapture query, gt;
   if (map) {
@@ -161,12 +162,14 @@ DemoResult RunDemo(const DemoOptions& o) {
     options.depth.segmenter.model_path = VenueSegmenterPath(map_dir);
     options.depth.completion.threads = o.threads;
     try {
-      pipeline = QueryPipeline::Create(map, options);
+      reprojector = std::make_shared<const MapReprojector>(*map);
+      pipeline = QueryPipeline::Create(map, reprojector, options);
     } catch (const std::exception& e) {
       problem(std::string("the network completion could not start (rows 'network' not run): ") + e.what());
       options.depth.completion.method = CompletionMethod::kPrior;
       try {
-        pipeline = QueryPipeline::Create(map, options);
+        if (!reprojector) reprojector = std::make_shared<const MapReprojector>(*map);
+        pipeline = QueryPipeline::Create(map, reprojector, options);
       } catch (const std::exception& e2) {
         problem(std::string("localisation could not start: ") + e2.what());
       }
@@ -193,7 +196,6 @@ DemoResult RunDemo(const DemoOptions& o) {
     } else {
       not_run.push_back({"network", nullptr, "the model could not be loaded"});
     }
-    const auto reprojector = std::make_shared<const MapReprojector>(*map);  // shared by the baselines
     for (const auto& name : o.baselines) {
       DepthPipelineOptions d;
       try {

@@ -2,9 +2,9 @@
 // `dnd demo`: the main job end to end on the built-in synthetic venue (or any
 // dataset folder): synth -> map -> localise + complete per query frame (the shipped
 // network and the classical baselines, measured in the same run) -> evaluate
-// (F+B and F, pose errors) -> a self-contained HTML report. Batch stages that only
-// have a command (synth, map) run as subcommands of the dnd binary; the per-frame
-// stages run in-process through QueryPipeline / DepthPipeline. A stage that fails
+// (F+B and F, pose errors) -> a self-contained HTML report. Every stage runs in
+// process: synth and map as `dnd synth` and `dnd map` would (tools/map_cli.h), the
+// per-frame stages through QueryPipeline / DepthPipeline over one prepared map. A stage that fails
 // or is missing is listed in the result and the report; nothing is pretended.
 #include <string>
 #include <vector>
@@ -24,7 +24,6 @@ struct DemoOptions {
   std::vector<std::string> baselines = {"prior", "nearest", "ipbasic", "bilateral", "ground-contact"};
   int report_frames = 6;      // query frames shown as picture strips
   double max_depth = 10.0;    // evaluation cap, metres
-  fs::path dnd_binary;        // the dnd executable (for synth and map)
 };
 
 struct DemoResult {

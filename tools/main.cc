@@ -6,7 +6,7 @@
 
 #include "core/error.h"
 #include "tools/commands.h"
-#include "tools/runtime_tuning.h"
+#include "core/runtime_tuning.h"
 
 int main(int argc, char** argv) {
   dnd::TuneRuntimeForInference(argv);

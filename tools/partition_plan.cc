@@ -9,6 +9,7 @@
 #include "core/timer.h"
 #include "datasets/kapture.h"
 #include "localize/retrieval.h"
+#include "query/map_bundle_build.h"
 
 namespace dnd {
 namespace {
@@ -167,19 +168,13 @@ MapMergeReport MergeIntoBundle(const std::vector<fs::path>& part_dirs, const fs:
   report.stage_seconds.push_back({"retrieval_index", timer.ElapsedMs() / 1000.0});
   report.notes.push_back(merge_report.Summary());
   map.info["build"] = report.ToJson();
-  StagingDir staging(out);
-  const fs::path bundle = staging.path();
-  timer.Restart();
-  map.Save(bundle);
-  report.stage_seconds.push_back({"save", timer.ElapsedMs() / 1000.0});
-  if (options.venue_training) {
-    TrainVenueSegmenter(options.venue, bundle, &report);
-    TrainVenueNetwork(options.venue, bundle, &report);
-  }
-  nlohmann::json manifest = nlohmann::json::parse(ReadTextFile(bundle / "manifest.json"));
-  manifest["build"] = report.ToJson();
-  WriteTextFile(bundle / "manifest.json", manifest.dump(2) + "\n");
-  staging.Commit();
+  StagedBundleStep train_venue;
+  if (options.venue_training)
+    train_venue = [&options](const fs::path& bundle, MapBuildReport* r) {
+      TrainVenueSegmenter(options.venue, bundle, r);
+      TrainVenueNetwork(options.venue, bundle, r);
+    };
+  SaveMapBundle(map, out, &report, train_venue);
   if (!options.json.empty()) WriteTextFile(options.json, merge_report.ToJson().dump(2) + "\n");
   return merge_report;
 }

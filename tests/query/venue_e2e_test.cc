@@ -15,8 +15,8 @@
 #include "datasets/synth_venue.h"
 #include "datasets/tum_import.h"
 #include "localize/localizer.h"
-#include "localize/retrieval.h"
 #include "mapping/build_map.h"
+#include "query/map_bundle_build.h"
 #include "tests/test_util.h"
 
 namespace dnd {
@@ -67,8 +67,7 @@ TEST_P(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
 
 void LocalizeTinyVenue(const fs::path& dir, const MapBuildOptions& map_options, int* registered_out,
                        int* within_out, size_t* n_out) {
-  MapBundle built = BuildMap(dir / "ds" / "mapping", map_options);
-  BuildRetrievalIndex(&built);
+  MapBundle built = BuildMapBundle(dir / "ds" / "mapping", map_options);
   auto map = std::make_shared<const MapBundle>(std::move(built));
   LocalizerOptions options;
   options.features = map_options.features;
@@ -157,8 +156,7 @@ TEST(TumEndToEnd, Fr1DepthMapMedianWithin3cm1deg) {
   MapBuildOptions map_options;
   map_options.source = MapSource::kDepth;
   map_options.progress = false;
-  MapBundle built = BuildMap(dir / "ds" / "mapping", map_options);
-  BuildRetrievalIndex(&built);
+  MapBundle built = BuildMapBundle(dir / "ds" / "mapping", map_options);
   auto map = std::make_shared<const MapBundle>(std::move(built));
   LocalizerOptions options;
   options.features = map_options.features;

@@ -1,4 +1,4 @@
-#include "tools/runtime_tuning.h"
+#include "core/runtime_tuning.h"
 
 #include <malloc.h>
 #include <unistd.h>
