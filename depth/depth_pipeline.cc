@@ -89,8 +89,8 @@ DepthPipeline::DepthPipeline(std::shared_ptr<const MapReprojector> reprojector, 
       second_segmenter_ = PersonSegmenter::Load(second);
     }
   }
-  ceiling_plane_in_world_ = PlaneFromJson(map.info, kCeilingPlaneKey);
-  floor_plane_in_world_ = PlaneFromJson(map.info, kFloorPlaneKey);
+  ceiling_plane_in_world_ = map.ceiling_in_world;
+  floor_plane_in_world_ = map.floor_in_world;
   floor_source_ = "map";
   if (!floor_plane_in_world_) {
     // A map made before the manifest recorded its floor: the same estimate as dnd

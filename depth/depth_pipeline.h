@@ -98,10 +98,10 @@ class DepthPipeline {
   // block index and visibility model, built here). Creates the
   // completer (loading the model for kNetwork) and the detector; throws InputError
   // for invalid options or a model that cannot be loaded. The floor plane is taken
-  // from the map's info ("floor_plane"), else estimated from its points with the up
+  // from the map (MapBundle::floor_in_world), else estimated from its points with the up
   // of its cameras (mapping/floor_plane.h), else none (the ground-contact model then
-  // estimates one per frame from the prior); the ceiling from the map's info
-  // ("ceiling_plane") only.
+  // estimates one per frame from the prior); the ceiling from the map
+  // (MapBundle::ceiling_in_world) only.
   DepthPipeline(const MapBundle& map, const DepthPipelineOptions& options);
   // The same over a map already prepared (reprojector->map()), shared with the other
   // pipelines of that map (a pool of them serving one map builds its derived data

@@ -397,6 +397,7 @@ void FitPlanesAndBlocks(MapBundle* map, MapBuildReport* report, StageClock* cloc
   const VenuePlanes planes = FitVenuePlanes(pts, cams);
   report->floor = planes.floor;
   report->ceiling = planes.ceiling;
+  SetVenuePlanes(planes, map);
   clock->Done("floor_plane");
   if (!map->dense.empty()) {
     map->dense_blocks = std::make_shared<const DenseBlockIndex>(SortDenseIntoBlocks(&map->dense));
@@ -405,7 +406,7 @@ void FitPlanesAndBlocks(MapBundle* map, MapBuildReport* report, StageClock* cloc
 }
 
 // The manifest's info: source, poses, the options that shaped the map, the build
-// report and its timings, the planes, the input folder.
+// report and its timings, the input folder.
 nlohmann::json BuildInfo(const MapBuildReport& report, const MapBuildOptions& options, MapPoses poses,
                          const fs::path& kapture_dir) {
   nlohmann::json info = nlohmann::json::object();
@@ -431,7 +432,6 @@ nlohmann::json BuildInfo(const MapBuildReport& report, const MapBuildOptions& op
   nlohmann::json timings = nlohmann::json::object();
   for (const auto& [name, sec] : report.stage_seconds) timings[name] = sec;
   info["timings_s"] = timings;
-  WriteVenuePlanes({report.floor, report.ceiling}, &info);
   info["input"] = fs::absolute(kapture_dir).lexically_normal().string();
   return info;
 }

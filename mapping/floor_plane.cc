@@ -164,14 +164,9 @@ VenuePlanes FitVenuePlanes(const std::vector<Eigen::Vector3d>& points_in_world,
   return planes;
 }
 
-void WriteVenuePlanes(const VenuePlanes& planes, nlohmann::json* info) {
-  for (const auto& [key, plane] :
-       {std::pair{kFloorPlaneKey, &planes.floor}, std::pair{kCeilingPlaneKey, &planes.ceiling}}) {
-    if (*plane)
-      (*info)[key] = PlaneToJson((*plane)->plane);
-    else
-      info->erase(key);
-  }
+void SetVenuePlanes(const VenuePlanes& planes, MapBundle* map) {
+  map->floor_in_world = planes.floor ? std::optional<Plane3d>(planes.floor->plane) : std::nullopt;
+  map->ceiling_in_world = planes.ceiling ? std::optional<Plane3d>(planes.ceiling->plane) : std::nullopt;
 }
 
 }  // namespace dnd

@@ -14,6 +14,7 @@
 
 #include "core/plane3d.h"
 #include "core/rigid3.h"
+#include "mapping/map_bundle.h"
 
 namespace dnd {
 
@@ -63,12 +64,13 @@ VenuePlanes FitVenuePlanes(const std::vector<Eigen::Vector3d>& points_in_world,
                            const std::vector<Rigid3d>& cam_from_world);
 
 // The map manifest's keys of the venue's planes, [nx, ny, nz, d] (core/plane3d.h:
-// PlaneToJson, PlaneFromJson), normal into the venue.
+// PlaneToJson, PlaneFromJson), normal into the venue; MapBundle::Save and Load write
+// and read them as MapBundle::floor_in_world and ceiling_in_world.
 inline constexpr const char* kFloorPlaneKey = "floor_plane";
 inline constexpr const char* kCeilingPlaneKey = "ceiling_plane";
 
-// Records the planes found in a manifest's info object; a plane not found is erased
-// from it, so that a refit (a merge of partition maps) never keeps a stale one.
-void WriteVenuePlanes(const VenuePlanes& planes, nlohmann::json* info);
+// Records the planes found as the map's floor_in_world and ceiling_in_world; a plane
+// not found is reset, so that a refit (a merge of partition maps) never keeps a stale one.
+void SetVenuePlanes(const VenuePlanes& planes, MapBundle* map);
 
 }  // namespace dnd

@@ -9,6 +9,7 @@
 
 #include "core/depth_io.h"
 #include "core/error.h"
+#include "mapping/floor_plane.h"
 #include "mapping/internal/bundle_bytes.h"
 
 namespace dnd {
@@ -48,8 +49,9 @@ int64_t ManifestInteger(const nlohmann::json& j, const char* key, int64_t lo, in
 }
 
 // Keys the manifest owns; everything else in it round-trips through MapBundle::info.
-const std::set<std::string> kManifestKeys = {"format", "version", "points", "images",
-                                             "cameras", "dense_points", "dense_blocks", "retrieval"};
+const std::set<std::string> kManifestKeys = {"format",       "version",      "points",      "images",
+                                             "cameras",      "dense_points", "dense_blocks", "retrieval",
+                                             kFloorPlaneKey, kCeilingPlaneKey};
 
 // The manifest dnd writes nests 4 deep; 64 leaves room for any options a caller adds.
 // Deeper documents are refused while parsing: nlohmann parses iteratively but copies
@@ -323,6 +325,8 @@ void MapBundle::Save(const fs::path& dir) const {
   manifest["dense_points"] = dense.size();
   manifest["retrieval"] = !retrieval_blob.empty();
   manifest["cameras"] = CamerasToJson(cameras);
+  if (floor_in_world) manifest[kFloorPlaneKey] = PlaneToJson(*floor_in_world);
+  if (ceiling_in_world) manifest[kCeilingPlaneKey] = PlaneToJson(*ceiling_in_world);
 
   WritePly(root / "points.ply", points);
   WriteStore(root / "points.bin", kMagicPoints, EncodePoints(points));
@@ -430,6 +434,12 @@ MapBundle MapBundle::Load(const fs::path& dir) {
   if (has_retrieval) {
     const std::string blob = ReadStore(dir / "retrieval.bin", kMagicRetrieval);
     map.retrieval_blob.assign(blob.begin(), blob.end());
+  }
+  try {
+    map.floor_in_world = PlaneFromJson(manifest, kFloorPlaneKey);
+    map.ceiling_in_world = PlaneFromJson(manifest, kCeilingPlaneKey);
+  } catch (const InputError& e) {
+    throw InputError((dir / "manifest.json").string(), 0, std::string("damaged manifest: ") + e.what());
   }
   map.info = nlohmann::json::object();
   for (const auto& [key, value] : manifest.items())

@@ -32,6 +32,7 @@
 #include "core/camera.h"
 #include "core/features.h"
 #include "core/fs.h"
+#include "core/plane3d.h"
 #include "core/rigid3.h"
 #include "mapping/dense_blocks.h"
 
@@ -83,6 +84,10 @@ struct MapBundle {
   std::shared_ptr<const DenseBlockIndex> dense_blocks;
   std::vector<uint8_t> retrieval_blob;  // serialized retrieval index (localize/), may be empty
   nlohmann::json info;                  // source, options, timings (goes into manifest)
+  // The venue's floor and ceiling where the map shows them (mapping/floor_plane.h),
+  // normals into the venue; the manifest's "floor_plane" and "ceiling_plane"
+  // ([nx, ny, nz, d]), which Load reads (and checks) here and never into `info`.
+  std::optional<Plane3d> floor_in_world, ceiling_in_world;
   // The recording's movers as the map build found them (transient test), per image
   // name: CV_16UC1 instances (0 = static, k = region k). Saved as
   // masks/<image name>.png in the bundle, the kapture mask layout, so that

@@ -352,7 +352,7 @@ MapBundle MergeMapBundles(const std::vector<fs::path>& part_dirs, const MapMerge
 
   merged.info = parts[0].map.info.is_object() ? parts[0].map.info : nlohmann::json::object();
   for (const char* key : {"partition", "build", "timings_s"}) merged.info.erase(key);
-  WriteVenuePlanes(planes, &merged.info);
+  SetVenuePlanes(planes, &merged);
   merged.info["partitions"] = {{"count", parts.size()}, {"parts", PartsRecord(parts)}};
   report.seconds = timer.ElapsedMs() / 1000.0;
   merged.info["merge"] = report.ToJson();

@@ -46,7 +46,7 @@ TrainDataset::TrainDataset(const TrainDataOptions& options) : options_(options) 
     }
     src.map = MapBundle::Load(options.maps[si]);
     src.masks_root = fs::is_directory(src.input / "masks") ? src.input : options.maps[si];
-    src.floor_in_world = PlaneFromJson(src.map.info, kFloorPlaneKey);
+    src.floor_in_world = src.map.floor_in_world;
     std::vector<KaptureRecord> records = src.kapture.records_camera;
     std::stable_sort(records.begin(), records.end(), [](const KaptureRecord& a, const KaptureRecord& b) {
       const std::string sa = SequenceOf(a.path), sb = SequenceOf(b.path);

@@ -70,7 +70,7 @@ TEST(PriorPipeline, TheMapsCeilingBoundsTheCompletedDepth) {
   // A ceiling at z = 2 m, beneath the top of the room's wall (z = 3): the rays
   // that rise through it before they reach the wall stop there.
   Room room = MakeRoom();
-  room.map.info["ceiling_plane"] = {0.0, 0.0, -1.0, 2.0};
+  room.map.ceiling_in_world = Plane3d::FromCoefficients({0.0, 0.0, -1.0, 2.0});
   DepthPipelineOptions options;
   options.completion.method = CompletionMethod::kIpBasic;
   options.occluders.source = OccluderMaskSource::kGt;

@@ -86,21 +86,23 @@ TEST(DepthMap, LiftedMapReproducesGroundTruthDepth) {
   CheckStructure(map);
   CheckAgainstGroundTruth(map, camera, 0.02);
   // The floor z = 0 is found from the cameras' up direction.
-  ASSERT_TRUE(map.info.contains("floor_plane")) << report.Summary();
-  const auto fp = map.info["floor_plane"].get<std::vector<double>>();
-  EXPECT_GT(fp[2], 0.99);
-  EXPECT_NEAR(fp[3], 0.0, 0.02);
+  ASSERT_TRUE(map.floor_in_world) << report.Summary();
+  EXPECT_GT(map.floor_in_world->normal().z(), 0.99);
+  EXPECT_NEAR(map.floor_in_world->offset(), 0.0, 0.02);
   // So is the ceiling z = 3, facing down: -z + 3 = 0.
-  ASSERT_TRUE(map.info.contains("ceiling_plane")) << report.Summary();
-  const auto cp = map.info["ceiling_plane"].get<std::vector<double>>();
-  EXPECT_LT(cp[2], -0.99);
-  EXPECT_NEAR(cp[3], 3.0, 0.02);
+  ASSERT_TRUE(map.ceiling_in_world) << report.Summary();
+  EXPECT_LT(map.ceiling_in_world->normal().z(), -0.99);
+  EXPECT_NEAR(map.ceiling_in_world->offset(), 3.0, 0.02);
   // It survives the bundle round trip.
   const fs::path out = root.parent_path() / "map";
   map.Save(out);
   const MapBundle loaded = MapBundle::Load(out);
   EXPECT_EQ(loaded.points.size(), map.points.size());
   EXPECT_EQ(loaded.info["source"], "depth");
+  ASSERT_TRUE(loaded.floor_in_world);
+  EXPECT_EQ(loaded.floor_in_world->normal(), map.floor_in_world->normal());
+  ASSERT_TRUE(loaded.ceiling_in_world);
+  EXPECT_EQ(loaded.ceiling_in_world->offset(), map.ceiling_in_world->offset());
   // Built with the doubled first octave (the default), and the bundle says so.
   FeatureOptions recorded;
   ASSERT_TRUE(RecordedOctaves(loaded, &recorded));

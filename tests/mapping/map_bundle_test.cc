@@ -41,7 +41,9 @@ MapBundle SampleBundle() {
   map.dense.push_back({Eigen::Vector3f(4, 5, 6), Eigen::Vector3f(1, 0, 0), Eigen::Matrix<uint8_t, 3, 1>(4, 5, 6), {}});
   map.dense.push_back({Eigen::Vector3f(-1, 0, 2), Eigen::Vector3f(0, 1, 0), Eigen::Matrix<uint8_t, 3, 1>(7, 8, 9), {1}});
   map.retrieval_blob = {1, 2, 3, 4, 250};
-  map.info = {{"source", "depth"}, {"floor_plane", {0.0, 0.0, 1.0, 0.0}}, {"timings_s", {{"features", 1.5}}}};
+  map.info = {{"source", "depth"}, {"timings_s", {{"features", 1.5}}}};
+  map.floor_in_world = Plane3d::FromCoefficients({0.0, 0.0, 1.0, 0.0});
+  map.ceiling_in_world = Plane3d::FromCoefficients({0.0, 0.0, -1.0, 3.5});
   return map;
 }
 
@@ -88,6 +90,13 @@ void ExpectEqual(const MapBundle& a, const MapBundle& b) {
   }
   EXPECT_EQ(a.retrieval_blob, b.retrieval_blob);
   EXPECT_EQ(a.info, b.info);
+  for (const auto& [pa, pb] : {std::pair{&a.floor_in_world, &b.floor_in_world},
+                               std::pair{&a.ceiling_in_world, &b.ceiling_in_world}}) {
+    ASSERT_EQ(pa->has_value(), pb->has_value());
+    if (!*pa) continue;
+    EXPECT_EQ((*pa)->normal(), (*pb)->normal());
+    EXPECT_EQ((*pa)->offset(), (*pb)->offset());
+  }
 }
 
 std::string Slurp(const fs::path& p) {
@@ -108,8 +117,13 @@ TEST(MapBundle, SaveLoadRoundTripIsExact) {
   const nlohmann::json manifest = nlohmann::json::parse(Slurp(dir / "manifest.json"));
   EXPECT_EQ(manifest["points"], 5);
   EXPECT_EQ(manifest["version"], kMapBundleVersion);
-  EXPECT_EQ(manifest["floor_plane"][2], 1.0);
-  ExpectEqual(map, MapBundle::Load(dir));
+  // The planes keep the manifest's format, [nx, ny, nz, d], and stay out of info.
+  EXPECT_EQ(manifest["floor_plane"], nlohmann::json::parse("[0.0, 0.0, 1.0, 0.0]"));
+  EXPECT_EQ(manifest["ceiling_plane"], nlohmann::json::parse("[0.0, 0.0, -1.0, 3.5]"));
+  const MapBundle loaded = MapBundle::Load(dir);
+  EXPECT_FALSE(loaded.info.contains("floor_plane"));
+  EXPECT_FALSE(loaded.info.contains("ceiling_plane"));
+  ExpectEqual(map, loaded);
   // The PLY header announces exactly the points written after it (15 bytes each).
   const std::string ply = Slurp(dir / "points.ply");
   const size_t end = ply.find("end_header\n");
@@ -313,6 +327,26 @@ TEST(MapBundle, DamagedBundlesAreInputErrors) {
     m["points"] = 6;
     Spit(dir / "manifest.json", m.dump());
     ExpectDamaged(dir, "points.bin");
+  }
+  {  // a floor plane that is no plane
+    const fs::path dir = fresh("floor");
+    nlohmann::json m = nlohmann::json::parse(Slurp(dir / "manifest.json"));
+    m["floor_plane"] = {0.0, 0.0, 0.0, 1.0};
+    Spit(dir / "manifest.json", m.dump());
+    ExpectDamaged(dir, "manifest.json");
+    m["floor_plane"] = {0.0, 1.0};
+    Spit(dir / "manifest.json", m.dump());
+    ExpectDamaged(dir, "manifest.json");
+  }
+  {  // a map without planes has none
+    const fs::path dir = fresh("no_planes");
+    nlohmann::json m = nlohmann::json::parse(Slurp(dir / "manifest.json"));
+    m.erase("floor_plane");
+    m.erase("ceiling_plane");
+    Spit(dir / "manifest.json", m.dump());
+    const MapBundle loaded = MapBundle::Load(dir);
+    EXPECT_FALSE(loaded.floor_in_world);
+    EXPECT_FALSE(loaded.ceiling_in_world);
   }
   {  // retrieval announced but absent
     const fs::path dir = fresh("retrieval");

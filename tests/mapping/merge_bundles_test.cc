@@ -130,8 +130,8 @@ TEST_F(MergeBundles, TwoPartsMergeIntoAboutTheSingleBuild) {
   EXPECT_EQ(loaded.dense.size(), merged.dense.size());
   EXPECT_EQ(loaded.info["partitions"]["count"], 2);
   EXPECT_EQ(loaded.info["merge"]["duplicate_images_removed"], report.duplicate_images);
-  ASSERT_TRUE(loaded.info.contains("floor_plane"));
-  EXPECT_NEAR(loaded.info["floor_plane"][2].get<double>(), 1.0, 0.01);  // the venue's floor is z = 0, z up
+  ASSERT_TRUE(loaded.floor_in_world);
+  EXPECT_NEAR(loaded.floor_in_world->normal().z(), 1.0, 0.01);  // the venue's floor is z = 0, z up
   EXPECT_FALSE(loaded.info.contains("partition"));
 }
 
