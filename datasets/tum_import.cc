@@ -226,6 +226,155 @@ void CopyFile(const fs::path& from, const fs::path& to) {
   fs::copy_file(from, to, fs::copy_options::overwrite_existing);
 }
 
+// The RGB-D pairs: the dataset's associations, else the nearest depth of each RGB
+// frame within options.max_association_s (the unpaired RGB frames are counted).
+std::vector<std::pair<Stamped, Stamped>> PairFrames(const fs::path& in, const TumImportOptions& options,
+                                                    TumImportReport* report) {
+  std::vector<std::pair<Stamped, Stamped>> pairs;
+  if (fs::exists(in / "associations.txt")) {
+    pairs = ReadAssociations(in / "associations.txt");
+  } else {
+    const auto rgb = ReadStampedList(in / "rgb.txt");
+    const auto depth = ReadStampedList(in / "depth.txt");
+    pairs = Associate(rgb, depth, options.max_association_s);
+    report->unpaired_rgb = static_cast<int>(rgb.size() - pairs.size());
+  }
+  return pairs;
+}
+
+// The pairs with groundtruth at their RGB time (shifted by the image delay); the
+// others are counted as dropped. Throws InputError for two frames at one time.
+std::vector<Frame> FramesWithGroundTruth(const fs::path& in, const std::vector<std::pair<Stamped, Stamped>>& pairs,
+                                         const GroundTruth& gt, const TumImportOptions& options,
+                                         TumImportReport* report) {
+  std::vector<Frame> frames;
+  std::set<int64_t> stamps;
+  for (const auto& [rgb, depth] : pairs) {
+    const auto pose = gt.At(rgb.t - options.image_delay_s, options.max_groundtruth_gap_s);
+    if (!pose) {
+      ++report->dropped_no_groundtruth;
+      continue;
+    }
+    if (!stamps.insert(Microseconds(rgb.t)).second) {
+      throw InputError((in / "rgb.txt").string(), 0,
+                       fmt::format("two RGB frames share the timestamp {:.6f}", rgb.t));
+    }
+    frames.push_back({rgb.t, rgb.path, depth.path, *pose,
+                      gt.At(depth.t - options.image_delay_s, options.max_groundtruth_gap_s)});
+  }
+  if (frames.empty()) {
+    throw InputError(in.string(), 0, "no RGB-D frame with groundtruth to import");
+  }
+  return frames;
+}
+
+// The camera must describe the images: check the first one.
+void CheckFirstImage(const fs::path& in, const Frame& first_frame, const Camera& camera) {
+  const fs::path first = in / first_frame.rgb;
+  const cv::Mat image = cv::imread(first.string(), cv::IMREAD_UNCHANGED);
+  if (image.empty()) throw InputError(first.string(), 0, "cannot read image");
+  if (image.cols != camera.width || image.rows != camera.height) {
+    throw InputError(
+        first.string(), 0,
+        fmt::format("image is {}x{} but the camera says {}x{}", image.cols, image.rows, camera.width, camera.height));
+  }
+}
+
+// The three kaptures' text content (sensors, records, trajectories); which frames
+// went to the query side (is_query[i]).
+struct SplitKaptures {
+  Kapture mapping, query, query_gt;
+  std::vector<int> is_query;
+};
+SplitKaptures SplitFrames(const std::vector<Frame>& frames, const Camera& camera, const TumImportOptions& options,
+                          TumImportReport* report) {
+  SplitKaptures split;
+  Kapture& mapping = split.mapping;
+  Kapture& query = split.query;
+  Kapture& query_gt = split.query_gt;
+  KaptureSensor cam{kCameraId, "tum_rgb", "camera", camera};
+  KaptureSensor depth_sensor{kDepthId, "tum_depth_registered", "depth", camera};
+  mapping.sensors = {{kCameraId, cam}, {kDepthId, depth_sensor}};
+  query.sensors = {{kCameraId, cam}};
+  query_gt.sensors = {{kCameraId, cam}, {kDepthId, depth_sensor}};
+  std::vector<int>& is_query = split.is_query;
+  is_query.assign(frames.size(), 0);
+  for (size_t i = 0; i < frames.size(); ++i) {
+    const Frame& frame = frames[i];
+    const int64_t ts = Microseconds(frame.t_rgb);
+    const bool q = options.query_every == 1 ||
+                   (options.query_every > 0 && static_cast<int>(i % options.query_every) == options.query_every / 2);
+    is_query[i] = q;
+    const KaptureRecord image{ts, kCameraId, frame.rgb};
+    const KaptureRecord depth{ts, kDepthId, DepthPathForImage(frame.rgb)};
+    if (q) {
+      query.records_camera.push_back(image);
+      query_gt.records_camera.push_back(image);
+      query_gt.records_depth.push_back(depth);
+      query_gt.trajectories[{ts, kCameraId}] = frame.cam_from_world;
+      ++report->query_frames;
+    } else {
+      mapping.records_camera.push_back(image);
+      mapping.records_depth.push_back(depth);
+      mapping.trajectories[{ts, kCameraId}] = frame.cam_from_world;
+      ++report->mapping_frames;
+    }
+  }
+  return split;
+}
+
+// The dataset's folders inside the staging folder.
+struct ImportRoots {
+  fs::path mapping, query, query_gt;
+};
+
+// One frame's files: its image, its depth in metres (aligned to the RGB camera when
+// asked and possible) and its mask when the masks folder has one. Returns whether
+// the depth was aligned and whether a mask was copied.
+std::pair<bool, bool> ImportFrameFiles(const fs::path& in, const Frame& frame, bool is_query, const Camera& camera,
+                                       const std::vector<Eigen::Vector3d>& rays, const ImportRoots& roots,
+                                       const TumImportOptions& options) {
+  bool aligned = false, masked = false;
+  const fs::path depth_png = in / frame.depth;
+  if (!fs::is_regular_file(depth_png)) throw InputError(depth_png.string(), 0, "missing");
+  cv::Mat depth = ReadDepthPng16(depth_png.string(), options.depth_scale);
+  if (depth.cols != camera.width || depth.rows != camera.height) {
+    throw InputError(
+        depth_png.string(), 0,
+        fmt::format("depth is {}x{} but the camera says {}x{}", depth.cols, depth.rows, camera.width, camera.height));
+  }
+  if (options.align_depth && frame.depth_cam_from_world) {
+    depth = AlignDepth(depth, camera, rays, frame.cam_from_world * frame.depth_cam_from_world->Inverse());
+    aligned = true;
+  }
+  const std::string depth_path = DepthPathForImage(frame.rgb);
+  const fs::path image_src = in / frame.rgb;
+  if (is_query) {
+    CopyFile(image_src, RecordsDataDir(roots.query) / frame.rgb);
+    WriteKaptureDepth((RecordsDataDir(roots.query_gt) / depth_path).string(), depth);
+  } else {
+    CopyFile(image_src, RecordsDataDir(roots.mapping) / frame.rgb);
+    WriteKaptureDepth((RecordsDataDir(roots.mapping) / depth_path).string(), depth);
+  }
+  if (!options.masks_dir.empty()) {
+    // <masks>/<rgb path>.png, e.g. masks/rgb/<t>.png for rgb/<t>.jpg; frames without one show nobody.
+    const fs::path mask_src = options.masks_dir / fs::path(frame.rgb).replace_extension(".png");
+    if (fs::is_regular_file(mask_src)) {
+      const cv::Mat mask = ReadMask16(mask_src.string());
+      if (mask.cols != camera.width || mask.rows != camera.height)
+        throw InputError(
+            mask_src.string(), 0,
+            fmt::format("mask is {}x{} but the camera says {}x{}", mask.cols, mask.rows, camera.width, camera.height));
+      const fs::path root = is_query ? roots.query_gt : roots.mapping;
+      const fs::path mask_out = MaskPath(root, frame.rgb);
+      fs::create_directories(mask_out.parent_path());
+      WriteMask16(mask_out.string(), mask);
+      masked = true;
+    }
+  }
+  return {aligned, masked};
+}
+
 }  // namespace
 
 bool TumImportOptions::Check(std::string* why) const {
@@ -257,138 +406,34 @@ TumImportReport ImportTum(const fs::path& in, const fs::path& out, const TumImpo
   if (!options.Check(&why)) throw InputError(why);
   if (!fs::is_directory(in)) throw InputError(in.string(), 0, "TUM folder not found");
 
-  const Camera camera =
-      ReadCameraFile(options.camera_file.empty() ? in / "camera.txt" : options.camera_file);
+  const Camera camera = ReadCameraFile(options.camera_file.empty() ? in / "camera.txt" : options.camera_file);
   TumImportReport report;
-
-  std::vector<std::pair<Stamped, Stamped>> pairs;
-  if (fs::exists(in / "associations.txt")) {
-    pairs = ReadAssociations(in / "associations.txt");
-  } else {
-    const auto rgb = ReadStampedList(in / "rgb.txt");
-    const auto depth = ReadStampedList(in / "depth.txt");
-    pairs = Associate(rgb, depth, options.max_association_s);
-    report.unpaired_rgb = static_cast<int>(rgb.size() - pairs.size());
-  }
+  const std::vector<std::pair<Stamped, Stamped>> pairs = PairFrames(in, options, &report);
   const GroundTruth gt = ReadGroundTruth(in / "groundtruth.txt");
-
-  std::vector<Frame> frames;
-  std::set<int64_t> stamps;
-  for (const auto& [rgb, depth] : pairs) {
-    const auto pose = gt.At(rgb.t - options.image_delay_s, options.max_groundtruth_gap_s);
-    if (!pose) {
-      ++report.dropped_no_groundtruth;
-      continue;
-    }
-    if (!stamps.insert(Microseconds(rgb.t)).second) {
-      throw InputError((in / "rgb.txt").string(), 0,
-                       fmt::format("two RGB frames share the timestamp {:.6f}", rgb.t));
-    }
-    frames.push_back({rgb.t, rgb.path, depth.path, *pose,
-                      gt.At(depth.t - options.image_delay_s, options.max_groundtruth_gap_s)});
-  }
-  if (frames.empty()) {
-    throw InputError(in.string(), 0, "no RGB-D frame with groundtruth to import");
-  }
-  // The camera must describe the images: check the first one.
-  {
-    const fs::path first = in / frames.front().rgb;
-    const cv::Mat image = cv::imread(first.string(), cv::IMREAD_UNCHANGED);
-    if (image.empty()) throw InputError(first.string(), 0, "cannot read image");
-    if (image.cols != camera.width || image.rows != camera.height) {
-      throw InputError(first.string(), 0,
-                       fmt::format("image is {}x{} but the camera says {}x{}", image.cols, image.rows,
-                                   camera.width, camera.height));
-    }
-  }
+  const std::vector<Frame> frames = FramesWithGroundTruth(in, pairs, gt, options, &report);
+  CheckFirstImage(in, frames.front(), camera);
 
   StagingDir staging(out);
-  const fs::path mapping_root = staging.path() / "mapping";
-  const fs::path query_root = staging.path() / "query";
-  const fs::path query_gt_root = staging.path() / "query_gt";
-
-  KaptureSensor cam{kCameraId, "tum_rgb", "camera", camera};
-  KaptureSensor depth_sensor{kDepthId, "tum_depth_registered", "depth", camera};
-  Kapture mapping, query, query_gt;
-  mapping.sensors = {{kCameraId, cam}, {kDepthId, depth_sensor}};
-  query.sensors = {{kCameraId, cam}};
-  query_gt.sensors = {{kCameraId, cam}, {kDepthId, depth_sensor}};
-
-  std::vector<int> is_query(frames.size(), 0);
-  for (size_t i = 0; i < frames.size(); ++i) {
-    const Frame& frame = frames[i];
-    const int64_t ts = Microseconds(frame.t_rgb);
-    const bool q = options.query_every == 1 ||
-                   (options.query_every > 0 && static_cast<int>(i % options.query_every) == options.query_every / 2);
-    is_query[i] = q;
-    const KaptureRecord image{ts, kCameraId, frame.rgb};
-    const KaptureRecord depth{ts, kDepthId, DepthPathForImage(frame.rgb)};
-    if (q) {
-      query.records_camera.push_back(image);
-      query_gt.records_camera.push_back(image);
-      query_gt.records_depth.push_back(depth);
-      query_gt.trajectories[{ts, kCameraId}] = frame.cam_from_world;
-      ++report.query_frames;
-    } else {
-      mapping.records_camera.push_back(image);
-      mapping.records_depth.push_back(depth);
-      mapping.trajectories[{ts, kCameraId}] = frame.cam_from_world;
-      ++report.mapping_frames;
-    }
-  }
+  const ImportRoots roots{staging.path() / "mapping", staging.path() / "query", staging.path() / "query_gt"};
+  const SplitKaptures split = SplitFrames(frames, camera, options, &report);
   report.frames = report.mapping_frames + report.query_frames;
 
   std::atomic<int> masks_copied{0}, depth_aligned{0};
   const std::vector<Eigen::Vector3d> rays = options.align_depth ? PixelRays(camera) : std::vector<Eigen::Vector3d>();
   ProgressBar progress("import tum", frames.size());
   tbb::parallel_for(size_t(0), frames.size(), [&](size_t i) {
-    const Frame& frame = frames[i];
-    const fs::path depth_png = in / frame.depth;
-    if (!fs::is_regular_file(depth_png)) throw InputError(depth_png.string(), 0, "missing");
-    cv::Mat depth = ReadDepthPng16(depth_png.string(), options.depth_scale);
-    if (depth.cols != camera.width || depth.rows != camera.height) {
-      throw InputError(depth_png.string(), 0,
-                       fmt::format("depth is {}x{} but the camera says {}x{}", depth.cols,
-                                   depth.rows, camera.width, camera.height));
-    }
-    if (options.align_depth && frame.depth_cam_from_world) {
-      depth = AlignDepth(depth, camera, rays, frame.cam_from_world * frame.depth_cam_from_world->Inverse());
-      ++depth_aligned;
-    }
-    const std::string depth_path = DepthPathForImage(frame.rgb);
-    const fs::path image_src = in / frame.rgb;
-    if (is_query[i]) {
-      CopyFile(image_src, RecordsDataDir(query_root) / frame.rgb);
-      WriteKaptureDepth((RecordsDataDir(query_gt_root) / depth_path).string(), depth);
-    } else {
-      CopyFile(image_src, RecordsDataDir(mapping_root) / frame.rgb);
-      WriteKaptureDepth((RecordsDataDir(mapping_root) / depth_path).string(), depth);
-    }
-    if (!options.masks_dir.empty()) {
-      // <masks>/<rgb path>.png, e.g. masks/rgb/<t>.png for rgb/<t>.jpg; frames without one show nobody.
-      const fs::path mask_src = options.masks_dir / fs::path(frame.rgb).replace_extension(".png");
-      if (fs::is_regular_file(mask_src)) {
-        const cv::Mat mask = ReadMask16(mask_src.string());
-        if (mask.cols != camera.width || mask.rows != camera.height)
-          throw InputError(mask_src.string(), 0,
-                           fmt::format("mask is {}x{} but the camera says {}x{}", mask.cols, mask.rows, camera.width,
-                                       camera.height));
-        const fs::path root = is_query[i] ? query_gt_root : mapping_root;
-        const fs::path mask_out = MaskPath(root, frame.rgb);
-        fs::create_directories(mask_out.parent_path());
-        WriteMask16(mask_out.string(), mask);
-        ++masks_copied;
-      }
-    }
+    const auto [aligned, masked] = ImportFrameFiles(in, frames[i], split.is_query[i], camera, rays, roots, options);
+    depth_aligned += aligned;
+    masks_copied += masked;
     progress.Tick();
   });
   progress.Finish();
 
   report.masks = masks_copied.load();
   report.depth_aligned = depth_aligned.load();
-  WriteKapture(mapping_root, mapping);
-  WriteKapture(query_root, query);
-  WriteKapture(query_gt_root, query_gt);
+  WriteKapture(roots.mapping, split.mapping);
+  WriteKapture(roots.query, split.query);
+  WriteKapture(roots.query_gt, split.query_gt);
   staging.Commit();
   return report;
 }

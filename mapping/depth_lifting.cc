@@ -169,11 +169,11 @@ LiftedKeypoints LiftKeypoints(const std::vector<cv::KeyPoint>& keypoints, const 
   return out;
 }
 
-DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
-                                   const std::vector<std::pair<int, int>>& pairs,
-                                   const DepthLiftingOptions& options) {
-  std::string why;
-  if (!options.Check(&why)) throw InputError("depth lifting options: " + why);
+namespace {
+
+// Each view's first node: node offset[v] + i is keypoint i of view v. Throws
+// InternalError for an incomplete view.
+std::vector<int> NodeOffsets(const std::vector<DepthTrackView>& views) {
   const int nv = static_cast<int>(views.size());
   std::vector<int> offset(nv + 1, 0);
   for (int v = 0; v < nv; ++v) {
@@ -185,21 +185,29 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
       throw InternalError("MergeDepthTracks: keypoints, descriptors and lifted points differ in size");
     offset[v + 1] = offset[v] + static_cast<int>(view.keypoints->size());
   }
+  return offset;
+}
+
+struct NodeMatch {
+  int distance;  // squared uint8 descriptor distance
+  int node_a, node_b;
+  bool operator<(const NodeMatch& o) const {
+    return std::tie(distance, node_a, node_b) < std::tie(o.distance, o.node_a, o.node_b);
+  }
+};
+
+// Mutual best guided matches per pair, computed in parallel, joined in pair order,
+// then sorted best first.
+std::vector<NodeMatch> MutualMatches(const std::vector<DepthTrackView>& views,
+                                     const std::vector<std::pair<int, int>>& pairs, const std::vector<int>& offset,
+                                     const DepthLiftingOptions& options) {
+  const int nv = static_cast<int>(views.size());
   std::vector<KeypointGrid> grids;
   grids.reserve(nv);
   for (const DepthTrackView& view : views)
     grids.emplace_back(*view.keypoints, view.lifted->valid, view.camera->width, view.camera->height,
                        options.match_radius_px);
-
-  // Mutual best guided matches per pair, computed in parallel, joined in pair order.
-  struct Match {
-    int distance;  // squared uint8 descriptor distance
-    int node_a, node_b;
-    bool operator<(const Match& o) const {
-      return std::tie(distance, node_a, node_b) < std::tie(o.distance, o.node_a, o.node_b);
-    }
-  };
-  std::vector<std::vector<Match>> pair_matches(pairs.size());
+  std::vector<std::vector<NodeMatch>> pair_matches(pairs.size());
   tbb::parallel_for(size_t{0}, pairs.size(), [&](size_t k) {
     const auto [a, b] = pairs[k];
     if (a < 0 || b < 0 || a >= nv || b >= nv || a == b) return;
@@ -210,13 +218,20 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
       if (ab[i] >= 0 && ba[ab[i]] == static_cast<int>(i))
         pair_matches[k].push_back({dist[i], offset[a] + static_cast<int>(i), offset[b] + ab[i]});
   });
-
-  // Tracks grow by joining mutual matches, best descriptor distance first, but only
-  // when the two tracks come from disjoint views and their mean points agree:
-  // plain union-find would chain (A~B, B~C) into components whose ends disagree.
-  std::vector<Match> matches;
+  std::vector<NodeMatch> matches;
   for (auto& m : pair_matches) matches.insert(matches.end(), m.begin(), m.end());
   std::sort(matches.begin(), matches.end());
+  return matches;
+}
+
+// Tracks grow by joining mutual matches, best descriptor distance first, but only
+// when the two tracks come from disjoint views and their mean points agree:
+// plain union-find would chain (A~B, B~C) into components whose ends disagree.
+// Counts the joins and the refusals in `result`.
+internal::UnionFind JoinTracks(const std::vector<DepthTrackView>& views, const std::vector<int>& offset,
+                               const std::vector<NodeMatch>& matches, const DepthLiftingOptions& options,
+                               DepthTracksResult* result) {
+  const int nv = static_cast<int>(views.size());
   std::vector<int> view_of(offset[nv]);
   for (int v = 0; v < nv; ++v)
     for (int i = offset[v]; i < offset[v + 1]; ++i) view_of[i] = v;
@@ -226,7 +241,6 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
   auto lifted_depth = [&](int node) {
     return static_cast<double>(views[view_of[node]].lifted->depths[node - offset[view_of[node]]]);
   };
-  DepthTracksResult result;
   internal::UnionFind uf(offset[nv]);
   std::vector<Eigen::Vector3d> sum(offset[nv]);
   std::vector<int> count(offset[nv], 1);
@@ -235,7 +249,7 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
     sum[n] = lifted_point(n);
     track_views[n] = {view_of[n]};
   }
-  for (const Match& m : matches) {
+  for (const NodeMatch& m : matches) {
     int ra = static_cast<int>(uf.Find(m.node_a)), rb = static_cast<int>(uf.Find(m.node_b));
     if (ra == rb) continue;
     const std::vector<int>& va = track_views[ra];
@@ -251,7 +265,7 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
     const double tol = options.max_point_distance_rel * std::min(lifted_depth(m.node_a), lifted_depth(m.node_b)) +
                        options.max_point_distance_abs_m;
     if (shared || (sum[ra] / count[ra] - sum[rb] / count[rb]).norm() > tol) {
-      ++result.split_observations;
+      ++result->split_observations;
       continue;
     }
     uf.Join(ra, rb);
@@ -262,29 +276,43 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
     std::merge(va.begin(), va.end(), vb.begin(), vb.end(), std::back_inserter(merged));
     track_views[root] = std::move(merged);
     std::vector<int>().swap(track_views[other]);
-    ++result.matches;
+    ++result->matches;
   }
+  return uf;
+}
 
-  // Tracks in order of their smallest node: deterministic point ids.
+// The lifted keypoints of each track as (view, keypoint), tracks in order of their
+// smallest node: deterministic point ids.
+std::vector<std::vector<std::pair<int, int>>> CollectTracks(const std::vector<DepthTrackView>& views,
+                                                            const std::vector<int>& offset, internal::UnionFind* uf,
+                                                            DepthTracksResult* result) {
+  const int nv = static_cast<int>(views.size());
   std::vector<int> track_of_root(offset[nv], -1);
-  std::vector<std::vector<std::pair<int, int>>> clean;  // (view, keypoint)
+  std::vector<std::vector<std::pair<int, int>>> clean;
   for (int v = 0; v < nv; ++v)
     for (int i = 0; i < offset[v + 1] - offset[v]; ++i) {
       if (!views[v].lifted->valid[i]) continue;
-      ++result.lifted_keypoints;
-      const int root = static_cast<int>(uf.Find(offset[v] + i));
+      ++result->lifted_keypoints;
+      const int root = static_cast<int>(uf->Find(offset[v] + i));
       if (track_of_root[root] < 0) {
         track_of_root[root] = static_cast<int>(clean.size());
         clean.emplace_back();
       }
       clean[track_of_root[root]].push_back({v, i});
     }
+  return clean;
+}
 
-  result.point_ids.resize(nv);
-  for (int v = 0; v < nv; ++v) result.point_ids[v].assign(views[v].keypoints->size(), -1);
+// A map point per track of at least options.min_track_length: the mean of its
+// lifted points and colours, its mean reprojection error; the keypoints' ids.
+void MakePoints(const std::vector<DepthTrackView>& views, const std::vector<std::vector<std::pair<int, int>>>& clean,
+                const DepthLiftingOptions& options, DepthTracksResult* result) {
+  const int nv = static_cast<int>(views.size());
+  result->point_ids.resize(nv);
+  for (int v = 0; v < nv; ++v) result->point_ids[v].assign(views[v].keypoints->size(), -1);
   for (const auto& track : clean) {
     if (static_cast<int>(track.size()) < options.min_track_length) {
-      ++result.dropped_short_tracks;
+      ++result->dropped_short_tracks;
       continue;
     }
     Eigen::Vector3d sum = Eigen::Vector3d::Zero();
@@ -305,10 +333,24 @@ DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
     mp.color = (color / static_cast<double>(track.size())).array().round().cast<uint8_t>();
     mp.error = static_cast<float>(err / track.size());
     mp.track_length = static_cast<uint32_t>(track.size());
-    const int32_t id = static_cast<int32_t>(result.points.size());
-    result.points.push_back(mp);
-    for (const auto& [v, i] : track) result.point_ids[v][i] = id;
+    const int32_t id = static_cast<int32_t>(result->points.size());
+    result->points.push_back(mp);
+    for (const auto& [v, i] : track) result->point_ids[v][i] = id;
   }
+}
+
+}  // namespace
+
+DepthTracksResult MergeDepthTracks(const std::vector<DepthTrackView>& views,
+                                   const std::vector<std::pair<int, int>>& pairs, const DepthLiftingOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("depth lifting options: " + why);
+  const std::vector<int> offset = NodeOffsets(views);
+  const std::vector<NodeMatch> matches = MutualMatches(views, pairs, offset, options);
+  DepthTracksResult result;
+  internal::UnionFind uf = JoinTracks(views, offset, matches, options, &result);
+  const std::vector<std::vector<std::pair<int, int>>> clean = CollectTracks(views, offset, &uf, &result);
+  MakePoints(views, clean, options, &result);
   return result;
 }
 

@@ -89,19 +89,25 @@ std::string PriorBundleAdjustmentResult::Summary() const {
       points_removed);
 }
 
-PriorBundleAdjustmentResult AdjustWithPositionPriors(ColmapModel* model,
-                                                     const std::map<uint32_t, Eigen::Vector3d>& known_centres,
-                                                     const PriorBundleAdjustmentOptions& options) {
-  std::string why;
-  if (!options.Check(&why)) throw InputError("prior bundle adjustment: " + why);
+namespace {
+
+// What the adjustment optimises, in Ceres' parameter blocks: per camera (fx, fy,
+// cx, cy), held fixed; per image its pose; per point its position.
+struct AdjustedState {
   std::map<uint32_t, std::array<double, 4>> intrinsics;
-  for (const auto& [id, c] : model->cameras) {
+  std::map<uint32_t, Pose> poses;
+  std::map<uint64_t, Eigen::Vector3d> points;
+};
+
+// Throws InputError for a camera that is not a pinhole.
+AdjustedState StateOf(const ColmapModel& model) {
+  AdjustedState state;
+  for (const auto& [id, c] : model.cameras) {
     if (c.camera.model != CameraModel::kPinhole && c.camera.model != CameraModel::kSimplePinhole)
       throw InputError(fmt::format("prior bundle adjustment: camera {} is not a pinhole camera", id));
-    intrinsics[id] = {c.camera.FocalX(), c.camera.FocalY(), c.camera.PrincipalX(), c.camera.PrincipalY()};
+    state.intrinsics[id] = {c.camera.FocalX(), c.camera.FocalY(), c.camera.PrincipalX(), c.camera.PrincipalY()};
   }
-  std::map<uint32_t, Pose> poses;
-  for (const auto& [id, im] : model->images) {
+  for (const auto& [id, im] : model.images) {
     Pose p;
     const Eigen::Quaterniond q = im.cam_from_world.rotation.normalized();
     p.q[0] = q.x();
@@ -109,127 +115,154 @@ PriorBundleAdjustmentResult AdjustWithPositionPriors(ColmapModel* model,
     p.q[2] = q.z();
     p.q[3] = q.w();
     for (int i = 0; i < 3; ++i) p.t[i] = im.cam_from_world.translation[i];
-    poses[id] = p;
+    state.poses[id] = p;
   }
-  std::map<uint64_t, Eigen::Vector3d> points;
-  for (const auto& [id, p] : model->points3D) points[id] = p.point_in_world;
+  for (const auto& [id, p] : model.points3D) state.points[id] = p.point_in_world;
+  return state;
+}
 
-  auto rms = [&](double* prior_rms) {
-    double sum = 0;
-    int n = 0;
-    for (const auto& [pid, p] : model->points3D)
-      for (const ColmapTrackElement& t : p.track) {
-        const ColmapImage& im = model->images.at(t.image_id);
-        const double e = ReprojectionError(poses.at(t.image_id), intrinsics.at(im.camera_id).data(), points.at(pid),
-                                           im.points2D.at(t.point2D_idx));
-        sum += std::min(e * e, 1e6);
-        ++n;
-      }
-    double psum = 0;
-    int pn = 0;
-    for (const auto& [id, c] : known_centres) {
-      const auto it = poses.find(id);
-      if (it == poses.end()) continue;
-      const Pose& p = it->second;
-      const Eigen::Quaterniond rot(p.q[3], p.q[0], p.q[1], p.q[2]);
-      psum += (-(rot.conjugate() * Eigen::Vector3d(p.t[0], p.t[1], p.t[2])) - c).squaredNorm();
-      ++pn;
+// The RMS reprojection error (pixels, each capped at 1000) and the RMS distance of
+// the known images' centres from their priors (metres, *prior_rms).
+double RmsErrors(const ColmapModel& model, const AdjustedState& state,
+                 const std::map<uint32_t, Eigen::Vector3d>& known_centres, double* prior_rms) {
+  double sum = 0;
+  int n = 0;
+  for (const auto& [pid, p] : model.points3D)
+    for (const ColmapTrackElement& t : p.track) {
+      const ColmapImage& im = model.images.at(t.image_id);
+      const double e = ReprojectionError(state.poses.at(t.image_id), state.intrinsics.at(im.camera_id).data(),
+                                         state.points.at(pid), im.points2D.at(t.point2D_idx));
+      sum += std::min(e * e, 1e6);
+      ++n;
     }
-    *prior_rms = pn ? std::sqrt(psum / pn) : 0.0;
-    return n ? std::sqrt(sum / n) : 0.0;
-  };
-
-  PriorBundleAdjustmentResult result;
-  result.initial_rms_reprojection_px = rms(&result.initial_rms_prior_m);
-  for (int round = 0; round < options.rounds; ++round) {
-    ceres::Problem problem;
-    ceres::Manifold* quaternion = new ceres::EigenQuaternionManifold;  // owned by the problem
-    bool manifold_used = false;
-    for (auto& [pid, p] : model->points3D)
-      for (const ColmapTrackElement& t : p.track) {
-        const ColmapImage& im = model->images.at(t.image_id);
-        Pose& pose = poses.at(t.image_id);
-        auto* cost = new ceres::AutoDiffCostFunction<ReprojectionResidual, 2, 4, 3, 3>(
-            new ReprojectionResidual(im.points2D.at(t.point2D_idx), intrinsics.at(im.camera_id).data()));
-        problem.AddResidualBlock(cost, new ceres::CauchyLoss(options.loss_scale_px), pose.q, pose.t,
-                                 points.at(pid).data());
-      }
-    for (const auto& [id, c] : known_centres) {
-      const auto it = poses.find(id);
-      if (it == poses.end()) continue;
-      auto* cost = new ceres::AutoDiffCostFunction<PositionPriorResidual, 3, 4, 3>(
-          new PositionPriorResidual(c, options.position_sigma_m));
-      problem.AddResidualBlock(cost, nullptr, it->second.q, it->second.t);
-    }
-    for (auto& [id, pose] : poses)
-      if (problem.HasParameterBlock(pose.q)) {
-        problem.SetManifold(pose.q, quaternion);
-        manifold_used = true;
-      }
-    if (!manifold_used) delete quaternion;
-    ceres::Solver::Options solver;
-    solver.linear_solver_type = ceres::DENSE_SCHUR;
-    solver.max_num_iterations = options.max_iterations;
-    solver.num_threads = options.threads;
-    solver.logging_type = ceres::SILENT;
-    // The bent model starts at tens of pixels, where the Cauchy loss is nearly flat:
-    // Ceres' default tolerances stop it half-way.
-    solver.function_tolerance = 1e-10;
-    solver.gradient_tolerance = 1e-12;
-    solver.parameter_tolerance = 1e-10;
-    ceres::Solver::Summary summary;
-    ceres::Solve(solver, &problem, &summary);
-    result.iterations += static_cast<int>(summary.iterations.size());
-    result.converged = summary.termination_type == ceres::CONVERGENCE;
-    ++result.rounds;
-
-    // Filter observations, then points with fewer than two left.
-    for (auto it = model->points3D.begin(); it != model->points3D.end();) {
-      ColmapPoint3D& p = it->second;
-      std::vector<ColmapTrackElement> kept;
-      for (const ColmapTrackElement& t : p.track) {
-        ColmapImage& im = model->images.at(t.image_id);
-        const double e = ReprojectionError(poses.at(t.image_id), intrinsics.at(im.camera_id).data(),
-                                           points.at(it->first), im.points2D.at(t.point2D_idx));
-        if (e <= options.max_reprojection_error_px) {
-          kept.push_back(t);
-        } else {
-          im.point3D_ids.at(t.point2D_idx) = kColmapInvalidPoint3DId;
-          ++result.observations_removed;
-        }
-      }
-      if (kept.size() < 2) {
-        for (const ColmapTrackElement& t : kept)
-          model->images.at(t.image_id).point3D_ids.at(t.point2D_idx) = kColmapInvalidPoint3DId;
-        result.observations_removed += static_cast<int>(kept.size());
-        ++result.points_removed;
-        points.erase(it->first);
-        it = model->points3D.erase(it);
-        continue;
-      }
-      p.track = std::move(kept);
-      ++it;
-    }
+  double psum = 0;
+  int pn = 0;
+  for (const auto& [id, c] : known_centres) {
+    const auto it = state.poses.find(id);
+    if (it == state.poses.end()) continue;
+    const Pose& p = it->second;
+    const Eigen::Quaterniond rot(p.q[3], p.q[0], p.q[1], p.q[2]);
+    psum += (-(rot.conjugate() * Eigen::Vector3d(p.t[0], p.t[1], p.t[2])) - c).squaredNorm();
+    ++pn;
   }
+  *prior_rms = pn ? std::sqrt(psum / pn) : 0.0;
+  return n ? std::sqrt(sum / n) : 0.0;
+}
 
-  // Write back poses, points and their mean reprojection errors.
+// One Ceres solve over every observation (Cauchy loss) and every known centre.
+ceres::Solver::Summary SolveRound(const ColmapModel& model, const std::map<uint32_t, Eigen::Vector3d>& known_centres,
+                                  const PriorBundleAdjustmentOptions& options, AdjustedState* state) {
+  ceres::Problem problem;
+  ceres::Manifold* quaternion = new ceres::EigenQuaternionManifold;  // owned by the problem
+  bool manifold_used = false;
+  for (const auto& [pid, p] : model.points3D)
+    for (const ColmapTrackElement& t : p.track) {
+      const ColmapImage& im = model.images.at(t.image_id);
+      Pose& pose = state->poses.at(t.image_id);
+      auto* cost = new ceres::AutoDiffCostFunction<ReprojectionResidual, 2, 4, 3, 3>(
+          new ReprojectionResidual(im.points2D.at(t.point2D_idx), state->intrinsics.at(im.camera_id).data()));
+      problem.AddResidualBlock(cost, new ceres::CauchyLoss(options.loss_scale_px), pose.q, pose.t,
+                               state->points.at(pid).data());
+    }
+  for (const auto& [id, c] : known_centres) {
+    const auto it = state->poses.find(id);
+    if (it == state->poses.end()) continue;
+    auto* cost = new ceres::AutoDiffCostFunction<PositionPriorResidual, 3, 4, 3>(
+        new PositionPriorResidual(c, options.position_sigma_m));
+    problem.AddResidualBlock(cost, nullptr, it->second.q, it->second.t);
+  }
+  for (auto& [id, pose] : state->poses)
+    if (problem.HasParameterBlock(pose.q)) {
+      problem.SetManifold(pose.q, quaternion);
+      manifold_used = true;
+    }
+  if (!manifold_used) delete quaternion;
+  ceres::Solver::Options solver;
+  solver.linear_solver_type = ceres::DENSE_SCHUR;
+  solver.max_num_iterations = options.max_iterations;
+  solver.num_threads = options.threads;
+  solver.logging_type = ceres::SILENT;
+  // The bent model starts at tens of pixels, where the Cauchy loss is nearly flat:
+  // Ceres' default tolerances stop it half-way.
+  solver.function_tolerance = 1e-10;
+  solver.gradient_tolerance = 1e-12;
+  solver.parameter_tolerance = 1e-10;
+  ceres::Solver::Summary summary;
+  ceres::Solve(solver, &problem, &summary);
+  return summary;
+}
+
+// Filters observations above options.max_reprojection_error_px, then points with
+// fewer than two left.
+void FilterObservations(const PriorBundleAdjustmentOptions& options, ColmapModel* model, AdjustedState* state,
+                        PriorBundleAdjustmentResult* result) {
+  for (auto it = model->points3D.begin(); it != model->points3D.end();) {
+    ColmapPoint3D& p = it->second;
+    std::vector<ColmapTrackElement> kept;
+    for (const ColmapTrackElement& t : p.track) {
+      ColmapImage& im = model->images.at(t.image_id);
+      const double e = ReprojectionError(state->poses.at(t.image_id), state->intrinsics.at(im.camera_id).data(),
+                                         state->points.at(it->first), im.points2D.at(t.point2D_idx));
+      if (e <= options.max_reprojection_error_px) {
+        kept.push_back(t);
+      } else {
+        im.point3D_ids.at(t.point2D_idx) = kColmapInvalidPoint3DId;
+        ++result->observations_removed;
+      }
+    }
+    if (kept.size() < 2) {
+      for (const ColmapTrackElement& t : kept)
+        model->images.at(t.image_id).point3D_ids.at(t.point2D_idx) = kColmapInvalidPoint3DId;
+      result->observations_removed += static_cast<int>(kept.size());
+      ++result->points_removed;
+      state->points.erase(it->first);
+      it = model->points3D.erase(it);
+      continue;
+    }
+    p.track = std::move(kept);
+    ++it;
+  }
+}
+
+// Writes back poses, points and their mean reprojection errors.
+void WriteBack(const AdjustedState& state, ColmapModel* model, PriorBundleAdjustmentResult* result) {
   for (auto& [id, im] : model->images) {
-    const Pose& p = poses.at(id);
+    const Pose& p = state.poses.at(id);
     im.cam_from_world = Rigid3d(Eigen::Quaterniond(p.q[3], p.q[0], p.q[1], p.q[2]).normalized(),
                                 Eigen::Vector3d(p.t[0], p.t[1], p.t[2]));
   }
   for (auto& [pid, p] : model->points3D) {
-    p.point_in_world = points.at(pid);
+    p.point_in_world = state.points.at(pid);
     double sum = 0;
     for (const ColmapTrackElement& t : p.track) {
       const ColmapImage& im = model->images.at(t.image_id);
-      sum += ReprojectionError(poses.at(t.image_id), intrinsics.at(im.camera_id).data(), p.point_in_world,
+      sum += ReprojectionError(state.poses.at(t.image_id), state.intrinsics.at(im.camera_id).data(), p.point_in_world,
                                im.points2D.at(t.point2D_idx));
     }
     p.error = p.track.empty() ? 0.0 : sum / static_cast<double>(p.track.size());
-    result.observations += static_cast<int>(p.track.size());
+    result->observations += static_cast<int>(p.track.size());
   }
-  result.final_rms_reprojection_px = rms(&result.final_rms_prior_m);
+}
+
+}  // namespace
+
+PriorBundleAdjustmentResult AdjustWithPositionPriors(ColmapModel* model,
+                                                     const std::map<uint32_t, Eigen::Vector3d>& known_centres,
+                                                     const PriorBundleAdjustmentOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("prior bundle adjustment: " + why);
+  AdjustedState state = StateOf(*model);
+  PriorBundleAdjustmentResult result;
+  result.initial_rms_reprojection_px = RmsErrors(*model, state, known_centres, &result.initial_rms_prior_m);
+  for (int round = 0; round < options.rounds; ++round) {
+    const ceres::Solver::Summary summary = SolveRound(*model, known_centres, options, &state);
+    result.iterations += static_cast<int>(summary.iterations.size());
+    result.converged = summary.termination_type == ceres::CONVERGENCE;
+    ++result.rounds;
+    FilterObservations(options, model, &state, &result);
+  }
+  WriteBack(state, model, &result);
+  result.final_rms_reprojection_px = RmsErrors(*model, state, known_centres, &result.final_rms_prior_m);
   return result;
 }
 

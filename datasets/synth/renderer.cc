@@ -246,22 +246,16 @@ Renderer::Renderer(const Venue* venue, const Camera& camera, bool binning)
     }
 }
 
-RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<PersonState>& people) const {
-  const int w = camera_.width, h = camera_.height;
-  RenderedView view;
-  view.radiance.create(h, w, CV_32FC3);
-  view.depth.create(h, w, CV_32FC1);
-  view.mask.create(h, w, CV_16UC1);
+namespace {
 
-  const Eigen::Matrix3d cam_R = cam_from_world.RotationMatrix();
-  const Eigen::Matrix3d world_R = cam_R.transpose();
-  const Vec3 origin = CameraCenterInWorld(cam_from_world);
-  const double focal = 0.5 * (camera_.FocalX() + camera_.FocalY());
-
-  // Screen-space binning: each primitive's projected bounds (in normalised
-  // coordinates) against each tile's ray bounds. A primitive straddling the
-  // image plane of the camera is a candidate everywhere.
-  const size_t num_tiles = tile_bounds_.size();
+// Screen-space binning: each primitive's projected bounds (in normalised
+// coordinates) against each tile's ray bounds. A primitive straddling the image
+// plane of the camera is a candidate everywhere. Each tile's candidates are sorted
+// by their nearest depth.
+std::vector<std::vector<Candidate>> BinPrimitives(const Venue& venue, const std::vector<PersonState>& people,
+                                                  const Rigid3d& cam_from_world,
+                                                  const std::vector<Eigen::Vector4d>& tile_bounds, bool binning) {
+  const size_t num_tiles = tile_bounds.size();
   std::vector<std::vector<Candidate>> bins(num_tiles);
   auto bin = [&](const Vec3& mn, const Vec3& mx, PrimKind kind, int index) {
     double min_z = kInf, bx0 = kInf, by0 = kInf, bx1 = -kInf, by1 = -kInf;
@@ -281,57 +275,193 @@ RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<P
       by1 = std::max(by1, pc.y() / pc.z());
     }
     if (!any_front) return;
-    if (!binning_) straddles = true;
+    if (!binning) straddles = true;
     const Candidate cand{straddles ? -kInf : min_z, kind, index};
     for (size_t t = 0; t < num_tiles; ++t) {
-      const Eigen::Vector4d& tb = tile_bounds_[t];
+      const Eigen::Vector4d& tb = tile_bounds[t];
       if (straddles || (bx0 <= tb[2] && bx1 >= tb[0] && by0 <= tb[3] && by1 >= tb[1])) bins[t].push_back(cand);
     }
   };
-  for (size_t i = 0; i < venue_->rects.size(); ++i)
-    bin(venue_->rects[i].min, venue_->rects[i].max, kRect, static_cast<int>(i));
-  for (size_t i = 0; i < venue_->boxes.size(); ++i)
-    bin(venue_->boxes[i].min, venue_->boxes[i].max, kBox, static_cast<int>(i));
+  for (size_t i = 0; i < venue.rects.size(); ++i)
+    bin(venue.rects[i].min, venue.rects[i].max, kRect, static_cast<int>(i));
+  for (size_t i = 0; i < venue.boxes.size(); ++i)
+    bin(venue.boxes[i].min, venue.boxes[i].max, kBox, static_cast<int>(i));
   for (size_t i = 0; i < people.size(); ++i)
     bin(people[i].bounds.min(), people[i].bounds.max(), kPerson, static_cast<int>(i));
   for (auto& b : bins)
     std::stable_sort(b.begin(), b.end(), [](const Candidate& a, const Candidate& c) { return a.min_z < c.min_z; });
+  return bins;
+}
 
-  auto irradiance = [this](const Vec3& x, const Vec3& n) { return Irradiance(x, n); };
-
-  // Soft contact shadows of the people on the main floor, stamped into a floor
-  // grid for this instant (a function of the floor point only, so every pixel
-  // seeing the same floor point sees the same shadow).
-  const double shadow_cell = std::max(0.05, std::max(venue_->size.x(), venue_->size.y()) / 1000.0);
-  const int sx = static_cast<int>(std::ceil(venue_->size.x() / shadow_cell)) + 1;
-  const int sy = static_cast<int>(std::ceil(venue_->size.y() / shadow_cell)) + 1;
-  std::vector<float> shadow;
-  if (!people.empty()) {
-    shadow.assign(static_cast<size_t>(sx) * sy, 1.0f);
+// Soft contact shadows of the people on the main floor, stamped into a floor grid
+// for this instant (a function of the floor point only, so every pixel seeing the
+// same floor point sees the same shadow).
+class FloorShadows {
+ public:
+  FloorShadows(const Venue& venue, const std::vector<PersonState>& people)
+      : cell_(std::max(0.05, std::max(venue.size.x(), venue.size.y()) / 1000.0)),
+        sx_(static_cast<int>(std::ceil(venue.size.x() / cell_)) + 1),
+        sy_(static_cast<int>(std::ceil(venue.size.y() / cell_)) + 1) {
+    if (people.empty()) return;
+    shadow_.assign(static_cast<size_t>(sx_) * sy_, 1.0f);
     constexpr double kSigma = 0.2;
     for (const PersonState& p : people) {
-      const int x0 = std::max(0, static_cast<int>((p.position.x() - 3 * kSigma) / shadow_cell));
-      const int x1 = std::min(sx - 1, static_cast<int>((p.position.x() + 3 * kSigma) / shadow_cell) + 1);
-      const int y0 = std::max(0, static_cast<int>((p.position.y() - 3 * kSigma) / shadow_cell));
-      const int y1 = std::min(sy - 1, static_cast<int>((p.position.y() + 3 * kSigma) / shadow_cell) + 1);
+      const int x0 = std::max(0, static_cast<int>((p.position.x() - 3 * kSigma) / cell_));
+      const int x1 = std::min(sx_ - 1, static_cast<int>((p.position.x() + 3 * kSigma) / cell_) + 1);
+      const int y0 = std::max(0, static_cast<int>((p.position.y() - 3 * kSigma) / cell_));
+      const int y1 = std::min(sy_ - 1, static_cast<int>((p.position.y() + 3 * kSigma) / cell_) + 1);
       for (int y = y0; y <= y1; ++y)
         for (int x = x0; x <= x1; ++x) {
-          const double d2 = (Eigen::Vector2d(x * shadow_cell, y * shadow_cell) - p.position).squaredNorm();
-          shadow[static_cast<size_t>(y) * sx + x] *= static_cast<float>(1.0 - 0.5 * std::exp(-0.5 * d2 / (kSigma * kSigma)));
+          const double d2 = (Eigen::Vector2d(x * cell_, y * cell_) - p.position).squaredNorm();
+          shadow_[static_cast<size_t>(y) * sx_ + x] *=
+              static_cast<float>(1.0 - 0.5 * std::exp(-0.5 * d2 / (kSigma * kSigma)));
         }
     }
   }
-  auto floor_shadow = [&](const Vec3& x) {
-    if (shadow.empty()) return 1.0;
-    const double gx = std::clamp(x.x() / shadow_cell, 0.0, sx - 1.001), gy = std::clamp(x.y() / shadow_cell, 0.0, sy - 1.001);
+  // The light left at floor point `x` (1 = no shadow).
+  double At(const Vec3& x) const {
+    if (shadow_.empty()) return 1.0;
+    const double gx = std::clamp(x.x() / cell_, 0.0, sx_ - 1.001), gy = std::clamp(x.y() / cell_, 0.0, sy_ - 1.001);
     const int ix = static_cast<int>(gx), iy = static_cast<int>(gy);
     const double fx = gx - ix, fy = gy - iy;
-    const float* r0 = &shadow[static_cast<size_t>(iy) * sx + ix];
-    const float* r1 = r0 + sx;
+    const float* r0 = &shadow_[static_cast<size_t>(iy) * sx_ + ix];
+    const float* r1 = r0 + sx_;
     return (r0[0] * (1 - fx) + r0[1] * fx) * (1 - fy) + (r1[0] * (1 - fx) + r1[1] * fx) * fy;
-  };
+  }
 
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, num_tiles), [&](const tbb::blocked_range<size_t>& range) {
+ private:
+  double cell_;
+  int sx_, sy_;
+  std::vector<float> shadow_;
+};
+
+// One pixel's ray: origin, world direction `d` whose camera z is 1 (the ray
+// parameter is z-depth), its inverse and squared length.
+struct PixelRay {
+  Vec3 origin, d, inv_d;
+  double dd;
+};
+
+// The nearest of a tile's candidates along `ray` (none: hit.index < 0).
+Hit NearestHit(const Venue& venue, const std::vector<PersonState>& people, const std::vector<Candidate>& cands,
+               const PixelRay& ray) {
+  const Vec3& origin = ray.origin;
+  const Vec3& d = ray.d;
+  Hit hit;
+  for (const Candidate& c : cands) {
+    if (c.min_z >= hit.t) break;
+    if (c.kind == kRect) {
+      const StaticRect& rect = venue.rects[c.index];
+      const int a = rect.axis;
+      if (d[a] == 0.0) continue;
+      const double t = (rect.value - origin[a]) / d[a];
+      if (t <= kNear || t >= hit.t) continue;
+      const Vec3 p = origin + t * d;
+      bool inside = true;
+      for (int k = 0; k < 3; ++k)
+        if (k != a && (p[k] < rect.min[k] - 1e-9 || p[k] > rect.max[k] + 1e-9)) inside = false;
+      if (!inside) continue;
+      hit.t = t;
+      hit.kind = kRect;
+      hit.index = c.index;
+      hit.axis = a;
+      hit.sign = d[a] > 0 ? -1 : 1;
+    } else if (c.kind == kBox) {
+      const StaticBox& box = venue.boxes[c.index];
+      double t;
+      int axis;
+      if (!RayBox(origin, ray.inv_d, box.min, box.max, hit.t, &t, &axis)) continue;
+      hit.t = t;
+      hit.kind = kBox;
+      hit.index = c.index;
+      hit.axis = axis;
+      hit.sign = d[axis] > 0 ? -1 : 1;
+    } else {
+      double t;
+      int part;
+      if (!RayPerson(origin, d, ray.inv_d, ray.dd, people[c.index], hit.t, &t, &part)) continue;
+      hit.t = t;
+      hit.kind = kPerson;
+      hit.index = c.index;
+      hit.part = part;
+    }
+  }
+  return hit;
+}
+
+// The linear colour seen at `hit` (index >= 0) and the person id there (0: static).
+struct ShadedHit {
+  Vec3 color;
+  uint16_t person = 0;
+};
+ShadedHit ShadeHit(const Renderer& renderer, const Venue& venue, const std::vector<PersonState>& people,
+                   const FloorShadows& shadows, const PixelRay& ray, const Hit& hit, double focal) {
+  const Vec3& d = ray.d;
+  const double dd = ray.dd;
+  const Vec3 p = ray.origin + hit.t * d;
+  ShadedHit out;
+  if (hit.kind == kPerson) {
+    const PersonState& person = people[hit.index];
+    const BodyPart& part = person.parts[hit.part];
+    Vec3 n = PersonNormal(person, part, p);
+    const Vec3 rel = p - part.a;
+    const Vec3 q(rel.x() * person.cos_heading + rel.y() * person.sin_heading,
+                 -rel.x() * person.sin_heading + rel.y() * person.cos_heading, rel.z());
+    const double fp = hit.t / focal / std::max(0.2, std::fabs(n.dot(d)) / std::sqrt(dd));
+    out.color = ShadePerson(person.seed, part.clothing, q, fp) * renderer.Irradiance(p, n);
+    out.person = static_cast<uint16_t>(person.id);
+    return out;
+  }
+  StaticHit sh;
+  if (hit.kind == kRect) {
+    const StaticRect& rect = venue.rects[hit.index];
+    sh.material = rect.material;
+    sh.seed = rect.seed;
+    sh.decals = &rect.decals;
+    sh.box_min = rect.min;
+    sh.box_max = rect.max;
+  } else {
+    const StaticBox& box = venue.boxes[hit.index];
+    sh.material = box.material;
+    sh.seed = box.seed;
+    sh.decals = &box.decals;
+    sh.box_min = box.min;
+    sh.box_max = box.max;
+  }
+  sh.axis = hit.axis;
+  sh.sign = hit.sign;
+  sh.point = p;
+  sh.point[hit.axis] =
+      hit.kind == kRect ? venue.rects[hit.index].value : (hit.sign > 0 ? sh.box_max[hit.axis] : sh.box_min[hit.axis]);
+  Vec3 n = Vec3::Zero();
+  n[hit.axis] = hit.sign;
+  const double incidence = std::fabs(d[hit.axis]) / std::sqrt(dd);
+  sh.footprint = hit.t / focal / std::max(0.15, incidence);
+  const SurfaceColor sc = ShadeStatic(sh);
+  double light = renderer.Irradiance(sh.point, n);
+  if (hit.kind == kRect && hit.axis == 2 && hit.sign > 0 && sh.point.z() == 0.0) light *= shadows.At(sh.point);
+  out.color = sc.albedo * light + Vec3::Constant(sc.emission);
+  return out;
+}
+
+}  // namespace
+
+RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<PersonState>& people) const {
+  const int w = camera_.width, h = camera_.height;
+  RenderedView view;
+  view.radiance.create(h, w, CV_32FC3);
+  view.depth.create(h, w, CV_32FC1);
+  view.mask.create(h, w, CV_16UC1);
+
+  const Eigen::Matrix3d cam_R = cam_from_world.RotationMatrix();
+  const Eigen::Matrix3d world_R = cam_R.transpose();
+  const Vec3 origin = CameraCenterInWorld(cam_from_world);
+  const double focal = 0.5 * (camera_.FocalX() + camera_.FocalY());
+  const std::vector<std::vector<Candidate>> bins =
+      BinPrimitives(*venue_, people, cam_from_world, tile_bounds_, binning_);
+  const FloorShadows shadows(*venue_, people);
+
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, bins.size()), [&](const tbb::blocked_range<size_t>& range) {
     for (size_t tile = range.begin(); tile != range.end(); ++tile) {
       const std::vector<Candidate>& cands = bins[tile];
       const int tx = static_cast<int>(tile % tiles_x_), ty = static_cast<int>(tile / tiles_x_);
@@ -341,49 +471,12 @@ RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<P
         uint16_t* mask_row = view.mask.ptr<uint16_t>(y);
         for (int x = tx * kTile; x < std::min(w, (tx + 1) * kTile); ++x) {
           const Eigen::Vector2d& r = rays_[static_cast<size_t>(y) * w + x];
-          // World direction whose camera z is 1: the ray parameter is z-depth.
-          const Vec3 d = world_R * Vec3(r.x(), r.y(), 1.0);
-          const Vec3 inv_d(1.0 / d.x(), 1.0 / d.y(), 1.0 / d.z());
-          const double dd = d.squaredNorm();
-          Hit hit;
-          for (const Candidate& c : cands) {
-            if (c.min_z >= hit.t) break;
-            if (c.kind == kRect) {
-              const StaticRect& rect = venue_->rects[c.index];
-              const int a = rect.axis;
-              if (d[a] == 0.0) continue;
-              const double t = (rect.value - origin[a]) / d[a];
-              if (t <= kNear || t >= hit.t) continue;
-              const Vec3 p = origin + t * d;
-              bool inside = true;
-              for (int k = 0; k < 3; ++k)
-                if (k != a && (p[k] < rect.min[k] - 1e-9 || p[k] > rect.max[k] + 1e-9)) inside = false;
-              if (!inside) continue;
-              hit.t = t;
-              hit.kind = kRect;
-              hit.index = c.index;
-              hit.axis = a;
-              hit.sign = d[a] > 0 ? -1 : 1;
-            } else if (c.kind == kBox) {
-              const StaticBox& box = venue_->boxes[c.index];
-              double t;
-              int axis;
-              if (!RayBox(origin, inv_d, box.min, box.max, hit.t, &t, &axis)) continue;
-              hit.t = t;
-              hit.kind = kBox;
-              hit.index = c.index;
-              hit.axis = axis;
-              hit.sign = d[axis] > 0 ? -1 : 1;
-            } else {
-              double t;
-              int part;
-              if (!RayPerson(origin, d, inv_d, dd, people[c.index], hit.t, &t, &part)) continue;
-              hit.t = t;
-              hit.kind = kPerson;
-              hit.index = c.index;
-              hit.part = part;
-            }
-          }
+          PixelRay ray;
+          ray.origin = origin;
+          ray.d = world_R * Vec3(r.x(), r.y(), 1.0);
+          ray.inv_d = Vec3(1.0 / ray.d.x(), 1.0 / ray.d.y(), 1.0 / ray.d.z());
+          ray.dd = ray.d.squaredNorm();
+          const Hit hit = NearestHit(*venue_, people, cands, ray);
           float* rgb = rad_row + 3 * x;
           if (hit.index < 0) {  // outside the hall (cannot happen from inside)
             rgb[0] = rgb[1] = rgb[2] = 0.f;
@@ -391,53 +484,11 @@ RenderedView Renderer::Render(const Rigid3d& cam_from_world, const std::vector<P
             mask_row[x] = 0;
             continue;
           }
-          const Vec3 p = origin + hit.t * d;
-          Vec3 color;
-          if (hit.kind == kPerson) {
-            const PersonState& person = people[hit.index];
-            const BodyPart& part = person.parts[hit.part];
-            Vec3 n = PersonNormal(person, part, p);
-            const Vec3 rel = p - part.a;
-            const Vec3 q(rel.x() * person.cos_heading + rel.y() * person.sin_heading,
-                         -rel.x() * person.sin_heading + rel.y() * person.cos_heading, rel.z());
-            const double fp = hit.t / focal / std::max(0.2, std::fabs(n.dot(d)) / std::sqrt(dd));
-            color = ShadePerson(person.seed, part.clothing, q, fp) * irradiance(p, n);
-            mask_row[x] = static_cast<uint16_t>(person.id);
-          } else {
-            StaticHit sh;
-            if (hit.kind == kRect) {
-              const StaticRect& rect = venue_->rects[hit.index];
-              sh.material = rect.material;
-              sh.seed = rect.seed;
-              sh.decals = &rect.decals;
-              sh.box_min = rect.min;
-              sh.box_max = rect.max;
-            } else {
-              const StaticBox& box = venue_->boxes[hit.index];
-              sh.material = box.material;
-              sh.seed = box.seed;
-              sh.decals = &box.decals;
-              sh.box_min = box.min;
-              sh.box_max = box.max;
-            }
-            sh.axis = hit.axis;
-            sh.sign = hit.sign;
-            sh.point = p;
-            sh.point[hit.axis] = hit.kind == kRect ? venue_->rects[hit.index].value
-                                                   : (hit.sign > 0 ? sh.box_max[hit.axis] : sh.box_min[hit.axis]);
-            Vec3 n = Vec3::Zero();
-            n[hit.axis] = hit.sign;
-            const double incidence = std::fabs(d[hit.axis]) / std::sqrt(dd);
-            sh.footprint = hit.t / focal / std::max(0.15, incidence);
-            const SurfaceColor sc = ShadeStatic(sh);
-            double light = irradiance(sh.point, n);
-            if (hit.kind == kRect && hit.axis == 2 && hit.sign > 0 && sh.point.z() == 0.0) light *= floor_shadow(sh.point);
-            color = sc.albedo * light + Vec3::Constant(sc.emission);
-            mask_row[x] = 0;
-          }
-          rgb[0] = static_cast<float>(color.x());
-          rgb[1] = static_cast<float>(color.y());
-          rgb[2] = static_cast<float>(color.z());
+          const ShadedHit shaded = ShadeHit(*this, *venue_, people, shadows, ray, hit, focal);
+          mask_row[x] = shaded.person;
+          rgb[0] = static_cast<float>(shaded.color.x());
+          rgb[1] = static_cast<float>(shaded.color.y());
+          rgb[2] = static_cast<float>(shaded.color.z());
           depth_row[x] = static_cast<float>(hit.t);
         }
       }

@@ -284,21 +284,20 @@ nlohmann::json SceneJson(const SynthScene& scene, const std::vector<Job>& jobs, 
   return j;
 }
 
-}  // namespace
+// The dataset's folders inside the staging folder.
+struct DatasetRoots {
+  fs::path mapping, query, gt, train, train_gt;
+  explicit DatasetRoots(const fs::path& root)
+      : mapping(root / "mapping"),
+        query(root / "query"),
+        gt(root / "query_gt"),
+        train(root / "train"),
+        train_gt(root / "train_gt") {}
+};
 
-SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::path& out_dir) {
-  const Timer timer;
-  const SynthOptions options = raw_options.Resolved();
-  std::string why;
-  if (!options.Check(&why)) throw InputError("synth options: " + why);
-  const SynthScene scene = synth::BuildSynthScene(options);
-  const synth::Renderer renderer(&scene.venue, scene.camera);
-
-  StagingDir staging(out_dir);
-  const fs::path root = staging.path();
-  const fs::path mapping_root = root / "mapping", query_root = root / "query", gt_root = root / "query_gt",
-                 train_root = root / "train", train_gt_root = root / "train_gt";
-
+// Every frame to render, in output order, each with its run neighbours and a key that
+// seeds its noise (unique over the runs).
+std::vector<Job> MakeJobs(const SynthScene& scene) {
   std::vector<Job> jobs;
   auto add_run = [&jobs](Part part, const std::vector<CameraFrame>& run, uint32_t key_base) {
     for (size_t i = 0; i < run.size(); ++i)
@@ -309,91 +308,107 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
   add_run(Part::kQuery, scene.query, 1000000);
   for (size_t s = 0; s < scene.train.size(); ++s)
     add_run(Part::kTrain, scene.train[s], 2000000 + 10000 * static_cast<uint32_t>(s));
+  return jobs;
+}
 
-  std::vector<FrameStats> stats(jobs.size());
-  const uint32_t seed32 = static_cast<uint32_t>(options.seed ^ (options.seed >> 32));
-  const int compression = static_cast<int>(options.png_compression);
-  ProgressBar progress("synth: rendering", jobs.size());
-  tbb::parallel_for(tbb::blocked_range<size_t>(0, jobs.size(), 1), [&](const tbb::blocked_range<size_t>& range) {
-    for (size_t ji = range.begin(); ji != range.end(); ++ji) {
-      const Job& job = jobs[ji];
-      const CameraFrame& f = *job.frame;
-      const int active = job.part == Part::kMapping ? options.mapping_people : options.people;
-      const Eigen::Vector3d center = CameraCenterInWorld(f.cam_from_world);
-      const std::vector<PersonState> people = synth::PeopleAt(scene, f.time_s, active, center);
-      synth::RenderedView view = renderer.Render(f.cam_from_world, people);
-
-      // Handheld frames: motion blur over the exposure and exposure changes.
-      double gain = 1.0;
-      if (job.part != Part::kMapping) {
-        if (options.exposure_jitter > 0)
-          gain = 1.0 + options.exposure_jitter * (2.0 * synth::HashUnit(synth::Hash3(seed32, job.key, 77)) - 1.0);
-        const int k = options.motion_blur_samples;
-        if (k > 1 && options.exposure_time_s > 0) {
-          cv::Mat sum = view.radiance.clone();
-          for (int s = 0; s < k; ++s) {
-            const double offset = options.exposure_time_s * (static_cast<double>(s) / (k - 1) - 0.5);
-            if (s == k / 2) continue;
-            const CameraFrame* other = offset < 0 ? job.prev : job.next;
-            Rigid3d pose = f.cam_from_world;
-            if (other) {
-              const double dt = std::fabs(other->time_s - f.time_s);
-              pose = InterpolatePose(f.cam_from_world, other->cam_from_world, std::min(1.0, std::fabs(offset) / dt));
-            }
-            const auto sub_people = synth::PeopleAt(scene, f.time_s + offset, active, center);
-            sum += renderer.Render(pose, sub_people).radiance;
-          }
-          view.radiance = sum / static_cast<double>(k);
-        }
-      }
-      const cv::Mat bgr = synth::ToBgr8(view.radiance, gain, options.noise_sigma, seed32, job.key);
-
-      const std::string depth_path = DepthPathForImage(f.image_path);
-      switch (job.part) {
-        case Part::kMapping:
-          WritePng(RecordsDataDir(mapping_root) / f.image_path, bgr, compression);
-          WriteKaptureDepth((RecordsDataDir(mapping_root) / depth_path).string(), view.depth);
-          if (options.mapping_masks) WriteMask16(MaskPath(mapping_root, f.image_path).string(), view.mask);
-          if (options.lidar) {
-            std::string lidar_path = depth_path;
-            lidar_path.insert(lidar_path.size() - 6, ".lidar");
-            WriteKaptureDepth((RecordsDataDir(mapping_root) / lidar_path).string(), LidarFromDepth(view.depth));
-          }
-          break;
-        case Part::kQuery:
-          WritePng(RecordsDataDir(query_root) / f.image_path, bgr, compression);
-          WriteKaptureDepth((RecordsDataDir(gt_root) / depth_path).string(), view.depth);
-          WriteMask16(MaskPath(gt_root, f.image_path).string(), view.mask);
-          break;
-        case Part::kTrain:
-          WritePng(RecordsDataDir(train_root) / f.image_path, bgr, compression);
-          WriteMask16(MaskPath(train_root, f.image_path).string(), view.mask);
-          if (options.train_depth) WriteKaptureDepth((RecordsDataDir(train_gt_root) / depth_path).string(), view.depth);
-          break;
-      }
-
-      FrameStats& st = stats[ji];
-      st.pixels = static_cast<int64_t>(view.mask.total());
-      st.person_pixels = cv::countNonZero(view.mask);
-      std::set<int> visible;
-      for (int y = 0; y < view.mask.rows; ++y) {
-        const uint16_t* m = view.mask.ptr<uint16_t>(y);
-        for (int x = 0; x < view.mask.cols; ++x)
-          if (m[x]) visible.insert(m[x]);
-      }
-      st.visible_people = static_cast<int>(visible.size());
-      for (const PersonState& p : people)
-        st.people.push_back({{"id", p.id},
-                             {"position", {p.position.x(), p.position.y(), 0.0}},
-                             {"heading", p.heading},
-                             {"height", p.height},
-                             {"visible", visible.count(p.id) > 0}});
-      progress.Tick();
+// Handheld frames (query, train): motion blur over the exposure, from sub-frames at
+// poses interpolated towards the run's neighbours. Replaces view->radiance.
+void BlurOverExposure(const SynthScene& scene, const synth::Renderer& renderer, const SynthOptions& options,
+                      const Job& job, int active, const Eigen::Vector3d& center, synth::RenderedView* view) {
+  const CameraFrame& f = *job.frame;
+  const int k = options.motion_blur_samples;
+  cv::Mat sum = view->radiance.clone();
+  for (int s = 0; s < k; ++s) {
+    const double offset = options.exposure_time_s * (static_cast<double>(s) / (k - 1) - 0.5);
+    if (s == k / 2) continue;
+    const CameraFrame* other = offset < 0 ? job.prev : job.next;
+    Rigid3d pose = f.cam_from_world;
+    if (other) {
+      const double dt = std::fabs(other->time_s - f.time_s);
+      pose = InterpolatePose(f.cam_from_world, other->cam_from_world, std::min(1.0, std::fabs(offset) / dt));
     }
-  });
-  progress.Finish();
+    const auto sub_people = synth::PeopleAt(scene, f.time_s + offset, active, center);
+    sum += renderer.Render(pose, sub_people).radiance;
+  }
+  view->radiance = sum / static_cast<double>(k);
+}
 
-  // kapture text files.
+// The frame's image, depth and masks where its part keeps them.
+void WriteFrameFiles(const DatasetRoots& roots, const SynthOptions& options, const Job& job,
+                     const synth::RenderedView& view, const cv::Mat& bgr) {
+  const CameraFrame& f = *job.frame;
+  const int compression = static_cast<int>(options.png_compression);
+  const std::string depth_path = DepthPathForImage(f.image_path);
+  switch (job.part) {
+    case Part::kMapping:
+      WritePng(RecordsDataDir(roots.mapping) / f.image_path, bgr, compression);
+      WriteKaptureDepth((RecordsDataDir(roots.mapping) / depth_path).string(), view.depth);
+      if (options.mapping_masks) WriteMask16(MaskPath(roots.mapping, f.image_path).string(), view.mask);
+      if (options.lidar) {
+        std::string lidar_path = depth_path;
+        lidar_path.insert(lidar_path.size() - 6, ".lidar");
+        WriteKaptureDepth((RecordsDataDir(roots.mapping) / lidar_path).string(), LidarFromDepth(view.depth));
+      }
+      break;
+    case Part::kQuery:
+      WritePng(RecordsDataDir(roots.query) / f.image_path, bgr, compression);
+      WriteKaptureDepth((RecordsDataDir(roots.gt) / depth_path).string(), view.depth);
+      WriteMask16(MaskPath(roots.gt, f.image_path).string(), view.mask);
+      break;
+    case Part::kTrain:
+      WritePng(RecordsDataDir(roots.train) / f.image_path, bgr, compression);
+      WriteMask16(MaskPath(roots.train, f.image_path).string(), view.mask);
+      if (options.train_depth) WriteKaptureDepth((RecordsDataDir(roots.train_gt) / depth_path).string(), view.depth);
+      break;
+  }
+}
+
+// What scene.json and the summary say of a frame: its person pixels and who is seen.
+FrameStats StatsOf(const synth::RenderedView& view, const std::vector<PersonState>& people) {
+  FrameStats st;
+  st.pixels = static_cast<int64_t>(view.mask.total());
+  st.person_pixels = cv::countNonZero(view.mask);
+  std::set<int> visible;
+  for (int y = 0; y < view.mask.rows; ++y) {
+    const uint16_t* m = view.mask.ptr<uint16_t>(y);
+    for (int x = 0; x < view.mask.cols; ++x)
+      if (m[x]) visible.insert(m[x]);
+  }
+  st.visible_people = static_cast<int>(visible.size());
+  for (const PersonState& p : people)
+    st.people.push_back({{"id", p.id},
+                         {"position", {p.position.x(), p.position.y(), 0.0}},
+                         {"heading", p.heading},
+                         {"height", p.height},
+                         {"visible", visible.count(p.id) > 0}});
+  return st;
+}
+
+// Renders, writes and describes one frame (called from many threads at once).
+FrameStats RenderJob(const SynthScene& scene, const synth::Renderer& renderer, const SynthOptions& options,
+                     const DatasetRoots& roots, const Job& job, uint32_t seed32) {
+  const CameraFrame& f = *job.frame;
+  const int active = job.part == Part::kMapping ? options.mapping_people : options.people;
+  const Eigen::Vector3d center = CameraCenterInWorld(f.cam_from_world);
+  const std::vector<PersonState> people = synth::PeopleAt(scene, f.time_s, active, center);
+  synth::RenderedView view = renderer.Render(f.cam_from_world, people);
+
+  // Handheld frames: motion blur over the exposure and exposure changes.
+  double gain = 1.0;
+  if (job.part != Part::kMapping) {
+    if (options.exposure_jitter > 0)
+      gain = 1.0 + options.exposure_jitter * (2.0 * synth::HashUnit(synth::Hash3(seed32, job.key, 77)) - 1.0);
+    if (options.motion_blur_samples > 1 && options.exposure_time_s > 0)
+      BlurOverExposure(scene, renderer, options, job, active, center, &view);
+  }
+  const cv::Mat bgr = synth::ToBgr8(view.radiance, gain, options.noise_sigma, seed32, job.key);
+  WriteFrameFiles(roots, options, job, view, bgr);
+  return StatsOf(view, people);
+}
+
+// The kapture text files of every part (sensors, records, trajectories).
+void WriteKaptures(const SynthScene& scene, const SynthOptions& options, const std::vector<Job>& jobs,
+                   const DatasetRoots& roots) {
   KaptureSensor cam;
   cam.id = "cam0";
   cam.name = "synthetic camera";
@@ -448,13 +463,16 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
         break;
     }
   }
-  WriteKapture(mapping_root, mapping);
-  WriteKapture(query_root, query);
-  WriteKapture(gt_root, gt);
-  if (!scene.train.empty()) WriteKapture(train_root, train);
-  if (!scene.train.empty() && options.train_depth) WriteKapture(train_gt_root, train_gt);
-  WriteTextFile(root / "scene.json", SceneJson(scene, jobs, stats).dump(1));
+  WriteKapture(roots.mapping, mapping);
+  WriteKapture(roots.query, query);
+  WriteKapture(roots.gt, gt);
+  if (!scene.train.empty()) WriteKapture(roots.train, train);
+  if (!scene.train.empty() && options.train_depth) WriteKapture(roots.train_gt, train_gt);
+}
 
+// The run's summary: sizes, and how much of the query and train frames people cover.
+SynthSummary Summarise(const SynthScene& scene, const SynthOptions& options, const fs::path& out_dir,
+                       const std::vector<Job>& jobs, const std::vector<FrameStats>& stats) {
   SynthSummary summary;
   summary.out_dir = out_dir;
   summary.width = options.width;
@@ -482,6 +500,36 @@ SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::p
   summary.query_frames_with_people_percent = summary.query_frames ? 100.0 * with_people / summary.query_frames : 0.0;
   summary.mean_people_in_query_view =
       summary.query_frames ? static_cast<double>(visible_sum) / summary.query_frames : 0.0;
+  return summary;
+}
+
+}  // namespace
+
+SynthSummary GenerateSyntheticVenue(const SynthOptions& raw_options, const fs::path& out_dir) {
+  const Timer timer;
+  const SynthOptions options = raw_options.Resolved();
+  std::string why;
+  if (!options.Check(&why)) throw InputError("synth options: " + why);
+  const SynthScene scene = synth::BuildSynthScene(options);
+  const synth::Renderer renderer(&scene.venue, scene.camera);
+
+  StagingDir staging(out_dir);
+  const fs::path root = staging.path();
+  const DatasetRoots roots(root);
+  const std::vector<Job> jobs = MakeJobs(scene);
+  std::vector<FrameStats> stats(jobs.size());
+  const uint32_t seed32 = static_cast<uint32_t>(options.seed ^ (options.seed >> 32));
+  ProgressBar progress("synth: rendering", jobs.size());
+  tbb::parallel_for(tbb::blocked_range<size_t>(0, jobs.size(), 1), [&](const tbb::blocked_range<size_t>& range) {
+    for (size_t ji = range.begin(); ji != range.end(); ++ji) {
+      stats[ji] = RenderJob(scene, renderer, options, roots, jobs[ji], seed32);
+      progress.Tick();
+    }
+  });
+  progress.Finish();
+  WriteKaptures(scene, options, jobs, roots);
+  WriteTextFile(root / "scene.json", SceneJson(scene, jobs, stats).dump(1));
+  SynthSummary summary = Summarise(scene, options, out_dir, jobs, stats);
   staging.Commit();
   summary.seconds = timer.ElapsedMs() / 1000.0;
   summary.ms_per_frame = jobs.empty() ? 0.0 : timer.ElapsedMs() / jobs.size();

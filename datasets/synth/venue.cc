@@ -203,19 +203,21 @@ double Venue::FloorHeightAt(double x, double y) const {
   return z;
 }
 
-Venue BuildVenue(const VenueParams& params, uint64_t seed) {
-  Builder b(seed);
+namespace {
+
+// The hall's extent and its level change at the x = L end: a raised platform
+// reached by steps, as in a station where the platform is above the concourse.
+struct HallLayout {
+  double L, W, H;
+  double platform_x0, steps_x0;
+  double py0, py1;  // the platform's and the steps' extent across the hall
+};
+
+// Floor, ceiling (with its lamps) and walls (inside faces of the hall).
+void AddShell(const HallLayout& hall, Builder* builder) {
+  Builder& b = *builder;
   Venue& v = b.venue;
-  const double L = params.length, W = params.width, H = params.height;
-  v.size = Eigen::Vector3d(L, W, H);
-
-  // Level change at the x = L end: a raised platform reached by steps, as in a
-  // station where the platform is above the concourse.
-  const double platform_x0 = L - kPlatformDepth;
-  const double steps_x0 = platform_x0 - kSteps * kStepRun;
-  const double py0 = W * 0.25, py1 = W * 0.75;
-
-  // Floor, ceiling and walls (inside faces of the hall).
+  const double L = hall.L, W = hall.W, H = hall.H;
   b.AddRect("floor", 2, 0.0, {0, 0, 0}, {L, W, 0}, Material::kFloorTiles);
   StaticRect& ceiling = b.AddRect("ceiling", 2, H, {0, 0, H}, {L, W, H}, Material::kCeiling);
   for (double x = 2.0; x < L - 1.0; x += 4.0)
@@ -236,62 +238,66 @@ Venue BuildVenue(const VenueParams& params, uint64_t seed) {
   b.AddWall("wall_north", 1, W, -1, L, H, false);
   b.AddWall("wall_west", 0, 0.0, +1, W, H, true);
   b.AddWall("wall_east", 0, L, -1, W, H, true);
+}
 
-  // Platform and steps (their tops are walkable surfaces above z = 0).
-  b.AddBox("platform", {platform_x0, py0, 0}, {L, py1, kSteps * kStepRise}, Material::kStep);
+// Platform and steps (their tops are walkable surfaces above z = 0).
+void AddPlatform(const HallLayout& hall, Builder* builder) {
+  Builder& b = *builder;
+  b.AddBox("platform", {hall.platform_x0, hall.py0, 0}, {hall.L, hall.py1, kSteps * kStepRise}, Material::kStep);
   for (int k = 1; k <= kSteps; ++k)
-    b.AddBox(fmt::format("step_{}", k), {steps_x0 + (k - 1) * kStepRun, py0, 0}, {platform_x0, py1, k * kStepRise},
-             Material::kStep);
+    b.AddBox(fmt::format("step_{}", k), {hall.steps_x0 + (k - 1) * kStepRun, hall.py0, 0},
+             {hall.platform_x0, hall.py1, k * kStepRise}, Material::kStep);
+}
 
-  // The mapping robot's loop, kept free: objects go inside it (with margin) or
-  // against the walls outside it.
-  v.mapping_loop = Eigen::AlignedBox2d(Eigen::Vector2d(2.2, 2.2), Eigen::Vector2d(steps_x0 - 2.2, W - 2.2));
-  v.walkable = Eigen::AlignedBox2d(Eigen::Vector2d(0.4, 0.4), Eigen::Vector2d(L - 0.4, W - 0.4));
-  const Eigen::AlignedBox2d interior(v.mapping_loop.min() + Eigen::Vector2d(1.0, 1.0),
-                                     v.mapping_loop.max() - Eigen::Vector2d(1.0, 1.0));
-
-  // Turnstile gate line in front of the steps.
-  {
-    const double gx = steps_x0 - 0.7;
-    int i = 0;
-    for (double y = py0; y + 0.2 <= py1 + 1e-9; y += 0.85, ++i) {
-      b.AddBox(fmt::format("turnstile_{}", i), {gx - 0.45, y, 0}, {gx + 0.45, y + 0.2, 1.0}, Material::kMetal);
-    }
+// Turnstile gate line in front of the steps.
+void AddTurnstiles(const HallLayout& hall, Builder* builder) {
+  Builder& b = *builder;
+  const double py0 = hall.py0, py1 = hall.py1;
+  const double gx = hall.steps_x0 - 0.7;
+  int i = 0;
+  for (double y = py0; y + 0.2 <= py1 + 1e-9; y += 0.85, ++i) {
+    b.AddBox(fmt::format("turnstile_{}", i), {gx - 0.45, y, 0}, {gx + 0.45, y + 0.2, 1.0}, Material::kMetal);
   }
+}
 
-  // Pillars in rows through the interior, with advertising and signs.
-  {
-    const int rows = std::max(1, static_cast<int>(interior.sizes().y() / 5.0));
-    const int cols = std::max(2, static_cast<int>(interior.sizes().x() / 4.0));
-    for (int r = 0; r < rows; ++r)
-      for (int c = 0; c < cols; ++c) {
-        const double x = interior.min().x() + interior.sizes().x() * (c + 0.5) / cols + b.rng.Uniform(-0.2, 0.2);
-        const double y = interior.min().y() + interior.sizes().y() * (r + 0.5) / rows + b.rng.Uniform(-0.2, 0.2);
-        StaticBox& p = b.AddBox(fmt::format("pillar_{}_{}", r, c), {x - 0.3, y - 0.3, 0}, {x + 0.3, y + 0.3, H},
-                                Material::kPillar);
-        for (int axis = 0; axis < 2; ++axis)
-          for (int sign = -1; sign <= 1; sign += 2) {
-            const int u_axis = axis == 0 ? 1 : 0;
-            const double u0 = p.min[u_axis] + 0.04, u1 = p.max[u_axis] - 0.04;
-            if (b.rng.Uniform() < 0.6) b.AddSign(&p.decals, axis, sign, u0, u1, 2.3, 2.6);
-            if (b.rng.Uniform() < 0.7) {
-              Decal d;
-              d.axis = axis;
-              d.sign = sign;
-              d.u0 = u0;
-              d.u1 = u1;
-              d.v0 = b.rng.Uniform(0.9, 1.1);
-              d.v1 = d.v0 + b.rng.Uniform(0.7, 1.0);
-              d.kind = 0;
-              d.seed = b.Seed();
-              p.decals.push_back(d);
-            }
+// Pillars in rows through the interior, with advertising and signs.
+void AddPillars(const HallLayout& hall, const Eigen::AlignedBox2d& interior, Builder* builder) {
+  Builder& b = *builder;
+  const double H = hall.H;
+  const int rows = std::max(1, static_cast<int>(interior.sizes().y() / 5.0));
+  const int cols = std::max(2, static_cast<int>(interior.sizes().x() / 4.0));
+  for (int r = 0; r < rows; ++r)
+    for (int c = 0; c < cols; ++c) {
+      const double x = interior.min().x() + interior.sizes().x() * (c + 0.5) / cols + b.rng.Uniform(-0.2, 0.2);
+      const double y = interior.min().y() + interior.sizes().y() * (r + 0.5) / rows + b.rng.Uniform(-0.2, 0.2);
+      StaticBox& p =
+          b.AddBox(fmt::format("pillar_{}_{}", r, c), {x - 0.3, y - 0.3, 0}, {x + 0.3, y + 0.3, H}, Material::kPillar);
+      for (int axis = 0; axis < 2; ++axis)
+        for (int sign = -1; sign <= 1; sign += 2) {
+          const int u_axis = axis == 0 ? 1 : 0;
+          const double u0 = p.min[u_axis] + 0.04, u1 = p.max[u_axis] - 0.04;
+          if (b.rng.Uniform() < 0.6) b.AddSign(&p.decals, axis, sign, u0, u1, 2.3, 2.6);
+          if (b.rng.Uniform() < 0.7) {
+            Decal d;
+            d.axis = axis;
+            d.sign = sign;
+            d.u0 = u0;
+            d.u1 = u1;
+            d.v0 = b.rng.Uniform(0.9, 1.1);
+            d.v1 = d.v0 + b.rng.Uniform(0.7, 1.0);
+            d.kind = 0;
+            d.seed = b.Seed();
+            p.decals.push_back(d);
           }
-      }
-  }
+        }
+    }
+}
 
-  // Kiosks, benches and planters inside, placed by rejection so that they keep
-  // 1.1 m corridors between them.
+// Kiosks, benches and planters inside, placed by rejection so that they keep
+// 1.1 m corridors between them.
+void AddFurniture(const Eigen::AlignedBox2d& interior, Builder* builder) {
+  Builder& b = *builder;
+  Venue& v = b.venue;
   auto place = [&](double sx, double sy, double clearance, Eigen::Vector2d* centre) {
     for (int attempt = 0; attempt < 200; ++attempt) {
       const Eigen::Vector2d c(b.rng.Uniform(interior.min().x() + sx / 2, interior.max().x() - sx / 2),
@@ -343,7 +349,12 @@ Venue BuildVenue(const VenueParams& params, uint64_t seed) {
     b.AddBox(fmt::format("planter_{}", i), {c.x() - 0.45, c.y() - 0.45, 0}, {c.x() + 0.45, c.y() + 0.45, 0.75},
              Material::kConcrete);
   }
-  // Benches against the long walls, outside the mapping loop.
+}
+
+// Benches against the long walls, outside the mapping loop.
+void AddWallBenches(const HallLayout& hall, Builder* builder) {
+  Builder& b = *builder;
+  const double W = hall.W, steps_x0 = hall.steps_x0;
   for (int side = 0; side < 2; ++side)
     for (double x = 1.5; x + 1.8 < steps_x0 - 1.0; x += 4.5) {
       if (b.rng.Uniform() < 0.35) continue;
@@ -354,8 +365,38 @@ Venue BuildVenue(const VenueParams& params, uint64_t seed) {
       b.AddBox(fmt::format("wall_bench_back_{}_{}", side, static_cast<int>(x)), {bx, side == 0 ? y0 : y0 + 0.4, 0.45},
                {bx + 1.8, side == 0 ? y0 + 0.1 : y0 + 0.5, 0.9}, Material::kWood, false);
     }
+}
+
+}  // namespace
+
+Venue BuildVenue(const VenueParams& params, uint64_t seed) {
+  Builder b(seed);
+  Venue& v = b.venue;
+  HallLayout hall;
+  hall.L = params.length;
+  hall.W = params.width;
+  hall.H = params.height;
+  v.size = Eigen::Vector3d(hall.L, hall.W, hall.H);
+  hall.platform_x0 = hall.L - kPlatformDepth;
+  hall.steps_x0 = hall.platform_x0 - kSteps * kStepRun;
+  hall.py0 = hall.W * 0.25;
+  hall.py1 = hall.W * 0.75;
+  AddShell(hall, &b);
+  AddPlatform(hall, &b);
+
+  // The mapping robot's loop, kept free: objects go inside it (with margin) or
+  // against the walls outside it.
+  v.mapping_loop = Eigen::AlignedBox2d(Eigen::Vector2d(2.2, 2.2), Eigen::Vector2d(hall.steps_x0 - 2.2, hall.W - 2.2));
+  v.walkable = Eigen::AlignedBox2d(Eigen::Vector2d(0.4, 0.4), Eigen::Vector2d(hall.L - 0.4, hall.W - 0.4));
+  const Eigen::AlignedBox2d interior(v.mapping_loop.min() + Eigen::Vector2d(1.0, 1.0),
+                                     v.mapping_loop.max() - Eigen::Vector2d(1.0, 1.0));
+  AddTurnstiles(hall, &b);
+  AddPillars(hall, interior, &b);
+  AddFurniture(interior, &b);
+  AddWallBenches(hall, &b);
   // Nobody walks onto the platform or the steps.
-  v.obstacles.push_back(Eigen::AlignedBox2d(Eigen::Vector2d(steps_x0, py0), Eigen::Vector2d(L, py1)));
+  v.obstacles.push_back(
+      Eigen::AlignedBox2d(Eigen::Vector2d(hall.steps_x0, hall.py0), Eigen::Vector2d(hall.L, hall.py1)));
   return b.venue;
 }
 

@@ -343,16 +343,10 @@ MaskOverlap ScoreSegmenter(const PersonSegmenter& segmenter, const fs::path& ima
   return overlap;
 }
 
-TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
-  std::string why;
-  if (!options.Check(&why)) throw InputError("train-segmenter: " + why);
-  if (options.threads > 0) torch::set_num_threads(options.threads);
-  torch::manual_seed(options.seed);
-  std::mt19937_64 rng(options.seed);
-  cv::theRNG().state = options.seed;  // the noise augmentation draws from OpenCV's generator
-  const auto start = std::chrono::steady_clock::now();
-  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+namespace {
 
+// The network's layout: the options', or the init model's with --architecture-from-init.
+SegmenterConfig ConfigFor(const TrainSegmenterOptions& options) {
   SegmenterConfig config;
   config.width = options.width;
   config.input_width = options.input_width;
@@ -362,11 +356,35 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
     config = LoadPersonSegmenter(options.init)->config;
     config.scale_output = config.scale_output || options.scale;
   }
-  const cv::Size size(config.input_width, config.input_height), crop(options.crop_width, options.crop_height);
-  if (crop.width > size.width || crop.height > size.height)
-    throw InputError(options.init.string(), 0,
-                     fmt::format("the crop {}x{} does not fit the model's input {}x{}", crop.width, crop.height,
-                                 size.width, size.height));
+  return config;
+}
+
+// The frames of the mapping recording of `map`, labelled by the map's mover masks.
+std::vector<Frame> FramesOfMap(const fs::path& map, const cv::Size& size, const TrainSegmenterOptions& options) {
+  // The map's mover masks label the mapping recording's frames; its sensor depth,
+  // when it has some, labels the head widths metrically.
+  const fs::path manifest = map / "manifest.json";
+  if (!fs::is_regular_file(manifest)) throw InputError(manifest.string(), 0, "not a map bundle (--input-map)");
+  nlohmann::json info;
+  try {
+    info = nlohmann::json::parse(ReadTextFile(manifest));
+  } catch (const nlohmann::json::exception& e) {
+    throw InputError(manifest.string(), 0, std::string("invalid JSON: ") + e.what());
+  }
+  if (!info.contains("input") || !info["input"].is_string())
+    throw InputError(manifest.string(), 0, "the map does not name its mapping recording (\"input\")");
+  const fs::path recording = info["input"].get<std::string>();
+  if (!fs::is_directory(recording))
+    throw InputError(manifest.string(), 0, "the map's mapping recording " + recording.string() + " is not there");
+  if (!fs::is_directory(map / "masks"))
+    throw InputError(map.string(), 0, "the map has no mover masks (built with --keep-transients, or without depth)");
+  const bool has_depth = ReadKapture(recording).HasDepth();
+  return LoadFrames(recording, map, size, options.scale && has_depth ? recording : fs::path(), options.label_head_width,
+                    /*missing_mask_is_empty=*/true);
+}
+
+// Every training frame: the --input recordings' (their own masks), then the maps'.
+std::vector<Frame> LoadTrainingFrames(const TrainSegmenterOptions& options, const cv::Size& size) {
   std::vector<Frame> frames;
   for (size_t i = 0; i < options.inputs.size(); ++i) {
     const fs::path& input = options.inputs[i];
@@ -375,30 +393,15 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
     frames.insert(frames.end(), std::make_move_iterator(more.begin()), std::make_move_iterator(more.end()));
   }
   for (const fs::path& map : options.maps) {
-    // The map's mover masks label the mapping recording's frames; its sensor depth,
-    // when it has some, labels the head widths metrically.
-    const fs::path manifest = map / "manifest.json";
-    if (!fs::is_regular_file(manifest)) throw InputError(manifest.string(), 0, "not a map bundle (--input-map)");
-    nlohmann::json info;
-    try {
-      info = nlohmann::json::parse(ReadTextFile(manifest));
-    } catch (const nlohmann::json::exception& e) {
-      throw InputError(manifest.string(), 0, std::string("invalid JSON: ") + e.what());
-    }
-    if (!info.contains("input") || !info["input"].is_string())
-      throw InputError(manifest.string(), 0, "the map does not name its mapping recording (\"input\")");
-    const fs::path recording = info["input"].get<std::string>();
-    if (!fs::is_directory(recording))
-      throw InputError(manifest.string(), 0, "the map's mapping recording " + recording.string() + " is not there");
-    if (!fs::is_directory(map / "masks"))
-      throw InputError(map.string(), 0, "the map has no mover masks (built with --keep-transients, or without depth)");
-    const bool has_depth = ReadKapture(recording).HasDepth();
-    std::vector<Frame> more = LoadFrames(recording, map, size, options.scale && has_depth ? recording : fs::path(),
-                                         options.label_head_width, /*missing_mask_is_empty=*/true);
+    std::vector<Frame> more = FramesOfMap(map, size, options);
     frames.insert(frames.end(), std::make_move_iterator(more.begin()), std::make_move_iterator(more.end()));
   }
   if (frames.empty()) throw InputError("train-segmenter: no frames (give --input or --input-map)");
+  return frames;
+}
 
+// A fresh network of `config`, or the init model's weights in it.
+PersonSegmenterNet InitialNet(const SegmenterConfig& config, const TrainSegmenterOptions& options) {
   PersonSegmenterNet net(config);
   if (!options.init.empty()) {
     PersonSegmenterNet init = LoadPersonSegmenter(options.init);
@@ -410,6 +413,112 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
       throw InputError(options.init.string(), 0, "--keep-init needs an init model with the same outputs as the trained one");
     CopySegmenterWeights(init, net);
   }
+  return net;
+}
+
+// One batch's losses: person BCE + Dice, boundary BCE + Dice, the head-width L1.
+struct StepLosses {
+  torch::Tensor loss, bce, dice, boundary_bce, scale_l1;
+  torch::Tensor probability, target;  // for the batch's IoU
+};
+StepLosses BatchLosses(PersonSegmenterNet& net, const torch::Tensor& rgb, const torch::Tensor& both,
+                       const SegmenterConfig& config, const TrainSegmenterOptions& options) {
+  const torch::Tensor output = net->forward(rgb);
+  const torch::Tensor logits = output.narrow(1, 0, 2);
+  const torch::Tensor probability = torch::sigmoid(logits);
+  // Channel 0 person, channel 1 boundary (a few % of the pixels: weighted more).
+  const torch::Tensor target = both.select(1, 0), boundary = both.select(1, 1);
+  namespace F = torch::nn::functional;
+  const torch::Tensor bce = F::binary_cross_entropy_with_logits(
+      logits.select(1, 0), target,
+      F::BinaryCrossEntropyWithLogitsFuncOptions().weight(1 + (options.positive_weight - 1) * target));
+  const torch::Tensor boundary_bce = F::binary_cross_entropy_with_logits(
+      logits.select(1, 1), boundary, F::BinaryCrossEntropyWithLogitsFuncOptions().weight(1 + 4 * boundary));
+  const torch::Tensor dice = DiceLoss(probability.select(1, 0), target);
+  torch::Tensor loss = bce + dice + boundary_bce + 0.5 * DiceLoss(probability.select(1, 1), boundary);
+  torch::Tensor scale_l1 = torch::zeros({});
+  if (config.scale_output) {
+    const torch::Tensor valid = both.select(1, 3);
+    scale_l1 = ((output.select(1, 2) - both.select(1, 2)).abs() * valid).sum() / valid.sum().clamp_min(1);
+    loss = loss + options.scale_weight * scale_l1;
+  }
+  return {loss, bce, dice, boundary_bce, scale_l1, probability, target};
+}
+
+// What the model's JSON records of its training.
+nlohmann::json TrainingRecord(const TrainSegmenterOptions& options, const TrainSegmenterReport& report,
+                              const SegmenterConfig& config) {
+  nlohmann::json extra = {{"training",
+                           {{"steps", report.steps},
+                            {"frames", report.frames},
+                            {"batch", options.batch},
+                            {"crop", {options.crop_width, options.crop_height}},
+                            {"learning_rate", options.learning_rate},
+                            {"seed", options.seed},
+                            {"init", options.init.string()},
+                            {"seconds", report.seconds},
+                            {"first_loss", report.first_loss},
+                            {"last_loss", report.last_loss},
+                            {"train_iou", report.train_iou},
+                            {"scale_weight", config.scale_output ? options.scale_weight : 0.0}}}};
+  extra["person_threshold"] = options.person_threshold;
+  std::vector<std::string> inputs;
+  for (const auto& p : options.inputs) inputs.push_back(p.string());
+  extra["training"]["inputs"] = inputs;
+  if (!options.maps.empty()) {
+    std::vector<std::string> maps;  // labelled by their mover masks
+    for (const auto& p : options.maps) maps.push_back(p.string());
+    extra["training"]["maps"] = maps;
+  }
+  if (!options.scale_depth.empty()) {
+    std::vector<std::string> scale_depth;
+    for (const auto& p : options.scale_depth) scale_depth.push_back(p.string());
+    extra["training"]["scale_depth"] = scale_depth;  // metric scale labels
+  }
+  return extra;
+}
+
+// The saved model's scores on the validation frames.
+void Validate(const TrainSegmenterOptions& options, TrainSegmenterReport* report_out) {
+  TrainSegmenterReport& report = *report_out;
+  PersonSegmenterOptions load;
+  load.model_path = options.out.string();
+  const auto segmenter = PersonSegmenter::Load(load);
+  std::vector<float> scale_errors;
+  for (size_t i = 0; i < options.val_images.size(); ++i) {
+    const MaskOverlap o =
+        ScoreSegmenter(*segmenter, options.val_images[i], options.val_masks[i], &report.val_frames, &scale_errors);
+    report.val.intersection += o.intersection;
+    report.val.predicted += o.predicted;
+    report.val.truth += o.truth;
+  }
+  if (!scale_errors.empty()) {
+    std::nth_element(scale_errors.begin(), scale_errors.begin() + scale_errors.size() / 2, scale_errors.end());
+    report.val_scale_error = scale_errors[scale_errors.size() / 2];
+  }
+}
+
+}  // namespace
+
+TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("train-segmenter: " + why);
+  if (options.threads > 0) torch::set_num_threads(options.threads);
+  torch::manual_seed(options.seed);
+  std::mt19937_64 rng(options.seed);
+  cv::theRNG().state = options.seed;  // the noise augmentation draws from OpenCV's generator
+  const auto start = std::chrono::steady_clock::now();
+  auto elapsed = [&] { return std::chrono::duration<double>(std::chrono::steady_clock::now() - start).count(); };
+
+  const SegmenterConfig config = ConfigFor(options);
+  const cv::Size size(config.input_width, config.input_height), crop(options.crop_width, options.crop_height);
+  if (crop.width > size.width || crop.height > size.height)
+    throw InputError(options.init.string(), 0,
+                     fmt::format("the crop {}x{} does not fit the model's input {}x{}", crop.width, crop.height,
+                                 size.width, size.height));
+  const std::vector<Frame> frames = LoadTrainingFrames(options, size);
+
+  PersonSegmenterNet net = InitialNet(config, options);
   net->train();
   ToChannelsLast(*net);  // twice as fast a step (1.2 -> 0.65 s, batch 4 at 320x240, 1 thread)
   torch::optim::Adam optimizer(net->parameters(), torch::optim::AdamOptions(options.learning_rate));
@@ -442,25 +551,8 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
       targets.push_back(TensorFromMat(target));
     }
     const torch::Tensor rgb = ChannelsLastInput(torch::cat(rgbs, 0)), both = torch::cat(targets, 0);
-    const torch::Tensor output = net->forward(rgb);
-    const torch::Tensor logits = output.narrow(1, 0, 2);
-    const torch::Tensor probability = torch::sigmoid(logits);
-    // Channel 0 person, channel 1 boundary (a few % of the pixels: weighted more).
-    const torch::Tensor target = both.select(1, 0), boundary = both.select(1, 1);
-    namespace F = torch::nn::functional;
-    const torch::Tensor bce = F::binary_cross_entropy_with_logits(
-        logits.select(1, 0), target,
-        F::BinaryCrossEntropyWithLogitsFuncOptions().weight(1 + (options.positive_weight - 1) * target));
-    const torch::Tensor boundary_bce = F::binary_cross_entropy_with_logits(
-        logits.select(1, 1), boundary, F::BinaryCrossEntropyWithLogitsFuncOptions().weight(1 + 4 * boundary));
-    const torch::Tensor dice = DiceLoss(probability.select(1, 0), target);
-    torch::Tensor loss = bce + dice + boundary_bce + 0.5 * DiceLoss(probability.select(1, 1), boundary);
-    torch::Tensor scale_l1 = torch::zeros({});
-    if (config.scale_output) {
-      const torch::Tensor valid = both.select(1, 3);
-      scale_l1 = ((output.select(1, 2) - both.select(1, 2)).abs() * valid).sum() / valid.sum().clamp_min(1);
-      loss = loss + options.scale_weight * scale_l1;
-    }
+    const StepLosses step_losses = BatchLosses(net, rgb, both, config, options);
+    const torch::Tensor &loss = step_losses.loss, &probability = step_losses.probability, &target = step_losses.target;
     optimizer.zero_grad();
     loss.backward();
     optimizer.step();
@@ -477,8 +569,9 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
       ious.pop_front();
     }
     log << fmt::format("{},{:.5f},{:.5f},{:.5f},{:.5f},{:.5f},{:.4f},{:.2e},{:.1f}\n", step + 1, loss_value,
-                       bce.item<double>(), dice.item<double>(), boundary_bce.item<double>(), scale_l1.item<double>(),
-                       iou, lr, elapsed());
+                       step_losses.bce.item<double>(), step_losses.dice.item<double>(),
+                       step_losses.boundary_bce.item<double>(), step_losses.scale_l1.item<double>(), iou, lr,
+                       elapsed());
     report.steps = step + 1;
     if (report.steps % 10 == 0) log.flush();  // the log is how a long run is followed
     progress.Tick();
@@ -494,50 +587,9 @@ TrainSegmenterReport TrainSegmenter(const TrainSegmenterOptions& options) {
   net->eval();
   ToDefaultLayout(*net);
   if (!options.init.empty() && options.keep_init_share > 0) BlendTowardsInit(options.init, options.keep_init_share, net);
-  nlohmann::json extra = {{"training",
-                           {{"steps", report.steps},
-                            {"frames", report.frames},
-                            {"batch", options.batch},
-                            {"crop", {options.crop_width, options.crop_height}},
-                            {"learning_rate", options.learning_rate},
-                            {"seed", options.seed},
-                            {"init", options.init.string()},
-                            {"seconds", report.seconds},
-                            {"first_loss", report.first_loss},
-                            {"last_loss", report.last_loss},
-                            {"train_iou", report.train_iou},
-                            {"scale_weight", config.scale_output ? options.scale_weight : 0.0}}}};
-  extra["person_threshold"] = options.person_threshold;
-  std::vector<std::string> inputs;
-  for (const auto& p : options.inputs) inputs.push_back(p.string());
-  extra["training"]["inputs"] = inputs;
-  if (!options.maps.empty()) {
-    std::vector<std::string> maps;  // labelled by their mover masks
-    for (const auto& p : options.maps) maps.push_back(p.string());
-    extra["training"]["maps"] = maps;
-  }
-  if (!options.scale_depth.empty()) {
-    std::vector<std::string> scale_depth;
-    for (const auto& p : options.scale_depth) scale_depth.push_back(p.string());
-    extra["training"]["scale_depth"] = scale_depth;  // metric scale labels
-  }
-  SavePersonSegmenter(net, options.out, extra);
+  SavePersonSegmenter(net, options.out, TrainingRecord(options, report, config));
 
-  PersonSegmenterOptions load;
-  load.model_path = options.out.string();
-  const auto segmenter = PersonSegmenter::Load(load);
-  std::vector<float> scale_errors;
-  for (size_t i = 0; i < options.val_images.size(); ++i) {
-    const MaskOverlap o =
-        ScoreSegmenter(*segmenter, options.val_images[i], options.val_masks[i], &report.val_frames, &scale_errors);
-    report.val.intersection += o.intersection;
-    report.val.predicted += o.predicted;
-    report.val.truth += o.truth;
-  }
-  if (!scale_errors.empty()) {
-    std::nth_element(scale_errors.begin(), scale_errors.begin() + scale_errors.size() / 2, scale_errors.end());
-    report.val_scale_error = scale_errors[scale_errors.size() / 2];
-  }
+  Validate(options, &report);
   return report;
 }
 
