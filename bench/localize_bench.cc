@@ -16,7 +16,7 @@
 // keeps the octave it was built with (reported as map_features).
 //
 //   localize_bench [--threads 2] [--queries 20] [--dataset DIR --map MAP] [--colmap]
-//                  [--only session1|default] [--rival] [--checks C] [--mutual-checks M] [--exhaustive-max-pairs P] [--trees T] [--max-features N] [--first-octave O] [--map-first-octave O] [--double-below PX] [--top-k K]
+//                  [--only session1|default] [--rival|--no-rival] [--checks C] [--mutual-checks M] [--exhaustive-max-pairs P] [--trees T] [--max-features N] [--first-octave O] [--map-first-octave O] [--double-below PX] [--top-k K]
 //                  [--fallback-top-k K] [--alternatives A] [--as-words W] [--as-max-distance M] [--as-rounds R] [--as-skip-inliers N]
 #include <algorithm>
 #include <cstdio>
@@ -252,6 +252,7 @@ int main(int argc, char** argv) {
     else if (has_value && !std::strcmp(argv[i], "--only")) only = argv[++i];
     else if (!std::strcmp(argv[i], "--colmap")) with_colmap = true;
     else if (!std::strcmp(argv[i], "--rival")) options.verification.find_rival = true;
+    else if (!std::strcmp(argv[i], "--no-rival")) options.verification.find_rival = false;
     else if (has_value && !std::strcmp(argv[i], "--checks")) options.matching.checks = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--mutual-checks")) options.matching.mutual_checks = std::atoi(argv[++i]);
     else if (has_value && !std::strcmp(argv[i], "--exhaustive-max-pairs")) options.matching.exhaustive_max_pairs = std::atoll(argv[++i]);

@@ -35,7 +35,10 @@ bool PoseVerificationOptions::Check(std::string* why) const {
   if (!(competitor_min_distance_m > 0)) return fail("competitor_min_distance_m must be > 0");
   if (!(competitor_min_rotation_deg > 0)) return fail("competitor_min_rotation_deg must be > 0");
   if (competitor_min_inliers < 4) return fail("competitor_min_inliers must be >= 4");
+  if (!(competitor_max_database_distance_m > 0)) return fail("competitor_max_database_distance_m must be > 0");
   if (!(rival_good_margin_sigma > 0)) return fail("rival_good_margin_sigma must be > 0");
+  if (rival_strong_inliers < 0) return fail("rival_strong_inliers must be >= 0");
+  if (!(rival_strong_spread >= 0 && rival_strong_spread <= 1)) return fail("rival_strong_spread must be in [0, 1]");
   if (!(full_score_competitor_ratio >= 0 && full_score_competitor_ratio < 1)) {
     return fail("full_score_competitor_ratio must be in [0, 1)");
   }
@@ -89,6 +92,14 @@ nlohmann::json PoseVerification::ToJson() const {
                       {"competitor_kind", competitor_kind},
                       {"render_points", render_points},
                       {"render_agreement", render_agreement}};
+  if (elsewhere_score >= 0) j["elsewhere_score"] = elsewhere_score;
+  if (rival_score >= 0) {
+    j["rival"] = {{"score", rival_score},
+                  {"inliers", rival_inliers},
+                  {"pose_inliers", rival_pose_inliers},
+                  {"distance_m", rival_distance_m},
+                  {"rotation_deg", rival_rotation_deg}};
+  }
   if (competitor_inliers > 0) {
     j["competitor_distance_m"] = competitor_distance_m;
     j["competitor_rotation_deg"] = competitor_rotation_deg;
@@ -433,6 +444,7 @@ class LocalizerImpl : public Localizer {
       rival = internal::SearchRival(options_, pose_options, camera, match, first.pixels, first.points_in_world,
                                     chosen, search);
     }
+    if (as.rounds > 0 && options_.final_rematch) internal::FinalRematch(options_, camera, match, &chosen);
     result.num_matches = static_cast<int>(chosen.pixels.size());
     result.active_search_rounds = chosen.rounds;
     result.active_search_matches = chosen.matches;
@@ -473,7 +485,7 @@ class LocalizerImpl : public Localizer {
                                                                  chosen.points, options_.pose.ransac.max_error);
     const internal::PoseToVerify to_verify{result->cam_from_world, result->num_inliers, result->covariance,
                                            &chosen.pixels, &final_inliers, &first.pixels, &first.points_in_world,
-                                           rival};
+                                           rival, &image_centers_};
     result->verification =
         internal::VerifyPose(options_, pose_options, query.features->keypoints, *query.camera, to_verify,
                              {map_.get(), &database_, &image_centers_}, query.render_grey);

@@ -44,6 +44,10 @@ struct PoseVerificationOptions {
   double competitor_min_distance_m = 0.5;
   double competitor_min_rotation_deg = 5.0;
   int competitor_min_inliers = 8;            // a competitor with fewer is no competitor
+  // A competitor whose camera centre is farther than this from every database
+  // camera is no place of the venue but a degenerate fit of a few correspondences
+  // (small seeds 4 / 5: 155-235 m away, refusing correct poses).
+  double competitor_max_database_distance_m = 10.0;
   double full_score_competitor_ratio = 0.0;  // ratio at or below: score 1 (0: score 1 - ratio)
   // Rival: the best other minimum of the reprojection cost on the same merged
   // correspondences (beyond the distances above; a far wall with few near points
@@ -53,10 +57,14 @@ struct PoseVerificationOptions {
   // score z / rival_good_margin_sigma: 0.5, the default refusal, at z = 1.645, a
   // one-sided test at the 5 % level that the pose re-matches more than its rival.
   double rival_good_margin_sigma = 3.29;
-  // Off by default: on tiny seed 5's depth map it refuses a correct pose the
-  // product target needs (VenueEndToEnd), so it is opt-in (`dnd localize --rival`)
-  // until it spares such poses; off, the competitor is (a) alone.
-  bool find_rival = false;
+  // A well-supported pose (at least rival_strong_inliers inliers covering at least
+  // rival_strong_spread of the keypoint cells) must only not re-match fewer points
+  // than its rival: its score is 0.5 at z = 0 instead of z = 1.645. The correct
+  // poses the one-sided test refused had 46-144 inliers over 0.26-0.46 of the
+  // cells; the wrong ones it caught, all but two, had fewer than 45 or under 0.2.
+  int rival_strong_inliers = 45;
+  double rival_strong_spread = 0.25;
+  bool find_rival = true;
   // Render check: the points of the database images near the pose (centre within
   // render_max_distance_m, optical axis within render_max_angle_deg, the nearest
   // render_images of them) projected into the query; their grey levels and the
@@ -140,6 +148,10 @@ struct LocalizerOptions {
   // A RANSAC pose whose refinement moves it more than this is rejected as unstable.
   double max_refinement_shift_m = 0.5;
   ActiveSearchOptions active_search;
+  // With active search on: the chosen pose re-matched once more at the final
+  // radius and refined over all it finds (internal::FinalRematch), also for a pose
+  // that skipped the search (>= active_search.skip_inliers first inliers).
+  bool final_rematch = true;
   PoseVerificationOptions verification;
   bool Check(std::string* why) const;
 };
@@ -160,6 +172,12 @@ struct PoseVerification {
   // PoseVerificationOptions::rival_good_margin_sigma); empty: none.
   std::string competitor_kind;
   double competitor_distance_m = 0.0, competitor_rotation_deg = 0.0;
+  // The two competitor checks apart (the score above is the lower): -1 = not run.
+  double elsewhere_score = -1, rival_score = -1;
+  // The rival (PoseVerificationOptions::find_rival) when one was found, whether or
+  // not it gave the competitor score: its re-matched points against the pose's.
+  int rival_inliers = 0, rival_pose_inliers = 0;
+  double rival_distance_m = 0.0, rival_rotation_deg = 0.0;
   int render_points = 0;            // projected points compared
   double render_agreement = -1;     // share agreeing
   std::string Describe() const;     // the weakest check in words

@@ -186,10 +186,12 @@ void AddLocalizeCommand(CLI::App& app) {
                   "map rendered at the pose, the covariance) is below this are refused with the reason (0 = none)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
-  sub->add_flag("--rival", args->rival,
+  sub->add_flag("--rival,!--no-rival", args->rival,
                 "Also refuse a pose when another minimum of the reprojection cost on the same matches, searched "
-                "like it, re-matches about as many points (one-sided 5 %): on sparse maps (--source sfm) it "
-                "refuses most wrong poses, at the cost of a few right ones (docs/localize.md, 'The rival')");
+                "like it, re-matches about as many points (a weak pose: one-sided 5 %; one with many, spread "
+                "inliers: more points): on sparse maps (--source sfm) it refuses most wrong poses "
+                "(docs/localize.md, 'The rival'); on by default, --no-rival turns it off")
+      ->capture_default_str();
   sub->callback([args] { RunLocalize(*args); });
 }
 

@@ -11,6 +11,12 @@ namespace {
 
 double Clamp01(double x) { return std::clamp(x, 0.0, 1.0); }
 
+bool NearAnyCenter(const Rigid3d& cam_from_world, const std::vector<Eigen::Vector3d>& centers, double max_m) {
+  const Eigen::Vector3d c = CameraCenterInWorld(cam_from_world);
+  return std::any_of(centers.begin(), centers.end(),
+                     [&](const Eigen::Vector3d& d) { return (d - c).squaredNorm() <= max_m * max_m; });
+}
+
 }  // namespace
 
 double InlierSpread(const std::vector<cv::KeyPoint>& keypoints, const std::vector<Eigen::Vector2d>& pixels,
@@ -63,6 +69,9 @@ void CheckCompetitor(const LocalizerOptions& options, const AbsolutePoseOptions&
     const double rotation = RotationErrorDeg(competitor, p.pose);
     if (competitor_inliers < o.competitor_min_inliers) return;
     if (distance <= o.competitor_min_distance_m && rotation <= o.competitor_min_rotation_deg) return;
+    if (p.database_centers && !NearAnyCenter(competitor, *p.database_centers, o.competitor_max_database_distance_m)) {
+      return;
+    }
     if (score >= v->competitor_score && v->competitor_inliers > 0) return;
     v->competitor_inliers = competitor_inliers;
     v->competitor_pose_inliers = own;
@@ -79,8 +88,9 @@ void CheckCompetitor(const LocalizerOptions& options, const AbsolutePoseOptions&
     const AbsolutePoseReport rest = EstimateAbsolutePose(camera, rest_pixels, rest_points, rest_options);
     if (rest.success) {
       const double ratio = static_cast<double>(rest.num_inliers) / std::max(1, v->pose_inliers_first);
-      consider(rest.cam_from_world, rest.num_inliers, v->pose_inliers_first,
-               Clamp01((1.0 - ratio) / (1.0 - o.full_score_competitor_ratio)), "elsewhere");
+      const double score = Clamp01((1.0 - ratio) / (1.0 - o.full_score_competitor_ratio));
+      consider(rest.cam_from_world, rest.num_inliers, v->pose_inliers_first, score, "elsewhere");
+      if (v->competitor_kind == "elsewhere") v->elsewhere_score = score;
     }
   }
   if (p.rival.found) {
@@ -88,7 +98,14 @@ void CheckCompetitor(const LocalizerOptions& options, const AbsolutePoseOptions&
     // difference in Poisson standard deviations.
     const double margin = (p.rival.pose_inliers - p.rival.inliers) /
                           std::sqrt(std::max(1, p.rival.pose_inliers + p.rival.inliers));
-    consider(p.rival.pose, p.rival.inliers, p.rival.pose_inliers, Clamp01(margin / o.rival_good_margin_sigma), "rival");
+    const bool strong = p.num_inliers >= o.rival_strong_inliers && v->spread >= o.rival_strong_spread;
+    const double required_sigma = strong ? 0.0 : 0.5 * o.rival_good_margin_sigma;
+    v->rival_score = Clamp01(0.5 + (margin - required_sigma) / o.rival_good_margin_sigma);
+    v->rival_inliers = p.rival.inliers;
+    v->rival_pose_inliers = p.rival.pose_inliers;
+    v->rival_distance_m = CenterErrorM(p.rival.pose, p.pose);
+    v->rival_rotation_deg = RotationErrorDeg(p.rival.pose, p.pose);
+    consider(p.rival.pose, p.rival.inliers, p.rival.pose_inliers, v->rival_score, "rival");
   }
 }
 

@@ -36,6 +36,10 @@ struct PoseToVerify {
   const std::vector<Eigen::Vector2d>* pixels_first = nullptr;
   const std::vector<Eigen::Vector3d>* points_first = nullptr;
   Rival rival;
+  // The database camera centres (world): a competitor farther than
+  // competitor_max_database_distance_m from all of them is no place of the venue.
+  // Null: no such bound.
+  const std::vector<Eigen::Vector3d>* database_centers = nullptr;
 };
 
 // Share of the grid cells holding a query keypoint that also hold an inlier (a

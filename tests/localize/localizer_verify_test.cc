@@ -89,5 +89,71 @@ TEST(LocaliserVerify, ARivalScoresByItsPoissonMargin) {
   EXPECT_EQ(v.competitor_pose_inliers, 100);
 }
 
+TEST(LocaliserVerify, AWellSupportedPoseIsRefusedOnlyByARivalThatReMatchesMore) {
+  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  std::mt19937_64 rng(9);
+  const Rigid3d pose = test::RandomPose(rng);
+  const test::Correspondences own = test::MakeCorrespondences(camera, pose, 80, 0.0, 0.2, rng);
+  const std::vector<char> inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
+  Rigid3d rival_pose = pose;
+  rival_pose.translation += Eigen::Vector3d(1.0, 0, 0);
+  const LocalizerOptions options;  // strong: >= 45 inliers over >= 0.25 of the cells
+  auto score = [&](int num_inliers, double spread, int rival_count) {
+    internal::PoseToVerify p{pose, num_inliers, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers,
+                             &own.pixels, &own.points_in_world, internal::Rival{true, rival_pose, rival_count, 100}};
+    PoseVerification v;
+    v.spread = spread;
+    internal::CheckCompetitor(options, options.pose, camera, p, &v);
+    EXPECT_EQ(v.rival_inliers, rival_count);
+    EXPECT_EQ(v.rival_pose_inliers, 100);
+    EXPECT_NEAR(v.rival_distance_m, 1.0, 1e-9);
+    return v.rival_score;
+  };
+  const double z_tie = (100 - 90) / std::sqrt(190.0);  // 0.73 sigma: a weak pose's rival wins
+  EXPECT_NEAR(score(80, 0.4, 90), 0.5 + z_tie / 3.29, 1e-9);
+  EXPECT_NEAR(score(44, 0.4, 90), z_tie / 3.29, 1e-9);   // too few inliers: weak
+  EXPECT_NEAR(score(80, 0.2, 90), z_tie / 3.29, 1e-9);   // clustered: weak
+  EXPECT_LT(score(44, 0.4, 90), options.verification.min_confidence);
+  EXPECT_GT(score(80, 0.4, 90), options.verification.min_confidence);
+  // A rival that re-matches more refuses even a well-supported pose.
+  EXPECT_NEAR(score(80, 0.4, 110), 0.5 - 10 / std::sqrt(210.0) / 3.29, 1e-9);
+  EXPECT_LT(score(80, 0.4, 110), options.verification.min_confidence);
+}
+
+TEST(LocaliserVerify, ACompetitorFarFromEveryDatabaseCameraIsNoCompetitor) {
+  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  std::mt19937_64 rng(4);
+  const Rigid3d pose = test::RandomPose(rng);
+  const LocalizerOptions options;  // competitor_max_database_distance_m = 10
+  auto competitor = [&](double offset_m) {
+    Rigid3d elsewhere = pose;
+    elsewhere.translation += Eigen::Vector3d(0, offset_m, 0);
+    std::mt19937_64 local(5);
+    const test::Correspondences own = test::MakeCorrespondences(camera, pose, 60, 0.0, 0.2, local);
+    const test::Correspondences other = test::MakeCorrespondences(camera, elsewhere, 30, 0.0, 0.2, local);
+    std::vector<Eigen::Vector2d> pixels = own.pixels;
+    std::vector<Eigen::Vector3d> points = own.points_in_world;
+    pixels.insert(pixels.end(), other.pixels.begin(), other.pixels.end());
+    points.insert(points.end(), other.points_in_world.begin(), other.points_in_world.end());
+    const std::vector<char> inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
+    // The only database camera sits at the pose.
+    const std::vector<Eigen::Vector3d> centers = {CameraCenterInWorld(pose)};
+    internal::PoseToVerify p{pose, 60, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers, &pixels,
+                             &points, {}, &centers};
+    PoseVerification v;
+    internal::CheckCompetitor(options, options.pose, camera, p, &v);
+    return v;
+  };
+  const PoseVerification near = competitor(3.0);
+  EXPECT_EQ(near.competitor_kind, "elsewhere");
+  EXPECT_EQ(near.competitor_inliers, 30);
+  EXPECT_NEAR(near.competitor_score, 0.5, 1e-9);
+  // The same place 15 m away: outside the venue's cameras, ignored.
+  const PoseVerification far = competitor(15.0);
+  EXPECT_EQ(far.competitor_kind, "");
+  EXPECT_EQ(far.competitor_inliers, 0);
+  EXPECT_DOUBLE_EQ(far.competitor_score, 1.0);
+}
+
 }  // namespace
 }  // namespace dnd
