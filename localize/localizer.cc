@@ -444,7 +444,6 @@ class LocalizerImpl : public Localizer {
       rival = internal::SearchRival(options_, pose_options, camera, match, first.pixels, first.points_in_world,
                                     chosen, search);
     }
-    if (as.rounds > 0 && options_.final_rematch) internal::FinalRematch(options_, camera, match, &chosen);
     result.num_matches = static_cast<int>(chosen.pixels.size());
     result.active_search_rounds = chosen.rounds;
     result.active_search_matches = chosen.matches;

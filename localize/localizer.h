@@ -33,10 +33,13 @@ struct PoseVerificationOptions {
   // Inlier count: score inliers / good_inliers.
   int good_inliers = 40;
   // Spread: the image cut into grid_cols x grid_rows cells; the share of the cells
-  // holding a query keypoint that also hold an inlier; score spread / good_spread.
+  // holding a query keypoint that also hold an inlier; score spread / good_spread,
+  // refused (0.5) under 0.15: over tiny 1-8 and small 1-5, both map sources, the
+  // poses under 0.16 were all but one (0.14 m) more than 0.5 m off, the first within
+  // (0.1 m, 1 deg) at 0.18 (0.25 let small seed 3 sfm's 0.63 m pose through at 0.125).
   int grid_cols = 8;
   int grid_rows = 6;
-  double good_spread = 0.25;
+  double good_spread = 0.3;
   // Competitor: a pose from the correspondences the pose does not explain (another
   // retrieved place: a repeated shop front, a twin corridor) that differs by more
   // than these; ratio = its inliers / the pose's, on the same correspondences;
@@ -85,7 +88,8 @@ struct PoseVerificationOptions {
   bool render_in_confidence = false;
   // Covariance: score from the 1-sigma camera-centre uncertainty, 1 at or below
   // good_sigma_m, 0 at bad_sigma_m (0.5 m refused a correct pose of tiny seed 8 at
-  // a 1-sigma of 0.42 m).
+  // a 1-sigma of 0.42 m; 0.45, which would refuse tiny seed 2 sfm's 0.86 m pose at
+  // 0.29 m, leaves FarWall's hall one registered query of nine).
   double good_sigma_m = 0.1;
   double bad_sigma_m = 1.0;
   bool Check(std::string* why) const;
@@ -148,10 +152,6 @@ struct LocalizerOptions {
   // A RANSAC pose whose refinement moves it more than this is rejected as unstable.
   double max_refinement_shift_m = 0.5;
   ActiveSearchOptions active_search;
-  // With active search on: the chosen pose re-matched once more at the final
-  // radius and refined over all it finds (internal::FinalRematch), also for a pose
-  // that skipped the search (>= active_search.skip_inliers first inliers).
-  bool final_rematch = true;
   PoseVerificationOptions verification;
   bool Check(std::string* why) const;
 };

@@ -117,31 +117,4 @@ Hypothesis ChooseHypothesis(const LocalizerOptions& options, const AbsolutePoseO
   return primary;
 }
 
-bool FinalRematch(const LocalizerOptions& options, const Camera& camera, const MatchAround& match, Hypothesis* h) {
-  const ActiveSearchOptions& as = options.active_search;
-  const double focal_px = 0.5 * (camera.FocalX() + camera.FocalY());
-  std::vector<Eigen::Vector2d> pixels;
-  std::vector<Eigen::Vector3d> points;
-  match(h->pose, focal_px * std::tan(as.radius_deg * M_PI / 180.0), &pixels, &points);
-  if (static_cast<int>(pixels.size()) < options.min_inliers) return false;
-  Rigid3d pose = h->pose;
-  std::vector<char> inliers = InlierMask(camera, pose, pixels, points, as.ransac_px);
-  PoseRefinementReport refined;
-  std::string why;
-  if (!RefineTwice(camera, pixels, points, as.ransac_px, options.refinement, &pose, &inliers, &refined, &why)) {
-    return false;
-  }
-  const int count = static_cast<int>(std::count(inliers.begin(), inliers.end(), 1));
-  if (count <= CountInliers(camera, h->pose, h->pixels, h->points, as.ransac_px) ||
-      CenterErrorM(pose, h->pose) > options.max_refinement_shift_m) {
-    return false;
-  }
-  h->pose = pose;
-  h->pixels = std::move(pixels);
-  h->points = std::move(points);
-  h->inliers = std::move(inliers);
-  h->refined = refined;
-  return true;
-}
-
 }  // namespace dnd::internal

@@ -55,11 +55,4 @@ Hypothesis ChooseHypothesis(const LocalizerOptions& options, const AbsolutePoseO
                             const std::vector<Eigen::Vector2d>& pixels, const std::vector<Eigen::Vector3d>& points,
                             Hypothesis primary);
 
-// The chosen pose's last step (LocalizerOptions::final_rematch): one more re-match
-// around it at the final radius, then the two-pass refinement over everything it
-// finds (robust loss, inliers re-collected at active_search.ransac_px). Kept when
-// it explains more correspondences at that threshold than `h`'s own set and moves
-// the pose no more than max_refinement_shift_m; true when kept.
-bool FinalRematch(const LocalizerOptions& options, const Camera& camera, const MatchAround& match, Hypothesis* h);
-
 }  // namespace dnd::internal

@@ -98,12 +98,12 @@ TEST(FarWall, FarOnlyMatchesNeverGiveAWrongRegisteredPose) {
   // Each is refused with its reason, and the well-placed queries still register.
   EXPECT_GE(verified.refused, plain.wrong) << verified.log;
   EXPECT_GE(verified.registered, 3) << verified.log;
-  // With the rival (dnd localize --rival) as well.
-  LocalizerOptions with_rival;
-  with_rival.verification.find_rival = true;
-  const Outcome rival = LocaliseAll(scene, camera, map, queries, with_rival);
-  EXPECT_EQ(rival.wrong, 0) << rival.log;
-  EXPECT_GE(rival.refused, plain.wrong) << rival.log;
+  // Without the rival (dnd localize --no-rival) as well: here the covariance refuses them.
+  LocalizerOptions without_rival;
+  without_rival.verification.find_rival = false;
+  const Outcome no_rival = LocaliseAll(scene, camera, map, queries, without_rival);
+  EXPECT_EQ(no_rival.wrong, 0) << no_rival.log;
+  EXPECT_GE(no_rival.refused, plain.wrong) << no_rival.log;
   cv::theRNG() = saved_rng;
 }
 

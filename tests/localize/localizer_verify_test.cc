@@ -26,6 +26,31 @@ TEST(LocaliserVerify, SpreadIsTheShareOfKeypointCellsWithAnInlier) {
   EXPECT_DOUBLE_EQ(internal::InlierSpread({}, pixels, inliers, camera, 8, 6), 0.0);
 }
 
+TEST(LocaliserVerify, InliersInUnder15PercentOfTheKeypointCellsAreRefused) {
+  const Camera camera = Camera::Pinhole(80, 60, 50, 50, 40, 30);  // 8 x 6 cells of 10 px
+  std::vector<cv::KeyPoint> keypoints;  // one in each of the 48 cells
+  for (int y = 5; y < 60; y += 10) {
+    for (int x = 5; x < 80; x += 10) keypoints.emplace_back(cv::Point2f(x, y), 1.f);
+  }
+  const LocalizerOptions options;  // good_spread 0.3: 0.5 at 0.15
+  auto score = [&](int cells_with_inliers) {
+    std::vector<Eigen::Vector2d> pixels;
+    for (int c = 0; c < cells_with_inliers; ++c) pixels.emplace_back(5 + 10 * (c % 8), 5 + 10 * (c / 8));
+    const std::vector<char> inliers(pixels.size(), 1);
+    // No first correspondences: no competitor, only the spread is in question.
+    const std::vector<Eigen::Vector2d> no_pixels;
+    const std::vector<Eigen::Vector3d> no_points;
+    internal::PoseToVerify p{Rigid3d(), 60, Eigen::Matrix<double, 6, 6>::Zero(), &pixels, &inliers, &no_pixels,
+                             &no_points, {}};
+    return internal::VerifyPose(options, options.pose, keypoints, camera, p, internal::RenderMap{}, cv::Mat())
+        .spread_score;
+  };
+  EXPECT_NEAR(score(6), (6.0 / 48) / 0.3, 1e-12);  // 0.125 of the cells: small seed 3 sfm's 0.63 m pose
+  EXPECT_LT(score(6), options.verification.min_confidence);
+  EXPECT_GT(score(9), options.verification.min_confidence);  // 0.19: above the first correct pose's 0.18
+  EXPECT_DOUBLE_EQ(score(20), 1.0);
+}
+
 TEST(LocaliserVerify, StandardiseByMedianAndMad) {
   std::vector<double> v = {1, 2, 3, 4, 100};
   internal::Standardise(&v);  // median 3, MAD 1
