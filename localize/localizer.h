@@ -33,10 +33,13 @@ struct PoseVerificationOptions {
   // Inlier count: score inliers / good_inliers.
   int good_inliers = 40;
   // Spread: the image cut into grid_cols x grid_rows cells; the share of the cells
-  // holding a query keypoint that also hold an inlier; score spread / good_spread.
+  // holding a query keypoint that also hold an inlier; score spread / good_spread,
+  // refused (0.5) under 0.15: over tiny 1-8 and small 1-5, both map sources, the
+  // poses under 0.16 were all but one (0.14 m) more than 0.5 m off, the first within
+  // (0.1 m, 1 deg) at 0.18 (0.25 let small seed 3 sfm's 0.63 m pose through at 0.125).
   int grid_cols = 8;
   int grid_rows = 6;
-  double good_spread = 0.25;
+  double good_spread = 0.3;
   // Competitor: a pose from the correspondences the pose does not explain (another
   // retrieved place: a repeated shop front, a twin corridor) that differs by more
   // than these; ratio = its inliers / the pose's, on the same correspondences;
@@ -44,6 +47,10 @@ struct PoseVerificationOptions {
   double competitor_min_distance_m = 0.5;
   double competitor_min_rotation_deg = 5.0;
   int competitor_min_inliers = 8;            // a competitor with fewer is no competitor
+  // A competitor whose camera centre is farther than this from every database
+  // camera is no place of the venue but a degenerate fit of a few correspondences
+  // (small seeds 4 / 5: 155-235 m away, refusing correct poses).
+  double competitor_max_database_distance_m = 10.0;
   double full_score_competitor_ratio = 0.0;  // ratio at or below: score 1 (0: score 1 - ratio)
   // Rival: the best other minimum of the reprojection cost on the same merged
   // correspondences (beyond the distances above; a far wall with few near points
@@ -53,10 +60,14 @@ struct PoseVerificationOptions {
   // score z / rival_good_margin_sigma: 0.5, the default refusal, at z = 1.645, a
   // one-sided test at the 5 % level that the pose re-matches more than its rival.
   double rival_good_margin_sigma = 3.29;
-  // Off by default: on tiny seed 5's depth map it refuses a correct pose the
-  // product target needs (VenueEndToEnd), so it is opt-in (`dnd localize --rival`)
-  // until it spares such poses; off, the competitor is (a) alone.
-  bool find_rival = false;
+  // A well-supported pose (at least rival_strong_inliers inliers covering at least
+  // rival_strong_spread of the keypoint cells) must only not re-match fewer points
+  // than its rival: its score is 0.5 at z = 0 instead of z = 1.645. The correct
+  // poses the one-sided test refused had 46-144 inliers over 0.26-0.46 of the
+  // cells; the wrong ones it caught, all but two, had fewer than 45 or under 0.2.
+  int rival_strong_inliers = 45;
+  double rival_strong_spread = 0.25;
+  bool find_rival = true;
   // Render check: the points of the database images near the pose (centre within
   // render_max_distance_m, optical axis within render_max_angle_deg, the nearest
   // render_images of them) projected into the query; their grey levels and the
@@ -77,7 +88,8 @@ struct PoseVerificationOptions {
   bool render_in_confidence = false;
   // Covariance: score from the 1-sigma camera-centre uncertainty, 1 at or below
   // good_sigma_m, 0 at bad_sigma_m (0.5 m refused a correct pose of tiny seed 8 at
-  // a 1-sigma of 0.42 m).
+  // a 1-sigma of 0.42 m; 0.45, which would refuse tiny seed 2 sfm's 0.86 m pose at
+  // 0.29 m, leaves FarWall's hall one registered query of nine).
   double good_sigma_m = 0.1;
   double bad_sigma_m = 1.0;
   bool Check(std::string* why) const;
@@ -160,6 +172,12 @@ struct PoseVerification {
   // PoseVerificationOptions::rival_good_margin_sigma); empty: none.
   std::string competitor_kind;
   double competitor_distance_m = 0.0, competitor_rotation_deg = 0.0;
+  // The two competitor checks apart (the score above is the lower): -1 = not run.
+  double elsewhere_score = -1, rival_score = -1;
+  // The rival (PoseVerificationOptions::find_rival) when one was found, whether or
+  // not it gave the competitor score: its re-matched points against the pose's.
+  int rival_inliers = 0, rival_pose_inliers = 0;
+  double rival_distance_m = 0.0, rival_rotation_deg = 0.0;
   int render_points = 0;            // projected points compared
   double render_agreement = -1;     // share agreeing
   std::string Describe() const;     // the weakest check in words
