@@ -100,7 +100,7 @@ target_compile_definitions(dnd_fusion PRIVATE ${PCL_DEFINITIONS})
 # Where the shipped models are found (depth/network/model_io.cc), independent of the working directory.
 set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/depth/network/model_io.cc PROPERTIES
                             COMPILE_DEFINITIONS "DND_SOURCE_DIR=\"${CMAKE_CURRENT_SOURCE_DIR}\"")
-dnd_add_library(dnd_mapping mapping DEPS dnd_datasets dnd_fusion Ceres::ceres TBB::tbb)
+dnd_add_library(dnd_mapping mapping DEPS dnd_datasets dnd_fusion dnd_flann Ceres::ceres TBB::tbb)
 target_link_libraries(dnd_mapping PRIVATE SQLiteCpp)
 dnd_add_library(dnd_localize localize DEPS dnd_mapping dnd_flann Ceres::ceres TBB::tbb)
 dnd_add_library(dnd_depth depth DEPS dnd_localize dnd_fusion)

@@ -71,15 +71,35 @@ AnalyticScene AnalyticScene::Load(const fs::path& scene_json) {
 }
 
 double AnalyticScene::DistanceToSurface(const Eigen::Vector3d& point) const {
+  int nearest;
+  return DistanceToSurface(point, &nearest);
+}
+
+double AnalyticScene::DistanceToSurface(const Eigen::Vector3d& point, int* nearest) const {
   double best = std::numeric_limits<double>::infinity();
-  for (const Rect& rect : planes) best = std::min(best, DistanceOutside(point, rect.min, rect.max));
-  for (const Box& box : boxes) {
+  *nearest = -1;
+  auto consider = [&](double d, int surface) {
+    if (d < best) {
+      best = d;
+      *nearest = surface;
+    }
+  };
+  for (size_t i = 0; i < planes.size(); ++i)
+    consider(DistanceOutside(point, planes[i].min, planes[i].max), static_cast<int>(i));
+  for (size_t i = 0; i < boxes.size(); ++i) {
+    const Box& box = boxes[i];
     const double outside = DistanceOutside(point, box.min, box.max);
     // Inside (outside == 0): the nearest face is the smallest gap to a side.
     const double inside = std::min((point - box.min).minCoeff(), (box.max - point).minCoeff());
-    best = std::min(best, outside > 0 ? outside : inside);
+    consider(outside > 0 ? outside : inside, static_cast<int>(planes.size() + i));
   }
   return best;
+}
+
+std::string AnalyticScene::SurfaceName(int surface) const {
+  if (surface < 0 || surface >= NumSurfaces()) return "";
+  const size_t s = static_cast<size_t>(surface);
+  return s < planes.size() ? planes[s].name : boxes[s - planes.size()].name;
 }
 
 nlohmann::json SurfaceDistanceStats::ToJson() const {

@@ -37,6 +37,11 @@ struct AnalyticScene {
   // Distance from `point` to the nearest surface (rectangle or box face); a point
   // inside a box is as far as that box's nearest face. Infinity without surfaces.
   double DistanceToSurface(const Eigen::Vector3d& point) const;
+  // The same, and which surface is nearest: an index into planes, or planes.size()
+  // + an index into boxes; -1 without surfaces.
+  double DistanceToSurface(const Eigen::Vector3d& point, int* nearest) const;
+  int NumSurfaces() const { return static_cast<int>(planes.size() + boxes.size()); }
+  std::string SurfaceName(int surface) const;  // the rectangle's or the box's name
 };
 
 struct SurfaceDistanceStats {

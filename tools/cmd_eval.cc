@@ -11,6 +11,7 @@
 #include "datasets/kapture.h"
 #include "mapping/camera_error.h"
 #include "mapping/map_bundle.h"
+#include "mapping/surface_completeness.h"
 #include "mapping/surface_distance.h"
 #include "query/eval_depth.h"
 #include "query/eval_pose.h"
@@ -32,6 +33,7 @@ struct PoseFlags {
 
 struct MapFlags {
   std::string map, scene, json;
+  SurfaceCompletenessOptions completeness;
   int threads = 0;
 };
 
@@ -111,13 +113,27 @@ void RunEvalMap(const MapFlags& flags) {
   const AnalyticScene scene = AnalyticScene::Load(flags.scene);
   const MapBundle map = MapBundle::Load(flags.map);
   const MapSurfaceDistance result = MeasureSurfaceDistance(map, scene);
+  // ETH3D's table for the cloud that gives the map its density: the dense one when
+  // there is one. Completeness counts the surfaces the map's own images see.
+  std::vector<Eigen::Vector3d> cloud;
+  if (result.has_dense)
+    for (const DensePoint& p : map.dense) cloud.push_back(p.point_in_world.cast<double>());
+  else
+    for (const MapPoint& p : map.points) cloud.push_back(p.point_in_world.cast<double>());
+  const SurfaceCompletenessReport eth3d =
+      MeasureAccuracyCompleteness(cloud, scene, MapSurfaceViews(map), flags.completeness);
   nlohmann::json out = result.ToJson();
+  out["accuracy_completeness"] = eth3d.ToJson();
+  out["accuracy_completeness"]["cloud"] = result.has_dense ? "dense" : "sparse";
   out["map"] = flags.map;
   out["scene"] = flags.scene;
   if (!flags.json.empty()) WriteTextFile(flags.json, out.dump(2) + "\n");
   std::cout << "Map points' distance to the nearest surface of " << flags.scene << " ("
             << scene.planes.size() << " rectangles, " << scene.boxes.size() << " boxes):\n\n"
-            << result.ToMarkdown();
+            << result.ToMarkdown() << "\nAccuracy / completeness of the " << (result.has_dense ? "dense" : "sparse")
+            << " cloud (" << map.images.size() << " map images' view of the surfaces, "
+            << flags.completeness.sample_spacing_m * 100 << " cm samples):\n\n"
+            << eth3d.ToMarkdown();
   if (!flags.json.empty()) std::cout << "\nJSON: " << flags.json << "\n";
 }
 
@@ -199,10 +215,22 @@ void AddEvalCommand(CLI::App& app) {
       "count as far from every surface. Prints median, 90th percentile, mean and the fractions\n"
       "within 1 cm and 5 cm; --json writes {\"sparse\": {points, median_m, p90_m, mean_m,\n"
       "within_1cm, within_5cm}, \"dense\": {...} (when the map has a dense cloud), \"map\", \"scene\"}.\n"
+      "Then ETH3D's accuracy / completeness of the dense cloud (else the sparse one), overall and per\n"
+      "surface: accuracy = each point's distance to its nearest surface (mean, 95th percentile, share\n"
+      "within 2 / 5 / 10 cm); completeness = share of the surface samples (a grid of --sample-spacing)\n"
+      "that a map image sees unoccluded with a point within 2 / 5 / 10 cm. JSON key\n"
+      "\"accuracy_completeness\": {thresholds_m, cloud, all: {surface, points, accuracy_mean_m,\n"
+      "accuracy_p95_m, accuracy: {\"2cm\": ...}, samples, completeness: {...}}, surfaces: [...]}.\n"
       "Example: dnd eval map --map MAP --scene DATA/scene.json --json map_eval.json");
   map->add_option("--map", m->map, "Map bundle folder (dnd map --out)")->required();
   map->add_option("--scene", m->scene, "scene.json of the synthetic dataset the map was built from")->required();
   map->add_option("--json", m->json, "Output JSON file (optional)");
+  map->add_option("--sample-spacing", m->completeness.sample_spacing_m,
+                  "Grid step of the surface samples for completeness, metres")
+      ->capture_default_str();
+  map->add_option("--max-view-distance", m->completeness.max_view_distance_m,
+                  "Samples farther than this from every map image that sees them do not count (metres, 0 = any)")
+      ->capture_default_str();
   map->add_option("--threads", m->threads, "Threads (0 = all cores)")->capture_default_str();
   map->callback([m] { RunEvalMap(*m); });
 
