@@ -66,6 +66,13 @@ struct MvsOptions {
   // by less than this standard deviation (intensity in [0, 1]; 0.004 is about one
   // grey level). Plain walls then stay empty instead of taking random planes.
   double min_texture_std = 0.004;
+  // The same test on the pixel's own 3 x 3 neighbourhood (0 = off): a window that
+  // takes all its texture from another surface (the rim of a plain pillar in front
+  // of a textured wall) would otherwise match that surface and claim its depth
+  // through the pillar. Off by default: the synthetic venue's textures are smooth at
+  // 3 x 3 pixels, and 0.004 cost its prior a third of its coverage on seed 7
+  // (docs/mapping.md, "MVS accuracy and completeness").
+  double min_center_texture_std = 0.0;
   int num_iterations = 3;       // red + black half-sweeps per iteration
   // Cost per pixel = mean over the best `num_best_views` neighbour costs.
   int num_best_views = 3;
@@ -90,9 +97,11 @@ struct MvsOptions {
   uint64_t seed = 7;
   // Fusion into a cloud; skipped when fuse is false.
   bool fuse = true;
-  // Its min_consistent_views is the k of the cloud. PatchMatch normals are too
-  // noisy for a normal test (on the synthetic venue a 20 degree test rejected 95 %
-  // of depth-consistent pixels), so the MVS default checks depth only.
+  // Its min_consistent_views is the k of the cloud (3; 2 helped the prior of tiny
+  // seeds 1 and 7 but not held-out seed 11: docs/mapping.md, "MVS accuracy and
+  // completeness"). PatchMatch normals are too noisy for a normal test (on the
+  // synthetic venue a 20 degree test rejected 95 % of depth-consistent pixels), so
+  // the MVS default checks depth only.
   DepthFusionOptions fusion = [] {
     DepthFusionOptions f;
     f.max_normal_angle_deg = 180.0;

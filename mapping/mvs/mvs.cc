@@ -27,7 +27,8 @@ bool MvsOptions::Check(std::string* why) const {
   if (window_radius < 1 || window_step < 1 || window_step > window_radius)
     return fail("need window_radius >= 1 and 1 <= window_step <= window_radius");
   if (!(sigma_color > 0) || !(sigma_spatial > 0)) return fail("sigma_color and sigma_spatial must be > 0");
-  if (!(min_texture_std >= 0)) return fail("min_texture_std must be >= 0");
+  if (!(min_texture_std >= 0) || !(min_center_texture_std >= 0))
+    return fail("min_texture_std and min_center_texture_std must be >= 0");
   if (num_iterations < 1) return fail("num_iterations must be >= 1");
   if (num_best_views < 1) return fail("num_best_views must be >= 1");
   if (!(max_cost > 0 && max_cost <= 2)) return fail("max_cost must be in (0, 2]");

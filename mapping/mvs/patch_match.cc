@@ -94,6 +94,7 @@ class Sweep {
       geom_max_error_ = static_cast<float>(geometric->max_error_px);
     }
     min_texture_var_ = static_cast<float>(options.min_texture_std * options.min_texture_std);
+    min_center_var_ = static_cast<float>(options.min_center_texture_std * options.min_center_texture_std);
     num_best_ = std::max(1, std::min<int>(options.num_best_views, static_cast<int>(sources_.size())));
     for (int dy = -options.window_radius; dy <= options.window_radius; dy += options.window_step)
       for (int dx = -options.window_radius; dx <= options.window_radius; dx += options.window_step)
@@ -227,11 +228,33 @@ class Sweep {
           // localises the match, so such windows get no depth at all.
           if (min_texture_var_ > 0.f && AffineResidualVariance(&weights_[base], vals.data()) < min_texture_var_)
             continue;
+          // The window may borrow its texture from another surface: a plain pillar's
+          // rim, whose window reaches onto the textured wall behind it, would match
+          // the wall and claim its depth through the pillar. Its own pixel's 3 x 3
+          // neighbourhood is plain, so it gets no depth either.
+          if (min_center_var_ > 0.f && CenterResidualVariance(g, x, y) < min_center_var_) continue;
           textured_[Index(x, y)] = 1;
           const float inv_std = 1.f / std::sqrt(var);
           for (int k = 0; k < m; ++k) rhat_[base + k] = (vals[k] - mean) * inv_std;
         }
     });
+  }
+
+  // Residual variance of the least-squares plane I = a + b dx + c dy over the 3 x 3
+  // pixels around (x, y) (clamped at the border). The design is orthogonal, so
+  // a = mean, b = sum(dx I) / 6, c = sum(dy I) / 6.
+  float CenterResidualVariance(const cv::Mat& g, int x, int y) const {
+    float sum = 0.f, sum2 = 0.f, sx = 0.f, sy = 0.f;
+    for (int dy = -1; dy <= 1; ++dy)
+      for (int dx = -1; dx <= 1; ++dx) {
+        const float v = g.at<float>(std::clamp(y + dy, 0, height_ - 1), std::clamp(x + dx, 0, width_ - 1));
+        sum += v;
+        sum2 += v * v;
+        sx += dx * v;
+        sy += dy * v;
+      }
+    const float a = sum / 9.f, b = sx / 6.f, c = sy / 6.f;
+    return std::max(0.f, (sum2 - 9.f * a * a - 6.f * b * b - 6.f * c * c) / 9.f);
   }
 
   // Weighted least-squares fit of I = a + b dx + c dy over the window samples;
@@ -441,6 +464,7 @@ class Sweep {
   std::vector<SourceView> sources_;
   int num_best_ = 1;
   float min_texture_var_ = 0.f;
+  float min_center_var_ = 0.f;
   float geom_weight_ = 0.f, geom_max_error_ = 3.f;
   std::vector<std::pair<float, float>> offsets_;
   std::vector<float> weights_, rhat_;
