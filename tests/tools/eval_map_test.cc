@@ -37,6 +37,19 @@ TEST(EvalMap, TinyVenueMapPointsLieOnTheTrueSurfaces) {
   EXPECT_LT(result["sparse"]["p90_m"].get<double>(), 0.03);
   EXPECT_GT(result["sparse"]["within_5cm"].get<double>(), 0.9);
   EXPECT_FALSE(result.contains("dense"));
+  // ETH3D's table, of the sparse cloud here (no dense one): the same points, so the
+  // same mean distance; completeness of the surfaces the 40 map images see.
+  EXPECT_NE(output.find("| all |"), std::string::npos) << output;
+  const nlohmann::json& ac = result["accuracy_completeness"];
+  EXPECT_EQ(ac["cloud"].get<std::string>(), "sparse");
+  EXPECT_EQ(ac["all"]["points"].get<int>(), manifest["points"].get<int>());
+  EXPECT_NEAR(ac["all"]["accuracy_mean_m"].get<double>(), result["sparse"]["mean_m"].get<double>(), 1e-6);
+  EXPECT_GT(ac["all"]["samples"].get<int>(), 100000);
+  const double c2 = ac["all"]["completeness"]["2cm"].get<double>(), c10 = ac["all"]["completeness"]["10cm"].get<double>();
+  EXPECT_GT(c2, 0.0);
+  EXPECT_LT(c2, c10);
+  EXPECT_LT(c10, 1.0);
+  EXPECT_GT(ac["surfaces"].size(), 10u);
   fs::remove_all(dir);
 }
 
