@@ -18,7 +18,7 @@
 
 #include "core/timer.h"
 #include "depth/completion.h"
-#include "depth/occluder_filter.h"
+#include "depth/people/occluder_filter.h"
 #include "depth/reproject_map.h"
 #include "tests/depth/room_scene.h"
 

@@ -41,7 +41,7 @@ struct CompletionInput {
 };
 
 // Where the network method takes people's depth from: kContact paints each person
-// of the person mask at its ground contact (depth/baselines/ground_contact.h) over
+// of the person mask at its ground contact (depth/people/ground_contact.h) over
 // the network's prediction, kNetwork keeps the network's own.
 enum class PeopleDepth { kNetwork, kContact };
 std::string PeopleDepthToString(PeopleDepth people);        // "network", "contact"

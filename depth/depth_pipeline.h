@@ -19,11 +19,11 @@
 #include "core/camera.h"
 #include "core/rigid3.h"
 #include "depth/completion.h"
-#include "depth/occluder_filter.h"
-#include "depth/person_detector.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/occluder_filter.h"
+#include "depth/people/person_detector.h"
+#include "depth/people/person_segmenter.h"
 #include "depth/reproject_map.h"
-#include "depth/second_opinion.h"
+#include "depth/people/second_opinion.h"
 #include "mapping/map_bundle.h"
 
 namespace dnd {
@@ -44,7 +44,7 @@ struct DepthPipelineOptions {
   PersonDetectorOptions detector;
   PersonSegmenterOptions segmenter;     // for source kLearned (empty model_path = shipped)
   // For source kLearned: a second segmenter whose people join the first's where the
-  // map confirms them (depth/second_opinion.h): "auto" (the shipped one beside any
+  // map confirms them (depth/people/second_opinion.h): "auto" (the shipped one beside any
   // other first segmenter), "none", or a .pt.
   SecondOpinionOptions second_opinion;
   CompletionOptions completion;

@@ -12,7 +12,7 @@
 #include "core/error.h"
 #include "core/task_threads.h"
 #include "core/timer.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/person_segmenter.h"
 
 namespace dnd {
 

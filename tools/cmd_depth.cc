@@ -12,7 +12,7 @@
 #include "core/progress.h"
 #include "datasets/kapture.h"
 #include "depth/depth_pipeline.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/person_segmenter.h"
 #include "mapping/map_bundle.h"
 #include "query/query_output.h"
 #include "tools/commands.h"

@@ -6,7 +6,7 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
-#include "depth/baselines/ground_contact.h"
+#include "depth/people/ground_contact.h"
 #include "depth/network/train_segmenter.h"
 #include "tools/commands.h"
 

@@ -16,7 +16,7 @@
 #include "core/timer.h"
 #include "datasets/kapture.h"
 #include "depth/depth_pipeline.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/person_segmenter.h"
 #include "query/eval_depth.h"
 #include "query/eval_pose.h"
 #include "query/query_output.h"

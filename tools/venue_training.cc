@@ -12,7 +12,7 @@
 #include "depth/completion.h"
 #include "depth/network/train_network.h"
 #include "depth/network/train_segmenter.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/person_segmenter.h"
 
 namespace dnd {
 

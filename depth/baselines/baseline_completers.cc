@@ -1,7 +1,7 @@
 #include "depth/baselines/baseline_completers.h"
 
 #include "core/error.h"
-#include "depth/baselines/ground_contact.h"
+#include "depth/people/ground_contact.h"
 #include "depth/baselines/ip_basic.h"
 #include "depth/baselines/joint_bilateral_fill.h"
 #include "depth/baselines/nearest_fill.h"

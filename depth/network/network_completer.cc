@@ -14,7 +14,7 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/task_threads.h"
-#include "depth/baselines/ground_contact.h"
+#include "depth/people/ground_contact.h"
 #include "fusion/prior_fusion.h"
 #include "depth/network/model_io.h"
 #include "depth/network/network_input.h"

@@ -9,7 +9,7 @@
 #include "depth/network/network_input.h"
 #include "depth/network/segmenter_net.h"
 #include "depth/network/tensor_convert.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/person_segmenter.h"
 
 namespace dnd {
 namespace {

@@ -26,7 +26,7 @@
 #include "core/plane3d.h"
 #include "core/rigid3.h"
 #include "datasets/kapture.h"
-#include "depth/occluder_filter.h"
+#include "depth/people/occluder_filter.h"
 #include "depth/reproject_map.h"
 #include "mapping/map_bundle.h"
 

@@ -19,7 +19,7 @@
 #include "core/fs.h"
 #include "core/progress.h"
 #include "datasets/kapture.h"
-#include "depth/baselines/person_head.h"
+#include "depth/people/internal/person_head.h"
 #include "depth/network/model_io.h"
 #include "depth/network/network_input.h"
 #include "depth/network/segmenter_net.h"

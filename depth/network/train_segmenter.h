@@ -1,14 +1,14 @@
 #pragma once
 // `dnd train-segmenter`: supervised training of the person segmenter
-// (depth/person_segmenter.h) on the person masks of venue recordings. Public,
+// (depth/people/person_segmenter.h) on the person masks of venue recordings. Public,
 // libtorch-free entry point for the CLI.
 #include <cstdint>
 #include <string>
 #include <vector>
 
 #include "core/fs.h"
-#include "depth/baselines/ground_contact.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/ground_contact.h"
+#include "depth/people/person_segmenter.h"
 
 namespace dnd {
 

@@ -6,9 +6,9 @@
 #include <random>
 #include <vector>
 
-#include "depth/baselines/ground_contact.h"
+#include "depth/people/ground_contact.h"
 #include "depth/baselines/ip_basic.h"
-#include "depth/baselines/person_head.h"
+#include "depth/people/internal/person_head.h"
 #include "core/error.h"
 
 namespace dnd {

@@ -7,7 +7,7 @@
 #include "core/depth_io.h"
 #include "core/error.h"
 #include "core/fs.h"
-#include "depth/person_detector.h"
+#include "depth/people/person_detector.h"
 #include "tests/test_util.h"
 
 namespace dnd {

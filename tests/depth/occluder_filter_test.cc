@@ -6,7 +6,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
-#include "depth/occluder_filter.h"
+#include "depth/people/occluder_filter.h"
 
 namespace dnd {
 namespace {

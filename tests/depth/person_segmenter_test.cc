@@ -1,4 +1,4 @@
-// The person segmenter (depth/person_segmenter.h, depth/network/segmenter_net.h,
+// The person segmenter (depth/people/person_segmenter.h, depth/network/segmenter_net.h,
 // depth/network/train_segmenter.h): model files round-trip and are checked when
 // they load, training on a small set of frames with known masks learns them, and
 // the shipped model finds the people of a rendered venue it was not trained on.
@@ -17,7 +17,7 @@
 #include "depth/depth_pipeline.h"
 #include "depth/network/segmenter_net.h"
 #include "depth/network/train_segmenter.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/person_segmenter.h"
 #include "tests/depth/room_scene.h"
 #include "tests/test_util.h"
 

@@ -4,8 +4,8 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
-#include "depth/occluder_filter.h"
-#include "depth/second_opinion.h"
+#include "depth/people/occluder_filter.h"
+#include "depth/people/second_opinion.h"
 
 namespace dnd {
 namespace {

@@ -1,4 +1,4 @@
-#include "depth/person_detector.h"
+#include "depth/people/person_detector.h"
 
 #include <algorithm>
 #include <numeric>

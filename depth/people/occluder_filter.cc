@@ -1,4 +1,4 @@
-#include "depth/occluder_filter.h"
+#include "depth/people/occluder_filter.h"
 
 #include <algorithm>
 #include <array>

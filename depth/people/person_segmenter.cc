@@ -1,4 +1,4 @@
-#include "depth/person_segmenter.h"
+#include "depth/people/person_segmenter.h"
 
 #include <algorithm>
 #include <vector>

@@ -16,8 +16,8 @@
 
 #include <opencv2/core.hpp>
 
-#include "depth/occluder_filter.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/occluder_filter.h"
+#include "depth/people/person_segmenter.h"
 #include "depth/reproject_map.h"
 
 namespace dnd {

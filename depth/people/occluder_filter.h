@@ -9,10 +9,10 @@
 //               median ratio) and small misalignment (best match in a patch); a
 //               point whose neighbourhood is mostly inconsistent goes too, because
 //               clothing can match the background by chance.
-//   learned     the person segmenter's instances (depth/person_segmenter.h),
+//   learned     the person segmenter's instances (depth/people/person_segmenter.h),
 //               computed by the caller from the image and handled like gt.
 //   gt          given instance masks (evaluation, ablations): points inside go.
-//   detector    person boxes from a detector (depth/person_detector.h), turned into
+//   detector    person boxes from a detector (depth/people/person_detector.h), turned into
 //               a mask: the whole box, or box ∩ appearance-inconsistent points.
 //   none        nothing is removed.
 // The result also carries the occluder mask as instances, for completion methods

@@ -1,4 +1,4 @@
-#include "depth/baselines/person_head.h"
+#include "depth/people/internal/person_head.h"
 
 #include <algorithm>
 

@@ -1,4 +1,4 @@
-#include "depth/second_opinion.h"
+#include "depth/people/second_opinion.h"
 
 #include <algorithm>
 #include <map>

@@ -1,4 +1,4 @@
-#include "depth/baselines/ground_contact.h"
+#include "depth/people/ground_contact.h"
 
 #include <algorithm>
 #include <cmath>
@@ -8,7 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
-#include "depth/baselines/person_head.h"
+#include "depth/people/internal/person_head.h"
 
 namespace dnd {
 
