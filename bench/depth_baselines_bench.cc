@@ -79,7 +79,7 @@ int main(int argc, char** argv) {
     gt.source = OccluderMaskSource::kGt;
     row["occluders_gt"] = MedianMs(reps, [&] { FilterOccluders(prior, s.image, s.person, gt); });
     // A learned mask that found part of the person, grown through the map
-    // (OccluderFilterOptions::grow_pixels) against the same mask without growth.
+    // (MaskGrowthOptions) against the same mask without growth.
     OccluderFilterOptions learned;
     learned.source = OccluderMaskSource::kLearned;
     cv::Mat probability;
@@ -89,8 +89,10 @@ int main(int argc, char** argv) {
     partial(cv::Rect(box.x, box.y + box.height / 2, box.width, box.height - box.height / 2)).setTo(0);
     row["occluders_learned_grown"] =
         MedianMs(reps, [&] { FilterOccluders(prior, s.image, partial, learned, probability); });
-    learned.grow_pixels = 0;
-    row["occluders_learned"] = MedianMs(reps, [&] { FilterOccluders(prior, s.image, partial, learned, probability); });
+    PeopleOptions no_growth;
+    no_growth.growth.pixels = 0;
+    row["occluders_learned"] =
+        MedianMs(reps, [&] { FilterOccluders(prior, s.image, partial, learned, probability, no_growth); });
     row["prior_points"] = prior.num_points;
     row["prior_pixel_fraction"] = static_cast<double>(cv::countNonZero(prior.depth)) / (w * h);
     CompletionInput input;

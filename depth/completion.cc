@@ -27,16 +27,6 @@ CompletionMethod CompletionMethodFromString(const std::string& name) {
                    "' (expected network, prior, nearest, ipbasic, bilateral or ground-contact)");
 }
 
-std::string PeopleDepthToString(PeopleDepth people) {
-  return people == PeopleDepth::kNetwork ? "network" : "contact";
-}
-
-PeopleDepth PeopleDepthFromString(const std::string& name) {
-  if (name == "network") return PeopleDepth::kNetwork;
-  if (name == "contact") return PeopleDepth::kContact;
-  throw InputError("unknown people depth source '" + name + "' (expected contact or network)");
-}
-
 bool CompletionOptions::Check(std::string* why) const {
   auto fail = [&](const std::string& message) {
     if (why) *why = message;
@@ -46,6 +36,7 @@ bool CompletionOptions::Check(std::string* why) const {
   if (!(max_depth > min_depth)) return fail("max_depth must be > min_depth");
   if (threads < 0) return fail("threads must be >= 0");
   if (!(fuse_max_disagreement >= 0)) return fail("fuse_max_disagreement must be >= 0 (0 = no fusion)");
+  if (!people.Check(why)) return false;
   return true;
 }
 

@@ -15,6 +15,7 @@
 #include "core/fs.h"
 #include "core/plane3d.h"
 #include "core/rigid3.h"
+#include "depth/people/people_options.h"
 
 namespace dnd {
 
@@ -40,17 +41,13 @@ struct CompletionInput {
   std::optional<Plane3d> floor_plane_in_world;
 };
 
-// Where the network method takes people's depth from: kContact paints each person
-// of the person mask at its ground contact (depth/people/ground_contact.h) over
-// the network's prediction, kNetwork keeps the network's own.
-enum class PeopleDepth { kNetwork, kContact };
-std::string PeopleDepthToString(PeopleDepth people);        // "network", "contact"
-PeopleDepth PeopleDepthFromString(const std::string& name);  // throws InputError
-
 struct CompletionOptions {
   CompletionMethod method = CompletionMethod::kNetwork;
   std::string model_path;    // network: .pt file (+ .json beside it); empty = shipped default
-  PeopleDepth people = PeopleDepth::kContact;  // network only
+  // Who is a person and what depth a person gets (verification, mask growth,
+  // contact, head, painting), for every method; the depth pipeline's occluder
+  // filter reads its verification and growth.
+  PeopleOptions people;
   // Network only: before people are painted, the prediction is fused with the metric
   // prior (fusion/prior_fusion.h, no scale step, 3 px spread): prior pixels that agree
   // with it within this relative difference pull it onto the map; 0 = no fusion.
@@ -80,9 +77,9 @@ struct PersonDepth {
   int instance = 0;      // its value in the person mask (connected-component index for 8-bit masks)
   int pixels = 0;
   double depth_m = 0;    // z at the person's anchor (its ground contact or head); 0 = none painted
-  // "contact" (feet on the floor), "learned head" / "head" (the head's width), "contact (upper
-  // bound)", "background" (too small or no cue: left to the completion) or "refuted" (the map it
-  // would hide lies in front of it: no person).
+  // PersonDepthSourceToString: "contact" (feet on the floor), "learned head" / "head" (the
+  // head's width), "contact (upper bound)", "background" (too small or no cue: left to the
+  // completion) or "refuted" (the map it would hide lies in front of it: no person).
   std::string source;
 };
 

@@ -158,24 +158,15 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
 
   timer.Restart();
   frame.detections = masks.detections;
+  cv::Mat inconsistent;  // the second opinion's appearance test, which the occluder filter reuses
   const OccluderMasks people =
-      second_segmenter_ ? WithSecondOpinion(frame.prior, image, masks, &frame.second_opinion) : masks;
-  frame.filtered = FilterOccluders(frame.prior, image, people.mask, options_.occluders, people.probability);
+      second_segmenter_ ? WithSecondOpinion(frame.prior, image, masks, &frame.second_opinion, &inconsistent) : masks;
+  CompletionInput input = PrepareCompletionInput(image, camera, cam_from_world, frame.prior, people, options_.occluders,
+                                                 options_.completion.people, &frame.filtered, inconsistent);
+  input.floor_plane_in_world = floor_plane_in_world_;
   frame.filter_ms = masks.ms + timer.ElapsedMs();
 
   timer.Restart();
-  CompletionInput input;
-  input.image = image;
-  input.sparse_depth = frame.filtered.depth;
-  input.person_mask = frame.filtered.person_mask;
-  input.person_head_width = people.head_width;
-  if (!frame.filtered.person_mask.empty()) {
-    input.occluded_depth = frame.prior.depth.clone();
-    input.occluded_depth.setTo(0, frame.filtered.removed == 0);
-  }
-  input.camera = camera;
-  input.cam_from_world = cam_from_world;
-  input.floor_plane_in_world = floor_plane_in_world_;
   if (serialize_completion_) {
     std::lock_guard<std::mutex> lock(completion_mutex_);
     frame.depth = completer_->Complete(input, &frame.people);
@@ -189,11 +180,12 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
 }
 
 OccluderMasks DepthPipeline::WithSecondOpinion(const SparsePrior& prior, const cv::Mat& image,
-                                               const OccluderMasks& masks, SecondOpinionStats* stats) const {
+                                               const OccluderMasks& masks, SecondOpinionStats* stats,
+                                               cv::Mat* inconsistent) const {
   OccluderMasks out = masks;
-  const cv::Mat inconsistent = AppearanceInconsistency(prior, image, options_.occluders.appearance);
+  *inconsistent = AppearanceInconsistency(prior, image, options_.occluders.appearance);
+  stats->outside_share = InconsistentShareOutside(prior, *inconsistent, masks.mask);
   if (out.second_instances.empty()) {
-    stats->outside_share = InconsistentShareOutside(prior, inconsistent, masks.mask);
     if (!SecondOpinionCanConfirm(stats->outside_share, options_.second_opinion)) return masks;
     out.second = second_segmenter_->Predict(image);
     out.second_instances = InstancesFromProbabilities(out.second, second_segmenter_->options());
@@ -203,9 +195,28 @@ OccluderMasks DepthPipeline::WithSecondOpinion(const SparsePrior& prior, const c
   if (out.mask.type() != CV_16UC1) throw InputError("depth pipeline: learned masks must be CV_16U instances");
   out.probability = masks.probability.empty() ? cv::Mat(image.size(), CV_32F, cv::Scalar(0)) : masks.probability.clone();
   out.head_width = masks.head_width.clone();
-  AddConfirmedPeople(prior, inconsistent, out.second, out.second_instances, options_.second_opinion, &out.mask,
-                     &out.probability, &out.head_width, stats);
+  AddConfirmedPeople(prior, *inconsistent, stats->outside_share, out.second, out.second_instances,
+                     options_.second_opinion, &out.mask, &out.probability, &out.head_width, stats);
   return out;
+}
+
+CompletionInput PrepareCompletionInput(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
+                                       const SparsePrior& prior, const OccluderMasks& people,
+                                       const OccluderFilterOptions& occluders, const PeopleOptions& options,
+                                       OccluderFilterResult* filtered, const cv::Mat& inconsistent) {
+  *filtered = FilterOccluders(prior, image, people.mask, occluders, people.probability, options, inconsistent);
+  CompletionInput input;
+  input.image = image;
+  input.sparse_depth = filtered->depth;
+  input.person_mask = filtered->person_mask;
+  input.person_head_width = people.head_width;
+  if (!filtered->person_mask.empty()) {
+    input.occluded_depth = prior.depth.clone();
+    input.occluded_depth.setTo(0, filtered->removed == 0);
+  }
+  input.camera = camera;
+  input.cam_from_world = cam_from_world;
+  return input;
 }
 
 int SubsamplePrior(SparsePrior* prior, int max_points, uint64_t seed) {

@@ -22,8 +22,8 @@
 #include "depth/people/occluder_filter.h"
 #include "depth/people/person_detector.h"
 #include "depth/people/person_segmenter.h"
-#include "depth/reproject_map.h"
 #include "depth/people/second_opinion.h"
+#include "depth/reproject_map.h"
 #include "mapping/map_bundle.h"
 
 namespace dnd {
@@ -39,7 +39,8 @@ struct DepthPipelineOptions {
   ReprojectOptions reproject;
   PriorBudget prior_budget;             // default: every projected point
   // The learned segmenter by default (docs/depth_baselines.md compares the sources);
-  // source kDetector needs detector.model_dir.
+  // source kDetector needs detector.model_dir. Its learned masks' verification and
+  // growth are completion.people's (PeopleOptions), the painting's too.
   OccluderFilterOptions occluders{OccluderMaskSource::kLearned};
   PersonDetectorOptions detector;
   PersonSegmenterOptions segmenter;     // for source kLearned (empty model_path = shipped)
@@ -134,8 +135,10 @@ class DepthPipeline {
  private:
   // `masks` with masks.second's people that the map confirms at this prior (deep
   // copies; `masks` itself is left as it is).
+  // `inconsistent` gets the appearance test of `prior` made for it, for the occluder
+  // filter to reuse.
   OccluderMasks WithSecondOpinion(const SparsePrior& prior, const cv::Mat& image, const OccluderMasks& masks,
-                                  SecondOpinionStats* stats) const;
+                                  SecondOpinionStats* stats, cv::Mat* inconsistent) const;
 
   DepthPipelineOptions options_;
   std::shared_ptr<const MapReprojector> reprojector_;  // holds the map; never null
@@ -149,6 +152,20 @@ class DepthPipeline {
   bool serialize_completion_ = false;  // the network backend is not re-entrant
   mutable std::mutex completion_mutex_;
 };
+
+// A completion method's input for one frame from the map's prior and the people
+// found in the image: the occluder filter's result goes to `filtered`; the input gets
+// the filtered prior, the occluder instances, the people's head widths and the map
+// behind them (the prior points the filter removed), with the camera and pose (the
+// floor is the caller's). DepthPipeline::Run and the network's training data
+// (depth/network/train_data.h) both make their inputs here. `occluders` and `people`
+// configure the filter (`people`: PeopleOptions' verification and growth);
+// `inconsistent`: the appearance test of `prior` when the caller made one
+// (FilterOccluders). Throws InputError on inconsistent input.
+CompletionInput PrepareCompletionInput(const cv::Mat& image, const Camera& camera, const Rigid3d& cam_from_world,
+                                       const SparsePrior& prior, const OccluderMasks& people,
+                                       const OccluderFilterOptions& occluders, const PeopleOptions& options,
+                                       OccluderFilterResult* filtered, const cv::Mat& inconsistent = {});
 
 // Uniformly subsamples the points of a sparse prior to at most `max_points` distinct
 // map points (all pixels of a kept point stay), seeded. Dense-cloud pixels

@@ -35,7 +35,7 @@ struct DepthFlags {
   int splat_radius = 1;
   double occlusion_footprint = 0.1;
   double verify_masks = 0.0;
-  int mask_growth = OccluderFilterOptions().grow_pixels;
+  int mask_growth = MaskGrowthOptions().pixels;
   std::string second_opinion = SecondOpinionOptions().model_path;
   bool no_ceiling_bound = false;
   int threads = 0;
@@ -57,13 +57,13 @@ void RunDepth(const DepthFlags& flags) {
   options.completion.method = CompletionMethodFromString(flags.method);
   options.completion.model_path = flags.model;
   options.completion.max_depth = flags.max_depth;
-  options.completion.people = PeopleDepthFromString(flags.people);
+  options.completion.people.painting.depth = PeopleDepthFromString(flags.people);
   options.completion.threads = flags.threads;
   options.reproject.splat_radius = flags.splat_radius;
   options.reproject.occlusion_footprint = flags.occlusion_footprint;
   options.occluders.source = OccluderMaskSourceFromString(flags.masks);
-  options.occluders.learned_min_inconsistent = flags.verify_masks;
-  options.occluders.grow_pixels = flags.mask_growth;
+  options.completion.people.verification.min_inconsistent = flags.verify_masks;
+  options.completion.people.growth.pixels = flags.mask_growth;
   options.second_opinion.model_path = flags.second_opinion;
   options.ceiling_bound = !flags.no_ceiling_bound;
   options.detector.model_dir = flags.detector;

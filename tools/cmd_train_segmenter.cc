@@ -6,8 +6,8 @@
 #include <fmt/format.h>
 
 #include "core/error.h"
-#include "depth/people/ground_contact.h"
 #include "depth/network/train_segmenter.h"
+#include "depth/people/people_options.h"
 #include "tools/commands.h"
 
 namespace dnd {
@@ -101,7 +101,7 @@ void AddTrainSegmenterCommand(CLI::App& app) {
                               "per --input: the head widths are labelled from depth (f * {} m / z, the width the\n"
                               "ground-contact painting inverts) on every person pixel, so near people whose heads the\n"
                               "border cuts are labelled too",
-                              GroundContactOptions().head_width));
+                              PersonHeadOptions().width_m));
   cmd->add_option("--log", flags->log, "Loss log CSV (default M.pt.loss.csv)");
   cmd->add_option("--time-limit", o.time_limit_s, "Stop after this many seconds and save (0 = none)")
       ->capture_default_str();

@@ -91,7 +91,7 @@ QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   options.depth.completion.method = CompletionMethodFromString(flags.method);
   options.depth.completion.model_path = flags.model;
   options.depth.completion.max_depth = flags.max_depth;
-  options.depth.completion.people = PeopleDepthFromString(flags.people);
+  options.depth.completion.people.painting.depth = PeopleDepthFromString(flags.people);
   // One thread per network call: the shipped small models run no faster on two
   // (network_bench, 320x240: 19.7 ms on one thread, 21.5 on two), and the pipeline
   // runs the segmenter beside localisation, whose matching then keeps a core.
@@ -100,8 +100,8 @@ QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   options.depth.occluders.source = OccluderMaskSourceFromString(flags.occluders);
   options.depth.detector.model_dir = flags.detector;
   options.depth.segmenter.model_path = flags.segmenter;
-  options.depth.occluders.learned_min_inconsistent = flags.verify_masks;
-  options.depth.occluders.grow_pixels = flags.mask_growth;
+  options.depth.completion.people.verification.min_inconsistent = flags.verify_masks;
+  options.depth.completion.people.growth.pixels = flags.mask_growth;
   options.depth.second_opinion.model_path = flags.second_opinion;
   options.depth.ceiling_bound = !flags.no_ceiling_bound;
   options.localizer.retrieval.top_k = flags.top_k;

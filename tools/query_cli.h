@@ -16,8 +16,8 @@ struct PipelineFlags {
   std::string detector;    // person detector folder (occluders = detector)
   std::string people = "contact";  // network: people's depth from their ground contact or the network
   std::string segmenter;   // person segmenter .pt (occluders = learned; empty = shipped)
-  double verify_masks = 0.0;  // OccluderFilterOptions::learned_min_inconsistent
-  int mask_growth = OccluderFilterOptions().grow_pixels;
+  double verify_masks = 0.0;  // PersonVerificationOptions::min_inconsistent
+  int mask_growth = MaskGrowthOptions().pixels;
   std::string second_opinion = SecondOpinionOptions().model_path;
   bool no_ceiling_bound = false;  // DepthPipelineOptions::ceiling_bound off
   int top_k = 5;
@@ -27,10 +27,10 @@ struct PipelineFlags {
 // Adds --method, --model, --masks, --detector, --segmenter, --verify-masks, --mask-growth, --second-opinion,
 // --no-ceiling-bound, --top-k, --max-depth to `command`.
 void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer = true);
-// Adds --verify-masks (OccluderFilterOptions::learned_min_inconsistent) to `command`, whose
+// Adds --verify-masks (PersonVerificationOptions::min_inconsistent) to `command`, whose
 // learned-masks choice is `masks_flag` (e.g. "--masks learned"); `dnd depth` shares it.
 void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::string& masks_flag);
-// Adds --mask-growth (OccluderFilterOptions::grow_pixels); `dnd depth` shares it.
+// Adds --mask-growth (MaskGrowthOptions::pixels); `dnd depth` shares it.
 void AddMaskGrowthFlag(CLI::App* command, int* grow_pixels);
 // Adds --second-opinion (SecondOpinionOptions::model_path); `dnd depth` shares it.
 void AddSecondOpinionFlag(CLI::App* command, std::string* model_path);

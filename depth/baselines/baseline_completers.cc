@@ -1,10 +1,10 @@
 #include "depth/baselines/baseline_completers.h"
 
 #include "core/error.h"
-#include "depth/people/ground_contact.h"
 #include "depth/baselines/ip_basic.h"
 #include "depth/baselines/joint_bilateral_fill.h"
 #include "depth/baselines/nearest_fill.h"
+#include "depth/people/ground_contact.h"
 
 namespace dnd {
 namespace {
@@ -90,6 +90,7 @@ std::unique_ptr<DepthCompleter> CreateBaselineCompleter(const CompletionOptions&
     case CompletionMethod::kGroundContact: {
       GroundContactOptions ground;
       ground.background = ip_basic;
+      ground.people = options.people;
       ground.min_depth = options.min_depth;
       ground.max_depth = options.max_depth;
       return std::make_unique<GroundContactCompleter>(ground);

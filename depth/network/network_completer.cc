@@ -14,11 +14,11 @@
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/task_threads.h"
-#include "depth/people/ground_contact.h"
-#include "fusion/prior_fusion.h"
 #include "depth/network/model_io.h"
 #include "depth/network/network_input.h"
 #include "depth/network/tensor_convert.h"
+#include "depth/people/ground_contact.h"
+#include "fusion/prior_fusion.h"
 
 namespace dnd {
 
@@ -53,9 +53,10 @@ class NetworkCompleter final : public DepthCompleter {
       throw InputError(fmt::format("sparse depth must be CV_32F {}x{} like the image",
                                    input.image.cols, input.image.rows));
     GroundContactOptions contact;
+    contact.people = options_.people;
     contact.min_depth = options_.min_depth;
     contact.max_depth = options_.max_depth;
-    const bool paint_people = options_.people == PeopleDepth::kContact && !input.person_mask.empty();
+    const bool paint_people = options_.people.painting.depth == PeopleDepth::kContact && !input.person_mask.empty();
     if (!paint_people) return CompleteChecked(input, contact, false, nullptr);
     CompletionInput cleaned = input;
     std::vector<PersonContact> refuted;

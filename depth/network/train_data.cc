@@ -10,6 +10,7 @@
 
 #include "core/depth_io.h"
 #include "core/error.h"
+#include "depth/depth_pipeline.h"
 #include "depth/network/network_input.h"
 #include "mapping/floor_plane.h"
 
@@ -101,10 +102,15 @@ std::shared_ptr<const TrainFrame> TrainDataset::Frame(size_t index) const {
   if (options_.prior_occluders.source == OccluderMaskSource::kGt) {
     RemovePriorInsideMask(&prior.depth, mask);
   } else {
-    // Exactly what the query side does (DepthPipeline, then the network completer).
-    OccluderFilterResult filtered = FilterOccluders(prior, image, mask, options_.prior_occluders);
-    if (!filtered.person_mask.empty()) RemovePriorInsideMask(&filtered.depth, filtered.person_mask);
-    prior.depth = filtered.depth;
+    // Exactly what the query side does: DepthPipeline::Run's input, then the
+    // network completer's removal of the prior inside the person mask.
+    OccluderMasks people;
+    people.mask = mask;
+    OccluderFilterResult filtered;
+    CompletionInput input = PrepareCompletionInput(image, camera, frame->cam_from_world, prior, people,
+                                                   options_.prior_occluders, PeopleOptions{}, &filtered);
+    if (!input.person_mask.empty()) RemovePriorInsideMask(&input.sparse_depth, input.person_mask);
+    prior.depth = input.sparse_depth;
   }
   frame->sparse = ResizeSparseDepth(prior.depth, size);
   frame->ids = ResizeInstanceMask(mask, size);

@@ -19,11 +19,11 @@
 #include "core/fs.h"
 #include "core/progress.h"
 #include "datasets/kapture.h"
-#include "depth/people/internal/person_head.h"
 #include "depth/network/model_io.h"
 #include "depth/network/network_input.h"
 #include "depth/network/segmenter_net.h"
 #include "depth/network/tensor_convert.h"
+#include "depth/people/internal/person_head.h"
 
 namespace dnd {
 namespace {

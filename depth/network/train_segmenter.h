@@ -7,7 +7,7 @@
 #include <vector>
 
 #include "core/fs.h"
-#include "depth/people/ground_contact.h"
+#include "depth/people/people_options.h"
 #include "depth/people/person_segmenter.h"
 
 namespace dnd {
@@ -54,7 +54,7 @@ struct TrainSegmenterOptions {
   // masks: near people, whose heads the top border cuts, get labels too.
   std::vector<fs::path> scale_depth;
   // Metres: the width the ground-contact painting inverts the labels with.
-  double label_head_width = GroundContactOptions{}.head_width;
+  double label_head_width = PersonHeadOptions{}.width_m;
   double time_limit_s = 0;        // stop early and save after this much wall time; 0 = none
   int threads = 0;                // libtorch intra-op threads (0 = default)
   uint64_t seed = 1;

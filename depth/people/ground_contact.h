@@ -15,6 +15,7 @@
 // (the head is the widest part of the mask above the neck), never nearer than the
 // person in front. Without a measurable head the contact depth stays (an upper
 // bound).
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -23,60 +24,15 @@
 
 #include "depth/baselines/ip_basic.h"
 #include "depth/completion.h"
-#include "mapping/floor_plane.h"
+#include "depth/people/people_options.h"
 
 namespace dnd {
 
-// Where the depth of a person whose feet are hidden comes from when the input has
-// the segmenter's head widths (CompletionInput::person_head_width): kOff measures
-// the head in the mask; kInstance uses the median learned width over the
-// instance, except for instances whose widths disagree (see
-// GroundContactOptions::per_pixel_spread), which are painted as kPixel does;
-// kPixel paints every pixel at its own (smoothed) learned width's depth.
-enum class LearnedHead { kOff = 0, kInstance = 1, kPixel = 2 };
-
+// The analytic people model's options: the people's (verification, contact, head,
+// painting; PeopleOptions) with the background's completion and the depth range.
 struct GroundContactOptions {
-  IpBasicOptions background;       // completion of the non-person pixels
-  double contact_band = 0.03;      // fraction of an instance's height, counted from its lowest row,
-                                   // whose pixels define the contact column (median x)
-  int min_instance_pixels = 30;    // smaller instances are left to the background completion
-  bool vertical_billboard = true;  // false: constant z = contact depth over the whole person
-  double head_width = 0.22;        // metres; head width (ear to ear with hair) for people whose feet are
-                                   // hidden. The synthetic venue's people measure 0.223 m (median, 9 %
-                                   // spread, dnd synth seeds 100-103); real adults about 0.16 m.
-  int min_head_pixels = 6;         // narrower heads give no estimate
-  LearnedHead learned_head = LearnedHead::kInstance;
-  // kInstance: an instance whose learned log widths spread (10th to 90th
-  // percentile) more than this is painted per pixel: a mask that merges a near
-  // person with one behind has two scales in it, one person has one (ln 2.2 = 0.8;
-  // on tiny seeds 7 / 1 / 3 / 4 / 5 F 0.2119 / 0.2545 / 0.2080 / 0.4362 / 0.3719
-  // -> 0.1909 / 0.2536 / 0.2035 / 0.4291 / 0.3713, while painting every instance
-  // per pixel loses on seeds 1 and 3). <= 0: never.
-  double per_pixel_spread = 0.8;
-  // Per-pixel painting first smooths the learned widths over the instance's own
-  // pixels (a normalised Gaussian of this sigma, pixels, over log widths); 0 = raw.
-  double pixel_width_sigma = 8;
-  // A person whose lowest pixels are free (feet visible) but whose median learned
-  // head width puts it nearer than this fraction of its contact depth is painted as
-  // one with hidden feet: its lowest pixels are the edge of a mask fragment (a very
-  // near person whose mask falls apart), not feet on the floor. 0 = off. (Tiny
-  // seed 4, a person 0.57 m away painted at 3.6 m: F 0.642 -> 0.436; seeds 1 / 3
-  // 0.261 / 0.213 -> 0.255 / 0.208; 7 and 5 unchanged.)
-  double contact_scale_check = 0.5;
-  // A person hides the map behind it: an instance whose occluded map points
-  // (CompletionInput::occluded_depth; at least `refute_min_points` of them) lie at
-  // a median depth below (1 + refute_margin) x its own is no person (a segmenter's
-  // false positive on a poster or a desk) and is not painted. Negative = off.
-  double refute_margin = 0.05;
-  int refute_min_points = 30;
-  // The floor estimate from the prior when the input has no floor plane. One
-  // camera's image up is the floor's normal only as far as the camera is level: the
-  // cone admits a camera pitched by up to 30 degrees.
-  FloorPlaneOptions floor = [] {
-    FloorPlaneOptions o;
-    o.max_normal_angle_deg = 30;
-    return o;
-  }();
+  IpBasicOptions background;  // completion of the non-person pixels
+  PeopleOptions people;
   double min_depth = 0.1, max_depth = 20.0;  // metres; contacts outside are rejected
   bool Check(std::string* why) const;
 };
@@ -90,8 +46,8 @@ struct PersonContact {
   bool occluded_below = false;  // another person's mask right below the lowest pixels
   double head_width_px = 0;     // measured head width (0 = none)
   double depth = 0;             // metres, z painted at the anchor (0 = left to the background)
-  std::string depth_source;     // "contact", "head", "learned head", "contact (upper bound)", "refuted"
-                                // (the map lies in front: not painted) or "background"
+  // kRefuted: the map lies in front, not painted; kBackground: left to the background.
+  PersonDepthSource depth_source = PersonDepthSource::kBackground;
 };
 
 struct GroundContactReport {

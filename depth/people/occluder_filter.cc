@@ -8,6 +8,7 @@
 #include <opencv2/imgproc.hpp>
 
 #include "core/error.h"
+#include "depth/people/internal/mask_ops.h"
 
 namespace dnd {
 
@@ -38,7 +39,8 @@ bool AppearanceTestOptions::Check(std::string* why) const {
   if (!(colour_threshold > 0)) return fail("colour_threshold must be > 0");
   if (vote_window < 1 || vote_window % 2 == 0) return fail("vote_window must be odd and >= 1");
   if (!(vote_fraction > 0 && vote_fraction <= 1)) return fail("vote_fraction must be in (0, 1]");
-  if (mask_closing < 0 || min_blob_pixels < 0) return fail("mask_closing and min_blob_pixels must be >= 0");
+  if (mask_closing < 0) return fail("mask_closing must be >= 0");
+  if (!(min_blob_area >= 0 && min_blob_area <= 1)) return fail("min_blob_area must be in [0, 1] of the image");
   return true;
 }
 
@@ -46,14 +48,6 @@ bool OccluderFilterOptions::Check(std::string* why) const {
   if (!appearance.Check(why)) return false;
   if (mask_dilation < 0) {
     if (why) *why = "mask_dilation must be >= 0";
-    return false;
-  }
-  if (grow_pixels < 0 || grow_bridge_pixels < 0 || !(grow_label_probability >= 0 && grow_label_probability <= 1)) {
-    if (why) *why = "grow_pixels and grow_bridge_pixels must be >= 0, grow_label_probability in [0, 1]";
-    return false;
-  }
-  if (!(learned_min_inconsistent >= 0 && learned_min_inconsistent <= 1) || verify_min_pixels < 1) {
-    if (why) *why = "learned_min_inconsistent must be in [0, 1] and verify_min_pixels >= 1";
     return false;
   }
   return true;
@@ -90,34 +84,6 @@ std::array<double, 3> ColourGain(const SparsePrior& prior, const cv::Mat& image)
   return gain;
 }
 
-void CheckMask(const cv::Mat& mask, const cv::Size& size) {
-  if (mask.size() != size || (mask.type() != CV_16UC1 && mask.type() != CV_8UC1))
-    throw InputError("occluder filter: the mask must be CV_16U or CV_8U of the image's size");
-}
-
-cv::Mat ToBinary(const cv::Mat& mask, const cv::Size& size) {
-  if (mask.empty()) return cv::Mat(size, CV_8U, cv::Scalar(0));
-  CheckMask(mask, size);
-  return mask > 0;
-}
-
-cv::Mat ToInstances(const cv::Mat& mask, const cv::Size& size) {
-  if (mask.empty()) return cv::Mat(size, CV_16U, cv::Scalar(0));
-  CheckMask(mask, size);
-  if (mask.type() == CV_16UC1) return mask.clone();
-  cv::Mat labels, out;
-  cv::connectedComponents(ToBinary(mask, size), labels, 8, CV_32S);
-  labels.convertTo(out, CV_16U);
-  return out;
-}
-
-cv::Mat Dilate(const cv::Mat& binary, int radius) {
-  if (radius <= 0) return binary;
-  cv::Mat out;
-  cv::dilate(binary, out, cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * radius + 1, 2 * radius + 1}));
-  return out;
-}
-
 // The per-pixel test on the pixels of `roi`; the colour gain is the whole prior's.
 cv::Mat InconsistencyWithin(const SparsePrior& prior, const cv::Mat& image, const AppearanceTestOptions& options,
                             const cv::Rect& roi) {
@@ -146,15 +112,16 @@ cv::Mat InconsistencyWithin(const SparsePrior& prior, const cv::Mat& image, cons
 }
 
 // The appearance test followed by the neighbourhood vote, on the pixels of `roi`
-// (the whole image by default): CV_8U 255 = remove, 0 outside the roi.
+// (the whole image by default): CV_8U 255 = remove, 0 outside the roi. `tested`: the
+// per-pixel test over the whole image when the caller has it, else empty.
 cv::Mat AppearanceRemoval(const SparsePrior& prior, const cv::Mat& image, const AppearanceTestOptions& options,
-                          cv::Rect roi = {}) {
+                          cv::Rect roi = {}, const cv::Mat& tested = {}) {
   const cv::Rect whole(0, 0, image.cols, image.rows);
   roi = roi.area() > 0 ? roi & whole : whole;
   const int half = options.vote_window / 2;
   // The vote reads a window around each pixel: the test runs on a margin around the roi.
   const cv::Rect outer = cv::Rect(roi.x - half, roi.y - half, roi.width + 2 * half, roi.height + 2 * half) & whole;
-  const cv::Mat inconsistent = InconsistencyWithin(prior, image, options, outer);
+  const cv::Mat inconsistent = tested.empty() ? InconsistencyWithin(prior, image, options, outer) : tested;
   cv::Mat valid_f, bad_f, valid_count, bad_count;
   cv::Mat(prior.depth(outer) > 0).convertTo(valid_f, CV_32F, 1.0 / 255);
   inconsistent(outer).convertTo(bad_f, CV_32F, 1.0 / 255);
@@ -181,10 +148,11 @@ cv::Mat BlobsFromRemoval(const cv::Mat& removal, const AppearanceTestOptions& op
                      cv::getStructuringElement(cv::MORPH_ELLIPSE, {options.mask_closing | 1, options.mask_closing | 1}));
   cv::Mat labels, stats, centroids;
   const int n = cv::connectedComponentsWithStats(closed, labels, stats, centroids, 8, CV_32S);
+  const int min_blob_pixels = PixelsOfArea(options.min_blob_area, removal.size());
   std::vector<int> new_label(n, 0);
   int next = 1;
   for (int i = 1; i < n; ++i)
-    if (stats.at<int>(i, cv::CC_STAT_AREA) >= options.min_blob_pixels) new_label[i] = next++;
+    if (stats.at<int>(i, cv::CC_STAT_AREA) >= min_blob_pixels) new_label[i] = next++;
   cv::Mat instances(removal.size(), CV_16U, cv::Scalar(0));
   for (int v = 0; v < labels.rows; ++v)
     for (int u = 0; u < labels.cols; ++u)
@@ -203,10 +171,11 @@ cv::Mat AppearanceInconsistency(const SparsePrior& prior, const cv::Mat& image, 
 
 namespace {
 
-// Zeroes the instances (CV_16U) whose prior pixels mostly pass the appearance test.
-void DropInstancesShowingTheMap(const SparsePrior& prior, const cv::Mat& image, const OccluderFilterOptions& options,
-                                cv::Mat* instances) {
-  const cv::Mat inconsistent = AppearanceInconsistency(prior, image, options.appearance);
+// Zeroes the instances (CV_16U) whose prior pixels mostly pass the appearance test
+// (`inconsistent`, the per-pixel test over the whole image).
+void DropInstancesShowingTheMap(const SparsePrior& prior, const cv::Mat& inconsistent,
+                                const PersonVerificationOptions& options, cv::Mat* instances) {
+  const int min_pixels = PixelsOfArea(options.min_prior_area, instances->size());
   std::map<int, std::pair<int, int>> counts;  // id -> (prior pixels, inconsistent ones)
   for (int v = 0; v < instances->rows; ++v)
     for (int u = 0; u < instances->cols; ++u) {
@@ -218,8 +187,7 @@ void DropInstancesShowingTheMap(const SparsePrior& prior, const cv::Mat& image, 
     }
   for (const auto& [id, count] : counts) {
     const auto [pixels, bad] = count;
-    if (pixels >= options.verify_min_pixels && bad < options.learned_min_inconsistent * pixels)
-      instances->setTo(0, *instances == id);
+    if (pixels >= min_pixels && bad < options.min_inconsistent * pixels) instances->setTo(0, *instances == id);
   }
 }
 
@@ -239,36 +207,59 @@ cv::Mat GrowInstancesInto(const cv::Mat& instances, const cv::Mat& region, int s
 }
 
 // The learned instances grown through the map's disagreement with the image
-// (OccluderFilterOptions::grow_pixels): returns the pixels reached, and labels the
-// confident ones into `instances`.
+// (MaskGrowthOptions): returns the pixels reached, and labels the confident ones
+// into `instances`. `tested`: the per-pixel appearance test over the whole image, or
+// empty (then it runs near the instances alone).
 cv::Mat GrowThroughInconsistentMap(const SparsePrior& prior, const cv::Mat& image, const cv::Mat& probability,
-                                   const OccluderFilterOptions& options, cv::Mat* instances) {
+                                   const AppearanceTestOptions& appearance, const MaskGrowthOptions& growth,
+                                   const cv::Mat& tested, cv::Mat* instances) {
   if (probability.type() != CV_32FC1 || probability.size() != image.size())
     throw InputError("occluder filter: the person probabilities must be CV_32F of the image's size");
   // Only the pixels within reach of an instance matter: the test runs there alone.
   const cv::Rect box = cv::boundingRect(*instances > 0);
-  const int reach = options.grow_pixels + 1, margin = reach + options.grow_bridge_pixels;
+  const int reach = growth.pixels + 1, margin = reach + growth.bridge_pixels;
   const cv::Rect whole(0, 0, image.cols, image.rows);
   const cv::Rect grow_roi = cv::Rect(box.x - reach, box.y - reach, box.width + 2 * reach, box.height + 2 * reach) & whole;
   const cv::Rect test_roi =
       cv::Rect(box.x - margin, box.y - margin, box.width + 2 * margin, box.height + 2 * margin) & whole;
   const cv::Mat region =
-      Dilate(AppearanceRemoval(prior, image, options.appearance, test_roi), options.grow_bridge_pixels)(grow_roi);
+      DilateDisc(AppearanceRemoval(prior, image, appearance, test_roi, tested), growth.bridge_pixels)(grow_roi);
   cv::Mat reached(image.size(), CV_8U, cv::Scalar(0));
-  cv::Mat(GrowInstancesInto((*instances)(grow_roi), region, options.grow_pixels) > 0).copyTo(reached(grow_roi));
-  const cv::Mat confident = region & (probability(grow_roi) > options.grow_label_probability);
-  GrowInstancesInto((*instances)(grow_roi), confident, options.grow_pixels).copyTo((*instances)(grow_roi));
+  cv::Mat(GrowInstancesInto((*instances)(grow_roi), region, growth.pixels) > 0).copyTo(reached(grow_roi));
+  const cv::Mat confident = region & (probability(grow_roi) > growth.label_probability);
+  GrowInstancesInto((*instances)(grow_roi), confident, growth.pixels).copyTo((*instances)(grow_roi));
   return reached;
+}
+
+// kLearned: the given instances verified and grown against the map; returns the
+// prior pixels to remove.
+cv::Mat LearnedRemoval(const SparsePrior& prior, const cv::Mat& image, const cv::Mat& probability,
+                       const OccluderFilterOptions& options, const PeopleOptions& people, cv::Mat inconsistent,
+                       cv::Mat* instances) {
+  if (people.verification.min_inconsistent > 0) {
+    if (inconsistent.empty())
+      inconsistent = InconsistencyWithin(prior, image, options.appearance, cv::Rect(0, 0, image.cols, image.rows));
+    DropInstancesShowingTheMap(prior, inconsistent, people.verification, instances);
+  }
+  if (people.growth.pixels <= 0 || probability.empty() || cv::countNonZero(*instances) == 0)
+    return DilateDisc(*instances > 0, options.mask_dilation);
+  const cv::Mat reached =
+      GrowThroughInconsistentMap(prior, image, probability, options.appearance, people.growth, inconsistent, instances);
+  return DilateDisc(*instances > 0, options.mask_dilation) | reached;
 }
 
 }  // namespace
 
 OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& image, const cv::Mat& given_mask,
-                                     const OccluderFilterOptions& options, const cv::Mat& person_probability) {
+                                     const OccluderFilterOptions& options, const cv::Mat& person_probability,
+                                     const PeopleOptions& people, const cv::Mat& inconsistent) {
   std::string why;
   if (!options.Check(&why)) throw InputError("OccluderFilterOptions: " + why);
+  if (!people.Check(&why)) throw InputError("occluder filter: " + why);
   CheckSizes(prior, image);
   const cv::Size size = image.size();
+  if (!inconsistent.empty() && (inconsistent.type() != CV_8UC1 || inconsistent.size() != size))
+    throw InputError("occluder filter: the appearance test must be CV_8U of the image's size");
   OccluderFilterResult result;
   result.prior_pixels = cv::countNonZero(prior.depth > 0);
   cv::Mat removal(size, CV_8U, cv::Scalar(0));
@@ -282,22 +273,15 @@ OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& im
       removal |= result.person_mask > 0;
       break;
     case OccluderMaskSource::kGt:
-      removal = Dilate(ToBinary(given_mask, size), options.mask_dilation);
+      removal = DilateDisc(ToBinary(given_mask, size), options.mask_dilation);
       result.person_mask = ToInstances(given_mask, size);
       break;
     case OccluderMaskSource::kLearned:
       result.person_mask = ToInstances(given_mask, size);
-      if (options.learned_min_inconsistent > 0) DropInstancesShowingTheMap(prior, image, options, &result.person_mask);
-      if (options.grow_pixels > 0 && !person_probability.empty() && cv::countNonZero(result.person_mask) > 0) {
-        const cv::Mat reached =
-            GrowThroughInconsistentMap(prior, image, person_probability, options, &result.person_mask);
-        removal = Dilate(result.person_mask > 0, options.mask_dilation) | reached;
-      } else {
-        removal = Dilate(result.person_mask > 0, options.mask_dilation);
-      }
+      removal = LearnedRemoval(prior, image, person_probability, options, people, inconsistent, &result.person_mask);
       break;
     case OccluderMaskSource::kDetector: {
-      const cv::Mat box = Dilate(ToBinary(given_mask, size), options.mask_dilation);
+      const cv::Mat box = DilateDisc(ToBinary(given_mask, size), options.mask_dilation);
       if (options.detector_mode == DetectorMaskMode::kBox) removal = box;
       else removal = AppearanceRemoval(prior, image, options.appearance) & box;
       result.person_mask = ToInstances(given_mask, size);

@@ -10,7 +10,9 @@
 //               point whose neighbourhood is mostly inconsistent goes too, because
 //               clothing can match the background by chance.
 //   learned     the person segmenter's instances (depth/people/person_segmenter.h),
-//               computed by the caller from the image and handled like gt.
+//               computed by the caller from the image and handled like gt, then
+//               verified and grown against the map (PeopleOptions::verification,
+//               PeopleOptions::growth).
 //   gt          given instance masks (evaluation, ablations): points inside go.
 //   detector    person boxes from a detector (depth/people/person_detector.h), turned into
 //               a mask: the whole box, or box ∩ appearance-inconsistent points.
@@ -21,6 +23,7 @@
 
 #include <opencv2/core.hpp>
 
+#include "depth/people/people_options.h"
 #include "depth/reproject_map.h"
 
 namespace dnd {
@@ -39,7 +42,9 @@ struct AppearanceTestOptions {
   double vote_fraction = 0.5;       // inconsistent share of the neighbourhood's prior pixels that removes a pixel
   int vote_min_pixels = 9;          // fewer prior pixels in the window: no vote
   int mask_closing = 15;            // pixels; inconsistent pixels are closed into occluder blobs
-  int min_blob_pixels = 150;        // smaller blobs are not reported as occluders
+  // Smaller blobs (a fraction of the image's area; 150 px at 320 x 240) are not
+  // reported as occluders; 0 = every blob.
+  double min_blob_area = 150 / kReferenceImageArea;
   bool Check(std::string* why) const;
 };
 
@@ -48,26 +53,6 @@ struct OccluderFilterOptions {
   AppearanceTestOptions appearance;
   int mask_dilation = 2;            // pixels; given masks grow by this (splats straddle the edge)
   DetectorMaskMode detector_mode = DetectorMaskMode::kBox;
-  // kLearned: an instance is kept only if at least this share of the prior pixels
-  // inside it fail the appearance test (AppearanceInconsistency). A person hides
-  // the map behind it, so the map's colours disagree with the image there; a false
-  // positive on a desk or a poster shows the mapped surface itself. Instances with
-  // fewer than verify_min_pixels prior pixels are kept. 0 = keep every instance.
-  double learned_min_inconsistent = 0.0;
-  int verify_min_pixels = 30;
-  // kLearned with the segmenter's probabilities: a segmenter trained on one kind of
-  // camera misses the parts of people it has not seen (the near, border-cut torsos
-  // of a handheld query when the venue was mapped at robot height), but the map's
-  // colours disagree with the image over the whole person. So the instances grow,
-  // up to grow_pixels, through the prior pixels that fail the appearance test (and
-  // their neighbourhood vote), bridged by grow_bridge_pixels. Prior points reached
-  // are removed; reached pixels also join the person where the probability is above
-  // grow_label_probability: a removed point costs little, painting the background
-  // at a person's depth costs much (docs/mapping.md, "Masks grown through the map").
-  // 0 = off.
-  int grow_pixels = 15;
-  int grow_bridge_pixels = 2;
-  double grow_label_probability = 0.1;
   bool Check(std::string* why) const;
 };
 
@@ -88,9 +73,13 @@ cv::Mat AppearanceInconsistency(const SparsePrior& prior, const cv::Mat& image,
 // CV_16U instance mask or CV_8U (non-zero = occluder) of the same size; ignored
 // otherwise (an empty one removes nothing). `person_probability`: kLearned only, the
 // segmenter's CV_32F probabilities of the same size, for mask growth (empty = no
-// growth). Throws InputError on size or type mismatch.
+// growth). `people`: kLearned's verification and growth. `inconsistent`: the
+// caller's AppearanceInconsistency(prior, image, options.appearance) when it has one
+// (the second opinion's), which kLearned's tests then reuse; empty = computed here
+// where needed. Throws InputError on size or type mismatch.
 OccluderFilterResult FilterOccluders(const SparsePrior& prior, const cv::Mat& image,
                                      const cv::Mat& given_mask, const OccluderFilterOptions& options = {},
-                                     const cv::Mat& person_probability = {});
+                                     const cv::Mat& person_probability = {}, const PeopleOptions& people = {},
+                                     const cv::Mat& inconsistent = {});
 
 }  // namespace dnd

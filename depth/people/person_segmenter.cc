@@ -22,8 +22,8 @@ bool PersonSegmenterOptions::Check(std::string* why) const {
     if (why) *why = "segmenter boundary_threshold must be in (0, 1)";
     return false;
   }
-  if (min_blob_pixels < 0) {
-    if (why) *why = "segmenter min_blob_pixels must be >= 0";
+  if (!(min_blob_area >= 0 && min_blob_area <= 1)) {
+    if (why) *why = "segmenter min_blob_area must be in [0, 1] of the image";
     return false;
   }
   if (grow_pixels < 0 || grow_pixels > 16) {
@@ -93,8 +93,9 @@ cv::Mat InstancesFromProbabilities(const PersonProbabilities& probabilities, con
   for (int i = 0; i < w * h; ++i) ++area[labels.at<int32_t>(i)];
   std::vector<uint16_t> id_of(n, 0);
   uint16_t next = 0;
+  const int min_blob_pixels = std::max(1, PixelsOfArea(options.min_blob_area, person.size()));
   for (int i = 1; i < n && next < 65535; ++i)
-    if (area[i] >= std::max(1, options.min_blob_pixels)) id_of[i] = ++next;
+    if (area[i] >= min_blob_pixels) id_of[i] = ++next;
   cv::Mat instances(person.size(), CV_16U);
   for (int i = 0; i < w * h; ++i) instances.at<uint16_t>(i) = id_of[labels.at<int32_t>(i)];
   // Each instance grows into the background next to it, one pixel a step (where two

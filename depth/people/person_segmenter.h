@@ -10,6 +10,7 @@
 #include <opencv2/core.hpp>
 
 #include "core/fs.h"
+#include "depth/people/people_options.h"
 
 namespace dnd {
 
@@ -26,7 +27,9 @@ struct PersonSegmenterOptions {
   // `threshold`: plain thresholding.
   double seed_threshold = kDefaultPersonThreshold;
   double boundary_threshold = 0.3;  // above it, a person pixel lies between two people (0.5: F 0.55, 0.3: 0.50 on tiny seed 7)
-  int min_blob_pixels = 12;   // smaller instances are dropped (speckle)
+  // Smaller instances (a fraction of the image's area; 12 px at 320 x 240) are
+  // dropped (speckle).
+  double min_blob_area = 12 / kReferenceImageArea;
   // Instances grow by this many pixels into the background around them: the
   // thresholded masks lie about a pixel inside the silhouettes, and a missed person
   // pixel gets the background's depth (1 px: F 0.355 -> 0.338 on tiny seed 7, 0.319
@@ -46,7 +49,7 @@ struct PersonProbabilities {
 // Person instances (CV_16U, 0 = background): the person pixels off the boundaries
 // split into 4-connected cores; every other person pixel joins the core it reaches
 // first within the person mask (a flood fill); person blobs without a core are one
-// instance each; instances under min_blob_pixels are dropped; the rest grow by
+// instance each; instances under min_blob_area are dropped; the rest grow by
 // grow_pixels. Throws InputError on mismatched inputs.
 cv::Mat InstancesFromProbabilities(const PersonProbabilities& probabilities, const PersonSegmenterOptions& options);
 

@@ -4,9 +4,8 @@
 #include <map>
 #include <vector>
 
-#include <opencv2/imgproc.hpp>
-
 #include "core/error.h"
+#include "depth/people/internal/mask_ops.h"
 
 namespace dnd {
 
@@ -19,13 +18,6 @@ bool SecondOpinionOptions::Check(std::string* why) const {
 }
 
 namespace {
-
-// Pixels within `radius` of a non-zero one.
-cv::Mat Near(const cv::Mat& binary, int radius) {
-  cv::Mat out;
-  cv::dilate(binary, out, cv::getStructuringElement(cv::MORPH_ELLIPSE, {2 * radius + 1, 2 * radius + 1}));
-  return out;
-}
 
 struct Proposal {
   int pixels = 0;        // pixels the first mask lacks
@@ -40,7 +32,7 @@ double InconsistentShareOutside(const SparsePrior& prior, const cv::Mat& inconsi
   if (inconsistent.size() != prior.depth.size() || (!first_instances.empty() && first_instances.size() != prior.depth.size()))
     throw InputError("second opinion: the inconsistency and the first mask must be of the prior's size");
   cv::Mat outside = prior.depth > 0;
-  if (!first_instances.empty()) outside &= ~Near(first_instances > 0, 2);
+  if (!first_instances.empty()) outside &= ~DilateDisc(first_instances > 0, 2);
   const int n = cv::countNonZero(outside);
   return n > 0 ? static_cast<double>(cv::countNonZero(outside & (inconsistent > 0))) / n : 0.0;
 }
@@ -49,7 +41,8 @@ bool SecondOpinionCanConfirm(double outside_share, const SecondOpinionOptions& o
   return options.min_lift * outside_share <= 1.0;
 }
 
-int AddConfirmedPeople(const SparsePrior& prior, const cv::Mat& inconsistent, const PersonProbabilities& second,
+int AddConfirmedPeople(const SparsePrior& prior, const cv::Mat& inconsistent, double outside_share,
+                       const PersonProbabilities& second,
                        const cv::Mat& second_instances, const SecondOpinionOptions& options, cv::Mat* instances,
                        cv::Mat* probability, cv::Mat* head_width, SecondOpinionStats* stats) {
   std::string why;
@@ -61,7 +54,7 @@ int AddConfirmedPeople(const SparsePrior& prior, const cv::Mat& inconsistent, co
     throw InputError("second opinion: masks, probabilities and the prior must be of one size (CV_16U instances)");
   // A second-opinion edge along a first-mask edge is the same person: only what
   // lies beyond a 2 px margin counts as new.
-  const cv::Mat first_near = Near(*instances > 0, 2);
+  const cv::Mat first_near = DilateDisc(*instances > 0, 2);
   std::map<int, Proposal> proposals;
   for (int v = 0; v < size.height; ++v)
     for (int u = 0; u < size.width; ++u) {
@@ -76,7 +69,6 @@ int AddConfirmedPeople(const SparsePrior& prior, const cv::Mat& inconsistent, co
       p.prior_pixels += has_prior;
       p.inconsistent += has_prior && bad;
     }
-  const double outside_share = InconsistentShareOutside(prior, inconsistent, *instances);
   if (stats) stats->outside_share = outside_share;
 
   double max_id = 0;

@@ -16,7 +16,6 @@
 
 #include <opencv2/core.hpp>
 
-#include "depth/people/occluder_filter.h"
 #include "depth/people/person_segmenter.h"
 #include "depth/reproject_map.h"
 
@@ -64,9 +63,12 @@ bool SecondOpinionCanConfirm(double outside_share, const SecondOpinionOptions& o
 // CV_32F, the latter two possibly empty) with the confirmed pixels of the second's
 // (`second`, its `second_instances` CV_16U) added in place: added pixels join the
 // first-mask instance they overlap most, else a new instance; their probability and
-// head width are the second's. `inconsistent`: AppearanceInconsistency of `prior`.
+// head width are the second's. `inconsistent`: AppearanceInconsistency of `prior`;
+// `outside_share`: InconsistentShareOutside(prior, inconsistent, *instances), which the
+// caller has already computed to decide whether to ask the second segmenter.
 // Returns the number of instances confirmed. Throws InputError on size mismatch.
-int AddConfirmedPeople(const SparsePrior& prior, const cv::Mat& inconsistent, const PersonProbabilities& second,
+int AddConfirmedPeople(const SparsePrior& prior, const cv::Mat& inconsistent, double outside_share,
+                       const PersonProbabilities& second,
                        const cv::Mat& second_instances, const SecondOpinionOptions& options, cv::Mat* instances,
                        cv::Mat* probability, cv::Mat* head_width, SecondOpinionStats* stats = nullptr);
 

@@ -6,10 +6,10 @@
 #include <random>
 #include <vector>
 
-#include "depth/people/ground_contact.h"
-#include "depth/baselines/ip_basic.h"
-#include "depth/people/internal/person_head.h"
 #include "core/error.h"
+#include "depth/baselines/ip_basic.h"
+#include "depth/people/ground_contact.h"
+#include "depth/people/internal/person_head.h"
 
 namespace dnd {
 namespace {
@@ -129,7 +129,7 @@ TEST(BaselineGroundContact, PitchedCameraUsesAVerticalBillboard) {
   EXPECT_LT(MaxPersonRelError(pred, scene), 0.02);
   // A constant-depth person would be wrong by more at its head.
   GroundContactOptions flat;
-  flat.vertical_billboard = false;
+  flat.people.painting.vertical_billboard = false;
   EXPECT_GT(MaxPersonRelError(GroundContactComplete(input, flat), scene), 0.1);
 }
 
@@ -174,7 +174,7 @@ TEST(BaselineGroundContact, PersonCutByTheBottomBorderGetsItsDepthFromTheHead) {
   const cv::Mat pred = GroundContactComplete(input, {}, &report);
   ASSERT_EQ(report.people.size(), 1u);
   EXPECT_TRUE(report.people[0].touches_border);
-  EXPECT_EQ(report.people[0].depth_source, "head");
+  EXPECT_EQ(report.people[0].depth_source, PersonDepthSource::kHead);
   EXPECT_NEAR(report.people[0].head_width_px, 250 * 0.22 / 1.2, 2.0);
   EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.05);
   // The old rule (contact at the lowest visible row) puts it at the floor depth of
@@ -194,11 +194,11 @@ TEST(BaselineGroundContact, PersonBehindAnotherIsNotPushedToTheFloorBeyond) {
   ASSERT_EQ(report.people.size(), 2u);
   for (const PersonContact& p : report.people) {
     if (p.instance == 1) {
-      EXPECT_EQ(p.depth_source, "contact");
+      EXPECT_EQ(p.depth_source, PersonDepthSource::kContact);
       EXPECT_FALSE(p.occluded_below);
     } else {
       EXPECT_TRUE(p.occluded_below);
-      EXPECT_EQ(p.depth_source, "head");
+      EXPECT_EQ(p.depth_source, PersonDepthSource::kHead);
     }
   }
   EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.02);
@@ -218,7 +218,7 @@ TEST(BaselineGroundContact, LearnedHeadWidthsSeparateMergedPeopleWithHiddenFeet)
   ASSERT_EQ(cv::countNonZero(input.person_mask == 1), cv::countNonZero(scene.person > 0));
   ASSERT_GT(cv::countNonZero(scene.person == 2), 1000) << cv::countNonZero(scene.person == 1);
   GroundContactOptions measured;
-  measured.learned_head = LearnedHead::kOff;
+  measured.people.head.learned = LearnedHead::kOff;
   EXPECT_GT(MeanPersonRelError(GroundContactComplete(input, measured), scene, 2), 0.15);
 
   input.person_head_width = cv::Mat(kH, kW, CV_32F, cv::Scalar(0));
@@ -227,16 +227,16 @@ TEST(BaselineGroundContact, LearnedHeadWidthsSeparateMergedPeopleWithHiddenFeet)
       if (const int id = scene.person.at<uint16_t>(v, u))
         input.person_head_width.at<float>(v, u) = static_cast<float>(250 * 0.22 / (id == 1 ? 1.2 : 1.6));
   GroundContactOptions per_pixel;
-  per_pixel.learned_head = LearnedHead::kPixel;
+  per_pixel.people.head.learned = LearnedHead::kPixel;
   GroundContactReport report;
   const cv::Mat pred = GroundContactComplete(input, per_pixel, &report);
   ASSERT_EQ(report.people.size(), 1u);
-  EXPECT_EQ(report.people[0].depth_source, "learned head");
+  EXPECT_EQ(report.people[0].depth_source, PersonDepthSource::kLearnedHead);
   EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.03);
   EXPECT_LT(MeanPersonRelError(pred, scene, 2), 0.03);
   // One depth per instance: the median width, right for the larger person only.
   GroundContactOptions per_instance;
-  per_instance.learned_head = LearnedHead::kInstance;
+  per_instance.people.head.learned = LearnedHead::kInstance;
   const cv::Mat one = GroundContactComplete(input, per_instance);
   EXPECT_LT(MeanPersonRelError(one, scene, 1), 0.03);
   EXPECT_GT(MeanPersonRelError(one, scene, 2), 0.2);
@@ -269,7 +269,7 @@ TEST(BaselineGroundContact, WidelySpreadLearnedWidthsArePaintedPerPixelAndOnePer
   EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.06);
   EXPECT_LT(MeanPersonRelError(pred, scene, 2), 0.06);
   GroundContactOptions one_depth = options;
-  one_depth.per_pixel_spread = 0;
+  one_depth.people.head.per_pixel_spread = 0;
   const cv::Mat one = GroundContactComplete(input, one_depth);
   EXPECT_GT(std::max(MeanPersonRelError(one, scene, 1), MeanPersonRelError(one, scene, 2)), 0.4);
 
@@ -318,13 +318,13 @@ TEST(BaselineGroundContact, AContactTheLearnedScaleContradictsIsNoContact) {
   GroundContactReport report;
   const cv::Mat checked = GroundContactComplete(input, options, &report);
   ASSERT_EQ(report.people.size(), 1u);
-  EXPECT_EQ(report.people[0].depth_source, "learned head");
+  EXPECT_EQ(report.people[0].depth_source, PersonDepthSource::kLearnedHead);
   EXPECT_LT(band_error(checked), 0.03);
   GroundContactOptions unchecked = options;
-  unchecked.contact_scale_check = 0;
+  unchecked.people.head.contact_scale_check = 0;
   GroundContactReport unchecked_report;
   const cv::Mat trusted = GroundContactComplete(input, unchecked, &unchecked_report);
-  EXPECT_EQ(unchecked_report.people[0].depth_source, "contact");
+  EXPECT_EQ(unchecked_report.people[0].depth_source, PersonDepthSource::kContact);
   EXPECT_GT(band_error(trusted), 3.0);  // painted at the floor 5-9 m away
 }
 
@@ -363,9 +363,9 @@ TEST(BaselineGroundContact, AnOccluderBehindTheMapItHidesIsRefuted) {
   const cv::Mat pred = GroundContactComplete(input, {}, &report);
   // The refuted one left before painting and is reported last, with nothing painted.
   ASSERT_EQ(report.people.size(), 2u);
-  EXPECT_EQ(report.people[0].depth_source, "contact");
+  EXPECT_EQ(report.people[0].depth_source, PersonDepthSource::kContact);
   EXPECT_EQ(report.people[1].instance, 2);
-  EXPECT_EQ(report.people[1].depth_source, "refuted");
+  EXPECT_EQ(report.people[1].depth_source, PersonDepthSource::kRefuted);
   EXPECT_EQ(report.people[1].depth, 0.0);
   // Callers of the completer see the same, by instance.
   const std::vector<PersonDepth> people = PersonDepths(report);
@@ -382,7 +382,7 @@ TEST(BaselineGroundContact, AnOccluderBehindTheMapItHidesIsRefuted) {
   EXPECT_GT(cv::countNonZero(restored.sparse_depth(fake) > 0), 200);
 
   GroundContactOptions trusting;
-  trusting.refute_margin = -1;
+  trusting.people.verification.refute_margin = -1;
   EXPECT_GT(wall_error(GroundContactComplete(input, trusting)), 0.15);
 }
 

@@ -136,17 +136,25 @@ TEST(OccluderLearned, VerificationDropsInstancesThatShowTheMap) {
   EXPECT_DOUBLE_EQ(Count(s.prior, kept, fake).removed_inside, 1.0);
   EXPECT_GT(cv::countNonZero(kept.person_mask == 2), 0);
 
-  options.learned_min_inconsistent = 0.35;
-  const OccluderFilterResult verified = FilterOccluders(s.prior, s.query, mask, options);
+  PeopleOptions people;
+  people.verification.min_inconsistent = 0.35;
+  const OccluderFilterResult verified = FilterOccluders(s.prior, s.query, mask, options, {}, people);
   EXPECT_DOUBLE_EQ(Count(s.prior, verified, kPerson).removed_inside, 1.0);
   EXPECT_DOUBLE_EQ(Count(s.prior, verified, fake).removed_inside, 0.0);
   EXPECT_EQ(cv::countNonZero(verified.person_mask == 2), 0);
   EXPECT_EQ(cv::countNonZero(verified.person_mask == 1), kPerson.area());
   // An instance with too few prior pixels to judge is kept.
-  options.verify_min_pixels = 100000;
-  EXPECT_GT(cv::countNonZero(FilterOccluders(s.prior, s.query, mask, options).person_mask == 2), 0);
-  options.learned_min_inconsistent = 1.5;
-  EXPECT_THROW(FilterOccluders(s.prior, s.query, mask, options), InputError);
+  // The caller's appearance test (the second opinion's) gives the same verdict.
+  const cv::Mat tested = AppearanceInconsistency(s.prior, s.query, options.appearance);
+  const OccluderFilterResult reused = FilterOccluders(s.prior, s.query, mask, options, {}, people, tested);
+  EXPECT_EQ(cv::countNonZero(reused.person_mask != verified.person_mask), 0);
+  EXPECT_EQ(reused.removed_pixels, verified.removed_pixels);
+  // An instance with too few prior pixels to judge is kept.
+  PeopleOptions unjudged = people;
+  unjudged.verification.min_prior_area = 1.0;
+  EXPECT_GT(cv::countNonZero(FilterOccluders(s.prior, s.query, mask, options, {}, unjudged).person_mask == 2), 0);
+  people.verification.min_inconsistent = 1.5;
+  EXPECT_THROW(FilterOccluders(s.prior, s.query, mask, options, {}, people), InputError);
 }
 
 // A segmenter that found only the person's top third (a near person cut by the
@@ -169,13 +177,14 @@ TEST(OccluderLearned, MasksGrowThroughTheMapsDisagreement) {
   OccluderFilterOptions options;
   options.source = OccluderMaskSource::kLearned;
   options.mask_dilation = 0;
-  options.grow_pixels = 0;
-  const OccluderFilterResult plain = FilterOccluders(s.prior, s.query, mask, options, probability);
+  PeopleOptions people;
+  people.growth.pixels = 0;
+  const OccluderFilterResult plain = FilterOccluders(s.prior, s.query, mask, options, probability, people);
   EXPECT_DOUBLE_EQ(Count(s.prior, plain, top).removed_inside, 1.0);
   EXPECT_DOUBLE_EQ(Count(s.prior, plain, bottom).removed_inside, 0.0);
 
-  options.grow_pixels = 200;
-  const OccluderFilterResult grown = FilterOccluders(s.prior, s.query, mask, options, probability);
+  people.growth.pixels = 200;
+  const OccluderFilterResult grown = FilterOccluders(s.prior, s.query, mask, options, probability, people);
   const Counts person = Count(s.prior, grown, kPerson);
   EXPECT_GT(person.removed_inside, 0.85);  // clothing blocks that match the background by chance stop it: 0.88
   EXPECT_LT(person.removed_outside, 0.02);
@@ -185,18 +194,24 @@ TEST(OccluderLearned, MasksGrowThroughTheMapsDisagreement) {
   EXPECT_LT(cv::countNonZero(grown.person_mask > 0), kPerson.area() * 1.05);
 
   // The default reach: 15 pixels below the instance, not the whole person.
-  options.grow_pixels = OccluderFilterOptions().grow_pixels;
-  const OccluderFilterResult near = FilterOccluders(s.prior, s.query, mask, options, probability);
-  const cv::Rect beyond(kPerson.x, kPerson.y + third + options.grow_pixels + options.grow_bridge_pixels + 1,
+  people.growth = MaskGrowthOptions();
+  const OccluderFilterResult near = FilterOccluders(s.prior, s.query, mask, options, probability, people);
+  const cv::Rect beyond(kPerson.x, kPerson.y + third + people.growth.pixels + people.growth.bridge_pixels + 1,
                         kPerson.width, 20);
   EXPECT_DOUBLE_EQ(Count(s.prior, near, beyond).removed_inside, 0.0);
   EXPECT_GT(Count(s.prior, near, middle).removed_inside, 0.1);
+  // Grown through the caller's appearance test over the whole image: the same pixels.
+  const cv::Mat tested = AppearanceInconsistency(s.prior, s.query, options.appearance);
+  const OccluderFilterResult reused = FilterOccluders(s.prior, s.query, mask, options, probability, people, tested);
+  EXPECT_EQ(cv::countNonZero(reused.removed != near.removed), 0);
+  EXPECT_EQ(cv::countNonZero(reused.person_mask != near.person_mask), 0);
+  EXPECT_THROW(FilterOccluders(s.prior, s.query, mask, options, probability, people, cv::Mat(5, 5, CV_8U)), InputError);
 
   // Without probabilities (a caller with given masks) nothing grows.
   EXPECT_EQ(FilterOccluders(s.prior, s.query, mask, options).removed_pixels, plain.removed_pixels);
   EXPECT_THROW(FilterOccluders(s.prior, s.query, mask, options, cv::Mat(kH, kW, CV_8U, cv::Scalar(1))), InputError);
-  options.grow_label_probability = 2;
-  EXPECT_THROW(FilterOccluders(s.prior, s.query, mask, options, probability), InputError);
+  people.growth.label_probability = 2;
+  EXPECT_THROW(FilterOccluders(s.prior, s.query, mask, options, probability, people), InputError);
 }
 
 TEST(OccluderNone, KeepsEverything) {

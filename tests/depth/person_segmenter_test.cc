@@ -313,6 +313,7 @@ TEST(PersonSegmenter, InstancesDropSpeckleAndSplitAtBoundaries) {
   p.boundary(cv::Rect(39, 10, 2, 25)).setTo(0.8); // ... with a boundary between them
   p.person(cv::Rect(55, 2, 2, 2)).setTo(0.95);    // speckle: 4 px
   PersonSegmenterOptions options;
+  options.min_blob_area = 12.0 / (40 * 60);  // the default's 12 px, at this small image's size
   options.grow_pixels = 0;
   const cv::Mat instances = InstancesFromProbabilities(p, options);
   ASSERT_EQ(instances.type(), CV_16U);

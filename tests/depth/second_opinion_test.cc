@@ -80,9 +80,10 @@ TEST(SecondOpinion, AddsThePersonTheMapContradictsNotTheFurnitureItShows) {
   EXPECT_TRUE(SecondOpinionCanConfirm(outside, {}));
 
   SecondOpinionStats stats;
-  const int confirmed = AddConfirmedPeople(s.prior, inconsistent, o.second, o.second_instances, {}, &o.first,
+  const int confirmed = AddConfirmedPeople(s.prior, inconsistent, outside, o.second, o.second_instances, {}, &o.first,
                                            &o.first_probability, &o.first_head_width, &stats);
   EXPECT_EQ(confirmed, 1);
+  EXPECT_DOUBLE_EQ(stats.outside_share, outside);
   EXPECT_EQ(stats.proposals, 2);
   EXPECT_EQ(stats.confirmed, 1);
   // The rest of the person joins the first mask's instance, with the second's
@@ -112,8 +113,8 @@ TEST(SecondOpinion, NewPeopleGetTheirOwnInstance) {
   o.second_instances(kPerson).setTo(0);
   o.second_instances(body).setTo(1);
   const cv::Mat inconsistent = AppearanceInconsistency(s.prior, s.query);
-  EXPECT_EQ(AddConfirmedPeople(s.prior, inconsistent, o.second, o.second_instances, {}, &o.first,
-                               &o.first_probability, &o.first_head_width),
+  EXPECT_EQ(AddConfirmedPeople(s.prior, inconsistent, InconsistentShareOutside(s.prior, inconsistent, o.first),
+                               o.second, o.second_instances, {}, &o.first, &o.first_probability, &o.first_head_width),
             1);
   EXPECT_EQ(cv::countNonZero(o.first(body) == 6), body.area());
   EXPECT_EQ(cv::countNonZero(o.first(head) == 5), head.area());
@@ -132,8 +133,8 @@ TEST(SecondOpinion, AWholeLargeMissedPersonRaisesTheFramesRate) {
   EXPECT_LT(InconsistentShareOutside(s.prior, inconsistent, person_only), 0.01);
   o.first.setTo(0);
   EXPECT_GT(InconsistentShareOutside(s.prior, inconsistent, o.first), 0.08);
-  EXPECT_EQ(AddConfirmedPeople(s.prior, inconsistent, o.second, o.second_instances, {}, &o.first,
-                               &o.first_probability, &o.first_head_width),
+  EXPECT_EQ(AddConfirmedPeople(s.prior, inconsistent, InconsistentShareOutside(s.prior, inconsistent, o.first),
+                               o.second, o.second_instances, {}, &o.first, &o.first_probability, &o.first_head_width),
             0);
 }
 
@@ -149,14 +150,14 @@ TEST(SecondOpinion, AFrameThatDisagreesEverywhereConfirmsNothing) {
   EXPECT_FALSE(SecondOpinionCanConfirm(outside, {}));
   Opinions strict = o;
   strict.first = o.first.clone();
-  EXPECT_EQ(AddConfirmedPeople(s.prior, inconsistent, o.second, o.second_instances, {}, &strict.first,
+  EXPECT_EQ(AddConfirmedPeople(s.prior, inconsistent, outside, o.second, o.second_instances, {}, &strict.first,
                                &strict.first_probability, &strict.first_head_width),
             0);
   EXPECT_EQ(cv::countNonZero(strict.first != o.first), 0);
   SecondOpinionOptions lenient;
   lenient.min_lift = 1.2;
   EXPECT_TRUE(SecondOpinionCanConfirm(outside, lenient));
-  EXPECT_EQ(AddConfirmedPeople(s.prior, inconsistent, o.second, o.second_instances, lenient, &o.first,
+  EXPECT_EQ(AddConfirmedPeople(s.prior, inconsistent, outside, o.second, o.second_instances, lenient, &o.first,
                                &o.first_probability, &o.first_head_width),
             1);
 }
@@ -167,12 +168,13 @@ TEST(SecondOpinion, BadInput) {
   const cv::Mat inconsistent = AppearanceInconsistency(s.prior, s.query);
   SecondOpinionOptions bad;
   bad.min_lift = 0.5;
-  EXPECT_THROW(AddConfirmedPeople(s.prior, inconsistent, o.second, o.second_instances, bad, &o.first,
-                                  &o.first_probability, &o.first_head_width),
-               InputError);
+  EXPECT_THROW(
+      AddConfirmedPeople(s.prior, inconsistent, InconsistentShareOutside(s.prior, inconsistent, o.first), o.second,
+                         o.second_instances, bad, &o.first, &o.first_probability, &o.first_head_width),
+      InputError);
   cv::Mat small(10, 10, CV_16U, cv::Scalar(0));
-  EXPECT_THROW(AddConfirmedPeople(s.prior, inconsistent, o.second, small, {}, &o.first, &o.first_probability,
-                                  &o.first_head_width),
+  EXPECT_THROW(AddConfirmedPeople(s.prior, inconsistent, InconsistentShareOutside(s.prior, inconsistent, o.first),
+                                  o.second, small, {}, &o.first, &o.first_probability, &o.first_head_width),
                InputError);
   EXPECT_THROW(InconsistentShareOutside(s.prior, inconsistent, small), InputError);
 }
