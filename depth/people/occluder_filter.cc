@@ -175,7 +175,7 @@ namespace {
 // (`inconsistent`, the per-pixel test over the whole image).
 void DropInstancesShowingTheMap(const SparsePrior& prior, const cv::Mat& inconsistent,
                                 const PersonVerificationOptions& options, cv::Mat* instances) {
-  const int min_pixels = PixelsOfArea(options.min_prior_area, instances->size());
+  const int min_pixels = options.min_prior_points;
   std::map<int, std::pair<int, int>> counts;  // id -> (prior pixels, inconsistent ones)
   for (int v = 0; v < instances->rows; ++v)
     for (int u = 0; u < instances->cols; ++u) {

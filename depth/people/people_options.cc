@@ -47,8 +47,8 @@ bool PeopleOptions::Check(std::string* why) const {
   auto area = [](double f) { return f > 0 && f <= 1; };
   if (!(verification.min_inconsistent >= 0 && verification.min_inconsistent <= 1))
     return fail("verification.min_inconsistent must be in [0, 1]");
-  if (!area(verification.min_prior_area) || !area(verification.refute_min_area))
-    return fail("verification.min_prior_area and refute_min_area must be in (0, 1] of the image");
+  if (verification.min_prior_points < 0 || verification.refute_min_points < 0)
+    return fail("verification.min_prior_points and refute_min_points must be >= 0");
   if (growth.pixels < 0 || growth.bridge_pixels < 0 ||
       !(growth.label_probability >= 0 && growth.label_probability <= 1))
     return fail("growth.pixels and growth.bridge_pixels must be >= 0, growth.label_probability in [0, 1]");

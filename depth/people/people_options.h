@@ -49,15 +49,18 @@ struct PersonVerificationOptions {
   // of the prior pixels inside it fail the appearance test (AppearanceInconsistency):
   // the map's colours disagree with the image over a person, while a false positive
   // on a desk or a poster shows the mapped surface itself. Instances with fewer prior
-  // pixels than min_prior_area of the image are kept. 0 = keep every instance
+  // pixels than min_prior_points are kept. 0 = keep every instance
   // (`--verify-masks`).
   double min_inconsistent = 0.0;
-  double min_prior_area = 30 / kReferenceImageArea;  // 30 px at 320 x 240
+  // Counts of map points, not areas: a sparse point lands on one pixel at any image
+  // size, so these do not scale with the image (scaled 4x at 640x480 they kept
+  // more false people unjudged and refuted fewer: TUM dev 0.0497 -> 0.0510).
+  int min_prior_points = 30;
   // Painting: an instance whose occluded map points (CompletionInput::occluded_depth;
-  // at least refute_min_area of the image) lie at a median depth below
+  // at least refute_min_points of them) lie at a median depth below
   // (1 + refute_margin) x its own is no person and is not painted. Negative = off.
   double refute_margin = 0.05;
-  double refute_min_area = 30 / kReferenceImageArea;  // 30 px at 320 x 240
+  int refute_min_points = 30;
 };
 
 // Learned masks grown through the map (occluder filter, with the segmenter's

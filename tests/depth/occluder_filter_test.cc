@@ -151,7 +151,7 @@ TEST(OccluderLearned, VerificationDropsInstancesThatShowTheMap) {
   EXPECT_EQ(reused.removed_pixels, verified.removed_pixels);
   // An instance with too few prior pixels to judge is kept.
   PeopleOptions unjudged = people;
-  unjudged.verification.min_prior_area = 1.0;
+  unjudged.verification.min_prior_points = 1 << 30;
   EXPECT_GT(cv::countNonZero(FilterOccluders(s.prior, s.query, mask, options, {}, unjudged).person_mask == 2), 0);
   people.verification.min_inconsistent = 1.5;
   EXPECT_THROW(FilterOccluders(s.prior, s.query, mask, options, {}, people), InputError);

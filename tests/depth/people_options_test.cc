@@ -28,13 +28,23 @@ TEST(PeopleOptions, AreaThresholdsGiveTheFormerCountsAtTheReferenceSizeAndScaleW
   };
   for (const Case& c : {Case{"segmenter min_blob_area", segmenter.min_blob_area, 12},
                         Case{"appearance min_blob_area", appearance.min_blob_area, 150},
-                        Case{"verification min_prior_area", people.verification.min_prior_area, 30},
-                        Case{"verification refute_min_area", people.verification.refute_min_area, 30},
                         Case{"contact min_instance_area", people.contact.min_instance_area, 30}}) {
     SCOPED_TRACE(c.name);
     EXPECT_EQ(PixelsOfArea(c.fraction, kReference), c.at_reference);
     EXPECT_EQ(PixelsOfArea(c.fraction, kDouble), 4 * c.at_reference);
   }
+}
+
+// The verification counts map points, which do not multiply with the image's pixels.
+TEST(PeopleOptions, MapPointCountsStayCounts) {
+  const PeopleOptions people;
+  EXPECT_EQ(people.verification.min_prior_points, 30);
+  EXPECT_EQ(people.verification.refute_min_points, 30);
+  PeopleOptions bad = people;
+  bad.verification.refute_min_points = -1;
+  std::string why;
+  EXPECT_FALSE(bad.Check(&why));
+  EXPECT_NE(why.find("refute_min_points"), std::string::npos) << why;
 }
 
 TEST(PeopleOptions, PixelsOfAreaRoundsToTheNearestPixelAndKeepsOne) {
@@ -70,7 +80,7 @@ TEST(PeopleOptions, CheckRefusesOutOfRangeValues) {
   EXPECT_FALSE(bad.Check(&why));
   EXPECT_NE(why.find("min_instance_area"), std::string::npos);
   bad = PeopleOptions();
-  bad.verification.refute_min_area = 1.5;
+  bad.verification.refute_min_points = -5;
   EXPECT_FALSE(bad.Check(&why));
   bad = PeopleOptions();
   bad.growth.label_probability = -0.1;

@@ -84,7 +84,7 @@ PeoplePainter::PeoplePainter(const CompletionInput& input, const GroundContactOp
       (input.occluded_depth.type() != CV_32FC1 || input.occluded_depth.size() != input.person_mask.size()))
     throw InputError("ground contact: occluded_depth must be CV_32F of the person mask's size");
   min_instance_pixels_ = PixelsOfArea(people_.contact.min_instance_area, labels.size());
-  refute_min_points_ = PixelsOfArea(people_.verification.refute_min_area, labels.size());
+  refute_min_points_ = people_.verification.refute_min_points;
 }
 
 void PeoplePainter::PaintAll(const std::map<int, InstancePixels>& instances, std::vector<PersonContact>* people) {
