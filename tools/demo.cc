@@ -15,7 +15,7 @@
 #include "datasets/kapture.h"
 #include "datasets/synth_venue.h"
 #include "depth/depth_pipeline.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/person_segmenter.h"
 #include "query/eval_depth.h"
 #include "query/eval_pose.h"
 #include "query/query_output.h"

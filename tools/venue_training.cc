@@ -12,8 +12,8 @@
 #include "depth/completion.h"
 #include "depth/network/train_network.h"
 #include "depth/network/train_segmenter.h"
-#include "depth/person_segmenter.h"
-#include "depth/segmenter_agreement.h"
+#include "depth/people/person_segmenter.h"
+#include "depth/people/segmenter_agreement.h"
 
 namespace dnd {
 

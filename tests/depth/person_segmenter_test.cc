@@ -1,4 +1,4 @@
-// The person segmenter (depth/person_segmenter.h, depth/network/segmenter_net.h,
+// The person segmenter (depth/people/person_segmenter.h, depth/network/segmenter_net.h,
 // depth/network/train_segmenter.h): model files round-trip and are checked when
 // they load, training on a small set of frames with known masks learns them, and
 // the shipped model finds the people of a rendered venue it was not trained on.
@@ -17,7 +17,7 @@
 #include "depth/depth_pipeline.h"
 #include "depth/network/segmenter_net.h"
 #include "depth/network/train_segmenter.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/person_segmenter.h"
 #include "tests/depth/room_scene.h"
 #include "tests/test_util.h"
 
@@ -313,6 +313,7 @@ TEST(PersonSegmenter, InstancesDropSpeckleAndSplitAtBoundaries) {
   p.boundary(cv::Rect(39, 10, 2, 25)).setTo(0.8); // ... with a boundary between them
   p.person(cv::Rect(55, 2, 2, 2)).setTo(0.95);    // speckle: 4 px
   PersonSegmenterOptions options;
+  options.min_blob_area = 12.0 / (40 * 60);  // the default's 12 px, at this small image's size
   options.grow_pixels = 0;
   const cv::Mat instances = InstancesFromProbabilities(p, options);
   ASSERT_EQ(instances.type(), CV_16U);

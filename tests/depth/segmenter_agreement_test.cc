@@ -1,7 +1,7 @@
 // MeasureSegmenterAgreement: the shipped segmenter against a recording's person
 // masks, as dnd map scores it against the mover masks to decide whether a venue
 // needs its own segmenter.
-#include "depth/segmenter_agreement.h"
+#include "depth/people/segmenter_agreement.h"
 
 #include <gtest/gtest.h>
 

@@ -10,7 +10,7 @@
 #include "core/fs.h"
 #include "depth/completion.h"
 #include "depth/network/train_data.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/person_segmenter.h"
 #include "tests/test_util.h"
 
 namespace dnd {

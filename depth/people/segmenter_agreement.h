@@ -4,7 +4,7 @@
 // without a mask shows nobody). dnd map uses it to decide whether the venue needs a
 // segmenter of its own (tools/venue_training.h).
 #include "core/fs.h"
-#include "depth/person_segmenter.h"
+#include "depth/people/person_segmenter.h"
 
 namespace dnd {
 

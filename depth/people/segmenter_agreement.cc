@@ -1,4 +1,4 @@
-#include "depth/segmenter_agreement.h"
+#include "depth/people/segmenter_agreement.h"
 
 #include <algorithm>
 
