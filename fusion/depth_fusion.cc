@@ -157,6 +157,157 @@ std::vector<int> ChooseNeighbors(int i, const std::vector<FusionView>& views, co
   return out;
 }
 
+void ValidateViews(const std::vector<FusionView>& views) {
+  const int n = static_cast<int>(views.size());
+  for (int i = 0; i < n; ++i) {
+    ValidateView(views[i], i);
+    for (int j : views[i].neighbors)
+      if (j < 0 || j >= n || j == i)
+        throw InputError(fmt::format("fusion view {}: neighbour index {} out of range (0..{}) or itself", i, j, n - 1));
+  }
+}
+
+enum class PixelStatus { kNotCandidate, kInconsistent, kDuplicate, kEmitted };
+
+// What every pixel test reads: the views, their prepared data and neighbours, and
+// the options turned into float thresholds once.
+struct PixelFuser {
+  PixelFuser(const std::vector<FusionView>& views_in, const std::vector<PreparedView>& prep_in,
+             const std::vector<std::vector<int>>& neighbors_in, const DepthFusionOptions& options_in)
+      : views(views_in),
+        prep(prep_in),
+        neighbors(neighbors_in),
+        options(options_in),
+        max_rel(static_cast<float>(options_in.max_relative_depth_error)),
+        min_cos(static_cast<float>(std::cos(options_in.max_normal_angle_deg * M_PI / 180.0))),
+        min_conf(static_cast<float>(options_in.min_confidence)),
+        k_views(options_in.min_consistent_views) {}
+
+  PixelStatus Fuse(int i, int x, int y, const std::vector<cv::Mat>* consistent, FusedPoint* out) const;
+
+  const std::vector<FusionView>& views;
+  const std::vector<PreparedView>& prep;
+  const std::vector<std::vector<int>>& neighbors;
+  const DepthFusionOptions& options;
+  const float max_rel, min_cos, min_conf;
+  const int k_views;
+};
+
+// Tests pixel (x, y) of view i against its neighbours. With `consistent` (the
+// first pass's masks), a pixel whose witness in an earlier view is itself a
+// consistent source pixel is a duplicate: that view emits the same point.
+PixelStatus PixelFuser::Fuse(int i, int x, int y, const std::vector<cv::Mat>* consistent, FusedPoint* out) const {
+  const FusionView& v = views[i];
+  const PreparedView& p = prep[i];
+  const float d = v.depth.at<float>(y, x);
+  if (!DepthUsable(d, options)) return PixelStatus::kNotCandidate;
+  const float conf = ConfidenceAt(v, p, x, y);
+  if (conf < min_conf) return PixelStatus::kNotCandidate;
+  const Eigen::Vector3f point_in_cam = p.rays[static_cast<size_t>(y) * p.width + x] * d;
+  const Eigen::Vector3f point_in_world = p.R_world_from_cam * (point_in_cam - p.t_cam_from_world);
+  Eigen::Vector3f normal_in_world = Eigen::Vector3f::Zero();
+  if (p.has_normal) {
+    const cv::Vec3f nc = v.normal.at<cv::Vec3f>(y, x);
+    normal_in_world = p.R_world_from_cam * Eigen::Vector3f(nc[0], nc[1], nc[2]);
+  }
+  Eigen::Vector3f sum_point = point_in_world, sum_normal = normal_in_world;
+  Eigen::Vector3f sum_color = Eigen::Vector3f::Zero();
+  int color_count = 0;
+  if (p.has_image) {
+    sum_color = ColorAt(v, p, x, y);
+    color_count = 1;
+  }
+  float sum_conf = conf;
+  int count = 1;
+  bool duplicate = false;
+  for (int j : neighbors[i]) {
+    const FusionView& w = views[j];
+    const PreparedView& q = prep[j];
+    int xj, yj;
+    float zj;
+    if (!ProjectToPixel(w, q, point_in_world, &xj, &yj, &zj)) continue;
+    const float dj = w.depth.at<float>(yj, xj);
+    if (!DepthUsable(dj, options)) continue;
+    if (std::abs(zj - dj) > max_rel * dj) continue;
+    const float cj = ConfidenceAt(w, q, xj, yj);
+    if (cj < min_conf) continue;
+    Eigen::Vector3f nj_world = Eigen::Vector3f::Zero();
+    if (q.has_normal) {
+      const cv::Vec3f nc = w.normal.at<cv::Vec3f>(yj, xj);
+      nj_world = q.R_world_from_cam * Eigen::Vector3f(nc[0], nc[1], nc[2]);
+      if (p.has_normal && normal_in_world.dot(nj_world) < min_cos) continue;
+    }
+    ++count;
+    if (!out) continue;  // first pass: only the count matters
+    if (consistent && j < i && (*consistent)[j].at<uint8_t>(yj, xj)) duplicate = true;
+    const Eigen::Vector3f wj =
+        q.R_world_from_cam * (q.rays[static_cast<size_t>(yj) * q.width + xj] * dj - q.t_cam_from_world);
+    sum_point += wj;
+    sum_normal += nj_world;
+    sum_conf += cj;
+    if (q.has_image) {
+      sum_color += ColorAt(w, q, xj, yj);
+      ++color_count;
+    }
+  }
+  if (count < k_views) return PixelStatus::kInconsistent;
+  if (!out) return PixelStatus::kEmitted;
+  if (duplicate) return PixelStatus::kDuplicate;
+  out->point_in_world = sum_point / static_cast<float>(count);
+  const float nn = sum_normal.norm();
+  out->normal = nn > 1e-6f ? Eigen::Vector3f(sum_normal / nn) : Eigen::Vector3f::Zero();
+  if (color_count > 0) {
+    const Eigen::Vector3f c = sum_color / static_cast<float>(color_count);
+    for (int k = 0; k < 3; ++k) out->color[k] = static_cast<uint8_t>(std::clamp(std::lround(c[k]), 0L, 255L));
+  }
+  out->confidence = sum_conf / static_cast<float>(count);
+  out->num_views = count;
+  return PixelStatus::kEmitted;
+}
+
+// Pass 1 (deduplicate only): which source pixels are consistent.
+std::vector<cv::Mat> MarkConsistentPixels(const PixelFuser& fuser, int step) {
+  const int n = static_cast<int>(fuser.prep.size());
+  std::vector<cv::Mat> consistent(n);
+  tbb::parallel_for(0, n, [&](int i) {
+    const PreparedView& p = fuser.prep[i];
+    consistent[i] = cv::Mat(p.height, p.width, CV_8UC1, cv::Scalar(0));
+    for (int y = 0; y < p.height; y += step)
+      for (int x = 0; x < p.width; x += step)
+        if (fuser.Fuse(i, x, y, nullptr, nullptr) == PixelStatus::kEmitted) consistent[i].at<uint8_t>(y, x) = 1;
+  });
+  return consistent;
+}
+
+// Pass 2 for view i: its points and counts, appended in row order (deterministic).
+void EmitViewPoints(const PixelFuser& fuser, int i, int step, const std::vector<cv::Mat>* consistent,
+                    DepthFusionResult* result) {
+  const PreparedView& p = fuser.prep[i];
+  const int rows = (p.height + step - 1) / step;
+  std::vector<std::vector<FusedPoint>> row_points(rows);
+  std::vector<int64_t> row_candidates(rows, 0), row_inconsistent(rows, 0), row_duplicates(rows, 0);
+  tbb::parallel_for(tbb::blocked_range<int>(0, rows), [&](const tbb::blocked_range<int>& range) {
+    for (int ry = range.begin(); ry < range.end(); ++ry) {
+      const int y = ry * step;
+      for (int x = 0; x < p.width; x += step) {
+        FusedPoint fp;
+        const PixelStatus status = fuser.Fuse(i, x, y, consistent, &fp);
+        if (status == PixelStatus::kNotCandidate) continue;
+        ++row_candidates[ry];
+        if (status == PixelStatus::kInconsistent) ++row_inconsistent[ry];
+        if (status == PixelStatus::kDuplicate) ++row_duplicates[ry];
+        if (status == PixelStatus::kEmitted) row_points[ry].push_back(fp);
+      }
+    }
+  });
+  for (int ry = 0; ry < rows; ++ry) {
+    result->points.insert(result->points.end(), row_points[ry].begin(), row_points[ry].end());
+    result->candidate_pixels += row_candidates[ry];
+    result->inconsistent_pixels += row_inconsistent[ry];
+    result->duplicate_pixels += row_duplicates[ry];
+  }
+}
+
 }  // namespace
 
 DepthFusionResult FuseDepthMaps(const std::vector<FusionView>& views, const DepthFusionOptions& options) {
@@ -165,12 +316,7 @@ DepthFusionResult FuseDepthMaps(const std::vector<FusionView>& views, const Dept
   Timer timer;
   DepthFusionResult result;
   const int n = static_cast<int>(views.size());
-  for (int i = 0; i < n; ++i) {
-    ValidateView(views[i], i);
-    for (int j : views[i].neighbors)
-      if (j < 0 || j >= n || j == i)
-        throw InputError(fmt::format("fusion view {}: neighbour index {} out of range (0..{}) or itself", i, j, n - 1));
-  }
+  ValidateViews(views);
   std::vector<PreparedView> prep(n);
   for (int i = 0; i < n; ++i) prep[i] = Prepare(views[i]);
   result.neighbors.resize(n);
@@ -182,124 +328,11 @@ DepthFusionResult FuseDepthMaps(const std::vector<FusionView>& views, const Dept
     return result;
   }
 
-  const float max_rel = static_cast<float>(options.max_relative_depth_error);
-  const float min_cos = static_cast<float>(std::cos(options.max_normal_angle_deg * M_PI / 180.0));
-  const float min_conf = static_cast<float>(options.min_confidence);
+  const PixelFuser fuser(views, prep, result.neighbors, options);
   const int step = options.pixel_step;
-  const int k_views = options.min_consistent_views;
-  enum Status { kNotCandidate, kInconsistent, kDuplicate, kEmitted };
-
-  // Tests pixel (x, y) of view i against its neighbours. With `consistent` (the
-  // first pass's masks), a pixel whose witness in an earlier view is itself a
-  // consistent source pixel is a duplicate: that view emits the same point.
-  auto fuse_pixel = [&](int i, int x, int y, const std::vector<cv::Mat>* consistent, FusedPoint* out) -> Status {
-    const FusionView& v = views[i];
-    const PreparedView& p = prep[i];
-    const float d = v.depth.at<float>(y, x);
-    if (!DepthUsable(d, options)) return kNotCandidate;
-    const float conf = ConfidenceAt(v, p, x, y);
-    if (conf < min_conf) return kNotCandidate;
-    const Eigen::Vector3f point_in_cam = p.rays[static_cast<size_t>(y) * p.width + x] * d;
-    const Eigen::Vector3f point_in_world = p.R_world_from_cam * (point_in_cam - p.t_cam_from_world);
-    Eigen::Vector3f normal_in_world = Eigen::Vector3f::Zero();
-    if (p.has_normal) {
-      const cv::Vec3f nc = v.normal.at<cv::Vec3f>(y, x);
-      normal_in_world = p.R_world_from_cam * Eigen::Vector3f(nc[0], nc[1], nc[2]);
-    }
-    Eigen::Vector3f sum_point = point_in_world, sum_normal = normal_in_world;
-    Eigen::Vector3f sum_color = Eigen::Vector3f::Zero();
-    int color_count = 0;
-    if (p.has_image) {
-      sum_color = ColorAt(v, p, x, y);
-      color_count = 1;
-    }
-    float sum_conf = conf;
-    int count = 1;
-    bool duplicate = false;
-    for (int j : result.neighbors[i]) {
-      const FusionView& w = views[j];
-      const PreparedView& q = prep[j];
-      int xj, yj;
-      float zj;
-      if (!ProjectToPixel(w, q, point_in_world, &xj, &yj, &zj)) continue;
-      const float dj = w.depth.at<float>(yj, xj);
-      if (!DepthUsable(dj, options)) continue;
-      if (std::abs(zj - dj) > max_rel * dj) continue;
-      const float cj = ConfidenceAt(w, q, xj, yj);
-      if (cj < min_conf) continue;
-      Eigen::Vector3f nj_world = Eigen::Vector3f::Zero();
-      if (q.has_normal) {
-        const cv::Vec3f nc = w.normal.at<cv::Vec3f>(yj, xj);
-        nj_world = q.R_world_from_cam * Eigen::Vector3f(nc[0], nc[1], nc[2]);
-        if (p.has_normal && normal_in_world.dot(nj_world) < min_cos) continue;
-      }
-      ++count;
-      if (!out) continue;  // first pass: only the count matters
-      if (consistent && j < i && (*consistent)[j].at<uint8_t>(yj, xj)) duplicate = true;
-      const Eigen::Vector3f wj =
-          q.R_world_from_cam * (q.rays[static_cast<size_t>(yj) * q.width + xj] * dj - q.t_cam_from_world);
-      sum_point += wj;
-      sum_normal += nj_world;
-      sum_conf += cj;
-      if (q.has_image) {
-        sum_color += ColorAt(w, q, xj, yj);
-        ++color_count;
-      }
-    }
-    if (count < k_views) return kInconsistent;
-    if (!out) return kEmitted;
-    if (duplicate) return kDuplicate;
-    out->point_in_world = sum_point / static_cast<float>(count);
-    const float nn = sum_normal.norm();
-    out->normal = nn > 1e-6f ? Eigen::Vector3f(sum_normal / nn) : Eigen::Vector3f::Zero();
-    if (color_count > 0) {
-      const Eigen::Vector3f c = sum_color / static_cast<float>(color_count);
-      for (int k = 0; k < 3; ++k) out->color[k] = static_cast<uint8_t>(std::clamp(std::lround(c[k]), 0L, 255L));
-    }
-    out->confidence = sum_conf / static_cast<float>(count);
-    out->num_views = count;
-    return kEmitted;
-  };
-
-  // Pass 1 (deduplicate only): which source pixels are consistent.
   std::vector<cv::Mat> consistent;
-  if (options.deduplicate) {
-    consistent.resize(n);
-    tbb::parallel_for(0, n, [&](int i) {
-      consistent[i] = cv::Mat(prep[i].height, prep[i].width, CV_8UC1, cv::Scalar(0));
-      for (int y = 0; y < prep[i].height; y += step)
-        for (int x = 0; x < prep[i].width; x += step)
-          if (fuse_pixel(i, x, y, nullptr, nullptr) == kEmitted) consistent[i].at<uint8_t>(y, x) = 1;
-    });
-  }
-
-  // Pass 2: the points, in view and row order (deterministic).
-  for (int i = 0; i < n; ++i) {
-    const PreparedView& p = prep[i];
-    const int rows = (p.height + step - 1) / step;
-    std::vector<std::vector<FusedPoint>> row_points(rows);
-    std::vector<int64_t> row_candidates(rows, 0), row_inconsistent(rows, 0), row_duplicates(rows, 0);
-    tbb::parallel_for(tbb::blocked_range<int>(0, rows), [&](const tbb::blocked_range<int>& range) {
-      for (int ry = range.begin(); ry < range.end(); ++ry) {
-        const int y = ry * step;
-        for (int x = 0; x < p.width; x += step) {
-          FusedPoint fp;
-          const Status status = fuse_pixel(i, x, y, options.deduplicate ? &consistent : nullptr, &fp);
-          if (status == kNotCandidate) continue;
-          ++row_candidates[ry];
-          if (status == kInconsistent) ++row_inconsistent[ry];
-          if (status == kDuplicate) ++row_duplicates[ry];
-          if (status == kEmitted) row_points[ry].push_back(fp);
-        }
-      }
-    });
-    for (int ry = 0; ry < rows; ++ry) {
-      result.points.insert(result.points.end(), row_points[ry].begin(), row_points[ry].end());
-      result.candidate_pixels += row_candidates[ry];
-      result.inconsistent_pixels += row_inconsistent[ry];
-      result.duplicate_pixels += row_duplicates[ry];
-    }
-  }
+  if (options.deduplicate) consistent = MarkConsistentPixels(fuser, step);
+  for (int i = 0; i < n; ++i) EmitViewPoints(fuser, i, step, options.deduplicate ? &consistent : nullptr, &result);
   result.seconds = timer.ElapsedMs() / 1000.0;
   return result;
 }
