@@ -65,24 +65,31 @@ TEST_P(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
   fs::remove_all(dir);
 }
 
-void LocalizeTinyVenue(const fs::path& dir, const MapBuildOptions& map_options, int* registered_out,
-                       int* within_out, size_t* n_out) {
+// Builds the map of dir/ds/mapping and localises every query of dir/ds/query
+// against it, one result per camera record, in record order.
+std::vector<LocalizationResult> LocalizeQueries(const fs::path& dir, const MapBuildOptions& map_options,
+                                                const Kapture& query) {
   MapBundle built = BuildMapBundle(dir / "ds" / "mapping", map_options);
   auto map = std::make_shared<const MapBundle>(std::move(built));
   LocalizerOptions options;
   options.features = map_options.features;
   auto localizer = Localizer::Create(map, options);
-
-  const Kapture query = ReadKapture(dir / "ds" / "query");
-  const Kapture gt = ReadKapture(dir / "ds" / "query_gt");
-  const size_t n = query.records_camera.size();
-  ASSERT_GT(n, 0u);
-  std::vector<LocalizationResult> results(n);
-  tbb::parallel_for(size_t(0), n, [&](size_t i) {
+  std::vector<LocalizationResult> results(query.records_camera.size());
+  tbb::parallel_for(size_t(0), results.size(), [&](size_t i) {
     const KaptureRecord& record = query.records_camera[i];
     const cv::Mat image = cv::imread(RecordPath(dir / "ds" / "query", record).string(), cv::IMREAD_COLOR);
     results[i] = localizer->Localize(image, query.Sensor(record.sensor_id).camera);
   });
+  return results;
+}
+
+void LocalizeTinyVenue(const fs::path& dir, const MapBuildOptions& map_options, int* registered_out,
+                       int* within_out, size_t* n_out) {
+  const Kapture query = ReadKapture(dir / "ds" / "query");
+  const Kapture gt = ReadKapture(dir / "ds" / "query_gt");
+  const size_t n = query.records_camera.size();
+  ASSERT_GT(n, 0u);
+  const std::vector<LocalizationResult> results = LocalizeQueries(dir, map_options, query);
   int registered = 0, within = 0;
   std::vector<double> t_err, r_err;
   for (size_t i = 0; i < n; ++i) {
@@ -156,21 +163,11 @@ TEST(TumEndToEnd, Fr1DepthMapMedianWithin3cm1deg) {
   MapBuildOptions map_options;
   map_options.source = MapSource::kDepth;
   map_options.progress = false;
-  MapBundle built = BuildMapBundle(dir / "ds" / "mapping", map_options);
-  auto map = std::make_shared<const MapBundle>(std::move(built));
-  LocalizerOptions options;
-  options.features = map_options.features;
-  auto localizer = Localizer::Create(map, options);
   const Kapture query = ReadKapture(dir / "ds" / "query");
   const Kapture gt = ReadKapture(dir / "ds" / "query_gt");
   const size_t n = query.records_camera.size();
   ASSERT_GT(n, 0u);
-  std::vector<LocalizationResult> results(n);
-  tbb::parallel_for(size_t(0), n, [&](size_t i) {
-    const KaptureRecord& record = query.records_camera[i];
-    const cv::Mat image = cv::imread(RecordPath(dir / "ds" / "query", record).string(), cv::IMREAD_COLOR);
-    results[i] = localizer->Localize(image, query.Sensor(record.sensor_id).camera);
-  });
+  const std::vector<LocalizationResult> results = LocalizeQueries(dir, map_options, query);
   int registered = 0;
   std::vector<double> t_err, r_err;
   for (size_t i = 0; i < n; ++i) {
