@@ -413,21 +413,18 @@ ShadedHit ShadeHit(const Renderer& renderer, const Venue& venue, const std::vect
     return out;
   }
   StaticHit sh;
-  if (hit.kind == kRect) {
-    const StaticRect& rect = venue.rects[hit.index];
-    sh.material = rect.material;
-    sh.seed = rect.seed;
-    sh.decals = &rect.decals;
-    sh.box_min = rect.min;
-    sh.box_max = rect.max;
-  } else {
-    const StaticBox& box = venue.boxes[hit.index];
-    sh.material = box.material;
-    sh.seed = box.seed;
-    sh.decals = &box.decals;
-    sh.box_min = box.min;
-    sh.box_max = box.max;
-  }
+  // Rectangles and boxes carry the same surface fields.
+  auto take_surface = [&sh](const auto& surface) {
+    sh.material = surface.material;
+    sh.seed = surface.seed;
+    sh.decals = &surface.decals;
+    sh.box_min = surface.min;
+    sh.box_max = surface.max;
+  };
+  if (hit.kind == kRect)
+    take_surface(venue.rects[hit.index]);
+  else
+    take_surface(venue.boxes[hit.index]);
   sh.axis = hit.axis;
   sh.sign = hit.sign;
   sh.point = p;
