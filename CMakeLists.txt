@@ -103,7 +103,7 @@ set_source_files_properties(${CMAKE_CURRENT_SOURCE_DIR}/depth/network/model_io.c
 dnd_add_library(dnd_mapping mapping DEPS dnd_datasets dnd_fusion dnd_flann Ceres::ceres TBB::tbb)
 target_link_libraries(dnd_mapping PRIVATE SQLiteCpp)
 dnd_add_library(dnd_localize localize DEPS dnd_mapping dnd_flann Ceres::ceres TBB::tbb)
-dnd_add_library(dnd_depth depth DEPS dnd_localize dnd_fusion)
+dnd_add_library(dnd_depth depth DEPS dnd_mapping dnd_fusion)
 # libtorch stays private to depth/: no torch type appears in its public headers.
 target_link_libraries(dnd_depth PRIVATE ${TORCH_LIBRARIES})
 target_include_directories(dnd_depth SYSTEM PRIVATE ${TORCH_INCLUDE_DIRS})
