@@ -37,9 +37,7 @@ void TrainVenueSegmenter(const VenueTrainingOptions& options, const fs::path& bu
   // static TUM room at 0.06 (false people), where the venue model is needed
   // (docs/training.md, "Venue segmenter: trained only where the shipped one fails").
   if (options.keep_shipped_segmenter_iou <= 1) {
-    PersonSegmenterOptions shipped_options;
-    shipped_options.model_path = DefaultSegmenterPath().string();
-    const auto shipped = PersonSegmenter::Load(shipped_options);
+    const auto shipped = PersonSegmenter::Load(PersonSegmenterOptions{});  // no model_path: the shipped one
     const SegmenterAgreement agreement =
         MeasureSegmenterAgreement(*shipped, options.input, bundle, options.agreement_frames);
     report->venue_segmenter.shipped_iou = agreement.overlap.Iou();
