@@ -9,8 +9,9 @@
 #
 #   bench/scale_bench.sh build/dnd WORKDIR [SEED] [N...] [-- MAP FLAGS]
 #   e.g. bench/scale_bench.sh build/dnd /tmp/scale 1 100 400 1600 6400
-# The hall stays the venue preset's (40 x 24 m): N grows the run's density over one venue, not
-# the venue (dnd synth has no hall-size knob yet).
+# By default the hall stays the venue preset's (40 x 24 m): N grows the run's density over one
+# venue. With SCALE_HALL=1 the hall grows with N instead (each side x sqrt(N / 400), so N = 400 is
+# the preset and the frames per square metre stay the same; at most 200 m a side): N grows the venue.
 set -euo pipefail
 dnd=$(realpath "$1"); work=$2; seed=${3:-1}
 shift $(( $# < 3 ? $# : 3 ))
@@ -21,8 +22,14 @@ while [[ $# -gt 0 && $1 != -- ]]; do ns+=("$1"); shift; done
 mkdir -p "$work"
 rows=$work/rows.jsonl; : > "$rows"
 for n in "${ns[@]}"; do
-  ds=$work/venue_${n}_s$seed; m=$work/map_$n; q=$work/query_$n
-  [[ -d $ds ]] || nice "$dnd" synth --preset venue --seed "$seed" --mapping-frames "$n" --train-sequences 0 --threads 2 --out "$ds" >&2
+  hall=(); tag=""
+  if [[ ${SCALE_HALL:-0} == 1 ]]; then
+    read -r length width < <(python3 -c "import math; s = math.sqrt($n / 400); print(min(200, 40 * s), min(200, 24 * s))")
+    hall=(--hall-length "$length" --hall-width "$width"); tag=_hall
+  fi
+  ds=$work/venue${tag}_${n}_s$seed; m=$work/map_$n; q=$work/query_$n
+  [[ -d $ds ]] || nice "$dnd" synth --preset venue --seed "$seed" --mapping-frames "$n" --train-sequences 0 "${hall[@]}" \
+    --threads 2 --out "$ds" >&2
   /usr/bin/time -f "%e %M" -o "$work/map_$n.time" nice "$dnd" map --input "$ds/mapping" --out "$m" --source depth \
     --no-venue-segmenter --no-venue-network --threads 2 "${flags[@]}" > "$work/map_$n.log" 2>&1
   rm -rf "$q"

@@ -48,6 +48,12 @@ void AddSynthCommand(CLI::App& app) {
   sub->add_option("--mapping-fps", options->mapping_fps,
                   "Mapping frames per second of the scene clock, 0.1..60 (default 1; the robot's loop does not change, "
                   "the people move less between frames)");
+  sub->add_option("--hall-length", options->hall_length,
+                  "Hall extent along x, metres, 14..200 (default: preset's: 16 tiny, 24 small, 40 venue). The layout, "
+                  "the mapping robot's loop and the walkers' area follow the hall; with --mapping-frames it grows the "
+                  "venue rather than the run's density");
+  sub->add_option("--hall-width", options->hall_width,
+                  "Hall extent along y, metres, 9..200 (default: preset's: 10 tiny, 14 small, 24 venue)");
   sub->add_option("--query-frames", options->query_frames, "Query frames (default: preset's)");
   sub->add_option("--train-sequences", options->train_sequences, "Train video sequences (default: preset's)");
   sub->add_option("--train-frames", options->train_frames, "Frames per train sequence (default: preset's)");

@@ -485,5 +485,39 @@ TEST(SynthMappingFps, SetsTheClockNotThePath) {
   EXPECT_NE(why.find("mapping_fps"), std::string::npos);
 }
 
+
+// --hall-length / --hall-width: the hall, its mapping loop and its walkers grow with
+// the size asked for (issue 22's venue that grows, not just its run's density).
+TEST(SynthHallSize, TheHallAndItsMappingLoopFollowTheSize) {
+  SynthOptions options;
+  options.preset = SynthPreset::kTiny;
+  options.seed = 3;
+  const synth::SynthScene tiny = synth::BuildSynthScene(options.Resolved());
+  EXPECT_DOUBLE_EQ(tiny.venue.size.x(), 16.0);
+  EXPECT_DOUBLE_EQ(tiny.venue.size.y(), 10.0);
+  options.hall_length = 32;
+  options.hall_width = 20;
+  const synth::SynthScene big = synth::BuildSynthScene(options.Resolved());
+  EXPECT_DOUBLE_EQ(big.venue.size.x(), 32.0);
+  EXPECT_DOUBLE_EQ(big.venue.size.y(), 20.0);
+  // The robot's loop spans the larger hall: its extent grows about in proportion.
+  const auto extent = [](const synth::SynthScene& scene) {
+    Eigen::AlignedBox2d box;
+    for (const auto& frame : scene.mapping) box.extend(frame.cam_from_world.Inverse().translation.head<2>());
+    return box.sizes().eval();
+  };
+  const Eigen::Vector2d small_loop = extent(tiny), big_loop = extent(big);
+  EXPECT_GT(big_loop.x(), 1.6 * small_loop.x());
+  EXPECT_GT(big_loop.y(), 1.6 * small_loop.y());
+  for (const auto& frame : big.mapping) {
+    const Eigen::Vector3d center = frame.cam_from_world.Inverse().translation;
+    EXPECT_TRUE(big.venue.walkable.contains(center.head<2>())) << center.transpose();
+  }
+  options.hall_length = 10;  // below the layout's minimum
+  std::string why;
+  EXPECT_FALSE(options.Resolved().Check(&why));
+  EXPECT_NE(why.find("hall"), std::string::npos);
+}
+
 }  // namespace
 }  // namespace dnd
