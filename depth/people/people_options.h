@@ -74,6 +74,10 @@ struct PersonVerificationOptions {
 // little, painting the background at a person's depth costs much (docs/mapping.md,
 // "Masks grown through the map"). pixels 0 = off (`--mask-growth`).
 struct MaskGrowthOptions {
+  // Pixels at any image size, unlike the areas above: scaled with the width (30 at
+  // 640x480) it moved TUM fr1 dev 0.0495 -> 0.0517 (more false people grown in a
+  // static room) for Bonn 0.0911 / 0.1688 -> 0.0909 / 0.1680 (docs/depth_baselines.md,
+  // "Which thresholds scale with the image").
   int pixels = 15;
   int bridge_pixels = 2;
   double label_probability = 0.1;
