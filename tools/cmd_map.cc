@@ -65,11 +65,6 @@ void RunPartitionedMap(const MapFlags& flags, const PartitionFlags& part_flags) 
     throw InputError(
         "dnd map: --partitions splits the recording by its known poses; --poses unknown is not "
         "supported (clustering the retrieval graph of an unposed recording is not built)");
-  if (options.source == MapSource::kSfm)
-    throw InputError(
-        "dnd map: --partitions builds --source depth maps only (a partitioned SfM build is not "
-        "supported yet)");
-  if (options.mvs) throw InputError("dnd map: --partitions does not support --mvs yet");
   PartitionOptions split;
   split.partitions = part_flags.partitions;
   split.images_per_partition = part_flags.images_per_partition;

@@ -132,6 +132,30 @@ TEST(PartitionedMap, InProcessMergeLocalisesAsTheSingleBuildAndServes) {
   fs::remove_all(dir);
 }
 
+// An image-only map partitions too: each part triangulates its images' matches at
+// the recording's poses (in the world frame, so the parts need no alignment), and
+// the merge joins the points that the overlap's images observe in both parts.
+TEST(PartitionedMap, SfmPartsJoinTheirPointsThroughTheOverlap) {
+  DND_REQUIRE_WORLD(World());
+  const fs::path dir = test::MakeTempDir("dnd_partitioned_sfm");
+  const fs::path merged_dir = dir / "map";
+  std::string out;
+  ASSERT_EQ(test::RunCommand(PartitionedMap(merged_dir) + " --source sfm --json " + (dir / "merge.json").string(),
+                             &out),
+            0)
+      << test::Tail(out);
+  const MapBundle merged = MapBundle::Load(merged_dir);
+  EXPECT_EQ(merged.info["source"], "sfm");
+  EXPECT_EQ(merged.images.size(), MapBundle::Load(World().map).images.size());
+  const nlohmann::json report = nlohmann::json::parse(ReadTextFile(dir / "merge.json"));
+  // tiny seed 7: 1,651 points, 566 copies joined across the cut (with --mvs, session 18).
+  EXPECT_GT(report["points_joined"].get<int64_t>(), 200);
+  EXPECT_GT(merged.points.size(), 1000u);
+  // A single sfm build of this venue: 0.733 at (0.25 m, 2 deg).
+  EXPECT_GE(Recall(merged_dir, dir), 0.6);
+  fs::remove_all(dir);
+}
+
 TEST(PartitionedMap, RefusesWhatItCannotSplit) {
   DND_REQUIRE_WORLD(World());
   const fs::path dir = test::MakeTempDir("dnd_partitioned_refusals");
@@ -143,7 +167,6 @@ TEST(PartitionedMap, RefusesWhatItCannotSplit) {
       {"--partitions 41", "41 partitions for 40 images"},
       {"--partitions 20 --partition-overlap 0", "need at least 3"},
       {"--partitions 2 --poses unknown --source sfm", "--poses unknown is not supported"},
-      {"--partitions 2 --source sfm", "--source depth maps only"},
       {"--scheduler slurm", "for partitioned builds"},
       {"--partition-index 0", "needs --partition-plan"},
   };
