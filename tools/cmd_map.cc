@@ -59,12 +59,10 @@ void RunPartitionJob(const PartitionPlan& plan, int index, int threads) {
 
 void RunPartitionedMap(const MapFlags& flags, const PartitionFlags& part_flags) {
   const MapBuildOptions options = MapBuildOptionsFrom(flags);
-  // The split needs the camera positions; an unposed recording would be clustered on
-  // its retrieval graph, which is not built.
-  if (options.poses == MapPoses::kUnknown)
-    throw InputError(
-        "dnd map: --partitions splits the recording by its known poses; --poses unknown is not "
-        "supported (clustering the retrieval graph of an unposed recording is not built)");
+  // The split needs the camera positions. With --poses unknown they are the recorded
+  // positions the build aligns its SfM to anyway, so every part lands in the one world
+  // frame; a recording without any would be clustered on its retrieval graph, which
+  // is not built (MakePartitionPlan refuses it).
   PartitionOptions split;
   split.partitions = part_flags.partitions;
   split.images_per_partition = part_flags.images_per_partition;

@@ -135,7 +135,7 @@ TEST(PartitionedMap, InProcessMergeLocalisesAsTheSingleBuildAndServes) {
 // An image-only map partitions too: each part triangulates its images' matches at
 // the recording's poses (in the world frame, so the parts need no alignment), and
 // the merge joins the points that the overlap's images observe in both parts.
-TEST(PartitionedMap, SfmPartsJoinTheirPointsThroughTheOverlap) {
+TEST(PartitionedMap, SfmPartsKnownOrUnknownPosesJoinTheirPointsThroughTheOverlap) {
   DND_REQUIRE_WORLD(World());
   const fs::path dir = test::MakeTempDir("dnd_partitioned_sfm");
   const fs::path merged_dir = dir / "map";
@@ -153,6 +153,22 @@ TEST(PartitionedMap, SfmPartsJoinTheirPointsThroughTheOverlap) {
   EXPECT_GT(merged.points.size(), 1000u);
   // A single sfm build of this venue: 0.733 at (0.25 m, 2 deg).
   EXPECT_GE(Recall(merged_dir, dir), 0.6);
+
+  // Unknown poses: each part runs the mapper and is aligned to the recorded positions,
+  // so the parts share the world frame and their points join as above. Parts of 27
+  // images are small for the mapper (session 18: part 1 registered 19 of 27; recall
+  // 0.667 against a single build's 0.867 at (0.25 m, 2 deg)).
+  const fs::path unposed_dir = dir / "unposed";
+  ASSERT_EQ(test::RunCommand(PartitionedMap(unposed_dir) + " --source sfm --poses unknown --json " +
+                                 (dir / "unposed.json").string(),
+                             &out),
+            0)
+      << test::Tail(out);
+  const MapBundle unposed = MapBundle::Load(unposed_dir);
+  EXPECT_EQ(unposed.info["poses"], "unknown");
+  EXPECT_GE(unposed.images.size(), 36u);
+  EXPECT_GT(nlohmann::json::parse(ReadTextFile(dir / "unposed.json"))["points_joined"].get<int64_t>(), 100);
+  EXPECT_GE(Recall(unposed_dir, dir), 0.5);
   fs::remove_all(dir);
 }
 
@@ -166,7 +182,6 @@ TEST(PartitionedMap, RefusesWhatItCannotSplit) {
   } cases[] = {
       {"--partitions 41", "41 partitions for 40 images"},
       {"--partitions 20 --partition-overlap 0", "need at least 3"},
-      {"--partitions 2 --poses unknown --source sfm", "--poses unknown is not supported"},
       {"--scheduler slurm", "for partitioned builds"},
       {"--partition-index 0", "needs --partition-plan"},
   };
