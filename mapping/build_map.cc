@@ -328,12 +328,11 @@ std::vector<std::pair<int, int>> SelectPairs(const std::vector<BuildImage>& imag
   return SelectImagePairs(static_cast<int>(images.size()), pair_poses, pair_descriptors, pair_options);
 }
 
-// --source depth: the lifted keypoints joined into tracks along the pairs' matches;
-// with the transient test, the points the recording saw through removed.
+// --source depth: the lifted keypoints joined into tracks along the pairs' matches.
 void TracksFromDepth(const std::vector<BuildImage>& images, const Kapture& kapture,
-                     const std::vector<std::pair<int, int>>& pairs, const std::vector<TransientView>* transient_views,
-                     const MapBuildOptions& options, std::vector<MapPoint>* points,
-                     std::vector<std::vector<int32_t>>* point_ids, MapBuildReport* report) {
+                     const std::vector<std::pair<int, int>>& pairs, const MapBuildOptions& options,
+                     std::vector<MapPoint>* points, std::vector<std::vector<int32_t>>* point_ids,
+                     MapBuildReport* report) {
   std::vector<DepthTrackView> views(images.size());
   for (size_t i = 0; i < images.size(); ++i) {
     views[i].camera = &kapture.Sensor(images[i].camera_id).camera;
@@ -345,11 +344,6 @@ void TracksFromDepth(const std::vector<BuildImage>& images, const Kapture& kaptu
   DepthTracksResult tracks = MergeDepthTracks(views, pairs, options.depth);
   *points = std::move(tracks.points);
   *point_ids = std::move(tracks.point_ids);
-  if (transient_views) {
-    Timer transient_timer;
-    report->transients.sparse_removed = RemoveTransientPoints(*transient_views, options.transients, points, point_ids);
-    report->transients.seconds += transient_timer.ElapsedMs() / 1000.0;
-  }
   int64_t no_depth = 0, edge = 0, total = 0;
   for (const BuildImage& im : images) {
     no_depth += im.lifted.num_no_depth;
@@ -476,9 +470,17 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   std::vector<std::vector<int32_t>> point_ids;
   std::vector<char> in_bundle(images.size(), 1);
   if (source == MapSource::kDepth) {
-    TracksFromDepth(images, kapture, pairs, transient_test ? &transient_views : nullptr, options, &points, &point_ids,
-                    &report);
+    TracksFromDepth(images, kapture, pairs, options, &points, &point_ids, &report);
     clock.Done("tracks");
+    // The points the recording saw through, timed apart from the track merge: the two
+    // grow differently with the run (docs/mapping.md, "Scaling with the mapping run").
+    if (transient_test) {
+      Timer transient_timer;
+      report.transients.sparse_removed =
+          RemoveTransientPoints(transient_views, options.transients, &points, &point_ids);
+      report.transients.seconds += transient_timer.ElapsedMs() / 1000.0;
+      clock.Done("transient_points");
+    }
   } else {
     SfmOutput sfm = RunSfm(images, kapture, kapture_dir, plan.known, pairs, options, &report, &clock);
     points = std::move(sfm.points);
