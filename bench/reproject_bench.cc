@@ -1,7 +1,8 @@
 // MapReprojector::Reproject alone at a dataset's ground-truth query poses, with the default
 // options (the baseline) and, alternated pose by pose so that all see the same
 // machine, with every dense point projected (no culling by view, no levels of
-// detail) and at each --lod points per pixel. Per variant: time per call and its
+// detail), without the free-space test and with it on every point, and at each
+// --lod points per pixel. Per variant: time per call and its
 // stages (ReprojectStats), the share of the dense cloud drawn, how its prior differs
 // from the baseline's (frames whose depth, colour and point ids are the same bytes;
 // abs_rel over the pixels both have; the ratio of their pixel counts) and from the
@@ -126,6 +127,14 @@ int main(int argc, char** argv) {
     variants[1].name = "every_point";
     variants[1].options.cull_blocks = false;
     variants[1].options.lod_points_per_px = 0;
+    // The free-space test (ReprojectOptions::test_free_space) off, and on for every
+    // drawn point instead of only the dense points with observing views.
+    variants.emplace_back();
+    variants.back().name = "no_free_space";
+    variants.back().options.test_free_space = false;
+    variants.emplace_back();
+    variants.back().name = "free_space_all_points";
+    variants.back().options.free_space_all_points = true;
     for (double lod : lods) {
       Variant v;
       v.name = "lod_" + std::to_string(lod);
@@ -166,6 +175,7 @@ int main(int argc, char** argv) {
           variant.stages["project"].push_back(s.project_ms);
           variant.stages["discs"].push_back(s.discs_ms);
           variant.stages["zbuffer"].push_back(s.zbuffer_ms);
+          variant.stages["free_space"].push_back(s.free_space_ms);
           variant.stages["output"].push_back(s.output_ms);
           variant.drawn_fraction.push_back(s.dense_points > 0 ? double(s.dense_drawn) / s.dense_points : 0.0);
           if (round == 0)

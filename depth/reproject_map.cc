@@ -9,10 +9,12 @@
 #include "core/error.h"
 #include "core/timer.h"
 #include "depth/internal/field_of_view.h"
+#include "depth/internal/free_space_grid.h"
 #include "depth/internal/map_visibility.h"
 #include "depth/internal/pixel_projection.h"
 #include "depth/internal/project_candidates.h"
 #include "depth/internal/splat_zbuffer.h"
+#include "depth/internal/withhold_behind_unseen.h"
 
 namespace dnd {
 
@@ -33,6 +35,8 @@ bool ReprojectOptions::Check(std::string* why) const {
   if (!(max_distance_ratio >= 1)) return fail("max_distance_ratio must be >= 1");
   if (!(disc_spacing_factor >= 0)) return fail("disc_spacing_factor must be >= 0");
   if (max_disc_px < 1 || max_disc_px > 256) return fail("max_disc_px must be in [1, 256]");
+  if (!(free_space_margin >= 0)) return fail("free_space_margin must be >= 0 m");
+  if (!(free_space_min_unseen > 0)) return fail("free_space_min_unseen must be > 0 m");
   if (!(lod_points_per_px >= 0)) return fail("lod_points_per_px must be >= 0");
   if (!(min_depth > 0) || !(max_depth > min_depth))
     return fail("depth range must satisfy 0 < min_depth < max_depth");
@@ -99,6 +103,12 @@ MapReprojector::MapReprojector(const MapBundle& map)
     blocks_ = std::make_shared<const DenseBlockIndex>(DenseBlockIndex::Build(map.dense));
   if ((!map.points.empty() || blocks_->any_views()) && !map.images.empty())
     visibility_ = std::make_unique<const internal::MapVisibility>(map);
+  // Only an MVS cloud's thousands of rays per view carve the venue densely enough
+  // (see ReprojectOptions::test_free_space): sparse and sensor-depth maps skip it.
+  if (visibility_ && blocks_->any_views()) {
+    auto grid = std::make_unique<const internal::FreeSpaceGrid>(map);
+    if (!grid->empty()) free_space_ = std::move(grid);
+  }
 }
 
 MapReprojector::~MapReprojector() = default;
@@ -149,6 +159,13 @@ SparsePrior MapReprojector::Reproject(const Camera& camera, const Rigid3d& cam_f
   const internal::DiscTest is_disc{use_discs ? visibility : nullptr, modeled_end};
   internal::SplatAndOcclude(view, candidates, is_disc, &zbuffer, &winner, &local_min);
   stats.zbuffer_ms = timer.ElapsedMs();
+  timer.Restart();
+  if (options.test_free_space && free_space_) {
+    const internal::UnseenTest test{options.free_space_margin, options.free_space_min_unseen};
+    stats.withheld_px = internal::WithholdBehindUnseen(map_, view, candidates, *free_space_, test,
+                                                       options.free_space_all_points, winner, &zbuffer);
+  }
+  stats.free_space_ms = timer.ElapsedMs();
   timer.Restart();
   internal::WritePrior(map_, candidates, zbuffer, winner, local_min, options.see_through_ratio, &prior);
   stats.output_ms = timer.ElapsedMs();

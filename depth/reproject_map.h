@@ -60,6 +60,25 @@ struct ReprojectOptions {
   // test_visibility. A disc reaches at most max_disc_px from its point's pixel.
   double disc_spacing_factor = 2.5;
   int max_disc_px = 32;  // pixels
+  // Free space (depth/internal/free_space_grid.h): the map's observations (sparse
+  // and dense) carve a 10 cm voxel grid along their rays, once per map. A z-buffer
+  // winner whose segment from the query camera crosses at least
+  // free_space_min_unseen metres of space no mapping ray passed through, in one run
+  // with carved space before and after it, is behind a surface the map never
+  // captured (an untextured pillar that MVS gave no depth): withheld, its pixels
+  // left empty. free_space_margin metres at both ends of the segment are not tested
+  // (the query may stand where no mapping ray passed, and rays converge on a point
+  // only near it). Tested are dense points with observing views (MVS), whose
+  // thousands of rays per view carve the venue densely; free_space_all_points tests
+  // sparse points and observer-less dense points too (docs/mapping.md, "A
+  // free-space test at query time"). The grid exists only for maps whose dense
+  // cloud has observing views: a sparse map's few hundred rays per image carve it
+  // full of holes, and on the tiny `--dense` maps testing every point cost the
+  // `dnd query` F+B 0.02-0.05.
+  bool test_free_space = true;
+  double free_space_margin = 0.3;      // metres, >= 0
+  double free_space_min_unseen = 0.3;  // metres, > 0
+  bool free_space_all_points = false;
   double min_depth = 0.1;         // metres
   double max_depth = 50.0;        // metres
   bool use_dense = true;          // also project map.dense when present
@@ -93,6 +112,8 @@ struct ReprojectStats {
   double project_ms = 0;     // culling, projection, per-point visibility
   double discs_ms = 0;       // disc occlusion
   double zbuffer_ms = 0;     // splats, see-through window, footprint occlusion
+  double free_space_ms = 0;  // the free-space test of the winners
+  int64_t withheld_px = 0;   // pixels the free-space test left empty
   double output_ms = 0;      // the prior's images
 };
 
@@ -107,6 +128,7 @@ struct SparsePrior {
 
 namespace internal {
 class MapVisibility;
+class FreeSpaceGrid;
 }
 
 // A map prepared for depth priors: holds a reference to the map and owns what is
@@ -118,6 +140,8 @@ class MapVisibility;
 //   points with views) and database images: observers, tangent planes, spacing,
 //   free-space carving (0.15 s for the 21k points and 95 images of the TUM dev map,
 //   2 loaded cores);
+// - the free-space grid, carved along the same observations, when the dense cloud
+//   has observing views (MVS): 2 s for tiny's 280k MVS points and 40 images;
 // - per query camera with distortion, where its distortion does not fold (the few
 //   cameras seen last, built at their first query).
 // Whoever holds the map for queries holds one (TrainDataset per source; DepthPipeline,
@@ -144,6 +168,9 @@ class MapReprojector {
   // Whether the map has a visibility model (observed points and database images);
   // without one, ReprojectOptions::test_visibility has no effect.
   bool has_visibility() const { return visibility_ != nullptr; }
+  // Whether the map has a free-space grid (a dense cloud with observing views);
+  // without one, ReprojectOptions::test_free_space has no effect.
+  bool has_free_space() const { return free_space_ != nullptr; }
 
  private:
   class FoldFreeByCamera;
@@ -152,6 +179,7 @@ class MapReprojector {
   size_t num_points_ = 0, num_dense_ = 0;                      // map's counts when built
   std::shared_ptr<const DenseBlockIndex> blocks_;              // never null; empty without map.dense
   std::unique_ptr<const internal::MapVisibility> visibility_;  // null: none
+  std::unique_ptr<const internal::FreeSpaceGrid> free_space_;  // null: none (no observations)
   std::unique_ptr<FoldFreeByCamera> fold_free_;
 };
 

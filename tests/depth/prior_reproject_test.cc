@@ -553,9 +553,16 @@ TEST(PriorVisibility, DenseBackOfAWallObservedFromTheOtherSideIsDropped) {
   EXPECT_GT(cv::countNonZero(MapReprojector(unobserved).Reproject(TestCamera(), Rigid3d()).depth),
             8000);  // ~125 x 75 px
 
-  // Seen from behind the observers, the same wall is drawn.
+  // Seen from behind the observers, the same wall is drawn. (The free-space test
+  // withholds some of its edge: from 1 m behind the one view, the rays to the
+  // wall's rim run outside and back into the cone that view carved, a known
+  // limitation of the test, docs/mapping.md "A free-space test at query time".)
   const Rigid3d behind = LookFrom({0, 0, 9}, {0, 0, -1});
-  EXPECT_GT(cv::countNonZero(MapReprojector(map).Reproject(TestCamera(), behind).depth), 4000);  // ~100 x 60 px
+  ReprojectOptions no_free_space;
+  no_free_space.test_free_space = false;
+  EXPECT_GT(cv::countNonZero(MapReprojector(map).Reproject(TestCamera(), behind, no_free_space).depth),
+            4000);  // ~100 x 60 px
+  EXPECT_GT(cv::countNonZero(MapReprojector(map).Reproject(TestCamera(), behind).depth), 3000);
 }
 
 TEST(PriorVisibility, DensePointTheViewsLookedThroughIsDropped) {
