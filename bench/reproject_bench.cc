@@ -127,13 +127,14 @@ int main(int argc, char** argv) {
     variants[1].name = "every_point";
     variants[1].options.cull_blocks = false;
     variants[1].options.lod_points_per_px = 0;
-    // The free-space test (ReprojectOptions::test_free_space) off, and on for every
-    // drawn point instead of only the dense points with observing views.
+    // The free-space test (ReprojectOptions::test_free_space, off by default) on for
+    // the dense points with observing views, and on for every drawn point.
     variants.emplace_back();
-    variants.back().name = "no_free_space";
-    variants.back().options.test_free_space = false;
+    variants.back().name = "free_space";
+    variants.back().options.test_free_space = true;
     variants.emplace_back();
     variants.back().name = "free_space_all_points";
+    variants.back().options.test_free_space = true;
     variants.back().options.free_space_all_points = true;
     for (double lod : lods) {
       Variant v;

@@ -105,10 +105,17 @@ MapReprojector::MapReprojector(const MapBundle& map)
     visibility_ = std::make_unique<const internal::MapVisibility>(map);
   // Only an MVS cloud's thousands of rays per view carve the venue densely enough
   // (see ReprojectOptions::test_free_space): sparse and sensor-depth maps skip it.
-  if (visibility_ && blocks_->any_views()) {
-    auto grid = std::make_unique<const internal::FreeSpaceGrid>(map);
+  free_space_eligible_ = visibility_ && blocks_->any_views();
+}
+
+const internal::FreeSpaceGrid* MapReprojector::FreeSpace() const {
+  if (!free_space_eligible_) return nullptr;
+  // Carved on first use: the test is off by default and the grid costs seconds.
+  std::call_once(free_space_once_, [this] {
+    auto grid = std::make_unique<const internal::FreeSpaceGrid>(map_);
     if (!grid->empty()) free_space_ = std::move(grid);
-  }
+  });
+  return free_space_.get();
 }
 
 MapReprojector::~MapReprojector() = default;
@@ -160,9 +167,9 @@ SparsePrior MapReprojector::Reproject(const Camera& camera, const Rigid3d& cam_f
   internal::SplatAndOcclude(view, candidates, is_disc, &zbuffer, &winner, &local_min);
   stats.zbuffer_ms = timer.ElapsedMs();
   timer.Restart();
-  if (options.test_free_space && free_space_) {
+  if (const internal::FreeSpaceGrid* grid = options.test_free_space ? FreeSpace() : nullptr) {
     const internal::UnseenTest test{options.free_space_margin, options.free_space_min_unseen};
-    stats.withheld_px = internal::WithholdBehindUnseen(map_, view, candidates, *free_space_, test,
+    stats.withheld_px = internal::WithholdBehindUnseen(map_, view, candidates, *grid, test,
                                                        options.free_space_all_points, winner, &zbuffer);
   }
   stats.free_space_ms = timer.ElapsedMs();

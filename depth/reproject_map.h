@@ -12,6 +12,7 @@
 // by a MapReprojector, and owned by it; nothing is kept between reprojectors.
 #include <cstdint>
 #include <memory>
+#include <mutex>
 #include <string>
 #include <vector>
 
@@ -75,7 +76,10 @@ struct ReprojectOptions {
   // cloud has observing views: a sparse map's few hundred rays per image carve it
   // full of holes, and on the tiny `--dense` maps testing every point cost the
   // `dnd query` F+B 0.02-0.05.
-  bool test_free_space = true;
+  // Off by default: on the MVS maps it lowers the prior's AbsRel 3-4x where a pillar
+  // was unmapped, but `dnd query` does not gain (mean F+B 0.1922 -> 0.1938 on tiny
+  // seeds 1, 7, 11) while a reprojection costs ~2x (`dnd depth --free-space-test`).
+  bool test_free_space = false;
   double free_space_margin = 0.3;      // metres, >= 0
   double free_space_min_unseen = 0.3;  // metres, > 0
   bool free_space_all_points = false;
@@ -169,8 +173,9 @@ class MapReprojector {
   // without one, ReprojectOptions::test_visibility has no effect.
   bool has_visibility() const { return visibility_ != nullptr; }
   // Whether the map has a free-space grid (a dense cloud with observing views);
-  // without one, ReprojectOptions::test_free_space has no effect.
-  bool has_free_space() const { return free_space_ != nullptr; }
+  // without one, ReprojectOptions::test_free_space has no effect. Carves the grid
+  // if no call has yet.
+  bool has_free_space() const { return FreeSpace() != nullptr; }
 
  private:
   class FoldFreeByCamera;
@@ -179,7 +184,11 @@ class MapReprojector {
   size_t num_points_ = 0, num_dense_ = 0;                      // map's counts when built
   std::shared_ptr<const DenseBlockIndex> blocks_;              // never null; empty without map.dense
   std::unique_ptr<const internal::MapVisibility> visibility_;  // null: none
-  std::unique_ptr<const internal::FreeSpaceGrid> free_space_;  // null: none (no observations)
+  // The free-space grid, carved by the first call that asks for it (FreeSpace()).
+  const internal::FreeSpaceGrid* FreeSpace() const;
+  bool free_space_eligible_ = false;
+  mutable std::once_flag free_space_once_;
+  mutable std::unique_ptr<const internal::FreeSpaceGrid> free_space_;  // null: none (no observations)
   std::unique_ptr<FoldFreeByCamera> fold_free_;
 };
 

@@ -34,6 +34,7 @@ struct DepthFlags {
   double preview_max_depth = 10.0;
   int splat_radius = 1;
   double occlusion_footprint = 0.1;
+  bool free_space_test = false;
   double verify_masks = 0.0;
   int mask_growth = MaskGrowthOptions().pixels;
   std::string second_opinion = SecondOpinionOptions().model_path;
@@ -61,6 +62,7 @@ void RunDepth(const DepthFlags& flags) {
   options.completion.threads = flags.threads;
   options.reproject.splat_radius = flags.splat_radius;
   options.reproject.occlusion_footprint = flags.occlusion_footprint;
+  options.reproject.test_free_space = flags.free_space_test;
   options.occluders.source = OccluderMaskSourceFromString(flags.masks);
   options.completion.people.verification.min_inconsistent = flags.verify_masks;
   options.completion.people.growth.pixels = flags.mask_growth;
@@ -227,6 +229,10 @@ void AddDepthCommand(CLI::App& app) {
                   "Metres each map point hides around it (drops points seen through sparsely mapped "
                   "surfaces; about the map's point spacing; 0 = off)")
       ->capture_default_str();
+  sub->add_flag("--free-space-test", flags->free_space_test,
+                "On maps with an MVS cloud (--mvs), withhold map points whose line from the camera crosses space "
+                "no mapping view saw, between space they did (an unmapped untextured pillar): the prior's AbsRel "
+                "falls 3-4x there, the completed depth does not gain, a reprojection costs ~2x (docs/mapping.md)");
   sub->add_option("--threads", flags->threads, "Worker threads (0 = all cores)")->capture_default_str();
   sub->callback([flags] { RunDepth(*flags); });
 }

@@ -98,10 +98,14 @@ TEST(PriorFreeSpace, WallIsNotDrawnThroughAnUntexturedPillar) {
   const MapBundle map = WallMappedPastAnUntexturedPillar();
   const MapReprojector reprojector(map);
   ASSERT_TRUE(reprojector.has_free_space());
-  ReprojectOptions off;
+  // The default leaves the test off (it costs a reprojection ~2x and did not improve
+  // `dnd query`): the default draws what the test-off options do.
+  ReprojectOptions off, on;
   off.test_free_space = false;
+  on.test_free_space = true;
   const SparsePrior without = reprojector.Reproject(TestCamera(), Rigid3d(), off);
-  const SparsePrior with = reprojector.Reproject(TestCamera(), Rigid3d());
+  const SparsePrior with = reprojector.Reproject(TestCamera(), Rigid3d(), on);
+  EXPECT_EQ(cv::countNonZero(reprojector.Reproject(TestCamera(), Rigid3d()).depth != without.depth), 0);
   // The pillar covers |u - 159.5| < 250 * 0.3 / 3.3 = 22.7 px at its back face.
   const int pillar_u0 = 140, pillar_u1 = 180, pillar_pixels = (pillar_u1 - pillar_u0) * 120;
   // Without the test the wall behind the pillar is drawn: nothing in the map is in front of it.
@@ -150,7 +154,9 @@ TEST(PriorFreeSpace, MapWithoutObservationsCarvesNothing) {
   EXPECT_FALSE(reprojector.has_free_space());
   EXPECT_TRUE(internal::FreeSpaceGrid(map).empty());
   // Sensor-depth clouds keep their prior: the wall shows through (nothing knows better).
-  const SparsePrior prior = reprojector.Reproject(TestCamera(), Rigid3d());
+  ReprojectOptions on;
+  on.test_free_space = true;
+  const SparsePrior prior = reprojector.Reproject(TestCamera(), Rigid3d(), on);
   EXPECT_GT(PixelsAtDepth(prior.depth, 140, 180, kWallZ, 0.01), 0.9 * 40 * 120);
   EXPECT_EQ(prior.stats.withheld_px, 0);
 }

@@ -562,7 +562,9 @@ TEST(PriorVisibility, DenseBackOfAWallObservedFromTheOtherSideIsDropped) {
   no_free_space.test_free_space = false;
   EXPECT_GT(cv::countNonZero(MapReprojector(map).Reproject(TestCamera(), behind, no_free_space).depth),
             4000);  // ~100 x 60 px
-  EXPECT_GT(cv::countNonZero(MapReprojector(map).Reproject(TestCamera(), behind).depth), 3000);
+  ReprojectOptions free_space;
+  free_space.test_free_space = true;
+  EXPECT_GT(cv::countNonZero(MapReprojector(map).Reproject(TestCamera(), behind, free_space).depth), 3000);
 }
 
 TEST(PriorVisibility, DensePointTheViewsLookedThroughIsDropped) {
