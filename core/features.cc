@@ -38,8 +38,28 @@ bool FeatureOptions::Check(std::string* why) const {
   if (first_octave != -1 && first_octave != 0) return fail("features.first_octave must be -1 or 0");
   if (double_below_long_side < 0) return fail("features.double_below_long_side must be >= 0");
   if (target_features < 0) return fail("features.target_features must be >= 0 (0 = off)");
+  if (soft_target_features < 0) return fail("features.soft_target_features must be >= 0 (0 = off)");
   if (!(min_contrast_threshold > 0)) return fail("features.min_contrast_threshold must be > 0");
+  if (!(full_contrast_spread >= 0 && full_contrast_spread <= 1))
+    return fail("features.full_contrast_spread must be in [0, 1] (0 = absolute thresholds)");
   return true;
+}
+
+double FeatureOptions::ContrastScale(double spread) const {
+  // The bound keeps a flat image's thresholds above zero (OpenCV would then keep every
+  // extremum of its noise).
+  constexpr double kMinScale = 1.0 / 20.0;
+  if (!(full_contrast_spread > 0) || spread >= full_contrast_spread) return 1.0;
+  return std::max(kMinScale, spread / full_contrast_spread);
+}
+
+int FeatureOptions::TargetFor(const cv::Size& size, double spread) const {
+  const bool soft = full_contrast_spread > 0 && spread < full_contrast_spread;
+  const int wanted = std::max(target_features, soft ? soft_target_features : 0);
+  // The target is for 640x480, scaled by the image's pixel count.
+  int target = static_cast<int>(std::lround(wanted * (static_cast<double>(size.area()) / (640.0 * 480.0))));
+  if (max_features > 0) target = std::min(target, max_features);
+  return target;
 }
 
 namespace {
@@ -80,6 +100,27 @@ void DetectSift(const cv::Mat& gray, const cv::Mat& mask, int octave, double con
   }
 }
 
+// The 1st to 99th percentile of an 8-bit image's grey levels (over `mask` when given),
+// as a share of 255; 1 for other depths (their range is not known).
+double GreySpread(const cv::Mat& gray, const cv::Mat& mask) {
+  if (gray.depth() != CV_8U) return 1.0;
+  const int channels[] = {0}, bins[] = {256};
+  const float range[] = {0.f, 256.f};
+  const float* ranges[] = {range};
+  cv::Mat hist;
+  cv::calcHist(&gray, 1, channels, mask, hist, 1, bins, ranges);
+  const double total = cv::sum(hist)[0];
+  if (total <= 0) return 1.0;
+  int lo = -1, hi = -1;
+  double seen = 0;
+  for (int v = 0; v < 256; ++v) {
+    seen += hist.at<float>(v);
+    if (lo < 0 && seen >= 0.01 * total) lo = v;
+    if (hi < 0 && seen >= 0.99 * total) hi = v;
+  }
+  return (hi - lo) / 255.0;
+}
+
 }  // namespace
 
 Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options, const cv::Mat& mask,
@@ -96,24 +137,26 @@ Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options, co
   }
   FeatureReport done;
   done.first_octave = options.FirstOctaveFor(gray.size());
-  done.contrast_threshold = options.contrast_threshold;
+  if (options.full_contrast_spread > 0) done.grey_spread = GreySpread(gray, mask);
+  done.contrast_scale = options.ContrastScale(done.grey_spread);
+  const double nominal_threshold = options.contrast_threshold * done.contrast_scale;
+  const double floor_threshold = options.min_contrast_threshold * done.contrast_scale;
+  done.contrast_threshold = nominal_threshold;
   Features features;
   cv::Mat raw;
-  DetectSift(gray, mask, done.first_octave, options.contrast_threshold, options.max_features, options,
-             &features.keypoints, &raw);
+  DetectSift(gray, mask, done.first_octave, nominal_threshold, options.max_features, options, &features.keypoints,
+             &raw);
   done.nominal_count = static_cast<int>(features.keypoints.size());
-  // The target is for 640x480, scaled by the image's pixel count; max_features bounds it.
-  int target = static_cast<int>(std::lround(options.target_features * (static_cast<double>(gray.total()) / (640.0 * 480.0))));
-  if (options.max_features > 0) target = std::min(target, options.max_features);
-  if (target > 0 && done.nominal_count < target && options.min_contrast_threshold < options.contrast_threshold) {
+  const int target = options.TargetFor(gray.size(), done.grey_spread);
+  if (target > 0 && done.nominal_count < target && floor_threshold < nominal_threshold) {
     // The threshold lowered until the count reaches the target. OpenCV keeps the
     // strongest `target` keypoints by response (|DoG| at the extremum, what the
     // threshold bounds), i.e. those a threshold lowered just far enough keeps. The
     // first try is at the threshold the first count predicts (on TUM frames, soft
     // or not, the count grows about as 1 / threshold below the default), aimed at
     // 1.5x the target; the floor only when that falls short (a third pass).
-    const double predicted = options.contrast_threshold * std::max(1, done.nominal_count) / (1.5 * target);
-    double threshold = std::max(options.min_contrast_threshold, predicted);
+    const double predicted = nominal_threshold * std::max(1, done.nominal_count) / (1.5 * target);
+    double threshold = std::max(floor_threshold, predicted);
     for (;;) {
       std::vector<cv::KeyPoint> kps;
       cv::Mat desc;
@@ -127,8 +170,8 @@ Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options, co
         // OpenCV's test is |contrast| * octave_layers >= threshold.
         done.contrast_threshold = std::max(threshold, static_cast<double>(weakest) * options.octave_layers);
       }
-      if (static_cast<int>(features.keypoints.size()) >= target || threshold <= options.min_contrast_threshold) break;
-      threshold = options.min_contrast_threshold;
+      if (static_cast<int>(features.keypoints.size()) >= target || threshold <= floor_threshold) break;
+      threshold = floor_threshold;
     }
   }
   if (report) *report = done;

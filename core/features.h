@@ -50,18 +50,42 @@ struct FeatureOptions {
   // queries share these values (the map bundle records them, RecordedFeatureOptions
   // reads them back for the localiser). A max_features below it bounds it.
   // Keypoints for a 640x480 image; other sizes get it scaled by their pixel count
-  // (125 at 320x240, where the synthetic venue's queries have 280-800 and stay as
-  // they were). 500: soft TUM keyframes 39 -> 500 keypoints per query, 8/10 -> 10/10
-  // registered; 1000 gave the same poses at 1.5-2x the extraction time. Off by
-  // default (dnd map --target-features 500 turns it on for a map and its queries):
-  // on tiny seed 7 it moved four queries of the weakest run 0.15-0.36 m off (recall
-  // 0.933 -> 0.733), and TUM fr1 dev lost one query's rotation; not understood yet.
+  // (125 at 320x240 for 500). Off for every image by default: on for all of them
+  // (1000), tiny seeds 1-8 lost two queries (116/120 registered, recall 0.933 ->
+  // 0.908: plain map images of seeds 2 and 7 lowered), Bonn one at (0.1 m, 1 deg) and
+  // TUM fr1 0.1 cm of median, at a second SIFT pass on every real 640x480 query
+  // (docs/localize.md#adaptive-features). Low-contrast images get soft_target_features.
   int target_features = 0;
+  // The target for an image of low contrast (grey levels spread below
+  // full_contrast_spread: a soft keyframe), whatever target_features says (the larger
+  // of the two applies). 1000 (issue 19): soft TUM keyframes, 14-87 keypoints per
+  // image at the fixed threshold, get 1000 per map image and 443-1000 per query (the
+  // blurred image has no more extrema at octave 0); images of normal contrast (every
+  // frame of TUM fr1, Bonn and the synthetic venues) are not touched. 0 = off.
+  int soft_target_features = 1000;
   // The floor of the lowered threshold (OpenCV units: the DoG contrast in [0, 1]
-  // grey, times octave_layers). 0.001 is 1/20 of the default threshold: a keyframe
-  // whose contrast is scaled by 0.15 and blurred by 2.5 px still gives its scene's
-  // structure there, while JPEG noise is below it.
+  // grey, times octave_layers), for an image of full contrast (see
+  // full_contrast_spread). 0.001 is 1/20 of the default threshold: JPEG noise is
+  // below it.
   double min_contrast_threshold = 0.001;
+  // SIFT's thresholds are absolute in grey levels, so a low-contrast image (a soft
+  // keyframe: its contrast scaled by 0.15) loses most of its keypoints, and the
+  // floor binds before the target is reached. An image whose grey levels spread
+  // (1st to 99th percentile, as a share of the 8-bit range) less than this has both
+  // thresholds (contrast_threshold, min_contrast_threshold) scaled by spread /
+  // full_contrast_spread (at most 1/20 of them): the same as stretching its contrast
+  // to this spread, which leaves the descriptors (normalised) as they are. 0.4 is
+  // below every image of TUM fr1 (>= 0.82), Bonn (>= 0.74) and the synthetic venues
+  // (>= 0.45), which stay as they were; soft TUM keyframes spread 0.13-0.15. 0 =
+  // absolute thresholds (maps built before this option; RecordedFeatureOptions).
+  double full_contrast_spread = 0.4;
+  // The factor FeatureOptions' thresholds get for an image whose grey levels spread
+  // `spread` (see full_contrast_spread): 1 when off or at full contrast.
+  double ContrastScale(double spread) const;
+  // The keypoint target of an image of `size` whose grey levels spread `spread`:
+  // target_features, or soft_target_features below full_contrast_spread, scaled by
+  // the pixel count and bounded by max_features; 0 = no adaptive detection.
+  int TargetFor(const cv::Size& size, double spread) const;
   bool Check(std::string* why) const;
 };
 
@@ -71,6 +95,8 @@ struct FeatureReport {
   double contrast_threshold = 0.0;  // threshold that gave them (the lowest kept response when lowered)
   int passes = 1;                   // SIFT detections run (1 = none lowered, at most 3)
   int nominal_count = 0;            // keypoints at contrast_threshold and the size's octave
+  double grey_spread = 1.0;         // 1st to 99th percentile of the grey levels, share of 255
+  double contrast_scale = 1.0;      // factor on both thresholds (FeatureOptions::ContrastScale)
 };
 
 struct Features {
@@ -83,7 +109,8 @@ struct Features {
 // Extracts RootSIFT from an 8-bit BGR or grey image. `mask` (optional, CV_8U,
 // non-zero = allowed) restricts detection.
 // Adaptive detection (FeatureOptions::target_features) runs SIFT up to three times
-// on an image short of the target; `report` (optional) says what was done.
+// on an image short of the target, with thresholds relative to a low-contrast image's
+// spread (FeatureOptions::full_contrast_spread); `report` (optional) says what was done.
 // Throws InputError for an empty image, invalid options or a mask of another size.
 Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options = {},
                          const cv::Mat& mask = cv::Mat(), FeatureReport* report = nullptr);

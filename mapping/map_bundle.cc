@@ -478,7 +478,9 @@ nlohmann::json FeatureOptionsToJson(const FeatureOptions& features) {
           {"first_octave", features.first_octave},
           {"double_below_long_side", features.double_below_long_side},
           {"target_features", features.target_features},
-          {"min_contrast_threshold", features.min_contrast_threshold}};
+          {"min_contrast_threshold", features.min_contrast_threshold},
+          {"full_contrast_spread", features.full_contrast_spread},
+          {"soft_target_features", features.soft_target_features}};
 }
 
 bool RecordedFeatureOptions(const MapBundle& map, FeatureOptions* features) {
@@ -512,6 +514,9 @@ bool RecordedFeatureOptions(const MapBundle& map, FeatureOptions* features) {
   recorded_options.target_features = count("target_features", 0);
   recorded_options.min_contrast_threshold =
       number("min_contrast_threshold", features->min_contrast_threshold, false);
+  // Bundles from before the option were detected with absolute thresholds.
+  recorded_options.full_contrast_spread = number("full_contrast_spread", 0.0, false);
+  recorded_options.soft_target_features = count("soft_target_features", 0);
   std::string why;
   if (!recorded_options.Check(&why)) throw InputError("manifest.json", 0, "map bundle: options." + why + " (recorded)");
   *features = recorded_options;

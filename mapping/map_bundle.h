@@ -118,11 +118,13 @@ nlohmann::json FeatureOptionsToJson(const FeatureOptions& features);
 
 // The detection settings a map's queries must share with its database images,
 // read back from info.options.features: contrast_threshold, edge_threshold,
-// octave_layers and the adaptive detection (target_features and
-// min_contrast_threshold). The octave choice (first_octave, double_below_long_side)
+// octave_layers and the adaptive detection (target_features,
+// min_contrast_threshold, full_contrast_spread and soft_target_features). The octave choice (first_octave, double_below_long_side)
 // and max_features stay as `features` has them: queries pick their own octave (see
 // RecordedOctaves). A bundle without target_features was built without adaptive
-// detection, and its queries get none (target_features 0). Returns false, leaving
+// detection, and its queries get none (target_features 0); one without
+// full_contrast_spread was detected with absolute thresholds and without a soft target
+// (both 0). Returns false, leaving
 // `features` as it is, when the bundle records no feature options. Throws InputError
 // naming manifest.json for a recorded value of the wrong type or out of range.
 bool RecordedFeatureOptions(const MapBundle& map, FeatureOptions* features);

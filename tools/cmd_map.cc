@@ -260,9 +260,15 @@ void AddMapCommand(CLI::App& app) {
                   "Queries use octave 0 against either (dnd localize --query-first-octave)")
       ->check(CLI::IsMember({-1, 0}));
   sub->add_option("--target-features", flags->target_features,
-                  "adaptive detection: an image with fewer keypoints at 640x480 (scaled by pixel count) is detected\n"
-                  "again with a lowered contrast threshold until it has them (soft or low-contrast recordings:\n"
-                  "e.g. 500); 0 = off. Recorded in the bundle: the map's queries use the same")
+                  "adaptive detection for every image: one with fewer keypoints at 640x480 (scaled by pixel count)\n"
+                  "is detected again with a lowered contrast threshold until it has them (e.g. 500); 0 = off.\n"
+                  "Recorded in the bundle: the map's queries use the same")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
+  sub->add_option("--soft-target-features", flags->soft_target_features,
+                  "the same for low-contrast images only (grey levels spread < 0.4 of the range: soft or\n"
+                  "blurred recordings), whose thresholds are also relative to their contrast; 0 = off.\n"
+                  "Recorded in the bundle")
       ->check(CLI::Range(0, 100000))
       ->capture_default_str();
   sub->add_option("--sequential-overlap", flags->sequential_overlap, "pairs with the next N images in capture order")

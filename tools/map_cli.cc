@@ -17,6 +17,7 @@ MapBuildOptions MapBuildOptionsFrom(const MapFlags& flags) {
   options.features.max_features = flags.max_features;
   options.features.first_octave = flags.first_octave;
   options.features.target_features = flags.target_features;
+  options.features.soft_target_features = flags.soft_target_features;
   options.pairs.sequential_overlap = flags.sequential_overlap;
   options.pairs.pose_neighbors = flags.pose_neighbors;
   options.pairs.retrieval_neighbors = flags.retrieval_pairs;

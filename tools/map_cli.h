@@ -23,6 +23,7 @@ struct MapFlags {
   int max_features = FeatureOptions{}.max_features;
   int first_octave = MapBuildOptions{}.features.first_octave;
   int target_features = MapBuildOptions{}.features.target_features;
+  int soft_target_features = MapBuildOptions{}.features.soft_target_features;
   int sequential_overlap = PairSelectionOptions{}.sequential_overlap;
   int pose_neighbors = PairSelectionOptions{}.pose_neighbors;
   int retrieval_pairs = PairSelectionOptions{}.retrieval_neighbors;
@@ -40,7 +41,7 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MapFlags, input, out, source, po
                                                 keep_people, keep_transients, no_venue_segmenter, no_venue_network,
                                                 venue_segmenter_steps, venue_segmenter_threshold, keep_shipped_segmenter_iou,
                                                 venue_network_steps,
-                                                threads, max_features, first_octave, target_features,
+                                                threads, max_features, first_octave, target_features, soft_target_features,
                                                 sequential_overlap, pose_neighbors, retrieval_pairs, colmap,
                                                 no_prior_ba, prior_sigma, prior_stride, exhaustive_up_to,
                                                 abs_pose_min_inliers, abs_pose_min_inlier_ratio, init_min_tri_angle)

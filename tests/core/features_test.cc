@@ -1,6 +1,7 @@
-// Adaptive detection (FeatureOptions::target_features) on a soft, low-contrast image:
-// the failure mode of real keyframes of a plain room (a blurred TUM keyframe gives
-// 15-90 keypoints at 640x480 with the fixed threshold).
+// Adaptive detection (FeatureOptions::target_features) and contrast-relative thresholds
+// (FeatureOptions::full_contrast_spread) on a soft, low-contrast image: the failure mode
+// of real keyframes of a plain room (a blurred TUM keyframe gives 15-90 keypoints at
+// 640x480 with the fixed threshold).
 #include <random>
 
 #include <gtest/gtest.h>
@@ -39,12 +40,20 @@ cv::Mat Soften(const cv::Mat& image) {
   return out;
 }
 
-TEST(AdaptiveFeatures, ReachesTargetOnLowContrastImage) {
-  const cv::Mat soft = Soften(TexturedImage(4));
+// The extractor before issue 19: no target, thresholds absolute in grey levels.
+FeatureOptions FixedAbsolute() {
   FeatureOptions fixed;
   fixed.target_features = 0;
+  fixed.full_contrast_spread = 0;
+  return fixed;
+}
+
+TEST(AdaptiveFeatures, ReachesTargetOnLowContrastImage) {
+  const cv::Mat soft = Soften(TexturedImage(4));
+  const FeatureOptions fixed = FixedAbsolute();
   FeatureOptions adaptive;
   adaptive.target_features = 500;
+  adaptive.full_contrast_spread = 0;
   const Features before = ExtractRootSift(soft, fixed);
   FeatureReport report;
   const Features after = ExtractRootSift(soft, adaptive, cv::Mat(), &report);
@@ -73,16 +82,37 @@ TEST(AdaptiveFeatures, ReachesTargetOnLowContrastImage) {
 
 TEST(AdaptiveFeatures, TexturedImageIsUnchanged) {
   const cv::Mat sharp = TexturedImage(4);
-  FeatureOptions fixed;
-  fixed.target_features = 0;
+  const FeatureOptions fixed = FixedAbsolute();
   FeatureReport report;
-  FeatureOptions adaptive;
+  FeatureOptions adaptive;  // the defaults: target 1000, contrast-relative thresholds
   adaptive.target_features = 500;
   const Features a = ExtractRootSift(sharp, fixed), b = ExtractRootSift(sharp, adaptive, cv::Mat(), &report);
   ASSERT_GE(a.keypoints.size(), static_cast<size_t>(adaptive.target_features));
   EXPECT_EQ(report.passes, 1);
+  EXPECT_GE(report.grey_spread, adaptive.full_contrast_spread);
+  EXPECT_EQ(report.contrast_scale, 1.0);
   ASSERT_EQ(a.keypoints.size(), b.keypoints.size());
   EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_L1), 0.0);
+}
+
+// The defaults leave an image of normal contrast to the fixed extractor: no target, no
+// scaled threshold, the same keypoints and descriptors.
+TEST(ContrastRelativeFeatures, DefaultsLeaveAFullContrastImageAsItWas) {
+  const cv::Mat sharp = TexturedImage(5);
+  FeatureReport report;
+  const Features a = ExtractRootSift(sharp, FixedAbsolute()), b = ExtractRootSift(sharp, FeatureOptions{}, cv::Mat(), &report);
+  EXPECT_GE(report.grey_spread, FeatureOptions{}.full_contrast_spread);
+  EXPECT_EQ(FeatureOptions{}.TargetFor(sharp.size(), report.grey_spread), 0);
+  EXPECT_EQ(report.passes, 1);
+  ASSERT_EQ(a.keypoints.size(), b.keypoints.size());
+  EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_L1), 0.0);
+  // Targets scale with the pixel count and stop at max_features.
+  FeatureOptions options;
+  EXPECT_EQ(options.TargetFor(cv::Size(320, 240), 0.1), 250);
+  options.max_features = 600;
+  EXPECT_EQ(options.TargetFor(cv::Size(640, 480), 0.1), 600);
+  options.target_features = 300;
+  EXPECT_EQ(options.TargetFor(cv::Size(640, 480), 0.9), 300);
 }
 
 TEST(AdaptiveFeatures, FloorBoundsTheTargetAndOptionsAreChecked) {
@@ -104,6 +134,107 @@ TEST(AdaptiveFeatures, FloorBoundsTheTargetAndOptionsAreChecked) {
   bad.target_features = 10;
   bad.min_contrast_threshold = 0;
   EXPECT_FALSE(bad.Check(&why));
+}
+
+// Issue 19: at the defaults (contrast-relative thresholds, a target of 1000 at 640x480
+// for low-contrast images) a soft image (the issue's recipe) reaches the target; the
+// fixed extractor with absolute thresholds finds a fraction of it.
+TEST(ContrastRelativeFeatures, DefaultsReachTheTargetOnASoftImage) {
+  const cv::Mat soft = Soften(TexturedImage(4));
+  const FeatureOptions defaults;
+  ASSERT_EQ(defaults.target_features, 0);
+  ASSERT_EQ(defaults.soft_target_features, 1000);
+  FeatureReport report;
+  const Features fixed = ExtractRootSift(soft, FixedAbsolute());
+  const Features after = ExtractRootSift(soft, defaults, cv::Mat(), &report);
+  EXPECT_LT(fixed.keypoints.size(), 250u);
+  EXPECT_EQ(after.keypoints.size(), 1000u);
+  EXPECT_EQ(after.descriptors.rows, 1000);
+  // x0.15 around mid-grey: about 0.15 of the scene's spread, then blurred.
+  EXPECT_GT(report.grey_spread, 0.05);
+  EXPECT_LT(report.grey_spread, 0.15);
+  EXPECT_DOUBLE_EQ(report.contrast_scale, report.grey_spread / defaults.full_contrast_spread);
+  EXPECT_GE(report.passes, 2);
+  EXPECT_LE(report.passes, 3);
+  EXPECT_EQ(defaults.TargetFor(soft.size(), report.grey_spread), 1000);
+  EXPECT_LT(report.contrast_threshold, defaults.contrast_threshold * report.contrast_scale);
+  EXPECT_GE(report.contrast_threshold, defaults.min_contrast_threshold * report.contrast_scale);
+}
+
+// Known answer: half the image at grey 100, half at 140 spread 40 / 255 between the
+// 1st and 99th percentiles; a mask over one half leaves no spread, and the scale stops
+// at its bound (1/20).
+TEST(ContrastRelativeFeatures, SpreadAndScaleOfTwoGreyLevels) {
+  cv::Mat two(480, 640, CV_8U, cv::Scalar(100));
+  two(cv::Rect(320, 0, 320, 480)).setTo(140);
+  FeatureOptions options;
+  options.target_features = 0;
+  FeatureReport report;
+  ExtractRootSift(two, options, cv::Mat(), &report);
+  EXPECT_DOUBLE_EQ(report.grey_spread, 40.0 / 255.0);
+  EXPECT_DOUBLE_EQ(report.contrast_scale, 40.0 / 255.0 / 0.4);
+  EXPECT_DOUBLE_EQ(report.contrast_threshold, options.contrast_threshold * 40.0 / 255.0 / 0.4);
+  cv::Mat left(two.size(), CV_8U, cv::Scalar(0));
+  left(cv::Rect(0, 0, 320, 480)).setTo(255);
+  ExtractRootSift(two, options, left, &report);
+  EXPECT_EQ(report.grey_spread, 0.0);
+  EXPECT_DOUBLE_EQ(report.contrast_scale, 1.0 / 20.0);
+  // A colour image's spread is its grey image's; spreads above full_contrast_spread
+  // and spread 0 (off) leave the thresholds absolute.
+  cv::Mat colour;
+  cv::cvtColor(two, colour, cv::COLOR_GRAY2BGR);
+  ExtractRootSift(colour, options, cv::Mat(), &report);
+  EXPECT_DOUBLE_EQ(report.grey_spread, 40.0 / 255.0);
+  EXPECT_EQ(options.ContrastScale(0.5), 1.0);
+  options.full_contrast_spread = 0;
+  EXPECT_EQ(options.ContrastScale(0.1), 1.0);
+  options.full_contrast_spread = 1.2;
+  std::string why;
+  EXPECT_FALSE(options.Check(&why));
+  EXPECT_NE(why.find("full_contrast_spread"), std::string::npos);
+}
+
+// Scaling the thresholds is stretching the image: a low-contrast copy of the scene
+// (x0.25 around mid-grey) gives, with its thresholds halved, the keypoints that the copy
+// stretched x2 gives with absolute ones. full_contrast_spread is set to twice the copy's
+// spread so that the scale is exactly 1/2 and the stretch exact in 8 bits; the doubled
+// octave, because octave 0's 8-bit half image would round the two differently.
+TEST(ContrastRelativeFeatures, ScaledThresholdsAreAStretchedImage) {
+  cv::Mat low;
+  TexturedImage(7).convertTo(low, CV_8U, 0.25, 128.0 * 0.75);
+  FeatureOptions relative;
+  relative.target_features = 0;
+  relative.first_octave = -1;
+  FeatureReport report;
+  ExtractRootSift(low, relative, cv::Mat(), &report);
+  relative.full_contrast_spread = 2.0 * report.grey_spread;
+  const Features on_low = ExtractRootSift(low, relative, cv::Mat(), &report);
+  ASSERT_EQ(report.contrast_scale, 0.5);
+  double lo = 0, hi = 0;
+  cv::minMaxLoc(low, &lo, &hi);
+  ASSERT_GE(2 * lo - 128, 0);  // the stretch stays in 8 bits
+  ASSERT_LE(2 * hi - 128, 255);
+  cv::Mat stretched;
+  low.convertTo(stretched, CV_8U, 2.0, -128.0);
+  FeatureOptions absolute = relative;
+  absolute.full_contrast_spread = 0;
+  const Features on_stretched = ExtractRootSift(stretched, absolute);
+  const Features absolute_on_low = ExtractRootSift(low, absolute);
+  const double n = static_cast<double>(on_stretched.keypoints.size());
+  ASSERT_GT(n, 200);
+  // Absolute thresholds lose keypoints of the low-contrast copy.
+  EXPECT_LT(static_cast<double>(absolute_on_low.keypoints.size()), 0.9 * n);
+  int same = 0;
+  for (const cv::KeyPoint& a : on_low.keypoints) {
+    for (const cv::KeyPoint& b : on_stretched.keypoints) {
+      if (cv::norm(a.pt - b.pt) < 0.01 && std::abs(a.size - b.size) < 0.01) {
+        ++same;
+        break;
+      }
+    }
+  }
+  EXPECT_NEAR(static_cast<double>(on_low.keypoints.size()), n, 0.01 * n);
+  EXPECT_GE(same, 0.99 * n);
 }
 
 }  // namespace

@@ -178,6 +178,8 @@ TEST(MapBundle, RecordedFeatureOptions) {
   built.target_features = 777;
   built.min_contrast_threshold = 0.0025;
   built.contrast_threshold = 0.03;
+  built.full_contrast_spread = 0.3;
+  built.soft_target_features = 1200;
   map.info["options"] = {{"features", FeatureOptionsToJson(built)}};
   const fs::path dir = test::MakeTempDir("map_bundle_features") / "map";
   map.cameras["cam"] = Camera::FromModel("PINHOLE", 64, 48, {50, 50, 32, 24});
@@ -189,11 +191,24 @@ TEST(MapBundle, RecordedFeatureOptions) {
   EXPECT_EQ(query.target_features, 777);
   EXPECT_DOUBLE_EQ(query.min_contrast_threshold, 0.0025);
   EXPECT_DOUBLE_EQ(query.contrast_threshold, 0.03);
+  EXPECT_DOUBLE_EQ(query.full_contrast_spread, 0.3);
+  EXPECT_EQ(query.soft_target_features, 1200);
   EXPECT_EQ(query.first_octave, 0);
   EXPECT_EQ(query.max_features, 1500);
   map.info["options"]["features"].erase("target_features");  // a bundle from before
   ASSERT_TRUE(RecordedFeatureOptions(map, &query));
   EXPECT_EQ(query.target_features, 0);
+  // Before full_contrast_spread the thresholds were absolute, whatever the query's default.
+  map.info["options"]["features"].erase("full_contrast_spread");
+  map.info["options"]["features"].erase("soft_target_features");
+  query.full_contrast_spread = 0.4;
+  query.soft_target_features = 1000;
+  ASSERT_TRUE(RecordedFeatureOptions(map, &query));
+  EXPECT_EQ(query.full_contrast_spread, 0.0);
+  EXPECT_EQ(query.soft_target_features, 0);
+  map.info["options"]["features"]["full_contrast_spread"] = 1.5;
+  EXPECT_THROW(RecordedFeatureOptions(map, &query), InputError);
+  map.info["options"]["features"]["full_contrast_spread"] = 0.4;
   map.info["options"]["features"]["target_features"] = "500";
   EXPECT_THROW(RecordedFeatureOptions(map, &query), InputError);
   map.info["options"]["features"]["target_features"] = -3;
