@@ -38,6 +38,7 @@ bool PoseVerificationOptions::Check(std::string* why) const {
   if (!(competitor_max_database_distance_m > 0)) return fail("competitor_max_database_distance_m must be > 0");
   if (!(rival_good_margin_sigma > 0)) return fail("rival_good_margin_sigma must be > 0");
   if (rival_strong_inliers < 0) return fail("rival_strong_inliers must be >= 0");
+  if (!(rival_slide_m >= 0)) return fail("rival_slide_m must be >= 0");
   if (!(rival_strong_spread >= 0 && rival_strong_spread <= 1)) return fail("rival_strong_spread must be in [0, 1]");
   if (!(full_score_competitor_ratio >= 0 && full_score_competitor_ratio < 1)) {
     return fail("full_score_competitor_ratio must be in [0, 1)");
@@ -439,7 +440,7 @@ class LocalizerImpl : public Localizer {
       chosen = internal::ChooseHypothesis(options_, pose_options, camera, match, ransac, first.pixels,
                                           first.points_in_world, std::move(chosen));
     }
-    internal::Rival rival;
+    internal::Rivals rival;
     if (as.rounds > 0 && options_.verification.find_rival) {
       rival = internal::SearchRival(options_, pose_options, camera, match, first.pixels, first.points_in_world,
                                     chosen, search);
@@ -478,13 +479,13 @@ class LocalizerImpl : public Localizer {
   // PoseVerificationOptions' checks on the registered pose of `chosen` (in `result`).
   void Verify(const QueryContext& query, const internal::Hypothesis& chosen,
               const internal::GatheredCorrespondences& first, const AbsolutePoseOptions& pose_options,
-              const internal::Rival& rival, LocalizationResult* result) const {
+              const internal::Rivals& rival, LocalizationResult* result) const {
     Timer stage;
     const std::vector<char> final_inliers = internal::InlierMask(*query.camera, result->cam_from_world, chosen.pixels,
                                                                  chosen.points, options_.pose.ransac.max_error);
     const internal::PoseToVerify to_verify{result->cam_from_world, result->num_inliers, result->covariance,
                                            &chosen.pixels, &final_inliers, &first.pixels, &first.points_in_world,
-                                           rival, &image_centers_};
+                                           rival.excluded, &image_centers_, rival.slid};
     result->verification =
         internal::VerifyPose(options_, pose_options, query.features->keypoints, *query.camera, to_verify,
                              {map_.get(), &database_, &image_centers_}, query.render_grey);

@@ -68,6 +68,14 @@ struct PoseVerificationOptions {
   int rival_strong_inliers = 45;
   double rival_strong_spread = 0.25;
   bool find_rival = true;
+  // The rival is also searched from four starts this far sideways (camera x and
+  // y, both ways) with the turn that keeps the inliers' median-depth point on its
+  // pixel (internal::SlideStarts): a far wall lets such a step trade for a turn, and
+  // a better minimum along that valley explains too few of the first
+  // correspondences for the excluding RANSAC to find it (tiny seed 2 sfm
+  // q00/000002: 0.86 m off, the slide's rival re-matches 115 points against 91).
+  // 0 = off.
+  double rival_slide_m = 1.0;
   // Render check: the points of the database images near the pose (centre within
   // render_max_distance_m, optical axis within render_max_angle_deg, the nearest
   // render_images of them) projected into the query; their grey levels and the

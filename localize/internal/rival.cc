@@ -39,22 +39,71 @@ std::optional<Rigid3d> FindRival(const LocalizerOptions& options, const Absolute
   return rival;
 }
 
-Rival SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
-                  const MatchAround& match, const std::vector<Eigen::Vector2d>& pixels,
-                  const std::vector<Eigen::Vector3d>& points, const Hypothesis& chosen, bool chosen_searched) {
-  const std::optional<Rigid3d> other = FindRival(options, pose_options, camera, pixels, points, chosen.pose);
-  if (!other) return {};
+std::vector<Rigid3d> SlideStarts(const Rigid3d& pose, const std::vector<Eigen::Vector3d>& points_in_world,
+                                 double step_m) {
+  std::vector<double> depths;
+  for (const Eigen::Vector3d& p : points_in_world) {
+    const double z = (pose * p).z();
+    if (z > 0) depths.push_back(z);
+  }
+  if (depths.empty() || !(step_m > 0)) return {};
+  std::nth_element(depths.begin(), depths.begin() + depths.size() / 2, depths.end());
+  const double depth = depths[depths.size() / 2];
+  const Eigen::Quaterniond world_from_cam = pose.rotation.conjugate();
+  const Eigen::Vector3d center = CameraCenterInWorld(pose);
+  const Eigen::Vector3d pivot = center + depth * (world_from_cam * Eigen::Vector3d::UnitZ());
+  std::vector<Rigid3d> starts;
+  for (const int axis : {0, 1}) {
+    for (const double sign : {1.0, -1.0}) {
+      const Eigen::Vector3d moved = center + sign * step_m * (world_from_cam * Eigen::Vector3d::Unit(axis));
+      // The turn that takes the pivot's new direction back to its old one, in the
+      // camera: R' = R Q with Q (world) rotating (pivot - moved) onto (pivot - center).
+      const Eigen::Quaterniond turn = Eigen::Quaterniond::FromTwoVectors(pivot - moved, pivot - center);
+      const Eigen::Quaterniond rotation = (pose.rotation * turn).normalized();
+      starts.emplace_back(rotation, -(rotation * moved));
+    }
+  }
+  return starts;
+}
+
+Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
+                   const MatchAround& match, const std::vector<Eigen::Vector2d>& pixels,
+                   const std::vector<Eigen::Vector3d>& points, const Hypothesis& chosen, bool chosen_searched) {
+  const PoseVerificationOptions& vo = options.verification;
+  std::vector<Hypothesis> challengers;
+  std::vector<char> slid;  // per challenger: 1 = a slide start
+  if (const std::optional<Rigid3d> other = FindRival(options, pose_options, camera, pixels, points, chosen.pose)) {
+    challengers.push_back(
+        {*other, pixels, points, InlierMask(camera, *other, pixels, points, options.pose.ransac.max_error), {}});
+    slid.push_back(0);
+  }
+  std::vector<Eigen::Vector3d> inlier_points;
+  for (size_t i = 0; i < chosen.points.size(); ++i) {
+    if (chosen.inliers[i]) inlier_points.push_back(chosen.points[i]);
+  }
+  for (const Rigid3d& start : SlideStarts(chosen.pose, inlier_points, vo.rival_slide_m)) {
+    challengers.push_back({start, chosen.pixels, chosen.points,
+                           InlierMask(camera, start, chosen.pixels, chosen.points, options.pose.ransac.max_error), {}});
+    slid.push_back(1);
+  }
+  if (challengers.empty()) return {};
   Hypothesis own = chosen;
   if (!chosen_searched) SearchAround(options, pose_options, camera, match, &own);
-  Hypothesis challenger{*other, pixels, points, InlierMask(camera, *other, pixels, points, options.pose.ransac.max_error),
-                        {}};
-  SearchAround(options, pose_options, camera, match, &challenger);
-  const PoseVerificationOptions& vo = options.verification;
-  if (CenterErrorM(challenger.pose, own.pose) > vo.competitor_min_distance_m ||
-      RotationErrorDeg(challenger.pose, own.pose) > vo.competitor_min_rotation_deg) {
-    return Rival{true, challenger.pose, challenger.kept_inliers, own.kept_inliers};
+  Rivals best;
+  for (size_t k = 0; k < challengers.size(); ++k) {
+    Hypothesis& challenger = challengers[k];
+    SearchAround(options, pose_options, camera, match, &challenger);
+    if (slid[k] && challenger.rounds == 0) continue;
+    if (CenterErrorM(challenger.pose, own.pose) <= vo.competitor_min_distance_m &&
+        RotationErrorDeg(challenger.pose, own.pose) <= vo.competitor_min_rotation_deg) {
+      continue;
+    }
+    Rival& kind = slid[k] ? best.slid : best.excluded;
+    if (!kind.found || challenger.kept_inliers > kind.inliers) {
+      kind = Rival{true, challenger.pose, challenger.kept_inliers, own.kept_inliers};
+    }
   }
-  return {};
+  return best;
 }
 
 }  // namespace dnd::internal

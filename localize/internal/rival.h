@@ -22,6 +22,15 @@ struct Rival {
   int pose_inliers = 0;  // the chosen pose's, counted the same way
 };
 
+// The two kinds of rival, scored apart (localize/internal/verify_pose.h): one found
+// by the excluding RANSAC is another minimum the first correspondences hold; one
+// from a slide start is a point of the valley the verification placed there, always
+// available, so it refuses a pose only by re-matching more points than it.
+struct Rivals {
+  Rival excluded;  // FindRival's
+  Rival slid;      // the best of the SlideStarts'
+};
+
 // The best pose beyond the verification's competitor distance or rotation from
 // `pose` on these correspondences (RANSAC with `pose`'s surroundings excluded),
 // kept only when it explains at least half as many of them as `pose` (less could
@@ -33,15 +42,30 @@ std::optional<Rigid3d> FindRival(const LocalizerOptions& options, const Absolute
                                  const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
                                  const std::vector<Eigen::Vector3d>& points, const Rigid3d& pose);
 
-// FindRival on the first correspondences, then both the rival and the chosen
-// pose (`chosen`; searched here on a copy when `chosen_searched` is false, so that
-// both counts are of re-matched points) searched around: `found` when the rival
-// still lies beyond the competitor distance or rotation. It never replaces the
-// pose: a rival that re-matches more is no better evidence for itself than for the
-// pose (on `small`, taking it registered two poses 1.4 m off that were otherwise
-// refused).
-Rival SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
-                  const MatchAround& match, const std::vector<Eigen::Vector2d>& pixels,
-                  const std::vector<Eigen::Vector3d>& points, const Hypothesis& chosen, bool chosen_searched);
+// Starts along the valley of a far-seen pose: the camera centre moved by step_m
+// along its own x and y axes (both ways: four poses), each turned so that the point
+// straight ahead at the median depth of `points_in_world` (in front of `pose`) keeps
+// its pixel. Where every point is near that depth, such a sideways step traded for
+// a turn still explains most of the pose's correspondences (tiny seed 7's sfm map:
+// 77-87 of 97 at 4 px, 1 m away), so a better minimum along it is missed by a
+// RANSAC that excludes the pose's surroundings only when it explains fewer of the
+// first correspondences. Empty when no point is in front or step_m <= 0.
+std::vector<Rigid3d> SlideStarts(const Rigid3d& pose, const std::vector<Eigen::Vector3d>& points_in_world,
+                                 double step_m);
+
+// The rivals: FindRival on the first correspondences and, with
+// verification.rival_slide_m > 0, the SlideStarts of the chosen pose's inliers
+// (started on its own correspondences), each searched around by active search; a
+// slide start counts only when its search kept a round (one its own re-matching
+// never moved is a point on the pose's slope, not a minimum). Of each kind, the
+// one re-matching most points that still lies beyond the competitor distance or
+// rotation is `found`, against the chosen pose (`chosen`; searched here on a copy
+// when `chosen_searched` is false, so that both counts are of re-matched points).
+// Neither replaces the pose: a rival that re-matches more is no better evidence for
+// itself than for the pose (on `small`, taking it registered two poses 1.4 m off
+// that were otherwise refused).
+Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
+                   const MatchAround& match, const std::vector<Eigen::Vector2d>& pixels,
+                   const std::vector<Eigen::Vector3d>& points, const Hypothesis& chosen, bool chosen_searched);
 
 }  // namespace dnd::internal

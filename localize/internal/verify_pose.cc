@@ -93,20 +93,25 @@ void CheckCompetitor(const LocalizerOptions& options, const AbsolutePoseOptions&
       if (v->competitor_kind == "elsewhere") v->elsewhere_score = score;
     }
   }
+  // Both counts are of re-matched points, each around its own pose: their
+  // difference in Poisson standard deviations.
+  auto score_rival = [&](const Rival& rival, double required_sigma) {
+    const double margin =
+        (rival.pose_inliers - rival.inliers) / std::sqrt(std::max(1, rival.pose_inliers + rival.inliers));
+    const double score = Clamp01(0.5 + (margin - required_sigma) / o.rival_good_margin_sigma);
+    if (v->rival_score >= 0 && score >= v->rival_score) return;
+    v->rival_score = score;
+    v->rival_inliers = rival.inliers;
+    v->rival_pose_inliers = rival.pose_inliers;
+    v->rival_distance_m = CenterErrorM(rival.pose, p.pose);
+    v->rival_rotation_deg = RotationErrorDeg(rival.pose, p.pose);
+    consider(rival.pose, rival.inliers, rival.pose_inliers, score, "rival");
+  };
   if (p.rival.found) {
-    // Both counts are of re-matched points, each around its own pose: their
-    // difference in Poisson standard deviations.
-    const double margin = (p.rival.pose_inliers - p.rival.inliers) /
-                          std::sqrt(std::max(1, p.rival.pose_inliers + p.rival.inliers));
     const bool strong = p.num_inliers >= o.rival_strong_inliers && v->spread >= o.rival_strong_spread;
-    const double required_sigma = strong ? 0.0 : 0.5 * o.rival_good_margin_sigma;
-    v->rival_score = Clamp01(0.5 + (margin - required_sigma) / o.rival_good_margin_sigma);
-    v->rival_inliers = p.rival.inliers;
-    v->rival_pose_inliers = p.rival.pose_inliers;
-    v->rival_distance_m = CenterErrorM(p.rival.pose, p.pose);
-    v->rival_rotation_deg = RotationErrorDeg(p.rival.pose, p.pose);
-    consider(p.rival.pose, p.rival.inliers, p.rival.pose_inliers, v->rival_score, "rival");
+    score_rival(p.rival, strong ? 0.0 : 0.5 * o.rival_good_margin_sigma);
   }
+  if (p.slid_rival.found) score_rival(p.slid_rival, 0.0);
 }
 
 void CheckRender(const PoseVerificationOptions& o, const RenderMap& render_map, const Camera& camera,

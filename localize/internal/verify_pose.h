@@ -35,11 +35,12 @@ struct PoseToVerify {
   // pose and its competitor are compared.
   const std::vector<Eigen::Vector2d>* pixels_first = nullptr;
   const std::vector<Eigen::Vector3d>* points_first = nullptr;
-  Rival rival;
+  Rival rival;  // Rivals::excluded
   // The database camera centres (world): a competitor farther than
   // competitor_max_database_distance_m from all of them is no place of the venue.
   // Null: no such bound.
   const std::vector<Eigen::Vector3d>* database_centers = nullptr;
+  Rival slid_rival;  // Rivals::slid: refuses only by re-matching more than the pose
 };
 
 // Share of the grid cells holding a query keypoint that also hold an inlier (a

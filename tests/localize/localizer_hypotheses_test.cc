@@ -124,11 +124,41 @@ TEST(LocaliserRival, SearchRivalCountsBothAfterActiveSearch) {
   points.insert(points.end(), s.right_few.points_in_world.begin(), s.right_few.points_in_world.end());
   const internal::Hypothesis chosen = StartAt(s, s.wrong, {pixels, points, {}});
   const internal::Rival rival =
-      internal::SearchRival(s.options, s.PoseOptions(), s.camera, s.Match(), pixels, points, chosen, false);
+      internal::SearchRival(s.options, s.PoseOptions(), s.camera, s.Match(), pixels, points, chosen, false).excluded;
   ASSERT_TRUE(rival.found);
   EXPECT_LT(CenterErrorM(rival.pose, s.right), 0.01);
   EXPECT_EQ(rival.inliers, 120);     // re-matched around the right place
   EXPECT_EQ(rival.pose_inliers, 40);  // the chosen pose, searched on a copy, keeps its 40
+}
+
+TEST(LocaliserRival, SlideStartsStepSidewaysAndKeepTheMedianDepthPointOnItsPixel) {
+  std::mt19937_64 rng(12);
+  const Rigid3d pose = test::RandomPose(rng);
+  const Eigen::Quaterniond world_from_cam = pose.rotation.conjugate();
+  const Eigen::Vector3d center = CameraCenterInWorld(pose);
+  // Points at depths 10, 12 and 14 (the median 12), off the axis, and one behind.
+  std::vector<Eigen::Vector3d> points;
+  for (const Eigen::Vector3d& in_cam : {Eigen::Vector3d(1, 0.5, 10), Eigen::Vector3d(-2, 1, 12),
+                                        Eigen::Vector3d(0.5, -1, 14), Eigen::Vector3d(0, 0, -5)}) {
+    points.push_back(world_from_cam * (in_cam - pose.translation));
+  }
+  const Eigen::Vector3d pivot = center + 12.0 * (world_from_cam * Eigen::Vector3d::UnitZ());
+  const std::vector<Rigid3d> starts = internal::SlideStarts(pose, points, 1.0);
+  ASSERT_EQ(starts.size(), 4u);
+  const Eigen::Vector3d sides[4] = {Eigen::Vector3d::UnitX(), -Eigen::Vector3d::UnitX(), Eigen::Vector3d::UnitY(),
+                                    -Eigen::Vector3d::UnitY()};
+  for (int k = 0; k < 4; ++k) {
+    // 1 m along the camera's own x or y axis ...
+    const Eigen::Vector3d step_in_cam = pose.rotation * (CameraCenterInWorld(starts[k]) - center);
+    EXPECT_LT((step_in_cam - sides[k]).norm(), 1e-9) << k;
+    // ... turned by atan(1 / 12) so that the pivot stays straight ahead.
+    const Eigen::Vector3d pivot_in_cam = starts[k] * pivot;
+    EXPECT_NEAR(pivot_in_cam.x() / pivot_in_cam.z(), 0.0, 1e-9) << k;
+    EXPECT_NEAR(pivot_in_cam.y() / pivot_in_cam.z(), 0.0, 1e-9) << k;
+    EXPECT_NEAR(RotationErrorDeg(starts[k], pose), std::atan(1.0 / 12.0) * 180.0 / M_PI, 1e-6) << k;
+  }
+  EXPECT_TRUE(internal::SlideStarts(pose, points, 0.0).empty());
+  EXPECT_TRUE(internal::SlideStarts(pose, {points[3]}, 1.0).empty());  // nothing in front
 }
 
 }  // namespace

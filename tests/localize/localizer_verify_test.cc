@@ -145,6 +145,46 @@ TEST(LocaliserVerify, AWellSupportedPoseIsRefusedOnlyByARivalThatReMatchesMore) 
   EXPECT_LT(score(80, 0.4, 110), options.verification.min_confidence);
 }
 
+TEST(LocaliserVerify, ASlideRivalRefusesEvenAWeakPoseOnlyByReMatchingMore) {
+  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  std::mt19937_64 rng(10);
+  const Rigid3d pose = test::RandomPose(rng);
+  const test::Correspondences own = test::MakeCorrespondences(camera, pose, 80, 0.0, 0.2, rng);
+  const std::vector<char> inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
+  Rigid3d rival_pose = pose;
+  rival_pose.translation += Eigen::Vector3d(1.0, 0, 0);
+  const LocalizerOptions options;
+  // A weak pose (30 inliers): the excluding RANSAC's rival at 90 against 100 refuses
+  // it (z = 0.73 < 1.645), the same counts from a slide start do not (z > 0).
+  auto score = [&](const internal::Rival& excluded, const internal::Rival& slid) {
+    internal::PoseToVerify p{pose,         30, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers,
+                             &own.pixels,  &own.points_in_world, excluded, nullptr, slid};
+    PoseVerification v;
+    v.spread = 0.4;
+    internal::CheckCompetitor(options, options.pose, camera, p, &v);
+    return v;
+  };
+  const double z = (100 - 90) / std::sqrt(190.0);
+  const PoseVerification by_exclusion = score(internal::Rival{true, rival_pose, 90, 100}, {});
+  EXPECT_NEAR(by_exclusion.rival_score, z / 3.29, 1e-9);
+  EXPECT_LT(by_exclusion.competitor_score, options.verification.min_confidence);
+  const PoseVerification by_slide = score({}, internal::Rival{true, rival_pose, 90, 100});
+  EXPECT_NEAR(by_slide.rival_score, 0.5 + z / 3.29, 1e-9);
+  EXPECT_GT(by_slide.competitor_score, options.verification.min_confidence);
+  // One that re-matches more refuses it (tiny seed 2 sfm q00/000002: 115 against 91).
+  const PoseVerification more = score({}, internal::Rival{true, rival_pose, 115, 91});
+  EXPECT_DOUBLE_EQ(more.rival_score, 0.0);  // 0.5 - 1.67 / 3.29, clamped
+  EXPECT_NEAR(score({}, internal::Rival{true, rival_pose, 105, 100}).rival_score,
+              0.5 - 5 / std::sqrt(205.0) / 3.29, 1e-9);
+  EXPECT_LT(more.competitor_score, options.verification.min_confidence);
+  EXPECT_EQ(more.rival_inliers, 115);
+  // Both found: the lower score is the rival's.
+  const PoseVerification both =
+      score(internal::Rival{true, rival_pose, 60, 100}, internal::Rival{true, rival_pose, 115, 91});
+  EXPECT_EQ(both.rival_inliers, 115);
+  EXPECT_NEAR(both.competitor_score, more.rival_score, 1e-9);
+}
+
 TEST(LocaliserVerify, ACompetitorFarFromEveryDatabaseCameraIsNoCompetitor) {
   const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
   std::mt19937_64 rng(4);
