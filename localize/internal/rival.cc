@@ -77,11 +77,19 @@ Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& p
         {*other, pixels, points, InlierMask(camera, *other, pixels, points, options.pose.ransac.max_error), {}});
     slid.push_back(0);
   }
+  std::vector<Eigen::Vector2d> inlier_pixels;
   std::vector<Eigen::Vector3d> inlier_points;
   for (size_t i = 0; i < chosen.points.size(); ++i) {
-    if (chosen.inliers[i]) inlier_points.push_back(chosen.points[i]);
+    if (!chosen.inliers[i]) continue;
+    inlier_pixels.push_back(chosen.pixels[i]);
+    inlier_points.push_back(chosen.points[i]);
   }
   for (const Rigid3d& start : SlideStarts(chosen.pose, inlier_points, vo.rival_slide_m)) {
+    // Only a start still in the valley, explaining half of the pose's inliers as
+    // FindRival's rival must: from anywhere else the search would be a fresh
+    // localisation (and on TUM's near walls it cost ~50 ms CPU per query).
+    const int kept = CountInliers(camera, start, inlier_pixels, inlier_points, options.active_search.ransac_px);
+    if (2 * kept < static_cast<int>(inlier_pixels.size())) continue;
     challengers.push_back({start, chosen.pixels, chosen.points,
                            InlierMask(camera, start, chosen.pixels, chosen.points, options.pose.ransac.max_error), {}});
     slid.push_back(1);
