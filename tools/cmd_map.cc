@@ -131,7 +131,8 @@ void AddPartitionOptions(CLI::App* sub, PartitionFlags* f) {
                   "build the map in K overlapping spatial parts (known poses: recursive cuts of the camera\n"
                   "centres into K cells of equal image counts), each an independent job into MAP.parts/<i>/ (a\n"
                   "complete bundle), then merge them into MAP (dnd map-merge: each image once, points in the\n"
-                  "overlaps fused, one retrieval index, one manifest). --source depth, with or without --dense")
+                  "overlaps fused, one retrieval index, one manifest). Any --source, --dense and --mvs; with --poses\n"
+                  "unknown the parts are cut by the recorded positions their SfM is aligned to")
       ->check(CLI::Range(1, 100000))
       ->group(group);
   sub->add_option("--partition-images", f->images_per_partition,
@@ -172,6 +173,30 @@ void AddPartitionOptions(CLI::App* sub, PartitionFlags* f) {
   sub->add_option("--partition-index", f->index, "with --partition-plan: the part to build")
       ->check(CLI::NonNegativeNumber)
       ->group(group);
+}
+
+// The database images' RootSIFT, recorded in the bundle for the map's queries.
+void AddFeatureOptions(CLI::App* sub, MapFlags* f) {
+  sub->add_option("--max-features", f->max_features, "RootSIFT keypoints per image (the localiser's default)")
+      ->check(CLI::NonNegativeNumber);
+  sub->add_option("--first-octave", f->first_octave,
+                  "SIFT first octave of the database images: -1 = doubled first (the default: ~2.3x the "
+                  "keypoints at 640x480, map points for the dense prior), 0 = the image's resolution "
+                  "(images under 640 px on their longer side are doubled anyway); recorded in the bundle. "
+                  "Queries use octave 0 against either (dnd localize --query-first-octave)")
+      ->check(CLI::IsMember({-1, 0}));
+  sub->add_option("--target-features", f->target_features,
+                  "adaptive detection for every image: one with fewer keypoints at 640x480 (scaled by pixel count)\n"
+                  "is detected again with a lowered contrast threshold until it has them (e.g. 500); 0 = off.\n"
+                  "Recorded in the bundle: the map's queries use the same")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
+  sub->add_option("--soft-target-features", f->soft_target_features,
+                  "the same for low-contrast images only (grey levels spread < 0.4 of the range: soft or\n"
+                  "blurred recordings), whose thresholds are also relative to their contrast; 0 = off.\n"
+                  "Recorded in the bundle")
+      ->check(CLI::Range(0, 100000))
+      ->capture_default_str();
 }
 
 }  // namespace
@@ -244,26 +269,7 @@ void AddMapCommand(CLI::App& app) {
       ->check(CLI::NonNegativeNumber)
       ->capture_default_str();
   sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
-  sub->add_option("--max-features", flags->max_features, "RootSIFT keypoints per image (the localiser's default)")
-      ->check(CLI::NonNegativeNumber);
-  sub->add_option("--first-octave", flags->first_octave,
-                  "SIFT first octave of the database images: -1 = doubled first (the default: ~2.3x the "
-                  "keypoints at 640x480, map points for the dense prior), 0 = the image's resolution "
-                  "(images under 640 px on their longer side are doubled anyway); recorded in the bundle. "
-                  "Queries use octave 0 against either (dnd localize --query-first-octave)")
-      ->check(CLI::IsMember({-1, 0}));
-  sub->add_option("--target-features", flags->target_features,
-                  "adaptive detection for every image: one with fewer keypoints at 640x480 (scaled by pixel count)\n"
-                  "is detected again with a lowered contrast threshold until it has them (e.g. 500); 0 = off.\n"
-                  "Recorded in the bundle: the map's queries use the same")
-      ->check(CLI::Range(0, 100000))
-      ->capture_default_str();
-  sub->add_option("--soft-target-features", flags->soft_target_features,
-                  "the same for low-contrast images only (grey levels spread < 0.4 of the range: soft or\n"
-                  "blurred recordings), whose thresholds are also relative to their contrast; 0 = off.\n"
-                  "Recorded in the bundle")
-      ->check(CLI::Range(0, 100000))
-      ->capture_default_str();
+  AddFeatureOptions(sub, flags.get());
   sub->add_option("--sequential-overlap", flags->sequential_overlap, "pairs with the next N images in capture order")
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--pose-neighbors", flags->pose_neighbors, "pairs with the N nearest images by pose")
