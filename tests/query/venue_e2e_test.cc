@@ -65,6 +65,15 @@ TEST_P(VenueEndToEnd, TinyPresetRegistersAndIsAccurate) {
   fs::remove_all(dir);
 }
 
+// The ground-truth camera record of a query record (same timestamp and sensor), or
+// null.
+const KaptureRecord* GtRecordOf(const Kapture& gt, const KaptureRecord& record) {
+  auto it = std::find_if(gt.records_camera.begin(), gt.records_camera.end(), [&](const KaptureRecord& r) {
+    return r.timestamp == record.timestamp && r.sensor_id == record.sensor_id;
+  });
+  return it == gt.records_camera.end() ? nullptr : &*it;
+}
+
 // Builds the map of dir/ds/mapping and localises every query of dir/ds/query
 // against it, one result per camera record, in record order.
 std::vector<LocalizationResult> LocalizeQueries(const fs::path& dir, const MapBuildOptions& map_options,
@@ -94,10 +103,8 @@ void LocalizeTinyVenue(const fs::path& dir, const MapBuildOptions& map_options, 
   std::vector<double> t_err, r_err;
   for (size_t i = 0; i < n; ++i) {
     const KaptureRecord& record = query.records_camera[i];
-    auto gt_record = std::find_if(gt.records_camera.begin(), gt.records_camera.end(), [&](const KaptureRecord& r) {
-      return r.timestamp == record.timestamp && r.sensor_id == record.sensor_id;
-    });
-    ASSERT_NE(gt_record, gt.records_camera.end());
+    const KaptureRecord* gt_record = GtRecordOf(gt, record);
+    ASSERT_NE(gt_record, nullptr) << record.path;
     const auto gt_pose = gt.CamFromWorld(*gt_record);
     ASSERT_TRUE(gt_pose.has_value());
     if (!results[i].registered) {
@@ -172,14 +179,13 @@ TEST(TumEndToEnd, Fr1DepthMapMedianWithin3cm1deg) {
   std::vector<double> t_err, r_err;
   for (size_t i = 0; i < n; ++i) {
     const KaptureRecord& record = query.records_camera[i];
-    auto gt_record = std::find_if(gt.records_camera.begin(), gt.records_camera.end(), [&](const KaptureRecord& r) {
-      return r.timestamp == record.timestamp && r.sensor_id == record.sensor_id;
-    });
-    ASSERT_NE(gt_record, gt.records_camera.end());
+    const KaptureRecord* gt_record = GtRecordOf(gt, record);
+    ASSERT_NE(gt_record, nullptr) << record.path;
     if (!results[i].registered) continue;
     ++registered;
-    t_err.push_back(CenterErrorM(results[i].cam_from_world, *gt.CamFromWorld(*gt_record)));
-    r_err.push_back(RotationErrorDeg(results[i].cam_from_world, *gt.CamFromWorld(*gt_record)));
+    const Rigid3d gt_pose = *gt.CamFromWorld(*gt_record);
+    t_err.push_back(CenterErrorM(results[i].cam_from_world, gt_pose));
+    r_err.push_back(RotationErrorDeg(results[i].cam_from_world, gt_pose));
   }
   ASSERT_FALSE(t_err.empty());
   std::sort(t_err.begin(), t_err.end());
