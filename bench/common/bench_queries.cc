@@ -20,20 +20,19 @@ std::vector<BenchQuery> LoadDatasetQueries(const fs::path& dataset, bool with_de
   const Kapture query = ReadKapture(query_dir), gt = ReadKapture(gt_dir);
   std::vector<BenchQuery> queries;
   for (const KaptureRecord& record : query.records_camera) {
-    auto g = std::find_if(gt.records_camera.begin(), gt.records_camera.end(), [&](const KaptureRecord& r) {
-      return r.timestamp == record.timestamp && r.sensor_id == record.sensor_id;
-    });
-    if (g == gt.records_camera.end() || !gt.CamFromWorld(*g)) continue;
+    // The GT kapture keys poses and depth by (timestamp, sensor), as the query's records are.
+    const std::optional<Rigid3d> gt_pose = gt.CamFromWorld(record);
+    if (!gt_pose) continue;
     BenchQuery q;
     q.name = record.path;
     q.sensor_id = record.sensor_id;
     q.camera = query.Sensor(record.sensor_id).camera;
-    q.gt = *gt.CamFromWorld(*g);
+    q.gt = *gt_pose;
     q.image_path = RecordPath(query_dir, record);
     q.image = cv::imread(q.image_path.string(), cv::IMREAD_COLOR);
     if (q.image.empty()) throw InputError(q.image_path.string(), 0, "cannot read the query image");
     if (with_depth) {
-      if (const KaptureRecord* d = gt.DepthRecordFor(*g))
+      if (const KaptureRecord* d = gt.DepthRecordFor(record))
         q.depth = ReadKaptureDepth(RecordPath(gt_dir, *d).string(), q.camera.width, q.camera.height);
     }
     queries.push_back(std::move(q));
