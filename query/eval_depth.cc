@@ -74,10 +74,13 @@ std::vector<Prediction> ReadPredictions(const fs::path& pred_root) {
 }
 
 // Finds predictions by image name: exact depth path, then path without
-// extension, then file stem (only when unambiguous).
+// extension, then file stem. A stem is used only when it names one prediction and
+// one GT image: a recording of several runs (q00/000004, q01/000004) repeats stems,
+// and a frame without a prediction must count as missing, not take another run's.
 class PredictionIndex {
  public:
-  explicit PredictionIndex(const std::vector<Prediction>& predictions) : predictions_(predictions) {
+  PredictionIndex(const std::vector<Prediction>& predictions, const std::vector<std::string>& gt_images)
+      : predictions_(predictions) {
     for (size_t i = 0; i < predictions.size(); ++i) {
       const std::string& path = predictions[i].record.path;
       by_path_.emplace(path, i);
@@ -85,6 +88,7 @@ class PredictionIndex {
       auto [it, inserted] = by_stem_.emplace(Stem(path), i);
       if (!inserted) it->second = kAmbiguous;
     }
+    for (const std::string& image : gt_images) ++gt_stems_[Stem(image)];
   }
   const Prediction* Find(const std::string& image_path, const std::string& gt_depth_path) const {
     for (const std::string& key : {gt_depth_path, DepthPathForImage(image_path)}) {
@@ -93,6 +97,7 @@ class PredictionIndex {
     for (const std::string& key : {StripExtension(image_path), StripExtension(gt_depth_path)}) {
       if (auto it = by_noext_.find(key); it != by_noext_.end()) return &predictions_[it->second];
     }
+    if (auto gt = gt_stems_.find(Stem(image_path)); gt == gt_stems_.end() || gt->second != 1) return nullptr;
     for (const std::string& key : {Stem(image_path), Stem(gt_depth_path)}) {
       if (auto it = by_stem_.find(key); it != by_stem_.end() && it->second != kAmbiguous) {
         return &predictions_[it->second];
@@ -105,6 +110,7 @@ class PredictionIndex {
   static constexpr size_t kAmbiguous = static_cast<size_t>(-1);
   const std::vector<Prediction>& predictions_;
   std::map<std::string, size_t> by_path_, by_noext_, by_stem_;
+  std::map<std::string, int> gt_stems_;  // GT images per stem
 };
 
 }  // namespace
@@ -318,21 +324,26 @@ DepthEvalResult EvaluateDepth(const fs::path& gt_root, const fs::path& pred_root
                      "no GT depth records (is this a query_gt folder?)");
   }
   const std::vector<Prediction> predictions = ReadPredictions(pred_root);
-  const PredictionIndex index(predictions);
 
   // Image path of each GT depth record, through its camera record.
   std::map<const KaptureRecord*, std::string> image_of_depth;
   for (const auto& cam : gt.records_camera) {
     if (const KaptureRecord* d = gt.DepthRecordFor(cam)) image_of_depth[d] = cam.path;
   }
+  // Without a camera record, the depth path stands in for the image name.
+  auto image_name = [&](const KaptureRecord& depth_record) {
+    auto it = image_of_depth.find(&depth_record);
+    return it != image_of_depth.end() ? it->second : depth_record.path;
+  };
+  std::vector<std::string> gt_images;
+  for (const auto& record : gt.records_depth) gt_images.push_back(image_name(record));
+  const PredictionIndex index(predictions, gt_images);
 
   DepthEvaluator evaluator(options);
   ProgressBar progress("eval depth", gt.records_depth.size());
   for (const auto& record : gt.records_depth) {
     const Camera& gt_cam = gt.Sensor(record.sensor_id).camera;
-    auto it = image_of_depth.find(&record);
-    // Without a camera record, the depth path stands in for the image name.
-    const std::string image = it != image_of_depth.end() ? it->second : record.path;
+    const std::string image = image_name(record);
     const cv::Mat gt_depth = ReadKaptureDepth(RecordPath(gt_root, record).string(), gt_cam.width, gt_cam.height);
     cv::Mat pred_depth;
     if (const Prediction* p = index.Find(image, record.path)) {

@@ -160,6 +160,47 @@ TEST(EvalDepth, PoolsPixelsAndCountsMissingFramesInCoverage) {
   EXPECT_EQ(std::count(csv.begin(), csv.end(), '\n'), 4);
 }
 
+// GT and prediction kaptures whose frame k is `images[k]` (its depth GtDepth(k));
+// the prediction holds the frames in `predicted`, each at `pred_paths[k]`.
+std::pair<fs::path, fs::path> WriteRuns(const std::vector<std::string>& images, const std::vector<int>& predicted,
+                                        const std::vector<std::string>& pred_paths) {
+  const auto gt_root = test::MakeTempDir("eval_gt_runs"), pred_root = test::MakeTempDir("eval_pred_runs");
+  const Camera cam = Camera::Pinhole(kW, kH, 30, 30, 19.5, 14.5);
+  Kapture gt, pred;
+  gt.sensors["cam0"] = {"cam0", "", "camera", cam};
+  gt.sensors["cam0_depth"] = pred.sensors["cam0_depth"] = {"cam0_depth", "", "depth", cam};
+  for (size_t k = 0; k < images.size(); ++k) {
+    const int64_t t = 1000 + static_cast<int64_t>(k);
+    gt.records_camera.push_back({t, "cam0", images[k]});
+    gt.records_depth.push_back({t, "cam0_depth", DepthPathForImage(images[k])});
+    WriteKaptureDepth(RecordPath(gt_root, gt.records_depth.back()).string(), GtDepth(static_cast<int>(k)));
+  }
+  for (const int k : predicted) {
+    pred.records_depth.push_back({1000 + k, "cam0_depth", pred_paths[k]});
+    WriteKaptureDepth(RecordPath(pred_root, pred.records_depth.back()).string(), GtDepth(k));
+  }
+  WriteKapture(gt_root, gt);
+  WriteKapture(pred_root, pred);
+  return {gt_root, pred_root};
+}
+
+TEST(EvalDepth, AFrameWithoutItsPredictionIsMissingWhereAnotherRunSharesItsName) {
+  // Two runs repeat the name 000004; only the second run's frame was predicted.
+  const std::vector<std::string> images = {"q00/000004.png", "q01/000004.png"};
+  const auto [gt, pred] = WriteRuns(images, {1}, {"q00/000004.depth", "q01/000004.depth"});
+  const DepthEvalResult r = EvaluateDepth(gt, pred, {});
+  ASSERT_EQ(r.rows.size(), 2u);
+  EXPECT_FALSE(r.rows[0].has_prediction) << "q00/000004 took q01/000004's depth";
+  EXPECT_TRUE(r.rows[1].has_prediction);
+  EXPECT_EQ(r.frames_missing, 1);
+  EXPECT_NEAR(r.fb.abs_rel, 0.0, 1e-6);
+  // Where the name is the GT's only one, a prediction filed under another folder is still found by it.
+  const auto [gt1, pred1] = WriteRuns({"rgb/000007.png"}, {0}, {"flat/000007.depth"});
+  const DepthEvalResult one = EvaluateDepth(gt1, pred1, {});
+  ASSERT_EQ(one.rows.size(), 1u);
+  EXPECT_TRUE(one.rows[0].has_prediction);
+}
+
 TEST(EvalDepth, DepthRangeAndInvalidPredictionsAreExcluded) {
   DepthEvaluator ev({});
   cv::Mat gt = (cv::Mat_<float>(1, 5) << 0.05f, 1.f, 2.f, 11.f, 3.f);
