@@ -4,6 +4,7 @@
 #include <cmath>
 #include <cstdint>
 #include <limits>
+#include <numeric>
 
 #include <opencv2/features2d.hpp>
 #include <opencv2/imgproc.hpp>
@@ -64,11 +65,37 @@ int FeatureOptions::TargetFor(const cv::Size& size, double spread) const {
 
 namespace {
 
+// The strongest `count` keypoints (and their descriptor rows), in their order.
+void KeepStrongest(int count, std::vector<cv::KeyPoint>* keypoints, cv::Mat* raw) {
+  if (static_cast<int>(keypoints->size()) <= count) return;
+  std::vector<int> order(keypoints->size());
+  std::iota(order.begin(), order.end(), 0);
+  std::stable_sort(order.begin(), order.end(),
+                   [&](int a, int b) { return (*keypoints)[a].response > (*keypoints)[b].response; });
+  order.resize(count);
+  std::sort(order.begin(), order.end());
+  std::vector<cv::KeyPoint> kept;
+  cv::Mat kept_raw(count, raw->cols, raw->type());
+  for (int k = 0; k < count; ++k) {
+    kept.push_back((*keypoints)[order[k]]);
+    raw->row(order[k]).copyTo(kept_raw.row(k));
+  }
+  *keypoints = std::move(kept);
+  *raw = kept_raw;
+}
+
 // One SIFT detection + description of `gray` from first octave `octave` (-1 or 0)
-// at `contrast_threshold`, keeping the strongest `max_features` (0 = all).
+// at `contrast_threshold`, keeping the strongest `max_features` (0 = all) that the
+// mask allows.
 void DetectSift(const cv::Mat& gray, const cv::Mat& mask, int octave, double contrast_threshold, int max_features,
                 const FeatureOptions& options, std::vector<cv::KeyPoint>* keypoints, cv::Mat* raw) {
-  auto sift = cv::SIFT::create(max_features, options.octave_layers, contrast_threshold, options.edge_threshold);
+  // OpenCV's SIFT keeps its strongest nfeatures before it applies the mask, so a
+  // masked crowd would still take the budget and leave the rest of the image empty
+  // (a 300 budget, 60 % of the view masked: 0 keypoints): with a mask it keeps all
+  // and the strongest allowed ones are chosen here.
+  const bool budget_after_mask = !mask.empty() && max_features > 0;
+  auto sift = cv::SIFT::create(budget_after_mask ? 0 : max_features, options.octave_layers, contrast_threshold,
+                               options.edge_threshold);
   keypoints->clear();
   if (octave == 0 && gray.cols >= 2 && gray.rows >= 2) {
     // OpenCV's SIFT doubles its input: give it the image halved (an even crop,
@@ -98,6 +125,7 @@ void DetectSift(const cv::Mat& gray, const cv::Mat& mask, int octave, double con
   } else {
     sift->detectAndCompute(gray, mask, *keypoints, *raw);
   }
+  if (budget_after_mask) KeepStrongest(max_features, keypoints, raw);
 }
 
 // The 1st to 99th percentile of an 8-bit image's grey levels (over `mask` when given),

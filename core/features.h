@@ -107,7 +107,8 @@ struct Features {
 };
 
 // Extracts RootSIFT from an 8-bit BGR or grey image. `mask` (optional, CV_8U,
-// non-zero = allowed) restricts detection.
+// non-zero = allowed) restricts detection: max_features (and the adaptive target)
+// count only the keypoints it allows.
 // Adaptive detection (FeatureOptions::target_features) runs SIFT up to three times
 // on an image short of the target, with thresholds relative to a low-contrast image's
 // spread (FeatureOptions::full_contrast_spread); `report` (optional) says what was done.

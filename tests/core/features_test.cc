@@ -2,6 +2,7 @@
 // (FeatureOptions::full_contrast_spread) on a soft, low-contrast image: the failure mode
 // of real keyframes of a plain room (a blurred TUM keyframe gives 15-90 keypoints at
 // 640x480 with the fixed threshold).
+#include <limits>
 #include <random>
 
 #include <gtest/gtest.h>
@@ -235,6 +236,38 @@ TEST(ContrastRelativeFeatures, ScaledThresholdsAreAStretchedImage) {
   }
   EXPECT_NEAR(static_cast<double>(on_low.keypoints.size()), n, 0.01 * n);
   EXPECT_GE(same, 0.99 * n);
+}
+
+// A mask restricts detection before the keypoint budget, not after it (OpenCV's
+// SIFT keeps its strongest nfeatures first): with the high-contrast left 60 % of the
+// image masked, a 300-keypoint budget is filled from the soft right part, every
+// keypoint in it, and they are the strongest 300 an unlimited masked run finds.
+TEST(MaskedFeatures, BudgetGoesToTheAllowedPixels) {
+  cv::Mat image = TexturedImage(3);
+  const cv::Rect masked(0, 0, 384, 480);
+  image(masked).convertTo(image(masked), CV_8U, 2.0, -128.0);
+  cv::Mat allowed(image.size(), CV_8U, cv::Scalar(255));
+  allowed(masked).setTo(0);
+  FeatureOptions options;
+  options.max_features = 300;
+  for (const int octave : {0, -1}) {
+    options.first_octave = octave;
+    const Features f = ExtractRootSift(image, options, allowed);
+    ASSERT_EQ(f.keypoints.size(), 300u) << "octave " << octave;
+    ASSERT_EQ(f.descriptors.rows, 300);
+    float weakest = std::numeric_limits<float>::max();
+    for (const cv::KeyPoint& kp : f.keypoints) {
+      EXPECT_GE(kp.pt.x, 384 - 1.0) << "octave " << octave;
+      weakest = std::min(weakest, kp.response);
+    }
+    FeatureOptions all = options;
+    all.max_features = 0;
+    const Features every = ExtractRootSift(image, all, allowed);
+    ASSERT_GT(every.keypoints.size(), 300u);
+    int stronger = 0;
+    for (const cv::KeyPoint& kp : every.keypoints) stronger += kp.response > weakest;
+    EXPECT_LT(stronger, 300) << "octave " << octave;
+  }
 }
 
 }  // namespace
