@@ -2,7 +2,6 @@
 
 #include <algorithm>
 #include <cmath>
-#include <cstdlib>
 #include <limits>
 #include <optional>
 #include <unordered_map>
@@ -131,7 +130,6 @@ bool LocalizerOptions::Check(std::string* why) const {
   if (!(max_refinement_shift_m > 0)) return fail("max_refinement_shift_m must be > 0");
   if (!active_search.Check(&sub)) return fail(sub);
   if (!verification.Check(&sub)) return fail(sub);
-  if (person_mask_growth_px < 0) return fail("person_mask_growth_px must be >= 0");
   return true;
 }
 
@@ -199,25 +197,6 @@ nlohmann::json LocalizationResult::ToJson() const {
 
 namespace {
 
-// Where keypoints may lie (CV_8U, 255 = allowed) given a person mask (non-zero =
-// person) grown by `growth_px`; empty (everywhere) without a mask.
-cv::Mat AllowedPixels(const cv::Mat& person_mask, const cv::Size& size, int growth_px) {
-  if (person_mask.empty()) return cv::Mat();
-  if (person_mask.size() != size) {
-    throw InputError(fmt::format("person mask is {}x{} but the query image is {}x{}", person_mask.cols,
-                                 person_mask.rows, size.width, size.height));
-  }
-  if (person_mask.channels() != 1 || (person_mask.depth() != CV_8U && person_mask.depth() != CV_16U)) {
-    throw InputError("person mask must be one-channel 8- or 16-bit");
-  }
-  cv::Mat people = person_mask != 0;
-  if (growth_px > 0) {
-    const int side = 2 * growth_px + 1;
-    cv::dilate(people, people, cv::getStructuringElement(cv::MORPH_ELLIPSE, cv::Size(side, side)));
-  }
-  return people == 0;
-}
-
 // The grey query image for the render check, smoothed over 3x3 pixels (a map
 // point's colour is its keypoint's pixel in a database image; the projection
 // lands within a pixel or two of it). Empty: no render check.
@@ -282,9 +261,7 @@ class LocalizerImpl : public Localizer {
         std::make_unique<ActiveSearch>(*map_, database_, options_.active_search, options_.parallel_matching);
   }
 
-  using Localizer::Localize;
-
-  LocalizationResult Localize(const cv::Mat& image, const Camera& camera, const cv::Mat& person_mask) const override {
+  LocalizationResult Localize(const cv::Mat& image, const Camera& camera) const override {
     if (image.empty()) throw InputError("query image is empty or could not be decoded");
     if (image.cols != camera.width || image.rows != camera.height) {
       throw InputError(fmt::format("query image is {}x{} but its camera is {}x{}", image.cols,
@@ -292,35 +269,9 @@ class LocalizerImpl : public Localizer {
     }
     if (image.depth() != CV_8U) throw InputError("query image must be 8-bit");
     Timer timer;
-    const cv::Mat allowed = AllowedPixels(person_mask, image.size(), options_.person_mask_growth_px);
-    // EXPERIMENT (not to land): DND_EXP_MASK_MODE=match retrieves with unmasked features,
-    // =filter extracts unmasked and drops the keypoints on the mask afterwards.
-    Features unmasked;
-    const char* mode = std::getenv("DND_EXP_MASK_MODE");
-    const bool match_only = mode && std::string(mode) == "match" && !allowed.empty();
-    const bool filter = mode && std::string(mode) == "filter" && !allowed.empty();
-    FeatureOptions feature_options = options_.features;
-    const char* target = std::getenv("DND_EXP_MASK_TARGET");
-    if (target && !allowed.empty()) feature_options.target_features = std::atoi(target);
-    Features features = ExtractRootSift(image, feature_options, filter ? cv::Mat() : allowed);
-    if (filter) {
-      Features kept;
-      std::vector<int> rows;
-      for (int k = 0; k < static_cast<int>(features.keypoints.size()); ++k) {
-        const cv::Point p(cvRound(features.keypoints[k].pt.x), cvRound(features.keypoints[k].pt.y));
-        const cv::Point q(std::clamp(p.x, 0, allowed.cols - 1), std::clamp(p.y, 0, allowed.rows - 1));
-        if (allowed.at<uchar>(q)) rows.push_back(k);
-      }
-      kept.descriptors.create(static_cast<int>(rows.size()), 128, CV_8U);
-      for (size_t k = 0; k < rows.size(); ++k) {
-        kept.keypoints.push_back(features.keypoints[rows[k]]);
-        features.descriptors.row(rows[k]).copyTo(kept.descriptors.row(static_cast<int>(k)));
-      }
-      features = std::move(kept);
-    }
-    if (match_only) unmasked = ExtractRootSift(image, options_.features);
+    const Features features = ExtractRootSift(image, options_.features);
     const double features_ms = timer.ElapsedMs();
-    LocalizationResult result = LocalizeWith(features, camera, &image, match_only ? &unmasked.descriptors : nullptr);
+    LocalizationResult result = LocalizeWith(features, camera, &image);
     result.timing_ms["features"] = features_ms;
     result.timing_ms["total"] += features_ms;
     return result;
@@ -332,8 +283,7 @@ class LocalizerImpl : public Localizer {
 
  private:
   // `image` (may be null) is the query image, for the render check.
-  LocalizationResult LocalizeWith(const Features& features, const Camera& camera, const cv::Mat* image,
-                                  const cv::Mat* retrieval_descriptors = nullptr) const {
+  LocalizationResult LocalizeWith(const Features& features, const Camera& camera, const cv::Mat* image) const {
     camera.Validate("query camera");
     Timer total;
     if (features.keypoints.size() < 4) {
@@ -346,8 +296,7 @@ class LocalizerImpl : public Localizer {
     // 1. Retrieval, ranked as far as the fallback may need.
     Timer stage;
     const std::vector<RetrievalMatch> ranked =
-        retrieval_->Query(retrieval_descriptors ? *retrieval_descriptors : features.descriptors,
-                          std::max(shortlist.top_k, shortlist.fallback_top_k));
+        retrieval_->Query(features.descriptors, std::max(shortlist.top_k, shortlist.fallback_top_k));
     const double retrieval_ms = stage.ElapsedMs();
     stage.Restart();
     QueryContext query;

@@ -163,10 +163,6 @@ struct LocalizerOptions {
   double max_refinement_shift_m = 0.5;
   ActiveSearchOptions active_search;
   PoseVerificationOptions verification;
-  // A person mask given to Localize is grown by this many pixels before it keeps
-  // keypoints out: a keypoint just off a silhouette describes a patch that covers
-  // the person too (docs/localize.md#query-person-masks).
-  int person_mask_growth_px = 4;
   bool Check(std::string* why) const;
 };
 
@@ -236,16 +232,8 @@ class Localizer {
  public:
   virtual ~Localizer() = default;
   // `image` is 8-bit BGR at the camera's resolution; `camera` may be distorted.
-  // `person_mask` (optional: CV_8U or CV_16U of the image's size, non-zero = a
-  // person, e.g. PersonSegmenter instances) keeps every keypoint off the people
-  // and LocalizerOptions::person_mask_growth_px around them, for retrieval and
-  // matching alike: people never match the static map, and in a crowd they take
-  // most of the max_features budget. Throws InputError when the image is empty,
-  // its size differs from the camera, or the mask is of another size or type.
-  virtual LocalizationResult Localize(const cv::Mat& image, const Camera& camera, const cv::Mat& person_mask) const = 0;
-  LocalizationResult Localize(const cv::Mat& image, const Camera& camera) const {
-    return Localize(image, camera, cv::Mat());
-  }
+  // Throws InputError when the image is empty or its size differs from the camera.
+  virtual LocalizationResult Localize(const cv::Mat& image, const Camera& camera) const = 0;
   // The same from features already extracted with options.features (benchmarks,
   // callers that also need the features); timing_ms["features"] is then 0.
   virtual LocalizationResult LocalizeFeatures(const Features& features, const Camera& camera) const = 0;

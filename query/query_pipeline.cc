@@ -159,8 +159,7 @@ class QueryPipelineImpl : public QueryPipeline {
       WarmUp(made);
     }
     for (auto& pipeline : made) depth_->Put(std::move(pipeline));
-    if (options_.overlap_occluders && !MasksBeforeLocalize() &&
-        options_.depth.occluders.source != OccluderMaskSource::kGt)
+    if (options_.overlap_occluders && options_.depth.occluders.source != OccluderMaskSource::kGt)
       side_ = std::make_unique<TaskThreads>(options_.parallel_completions);
   }
 
@@ -168,24 +167,13 @@ class QueryPipelineImpl : public QueryPipeline {
     CheckImage(image, camera);
     Timer total;
     QueryResult result;
-    if (MasksBeforeLocalize()) {
-      auto depth = depth_->Acquire();
-      const OccluderMasks found = depth->FindOccluders(image);
-      Localize(image, camera, found.mask, &result);
-      result.timing_ms["occluders.masks"] = found.ms;
-      if (want_depth && result.localization.registered)
-        MakeDepth(*depth, image, camera, result.localization.cam_from_world, found, options_.depth.prior_budget,
-                  &result);
-      result.timing_ms["total"] = total.ElapsedMs();
-      return result;
-    }
     // None idle (more callers than pooled pipelines): one stage after the other.
     std::optional<Pool<DepthPipeline>::Lease> depth =
         want_depth && side_ ? depth_->TryAcquire() : std::optional<Pool<DepthPipeline>::Lease>();
     if (depth) {
       std::future<OccluderMasks> masks = side_->Run([&] { return (*depth)->FindOccluders(image); });
       try {
-        Localize(image, camera, cv::Mat(), &result);
+        Localize(image, camera, &result);
       } catch (...) {
         masks.wait();  // the task reads `image` and the leased pipeline
         throw;
@@ -195,7 +183,7 @@ class QueryPipelineImpl : public QueryPipeline {
         MakeDepth(**depth, image, camera, result.localization.cam_from_world, found, options_.depth.prior_budget,
                   &result);
     } else {
-      Localize(image, camera, cv::Mat(), &result);
+      Localize(image, camera, &result);
       if (want_depth && result.localization.registered)
         MakeDepth(image, camera, result.localization.cam_from_world, cv::Mat(), options_.depth.prior_budget, &result);
     }
@@ -252,16 +240,9 @@ class QueryPipelineImpl : public QueryPipeline {
     if (image.type() != CV_8UC3) throw InputError("query image must be 8-bit BGR");
   }
 
-  // The occluder sources whose masks need no pose can keep the localiser off people.
-  bool MasksBeforeLocalize() const {
-    const OccluderMaskSource source = options_.depth.occluders.source;
-    return options_.localize_with_person_masks &&
-           (source == OccluderMaskSource::kLearned || source == OccluderMaskSource::kDetector);
-  }
-
-  void Localize(const cv::Mat& image, const Camera& camera, const cv::Mat& person_mask, QueryResult* result) const {
+  void Localize(const cv::Mat& image, const Camera& camera, QueryResult* result) const {
     Timer timer;
-    result->localization = localizer_->Localize(image, camera, person_mask);
+    result->localization = localizer_->Localize(image, camera);
     result->timing_ms["localize"] = timer.ElapsedMs();
     for (const auto& [stage, ms] : result->localization.timing_ms) result->timing_ms["localize." + stage] = ms;
   }

@@ -44,12 +44,6 @@ struct QueryPipelineOptions {
   // thread while the caller localises, so the segmenter is off the critical path.
   // The answer is the same either way; off runs the stages one after the other.
   bool overlap_occluders = true;
-  // Localise with the people the depth stage's occluder source finds where that
-  // source needs the image alone (learned, detector): Query() finds the masks first,
-  // once, and gives them to the localiser (no keypoints on people, who never match
-  // the static map; docs/localize.md#query-person-masks) and then to the depth stage.
-  // The masks are then on the critical path, so overlap_occluders has no effect.
-  bool localize_with_person_masks = true;
   bool Check(std::string* why) const;
 };
 
@@ -65,8 +59,7 @@ struct QueryResult {
   int ceiling_lowered_pixels = 0;   // pixels the map's ceiling bound lowered
   // Milliseconds per stage: the localiser's own stages prefixed "localize.", then
   // "localize", "reproject", "occluders" (masks + filter; with overlap_occluders the
-  // masks were found during "localize", with localize_with_person_masks before it),
-  // "occluders.masks", "complete", "total".
+  // masks were found during "localize"), "occluders.masks", "complete", "total".
   std::map<std::string, double> timing_ms;
 
   bool registered() const { return localization.registered; }

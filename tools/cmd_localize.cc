@@ -3,7 +3,6 @@
 #include <atomic>
 #include <cstdio>
 #include <map>
-#include <memory>
 #include <string>
 #include <vector>
 
@@ -17,7 +16,6 @@
 #include "core/progress.h"
 #include "core/timer.h"
 #include "datasets/kapture.h"
-#include "depth/people/person_segmenter.h"
 #include "localize/localizer.h"
 #include "mapping/map_bundle.h"
 #include "tools/commands.h"
@@ -40,21 +38,7 @@ struct LocalizeArgs {
   double max_error_px = LocalizerOptions{}.pose.ransac.max_error;
   double min_confidence = LocalizerOptions{}.verification.min_confidence;
   bool rival = LocalizerOptions{}.verification.find_rival;
-  // Person masks that keep keypoints off people: none, learned (the person
-  // segmenter, as dnd query's depth stage runs it) or gt (gt_dir's masks).
-  std::string masks = "none";
-  std::string gt_dir;
-  std::string segmenter;
-  int person_mask_growth = LocalizerOptions{}.person_mask_growth_px;
 };
-
-// The person mask of a query, from the source --masks names; empty = none.
-cv::Mat QueryPersonMask(const LocalizeArgs& args, const PersonSegmenter* segmenter, const cv::Mat& image,
-                        const std::string& image_path) {
-  if (args.masks == "gt") return ReadMaskIfPresent(args.gt_dir, image_path);
-  if (segmenter) return segmenter->Instances(image);
-  return cv::Mat();
-}
 
 // The camera of a query record: its sensor in the query kapture, else the map's
 // camera of the same id; otherwise the input is inconsistent.
@@ -100,18 +84,7 @@ void RunLocalize(const LocalizeArgs& args) {
   options.pose.ransac.max_error = args.max_error_px;
   options.verification.min_confidence = args.min_confidence;
   options.verification.find_rival = args.rival;
-  options.person_mask_growth_px = args.person_mask_growth;
   auto localizer = Localizer::Create(map, options);
-  if (args.masks == "gt" && !fs::is_directory(fs::path(args.gt_dir) / "masks")) {
-    throw InputError(args.gt_dir, 0, "--masks gt needs --gt DATASET/query_gt with masks/ inside");
-  }
-  std::unique_ptr<PersonSegmenter> segmenter;
-  if (args.masks == "learned") {
-    // The segmenter dnd query's depth stage would use for this map.
-    PersonSegmenterOptions segmenter_options;
-    segmenter_options.model_path = args.segmenter.empty() ? VenueSegmenterPath(map_dir) : args.segmenter;
-    segmenter = PersonSegmenter::Load(segmenter_options);
-  }
   const double load_s = load_timer.ElapsedMs() / 1000.0;
 
   // Check everything that can be checked before the long part.
@@ -133,8 +106,7 @@ void RunLocalize(const LocalizeArgs& args) {
     const cv::Mat image = cv::imread(image_path.string(), cv::IMREAD_COLOR);
     if (image.empty()) throw InputError(image_path.string(), 0, "query image cannot be read");
     try {
-      const cv::Mat mask = QueryPersonMask(args, segmenter.get(), image, record.path);
-      results[i] = localizer->Localize(image, cameras[i], mask);
+      results[i] = localizer->Localize(image, cameras[i]);
     } catch (const InputError& e) {
       throw InputError(image_path.string(), 0, e.what());
     }
@@ -220,18 +192,6 @@ void AddLocalizeCommand(CLI::App& app) {
                 "inliers: more points): on sparse maps (--source sfm) it refuses most wrong poses "
                 "(docs/localize.md, 'The rival'); on by default, --no-rival turns it off")
       ->capture_default_str();
-  sub->add_option("--masks", args->masks,
-                  "Person masks that keep query keypoints off people (for retrieval and matching): none, learned "
-                  "(the person segmenter on the image, as dnd query runs it) or gt (--gt's masks)")
-      ->capture_default_str()
-      ->check(CLI::IsMember({"none", "learned", "gt"}));
-  sub->add_option("--gt", args->gt_dir, "DATASET/query_gt, whose masks/<image>.png --masks gt uses");
-  sub->add_option("--segmenter", args->segmenter,
-                  "Person segmenter .pt for --masks learned; default: MAP/person_segmenter.pt, else the shipped one");
-  sub->add_option("--person-mask-growth", args->person_mask_growth,
-                  "Pixels the person masks grow by before they keep keypoints out")
-      ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
   sub->callback([args] { RunLocalize(*args); });
 }
 

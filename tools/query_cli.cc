@@ -37,15 +37,8 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
   AddMaskGrowthFlag(command, &flags->mask_growth);
   AddSecondOpinionFlag(command, &flags->second_opinion);
   AddNoCeilingBoundFlag(command, &flags->no_ceiling_bound);
-  if (with_localizer) {
+  if (with_localizer)
     command->add_option("--top-k", flags->top_k, "Database images retrieved per query")->capture_default_str();
-    command
-        ->add_flag("--localize-masks,!--no-localize-masks", flags->localize_masks,
-                   "With --masks learned or detector, find the person masks before localising and keep the "
-                   "localiser's keypoints off them (one segmenter pass serves both stages); "
-                   "--no-localize-masks localises on the whole image, beside the segmenter")
-        ->capture_default_str();
-  }
   command->add_option("--max-depth", flags->max_depth, "Largest depth the completion outputs, metres")
       ->capture_default_str();
 }
@@ -112,7 +105,6 @@ QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   options.depth.second_opinion.model_path = flags.second_opinion;
   options.depth.ceiling_bound = !flags.no_ceiling_bound;
   options.localizer.retrieval.top_k = flags.top_k;
-  options.localize_with_person_masks = flags.localize_masks;
   std::string why;
   if (!options.Check(&why)) throw InputError("bad option: " + why);
   return options;

@@ -21,12 +21,11 @@ struct PipelineFlags {
   std::string second_opinion = SecondOpinionOptions().model_path;
   bool no_ceiling_bound = false;  // DepthPipelineOptions::ceiling_bound off
   int top_k = 5;
-  bool localize_masks = QueryPipelineOptions().localize_with_person_masks;
   double max_depth = 20.0;
 };
 
 // Adds --method, --model, --masks, --detector, --segmenter, --verify-masks, --mask-growth, --second-opinion,
-// --no-ceiling-bound, --top-k, --localize-masks / --no-localize-masks, --max-depth to `command`.
+// --no-ceiling-bound, --top-k, --max-depth to `command`.
 void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer = true);
 // Adds --verify-masks (PersonVerificationOptions::min_inconsistent) to `command`, whose
 // learned-masks choice is `masks_flag` (e.g. "--masks learned"); `dnd depth` shares it.

@@ -13,8 +13,6 @@
 #include "core/depth_io.h"
 #include "core/fs.h"
 #include "datasets/kapture.h"
-#include "depth/people/person_segmenter.h"
-#include "localize/localizer.h"
 #include "query/robustness.h"
 #include "tests/test_util.h"
 #include "tools/query_server.h"
@@ -177,15 +175,13 @@ TEST(QueryEndToEnd, WarmUpAtLoadChangesNoAnswer) {
   EXPECT_EQ(cv::norm(ra.depth, rb.depth, cv::NORM_INF), 0.0);
 }
 
-// Finding the person masks on a side thread while the frame is localised (without
-// them: localize_with_person_masks off) must not change the answer, also when more
-// callers than pooled pipelines share one pipeline (those fall back to one stage
-// after the other).
+// Finding the person masks on a side thread while the frame is localised must not
+// change the answer, also when more callers than pooled pipelines share one pipeline
+// (those fall back to one stage after the other).
 TEST(QueryEndToEnd, OverlappedOccludersChangeNoAnswer) {
   DND_REQUIRE_TINY_WORLD();
   QueryPipelineOptions serial;
   if (!ShippedModelPresent()) serial.depth.completion.method = CompletionMethod::kIpBasic;
-  serial.localize_with_person_masks = false;
   serial.overlap_occluders = false;
   QueryPipelineOptions overlapped = serial;
   overlapped.overlap_occluders = true;
@@ -231,51 +227,6 @@ TEST(QueryEndToEnd, OverlappedOccludersChangeNoAnswer) {
     }
     EXPECT_GT(r.timing_ms.at("occluders.masks"), 0.0);
   }
-}
-
-// Query() finds the person masks once, before localising, and the localiser gets
-// the depth stage's own masks: its pose is, bit for bit, the one a localiser on the
-// same map gives with the segmenter's instances of the frame (the venue's segmenter,
-// as the depth stage loads it), and differs from the pose without masks only through
-// the keypoints the people held.
-TEST(QueryEndToEnd, PersonMasksFoundOnceServeLocalisationAndDepth) {
-  DND_REQUIRE_TINY_WORLD();
-  QueryPipelineOptions options;
-  if (!ShippedModelPresent()) options.depth.completion.method = CompletionMethod::kIpBasic;
-  ASSERT_TRUE(options.localize_with_person_masks);
-  QueryPipelineOptions unmasked_options = options;
-  unmasked_options.localize_with_person_masks = false;
-  const auto bundle = std::make_shared<const MapBundle>(MapBundle::Load(World().map));
-  const QueryPipelineOptions with_models = WithVenueModels(options, World().map);
-  const auto pipeline = QueryPipeline::Create(bundle, with_models);
-  const auto unmasked = QueryPipeline::Create(bundle, WithVenueModels(unmasked_options, World().map));
-  const auto localizer = Localizer::Create(bundle, options.localizer);
-  const auto segmenter = PersonSegmenter::Load(with_models.depth.segmenter);
-  const Kapture query = ReadKapture(World().dataset / "query");
-  int with_people = 0;
-  for (int i : {0, 2, 4}) {
-    const auto& record = query.records_camera.at(i);
-    const cv::Mat image = ReadImage(RecordPath(World().dataset / "query", record).string());
-    const Camera& camera = query.Sensor(record.sensor_id).camera;
-    const QueryResult r = pipeline->Query(image, camera, true);
-    const cv::Mat people = segmenter->Instances(image);
-    const LocalizationResult expected = localizer->Localize(image, camera, people);
-    ASSERT_EQ(r.registered(), expected.registered) << r.localization.reason;
-    EXPECT_EQ(r.localization.num_features, expected.num_features);
-    EXPECT_EQ(r.localization.num_inliers, expected.num_inliers);
-    if (expected.registered) {
-      EXPECT_EQ((r.localization.cam_from_world.translation - expected.cam_from_world.translation).norm(), 0.0);
-      EXPECT_FALSE(r.depth.empty());
-    }
-    EXPECT_GT(r.timing_ms.at("occluders.masks"), 0.0);
-    if (cv::countNonZero(people) == 0) continue;
-    ++with_people;
-    // People in view hold keypoints that the unmasked localiser keeps (the tiny
-    // venue's 320x240 queries stay under the 2,000 budget).
-    const QueryResult whole = unmasked->Query(image, camera, false);
-    EXPECT_LT(r.localization.num_features, whole.localization.num_features);
-  }
-  EXPECT_GT(with_people, 0) << "the frames should show people";
 }
 
 TEST(QueryEndToEnd, ServerAnswersARealQueryWithPoseAndDepth) {
