@@ -121,6 +121,7 @@ bool MapBuildOptions::Check(std::string* why) const {
     return fail("alignment_min_inlier_ratio must be in [0, 1]");
   if (!(max_reprojection_error_px > 0)) return fail("max_reprojection_error_px must be > 0");
   if (min_track_length_sfm < 2) return fail("min_track_length_sfm must be >= 2");
+  if (!triangulation.Check(&sub)) return fail("triangulation: " + sub);
   if (min_registered_images < 1) return fail("min_registered_images must be >= 1");
   if (dense && !dense_fusion.Check(&sub)) return fail("dense_fusion: " + sub);
   if (dense && !dense_filter.Check(&sub)) return fail("dense_filter: " + sub);

@@ -107,6 +107,33 @@ struct MapBuildOptions {
   ColmapDriverOptions colmap;
   double max_reprojection_error_px = 4.0;  // SfM points with a larger mean error are dropped
   int min_track_length_sfm = 2;            // SfM points seen by fewer images are dropped
+  // --source sfm with known poses: COLMAP's point_triangulator (Mapper.tri_*).
+  struct SfmTriangulation {
+    // COLMAP ignores a keypoint matched in one other image only (its default,
+    // Mapper.tri_ignore_two_view_tracks = 1): safe for an incremental model whose
+    // poses are unsure, but at known poses those tracks are most of what a near
+    // surface seen by two frames gives.
+    bool keep_two_view_tracks = false;
+    // Mapper.tri_min_angle and Mapper.filter_min_tri_angle (COLMAP: 1.5 deg).
+    double min_angle_deg = 1.5;
+    // Points seen by two images only, whose rays meet at a smaller angle, are dropped
+    // after the model is read (COLMAP has one bound for every track): depth error
+    // grows as 1 / angle and a second image cannot check the first.
+    double min_two_view_angle_deg = 0.0;
+    double complete_max_reproj_error_px = 4.0;  // Mapper.tri_complete_max_reproj_error
+    double merge_max_reproj_error_px = 4.0;     // Mapper.tri_merge_max_reproj_error
+    bool Check(std::string* why) const {
+      if (!(min_angle_deg >= 0 && min_angle_deg < 90 && min_two_view_angle_deg >= 0 && min_two_view_angle_deg < 90)) {
+        if (why) *why = "triangulation angles must be in [0, 90) deg";
+        return false;
+      }
+      if (!(complete_max_reproj_error_px > 0 && merge_max_reproj_error_px > 0)) {
+        if (why) *why = "triangulation reprojection errors must be > 0";
+        return false;
+      }
+      return true;
+    }
+  } triangulation;
   Sim3RansacOptions alignment;             // --poses unknown: COLMAP frame -> metric
   double alignment_max_rotation_deg = 2.0; // ... inlier cameras agree in rotation within this
   // ... and at least this fraction of the registered posed cameras must be inliers:

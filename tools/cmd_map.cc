@@ -199,6 +199,36 @@ void AddFeatureOptions(CLI::App* sub, MapFlags* f) {
       ->capture_default_str();
 }
 
+// --source sfm at known poses: what COLMAP's point_triangulator keeps.
+void AddTriangulationOptions(CLI::App* sub, MapFlags* f) {
+  const std::string group = "SfM triangulation (--source sfm, known poses)";
+  sub->add_option("--sfm-two-view-tracks", f->sfm_two_view_tracks,
+                  "keypoints matched in one other image only: keep (triangulated, then held to\n"
+                  "--sfm-min-two-view-angle) or ignore (COLMAP's default, Mapper.tri_ignore_two_view_tracks)")
+      ->check(CLI::IsMember({"keep", "ignore"}))
+      ->capture_default_str()
+      ->group(group);
+  sub->add_option("--sfm-min-angle", f->sfm_min_angle,
+                  "COLMAP Mapper.tri_min_angle and Mapper.filter_min_tri_angle (degrees, every track)")
+      ->check(CLI::Range(0.0, 89.0))
+      ->capture_default_str()
+      ->group(group);
+  sub->add_option("--sfm-min-two-view-angle", f->sfm_min_two_view_angle,
+                  "points seen by two images only whose rays meet at a smaller angle are dropped (degrees)")
+      ->check(CLI::Range(0.0, 89.0))
+      ->capture_default_str()
+      ->group(group);
+  sub->add_option("--sfm-complete-max-error", f->sfm_complete_max_error,
+                  "COLMAP Mapper.tri_complete_max_reproj_error (px)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str()
+      ->group(group);
+  sub->add_option("--sfm-merge-max-error", f->sfm_merge_max_error, "COLMAP Mapper.tri_merge_max_reproj_error (px)")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str()
+      ->group(group);
+}
+
 }  // namespace
 
 void AddMapCommand(CLI::App& app) {
@@ -270,6 +300,7 @@ void AddMapCommand(CLI::App& app) {
       ->capture_default_str();
   sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
   AddFeatureOptions(sub, flags.get());
+  AddTriangulationOptions(sub, flags.get());
   sub->add_option("--sequential-overlap", flags->sequential_overlap, "pairs with the next N images in capture order")
       ->check(CLI::NonNegativeNumber);
   sub->add_option("--pose-neighbors", flags->pose_neighbors, "pairs with the N nearest images by pose")

@@ -30,6 +30,11 @@ MapBuildOptions MapBuildOptionsFrom(const MapFlags& flags) {
   options.mapper.abs_pose_min_num_inliers = flags.abs_pose_min_inliers;
   options.mapper.abs_pose_min_inlier_ratio = flags.abs_pose_min_inlier_ratio;
   options.mapper.init_min_tri_angle_deg = flags.init_min_tri_angle;
+  options.triangulation.keep_two_view_tracks = flags.sfm_two_view_tracks == "keep";
+  options.triangulation.min_angle_deg = flags.sfm_min_angle;
+  options.triangulation.min_two_view_angle_deg = flags.sfm_min_two_view_angle;
+  options.triangulation.complete_max_reproj_error_px = flags.sfm_complete_max_error;
+  options.triangulation.merge_max_reproj_error_px = flags.sfm_merge_max_error;
   std::string why;
   if (!options.Check(&why)) throw InputError("dnd map: " + why);
   return options;

@@ -35,6 +35,11 @@ struct MapFlags {
   int abs_pose_min_inliers = MapBuildOptions{}.mapper.abs_pose_min_num_inliers;
   double abs_pose_min_inlier_ratio = MapBuildOptions{}.mapper.abs_pose_min_inlier_ratio;
   double init_min_tri_angle = MapBuildOptions{}.mapper.init_min_tri_angle_deg;
+  std::string sfm_two_view_tracks = MapBuildOptions{}.triangulation.keep_two_view_tracks ? "keep" : "ignore";
+  double sfm_min_angle = MapBuildOptions{}.triangulation.min_angle_deg;
+  double sfm_min_two_view_angle = MapBuildOptions{}.triangulation.min_two_view_angle_deg;
+  double sfm_complete_max_error = MapBuildOptions{}.triangulation.complete_max_reproj_error_px;
+  double sfm_merge_max_error = MapBuildOptions{}.triangulation.merge_max_reproj_error_px;
 };
 // What a partition plan stores for its jobs: every part is built with the same flags.
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MapFlags, input, out, source, poses, workspace, json, mvs, dense,
@@ -44,7 +49,9 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MapFlags, input, out, source, po
                                                 threads, max_features, first_octave, target_features, soft_target_features,
                                                 sequential_overlap, pose_neighbors, retrieval_pairs, colmap,
                                                 no_prior_ba, prior_sigma, prior_stride, exhaustive_up_to,
-                                                abs_pose_min_inliers, abs_pose_min_inlier_ratio, init_min_tri_angle)
+                                                abs_pose_min_inliers, abs_pose_min_inlier_ratio, init_min_tri_angle,
+                                                sfm_two_view_tracks, sfm_min_angle, sfm_min_two_view_angle,
+                                                sfm_complete_max_error, sfm_merge_max_error)
 
 // The build options `flags` ask for; throws InputError naming the bad value.
 MapBuildOptions MapBuildOptionsFrom(const MapFlags& flags);

@@ -125,11 +125,18 @@ fs::path ReconstructWithColmap(const ColmapImport& import, const std::vector<Bui
     WriteColmapModel(in_dir, input, ColmapFormat::kText);
     const fs::path model_dir = workspace / "triangulated";
     fs::create_directories(model_dir);
-    colmap->Run("point_triangulator", {{"database_path", import.database.string()},
-                                       {"image_path", image_root.string()},
-                                       {"input_path", in_dir.string()},
-                                       {"output_path", model_dir.string()},
-                                       {"Mapper.num_threads", colmap->NumThreadsArg()}});
+    const MapBuildOptions::SfmTriangulation& tri = options.triangulation;
+    colmap->Run("point_triangulator",
+                {{"database_path", import.database.string()},
+                 {"image_path", image_root.string()},
+                 {"input_path", in_dir.string()},
+                 {"output_path", model_dir.string()},
+                 {"Mapper.num_threads", colmap->NumThreadsArg()},
+                 {"Mapper.tri_ignore_two_view_tracks", tri.keep_two_view_tracks ? "0" : "1"},
+                 {"Mapper.tri_min_angle", fmt::format("{}", tri.min_angle_deg)},
+                 {"Mapper.filter_min_tri_angle", fmt::format("{}", tri.min_angle_deg)},
+                 {"Mapper.tri_complete_max_reproj_error", fmt::format("{}", tri.complete_max_reproj_error_px)},
+                 {"Mapper.tri_merge_max_reproj_error", fmt::format("{}", tri.merge_max_reproj_error_px)}});
     clock->Done("colmap_triangulation");
     return model_dir;
   }
@@ -312,6 +319,12 @@ SfmOutput PointsFromModel(const ColmapModel& model, const fs::path& model_dir, c
     out.point_ids[i].assign(images[i].features.keypoints.size(), -1);
     out.cam_from_world[i] = images[i].cam_from_world;
   }
+  // The observers' centres in metres (the angle is the same in COLMAP's frame).
+  std::vector<Rigid3d> centre_poses(images.size());
+  for (size_t i = 0; i < images.size(); ++i) centre_poses[i] = images[i].cam_from_world;
+  if (!known)
+    for (const auto& [id, ci] : model.images)
+      if (id - 1 < images.size()) centre_poses[id - 1] = metric_from_colmap.TransformPose(ci.cam_from_world);
   std::map<uint64_t, int32_t> point_index;
   for (const auto& [pid, p] : model.points3D) {
     if (p.error > options.max_reprojection_error_px || static_cast<int>(p.track.size()) < options.min_track_length_sfm)
@@ -323,8 +336,16 @@ SfmOutput PointsFromModel(const ColmapModel& model, const fs::path& model_dir, c
         obs.push_back({static_cast<int>(i), static_cast<int>(t.point2D_idx)});
     }
     if (obs.empty() || static_cast<int>(obs.size()) < options.min_track_length_sfm) continue;
-    MapPoint mp;
     const Eigen::Vector3d xyz = known ? p.point_in_world : metric_from_colmap * p.point_in_world;
+    if (obs.size() == 2 && options.triangulation.min_two_view_angle_deg > 0) {
+      const std::vector<Eigen::Vector3d> centres = {CameraCenterInWorld(centre_poses[obs[0].first]),
+                                                    CameraCenterInWorld(centre_poses[obs[1].first])};
+      if (TriangulationAngleDeg(xyz, centres) < options.triangulation.min_two_view_angle_deg) {
+        ++out.two_view_dropped;
+        continue;
+      }
+    }
+    MapPoint mp;
     mp.point_in_world = xyz.cast<float>();
     mp.color = TrackColor(images, obs);
     mp.error = static_cast<float>(std::max(0.0, p.error));
@@ -352,6 +373,18 @@ SfmOutput PointsFromModel(const ColmapModel& model, const fs::path& model_dir, c
 
 }  // namespace
 
+double TriangulationAngleDeg(const Eigen::Vector3d& point, const std::vector<Eigen::Vector3d>& centres) {
+  double best = 0;
+  for (size_t a = 0; a < centres.size(); ++a)
+    for (size_t b = a + 1; b < centres.size(); ++b) {
+      const Eigen::Vector3d ra = centres[a] - point, rb = centres[b] - point;
+      const double na = ra.norm(), nb = rb.norm();
+      if (na <= 0 || nb <= 0) continue;
+      best = std::max(best, std::acos(std::clamp(ra.dot(rb) / (na * nb), -1.0, 1.0)));
+    }
+  return best * 180.0 / M_PI;
+}
+
 SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const fs::path& kapture_dir, bool known,
                  const std::vector<std::pair<int, int>>& pairs, const MapBuildOptions& options,
                  MapBuildReport* report, StageClock* clock) {
@@ -372,7 +405,11 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
   Sim3d metric_from_colmap;
   std::vector<char> rejected(images.size(), 0);  // registered by COLMAP, but refused here
   if (!known) metric_from_colmap = AlignToKnownPoses(images, kapture_dir, options, &model, &rejected, report, clock);
-  return PointsFromModel(model, model_dir, images, rejected, known, metric_from_colmap, options);
+  SfmOutput out = PointsFromModel(model, model_dir, images, rejected, known, metric_from_colmap, options);
+  if (out.two_view_dropped > 0)
+    report->notes.push_back(fmt::format("{} two-image points dropped: their rays meet at less than {} deg",
+                                        out.two_view_dropped, options.triangulation.min_two_view_angle_deg));
+  return out;
 }
 
 }  // namespace dnd::internal
