@@ -122,6 +122,7 @@ bool MapBuildOptions::Check(std::string* why) const {
   if (!(max_reprojection_error_px > 0)) return fail("max_reprojection_error_px must be > 0");
   if (min_track_length_sfm < 2) return fail("min_track_length_sfm must be >= 2");
   if (!triangulation.Check(&sub)) return fail("triangulation: " + sub);
+  if (!(sfm_matching_max_error_px > 0)) return fail("sfm_matching_max_error_px must be > 0");
   if (min_registered_images < 1) return fail("min_registered_images must be >= 1");
   if (dense && !dense_fusion.Check(&sub)) return fail("dense_fusion: " + sub);
   if (dense && !dense_filter.Check(&sub)) return fail("dense_filter: " + sub);
@@ -423,6 +424,14 @@ nlohmann::json BuildInfo(const MapBuildReport& report, const MapBuildOptions& op
         {"exhaustive_up_to", options.pairs.exhaustive_up_to}}},
       {"max_reprojection_error_px", options.max_reprojection_error_px},
   };
+  if (report.source == "sfm")
+    info["options"]["sfm"] = {{"keep_two_view_tracks", options.triangulation.keep_two_view_tracks},
+                              {"min_angle_deg", options.triangulation.min_angle_deg},
+                              {"min_two_view_angle_deg", options.triangulation.min_two_view_angle_deg},
+                              {"complete_max_reproj_error_px", options.triangulation.complete_max_reproj_error_px},
+                              {"merge_max_reproj_error_px", options.triangulation.merge_max_reproj_error_px},
+                              {"guided_matching", options.sfm_guided_matching},
+                              {"matching_max_error_px", options.sfm_matching_max_error_px}};
   if (poses == MapPoses::kUnknown)
     info["options"]["prior_ba"] = {{"enabled", options.position_prior_ba},
                                    {"prior_stride", options.position_prior_ba ? options.prior_ba.prior_stride : 0},

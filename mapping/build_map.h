@@ -112,14 +112,20 @@ struct MapBuildOptions {
     // COLMAP ignores a keypoint matched in one other image only (its default,
     // Mapper.tri_ignore_two_view_tracks = 1): safe for an incremental model whose
     // poses are unsure, but at known poses those tracks are most of what a near
-    // surface seen by two frames gives.
+    // surface seen by two frames gives. Kept (with min_two_view_angle_deg and guided
+    // matching), tiny seeds 1-8: 1,518 -> 2,286 points per map, registered 101 -> 110
+    // of 120, recall (0.1 m, 1 deg) 0.692 -> 0.767, wrong poses 3 -> 0; but TUM fr1 dev
+    // recall 0.917 -> 0.833 / 0.875 (two builds), so off by default
+    // (docs/mapping.md, "Denser SfM maps").
     bool keep_two_view_tracks = false;
     // Mapper.tri_min_angle and Mapper.filter_min_tri_angle (COLMAP: 1.5 deg).
     double min_angle_deg = 1.5;
-    // Points seen by two images only, whose rays meet at a smaller angle, are dropped
-    // after the model is read (COLMAP has one bound for every track): depth error
-    // grows as 1 / angle and a second image cannot check the first.
-    double min_two_view_angle_deg = 0.0;
+    // With keep_two_view_tracks: points seen by two images only, whose rays meet at a
+    // smaller angle, are dropped after the model is read (COLMAP has one bound for
+    // every track): depth error grows as 1 / angle and a second image cannot check the
+    // first. 5 deg: about
+    // 2 % depth error at 0.5 px on a 320x240 frame (f 260 px).
+    double min_two_view_angle_deg = 5.0;
     double complete_max_reproj_error_px = 4.0;  // Mapper.tri_complete_max_reproj_error
     double merge_max_reproj_error_px = 4.0;     // Mapper.tri_merge_max_reproj_error
     bool Check(std::string* why) const {
@@ -134,6 +140,16 @@ struct MapBuildOptions {
       return true;
     }
   } triangulation;
+  // --source sfm, known poses: COLMAP's guided matching (SiftMatching.guided_matching):
+  // after the two-view geometry, the descriptors are matched again among the keypoints
+  // it admits, so the ratio test no longer loses a match to a look-alike elsewhere.
+  // The unknown-pose mapper keeps COLMAP's matching (not measured with it).
+  bool sfm_guided_matching = false;
+  // The epipolar bound of the two-view geometry at known poses (SiftMatching.max_error,
+  // px; the verification's and the guided matches'). COLMAP's 4 px lets guided matching pair
+  // look-alikes along the epipolar line: on the analytic room (tests/mapping/mini_scene.h,
+  // 320x240) the prior's AbsRel went 0.0073 -> 0.038 at 4 px, 0.012 at 2 px, 0.010 at 1 px.
+  double sfm_matching_max_error_px = 4.0;
   Sim3RansacOptions alignment;             // --poses unknown: COLMAP frame -> metric
   double alignment_max_rotation_deg = 2.0; // ... inlier cameras agree in rotation within this
   // ... and at least this fraction of the registered posed cameras must be inliers:

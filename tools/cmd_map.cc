@@ -227,6 +227,16 @@ void AddTriangulationOptions(CLI::App* sub, MapFlags* f) {
       ->check(CLI::PositiveNumber)
       ->capture_default_str()
       ->group(group);
+  sub->add_option("--sfm-guided-matching", f->sfm_guided_matching,
+                  "1 | 0: COLMAP SiftMatching.guided_matching, match again along the verified two-view geometry")
+      ->capture_default_str()
+      ->group(group);
+  sub->add_option("--sfm-matching-max-error", f->sfm_matching_max_error,
+                  "COLMAP SiftMatching.max_error (px): the epipolar bound of the two-view geometry and of the\n"
+                  "guided matches")
+      ->check(CLI::PositiveNumber)
+      ->capture_default_str()
+      ->group(group);
 }
 
 }  // namespace

@@ -35,6 +35,8 @@ MapBuildOptions MapBuildOptionsFrom(const MapFlags& flags) {
   options.triangulation.min_two_view_angle_deg = flags.sfm_min_two_view_angle;
   options.triangulation.complete_max_reproj_error_px = flags.sfm_complete_max_error;
   options.triangulation.merge_max_reproj_error_px = flags.sfm_merge_max_error;
+  options.sfm_guided_matching = flags.sfm_guided_matching;
+  options.sfm_matching_max_error_px = flags.sfm_matching_max_error;
   std::string why;
   if (!options.Check(&why)) throw InputError("dnd map: " + why);
   return options;

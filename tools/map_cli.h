@@ -40,6 +40,8 @@ struct MapFlags {
   double sfm_min_two_view_angle = MapBuildOptions{}.triangulation.min_two_view_angle_deg;
   double sfm_complete_max_error = MapBuildOptions{}.triangulation.complete_max_reproj_error_px;
   double sfm_merge_max_error = MapBuildOptions{}.triangulation.merge_max_reproj_error_px;
+  bool sfm_guided_matching = MapBuildOptions{}.sfm_guided_matching;
+  double sfm_matching_max_error = MapBuildOptions{}.sfm_matching_max_error_px;
 };
 // What a partition plan stores for its jobs: every part is built with the same flags.
 NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MapFlags, input, out, source, poses, workspace, json, mvs, dense,
@@ -51,7 +53,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MapFlags, input, out, source, po
                                                 no_prior_ba, prior_sigma, prior_stride, exhaustive_up_to,
                                                 abs_pose_min_inliers, abs_pose_min_inlier_ratio, init_min_tri_angle,
                                                 sfm_two_view_tracks, sfm_min_angle, sfm_min_two_view_angle,
-                                                sfm_complete_max_error, sfm_merge_max_error)
+                                                sfm_complete_max_error, sfm_merge_max_error, sfm_guided_matching,
+                                                sfm_matching_max_error)
 
 // The build options `flags` ask for; throws InputError naming the bad value.
 MapBuildOptions MapBuildOptionsFrom(const MapFlags& flags);

@@ -319,12 +319,6 @@ SfmOutput PointsFromModel(const ColmapModel& model, const fs::path& model_dir, c
     out.point_ids[i].assign(images[i].features.keypoints.size(), -1);
     out.cam_from_world[i] = images[i].cam_from_world;
   }
-  // The observers' centres in metres (the angle is the same in COLMAP's frame).
-  std::vector<Rigid3d> centre_poses(images.size());
-  for (size_t i = 0; i < images.size(); ++i) centre_poses[i] = images[i].cam_from_world;
-  if (!known)
-    for (const auto& [id, ci] : model.images)
-      if (id - 1 < images.size()) centre_poses[id - 1] = metric_from_colmap.TransformPose(ci.cam_from_world);
   std::map<uint64_t, int32_t> point_index;
   for (const auto& [pid, p] : model.points3D) {
     if (p.error > options.max_reprojection_error_px || static_cast<int>(p.track.size()) < options.min_track_length_sfm)
@@ -337,9 +331,11 @@ SfmOutput PointsFromModel(const ColmapModel& model, const fs::path& model_dir, c
     }
     if (obs.empty() || static_cast<int>(obs.size()) < options.min_track_length_sfm) continue;
     const Eigen::Vector3d xyz = known ? p.point_in_world : metric_from_colmap * p.point_in_world;
-    if (obs.size() == 2 && options.triangulation.min_two_view_angle_deg > 0) {
-      const std::vector<Eigen::Vector3d> centres = {CameraCenterInWorld(centre_poses[obs[0].first]),
-                                                    CameraCenterInWorld(centre_poses[obs[1].first])};
+    // The two-image angle test, for the two-view tracks COLMAP was told to keep (known poses).
+    if (known && obs.size() == 2 && options.triangulation.keep_two_view_tracks &&
+        options.triangulation.min_two_view_angle_deg > 0) {
+      const std::vector<Eigen::Vector3d> centres = {CameraCenterInWorld(images[obs[0].first].cam_from_world),
+                                                    CameraCenterInWorld(images[obs[1].first].cam_from_world)};
       if (TriangulationAngleDeg(xyz, centres) < options.triangulation.min_two_view_angle_deg) {
         ++out.two_view_dropped;
         continue;
@@ -394,10 +390,15 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
   ColmapDriver colmap(colmap_options, ws.path());
   const ColmapImport import = ImportIntoColmap(images, kapture, pairs, ws.path(), &colmap);
   clock->Done("colmap_import");
+  // The unknown-pose mapper keeps COLMAP's matching (not measured with these).
+  const bool guided = known && options.sfm_guided_matching;
+  const double max_error_px = known ? options.sfm_matching_max_error_px : 4.0;  // COLMAP's default
   colmap.Run("matches_importer", {{"database_path", import.database.string()},
                                   {"match_list_path", import.pairs_file.string()},
                                   {"match_type", "pairs"},
                                   {"SiftMatching.use_gpu", "0"},
+                                  {"SiftMatching.guided_matching", guided ? "1" : "0"},
+                                  {"SiftMatching.max_error", fmt::format("{}", max_error_px)},
                                   {"SiftMatching.num_threads", colmap.NumThreadsArg()}});
   clock->Done("colmap_matching");
   const fs::path model_dir = ReconstructWithColmap(import, images, known, kapture_dir, ws.path(), options, &colmap, clock);
