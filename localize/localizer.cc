@@ -501,11 +501,7 @@ class LocalizerImpl : public Localizer {
       Timer stage;
       std::vector<Eigen::Vector2d> inlier_pixels;
       std::vector<Eigen::Vector3d> inlier_points;
-      for (size_t i = 0; i < h->pixels.size(); ++i) {
-        if (!h->inliers[i]) continue;
-        inlier_pixels.push_back(h->pixels[i]);
-        inlier_points.push_back(h->points[i]);
-      }
+      internal::SelectInliers(h->pixels, h->points, h->inliers, &inlier_pixels, &inlier_points);
       const PoseRefinementReport final_refinement =
           RefineAbsolutePose(camera, inlier_pixels, inlier_points, h->pose, options_.refinement);
       if (final_refinement.success) {

@@ -31,6 +31,18 @@ AbsolutePoseOptions WithIterationCap(AbsolutePoseOptions options, int weakest_in
   return options;
 }
 
+void SelectInliers(const std::vector<Eigen::Vector2d>& pixels, const std::vector<Eigen::Vector3d>& points_in_world,
+                   const std::vector<char>& mask, std::vector<Eigen::Vector2d>* inlier_pixels,
+                   std::vector<Eigen::Vector3d>* inlier_points) {
+  inlier_pixels->clear();
+  inlier_points->clear();
+  for (size_t i = 0; i < mask.size(); ++i) {
+    if (!mask[i]) continue;
+    inlier_pixels->push_back(pixels[i]);
+    inlier_points->push_back(points_in_world[i]);
+  }
+}
+
 bool RefineTwice(const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
                  const std::vector<Eigen::Vector3d>& points_in_world, double threshold_px,
                  const PoseRefinementOptions& options, Rigid3d* pose, std::vector<char>* inliers,
@@ -40,12 +52,7 @@ bool RefineTwice(const Camera& camera, const std::vector<Eigen::Vector2d>& pixel
   for (int pass = 0; pass < 2; ++pass) {
     std::vector<Eigen::Vector2d> inlier_pixels;
     std::vector<Eigen::Vector3d> inlier_points;
-    for (size_t i = 0; i < inliers->size(); ++i) {
-      if ((*inliers)[i]) {
-        inlier_pixels.push_back(pixels[i]);
-        inlier_points.push_back(points_in_world[i]);
-      }
-    }
+    SelectInliers(pixels, points_in_world, *inliers, &inlier_pixels, &inlier_points);
     *refined = RefineAbsolutePose(camera, inlier_pixels, inlier_points, *pose, no_covariance);
     if (!refined->success) {
       *why = refined->reason;

@@ -22,6 +22,11 @@ std::vector<char> InlierMask(const Camera& camera, const Rigid3d& cam_from_world
 int CountInliers(const Camera& camera, const Rigid3d& cam_from_world, const std::vector<Eigen::Vector2d>& pixels,
                  const std::vector<Eigen::Vector3d>& points_in_world, double threshold_px);
 
+// The correspondences `mask` marks, in their order (the set a refinement runs on).
+void SelectInliers(const std::vector<Eigen::Vector2d>& pixels, const std::vector<Eigen::Vector3d>& points_in_world,
+                   const std::vector<char>& mask, std::vector<Eigen::Vector2d>* inlier_pixels,
+                   std::vector<Eigen::Vector3d>* inlier_points);
+
 // `options` with ransac.max_iterations lowered to what it takes to draw, at
 // ransac.confidence, one all-inlier sample of the weakest model that would still
 // be accepted (weakest_inliers of n correspondences): a model with fewer inliers is

@@ -79,11 +79,7 @@ Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& p
   }
   std::vector<Eigen::Vector2d> inlier_pixels;
   std::vector<Eigen::Vector3d> inlier_points;
-  for (size_t i = 0; i < chosen.points.size(); ++i) {
-    if (!chosen.inliers[i]) continue;
-    inlier_pixels.push_back(chosen.pixels[i]);
-    inlier_points.push_back(chosen.points[i]);
-  }
+  SelectInliers(chosen.pixels, chosen.points, chosen.inliers, &inlier_pixels, &inlier_points);
   for (const Rigid3d& start : SlideStarts(chosen.pose, inlier_points, vo.rival_slide_m)) {
     // Only a start still in the valley, explaining half of the pose's inliers as
     // FindRival's rival must: from anywhere else the search would be a fresh
