@@ -95,19 +95,37 @@ TEST(LocaliserVerify, ARepeatedPlaceIsTheCompetitorAndSetsTheConfidence) {
   EXPECT_EQ(v.weakest, v.competitor_score <= v.spread_score ? "competitor" : "spread");
 }
 
+// A pose, 80 exact correspondences it explains, and a rival pose 1 m to its side:
+// what the rival's scoring is given.
+struct PoseWithRival {
+  Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  Rigid3d pose, rival_pose;
+  test::Correspondences own;
+  std::vector<char> inliers;
+
+  explicit PoseWithRival(uint64_t seed) {
+    std::mt19937_64 rng(seed);
+    pose = test::RandomPose(rng);
+    own = test::MakeCorrespondences(camera, pose, 80, 0.0, 0.2, rng);
+    inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
+    rival_pose = pose;
+    rival_pose.translation += Eigen::Vector3d(1.0, 0, 0);
+  }
+};
+
 TEST(LocaliserVerify, ARivalScoresByItsPoissonMargin) {
-  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
-  std::mt19937_64 rng(8);
-  const Rigid3d pose = test::RandomPose(rng);
-  const test::Correspondences own = test::MakeCorrespondences(camera, pose, 80, 0.0, 0.2, rng);
-  const std::vector<char> inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
-  Rigid3d rival_pose = pose;
-  rival_pose.translation += Eigen::Vector3d(1.0, 0, 0);
-  internal::PoseToVerify p{pose, 80, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers, &own.pixels,
-                           &own.points_in_world, internal::Rival{true, rival_pose, 64, 100}};
+  const PoseWithRival s(8);
+  internal::PoseToVerify p{s.pose,
+                           80,
+                           Eigen::Matrix<double, 6, 6>::Zero(),
+                           &s.own.pixels,
+                           &s.inliers,
+                           &s.own.pixels,
+                           &s.own.points_in_world,
+                           internal::Rival{true, s.rival_pose, 64, 100}};
   PoseVerification v;
   const LocalizerOptions options;
-  internal::CheckCompetitor(options, options.pose, camera, p, &v);
+  internal::CheckCompetitor(options, options.pose, s.camera, p, &v);
   EXPECT_EQ(v.competitor_kind, "rival");
   // (100 - 64) / sqrt(164) = 2.81 sigma, over 3.29 for a full score.
   EXPECT_NEAR(v.competitor_score, (100 - 64) / std::sqrt(164.0) / 3.29, 1e-9);
@@ -115,20 +133,20 @@ TEST(LocaliserVerify, ARivalScoresByItsPoissonMargin) {
 }
 
 TEST(LocaliserVerify, AWellSupportedPoseIsRefusedOnlyByARivalThatReMatchesMore) {
-  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
-  std::mt19937_64 rng(9);
-  const Rigid3d pose = test::RandomPose(rng);
-  const test::Correspondences own = test::MakeCorrespondences(camera, pose, 80, 0.0, 0.2, rng);
-  const std::vector<char> inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
-  Rigid3d rival_pose = pose;
-  rival_pose.translation += Eigen::Vector3d(1.0, 0, 0);
+  const PoseWithRival s(9);
   const LocalizerOptions options;  // strong: >= 45 inliers over >= 0.25 of the cells
   auto score = [&](int num_inliers, double spread, int rival_count) {
-    internal::PoseToVerify p{pose, num_inliers, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers,
-                             &own.pixels, &own.points_in_world, internal::Rival{true, rival_pose, rival_count, 100}};
+    internal::PoseToVerify p{s.pose,
+                             num_inliers,
+                             Eigen::Matrix<double, 6, 6>::Zero(),
+                             &s.own.pixels,
+                             &s.inliers,
+                             &s.own.pixels,
+                             &s.own.points_in_world,
+                             internal::Rival{true, s.rival_pose, rival_count, 100}};
     PoseVerification v;
     v.spread = spread;
-    internal::CheckCompetitor(options, options.pose, camera, p, &v);
+    internal::CheckCompetitor(options, options.pose, s.camera, p, &v);
     EXPECT_EQ(v.rival_inliers, rival_count);
     EXPECT_EQ(v.rival_pose_inliers, 100);
     EXPECT_NEAR(v.rival_distance_m, 1.0, 1e-9);
@@ -136,8 +154,8 @@ TEST(LocaliserVerify, AWellSupportedPoseIsRefusedOnlyByARivalThatReMatchesMore) 
   };
   const double z_tie = (100 - 90) / std::sqrt(190.0);  // 0.73 sigma: a weak pose's rival wins
   EXPECT_NEAR(score(80, 0.4, 90), 0.5 + z_tie / 3.29, 1e-9);
-  EXPECT_NEAR(score(44, 0.4, 90), z_tie / 3.29, 1e-9);   // too few inliers: weak
-  EXPECT_NEAR(score(80, 0.2, 90), z_tie / 3.29, 1e-9);   // clustered: weak
+  EXPECT_NEAR(score(44, 0.4, 90), z_tie / 3.29, 1e-9);  // too few inliers: weak
+  EXPECT_NEAR(score(80, 0.2, 90), z_tie / 3.29, 1e-9);  // clustered: weak
   EXPECT_LT(score(44, 0.4, 90), options.verification.min_confidence);
   EXPECT_GT(score(80, 0.4, 90), options.verification.min_confidence);
   // A rival that re-matches more refuses even a well-supported pose.
@@ -146,41 +164,43 @@ TEST(LocaliserVerify, AWellSupportedPoseIsRefusedOnlyByARivalThatReMatchesMore) 
 }
 
 TEST(LocaliserVerify, ASlideRivalRefusesEvenAWeakPoseOnlyByReMatchingMore) {
-  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
-  std::mt19937_64 rng(10);
-  const Rigid3d pose = test::RandomPose(rng);
-  const test::Correspondences own = test::MakeCorrespondences(camera, pose, 80, 0.0, 0.2, rng);
-  const std::vector<char> inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
-  Rigid3d rival_pose = pose;
-  rival_pose.translation += Eigen::Vector3d(1.0, 0, 0);
+  const PoseWithRival s(10);
   const LocalizerOptions options;
   // A weak pose (30 inliers): the excluding RANSAC's rival at 90 against 100 refuses
   // it (z = 0.73 < 1.645), the same counts from a slide start do not (z > 0).
   auto score = [&](const internal::Rival& excluded, const internal::Rival& slid) {
-    internal::PoseToVerify p{pose,         30, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers,
-                             &own.pixels,  &own.points_in_world, excluded, nullptr, slid};
+    internal::PoseToVerify p{s.pose,
+                             30,
+                             Eigen::Matrix<double, 6, 6>::Zero(),
+                             &s.own.pixels,
+                             &s.inliers,
+                             &s.own.pixels,
+                             &s.own.points_in_world,
+                             excluded,
+                             nullptr,
+                             slid};
     PoseVerification v;
     v.spread = 0.4;
-    internal::CheckCompetitor(options, options.pose, camera, p, &v);
+    internal::CheckCompetitor(options, options.pose, s.camera, p, &v);
     return v;
   };
   const double z = (100 - 90) / std::sqrt(190.0);
-  const PoseVerification by_exclusion = score(internal::Rival{true, rival_pose, 90, 100}, {});
+  const PoseVerification by_exclusion = score(internal::Rival{true, s.rival_pose, 90, 100}, {});
   EXPECT_NEAR(by_exclusion.rival_score, z / 3.29, 1e-9);
   EXPECT_LT(by_exclusion.competitor_score, options.verification.min_confidence);
-  const PoseVerification by_slide = score({}, internal::Rival{true, rival_pose, 90, 100});
+  const PoseVerification by_slide = score({}, internal::Rival{true, s.rival_pose, 90, 100});
   EXPECT_NEAR(by_slide.rival_score, 0.5 + z / 3.29, 1e-9);
   EXPECT_GT(by_slide.competitor_score, options.verification.min_confidence);
   // One that re-matches more refuses it (tiny seed 2 sfm q00/000002: 115 against 91).
-  const PoseVerification more = score({}, internal::Rival{true, rival_pose, 115, 91});
+  const PoseVerification more = score({}, internal::Rival{true, s.rival_pose, 115, 91});
   EXPECT_DOUBLE_EQ(more.rival_score, 0.0);  // 0.5 - 1.67 / 3.29, clamped
-  EXPECT_NEAR(score({}, internal::Rival{true, rival_pose, 105, 100}).rival_score,
-              0.5 - 5 / std::sqrt(205.0) / 3.29, 1e-9);
+  EXPECT_NEAR(score({}, internal::Rival{true, s.rival_pose, 105, 100}).rival_score, 0.5 - 5 / std::sqrt(205.0) / 3.29,
+              1e-9);
   EXPECT_LT(more.competitor_score, options.verification.min_confidence);
   EXPECT_EQ(more.rival_inliers, 115);
   // Both found: the lower score is the rival's.
   const PoseVerification both =
-      score(internal::Rival{true, rival_pose, 60, 100}, internal::Rival{true, rival_pose, 115, 91});
+      score(internal::Rival{true, s.rival_pose, 60, 100}, internal::Rival{true, s.rival_pose, 115, 91});
   EXPECT_EQ(both.rival_inliers, 115);
   EXPECT_NEAR(both.competitor_score, more.rival_score, 1e-9);
 }
