@@ -165,26 +165,17 @@ TEST(LocaliserRival, SlideStartsStepSidewaysAndKeepTheMedianDepthPointOnItsPixel
 
 // The slide starts are searched only while they stay in the pose's valley: each
 // must keep half of the pose's inliers at active search's threshold. On a far wall
-// (20-21 m) a 1 m slide turned about the median depth keeps 62-82 % of them (the
-// turn matches the step only near the axis); among points at 5-5.5 m, 21-28 %.
+// (20-21 m) a 1 m slide turned about the median depth keeps 67-85 % of them (the
+// turn matches the step only near the axis); among points at 5-5.5 m, 15-30 %.
 TEST(LocaliserRival, SlideStartsAreSearchedOnlyWhereTheyKeepHalfThePosesInliers) {
   const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
   std::mt19937_64 rng(33);
   const Rigid3d pose = test::RandomPose(rng);
-  auto correspondences = [&](double near_m, double far_m) {
-    std::uniform_real_distribution<double> ux(20.0, 620.0), uy(20.0, 460.0), depth(near_m, far_m);
-    test::Correspondences c;
-    for (int i = 0; i < 120; ++i) {
-      const Eigen::Vector3d in_cam = camera.CamFromImg(Eigen::Vector2d(ux(rng), uy(rng))) * depth(rng);
-      c.points_in_world.push_back(pose.Inverse() * in_cam);
-      c.pixels.push_back(camera.ImgFromCam(in_cam));
-    }
-    return c;
-  };
   LocalizerOptions options;
   options.verification.rival_slide_m = 1.0;
   for (const bool far_wall : {true, false}) {
-    const test::Correspondences c = far_wall ? correspondences(20.0, 21.0) : correspondences(5.0, 5.5);
+    const test::Correspondences c = far_wall ? test::MakeCorrespondences(camera, pose, 120, 0.0, 0.0, rng, 20.0, 21.0)
+                                             : test::MakeCorrespondences(camera, pose, 120, 0.0, 0.0, rng, 5.0, 5.5);
     internal::Hypothesis chosen{pose, c.pixels, c.points_in_world, {}, {}};
     chosen.inliers = internal::InlierMask(camera, pose, c.pixels, c.points_in_world, 6.0);
     std::vector<double> asked_m;  // how far from the pose each search was asked to match

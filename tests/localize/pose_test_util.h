@@ -24,12 +24,13 @@ struct Correspondences {
   std::vector<bool> is_inlier;
 };
 
-// `count` points visible in `camera` at depths [2, 8] m; a fraction `outlier_ratio`
-// get a random pixel instead; inliers get Gaussian pixel noise `noise_px`.
+// `count` points visible in `camera` at depths [min_depth, max_depth] m; a fraction
+// `outlier_ratio` get a random pixel instead; inliers get Gaussian pixel noise `noise_px`.
 inline Correspondences MakeCorrespondences(const Camera& camera, const Rigid3d& cam_from_world, int count,
-                                           double outlier_ratio, double noise_px, std::mt19937_64& rng) {
+                                           double outlier_ratio, double noise_px, std::mt19937_64& rng,
+                                           double min_depth = 2.0, double max_depth = 8.0) {
   std::uniform_real_distribution<double> ux(20.0, camera.width - 20.0), uy(20.0, camera.height - 20.0);
-  std::uniform_real_distribution<double> depth(2.0, 8.0), unit(0.0, 1.0);
+  std::uniform_real_distribution<double> depth(min_depth, max_depth), unit(0.0, 1.0);
   std::normal_distribution<double> noise(0.0, noise_px);
   const Rigid3d world_from_cam = cam_from_world.Inverse();
   Correspondences c;
