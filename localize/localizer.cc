@@ -184,6 +184,7 @@ nlohmann::json LocalizationResult::ToJson() const {
   }
   if (!fallback_reason.empty()) j["fallback_reason"] = fallback_reason;
   j["features"] = num_features;
+  j["query_first_octave"] = query_first_octave;
   j["matches"] = num_matches;
   j["inliers"] = num_inliers;
   j["inlier_ratio"] = inlier_ratio;
@@ -272,8 +273,34 @@ class LocalizerImpl : public Localizer {
     const Features features = ExtractRootSift(image, options_.features);
     const double features_ms = timer.ElapsedMs();
     LocalizationResult result = LocalizeWith(features, camera, &image);
+    result.query_first_octave = options_.features.FirstOctaveFor(image.size());
     result.timing_ms["features"] = features_ms;
     result.timing_ms["total"] += features_ms;
+    if (result.registered || result.refused_pose_valid || !options_.doubled_octave_retry ||
+        result.query_first_octave != 0) {
+      return result;
+    }
+    FeatureOptions doubled = options_.features;
+    doubled.first_octave = -1;
+    timer.Restart();
+    const Features finer = ExtractRootSift(image, doubled);
+    const double finer_ms = timer.ElapsedMs();
+    LocalizationResult retry = LocalizeWith(finer, camera, &image, /*widen=*/false);
+    retry.timing_ms["features"] = finer_ms;
+    retry.timing_ms["total"] += finer_ms;
+    // A second try on 2-3x the keypoints has more chances to fit a wrong place, so
+    // it must reach the inlier count the verification calls good (the correct retries
+    // measured had 84-429; a wrong one on a 1,600-image hall, 21).
+    const int needed = std::max(options_.min_inliers, options_.verification.good_inliers);
+    if (retry.registered && retry.num_inliers >= needed) {
+      retry.fallback_reason = "octave 0: " + result.reason;
+      retry.query_first_octave = -1;
+      for (const auto& [name, ms] : result.timing_ms) retry.timing_ms[name] += ms;
+      return retry;
+    }
+    result.reason += "; doubled octave: " + (retry.registered ? fmt::format("{} inliers (< {})", retry.num_inliers, needed)
+                                                              : retry.reason);
+    for (const auto& [name, ms] : retry.timing_ms) result.timing_ms[name] += ms;
     return result;
   }
 
@@ -282,8 +309,10 @@ class LocalizerImpl : public Localizer {
   }
 
  private:
-  // `image` (may be null) is the query image, for the render check.
-  LocalizationResult LocalizeWith(const Features& features, const Camera& camera, const cv::Mat* image) const {
+  // `image` (may be null) is the query image, for the render check; `widen`: the
+  // fallback_top_k attempt after a failed top_k one.
+  LocalizationResult LocalizeWith(const Features& features, const Camera& camera, const cv::Mat* image,
+                                  bool widen = true) const {
     camera.Validate("query camera");
     Timer total;
     if (features.keypoints.size() < 4) {
@@ -322,7 +351,7 @@ class LocalizerImpl : public Localizer {
     // Not after a refusal by the verification: a wider shortlist then brings more
     // places to choose from, not more evidence for this one (tiny seed 8: a correct
     // pose refused, then a wrong one registered from the top 20).
-    if (!result.registered && !result.refused_pose_valid && shortlist.fallback_top_k > shortlist.top_k &&
+    if (widen && !result.registered && !result.refused_pose_valid && shortlist.fallback_top_k > shortlist.top_k &&
         static_cast<int>(ranked.size()) > shortlist.top_k) {
       LocalizationResult wider = Attempt(query, top(shortlist.fallback_top_k));
       for (const auto& [name, ms] : result.timing_ms) wider.timing_ms[name] += ms;

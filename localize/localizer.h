@@ -139,6 +139,15 @@ struct LocalizerOptions {
   // floor) from the map's manifest (RecordedFeatureOptions) when it records them,
   // over those in `features`; the octave choice stays the localiser's.
   bool features_from_map = true;
+  // A query extracted at octave 0 (FeatureOptions::FirstOctaveFor) that neither
+  // registers nor is refused by the verification is extracted again at the doubled
+  // octave (-1) and localised once more against its top_k images (not the wider
+  // fallback_top_k: there the retry registered a wrong pose on `small`); it counts
+  // only with verification.good_inliers inliers. On a crowded 640x480 view the
+  // background left between people gives too few keypoints at octave 0. Queries
+  // that register are extracted once, at the cheaper octave
+  // (docs/localize.md#the-doubled-octave-retry).
+  bool doubled_octave_retry = true;
   ShortlistOptions retrieval;
   // 2D-2D matching of the query against each retrieved image (ratio test, mutual
   // check, FLANN effort). matching.seed seeds the query's forest; database image i
@@ -198,8 +207,11 @@ struct LocalizationResult {
   bool registered = false;
   std::string reason;                 // why not registered (empty when registered)
   // Non-empty when the top_k attempt failed (its reason) and the result comes from
-  // the wider fallback_top_k attempt.
+  // the wider fallback_top_k attempt, or, prefixed "octave 0: ", when the octave-0
+  // features failed (LocalizerOptions::doubled_octave_retry) and the result comes from
+  // the doubled octave's.
   std::string fallback_reason;
+  int query_first_octave = 0;         // of the features the result comes from (Localize only)
   Rigid3d cam_from_world;             // valid only when registered
   std::vector<std::string> retrieved;  // database image names, best first
   std::vector<double> retrieval_scores;  // cosine similarity per retrieved image

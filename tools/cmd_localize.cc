@@ -38,6 +38,7 @@ struct LocalizeArgs {
   double max_error_px = LocalizerOptions{}.pose.ransac.max_error;
   double min_confidence = LocalizerOptions{}.verification.min_confidence;
   bool rival = LocalizerOptions{}.verification.find_rival;
+  bool doubled_octave_retry = LocalizerOptions{}.doubled_octave_retry;
 };
 
 // The camera of a query record: its sensor in the query kapture, else the map's
@@ -84,6 +85,7 @@ void RunLocalize(const LocalizeArgs& args) {
   options.pose.ransac.max_error = args.max_error_px;
   options.verification.min_confidence = args.min_confidence;
   options.verification.find_rival = args.rival;
+  options.doubled_octave_retry = args.doubled_octave_retry;
   auto localizer = Localizer::Create(map, options);
   const double load_s = load_timer.ElapsedMs() / 1000.0;
 
@@ -186,6 +188,11 @@ void AddLocalizeCommand(CLI::App& app) {
                   "map rendered at the pose, the covariance) is below this are refused with the reason (0 = none)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  sub->add_flag("--doubled-octave-retry,!--no-doubled-octave-retry", args->doubled_octave_retry,
+                "A query extracted at octave 0 that neither registers nor is refused is extracted again at the "
+                "doubled octave and tried once more (crowded views: more keypoints on the background); on by "
+                "default")
+      ->capture_default_str();
   sub->add_flag("--rival,!--no-rival", args->rival,
                 "Also refuse a pose when another minimum of the reprojection cost on the same matches, searched "
                 "like it, re-matches about as many points (a weak pose: one-sided 5 %; one with many, spread "

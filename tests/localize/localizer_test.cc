@@ -104,6 +104,58 @@ TEST_F(LocalizerTest, DoubledOctaveMapLocalisesOctaveZeroQueries) {
   EXPECT_EQ(r.num_features, doubled_features);
 }
 
+// A 640x480 query that octave 0 leaves unregistered is extracted again at the
+// doubled octave and localised once more (LocalizerOptions::doubled_octave_retry);
+// one whose octave-0 pose is refused by the verification is not (more keypoints of
+// the same view would be asked to overturn the refusal).
+TEST_F(LocalizerTest, UnregisteredOctaveZeroQueryIsRetriedAtTheDoubledOctave) {
+  std::vector<Rigid3d> poses = test::RingPoses(24, 1.0, 1.5);
+  poses.resize(8);
+  auto map = std::make_shared<MapBundle>(test::BuildRoomMap(*scene_, *camera_, poses, MapFeatureOptions()));
+  const Rigid3d gt = QueryPose(0);
+  cv::Mat image;
+  scene_->Render(*camera_, gt, &image);
+  LocalizerOptions once;
+  once.doubled_octave_retry = false;
+  LocalizerOptions doubled_once = once;
+  doubled_once.features.first_octave = -1;
+  const LocalizationResult zero = Localizer::Create(map, once)->Localize(image, *camera_);
+  const LocalizationResult doubled = Localizer::Create(map, doubled_once)->Localize(image, *camera_);
+  ASSERT_TRUE(zero.registered && doubled.registered) << zero.reason << " / " << doubled.reason;
+  ASSERT_GT(doubled.num_inliers, zero.num_inliers + 20) << "the doubled octave must give more inliers here";
+  // Between the two counts, octave 0 fails and the doubled octave registers.
+  LocalizerOptions strict;
+  strict.min_inliers = (zero.num_inliers + doubled.num_inliers) / 2;
+  LocalizerOptions strict_once = strict;
+  strict_once.doubled_octave_retry = false;
+  const LocalizationResult without = Localizer::Create(map, strict_once)->Localize(image, *camera_);
+  EXPECT_FALSE(without.registered) << without.Summary();
+  const LocalizationResult with = Localizer::Create(map, strict)->Localize(image, *camera_);
+  ASSERT_TRUE(with.registered) << with.reason;
+  EXPECT_EQ(with.query_first_octave, -1);
+  EXPECT_EQ(with.num_features, doubled.num_features);
+  EXPECT_EQ(with.fallback_reason.rfind("octave 0: ", 0), 0u) << with.fallback_reason;
+  EXPECT_LT(CenterErrorM(with.cam_from_world, gt), 0.05) << with.Summary();
+  EXPECT_EQ(with.ToJson()["query_first_octave"].get<int>(), -1);
+  // The retry counts only with the verification's good inlier count.
+  LocalizerOptions demanding = strict;
+  demanding.verification.good_inliers = doubled.num_inliers + 1;
+  demanding.verification.min_confidence = 0.0;
+  const LocalizationResult short_of_good = Localizer::Create(map, demanding)->Localize(image, *camera_);
+  EXPECT_FALSE(short_of_good.registered) << short_of_good.Summary();
+  EXPECT_EQ(short_of_good.query_first_octave, 0);
+  EXPECT_NE(short_of_good.reason.find("; doubled octave: "), std::string::npos) << short_of_good.reason;
+  // Refused at octave 0: no retry.
+  LocalizerOptions refusing;
+  refusing.verification.min_confidence = 1.0;
+  refusing.verification.good_inliers = 100000;
+  const LocalizationResult refused = Localizer::Create(map, refusing)->Localize(image, *camera_);
+  ASSERT_FALSE(refused.registered);
+  EXPECT_TRUE(refused.refused_pose_valid) << refused.reason;
+  EXPECT_EQ(refused.query_first_octave, 0);
+  EXPECT_EQ(refused.num_features, zero.num_features);
+}
+
 TEST_F(LocalizerTest, ConcurrentQueriesMatchSequentialOnes) {
   auto localizer = Localizer::Create(map_, LocalizerOptions{});
   std::vector<cv::Mat> images(3);
