@@ -201,6 +201,23 @@ Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options, co
       if (static_cast<int>(features.keypoints.size()) >= target || threshold <= floor_threshold) break;
       threshold = floor_threshold;
     }
+    // A soft image still short at octave 0's floor has no more extrema there; the
+    // doubled octave has finer ones (FeatureOptions::double_soft_images).
+    if (options.double_soft_images && done.first_octave == 0 && done.grey_spread < options.full_contrast_spread &&
+        static_cast<int>(features.keypoints.size()) < target) {
+      std::vector<cv::KeyPoint> kps;
+      cv::Mat desc;
+      DetectSift(gray, mask, -1, floor_threshold, target, options, &kps, &desc);
+      ++done.passes;
+      if (kps.size() > features.keypoints.size()) {
+        float weakest = std::numeric_limits<float>::infinity();
+        for (const cv::KeyPoint& kp : kps) weakest = std::min(weakest, kp.response);
+        features.keypoints = std::move(kps);
+        raw = desc;
+        done.first_octave = -1;
+        done.contrast_threshold = std::max(floor_threshold, static_cast<double>(weakest) * options.octave_layers);
+      }
+    }
   }
   if (report) *report = done;
   features.descriptors.create(raw.rows, 128, CV_8U);

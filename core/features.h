@@ -63,6 +63,16 @@ struct FeatureOptions {
   // blurred image has no more extrema at octave 0); images of normal contrast (every
   // frame of TUM fr1, Bonn and the synthetic venues) are not touched. 0 = off.
   int soft_target_features = 1000;
+  // A low-contrast image (spread below full_contrast_spread) that FirstOctaveFor puts
+  // at octave 0 and that is still short of its target at the threshold's floor is
+  // detected once more at the doubled octave, at the floor, and keeps that when it
+  // gives more (issue 19: "an upsampled first octave where images are soft"): blurred
+  // 640x480 keyframes have too few scale-space extrema at octave 0 (443 / 612 / 1000
+  // keypoints per soft TUM query, min / median / max). The choice is the
+  // extractor's, per image, like FirstOctaveFor's (FeatureReport::first_octave says
+  // which); images of normal contrast (every frame of TUM fr1, Bonn and the
+  // synthetic venues) are not touched (docs/localize.md#adaptive-features).
+  bool double_soft_images = true;
   // The floor of the lowered threshold (OpenCV units: the DoG contrast in [0, 1]
   // grey, times octave_layers), for an image of full contrast (see
   // full_contrast_spread). 0.001 is 1/20 of the default threshold: JPEG noise is

@@ -270,10 +270,11 @@ class LocalizerImpl : public Localizer {
     }
     if (image.depth() != CV_8U) throw InputError("query image must be 8-bit");
     Timer timer;
-    const Features features = ExtractRootSift(image, options_.features);
+    FeatureReport extracted;
+    const Features features = ExtractRootSift(image, options_.features, cv::Mat(), &extracted);
     const double features_ms = timer.ElapsedMs();
     LocalizationResult result = LocalizeWith(features, camera, &image);
-    result.query_first_octave = options_.features.FirstOctaveFor(image.size());
+    result.query_first_octave = extracted.first_octave;
     result.timing_ms["features"] = features_ms;
     result.timing_ms["total"] += features_ms;
     if (result.registered || result.refused_pose_valid || !options_.doubled_octave_retry ||

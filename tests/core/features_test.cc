@@ -96,6 +96,36 @@ TEST(AdaptiveFeatures, TexturedImageIsUnchanged) {
   EXPECT_EQ(cv::norm(a.descriptors, b.descriptors, cv::NORM_L1), 0.0);
 }
 
+// A soft 640x480 image still short of its target at octave 0's floor is detected
+// once more at the doubled octave (FeatureOptions::double_soft_images) and keeps the
+// larger set; an image of normal contrast short of a target stays at octave 0.
+TEST(ContrastRelativeFeatures, SoftImagesShortAtOctaveZeroAreDoubled) {
+  const cv::Mat soft = Soften(TexturedImage(4));
+  FeatureOptions options;
+  options.soft_target_features = 2000;  // beyond what octave 0 has for this image
+  FeatureOptions at_zero = options;
+  at_zero.double_soft_images = false;
+  FeatureReport doubled_report, zero_report;
+  const Features doubled = ExtractRootSift(soft, options, cv::Mat(), &doubled_report);
+  const Features zero = ExtractRootSift(soft, at_zero, cv::Mat(), &zero_report);
+  ASSERT_LT(doubled_report.grey_spread, options.full_contrast_spread);
+  ASSERT_EQ(zero_report.first_octave, 0);
+  ASSERT_LT(zero.keypoints.size(), 2000u) << "the image must be short of the target at octave 0";
+  EXPECT_EQ(doubled_report.first_octave, -1);
+  EXPECT_EQ(doubled_report.passes, zero_report.passes + 1);
+  EXPECT_GT(doubled.keypoints.size(), zero.keypoints.size());
+  EXPECT_LE(doubled.keypoints.size(), 2000u);
+  EXPECT_EQ(doubled.descriptors.rows, static_cast<int>(doubled.keypoints.size()));
+  // A sharp image short of a target for every image keeps octave 0.
+  FeatureOptions everyone = options;
+  everyone.target_features = 2000;
+  FeatureReport sharp_report;
+  const Features sharp = ExtractRootSift(TexturedImage(4), everyone, cv::Mat(), &sharp_report);
+  ASSERT_LT(sharp.keypoints.size(), 2000u);
+  EXPECT_GE(sharp_report.grey_spread, options.full_contrast_spread);
+  EXPECT_EQ(sharp_report.first_octave, 0);
+}
+
 // The defaults leave an image of normal contrast to the fixed extractor: no target, no
 // scaled threshold, the same keypoints and descriptors.
 TEST(ContrastRelativeFeatures, DefaultsLeaveAFullContrastImageAsItWas) {
