@@ -74,9 +74,10 @@ struct PoseVerificationOptions {
   // a better minimum along that valley explains too few of the first
   // correspondences for the excluding RANSAC to find it (tiny seed 2 sfm
   // q00/000002: 0.86 m off, the slide's rival re-matches 115 points against 91).
-  // 0 = off, the default for now: with 1 m, PartitionedMap's served query (tiny,
-  // q00/000000) is refused (a slide rival 0.78 m away re-matches 128 points against
-  // 107), and whether that pose is right was not checked (docs/localize.md).
+  // 0 = off, the default (`dnd localize --rival-slide M`): with 1 m, PartitionedMap's
+  // served query (tiny, q00/000000, 0.14 m / 0.6 deg from the truth) is refused, a
+  // slide rival 0.78 m away re-matching 128 points against 107: the map can favour
+  // a wrong place along the valley too (docs/localize.md).
   double rival_slide_m = 0.0;
   // Render check: the points of the database images near the pose (centre within
   // render_max_distance_m, optical axis within render_max_angle_deg, the nearest

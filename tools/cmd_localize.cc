@@ -38,6 +38,7 @@ struct LocalizeArgs {
   double max_error_px = LocalizerOptions{}.pose.ransac.max_error;
   double min_confidence = LocalizerOptions{}.verification.min_confidence;
   bool rival = LocalizerOptions{}.verification.find_rival;
+  double rival_slide_m = LocalizerOptions{}.verification.rival_slide_m;
   bool doubled_octave_retry = LocalizerOptions{}.doubled_octave_retry;
 };
 
@@ -85,6 +86,7 @@ void RunLocalize(const LocalizeArgs& args) {
   options.pose.ransac.max_error = args.max_error_px;
   options.verification.min_confidence = args.min_confidence;
   options.verification.find_rival = args.rival;
+  options.verification.rival_slide_m = args.rival_slide_m;
   options.doubled_octave_retry = args.doubled_octave_retry;
   auto localizer = Localizer::Create(map, options);
   const double load_s = load_timer.ElapsedMs() / 1000.0;
@@ -188,6 +190,11 @@ void AddLocalizeCommand(CLI::App& app) {
                   "map rendered at the pose, the covariance) is below this are refused with the reason (0 = none)")
       ->capture_default_str()
       ->check(CLI::Range(0.0, 1.0));
+  sub->add_option("--rival-slide", args->rival_slide_m,
+                  "Also search the rival from starts this far sideways (metres; 0 = off): a far wall lets a step "
+                  "trade for a turn (docs/localize.md, 'The rival from slide starts')")
+      ->capture_default_str()
+      ->check(CLI::NonNegativeNumber);
   sub->add_flag("--doubled-octave-retry,!--no-doubled-octave-retry", args->doubled_octave_retry,
                 "A query extracted at octave 0 that neither registers nor is refused is extracted again at the "
                 "doubled octave and tried once more (crowded views: more keypoints on the background); on by "
