@@ -113,10 +113,11 @@ struct MapBuildOptions {
     // Mapper.tri_ignore_two_view_tracks = 1): safe for an incremental model whose
     // poses are unsure, but at known poses those tracks are most of what a near
     // surface seen by two frames gives. Kept (with min_two_view_angle_deg and guided
-    // matching), tiny seeds 1-8: 1,518 -> 2,286 points per map, registered 101 -> 110
-    // of 120, recall (0.1 m, 1 deg) 0.692 -> 0.767, wrong poses 3 -> 0; but TUM fr1 dev
-    // recall 0.917 -> 0.833 / 0.875 (two builds), so off by default
-    // (docs/mapping.md, "Denser SfM maps").
+    // matching), tiny seeds 1-8: 1,518 -> 2,286 points per map, registered 100-102 ->
+    // 110-111 of 120, prior AbsRel 0.33 -> 0.18; off by default because they do not
+    // remove the wrong poses: 0, 3, 4, 6 over four builds against main's 1-5 (COLMAP's
+    // matching differs per run), and TUM fr1 dev gains nothing (docs/mapping.md,
+    // "Rebuilt: the wrong poses are the build's draw").
     bool keep_two_view_tracks = false;
     // Mapper.tri_min_angle and Mapper.filter_min_tri_angle (COLMAP: 1.5 deg).
     double min_angle_deg = 1.5;
@@ -143,7 +144,8 @@ struct MapBuildOptions {
   // --source sfm, known poses: COLMAP's guided matching (SiftMatching.guided_matching):
   // after the two-view geometry, the descriptors are matched again among the keypoints
   // it admits, so the ratio test no longer loses a match to a look-alike elsewhere.
-  // The unknown-pose mapper keeps COLMAP's matching (not measured with it).
+  // The unknown-pose mapper keeps COLMAP's matching (not measured with it). Off: alone it
+  // left 1, 4 and 5 wrong poses in three builds of tiny 1-8 (main 1-5), at 2 px 2-3.
   bool sfm_guided_matching = false;
   // The epipolar bound of the two-view geometry at known poses (SiftMatching.max_error,
   // px; the verification's and the guided matches'). COLMAP's 4 px lets guided matching pair
