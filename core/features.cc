@@ -184,20 +184,24 @@ Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options, co
     // or not, the count grows about as 1 / threshold below the default), aimed at
     // 1.5x the target; the floor only when that falls short (a third pass).
     const double predicted = nominal_threshold * std::max(1, done.nominal_count) / (1.5 * target);
-    double threshold = std::max(floor_threshold, predicted);
-    for (;;) {
+    // One more detection, kept when it gives more keypoints than the set so far.
+    auto detect_more = [&](int octave, double threshold) {
       std::vector<cv::KeyPoint> kps;
       cv::Mat desc;
-      DetectSift(gray, mask, done.first_octave, threshold, target, options, &kps, &desc);
+      DetectSift(gray, mask, octave, threshold, target, options, &kps, &desc);
       ++done.passes;
-      if (kps.size() > features.keypoints.size()) {
-        float weakest = std::numeric_limits<float>::infinity();
-        for (const cv::KeyPoint& kp : kps) weakest = std::min(weakest, kp.response);
-        features.keypoints = std::move(kps);
-        raw = desc;
-        // OpenCV's test is |contrast| * octave_layers >= threshold.
-        done.contrast_threshold = std::max(threshold, static_cast<double>(weakest) * options.octave_layers);
-      }
+      if (kps.size() <= features.keypoints.size()) return;
+      float weakest = std::numeric_limits<float>::infinity();
+      for (const cv::KeyPoint& kp : kps) weakest = std::min(weakest, kp.response);
+      features.keypoints = std::move(kps);
+      raw = desc;
+      done.first_octave = octave;
+      // OpenCV's test is |contrast| * octave_layers >= threshold.
+      done.contrast_threshold = std::max(threshold, static_cast<double>(weakest) * options.octave_layers);
+    };
+    double threshold = std::max(floor_threshold, predicted);
+    for (;;) {
+      detect_more(done.first_octave, threshold);
       if (static_cast<int>(features.keypoints.size()) >= target || threshold <= floor_threshold) break;
       threshold = floor_threshold;
     }
@@ -205,18 +209,7 @@ Features ExtractRootSift(const cv::Mat& image, const FeatureOptions& options, co
     // doubled octave has finer ones (FeatureOptions::double_soft_images).
     if (options.double_soft_images && done.first_octave == 0 && done.grey_spread < options.full_contrast_spread &&
         static_cast<int>(features.keypoints.size()) < target) {
-      std::vector<cv::KeyPoint> kps;
-      cv::Mat desc;
-      DetectSift(gray, mask, -1, floor_threshold, target, options, &kps, &desc);
-      ++done.passes;
-      if (kps.size() > features.keypoints.size()) {
-        float weakest = std::numeric_limits<float>::infinity();
-        for (const cv::KeyPoint& kp : kps) weakest = std::min(weakest, kp.response);
-        features.keypoints = std::move(kps);
-        raw = desc;
-        done.first_octave = -1;
-        done.contrast_threshold = std::max(floor_threshold, static_cast<double>(weakest) * options.octave_layers);
-      }
+      detect_more(-1, floor_threshold);
     }
   }
   if (report) *report = done;
