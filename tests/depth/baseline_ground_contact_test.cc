@@ -182,6 +182,23 @@ TEST(BaselineGroundContact, PersonCutByTheBottomBorderGetsItsDepthFromTheHead) {
   EXPECT_GT(report.people[0].contact_depth, 1.5);
 }
 
+TEST(BaselineGroundContact, NearPersonCutAtTopAndBottomGetsItsDepthFromTheHeadAboveItsNeck) {
+  // 0.6 m in front of the camera: the top row is at 1.79 m, in the head (1.65-1.9 m),
+  // the bottom one at 1.21 m, so crown and feet are out of view. The head's visible
+  // rows are as wide as the head, and the neck below them says it is one.
+  const Scene scene = MakeScene(0, {PersonBox{0.6, 0.0, true}});
+  CompletionInput input = PriorFromScene(scene, 0.02, 5);
+  input.floor_plane_in_world = kFloor;
+  GroundContactReport report;
+  const cv::Mat pred = GroundContactComplete(input, {}, &report);
+  ASSERT_EQ(report.people.size(), 1u);
+  EXPECT_EQ(report.people[0].depth_source, PersonDepthSource::kHead);
+  EXPECT_NEAR(report.people[0].head_width_px, 250 * 0.22 / 0.6, 2.0);
+  EXPECT_LT(MeanPersonRelError(pred, scene, 1), 0.05);
+  // Without the head, the floor seen past its bottom row only bounds it, ~3 m away.
+  EXPECT_GT(report.people[0].contact_depth, 2.5);
+}
+
 TEST(BaselineGroundContact, PersonBehindAnotherIsNotPushedToTheFloorBeyond) {
   // Person 2 at 5.5 m stands behind a broad person 1 at 3.3 m: only its head shows,
   // right above person 1's shoulder, so its lowest visible pixels lie on person 1
@@ -396,10 +413,12 @@ TEST(PersonHead, WidestRowsAboveTheNeck) {
   EXPECT_EQ(head.width_px, 12);
   EXPECT_EQ(head.row, 33);
   EXPECT_EQ(head.last_row, 44);  // the neck's first row
+  EXPECT_TRUE(head.neck);
   // No neck: a box gives its width but stops after about 1.6 widths of rows.
   const PersonHead box = MeasureHead(std::vector<int>(100, 10), 0);
   EXPECT_EQ(box.width_px, 10);
   EXPECT_LE(box.last_row, 17);
+  EXPECT_FALSE(box.neck);
 }
 
 }  // namespace

@@ -237,7 +237,11 @@ Eigen::Vector3d PeoplePainter::AnchorFromMeasuredHead(const InstancePixels& pixe
   PersonContact& contact = m->contact;
   const PersonHead head = MeasureHead(m->row_width, pixels.min_y);
   const int best = head.width_px, best_row = head.row;
-  const bool head_visible = pixels.min_y > 0 && best >= people_.head.min_pixels;
+  // A head cut by the top row still counts when its neck is in view: its width is
+  // at most the head's, so the depth it gives is at least the true one, and the
+  // contact's bound caps it (a near person with feet and crown out of view was
+  // painted at that bound, 3-4x too far: docs/mapping.md, `small` from images).
+  const bool head_visible = (pixels.min_y > 0 || head.neck) && best >= people_.head.min_pixels;
   if (head_visible) {
     contact.head_width_px = best;
     double z = focal_ * people_.head.width_m / best;

@@ -11,6 +11,7 @@ struct PersonHead {
   int width_px = 0;   // widest run in the head rows (0 = no head found)
   int row = -1;       // image row of that width
   int last_row = -1;  // last image row examined as head (the neck or the search limit)
+  bool neck = false;  // the search ended where the width drops (a head-shaped top)
 };
 
 // `row_width[i]`: the longest run of the instance's pixels in image row top + i.
