@@ -111,18 +111,18 @@ struct PoseWithRival {
     rival_pose = pose;
     rival_pose.translation += Eigen::Vector3d(1.0, 0, 0);
   }
+  // The pose with `num_inliers`, its own correspondences as both the final and the
+  // merged ones, and the two rivals (no database bound).
+  internal::PoseToVerify ToVerify(int num_inliers, const internal::Rival& excluded,
+                                  const internal::Rival& slid = {}) const {
+    return internal::PoseToVerify{pose, num_inliers, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers,
+                                  &own.pixels, &own.points_in_world, excluded, nullptr, slid};
+  }
 };
 
 TEST(LocaliserVerify, ARivalScoresByItsPoissonMargin) {
   const PoseWithRival s(8);
-  internal::PoseToVerify p{s.pose,
-                           80,
-                           Eigen::Matrix<double, 6, 6>::Zero(),
-                           &s.own.pixels,
-                           &s.inliers,
-                           &s.own.pixels,
-                           &s.own.points_in_world,
-                           internal::Rival{true, s.rival_pose, 64, 100}};
+  const internal::PoseToVerify p = s.ToVerify(80, internal::Rival{true, s.rival_pose, 64, 100});
   PoseVerification v;
   const LocalizerOptions options;
   internal::CheckCompetitor(options, options.pose, s.camera, p, &v);
@@ -136,14 +136,7 @@ TEST(LocaliserVerify, AWellSupportedPoseIsRefusedOnlyByARivalThatReMatchesMore) 
   const PoseWithRival s(9);
   const LocalizerOptions options;  // strong: >= 45 inliers over >= 0.25 of the cells
   auto score = [&](int num_inliers, double spread, int rival_count) {
-    internal::PoseToVerify p{s.pose,
-                             num_inliers,
-                             Eigen::Matrix<double, 6, 6>::Zero(),
-                             &s.own.pixels,
-                             &s.inliers,
-                             &s.own.pixels,
-                             &s.own.points_in_world,
-                             internal::Rival{true, s.rival_pose, rival_count, 100}};
+    const internal::PoseToVerify p = s.ToVerify(num_inliers, internal::Rival{true, s.rival_pose, rival_count, 100});
     PoseVerification v;
     v.spread = spread;
     internal::CheckCompetitor(options, options.pose, s.camera, p, &v);
@@ -169,16 +162,7 @@ TEST(LocaliserVerify, ASlideRivalRefusesEvenAWeakPoseOnlyByReMatchingMore) {
   // A weak pose (30 inliers): the excluding RANSAC's rival at 90 against 100 refuses
   // it (z = 0.73 < 1.645), the same counts from a slide start do not (z > 0).
   auto score = [&](const internal::Rival& excluded, const internal::Rival& slid) {
-    internal::PoseToVerify p{s.pose,
-                             30,
-                             Eigen::Matrix<double, 6, 6>::Zero(),
-                             &s.own.pixels,
-                             &s.inliers,
-                             &s.own.pixels,
-                             &s.own.points_in_world,
-                             excluded,
-                             nullptr,
-                             slid};
+    const internal::PoseToVerify p = s.ToVerify(30, excluded, slid);
     PoseVerification v;
     v.spread = 0.4;
     internal::CheckCompetitor(options, options.pose, s.camera, p, &v);
