@@ -165,13 +165,24 @@ double MeanPersonRelError(const cv::Mat& pred, const Scene& scene, int id) {
   return n ? sum / n : 0;
 }
 
+// One person with a head `y` m in front of the level camera, the floor known.
+struct OnePersonCompleted {
+  Scene scene;
+  GroundContactReport report;
+  cv::Mat pred;
+  explicit OnePersonCompleted(double y) : scene(MakeScene(0, {PersonBox{y, 0.0, true}})) {
+    CompletionInput input = PriorFromScene(scene, 0.02, 5);
+    input.floor_plane_in_world = kFloor;
+    pred = GroundContactComplete(input, {}, &report);
+  }
+};
+
 TEST(BaselineGroundContact, PersonCutByTheBottomBorderGetsItsDepthFromTheHead) {
   // 1.2 m in front of a level camera at 1.5 m: the feet are below the image.
-  const Scene scene = MakeScene(0, {PersonBox{1.2, 0.0, true}});
-  CompletionInput input = PriorFromScene(scene, 0.02, 5);
-  input.floor_plane_in_world = kFloor;
-  GroundContactReport report;
-  const cv::Mat pred = GroundContactComplete(input, {}, &report);
+  const OnePersonCompleted near(1.2);
+  const Scene& scene = near.scene;
+  const GroundContactReport& report = near.report;
+  const cv::Mat& pred = near.pred;
   ASSERT_EQ(report.people.size(), 1u);
   EXPECT_TRUE(report.people[0].touches_border);
   EXPECT_EQ(report.people[0].depth_source, PersonDepthSource::kHead);
@@ -186,11 +197,10 @@ TEST(BaselineGroundContact, NearPersonCutAtTopAndBottomGetsItsDepthFromTheHeadAb
   // 0.6 m in front of the camera: the top row is at 1.79 m, in the head (1.65-1.9 m),
   // the bottom one at 1.21 m, so crown and feet are out of view. The head's visible
   // rows are as wide as the head, and the neck below them says it is one.
-  const Scene scene = MakeScene(0, {PersonBox{0.6, 0.0, true}});
-  CompletionInput input = PriorFromScene(scene, 0.02, 5);
-  input.floor_plane_in_world = kFloor;
-  GroundContactReport report;
-  const cv::Mat pred = GroundContactComplete(input, {}, &report);
+  const OnePersonCompleted near(0.6);
+  const Scene& scene = near.scene;
+  const GroundContactReport& report = near.report;
+  const cv::Mat& pred = near.pred;
   ASSERT_EQ(report.people.size(), 1u);
   EXPECT_EQ(report.people[0].depth_source, PersonDepthSource::kHead);
   EXPECT_NEAR(report.people[0].head_width_px, 250 * 0.22 / 0.6, 2.0);
