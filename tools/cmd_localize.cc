@@ -19,6 +19,7 @@
 #include "localize/localizer.h"
 #include "mapping/map_bundle.h"
 #include "tools/commands.h"
+#include "tools/localizer_cli.h"
 
 namespace dnd {
 namespace {
@@ -28,7 +29,6 @@ struct LocalizeArgs {
   std::string input;
   std::string out;
   std::string log;
-  int top_k = 5;
   int threads = 0;
   uint64_t seed = 0;
   int max_features = FeatureOptions{}.max_features;
@@ -36,10 +36,7 @@ struct LocalizeArgs {
   int min_inliers = LocalizerOptions{}.min_inliers;
   int min_tentative_inliers = LocalizerOptions{}.min_tentative_inliers;
   double max_error_px = LocalizerOptions{}.pose.ransac.max_error;
-  double min_confidence = LocalizerOptions{}.verification.min_confidence;
-  bool rival = LocalizerOptions{}.verification.find_rival;
-  double rival_slide_m = LocalizerOptions{}.verification.rival_slide_m;
-  bool doubled_octave_retry = LocalizerOptions{}.doubled_octave_retry;
+  LocalizerFlags localizer;  // --top-k, --min-confidence, the rival, the retry (tools/localizer_cli.h)
 };
 
 // The camera of a query record: its sensor in the query kapture, else the map's
@@ -76,7 +73,6 @@ void RunLocalize(const LocalizeArgs& args) {
   Timer load_timer;
   auto map = std::make_shared<const MapBundle>(MapBundle::Load(map_dir));
   LocalizerOptions options;
-  options.retrieval.top_k = args.top_k;
   options.matching.seed = args.seed;
   options.pose.ransac.seed = args.seed;
   options.features.max_features = args.max_features;
@@ -84,10 +80,7 @@ void RunLocalize(const LocalizeArgs& args) {
   options.min_inliers = args.min_inliers;
   options.min_tentative_inliers = args.min_tentative_inliers;
   options.pose.ransac.max_error = args.max_error_px;
-  options.verification.min_confidence = args.min_confidence;
-  options.verification.find_rival = args.rival;
-  options.verification.rival_slide_m = args.rival_slide_m;
-  options.doubled_octave_retry = args.doubled_octave_retry;
+  ApplyLocalizerFlags(args.localizer, &options);
   auto localizer = Localizer::Create(map, options);
   const double load_s = load_timer.ElapsedMs() / 1000.0;
 
@@ -167,8 +160,6 @@ void AddLocalizeCommand(CLI::App& app) {
   sub->add_option("--out", args->out, "Output kapture trajectories.txt (world->camera poses)")->required();
   sub->add_option("--log", args->log, "Per-query JSON lines: retrieved images, matches, inliers, "
                                       "reprojection error, covariance, confidence and its checks, ms per stage");
-  sub->add_option("--top-k", args->top_k, "Database images retrieved per query")->capture_default_str()
-      ->check(CLI::PositiveNumber);
   sub->add_option("--threads", args->threads, "Worker threads (0 = all cores)")->capture_default_str();
   sub->add_option("--seed", args->seed, "RANSAC / FLANN seed (same seed, same poses)")->capture_default_str();
   sub->add_option("--max-features", args->max_features, "SIFT keypoints per query (0 = all)")
@@ -185,27 +176,7 @@ void AddLocalizeCommand(CLI::App& app) {
                   "around it reaches --min-inliers (>= --min-inliers: off)")
       ->capture_default_str();
   sub->add_option("--max-error", args->max_error_px, "RANSAC inlier threshold, pixels")->capture_default_str();
-  sub->add_option("--min-confidence", args->min_confidence,
-                  "Poses whose verification confidence (inliers, their spread, the gap to a pose elsewhere, the "
-                  "map rendered at the pose, the covariance) is below this are refused with the reason (0 = none)")
-      ->capture_default_str()
-      ->check(CLI::Range(0.0, 1.0));
-  sub->add_option("--rival-slide", args->rival_slide_m,
-                  "Also search the rival from starts this far sideways (metres; 0 = off): a far wall lets a step "
-                  "trade for a turn (docs/localize.md, 'The rival from slide starts')")
-      ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
-  sub->add_flag("--doubled-octave-retry,!--no-doubled-octave-retry", args->doubled_octave_retry,
-                "A query extracted at octave 0 that neither registers nor is refused is extracted again at the "
-                "doubled octave and tried once more (crowded views: more keypoints on the background); on by "
-                "default")
-      ->capture_default_str();
-  sub->add_flag("--rival,!--no-rival", args->rival,
-                "Also refuse a pose when another minimum of the reprojection cost on the same matches, searched "
-                "like it, re-matches about as many points (a weak pose: one-sided 5 %; one with many, spread "
-                "inliers: more points): on sparse maps (--source sfm) it refuses most wrong poses "
-                "(docs/localize.md, 'The rival'); on by default, --no-rival turns it off")
-      ->capture_default_str();
+  AddLocalizerFlags(sub, &args->localizer);
   sub->callback([args] { RunLocalize(*args); });
 }
 
