@@ -63,6 +63,16 @@ nlohmann::json QueryResult::ToJson() const {
 
 namespace {
 
+// The localiser settings the commands take as flags (tools/localizer_cli.h), so that
+// a health answer or a run's output says which setting gave its poses.
+nlohmann::json LocalizerSettingsJson(const LocalizerOptions& o) {
+  return {{"top_k", o.retrieval.top_k},
+          {"min_confidence", o.verification.min_confidence},
+          {"rival", o.verification.find_rival},
+          {"rival_slide_m", o.verification.rival_slide_m},
+          {"doubled_octave_retry", o.doubled_octave_retry}};
+}
+
 // Objects made on demand (at most `capacity`), one per concurrent user, reused.
 template <typename T>
 class Pool {
@@ -209,15 +219,16 @@ class QueryPipelineImpl : public QueryPipeline {
 
   nlohmann::json Describe() const override {
     const auto& c = options_.depth.completion;
-    return {{"points", map_->points.size()},
-            {"dense_points", map_->dense.size()},
-            {"images", map_->images.size()},
-            {"method", CompletionMethodToString(c.method)},
-            {"model", c.model_path.empty() ? "default" : c.model_path},
-            {"occluders", OccluderMaskSourceToString(options_.depth.occluders.source)},
-            {"segmenter", options_.depth.segmenter.model_path.empty() ? "default"
-                                                                       : options_.depth.segmenter.model_path},
-            {"floor", floor_source_}};
+    return {
+        {"points", map_->points.size()},
+        {"dense_points", map_->dense.size()},
+        {"images", map_->images.size()},
+        {"method", CompletionMethodToString(c.method)},
+        {"model", c.model_path.empty() ? "default" : c.model_path},
+        {"occluders", OccluderMaskSourceToString(options_.depth.occluders.source)},
+        {"segmenter", options_.depth.segmenter.model_path.empty() ? "default" : options_.depth.segmenter.model_path},
+        {"floor", floor_source_},
+        {"localizer", LocalizerSettingsJson(options_.localizer)}};
   }
 
  private:

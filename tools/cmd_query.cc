@@ -42,6 +42,9 @@ void RunQuery(const QueryFlags& flags) {
   if (!flags.masks.empty()) options.depth.occluders.source = OccluderMaskSource::kGt;
   std::cerr << "dnd query: loading map " << flags.map << "\n";
   auto pipeline = QueryPipeline::Load(flags.map, options);
+  // The settings in effect (completion, masks, localiser), as dnd serve's first line gives them.
+  const nlohmann::json described = pipeline->Describe();
+  std::cerr << "dnd query: pipeline " << described.dump() << "\n";
 
   StagingDir staging(flags.out);
   PredictionWriter writer(staging.path(), query);
@@ -87,7 +90,6 @@ void RunQuery(const QueryFlags& flags) {
   WriteTextFile(staging.path() / "query_log.json", log.dump(2) + "\n");
   staging.Commit();
 
-  const nlohmann::json described = pipeline->Describe();
   const std::string method = described.value("method", "");
   std::cout << fmt::format("registered {} / {} queries; depth written to {} ({}{}, segmenter {})\n", registered,
                            query.records_camera.size(), flags.out, method,

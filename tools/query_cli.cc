@@ -37,8 +37,7 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
   AddMaskGrowthFlag(command, &flags->mask_growth);
   AddSecondOpinionFlag(command, &flags->second_opinion);
   AddNoCeilingBoundFlag(command, &flags->no_ceiling_bound);
-  if (with_localizer)
-    command->add_option("--top-k", flags->top_k, "Database images retrieved per query")->capture_default_str();
+  if (with_localizer) AddLocalizerFlags(command, &flags->localizer);
   command->add_option("--max-depth", flags->max_depth, "Largest depth the completion outputs, metres")
       ->capture_default_str();
 }
@@ -104,7 +103,7 @@ QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   options.depth.completion.people.growth.pixels = flags.mask_growth;
   options.depth.second_opinion.model_path = flags.second_opinion;
   options.depth.ceiling_bound = !flags.no_ceiling_bound;
-  options.localizer.retrieval.top_k = flags.top_k;
+  ApplyLocalizerFlags(flags.localizer, &options.localizer);
   std::string why;
   if (!options.Check(&why)) throw InputError("bad option: " + why);
   return options;

@@ -6,6 +6,7 @@
 #include <CLI/CLI.hpp>
 
 #include "query/query_pipeline.h"
+#include "tools/localizer_cli.h"
 
 namespace dnd {
 
@@ -20,12 +21,13 @@ struct PipelineFlags {
   int mask_growth = MaskGrowthOptions().pixels;
   std::string second_opinion = SecondOpinionOptions().model_path;
   bool no_ceiling_bound = false;  // DepthPipelineOptions::ceiling_bound off
-  int top_k = 5;
+  LocalizerFlags localizer;       // dnd localize's (tools/localizer_cli.h)
   double max_depth = 20.0;
 };
 
 // Adds --method, --model, --masks, --detector, --segmenter, --verify-masks, --mask-growth, --second-opinion,
-// --no-ceiling-bound, --top-k, --max-depth to `command`.
+// --no-ceiling-bound, --max-depth to `command`, and with_localizer, dnd localize's localiser flags
+// (AddLocalizerFlags: --top-k, --min-confidence, --rival-slide, --[no-]doubled-octave-retry, --[no-]rival).
 void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer = true);
 // Adds --verify-masks (PersonVerificationOptions::min_inconsistent) to `command`, whose
 // learned-masks choice is `masks_flag` (e.g. "--masks learned"); `dnd depth` shares it.
