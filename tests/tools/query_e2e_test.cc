@@ -4,7 +4,9 @@
 // run on them. While a stage is not implemented (exit 3), the tests skip and say so.
 #include <gtest/gtest.h>
 
+#include <chrono>
 #include <iostream>
+#include <regex>
 #include <thread>
 #include <vector>
 
@@ -15,6 +17,7 @@
 #include "datasets/kapture.h"
 #include "query/robustness.h"
 #include "tests/test_util.h"
+#include "tests/tools/child_process.h"
 #include "tools/query_server.h"
 #include "tools/report/base64.h"
 
@@ -90,6 +93,77 @@ TEST(QueryEndToEnd, QueryCommandWritesDepthAndPoses) {
   EXPECT_EQ(pred.trajectories.size(), pred.records_depth.size());
   EXPECT_TRUE(fs::exists(out / "query_log.json"));
   fs::remove_all(out.parent_path());
+}
+
+// The localiser flags of dnd localize (tools/localizer_cli.h) reach dnd query's
+// localiser: its pipeline line says the setting, and its log shows --top-k applied.
+TEST(QueryEndToEnd, QueryRunsTheLocalizerSettingItIsGiven) {
+  DND_REQUIRE_TINY_WORLD();
+  const fs::path dir = test::MakeTempDir("query_localizer"), out = dir / "pred";
+  std::string log;
+  const int code = test::RunCommand(
+      test::DndBinary().string() + " query --threads 2 --method ipbasic --no-doubled-octave-retry --no-rival " +
+          "--rival-slide 1 --top-k 4 --min-confidence 0.95 --map " + World().map.string() + " --input " +
+          (World().dataset / "query").string() + " --out " + out.string(),
+      &log);
+  ASSERT_EQ(code, 0) << test::Tail(log);
+  const std::string tag = "dnd query: pipeline ";
+  const size_t at = log.find(tag);
+  ASSERT_NE(at, std::string::npos) << test::Tail(log);
+  const size_t from = at + tag.size();
+  const nlohmann::json localizer = nlohmann::json::parse(log.substr(from, log.find('\n', from) - from))["localizer"];
+  EXPECT_EQ(localizer["top_k"], 4) << localizer.dump();
+  EXPECT_EQ(localizer["min_confidence"], 0.95) << localizer.dump();
+  EXPECT_EQ(localizer["rival"], false) << localizer.dump();
+  EXPECT_EQ(localizer["rival_slide_m"], 1.0) << localizer.dump();
+  EXPECT_EQ(localizer["doubled_octave_retry"], false) << localizer.dump();
+  // Each frame retrieved --top-k images (the default's 5 would show; 20 only on a
+  // frame the wider fallback tried). A refused pose names the threshold given, a
+  // registered one passed it (tiny seed 7 has none under 0.95 with --no-rival, so
+  // these only guard the wiring; the localiser's tests refuse poses).
+  int with_top_k = 0;
+  for (const auto& entry : nlohmann::json::parse(ReadTextFile(out / "query_log.json"))) {
+    const size_t retrieved = entry["retrieved"].size();
+    EXPECT_NE(retrieved, 5u) << entry.dump();
+    if (retrieved == 4) ++with_top_k;
+    const std::string reason = entry.value("reason", "");
+    if (reason.find("low confidence") != std::string::npos)
+      EXPECT_NE(reason.find("(< 0.95)"), std::string::npos) << reason;
+    if (entry["registered"].get<bool>()) EXPECT_GE(entry["confidence"].get<double>(), 0.95) << entry.dump();
+  }
+  EXPECT_GT(with_top_k, 0);
+  fs::remove_all(dir);
+}
+
+// dnd serve takes the same flags, and its health answer says the setting.
+TEST(QueryEndToEnd, ServeRunsTheLocalizerSettingItIsGiven) {
+  DND_REQUIRE_TINY_WORLD();
+  const fs::path dir = test::MakeTempDir("serve_localizer");
+  test::ChildProcess serve({test::DndBinary().string(), "serve", "--map", World().map.string(), "--host", "127.0.0.1",
+                            "--port", "0", "--threads", "1", "--method", "ipbasic", "--no-doubled-octave-retry",
+                            "--no-rival", "--rival-slide", "1", "--min-confidence", "0.7"},
+                           dir / "serve.out", dir / "serve.err");
+  int port = -1;
+  const std::regex listening("listening on http://127\\.0\\.0\\.1:([0-9]+)");
+  for (const auto end = std::chrono::steady_clock::now() + std::chrono::seconds(120);
+       std::chrono::steady_clock::now() < end && port < 0 && serve.Running();) {
+    std::smatch m;
+    const std::string text = serve.Stdout();
+    if (std::regex_search(text, m, listening)) port = std::stoi(m[1]);
+    std::this_thread::sleep_for(std::chrono::milliseconds(100));
+  }
+  ASSERT_GT(port, 0) << test::Tail(serve.Stderr(), 1500);
+  httplib::Client client("127.0.0.1", port);
+  const auto res = client.Get("/v1/health");
+  ASSERT_TRUE(res && res->status == 200) << (res ? res->body.substr(0, 300) : "no answer");
+  const nlohmann::json localizer = nlohmann::json::parse(res->body)["map"]["localizer"];
+  EXPECT_EQ(localizer["min_confidence"], 0.7) << localizer.dump();
+  EXPECT_EQ(localizer["rival"], false) << localizer.dump();
+  EXPECT_EQ(localizer["rival_slide_m"], 1.0) << localizer.dump();
+  EXPECT_EQ(localizer["doubled_octave_retry"], false) << localizer.dump();
+  EXPECT_EQ(localizer["top_k"], LocalizerOptions{}.retrieval.top_k) << localizer.dump();
+  serve.Stop();
+  fs::remove_all(dir);
 }
 
 TEST(QueryEndToEnd, RobustnessIsReproducibleAndNoiseHurts) {
