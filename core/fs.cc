@@ -6,6 +6,7 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <fstream>
 #include <limits>
@@ -142,6 +143,19 @@ StagingDir::~StagingDir() {
 void StagingDir::Commit() {
   CommitStagingDir(staging_, final_);
   committed_ = true;
+}
+
+ScopedTempDir::ScopedTempDir(const std::string& prefix) {
+  static std::atomic<int> counter{0};
+  path_ = fs::temp_directory_path() / (prefix + "_" + std::to_string(::getpid()) + "_" + std::to_string(counter++));
+  std::error_code ec;
+  fs::remove_all(path_, ec);  // a killed process with the same pid left it
+  fs::create_directories(path_);
+}
+
+ScopedTempDir::~ScopedTempDir() {
+  std::error_code ec;
+  fs::remove_all(path_, ec);
 }
 
 }  // namespace dnd

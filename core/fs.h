@@ -40,4 +40,18 @@ class StagingDir {
   bool committed_ = false;
 };
 
+// A fresh folder "<system temp>/<prefix>_<pid>_<n>" that is removed, with what it
+// holds, when the guard goes (however the work in it ends).
+class ScopedTempDir {
+ public:
+  explicit ScopedTempDir(const std::string& prefix);
+  ~ScopedTempDir();
+  ScopedTempDir(const ScopedTempDir&) = delete;
+  ScopedTempDir& operator=(const ScopedTempDir&) = delete;
+  const fs::path& path() const { return path_; }
+
+ private:
+  fs::path path_;
+};
+
 }  // namespace dnd

@@ -1,7 +1,5 @@
 #include "tools/venue_training.h"
 
-#include <unistd.h>
-
 #include <iostream>
 
 #include <fmt/format.h>
@@ -53,16 +51,8 @@ void TrainVenueSegmenter(const VenueTrainingOptions& options, const fs::path& bu
     }
   }
   TrainSegmenterOptions seg;
-  // Removed however training ends.
-  struct TempDir {
-    fs::path path = fs::temp_directory_path() / fmt::format("dnd_map_rehearsal_{}", static_cast<long>(::getpid()));
-    TempDir() { fs::create_directories(path); }
-    ~TempDir() {
-      std::error_code ec;
-      fs::remove_all(path, ec);
-    }
-  } rehearsal_dir;
-  const fs::path& rehearsal = rehearsal_dir.path;
+  const ScopedTempDir rehearsal_dir("dnd_map_rehearsal");
+  const fs::path& rehearsal = rehearsal_dir.path();
   for (uint64_t seed : {100, 101}) {  // the shipped segmenter's own training seeds
     SynthOptions synth;
     synth.preset = SynthPreset::kTiny;
