@@ -352,6 +352,10 @@ SfmOutput PointsFromModel(const ColmapModel& model, const fs::path& model_dir, c
   for (const auto& [id, ci] : model.images) {
     const size_t i = id - 1;
     if (i >= images.size()) continue;
+    // COLMAP writes an image that no verified match reached without its keypoints
+    // (tiny seed 3 mapped from 20 frames: one of them): nothing of it was
+    // triangulated, so it observes no point and stays out of the map.
+    if (ci.point3D_ids.empty()) continue;
     if (ci.point3D_ids.size() != images[i].features.keypoints.size())
       throw InputError(model_dir.string(), 0,
                        fmt::format("COLMAP image {} has {} 2D points, dnd imported {}", ci.name, ci.point3D_ids.size(),
