@@ -535,7 +535,8 @@ MapBundle BuildMap(const fs::path& kapture_dir, const MapBuildOptions& options, 
   }
   if (options.mvs) {
     const bool mvs_votes = source == MapSource::kSfm && options.remove_transients;
-    std::vector<DensePoint> mvs = RunMvs(&map, images, bundle_index, options, mvs_votes ? &report.transients : nullptr);
+    std::vector<DensePoint> mvs = RunMvs(&map, images, bundle_index, kapture, kapture_dir, options,
+                                         mvs_votes ? &report.transients : nullptr);
     map.dense.insert(map.dense.end(), mvs.begin(), mvs.end());
     if (mvs_votes) CountPoints(map, &report);  // its depth maps removed sparse points
     clock.Done("mvs");

@@ -193,6 +193,10 @@ struct MapBuildOptions {
   }();
   PointCloudFilterOptions dense_filter;
   MvsOptions mvs_options;  // --mvs
+  // With --mvs: each image's MVS depth is also written here as a kapture (sensors +
+  // depth records at the image's resolution), for the venue network to learn from
+  // (tools/venue_training.h); empty = not written. Not part of the map.
+  fs::path mvs_depth_out;
 
   // COLMAP workspace; empty = a temporary folder removed after the run.
   fs::path workspace;

@@ -287,8 +287,9 @@ void AddMapCommand(CLI::App& app) {
                 "and the sensor depth (head widths), and MAP/person_segmenter.pt is what dnd query, depth and serve\n"
                 "use with this map (about a minute on 2 cores)");
   sub->add_flag("--no-venue-network", flags->no_venue_network,
-                "--source depth: skip fine-tuning the completion network on the recording. By default the shipped\n"
-                "model learns the venue from the recording's own sensor depth (L1, people included) with priors\n"
+                "--source depth, or --source sfm --mvs: skip fine-tuning the completion network on the recording.\n"
+                "By default the shipped model learns the venue from the recording's own sensor depth (L1, people\n"
+                "included; with --source sfm --mvs, the MVS depth maps where they are consistent) with priors\n"
                 "reprojected from the new map, and MAP/completion_net.pt is what dnd query, depth and serve use\n"
                 "with this map (about a minute on 2 cores)");
   sub->add_option("--venue-network-steps", flags->venue_network_steps,

@@ -1,6 +1,9 @@
 #include "tools/map_cli.h"
 
+#include <optional>
+
 #include "core/error.h"
+#include "core/fs.h"
 #include "query/map_bundle_build.h"
 
 namespace dnd {
@@ -59,15 +62,23 @@ VenueTrainingOptions VenueTrainingOptionsFrom(const MapFlags& flags) {
 MapBuildReport BuildAndSaveMap(const MapFlags& flags, const MapBuildOptions& options, const fs::path& out,
                                const VenueTrainingOptions* venue, const nlohmann::json& partition) {
   MapBuildReport report;
-  MapBundle map = BuildMapBundle(flags.input, options, &report);
+  // A recording without depth teaches the venue network with the MVS depth maps,
+  // written for it beside the build and removed after it.
+  std::optional<ScopedTempDir> mvs_depth;
+  MapBuildOptions build = options;
+  if (venue && !venue->no_venue_network && options.source == MapSource::kSfm && options.mvs) {
+    mvs_depth.emplace("dnd_map_mvs_depth");
+    build.mvs_depth_out = mvs_depth->path();
+  }
+  MapBundle map = BuildMapBundle(flags.input, build, &report);
   if (!partition.is_null()) map.info["partition"] = partition;
   // The venue's models train on the staged bundle, so a failure or a kill at any
   // point leaves no (or the old) bundle at --out.
   StagedBundleStep train_venue;
   if (venue)
-    train_venue = [venue](const fs::path& bundle, MapBuildReport* r) {
+    train_venue = [venue, &build](const fs::path& bundle, MapBuildReport* r) {
       TrainVenueSegmenter(*venue, bundle, r);
-      TrainVenueNetwork(*venue, bundle, r);
+      TrainVenueNetwork(*venue, bundle, r, build.mvs_depth_out);
     };
   SaveMapBundle(map, out, &report, train_venue);
   return report;

@@ -87,7 +87,8 @@ void TrainVenueSegmenter(const VenueTrainingOptions& options, const fs::path& bu
                           (fs::path(options.out) / kVenueSegmenterFile).string());
 }
 
-void TrainVenueNetwork(const VenueTrainingOptions& options, const fs::path& bundle, MapBuildReport* report) {
+void TrainVenueNetwork(const VenueTrainingOptions& options, const fs::path& bundle, MapBuildReport* report,
+                       const fs::path& mvs_depth) {
   // The completion network learns the venue too. A recording with depth supervises
   // it directly: the shipped model fine-tuned with L1 to the recording's own sensor
   // depth, people included, from priors reprojected from this map with the movers
@@ -95,12 +96,16 @@ void TrainVenueNetwork(const VenueTrainingOptions& options, const fs::path& bund
   // Self-supervision (photometric + FSC + NSC) on the same frames was worse than the
   // shipped model on the Bonn crowd (the camera turns on the spot, so neighbouring
   // frames hardly constrain depth); the sensor depth is what such a recording has.
-  if (report->source != "depth" || options.no_venue_network) return;
+  // A recording without depth has the MVS depth maps instead, where they passed the
+  // geometric consistency test (elsewhere, 0: no supervision), on the map's own poses
+  // (WriteMvsDepthKapture links its images), so that --poses unknown trains too.
+  const bool from_mvs = report->source == "sfm" && !mvs_depth.empty();
+  if ((report->source != "depth" && !from_mvs) || options.no_venue_network) return;
   Timer network_timer;
   TrainNetworkOptions net;
   net.maps = {bundle};
-  net.inputs = {options.input};
-  net.supervised = {options.input};
+  net.inputs = {from_mvs ? mvs_depth : fs::path(options.input)};
+  net.supervised = net.inputs;
   net.init = DefaultModelPath();
   net.architecture_from_init = true;
   net.steps = options.venue_network_steps;
@@ -114,7 +119,8 @@ void TrainVenueNetwork(const VenueTrainingOptions& options, const fs::path& bund
   net.log = bundle / "completion_net.loss.csv";
   try {
     const TrainNetworkReport net_report = TrainNetwork(net);
-    report->notes.push_back("venue network: " + net_report.Summary() + " -> " +
+    report->notes.push_back(std::string("venue network") + (from_mvs ? " (supervised by the MVS depth)" : "") + ": " +
+                            net_report.Summary() + " -> " +
                             (fs::path(options.out) / kVenueModelFile).string());
   } catch (const InputError& e) {
     // The bundle is complete without it (queries use the shipped model); say why.

@@ -2,7 +2,7 @@
 // The venue's own models, trained on a finished map bundle in its staging folder
 // (`dnd map`, and `dnd map-merge` on a merged partitioned map): the person segmenter
 // fine-tuned on the transient test's mover masks, and the completion network
-// fine-tuned on the recording's sensor depth (DESIGN.md §6, "Transient removal").
+// fine-tuned on the recording's sensor depth or its MVS depth (DESIGN.md §6, "Transient removal").
 #include <string>
 
 #include <nlohmann/json.hpp>
@@ -35,8 +35,11 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(VenueTrainingOptions, input, out
 // Writes bundle/person_segmenter.pt when the transient test ran (report->transients.ran)
 // and the recording has no masks of its own; appends its time and a note to `report`.
 void TrainVenueSegmenter(const VenueTrainingOptions& options, const fs::path& bundle, MapBuildReport* report);
-// Writes bundle/completion_net.pt for a --source depth map (report->source); a
-// recording it cannot train on leaves a warning and a note, not a failure.
-void TrainVenueNetwork(const VenueTrainingOptions& options, const fs::path& bundle, MapBuildReport* report);
+// Writes bundle/completion_net.pt for a --source depth map (report->source), or for a
+// --source sfm map given `mvs_depth` (the build's MVS depth maps as a kapture,
+// MapBuildOptions::mvs_depth_out); a recording it cannot train on leaves a warning
+// and a note, not a failure.
+void TrainVenueNetwork(const VenueTrainingOptions& options, const fs::path& bundle, MapBuildReport* report,
+                       const fs::path& mvs_depth = {});
 
 }  // namespace dnd

@@ -11,6 +11,7 @@
 #include "datasets/kapture.h"
 
 #include "mapping/internal/build_features.h"
+#include "mapping/internal/mvs_supervision.h"
 
 namespace dnd::internal {
 namespace {
@@ -81,13 +82,16 @@ std::vector<DensePoint> FuseSensorDepth(const MapBundle& map, const std::vector<
 // --mvs: CPU PatchMatch over the database images, seeded with the sparse points;
 // with `transients`, its depth maps then vote on the points (RemoveMvsTransients).
 std::vector<DensePoint> RunMvs(MapBundle* map_ptr, const std::vector<BuildImage>& images,
-                               const std::vector<int>& bundle_index, const MapBuildOptions& options,
+                               const std::vector<int>& bundle_index, const Kapture& kapture,
+                               const fs::path& kapture_dir, const MapBuildOptions& options,
                                MapBuildReport::Transients* transients) {
   const MapBundle& map = *map_ptr;
   std::vector<MvsView> views;
   std::vector<uint32_t> image_of_view;  // MVS view -> index into map.images
+  std::vector<int> view_of_image(images.size(), -1);  // index into images -> MVS view
   for (size_t i = 0; i < images.size(); ++i) {
     if (bundle_index[i] < 0) continue;
+    view_of_image[i] = static_cast<int>(views.size());
     image_of_view.push_back(static_cast<uint32_t>(bundle_index[i]));
     const MapImage& mi = map.images[bundle_index[i]];
     MvsView v;
@@ -103,6 +107,7 @@ std::vector<DensePoint> RunMvs(MapBundle* map_ptr, const std::vector<BuildImage>
     views.push_back(std::move(v));
   }
   const MvsResult result = ComputeMvs(views, options.mvs_options);
+  if (!options.mvs_depth_out.empty()) WriteMvsDepthKapture(result, view_of_image, images, kapture, kapture_dir, options.mvs_depth_out);
   std::vector<DensePoint> dense = ToDense(result.points);
   for (size_t p = 0; p < dense.size(); ++p) {
     for (int view : result.points[p].views) {

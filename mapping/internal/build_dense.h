@@ -13,9 +13,11 @@ std::vector<DensePoint> FuseSensorDepth(const MapBundle& map, const std::vector<
                                         const MapBuildOptions& options, const fs::path& kapture_dir);
 
 // --mvs: CPU PatchMatch over the database images, seeded with the sparse points;
-// with `transients`, its depth maps then vote on the points (RemoveMvsTransients).
+// with `transients`, its depth maps then vote on the points (RemoveMvsTransients);
+// with options.mvs_depth_out, they are also written there (WriteMvsDepthKapture).
 std::vector<DensePoint> RunMvs(MapBundle* map_ptr, const std::vector<BuildImage>& images,
-                               const std::vector<int>& bundle_index, const MapBuildOptions& options,
+                               const std::vector<int>& bundle_index, const Kapture& kapture,
+                               const fs::path& kapture_dir, const MapBuildOptions& options,
                                MapBuildReport::Transients* transients);
 
 }  // namespace dnd::internal

@@ -122,6 +122,41 @@ TEST(VenueNetwork, TheVenueSegmenterIsTrainedOnlyWhereTheShippedOneDisagrees) {
   EXPECT_EQ(VenueSegmenterPath(world.map).empty(), !trained);
 }
 
+// A recording without depth (--source sfm --mvs): the MVS depth maps supervise it.
+TEST(VenueNetwork, ImageOnlyMapLearnsFromItsMvsDepth) {
+  static const test::DndWorld world = test::CachedDndWorld(
+      "venue_network_tiny3_mvs", "--preset tiny --seed 3 --no-mapping-masks --mapping-frames 20 --threads 2",
+      "--source sfm --mvs --venue-network-steps " + std::to_string(kSteps) + " --threads 2");
+  DND_REQUIRE_WORLD(world);
+  const fs::path model = world.map / kVenueModelFile;
+  ASSERT_TRUE(fs::is_regular_file(model));
+  const nlohmann::json json = nlohmann::json::parse(ReadTextFile(world.map / "completion_net.json"));
+  EXPECT_TRUE(json["training"]["supervised"].get<bool>());
+  const nlohmann::json manifest = nlohmann::json::parse(ReadTextFile(world.map / "manifest.json"));
+  EXPECT_EQ(manifest["source"], "sfm");
+  EXPECT_NE(manifest.dump().find("supervised by the MVS depth"), std::string::npos);
+  // Metric targets in the cameras' own frames: the shipped model, which knows this
+  // venue, is decimetres from them (mean 0.16 m over the 40 steps; the steps' batches
+  // differ by +-0.1 m, too much for a falling loss to show in 40); depth carried to
+  // the wrong pixels or at another scale would be metres off.
+  const std::vector<double> l1 = LossColumn(world.map / "completion_net.loss.csv", 8);
+  ASSERT_EQ(l1.size(), size_t(kSteps));
+  const double mean = std::accumulate(l1.begin(), l1.end(), 0.0) / kSteps;
+  std::printf("venue network on MVS depth: mean supervised L1 %.3f m\n", mean);
+  EXPECT_GT(mean, 0.0);
+  EXPECT_LT(mean, 0.25);
+
+  // dnd query takes it for this map.
+  const fs::path out = test::MakeTempDir("venue_network_mvs_query") / "pred";
+  std::string log;
+  const int code = test::RunCommand(test::DndBinary().string() + " query --threads 2 --method network --map " +
+                                        world.map.string() + " --input " + (world.dataset / "query").string() +
+                                        " --out " + out.string(),
+                                    &log);
+  ASSERT_EQ(code, 0) << test::Tail(log);
+  EXPECT_NE(log.find("network " + model.string()), std::string::npos) << test::Tail(log);
+}
+
 TEST(VenueNetwork, NoVenueNetworkLeavesTheShippedModel) {
   const test::DndWorld& world = VenueWorld();
   DND_REQUIRE_WORLD(world);

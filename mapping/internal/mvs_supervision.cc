@@ -1,0 +1,73 @@
+#include "mapping/internal/mvs_supervision.h"
+
+#include <map>
+#include <string>
+
+#include <opencv2/imgproc.hpp>
+
+#include "core/depth_io.h"
+#include "core/error.h"
+
+namespace dnd::internal {
+namespace {
+
+// For every pixel of `image_camera`, where it falls in the working camera
+// (cv::remap's maps): one Newton undistortion per pixel, so computed once per pair.
+std::pair<cv::Mat, cv::Mat> WorkingPixelOfImagePixel(const Camera& image_camera, const Camera& working) {
+  cv::Mat map_x(image_camera.height, image_camera.width, CV_32FC1);
+  cv::Mat map_y(image_camera.height, image_camera.width, CV_32FC1);
+  for (int v = 0; v < image_camera.height; ++v)
+    for (int u = 0; u < image_camera.width; ++u) {
+      const Eigen::Vector2d p = working.ImgFromCam(image_camera.CamFromImg(Eigen::Vector2d(u, v)));
+      map_x.at<float>(v, u) = static_cast<float>(p.x());
+      map_y.at<float>(v, u) = static_cast<float>(p.y());
+    }
+  return {map_x, map_y};
+}
+
+}  // namespace
+
+void WriteMvsDepthKapture(const MvsResult& mvs, const std::vector<int>& view_of_image,
+                          const std::vector<BuildImage>& images, const Kapture& kapture,
+                          const fs::path& kapture_dir, const fs::path& dir) {
+  if (view_of_image.size() != images.size())
+    throw InternalError("WriteMvsDepthKapture: one view index per image expected");
+  Kapture out;
+  std::map<std::string, std::pair<cv::Mat, cv::Mat>> remaps;  // by image camera + working camera
+  for (size_t i = 0; i < images.size(); ++i) {
+    const int view = view_of_image[i];
+    if (view < 0) continue;
+    if (view >= static_cast<int>(mvs.views.size()))
+      throw InternalError("WriteMvsDepthKapture: view index past the MVS views");
+    const KaptureRecord& record = *images[i].record;
+    const KaptureSensor& sensor = kapture.Sensor(record.sensor_id);
+    const std::string depth_id = sensor.id + "_depth";
+    if (!out.sensors.count(sensor.id)) {
+      out.sensors[sensor.id] = sensor;
+      out.sensors[depth_id] = KaptureSensor{depth_id, sensor.name + " (MVS depth)", "depth", sensor.camera};
+    }
+    out.records_camera.push_back(record);
+    out.trajectories[{record.timestamp, record.sensor_id}] = mvs.views[view].cam_from_world;
+    const fs::path image_link = RecordPath(dir, record);
+    fs::create_directories(image_link.parent_path());
+    fs::create_symlink(fs::absolute(images[i].image_path), image_link);
+    KaptureRecord depth_record{record.timestamp, depth_id, DepthPathForImage(record.path)};
+    out.records_depth.push_back(depth_record);
+
+    const Camera& camera = sensor.camera;
+    cv::Mat depth(camera.height, camera.width, CV_32FC1, cv::Scalar(0));
+    const MvsViewResult& result = mvs.views[view];
+    if (!result.depth.empty()) {
+      const std::string key = camera.ToString() + "|" + result.camera.ToString();
+      auto it = remaps.find(key);
+      if (it == remaps.end()) it = remaps.emplace(key, WorkingPixelOfImagePixel(camera, result.camera)).first;
+      cv::remap(result.depth, depth, it->second.first, it->second.second, cv::INTER_NEAREST,
+                cv::BORDER_CONSTANT, cv::Scalar(0));
+    }
+    WriteKaptureDepth(RecordPath(dir, depth_record).string(), depth);
+  }
+  if (fs::is_directory(kapture_dir / "masks")) fs::create_directory_symlink(fs::absolute(kapture_dir / "masks"), dir / "masks");
+  WriteKapture(dir, out);
+}
+
+}  // namespace dnd::internal
