@@ -14,6 +14,7 @@
 #include "mapping/build_map.h"
 #include "tools/commands.h"
 #include "tools/map_cli.h"
+#include "tools/number_checks.h"
 #include "tools/partition_plan.h"
 #include "tools/slurm_scheduler.h"
 #include "tools/venue_training.h"
@@ -171,14 +172,14 @@ void AddPartitionOptions(CLI::App* sub, PartitionFlags* f) {
                   "builds its part --partition-index into MAP.parts/<i>/ with the plan's flags")
       ->group(group);
   sub->add_option("--partition-index", f->index, "with --partition-plan: the part to build")
-      ->check(CLI::NonNegativeNumber)
+      ->check(NonNegativeNumber())
       ->group(group);
 }
 
 // The database images' RootSIFT, recorded in the bundle for the map's queries.
 void AddFeatureOptions(CLI::App* sub, MapFlags* f) {
   sub->add_option("--max-features", f->max_features, "RootSIFT keypoints per image (the localiser's default)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   sub->add_option("--first-octave", f->first_octave,
                   "SIFT first octave of the database images: -1 = doubled first (the default: ~2.3x the "
                   "keypoints at 640x480, map points for the dense prior), 0 = the image's resolution "
@@ -220,11 +221,11 @@ void AddTriangulationOptions(CLI::App* sub, MapFlags* f) {
       ->group(group);
   sub->add_option("--sfm-complete-max-error", f->sfm_complete_max_error,
                   "COLMAP Mapper.tri_complete_max_reproj_error (px)")
-      ->check(CLI::PositiveNumber)
+      ->check(PositiveNumber())
       ->capture_default_str()
       ->group(group);
   sub->add_option("--sfm-merge-max-error", f->sfm_merge_max_error, "COLMAP Mapper.tri_merge_max_reproj_error (px)")
-      ->check(CLI::PositiveNumber)
+      ->check(PositiveNumber())
       ->capture_default_str()
       ->group(group);
   sub->add_option("--sfm-guided-matching", f->sfm_guided_matching,
@@ -234,7 +235,7 @@ void AddTriangulationOptions(CLI::App* sub, MapFlags* f) {
   sub->add_option("--sfm-matching-max-error", f->sfm_matching_max_error,
                   "COLMAP SiftMatching.max_error (px): the epipolar bound of the two-view geometry and of the\n"
                   "guided matches")
-      ->check(CLI::PositiveNumber)
+      ->check(PositiveNumber())
       ->capture_default_str()
       ->group(group);
 }
@@ -307,22 +308,22 @@ void AddMapCommand(CLI::App& app) {
   sub->add_option("--keep-shipped-segmenter-iou", flags->keep_shipped_segmenter_iou,
                   "no venue segmenter is trained when the shipped one's people already agree with the mover masks "
                   "at this IoU (on up to 100 mapping frames; the manifest's build.venue_segmenter); > 1: always train")
-      ->check(CLI::NonNegativeNumber)
+      ->check(NonNegativeNumber())
       ->capture_default_str();
-  sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(NonNegativeNumber());
   AddFeatureOptions(sub, flags.get());
   AddTriangulationOptions(sub, flags.get());
   sub->add_option("--sequential-overlap", flags->sequential_overlap, "pairs with the next N images in capture order")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   sub->add_option("--pose-neighbors", flags->pose_neighbors, "pairs with the N nearest images by pose")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   sub->add_option("--retrieval-pairs", flags->retrieval_pairs,
                   "pairs with the N most similar images by visual words (loop closures)")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   sub->add_option("--exhaustive-up-to", flags->exhaustive_up_to,
                   "--poses unknown: match all pairs when the recording has at most N images (0 = never;\n"
                   "default 60); otherwise the sequential, pose and retrieval pairs")
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   sub->add_option("--abs-pose-min-inliers", flags->abs_pose_min_inliers,
                   "--poses unknown: COLMAP Mapper.abs_pose_min_num_inliers (2D-3D inliers to register an image)")
       ->check(CLI::Range(3, 1000));
@@ -331,17 +332,17 @@ void AddMapCommand(CLI::App& app) {
       ->check(CLI::Range(0.01, 1.0));
   sub->add_option("--init-min-tri-angle", flags->init_min_tri_angle,
                   "--poses unknown: COLMAP Mapper.init_min_tri_angle (degrees, initial pair)")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber());
   sub->add_flag("--no-prior-ba", flags->no_prior_ba,
                 "--poses unknown: keep COLMAP's model as the similarity leaves it, without the bundle\n"
                 "adjustment that uses the known camera positions as priors (mapping/prior_bundle_adjustment.h)");
   sub->add_option("--prior-sigma", flags->prior_sigma,
                   "--poses unknown: standard deviation of a known camera position in that adjustment (m)")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber());
   sub->add_option("--prior-stride", flags->prior_stride,
                   "--poses unknown: priors only on every K-th image in capture order (1 = all); the others are\n"
                   "held out, so `dnd eval cameras` measures what the priors do not give")
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber());
   sub->add_option("--colmap", flags->colmap, "COLMAP executable (default: colmap on PATH)");
   sub->add_option("--workspace", flags->workspace,
                   "keep COLMAP's workspace (database, models, logs) in this folder instead of a temporary one");

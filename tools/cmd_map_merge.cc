@@ -6,6 +6,7 @@
 
 #include "core/error.h"
 #include "tools/commands.h"
+#include "tools/number_checks.h"
 #include "tools/partition_plan.h"
 
 namespace dnd {
@@ -76,7 +77,7 @@ void AddMapMergeCommand(CLI::App& app) {
       ->check(CLI::Range(0.001, 100.0))
       ->capture_default_str();
   sub->add_option("--json", flags->json, "also write the merge report as JSON to this file");
-  sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(CLI::NonNegativeNumber);
+  sub->add_option("--threads", flags->threads, "worker threads (0 = all cores)")->check(NonNegativeNumber());
   sub->callback([flags] { RunMapMerge(*flags); });
 }
 

@@ -1,11 +1,13 @@
 #include "tools/localizer_cli.h"
 
+#include "tools/number_checks.h"
+
 namespace dnd {
 
 void AddLocalizerFlags(CLI::App* command, LocalizerFlags* flags) {
   command->add_option("--top-k", flags->top_k, "Database images retrieved per query")
       ->capture_default_str()
-      ->check(CLI::PositiveNumber);
+      ->check(PositiveNumber());
   command
       ->add_option("--min-confidence", flags->min_confidence,
                    "Poses whose verification confidence (inliers, their spread, the gap to a pose elsewhere, the "
@@ -17,7 +19,7 @@ void AddLocalizerFlags(CLI::App* command, LocalizerFlags* flags) {
                    "Also search the rival from starts this far sideways (metres; 0 = off): a far wall lets a step "
                    "trade for a turn (docs/localize.md, 'The rival from slide starts')")
       ->capture_default_str()
-      ->check(CLI::NonNegativeNumber);
+      ->check(NonNegativeNumber());
   command
       ->add_flag("--doubled-octave-retry,!--no-doubled-octave-retry", flags->doubled_octave_retry,
                  "A query extracted at octave 0 that neither registers nor is refused is extracted again at the "

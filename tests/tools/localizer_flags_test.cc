@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "tests/test_util.h"
+#include "tools/number_checks.h"
 #include "tools/query_cli.h"
 
 namespace dnd {
@@ -98,6 +99,28 @@ TEST(LocalizerFlags, ABadValueExitsTwoNamingTheFlagInEveryCommand) {
               0);
     EXPECT_NE(out.find("/nonexistent/map"), std::string::npos) << command << ": " << test::Tail(out);
   }
+}
+
+// A refusal says what is wanted in a line, not CLI11's range up to the largest
+// double (over 300 digits).
+TEST(NumberChecks, RefusalsSayWhatIsWanted) {
+  std::string non_negative_text = "-1";
+  EXPECT_EQ(NonNegativeNumber()(non_negative_text), "-1 is negative (give 0 or more)");
+  for (std::string good : {"0", "2.5", "1e3"}) EXPECT_EQ(NonNegativeNumber()(good), "") << good;
+  std::string zero = "0", text = "abc", infinite = "inf";
+  EXPECT_EQ(PositiveNumber()(zero), "0 is not positive (give more than 0)");
+  EXPECT_EQ(PositiveNumber()(text), "abc is not a number");
+  EXPECT_EQ(NonNegativeNumber()(infinite), "inf is not a number");
+  std::string positive = "0.001";
+  EXPECT_EQ(PositiveNumber()(positive), "");
+
+  std::string out;
+  EXPECT_EQ(test::RunCommand(test::DndBinary().string() +
+                                 " localize --map /nonexistent/map --input /nonexistent/q --out /tmp/x --rival-slide -1",
+                             &out),
+            2);
+  EXPECT_NE(out.find("--rival-slide: -1 is negative (give 0 or more)"), std::string::npos) << test::Tail(out);
+  EXPECT_LT(out.size(), 200u) << out;
 }
 
 }  // namespace
