@@ -17,6 +17,7 @@
 // camera (MvsViewResult::camera). Poses are cam_from_world, metres.
 #include <cstdint>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include <Eigen/Core>
@@ -149,5 +150,10 @@ struct MvsResult {
 // neighbour, gives empty maps for that view, not an error. Throws InputError when
 // a view's image is empty or does not match its camera, or options fail Check().
 MvsResult ComputeMvs(const std::vector<MvsView>& views, const MvsOptions& options);
+
+// cv::remap's maps that resample what camera `from` saw into camera `to` (same centre
+// and axes, e.g. an undistorted working camera and the recording's own): for every
+// pixel of `to`, where its ray falls in `from`'s image.
+std::pair<cv::Mat, cv::Mat> RemapBetweenCameras(const Camera& to, const Camera& from);
 
 }  // namespace dnd

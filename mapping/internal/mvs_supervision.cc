@@ -9,23 +9,6 @@
 #include "core/error.h"
 
 namespace dnd::internal {
-namespace {
-
-// For every pixel of `image_camera`, where it falls in the working camera
-// (cv::remap's maps): one Newton undistortion per pixel, so computed once per pair.
-std::pair<cv::Mat, cv::Mat> WorkingPixelOfImagePixel(const Camera& image_camera, const Camera& working) {
-  cv::Mat map_x(image_camera.height, image_camera.width, CV_32FC1);
-  cv::Mat map_y(image_camera.height, image_camera.width, CV_32FC1);
-  for (int v = 0; v < image_camera.height; ++v)
-    for (int u = 0; u < image_camera.width; ++u) {
-      const Eigen::Vector2d p = working.ImgFromCam(image_camera.CamFromImg(Eigen::Vector2d(u, v)));
-      map_x.at<float>(v, u) = static_cast<float>(p.x());
-      map_y.at<float>(v, u) = static_cast<float>(p.y());
-    }
-  return {map_x, map_y};
-}
-
-}  // namespace
 
 void WriteMvsDepthKapture(const MvsResult& mvs, const std::vector<int>& view_of_image,
                           const std::vector<BuildImage>& images, const Kapture& kapture,
@@ -33,7 +16,8 @@ void WriteMvsDepthKapture(const MvsResult& mvs, const std::vector<int>& view_of_
   if (view_of_image.size() != images.size())
     throw InternalError("WriteMvsDepthKapture: one view index per image expected");
   Kapture out;
-  std::map<std::string, std::pair<cv::Mat, cv::Mat>> remaps;  // by image camera + working camera
+  // One Newton undistortion per pixel: computed once per (image camera, working camera).
+  std::map<std::string, std::pair<cv::Mat, cv::Mat>> remaps;
   for (size_t i = 0; i < images.size(); ++i) {
     const int view = view_of_image[i];
     if (view < 0) continue;
@@ -60,7 +44,7 @@ void WriteMvsDepthKapture(const MvsResult& mvs, const std::vector<int>& view_of_
     if (!result.depth.empty()) {
       const std::string key = camera.ToString() + "|" + result.camera.ToString();
       auto it = remaps.find(key);
-      if (it == remaps.end()) it = remaps.emplace(key, WorkingPixelOfImagePixel(camera, result.camera)).first;
+      if (it == remaps.end()) it = remaps.emplace(key, RemapBetweenCameras(camera, result.camera)).first;
       cv::remap(result.depth, depth, it->second.first, it->second.second, cv::INTER_NEAREST,
                 cv::BORDER_CONSTANT, cv::Scalar(0));
     }

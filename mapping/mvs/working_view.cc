@@ -32,13 +32,7 @@ WorkingView PrepareWorkingView(const MvsView& view, const MvsOptions& options) {
       Camera::Pinhole(cam.width, cam.height, cam.FocalX(), cam.FocalY(), cam.PrincipalX(), cam.PrincipalY());
   if (cam.HasDistortion()) {
     // Each pinhole pixel samples the distorted image where the model puts its ray.
-    cv::Mat map_x(cam.height, cam.width, CV_32FC1), map_y(cam.height, cam.width, CV_32FC1);
-    for (int y = 0; y < cam.height; ++y)
-      for (int x = 0; x < cam.width; ++x) {
-        const Eigen::Vector2d px = cam.ImgFromCam(pinhole.CamFromImg(Eigen::Vector2d(x, y)));
-        map_x.at<float>(y, x) = static_cast<float>(px.x());
-        map_y.at<float>(y, x) = static_cast<float>(px.y());
-      }
+    const auto [map_x, map_y] = RemapBetweenCameras(pinhole, cam);
     cv::Mat undistorted;
     cv::remap(bgr, undistorted, map_x, map_y, cv::INTER_LINEAR, cv::BORDER_CONSTANT);
     bgr = undistorted;
@@ -90,3 +84,18 @@ WorkingView PrepareWorkingView(const MvsView& view, const MvsOptions& options) {
 }
 
 }  // namespace dnd::mvs_internal
+
+namespace dnd {
+
+std::pair<cv::Mat, cv::Mat> RemapBetweenCameras(const Camera& to, const Camera& from) {
+  cv::Mat map_x(to.height, to.width, CV_32FC1), map_y(to.height, to.width, CV_32FC1);
+  for (int y = 0; y < to.height; ++y)
+    for (int x = 0; x < to.width; ++x) {
+      const Eigen::Vector2d px = from.ImgFromCam(to.CamFromImg(Eigen::Vector2d(x, y)));
+      map_x.at<float>(y, x) = static_cast<float>(px.x());
+      map_y.at<float>(y, x) = static_cast<float>(px.y());
+    }
+  return {map_x, map_y};
+}
+
+}  // namespace dnd
