@@ -179,10 +179,7 @@ struct OnePersonCompleted {
 
 TEST(BaselineGroundContact, PersonCutByTheBottomBorderGetsItsDepthFromTheHead) {
   // 1.2 m in front of a level camera at 1.5 m: the feet are below the image.
-  const OnePersonCompleted near(1.2);
-  const Scene& scene = near.scene;
-  const GroundContactReport& report = near.report;
-  const cv::Mat& pred = near.pred;
+  const auto& [scene, report, pred] = OnePersonCompleted(1.2);
   ASSERT_EQ(report.people.size(), 1u);
   EXPECT_TRUE(report.people[0].touches_border);
   EXPECT_EQ(report.people[0].depth_source, PersonDepthSource::kHead);
@@ -197,10 +194,7 @@ TEST(BaselineGroundContact, NearPersonCutAtTopAndBottomGetsItsDepthFromTheHeadAb
   // 0.6 m in front of the camera: the top row is at 1.79 m, in the head (1.65-1.9 m),
   // the bottom one at 1.21 m, so crown and feet are out of view. The head's visible
   // rows are as wide as the head, and the neck below them says it is one.
-  const OnePersonCompleted near(0.6);
-  const Scene& scene = near.scene;
-  const GroundContactReport& report = near.report;
-  const cv::Mat& pred = near.pred;
+  const auto& [scene, report, pred] = OnePersonCompleted(0.6);
   ASSERT_EQ(report.people.size(), 1u);
   EXPECT_EQ(report.people[0].depth_source, PersonDepthSource::kHead);
   EXPECT_NEAR(report.people[0].head_width_px, 250 * 0.22 / 0.6, 2.0);
