@@ -33,12 +33,27 @@ namespace {
 // loop is not, without -ffast-math).
 using Descriptor128 = Eigen::Map<const Eigen::Matrix<float, 128, 1>>;
 
+// A 256-bit set of visual words, hashed (word mod 256): a keypoint and a point
+// share no word when their sets do not meet, which rules out almost every pair
+// within the radius with four ANDs instead of a walk over the point's observations.
+struct WordSet {
+  uint64_t bits[4] = {0, 0, 0, 0};
+  void Add(int word) { bits[(word >> 6) & 3] |= uint64_t{1} << (word & 63); }
+  bool Meets(const WordSet& other) const {
+    return ((bits[0] & other.bits[0]) | (bits[1] & other.bits[1]) | (bits[2] & other.bits[2]) |
+            (bits[3] & other.bits[3])) != 0;
+  }
+};
+
 // The map points that project into the query, each once ("slots"), with the
-// observations (image, indexed row) through which a keypoint may match it.
+// observations (image, indexed row) through which a keypoint may match it: slot
+// s's are observations[first[s] .. first[s + 1]).
 struct ProjectedPoints {
   std::vector<int32_t> point_id;
   std::vector<Eigen::Vector2d> pixel;
-  std::vector<std::vector<std::pair<int, int>>> observations;
+  std::vector<int> first;
+  std::vector<std::pair<int, int>> observations;
+  std::vector<WordSet> words;  // per slot, its observations' words (empty: no word filter)
 };
 
 // Normalised-coordinate box of the image (its border unprojected, with a margin
@@ -63,16 +78,18 @@ Eigen::Vector4d NormalisedBox(const Camera& camera) {
 // Observations of the selected images' points that project into the image, in
 // image order for determinism; each point projected once.
 ProjectedPoints ProjectSelected(const MapBundle& map, const std::vector<DatabaseImageIndex>& database,
-                                const std::vector<char>& selected, const Camera& camera, const Rigid3d& pose) {
+                                const std::vector<char>& selected, const Camera& camera, const Rigid3d& pose,
+                                bool with_words) {
   const Eigen::Vector4d box = NormalisedBox(camera);
   constexpr int kUnseen = -1, kOutside = -2;
   std::vector<int> slot_of_point(map.points.size(), kUnseen);
   ProjectedPoints out;
+  // Pass 1: the slots and each one's observation count; pass 2 fills them in
+  // place, in the same image order.
+  std::vector<int> count;
   for (size_t i = 0; i < map.images.size(); ++i) {
     if (!selected[i]) continue;
-    const DatabaseImageIndex& entry = database[i];
-    for (size_t k = 0; k < entry.point_ids.size(); ++k) {
-      const int32_t id = entry.point_ids[k];
+    for (const int32_t id : database[i].point_ids) {
       int& slot = slot_of_point[id];
       if (slot == kOutside) continue;
       if (slot == kUnseen) {
@@ -91,9 +108,25 @@ ProjectedPoints ProjectSelected(const MapBundle& map, const std::vector<Database
         slot = static_cast<int>(out.point_id.size());
         out.point_id.push_back(id);
         out.pixel.push_back(uv);
-        out.observations.emplace_back();
+        count.push_back(0);
       }
-      out.observations[slot].emplace_back(static_cast<int>(i), static_cast<int>(k));
+      ++count[slot];
+    }
+  }
+  const size_t slots = out.point_id.size();
+  out.first.assign(slots + 1, 0);
+  for (size_t s = 0; s < slots; ++s) out.first[s + 1] = out.first[s] + count[s];
+  out.observations.resize(out.first[slots]);
+  if (with_words) out.words.resize(slots);
+  std::vector<int> next(out.first.begin(), out.first.end() - 1);
+  for (size_t i = 0; i < map.images.size(); ++i) {
+    if (!selected[i]) continue;
+    const DatabaseImageIndex& entry = database[i];
+    for (size_t k = 0; k < entry.point_ids.size(); ++k) {
+      const int slot = slot_of_point[entry.point_ids[k]];
+      if (slot < 0) continue;
+      out.observations[next[slot]++] = {static_cast<int>(i), static_cast<int>(k)};
+      if (with_words) out.words[slot].Add(entry.words[k]);
     }
   }
   return out;
@@ -111,15 +144,25 @@ NearestPoints SearchKeypoints(const ActiveSearchQuery& query, const std::vector<
                               const ProjectedPoints& projected, double radius, bool parallel) {
   const Features& features = *query.features;
   const Camera& camera = *query.camera;
-  // A grid of radius-sized cells over the projections.
+  // A grid of radius-sized cells over the projections, the slots stored cell by
+  // cell (ascending within a cell, as the search visits them).
   const int cols = std::max(1, static_cast<int>(std::ceil(camera.width / radius)));
   const int rows = std::max(1, static_cast<int>(std::ceil(camera.height / radius)));
-  std::vector<std::vector<int>> grid(static_cast<size_t>(cols) * rows);
-  for (size_t s = 0; s < projected.point_id.size(); ++s) {
+  const size_t num_slots = projected.point_id.size();
+  std::vector<int> cell_of(num_slots);
+  std::vector<int> cell_first(static_cast<size_t>(cols) * rows + 1, 0);
+  for (size_t s = 0; s < num_slots; ++s) {
     const Eigen::Vector2d& uv = projected.pixel[s];
     const int cx = std::clamp(static_cast<int>((uv.x() + 0.5) / radius), 0, cols - 1);
     const int cy = std::clamp(static_cast<int>((uv.y() + 0.5) / radius), 0, rows - 1);
-    grid[static_cast<size_t>(cy) * cols + cx].push_back(static_cast<int>(s));
+    cell_of[s] = cy * cols + cx;
+    ++cell_first[cell_of[s] + 1];
+  }
+  for (size_t c = 1; c < cell_first.size(); ++c) cell_first[c] += cell_first[c - 1];
+  std::vector<int> cell_slots(num_slots);
+  {
+    std::vector<int> next(cell_first.begin(), cell_first.end() - 1);
+    for (size_t s = 0; s < num_slots; ++s) cell_slots[next[cell_of[s]]++] = static_cast<int>(s);
   }
   const double r2 = radius * radius;
   // A keypoint meets only the observations whose visual word is among its nearest
@@ -128,25 +171,35 @@ NearestPoints SearchKeypoints(const ActiveSearchQuery& query, const std::vector<
   const std::vector<int>& query_words = *query.words;
   const int words_per_keypoint =
       features.keypoints.empty() ? 0 : static_cast<int>(query_words.size() / features.keypoints.size());
+  const bool by_words = words_per_keypoint > 0;
   const int num_keypoints = static_cast<int>(features.keypoints.size());
   NearestPoints nearest{std::vector<int>(num_keypoints, -1), std::vector<float>(num_keypoints),
                         std::vector<float>(num_keypoints)};
   auto search_keypoint = [&](int q) {
     const cv::Point2f& pt = features.keypoints[q].pt;
+    const Eigen::Vector2d at(pt.x, pt.y);
     const int cx = static_cast<int>((pt.x + 0.5) / radius);
     const int cy = static_cast<int>((pt.y + 0.5) / radius);
     const Descriptor128 fq(query.descriptors->ptr<float>(q));
     const int* own = query_words.data() + static_cast<size_t>(q) * words_per_keypoint;
+    WordSet own_set;
+    for (int w = 0; w < words_per_keypoint; ++w) own_set.Add(own[w]);
     int best = -1;
     float best_d2 = std::numeric_limits<float>::infinity();
     float second_d2 = std::numeric_limits<float>::infinity();
     for (int gy = std::max(0, cy - 1); gy <= std::min(rows - 1, cy + 1); ++gy) {
       for (int gx = std::max(0, cx - 1); gx <= std::min(cols - 1, cx + 1); ++gx) {
-        for (int s : grid[static_cast<size_t>(gy) * cols + gx]) {
-          if ((projected.pixel[s] - Eigen::Vector2d(pt.x, pt.y)).squaredNorm() > r2) continue;
+        const int cell = gy * cols + gx;
+        for (int c = cell_first[cell]; c < cell_first[cell + 1]; ++c) {
+          const int s = cell_slots[c];
+          // A slot that shares no word has an infinite distance, which changes
+          // neither the nearest nor the second nearest.
+          if (by_words && !own_set.Meets(projected.words[s])) continue;
+          if ((projected.pixel[s] - at).squaredNorm() > r2) continue;
           float d2 = std::numeric_limits<float>::infinity();
-          for (const auto& [image, row] : projected.observations[s]) {
-            if (words_per_keypoint > 0 &&
+          for (int o = projected.first[s]; o < projected.first[s + 1]; ++o) {
+            const auto& [image, row] = projected.observations[o];
+            if (by_words &&
                 std::find(own, own + words_per_keypoint, database[image].words[row]) == own + words_per_keypoint) {
               continue;
             }
@@ -200,7 +253,9 @@ void ActiveSearch::Match(const ActiveSearchQuery& query, const Rigid3d& cam_from
   for (size_t i = 0; i < map_.images.size(); ++i) {
     if ((image_centers_[i] - center).norm() <= options_.max_distance_m) selected[i] = 1;
   }
-  const ProjectedPoints projected = ProjectSelected(map_, database_, selected, *query.camera, cam_from_world);
+  const bool with_words = query.words != nullptr && !query.words->empty();
+  const ProjectedPoints projected =
+      ProjectSelected(map_, database_, selected, *query.camera, cam_from_world, with_words);
   const NearestPoints nearest = SearchKeypoints(query, database_, projected, radius_px, parallel_);
   // Merged in keypoint order, so the result is that of one thread: each point keeps
   // the keypoint that passed the ratio test closest to it.

@@ -215,7 +215,10 @@ cv::Mat RenderGrey(const cv::Mat* image) {
 struct QueryContext {
   const Features* features = nullptr;
   cv::Mat descriptors;             // unit float RootSIFT
-  std::vector<int> words;          // nearest visual words per keypoint (active search)
+  // Nearest visual words per keypoint, for active search: computed on its first
+  // search (WordsForSearch), since most queries with many inliers never search
+  // and the words cost a product with the whole vocabulary.
+  mutable std::optional<std::vector<int>> words;
   std::unique_ptr<DescriptorIndex> index;  // for the mutual check
   const Camera* camera = nullptr;
   cv::Mat render_grey;
@@ -335,11 +338,6 @@ class LocalizerImpl : public Localizer {
     query.descriptors = features.DescriptorsFloat();
     query.index = DescriptorIndex::ForQuery(query.descriptors, options_.matching);
     const double query_index_ms = stage.ElapsedMs();
-    stage.Restart();
-    if (options_.active_search.rounds > 0 && options_.active_search.words > 0) {
-      query.words = retrieval_->NearestWords(features.descriptors, options_.active_search.words);
-    }
-    const double query_words_ms = stage.ElapsedMs();
     auto top = [&](int k) {
       return std::vector<RetrievalMatch>(ranked.begin(), ranked.begin() + std::min<size_t>(k, ranked.size()));
     };
@@ -361,7 +359,6 @@ class LocalizerImpl : public Localizer {
     }
     result.timing_ms["retrieval"] = retrieval_ms;
     result.timing_ms["matching"] += query_index_ms;
-    result.timing_ms["active_search"] += query_words_ms;
     result.timing_ms["total"] = total.ElapsedMs();
     return result;
   }
@@ -392,6 +389,18 @@ class LocalizerImpl : public Localizer {
       for (size_t r = 0; r < retrieved.size(); ++r) match_image(r);
     }
     return internal::MergeImageMatches(per_image, point_ids, query.features->keypoints, map_->points);
+  }
+
+  // The query's visual words for active search (empty: no word filter), computed
+  // once per query, in the stage that first needs them.
+  const std::vector<int>& WordsForSearch(const QueryContext& query) const {
+    if (!query.words) {
+      query.words.emplace();
+      if (options_.active_search.words > 0) {
+        *query.words = retrieval_->NearestWords(query.features->descriptors, options_.active_search.words);
+      }
+    }
+    return *query.words;
   }
 
   // Matching, pose, active search and verification against the given retrieved
@@ -458,9 +467,9 @@ class LocalizerImpl : public Localizer {
     // 5. Active search: the hypotheses re-match around themselves; the rival is
     // searched the same way for the verification.
     stage.Restart();
-    const ActiveSearchQuery as_query{query.features, &query.descriptors, &query.words, query.camera};
     const internal::MatchAround match = [&](const Rigid3d& pose, double radius_px, std::vector<Eigen::Vector2d>* px,
                                             std::vector<Eigen::Vector3d>* pts) {
+      const ActiveSearchQuery as_query{query.features, &query.descriptors, &WordsForSearch(query), query.camera};
       active_search_->Match(as_query, pose, retrieved_images, radius_px, px, pts);
     };
     const ActiveSearchOptions& as = options_.active_search;

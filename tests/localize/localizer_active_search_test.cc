@@ -87,6 +87,29 @@ TEST(LocaliserActiveSearch, NothingBeyondTheRadiusOrOutsideTheImage) {
   EXPECT_FALSE(pixels.empty());
 }
 
+TEST(LocaliserActiveSearch, AKeypointMeetsOnlyPointsThatShareOneOfItsWords) {
+  SearchScene scene(40);
+  // Keypoint i's two nearest words are i and 100 + i; point i's observation has
+  // word i, except point 7 (107: the keypoint's second word) and point 5 (261,
+  // which a 256-bit word set cannot tell from 5).
+  std::vector<int> words;
+  for (int i = 0; i < 40; ++i) words.insert(words.end(), {i, 100 + i});
+  scene.database[0].words.resize(40);
+  for (int i = 0; i < 40; ++i) scene.database[0].words[i] = i;
+  scene.database[0].words[7] = 107;
+  scene.database[0].words[5] = 261;
+  const ActiveSearch search(scene.map, scene.database, ActiveSearchOptions{}, false);
+  std::vector<Eigen::Vector2d> pixels;
+  std::vector<Eigen::Vector3d> points;
+  search.Match({&scene.query, &scene.query_float, &words, &scene.camera}, scene.gt, {0}, 5.0, &pixels, &points);
+  ASSERT_EQ(points.size(), 39u);
+  for (const Eigen::Vector3d& p : points) EXPECT_NE(p, scene.map.points[5].point_in_world.cast<double>());
+  EXPECT_EQ(points[6], scene.map.points[7].point_in_world.cast<double>());  // map-point order, 5 left out
+  // Without the word filter (no query words) point 5 is found again.
+  search.Match(scene.Query(), scene.gt, {0}, 5.0, &pixels, &points);
+  EXPECT_EQ(points.size(), 39u + 40u);
+}
+
 TEST(LocaliserActiveSearch, OptionsCheckNamesTheField) {
   ActiveSearchOptions o;
   std::string why;
