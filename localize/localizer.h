@@ -74,11 +74,13 @@ struct PoseVerificationOptions {
   // a better minimum along that valley explains too few of the first
   // correspondences for the excluding RANSAC to find it (tiny seed 2 sfm
   // q00/000002: 0.86 m off, the slide's rival re-matches 115 points against 91).
-  // 0 = off, the default (`dnd localize --rival-slide M`): with 1 m, PartitionedMap's
-  // served query (tiny, q00/000000, 0.14 m / 0.6 deg from the truth) is refused, a
-  // slide rival 0.78 m away re-matching 128 points against 107: the map can favour
-  // a wrong place along the valley too (docs/localize.md).
-  double rival_slide_m = 0.0;
+  // 1 m by default (`dnd localize --rival-slide M`, 0 = off): on tiny sfm maps it
+  // refused 5 of 13 wrong poses over five builds and no pose within (0.1 m, 1 deg);
+  // on tiny and small depth maps, small sfm maps, TUM and Bonn it changed no pose.
+  // Its one cost seen: PartitionedMap's first served query (tiny, 0.14 m / 0.6 deg
+  // from the truth) is refused, a slide rival 0.78 m away re-matching 128 points
+  // against 107 (docs/localize.md, "The slide rival by default").
+  double rival_slide_m = 1.0;
   // Render check: the points of the database images near the pose (centre within
   // render_max_distance_m, optical axis within render_max_angle_deg, the nearest
   // render_images of them) projected into the query; their grey levels and the

@@ -121,14 +121,26 @@ TEST(PartitionedMap, InProcessMergeLocalisesAsTheSingleBuildAndServes) {
     std::this_thread::sleep_for(std::chrono::milliseconds(100));
   }
   ASSERT_GT(port, 0) << test::Tail(serve.Stderr(), 1500);
+  // Every answer is a pose or a refusal with its reason, and the merged map
+  // registers some of the first queries (the first is refused by the slide rival:
+  // 0.14 m off, a rival 0.78 m away re-matches more).
   const Kapture query = ReadKapture(World().dataset / "query");
-  const KaptureRecord& record = query.records_camera.front();
   httplib::Client client("127.0.0.1", port);
   client.set_read_timeout(60, 0);
-  const auto res = client.Post(("/v1/query?camera=" + record.sensor_id).c_str(),
-                               ReadTextFile(RecordPath(World().dataset / "query", record)), "image/png");
-  ASSERT_TRUE(res && res->status == 200) << (res ? res->body.substr(0, 300) : "no answer");
-  EXPECT_TRUE(nlohmann::json::parse(res->body)["registered"].get<bool>()) << res->body.substr(0, 300);
+  int registered = 0;
+  for (size_t i = 0; i < 3 && i < query.records_camera.size(); ++i) {
+    const KaptureRecord& record = query.records_camera[i];
+    const auto res = client.Post(("/v1/query?camera=" + record.sensor_id).c_str(),
+                                 ReadTextFile(RecordPath(World().dataset / "query", record)), "image/png");
+    ASSERT_TRUE(res && res->status == 200) << (res ? res->body.substr(0, 300) : "no answer");
+    const nlohmann::json answer = nlohmann::json::parse(res->body);
+    if (answer["registered"].get<bool>()) {
+      ++registered;
+    } else {
+      EXPECT_FALSE(answer.value("reason", "").empty()) << res->body.substr(0, 300);
+    }
+  }
+  EXPECT_GE(registered, 2);
   fs::remove_all(dir);
 }
 

@@ -103,7 +103,7 @@ TEST(QueryEndToEnd, QueryRunsTheLocalizerSettingItIsGiven) {
   std::string log;
   const int code = test::RunCommand(
       test::DndBinary().string() + " query --threads 2 --method ipbasic --no-doubled-octave-retry --no-rival " +
-          "--rival-slide 1 --top-k 4 --min-confidence 0.95 --map " + World().map.string() + " --input " +
+          "--rival-slide 2 --top-k 4 --min-confidence 0.95 --map " + World().map.string() + " --input " +
           (World().dataset / "query").string() + " --out " + out.string(),
       &log);
   ASSERT_EQ(code, 0) << test::Tail(log);
@@ -115,7 +115,7 @@ TEST(QueryEndToEnd, QueryRunsTheLocalizerSettingItIsGiven) {
   EXPECT_EQ(localizer["top_k"], 4) << localizer.dump();
   EXPECT_EQ(localizer["min_confidence"], 0.95) << localizer.dump();
   EXPECT_EQ(localizer["rival"], false) << localizer.dump();
-  EXPECT_EQ(localizer["rival_slide_m"], 1.0) << localizer.dump();
+  EXPECT_EQ(localizer["rival_slide_m"], 2.0) << localizer.dump();
   EXPECT_EQ(localizer["doubled_octave_retry"], false) << localizer.dump();
   // Each frame retrieved --top-k images (the default's 5 would show; 20 only on a
   // frame the wider fallback tried). A refused pose names the threshold given, a
@@ -141,7 +141,7 @@ TEST(QueryEndToEnd, ServeRunsTheLocalizerSettingItIsGiven) {
   const fs::path dir = test::MakeTempDir("serve_localizer");
   test::ChildProcess serve({test::DndBinary().string(), "serve", "--map", World().map.string(), "--host", "127.0.0.1",
                             "--port", "0", "--threads", "1", "--method", "ipbasic", "--no-doubled-octave-retry",
-                            "--no-rival", "--rival-slide", "1", "--min-confidence", "0.7"},
+                            "--no-rival", "--rival-slide", "2", "--min-confidence", "0.7"},
                            dir / "serve.out", dir / "serve.err");
   int port = -1;
   const std::regex listening("listening on http://127\\.0\\.0\\.1:([0-9]+)");
@@ -159,7 +159,7 @@ TEST(QueryEndToEnd, ServeRunsTheLocalizerSettingItIsGiven) {
   const nlohmann::json localizer = nlohmann::json::parse(res->body)["map"]["localizer"];
   EXPECT_EQ(localizer["min_confidence"], 0.7) << localizer.dump();
   EXPECT_EQ(localizer["rival"], false) << localizer.dump();
-  EXPECT_EQ(localizer["rival_slide_m"], 1.0) << localizer.dump();
+  EXPECT_EQ(localizer["rival_slide_m"], 2.0) << localizer.dump();
   EXPECT_EQ(localizer["doubled_octave_retry"], false) << localizer.dump();
   EXPECT_EQ(localizer["top_k"], LocalizerOptions{}.retrieval.top_k) << localizer.dump();
   serve.Stop();
