@@ -6,6 +6,7 @@
 
 #include "core/error.h"
 #include "tools/commands.h"
+#include "tools/help_formatter.h"
 #include "core/runtime_tuning.h"
 
 int main(int argc, char** argv) {
@@ -14,6 +15,7 @@ int main(int argc, char** argv) {
       "dnd: metric 6-DoF pose and dense depth for cameras in a mapped indoor venue.\n"
       "Typical flow: synth|import -> map -> localize -> depth (or query) -> eval.\n"
       "Run 'dnd <command> --help' for each command's options."};
+  dnd::UseDndHelpFormatter(&app);
   app.require_subcommand(1);
   app.set_version_flag("--version", "dnd 0.1.0");
   dnd::AddSynthCommand(app);

@@ -81,6 +81,18 @@ TEST(LocalizerFlags, LocalizeQueryAndServeExplainThemAlike) {
   }
 }
 
+// CLI11 would list "--rival,--no-rival{false}", which reads as "off by default".
+TEST(LocalizerFlags, NegatableFlagsShowBothNamesWithoutCli11sValue) {
+  const std::string dnd = test::DndBinary().string();
+  for (const std::string command : {"localize", "query", "serve"}) {
+    std::string help;
+    ASSERT_EQ(test::RunCommand(dnd + " " + command + " --help", &help), 0) << test::Tail(help);
+    EXPECT_EQ(help.find("{false}"), std::string::npos) << command << ": " << HelpOf(help, "--rival");
+    EXPECT_NE(help.find("\n  --rival,--no-rival "), std::string::npos) << command;
+    EXPECT_NE(help.find("\n  --doubled-octave-retry,--no-doubled-octave-retry"), std::string::npos) << command;
+  }
+}
+
 TEST(LocalizerFlags, ABadValueExitsTwoNamingTheFlagInEveryCommand) {
   const std::string dnd = test::DndBinary().string();
   for (const auto& [command, required] : kCommands) {
