@@ -66,7 +66,13 @@ namespace {
 // The localiser settings the commands take as flags (tools/localizer_cli.h), so that
 // a health answer or a run's output says which setting gave its poses.
 nlohmann::json LocalizerSettingsJson(const LocalizerOptions& o) {
-  return {{"top_k", o.retrieval.top_k},
+  return {{"seed", o.pose.ransac.seed},
+          {"max_features", o.features.max_features},
+          {"query_first_octave", o.features.first_octave},
+          {"min_inliers", o.min_inliers},
+          {"min_tentative_inliers", o.min_tentative_inliers},
+          {"max_error_px", o.pose.ransac.max_error},
+          {"top_k", o.retrieval.top_k},
           {"min_confidence", o.verification.min_confidence},
           {"rival", o.verification.find_rival},
           {"rival_slide_m", o.verification.rival_slide_m},

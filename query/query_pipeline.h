@@ -92,8 +92,9 @@ class QueryPipeline {
   // Cameras known to the map (sensor id -> intrinsics).
   virtual std::map<std::string, Camera> Cameras() const = 0;
   // {"points", "dense_points", "images", "method", "model", "occluders", "segmenter",
-  // "floor", "localizer": {"top_k", "min_confidence", "rival", "rival_slide_m",
-  // "doubled_octave_retry"}} for health answers, run logs and reports.
+  // "floor", "localizer": {"seed", "max_features", "query_first_octave", "min_inliers",
+  // "min_tentative_inliers", "max_error_px", "top_k", "min_confidence", "rival",
+  // "rival_slide_m", "doubled_octave_retry"}} for health answers, run logs and reports.
   virtual nlohmann::json Describe() const = 0;
 
   // Builds the localiser and the first completer (so a bad model fails here, not on

@@ -30,13 +30,7 @@ struct LocalizeArgs {
   std::string out;
   std::string log;
   int threads = 0;
-  uint64_t seed = 0;
-  int max_features = FeatureOptions{}.max_features;
-  int query_first_octave = LocalizerOptions{}.features.first_octave;
-  int min_inliers = LocalizerOptions{}.min_inliers;
-  int min_tentative_inliers = LocalizerOptions{}.min_tentative_inliers;
-  double max_error_px = LocalizerOptions{}.pose.ransac.max_error;
-  LocalizerFlags localizer;  // --top-k, --min-confidence, the rival, the retry (tools/localizer_cli.h)
+  LocalizerFlags localizer;  // the seed, features, inlier bounds, --top-k, the verification (tools/localizer_cli.h)
 };
 
 // The camera of a query record: its sensor in the query kapture, else the map's
@@ -73,13 +67,6 @@ void RunLocalize(const LocalizeArgs& args) {
   Timer load_timer;
   auto map = std::make_shared<const MapBundle>(MapBundle::Load(map_dir));
   LocalizerOptions options;
-  options.matching.seed = args.seed;
-  options.pose.ransac.seed = args.seed;
-  options.features.max_features = args.max_features;
-  options.features.first_octave = args.query_first_octave;
-  options.min_inliers = args.min_inliers;
-  options.min_tentative_inliers = args.min_tentative_inliers;
-  options.pose.ransac.max_error = args.max_error_px;
   ApplyLocalizerFlags(args.localizer, &options);
   auto localizer = Localizer::Create(map, options);
   const double load_s = load_timer.ElapsedMs() / 1000.0;
@@ -161,21 +148,6 @@ void AddLocalizeCommand(CLI::App& app) {
   sub->add_option("--log", args->log, "Per-query JSON lines: retrieved images, matches, inliers, "
                                       "reprojection error, covariance, confidence and its checks, ms per stage");
   sub->add_option("--threads", args->threads, "Worker threads (0 = all cores)")->capture_default_str();
-  sub->add_option("--seed", args->seed, "RANSAC / FLANN seed (same seed, same poses)")->capture_default_str();
-  sub->add_option("--max-features", args->max_features, "SIFT keypoints per query (0 = all)")
-      ->capture_default_str();
-  sub->add_option("--query-first-octave", args->query_first_octave,
-                  "SIFT first octave of the queries: 0 = the image's resolution (the default, whatever the "
-                  "map was built with), -1 = doubled first (slower); images under 640 px on their longer "
-                  "side are doubled anyway")
-      ->capture_default_str()
-      ->check(CLI::IsMember({-1, 0}));
-  sub->add_option("--min-inliers", args->min_inliers, "Fewer inliers: not localised")->capture_default_str();
-  sub->add_option("--min-tentative-inliers", args->min_tentative_inliers,
-                  "A first pose with this many inliers (but under --min-inliers) is kept only if active search "
-                  "around it reaches --min-inliers (>= --min-inliers: off)")
-      ->capture_default_str();
-  sub->add_option("--max-error", args->max_error_px, "RANSAC inlier threshold, pixels")->capture_default_str();
   AddLocalizerFlags(sub, &args->localizer);
   sub->callback([args] { RunLocalize(*args); });
 }

@@ -10,5 +10,7 @@ namespace dnd {
 CLI::Validator NonNegativeNumber();
 // "> 0", shown in --help as POSITIVE.
 CLI::Validator PositiveNumber();
+// ">= least", shown in --help as ">= least"; the refusal names the bound.
+CLI::Validator AtLeast(double least);
 
 }  // namespace dnd

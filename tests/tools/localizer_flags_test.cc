@@ -13,8 +13,10 @@
 namespace dnd {
 namespace {
 
-const std::vector<std::string> kLocalizerFlags = {"--top-k", "--min-confidence", "--rival-slide",
-                                                  "--doubled-octave-retry", "--rival"};
+const std::vector<std::string> kLocalizerFlags = {
+    "--seed",      "--max-features", "--query-first-octave", "--min-inliers", "--min-tentative-inliers",
+    "--max-error", "--top-k",        "--min-confidence",     "--rival-slide", "--doubled-octave-retry",
+    "--rival"};
 
 // The arguments each command requires, pointing nowhere: a run that parses stops at the map.
 const std::vector<std::pair<std::string, std::string>> kCommands = {
@@ -38,6 +40,18 @@ TEST(LocalizerFlags, QueryAndServeFlagsReachTheLocalizerOptions) {
   EXPECT_DOUBLE_EQ(set.verification.rival_slide_m, 1.5);
   EXPECT_FALSE(set.doubled_octave_retry);
   EXPECT_FALSE(set.verification.find_rival);
+  const LocalizerOptions search =
+      ParsePipeline(
+          "--seed 9 --max-features 500 --query-first-octave -1 --min-inliers 15 --min-tentative-inliers 8 "
+          "--max-error 4.5")
+          .localizer;
+  EXPECT_EQ(search.matching.seed, 9u);
+  EXPECT_EQ(search.pose.ransac.seed, 9u);
+  EXPECT_EQ(search.features.max_features, 500);
+  EXPECT_EQ(search.features.first_octave, -1);
+  EXPECT_EQ(search.min_inliers, 15);
+  EXPECT_EQ(search.min_tentative_inliers, 8);
+  EXPECT_DOUBLE_EQ(search.pose.ransac.max_error, 4.5);
 
   // Without them, LocalizerOptions' defaults, as dnd localize has them.
   const LocalizerOptions defaults, unset = ParsePipeline("").localizer;
@@ -46,6 +60,12 @@ TEST(LocalizerFlags, QueryAndServeFlagsReachTheLocalizerOptions) {
   EXPECT_DOUBLE_EQ(unset.verification.rival_slide_m, defaults.verification.rival_slide_m);
   EXPECT_EQ(unset.doubled_octave_retry, defaults.doubled_octave_retry);
   EXPECT_EQ(unset.verification.find_rival, defaults.verification.find_rival);
+  EXPECT_EQ(unset.pose.ransac.seed, defaults.pose.ransac.seed);
+  EXPECT_EQ(unset.features.max_features, defaults.features.max_features);
+  EXPECT_EQ(unset.features.first_octave, defaults.features.first_octave);
+  EXPECT_EQ(unset.min_inliers, defaults.min_inliers);
+  EXPECT_EQ(unset.min_tentative_inliers, defaults.min_tentative_inliers);
+  EXPECT_DOUBLE_EQ(unset.pose.ransac.max_error, defaults.pose.ransac.max_error);
   EXPECT_TRUE(unset.verification.find_rival);  // on by default: --rival must be able to say so
   EXPECT_TRUE(unset.doubled_octave_retry);
 
@@ -96,7 +116,8 @@ TEST(LocalizerFlags, NegatableFlagsShowBothNamesWithoutCli11sValue) {
 TEST(LocalizerFlags, ABadValueExitsTwoNamingTheFlagInEveryCommand) {
   const std::string dnd = test::DndBinary().string();
   for (const auto& [command, required] : kCommands) {
-    for (const std::string bad : {"--min-confidence 2", "--rival-slide -1", "--top-k 0"}) {
+    for (const std::string bad : {"--min-confidence 2", "--rival-slide -1", "--top-k 0", "--min-inliers 3",
+                                  "--query-first-octave 1", "--max-error 0"}) {
       std::string out;
       EXPECT_EQ(test::RunCommand(dnd + " " + command + " " + bad + required, &out), 2) << command << " " << bad;
       const std::string flag = bad.substr(0, bad.find(' '));
@@ -127,10 +148,11 @@ TEST(NumberChecks, RefusalsSayWhatIsWanted) {
   EXPECT_EQ(PositiveNumber()(positive), "");
 
   std::string out;
-  EXPECT_EQ(test::RunCommand(test::DndBinary().string() +
-                                 " localize --map /nonexistent/map --input /nonexistent/q --out /tmp/x --rival-slide -1",
-                             &out),
-            2);
+  EXPECT_EQ(
+      test::RunCommand(test::DndBinary().string() +
+                           " localize --map /nonexistent/map --input /nonexistent/q --out /tmp/x --rival-slide -1",
+                       &out),
+      2);
   EXPECT_NE(out.find("--rival-slide: -1 is negative (give 0 or more)"), std::string::npos) << test::Tail(out);
   EXPECT_LT(out.size(), 200u) << out;
 }

@@ -103,7 +103,7 @@ TEST(QueryEndToEnd, QueryRunsTheLocalizerSettingItIsGiven) {
   std::string log;
   const int code = test::RunCommand(
       test::DndBinary().string() + " query --threads 2 --method ipbasic --no-doubled-octave-retry --no-rival " +
-          "--rival-slide 2 --top-k 4 --min-confidence 0.95 --map " + World().map.string() + " --input " +
+          "--rival-slide 2 --min-inliers 18 --top-k 4 --min-confidence 0.95 --map " + World().map.string() + " --input " +
           (World().dataset / "query").string() + " --out " + out.string(),
       &log);
   ASSERT_EQ(code, 0) << test::Tail(log);
@@ -113,6 +113,7 @@ TEST(QueryEndToEnd, QueryRunsTheLocalizerSettingItIsGiven) {
   const size_t from = at + tag.size();
   const nlohmann::json localizer = nlohmann::json::parse(log.substr(from, log.find('\n', from) - from))["localizer"];
   EXPECT_EQ(localizer["top_k"], 4) << localizer.dump();
+  EXPECT_EQ(localizer["min_inliers"], 18) << localizer.dump();
   EXPECT_EQ(localizer["min_confidence"], 0.95) << localizer.dump();
   EXPECT_EQ(localizer["rival"], false) << localizer.dump();
   EXPECT_EQ(localizer["rival_slide_m"], 2.0) << localizer.dump();
