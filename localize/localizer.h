@@ -75,8 +75,9 @@ struct PoseVerificationOptions {
   // correspondences for the excluding RANSAC to find it (tiny seed 2 sfm
   // q00/000002: 0.86 m off, the slide's rival re-matches 115 points against 91).
   // 1 m by default (`dnd localize --rival-slide M`, 0 = off): on tiny sfm maps it
-  // refused 5 of 13 wrong poses over five builds and no pose within (0.1 m, 1 deg);
-  // on tiny and small depth maps, small sfm maps, TUM and Bonn it changed no pose.
+  // refused 6 of 17 wrong poses over six builds and one pose within (0.1 m, 1 deg)
+  // (41 inliers, its slide rival 42); on tiny and small depth maps, small sfm maps,
+  // TUM and Bonn it changed no pose.
   // Its one cost seen: PartitionedMap's first served query (tiny, 0.14 m / 0.6 deg
   // from the truth) is refused, a slide rival 0.78 m away re-matching 128 points
   // against 107 (docs/localize.md, "The slide rival by default").
