@@ -6,32 +6,27 @@
 namespace dnd {
 namespace {
 
-CLI::Validator NumberAbove(bool zero_allowed, const std::string& name) {
+// A finite number at or above `bound` (above it when `strict`); otherwise the text
+// given followed by `refusal`.
+CLI::Validator NumberFrom(double bound, bool strict, const std::string& name, const std::string& refusal) {
   return CLI::Validator(
-      [zero_allowed](std::string& text) -> std::string {
+      [bound, strict, refusal](std::string& text) -> std::string {
         double value = 0;
         if (!CLI::detail::lexical_cast(text, value) || !std::isfinite(value)) return text + " is not a number";
-        if (zero_allowed ? value >= 0 : value > 0) return {};
-        return text + (zero_allowed ? " is negative (give 0 or more)" : " is not positive (give more than 0)");
+        if (strict ? value > bound : value >= bound) return {};
+        return text + refusal;
       },
       name);
 }
 
 }  // namespace
 
-CLI::Validator NonNegativeNumber() { return NumberAbove(true, "NONNEGATIVE"); }
-CLI::Validator PositiveNumber() { return NumberAbove(false, "POSITIVE"); }
+CLI::Validator NonNegativeNumber() { return NumberFrom(0, false, "NONNEGATIVE", " is negative (give 0 or more)"); }
+CLI::Validator PositiveNumber() { return NumberFrom(0, true, "POSITIVE", " is not positive (give more than 0)"); }
 
 CLI::Validator AtLeast(double least) {
   const std::string bound = CLI::detail::to_string(least);
-  return CLI::Validator(
-      [least, bound](std::string& text) -> std::string {
-        double value = 0;
-        if (!CLI::detail::lexical_cast(text, value) || !std::isfinite(value)) return text + " is not a number";
-        if (value >= least) return {};
-        return text + " is below " + bound + " (give " + bound + " or more)";
-      },
-      ">= " + bound);
+  return NumberFrom(least, false, ">= " + bound, " is below " + bound + " (give " + bound + " or more)");
 }
 
 }  // namespace dnd
