@@ -115,8 +115,12 @@ struct MvsOptions {
   // mostly background pixels that took a foreground plane beside its edge. On the
   // synthetic venue (seeds 1 / 7) it drops 8 % of the points and lowers the prior's
   // AbsRel from 0.029 to 0.024 and 0.030 to 0.029 at 0-2 % less coverage. -1 = off.
+  // The margin is 15 %, not 3 %: a real recording's poses put each view's depth a few
+  // per cent off (TUM fr1: per-view medians 0.88-1.05 of the sensor's), and at 3 % the
+  // test dropped the points that views nearer in that spread looked through, 70 % of
+  // TUM's cloud, leaving it 6 % too far (docs/mapping.md, "The free-space margin").
   int max_seen_through = 0;
-  double seen_through_margin = 0.03;
+  double seen_through_margin = 0.15;
 
   bool Check(std::string* why) const;
 };

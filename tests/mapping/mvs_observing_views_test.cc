@@ -86,5 +86,34 @@ TEST(MvsObservingViews, CloudPointsCarryTheirObservers) {
   EXPECT_GT(confirmed, 0.97 * checked);
 }
 
+// A real recording's poses put each view's depth a few per cent off (TUM fr1: per-view
+// medians 0.88-1.05 of the sensor's). MVS's free-space margin must not read that spread
+// as free space: with 3 % the views 4 % far saw through the points of the views 4 % near
+// and kept only the far ones (TUM's cloud 6 % too far, docs/mapping.md). A point 25 %
+// in front of the wall is still seen through.
+TEST(MvsObservingViews, ViewsAFewPercentApartDoNotSeeThroughEachOther) {
+  const std::vector<test::SynthPlane> planes = test::MakePlanesScene();  // back wall at z = 4
+  const Camera camera = Camera::Pinhole(80, 60, 72, 72, 39.5, 29.5);
+  const std::vector<double> scales = {0.96, 0.98, 1.02, 1.04};
+  std::vector<FusionView> views;
+  for (size_t i = 0; i < scales.size(); ++i) {
+    const double x = 0.2 * static_cast<double>(i);
+    FusionView v = ToFusionView(test::RenderView(planes, camera, test::LookAt({x, 0, 0}, {x, 0, 4})));
+    v.depth *= scales[i];
+    views.push_back(v);
+  }
+  // Each view's cloud: the wall point on its own axis, at its own (scaled) depth.
+  std::vector<FusedPoint> points(scales.size());
+  for (size_t i = 0; i < scales.size(); ++i)
+    points[i].point_in_world = Eigen::Vector3f(0.2f * static_cast<float>(i), 0.0f, static_cast<float>(4.0 * scales[i]));
+  const double margin = MvsOptions{}.seen_through_margin;
+  EXPECT_EQ(CountSeenThrough(views, margin, points), std::vector<int>(scales.size(), 0));
+  EXPECT_GT(CountSeenThrough(views, 0.03, points)[0], 0);  // what the old margin did
+
+  FusedPoint floating;
+  floating.point_in_world = Eigen::Vector3f(0.3f, 0.0f, 3.0f);
+  EXPECT_GE(CountSeenThrough(views, margin, {floating})[0], 2);
+}
+
 }  // namespace
 }  // namespace dnd
