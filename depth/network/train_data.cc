@@ -121,8 +121,12 @@ std::shared_ptr<const TrainFrame> TrainDataset::Frame(size_t index) const {
     const KaptureRecord* depth_record = src.supervised.DepthRecordForImagePath(record.path);
     if (!depth_record)
       throw InputError(src.supervised_dir.string(), 0, "no GT depth for image " + record.path);
-    cv::Mat gt = ReadKaptureDepth(RecordPath(src.supervised_dir, *depth_record).string(), camera.width,
-                                  camera.height);
+    // The depth sensor's own size: MVS depth is written at its working size.
+    const Camera& depth_camera = src.supervised.Sensor(depth_record->sensor_id).camera;
+    const bool own_size = depth_camera.width > 0 && depth_camera.height > 0;
+    cv::Mat gt = ReadKaptureDepth(RecordPath(src.supervised_dir, *depth_record).string(),
+                                  own_size ? depth_camera.width : camera.width,
+                                  own_size ? depth_camera.height : camera.height);
     cv::resize(gt, frame->gt, size, 0, 0, cv::INTER_NEAREST);
   }
   if (options_.cache) {

@@ -9,6 +9,17 @@
 #include "core/error.h"
 
 namespace dnd::internal {
+namespace {
+
+// The recording's camera model at the working view's size when that is smaller
+// (the same distortion, scaled intrinsics), else the recording's camera.
+Camera DepthCameraFor(const Camera& image_camera, const Camera& working) {
+  if (working.width <= 0 || working.height <= 0) return image_camera;
+  if (working.width >= image_camera.width && working.height >= image_camera.height) return image_camera;
+  return image_camera.Scaled(working.width, working.height);
+}
+
+}  // namespace
 
 void WriteMvsDepthKapture(const MvsResult& mvs, const std::vector<int>& view_of_image,
                           const std::vector<BuildImage>& images, const Kapture& kapture,
@@ -26,9 +37,16 @@ void WriteMvsDepthKapture(const MvsResult& mvs, const std::vector<int>& view_of_
     const KaptureRecord& record = *images[i].record;
     const KaptureSensor& sensor = kapture.Sensor(record.sensor_id);
     const std::string depth_id = sensor.id + "_depth";
+    const MvsViewResult& result = mvs.views[view];
+    // At the MVS working size, not the image's: nearest upsampling would add no
+    // depth, only bytes (4 per image pixel, ~2 GB for a 1,600-image venue at 640x480).
+    const Camera depth_camera = DepthCameraFor(sensor.camera, result.camera);
     if (!out.sensors.count(sensor.id)) {
       out.sensors[sensor.id] = sensor;
-      out.sensors[depth_id] = KaptureSensor{depth_id, sensor.name + " (MVS depth)", "depth", sensor.camera};
+      out.sensors[depth_id] = KaptureSensor{depth_id, sensor.name + " (MVS depth)", "depth", depth_camera};
+    } else if (out.sensors[depth_id].camera.width != depth_camera.width ||
+               out.sensors[depth_id].camera.height != depth_camera.height) {
+      throw InternalError("WriteMvsDepthKapture: views of camera " + sensor.id + " differ in working size");
     }
     out.records_camera.push_back(record);
     out.trajectories[{record.timestamp, record.sensor_id}] = mvs.views[view].cam_from_world;
@@ -38,9 +56,8 @@ void WriteMvsDepthKapture(const MvsResult& mvs, const std::vector<int>& view_of_
     KaptureRecord depth_record{record.timestamp, depth_id, DepthPathForImage(record.path)};
     out.records_depth.push_back(depth_record);
 
-    const Camera& camera = sensor.camera;
+    const Camera& camera = depth_camera;
     cv::Mat depth(camera.height, camera.width, CV_32FC1, cv::Scalar(0));
-    const MvsViewResult& result = mvs.views[view];
     if (!result.depth.empty()) {
       const std::string key = camera.ToString() + "|" + result.camera.ToString();
       auto it = remaps.find(key);

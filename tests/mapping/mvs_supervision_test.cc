@@ -1,6 +1,7 @@
 // The MVS depth maps written as a kapture for the venue network (issue 20: image-only
 // maps have no sensor depth to learn the venue from): depth carried from the MVS
 // working camera (undistorted, downscaled) to the recording's distorted camera.
+#include <algorithm>
 #include <cmath>
 
 #include <gtest/gtest.h>
@@ -19,7 +20,7 @@ double PlaneDepth(const Eigen::Vector3d& ray) {
   return 2.0 * n.z() / n.dot(ray);  // 2 m on the optical axis
 }
 
-TEST(MvsDepthKapture, CarriesTheWorkingViewsDepthToTheDistortedImage) {
+TEST(MvsDepthKapture, CarriesTheWorkingViewsDepthToTheDistortedCameraAtTheWorkingSize) {
   const fs::path root = test::MakeTempDir("mvs_supervision");
   const fs::path recording = root / "recording";
   // A recording of three images from one radially distorted camera; the middle one
@@ -73,24 +74,28 @@ TEST(MvsDepthKapture, CarriesTheWorkingViewsDepthToTheDistortedImage) {
 
     const KaptureRecord* depth_record = written.DepthRecordForImagePath(image);
     ASSERT_NE(depth_record, nullptr);
-    const cv::Mat depth = ReadKaptureDepth(RecordPath(out, *depth_record).string(), 320, 240);
-    for (int v = 0; v < 240; ++v)
-      for (int u = 0; u < 320; ++u) {
-        const Eigen::Vector3d ray = camera.CamFromImg({u, v});
+    // Written at the working size (160 x 120), in the recording's camera model scaled to it.
+    const Camera& depth_camera = written.Sensor("cam_depth").camera;
+    ASSERT_EQ(depth_camera.width, 160);
+    ASSERT_EQ(depth_camera.height, 120);
+    EXPECT_EQ(depth_camera.model, camera.model);
+    EXPECT_EQ(fs::file_size(RecordPath(out, *depth_record)), 160u * 120u * 4u);
+    const cv::Mat depth = ReadKaptureDepth(RecordPath(out, *depth_record).string(), 160, 120);
+    for (int v = 0; v < 120; ++v)
+      for (int u = 0; u < 160; ++u) {
+        const Eigen::Vector3d ray = depth_camera.CamFromImg({u, v});
         const Eigen::Vector2d w = working.ImgFromCam(ray);
         const bool outside = w.x() < -0.5 || w.y() < -0.5 || w.x() > 159.5 || w.y() > 119.5;
         const bool inside = w.x() > 0.5 && w.y() > 0.5 && w.x() < 158.5 && w.y() < 118.5;  // not at its rim
-        const bool emptied = std::abs(w.x() - 80) <= 0.5 && std::abs(w.y() - 60) <= 0.5;
+        const double from_emptied = std::max(std::abs(w.x() - 80), std::abs(w.y() - 60));
         const float d = depth.at<float>(v, u);
         if (outside) {
           EXPECT_EQ(d, 0.0f) << u << " " << v;
           ++empty_corners;
         }
         if (!inside) continue;
-        if (emptied) {
-          EXPECT_EQ(d, 0.0f);
-          continue;
-        }
+        if (from_emptied <= 0.4) EXPECT_EQ(d, 0.0f) << u << " " << v;
+        if (from_emptied <= 0.6) continue;  // either neighbour, by rounding at .5
         // Nearest sampling on the tilted plane: the depth of a ray at most half a
         // working pixel away (0.4 m per metre of x at 2 m: ~0.3 %).
         ASSERT_GT(d, 0.0f) << u << " " << v;
@@ -98,7 +103,7 @@ TEST(MvsDepthKapture, CarriesTheWorkingViewsDepthToTheDistortedImage) {
         ++compared;
       }
   }
-  EXPECT_GT(compared, 2 * 320 * 240 * 8 / 10);
+  EXPECT_GT(compared, 2 * 160 * 120 * 8 / 10);
   EXPECT_GT(empty_corners, 0);  // the distorted corners reach beyond the working view
 }
 
