@@ -176,6 +176,20 @@ struct MapBuildOptions {
     double init_min_tri_angle_deg = 16.0;   // Mapper.init_min_tri_angle
   } mapper;
   bool position_prior_ba = true;
+  // --refine-known-poses (--source sfm at known poses): after COLMAP triangulates at the
+  // known poses, a bundle adjustment with every known pose as a prior (position and
+  // orientation) moves them to where the images agree; the adjusted poses are the map's.
+  // For poses whose camera centres are a few millimetres off, which small baselines turn
+  // into depth error: the Bonn crowd's marker-to-camera transform estimated from data
+  // (its MVS prior 11 % too far, 1 % after; docs/mapping.md, "Known poses refined").
+  // Off by default: on TUM fr1 it loses two weak queries (docs there).
+  bool refine_known_poses = false;
+  PriorBundleAdjustmentOptions known_pose_refinement = [] {
+    PriorBundleAdjustmentOptions o;
+    o.position_sigma_m = 0.002;  // 1 cm let the map shrink by a tenth on TUM fr1
+    o.orientation_sigma_deg = 1.0;
+    return o;
+  }();
   struct PriorBa {
     PriorBundleAdjustmentOptions adjustment;
     // Priors on images whose COLMAP id (capture order, from 1) is a multiple of this:

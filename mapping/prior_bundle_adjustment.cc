@@ -52,6 +52,23 @@ struct PositionPriorResidual {
   double inv_sigma;
 };
 
+// The rotation from the known orientation, as an angle-axis vector over sigma (radians).
+struct OrientationPriorResidual {
+  OrientationPriorResidual(const Eigen::Quaterniond& q, double sigma_rad) : known_inverse(q.conjugate()), inv_sigma(1.0 / sigma_rad) {}
+  template <typename T>
+  bool operator()(const T* q, T* r) const {
+    const Eigen::Map<const Eigen::Quaternion<T>> rot(q);
+    const Eigen::Quaternion<T> delta = rot * known_inverse.cast<T>();
+    const T aa_q[4] = {delta.w(), delta.x(), delta.y(), delta.z()};
+    T aa[3];
+    ceres::QuaternionToAngleAxis(aa_q, aa);
+    for (int i = 0; i < 3; ++i) r[i] = aa[i] * T(inv_sigma);
+    return true;
+  }
+  Eigen::Quaterniond known_inverse;
+  double inv_sigma;
+};
+
 struct Pose {
   double q[4];  // x, y, z, w (Eigen's storage order)
   double t[3];
@@ -72,6 +89,7 @@ bool PriorBundleAdjustmentOptions::Check(std::string* why) const {
     return false;
   };
   if (!(position_sigma_m > 0)) return fail("position_sigma_m must be > 0");
+  if (!(orientation_sigma_deg > 0)) return fail("orientation_sigma_deg must be > 0");
   if (!(loss_scale_px > 0)) return fail("loss_scale_px must be > 0");
   if (!(max_reprojection_error_px > 0)) return fail("max_reprojection_error_px must be > 0");
   if (rounds < 1) return fail("rounds must be >= 1");
@@ -149,14 +167,19 @@ double RmsErrors(const ColmapModel& model, const AdjustedState& state,
   return n ? std::sqrt(sum / n) : 0.0;
 }
 
+constexpr int kMinObservationsToAdjust = 6;
+
 // One Ceres solve over every observation (Cauchy loss) and every known centre.
 ceres::Solver::Summary SolveRound(const ColmapModel& model, const std::map<uint32_t, Eigen::Vector3d>& known_centres,
+                                  const std::map<uint32_t, Eigen::Quaterniond>& known_rotations,
                                   const PriorBundleAdjustmentOptions& options, AdjustedState* state) {
   ceres::Problem problem;
   ceres::Manifold* quaternion = new ceres::EigenQuaternionManifold;  // owned by the problem
   bool manifold_used = false;
+  std::map<uint32_t, int> observations;
   for (const auto& [pid, p] : model.points3D)
     for (const ColmapTrackElement& t : p.track) {
+      ++observations[t.image_id];
       const ColmapImage& im = model.images.at(t.image_id);
       Pose& pose = state->poses.at(t.image_id);
       auto* cost = new ceres::AutoDiffCostFunction<ReprojectionResidual, 2, 4, 3, 3>(
@@ -166,15 +189,29 @@ ceres::Solver::Summary SolveRound(const ColmapModel& model, const std::map<uint3
     }
   for (const auto& [id, c] : known_centres) {
     const auto it = state->poses.find(id);
-    if (it == state->poses.end()) continue;
+    // A camera that observes nothing would have its orientation free (a singular system);
+    // at known poses COLMAP keeps such images in the model.
+    if (it == state->poses.end() || observations[id] == 0) continue;
     auto* cost = new ceres::AutoDiffCostFunction<PositionPriorResidual, 3, 4, 3>(
         new PositionPriorResidual(c, options.position_sigma_m));
     problem.AddResidualBlock(cost, nullptr, it->second.q, it->second.t);
+  }
+  for (const auto& [id, q] : known_rotations) {
+    const auto it = state->poses.find(id);
+    if (it == state->poses.end() || observations[id] == 0) continue;
+    auto* cost = new ceres::AutoDiffCostFunction<OrientationPriorResidual, 3, 4>(
+        new OrientationPriorResidual(q, options.orientation_sigma_deg * M_PI / 180.0));
+    problem.AddResidualBlock(cost, nullptr, it->second.q);
   }
   for (auto& [id, pose] : state->poses)
     if (problem.HasParameterBlock(pose.q)) {
       problem.SetManifold(pose.q, quaternion);
       manifold_used = true;
+      // Too few points to hold six degrees of freedom: such a camera stays where it is.
+      if (observations[id] < kMinObservationsToAdjust) {
+        problem.SetParameterBlockConstant(pose.q);
+        problem.SetParameterBlockConstant(pose.t);
+      }
     }
   if (!manifold_used) delete quaternion;
   ceres::Solver::Options solver;
@@ -246,16 +283,18 @@ void WriteBack(const AdjustedState& state, ColmapModel* model, PriorBundleAdjust
 
 }  // namespace
 
-PriorBundleAdjustmentResult AdjustWithPositionPriors(ColmapModel* model,
-                                                     const std::map<uint32_t, Eigen::Vector3d>& known_centres,
-                                                     const PriorBundleAdjustmentOptions& options) {
+namespace {
+
+PriorBundleAdjustmentResult Adjust(ColmapModel* model, const std::map<uint32_t, Eigen::Vector3d>& known_centres,
+                                   const std::map<uint32_t, Eigen::Quaterniond>& known_rotations,
+                                   const PriorBundleAdjustmentOptions& options) {
   std::string why;
   if (!options.Check(&why)) throw InputError("prior bundle adjustment: " + why);
   AdjustedState state = StateOf(*model);
   PriorBundleAdjustmentResult result;
   result.initial_rms_reprojection_px = RmsErrors(*model, state, known_centres, &result.initial_rms_prior_m);
   for (int round = 0; round < options.rounds; ++round) {
-    const ceres::Solver::Summary summary = SolveRound(*model, known_centres, options, &state);
+    const ceres::Solver::Summary summary = SolveRound(*model, known_centres, known_rotations, options, &state);
     result.iterations += static_cast<int>(summary.iterations.size());
     result.converged = summary.termination_type == ceres::CONVERGENCE;
     ++result.rounds;
@@ -264,6 +303,25 @@ PriorBundleAdjustmentResult AdjustWithPositionPriors(ColmapModel* model,
   WriteBack(state, model, &result);
   result.final_rms_reprojection_px = RmsErrors(*model, state, known_centres, &result.final_rms_prior_m);
   return result;
+}
+
+}  // namespace
+
+PriorBundleAdjustmentResult AdjustWithPositionPriors(ColmapModel* model,
+                                                     const std::map<uint32_t, Eigen::Vector3d>& known_centres,
+                                                     const PriorBundleAdjustmentOptions& options) {
+  return Adjust(model, known_centres, {}, options);
+}
+
+PriorBundleAdjustmentResult AdjustWithPosePriors(ColmapModel* model, const std::map<uint32_t, Rigid3d>& known_poses,
+                                                 const PriorBundleAdjustmentOptions& options) {
+  std::map<uint32_t, Eigen::Vector3d> centres;
+  std::map<uint32_t, Eigen::Quaterniond> rotations;
+  for (const auto& [id, pose] : known_poses) {
+    centres[id] = CameraCenterInWorld(pose);
+    rotations[id] = pose.rotation;
+  }
+  return Adjust(model, centres, rotations, options);
 }
 
 }  // namespace dnd

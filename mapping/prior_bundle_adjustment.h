@@ -19,12 +19,15 @@
 
 #include <Eigen/Core>
 
+#include "core/rigid3.h"
 #include "datasets/colmap_model.h"
 
 namespace dnd {
 
 struct PriorBundleAdjustmentOptions {
   double position_sigma_m = 0.01;          // standard deviation of a known position
+  // Of a known orientation (the rotation angle from it), where the caller gives them.
+  double orientation_sigma_deg = 1.0;
   double loss_scale_px = 1.0;              // Cauchy scale of the reprojection residuals
   double max_reprojection_error_px = 4.0;  // observations above: removed after each round
   int rounds = 3;                          // solve + filter
@@ -55,5 +58,12 @@ struct PriorBundleAdjustmentResult {
 PriorBundleAdjustmentResult AdjustWithPositionPriors(ColmapModel* model,
                                                      const std::map<uint32_t, Eigen::Vector3d>& known_centres,
                                                      const PriorBundleAdjustmentOptions& options = {});
+
+// The same with orientation priors too (options.orientation_sigma_deg, on the rotation
+// angle from the known cam_from_world rotation): for poses that are known but lag their
+// images, where the priors on all cameras also hold the gauge, so no similarity
+// is needed after it.
+PriorBundleAdjustmentResult AdjustWithPosePriors(ColmapModel* model, const std::map<uint32_t, Rigid3d>& known_poses,
+                                                 const PriorBundleAdjustmentOptions& options = {});
 
 }  // namespace dnd

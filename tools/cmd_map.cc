@@ -336,6 +336,17 @@ void AddMapCommand(CLI::App& app) {
   sub->add_flag("--no-prior-ba", flags->no_prior_ba,
                 "--poses unknown: keep COLMAP's model as the similarity leaves it, without the bundle\n"
                 "adjustment that uses the known camera positions as priors (mapping/prior_bundle_adjustment.h)");
+  sub->add_flag("--refine-known-poses,!--no-refine-known-poses", flags->refine_known_poses,
+                "--source sfm at known poses: after the triangulation, adjust the poses with the points,\n"
+                "each held to its recorded pose by a prior (--refine-position-sigma, --refine-orientation-sigma).\n"
+                "For poses a few mm off at small baselines (a marker-to-camera transform estimated from data):\n"
+                "the Bonn crowd's image-only map 0.307 -> 0.228 AbsRel; TUM fr1 loses two weak queries");
+  sub->add_option("--refine-position-sigma", flags->refine_position_sigma,
+                  "--refine-known-poses: standard deviation of a recorded camera position (m)")
+      ->check(PositiveNumber());
+  sub->add_option("--refine-orientation-sigma", flags->refine_orientation_sigma,
+                  "--refine-known-poses: standard deviation of a recorded orientation (degrees)")
+      ->check(PositiveNumber());
   sub->add_option("--prior-sigma", flags->prior_sigma,
                   "--poses unknown: standard deviation of a known camera position in that adjustment (m)")
       ->check(PositiveNumber());

@@ -27,6 +27,9 @@ MapBuildOptions MapBuildOptionsFrom(const MapFlags& flags) {
   options.colmap.binary = flags.colmap;
   options.workspace = flags.workspace;
   options.position_prior_ba = !flags.no_prior_ba;
+  options.refine_known_poses = flags.refine_known_poses;
+  options.known_pose_refinement.position_sigma_m = flags.refine_position_sigma;
+  options.known_pose_refinement.orientation_sigma_deg = flags.refine_orientation_sigma;
   options.prior_ba.adjustment.position_sigma_m = flags.prior_sigma;
   options.prior_ba.prior_stride = flags.prior_stride;
   options.pairs.exhaustive_up_to = flags.exhaustive_up_to;
@@ -42,6 +45,9 @@ MapBuildOptions MapBuildOptionsFrom(const MapFlags& flags) {
   options.sfm_matching_max_error_px = flags.sfm_matching_max_error;
   std::string why;
   if (!options.Check(&why)) throw InputError("dnd map: " + why);
+  if (flags.refine_known_poses && (flags.source == "depth" || flags.poses == "unknown"))
+    throw InputError("dnd map: --refine-known-poses refines the known poses of a --source sfm map; got --source " +
+                     flags.source + " --poses " + flags.poses);
   return options;
 }
 

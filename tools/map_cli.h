@@ -29,6 +29,9 @@ struct MapFlags {
   int retrieval_pairs = PairSelectionOptions{}.retrieval_neighbors;
   std::string colmap = "colmap";
   bool no_prior_ba = false;
+  bool refine_known_poses = MapBuildOptions{}.refine_known_poses;
+  double refine_position_sigma = MapBuildOptions{}.known_pose_refinement.position_sigma_m;
+  double refine_orientation_sigma = MapBuildOptions{}.known_pose_refinement.orientation_sigma_deg;
   double prior_sigma = PriorBundleAdjustmentOptions{}.position_sigma_m;
   int prior_stride = 1;
   int exhaustive_up_to = MapBuildOptions{}.pairs.exhaustive_up_to;
@@ -50,7 +53,8 @@ NLOHMANN_DEFINE_TYPE_NON_INTRUSIVE_WITH_DEFAULT(MapFlags, input, out, source, po
                                                 venue_network_steps,
                                                 threads, max_features, first_octave, target_features, soft_target_features,
                                                 sequential_overlap, pose_neighbors, retrieval_pairs, colmap,
-                                                no_prior_ba, prior_sigma, prior_stride, exhaustive_up_to,
+                                                no_prior_ba, refine_known_poses, refine_position_sigma,
+                                                refine_orientation_sigma, prior_sigma, prior_stride, exhaustive_up_to,
                                                 abs_pose_min_inliers, abs_pose_min_inlier_ratio, init_min_tri_angle,
                                                 sfm_two_view_tracks, sfm_min_angle, sfm_min_two_view_angle,
                                                 sfm_complete_max_error, sfm_merge_max_error, sfm_guided_matching,

@@ -211,6 +211,36 @@ struct AlignmentCheck {
   double rms_m = 0;
 };
 
+// Each camera of the adjusted model against its known pose; those that disagree are
+// marked in `rejected`.
+AlignmentCheck CheckAgainstKnownPoses(const std::vector<BuildImage>& images, const MapBuildOptions& options,
+                                      const ColmapModel& model, std::vector<char>* rejected, MapBuildReport* report) {
+  AlignmentCheck check;
+  double sum2 = 0;
+  const double max_rot = options.alignment_max_rotation_deg * M_PI / 180.0;
+  for (const auto& [id, ci] : model.images) {
+    const size_t i = id - 1;
+    if (i >= images.size() || !images[i].has_pose) continue;
+    ++check.checked;
+    const double e = (CameraCenterInWorld(ci.cam_from_world) - CameraCenterInWorld(images[i].cam_from_world)).norm();
+    const double r = ci.cam_from_world.rotation.angularDistance(images[i].cam_from_world.rotation);
+    if (e <= options.alignment.max_error_m && r <= max_rot) {
+      ++check.inliers;
+      sum2 += e * e;
+    } else {
+      (*rejected)[i] = 1;
+    }
+  }
+  check.rms_m = check.inliers ? std::sqrt(sum2 / check.inliers) : 0.0;
+  int n_rejected = 0;
+  for (char r : *rejected) n_rejected += r;
+  if (n_rejected > 0)
+    report->notes.push_back(fmt::format("{} registered cameras left out: farther than {} m or {} deg from their "
+                                        "known pose after the adjustment",
+                                        n_rejected, options.alignment.max_error_m, options.alignment_max_rotation_deg));
+  return check;
+}
+
 // --position-prior-ba: the model moved into the metric frame and adjusted with the
 // known centres as priors; then each camera is checked against its known pose and
 // those that disagree are marked in `rejected`.
@@ -238,30 +268,27 @@ AlignmentCheck AdjustWithKnownCentres(const std::vector<BuildImage>& images, con
   report->notes.push_back("position-prior bundle adjustment: " + adjusted.Summary());
   RealignAfterAdjustment(images, options, model);
   clock->Done("prior_bundle_adjustment");
-  AlignmentCheck check;
-  double sum2 = 0;
-  const double max_rot = options.alignment_max_rotation_deg * M_PI / 180.0;
+  return CheckAgainstKnownPoses(images, options, *model, rejected, report);
+}
+
+// --refine-known-poses: the model triangulated at the known poses, adjusted with every
+// known pose as a prior (position and orientation: together they hold the gauge), then
+// checked against them as above.
+AlignmentCheck RefineKnownPoses(const std::vector<BuildImage>& images, const MapBuildOptions& options,
+                                ColmapModel* model, std::vector<char>* rejected, MapBuildReport* report,
+                                StageClock* clock) {
+  std::map<uint32_t, Rigid3d> known_poses;
   for (const auto& [id, ci] : model->images) {
     const size_t i = id - 1;
-    if (i >= images.size() || !images[i].has_pose) continue;
-    ++check.checked;
-    const double e = (CameraCenterInWorld(ci.cam_from_world) - CameraCenterInWorld(images[i].cam_from_world)).norm();
-    const double r = ci.cam_from_world.rotation.angularDistance(images[i].cam_from_world.rotation);
-    if (e <= options.alignment.max_error_m && r <= max_rot) {
-      ++check.inliers;
-      sum2 += e * e;
-    } else {
-      (*rejected)[i] = 1;
-    }
+    if (i < images.size() && images[i].has_pose) known_poses[id] = images[i].cam_from_world;
   }
-  check.rms_m = check.inliers ? std::sqrt(sum2 / check.inliers) : 0.0;
-  int n_rejected = 0;
-  for (char r : *rejected) n_rejected += r;
-  if (n_rejected > 0)
-    report->notes.push_back(fmt::format("{} registered cameras left out: farther than {} m or {} deg from their "
-                                        "known pose after the adjustment",
-                                        n_rejected, options.alignment.max_error_m, options.alignment_max_rotation_deg));
-  return check;
+  PriorBundleAdjustmentOptions ba = options.known_pose_refinement;
+  ba.threads =
+      options.threads > 0 ? options.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  const PriorBundleAdjustmentResult adjusted = AdjustWithPosePriors(model, known_poses, ba);
+  report->notes.push_back("known poses refined with the points: " + adjusted.Summary());
+  clock->Done("known_pose_refinement");
+  return CheckAgainstKnownPoses(images, options, *model, rejected, report);
 }
 
 // --poses unknown: a similarity from COLMAP's frame to the known camera centres,
@@ -309,8 +336,8 @@ Sim3d AlignToKnownPoses(const std::vector<BuildImage>& images, const fs::path& k
 // The model's points (filtered by error and track length, in metres) and each
 // registered image's keypoint-to-point ids.
 SfmOutput PointsFromModel(const ColmapModel& model, const fs::path& model_dir, const std::vector<BuildImage>& images,
-                          const std::vector<char>& rejected, bool known, const Sim3d& metric_from_colmap,
-                          const MapBuildOptions& options) {
+                          const std::vector<char>& rejected, bool known, bool model_poses,
+                          const Sim3d& metric_from_colmap, const MapBuildOptions& options) {
   SfmOutput out;
   out.point_ids.resize(images.size());
   out.registered.assign(images.size(), 0);
@@ -362,7 +389,7 @@ SfmOutput PointsFromModel(const ColmapModel& model, const fs::path& model_dir, c
                                    images[i].features.keypoints.size()));
     if (rejected[i]) continue;
     out.registered[i] = 1;
-    if (!known) out.cam_from_world[i] = metric_from_colmap.TransformPose(ci.cam_from_world);
+    if (model_poses) out.cam_from_world[i] = metric_from_colmap.TransformPose(ci.cam_from_world);
     for (size_t k = 0; k < ci.point3D_ids.size(); ++k) {
       const auto it = point_index.find(ci.point3D_ids[k]);
       if (it != point_index.end()) out.point_ids[i][k] = it->second;
@@ -409,8 +436,16 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
   ColmapModel model = ReadColmapModel(model_dir);
   Sim3d metric_from_colmap;
   std::vector<char> rejected(images.size(), 0);  // registered by COLMAP, but refused here
+  const bool refined = known && options.refine_known_poses;
   if (!known) metric_from_colmap = AlignToKnownPoses(images, kapture_dir, options, &model, &rejected, report, clock);
-  SfmOutput out = PointsFromModel(model, model_dir, images, rejected, known, metric_from_colmap, options);
+  if (refined) {
+    const AlignmentCheck check = RefineKnownPoses(images, options, &model, &rejected, report, clock);
+    report->notes.push_back(fmt::format("known poses refined: {} of {} cameras within {} m and {} deg of their "
+                                        "recorded pose (rms {:.4f} m)",
+                                        check.inliers, check.checked, options.alignment.max_error_m,
+                                        options.alignment_max_rotation_deg, check.rms_m));
+  }
+  SfmOutput out = PointsFromModel(model, model_dir, images, rejected, known, !known || refined, metric_from_colmap, options);
   if (out.two_view_dropped > 0)
     report->notes.push_back(fmt::format("{} two-image points dropped: their rays meet at less than {} deg",
                                         out.two_view_dropped, options.triangulation.min_two_view_angle_deg));

@@ -132,11 +132,66 @@ TEST(PriorBundleAdjustment, RecoversPerturbedLoopAndDropsAnOutlier) {
   EXPECT_GE(r.observations_removed, 1);
 }
 
+// Known poses that are a little off (a degree in orientation, a few millimetres in
+// position, as a lagging or mis-calibrated pose source gives): with each known pose as
+// a prior, the adjustment brings the orientations back to what the images say, keeps
+// the centres within millimetres and does not turn or scale the map. A camera that
+// observes nothing stays where it was (its orientation would otherwise be free).
+TEST(PriorBundleAdjustment, PosePriorsCorrectOrientationsThatAreADegreeOff) {
+  std::mt19937 rng(5);
+  Scene s = MakeScene(&rng);
+  std::normal_distribution<double> noise(0, 1);
+  std::map<uint32_t, Rigid3d> recorded;
+  double before = 0;
+  for (auto& [id, im] : s.model.images) {
+    const Rigid3d world_from_cam = s.true_poses[id].Inverse();
+    const Eigen::Quaterniond off(
+        Eigen::AngleAxisd(M_PI / 180.0, Eigen::Vector3d(noise(rng), noise(rng), noise(rng)).normalized()));
+    recorded[id] = Rigid3d(off * world_from_cam.rotation,
+                           world_from_cam.translation + 0.003 * Eigen::Vector3d(noise(rng), noise(rng), noise(rng)))
+                       .Inverse();
+    im.cam_from_world = recorded[id];
+    before = std::max(before, recorded[id].rotation.angularDistance(s.true_poses[id].rotation));
+  }
+  ColmapImage lonely;
+  lonely.image_id = 99;
+  lonely.camera_id = 1;
+  lonely.cam_from_world = s.true_poses[1];
+  s.model.images[99] = lonely;
+  recorded[99] = lonely.cam_from_world;
+
+  PriorBundleAdjustmentOptions options;
+  options.position_sigma_m = 0.002;
+  options.orientation_sigma_deg = 1.0;
+  const PriorBundleAdjustmentResult r = AdjustWithPosePriors(&s.model, recorded, options);
+  std::printf("%s\n", r.Summary().c_str());
+  EXPECT_NEAR(before * 180 / M_PI, 1.0, 1e-6);
+  EXPECT_TRUE(r.converged);
+  EXPECT_LT(r.final_rms_reprojection_px, 0.5);
+  EXPECT_GT(r.initial_rms_reprojection_px, 2.0);
+  for (const auto& [id, im] : s.model.images) {
+    if (id == 99) continue;
+    EXPECT_LT(im.cam_from_world.rotation.angularDistance(s.true_poses[id].rotation) * 180 / M_PI, 0.3) << id;
+    EXPECT_LT((CameraCenterInWorld(im.cam_from_world) - CameraCenterInWorld(s.true_poses[id])).norm(), 0.01) << id;
+  }
+  const Rigid3d& unchanged = s.model.images[99].cam_from_world;
+  EXPECT_LT(unchanged.rotation.angularDistance(lonely.cam_from_world.rotation), 1e-12);
+  std::vector<double> err;
+  for (const auto& [pid, p] : s.model.points3D) err.push_back((p.point_in_world - s.true_points[pid]).norm());
+  std::sort(err.begin(), err.end());
+  // Points 3.5-7 m away: 2 cm is 0.2-0.3 deg, what the orientations keep of their error.
+  std::printf("point error median %.4f m\n", err[err.size() / 2]);
+  EXPECT_LT(err[err.size() / 2], 0.03);
+}
+
 TEST(PriorBundleAdjustment, RejectsBadOptionsAndDistortedCameras) {
   ColmapModel m;
   PriorBundleAdjustmentOptions o;
   o.position_sigma_m = 0;
   EXPECT_THROW(AdjustWithPositionPriors(&m, {}, o), InputError);
+  o = PriorBundleAdjustmentOptions{};
+  o.orientation_sigma_deg = 0;
+  EXPECT_THROW(AdjustWithPosePriors(&m, {}, o), InputError);
   Camera c = Camera::Pinhole(320, 240, 256, 256, 159.5, 119.5);
   c.model = CameraModel::kOpenCV;
   c.params.resize(8, 0.0);
