@@ -54,7 +54,8 @@ struct PositionPriorResidual {
 
 // The rotation from the known orientation, as an angle-axis vector over sigma (radians).
 struct OrientationPriorResidual {
-  OrientationPriorResidual(const Eigen::Quaterniond& q, double sigma_rad) : known_inverse(q.conjugate()), inv_sigma(1.0 / sigma_rad) {}
+  OrientationPriorResidual(const Eigen::Quaterniond& q, double sigma_rad)
+      : known_inverse(q.conjugate()), inv_sigma(1.0 / sigma_rad) {}
   template <typename T>
   bool operator()(const T* q, T* r) const {
     const Eigen::Map<const Eigen::Quaternion<T>> rot(q);
@@ -169,7 +170,8 @@ double RmsErrors(const ColmapModel& model, const AdjustedState& state,
 
 constexpr int kMinObservationsToAdjust = 6;
 
-// One Ceres solve over every observation (Cauchy loss) and every known centre.
+// One Ceres solve over every observation (Cauchy loss), every known centre and every
+// known orientation.
 ceres::Solver::Summary SolveRound(const ColmapModel& model, const std::map<uint32_t, Eigen::Vector3d>& known_centres,
                                   const std::map<uint32_t, Eigen::Quaterniond>& known_rotations,
                                   const PriorBundleAdjustmentOptions& options, AdjustedState* state) {

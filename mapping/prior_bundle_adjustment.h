@@ -6,7 +6,8 @@
 // metric reference is exactly those positions (issue "Mapping"). The incremental
 // mapper's model is locally right but, on a long loop of low-parallax frames, bent
 // (chunks of the loop a few degrees apart); a similarity cannot undo a bend, a
-// bundle adjustment that also sees the positions can. Orientations are not used.
+// bundle adjustment that also sees the positions can. Orientations are not used there;
+// AdjustWithPosePriors (below) also holds them, for --refine-known-poses.
 //
 // Residuals: the reprojection error of every observation (PINHOLE cameras with the
 // known, fixed intrinsics; Cauchy loss) and, per camera with a known position,

@@ -445,7 +445,8 @@ SfmOutput RunSfm(std::vector<BuildImage>& images, const Kapture& kapture, const 
                                         check.inliers, check.checked, options.alignment.max_error_m,
                                         options.alignment_max_rotation_deg, check.rms_m));
   }
-  SfmOutput out = PointsFromModel(model, model_dir, images, rejected, known, !known || refined, metric_from_colmap, options);
+  SfmOutput out =
+      PointsFromModel(model, model_dir, images, rejected, known, !known || refined, metric_from_colmap, options);
   if (out.two_view_dropped > 0)
     report->notes.push_back(fmt::format("{} two-image points dropped: their rays meet at less than {} deg",
                                         out.two_view_dropped, options.triangulation.min_two_view_angle_deg));
