@@ -211,6 +211,13 @@ struct AlignmentCheck {
   double rms_m = 0;
 };
 
+// An adjustment's options with the build's thread count (0 = every core).
+PriorBundleAdjustmentOptions WithBuildThreads(PriorBundleAdjustmentOptions adjustment, const MapBuildOptions& options) {
+  adjustment.threads =
+      options.threads > 0 ? options.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
+  return adjustment;
+}
+
 // Each camera of the adjusted model against its known pose; those that disagree are
 // marked in `rejected`.
 AlignmentCheck CheckAgainstKnownPoses(const std::vector<BuildImage>& images, const MapBuildOptions& options,
@@ -261,10 +268,8 @@ AlignmentCheck AdjustWithKnownCentres(const std::vector<BuildImage>& images, con
                      fmt::format("only {} registered cameras carry a known position for the position-prior "
                                  "adjustment (need 3; --prior-stride {} too large?)",
                                  known_centres.size(), options.prior_ba.prior_stride));
-  PriorBundleAdjustmentOptions ba = options.prior_ba.adjustment;
-  ba.threads =
-      options.threads > 0 ? options.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-  const PriorBundleAdjustmentResult adjusted = AdjustWithPositionPriors(model, known_centres, ba);
+  const PriorBundleAdjustmentResult adjusted =
+      AdjustWithPositionPriors(model, known_centres, WithBuildThreads(options.prior_ba.adjustment, options));
   report->notes.push_back("position-prior bundle adjustment: " + adjusted.Summary());
   RealignAfterAdjustment(images, options, model);
   clock->Done("prior_bundle_adjustment");
@@ -282,10 +287,8 @@ AlignmentCheck RefineKnownPoses(const std::vector<BuildImage>& images, const Map
     const size_t i = id - 1;
     if (i < images.size() && images[i].has_pose) known_poses[id] = images[i].cam_from_world;
   }
-  PriorBundleAdjustmentOptions ba = options.known_pose_refinement;
-  ba.threads =
-      options.threads > 0 ? options.threads : std::max(1, static_cast<int>(std::thread::hardware_concurrency()));
-  const PriorBundleAdjustmentResult adjusted = AdjustWithPosePriors(model, known_poses, ba);
+  const PriorBundleAdjustmentResult adjusted =
+      AdjustWithPosePriors(model, known_poses, WithBuildThreads(options.known_pose_refinement, options));
   report->notes.push_back("known poses refined with the points: " + adjusted.Summary());
   clock->Done("known_pose_refinement");
   return CheckAgainstKnownPoses(images, options, *model, rejected, report);

@@ -56,12 +56,11 @@ void WriteMvsDepthKapture(const MvsResult& mvs, const std::vector<int>& view_of_
     KaptureRecord depth_record{record.timestamp, depth_id, DepthPathForImage(record.path)};
     out.records_depth.push_back(depth_record);
 
-    const Camera& camera = depth_camera;
-    cv::Mat depth(camera.height, camera.width, CV_32FC1, cv::Scalar(0));
+    cv::Mat depth(depth_camera.height, depth_camera.width, CV_32FC1, cv::Scalar(0));
     if (!result.depth.empty()) {
-      const std::string key = camera.ToString() + "|" + result.camera.ToString();
+      const std::string key = depth_camera.ToString() + "|" + result.camera.ToString();
       auto it = remaps.find(key);
-      if (it == remaps.end()) it = remaps.emplace(key, RemapBetweenCameras(camera, result.camera)).first;
+      if (it == remaps.end()) it = remaps.emplace(key, RemapBetweenCameras(depth_camera, result.camera)).first;
       cv::remap(result.depth, depth, it->second.first, it->second.second, cv::INTER_NEAREST,
                 cv::BORDER_CONSTANT, cv::Scalar(0));
     }
