@@ -37,6 +37,9 @@ find_package(spdlog REQUIRED)
 find_package(CLI11 REQUIRED)
 find_package(Threads REQUIRED)
 find_package(ZLIB REQUIRED)
+# Whole-buffer inflate for the PNG fast path (core/png_decode.h): Debian's libdeflate-dev.
+find_package(PkgConfig REQUIRED)
+pkg_check_modules(LIBDEFLATE REQUIRED IMPORTED_TARGET libdeflate)
 find_package(Torch REQUIRED)
 find_package(SQLiteCpp REQUIRED)
 # Debian ships cpp-httplib as a compiled library (libcpp-httplib.so + httplib.h).
@@ -78,7 +81,7 @@ function(dnd_add_library name folder)
   target_compile_options(${name} PRIVATE -Wall -Wextra -Wno-unused-parameter -Wno-sign-compare)
 endfunction()
 
-dnd_add_library(dnd_core core DEPS Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json fmt::fmt Threads::Threads ZLIB::ZLIB)
+dnd_add_library(dnd_core core DEPS Eigen3::Eigen ${OpenCV_LIBS} nlohmann_json::nlohmann_json fmt::fmt Threads::Threads ZLIB::ZLIB PkgConfig::LIBDEFLATE)
 dnd_add_library(dnd_datasets datasets DEPS dnd_core TBB::tbb)
 dnd_add_library(dnd_fusion fusion DEPS dnd_core TBB::tbb)
 # Only the PCL modules fusion/ uses: PCL_LIBRARIES would drag VTK, Qt and HDF5 in.

@@ -1,15 +1,18 @@
 #include "core/depth_io.h"
 
 #include <cmath>
+#include <cstring>
 #include <fstream>
 #include <future>
 #include <unistd.h>
+#include <vector>
 
 #include <opencv2/imgcodecs.hpp>
 #include <zlib.h>
 
 #include "core/error.h"
 #include "core/fs.h"
+#include "core/png_decode.h"
 
 namespace dnd {
 namespace {
@@ -22,6 +25,27 @@ std::string TempName(const std::string& path) {
   // Keep the extension last: OpenCV picks the encoder from it.
   const fs::path p(path);
   return (p.parent_path() / (".tmp." + std::to_string(::getpid()) + "." + p.filename().string())).string();
+}
+// cv::imread, with PNGs of the common formats through the faster decoder (the
+// same pixels; core/png_decode.h). Empty when the file cannot be read.
+cv::Mat ReadImageFile(const std::string& path, int imread_flags) {
+  {
+    std::ifstream in(path, std::ios::binary | std::ios::ate);
+    if (!in) return {};
+    const std::streamsize size = in.tellg();
+    char signature[8] = {};
+    in.seekg(0);
+    if (size > 8 && in.read(signature, 8) && std::memcmp(signature, "\x89PNG\r\n\x1a\n", 8) == 0) {
+      std::vector<unsigned char> bytes(static_cast<std::size_t>(size));
+      std::memcpy(bytes.data(), signature, 8);
+      if (in.read(reinterpret_cast<char*>(bytes.data()) + 8, size - 8)) {
+        const PngRead read = imread_flags == cv::IMREAD_COLOR ? PngRead::kColor : PngRead::kUnchanged;
+        cv::Mat image = DecodeCommonPng(bytes.data(), bytes.size(), read);
+        if (!image.empty()) return image;
+      }
+    }
+  }
+  return cv::imread(path, imread_flags);
 }
 }  // namespace
 
@@ -57,7 +81,7 @@ void WriteKaptureDepth(const std::string& path, const cv::Mat& depth) {
 }
 
 cv::Mat ReadDepthPng16(const std::string& path, double scale) {
-  const cv::Mat raw = cv::imread(path, cv::IMREAD_UNCHANGED);
+  const cv::Mat raw = ReadImageFile(path, cv::IMREAD_UNCHANGED);
   if (raw.empty()) throw InputError(path, 0, "cannot read 16-bit depth PNG");
   if (raw.type() != CV_16UC1) throw InputError(path, 0, "depth PNG is not single-channel 16-bit");
   cv::Mat depth;
@@ -181,7 +205,7 @@ std::vector<unsigned char> EncodeDepthPng16(const cv::Mat& depth, double scale) 
 }
 
 cv::Mat ReadImage(const std::string& path) {
-  const cv::Mat image = cv::imread(path, cv::IMREAD_COLOR);
+  const cv::Mat image = ReadImageFile(path, cv::IMREAD_COLOR);
   if (image.empty()) throw InputError(path, 0, "cannot read image");
   return image;
 }
@@ -194,7 +218,7 @@ void WriteImage(const std::string& path, const cv::Mat& image) {
 }
 
 cv::Mat ReadMask16(const std::string& path) {
-  const cv::Mat raw = cv::imread(path, cv::IMREAD_UNCHANGED);
+  const cv::Mat raw = ReadImageFile(path, cv::IMREAD_UNCHANGED);
   if (raw.empty()) throw InputError(path, 0, "cannot read mask");
   if (raw.channels() != 1) throw InputError(path, 0, "mask must be single-channel");
   cv::Mat mask;

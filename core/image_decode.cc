@@ -9,6 +9,7 @@
 #include <opencv2/imgcodecs.hpp>
 
 #include "core/error.h"
+#include "core/png_decode.h"
 
 namespace dnd {
 namespace {
@@ -169,7 +170,10 @@ cv::Mat DecodeImage(const unsigned char* data, std::size_t size, const ImageDeco
                                  info.format == ImageFormat::kPng ? "IEND chunk" : "end-of-image marker"));
   if (size > static_cast<std::size_t>(std::numeric_limits<int>::max()))
     throw InputError(fmt::format("{}: {} data of {} bytes is too large", what, format, size));
-  cv::Mat image;
+  // 8-bit PNGs (what clients send) take the fast path; OpenCV decodes the rest and
+  // gives every error.
+  cv::Mat image = info.format == ImageFormat::kPng ? DecodeCommonPng(data, size, PngRead::kColor) : cv::Mat();
+  if (!image.empty()) return image;
   try {
     const cv::Mat bytes(1, static_cast<int>(size), CV_8U, const_cast<unsigned char*>(data));
     image = cv::imdecode(bytes, cv::IMREAD_COLOR);

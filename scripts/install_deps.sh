@@ -13,7 +13,7 @@ PACKAGES=(
   libgtest-dev libgmock-dev libbenchmark-dev
   libcli11-dev nlohmann-json3-dev libspdlog-dev libfmt-dev libcpp-httplib-dev
   prometheus-cpp-dev
-  libtbb-dev libsqlitecpp-dev libyaml-cpp-dev zlib1g-dev
+  libtbb-dev libsqlitecpp-dev libyaml-cpp-dev zlib1g-dev libdeflate-dev
   curl ccache
   haproxy  # in front of dnd serve replicas (deploy/haproxy/, scripts/serve_replicas.sh, the ServeReplicas test)
   slurm-wlm munge  # dnd map --scheduler slurm; scripts/slurm_local_cluster.sh and the PartitionedMapSlurm test

@@ -8,9 +8,9 @@
 
 #include <fmt/format.h>
 #include <nlohmann/json.hpp>
-#include <opencv2/imgcodecs.hpp>
 #include <tbb/parallel_for.h>
 
+#include "core/depth_io.h"
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/progress.h"
@@ -87,8 +87,12 @@ void RunLocalize(const LocalizeArgs& args) {
   tbb::parallel_for(size_t(0), n, [&](size_t i) {
     const KaptureRecord& record = query.records_camera[i];
     const fs::path image_path = RecordPath(input, record);
-    const cv::Mat image = cv::imread(image_path.string(), cv::IMREAD_COLOR);
-    if (image.empty()) throw InputError(image_path.string(), 0, "query image cannot be read");
+    cv::Mat image;
+    try {
+      image = ReadImage(image_path.string());
+    } catch (const InputError&) {
+      throw InputError(image_path.string(), 0, "query image cannot be read");
+    }
     try {
       results[i] = localizer->Localize(image, cameras[i]);
     } catch (const InputError& e) {
