@@ -4,7 +4,7 @@
 # repository's stays small), PARALLEL targets at a time (one fuzzing process each, under
 # nice -n ${DND_FUZZ_NICE:-19}), and prints one JSON line per target:
 #   {"target", "minutes", "executions", "crashes", "hangs", "leaks", "ooms", "corpus", "exit"}
-#   bench/fuzz.sh [MINUTES=10] [PARALLEL=2] [TARGETS...]     (default: all five)
+#   bench/fuzz.sh [MINUTES=10] [PARALLEL=2] [TARGETS...]     (default: all six)
 # Needs clang with libFuzzer (Debian: apt-get install clang; scripts/install_deps.sh
 # with DND_WITH_FUZZ=1). Builds into build-fuzz/ (its own folder: every library is
 # instrumented). Findings (crash-*, timeout-* = hangs over 10 s, leak-*, oom-*) are
@@ -17,7 +17,7 @@ minutes=${1:-10}
 parallel=${2:-2}
 shift $(( $# > 2 ? 2 : $# ))
 targets=("$@")
-(( ${#targets[@]} )) || targets=(kapture colmap map_bundle image http_request)
+(( ${#targets[@]} )) || targets=(kapture colmap map_bundle image png http_request)
 nice_level=${DND_FUZZ_NICE:-19}
 
 command -v clang++ >/dev/null || { echo "bench/fuzz.sh: clang++ is not installed (apt-get install clang)" >&2; exit 2; }

@@ -2,12 +2,18 @@
 
 #include <unistd.h>
 
+#include <cstring>
 #include <fstream>
 #include <memory>
+#include <vector>
+
+#include <opencv2/imgcodecs.hpp>
+#include <zlib.h>
 
 #include "core/error.h"
 #include "core/fs.h"
 #include "core/image_decode.h"
+#include "core/png_decode.h"
 #include "datasets/colmap_model.h"
 #include "datasets/kapture.h"
 
@@ -81,6 +87,38 @@ void ImageHeader(const uint8_t* data, std::size_t size) {
   options.allow_truncated = size % 2 == 0;
   const cv::Mat image = DecodeImage(data, size, options, "fuzz input");
   if (image.empty()) throw InternalError("DecodeImage returned an empty image");
+}
+
+void PngFastPath(const uint8_t* data, std::size_t size) {
+  static const unsigned char kSignature[8] = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
+  if (size < 8 + 25 || std::memcmp(data, kSignature, 8) != 0) return;
+  std::vector<unsigned char> png(data, data + size);
+  auto be32 = [&](std::size_t at) {
+    return (uint32_t{png[at]} << 24) | (uint32_t{png[at + 1]} << 16) | (uint32_t{png[at + 2]} << 8) | png[at + 3];
+  };
+  // Under the fuzzer decoding stays fast: at most 1 Mpx.
+  if (uint64_t{be32(16)} * be32(20) > (uint64_t{1} << 20)) return;
+  for (std::size_t pos = 8; size - pos >= 12;) {
+    const uint32_t length = be32(pos);
+    if (length > size - pos - 12) break;
+    const uint32_t crc = static_cast<uint32_t>(crc32(0, png.data() + pos + 4, length + 4));
+    for (int k = 0; k < 4; ++k) png[pos + 8 + length + k] = static_cast<unsigned char>(crc >> (24 - 8 * k));
+    pos += 12 + std::size_t{length};
+  }
+  const cv::Mat bytes(1, static_cast<int>(png.size()), CV_8U, png.data());
+  for (const bool colour : {true, false}) {
+    const cv::Mat fast = DecodeCommonPng(png.data(), png.size(), colour ? PngRead::kColor : PngRead::kUnchanged);
+    if (fast.empty()) continue;
+    cv::Mat reference;
+    try {
+      reference = cv::imdecode(bytes, colour ? cv::IMREAD_COLOR : cv::IMREAD_UNCHANGED);
+    } catch (const cv::Exception&) {
+    }
+    if (reference.empty()) throw InternalError("the PNG fast path decoded an image OpenCV refuses");
+    if (reference.size() != fast.size() || reference.type() != fast.type() ||
+        cv::norm(reference, fast, cv::NORM_INF) != 0)
+      throw InternalError("the PNG fast path and OpenCV decode different pixels");
+  }
 }
 
 }  // namespace dnd::fuzz

@@ -23,6 +23,11 @@ void KaptureReaders(const uint8_t* data, std::size_t size);  // ReadKapture on t
 void ColmapModel(const uint8_t* data, std::size_t size);     // ReadColmapModel (text or binary files)
 void MapBundleLoad(const uint8_t* data, std::size_t size);   // MapBundle::Load
 void ImageHeader(const uint8_t* data, std::size_t size);     // ProbeEncodedImage + DecodeImage
+// The PNG fast path (core/png_decode.h) against OpenCV's decoder on the same bytes,
+// every chunk's CRC rewritten first (so that mutations reach the inflate and the
+// filters): a pixel the two decode differently, or an image only the fast path
+// reads, is a finding (InternalError).
+void PngFastPath(const uint8_t* data, std::size_t size);
 void QueryRequest(const uint8_t* data, std::size_t size);    // the server's answer to raw request bytes
 
 // Target name (fuzz/corpus/<name>) -> entry.

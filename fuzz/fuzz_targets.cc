@@ -7,6 +7,7 @@ const std::map<std::string, Entry>& Targets() {
                                                        {"colmap", &ColmapModel},
                                                        {"map_bundle", &MapBundleLoad},
                                                        {"image", &ImageHeader},
+                                                       {"png", &PngFastPath},
                                                        {"http_request", &QueryRequest}};
   return targets;
 }

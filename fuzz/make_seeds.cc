@@ -135,6 +135,11 @@ int Main(int argc, char** argv) {
     put(deep, ".png", "seed_16bit.png");
     put(bgr, ".jpg", "seed_bgr.jpg");
     put(grey, ".jpg", "seed_grey.jpg");
+    // The PNG fast path's target starts from the same PNGs (its seed_filters_* files,
+    // every filter type over two IDAT chunks, are kept in the repository as written).
+    fs::create_directories(out / "png");
+    for (const char* name : {"seed_bgr.png", "seed_grey.png", "seed_16bit.png"})
+      fs::copy_file(out / "image" / name, out / "png" / name, fs::copy_options::overwrite_existing);
   }
   // HTTP requests: health, a valid query, a few malformed ones.
   {
