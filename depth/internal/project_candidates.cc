@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
+#include <numeric>
 
 #include <opencv2/core.hpp>
 
@@ -158,8 +159,14 @@ void HideBehindDiscs(const MapBundle& map, const QueryView& view, const MapVisib
   const int num_candidates = static_cast<int>(std::min(modeled_end, projected.size()));
   constexpr int kTile = 16;
   const int tiles_x = (width + kTile - 1) / kTile, tiles_y = (height + kTile - 1) / kTile;
-  std::vector<Disc> discs;
-  std::vector<std::vector<int>> tile_discs(static_cast<size_t>(tiles_x) * tiles_y);
+  // Each disc and the tiles it may reach, then the tiles' lists filled in order of
+  // the discs' near depths (one sort of the discs instead of one per tile): nearest
+  // first, so that a point stops at the first disc that cannot reach in front of it.
+  struct Reach {
+    int tx0, tx1, ty0, ty1;
+  };
+  std::vector<Disc> unsorted;
+  std::vector<Reach> reaches;
   for (int c = 0; c < num_candidates; ++c) {
     if (keep[c] == kOut) continue;
     const Projected& p = projected[c];
@@ -175,20 +182,24 @@ void HideBehindDiscs(const MapBundle& map, const QueryView& view, const MapVisib
     const int tx0 = std::max(0, (p.u - reach) / kTile), tx1 = std::min(tiles_x - 1, (p.u + reach) / kTile);
     const int ty0 = std::max(0, (p.v - reach) / kTile), ty1 = std::min(tiles_y - 1, (p.v + reach) / kTile);
     if (p.u + reach < 0 || p.v + reach < 0) continue;
-    const int id = static_cast<int>(discs.size());
-    discs.push_back(disc);
-    for (int ty = ty0; ty <= ty1; ++ty)
-      for (int tx = tx0; tx <= tx1; ++tx) tile_discs[ty * tiles_x + tx].push_back(id);
+    unsorted.push_back(disc);
+    reaches.push_back({tx0, tx1, ty0, ty1});
   }
-  // Nearest first, so that a point stops at the first disc that cannot reach in
-  // front of it.
-  std::vector<double> near_depth(discs.size());
-  for (size_t d = 0; d < discs.size(); ++d) near_depth[d] = discs[d].center.z() - discs[d].radius;
-  cv::parallel_for_(cv::Range(0, static_cast<int>(tile_discs.size())), [&](const cv::Range& range) {
-    for (int tile = range.start; tile < range.end; ++tile)
-      std::sort(tile_discs[tile].begin(), tile_discs[tile].end(),
-                [&](int a, int b) { return near_depth[a] < near_depth[b]; });
-  });
+  std::vector<int> order(unsorted.size());
+  std::iota(order.begin(), order.end(), 0);
+  std::vector<double> unsorted_near(unsorted.size());
+  for (size_t d = 0; d < unsorted.size(); ++d) unsorted_near[d] = unsorted[d].center.z() - unsorted[d].radius;
+  std::stable_sort(order.begin(), order.end(), [&](int a, int b) { return unsorted_near[a] < unsorted_near[b]; });
+  std::vector<Disc> discs(unsorted.size());
+  std::vector<double> near_depth(unsorted.size());
+  std::vector<std::vector<int>> tile_discs(static_cast<size_t>(tiles_x) * tiles_y);
+  for (size_t id = 0; id < order.size(); ++id) {
+    discs[id] = unsorted[order[id]];
+    near_depth[id] = unsorted_near[order[id]];
+    const Reach& r = reaches[order[id]];
+    for (int ty = r.ty0; ty <= r.ty1; ++ty)
+      for (int tx = r.tx0; tx <= r.tx1; ++tx) tile_discs[ty * tiles_x + tx].push_back(static_cast<int>(id));
+  }
   std::vector<uint8_t> hidden(num_candidates, 0);
   cv::parallel_for_(cv::Range(0, num_candidates), [&](const cv::Range& range) {
     for (int c = range.start; c < range.end; ++c) {
