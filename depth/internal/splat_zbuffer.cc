@@ -49,13 +49,31 @@ void SplatAndOcclude(const QueryView& view, const Candidates& candidates, const 
   const float kNone = std::numeric_limits<float>::max();
   std::vector<Nearest> drawn((height + 2 * r) * static_cast<size_t>(width + 2 * r), kNoPoint);
   cv::Mat all_min(height + 2 * r, width + 2 * r, CV_32F, cv::Scalar(kNone));  // drawn and hidden
-  std::vector<cv::Mat> levels;
   std::vector<int> level_radius;
   if (options.occlusion_footprint > 0)
-    for (int radius = 1; radius <= options.max_footprint_px; radius *= 2) {
-      levels.emplace_back(height, width, CV_32F, cv::Scalar(kNone));
-      level_radius.push_back(radius);
-    }
+    for (int radius = 1; radius <= options.max_footprint_px; radius *= 2) level_radius.push_back(radius);
+  // Each footprint's level (-1: none), and an image only for the levels some point
+  // falls in: an empty level would spread nothing, and 5 images of 640x480 to fill
+  // cost more than the points they hold.
+  auto footprint_level = [&](size_t c) {
+    const Projected& p = candidates.projected[c];
+    if (level_radius.empty() || candidates.keep[c] == kOut || p.u < 0 || p.v < 0 || p.u >= width ||
+        p.v >= height || is_disc(candidates, static_cast<int>(c)))
+      return -1;
+    const double footprint = view.focal * options.occlusion_footprint / p.depth;
+    int level = 0;
+    while (level + 1 < static_cast<int>(level_radius.size()) && level_radius[level + 1] <= footprint) ++level;
+    return level;
+  };
+  std::vector<int8_t> point_level(candidates.projected.size());
+  std::vector<char> level_used(level_radius.size(), 0);
+  for (size_t c = 0; c < candidates.projected.size(); ++c) {
+    point_level[c] = static_cast<int8_t>(footprint_level(c));
+    if (point_level[c] >= 0) level_used[point_level[c]] = 1;
+  }
+  std::vector<cv::Mat> levels(level_radius.size());
+  for (size_t l = 0; l < levels.size(); ++l)
+    if (level_used[l]) levels[l] = cv::Mat(height, width, CV_32F, cv::Scalar(kNone));
   const int padded_width = width + 2 * r, padded_height = height + 2 * r;
   // Each band of (padded) rows is written by one task that reads every candidate in
   // order: the same minima and ties as one pass over them.
@@ -71,39 +89,42 @@ void SplatAndOcclude(const QueryView& view, const Candidates& candidates, const 
         nearest = std::min(nearest, p.depth);
         Nearest& pixel = drawn[(p.v + r) * static_cast<size_t>(padded_width) + p.u + r];
         if (candidates.keep[c] == kDrawn) pixel = std::min(pixel, PackNearest(p.depth, static_cast<int>(c)));
-        if (levels.empty() || p.u < 0 || p.v < 0 || p.u >= width || p.v >= height ||
-            is_disc(candidates, static_cast<int>(c)))
-          continue;
-        const double footprint = view.focal * options.occlusion_footprint / p.depth;
-        int level = 0;
-        while (level + 1 < static_cast<int>(levels.size()) && level_radius[level + 1] <= footprint) ++level;
-        float& z = levels[level].at<float>(p.v, p.u);
+        if (point_level[c] < 0) continue;
+        float& z = levels[point_level[c]].at<float>(p.v, p.u);
         z = std::min(z, p.depth);
       }
     }
   });
-  // The splat squares: rows, then columns (the minimum is separable).
-  std::vector<Nearest> rows((height + 2 * r) * static_cast<size_t>(width), kNoPoint);
-  cv::parallel_for_(cv::Range(0, height + 2 * r), [&](const cv::Range& range) {
-    for (int y = range.start; y < range.end; ++y)
-      for (int u = 0; u < width; ++u) {
-        Nearest best = kNoPoint;
-        for (int k = 0; k <= 2 * r; ++k) best = std::min(best, drawn[y * static_cast<size_t>(padded_width) + u + k]);
-        rows[y * static_cast<size_t>(width) + u] = best;
-      }
-  });
+  // The splat squares: rows, then columns (the minimum is separable), a few output
+  // rows at a time, so that the row minima stay in cache instead of filling an
+  // image-sized buffer.
   *zbuffer = cv::Mat(height, width, CV_32F, cv::Scalar(0));
   *winner = cv::Mat(height, width, CV_32S, cv::Scalar(-1));
-  cv::parallel_for_(cv::Range(0, height), [&](const cv::Range& range) {
-    for (int v = range.start; v < range.end; ++v) {
-      float* z_row = zbuffer->ptr<float>(v);
-      int* id_row = winner->ptr<int>(v);
-      for (int u = 0; u < width; ++u) {
-        Nearest best = kNoPoint;
-        for (int k = 0; k <= 2 * r; ++k) best = std::min(best, rows[(v + k) * static_cast<size_t>(width) + u]);
-        if (best == kNoPoint) continue;
-        z_row[u] = NearestDepth(best);
-        id_row[u] = static_cast<int>(static_cast<uint32_t>(best));
+  constexpr int kChunkRows = 16;
+  cv::parallel_for_(cv::Range(0, (height + kChunkRows - 1) / kChunkRows), [&](const cv::Range& range) {
+    std::vector<Nearest> rows((kChunkRows + 2 * r) * static_cast<size_t>(width));
+    for (int chunk = range.start; chunk < range.end; ++chunk) {
+      const int v0 = chunk * kChunkRows, v1 = std::min(height, v0 + kChunkRows);
+      // Padded rows v0 .. v1 + 2r - 1 feed output rows v0 .. v1 - 1.
+      for (int y = v0; y < v1 + 2 * r; ++y) {
+        const Nearest* in = drawn.data() + y * static_cast<size_t>(padded_width);
+        Nearest* out = rows.data() + (y - v0) * static_cast<size_t>(width);
+        for (int u = 0; u < width; ++u) {
+          Nearest best = kNoPoint;
+          for (int k = 0; k <= 2 * r; ++k) best = std::min(best, in[u + k]);
+          out[u] = best;
+        }
+      }
+      for (int v = v0; v < v1; ++v) {
+        float* z_row = zbuffer->ptr<float>(v);
+        int* id_row = winner->ptr<int>(v);
+        for (int u = 0; u < width; ++u) {
+          Nearest best = kNoPoint;
+          for (int k = 0; k <= 2 * r; ++k) best = std::min(best, rows[(v - v0 + k) * static_cast<size_t>(width) + u]);
+          if (best == kNoPoint) continue;
+          z_row[u] = NearestDepth(best);
+          id_row[u] = static_cast<int>(static_cast<uint32_t>(best));
+        }
       }
     }
   });
@@ -123,13 +144,17 @@ void SplatAndOcclude(const QueryView& view, const Candidates& candidates, const 
   auto erode = [](const cv::Mat& in, int radius, cv::Mat* out) {
     cv::erode(in, *out, cv::getStructuringElement(cv::MORPH_RECT, {2 * radius + 1, 2 * radius + 1}));
   };
-  if (!levels.empty()) {
-    cv::Mat cascade = levels.back(), spread;
-    for (int l = static_cast<int>(levels.size()) - 2; l >= 0; --l) {
-      erode(cascade, level_radius[l + 1] - level_radius[l], &spread);
-      cv::min(levels[l], spread, cascade);
+  // Levels without points are skipped: their steps add to the next one's.
+  std::vector<int> used;
+  for (size_t l = 0; l < levels.size(); ++l)
+    if (level_used[l]) used.push_back(static_cast<int>(l));
+  if (!used.empty()) {
+    cv::Mat cascade = levels[used.back()], spread;
+    for (int k = static_cast<int>(used.size()) - 2; k >= 0; --k) {
+      erode(cascade, level_radius[used[k + 1]] - level_radius[used[k]], &spread);
+      cv::min(levels[used[k]], spread, cascade);
     }
-    erode(cascade, level_radius[0], &spread);
+    erode(cascade, level_radius[used[0]], &spread);
     cv::min(*local_min, spread, *local_min);
   }
 }
