@@ -222,7 +222,7 @@ int main(int argc, char** argv) {
     // One bundle for the pipelines and the reprojection bench, with the map's own
     // models as `dnd serve` uses them (QueryPipeline::Load).
     const auto bundle = std::make_shared<const MapBundle>(MapBundle::Load(map));
-    options = WithVenueModels(options, map);
+    options = WithVenueModels(options, *bundle, map);
     try {
       pipeline = QueryPipeline::Create(bundle, options);
     } catch (const InputError& e) {

@@ -233,6 +233,7 @@ class QueryPipelineImpl : public QueryPipeline {
         {"model", c.model_path.empty() ? "default" : c.model_path},
         {"occluders", OccluderMaskSourceToString(options_.depth.occluders.source)},
         {"segmenter", options_.depth.segmenter.model_path.empty() ? "default" : options_.depth.segmenter.model_path},
+        {"verify_masks", c.people.verification.min_inconsistent},
         {"floor", floor_source_},
         {"localizer", LocalizerSettingsJson(options_.localizer)}};
   }
@@ -313,12 +314,19 @@ std::unique_ptr<QueryPipeline> QueryPipeline::Create(std::shared_ptr<const MapBu
 std::unique_ptr<QueryPipeline> QueryPipeline::Load(const fs::path& map_dir,
                                                    const QueryPipelineOptions& options) {
   auto map = std::make_shared<const MapBundle>(MapBundle::Load(map_dir));
-  return Create(std::move(map), WithVenueModels(options, map_dir));
+  const QueryPipelineOptions with_venue = WithVenueModels(options, *map, map_dir);
+  return Create(std::move(map), with_venue);
 }
 
-QueryPipelineOptions WithVenueModels(QueryPipelineOptions options, const fs::path& map_dir) {
+QueryPipelineOptions WithVenueModels(QueryPipelineOptions options, const MapBundle& map, const fs::path& map_dir) {
+  const bool shipped_segmenter =
+      options.depth.segmenter.model_path.empty() && VenueSegmenterPath(map_dir).empty();
   if (options.depth.segmenter.model_path.empty()) options.depth.segmenter.model_path = VenueSegmenterPath(map_dir);
   if (options.depth.completion.model_path.empty()) options.depth.completion.model_path = VenueModelPath(map_dir);
+  PersonVerificationOptions& verification = options.depth.completion.people.verification;
+  const bool image_only = map.info.is_object() && map.info.value("source", std::string()) == "sfm";
+  if (options.image_only_verify_masks >= 0 && shipped_segmenter && image_only)
+    verification.min_inconsistent = std::max(verification.min_inconsistent, options.image_only_verify_masks);
   return options;
 }
 

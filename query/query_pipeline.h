@@ -44,6 +44,16 @@ struct QueryPipelineOptions {
   // thread while the caller localises, so the segmenter is off the critical path.
   // The answer is the same either way; off runs the stages one after the other.
   bool overlap_occluders = true;
+  // A map built from images alone (manifest "source": "sfm") has no venue segmenter:
+  // dnd map trains one only from a depth test's mover masks. There the shipped
+  // segmenter's people are kept only where the map's colours disagree with the
+  // image over at least this share of their prior pixels
+  // (PersonVerificationOptions::min_inconsistent; WithVenueModels applies it when the
+  // segmenter is the shipped one): it marks furniture in real rooms. TUM fr1 dev's
+  // image-only map F+B 0.2275 -> 0.2033, the Bonn crowd's 0.3071 -> 0.2998; tiny
+  // seeds 1 / 7 / 11 +0.001 each (docs/mapping.md, "False people on image-only maps").
+  // Negative: off (a caller's own --verify-masks).
+  double image_only_verify_masks = 0.1;
   bool Check(std::string* why) const;
 };
 
@@ -110,13 +120,15 @@ class QueryPipeline {
                                                std::shared_ptr<const MapReprojector> reprojector,
                                                const QueryPipelineOptions& options);
   // Loads the bundle at `map_dir` (MapBundle::Load) and calls Create with
-  // WithVenueModels(options, map_dir).
+  // WithVenueModels(options, map, map_dir).
   static std::unique_ptr<QueryPipeline> Load(const fs::path& map_dir,
                                              const QueryPipelineOptions& options);
 };
 
 // `options` with the map's own segmenter and completion model (trained on its venue
-// by dnd map, MAP/person_segmenter.pt and MAP/completion_net.pt) where none is given.
-QueryPipelineOptions WithVenueModels(QueryPipelineOptions options, const fs::path& map_dir);
+// by dnd map, MAP/person_segmenter.pt and MAP/completion_net.pt) where none is given,
+// and on a map from images alone with the shipped segmenter, image_only_verify_masks
+// (above) as the masks' verification.
+QueryPipelineOptions WithVenueModels(QueryPipelineOptions options, const MapBundle& map, const fs::path& map_dir);
 
 }  // namespace dnd

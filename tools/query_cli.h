@@ -1,6 +1,7 @@
 #pragma once
 // Flags shared by the commands that drive a QueryPipeline (query, serve, robustness,
 // demo), so that each spells them, defaults them and checks them the same way.
+#include <optional>
 #include <string>
 
 #include <CLI/CLI.hpp>
@@ -17,7 +18,8 @@ struct PipelineFlags {
   std::string detector;    // person detector folder (occluders = detector)
   std::string people = "contact";  // network: people's depth from their ground contact or the network
   std::string segmenter;   // person segmenter .pt (occluders = learned; empty = shipped)
-  double verify_masks = 0.0;  // PersonVerificationOptions::min_inconsistent
+  // PersonVerificationOptions::min_inconsistent; unset: QueryPipelineOptions::image_only_verify_masks decides
+  std::optional<double> verify_masks;
   int mask_growth = MaskGrowthOptions().pixels;
   std::string second_opinion = SecondOpinionOptions().model_path;
   bool no_ceiling_bound = false;  // DepthPipelineOptions::ceiling_bound off
@@ -32,6 +34,8 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
 // Adds --verify-masks (PersonVerificationOptions::min_inconsistent) to `command`, whose
 // learned-masks choice is `masks_flag` (e.g. "--masks learned"); `dnd depth` shares it.
 void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::string& masks_flag);
+// The query commands' --verify-masks: unset unless given ("auto" in --help).
+void AddVerifyMasksFlag(CLI::App* command, std::optional<double>* verify_masks, const std::string& masks_flag);
 // Adds --mask-growth (MaskGrowthOptions::pixels); `dnd depth` shares it.
 void AddMaskGrowthFlag(CLI::App* command, int* grow_pixels);
 // Adds --second-opinion (SecondOpinionOptions::model_path); `dnd depth` shares it.

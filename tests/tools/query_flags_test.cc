@@ -5,6 +5,7 @@
 #include <gtest/gtest.h>
 
 #include "tests/test_util.h"
+#include "tools/query_cli.h"
 
 namespace dnd {
 namespace {
@@ -28,6 +29,28 @@ TEST(QueryFlags, MasksIsTheNameOccludersAHiddenDeprecatedAlias) {
     EXPECT_EQ(out.find("extra"), std::string::npos) << flag << ": " << test::Tail(out);
     EXPECT_NE(out.find("/nonexistent/map"), std::string::npos) << flag << ": " << test::Tail(out);
   }
+}
+
+// --verify-masks unset leaves the choice to the map (image-only maps verify the
+// shipped segmenter's people, QueryPipelineOptions::image_only_verify_masks); given,
+// even as 0, it is the caller's on every map.
+TEST(QueryFlags, VerifyMasksUnsetIsAutoGivenIsTheCallers) {
+  PipelineFlags flags;
+  QueryPipelineOptions options = PipelineOptionsFromFlags(flags);
+  EXPECT_EQ(options.depth.completion.people.verification.min_inconsistent, 0.0);
+  EXPECT_GT(options.image_only_verify_masks, 0.0);
+  for (const double given : {0.0, 0.35}) {
+    flags.verify_masks = given;
+    options = PipelineOptionsFromFlags(flags);
+    EXPECT_EQ(options.depth.completion.people.verification.min_inconsistent, given);
+    EXPECT_LT(options.image_only_verify_masks, 0.0);
+  }
+  CLI::App app;
+  PipelineFlags parsed;
+  AddPipelineFlags(&app, &parsed);
+  app.parse(std::vector<std::string>{"0.2", "--verify-masks"});  // CLI11 takes the arguments reversed
+  ASSERT_TRUE(parsed.verify_masks.has_value());
+  EXPECT_EQ(*parsed.verify_masks, 0.2);
 }
 
 }  // namespace
