@@ -319,14 +319,19 @@ std::unique_ptr<QueryPipeline> QueryPipeline::Load(const fs::path& map_dir,
 }
 
 QueryPipelineOptions WithVenueModels(QueryPipelineOptions options, const MapBundle& map, const fs::path& map_dir) {
-  const bool shipped_segmenter =
-      options.depth.segmenter.model_path.empty() && VenueSegmenterPath(map_dir).empty();
-  if (options.depth.segmenter.model_path.empty()) options.depth.segmenter.model_path = VenueSegmenterPath(map_dir);
-  if (options.depth.completion.model_path.empty()) options.depth.completion.model_path = VenueModelPath(map_dir);
-  PersonVerificationOptions& verification = options.depth.completion.people.verification;
+  options.depth = WithVenueModels(options.depth, map, map_dir, options.image_only_verify_masks);
+  return options;
+}
+
+DepthPipelineOptions WithVenueModels(DepthPipelineOptions options, const MapBundle& map, const fs::path& map_dir,
+                                     double image_only_verify_masks) {
+  const bool shipped_segmenter = options.segmenter.model_path.empty() && VenueSegmenterPath(map_dir).empty();
+  if (options.segmenter.model_path.empty()) options.segmenter.model_path = VenueSegmenterPath(map_dir);
+  if (options.completion.model_path.empty()) options.completion.model_path = VenueModelPath(map_dir);
+  PersonVerificationOptions& verification = options.completion.people.verification;
   const bool image_only = map.info.is_object() && map.info.value("source", std::string()) == "sfm";
-  if (options.image_only_verify_masks >= 0 && shipped_segmenter && image_only)
-    verification.min_inconsistent = std::max(verification.min_inconsistent, options.image_only_verify_masks);
+  if (image_only_verify_masks >= 0 && shipped_segmenter && image_only)
+    verification.min_inconsistent = std::max(verification.min_inconsistent, image_only_verify_masks);
   return options;
 }
 

@@ -130,5 +130,9 @@ class QueryPipeline {
 // and on a map from images alone with the shipped segmenter, image_only_verify_masks
 // (above) as the masks' verification.
 QueryPipelineOptions WithVenueModels(QueryPipelineOptions options, const MapBundle& map, const fs::path& map_dir);
+// Its depth pipeline's part, for `dnd depth` (depth at given poses): the same models and,
+// with image_only_verify_masks >= 0, the same verification on maps from images alone.
+DepthPipelineOptions WithVenueModels(DepthPipelineOptions options, const MapBundle& map, const fs::path& map_dir,
+                                     double image_only_verify_masks);
 
 }  // namespace dnd

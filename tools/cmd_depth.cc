@@ -1,6 +1,7 @@
 // `dnd depth`: dense metric depth for query images at given poses (DESIGN.md §5).
 #include <algorithm>
 #include <mutex>
+#include <optional>
 
 #include <fmt/format.h>
 #include <tbb/parallel_for.h>
@@ -15,6 +16,7 @@
 #include "depth/people/person_segmenter.h"
 #include "mapping/map_bundle.h"
 #include "query/query_output.h"
+#include "query/query_pipeline.h"
 #include "tools/commands.h"
 #include "tools/query_cli.h"
 
@@ -35,7 +37,7 @@ struct DepthFlags {
   int splat_radius = 1;
   double occlusion_footprint = 0.1;
   bool free_space_test = false;
-  double verify_masks = 0.0;
+  std::optional<double> verify_masks;  // unset: as dnd query (QueryPipelineOptions::image_only_verify_masks)
   int mask_growth = MaskGrowthOptions().pixels;
   std::string second_opinion = SecondOpinionOptions().model_path;
   bool no_ceiling_bound = false;
@@ -64,18 +66,20 @@ void RunDepth(const DepthFlags& flags) {
   options.reproject.occlusion_footprint = flags.occlusion_footprint;
   options.reproject.test_free_space = flags.free_space_test;
   options.occluders.source = OccluderMaskSourceFromString(flags.masks);
-  options.completion.people.verification.min_inconsistent = flags.verify_masks;
+  options.completion.people.verification.min_inconsistent = flags.verify_masks.value_or(0.0);
   options.completion.people.growth.pixels = flags.mask_growth;
   options.second_opinion.model_path = flags.second_opinion;
   options.ceiling_bound = !flags.no_ceiling_bound;
   options.detector.model_dir = flags.detector;
   options.segmenter = flags.segmenter;
-  if (options.segmenter.model_path.empty()) options.segmenter.model_path = VenueSegmenterPath(flags.map);
-  if (options.completion.model_path.empty()) options.completion.model_path = VenueModelPath(flags.map);
   if (options.occluders.source == OccluderMaskSource::kGt) RequireDirectory(flags.gt, "--gt (for --masks gt)");
   if (options.occluders.source == OccluderMaskSource::kDetector) RequireDirectory(flags.detector, "--detector");
   std::string why;
   if (!options.Check(&why)) throw InputError("bad option: " + why);
+  const MapBundle map = MapBundle::Load(flags.map);
+  // The venue's models, and dnd query's verification of people on maps from images alone.
+  options = WithVenueModels(options, map, flags.map,
+                            flags.verify_masks ? -1.0 : QueryPipelineOptions{}.image_only_verify_masks);
 
   Kapture query = ReadKapture(flags.input);
   // The kapture reader's checks (finite values, non-zero quaternions, bounded
@@ -92,7 +96,6 @@ void RunDepth(const DepthFlags& flags) {
     throw InputError(flags.poses, 0, "no image of " + flags.input + " has a pose in this file");
   const int without_pose = static_cast<int>(query.records_camera.size() - frames.size());
 
-  const MapBundle map = MapBundle::Load(flags.map);
   const DepthPipeline pipeline(map, options);
 
   StagingDir staging(flags.out);
