@@ -7,6 +7,7 @@
 #include <opencv2/imgcodecs.hpp>
 #include <zlib.h>
 
+#include "core/image_decode.h"
 #include "core/png_decode.h"
 
 namespace dnd {
@@ -39,7 +40,7 @@ struct PngSpec {
 };
 
 std::vector<unsigned char> WritePng(const PngSpec& spec, const std::vector<std::vector<unsigned char>>& samples) {
-  const int channels = spec.colour_type == 0 ? 1 : spec.colour_type == 2 ? 3 : 4;
+  const int channels = spec.colour_type == 0 || spec.colour_type == 3 ? 1 : spec.colour_type == 2 ? 3 : 4;
   const int bpp = channels * spec.bit_depth / 8;
   const std::size_t stride = static_cast<std::size_t>(spec.width) * bpp;
   std::vector<unsigned char> filtered;
@@ -188,6 +189,34 @@ TEST(PngDecode, WhatTheFastPathDoesNotReadIsLeftToOpenCv) {
   palette[25] = 3;  // colour type 3 (its IHDR CRC is now wrong too: either way not ours)
   EXPECT_TRUE(DecodeCommonPng(palette.data(), palette.size(), PngRead::kColor).empty());
   EXPECT_TRUE(DecodeCommonPng(nullptr, 0, PngRead::kColor).empty());
+}
+
+// The service's decoder (DecodeImage) hands what the fast path does not read to
+// OpenCV: a palette PNG still decodes, to its palette's colours.
+TEST(PngDecode, APaletteImageStillDecodesThroughOpenCv) {
+  PngSpec spec;
+  spec.width = 8;
+  spec.height = 4;
+  spec.colour_type = 3;  // palette: one byte per pixel, an index into PLTE
+  std::vector<unsigned char> plte;
+  const unsigned char palette[3][3] = {{255, 0, 0}, {0, 255, 0}, {0, 0, 255}};  // RGB
+  for (const auto& rgb : palette) plte.insert(plte.end(), rgb, rgb + 3);
+  std::vector<unsigned char> chunk;
+  PutChunk("PLTE", plte, &chunk);
+  spec.extra_chunks_before_idat = {chunk};
+  std::vector<std::vector<unsigned char>> indices(spec.height, std::vector<unsigned char>(spec.width));
+  for (int y = 0; y < spec.height; ++y)
+    for (int x = 0; x < spec.width; ++x) indices[y][x] = static_cast<unsigned char>((x + y) % 3);
+  const auto png = WritePng(spec, indices);
+  EXPECT_TRUE(DecodeCommonPng(png.data(), png.size(), PngRead::kColor).empty());
+  const cv::Mat image = DecodeImage(png.data(), png.size(), ImageDecodeOptions{}, "body");
+  ASSERT_EQ(image.type(), CV_8UC3);
+  ASSERT_EQ(image.size(), cv::Size(spec.width, spec.height));
+  for (int y = 0; y < spec.height; ++y)
+    for (int x = 0; x < spec.width; ++x) {
+      const unsigned char* rgb = palette[(x + y) % 3];
+      EXPECT_EQ(image.at<cv::Vec3b>(y, x), cv::Vec3b(rgb[2], rgb[1], rgb[0])) << x << "," << y;
+    }
 }
 
 }  // namespace
