@@ -42,27 +42,15 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
       ->capture_default_str();
 }
 
-namespace {
-const char* VerifyMasksHelp() {
-  return ", keep a person instance only if at least this share of the map points inside it "
-         "disagree in colour with the image (a person hides the map; a false person on a desk "
-         "shows it). 0 = keep all. Real venues where the segmenter marks objects: 0.35 (TUM fr1 "
-         "dev F+B 0.116 -> 0.071); on the synthetic venue it drops real people (seed 7 F 0.19 -> "
-         "0.40)";
-}
-}  // namespace
-
-void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::string& masks_flag) {
-  command->add_option("--verify-masks", *verify_masks, "With " + masks_flag + VerifyMasksHelp())
-      ->check(CLI::Range(0.0, 1.0))
-      ->capture_default_str();
-}
-
 void AddVerifyMasksFlag(CLI::App* command, std::optional<double>* verify_masks, const std::string& masks_flag) {
   command
       ->add_option("--verify-masks", *verify_masks,
-                   "With " + masks_flag + VerifyMasksHelp() +
-                       ". Default: 0 with a venue segmenter, 0.1 on a map built from images alone with the "
+                   "With " + masks_flag +
+                       ", keep a person instance only if at least this share of the map points inside it "
+                       "disagree in colour with the image (a person hides the map; a false person on a desk "
+                       "shows it). 0 = keep all. Real venues where the segmenter marks objects: 0.35 (TUM fr1 "
+                       "dev F+B 0.116 -> 0.071); on the synthetic venue it drops real people (seed 7 F 0.19 -> "
+                       "0.40). Default: 0 with a venue segmenter, 0.1 on a map built from images alone with the "
                        "shipped segmenter (which marks furniture: TUM fr1 dev's image-only map F+B 0.228 -> "
                        "0.203, the Bonn crowd's 0.307 -> 0.300)")
       ->check(CLI::Range(0.0, 1.0))

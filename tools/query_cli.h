@@ -33,8 +33,7 @@ struct PipelineFlags {
 void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer = true);
 // Adds --verify-masks (PersonVerificationOptions::min_inconsistent) to `command`, whose
 // learned-masks choice is `masks_flag` (e.g. "--masks learned"); `dnd depth` shares it.
-void AddVerifyMasksFlag(CLI::App* command, double* verify_masks, const std::string& masks_flag);
-// The query commands' --verify-masks: unset unless given ("auto" in --help).
+// Unset unless given ("auto" in --help): the map decides (WithVenueModels).
 void AddVerifyMasksFlag(CLI::App* command, std::optional<double>* verify_masks, const std::string& masks_flag);
 // Adds --mask-growth (MaskGrowthOptions::pixels); `dnd depth` shares it.
 void AddMaskGrowthFlag(CLI::App* command, int* grow_pixels);
