@@ -12,6 +12,7 @@
 
 #include "core/error.h"
 #include "core/timer.h"
+#include "tests/core/png_chunks.h"
 
 namespace dnd {
 namespace {
@@ -24,17 +25,8 @@ std::vector<unsigned char> Encode(const std::string& ext, int width, int height)
   return bytes;
 }
 
-void PutBigEndian32(std::vector<unsigned char>* out, uint32_t v) {
-  for (int shift : {24, 16, 8, 0}) out->push_back(static_cast<unsigned char>(v >> shift));
-}
-
-void PutChunk(std::vector<unsigned char>* png, const char* type, const std::vector<unsigned char>& data) {
-  PutBigEndian32(png, static_cast<uint32_t>(data.size()));
-  std::vector<unsigned char> typed(type, type + 4);
-  typed.insert(typed.end(), data.begin(), data.end());
-  png->insert(png->end(), typed.begin(), typed.end());
-  PutBigEndian32(png, static_cast<uint32_t>(crc32(0, typed.data(), static_cast<uInt>(typed.size()))));
-}
+using test::PutBigEndian32;
+using test::PutChunk;
 
 // A valid grey PNG of width x height, all zero, made without allocating the image:
 // rows of zeros deflate to about 1 KB per 1M pixels.

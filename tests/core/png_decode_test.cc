@@ -9,21 +9,13 @@
 
 #include "core/image_decode.h"
 #include "core/png_decode.h"
+#include "tests/core/png_chunks.h"
 
 namespace dnd {
 namespace {
 
-void Put32(uint32_t v, std::vector<unsigned char>* out) {
-  for (int shift : {24, 16, 8, 0}) out->push_back(static_cast<unsigned char>(v >> shift));
-}
-
-void PutChunk(const std::string& type, const std::vector<unsigned char>& data, std::vector<unsigned char>* png) {
-  Put32(static_cast<uint32_t>(data.size()), png);
-  const std::size_t start = png->size();
-  png->insert(png->end(), type.begin(), type.end());
-  png->insert(png->end(), data.begin(), data.end());
-  Put32(static_cast<uint32_t>(crc32(0, png->data() + start, static_cast<uInt>(png->size() - start))), png);
-}
+using test::PutBigEndian32;
+using test::PutChunk;
 
 int PaethPredictor(int a, int b, int c) {
   const int p = a + b - c, pa = std::abs(p - a), pb = std::abs(p - b), pc = std::abs(p - c);
@@ -65,17 +57,17 @@ std::vector<unsigned char> WritePng(const PngSpec& spec, const std::vector<std::
 
   std::vector<unsigned char> png = {0x89, 'P', 'N', 'G', '\r', '\n', 0x1a, '\n'};
   std::vector<unsigned char> ihdr;
-  Put32(spec.width, &ihdr);
-  Put32(spec.height, &ihdr);
+  PutBigEndian32(&ihdr, spec.width);
+  PutBigEndian32(&ihdr, spec.height);
   ihdr.insert(ihdr.end(), {static_cast<unsigned char>(spec.bit_depth), static_cast<unsigned char>(spec.colour_type),
                            0, 0, static_cast<unsigned char>(spec.interlace)});
-  PutChunk("IHDR", ihdr, &png);
+  PutChunk(&png, "IHDR", ihdr);
   for (const auto& chunk : spec.extra_chunks_before_idat) png.insert(png.end(), chunk.begin(), chunk.end());
   for (std::size_t at = 0; at < compressed.size(); at += spec.idat_chunk_bytes) {
     const std::size_t end = std::min(compressed.size(), at + spec.idat_chunk_bytes);
-    PutChunk("IDAT", std::vector<unsigned char>(compressed.begin() + at, compressed.begin() + end), &png);
+    PutChunk(&png, "IDAT", std::vector<unsigned char>(compressed.begin() + at, compressed.begin() + end));
   }
-  PutChunk("IEND", {}, &png);
+  PutChunk(&png, "IEND", {});
   return png;
 }
 
@@ -151,7 +143,7 @@ TEST(PngDecode, WhatTheFastPathDoesNotReadIsLeftToOpenCv) {
 
   std::vector<unsigned char> text;
   const std::string comment("Comment\0made by a test", 22);  // keyword, NUL, text
-  PutChunk("tEXt", std::vector<unsigned char>(comment.begin(), comment.end()), &text);
+  PutChunk(&text, "tEXt", std::vector<unsigned char>(comment.begin(), comment.end()));
   PngSpec with_text = base;
   with_text.extra_chunks_before_idat = {text};
   const auto texted = WritePng(with_text, samples);
@@ -160,7 +152,7 @@ TEST(PngDecode, WhatTheFastPathDoesNotReadIsLeftToOpenCv) {
       << "a text chunk changes no pixel";
 
   std::vector<unsigned char> gamma;
-  PutChunk("gAMA", {0, 0, 0xb1, 0x8f}, &gamma);
+  PutChunk(&gamma, "gAMA", {0, 0, 0xb1, 0x8f});
   PngSpec with_gamma = base;
   with_gamma.extra_chunks_before_idat = {gamma};
   const auto gammaed = WritePng(with_gamma, samples);
@@ -202,7 +194,7 @@ TEST(PngDecode, APaletteImageStillDecodesThroughOpenCv) {
   const unsigned char palette[3][3] = {{255, 0, 0}, {0, 255, 0}, {0, 0, 255}};  // RGB
   for (const auto& rgb : palette) plte.insert(plte.end(), rgb, rgb + 3);
   std::vector<unsigned char> chunk;
-  PutChunk("PLTE", plte, &chunk);
+  PutChunk(&chunk, "PLTE", plte);
   spec.extra_chunks_before_idat = {chunk};
   std::vector<std::vector<unsigned char>> indices(spec.height, std::vector<unsigned char>(spec.width));
   for (int y = 0; y < spec.height; ++y)
