@@ -81,9 +81,16 @@ struct MvsOptions {
   // Geometric consistency: a depth is kept when it agrees (forward-backward
   // reprojection within geom_max_reproj_px and relative depth within
   // geom_max_rel_depth) with at least geom_min_views neighbour depth maps.
+  // 3 px and 4 %, not 1.5 px and 2 %: a real recording's poses are a little off
+  // (TUM fr1's motion capture on a camera turning at 60 deg/s), and at the tighter
+  // bounds whole views whose photometric depth was good lost every pixel; fusion
+  // still asks 3 views to agree within 1 %. TUM fr1 dev image-only `dnd query`
+  // 0.213 -> 0.197, the Bonn crowd 0.291 -> 0.289, tiny unchanged (docs/mapping.md,
+  // "Consistency bounds for real poses"). The post-geometric cost bound follows
+  // geom_max_reproj_px (ComputeMvs).
   bool geometric_consistency = true;
-  double geom_max_reproj_px = 1.5;
-  double geom_max_rel_depth = 0.02;
+  double geom_max_reproj_px = 3.0;
+  double geom_max_rel_depth = 0.04;
   int geom_min_views = 1;
   // Geometric PatchMatch pass (Schoenberger et al. 2016): further iterations that
   // add geom_weight * min(forward-backward reprojection error, geom_max_error_px)

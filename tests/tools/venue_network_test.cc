@@ -136,15 +136,16 @@ TEST(VenueNetwork, ImageOnlyMapLearnsFromItsMvsDepth) {
   EXPECT_EQ(manifest["source"], "sfm");
   EXPECT_NE(manifest.dump().find("supervised by the MVS depth"), std::string::npos);
   // Metric targets in the cameras' own frames: the shipped model, which knows this
-  // venue, is decimetres from them (mean 0.16 m over the 40 steps; the steps' batches
-  // differ by +-0.1 m, too much for a falling loss to show in 40); depth carried to
-  // the wrong pixels or at another scale would be metres off.
+  // venue, is decimetres from them (mean 0.31 m over the 40 steps, 0.16 m before the
+  // consistency bounds were widened for real poses and let noisier MVS pixels into the
+  // targets; the steps' batches differ by +-0.1 m, too much for a falling loss to show
+  // in 40); depth carried to the wrong pixels or at another scale would be metres off.
   const std::vector<double> l1 = LossColumn(world.map / "completion_net.loss.csv", 8);
   ASSERT_EQ(l1.size(), size_t(kSteps));
   const double mean = std::accumulate(l1.begin(), l1.end(), 0.0) / kSteps;
   std::printf("venue network on MVS depth: mean supervised L1 %.3f m\n", mean);
   EXPECT_GT(mean, 0.0);
-  EXPECT_LT(mean, 0.25);
+  EXPECT_LT(mean, 0.45);
 
   // dnd query takes it for this map.
   const fs::path out = test::MakeTempDir("venue_network_mvs_query") / "pred";
