@@ -21,6 +21,7 @@ bool DepthPipelineOptions::Check(std::string* why) const {
   if (occluders.source == OccluderMaskSource::kDetector && !detector.Check(why)) return false;
   if (occluders.source == OccluderMaskSource::kLearned && !segmenter.Check(why)) return false;
   if (!second_opinion.Check(why)) return false;
+  if (!floor_support.Check(why)) return false;
   return true;
 }
 
@@ -37,6 +38,7 @@ nlohmann::json DepthFrame::Summary() const {
           {"removed_pixels", filtered.removed_pixels},
           {"detections", detections},
           {"ceiling_lowered_pixels", ceiling_lowered_pixels},
+          {"floor_lowered_pixels", floor_lowered_pixels},
           {"people", people_json},
           {"second_opinion",
            {{"asked", second_opinion.asked},
@@ -105,6 +107,13 @@ DepthPipeline::DepthPipeline(std::shared_ptr<const MapReprojector> reprojector, 
     const std::optional<FloorPlane> estimated = up ? EstimateFloorPlane(points, *up) : std::nullopt;
     if (estimated) floor_plane_in_world_ = estimated->plane;
     floor_source_ = estimated ? "estimated" : "none";
+  }
+  if (options.floor_bound && floor_plane_in_world_) {
+    std::vector<Eigen::Vector3f> points;
+    points.reserve(map.points.size() + map.dense.size());
+    for (const auto& p : map.points) points.push_back(p.point_in_world);
+    for (const auto& p : map.dense) points.push_back(p.point_in_world);
+    floor_support_ = FloorSupport::FromPoints(*floor_plane_in_world_, points, options.floor_support);
   }
 }
 
@@ -175,6 +184,7 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
   }
   if (options_.ceiling_bound && ceiling_plane_in_world_)
     frame.ceiling_lowered_pixels = ClampDepthBelowCeiling(camera, cam_from_world, *ceiling_plane_in_world_, &frame.depth);
+  frame.floor_lowered_pixels = ClampDepthAboveFloor(camera, cam_from_world, floor_support_, &frame.depth);
   frame.complete_ms = timer.ElapsedMs();
   return frame;
 }

@@ -24,6 +24,7 @@
 #include "depth/people/person_segmenter.h"
 #include "depth/people/second_opinion.h"
 #include "depth/reproject_map.h"
+#include "depth/venue_bounds.h"
 #include "mapping/map_bundle.h"
 
 namespace dnd {
@@ -55,6 +56,10 @@ struct DepthPipelineOptions {
   // 0.086 / 0.147 / 0.093 / 0.093 / 0.112 -> 0.091 / 0.105 / 0.070 / 0.082 / 0.130 /
   // 0.083 / 0.084 / 0.102; F within 0.001.)
   bool ceiling_bound = true;
+  // The same at the map's floor plane, over the cells where the map shows the floor
+  // (depth/venue_bounds.h FloorSupport; the tracks beside a platform are not floor).
+  bool floor_bound = true;
+  FloorSupportOptions floor_support;
   bool Check(std::string* why) const;
 };
 
@@ -80,10 +85,12 @@ struct DepthFrame {
   cv::Mat depth;                   // CV_32F metres from the completion method (within the ceiling bound)
   int detections = 0;              // person boxes (detector source only)
   int ceiling_lowered_pixels = 0;  // pixels the ceiling bound lowered
+  int floor_lowered_pixels = 0;    // pixels the floor bound lowered
   std::vector<PersonDepth> people;  // how each occluder instance got its depth (painting methods)
   SecondOpinionStats second_opinion;  // what the second segmenter proposed and the map confirmed
   double reproject_ms = 0, filter_ms = 0, complete_ms = 0;
   // {"prior_points", "prior_pixels", "removed_pixels", "detections", "ceiling_lowered_pixels",
+  //  "floor_lowered_pixels",
   //  "people": [PersonDepthJson...], "second_opinion": {"asked", "outside_share", "proposals",
   //  "confirmed", "added_pixels"}, "timing_ms": {...}}
   nlohmann::json Summary() const;
@@ -130,6 +137,8 @@ class DepthPipeline {
   const std::string& floor_source() const { return floor_source_; }  // "map", "estimated", "none"
   // The map's ceiling (normal pointing down), if it has one.
   const std::optional<Plane3d>& ceiling_plane_in_world() const { return ceiling_plane_in_world_; }
+  // Where the floor bound holds (no cell without a floor plane or with floor_bound off).
+  const FloorSupport& floor_support() const { return floor_support_; }
   const DepthPipelineOptions& options() const { return options_; }
 
  private:
@@ -149,6 +158,7 @@ class DepthPipeline {
   std::optional<Plane3d> floor_plane_in_world_;
   std::string floor_source_;
   std::optional<Plane3d> ceiling_plane_in_world_;
+  FloorSupport floor_support_;  // empty: no floor bound
   bool serialize_completion_ = false;  // the network backend is not re-entrant
   mutable std::mutex completion_mutex_;
 };

@@ -55,6 +55,7 @@ nlohmann::json QueryResult::ToJson() const {
   j["prior_points"] = prior_points;
   j["removed_pixels"] = removed_pixels;
   j["ceiling_lowered_pixels"] = ceiling_lowered_pixels;
+  j["floor_lowered_pixels"] = floor_lowered_pixels;
   j["people"] = nlohmann::json::array();
   for (const PersonDepth& person : people) j["people"].push_back(PersonDepthJson(person));
   j["timing_ms"] = timing_ms;
@@ -283,6 +284,7 @@ class QueryPipelineImpl : public QueryPipeline {
     result->depth = frame.depth;
     result->people = frame.people;
     result->ceiling_lowered_pixels = frame.ceiling_lowered_pixels;
+    result->floor_lowered_pixels = frame.floor_lowered_pixels;
     result->timing_ms["reproject"] = frame.reproject_ms;
     result->timing_ms["occluders"] = frame.filter_ms;
     result->timing_ms["occluders.masks"] = masks.ms;

@@ -67,6 +67,7 @@ struct QueryResult {
   cv::Mat depth;                    // CV_32F metres; empty unless depth was asked and registered
   std::vector<PersonDepth> people;  // how each person found got its depth (with depth only)
   int ceiling_lowered_pixels = 0;   // pixels the map's ceiling bound lowered
+  int floor_lowered_pixels = 0;     // pixels the map's floor bound lowered
   // Milliseconds per stage: the localiser's own stages prefixed "localize.", then
   // "localize", "reproject", "occluders" (masks + filter; with overlap_occluders the
   // masks were found during "localize"), "occluders.masks", "complete", "total".
@@ -75,7 +76,7 @@ struct QueryResult {
   bool registered() const { return localization.registered; }
   // {"registered", "reason", "pose": {"qw","qx","qy","qz","tx","ty","tz"} | null,
   //  "inliers", "matches", "inlier_ratio", "reprojection_error_px", "prior_points",
-  //  "removed_pixels", "ceiling_lowered_pixels", "people": [{"instance", "pixels", "depth_m",
+  //  "removed_pixels", "ceiling_lowered_pixels", "floor_lowered_pixels", "people": [{"instance", "pixels", "depth_m",
   //  "source"}...], "timing_ms": {...}} (no depth; the service adds it).
   nlohmann::json ToJson() const;
 };

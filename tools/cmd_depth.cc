@@ -41,6 +41,7 @@ struct DepthFlags {
   int mask_growth = MaskGrowthOptions().pixels;
   std::string second_opinion = SecondOpinionOptions().model_path;
   bool no_ceiling_bound = false;
+  bool no_floor_bound = false;
   int threads = 0;
 };
 
@@ -70,6 +71,7 @@ void RunDepth(const DepthFlags& flags) {
   options.completion.people.growth.pixels = flags.mask_growth;
   options.second_opinion.model_path = flags.second_opinion;
   options.ceiling_bound = !flags.no_ceiling_bound;
+  options.floor_bound = !flags.no_floor_bound;
   options.detector.model_dir = flags.detector;
   options.segmenter = flags.segmenter;
   if (options.occluders.source == OccluderMaskSource::kGt) RequireDirectory(flags.gt, "--gt (for --masks gt)");
@@ -223,6 +225,7 @@ void AddDepthCommand(CLI::App& app) {
   AddMaskGrowthFlag(sub, &flags->mask_growth);
   AddSecondOpinionFlag(sub, &flags->second_opinion);
   AddNoCeilingBoundFlag(sub, &flags->no_ceiling_bound);
+  AddNoFloorBoundFlag(sub, &flags->no_floor_bound);
   sub->add_option("--max-depth", flags->max_depth, "Largest output depth, metres")->capture_default_str();
   sub->add_option("--preview-max-depth", flags->preview_max_depth, "Depth at the end of the preview colour map, metres")
       ->capture_default_str();

@@ -69,6 +69,7 @@ void RunQuery(const QueryFlags& flags) {
         result.removed_pixels = depth.removed_pixels;
         result.people = depth.people;
         result.ceiling_lowered_pixels = depth.ceiling_lowered_pixels;
+        result.floor_lowered_pixels = depth.floor_lowered_pixels;
         for (const auto& [k, v] : depth.timing_ms) result.timing_ms[k == "total" ? "depth_total" : k] = v;
       }
     }

@@ -37,6 +37,7 @@ void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localiz
   AddMaskGrowthFlag(command, &flags->mask_growth);
   AddSecondOpinionFlag(command, &flags->second_opinion);
   AddNoCeilingBoundFlag(command, &flags->no_ceiling_bound);
+  AddNoFloorBoundFlag(command, &flags->no_floor_bound);
   if (with_localizer) AddLocalizerFlags(command, &flags->localizer);
   command->add_option("--max-depth", flags->max_depth, "Largest depth the completion outputs, metres")
       ->capture_default_str();
@@ -87,6 +88,16 @@ void AddNoCeilingBoundFlag(CLI::App* command, bool* no_ceiling_bound) {
                     "0.102 without");
 }
 
+void AddNoFloorBoundFlag(CLI::App* command, bool* no_floor_bound) {
+  command->add_flag("--no-floor-bound", *no_floor_bound,
+                    "Keep the completed depth where a pixel's ray meets the map's floor plane first, over floor the "
+                    "map shows (by default it is lowered to the floor: nothing is seen through one; cells of the "
+                    "plane without map points on it, or with points well below it, such as tracks beside a "
+                    "platform, are not bounded; nor is depth that ends within 0.1 m below the plane). An ablation: tiny "
+                    "seeds 1 / 7 / 11 mapped from images alone (--source sfm --mvs), F+B at the GT poses 0.114 / "
+                    "0.146 / 0.149 with the bound, 0.118 / 0.156 / 0.165 without");
+}
+
 QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   QueryPipelineOptions options;
   options.depth.completion.method = CompletionMethodFromString(flags.method);
@@ -108,6 +119,7 @@ QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags) {
   options.depth.completion.people.growth.pixels = flags.mask_growth;
   options.depth.second_opinion.model_path = flags.second_opinion;
   options.depth.ceiling_bound = !flags.no_ceiling_bound;
+  options.depth.floor_bound = !flags.no_floor_bound;
   ApplyLocalizerFlags(flags.localizer, &options.localizer);
   std::string why;
   if (!options.Check(&why)) throw InputError("bad option: " + why);

@@ -23,12 +23,13 @@ struct PipelineFlags {
   int mask_growth = MaskGrowthOptions().pixels;
   std::string second_opinion = SecondOpinionOptions().model_path;
   bool no_ceiling_bound = false;  // DepthPipelineOptions::ceiling_bound off
+  bool no_floor_bound = false;    // DepthPipelineOptions::floor_bound off
   LocalizerFlags localizer;       // dnd localize's (tools/localizer_cli.h)
   double max_depth = 20.0;
 };
 
 // Adds --method, --model, --masks, --detector, --segmenter, --verify-masks, --mask-growth, --second-opinion,
-// --no-ceiling-bound, --max-depth to `command`, and with_localizer, dnd localize's localiser flags
+// --no-ceiling-bound, --no-floor-bound, --max-depth to `command`, and with_localizer, dnd localize's localiser flags
 // (AddLocalizerFlags: --top-k, --min-confidence, --rival-slide, --[no-]doubled-octave-retry, --[no-]rival).
 void AddPipelineFlags(CLI::App* command, PipelineFlags* flags, bool with_localizer = true);
 // Adds --verify-masks (PersonVerificationOptions::min_inconsistent) to `command`, whose
@@ -41,6 +42,8 @@ void AddMaskGrowthFlag(CLI::App* command, int* grow_pixels);
 void AddSecondOpinionFlag(CLI::App* command, std::string* model_path);
 // Adds --no-ceiling-bound (DepthPipelineOptions::ceiling_bound off); `dnd depth` shares it.
 void AddNoCeilingBoundFlag(CLI::App* command, bool* no_ceiling_bound);
+// Adds --no-floor-bound (DepthPipelineOptions::floor_bound off); `dnd depth` shares it.
+void AddNoFloorBoundFlag(CLI::App* command, bool* no_floor_bound);
 // Builds checked options (the networks on one thread each); throws InputError with
 // the flag's name on a bad value.
 QueryPipelineOptions PipelineOptionsFromFlags(const PipelineFlags& flags);

@@ -100,6 +100,54 @@ TEST(PriorPipeline, TheMapsCeilingBoundsTheCompletedDepth) {
   EXPECT_EQ(frame.Summary()["ceiling_lowered_pixels"], lowered);
 }
 
+TEST(PriorPipeline, TheMapsFloorBoundsTheCompletedDepthWhereTheMapShowsTheFloor) {
+  // A sparse prior (300 of the map's points): nearest fill gives floor pixels beside
+  // the wall the wall's depth, which lies beneath the floor there.
+  Room room = MakeRoom();
+  room.map.floor_in_world = Plane3d::FromCoefficients({0.0, 0.0, 1.0, 0.0});
+  DepthPipelineOptions options;
+  options.completion.method = CompletionMethod::kNearest;
+  options.occluders.source = OccluderMaskSource::kGt;
+  options.prior_budget.max_points = 300;
+  const DepthPipeline bounded(room.map, options);
+  ASSERT_GT(bounded.floor_support().NumCells(), 100u);  // the room's 8 x 7.5 m of floor points
+  const DepthFrame frame = bounded.Run(room.image, room.camera, room.cam_from_world, room.person);
+  options.floor_bound = false;
+  const DepthPipeline unbounded(room.map, options);
+  EXPECT_EQ(unbounded.floor_support().NumCells(), 0u);
+  const DepthFrame free = unbounded.Run(room.image, room.camera, room.cam_from_world, room.person);
+  EXPECT_EQ(free.floor_lowered_pixels, 0);
+  const Rigid3d world_from_cam = room.cam_from_world.Inverse();
+  int below = 0, lowered = 0;
+  double error_free = 0, error_bounded = 0;
+  for (int v = 0; v < kH; ++v)
+    for (int u = 0; u < kW; ++u) {
+      const Eigen::Vector3d ray = room.camera.CamFromImg(Eigen::Vector2d(u, v));
+      const double z_free = free.depth.at<float>(v, u), z = frame.depth.at<float>(v, u);
+      const Eigen::Vector3d point_free = world_from_cam * (ray * z_free);
+      const Eigen::Vector3d centre = world_from_cam * Eigen::Vector3d::Zero();
+      // Where the ray meets the floor: inside the mapped floor (x in [-4, 4], y in [0.5, 8]).
+      const Eigen::Vector3d hit = centre + (point_free - centre) * (centre.z() / (centre.z() - point_free.z()));
+      const bool on_mapped_floor = std::abs(hit.x()) < 3.9 && hit.y() > 0.6 && hit.y() < 7.9;
+      const double tolerance = FloorSupportOptions().tolerance_m;
+      if (point_free.z() < -tolerance - 1e-3 && on_mapped_floor) {
+        ++below;
+        EXPECT_NEAR((world_from_cam * (ray * z)).z(), 0.0, 1e-3) << v << "," << u;
+      } else if (point_free.z() >= -tolerance + 1e-3) {
+        // Above the floor or within its tolerance: kept, but for float rounding.
+        EXPECT_NEAR(z, z_free, 1e-3 * z_free) << v << "," << u;
+      }
+      lowered += z < z_free;
+      const double truth = room.depth.at<float>(v, u);
+      error_free += std::abs(z_free - truth) / truth;
+      error_bounded += std::abs(z - truth) / truth;
+    }
+  EXPECT_GT(below, 100);
+  EXPECT_EQ(frame.floor_lowered_pixels, lowered);
+  EXPECT_EQ(frame.Summary()["floor_lowered_pixels"], lowered);
+  EXPECT_LT(error_bounded, error_free);
+}
+
 TEST(PriorPipeline, AppearanceMasksFindThePersonWithoutGroundTruth) {
   const Room room = MakeRoom();
   DepthPipelineOptions options;
