@@ -182,11 +182,25 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
   } else {
     frame.depth = completer_->Complete(input, &frame.people);
   }
-  if (options_.ceiling_bound && ceiling_plane_in_world_)
-    frame.ceiling_lowered_pixels = ClampDepthBelowCeiling(camera, cam_from_world, *ceiling_plane_in_world_, &frame.depth);
-  frame.floor_lowered_pixels = ClampDepthAboveFloor(camera, cam_from_world, floor_support_, &frame.depth);
+  const bool ceiling = options_.ceiling_bound && ceiling_plane_in_world_, floor = floor_support_.NumCells() > 0;
+  const cv::Mat rays = (ceiling || floor) && camera.HasDistortion() ? RaysFor(camera) : cv::Mat();
+  if (ceiling)
+    frame.ceiling_lowered_pixels =
+        ClampDepthBelowCeiling(camera, cam_from_world, *ceiling_plane_in_world_, &frame.depth, rays);
+  if (floor) frame.floor_lowered_pixels = ClampDepthAboveFloor(camera, cam_from_world, floor_support_, &frame.depth, rays);
   frame.complete_ms = timer.ElapsedMs();
   return frame;
+}
+
+cv::Mat DepthPipeline::RaysFor(const Camera& camera) const {
+  std::lock_guard<std::mutex> lock(rays_mutex_);
+  for (const auto& [seen, rays] : rays_)
+    if (seen.model == camera.model && seen.width == camera.width && seen.height == camera.height &&
+        seen.params == camera.params)
+      return rays;
+  if (rays_.size() >= 8) rays_.erase(rays_.begin());  // a few cameras at most per map
+  rays_.emplace_back(camera, PixelRays(camera));
+  return rays_.back().second;
 }
 
 OccluderMasks DepthPipeline::WithSecondOpinion(const SparsePrior& prior, const cv::Mat& image,

@@ -159,6 +159,10 @@ class DepthPipeline {
   std::string floor_source_;
   std::optional<Plane3d> ceiling_plane_in_world_;
   FloorSupport floor_support_;  // empty: no floor bound
+  // PixelRays per camera the bounds have seen (a query camera rarely changes).
+  cv::Mat RaysFor(const Camera& camera) const;
+  mutable std::mutex rays_mutex_;
+  mutable std::vector<std::pair<Camera, cv::Mat>> rays_;
   bool serialize_completion_ = false;  // the network backend is not re-entrant
   mutable std::mutex completion_mutex_;
 };

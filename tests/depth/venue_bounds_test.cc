@@ -60,6 +60,12 @@ TEST(CeilingBound, DistortedCameraBoundsMeetTheCeilingThroughTheModel) {
   cv::Mat depth(48, 64, CV_32F, cv::Scalar(100.f));
   const Rigid3d cam_from_world = LevelCamera(kCameraHeight);
   ClampDepthBelowCeiling(camera, cam_from_world, kCeilingPlane, &depth);
+  // The rays a caller computed once give the same depth.
+  cv::Mat again(48, 64, CV_32F, cv::Scalar(100.f));
+  ClampDepthBelowCeiling(camera, cam_from_world, kCeilingPlane, &again, PixelRays(camera));
+  EXPECT_EQ(cv::countNonZero(again != depth), 0);
+  EXPECT_THROW(ClampDepthBelowCeiling(camera, cam_from_world, kCeilingPlane, &again, cv::Mat(10, 10, CV_32FC2)),
+               InputError);
   const Rigid3d world_from_cam = cam_from_world.Inverse();
   for (int v = 0; v < 20; v += 3)
     for (int u = 0; u < 64; u += 7) {
@@ -169,6 +175,21 @@ TEST(FloorBound, NoBoundWherePointsLieBelowThePlaneOrNoFloorIsMapped) {
   cv::Mat free(48, 64, CV_32F, cv::Scalar(100.f));
   EXPECT_EQ(ClampDepthAboveFloor(camera, cam_from_world, FloorSupport::FromPoints(kFloorPlane, {}), &free), 0);
   EXPECT_EQ(ClampDepthAboveFloor(camera, cam_from_world, FloorSupport(), &free), 0);
+}
+
+TEST(FloorBound, FloorCellsKilometresApartAreStillLookedUp) {
+  // Two stray points on the plane 5 km away make a bounding box too large for a
+  // bitmap; the cells are looked up by key instead, with the same answers.
+  std::vector<Eigen::Vector3f> points = FloorPoints(-4, 4, 1, 6);
+  points.emplace_back(5000.1f, 5000.1f, 0.0f);  // one 0.5 m cell
+  points.emplace_back(5000.2f, 5000.2f, 0.0f);
+  const FloorSupport far = FloorSupport::FromPoints(kFloorPlane, points);
+  const FloorSupport near = FloorSupport::FromPoints(kFloorPlane, FloorPoints(-4, 4, 1, 6));
+  EXPECT_EQ(far.NumCells(), near.NumCells() + 9);  // one cell grown by one on each side
+  EXPECT_TRUE(far.Contains({5000.15, 5000.15, 0}));
+  EXPECT_FALSE(far.Contains({2500, 2500, 0}));
+  for (double x = -5; x <= 5; x += 0.37)
+    for (double y = -1; y <= 8; y += 0.41) EXPECT_EQ(far.Contains({x, y, 0}), near.Contains({x, y, 0})) << x << "," << y;
 }
 
 TEST(FloorBound, ACameraBelowTheFloorNearerDepthsAndBadInputAreLeftAlone) {
