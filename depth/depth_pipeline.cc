@@ -108,13 +108,8 @@ DepthPipeline::DepthPipeline(std::shared_ptr<const MapReprojector> reprojector, 
     if (estimated) floor_plane_in_world_ = estimated->plane;
     floor_source_ = estimated ? "estimated" : "none";
   }
-  if (options.floor_bound && floor_plane_in_world_) {
-    std::vector<Eigen::Vector3f> points;
-    points.reserve(map.points.size() + map.dense.size());
-    for (const auto& p : map.points) points.push_back(p.point_in_world);
-    for (const auto& p : map.dense) points.push_back(p.point_in_world);
-    floor_support_ = FloorSupport::FromPoints(*floor_plane_in_world_, points, options.floor_support);
-  }
+  if (options.floor_bound && floor_plane_in_world_)
+    floor_support_ = reprojector_->FloorSupportFor(*floor_plane_in_world_, options.floor_support);
 }
 
 DepthPipeline::~DepthPipeline() = default;
@@ -182,25 +177,21 @@ DepthFrame DepthPipeline::Run(const cv::Mat& image, const Camera& camera, const 
   } else {
     frame.depth = completer_->Complete(input, &frame.people);
   }
-  const bool ceiling = options_.ceiling_bound && ceiling_plane_in_world_, floor = floor_support_.NumCells() > 0;
-  const cv::Mat rays = (ceiling || floor) && camera.HasDistortion() ? RaysFor(camera) : cv::Mat();
+  const bool ceiling = options_.ceiling_bound && ceiling_plane_in_world_;
+  const bool floor = floor_support_ && floor_support_->NumCells() > 0;
+  const cv::Mat rays = (ceiling || floor) && camera.HasDistortion() ? reprojector_->PixelRays(camera) : cv::Mat();
   if (ceiling)
     frame.ceiling_lowered_pixels =
         ClampDepthBelowCeiling(camera, cam_from_world, *ceiling_plane_in_world_, &frame.depth, rays);
-  if (floor) frame.floor_lowered_pixels = ClampDepthAboveFloor(camera, cam_from_world, floor_support_, &frame.depth, rays);
+  if (floor)
+    frame.floor_lowered_pixels = ClampDepthAboveFloor(camera, cam_from_world, *floor_support_, &frame.depth, rays);
   frame.complete_ms = timer.ElapsedMs();
   return frame;
 }
 
-cv::Mat DepthPipeline::RaysFor(const Camera& camera) const {
-  std::lock_guard<std::mutex> lock(rays_mutex_);
-  for (const auto& [seen, rays] : rays_)
-    if (seen.model == camera.model && seen.width == camera.width && seen.height == camera.height &&
-        seen.params == camera.params)
-      return rays;
-  if (rays_.size() >= 8) rays_.erase(rays_.begin());  // a few cameras at most per map
-  rays_.emplace_back(camera, PixelRays(camera));
-  return rays_.back().second;
+const FloorSupport& DepthPipeline::floor_support() const {
+  static const FloorSupport kNone;
+  return floor_support_ ? *floor_support_ : kNone;
 }
 
 OccluderMasks DepthPipeline::WithSecondOpinion(const SparsePrior& prior, const cv::Mat& image,

@@ -138,7 +138,7 @@ class DepthPipeline {
   // The map's ceiling (normal pointing down), if it has one.
   const std::optional<Plane3d>& ceiling_plane_in_world() const { return ceiling_plane_in_world_; }
   // Where the floor bound holds (no cell without a floor plane or with floor_bound off).
-  const FloorSupport& floor_support() const { return floor_support_; }
+  const FloorSupport& floor_support() const;
   const DepthPipelineOptions& options() const { return options_; }
 
  private:
@@ -158,11 +158,8 @@ class DepthPipeline {
   std::optional<Plane3d> floor_plane_in_world_;
   std::string floor_source_;
   std::optional<Plane3d> ceiling_plane_in_world_;
-  FloorSupport floor_support_;  // empty: no floor bound
-  // PixelRays per camera the bounds have seen (a query camera rarely changes).
-  cv::Mat RaysFor(const Camera& camera) const;
-  mutable std::mutex rays_mutex_;
-  mutable std::vector<std::pair<Camera, cv::Mat>> rays_;
+  // The reprojector's, shared with the other pipelines of the map; null: no floor bound.
+  std::shared_ptr<const FloorSupport> floor_support_;
   bool serialize_completion_ = false;  // the network backend is not re-entrant
   mutable std::mutex completion_mutex_;
 };

@@ -65,36 +65,62 @@ bool SameCamera(const Camera& a, const Camera& b) {
 
 }  // namespace
 
-// Where each distorted query camera's distortion does not fold, built at the
-// camera's first query (~13k unprojections) and kept for the last kKept cameras:
-// a venue's queries come from a few cameras, and what is kept only saves time
-// (the cells are a function of the camera).
-class MapReprojector::FoldFreeByCamera {
+// What is derived from each distorted query camera, built at the camera's first
+// query and kept for the last kKept cameras: where its distortion does not fold
+// (~13k unprojections) and its pixels' rays (~80 ms at 640x480). A venue's queries
+// come from a few cameras, and what is kept only saves time (both are functions of
+// the camera).
+class MapReprojector::ByCamera {
  public:
-  std::shared_ptr<const internal::FoldFreeCells> Get(const Camera& camera, const internal::FieldOfView& fov) {
-    constexpr size_t kKept = 4;
+  std::shared_ptr<const internal::FoldFreeCells> FoldFree(const Camera& camera, const internal::FieldOfView& fov) {
     std::lock_guard<std::mutex> lock(mutex_);
-    for (size_t i = 0; i < kept_.size(); ++i) {
-      if (!SameCamera(kept_[i].first, camera)) continue;
-      std::rotate(kept_.begin(), kept_.begin() + i, kept_.begin() + i + 1);
-      return kept_.front().second;
+    if (auto* kept = Find(&fold_free_, camera)) return *kept;
+    return Keep(&fold_free_, camera, std::make_shared<const internal::FoldFreeCells>(camera, fov));
+  }
+  cv::Mat Rays(const Camera& camera) {
+    {
+      std::lock_guard<std::mutex> lock(mutex_);
+      if (auto* kept = Find(&rays_, camera)) return *kept;
     }
-    auto cells = std::make_shared<const internal::FoldFreeCells>(camera, fov);
-    kept_.insert(kept_.begin(), {camera, cells});
-    if (kept_.size() > kKept) kept_.pop_back();
-    return cells;
+    // Outside the lock: other cameras' queries need not wait ~80 ms. Two threads
+    // meeting a new camera at once both compute it; the results are equal.
+    cv::Mat rays = dnd::PixelRays(camera);
+    std::lock_guard<std::mutex> lock(mutex_);
+    if (auto* kept = Find(&rays_, camera)) return *kept;
+    return Keep(&rays_, camera, rays);
   }
 
  private:
+  static constexpr size_t kKept = 4;
+  template <typename T>
+  using Kept = std::vector<std::pair<Camera, T>>;  // most recent first
+
+  template <typename T>
+  static T* Find(Kept<T>* kept, const Camera& camera) {
+    for (size_t i = 0; i < kept->size(); ++i) {
+      if (!SameCamera((*kept)[i].first, camera)) continue;
+      std::rotate(kept->begin(), kept->begin() + i, kept->begin() + i + 1);
+      return &kept->front().second;
+    }
+    return nullptr;
+  }
+  template <typename T>
+  static T Keep(Kept<T>* kept, const Camera& camera, T value) {
+    kept->insert(kept->begin(), {camera, value});
+    if (kept->size() > kKept) kept->pop_back();
+    return value;
+  }
+
   std::mutex mutex_;
-  std::vector<std::pair<Camera, std::shared_ptr<const internal::FoldFreeCells>>> kept_;  // most recent first
+  Kept<std::shared_ptr<const internal::FoldFreeCells>> fold_free_;
+  Kept<cv::Mat> rays_;
 };
 
 MapReprojector::MapReprojector(const MapBundle& map)
     : map_(map),
       num_points_(map.points.size()),
       num_dense_(map.dense.size()),
-      fold_free_(std::make_unique<FoldFreeByCamera>()) {
+      by_camera_(std::make_unique<ByCamera>()) {
   if (map.dense.empty())
     blocks_ = std::make_shared<const DenseBlockIndex>();
   else if (map.dense_blocks && IndexFits(*map.dense_blocks, map.dense))
@@ -120,6 +146,33 @@ const internal::FreeSpaceGrid* MapReprojector::FreeSpace() const {
 
 MapReprojector::~MapReprojector() = default;
 
+cv::Mat MapReprojector::PixelRays(const Camera& camera) const {
+  camera.Validate("MapReprojector camera");
+  return by_camera_->Rays(camera);
+}
+
+std::shared_ptr<const FloorSupport> MapReprojector::FloorSupportFor(const Plane3d& floor_in_world,
+                                                                    const FloorSupportOptions& options) const {
+  std::string why;
+  if (!options.Check(&why)) throw InputError("FloorSupportOptions: " + why);
+  const auto same_options = [](const FloorSupportOptions& a, const FloorSupportOptions& b) {
+    return a.cell_m == b.cell_m && a.on_plane_m == b.on_plane_m && a.min_points == b.min_points &&
+           a.hole_below_m == b.hole_below_m && a.grow_cells == b.grow_cells && a.tolerance_m == b.tolerance_m;
+  };
+  std::lock_guard<std::mutex> lock(floor_mutex_);
+  if (floor_support_ && floor_plane_coefficients_ == floor_in_world.Coefficients() &&
+      same_options(floor_options_, options))
+    return floor_support_;
+  std::vector<Eigen::Vector3f> points;
+  points.reserve(map_.points.size() + map_.dense.size());
+  for (const auto& p : map_.points) points.push_back(p.point_in_world);
+  for (const auto& p : map_.dense) points.push_back(p.point_in_world);
+  floor_support_ = std::make_shared<const FloorSupport>(FloorSupport::FromPoints(floor_in_world, points, options));
+  floor_plane_coefficients_ = floor_in_world.Coefficients();
+  floor_options_ = options;
+  return floor_support_;
+}
+
 SparsePrior MapReprojector::Reproject(const Camera& camera, const Rigid3d& cam_from_world,
                                       const ReprojectOptions& options) const {
   std::string why;
@@ -143,7 +196,7 @@ SparsePrior MapReprojector::Reproject(const Camera& camera, const Rigid3d& cam_f
   view.distorted = camera.HasDistortion();
   std::shared_ptr<const internal::FoldFreeCells> fold_free;
   if (view.distorted) {
-    fold_free = fold_free_->Get(camera, view.fov);
+    fold_free = by_camera_->FoldFree(camera, view.fov);
     view.fold_free = fold_free.get();
   }
   view.focal = camera.FocalX();

@@ -19,7 +19,9 @@
 #include <opencv2/core.hpp>
 
 #include "core/camera.h"
+#include "core/plane3d.h"
 #include "core/rigid3.h"
+#include "depth/venue_bounds.h"
 #include "mapping/map_bundle.h"
 
 namespace dnd {
@@ -146,8 +148,10 @@ class FreeSpaceGrid;
 //   2 loaded cores);
 // - the free-space grid, carved along the same observations, when the dense cloud
 //   has observing views (MVS): 2 s for tiny's 280k MVS points and 40 images;
-// - per query camera with distortion, where its distortion does not fold (the few
-//   cameras seen last, built at their first query).
+// - per query camera with distortion, where its distortion does not fold, and its
+//   pixels' rays for the venue bounds (the few cameras seen last, built at their
+//   first query);
+// - the floor cells of the floor bound (built at the first call that asks).
 // Whoever holds the map for queries holds one (TrainDataset per source; DepthPipeline,
 // or the pipelines of one map sharing one); two maps give two reprojectors that
 // share nothing, and nothing is kept outside them.
@@ -177,8 +181,20 @@ class MapReprojector {
   // if no call has yet.
   bool has_free_space() const { return FreeSpace() != nullptr; }
 
+  // PixelRays(camera) (depth/venue_bounds.h), kept for the few cameras seen last: a
+  // distorted camera's rays cost ~80 ms, and every pipeline of this map shares them.
+  // Throws InputError for an invalid camera. Safe to call from several threads.
+  cv::Mat PixelRays(const Camera& camera) const;
+  // FloorSupport::FromPoints over the map's sparse and dense points, built at the
+  // first call and kept for the calls with the same plane and options (a call with
+  // others builds and keeps theirs). O(points): tens of ms for a million dense
+  // points, paid once per map instead of once per pipeline. Throws InputError when
+  // the options fail Check. Safe to call from several threads.
+  std::shared_ptr<const FloorSupport> FloorSupportFor(const Plane3d& floor_in_world,
+                                                      const FloorSupportOptions& options) const;
+
  private:
-  class FoldFreeByCamera;
+  class ByCamera;
 
   const MapBundle& map_;
   size_t num_points_ = 0, num_dense_ = 0;                      // map's counts when built
@@ -189,7 +205,11 @@ class MapReprojector {
   bool free_space_eligible_ = false;
   mutable std::once_flag free_space_once_;
   mutable std::unique_ptr<const internal::FreeSpaceGrid> free_space_;  // null: none (no observations)
-  std::unique_ptr<FoldFreeByCamera> fold_free_;
+  std::unique_ptr<ByCamera> by_camera_;
+  mutable std::mutex floor_mutex_;
+  mutable std::shared_ptr<const FloorSupport> floor_support_;  // the last one asked for
+  mutable Eigen::Vector4d floor_plane_coefficients_ = Eigen::Vector4d::Zero();
+  mutable FloorSupportOptions floor_options_;
 };
 
 }  // namespace dnd

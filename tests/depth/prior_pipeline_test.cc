@@ -230,6 +230,36 @@ TEST(PriorPipeline, PipelinesOverOneSharedReprojectorGiveTheSameDepth) {
   EXPECT_THROW(DepthPipeline(std::shared_ptr<const MapReprojector>(), options), InputError);
 }
 
+TEST(PriorPipeline, PipelinesOfOneMapShareItsFloorCellsAndPixelRays) {
+  // A service's pool of pipelines over one map builds the floor cells (O(points)) and
+  // a distorted camera's rays (~80 ms) once, with the map, not once per pipeline.
+  Room room = MakeRoom();
+  room.map.floor_in_world = Plane3d::FromCoefficients({0.0, 0.0, 1.0, 0.0});
+  DepthPipelineOptions options;
+  options.completion.method = CompletionMethod::kNearest;
+  options.occluders.source = OccluderMaskSource::kGt;
+  const auto reprojector = std::make_shared<const MapReprojector>(room.map);
+  const DepthPipeline first(reprojector, options), second(reprojector, options);
+  ASSERT_GT(first.floor_support().NumCells(), 100u);
+  EXPECT_EQ(&first.floor_support(), &second.floor_support());
+  // Other options get their own cells; the pipeline that prepared its own map too.
+  options.floor_support.min_points = 1000000;
+  const DepthPipeline strict(reprojector, options);
+  EXPECT_EQ(strict.floor_support().NumCells(), 0u);
+  FloorSupportOptions bad;
+  bad.cell_m = -1;
+  EXPECT_THROW(reprojector->FloorSupportFor(*room.map.floor_in_world, bad), InputError);
+
+  Camera distorted = room.camera;
+  distorted.model = CameraModel::kOpenCV;
+  distorted.params = {room.camera.params[0], room.camera.params[1], room.camera.params[2], room.camera.params[3],
+                      0.1, -0.05, 0.001, 0.001};
+  const cv::Mat rays = reprojector->PixelRays(distorted);
+  EXPECT_EQ(rays.data, reprojector->PixelRays(distorted).data);  // kept, not recomputed
+  EXPECT_EQ(cv::norm(rays, PixelRays(distorted), cv::NORM_INF), 0.0);
+  EXPECT_NE(rays.data, reprojector->PixelRays(room.camera).data);
+}
+
 // Writes the room as map bundle + query kapture + GT masks + poses file.
 struct Files {
   fs::path root, map, query, gt, poses;
