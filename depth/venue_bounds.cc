@@ -1,9 +1,9 @@
 #include "depth/venue_bounds.h"
 
-#include <cmath>
-#include <string>
 #include <algorithm>
+#include <cmath>
 #include <limits>
+#include <string>
 #include <unordered_map>
 #include <unordered_set>
 #include <utility>

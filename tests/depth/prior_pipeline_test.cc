@@ -22,6 +22,22 @@ using test::Room;
 
 Room MakeRoom() { return test::MakeRoom(Camera::Pinhole(kW, kH, 260, 260, 159.5, 119.5), 6000); }
 
+// The room with its floor (z = 0) recorded in the map, as dnd map records it.
+Room MakeRoomWithFloor() {
+  Room room = MakeRoom();
+  room.map.floor_in_world = Plane3d::FromCoefficients({0.0, 0.0, 1.0, 0.0});
+  return room;
+}
+
+// Nearest fill of the prior with the GT person masks: what the bounds and the prior
+// alone do, without a network.
+DepthPipelineOptions NearestFillWithGtMasks() {
+  DepthPipelineOptions options;
+  options.completion.method = CompletionMethod::kNearest;
+  options.occluders.source = OccluderMaskSource::kGt;
+  return options;
+}
+
 double PersonAbsRel(const cv::Mat& pred, const Room& room) {
   double sum = 0;
   int n = 0;
@@ -103,11 +119,8 @@ TEST(PriorPipeline, TheMapsCeilingBoundsTheCompletedDepth) {
 TEST(PriorPipeline, TheMapsFloorBoundsTheCompletedDepthWhereTheMapShowsTheFloor) {
   // A sparse prior (300 of the map's points): nearest fill gives floor pixels beside
   // the wall the wall's depth, which lies beneath the floor there.
-  Room room = MakeRoom();
-  room.map.floor_in_world = Plane3d::FromCoefficients({0.0, 0.0, 1.0, 0.0});
-  DepthPipelineOptions options;
-  options.completion.method = CompletionMethod::kNearest;
-  options.occluders.source = OccluderMaskSource::kGt;
+  const Room room = MakeRoomWithFloor();
+  DepthPipelineOptions options = NearestFillWithGtMasks();
   options.prior_budget.max_points = 300;
   const DepthPipeline bounded(room.map, options);
   ASSERT_GT(bounded.floor_support().NumCells(), 100u);  // the room's 8 x 7.5 m of floor points
@@ -171,9 +184,7 @@ TEST(PriorPipeline, AppearanceMasksFindThePersonWithoutGroundTruth) {
 
 TEST(PriorPipeline, PointBudgetThinsThePriorToWholeMapPointsBeforeTheOccluderFilter) {
   const Room room = MakeRoom();
-  DepthPipelineOptions options;
-  options.completion.method = CompletionMethod::kNearest;
-  options.occluders.source = OccluderMaskSource::kGt;
+  DepthPipelineOptions options = NearestFillWithGtMasks();
   options.prior_budget.max_points = 100;
   options.prior_budget.seed = 7;
   const DepthPipeline pipeline(room.map, options);
@@ -215,9 +226,7 @@ TEST(PriorPipeline, PipelinesOverOneSharedReprojectorGiveTheSameDepth) {
   // A pool of pipelines serving one map shares its prepared map: each gives what a
   // pipeline that prepared the map itself gives, byte for byte.
   const Room room = MakeRoom();
-  DepthPipelineOptions options;
-  options.completion.method = CompletionMethod::kNearest;
-  options.occluders.source = OccluderMaskSource::kGt;
+  DepthPipelineOptions options = NearestFillWithGtMasks();
   const auto reprojector = std::make_shared<const MapReprojector>(room.map);
   const DepthPipeline own(room.map, options), first(reprojector, options), second(reprojector, options);
   const DepthFrame expected = own.Run(room.image, room.camera, room.cam_from_world, room.person);
@@ -233,11 +242,8 @@ TEST(PriorPipeline, PipelinesOverOneSharedReprojectorGiveTheSameDepth) {
 TEST(PriorPipeline, PipelinesOfOneMapShareItsFloorCellsAndPixelRays) {
   // A service's pool of pipelines over one map builds the floor cells (O(points)) and
   // a distorted camera's rays (~80 ms) once, with the map, not once per pipeline.
-  Room room = MakeRoom();
-  room.map.floor_in_world = Plane3d::FromCoefficients({0.0, 0.0, 1.0, 0.0});
-  DepthPipelineOptions options;
-  options.completion.method = CompletionMethod::kNearest;
-  options.occluders.source = OccluderMaskSource::kGt;
+  const Room room = MakeRoomWithFloor();
+  DepthPipelineOptions options = NearestFillWithGtMasks();
   const auto reprojector = std::make_shared<const MapReprojector>(room.map);
   const DepthPipeline first(reprojector, options), second(reprojector, options);
   ASSERT_GT(first.floor_support().NumCells(), 100u);
