@@ -125,6 +125,7 @@ bool LocalizerOptions::Check(std::string* why) const {
   if (!(pose.ransac.max_error > 0)) return fail("pose.ransac.max_error must be > 0");
   if (min_inliers < 4) return fail("min_inliers must be >= 4");
   if (min_tentative_inliers < 4) return fail("min_tentative_inliers must be >= 4");
+  if (retry_min_inliers < 4) return fail("retry_min_inliers must be >= 4");
   if (!(min_inlier_ratio >= 0 && min_inlier_ratio <= 1)) return fail("min_inlier_ratio must be in [0, 1]");
   if (!refinement.Check(&sub)) return fail(sub);
   if (!(max_refinement_shift_m > 0)) return fail("max_refinement_shift_m must be > 0");
@@ -292,10 +293,7 @@ class LocalizerImpl : public Localizer {
     LocalizationResult retry = LocalizeWith(finer, camera, &image, /*widen=*/false);
     retry.timing_ms["features"] = finer_ms;
     retry.timing_ms["total"] += finer_ms;
-    // A second try on 2-3x the keypoints has more chances to fit a wrong place, so
-    // it must reach the inlier count the verification calls good (the correct retries
-    // measured had 84-429; a wrong one on a 1,600-image hall, 21).
-    const int needed = std::max(options_.min_inliers, options_.verification.good_inliers);
+    const int needed = std::max(options_.min_inliers, options_.retry_min_inliers);
     if (retry.registered && retry.num_inliers >= needed) {
       retry.fallback_reason = "octave 0: " + result.reason;
       retry.query_first_octave = -1;

@@ -152,6 +152,12 @@ struct LocalizerOptions {
   // that register are extracted once, at the cheaper octave
   // (docs/localize.md#the-doubled-octave-retry).
   bool doubled_octave_retry = true;
+  // The retry counts only with at least this many inliers (and min_inliers): its
+  // 2-3x the keypoints have more chances to fit a wrong place. Over tiny, small and
+  // venue seed 1 the correct retries had 84-429 inliers, the wrong ones 21-70
+  // (docs/localize.md#the-doubled-octave-retry: 40, the verification's good count,
+  // let three through at 45-68 with a 1,024-word ranking vocabulary).
+  int retry_min_inliers = 80;
   ShortlistOptions retrieval;
   // 2D-2D matching of the query against each retrieved image (ratio test, mutual
   // check, FLANN effort). matching.seed seeds the query's forest; database image i

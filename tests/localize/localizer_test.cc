@@ -137,9 +137,9 @@ TEST_F(LocalizerTest, UnregisteredOctaveZeroQueryIsRetriedAtTheDoubledOctave) {
   EXPECT_EQ(with.fallback_reason.rfind("octave 0: ", 0), 0u) << with.fallback_reason;
   EXPECT_LT(CenterErrorM(with.cam_from_world, gt), 0.05) << with.Summary();
   EXPECT_EQ(with.ToJson()["query_first_octave"].get<int>(), -1);
-  // The retry counts only with the verification's good inlier count.
+  // The retry counts only with retry_min_inliers.
   LocalizerOptions demanding = strict;
-  demanding.verification.good_inliers = doubled.num_inliers + 1;
+  demanding.retry_min_inliers = doubled.num_inliers + 1;
   demanding.verification.min_confidence = 0.0;
   const LocalizationResult short_of_good = Localizer::Create(map, demanding)->Localize(image, *camera_);
   EXPECT_FALSE(short_of_good.registered) << short_of_good.Summary();
