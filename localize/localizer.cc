@@ -40,9 +40,6 @@ bool PoseVerificationOptions::Check(std::string* why) const {
   if (rival_strong_inliers < 0) return fail("rival_strong_inliers must be >= 0");
   if (!(rival_slide_m >= 0)) return fail("rival_slide_m must be >= 0");
   if (!(rival_strong_spread >= 0 && rival_strong_spread <= 1)) return fail("rival_strong_spread must be in [0, 1]");
-  if (!(full_score_competitor_ratio >= 0 && full_score_competitor_ratio < 1)) {
-    return fail("full_score_competitor_ratio must be in [0, 1)");
-  }
   if (!(render_max_distance_m > 0)) return fail("render_max_distance_m must be > 0");
   if (!(render_max_angle_deg > 0 && render_max_angle_deg <= 180)) return fail("render_max_angle_deg must be in (0, 180]");
   if (render_images < 1) return fail("render_images must be >= 1");
@@ -65,7 +62,8 @@ std::string PoseVerification::Describe() const {
                        competitor_distance_m, competitor_rotation_deg, competitor_inliers, competitor_pose_inliers);
   }
   if (weakest == "competitor") {
-    return fmt::format("ambiguous: a pose {:.2f} m / {:.1f} deg away explains {} of the same matches against {}",
+    return fmt::format("ambiguous: another place {:.2f} m / {:.1f} deg away, from the matches this pose does not "
+                       "explain, re-matches {} points against this pose's {}",
                        competitor_distance_m, competitor_rotation_deg, competitor_inliers, competitor_pose_inliers);
   }
   if (weakest == "render") {
@@ -503,7 +501,7 @@ class LocalizerImpl : public Localizer {
                                 options_.min_inlier_ratio));
     }
     // 6. Verification: is this the place, and is the pose determined?
-    Verify(query, chosen, first, pose_options, rival, &result);
+    Verify(query, chosen, first, rival, &result);
     if (result.confidence < options_.verification.min_confidence) {
       result.refused_pose_valid = true;
       result.refused_pose = result.cam_from_world;
@@ -515,16 +513,16 @@ class LocalizerImpl : public Localizer {
 
   // PoseVerificationOptions' checks on the registered pose of `chosen` (in `result`).
   void Verify(const QueryContext& query, const internal::Hypothesis& chosen,
-              const internal::GatheredCorrespondences& first, const AbsolutePoseOptions& pose_options,
-              const internal::Rivals& rival, LocalizationResult* result) const {
+              const internal::GatheredCorrespondences& first, const internal::Rivals& rival,
+              LocalizationResult* result) const {
     Timer stage;
     const std::vector<char> final_inliers = internal::InlierMask(*query.camera, result->cam_from_world, chosen.pixels,
                                                                  chosen.points, options_.pose.ransac.max_error);
     const internal::PoseToVerify to_verify{result->cam_from_world, result->num_inliers, result->covariance,
                                            &chosen.pixels, &final_inliers, &first.pixels, &first.points_in_world,
-                                           rival.excluded, &image_centers_, rival.slid};
+                                           rival.excluded, &image_centers_, rival.slid, rival.elsewhere};
     result->verification =
-        internal::VerifyPose(options_, pose_options, query.features->keypoints, *query.camera, to_verify,
+        internal::VerifyPose(options_, query.features->keypoints, *query.camera, to_verify,
                              {map_.get(), &database_, &image_centers_}, query.render_grey);
     result->confidence = result->verification.confidence;
     result->timing_ms["verification"] = stage.ElapsedMs();

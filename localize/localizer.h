@@ -42,8 +42,10 @@ struct PoseVerificationOptions {
   double good_spread = 0.3;
   // Competitor: a pose from the correspondences the pose does not explain (another
   // retrieved place: a repeated shop front, a twin corridor) that differs by more
-  // than these; ratio = its inliers / the pose's, on the same correspondences;
-  // score (1 - ratio) / (1 - max_competitor_ratio_for_full_score), clamped.
+  // than these, searched by active search like the pose and scored as the rival
+  // below, without its allowance for well-supported poses (until session 27 it was
+  // scored by its inliers on the first correspondences against the pose's, which
+  // refused a correct venue pose at 11 against 12 that re-matched 112 against 10).
   double competitor_min_distance_m = 0.5;
   double competitor_min_rotation_deg = 5.0;
   int competitor_min_inliers = 8;            // a competitor with fewer is no competitor
@@ -51,7 +53,6 @@ struct PoseVerificationOptions {
   // camera is no place of the venue but a degenerate fit of a few correspondences
   // (small seeds 4 / 5: 155-235 m away, refusing correct poses).
   double competitor_max_database_distance_m = 10.0;
-  double full_score_competitor_ratio = 0.0;  // ratio at or below: score 1 (0: score 1 - ratio)
   // Rival: the best other minimum of the reprojection cost on the same merged
   // correspondences (beyond the distances above; a far wall with few near points
   // lets a rotation trade for a translation), searched by active search like the

@@ -1,6 +1,7 @@
 #include "localize/internal/rival.h"
 
 #include <algorithm>
+#include <cmath>
 #include <string>
 
 #include "localize/internal/pose_steps.h"
@@ -39,6 +40,42 @@ std::optional<Rigid3d> FindRival(const LocalizerOptions& options, const Absolute
   return rival;
 }
 
+std::optional<Rigid3d> FindElsewhere(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options,
+                                     const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
+                                     const std::vector<Eigen::Vector3d>& points, const Rigid3d& pose,
+                                     std::vector<Eigen::Vector2d>* rest_pixels,
+                                     std::vector<Eigen::Vector3d>* rest_points) {
+  const PoseVerificationOptions& o = options.verification;
+  const double threshold_px = options.pose.ransac.max_error;
+  const std::vector<char> explained = InlierMask(camera, pose, pixels, points, threshold_px);
+  for (size_t i = 0; i < explained.size(); ++i) {
+    if (explained[i]) continue;
+    rest_pixels->push_back(pixels[i]);
+    rest_points->push_back(points[i]);
+  }
+  if (static_cast<int>(rest_pixels->size()) < o.competitor_min_inliers) return std::nullopt;
+  AbsolutePoseOptions rest_options = pose_options;
+  rest_options.ransac.seed = pose_options.ransac.seed + 15485863ull;
+  rest_options.ransac.max_alternatives = 0;
+  rest_options = WithIterationCap(rest_options, o.competitor_min_inliers, rest_pixels->size());
+  const AbsolutePoseReport rest = EstimateAbsolutePose(camera, *rest_pixels, *rest_points, rest_options);
+  if (!rest.success || rest.num_inliers < o.competitor_min_inliers) return std::nullopt;
+  Rigid3d elsewhere = rest.cam_from_world;
+  std::vector<char> inliers = rest.inlier_mask;
+  PoseRefinementReport refined;
+  std::string why;
+  if (!RefineTwice(camera, *rest_pixels, *rest_points, threshold_px, options.refinement, &elsewhere, &inliers,
+                   &refined, &why)) {
+    return std::nullopt;
+  }
+  if (CenterErrorM(elsewhere, pose) <= o.competitor_min_distance_m &&
+      RotationErrorDeg(elsewhere, pose) <= o.competitor_min_rotation_deg) {
+    return std::nullopt;
+  }
+  if (std::count(inliers.begin(), inliers.end(), 1) < o.competitor_min_inliers) return std::nullopt;
+  return elsewhere;
+}
+
 std::vector<Rigid3d> SlideStarts(const Rigid3d& pose, const std::vector<Eigen::Vector3d>& points_in_world,
                                  double step_m) {
   std::vector<double> depths;
@@ -66,16 +103,43 @@ std::vector<Rigid3d> SlideStarts(const Rigid3d& pose, const std::vector<Eigen::V
   return starts;
 }
 
+namespace {
+
+// The correspondences active search finds around `pose` at the final radius that
+// `pose` explains at the active-search threshold.
+int ReMatchedSupport(const LocalizerOptions& options, const Camera& camera, const MatchAround& match,
+                     const Rigid3d& pose) {
+  const ActiveSearchOptions& as = options.active_search;
+  const double focal_px = 0.5 * (camera.FocalX() + camera.FocalY());
+  std::vector<Eigen::Vector2d> pixels;
+  std::vector<Eigen::Vector3d> points;
+  match(pose, focal_px * std::tan(as.radius_deg * M_PI / 180.0), &pixels, &points);
+  return CountInliers(camera, pose, pixels, points, as.ransac_px);
+}
+
+}  // namespace
+
 Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
                    const MatchAround& match, const std::vector<Eigen::Vector2d>& pixels,
                    const std::vector<Eigen::Vector3d>& points, const Hypothesis& chosen, bool chosen_searched) {
   const PoseVerificationOptions& vo = options.verification;
+  enum Kind : char { kExcluded, kSlid, kElsewhere };
   std::vector<Hypothesis> challengers;
-  std::vector<char> slid;  // per challenger: 1 = a slide start
+  std::vector<Kind> kinds;  // per challenger
   if (const std::optional<Rigid3d> other = FindRival(options, pose_options, camera, pixels, points, chosen.pose)) {
     challengers.push_back(
         {*other, pixels, points, InlierMask(camera, *other, pixels, points, options.pose.ransac.max_error), {}});
-    slid.push_back(0);
+    kinds.push_back(kExcluded);
+  }
+  {
+    Hypothesis h;
+    if (const std::optional<Rigid3d> other =
+            FindElsewhere(options, pose_options, camera, pixels, points, chosen.pose, &h.pixels, &h.points)) {
+      h.pose = *other;
+      h.inliers = InlierMask(camera, h.pose, h.pixels, h.points, options.pose.ransac.max_error);
+      challengers.push_back(std::move(h));
+      kinds.push_back(kElsewhere);
+    }
   }
   std::vector<Eigen::Vector2d> inlier_pixels;
   std::vector<Eigen::Vector3d> inlier_points;
@@ -88,7 +152,7 @@ Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& p
     if (2 * kept < static_cast<int>(inlier_pixels.size())) continue;
     challengers.push_back({start, chosen.pixels, chosen.points,
                            InlierMask(camera, start, chosen.pixels, chosen.points, options.pose.ransac.max_error), {}});
-    slid.push_back(1);
+    kinds.push_back(kSlid);
   }
   if (challengers.empty()) return {};
   Hypothesis own = chosen;
@@ -97,12 +161,20 @@ Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& p
   for (size_t k = 0; k < challengers.size(); ++k) {
     Hypothesis& challenger = challengers[k];
     SearchAround(options, pose_options, camera, match, &challenger);
-    if (slid[k] && challenger.rounds == 0) continue;
+    if (kinds[k] == kSlid && challenger.rounds == 0) continue;
     if (CenterErrorM(challenger.pose, own.pose) <= vo.competitor_min_distance_m &&
         RotationErrorDeg(challenger.pose, own.pose) <= vo.competitor_min_rotation_deg) {
       continue;
     }
-    Rival& kind = slid[k] ? best.slid : best.excluded;
+    if (kinds[k] == kElsewhere) {
+      // Kept inliers include the first correspondences, which favour the place
+      // retrieval gave more images of (the twin fronts: 381 against 264 for two
+      // places that look the same); what each re-matches at its own pose does not.
+      best.elsewhere = Rival{true, challenger.pose, ReMatchedSupport(options, camera, match, challenger.pose),
+                             ReMatchedSupport(options, camera, match, own.pose)};
+      continue;
+    }
+    Rival& kind = kinds[k] == kSlid ? best.slid : best.excluded;
     if (!kind.found || challenger.kept_inliers > kind.inliers) {
       kind = Rival{true, challenger.pose, challenger.kept_inliers, own.kept_inliers};
     }

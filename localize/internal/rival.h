@@ -27,8 +27,9 @@ struct Rival {
 // from a slide start is a point of the valley the verification placed there, always
 // available, so it refuses a pose only by re-matching more points than it.
 struct Rivals {
-  Rival excluded;  // FindRival's
-  Rival slid;      // the best of the SlideStarts'
+  Rival excluded;   // FindRival's
+  Rival slid;       // the best of the SlideStarts'
+  Rival elsewhere;  // FindElsewhere's
 };
 
 // The best pose beyond the verification's competitor distance or rotation from
@@ -41,6 +42,17 @@ struct Rivals {
 std::optional<Rigid3d> FindRival(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options,
                                  const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
                                  const std::vector<Eigen::Vector3d>& points, const Rigid3d& pose);
+
+// The best pose beyond the competitor distance or rotation of `pose` on the
+// correspondences `pose` does not explain (another retrieved place: a repeated shop
+// front, a twin corridor), with at least competitor_min_inliers inliers and its
+// refinement staying out there; `rest_pixels` / `rest_points` receive those
+// correspondences. nullopt: none.
+std::optional<Rigid3d> FindElsewhere(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options,
+                                     const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
+                                     const std::vector<Eigen::Vector3d>& points, const Rigid3d& pose,
+                                     std::vector<Eigen::Vector2d>* rest_pixels,
+                                     std::vector<Eigen::Vector3d>* rest_points);
 
 // Starts along the valley of a far-seen pose: the camera centre moved by step_m
 // along its own x and y axes (both ways: four poses), each turned so that the point
@@ -63,7 +75,10 @@ std::vector<Rigid3d> SlideStarts(const Rigid3d& pose, const std::vector<Eigen::V
 // when `chosen_searched` is false, so that both counts are of re-matched points).
 // Neither replaces the pose: a rival that re-matches more is no better evidence for
 // itself than for the pose (on `small`, taking it registered two poses 1.4 m off
-// that were otherwise refused).
+// that were otherwise refused). FindElsewhere's pose is searched the same way
+// (Rivals::elsewhere): counted on the first correspondences, a place whose few
+// matches were all the retrieval gave it would be weighed against the pose before
+// either re-matched (venue q20/000002: 11 against 12 there, 10 against 112 after).
 Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
                    const MatchAround& match, const std::vector<Eigen::Vector2d>& pixels,
                    const std::vector<Eigen::Vector3d>& points, const Hypothesis& chosen, bool chosen_searched);

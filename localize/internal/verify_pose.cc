@@ -47,23 +47,13 @@ void Standardise(std::vector<double>* v) {
   for (double& x : *v) x = (x - median) / scale;
 }
 
-void CheckCompetitor(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
-                     const PoseToVerify& p, PoseVerification* v) {
+void CheckCompetitor(const LocalizerOptions& options, const Camera& camera, const PoseToVerify& p,
+                     PoseVerification* v) {
   const PoseVerificationOptions& o = options.verification;
-  const std::vector<char> first_inliers =
-      InlierMask(camera, p.pose, *p.pixels_first, *p.points_first, options.pose.ransac.max_error);
-  std::vector<Eigen::Vector2d> rest_pixels;
-  std::vector<Eigen::Vector3d> rest_points;
-  for (size_t i = 0; i < first_inliers.size(); ++i) {
-    if (first_inliers[i]) {
-      ++v->pose_inliers_first;
-    } else {
-      rest_pixels.push_back((*p.pixels_first)[i]);
-      rest_points.push_back((*p.points_first)[i]);
-    }
-  }
+  v->pose_inliers_first =
+      CountInliers(camera, p.pose, *p.pixels_first, *p.points_first, options.pose.ransac.max_error);
   v->competitor_score = 1.0;
-  // `own`: the pose's inliers on the correspondences the competitor was found on.
+  // `own`: the pose's inliers counted as the competitor's are.
   auto consider = [&](const Rigid3d& competitor, int competitor_inliers, int own, double score, const char* kind) {
     const double distance = CenterErrorM(competitor, p.pose);
     const double rotation = RotationErrorDeg(competitor, p.pose);
@@ -80,25 +70,22 @@ void CheckCompetitor(const LocalizerOptions& options, const AbsolutePoseOptions&
     v->competitor_score = score;
     v->competitor_kind = kind;
   };
-  if (static_cast<int>(rest_pixels.size()) >= o.competitor_min_inliers) {
-    AbsolutePoseOptions rest_options = pose_options;
-    rest_options.ransac.seed = pose_options.ransac.seed + 15485863ull;
-    rest_options.ransac.max_alternatives = 0;
-    rest_options = WithIterationCap(rest_options, o.competitor_min_inliers, rest_pixels.size());
-    const AbsolutePoseReport rest = EstimateAbsolutePose(camera, rest_pixels, rest_points, rest_options);
-    if (rest.success) {
-      const double ratio = static_cast<double>(rest.num_inliers) / std::max(1, v->pose_inliers_first);
-      const double score = Clamp01((1.0 - ratio) / (1.0 - o.full_score_competitor_ratio));
-      consider(rest.cam_from_world, rest.num_inliers, v->pose_inliers_first, score, "elsewhere");
-      if (v->competitor_kind == "elsewhere") v->elsewhere_score = score;
-    }
-  }
   // Both counts are of re-matched points, each around its own pose: their
   // difference in Poisson standard deviations.
-  auto score_rival = [&](const Rival& rival, double required_sigma) {
+  auto margin_score = [&](const Rival& rival, double required_sigma) {
     const double margin =
         (rival.pose_inliers - rival.inliers) / std::sqrt(std::max(1, rival.pose_inliers + rival.inliers));
-    const double score = Clamp01(0.5 + (margin - required_sigma) / o.rival_good_margin_sigma);
+    return Clamp01(0.5 + (margin - required_sigma) / o.rival_good_margin_sigma);
+  };
+  const double one_sided = 0.5 * o.rival_good_margin_sigma;
+  // Another place that re-matches about as many points is a real ambiguity (the
+  // twin front), however well the pose is supported: no allowance for strong poses.
+  if (p.elsewhere.found) {
+    v->elsewhere_score = margin_score(p.elsewhere, one_sided);
+    consider(p.elsewhere.pose, p.elsewhere.inliers, p.elsewhere.pose_inliers, v->elsewhere_score, "elsewhere");
+  }
+  auto score_rival = [&](const Rival& rival, double required_sigma) {
+    const double score = margin_score(rival, required_sigma);
     if (v->rival_score >= 0 && score >= v->rival_score) return;
     v->rival_score = score;
     v->rival_inliers = rival.inliers;
@@ -109,7 +96,7 @@ void CheckCompetitor(const LocalizerOptions& options, const AbsolutePoseOptions&
   };
   if (p.rival.found) {
     const bool strong = p.num_inliers >= o.rival_strong_inliers && v->spread >= o.rival_strong_spread;
-    score_rival(p.rival, strong ? 0.0 : 0.5 * o.rival_good_margin_sigma);
+    score_rival(p.rival, strong ? 0.0 : one_sided);
   }
   if (p.slid_rival.found) score_rival(p.slid_rival, 0.0);
 }
@@ -161,8 +148,7 @@ void CheckRender(const PoseVerificationOptions& o, const RenderMap& render_map, 
   v->render_score = Clamp01((v->render_agreement - o.render_chance) / (o.render_good - o.render_chance));
 }
 
-PoseVerification VerifyPose(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options,
-                            const std::vector<cv::KeyPoint>& keypoints, const Camera& camera, const PoseToVerify& p,
+PoseVerification VerifyPose(const LocalizerOptions& options, const std::vector<cv::KeyPoint>& keypoints, const Camera& camera, const PoseToVerify& p,
                             const RenderMap& map, const cv::Mat& grey) {
   const PoseVerificationOptions& o = options.verification;
   PoseVerification v;
@@ -170,7 +156,7 @@ PoseVerification VerifyPose(const LocalizerOptions& options, const AbsolutePoseO
   v.inlier_score = Clamp01(static_cast<double>(p.num_inliers) / o.good_inliers);
   v.spread = InlierSpread(keypoints, *p.pixels, *p.inliers, camera, o.grid_cols, o.grid_rows);
   v.spread_score = Clamp01(v.spread / o.good_spread);
-  CheckCompetitor(options, pose_options, camera, p, &v);
+  CheckCompetitor(options, camera, p, &v);
   CheckRender(o, map, camera, p.pose, grey, &v);
   // Covariance: the camera centre's 1-sigma.
   const double sigma_m = std::sqrt(std::max(0.0, p.covariance.bottomRightCorner<3, 3>().trace()));

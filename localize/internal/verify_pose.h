@@ -41,6 +41,7 @@ struct PoseToVerify {
   // Null: no such bound.
   const std::vector<Eigen::Vector3d>* database_centers = nullptr;
   Rival slid_rival;  // Rivals::slid: refuses only by re-matching more than the pose
+  Rival elsewhere;   // Rivals::elsewhere: never given the well-supported pose's allowance
 };
 
 // Share of the grid cells holding a query keypoint that also hold an inlier (a
@@ -52,11 +53,12 @@ double InlierSpread(const std::vector<cv::KeyPoint>& keypoints, const std::vecto
 void Standardise(std::vector<double>* v);
 
 // Fills v's competitor fields: the best pose elsewhere (beyond competitor_min_distance_m
-// or competitor_min_rotation_deg), from (a) RANSAC on the first correspondences the
-// pose does not explain (a repeated place: another shop front's points) and (b) the
-// rival (its re-matched inliers against the pose's, in Poisson standard deviations).
-void CheckCompetitor(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
-                     const PoseToVerify& p, PoseVerification* v);
+// or competitor_min_rotation_deg), from (a) the first correspondences the pose does
+// not explain (a repeated place: another shop front's points) and (b) the rival,
+// each scored by its re-matched inliers against the pose's, in Poisson standard
+// deviations.
+void CheckCompetitor(const LocalizerOptions& options, const Camera& camera, const PoseToVerify& p,
+                     PoseVerification* v);
 
 // Fills v's render fields: the map's grey levels at the pose against `grey` (the
 // query, smoothed; empty = not checked).
@@ -64,8 +66,7 @@ void CheckRender(const PoseVerificationOptions& o, const RenderMap& map, const C
                  const cv::Mat& grey, PoseVerification* v);
 
 // All the checks, and the confidence with the check that gave it.
-PoseVerification VerifyPose(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options,
-                            const std::vector<cv::KeyPoint>& keypoints, const Camera& camera, const PoseToVerify& p,
+PoseVerification VerifyPose(const LocalizerOptions& options, const std::vector<cv::KeyPoint>& keypoints, const Camera& camera, const PoseToVerify& p,
                             const RenderMap& map, const cv::Mat& grey);
 
 }  // namespace dnd::internal

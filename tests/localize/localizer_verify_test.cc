@@ -7,6 +7,7 @@
 #include <gtest/gtest.h>
 
 #include "localize/internal/pose_steps.h"
+#include "localize/internal/rival.h"
 #include "tests/localize/pose_test_util.h"
 
 namespace dnd {
@@ -42,7 +43,7 @@ TEST(LocaliserVerify, InliersInUnder15PercentOfTheKeypointCellsAreRefused) {
     const std::vector<Eigen::Vector3d> no_points;
     internal::PoseToVerify p{Rigid3d(), 60, Eigen::Matrix<double, 6, 6>::Zero(), &pixels, &inliers, &no_pixels,
                              &no_points, {}};
-    return internal::VerifyPose(options, options.pose, keypoints, camera, p, internal::RenderMap{}, cv::Mat())
+    return internal::VerifyPose(options, keypoints, camera, p, internal::RenderMap{}, cv::Mat())
         .spread_score;
   };
   EXPECT_NEAR(score(6), (6.0 / 48) / 0.3, 1e-12);  // 0.125 of the cells: small seed 3 sfm's 0.63 m pose
@@ -61,31 +62,52 @@ TEST(LocaliserVerify, StandardiseByMedianAndMad) {
   EXPECT_EQ(flat, (std::vector<double>{0, 0, 0}));
 }
 
+// A pose, 60 exact correspondences it explains, and 30 of another place 3 m to its
+// side, merged as the first correspondences of one query.
+struct PoseAndPlaceElsewhere {
+  Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
+  Rigid3d pose, elsewhere;
+  test::Correspondences own;
+  std::vector<Eigen::Vector2d> pixels;
+  std::vector<Eigen::Vector3d> points;
+
+  explicit PoseAndPlaceElsewhere(uint64_t seed) {
+    std::mt19937_64 rng(seed);
+    pose = test::RandomPose(rng);
+    elsewhere = pose;
+    elsewhere.translation += Eigen::Vector3d(0, 3.0, 0);
+    own = test::MakeCorrespondences(camera, pose, 60, 0.0, 0.2, rng);
+    const test::Correspondences other = test::MakeCorrespondences(camera, elsewhere, 30, 0.0, 0.2, rng);
+    pixels = own.pixels;
+    points = own.points_in_world;
+    pixels.insert(pixels.end(), other.pixels.begin(), other.pixels.end());
+    points.insert(points.end(), other.points_in_world.begin(), other.points_in_world.end());
+  }
+};
+
 TEST(LocaliserVerify, ARepeatedPlaceIsTheCompetitorAndSetsTheConfidence) {
-  const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
-  std::mt19937_64 rng(4);
-  const Rigid3d pose = test::RandomPose(rng);
-  Rigid3d elsewhere = pose;
-  elsewhere.translation += Eigen::Vector3d(0, 3.0, 0);
-  const test::Correspondences own = test::MakeCorrespondences(camera, pose, 60, 0.0, 0.2, rng);
-  const test::Correspondences other = test::MakeCorrespondences(camera, elsewhere, 30, 0.0, 0.2, rng);
-  std::vector<Eigen::Vector2d> pixels = own.pixels;
-  std::vector<Eigen::Vector3d> points = own.points_in_world;
-  pixels.insert(pixels.end(), other.pixels.begin(), other.pixels.end());
-  points.insert(points.end(), other.points_in_world.begin(), other.points_in_world.end());
+  const PoseAndPlaceElsewhere s(4);
+  const Camera& camera = s.camera;
+  const Rigid3d& pose = s.pose;
+  const test::Correspondences& own = s.own;
   const LocalizerOptions options;
   const std::vector<char> inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
-  internal::PoseToVerify p{pose, 60, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers, &pixels, &points, {}};
+  internal::PoseToVerify p{pose, 60, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers, &s.pixels, &s.points, {}};
+  // Active search re-matched 45 points around the other place against the pose's 60.
+  p.elsewhere = internal::Rival{true, s.elsewhere, 45, 60};
   std::vector<cv::KeyPoint> keypoints;
-  for (const Eigen::Vector2d& px : pixels) keypoints.emplace_back(cv::Point2f(px.x(), px.y()), 1.f);
+  for (const Eigen::Vector2d& px : s.pixels) keypoints.emplace_back(cv::Point2f(px.x(), px.y()), 1.f);
   const PoseVerification v =
-      internal::VerifyPose(options, options.pose, keypoints, camera, p, internal::RenderMap{}, cv::Mat());
+      internal::VerifyPose(options, keypoints, camera, p, internal::RenderMap{}, cv::Mat());
   EXPECT_TRUE(v.checked);
   EXPECT_EQ(v.pose_inliers_first, 60);
   EXPECT_EQ(v.competitor_kind, "elsewhere");
-  EXPECT_EQ(v.competitor_inliers, 30);
+  EXPECT_EQ(v.competitor_inliers, 45);
+  EXPECT_EQ(v.competitor_pose_inliers, 60);
   EXPECT_NEAR(v.competitor_distance_m, 3.0, 0.01);
-  EXPECT_NEAR(v.competitor_score, 0.5, 1e-9);  // 1 - 30 / 60
+  // (60 - 45) / sqrt(105) = 1.46 sigma, under the one-sided 1.645.
+  EXPECT_NEAR(v.competitor_score, 0.5 + (15 / std::sqrt(105.0) - 1.645) / 3.29, 1e-9);
+  EXPECT_LT(v.competitor_score, options.verification.min_confidence);
   EXPECT_DOUBLE_EQ(v.inlier_score, 1.0);       // 60 >= good_inliers (40)
   EXPECT_DOUBLE_EQ(v.covariance_score, 1.0);   // zero covariance
   EXPECT_EQ(v.render_score, -1);               // no image: not checked
@@ -125,7 +147,7 @@ TEST(LocaliserVerify, ARivalScoresByItsPoissonMargin) {
   const internal::PoseToVerify p = s.ToVerify(80, internal::Rival{true, s.rival_pose, 64, 100});
   PoseVerification v;
   const LocalizerOptions options;
-  internal::CheckCompetitor(options, options.pose, s.camera, p, &v);
+  internal::CheckCompetitor(options, s.camera, p, &v);
   EXPECT_EQ(v.competitor_kind, "rival");
   // (100 - 64) / sqrt(164) = 2.81 sigma, over 3.29 for a full score.
   EXPECT_NEAR(v.competitor_score, (100 - 64) / std::sqrt(164.0) / 3.29, 1e-9);
@@ -139,7 +161,7 @@ TEST(LocaliserVerify, AWellSupportedPoseIsRefusedOnlyByARivalThatReMatchesMore) 
     const internal::PoseToVerify p = s.ToVerify(num_inliers, internal::Rival{true, s.rival_pose, rival_count, 100});
     PoseVerification v;
     v.spread = spread;
-    internal::CheckCompetitor(options, options.pose, s.camera, p, &v);
+    internal::CheckCompetitor(options, s.camera, p, &v);
     EXPECT_EQ(v.rival_inliers, rival_count);
     EXPECT_EQ(v.rival_pose_inliers, 100);
     EXPECT_NEAR(v.rival_distance_m, 1.0, 1e-9);
@@ -165,7 +187,7 @@ TEST(LocaliserVerify, ASlideRivalRefusesEvenAWeakPoseOnlyByReMatchingMore) {
     const internal::PoseToVerify p = s.ToVerify(30, excluded, slid);
     PoseVerification v;
     v.spread = 0.4;
-    internal::CheckCompetitor(options, options.pose, s.camera, p, &v);
+    internal::CheckCompetitor(options, s.camera, p, &v);
     return v;
   };
   const double z = (100 - 90) / std::sqrt(190.0);
@@ -189,39 +211,64 @@ TEST(LocaliserVerify, ASlideRivalRefusesEvenAWeakPoseOnlyByReMatchingMore) {
   EXPECT_NEAR(both.competitor_score, more.rival_score, 1e-9);
 }
 
-TEST(LocaliserVerify, ACompetitorFarFromEveryDatabaseCameraIsNoCompetitor) {
+TEST(LocaliserVerify, ACompetitorElsewhereScoresByItsReMatchedPointsAndFarFromEveryDatabaseCameraIsNone) {
   const Camera camera = Camera::Pinhole(640, 480, 500, 500, 320, 240);
   std::mt19937_64 rng(4);
   const Rigid3d pose = test::RandomPose(rng);
   const LocalizerOptions options;  // competitor_max_database_distance_m = 10
-  auto competitor = [&](double offset_m) {
+  std::mt19937_64 local(5);
+  const test::Correspondences own = test::MakeCorrespondences(camera, pose, 60, 0.0, 0.2, local);
+  const std::vector<char> inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
+  // The only database camera sits at the pose.
+  const std::vector<Eigen::Vector3d> centers = {CameraCenterInWorld(pose)};
+  auto competitor = [&](double offset_m, int its_count, int pose_count) {
     Rigid3d elsewhere = pose;
     elsewhere.translation += Eigen::Vector3d(0, offset_m, 0);
-    std::mt19937_64 local(5);
-    const test::Correspondences own = test::MakeCorrespondences(camera, pose, 60, 0.0, 0.2, local);
-    const test::Correspondences other = test::MakeCorrespondences(camera, elsewhere, 30, 0.0, 0.2, local);
-    std::vector<Eigen::Vector2d> pixels = own.pixels;
-    std::vector<Eigen::Vector3d> points = own.points_in_world;
-    pixels.insert(pixels.end(), other.pixels.begin(), other.pixels.end());
-    points.insert(points.end(), other.points_in_world.begin(), other.points_in_world.end());
-    const std::vector<char> inliers = internal::InlierMask(camera, pose, own.pixels, own.points_in_world, 6.0);
-    // The only database camera sits at the pose.
-    const std::vector<Eigen::Vector3d> centers = {CameraCenterInWorld(pose)};
-    internal::PoseToVerify p{pose, 60, Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers, &pixels,
-                             &points, {}, &centers};
+    internal::PoseToVerify p{pose,     60,      Eigen::Matrix<double, 6, 6>::Zero(), &own.pixels, &inliers,
+                             &own.pixels, &own.points_in_world, {}, &centers};
+    p.elsewhere = internal::Rival{true, elsewhere, its_count, pose_count};
     PoseVerification v;
-    internal::CheckCompetitor(options, options.pose, camera, p, &v);
+    v.spread = 0.5;  // well supported: 60 inliers over half the cells
+    internal::CheckCompetitor(options, camera, p, &v);
     return v;
   };
-  const PoseVerification near = competitor(3.0);
-  EXPECT_EQ(near.competitor_kind, "elsewhere");
-  EXPECT_EQ(near.competitor_inliers, 30);
-  EXPECT_NEAR(near.competitor_score, 0.5, 1e-9);
+  // As many re-matched points as the pose: refused, however well it is supported
+  // (the twin front); far fewer: no doubt.
+  const PoseVerification tie = competitor(3.0, 100, 100);
+  EXPECT_EQ(tie.competitor_kind, "elsewhere");
+  EXPECT_EQ(tie.competitor_inliers, 100);
+  EXPECT_EQ(tie.competitor_pose_inliers, 100);
+  EXPECT_DOUBLE_EQ(tie.competitor_score, 0.0);  // 0.5 - 1.645 / 3.29
+  EXPECT_DOUBLE_EQ(tie.elsewhere_score, 0.0);
+  EXPECT_EQ(tie.pose_inliers_first, 60);
+  const PoseVerification fewer = competitor(3.0, 10, 112);  // venue q20/000002
+  EXPECT_DOUBLE_EQ(fewer.competitor_score, 1.0);
+  EXPECT_NEAR(fewer.elsewhere_score, 1.0, 1e-9);
+  const PoseVerification between = competitor(3.0, 64, 100);
+  EXPECT_NEAR(between.competitor_score, 0.5 + ((100 - 64) / std::sqrt(164.0) - 1.645) / 3.29, 1e-9);
   // The same place 15 m away: outside the venue's cameras, ignored.
-  const PoseVerification far = competitor(15.0);
+  const PoseVerification far = competitor(15.0, 100, 100);
   EXPECT_EQ(far.competitor_kind, "");
   EXPECT_EQ(far.competitor_inliers, 0);
   EXPECT_DOUBLE_EQ(far.competitor_score, 1.0);
+}
+
+TEST(LocaliserVerify, ThePlaceElsewhereIsFoundOnTheCorrespondencesThePoseDoesNotExplain) {
+  const PoseAndPlaceElsewhere s(6);
+  const LocalizerOptions options;
+  std::vector<Eigen::Vector2d> rest_pixels;
+  std::vector<Eigen::Vector3d> rest_points;
+  const std::optional<Rigid3d> found = internal::FindElsewhere(options, options.pose, s.camera, s.pixels, s.points,
+                                                               s.pose, &rest_pixels, &rest_points);
+  ASSERT_TRUE(found.has_value());
+  EXPECT_LT(CenterErrorM(*found, s.elsewhere), 0.05);
+  EXPECT_EQ(rest_pixels.size(), 30u);
+  // Nothing but the pose's own correspondences: no place elsewhere.
+  rest_pixels.clear();
+  rest_points.clear();
+  EXPECT_FALSE(internal::FindElsewhere(options, options.pose, s.camera, s.own.pixels, s.own.points_in_world, s.pose,
+                                       &rest_pixels, &rest_points)
+                   .has_value());
 }
 
 }  // namespace
