@@ -480,6 +480,8 @@ class LocalizerImpl : public Localizer {
       rival = internal::SearchRival(options_, pose_options, camera, match, first.pixels, first.points_in_world,
                                     chosen, search);
     }
+    const internal::Rival elsewhere = internal::SearchElsewhere(options_, pose_options, camera, match, first.pixels,
+                                                                first.points_in_world, chosen.pose);
     result.num_matches = static_cast<int>(chosen.pixels.size());
     result.active_search_rounds = chosen.rounds;
     result.active_search_matches = chosen.matches;
@@ -501,7 +503,7 @@ class LocalizerImpl : public Localizer {
                                 options_.min_inlier_ratio));
     }
     // 6. Verification: is this the place, and is the pose determined?
-    Verify(query, chosen, first, rival, &result);
+    Verify(query, chosen, first, rival, elsewhere, &result);
     if (result.confidence < options_.verification.min_confidence) {
       result.refused_pose_valid = true;
       result.refused_pose = result.cam_from_world;
@@ -514,13 +516,13 @@ class LocalizerImpl : public Localizer {
   // PoseVerificationOptions' checks on the registered pose of `chosen` (in `result`).
   void Verify(const QueryContext& query, const internal::Hypothesis& chosen,
               const internal::GatheredCorrespondences& first, const internal::Rivals& rival,
-              LocalizationResult* result) const {
+              const internal::Rival& elsewhere, LocalizationResult* result) const {
     Timer stage;
     const std::vector<char> final_inliers = internal::InlierMask(*query.camera, result->cam_from_world, chosen.pixels,
                                                                  chosen.points, options_.pose.ransac.max_error);
     const internal::PoseToVerify to_verify{result->cam_from_world, result->num_inliers, result->covariance,
                                            &chosen.pixels, &final_inliers, &first.pixels, &first.points_in_world,
-                                           rival.excluded, &image_centers_, rival.slid, rival.elsewhere};
+                                           rival.excluded, &image_centers_, rival.slid, elsewhere};
     result->verification =
         internal::VerifyPose(options_, query.features->keypoints, *query.camera, to_verify,
                              {map_.get(), &database_, &image_centers_}, query.render_grey);

@@ -123,23 +123,13 @@ Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& p
                    const MatchAround& match, const std::vector<Eigen::Vector2d>& pixels,
                    const std::vector<Eigen::Vector3d>& points, const Hypothesis& chosen, bool chosen_searched) {
   const PoseVerificationOptions& vo = options.verification;
-  enum Kind : char { kExcluded, kSlid, kElsewhere };
+  enum Kind : char { kExcluded, kSlid };
   std::vector<Hypothesis> challengers;
   std::vector<Kind> kinds;  // per challenger
   if (const std::optional<Rigid3d> other = FindRival(options, pose_options, camera, pixels, points, chosen.pose)) {
     challengers.push_back(
         {*other, pixels, points, InlierMask(camera, *other, pixels, points, options.pose.ransac.max_error), {}});
     kinds.push_back(kExcluded);
-  }
-  {
-    Hypothesis h;
-    if (const std::optional<Rigid3d> other =
-            FindElsewhere(options, pose_options, camera, pixels, points, chosen.pose, &h.pixels, &h.points)) {
-      h.pose = *other;
-      h.inliers = InlierMask(camera, h.pose, h.pixels, h.points, options.pose.ransac.max_error);
-      challengers.push_back(std::move(h));
-      kinds.push_back(kElsewhere);
-    }
   }
   std::vector<Eigen::Vector2d> inlier_pixels;
   std::vector<Eigen::Vector3d> inlier_points;
@@ -166,20 +156,35 @@ Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& p
         RotationErrorDeg(challenger.pose, own.pose) <= vo.competitor_min_rotation_deg) {
       continue;
     }
-    if (kinds[k] == kElsewhere) {
-      // Kept inliers include the first correspondences, which favour the place
-      // retrieval gave more images of (the twin fronts: 381 against 264 for two
-      // places that look the same); what each re-matches at its own pose does not.
-      best.elsewhere = Rival{true, challenger.pose, ReMatchedSupport(options, camera, match, challenger.pose),
-                             ReMatchedSupport(options, camera, match, own.pose)};
-      continue;
-    }
     Rival& kind = kinds[k] == kSlid ? best.slid : best.excluded;
     if (!kind.found || challenger.kept_inliers > kind.inliers) {
       kind = Rival{true, challenger.pose, challenger.kept_inliers, own.kept_inliers};
     }
   }
   return best;
+}
+
+Rival SearchElsewhere(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
+                      const MatchAround& match, const std::vector<Eigen::Vector2d>& pixels,
+                      const std::vector<Eigen::Vector3d>& points, const Rigid3d& pose) {
+  Hypothesis elsewhere;
+  const std::optional<Rigid3d> found =
+      FindElsewhere(options, pose_options, camera, pixels, points, pose, &elsewhere.pixels, &elsewhere.points);
+  if (!found) return {};
+  elsewhere.pose = *found;
+  elsewhere.inliers =
+      InlierMask(camera, elsewhere.pose, elsewhere.pixels, elsewhere.points, options.pose.ransac.max_error);
+  SearchAround(options, pose_options, camera, match, &elsewhere);
+  const PoseVerificationOptions& vo = options.verification;
+  if (CenterErrorM(elsewhere.pose, pose) <= vo.competitor_min_distance_m &&
+      RotationErrorDeg(elsewhere.pose, pose) <= vo.competitor_min_rotation_deg) {
+    return {};
+  }
+  // Not the kept inliers: those include the first correspondences, which favour the
+  // place retrieval gave more images of (the twin fronts: 381 against 264 for two
+  // places that look the same); what each re-matches at its own pose does not.
+  return Rival{true, elsewhere.pose, ReMatchedSupport(options, camera, match, elsewhere.pose),
+               ReMatchedSupport(options, camera, match, pose)};
 }
 
 }  // namespace dnd::internal

@@ -1,7 +1,9 @@
 #pragma once
-// The rival of a pose: the best other minimum of the reprojection cost on the same
-// merged correspondences (PoseVerificationOptions::find_rival), searched by active
-// search like the pose, so that the verification can compare what each re-matches.
+// The poses that compete with a pose, each searched by active search like it, so
+// that the verification can compare what each re-matches: the rival, the best other
+// minimum of the reprojection cost on the same merged correspondences
+// (PoseVerificationOptions::find_rival), and the competitor elsewhere, the place the
+// correspondences the pose does not explain fit (always looked for).
 #include <optional>
 #include <vector>
 
@@ -27,9 +29,8 @@ struct Rival {
 // from a slide start is a point of the valley the verification placed there, always
 // available, so it refuses a pose only by re-matching more points than it.
 struct Rivals {
-  Rival excluded;   // FindRival's
-  Rival slid;       // the best of the SlideStarts'
-  Rival elsewhere;  // FindElsewhere's
+  Rival excluded;  // FindRival's
+  Rival slid;      // the best of the SlideStarts'
 };
 
 // The best pose beyond the verification's competitor distance or rotation from
@@ -75,12 +76,19 @@ std::vector<Rigid3d> SlideStarts(const Rigid3d& pose, const std::vector<Eigen::V
 // when `chosen_searched` is false, so that both counts are of re-matched points).
 // Neither replaces the pose: a rival that re-matches more is no better evidence for
 // itself than for the pose (on `small`, taking it registered two poses 1.4 m off
-// that were otherwise refused). FindElsewhere's pose is searched the same way
-// (Rivals::elsewhere): counted on the first correspondences, a place whose few
-// matches were all the retrieval gave it would be weighed against the pose before
-// either re-matched (venue q20/000002: 11 against 12 there, 10 against 112 after).
+// that were otherwise refused).
 Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
                    const MatchAround& match, const std::vector<Eigen::Vector2d>& pixels,
                    const std::vector<Eigen::Vector3d>& points, const Hypothesis& chosen, bool chosen_searched);
+
+// FindElsewhere's pose, searched by active search, against `pose`: each counted by
+// what active search re-matches at its final pose (the correspondences found at
+// the final radius that it explains at the active-search threshold). Counted on
+// the first correspondences, a place whose few matches were all the retrieval gave
+// it would be weighed before either re-matched (venue q20/000002: 11 against 12
+// there, 10 against 112 re-matched). Not found: Rival::found false.
+Rival SearchElsewhere(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
+                      const MatchAround& match, const std::vector<Eigen::Vector2d>& pixels,
+                      const std::vector<Eigen::Vector3d>& points, const Rigid3d& pose);
 
 }  // namespace dnd::internal

@@ -148,8 +148,8 @@ void CheckRender(const PoseVerificationOptions& o, const RenderMap& render_map, 
   v->render_score = Clamp01((v->render_agreement - o.render_chance) / (o.render_good - o.render_chance));
 }
 
-PoseVerification VerifyPose(const LocalizerOptions& options, const std::vector<cv::KeyPoint>& keypoints, const Camera& camera, const PoseToVerify& p,
-                            const RenderMap& map, const cv::Mat& grey) {
+PoseVerification VerifyPose(const LocalizerOptions& options, const std::vector<cv::KeyPoint>& keypoints,
+                            const Camera& camera, const PoseToVerify& p, const RenderMap& map, const cv::Mat& grey) {
   const PoseVerificationOptions& o = options.verification;
   PoseVerification v;
   v.checked = true;

@@ -41,7 +41,7 @@ struct PoseToVerify {
   // Null: no such bound.
   const std::vector<Eigen::Vector3d>* database_centers = nullptr;
   Rival slid_rival;  // Rivals::slid: refuses only by re-matching more than the pose
-  Rival elsewhere;   // Rivals::elsewhere: never given the well-supported pose's allowance
+  Rival elsewhere;   // SearchElsewhere's: never given the well-supported pose's allowance
 };
 
 // Share of the grid cells holding a query keypoint that also hold an inlier (a
@@ -66,7 +66,7 @@ void CheckRender(const PoseVerificationOptions& o, const RenderMap& map, const C
                  const cv::Mat& grey, PoseVerification* v);
 
 // All the checks, and the confidence with the check that gave it.
-PoseVerification VerifyPose(const LocalizerOptions& options, const std::vector<cv::KeyPoint>& keypoints, const Camera& camera, const PoseToVerify& p,
-                            const RenderMap& map, const cv::Mat& grey);
+PoseVerification VerifyPose(const LocalizerOptions& options, const std::vector<cv::KeyPoint>& keypoints,
+                            const Camera& camera, const PoseToVerify& p, const RenderMap& map, const cv::Mat& grey);
 
 }  // namespace dnd::internal

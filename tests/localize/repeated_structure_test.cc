@@ -102,6 +102,11 @@ TEST_F(RepeatedStructureTest, WrongFrontIsRefusedNotRegistered) {
   const Outcome plain = Run(CloseUps(), unverified);
   EXPECT_GE(plain.wrong, 1) << plain.log;
   EXPECT_GE(verified.refused_ambiguous, plain.wrong) << verified.log;
+  // The other front is the competitor elsewhere, not the rival: `--no-rival` keeps it.
+  LocalizerOptions no_rival;
+  no_rival.verification.find_rival = false;
+  const Outcome without_rival = Run(CloseUps(), no_rival);
+  EXPECT_EQ(without_rival.wrong, 0) << without_rival.log;
 }
 
 // From the corridor's centre the view holds a front and its surroundings: the
