@@ -480,8 +480,6 @@ class LocalizerImpl : public Localizer {
       rival = internal::SearchRival(options_, pose_options, camera, match, first.pixels, first.points_in_world,
                                     chosen, search);
     }
-    const internal::Rival elsewhere = internal::SearchElsewhere(options_, pose_options, camera, match, first.pixels,
-                                                                first.points_in_world, chosen.pose);
     result.num_matches = static_cast<int>(chosen.pixels.size());
     result.active_search_rounds = chosen.rounds;
     result.active_search_matches = chosen.matches;
@@ -493,6 +491,7 @@ class LocalizerImpl : public Localizer {
       return finish(fmt::format("too few inliers ({} < {}; active search found no more)", ransac.num_inliers,
                                 options_.min_inliers));
     }
+    const Rigid3d searched_pose = chosen.pose;  // FinishPose refines it once more
     FinishPose(camera, &chosen, &result);
     if (result.num_inliers < options_.min_inliers) {
       return finish(
@@ -502,6 +501,12 @@ class LocalizerImpl : public Localizer {
       return finish(fmt::format("inlier ratio {:.3f} below {:.3f}", result.inlier_ratio,
                                 options_.min_inlier_ratio));
     }
+    // The competitor elsewhere, only for a pose the checks above kept: its active
+    // search is work a refused pose need not pay.
+    stage.Restart();
+    const internal::Rival elsewhere = internal::SearchElsewhere(options_, pose_options, camera, match, first.pixels,
+                                                                first.points_in_world, searched_pose);
+    result.timing_ms["active_search"] += stage.ElapsedMs();
     // 6. Verification: is this the place, and is the pose determined?
     Verify(query, chosen, first, rival, elsewhere, &result);
     if (result.confidence < options_.verification.min_confidence) {

@@ -9,12 +9,15 @@
 
 namespace dnd::internal {
 
+double SearchRadiusPx(const Camera& camera, double angle_deg) {
+  return 0.5 * (camera.FocalX() + camera.FocalY()) * std::tan(angle_deg * M_PI / 180.0);
+}
+
 void SearchAround(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options, const Camera& camera,
                   const MatchAround& match, Hypothesis* h) {
   const ActiveSearchOptions& as = options.active_search;
-  const double focal_px = 0.5 * (camera.FocalX() + camera.FocalY());
-  const double initial_radius_px = focal_px * std::tan(as.initial_radius_deg * M_PI / 180.0);
-  const double final_radius_px = focal_px * std::tan(as.radius_deg * M_PI / 180.0);
+  const double initial_radius_px = SearchRadiusPx(camera, as.initial_radius_deg);
+  const double final_radius_px = SearchRadiusPx(camera, as.radius_deg);
   h->kept_inliers = CountInliers(camera, h->pose, h->pixels, h->points, as.ransac_px);
   for (int round = 0; round < as.rounds; ++round) {
     std::vector<Eigen::Vector2d> as_pixels;

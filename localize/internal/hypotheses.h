@@ -31,6 +31,9 @@ struct Hypothesis {
 using MatchAround = std::function<void(const Rigid3d& cam_from_world, double radius_px,
                                        std::vector<Eigen::Vector2d>* pixels, std::vector<Eigen::Vector3d>* points)>;
 
+// An active-search window given as an angle, in pixels of `camera` (mean focal).
+double SearchRadiusPx(const Camera& camera, double angle_deg);
+
 // Up to options.active_search.rounds rounds: re-match around the hypothesis (the
 // radius halving from the initial one down to the final one), LO-RANSAC and
 // refinement on the new set; a round is kept only when it explains more

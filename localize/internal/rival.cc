@@ -1,19 +1,48 @@
 #include "localize/internal/rival.h"
 
 #include <algorithm>
-#include <cmath>
 #include <string>
 
 #include "localize/internal/pose_steps.h"
 
 namespace dnd::internal {
 
+namespace {
+
+// Within the competitor distance and rotation of each other: the same place.
+bool SamePlace(const PoseVerificationOptions& o, const Rigid3d& a, const Rigid3d& b) {
+  return CenterErrorM(a, b) <= o.competitor_min_distance_m && RotationErrorDeg(a, b) <= o.competitor_min_rotation_deg;
+}
+
+// The pose `ransac_options`' RANSAC finds on these correspondences, refined twice,
+// kept when it has at least `weakest` inliers before and after and its refinement
+// stays away from `pose`.
+std::optional<Rigid3d> RefinedPoseAwayFrom(const LocalizerOptions& options, const AbsolutePoseOptions& ransac_options,
+                                           const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
+                                           const std::vector<Eigen::Vector3d>& points, const Rigid3d& pose,
+                                           int weakest) {
+  const AbsolutePoseReport found = EstimateAbsolutePose(camera, pixels, points, ransac_options);
+  if (!found.success || found.num_inliers < weakest) return std::nullopt;
+  Rigid3d other = found.cam_from_world;
+  std::vector<char> inliers = found.inlier_mask;
+  PoseRefinementReport refined;
+  std::string why;
+  if (!RefineTwice(camera, pixels, points, options.pose.ransac.max_error, options.refinement, &other, &inliers,
+                   &refined, &why)) {
+    return std::nullopt;
+  }
+  if (SamePlace(options.verification, other, pose)) return std::nullopt;
+  if (std::count(inliers.begin(), inliers.end(), 1) < weakest) return std::nullopt;
+  return other;
+}
+
+}  // namespace
+
 std::optional<Rigid3d> FindRival(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options,
                                  const Camera& camera, const std::vector<Eigen::Vector2d>& pixels,
                                  const std::vector<Eigen::Vector3d>& points, const Rigid3d& pose) {
   const PoseVerificationOptions& o = options.verification;
-  const double threshold_px = options.pose.ransac.max_error;
-  const int own = CountInliers(camera, pose, pixels, points, threshold_px);
+  const int own = CountInliers(camera, pose, pixels, points, options.pose.ransac.max_error);
   const int weakest = std::max(o.competitor_min_inliers, own / 2);
   if (static_cast<int>(pixels.size()) < weakest) return std::nullopt;
   AbsolutePoseOptions elsewhere = pose_options;
@@ -23,21 +52,7 @@ std::optional<Rigid3d> FindRival(const LocalizerOptions& options, const Absolute
   elsewhere.excluded_pose = pose;
   elsewhere.exclusion_center_distance_m = o.competitor_min_distance_m;
   elsewhere.exclusion_rotation_deg = o.competitor_min_rotation_deg;
-  const AbsolutePoseReport other = EstimateAbsolutePose(camera, pixels, points, elsewhere);
-  if (!other.success || other.num_inliers < weakest) return std::nullopt;
-  Rigid3d rival = other.cam_from_world;
-  std::vector<char> inliers = other.inlier_mask;
-  PoseRefinementReport refined;
-  std::string why;
-  if (!RefineTwice(camera, pixels, points, threshold_px, options.refinement, &rival, &inliers, &refined, &why)) {
-    return std::nullopt;
-  }
-  if (CenterErrorM(rival, pose) <= o.competitor_min_distance_m &&
-      RotationErrorDeg(rival, pose) <= o.competitor_min_rotation_deg) {
-    return std::nullopt;
-  }
-  if (std::count(inliers.begin(), inliers.end(), 1) < weakest) return std::nullopt;
-  return rival;
+  return RefinedPoseAwayFrom(options, elsewhere, camera, pixels, points, pose, weakest);
 }
 
 std::optional<Rigid3d> FindElsewhere(const LocalizerOptions& options, const AbsolutePoseOptions& pose_options,
@@ -46,8 +61,7 @@ std::optional<Rigid3d> FindElsewhere(const LocalizerOptions& options, const Abso
                                      std::vector<Eigen::Vector2d>* rest_pixels,
                                      std::vector<Eigen::Vector3d>* rest_points) {
   const PoseVerificationOptions& o = options.verification;
-  const double threshold_px = options.pose.ransac.max_error;
-  const std::vector<char> explained = InlierMask(camera, pose, pixels, points, threshold_px);
+  const std::vector<char> explained = InlierMask(camera, pose, pixels, points, options.pose.ransac.max_error);
   for (size_t i = 0; i < explained.size(); ++i) {
     if (explained[i]) continue;
     rest_pixels->push_back(pixels[i]);
@@ -58,22 +72,8 @@ std::optional<Rigid3d> FindElsewhere(const LocalizerOptions& options, const Abso
   rest_options.ransac.seed = pose_options.ransac.seed + 15485863ull;
   rest_options.ransac.max_alternatives = 0;
   rest_options = WithIterationCap(rest_options, o.competitor_min_inliers, rest_pixels->size());
-  const AbsolutePoseReport rest = EstimateAbsolutePose(camera, *rest_pixels, *rest_points, rest_options);
-  if (!rest.success || rest.num_inliers < o.competitor_min_inliers) return std::nullopt;
-  Rigid3d elsewhere = rest.cam_from_world;
-  std::vector<char> inliers = rest.inlier_mask;
-  PoseRefinementReport refined;
-  std::string why;
-  if (!RefineTwice(camera, *rest_pixels, *rest_points, threshold_px, options.refinement, &elsewhere, &inliers,
-                   &refined, &why)) {
-    return std::nullopt;
-  }
-  if (CenterErrorM(elsewhere, pose) <= o.competitor_min_distance_m &&
-      RotationErrorDeg(elsewhere, pose) <= o.competitor_min_rotation_deg) {
-    return std::nullopt;
-  }
-  if (std::count(inliers.begin(), inliers.end(), 1) < o.competitor_min_inliers) return std::nullopt;
-  return elsewhere;
+  return RefinedPoseAwayFrom(options, rest_options, camera, *rest_pixels, *rest_points, pose,
+                             o.competitor_min_inliers);
 }
 
 std::vector<Rigid3d> SlideStarts(const Rigid3d& pose, const std::vector<Eigen::Vector3d>& points_in_world,
@@ -109,12 +109,10 @@ namespace {
 // `pose` explains at the active-search threshold.
 int ReMatchedSupport(const LocalizerOptions& options, const Camera& camera, const MatchAround& match,
                      const Rigid3d& pose) {
-  const ActiveSearchOptions& as = options.active_search;
-  const double focal_px = 0.5 * (camera.FocalX() + camera.FocalY());
   std::vector<Eigen::Vector2d> pixels;
   std::vector<Eigen::Vector3d> points;
-  match(pose, focal_px * std::tan(as.radius_deg * M_PI / 180.0), &pixels, &points);
-  return CountInliers(camera, pose, pixels, points, as.ransac_px);
+  match(pose, SearchRadiusPx(camera, options.active_search.radius_deg), &pixels, &points);
+  return CountInliers(camera, pose, pixels, points, options.active_search.ransac_px);
 }
 
 }  // namespace
@@ -152,10 +150,7 @@ Rivals SearchRival(const LocalizerOptions& options, const AbsolutePoseOptions& p
     Hypothesis& challenger = challengers[k];
     SearchAround(options, pose_options, camera, match, &challenger);
     if (kinds[k] == kSlid && challenger.rounds == 0) continue;
-    if (CenterErrorM(challenger.pose, own.pose) <= vo.competitor_min_distance_m &&
-        RotationErrorDeg(challenger.pose, own.pose) <= vo.competitor_min_rotation_deg) {
-      continue;
-    }
+    if (SamePlace(vo, challenger.pose, own.pose)) continue;
     Rival& kind = kinds[k] == kSlid ? best.slid : best.excluded;
     if (!kind.found || challenger.kept_inliers > kind.inliers) {
       kind = Rival{true, challenger.pose, challenger.kept_inliers, own.kept_inliers};
@@ -175,11 +170,7 @@ Rival SearchElsewhere(const LocalizerOptions& options, const AbsolutePoseOptions
   elsewhere.inliers =
       InlierMask(camera, elsewhere.pose, elsewhere.pixels, elsewhere.points, options.pose.ransac.max_error);
   SearchAround(options, pose_options, camera, match, &elsewhere);
-  const PoseVerificationOptions& vo = options.verification;
-  if (CenterErrorM(elsewhere.pose, pose) <= vo.competitor_min_distance_m &&
-      RotationErrorDeg(elsewhere.pose, pose) <= vo.competitor_min_rotation_deg) {
-    return {};
-  }
+  if (SamePlace(options.verification, elsewhere.pose, pose)) return {};
   // Not the kept inliers: those include the first correspondences, which favour the
   // place retrieval gave more images of (the twin fronts: 381 against 264 for two
   // places that look the same); what each re-matches at its own pose does not.
