@@ -54,6 +54,10 @@ struct MvsOptions {
   // seen by num_best_views of them at a useful triangulation angle.
   int num_neighbors = 5;
   double min_triangulation_angle_deg = 2.0;  // pairs with less are poor neighbours
+  // A candidate neighbour counts less at a point that a chosen one sees from within
+  // this angle (the product of angle / this over the chosen ones, capped at 1), so
+  // that the neighbours do not all lie along one baseline (0 = off).
+  double neighbor_diversity_deg = 2.0;
   // Fallback depth range when a view has neither a range nor sparse points, metres.
   double min_depth = 0.2;
   double max_depth = 20.0;

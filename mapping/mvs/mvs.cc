@@ -23,6 +23,8 @@ bool MvsOptions::Check(std::string* why) const {
   if (num_neighbors < 1 || num_neighbors > 16) return fail("num_neighbors must be in [1, 16]");
   if (min_triangulation_angle_deg < 0 || min_triangulation_angle_deg >= 90)
     return fail("min_triangulation_angle_deg must be in [0, 90)");
+  if (!(neighbor_diversity_deg >= 0 && neighbor_diversity_deg < 90))
+    return fail("neighbor_diversity_deg must be in [0, 90)");
   if (!(min_depth > 0) || !(max_depth > min_depth)) return fail("need 0 < min_depth < max_depth");
   if (window_radius < 1 || window_step < 1 || window_step > window_radius)
     return fail("need window_radius >= 1 and 1 <= window_step <= window_radius");

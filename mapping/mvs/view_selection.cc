@@ -26,16 +26,45 @@ double TriangulationAngle(const Eigen::Vector3d& point, const Eigen::Vector3d& c
   return std::acos(std::clamp(a.dot(b), -1.0, 1.0));
 }
 
+// One view's sighting of a point: the angle weight of the pair (reference, view)
+// at the point and the unit ray from the point to the view's centre.
+struct Sighting {
+  int view;
+  double weight;
+  Eigen::Vector3d ray;
+};
+
+// How much a candidate adds at a point that chosen neighbours already see: the
+// product, over those neighbours, of its angle to each at the point over
+// `diversity_rad` (capped at 1). Neighbours that all lie along one baseline from the
+// reference (frames of one revisit, a few centimetres apart) repeat the same
+// aliasing of a periodic texture, so their costs agree on the wrong depth, and the
+// geometric and fusion checks then agree too (Goesele et al., "Multi-View Stereo for
+// Community Photo Collections", ICCV 2007, weight the chosen views' separation the
+// same way). 0 turns the term off.
+double Diversity(const Eigen::Vector3d& ray, const std::vector<Eigen::Vector3d>& chosen_rays, double diversity_rad) {
+  if (diversity_rad <= 0) return 1.0;
+  const double cos_diversity = std::cos(diversity_rad);
+  double factor = 1.0;
+  for (const Eigen::Vector3d& other : chosen_rays) {
+    const double c = ray.dot(other);
+    if (c > cos_diversity) factor *= std::acos(std::min(c, 1.0)) / diversity_rad;
+  }
+  return factor;
+}
+
 // Greedy multi-cover over the reference's sparse points: each point wants to be
 // seen by `target` neighbours (the views its cost is averaged over), and the next
-// neighbour is the view that adds the most angle-weighted sightings of points not
-// yet covered. Ranking views by their total shared points instead picks several
-// views of the same image part and leaves the rest of the image with fewer than
-// `target` neighbours (no depth there); on the synthetic venue this raised the
-// share of pixels seen by >= 3 chosen neighbours from 0.60 to about 0.74.
-std::vector<int> GreedyCover(const std::vector<std::vector<std::pair<int, double>>>& seen_by, int num_views,
-                             int target, int max_neighbors) {
+// neighbour is the view that adds the most angle-weighted (and diversity-weighted)
+// sightings of points not yet covered. Ranking views by their total shared points
+// instead picks several views of the same image part and leaves the rest of the
+// image with fewer than `target` neighbours (no depth there); on the synthetic
+// venue this raised the share of pixels seen by >= 3 chosen neighbours from 0.60 to
+// about 0.74.
+std::vector<int> GreedyCover(const std::vector<std::vector<Sighting>>& seen_by, int num_views, int target,
+                             int max_neighbors, double diversity_rad) {
   std::vector<int> cover(seen_by.size(), 0);
+  std::vector<std::vector<Eigen::Vector3d>> chosen_rays(seen_by.size());
   std::vector<char> taken(num_views, 0);
   std::vector<int> chosen;
   double first_gain = 0.0;
@@ -45,8 +74,8 @@ std::vector<int> GreedyCover(const std::vector<std::vector<std::pair<int, double
       // Points covered already still count a little: spare views stand in for a
       // neighbour that turns out occluded at a pixel.
       const double need = cover[p] < target ? 1.0 : 0.1;
-      for (const auto& [j, w] : seen_by[p])
-        if (!taken[j]) gain[j] += need * w;
+      for (const Sighting& s : seen_by[p])
+        if (!taken[s.view]) gain[s.view] += need * s.weight * Diversity(s.ray, chosen_rays[p], diversity_rad);
     }
     int best = -1;
     for (int j = 0; j < num_views; ++j)
@@ -57,8 +86,11 @@ std::vector<int> GreedyCover(const std::vector<std::vector<std::pair<int, double
     taken[best] = 1;
     chosen.push_back(best);
     for (size_t p = 0; p < seen_by.size(); ++p)
-      for (const auto& [j, w] : seen_by[p])
-        if (j == best && w > 0) ++cover[p];
+      for (const Sighting& s : seen_by[p])
+        if (s.view == best && s.weight > 0) {
+          ++cover[p];
+          chosen_rays[p].push_back(s.ray);
+        }
   }
   return chosen;
 }
@@ -81,6 +113,7 @@ std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
   const double min_angle = options.min_triangulation_angle_deg * M_PI / 180.0;
   std::vector<std::vector<int>> neighbors(n);
   const int target = std::max(1, options.num_best_views);
+  const double diversity = options.neighbor_diversity_deg * M_PI / 180.0;
 
   // Who saw each sparse point: by id (a track), and by position, because maps
   // lifted from sensor depth have short tracks (the same surface spot seen by two
@@ -105,7 +138,7 @@ std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
   tbb::parallel_for(0, n, [&](int i) {
     const WorkingView& ref = working[i];
     if (have_points && !views[i].points_in_world.empty()) {
-      std::vector<std::vector<std::pair<int, double>>> seen_by;
+      std::vector<std::vector<Sighting>> seen_by;
       std::vector<char> sees(n);
       for (size_t k = 0; k < views[i].points_in_world.size(); ++k) {
         const Eigen::Vector3d& p = views[i].points_in_world[k];
@@ -124,15 +157,15 @@ std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
               for (const auto& [j, q] : it->second)
                 if ((q - p).squaredNorm() <= radius * radius) sees[j] = 1;
             }
-        std::vector<std::pair<int, double>> row;
+        std::vector<Sighting> row;
         for (int j = 0; j < n; ++j) {
           if (j == i || !sees[j]) continue;
           const double w = AngleWeight(TriangulationAngle(p, ref.center_in_world, working[j].center_in_world), min_angle);
-          if (w > 0) row.emplace_back(j, w);
+          if (w > 0) row.push_back({j, w, (working[j].center_in_world - p).normalized()});
         }
         if (!row.empty()) seen_by.push_back(std::move(row));
       }
-      neighbors[i] = GreedyCover(seen_by, n, target, options.num_neighbors);
+      neighbors[i] = GreedyCover(seen_by, n, target, options.num_neighbors, diversity);
       return;
     }
     // No sparse points: frustum overlap. A grid of the reference's rays at five
@@ -152,7 +185,7 @@ std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
           samples.push_back(world_from_ref * (ref.K_inv * px / inv));
         }
     }
-    std::vector<std::vector<std::pair<int, double>>> seen_by(samples.size());
+    std::vector<std::vector<Sighting>> seen_by(samples.size());
     for (int j = 0; j < n; ++j) {
       if (j == i) continue;
       const WorkingView& src = working[j];
@@ -163,10 +196,10 @@ std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
         const double u = q.x() / q.z(), v = q.y() / q.z();
         if (u < 0 || v < 0 || u > src.camera.width - 1 || v > src.camera.height - 1) continue;
         const double w = AngleWeight(TriangulationAngle(samples[k], ref.center_in_world, src.center_in_world), min_angle);
-        if (w > 0) seen_by[k].emplace_back(j, w);
+        if (w > 0) seen_by[k].push_back({j, w, (src.center_in_world - samples[k]).normalized()});
       }
     }
-    neighbors[i] = GreedyCover(seen_by, n, target, options.num_neighbors);
+    neighbors[i] = GreedyCover(seen_by, n, target, options.num_neighbors, diversity);
   });
   return neighbors;
 }

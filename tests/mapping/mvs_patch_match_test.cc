@@ -148,6 +148,45 @@ TEST(MvsPatchMatch, NeighboursBySharedPoints) {
   EXPECT_EQ(result.views[0].neighbors, (std::vector<int>{3, 1}));
 }
 
+TEST(MvsPatchMatch, NeighboursSpreadOverBaselinesRatherThanOneRevisit) {
+  // View 0 at the origin; views 1-3 a revisit 0.40-0.42 m to its right (one
+  // baseline, a centimetre apart); view 4 0.35 m above. All see the same points
+  // 4 m away. The revisit's views each have the larger angle weight, but after the
+  // first of them the others add views of the points from within 0.2 deg of it, so
+  // the second neighbour is view 4; without the diversity term the revisit takes
+  // the first three places.
+  const auto planes = test::MakePlanesScene();
+  const Camera camera = Camera::Pinhole(48, 36, 43.2, 43.2, 23.5, 17.5);
+  std::vector<test::SynthView> synth;
+  for (const Eigen::Vector3d& c : {Eigen::Vector3d(0, 0, 0), Eigen::Vector3d(0.40, 0, 0), Eigen::Vector3d(0.41, 0, 0),
+                                   Eigen::Vector3d(0.42, 0, 0), Eigen::Vector3d(0, 0.35, 0)})
+    synth.push_back(test::RenderView(planes, camera, test::LookAt(c, c + Eigen::Vector3d(0, 0, 4))));
+  auto views = test::ToMvsViews(synth);
+  for (int k = 0; k < 50; ++k) {
+    const Eigen::Vector3d p(-1.0 + 0.04 * k, 0.1 * (k % 5), 4.0);
+    for (MvsView& v : views) {
+      v.points_in_world.push_back(p);
+      v.point_ids.push_back(k);
+    }
+  }
+  MvsOptions options;
+  options.num_neighbors = 3;
+  options.num_iterations = 1;
+  options.geom_iterations = 0;
+  options.fuse = false;
+  const MvsResult spread = ComputeMvs(views, options);
+  ASSERT_EQ(spread.views[0].neighbors.size(), 3u);
+  EXPECT_GE(spread.views[0].neighbors[0], 1);
+  EXPECT_LE(spread.views[0].neighbors[0], 3);
+  EXPECT_EQ(spread.views[0].neighbors[1], 4);
+
+  options.neighbor_diversity_deg = 0;
+  const MvsResult revisit = ComputeMvs(views, options);
+  std::vector<int> first3 = revisit.views[0].neighbors;
+  std::sort(first3.begin(), first3.end());
+  EXPECT_EQ(first3, (std::vector<int>{1, 2, 3}));
+}
+
 TEST(MvsPatchMatch, BadInputThrows) {
   const auto planes = test::MakePlanesScene();
   auto views = test::ToMvsViews(test::RenderPlanesViews(2, 32, 24, 0.2, planes));
@@ -162,6 +201,10 @@ TEST(MvsPatchMatch, BadInputThrows) {
   std::string why;
   EXPECT_FALSE(options.Check(&why));
   EXPECT_THROW(ComputeMvs(views, options), InputError);
+  options = MvsOptions();
+  options.neighbor_diversity_deg = -1;
+  EXPECT_FALSE(options.Check(&why));
+  EXPECT_NE(why.find("neighbor_diversity_deg"), std::string::npos) << why;
   // One view: no neighbours, empty maps, no error.
   const MvsResult single = ComputeMvs({views[0]}, MvsOptions());
   ASSERT_EQ(single.views.size(), 1u);
