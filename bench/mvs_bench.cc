@@ -13,7 +13,8 @@
 // Usage: mvs_bench [--threads 2] [--neighbors 4] [--dataset DIR] [--max-image-size 320] [--max-views N]
 //                  [--gt-points | --map MAP] [--fusion-k K] [--fusion-rel R] [--fusion-normal-deg A] [--iterations N]
 //                  [--window-radius PX] [--window-step PX] [--geom-iterations N] [--geom-window-step PX]
-//                  [--min-texture-std S] [--neighbor-diversity DEG] [--save-stereo DIR | --load-stereo DIR]
+//                  [--min-texture-std S] [--neighbor-diversity DEG] [--min-angle DEG]
+//                  [--save-stereo DIR | --load-stereo DIR]
 //                  [--fusion-variants k:rel,k:rel,...] [--max-seen-through N] [--seen-through-margin R]
 // --save-stereo keeps the per-view maps; --load-stereo fuses saved maps instead of
 // running stereo (PINHOLE datasets within --max-image-size), so fusion variants can
@@ -571,7 +572,7 @@ int main(int argc, char** argv) {
   DatasetRun run;
   bool skip_planes = false, gt_points = false;
   int fusion_k = 0, iterations = 0, window_radius = 0, window_step = 0, geom_iterations = -1, geom_window_step = -1;
-  double min_texture_std = -1, seen_through_margin = -1, neighbor_diversity = -1;
+  double min_texture_std = -1, seen_through_margin = -1, neighbor_diversity = -1, min_angle = -1;
   int max_seen_through = -2;
   double fusion_rel = 0, fusion_normal = 0;
   for (int i = 1; i < argc; ++i) {
@@ -609,6 +610,7 @@ int main(int argc, char** argv) {
     else if (a == "--geom-window-step") geom_window_step = std::stoi(next());
     else if (a == "--min-texture-std") min_texture_std = std::stod(next());
     else if (a == "--neighbor-diversity") neighbor_diversity = std::stod(next());
+    else if (a == "--min-angle") min_angle = std::stod(next());
     else if (a == "--max-seen-through") max_seen_through = std::stoi(next());
     else if (a == "--seen-through-margin") seen_through_margin = std::stod(next());
     else {
@@ -642,6 +644,7 @@ int main(int argc, char** argv) {
     if (geom_window_step >= 0) options.geom_window_step = geom_window_step;
     if (min_texture_std >= 0) options.min_texture_std = min_texture_std;
     if (neighbor_diversity >= 0) options.neighbor_diversity_deg = neighbor_diversity;
+    if (min_angle >= 0) options.min_triangulation_angle_deg = min_angle;
     if (max_seen_through >= -1) options.max_seen_through = max_seen_through;
     if (seen_through_margin > 0) options.seen_through_margin = seen_through_margin;
     run.dir = dataset;
