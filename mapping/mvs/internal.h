@@ -33,7 +33,8 @@ WorkingView PrepareWorkingView(const MvsView& view, const MvsOptions& options);
 // Per view, up to options.num_neighbors neighbour indices, best first: a greedy
 // cover of the reference's sparse points (seen by a view when it shares the point's
 // id or has a point of its own close by), each wanted in num_best_views neighbours,
-// weighted by triangulation angle. Without points: the same over frustum samples.
+// weighted by triangulation angle and by the angle to the neighbours already chosen
+// (options.neighbor_diversity_deg). Without points: the same over frustum samples.
 std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
                                               const std::vector<WorkingView>& working,
                                               const MvsOptions& options);
