@@ -21,11 +21,6 @@ double AngleWeight(double angle_rad, double min_angle_rad) {
   return std::min(1.0, angle_rad / (4.0 * min_angle_rad));
 }
 
-double TriangulationAngle(const Eigen::Vector3d& point, const Eigen::Vector3d& c1, const Eigen::Vector3d& c2) {
-  const Eigen::Vector3d a = (c1 - point).normalized(), b = (c2 - point).normalized();
-  return std::acos(std::clamp(a.dot(b), -1.0, 1.0));
-}
-
 // One view's sighting of a point: the angle weight of the pair (reference, view)
 // at the point and the unit ray from the point to the view's centre.
 struct Sighting {
@@ -33,6 +28,13 @@ struct Sighting {
   double weight;
   Eigen::Vector3d ray;
 };
+
+Sighting SightingOf(int view, const Eigen::Vector3d& point, const Eigen::Vector3d& ref_center,
+                    const Eigen::Vector3d& view_center, double min_angle_rad) {
+  const Eigen::Vector3d ray = (view_center - point).normalized();
+  const double triangulation_angle = std::acos(std::clamp((ref_center - point).normalized().dot(ray), -1.0, 1.0));
+  return {view, AngleWeight(triangulation_angle, min_angle_rad), ray};
+}
 
 // How much a candidate adds at a point that chosen neighbours already see: the
 // product, over those neighbours, of its angle to each at the point over
@@ -160,8 +162,8 @@ std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
         std::vector<Sighting> row;
         for (int j = 0; j < n; ++j) {
           if (j == i || !sees[j]) continue;
-          const double w = AngleWeight(TriangulationAngle(p, ref.center_in_world, working[j].center_in_world), min_angle);
-          if (w > 0) row.push_back({j, w, (working[j].center_in_world - p).normalized()});
+          const Sighting s = SightingOf(j, p, ref.center_in_world, working[j].center_in_world, min_angle);
+          if (s.weight > 0) row.push_back(s);
         }
         if (!row.empty()) seen_by.push_back(std::move(row));
       }
@@ -195,8 +197,8 @@ std::vector<std::vector<int>> SelectNeighbors(const std::vector<MvsView>& views,
         const Eigen::Vector3d q = src.K * pc;
         const double u = q.x() / q.z(), v = q.y() / q.z();
         if (u < 0 || v < 0 || u > src.camera.width - 1 || v > src.camera.height - 1) continue;
-        const double w = AngleWeight(TriangulationAngle(samples[k], ref.center_in_world, src.center_in_world), min_angle);
-        if (w > 0) seen_by[k].push_back({j, w, (src.center_in_world - samples[k]).normalized()});
+        const Sighting s = SightingOf(j, samples[k], ref.center_in_world, src.center_in_world, min_angle);
+        if (s.weight > 0) seen_by[k].push_back(s);
       }
     }
     neighbors[i] = GreedyCover(seen_by, n, target, options.num_neighbors, diversity);
